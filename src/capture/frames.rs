@@ -1,0 +1,171 @@
+//! Decoding and encoding frame images (§4.1: the photographs of each pass).
+//!
+//! Frames may be 8/16-bit PNG, 8/16-bit or float TIFF, JPEG, or OpenEXR (read through the `image`
+//! crate, whose JPEG decoder is `zune-jpeg`). Decoded frames are linear RGB f32, through the
+//! capture's [`Response`]; integer images go through a lookup table. Float images (EXR, float
+//! TIFF) are taken as already linear unless the response says otherwise.
+
+use super::Response;
+use crate::{LlsError, Result};
+use std::path::Path;
+
+/// A decoded frame: linear RGB, row-major, interleaved.
+#[derive(Clone, Debug)]
+pub struct LinearFrame {
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<f32>,
+}
+
+impl LinearFrame {
+    pub fn new(width: usize, height: usize) -> Self {
+        Self { width, height, rgb: vec![0.0; width * height * 3] }
+    }
+    #[inline]
+    pub fn pixel(&self, i: usize, j: usize) -> [f32; 3] {
+        let k = 3 * (j * self.width + i);
+        [self.rgb[k], self.rgb[k + 1], self.rgb[k + 2]]
+    }
+}
+
+/// Reads an image as linear RGB. Errors carry the path; callers add the frame/pass context.
+pub fn read_linear(path: &Path, response: &Response) -> Result<LinearFrame> {
+    let img_err = |problem: String| LlsError::Image { file: path.to_path_buf(), problem };
+    if !path.exists() {
+        return Err(img_err("file not found".into()));
+    }
+    let reader = image::ImageReader::open(path)
+        .map_err(|e| img_err(format!("cannot open: {e}")))?
+        .with_guessed_format()
+        .map_err(|e| img_err(format!("cannot read: {e}")))?;
+    let img = reader.decode().map_err(|e| img_err(format!("cannot decode: {e}")))?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    use image::DynamicImage as D;
+    let rgb = match img {
+        D::ImageLuma8(_) | D::ImageLumaA8(_) | D::ImageRgb8(_) | D::ImageRgba8(_) => {
+            let lut = response.lut(8);
+            img.into_rgb8().into_raw().into_iter().map(|c| lut[c as usize]).collect()
+        }
+        D::ImageLuma16(_) | D::ImageLumaA16(_) | D::ImageRgb16(_) | D::ImageRgba16(_) => {
+            let lut = response.lut(16);
+            img.into_rgb16().into_raw().into_iter().map(|c| lut[c as usize]).collect()
+        }
+        other => {
+            let raw = other.into_rgb32f().into_raw();
+            match response {
+                Response::Linear => raw,
+                r => raw.into_iter().map(|v| r.to_linear(v as f64) as f32).collect(),
+            }
+        }
+    };
+    Ok(LinearFrame { width: w, height: h, rgb })
+}
+
+/// How the simulator (or any writer) encodes frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FrameFormat {
+    /// 8-bit PNG.
+    Png8,
+    /// 16-bit PNG.
+    Png16,
+    /// 16-bit TIFF.
+    Tiff16,
+    /// JPEG (8-bit, quality 95).
+    Jpeg,
+    /// 32-bit float OpenEXR (linear).
+    Exr,
+}
+
+impl FrameFormat {
+    pub fn extension(self) -> &'static str {
+        match self {
+            FrameFormat::Png8 | FrameFormat::Png16 => "png",
+            FrameFormat::Tiff16 => "tif",
+            FrameFormat::Jpeg => "jpg",
+            FrameFormat::Exr => "exr",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "png8" | "png" => FrameFormat::Png8,
+            "png16" => FrameFormat::Png16,
+            "tiff16" | "tiff" | "tif" => FrameFormat::Tiff16,
+            "jpeg" | "jpg" => FrameFormat::Jpeg,
+            "exr" => FrameFormat::Exr,
+            _ => return None,
+        })
+    }
+}
+
+/// Encodes already-encoded values in [0, 1] (or linear values for EXR) and writes the file
+/// atomically. `values` is interleaved RGB, row-major.
+pub fn write_encoded(path: &Path, width: usize, height: usize, values: &[f32], format: FrameFormat) -> Result<()> {
+    use image::{ImageBuffer, Rgb};
+    let err = |e: image::ImageError| LlsError::Image { file: path.to_path_buf(), problem: format!("cannot encode: {e}") };
+    let tmp = crate::atomic::temp_sibling(path);
+    let (w, h) = (width as u32, height as u32);
+    let q8 = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    let q16 = |v: f32| (v.clamp(0.0, 1.0) * 65535.0).round() as u16;
+    match format {
+        FrameFormat::Png8 => {
+            let buf: ImageBuffer<Rgb<u8>, _> = ImageBuffer::from_raw(w, h, values.iter().map(|&v| q8(v)).collect::<Vec<_>>()).unwrap();
+            buf.save_with_format(&tmp, image::ImageFormat::Png).map_err(err)?;
+        }
+        FrameFormat::Png16 | FrameFormat::Tiff16 => {
+            let buf: ImageBuffer<Rgb<u16>, _> = ImageBuffer::from_raw(w, h, values.iter().map(|&v| q16(v)).collect::<Vec<_>>()).unwrap();
+            let f = if format == FrameFormat::Png16 { image::ImageFormat::Png } else { image::ImageFormat::Tiff };
+            buf.save_with_format(&tmp, f).map_err(err)?;
+        }
+        FrameFormat::Jpeg => {
+            let buf: ImageBuffer<Rgb<u8>, _> = ImageBuffer::from_raw(w, h, values.iter().map(|&v| q8(v)).collect::<Vec<_>>()).unwrap();
+            let file = std::fs::File::create(&tmp).map_err(|e| LlsError::io(&tmp, e))?;
+            let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 95);
+            enc.encode_image(&buf).map_err(err)?;
+        }
+        FrameFormat::Exr => {
+            let buf: ImageBuffer<Rgb<f32>, _> = ImageBuffer::from_raw(w, h, values.to_vec()).unwrap();
+            buf.save_with_format(&tmp, image::ImageFormat::OpenExr).map_err(err)?;
+        }
+    }
+    std::fs::rename(&tmp, path).map_err(|e| LlsError::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roundtrip_all_formats() {
+        let dir = tempfile::tempdir().unwrap();
+        let (w, h) = (7, 5);
+        let lin: Vec<f32> = (0..w * h * 3).map(|k| (k as f32 / (w * h * 3) as f32) * 0.9 + 0.05).collect();
+        for (fmt, resp, tol) in [
+            (FrameFormat::Png8, Response::Srgb, 0.01),
+            (FrameFormat::Png16, Response::Linear, 1e-4),
+            (FrameFormat::Tiff16, Response::Srgb, 1e-4),
+            (FrameFormat::Jpeg, Response::Srgb, 0.08),
+            (FrameFormat::Exr, Response::Linear, 1e-6),
+        ] {
+            let enc: Vec<f32> = lin.iter().map(|&l| resp.to_encoded(l as f64) as f32).collect();
+            let p = dir.path().join(format!("f.{}", fmt.extension()));
+            write_encoded(&p, w, h, &enc, fmt).unwrap();
+            let back = read_linear(&p, &resp).unwrap();
+            assert_eq!((back.width, back.height), (w, h));
+            let max_err = lin.iter().zip(&back.rgb).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            assert!(max_err < tol, "{fmt:?}: max error {max_err}");
+        }
+    }
+
+    #[test]
+    fn missing_and_garbage_files_are_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("nope.png");
+        let e = read_linear(&p, &Response::Linear).unwrap_err().to_string();
+        assert!(e.contains("nope.png") && e.contains("not found"), "{e}");
+        let g = dir.path().join("garbage.png");
+        std::fs::write(&g, b"not a png at all").unwrap();
+        let e = read_linear(&g, &Response::Linear).unwrap_err().to_string();
+        assert!(e.contains("garbage.png"), "{e}");
+    }
+}

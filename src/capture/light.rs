@@ -1,0 +1,161 @@
+//! The linear light source and its motion (paper §3, §4.2).
+//!
+//! The tube is a luminous cylinder of diameter `tube_diameter_mm` and length `tube_length_mm`
+//! whose axis lies at height h = `height_mm` above the xz plane. A pass mounts it at angle β about
+//! the y axis: the axis direction is â = (cos β, 0, −sin β) and the gantry moves it along the
+//! horizontal normal n̂ = (sin β, 0, cos β) (β = 0: axis along x, motion along +z). Each frame of
+//! a pass records the axis centre l(t) (x, z in mm; y = h). The laser plane trails the tube by the
+//! offset d (§3: 38 mm): l(t) = l̂(t) + (d sin β, h, d cos β).
+
+use crate::Vec3;
+
+/// Physical constants of the light rig.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LightRig {
+    pub tube_diameter_mm: f64,
+    pub tube_length_mm: f64,
+    /// Height h of the tube's axis above the light box (the xz plane).
+    pub height_mm: f64,
+    /// Distance d from the tube's axis back to the laser plane.
+    pub laser_offset_mm: f64,
+}
+
+impl Default for LightRig {
+    /// The paper's rig: 1 cm × 50 cm tube at about 6 cm, laser 38 mm behind.
+    fn default() -> Self {
+        Self { tube_diameter_mm: 10.0, tube_length_mm: 500.0, height_mm: 60.0, laser_offset_mm: 38.0 }
+    }
+}
+
+impl LightRig {
+    pub fn radius_mm(&self) -> f64 {
+        0.5 * self.tube_diameter_mm
+    }
+}
+
+/// One sweep of the light over the object.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pass {
+    pub name: String,
+    /// Mounting angle β about the y axis, radians.
+    pub beta_rad: f64,
+    /// Frame files in order (absolute paths).
+    pub frames: Vec<std::path::PathBuf>,
+    /// Axis centre of the tube (x, z) in mm, one per frame.
+    pub light_xz_mm: Vec<[f64; 2]>,
+}
+
+impl Pass {
+    /// Unit direction of the tube's axis, â.
+    pub fn axis_dir(&self) -> Vec3 {
+        axis_dir(self.beta_rad)
+    }
+
+    /// Unit horizontal normal of the tube (the direction the gantry moves it), n̂.
+    pub fn across_dir(&self) -> Vec3 {
+        across_dir(self.beta_rad)
+    }
+
+    pub fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// The tube axis centre at fractional frame `t_frame`, by linear inter/extrapolation of the
+    /// per-frame positions; y is the rig's height.
+    pub fn light_centre_mm(&self, t_frame: f64, height_mm: f64) -> Vec3 {
+        let n = self.light_xz_mm.len();
+        let xz = if n == 1 {
+            self.light_xz_mm[0]
+        } else {
+            let i = (t_frame.floor() as isize).clamp(0, n as isize - 2) as usize;
+            let f = t_frame - i as f64;
+            let a = self.light_xz_mm[i];
+            let b = self.light_xz_mm[i + 1];
+            [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]
+        };
+        Vec3::new(xz[0], height_mm, xz[1])
+    }
+
+    /// Signed horizontal distance from the tube axis (at frame `i`) to point `p`, along n̂.
+    pub fn across_offset_mm(&self, i: usize, p: &Vec3) -> f64 {
+        let c = self.light_xz_mm[i];
+        let n = self.across_dir();
+        (p.x - c[0]) * n.x + (p.z - c[1]) * n.z
+    }
+
+    /// The fractional frame at which the axis' horizontal line passes through the horizontal
+    /// position of `p` (offset 0), found on the piecewise-linear motion; None if the pass never
+    /// gets there (it is then extrapolated from the two end frames only if `extrapolate`).
+    pub fn frame_at_offset(&self, p: &Vec3, extrapolate: bool) -> Option<f64> {
+        let n = self.light_xz_mm.len();
+        if n < 2 {
+            return None;
+        }
+        let mut prev = self.across_offset_mm(0, p);
+        for i in 1..n {
+            let cur = self.across_offset_mm(i, p);
+            if (prev >= 0.0 && cur <= 0.0) || (prev <= 0.0 && cur >= 0.0) {
+                if prev == cur {
+                    return Some(i as f64 - 1.0);
+                }
+                return Some(i as f64 - 1.0 + prev / (prev - cur));
+            }
+            prev = cur;
+        }
+        if !extrapolate {
+            return None;
+        }
+        let (a, b) = if self.across_offset_mm(0, p).abs() < self.across_offset_mm(n - 1, p).abs() {
+            (0, 1)
+        } else {
+            (n - 2, n - 1)
+        };
+        let oa = self.across_offset_mm(a, p);
+        let ob = self.across_offset_mm(b, p);
+        if (oa - ob).abs() < 1e-12 {
+            return None;
+        }
+        Some(a as f64 + oa / (oa - ob))
+    }
+}
+
+/// Unit direction of the tube's axis for mounting angle β.
+pub fn axis_dir(beta_rad: f64) -> Vec3 {
+    Vec3::new(beta_rad.cos(), 0.0, -beta_rad.sin())
+}
+
+/// Unit horizontal normal of the tube for mounting angle β.
+pub fn across_dir(beta_rad: f64) -> Vec3 {
+    Vec3::new(beta_rad.sin(), 0.0, beta_rad.cos())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pass(beta_deg: f64) -> Pass {
+        let n = across_dir(beta_deg.to_radians());
+        let light_xz_mm = (0..100).map(|i| [n.x * (i as f64 - 50.0), n.z * (i as f64 - 50.0)]).collect();
+        Pass { name: "p".into(), beta_rad: beta_deg.to_radians(), frames: vec![], light_xz_mm }
+    }
+
+    #[test]
+    fn overhead_frame_is_exact() {
+        let p = pass(15.0);
+        let pt = Vec3::new(3.0, 0.0, 7.25);
+        let t = p.frame_at_offset(&pt, false).unwrap();
+        let c = p.light_centre_mm(t, 60.0);
+        let off = (pt - c).dot(&p.across_dir());
+        assert!(off.abs() < 1e-9, "{off}");
+        assert!(p.axis_dir().dot(&p.across_dir()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn outside_pass_is_none_unless_extrapolated() {
+        let p = pass(0.0);
+        let pt = Vec3::new(0.0, 0.0, 80.0);
+        assert!(p.frame_at_offset(&pt, false).is_none());
+        let t = p.frame_at_offset(&pt, true).unwrap();
+        assert!((t - 130.0).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,78 @@
+//! Typed errors of the library. Each carries the file, frame, field or pixel it is about, so the
+//! CLI can tell the user exactly what to fix (brief: "a clear error naming the file, the frame or
+//! the field, and what was expected").
+
+use std::path::PathBuf;
+
+/// Result alias for the library.
+pub type Result<T, E = LlsError> = std::result::Result<T, E>;
+
+/// What went wrong, split by whose fault it is (caller, input file, output, I/O).
+#[derive(Debug, thiserror::Error)]
+pub enum LlsError {
+    /// A manifest field is missing, malformed, out of range or in the wrong unit.
+    #[error("{file}: field `{field}`: {problem}")]
+    Manifest {
+        file: PathBuf,
+        field: String,
+        problem: String,
+    },
+    /// The manifest is not valid TOML / does not match the schema.
+    #[error("{file}: cannot parse manifest: {message}")]
+    ManifestSyntax { file: PathBuf, message: String },
+    /// A frame file is missing, unreadable or has the wrong size.
+    #[error("{file}: frame {frame} of pass `{pass}`: {problem}")]
+    Frame {
+        file: PathBuf,
+        pass: String,
+        frame: usize,
+        problem: String,
+    },
+    /// An image (not a capture frame) could not be read or decoded.
+    #[error("{file}: {problem}")]
+    Image { file: PathBuf, problem: String },
+    /// A maps folder is incomplete or inconsistent.
+    #[error("{file}: {problem}")]
+    Maps { file: PathBuf, problem: String },
+    /// The output already exists and `--force` was not given.
+    #[error("{path} already exists (use --force to overwrite)")]
+    OutputExists { path: PathBuf },
+    /// Invalid settings given by the caller (CLI flags or API arguments).
+    #[error("invalid setting `{setting}`: {problem}")]
+    Setting { setting: String, problem: String },
+    /// The work was interrupted (Ctrl-C); nothing was written.
+    #[error("interrupted; no output was written")]
+    Interrupted,
+    /// An I/O error on a path.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl LlsError {
+    /// Shorthand for a manifest field error.
+    pub fn manifest(file: impl Into<PathBuf>, field: impl Into<String>, problem: impl Into<String>) -> Self {
+        LlsError::Manifest {
+            file: file.into(),
+            field: field.into(),
+            problem: problem.into(),
+        }
+    }
+    /// Shorthand for a settings error.
+    pub fn setting(setting: impl Into<String>, problem: impl Into<String>) -> Self {
+        LlsError::Setting {
+            setting: setting.into(),
+            problem: problem.into(),
+        }
+    }
+    /// Shorthand for an I/O error on a path.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        LlsError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}

@@ -1,0 +1,29 @@
+//! # lls — Linear Light Source Reflectometry
+//!
+//! A Rust implementation of Gardner, Tchou, Hawkins and Debevec, *Linear Light Source
+//! Reflectometry*, SIGGRAPH 2003. Modules follow the paper's pipeline:
+//!
+//! capture (§3, §4.1) → registration (§4.2) → tables (§6.1) → fit (§6.2–6.3) → maps → render (§9),
+//! with the virtual apparatus ([`simulate`]) beside them as the test oracle.
+//!
+//! Read `ARCHITECTURE.md` at the repository root for the bird's-eye view.
+#![forbid(unsafe_code)]
+
+pub mod brdf;
+pub mod capture;
+pub mod error;
+pub mod fit;
+pub mod maps;
+pub mod plot;
+pub mod registration;
+pub mod render;
+pub mod simulate;
+pub mod tables;
+pub mod atomic;
+pub mod demo;
+pub mod metrics;
+
+pub use error::{LlsError, Result};
+
+/// 3-vectors in the world frame (mm) or unit directions; f64 everywhere in geometry.
+pub type Vec3 = nalgebra::Vector3<f64>;

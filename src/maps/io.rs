@@ -1,0 +1,1 @@
+//! Reading and writing a maps folder (to be written).

@@ -1,0 +1,112 @@
+//! The result of a fit: per-pixel material maps in the capture camera's image (paper §5: the
+//! parameter vector (ρ_d, ρ_s, α, ρ_trans, n̂, d) per surface point), with diagnostics.
+//!
+//! All reflectances are linear, unitless (ρ_d is the Lambertian albedo, f_d = ρ_d/π; ρ_s scales
+//! the Ward lobe of eq. 1); α is the Ward roughness (radians-like slope); residuals are in the
+//! unit-irradiance reflectance units of the trace (see `fit`). Maps are row-major, index
+//! `j * width + i` for pixel (i, j), aligned with the capture's camera.
+
+pub mod io;
+
+use crate::capture::Camera;
+
+/// Mask bits: a pixel is valid when its mask is 0.
+pub mod mask {
+    /// A sample inside the analysis window reached the clip level.
+    pub const CLIPPED: u32 = 1;
+    /// The analysis window t_m ± Δ (or t_d) lies partly outside the pass.
+    pub const OUTSIDE_PASS: u32 = 2;
+    /// No usable signal (trace too dark to fit).
+    pub const NO_SIGNAL: u32 = 4;
+    /// The specular lobe could not be fitted (no energy, or σ outside the table's range).
+    pub const NO_SPECULAR: u32 = 8;
+    /// The camera ray misses the surface.
+    pub const NO_SURFACE: u32 = 16;
+
+    /// Human-readable names of the bits set in `m`.
+    pub fn describe(m: u32) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        for (bit, name) in [
+            (CLIPPED, "clipped"),
+            (OUTSIDE_PASS, "window outside pass"),
+            (NO_SIGNAL, "no signal"),
+            (NO_SPECULAR, "no specular fit"),
+            (NO_SURFACE, "no surface"),
+        ] {
+            if m & bit != 0 {
+                v.push(name);
+            }
+        }
+        v
+    }
+}
+
+/// The reflectance parameters per pixel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaterialMaps {
+    pub width: usize,
+    pub height: usize,
+    /// Diffuse colour ρ_d (linear RGB).
+    pub rho_d: Vec<[f32; 3]>,
+    /// Specular colour ρ_s (linear RGB).
+    pub rho_s: Vec<[f32; 3]>,
+    /// Ward roughness α, shared by the channels.
+    pub alpha: Vec<f32>,
+}
+
+impl MaterialMaps {
+    pub fn new(width: usize, height: usize) -> Self {
+        let n = width * height;
+        Self { width, height, rho_d: vec![[0.0; 3]; n], rho_s: vec![[0.0; 3]; n], alpha: vec![0.0; n] }
+    }
+    pub fn len(&self) -> usize {
+        self.width * self.height
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Everything a fit produces, plus what renderers need to place the maps in the world.
+#[derive(Clone, Debug)]
+pub struct Maps {
+    pub material: MaterialMaps,
+    /// RMS of trace − model over the analysis window, unit-irradiance reflectance units.
+    pub residual: Vec<f32>,
+    /// Validity bits (see [`mask`]); 0 = valid.
+    pub mask: Vec<u32>,
+    /// Displacement d above the xz plane, mm (None: flat, d = 0).
+    pub displacement_mm: Option<Vec<f32>>,
+    /// Unit surface normals in the world frame (None: all +y).
+    pub normal: Option<Vec<[f32; 3]>>,
+    /// Translucency ρ_trans per channel (None: opaque).
+    pub translucency: Option<Vec<[f32; 3]>>,
+    /// The camera whose pixels the maps are aligned with.
+    pub camera: Camera,
+    /// Where the maps came from (capture folder, as given), for the report.
+    pub source: String,
+}
+
+impl Maps {
+    pub fn width(&self) -> usize {
+        self.material.width
+    }
+    pub fn height(&self) -> usize {
+        self.material.height
+    }
+
+    /// The world point seen by pixel (i, j): the camera ray through its centre meeting the
+    /// surface y = d (flat: y = 0).
+    pub fn surface_point(&self, i: usize, j: usize) -> Option<crate::Vec3> {
+        let d = self.displacement_mm.as_ref().map_or(0.0, |d| d[j * self.width() + i] as f64);
+        self.camera.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, d)
+    }
+
+    /// The surface normal at pixel index `k` (world frame).
+    pub fn normal_at(&self, k: usize) -> crate::Vec3 {
+        match &self.normal {
+            Some(n) => crate::Vec3::new(n[k][0] as f64, n[k][1] as f64, n[k][2] as f64),
+            None => crate::Vec3::y(),
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! The reflectance-table plot (to be written).

@@ -1,0 +1,1 @@
+//! The reflectance-trace plot (to be written).
