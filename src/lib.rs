@@ -27,3 +27,16 @@ pub use error::{LlsError, Result};
 
 /// 3-vectors in the world frame (mm) or unit directions; f64 everywhere in geometry.
 pub type Vec3 = nalgebra::Vector3<f64>;
+
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// True once the user asked to stop (Ctrl-C); long loops check it and return
+/// [`LlsError::Interrupted`], so outputs (written to temporary folders) are discarded.
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Marks the work as interrupted (called by the CLI's Ctrl-C handler).
+pub fn request_interrupt() {
+    INTERRUPTED.store(true, std::sync::atomic::Ordering::Relaxed);
+}

@@ -1,1 +1,95 @@
-//! (to be written)
+//! Registration: for each pixel, the surface point P it sees and the times t_d (light directly
+//! above P) and t_m (light at the mirror angle towards the camera), paper §4.2 and Fig. 5.
+//!
+//! P is the camera ray through the pixel centre intersected with the surface (the plane
+//! y = `height_mm`; flat objects use 0). t_d is the fractional frame at which the tube's axis
+//! passes over P; t_m is when the axis crosses the mirror ray of ω_o about the normal at the
+//! tube's height h. Both come from the per-frame light positions, linearly interpolated (and
+//! extrapolated beyond the pass's ends, which the fit then masks). Δ = t_d − t_m; the trace is
+//! analysed over t_m ± Δ. Unlike the paper this is exact perspective per pixel.
+
+use crate::capture::{Camera, LightRig, Pass};
+use crate::Vec3;
+
+/// The registered geometry of one pixel in one pass.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelGeometry {
+    /// Surface point seen by the pixel (world mm).
+    pub p_mm: Vec3,
+    /// Surface normal used for the mirror direction (flat: +y).
+    pub normal: Vec3,
+    /// Unit direction from P to the camera, ω_o.
+    pub wo: Vec3,
+    /// Fractional frame when the light is overhead.
+    pub t_d: f64,
+    /// Fractional frame when the light is at the mirror angle.
+    pub t_m: f64,
+}
+
+impl PixelGeometry {
+    /// Δ = t_d − t_m, in frames.
+    pub fn delta(&self) -> f64 {
+        self.t_d - self.t_m
+    }
+    /// The paper's normalised time τ of fractional frame `t_frame` (0 at t_d, 1 at t_m).
+    pub fn tau(&self, t_frame: f64) -> f64 {
+        (self.t_d - t_frame) / self.delta()
+    }
+    /// The fractional frame of normalised time τ.
+    pub fn frame(&self, tau: f64) -> f64 {
+        self.t_d - tau * self.delta()
+    }
+}
+
+/// Registers the point seen through continuous image coordinates (u, v) on the surface
+/// y = `height_mm` with normal `normal`. None when the ray misses the surface or the mirror ray
+/// never reaches the tube's height.
+pub fn register(camera: &Camera, rig: &LightRig, pass: &Pass, u: f64, v: f64, height_mm: f64, normal: Vec3) -> Option<PixelGeometry> {
+    let p = camera.point_on_plane(u, v, height_mm)?;
+    register_point(camera, rig, pass, p, normal)
+}
+
+/// Registers a known surface point `p_mm` (used once the laser gives P, §7.1).
+pub fn register_point(camera: &Camera, rig: &LightRig, pass: &Pass, p_mm: Vec3, normal: Vec3) -> Option<PixelGeometry> {
+    let wo = camera.dir_to_camera(&p_mm);
+    let r = normal * (2.0 * normal.dot(&wo)) - wo;
+    if r.y <= 1e-6 || p_mm.y >= rig.height_mm {
+        return None;
+    }
+    let q = p_mm + r * ((rig.height_mm - p_mm.y) / r.y);
+    let t_d = pass.frame_at_offset(&p_mm, true)?;
+    let t_m = pass.frame_at_offset(&q, true)?;
+    if (t_d - t_m).abs() < 1e-6 {
+        return None;
+    }
+    Some(PixelGeometry { p_mm, normal, wo, t_d, t_m })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::Intrinsics;
+
+    #[test]
+    fn mirror_time_reflects_into_camera() {
+        let k = Intrinsics { width: 64, height: 48, focal_px: 400.0, principal_point_px: [32.0, 24.0] };
+        let cam = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
+        let rig = LightRig::default();
+        let pass = Pass {
+            name: "a".into(),
+            beta_rad: 0.0,
+            frames: vec![],
+            light_xz_mm: (0..400).map(|i| [0.0, -250.0 + i as f64]).collect(),
+        };
+        let g = register(&cam, &rig, &pass, 10.5, 40.5, 0.0, Vec3::y()).unwrap();
+        // The specular peak comes first (§4.2): t_m < t_d, Δ ≈ h tan 55° frames.
+        assert!(g.delta() > 70.0 && g.delta() < 100.0, "{}", g.delta());
+        // At t_m the light centre line lies on the mirror ray.
+        let c = pass.light_centre_mm(g.t_m, rig.height_mm);
+        let wi = (c - g.p_mm).normalize();
+        let h = (wi + g.wo).normalize();
+        // Half vector is in the plane containing y and the axis direction x.
+        assert!(h.z.abs() < 1e-6, "{h}");
+        assert!((g.tau(g.t_m) - 1.0).abs() < 1e-12 && g.tau(g.t_d).abs() < 1e-12);
+    }
+}

@@ -1,1 +1,12 @@
-//! (to be written)
+//! Fitting the reflectance model to the traces (paper §6: flat surfaces).
+//!
+//! [`accumulate`] streams the frames once into per-pixel accumulators (the trace's integrals over
+//! the near-diffuse window and over the analysis window t_m ± Δ, plus a coarse binned trace for
+//! the residual); [`flat`] turns those, the calibration strip and the reflectance tables into
+//! ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
+
+pub mod accumulate;
+pub mod flat;
+pub mod run;
+
+pub use run::{fit_capture, FitOutput, FitReport, FitSettings};

@@ -1,1 +1,15 @@
-//! (to be written)
+//! The virtual apparatus: a physically based simulator of the paper's rig (§3) that renders a
+//! capture folder — frames, manifest — from known material maps, and writes the ground truth to a
+//! folder the fitter never reads. It is the test oracle and the demo.
+//!
+//! It integrates eq. 1 over the tube with its own code ([`tube`]), independent of the fitter's
+//! reflectance tables. Limitations: each pixel sees the single surface point at its centre (no
+//! footprint integration), the object is flat (laser, backlight and height fields come with the
+//! non-flat issue), and inter-reflections are ignored.
+
+pub mod apparatus;
+pub mod target;
+pub mod tube;
+
+pub use apparatus::{simulate, SimSettings, Simulated};
+pub use target::{Material, NamedMaterial, Target, TestCard};

@@ -1,0 +1,268 @@
+//! Rendering a capture: camera, tube motion, exposure, noise, response and quantisation.
+
+use super::target::{Material, Target, GEL};
+use super::tube::{radiance, Strata, TubePose};
+use crate::capture::frames::{write_encoded, FrameFormat};
+use crate::capture::light::across_dir;
+use crate::capture::manifest::{raw_camera, RawCalibration, RawLight, RawManifest, RawPass, RawStrip, FORMAT_VERSION};
+use crate::capture::{Camera, Intrinsics, LightRig, PixelRect, Response};
+use crate::maps::{Maps, MaterialMaps};
+use crate::{LlsError, Result, Vec3};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+use std::path::Path;
+
+/// Everything the simulated rig does, with the defaults of §3 scaled to a small test size.
+#[derive(Clone, Debug)]
+pub struct SimSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Horizontal field of view, degrees (a long lens: nearly orthographic).
+    pub fov_deg: f64,
+    pub distance_mm: f64,
+    /// Camera angle from the surface normal (§3: about 55°).
+    pub tilt_deg: f64,
+    pub rig: LightRig,
+    /// Gantry step between frames, mm.
+    pub step_mm: f64,
+    /// One pass per mounting angle β, degrees.
+    pub betas_deg: Vec<f64>,
+    /// Linear value of a ρ_d = 1 surface at t_d in the image centre.
+    pub exposure: f64,
+    /// Photon-like noise: standard deviation as a fraction of the linear value.
+    pub noise_rel: f64,
+    /// Read noise: standard deviation in linear units of full scale.
+    pub read_noise: f64,
+    pub format: FrameFormat,
+    pub response: Response,
+    pub seed: u64,
+    pub strata: Strata,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        Self {
+            width: 160,
+            height: 120,
+            fov_deg: 10.0,
+            distance_mm: 600.0,
+            tilt_deg: 55.0,
+            rig: LightRig::default(),
+            step_mm: 1.0,
+            betas_deg: vec![0.0],
+            exposure: 0.7,
+            noise_rel: 0.0,
+            read_noise: 0.0,
+            format: FrameFormat::Png16,
+            response: Response::Linear,
+            seed: 1,
+            strata: Strata::default(),
+        }
+    }
+}
+
+impl SimSettings {
+    /// Checks ranges before any work is done.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |s: &str, p: String| Err(LlsError::setting(s, p));
+        if self.width < 8 || self.height < 8 || self.width > 20_000 || self.height > 20_000 {
+            return bad("size", format!("expected 8 to 20000 pixels per side, found {}×{}", self.width, self.height));
+        }
+        if !(0.5..=60.0).contains(&self.fov_deg) {
+            return bad("fov", format!("expected 0.5° to 60°, found {}", self.fov_deg));
+        }
+        if !(0.0..80.0).contains(&self.tilt_deg) {
+            return bad("tilt", format!("expected 0° to 80°, found {}", self.tilt_deg));
+        }
+        if !(0.05..=20.0).contains(&self.step_mm) {
+            return bad("step", format!("expected 0.05 to 20 mm, found {}", self.step_mm));
+        }
+        if !(self.noise_rel >= 0.0 && self.noise_rel < 1.0 && self.read_noise >= 0.0 && self.read_noise < 1.0) {
+            return bad("noise", "noise levels must lie in [0, 1)".into());
+        }
+        if !(self.exposure > 0.0 && self.exposure <= 10.0) {
+            return bad("exposure", format!("expected (0, 10], found {}", self.exposure));
+        }
+        Ok(())
+    }
+
+    /// The camera of the simulated rig, looking at the origin.
+    pub fn camera(&self) -> Camera {
+        let w = self.width as f64;
+        let f = 0.5 * w / (0.5 * self.fov_deg.to_radians()).tan();
+        let k = Intrinsics { width: self.width, height: self.height, focal_px: f, principal_point_px: [0.5 * w, 0.5 * self.height as f64] };
+        Camera::tilted(k, Vec3::zeros(), self.distance_mm, self.tilt_deg)
+    }
+}
+
+/// A simulated capture before it is written: what the fitter gets and what it must not see.
+pub struct Simulated {
+    pub manifest: RawManifest,
+    pub camera: Camera,
+    pub truth: Maps,
+    /// Material id per pixel (u16::MAX: outside the object).
+    pub material_id: Vec<u16>,
+    pub material_names: Vec<String>,
+}
+
+struct PixelSetup {
+    p: Vec3,
+    wo: Vec3,
+    mat: Material,
+}
+
+/// Renders the capture of `target` into `scan_dir` (frames + `capture.toml`), which must exist,
+/// calling `progress(frames_done)` as frames finish. Returns the truth (for the caller to store
+/// elsewhere).
+pub fn simulate(target: &dyn Target, s: &SimSettings, scan_dir: &Path, progress: &(dyn Fn(u64) + Sync)) -> Result<Simulated> {
+    s.validate()?;
+    let cam = s.camera();
+    let (w, h) = (cam.width(), cam.height());
+    let mats = target.materials();
+    let mut setup = Vec::with_capacity(w * h);
+    let mut material_id = Vec::with_capacity(w * h);
+    for j in 0..h {
+        for i in 0..w {
+            let p = cam.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, 0.0).ok_or_else(|| {
+                LlsError::setting("tilt", "the camera's view does not meet the light box".to_string())
+            })?;
+            let id = target.material_id(p.x, p.z);
+            material_id.push(id.map_or(u16::MAX, |i| i as u16));
+            setup.push(PixelSetup { p, wo: cam.dir_to_camera(&p), mat: id.map_or(GEL, |i| mats[i].material) });
+        }
+    }
+
+    // Light scale: a ρ_d = 1 point in the image centre reads `exposure` at t_d.
+    let centre = cam.point_on_plane(0.5 * w as f64, 0.5 * h as f64, 0.0).unwrap();
+    let pose_at = |beta: f64, s_along: f64| TubePose {
+        centre_mm: across_dir(beta) * s_along + Vec3::new(0.0, s.rig.height_mm, 0.0),
+        axis: crate::capture::light::axis_dir(beta),
+        radius_mm: s.rig.radius_mm(),
+        length_mm: s.rig.tube_length_mm,
+    };
+    let (d0, _) = radiance(&centre, &Vec3::y(), &cam.dir_to_camera(&centre), 0.1, &pose_at(0.0, centre.z), &s.strata);
+    let scale = s.exposure / d0;
+
+    let mut passes = Vec::new();
+    for (pi, &beta_deg) in s.betas_deg.iter().enumerate() {
+        let beta = beta_deg.to_radians();
+        let nrm = across_dir(beta);
+        // The sweep covers every pixel's window t_m ± Δ, the near-diffuse window and the laser.
+        let (mut start, mut end) = (f64::INFINITY, f64::NEG_INFINITY);
+        for px in &setup {
+            let r = Vec3::new(-px.wo.x, px.wo.y, -px.wo.z);
+            let q = px.p + r * (s.rig.height_mm / r.y);
+            let (sp, sq) = (px.p.dot(&nrm), q.dot(&nrm));
+            let delta = sp - sq;
+            start = start.min(sq - delta.abs() - 3.0 * s.step_mm);
+            end = end.max(sp + (0.35 * delta.abs()).max(s.rig.laser_offset_mm + 10.0) + 3.0 * s.step_mm);
+        }
+        let count = ((end - start) / s.step_mm).ceil() as usize + 1;
+        let dir_name = format!("pass{pi}");
+        let folder = scan_dir.join(&dir_name);
+        std::fs::create_dir_all(&folder).map_err(|e| LlsError::io(&folder, e))?;
+        let done = std::sync::atomic::AtomicU64::new(0);
+        (0..count).into_par_iter().try_for_each(|k| -> Result<()> {
+            if crate::interrupted() {
+                return Err(LlsError::Interrupted);
+            }
+            let pose = pose_at(beta, start + k as f64 * s.step_mm);
+            let mut rng = rand::rngs::StdRng::seed_from_u64(s.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((pi as u64) << 40) ^ k as u64);
+            let unit = Normal::new(0.0, 1.0).unwrap();
+            let mut values = vec![0f32; w * h * 3];
+            for (idx, px) in setup.iter().enumerate() {
+                let (dg, sg) = radiance(&px.p, &Vec3::y(), &px.wo, px.mat.alpha, &pose, &s.strata);
+                for c in 0..3 {
+                    let mut v = scale * (px.mat.rho_d[c] * dg + px.mat.rho_s[c] * sg);
+                    if s.noise_rel > 0.0 || s.read_noise > 0.0 {
+                        let sd = ((s.noise_rel * v).powi(2) + s.read_noise.powi(2)).sqrt();
+                        v += sd * unit.sample(&mut rng);
+                    }
+                    let v = v.max(0.0);
+                    values[3 * idx + c] = if s.format == FrameFormat::Exr { v as f32 } else { s.response.to_encoded(v) as f32 };
+                }
+            }
+            let path = folder.join(format!("frame_{k:04}.{}", s.format.extension()));
+            write_encoded(&path, w, h, &values, s.format)?;
+            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+            Ok(())
+        })?;
+        passes.push(RawPass {
+            name: format!("beta{beta_deg:+.0}"),
+            beta_deg,
+            frames: None,
+            frame_pattern: Some(format!("{dir_name}/frame_{{index:04}}.{}", s.format.extension())),
+            frame_count: Some(count),
+            first_index: None,
+            light_positions_mm: None,
+            light_start_mm: Some([nrm.x * start, nrm.z * start]),
+            light_step_mm: Some([nrm.x * s.step_mm, nrm.z * s.step_mm]),
+        });
+    }
+
+    let cal = target.calibration_material();
+    let region = strip_region(&material_id, w, h, cal as u16).ok_or_else(|| {
+        LlsError::setting("target", "the calibration strip is not visible in the simulated view".to_string())
+    })?;
+    let manifest = RawManifest {
+        format: "lls-capture".into(),
+        version: FORMAT_VERSION,
+        camera: raw_camera(&cam, &s.response, None),
+        light: RawLight {
+            tube_diameter_mm: s.rig.tube_diameter_mm,
+            tube_length_mm: s.rig.tube_length_mm,
+            height_mm: s.rig.height_mm,
+            laser_offset_mm: s.rig.laser_offset_mm,
+        },
+        passes,
+        calibration: RawCalibration {
+            diffuse_strip: RawStrip { region_px: [region.x0, region.y0, region.width, region.height], rho: mats[cal].material.rho_d },
+        },
+    };
+    let text = toml::to_string_pretty(&manifest).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
+    let header = format!("# lls capture, simulated from the built-in target `{}`\n", target.name());
+    crate::atomic::write_file(&scan_dir.join(crate::capture::MANIFEST_NAME), (header + &text).as_bytes())?;
+
+    let mut material = MaterialMaps::new(w, h);
+    for (k, px) in setup.iter().enumerate() {
+        material.rho_d[k] = px.mat.rho_d.map(|v| v as f32);
+        material.rho_s[k] = px.mat.rho_s.map(|v| v as f32);
+        material.alpha[k] = px.mat.alpha as f32;
+    }
+    let truth = Maps {
+        material,
+        residual: vec![0.0; w * h],
+        mask: vec![0; w * h],
+        displacement_mm: None,
+        normal: None,
+        translucency: None,
+        camera: cam.clone(),
+        source: format!("ground truth of simulated `{}`", target.name()),
+    };
+    Ok(Simulated { manifest, camera: cam, truth, material_id, material_names: mats.iter().map(|m| m.name.to_string()).collect() })
+}
+
+/// The largest rectangle of columns (inset by one pixel) lying wholly on material `id`.
+fn strip_region(ids: &[u16], w: usize, h: usize, id: u16) -> Option<PixelRect> {
+    let on = |i: usize, j: usize| ids[j * w + i] == id;
+    let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+    for j in 0..h {
+        for i in 0..w {
+            if on(i, j) {
+                x0 = x0.min(i);
+                x1 = x1.max(i);
+                y0 = y0.min(j);
+                y1 = y1.max(j);
+            }
+        }
+    }
+    if x0 > x1 {
+        return None;
+    }
+    let (x0, x1, y0, y1) = (x0 + 1, x1.saturating_sub(1), y0 + 1, y1.saturating_sub(1));
+    // Keep only columns that are on the material over all rows y0..=y1.
+    let cols: Vec<usize> = (x0..=x1).filter(|&i| (y0..=y1).all(|j| on(i, j))).collect();
+    let (c0, c1) = (*cols.first()?, *cols.last()?);
+    Some(PixelRect { x0: c0 as u32, y0: y0 as u32, width: (c1 - c0 + 1) as u32, height: (y1 - y0 + 1) as u32 })
+}

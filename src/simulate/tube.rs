@@ -1,0 +1,146 @@
+//! The virtual apparatus' own integration of eq. 1 over the tube (independent of `tables`).
+//!
+//! A point P sees the tube in a set of directions. Writing a direction with the tube's axis â as
+//! the pole, ω = cos ψ · u(γ) + sin ψ · â, where u(γ) turns by γ in the cross-section plane away
+//! from the direction towards the axis, the solid-angle element is exactly dω = cos ψ dψ dγ. The
+//! tube covers |γ| < asin(r/ρ) (ρ: distance from P to the axis) and, for each γ, the ψ between the
+//! tube's two ends as seen along that γ (the ray meets the cylinder at in-plane distance
+//! ρ cos γ − √(r² − ρ² sin² γ)). Both are sampled with stratified midpoints. The radiance is
+//! L = L_e ∫ f_r(ω, ω_o) (n̂·ω)⁺ dω. The specular part is only integrated over the ψ range where
+//! the lobe is not negligible (found by a scan of the centre line with a provable margin), with
+//! more strata; the diffuse part always over the whole tube.
+
+use crate::brdf::ward_specular;
+use crate::Vec3;
+
+/// Stratification of the simulator's integration.
+#[derive(Clone, Copy, Debug)]
+pub struct Strata {
+    pub diffuse_psi: usize,
+    pub diffuse_gamma: usize,
+    pub specular_psi: usize,
+    pub specular_gamma: usize,
+    /// Centre-line scan resolution used to bound the specular lobe.
+    pub scan: usize,
+}
+
+impl Default for Strata {
+    fn default() -> Self {
+        Self { diffuse_psi: 32, diffuse_gamma: 3, specular_psi: 64, specular_gamma: 8, scan: 160 }
+    }
+}
+
+/// Geometry of the tube at one frame.
+#[derive(Clone, Copy, Debug)]
+pub struct TubePose {
+    pub centre_mm: Vec3,
+    pub axis: Vec3,
+    pub radius_mm: f64,
+    pub length_mm: f64,
+}
+
+/// Radiance of P towards ω_o under a tube of unit radiance, split as
+/// (∫ (n̂·ω)⁺ dω / π, ∫ f_spec,ρs=1 (n̂·ω)⁺ dω): multiply the first by ρ_d, the second by ρ_s.
+pub fn radiance(p: &Vec3, n: &Vec3, wo: &Vec3, alpha: f64, tube: &TubePose, st: &Strata) -> (f64, f64) {
+    let a = tube.axis;
+    let w = tube.centre_mm - p; // from P to the tube centre
+    let s_c = w.dot(&a); // axis coordinate of the tube centre relative to P's foot
+    let perp = w - a * s_c;
+    let rho = perp.norm();
+    let r = tube.radius_mm;
+    if rho <= r {
+        return (0.0, 0.0);
+    }
+    let e1 = perp / rho;
+    let e2 = a.cross(&e1);
+    let g_max = (r / rho).asin();
+    let half = 0.5 * tube.length_mm;
+    // Axis coordinates of the tube's ends, relative to P's foot on the axis.
+    let (x_lo, x_hi) = (s_c - half, s_c + half);
+    let dist_in_plane = |g: f64| rho * g.cos() - (r * r - rho * rho * g.sin() * g.sin()).max(0.0).sqrt();
+
+    let integrate = |n_gamma: usize, n_psi: usize, psi_clip: Option<(f64, f64)>, f: &dyn Fn(&Vec3) -> f64| -> f64 {
+        let dg = 2.0 * g_max / n_gamma as f64;
+        let mut acc = 0.0;
+        for ig in 0..n_gamma {
+            let g = -g_max + (ig as f64 + 0.5) * dg;
+            let d = dist_in_plane(g);
+            let (mut p0, mut p1) = ((x_lo / d).atan(), (x_hi / d).atan());
+            if let Some((c0, c1)) = psi_clip {
+                p0 = p0.max(c0);
+                p1 = p1.min(c1);
+            }
+            if p1 <= p0 {
+                continue;
+            }
+            let u = e1 * g.cos() + e2 * g.sin();
+            let dp = (p1 - p0) / n_psi as f64;
+            for ip in 0..n_psi {
+                let psi = p0 + (ip as f64 + 0.5) * dp;
+                let (sp, cp) = psi.sin_cos();
+                let wi = u * cp + a * sp;
+                acc += f(&wi) * cp * dp * dg;
+            }
+        }
+        acc
+    };
+
+    let diffuse = integrate(st.diffuse_gamma, st.diffuse_psi, None, &|wi| wi.dot(n).max(0.0)) / std::f64::consts::PI;
+
+    // Bound the specular lobe along ψ on the centre line γ = 0. Moving the direction by an angle
+    // ε moves the half vector by at most ε, so δ ≥ δ_centre − (γ_max + half a scan step).
+    let (p0, p1) = ((x_lo / (rho - r)).atan(), (x_hi / (rho - r)).atan());
+    let step = (p1 - p0) / st.scan as f64;
+    let margin = 1.5 * (g_max + step); // 1.5: the half vector turns by ε/(2 cos θ_d) ≤ 1.5 ε for θ_d < 70°
+    let limit = 6.5 * alpha.max(1e-3); // exp(−6.5²) ≈ 4e−19 of the peak
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for k in 0..=st.scan {
+        let psi = p0 + k as f64 * step;
+        let wi = e1 * psi.cos() + a * psi.sin();
+        let h = (wi + wo).normalize();
+        let delta = h.dot(n).clamp(-1.0, 1.0).acos();
+        if (delta - margin).max(0.0).tan() < limit {
+            lo = lo.min(psi);
+            hi = hi.max(psi);
+        }
+    }
+    let specular = if lo <= hi {
+        let clip = (lo - margin, hi + margin);
+        integrate(st.specular_gamma, st.specular_psi, Some(clip), &|wi| {
+            let c = wi.dot(n);
+            if c <= 0.0 {
+                0.0
+            } else {
+                ward_specular(n, wi, wo, alpha) * c
+            }
+        })
+    } else {
+        0.0
+    };
+    (diffuse, specular)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tables::cylinder::{diffuse_radiance, specular_radiance, tube_samples, Quadrature, Tube};
+
+    /// The simulator's integration and the table's integration agree (two independent paths).
+    #[test]
+    fn agrees_with_table_path() {
+        let p = Vec3::new(3.0, 0.0, 2.0);
+        let n = Vec3::y();
+        let wo = Vec3::new(0.05, 55f64.to_radians().cos(), 55f64.to_radians().sin()).normalize();
+        for &(z, alpha) in &[(-86.0, 0.05), (-80.0, 0.05), (-86.0, 0.2), (-40.0, 0.3), (0.0, 0.1), (-130.0, 0.3)] {
+            let pose = TubePose { centre_mm: Vec3::new(0.0, 60.0, z), axis: Vec3::x(), radius_mm: 5.0, length_mm: 500.0 };
+            let (d, s) = radiance(&p, &n, &wo, alpha, &pose, &Strata::default());
+            let tube = Tube { centre_mm: pose.centre_mm, axis: pose.axis, radius_mm: 5.0, length_mm: 500.0 };
+            let samples = tube_samples(&p, &tube, &Quadrature { psi_panels: 200, phi_nodes: 8 });
+            let d2 = diffuse_radiance(&samples, &n);
+            let mut s2 = [0.0];
+            specular_radiance(&samples, &n, &wo, &[alpha], &mut s2);
+            assert!((d - d2).abs() / d2 < 1e-3, "z={z}: diffuse {d} vs {d2}");
+            assert!((s - s2[0]).abs() <= 2e-3 * s2[0] + 1e-9, "z={z} α={alpha}: specular {s} vs {}", s2[0]);
+        }
+    }
+}

@@ -1,0 +1,184 @@
+//! Numerical integration of eq. 1 over the visible surface of the cylindrical tube, the fitter's
+//! path (paper §6.1: "we uniformly sample the light transversely and radially").
+//!
+//! Radiance towards ω_o of a surface point under a tube of unit radiance:
+//! L = ∫_A f_r(ω_i, ω_o) cos θ_i cos θ_l / r² dA, over the tube's area A facing the point.
+//! Points on the tube are parameterised by the axis coordinate s and the angle φ around it,
+//! dA = r_tube ds dφ. The axis coordinate is sampled through s = s₀ + ρ tan ψ (ψ in composite
+//! Gauss–Legendre panels, which concentrates samples near the foot of the point on the axis where
+//! the lobes are) and φ by Gauss–Legendre over the arc visible from the point. The end caps are
+//! ignored (a neon tube's ends are dark). The virtual apparatus integrates the same physics on a
+//! separate path (`simulate::tube`), so the two check each other.
+
+use crate::brdf::ward_specular;
+use crate::Vec3;
+
+/// The tube at one instant: axis centre, unit axis direction, radius and length (mm).
+#[derive(Clone, Copy, Debug)]
+pub struct Tube {
+    pub centre_mm: Vec3,
+    pub axis: Vec3,
+    pub radius_mm: f64,
+    pub length_mm: f64,
+}
+
+/// Quadrature resolution of the table path.
+#[derive(Clone, Copy, Debug)]
+pub struct Quadrature {
+    /// Gauss–Legendre panels along ψ (4 nodes each).
+    pub psi_panels: usize,
+    /// Gauss–Legendre nodes over the visible arc.
+    pub phi_nodes: usize,
+}
+
+impl Default for Quadrature {
+    fn default() -> Self {
+        Self { psi_panels: 40, phi_nodes: 6 }
+    }
+}
+
+/// A sample of the tube as seen from a point: incident direction and solid-angle weight.
+#[derive(Clone, Copy, Debug)]
+pub struct DirSample {
+    pub wi: Vec3,
+    pub d_omega: f64,
+}
+
+/// Gauss–Legendre nodes and weights on [−1, 1] for n = 1..=8.
+fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+    // Newton iteration on Legendre polynomials (standard; no crate offers this on its own).
+    let mut x = vec![0.0; n];
+    let mut w = vec![0.0; n];
+    for i in 0..n {
+        let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+        for _ in 0..100 {
+            let (mut p1, mut p2) = (1.0, 0.0);
+            for j in 0..n {
+                let p3 = p2;
+                p2 = p1;
+                p1 = ((2 * j + 1) as f64 * z * p2 - j as f64 * p3) / (j + 1) as f64;
+            }
+            let pp = n as f64 * (z * p1 - p2) / (z * z - 1.0);
+            let z1 = z;
+            z = z1 - p1 / pp;
+            if (z - z1).abs() < 1e-15 {
+                w[i] = 2.0 / ((1.0 - z * z) * pp * pp);
+                break;
+            }
+            w[i] = 2.0 / ((1.0 - z * z) * pp * pp);
+        }
+        x[i] = z;
+    }
+    (x, w)
+}
+
+/// The directions under which `p` sees the tube, with solid-angle weights summing to the tube's
+/// visible solid angle. Empty when the point is inside the tube.
+pub fn tube_samples(p: &Vec3, tube: &Tube, q: &Quadrature) -> Vec<DirSample> {
+    let a = tube.axis;
+    let w = p - tube.centre_mm;
+    let s0 = w.dot(&a);
+    let perp = w - a * s0;
+    let rho = perp.norm();
+    let r = tube.radius_mm;
+    if rho <= r * 1.0001 {
+        return Vec::new();
+    }
+    // Cross-section frame: e1 from the axis towards the point, e2 = a × e1.
+    let e1 = perp / rho;
+    let e2 = a.cross(&e1);
+    // Visible arc: |φ| < acos(r/ρ) around e1.
+    let phi_v = (r / rho).acos();
+    let (gx, gw) = gauss_legendre(q.phi_nodes);
+    let (px, pw) = gauss_legendre(4);
+    let half = 0.5 * tube.length_mm;
+    let psi_a = ((-half - s0) / rho).atan();
+    let psi_b = ((half - s0) / rho).atan();
+    let dpsi = (psi_b - psi_a) / q.psi_panels as f64;
+    let mut out = Vec::with_capacity(q.phi_nodes * q.psi_panels * 4);
+    for (k, &xk) in gx.iter().enumerate() {
+        let phi = phi_v * xk;
+        let wphi = phi_v * gw[k];
+        let normal = e1 * phi.cos() + e2 * phi.sin();
+        let x_perp = normal * r; // surface point relative to the axis, in the cross-section
+        for panel in 0..q.psi_panels {
+            let lo = psi_a + panel as f64 * dpsi;
+            for (m, &xm) in px.iter().enumerate() {
+                let psi = lo + 0.5 * dpsi * (xm + 1.0);
+                let wpsi = 0.5 * dpsi * pw[m];
+                let s = s0 + rho * psi.tan();
+                let ds_dpsi = rho / (psi.cos() * psi.cos());
+                let x = tube.centre_mm + a * s + x_perp;
+                let d = x - p;
+                let dist2 = d.norm_squared();
+                let dist = dist2.sqrt();
+                let wi = d / dist;
+                let cos_l = -normal.dot(&wi);
+                if cos_l <= 0.0 {
+                    continue;
+                }
+                let d_omega = cos_l / dist2 * r * wphi * ds_dpsi * wpsi;
+                out.push(DirSample { wi, d_omega });
+            }
+        }
+    }
+    out
+}
+
+/// D for one tube position: radiance of a Lambertian point (ρ_d = 1, normal `n`) under a tube
+/// of unit radiance, ∫ (1/π) cos θ_i dω.
+pub fn diffuse_radiance(samples: &[DirSample], n: &Vec3) -> f64 {
+    samples.iter().map(|s| s.wi.dot(n).max(0.0) * s.d_omega).sum::<f64>() * std::f64::consts::FRAC_1_PI
+}
+
+/// S_α for one tube position and each α in `alphas`: ∫ f_spec(ρ_s = 1) cos θ_i dω.
+pub fn specular_radiance(samples: &[DirSample], n: &Vec3, wo: &Vec3, alphas: &[f64], out: &mut [f64]) {
+    out.iter_mut().for_each(|v| *v = 0.0);
+    for s in samples {
+        let cos_i = s.wi.dot(n);
+        if cos_i <= 0.0 {
+            continue;
+        }
+        let h = s.wi + wo;
+        let hn = h.dot(n);
+        if hn <= 0.0 {
+            continue;
+        }
+        let tan2 = ((h.norm_squared() - hn * hn) / (hn * hn)).max(0.0);
+        // Skip α whose lobe is negligible here (exp(−60) ≈ 1e−26); α is ascending.
+        for (k, &a) in alphas.iter().enumerate().rev() {
+            if tan2 / (a * a) > 60.0 {
+                break;
+            }
+            out[k] += ward_specular(n, &s.wi, wo, a) * cos_i * s.d_omega;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gauss_legendre_integrates_polynomials() {
+        for n in 1..=8 {
+            let (x, w) = gauss_legendre(n);
+            let deg = 2 * n - 1;
+            let q: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(deg as i32 - 1)).sum();
+            let exact = if (deg - 1) % 2 == 0 { 2.0 / deg as f64 } else { 0.0 };
+            assert!((q - exact).abs() < 1e-12, "n={n}: {q} vs {exact}");
+        }
+    }
+
+    /// Solid angle of a long thin tube seen broadside ≈ 2r/ρ · π (integral of cos ψ over ψ).
+    #[test]
+    fn solid_angle_of_long_tube() {
+        let tube = Tube { centre_mm: Vec3::new(0.0, 60.0, 0.0), axis: Vec3::x(), radius_mm: 5.0, length_mm: 1e6 };
+        let p = Vec3::zeros();
+        let s = tube_samples(&p, &tube, &Quadrature { psi_panels: 200, phi_nodes: 8 });
+        let omega: f64 = s.iter().map(|s| s.d_omega).sum();
+        // Exact: ∫∫ cos ψ dψ dγ over |γ| < asin(r/ρ), ψ ∈ (−π/2, π/2) = 2·2·asin(r/ρ).
+        let exact = 4.0 * (5.0f64 / 60.0).asin();
+        assert!((omega - exact).abs() / exact < 1e-4, "{omega} vs {exact}");
+    }
+}

@@ -1,0 +1,284 @@
+//! The reflectance table of one geometry and its per-pixel interpolation (paper §6.1, Fig. 6).
+//!
+//! For a surface point with its view direction and the tube's motion, D(τ) and S_α(τ) are
+//! sampled on a uniform τ grid, and per α the statistics the fit matches (§6.3, eq. 2–4) are
+//! computed over the analysis window τ ∈ [0, 2]: the sum S = ∫S_α, mean μ and deviation σ. Also
+//! the integrals over the near-diffuse window τ ∈ [−a, a] that the diffuse estimate uses (§6.2,
+//! extended so that a rough lobe's tail at t_d is accounted for, see `fit::flat`).
+//! All integrals are in τ units (dτ), so a trace's sums over frames are divided by |Δ|.
+
+use super::cylinder::{diffuse_radiance, specular_radiance, tube_samples, Quadrature, Tube};
+use crate::capture::{Camera, LightRig, Pass};
+use crate::registration::{register, PixelGeometry};
+use crate::Vec3;
+use rayon::prelude::*;
+
+/// How tables are rendered.
+#[derive(Clone, Debug)]
+pub struct TableSettings {
+    /// Roughness values, ascending.
+    pub alphas: Vec<f64>,
+    pub tau_min: f64,
+    pub tau_step: f64,
+    pub tau_count: usize,
+    /// Half width a of the near-diffuse window [−a, a].
+    pub near_half_width: f64,
+    /// Anchor grid (columns, rows) over the image.
+    pub grid: (usize, usize),
+    pub quadrature: Quadrature,
+}
+
+impl Default for TableSettings {
+    fn default() -> Self {
+        Self {
+            alphas: (0..=98).map(|k| 0.01 + 0.005 * k as f64).collect(),
+            tau_min: -1.0,
+            tau_step: 0.005,
+            tau_count: 801,
+            near_half_width: 0.15,
+            grid: (5, 5),
+            quadrature: Quadrature::default(),
+        }
+    }
+}
+
+impl TableSettings {
+    pub fn tau(&self, i: usize) -> f64 {
+        self.tau_min + self.tau_step * i as f64
+    }
+    fn index_of(&self, tau: f64) -> usize {
+        ((tau - self.tau_min) / self.tau_step).round() as usize
+    }
+}
+
+/// Per-α statistics of the specular lobe (ρ_s = 1).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LobeStats {
+    /// ∫_{−a}^{a} S_α dτ.
+    pub near: f64,
+    /// ∫_0^2 S_α dτ (eq. 4).
+    pub sum: f64,
+    /// Mean over [0, 2] (eq. 2).
+    pub mu: f64,
+    /// Standard deviation over [0, 2] (eq. 3).
+    pub sigma: f64,
+}
+
+/// Diffuse-lobe integrals (ρ_d = 1).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct DiffuseStats {
+    /// ∫_{−a}^{a} D dτ.
+    pub near: f64,
+    /// ∫_0^2 τ^k D dτ, k = 0, 1, 2.
+    pub m: [f64; 3],
+    /// D(0).
+    pub at_td: f64,
+}
+
+/// The table for one geometry.
+#[derive(Clone, Debug)]
+pub struct ReflectanceTable {
+    pub diffuse: Vec<f64>,
+    /// `specular[k][i]` = S_{α_k}(τ_i).
+    pub specular: Vec<Vec<f64>>,
+    pub diffuse_stats: DiffuseStats,
+    pub stats: Vec<LobeStats>,
+}
+
+/// Trapezoid integral of f(τ)·τ^pow over grid indices [i0, i1].
+fn trapz(f: &[f64], s: &TableSettings, i0: usize, i1: usize, pow: i32) -> f64 {
+    let mut acc = 0.0;
+    for i in i0..i1 {
+        let (a, b) = (s.tau(i), s.tau(i + 1));
+        acc += 0.5 * (f[i] * a.powi(pow) + f[i + 1] * b.powi(pow));
+    }
+    acc * s.tau_step
+}
+
+impl ReflectanceTable {
+    /// Renders the table for surface point `g.p_mm` (normal `g.normal`, view `g.wo`) under the
+    /// pass's tube, with τ mapped to the tube position through `g`'s t_d and t_m.
+    pub fn render(g: &PixelGeometry, rig: &LightRig, pass: &Pass, s: &TableSettings) -> Self {
+        let na = s.alphas.len();
+        let mut diffuse = vec![0.0; s.tau_count];
+        let mut specular = vec![vec![0.0; s.tau_count]; na];
+        let mut buf = vec![0.0; na];
+        for i in 0..s.tau_count {
+            let t_frame = g.frame(s.tau(i));
+            let tube = Tube {
+                centre_mm: pass.light_centre_mm(t_frame, rig.height_mm),
+                axis: pass.axis_dir(),
+                radius_mm: rig.radius_mm(),
+                length_mm: rig.tube_length_mm,
+            };
+            let samples = tube_samples(&g.p_mm, &tube, &s.quadrature);
+            diffuse[i] = diffuse_radiance(&samples, &g.normal);
+            specular_radiance(&samples, &g.normal, &g.wo, &s.alphas, &mut buf);
+            for k in 0..na {
+                specular[k][i] = buf[k];
+            }
+        }
+        let (i0, i2, ia, ib) = (s.index_of(0.0), s.index_of(2.0), s.index_of(-s.near_half_width), s.index_of(s.near_half_width));
+        let diffuse_stats = DiffuseStats {
+            near: trapz(&diffuse, s, ia, ib, 0),
+            m: [trapz(&diffuse, s, i0, i2, 0), trapz(&diffuse, s, i0, i2, 1), trapz(&diffuse, s, i0, i2, 2)],
+            at_td: diffuse[i0],
+        };
+        let stats = specular
+            .iter()
+            .map(|sp| {
+                let sum = trapz(sp, s, i0, i2, 0);
+                let mu = trapz(sp, s, i0, i2, 1) / sum;
+                let m2 = trapz(sp, s, i0, i2, 2) / sum;
+                LobeStats { near: trapz(sp, s, ia, ib, 0), sum, mu, sigma: (m2 - mu * mu).max(0.0).sqrt() }
+            })
+            .collect();
+        Self { diffuse, specular, diffuse_stats, stats }
+    }
+
+    /// D(τ) by linear interpolation (0 outside the grid).
+    pub fn diffuse_at(&self, s: &TableSettings, tau: f64) -> f64 {
+        lerp_grid(&self.diffuse, s, tau)
+    }
+
+    /// S_{α_k}(τ) by linear interpolation.
+    pub fn specular_at(&self, s: &TableSettings, k: usize, tau: f64) -> f64 {
+        lerp_grid(&self.specular[k], s, tau)
+    }
+}
+
+fn lerp_grid(f: &[f64], s: &TableSettings, tau: f64) -> f64 {
+    let x = (tau - s.tau_min) / s.tau_step;
+    if x < 0.0 || x > (f.len() - 1) as f64 {
+        return 0.0;
+    }
+    let i = (x.floor() as usize).min(f.len() - 2);
+    let t = x - i as f64;
+    f[i] * (1.0 - t) + f[i + 1] * t
+}
+
+/// Tables at a grid of anchor pixels for one pass, interpolated bilinearly per pixel.
+#[derive(Clone, Debug)]
+pub struct TableSet {
+    pub settings: TableSettings,
+    width: f64,
+    height: f64,
+    /// Row-major anchors, `grid.0` columns × `grid.1` rows; anchors span the image edges.
+    pub anchors: Vec<ReflectanceTable>,
+}
+
+/// Statistics interpolated for one pixel.
+#[derive(Clone, Debug)]
+pub struct PixelTable {
+    pub diffuse: DiffuseStats,
+    pub stats: Vec<LobeStats>,
+    /// The four anchors and their bilinear weights (for evaluating lobes at any τ).
+    pub corners: [(usize, f64); 4],
+}
+
+impl TableSet {
+    /// Renders the anchor tables for `pass` seen by `camera` on the plane y = `height_mm`.
+    pub fn render(camera: &Camera, rig: &LightRig, pass: &Pass, height_mm: f64, settings: &TableSettings) -> Option<Self> {
+        let (gw, gh) = settings.grid;
+        let (w, h) = (camera.width() as f64, camera.height() as f64);
+        let coords: Vec<(f64, f64)> = (0..gh)
+            .flat_map(|j| (0..gw).map(move |i| (w * i as f64 / (gw - 1).max(1) as f64, h * j as f64 / (gh - 1).max(1) as f64)))
+            .collect();
+        let geoms: Option<Vec<PixelGeometry>> =
+            coords.iter().map(|&(u, v)| register(camera, rig, pass, u, v, height_mm, Vec3::y())).collect();
+        let geoms = geoms?;
+        let anchors = geoms.par_iter().map(|g| ReflectanceTable::render(g, rig, pass, settings)).collect();
+        Some(Self { settings: settings.clone(), width: w, height: h, anchors })
+    }
+
+    /// The anchors around continuous image point (u, v) with bilinear weights.
+    pub fn corners(&self, u: f64, v: f64) -> [(usize, f64); 4] {
+        let (gw, gh) = self.settings.grid;
+        let fx = (u / self.width * (gw - 1) as f64).clamp(0.0, (gw - 1) as f64);
+        let fy = (v / self.height * (gh - 1) as f64).clamp(0.0, (gh - 1) as f64);
+        let ix = (fx.floor() as usize).min(gw.saturating_sub(2));
+        let iy = (fy.floor() as usize).min(gh.saturating_sub(2));
+        let (tx, ty) = (fx - ix as f64, fy - iy as f64);
+        let at = |i: usize, j: usize| j.min(gh - 1) * gw + i.min(gw - 1);
+        [
+            (at(ix, iy), (1.0 - tx) * (1.0 - ty)),
+            (at(ix + 1, iy), tx * (1.0 - ty)),
+            (at(ix, iy + 1), (1.0 - tx) * ty),
+            (at(ix + 1, iy + 1), tx * ty),
+        ]
+    }
+
+    /// Interpolated statistics at (u, v).
+    pub fn pixel(&self, u: f64, v: f64) -> PixelTable {
+        let corners = self.corners(u, v);
+        let na = self.settings.alphas.len();
+        let mut d = DiffuseStats::default();
+        let mut stats = vec![LobeStats::default(); na];
+        for &(a, wgt) in &corners {
+            if wgt == 0.0 {
+                continue;
+            }
+            let t = &self.anchors[a];
+            d.near += wgt * t.diffuse_stats.near;
+            d.at_td += wgt * t.diffuse_stats.at_td;
+            for k in 0..3 {
+                d.m[k] += wgt * t.diffuse_stats.m[k];
+            }
+            for (o, s) in stats.iter_mut().zip(&t.stats) {
+                o.near += wgt * s.near;
+                o.sum += wgt * s.sum;
+                o.mu += wgt * s.mu;
+                o.sigma += wgt * s.sigma;
+            }
+        }
+        PixelTable { diffuse: d, stats, corners }
+    }
+
+    /// D(τ) and S_α(τ) at a pixel (corners from [`TableSet::corners`]) for fractional α index.
+    pub fn lobes_at(&self, corners: &[(usize, f64); 4], alpha_index: f64, tau: f64) -> (f64, f64) {
+        let k = (alpha_index.floor() as usize).min(self.settings.alphas.len() - 2);
+        let f = alpha_index - k as f64;
+        let (mut d, mut sp) = (0.0, 0.0);
+        for &(a, wgt) in corners {
+            if wgt == 0.0 {
+                continue;
+            }
+            let t = &self.anchors[a];
+            d += wgt * t.diffuse_at(&self.settings, tau);
+            sp += wgt * ((1.0 - f) * t.specular_at(&self.settings, k, tau) + f * t.specular_at(&self.settings, k + 1, tau));
+        }
+        (d, sp)
+    }
+}
+
+impl PixelTable {
+    /// Fractional α index whose lobe has deviation `sigma` (σ(α) rises with α). None when σ is
+    /// above the table's range; clamps to the first entry below it.
+    pub fn alpha_index_for_sigma(&self, sigma: f64) -> Option<f64> {
+        let st = &self.stats;
+        if !sigma.is_finite() || sigma > st[st.len() - 1].sigma {
+            return None;
+        }
+        if sigma <= st[0].sigma {
+            return Some(0.0);
+        }
+        let k = st.partition_point(|s| s.sigma < sigma).max(1) - 1;
+        let (a, b) = (st[k].sigma, st[k + 1].sigma);
+        Some(k as f64 + if b > a { (sigma - a) / (b - a) } else { 0.0 })
+    }
+
+    /// Statistics at a fractional α index.
+    pub fn stats_at(&self, idx: f64) -> LobeStats {
+        let k = (idx.floor() as usize).min(self.stats.len() - 2);
+        let f = idx - k as f64;
+        let (a, b) = (self.stats[k], self.stats[k + 1]);
+        let l = |x: f64, y: f64| x + f * (y - x);
+        LobeStats { near: l(a.near, b.near), sum: l(a.sum, b.sum), mu: l(a.mu, b.mu), sigma: l(a.sigma, b.sigma) }
+    }
+}
+
+/// α at a fractional index.
+pub fn alpha_at(alphas: &[f64], idx: f64) -> f64 {
+    let k = (idx.floor() as usize).min(alphas.len() - 2);
+    alphas[k] + (idx - k as f64) * (alphas[k + 1] - alphas[k])
+}
