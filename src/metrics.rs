@@ -1,1 +1,128 @@
-//! (to be written)
+//! Image comparison and robust statistics: PSNR between a reference render and a test render
+//! (paper §9 compares relit maps against photographs), and median / percentile of samples.
+//!
+//! Images are linear RGB, row-major, `[f32; 3]` per pixel, as produced by [`crate::render`]. No
+//! function here panics: inconsistent inputs (different lengths, no valid pixel) give NaN.
+
+/// Peak signal-to-noise ratio of `test` against `reference`, in dB.
+///
+/// PSNR = 10·log10(peak² / MSE), where `peak` is the largest channel value of the reference over
+/// the valid pixels and MSE is the mean squared difference over the valid pixels and all three
+/// channels. `valid` (one flag per pixel) restricts both; `None` uses every pixel.
+///
+/// Returns `f64::INFINITY` when the images agree exactly on the valid pixels, and NaN when the
+/// lengths differ, no pixel is valid, or the reference peak is not positive while the images
+/// differ.
+pub fn psnr(reference: &[[f32; 3]], test: &[[f32; 3]], valid: Option<&[bool]>) -> f64 {
+    if reference.len() != test.len() || valid.is_some_and(|v| v.len() != reference.len()) {
+        return f64::NAN;
+    }
+    let mut peak = f64::NEG_INFINITY;
+    let mut sum_sq = 0.0;
+    let mut count = 0usize;
+    for (k, (r, t)) in reference.iter().zip(test).enumerate() {
+        if valid.is_some_and(|v| !v[k]) {
+            continue;
+        }
+        for c in 0..3 {
+            let (rc, tc) = (r[c] as f64, t[c] as f64);
+            peak = peak.max(rc);
+            sum_sq += (rc - tc) * (rc - tc);
+            count += 1;
+        }
+    }
+    if count == 0 {
+        return f64::NAN;
+    }
+    let mse = sum_sq / count as f64;
+    if mse == 0.0 {
+        return f64::INFINITY;
+    }
+    if peak <= 0.0 || !mse.is_finite() {
+        return f64::NAN;
+    }
+    10.0 * (peak * peak / mse).log10()
+}
+
+/// The median of `values` (reordered in place); the mean of the two middle values for an even
+/// count. Empty input gives NaN. Input must be NaN-free (NaNs sort last, by `total_cmp`).
+pub fn median(values: &mut [f64]) -> f64 {
+    percentile(values, 50.0)
+}
+
+/// The `p`-th percentile (`p` in 0..=100, clamped) of `values`, reordered in place, with linear
+/// interpolation between the closest ranks (rank = p/100 · (n − 1), as numpy's default). Empty
+/// input or a non-finite `p` gives NaN.
+pub fn percentile(values: &mut [f64], p: f64) -> f64 {
+    let n = values.len();
+    if n == 0 || !p.is_finite() {
+        return f64::NAN;
+    }
+    let rank = p.clamp(0.0, 100.0) / 100.0 * (n - 1) as f64;
+    let lo = (rank.floor() as usize).min(n - 1);
+    let frac = rank - lo as f64;
+    let (_, &mut v_lo, above) = values.select_nth_unstable_by(lo, f64::total_cmp);
+    if frac == 0.0 || above.is_empty() {
+        return v_lo;
+    }
+    let v_hi = above.iter().copied().fold(f64::INFINITY, f64::min);
+    v_lo + frac * (v_hi - v_lo)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn psnr_known_value() {
+        // Peak 1, one channel of one pixel off by 0.1 out of 2 pixels × 3 channels:
+        // MSE = 0.01 / 6, PSNR = 10·log10(600).
+        let reference = [[1.0, 0.5, 0.0], [0.25, 0.25, 0.25]];
+        let mut test = reference;
+        test[1][2] += 0.1;
+        let p = psnr(&reference, &test, None);
+        let expect = 10.0 * (6.0 / (0.1f64 * 0.1)).log10();
+        assert!((p - expect).abs() < 1e-4, "{p} vs {expect}");
+    }
+
+    #[test]
+    fn psnr_identical_and_masked() {
+        let reference = [[0.2, 0.4, 0.8], [0.1, 0.1, 0.1]];
+        assert_eq!(psnr(&reference, &reference, None), f64::INFINITY);
+        let mut test = reference;
+        test[1] = [9.0, 9.0, 9.0];
+        // The differing pixel is masked out.
+        assert_eq!(psnr(&reference, &test, Some(&[true, false])), f64::INFINITY);
+        assert!(psnr(&reference, &test, None).is_finite());
+    }
+
+    #[test]
+    fn psnr_bad_input_is_nan() {
+        let a = [[1.0, 1.0, 1.0]];
+        let b = [[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]];
+        assert!(psnr(&a, &b, None).is_nan());
+        assert!(psnr(&a, &a, Some(&[false])).is_nan());
+        assert!(psnr(&a, &a, Some(&[true, true])).is_nan());
+    }
+
+    #[test]
+    fn median_odd_even_empty() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert_eq!(median(&mut [7.0]), 7.0);
+        assert!(median(&mut []).is_nan());
+    }
+
+    #[test]
+    fn percentile_interpolates() {
+        let mut v: Vec<f64> = (0..=10).rev().map(|x| x as f64).collect();
+        assert_eq!(percentile(&mut v, 0.0), 0.0);
+        assert_eq!(percentile(&mut v, 100.0), 10.0);
+        assert_eq!(percentile(&mut v, 25.0), 2.5);
+        assert!((percentile(&mut v, 99.0) - 9.9).abs() < 1e-12);
+        assert_eq!(percentile(&mut v, 150.0), 10.0);
+        let mut w = [1.0, 2.0];
+        assert_eq!(percentile(&mut w, 75.0), 1.75);
+        assert!(percentile(&mut w, f64::NAN).is_nan());
+    }
+}
