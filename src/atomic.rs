@@ -14,7 +14,10 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
 
 /// A temporary path beside `path` (same folder, so the rename is atomic).
 pub fn temp_sibling(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
     let parent = path.parent().unwrap_or(Path::new("."));
     parent.join(format!(".{name}.{}.tmp", std::process::id()))
 }
@@ -33,7 +36,9 @@ impl OutputDir {
     /// `force` is false — before any work is done.
     pub fn create(path: &Path, force: bool) -> Result<Self> {
         if path.exists() && !force {
-            return Err(LlsError::OutputExists { path: path.to_path_buf() });
+            return Err(LlsError::OutputExists {
+                path: path.to_path_buf(),
+            });
         }
         let parent = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -45,7 +50,12 @@ impl OutputDir {
             let _ = std::fs::remove_dir_all(&tmp_path);
         }
         std::fs::create_dir_all(&tmp_path).map_err(|e| LlsError::io(&tmp_path, e))?;
-        Ok(Self { final_path: path.to_path_buf(), tmp_path, force, committed: false })
+        Ok(Self {
+            final_path: path.to_path_buf(),
+            tmp_path,
+            force,
+            committed: false,
+        })
     }
 
     /// Where to write files now (the temporary folder).
@@ -62,12 +72,18 @@ impl OutputDir {
     pub fn commit(mut self) -> Result<PathBuf> {
         if self.final_path.exists() {
             if !self.force {
-                return Err(LlsError::OutputExists { path: self.final_path.clone() });
+                return Err(LlsError::OutputExists {
+                    path: self.final_path.clone(),
+                });
             }
             let old = temp_sibling(&self.final_path).with_extension("old");
             std::fs::rename(&self.final_path, &old).map_err(|e| LlsError::io(&self.final_path, e))?;
             std::fs::rename(&self.tmp_path, &self.final_path).map_err(|e| LlsError::io(&self.final_path, e))?;
-            let _ = if old.is_dir() { std::fs::remove_dir_all(&old) } else { std::fs::remove_file(&old) };
+            let _ = if old.is_dir() {
+                std::fs::remove_dir_all(&old)
+            } else {
+                std::fs::remove_file(&old)
+            };
         } else {
             std::fs::rename(&self.tmp_path, &self.final_path).map_err(|e| LlsError::io(&self.final_path, e))?;
         }
@@ -87,7 +103,9 @@ impl Drop for OutputDir {
 /// Checks that a single output file may be written (absent, or `force`).
 pub fn check_output_file(path: &Path, force: bool) -> Result<()> {
     if path.exists() && !force {
-        return Err(LlsError::OutputExists { path: path.to_path_buf() });
+        return Err(LlsError::OutputExists {
+            path: path.to_path_buf(),
+        });
     }
     Ok(())
 }
@@ -113,7 +131,10 @@ mod tests {
         let base = tempfile::tempdir().unwrap();
         let out = base.path().join("maps");
         std::fs::create_dir(&out).unwrap();
-        assert!(matches!(OutputDir::create(&out, false), Err(LlsError::OutputExists { .. })));
+        assert!(matches!(
+            OutputDir::create(&out, false),
+            Err(LlsError::OutputExists { .. })
+        ));
         let d = OutputDir::create(&out, true).unwrap();
         std::fs::write(d.path().join("b.txt"), b"y").unwrap();
         d.commit().unwrap();

@@ -84,7 +84,8 @@ mod tests {
                 for j in 0..np {
                     let ph = (j as f64 + 0.5) / np as f64 * 2.0 * std::f64::consts::PI;
                     let wi = dir(th, ph);
-                    let dw = th.sin() * (std::f64::consts::FRAC_PI_2 / nt as f64) * (2.0 * std::f64::consts::PI / np as f64);
+                    let dw =
+                        th.sin() * (std::f64::consts::FRAC_PI_2 / nt as f64) * (2.0 * std::f64::consts::PI / np as f64);
                     sum_s += ward_specular(&n, &wi, &wo, a) * th.cos() * dw;
                     sum_d += ward(&n, &wi, &wo, 1.0, 0.0, a) * th.cos() * dw;
                 }

@@ -9,19 +9,20 @@
 //! Read `ARCHITECTURE.md` at the repository root for the bird's-eye view.
 #![forbid(unsafe_code)]
 
+pub mod atomic;
 pub mod brdf;
 pub mod capture;
+pub mod demo;
 pub mod error;
 pub mod fit;
 pub mod maps;
+pub mod evaluate;
+pub mod metrics;
 pub mod plot;
 pub mod registration;
 pub mod render;
 pub mod simulate;
 pub mod tables;
-pub mod atomic;
-pub mod demo;
-pub mod metrics;
 
 pub use error::{LlsError, Result};
 

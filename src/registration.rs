@@ -44,7 +44,15 @@ impl PixelGeometry {
 /// Registers the point seen through continuous image coordinates (u, v) on the surface
 /// y = `height_mm` with normal `normal`. None when the ray misses the surface or the mirror ray
 /// never reaches the tube's height.
-pub fn register(camera: &Camera, rig: &LightRig, pass: &Pass, u: f64, v: f64, height_mm: f64, normal: Vec3) -> Option<PixelGeometry> {
+pub fn register(
+    camera: &Camera,
+    rig: &LightRig,
+    pass: &Pass,
+    u: f64,
+    v: f64,
+    height_mm: f64,
+    normal: Vec3,
+) -> Option<PixelGeometry> {
     let p = camera.point_on_plane(u, v, height_mm)?;
     register_point(camera, rig, pass, p, normal)
 }
@@ -62,7 +70,13 @@ pub fn register_point(camera: &Camera, rig: &LightRig, pass: &Pass, p_mm: Vec3, 
     if (t_d - t_m).abs() < 1e-6 {
         return None;
     }
-    Some(PixelGeometry { p_mm, normal, wo, t_d, t_m })
+    Some(PixelGeometry {
+        p_mm,
+        normal,
+        wo,
+        t_d,
+        t_m,
+    })
 }
 
 #[cfg(test)]
@@ -72,7 +86,12 @@ mod tests {
 
     #[test]
     fn mirror_time_reflects_into_camera() {
-        let k = Intrinsics { width: 64, height: 48, focal_px: 400.0, principal_point_px: [32.0, 24.0] };
+        let k = Intrinsics {
+            width: 64,
+            height: 48,
+            focal_px: 400.0,
+            principal_point_px: [32.0, 24.0],
+        };
         let cam = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
         let rig = LightRig::default();
         let pass = Pass {
@@ -84,12 +103,11 @@ mod tests {
         let g = register(&cam, &rig, &pass, 10.5, 40.5, 0.0, Vec3::y()).unwrap();
         // The specular peak comes first (§4.2): t_m < t_d, Δ ≈ h tan 55° frames.
         assert!(g.delta() > 70.0 && g.delta() < 100.0, "{}", g.delta());
-        // At t_m the light centre line lies on the mirror ray.
+        // At t_m the mirror ray of ω_o meets the tube's axis (a line along x at height h).
         let c = pass.light_centre_mm(g.t_m, rig.height_mm);
-        let wi = (c - g.p_mm).normalize();
-        let h = (wi + g.wo).normalize();
-        // Half vector is in the plane containing y and the axis direction x.
-        assert!(h.z.abs() < 1e-6, "{h}");
+        let r = Vec3::new(-g.wo.x, g.wo.y, -g.wo.z);
+        let q = g.p_mm + r * (rig.height_mm / r.y);
+        assert!((q.z - c.z).abs() < 1e-9, "{q} vs {c}");
         assert!((g.tau(g.t_m) - 1.0).abs() < 1e-12 && g.tau(g.t_d).abs() < 1e-12);
     }
 }

@@ -103,9 +103,7 @@ pub fn parse_point_light(s: &str) -> Result<PointLight> {
         _ => {
             let i = position_mm.norm_squared();
             if i == 0.0 {
-                return Err(bad(
-                    "a light at the origin needs an explicit intensity".into()
-                ));
+                return Err(bad("a light at the origin needs an explicit intensity".into()));
             }
             [i; 3]
         }
@@ -113,10 +111,7 @@ pub fn parse_point_light(s: &str) -> Result<PointLight> {
     if intensity.iter().any(|&v| v < 0.0) {
         return Err(bad("intensities must be ≥ 0".into()));
     }
-    Ok(PointLight {
-        position_mm,
-        intensity,
-    })
+    Ok(PointLight { position_mm, intensity })
 }
 
 #[cfg(test)]
@@ -208,10 +203,7 @@ mod tests {
         let f = ward_from_angles(n, wi, wo, rho_d as f64, rho_s as f64, alpha as f64);
         let expect = f * intensity * n.dot(&wi) / r2;
         let diffuse_only = rho_d as f64 / PI * intensity * n.dot(&wi) / r2;
-        assert!(
-            expect > 1.5 * diffuse_only,
-            "test light should see the specular lobe"
-        );
+        assert!(expect > 1.5 * diffuse_only, "test light should see the specular lobe");
         let got = img[j * W + i][1] as f64;
         assert!(rel(got, expect) < 1e-5, "{got} vs {expect}");
     }
@@ -268,19 +260,8 @@ mod tests {
         assert_eq!(l.position_mm, Vec3::new(0.0, 300.0, 400.0));
         assert_eq!(l.intensity, [250_000.0; 3]);
         assert_eq!(parse_point_light("1,2,3,7").unwrap().intensity, [7.0; 3]);
-        assert_eq!(
-            parse_point_light("1,2,3,4,5,6").unwrap().intensity,
-            [4.0, 5.0, 6.0]
-        );
-        for bad in [
-            "",
-            "1,2",
-            "1,2,3,4,5",
-            "a,b,c",
-            "1,2,inf",
-            "1,2,3,-1",
-            "0,0,0",
-        ] {
+        assert_eq!(parse_point_light("1,2,3,4,5,6").unwrap().intensity, [4.0, 5.0, 6.0]);
+        for bad in ["", "1,2", "1,2,3,4,5", "a,b,c", "1,2,inf", "1,2,3,-1", "0,0,0"] {
             let e = parse_point_light(bad).unwrap_err();
             assert!(matches!(e, LlsError::Setting { .. }), "{bad}: {e}");
             assert!(e.to_string().contains("light"), "{e}");

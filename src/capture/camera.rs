@@ -37,7 +37,11 @@ impl Camera {
         let x = z.cross(&up).normalize(); // right: forward × up (y down in image)
         let y = z.cross(&x);
         let world_from_camera = Matrix3::from_columns(&[x, y, z]);
-        Self { intrinsics, position_mm, world_from_camera }
+        Self {
+            intrinsics,
+            position_mm,
+            world_from_camera,
+        }
     }
 
     /// The default rig of §3: looking at `target_mm` from `distance_mm` at `tilt_deg` from the
@@ -107,7 +111,12 @@ mod tests {
     use super::*;
 
     fn cam() -> Camera {
-        let k = Intrinsics { width: 160, height: 120, focal_px: 900.0, principal_point_px: [80.0, 60.0] };
+        let k = Intrinsics {
+            width: 160,
+            height: 120,
+            focal_px: 900.0,
+            principal_point_px: [80.0, 60.0],
+        };
         Camera::tilted(k, Vec3::zeros(), 600.0, 55.0)
     }
 

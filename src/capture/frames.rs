@@ -19,7 +19,11 @@ pub struct LinearFrame {
 
 impl LinearFrame {
     pub fn new(width: usize, height: usize) -> Self {
-        Self { width, height, rgb: vec![0.0; width * height * 3] }
+        Self {
+            width,
+            height,
+            rgb: vec![0.0; width * height * 3],
+        }
     }
     #[inline]
     pub fn pixel(&self, i: usize, j: usize) -> [f32; 3] {
@@ -30,7 +34,10 @@ impl LinearFrame {
 
 /// Reads an image as linear RGB. Errors carry the path; callers add the frame/pass context.
 pub fn read_linear(path: &Path, response: &Response) -> Result<LinearFrame> {
-    let img_err = |problem: String| LlsError::Image { file: path.to_path_buf(), problem };
+    let img_err = |problem: String| LlsError::Image {
+        file: path.to_path_buf(),
+        problem,
+    };
     if !path.exists() {
         return Err(img_err("file not found".into()));
     }
@@ -44,11 +51,19 @@ pub fn read_linear(path: &Path, response: &Response) -> Result<LinearFrame> {
     let rgb = match img {
         D::ImageLuma8(_) | D::ImageLumaA8(_) | D::ImageRgb8(_) | D::ImageRgba8(_) => {
             let lut = response.lut(8);
-            img.into_rgb8().into_raw().into_iter().map(|c| lut[c as usize]).collect()
+            img.into_rgb8()
+                .into_raw()
+                .into_iter()
+                .map(|c| lut[c as usize])
+                .collect()
         }
         D::ImageLuma16(_) | D::ImageLumaA16(_) | D::ImageRgb16(_) | D::ImageRgba16(_) => {
             let lut = response.lut(16);
-            img.into_rgb16().into_raw().into_iter().map(|c| lut[c as usize]).collect()
+            img.into_rgb16()
+                .into_raw()
+                .into_iter()
+                .map(|c| lut[c as usize])
+                .collect()
         }
         other => {
             let raw = other.into_rgb32f().into_raw();
@@ -58,7 +73,11 @@ pub fn read_linear(path: &Path, response: &Response) -> Result<LinearFrame> {
             }
         }
     };
-    Ok(LinearFrame { width: w, height: h, rgb })
+    Ok(LinearFrame {
+        width: w,
+        height: h,
+        rgb,
+    })
 }
 
 /// How the simulator (or any writer) encodes frames.
@@ -102,23 +121,33 @@ impl FrameFormat {
 /// atomically. `values` is interleaved RGB, row-major.
 pub fn write_encoded(path: &Path, width: usize, height: usize, values: &[f32], format: FrameFormat) -> Result<()> {
     use image::{ImageBuffer, Rgb};
-    let err = |e: image::ImageError| LlsError::Image { file: path.to_path_buf(), problem: format!("cannot encode: {e}") };
+    let err = |e: image::ImageError| LlsError::Image {
+        file: path.to_path_buf(),
+        problem: format!("cannot encode: {e}"),
+    };
     let tmp = crate::atomic::temp_sibling(path);
     let (w, h) = (width as u32, height as u32);
     let q8 = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
     let q16 = |v: f32| (v.clamp(0.0, 1.0) * 65535.0).round() as u16;
     match format {
         FrameFormat::Png8 => {
-            let buf: ImageBuffer<Rgb<u8>, _> = ImageBuffer::from_raw(w, h, values.iter().map(|&v| q8(v)).collect::<Vec<_>>()).unwrap();
+            let buf: ImageBuffer<Rgb<u8>, _> =
+                ImageBuffer::from_raw(w, h, values.iter().map(|&v| q8(v)).collect::<Vec<_>>()).unwrap();
             buf.save_with_format(&tmp, image::ImageFormat::Png).map_err(err)?;
         }
         FrameFormat::Png16 | FrameFormat::Tiff16 => {
-            let buf: ImageBuffer<Rgb<u16>, _> = ImageBuffer::from_raw(w, h, values.iter().map(|&v| q16(v)).collect::<Vec<_>>()).unwrap();
-            let f = if format == FrameFormat::Png16 { image::ImageFormat::Png } else { image::ImageFormat::Tiff };
+            let buf: ImageBuffer<Rgb<u16>, _> =
+                ImageBuffer::from_raw(w, h, values.iter().map(|&v| q16(v)).collect::<Vec<_>>()).unwrap();
+            let f = if format == FrameFormat::Png16 {
+                image::ImageFormat::Png
+            } else {
+                image::ImageFormat::Tiff
+            };
             buf.save_with_format(&tmp, f).map_err(err)?;
         }
         FrameFormat::Jpeg => {
-            let buf: ImageBuffer<Rgb<u8>, _> = ImageBuffer::from_raw(w, h, values.iter().map(|&v| q8(v)).collect::<Vec<_>>()).unwrap();
+            let buf: ImageBuffer<Rgb<u8>, _> =
+                ImageBuffer::from_raw(w, h, values.iter().map(|&v| q8(v)).collect::<Vec<_>>()).unwrap();
             let file = std::fs::File::create(&tmp).map_err(|e| LlsError::io(&tmp, e))?;
             let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 95);
             enc.encode_image(&buf).map_err(err)?;
@@ -139,7 +168,9 @@ mod tests {
     fn roundtrip_all_formats() {
         let dir = tempfile::tempdir().unwrap();
         let (w, h) = (7, 5);
-        let lin: Vec<f32> = (0..w * h * 3).map(|k| (k as f32 / (w * h * 3) as f32) * 0.9 + 0.05).collect();
+        let lin: Vec<f32> = (0..w * h * 3)
+            .map(|k| (k as f32 / (w * h * 3) as f32) * 0.9 + 0.05)
+            .collect();
         for (fmt, resp, tol) in [
             (FrameFormat::Png8, Response::Srgb, 0.01),
             (FrameFormat::Png16, Response::Linear, 1e-4),
@@ -152,7 +183,11 @@ mod tests {
             write_encoded(&p, w, h, &enc, fmt).unwrap();
             let back = read_linear(&p, &resp).unwrap();
             assert_eq!((back.width, back.height), (w, h));
-            let max_err = lin.iter().zip(&back.rgb).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            let max_err = lin
+                .iter()
+                .zip(&back.rgb)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
             assert!(max_err < tol, "{fmt:?}: max error {max_err}");
         }
     }

@@ -23,7 +23,12 @@ pub struct LightRig {
 impl Default for LightRig {
     /// The paper's rig: 1 cm × 50 cm tube at about 6 cm, laser 38 mm behind.
     fn default() -> Self {
-        Self { tube_diameter_mm: 10.0, tube_length_mm: 500.0, height_mm: 60.0, laser_offset_mm: 38.0 }
+        Self {
+            tube_diameter_mm: 10.0,
+            tube_length_mm: 500.0,
+            height_mm: 60.0,
+            laser_offset_mm: 38.0,
+        }
     }
 }
 
@@ -135,8 +140,15 @@ mod tests {
 
     fn pass(beta_deg: f64) -> Pass {
         let n = across_dir(beta_deg.to_radians());
-        let light_xz_mm = (0..100).map(|i| [n.x * (i as f64 - 50.0), n.z * (i as f64 - 50.0)]).collect();
-        Pass { name: "p".into(), beta_rad: beta_deg.to_radians(), frames: vec![], light_xz_mm }
+        let light_xz_mm = (0..100)
+            .map(|i| [n.x * (i as f64 - 50.0), n.z * (i as f64 - 50.0)])
+            .collect();
+        Pass {
+            name: "p".into(),
+            beta_rad: beta_deg.to_radians(),
+            frames: vec![],
+            light_xz_mm,
+        }
     }
 
     #[test]

@@ -157,11 +157,16 @@ impl Capture {
         let (root, file) = if path.is_dir() {
             (path.to_path_buf(), path.join(MANIFEST_NAME))
         } else {
-            (path.parent().unwrap_or(Path::new(".")).to_path_buf(), path.to_path_buf())
+            (
+                path.parent().unwrap_or(Path::new(".")).to_path_buf(),
+                path.to_path_buf(),
+            )
         };
         let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
-        let raw: RawManifest = toml::from_str(&text)
-            .map_err(|e| LlsError::ManifestSyntax { file: file.clone(), message: e.to_string() })?;
+        let raw: RawManifest = toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
         Self::from_raw(raw, &root, &file)
     }
 
@@ -169,10 +174,16 @@ impl Capture {
     pub fn from_raw(raw: RawManifest, root: &Path, file: &Path) -> Result<Self> {
         let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
         if raw.format != "lls-capture" {
-            return Err(err("format", format!("expected \"lls-capture\", found {:?}", raw.format)));
+            return Err(err(
+                "format",
+                format!("expected \"lls-capture\", found {:?}", raw.format),
+            ));
         }
         if raw.version != FORMAT_VERSION {
-            return Err(err("version", format!("this build reads version {FORMAT_VERSION}, found {}", raw.version)));
+            return Err(err(
+                "version",
+                format!("this build reads version {FORMAT_VERSION}, found {}", raw.version),
+            ));
         }
         let camera = validate_camera(&raw.camera, file)?;
         let (response, clip_linear) = validate_response(&raw.camera.response, root, file)?;
@@ -184,7 +195,10 @@ impl Capture {
             return Err(err("light.height_mm", "must exceed the tube radius".into()));
         }
         if !(0.0..=1000.0).contains(&l.laser_offset_mm) {
-            return Err(err("light.laser_offset_mm", format!("expected 0 to 1000 mm, found {}", l.laser_offset_mm)));
+            return Err(err(
+                "light.laser_offset_mm",
+                format!("expected 0 to 1000 mm, found {}", l.laser_offset_mm),
+            ));
         }
         let rig = LightRig {
             tube_diameter_mm: l.tube_diameter_mm,
@@ -200,10 +214,18 @@ impl Capture {
             passes.push(validate_pass(p, k, root, file)?);
         }
         let s = &raw.calibration.diffuse_strip;
-        let region = PixelRect { x0: s.region_px[0], y0: s.region_px[1], width: s.region_px[2], height: s.region_px[3] };
+        let region = PixelRect {
+            x0: s.region_px[0],
+            y0: s.region_px[1],
+            width: s.region_px[2],
+            height: s.region_px[3],
+        };
         let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
         if region.width == 0 || region.height == 0 {
-            return Err(err("calibration.diffuse_strip.region_px", "width and height must be > 0".into()));
+            return Err(err(
+                "calibration.diffuse_strip.region_px",
+                "width and height must be > 0".into(),
+            ));
         }
         if region.x0 + region.width > w || region.y0 + region.height > h {
             return Err(err(
@@ -236,7 +258,11 @@ impl Capture {
 
 fn positive(file: &Path, field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
     if !(v.is_finite() && v >= lo && v <= hi) {
-        return Err(LlsError::manifest(file, field, format!("expected {lo} to {hi} (mm), found {v}")));
+        return Err(LlsError::manifest(
+            file,
+            field,
+            format!("expected {lo} to {hi} (mm), found {v}"),
+        ));
     }
     Ok(())
 }
@@ -244,10 +270,16 @@ fn positive(file: &Path, field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
 fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
     let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
     if c.width == 0 || c.height == 0 || c.width > 100_000 || c.height > 100_000 {
-        return Err(err("camera.width", format!("image size {}×{} is out of range", c.width, c.height)));
+        return Err(err(
+            "camera.width",
+            format!("image size {}×{} is out of range", c.width, c.height),
+        ));
     }
     if !(c.focal_px.is_finite() && c.focal_px > 1.0) {
-        return Err(err("camera.focal_px", format!("expected a focal length in pixels > 1, found {}", c.focal_px)));
+        return Err(err(
+            "camera.focal_px",
+            format!("expected a focal length in pixels > 1, found {}", c.focal_px),
+        ));
     }
     let intr = Intrinsics {
         width: c.width,
@@ -257,19 +289,34 @@ fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
     };
     let pos = Vec3::from(c.position_mm);
     if pos.y <= 0.0 {
-        return Err(err("camera.position_mm", format!("camera must be above the xz plane (y > 0 mm), found y = {}", pos.y)));
+        return Err(err(
+            "camera.position_mm",
+            format!("camera must be above the xz plane (y > 0 mm), found y = {}", pos.y),
+        ));
     }
     match (c.world_from_camera, c.look_at_mm) {
         (Some(m), None) => {
-            let r = Matrix3::from_row_slice(&[m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2]]);
+            let r = Matrix3::from_row_slice(&[
+                m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
+            ]);
             let orth = (r.transpose() * r - Matrix3::identity()).norm();
             if orth > 1e-6 || (r.determinant() - 1.0).abs() > 1e-6 {
-                return Err(err("camera.world_from_camera", "expected a rotation matrix (orthonormal, det +1)".into()));
+                return Err(err(
+                    "camera.world_from_camera",
+                    "expected a rotation matrix (orthonormal, det +1)".into(),
+                ));
             }
-            Ok(Camera { intrinsics: intr, position_mm: pos, world_from_camera: r })
+            Ok(Camera {
+                intrinsics: intr,
+                position_mm: pos,
+                world_from_camera: r,
+            })
         }
         (None, Some(t)) => Ok(Camera::look_at(intr, pos, Vec3::from(t), Vec3::y())),
-        _ => Err(err("camera", "give exactly one of `world_from_camera` and `look_at_mm`".into())),
+        _ => Err(err(
+            "camera",
+            "give exactly one of `world_from_camera` and `look_at_mm`".into(),
+        )),
     }
 }
 
@@ -279,26 +326,46 @@ fn validate_response(r: &RawResponse, root: &Path, file: &Path) -> Result<(Respo
         "linear" => Response::Linear,
         "srgb" => Response::Srgb,
         "table" => {
-            let f = r.file.as_ref().ok_or_else(|| err("camera.response.file", "kind = \"table\" needs a curve file".into()))?;
+            let f = r
+                .file
+                .as_ref()
+                .ok_or_else(|| err("camera.response.file", "kind = \"table\" needs a curve file".into()))?;
             let path = root.join(f);
-            let text = std::fs::read_to_string(&path).map_err(|e| err("camera.response.file", format!("{}: {e}", path.display())))?;
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| err("camera.response.file", format!("{}: {e}", path.display())))?;
             let vals: std::result::Result<Vec<f64>, _> = text
                 .split(|c: char| c == ',' || c.is_whitespace())
                 .filter(|s| !s.is_empty() && !s.starts_with('#'))
                 .map(|s| s.parse::<f64>())
                 .collect();
-            let vals = vals.map_err(|e| err("camera.response.file", format!("{}: not a list of numbers ({e})", path.display())))?;
+            let vals = vals.map_err(|e| {
+                err(
+                    "camera.response.file",
+                    format!("{}: not a list of numbers ({e})", path.display()),
+                )
+            })?;
             if vals.len() < 2 || vals.windows(2).any(|w| w[1] < w[0]) {
-                return Err(err("camera.response.file", format!("{}: expected ≥ 2 non-decreasing values", path.display())));
+                return Err(err(
+                    "camera.response.file",
+                    format!("{}: expected ≥ 2 non-decreasing values", path.display()),
+                ));
             }
             Response::Table(vals)
         }
-        other => return Err(err("camera.response.kind", format!("expected \"linear\", \"srgb\" or \"table\", found {other:?}"))),
+        other => {
+            return Err(err(
+                "camera.response.kind",
+                format!("expected \"linear\", \"srgb\" or \"table\", found {other:?}"),
+            ))
+        }
     };
     let top = resp.to_linear(1.0);
     let clip = r.clip_linear.unwrap_or(0.995 * top);
-    if !(clip > 0.0) {
-        return Err(err("camera.response.clip_linear", format!("expected > 0, found {clip}")));
+    if clip.is_nan() || clip <= 0.0 {
+        return Err(err(
+            "camera.response.clip_linear",
+            format!("expected > 0, found {clip}"),
+        ));
     }
     Ok((resp, clip))
 }
@@ -307,40 +374,70 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
     let field = |f: &str| format!("pass[{k}].{f}");
     let err = |f: &str, problem: String| LlsError::manifest(file, field(f), problem);
     if !(p.beta_deg.is_finite() && p.beta_deg.abs() <= 45.0) {
-        return Err(err("beta_deg", format!("expected an angle in degrees within ±45, found {}", p.beta_deg)));
+        return Err(err(
+            "beta_deg",
+            format!("expected an angle in degrees within ±45, found {}", p.beta_deg),
+        ));
     }
     let names: Vec<String> = match (&p.frames, &p.frame_pattern) {
         (Some(list), None) => list.clone(),
         (None, Some(pat)) => {
-            let n = p.frame_count.ok_or_else(|| err("frame_count", "required with frame_pattern".into()))?;
+            let n = p
+                .frame_count
+                .ok_or_else(|| err("frame_count", "required with frame_pattern".into()))?;
             let first = p.first_index.unwrap_or(0);
-            (first..first + n).map(|i| expand_pattern(pat, i)).collect::<Option<Vec<_>>>().ok_or_else(|| {
-                err("frame_pattern", format!("expected a pattern containing {{index}} or {{index:0N}}, found {pat:?}"))
-            })?
+            (first..first + n)
+                .map(|i| expand_pattern(pat, i))
+                .collect::<Option<Vec<_>>>()
+                .ok_or_else(|| {
+                    err(
+                        "frame_pattern",
+                        format!("expected a pattern containing {{index}} or {{index:0N}}, found {pat:?}"),
+                    )
+                })?
         }
         _ => return Err(err("frames", "give exactly one of `frames` and `frame_pattern`".into())),
     };
     if names.len() < 3 {
-        return Err(err("frames", format!("a pass needs at least 3 frames, found {}", names.len())));
+        return Err(err(
+            "frames",
+            format!("a pass needs at least 3 frames, found {}", names.len()),
+        ));
     }
     let n = names.len();
     let light_xz_mm = match (&p.light_positions_mm, p.light_start_mm, p.light_step_mm) {
         (Some(list), None, None) => {
             if list.len() != n {
-                return Err(err("light_positions_mm", format!("expected one position per frame ({n}), found {}", list.len())));
+                return Err(err(
+                    "light_positions_mm",
+                    format!("expected one position per frame ({n}), found {}", list.len()),
+                ));
             }
             list.clone()
         }
         (None, Some(s), Some(d)) => {
             if d[0].abs() + d[1].abs() < 1e-9 || d[0].abs() + d[1].abs() > 100.0 {
-                return Err(err("light_step_mm", format!("expected a step between frames of 0 to 100 mm, found {d:?}")));
+                return Err(err(
+                    "light_step_mm",
+                    format!("expected a step between frames of 0 to 100 mm, found {d:?}"),
+                ));
             }
-            (0..n).map(|i| [s[0] + d[0] * i as f64, s[1] + d[1] * i as f64]).collect()
+            (0..n)
+                .map(|i| [s[0] + d[0] * i as f64, s[1] + d[1] * i as f64])
+                .collect()
         }
-        _ => return Err(err("light_positions_mm", "give `light_positions_mm`, or `light_start_mm` and `light_step_mm`".into())),
+        _ => {
+            return Err(err(
+                "light_positions_mm",
+                "give `light_positions_mm`, or `light_start_mm` and `light_step_mm`".into(),
+            ))
+        }
     };
     if light_xz_mm.iter().flatten().any(|v| !v.is_finite()) {
-        return Err(err("light_positions_mm", "positions must be finite numbers (mm)".into()));
+        return Err(err(
+            "light_positions_mm",
+            "positions must be finite numbers (mm)".into(),
+        ));
     }
     Ok(Pass {
         name: p.name.clone(),
@@ -373,9 +470,17 @@ pub fn raw_camera(camera: &Camera, response: &Response, response_file: Option<St
         focal_px: camera.intrinsics.focal_px,
         principal_point_px: camera.intrinsics.principal_point_px,
         position_mm: [camera.position_mm.x, camera.position_mm.y, camera.position_mm.z],
-        world_from_camera: Some([[m[(0, 0)], m[(0, 1)], m[(0, 2)]], [m[(1, 0)], m[(1, 1)], m[(1, 2)]], [m[(2, 0)], m[(2, 1)], m[(2, 2)]]]),
+        world_from_camera: Some([
+            [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+            [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+            [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+        ]),
         look_at_mm: None,
-        response: RawResponse { kind: response.kind().to_string(), file: response_file, clip_linear: None },
+        response: RawResponse {
+            kind: response.kind().to_string(),
+            file: response_file,
+            clip_linear: None,
+        },
     }
 }
 

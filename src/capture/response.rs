@@ -46,7 +46,11 @@ impl Response {
                     return 1.0;
                 }
                 let i = t.partition_point(|&v| v <= l).clamp(1, n - 1) - 1;
-                let f = if t[i + 1] > t[i] { (l - t[i]) / (t[i + 1] - t[i]) } else { 0.0 };
+                let f = if t[i + 1] > t[i] {
+                    (l - t[i]) / (t[i + 1] - t[i])
+                } else {
+                    0.0
+                };
                 (i as f64 + f) / (n - 1) as f64
             }
         }
@@ -55,7 +59,9 @@ impl Response {
     /// A lookup table from every code of a `bits`-bit image to its linear value.
     pub fn lut(&self, bits: u32) -> Vec<f32> {
         let max = ((1u32 << bits) - 1) as f64;
-        (0..=(max as u32)).map(|c| self.to_linear(c as f64 / max) as f32).collect()
+        (0..=(max as u32))
+            .map(|c| self.to_linear(c as f64 / max) as f32)
+            .collect()
     }
 
     /// Short name as written in manifests.

@@ -33,7 +33,11 @@ pub struct Windows {
 
 impl Windows {
     pub fn from_geometry(g: &PixelGeometry, near_half_width: f64) -> Self {
-        Self { t_d: g.t_d, delta: g.delta(), near_half_width }
+        Self {
+            t_d: g.t_d,
+            delta: g.delta(),
+            near_half_width,
+        }
     }
     pub fn tau(&self, f: f64) -> f64 {
         (self.t_d - f) / self.delta
@@ -192,7 +196,9 @@ mod tests {
     fn hat_weights_integrate_linear_functions_exactly() {
         // Piecewise-linear J(x) = 2x + 1 sampled on integers, integrated over [2.3, 7.6].
         let (lo, hi) = (2.3, 7.6);
-        let q: f64 = (0..12).map(|f| hat_weight(f as f64, lo, hi) * (2.0 * f as f64 + 1.0)).sum();
+        let q: f64 = (0..12)
+            .map(|f| hat_weight(f as f64, lo, hi) * (2.0 * f as f64 + 1.0))
+            .sum();
         let exact = (hi * hi + hi) - (lo * lo + lo);
         assert!((q - exact).abs() < 1e-12, "{q} vs {exact}");
         let total: f64 = (0..12).map(|f| hat_weight(f as f64, lo, hi)).sum();
@@ -201,7 +207,11 @@ mod tests {
 
     #[test]
     fn moments_of_a_constant_trace() {
-        let win = Windows { t_d: 100.0, delta: 40.0, near_half_width: 0.15 };
+        let win = Windows {
+            t_d: 100.0,
+            delta: 40.0,
+            near_half_width: 0.15,
+        };
         let mut acc = PixelAccumulator::default();
         let mut bins = vec![0.0; 16 * 3];
         let mut counts = vec![0; 16];
@@ -210,7 +220,8 @@ mod tests {
         }
         // ∫_0^2 1 dτ = 2, ∫ τ = 2, ∫ τ² = 8/3; near: 0.3.
         assert!((acc.m[0][0] - 2.0).abs() < 1e-9 && (acc.m[1][1] - 4.0).abs() < 1e-9);
-        assert!((acc.m[2][2] - 8.0).abs() < 1e-9 && (acc.near[0] - 0.3).abs() < 1e-9);
+        // τ²·J is integrated as piecewise linear: O(h²) error with h = 1/Δ.
+        assert!((acc.m[2][2] - 8.0).abs() < 1e-3 && (acc.near[0] - 0.3).abs() < 1e-9);
         assert!(!acc.clipped);
         assert!(counts.iter().all(|&c| c > 0));
     }

@@ -45,14 +45,20 @@ pub struct EstimatorSettings {
 
 impl Default for EstimatorSettings {
     fn default() -> Self {
-        Self { iterations: 8, min_rho_s: 0.002 }
+        Self {
+            iterations: 8,
+            min_rho_s: 0.002,
+        }
     }
 }
 
 /// Fits one pixel.
 pub fn fit_pixel(obs: &Observation, table: &PixelTable, alphas: &[f64], s: &EstimatorSettings) -> PixelFit {
     let d = &table.diffuse;
-    let mut fit = PixelFit { alpha_index: f64::NAN, ..Default::default() };
+    let mut fit = PixelFit {
+        alpha_index: f64::NAN,
+        ..Default::default()
+    };
     let mut spec_near = [0.0; 3]; // ρ_s,c ∫_near S_α
     for _ in 0..s.iterations.max(1) {
         for c in 0..3 {
@@ -77,7 +83,11 @@ pub fn fit_pixel(obs: &Observation, table: &PixelTable, alphas: &[f64], s: &Esti
         } else {
             f64::NAN
         };
-        let idx = if total > 0.0 { table.alpha_index_for_sigma(sigma) } else { None };
+        let idx = if total > 0.0 {
+            table.alpha_index_for_sigma(sigma)
+        } else {
+            None
+        };
         match idx {
             Some(idx) => {
                 let st = table.stats_at(idx);

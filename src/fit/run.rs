@@ -27,7 +27,13 @@ pub struct FitSettings {
 
 impl Default for FitSettings {
     fn default() -> Self {
-        Self { tables: TableSettings::default(), estimator: EstimatorSettings::default(), bins: 48, batch: 8, pass: 0 }
+        Self {
+            tables: TableSettings::default(),
+            estimator: EstimatorSettings::default(),
+            bins: 48,
+            batch: 8,
+            pass: 0,
+        }
     }
 }
 
@@ -59,7 +65,14 @@ pub struct FitOutput {
 /// Fits `capture`. `progress(done, total)` is called as frames are consumed.
 pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<FitOutput> {
     let pass = capture.passes.get(s.pass).ok_or_else(|| {
-        LlsError::setting("pass", format!("the capture has {} pass(es); index {} does not exist", capture.passes.len(), s.pass))
+        LlsError::setting(
+            "pass",
+            format!(
+                "the capture has {} pass(es); index {} does not exist",
+                capture.passes.len(),
+                s.pass
+            ),
+        )
     })?;
     check_frames_exist(pass)?;
     let cam = &capture.camera;
@@ -68,16 +81,33 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let t0 = Instant::now();
     let geometry: Vec<Option<PixelGeometry>> = (0..w * h)
         .into_par_iter()
-        .map(|k| register(cam, &capture.rig, pass, (k % w) as f64 + 0.5, (k / w) as f64 + 0.5, 0.0, Vec3::y()))
+        .map(|k| {
+            register(
+                cam,
+                &capture.rig,
+                pass,
+                (k % w) as f64 + 0.5,
+                (k / w) as f64 + 0.5,
+                0.0,
+                Vec3::y(),
+            )
+        })
         .collect();
     let tables = TableSet::render(cam, &capture.rig, pass, 0.0, &s.tables).ok_or_else(|| {
-        LlsError::manifest(capture.root.join(crate::capture::MANIFEST_NAME), "camera", "the view's corners do not see the light's mirror reflection; check the camera pose")
+        LlsError::manifest(
+            capture.root.join(crate::capture::MANIFEST_NAME),
+            "camera",
+            "the view's corners do not see the light's mirror reflection; check the camera pose",
+        )
     })?;
     let seconds_tables = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
     let a = s.tables.near_half_width;
-    let windows = geometry.iter().map(|g| g.map(|g| Windows::from_geometry(&g, a))).collect();
+    let windows = geometry
+        .iter()
+        .map(|g| g.map(|g| Windows::from_geometry(&g, a)))
+        .collect();
     let mut acc = PassAccumulator::new(w, windows, s.bins, capture.clip_linear as f32);
     let n = pass.frame_count();
     let mut done = 0u64;
@@ -96,7 +126,10 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
                         file: path.clone(),
                         pass: pass.name.clone(),
                         frame: f,
-                        problem: format!("expected {w}×{h} pixels (the manifest's camera), found {}×{}", frame.width, frame.height),
+                        problem: format!(
+                            "expected {w}×{h} pixels (the manifest's camera), found {}×{}",
+                            frame.width, frame.height
+                        ),
                     });
                 }
                 Ok(frame)
@@ -170,7 +203,15 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
                 fit.flags |= mask::OUTSIDE_PASS;
             }
             let res = residual(&acc, k, &g, a, n, &tables, &pt.corners, &fit, &scale);
-            (PixelFitOut { rho_d: fit.rho_d, rho_s: fit.rho_s, alpha: fit.alpha, flags: fit.flags }, res as f32)
+            (
+                PixelFitOut {
+                    rho_d: fit.rho_d,
+                    rho_s: fit.rho_s,
+                    alpha: fit.alpha,
+                    flags: fit.flags,
+                },
+                res as f32,
+            )
         })
         .collect();
     let mut material = MaterialMaps::new(w, h);
@@ -184,16 +225,27 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         mask_map[k] = r.flags;
     }
     let seconds_fit = t2.elapsed().as_secs_f64();
-    let mask_counts = [mask::CLIPPED, mask::OUTSIDE_PASS, mask::NO_SIGNAL, mask::NO_SPECULAR, mask::NO_SURFACE]
-        .iter()
-        .map(|&b| (mask::describe(b)[0].to_string(), mask_map.iter().filter(|&&m| m & b != 0).count()))
-        .collect();
+    let mask_counts = [
+        mask::CLIPPED,
+        mask::OUTSIDE_PASS,
+        mask::NO_SIGNAL,
+        mask::NO_SPECULAR,
+        mask::NO_SURFACE,
+    ]
+    .iter()
+    .map(|&b| {
+        (
+            mask::describe(b)[0].to_string(),
+            mask_map.iter().filter(|&&m| m & b != 0).count(),
+        )
+    })
+    .collect();
     let report = FitReport {
         pass: pass.name.clone(),
         frames: n,
         scale,
         strip_pixels,
-        valid_pixels: mask_map.iter().filter(|&&m| m == 0).count(),
+        valid_pixels: mask_map.iter().filter(|&&m| mask::is_valid(m)).count(),
         total_pixels: w * h,
         mask_counts,
         seconds_tables,
@@ -210,7 +262,12 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         camera: cam.clone(),
         source: capture.root.display().to_string(),
     };
-    Ok(FitOutput { maps, report, tables, geometry })
+    Ok(FitOutput {
+        maps,
+        report,
+        tables,
+        geometry,
+    })
 }
 
 struct PixelFitOut {
@@ -222,7 +279,12 @@ struct PixelFitOut {
 
 impl PixelFitOut {
     fn empty(flags: u32) -> Self {
-        Self { rho_d: [0.0; 3], rho_s: [0.0; 3], alpha: 0.0, flags }
+        Self {
+            rho_d: [0.0; 3],
+            rho_s: [0.0; 3],
+            alpha: 0.0,
+            flags,
+        }
     }
 }
 
@@ -231,14 +293,24 @@ fn frame_error(pass: &Pass, f: usize, e: LlsError) -> LlsError {
         LlsError::Image { problem, .. } => problem,
         other => other.to_string(),
     };
-    LlsError::Frame { file: pass.frames[f].clone(), pass: pass.name.clone(), frame: f, problem }
+    LlsError::Frame {
+        file: pass.frames[f].clone(),
+        pass: pass.name.clone(),
+        frame: f,
+        problem,
+    }
 }
 
 /// Fails before any work if a frame file is missing.
 pub fn check_frames_exist(pass: &Pass) -> Result<()> {
     for (f, path) in pass.frames.iter().enumerate() {
         if !path.is_file() {
-            return Err(LlsError::Frame { file: path.clone(), pass: pass.name.clone(), frame: f, problem: "file not found".into() });
+            return Err(LlsError::Frame {
+                file: path.clone(),
+                pass: pass.name.clone(),
+                frame: f,
+                problem: "file not found".into(),
+            });
         }
     }
     Ok(())
@@ -277,7 +349,11 @@ fn residual(
             continue;
         }
         let b = ((((tau + a) / (2.0 + a)) * kb as f64).floor() as usize).min(kb - 1);
-        let (d, sp) = if fit.alpha_index.is_finite() { tables.lobes_at(corners, fit.alpha_index, tau) } else { (tables.lobes_at(corners, 0.0, tau).0, 0.0) };
+        let (d, sp) = if fit.alpha_index.is_finite() {
+            tables.lobes_at(corners, fit.alpha_index, tau)
+        } else {
+            (tables.lobes_at(corners, 0.0, tau).0, 0.0)
+        };
         for c in 0..3 {
             model[b][c] += fit.rho_d[c] * d + fit.rho_s[c] * sp;
         }

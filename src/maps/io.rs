@@ -114,10 +114,7 @@ impl ManifestCamera {
         ]);
         let orth = (r.transpose() * r - Matrix3::identity()).norm();
         if !(orth < 1e-6 && (r.determinant() - 1.0).abs() < 1e-6) {
-            return Err(maps_err(
-                file,
-                "camera.world_from_camera is not a rotation matrix",
-            ));
+            return Err(maps_err(file, "camera.world_from_camera is not a rotation matrix"));
         }
         let finite = self.focal_px.is_finite()
             && self.focal_px > 0.0
@@ -127,10 +124,7 @@ impl ManifestCamera {
                 .chain(&self.position_mm)
                 .all(|v| v.is_finite());
         if !finite {
-            return Err(maps_err(
-                file,
-                "camera intrinsics or position are not finite",
-            ));
+            return Err(maps_err(file, "camera intrinsics or position are not finite"));
         }
         Ok(Camera {
             intrinsics: Intrinsics {
@@ -205,34 +199,20 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
         write_rgb_exr(&put("translucency.exr"), w, h, v)?;
     }
 
-    let valid: Vec<bool> = maps.mask.iter().map(|&b| b == 0).collect();
+    let valid: Vec<bool> = maps.mask.iter().map(|&b| super::mask::is_valid(b)).collect();
     let rho_d_scale = percentile_scale(m.rho_d.iter().flatten().copied(), &valid, 3);
     let rho_s_scale = percentile_scale(m.rho_s.iter().flatten().copied(), &valid, 3);
     let residual_scale = percentile_scale(maps.residual.iter().copied(), &valid, 1);
     write_png_srgb(&put("rho_d.png"), w, h, &m.rho_d, rho_d_scale)?;
     write_png_srgb(&put("rho_s.png"), w, h, &m.rho_s, rho_s_scale)?;
-    let gray =
-        |v: &[f32], s: f32| -> Vec<[u8; 3]> { v.iter().map(|&x| [quantize(x * s); 3]).collect() };
-    write_png_u8(
-        &put("alpha.png"),
-        w,
-        h,
-        &gray(&m.alpha, ALPHA_PREVIEW_SCALE),
-    )?;
-    write_png_u8(
-        &put("residual.png"),
-        w,
-        h,
-        &gray(&maps.residual, residual_scale),
-    )?;
+    let gray = |v: &[f32], s: f32| -> Vec<[u8; 3]> { v.iter().map(|&x| [quantize(x * s); 3]).collect() };
+    write_png_u8(&put("alpha.png"), w, h, &gray(&m.alpha, ALPHA_PREVIEW_SCALE))?;
+    write_png_u8(&put("residual.png"), w, h, &gray(&maps.residual, residual_scale))?;
     let mask_rgb: Vec<[u8; 3]> = maps.mask.iter().map(|&b| mask_colour(b)).collect();
     write_png_u8(&put("mask.png"), w, h, &mask_rgb)?;
     if let Some(v) = &maps.normal {
         let enc = |x: f32| quantize((x + 1.0) * 0.5);
-        let rgb: Vec<[u8; 3]> = v
-            .iter()
-            .map(|n| [enc(n[0]), enc(-n[2]), enc(n[1])])
-            .collect();
+        let rgb: Vec<[u8; 3]> = v.iter().map(|n| [enc(n[0]), enc(-n[2]), enc(n[1])]).collect();
         write_png_u8(&put("normal.png"), w, h, &rgb)?;
     }
 
@@ -256,18 +236,15 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
         camera: ManifestCamera::from_camera(&maps.camera),
     };
     let path = dir.join(MANIFEST);
-    let text = toml::to_string_pretty(&manifest)
-        .map_err(|e| maps_err(&path, format!("cannot serialise manifest: {e}")))?;
+    let text =
+        toml::to_string_pretty(&manifest).map_err(|e| maps_err(&path, format!("cannot serialise manifest: {e}")))?;
     crate::atomic::write_file(&path, text.as_bytes())
 }
 
 fn units() -> BTreeMap<String, String> {
     [
         ("rho_d", "linear diffuse albedo, unitless (f_d = rho_d/pi)"),
-        (
-            "rho_s",
-            "linear Ward specular coefficient of eq. 1, unitless",
-        ),
+        ("rho_s", "linear Ward specular coefficient of eq. 1, unitless"),
         ("alpha", "Ward roughness, unitless (slope)"),
         ("residual", "RMS fit residual, unit-irradiance reflectance"),
         ("mask", "validity bits, 0 = valid"),
@@ -288,9 +265,7 @@ fn percentile_scale(values: impl Iterator<Item = f32>, valid: &[bool], per_pixel
         .map(|(k, v)| (k / per_pixel, v as f64))
         .filter(|(_, v)| v.is_finite())
         .collect();
-    let any_valid = all
-        .iter()
-        .any(|&(p, _)| valid.get(p).copied().unwrap_or(false));
+    let any_valid = all.iter().any(|&(p, _)| valid.get(p).copied().unwrap_or(false));
     let mut v: Vec<f64> = all
         .into_iter()
         .filter(|&(p, _)| !any_valid || valid.get(p).copied().unwrap_or(false))
@@ -309,7 +284,11 @@ fn mask_colour(m: u32) -> [u8; 3] {
     if m == 0 {
         return [255, 255, 255];
     }
-    let first = 1u32 << m.trailing_zeros();
+    if mask::is_valid(m) {
+        return [235, 215, 245]; // valid, diffuse only: pale lilac
+    }
+    let bad = m & mask::INVALID;
+    let first = 1u32 << bad.trailing_zeros();
     match first {
         mask::CLIPPED => [230, 30, 30],
         mask::OUTSIDE_PASS => [245, 150, 20],
@@ -367,12 +346,7 @@ fn check_len(path: &Path, width: usize, height: usize, len: usize) -> Result<()>
     Ok(())
 }
 
-fn write_exr_channels(
-    path: &Path,
-    width: usize,
-    height: usize,
-    channels: Vec<(&str, Vec<f32>)>,
-) -> Result<()> {
+fn write_exr_channels(path: &Path, width: usize, height: usize, channels: Vec<(&str, Vec<f32>)>) -> Result<()> {
     use exr::prelude::*;
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = channels
         .into_iter()
@@ -397,18 +371,9 @@ fn write_exr_channels(
 
 /// Writes linear RGB × `scale` as an sRGB-encoded 8-bit PNG, atomically (values clamped to
 /// [0, 1] after scaling; NaN → black).
-pub fn write_png_srgb(
-    path: &Path,
-    width: usize,
-    height: usize,
-    rgb_linear: &[[f32; 3]],
-    scale: f32,
-) -> Result<()> {
+pub fn write_png_srgb(path: &Path, width: usize, height: usize, rgb_linear: &[[f32; 3]], scale: f32) -> Result<()> {
     let enc = |v: f32| quantize(srgb_encode(v * scale));
-    let rgb: Vec<[u8; 3]> = rgb_linear
-        .iter()
-        .map(|p| [enc(p[0]), enc(p[1]), enc(p[2])])
-        .collect();
+    let rgb: Vec<[u8; 3]> = rgb_linear.iter().map(|p| [enc(p[0]), enc(p[1]), enc(p[2])]).collect();
     write_png_u8(path, width, height, &rgb)
 }
 
@@ -443,8 +408,7 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
         return Err(maps_err(&mpath, "not found (is this a maps folder?)"));
     }
     let text = std::fs::read_to_string(&mpath).map_err(|e| LlsError::io(&mpath, e))?;
-    let man: Manifest =
-        toml::from_str(&text).map_err(|e| maps_err(&mpath, format!("cannot parse: {e}")))?;
+    let man: Manifest = toml::from_str(&text).map_err(|e| maps_err(&mpath, format!("cannot parse: {e}")))?;
     if man.format != FORMAT {
         return Err(maps_err(
             &mpath,
@@ -454,10 +418,7 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
     if man.version != VERSION {
         return Err(maps_err(
             &mpath,
-            format!(
-                "version {} is not supported (expected {VERSION})",
-                man.version
-            ),
+            format!("version {} is not supported (expected {VERSION})", man.version),
         ));
     }
     let (w, h) = (man.width, man.height);
@@ -466,9 +427,8 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
     }
     let camera = man.camera.to_camera(&mpath)?;
     let listed = |name: &str| man.files.iter().any(|f| f == name);
-    let read = |name: &str, channels: &[&str]| -> Result<Vec<Vec<f32>>> {
-        read_exr_channels(&dir.join(name), w, h, channels)
-    };
+    let read =
+        |name: &str, channels: &[&str]| -> Result<Vec<Vec<f32>>> { read_exr_channels(&dir.join(name), w, h, channels) };
     let rgb = |name: &str| -> Result<Vec<[f32; 3]>> {
         let c = read(name, &["R", "G", "B"])?;
         Ok((0..w * h).map(|k| [c[0][k], c[1][k], c[2][k]]).collect())
@@ -483,10 +443,7 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
             if v >= 0.0 && v < (1u32 << 24) as f32 && v.fract() == 0.0 {
                 Ok(v as u32)
             } else {
-                Err(maps_err(
-                    &mask_path,
-                    format!("mask value {v} is not a bit set"),
-                ))
+                Err(maps_err(&mask_path, format!("mask value {v} is not a bit set")))
             }
         })
         .collect::<Result<Vec<u32>>>()?;
@@ -511,12 +468,7 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
 }
 
 /// Reads the named channels of an EXR file, checking its size is `width` × `height`.
-fn read_exr_channels(
-    path: &Path,
-    width: usize,
-    height: usize,
-    names: &[&str],
-) -> Result<Vec<Vec<f32>>> {
+fn read_exr_channels(path: &Path, width: usize, height: usize, names: &[&str]) -> Result<Vec<Vec<f32>>> {
     if !path.is_file() {
         return Err(maps_err(path, "not found"));
     }
@@ -539,23 +491,12 @@ fn read_exr_channels(
                 .iter()
                 .find(|c| c.name.eq(name))
                 .ok_or_else(|| {
-                    let have: Vec<String> = layer
-                        .channel_data
-                        .list
-                        .iter()
-                        .map(|c| c.name.to_string())
-                        .collect();
-                    maps_err(
-                        path,
-                        format!("no channel `{name}` (found {})", have.join(", ")),
-                    )
+                    let have: Vec<String> = layer.channel_data.list.iter().map(|c| c.name.to_string()).collect();
+                    maps_err(path, format!("no channel `{name}` (found {})", have.join(", ")))
                 })?;
             let v: Vec<f32> = ch.sample_data.values_as_f32().collect();
             if v.len() != width * height {
-                return Err(maps_err(
-                    path,
-                    format!("channel `{name}` has {} samples", v.len()),
-                ));
+                return Err(maps_err(path, format!("channel `{name}` has {} samples", v.len())));
             }
             Ok(v)
         })
@@ -595,9 +536,7 @@ mod tests {
         Maps {
             material,
             residual: (0..n).map(|k| f(k, 2) * 0.01).collect(),
-            mask: (0..n)
-                .map(|k| [0, 1, 2, 4, 8, 16, 3, 24, 0, 0][k % 10])
-                .collect(),
+            mask: (0..n).map(|k| [0, 1, 2, 4, 8, 16, 3, 24, 0, 0][k % 10]).collect(),
             displacement_mm: Some((0..n).map(|k| f(k, 1) - 0.3).collect()),
             normal: Some(normal),
             translucency: Some(rgb(5)),
@@ -696,13 +635,9 @@ mod tests {
         maps.normal.as_mut().unwrap()[0] = [0.0, 1.0, 0.0];
         maps.mask[1] = mask::NO_SIGNAL | mask::NO_SURFACE;
         write_maps(dir.path(), &maps).unwrap();
-        let n = image::open(dir.path().join("normal.png"))
-            .unwrap()
-            .into_rgb8();
+        let n = image::open(dir.path().join("normal.png")).unwrap().into_rgb8();
         assert_eq!(n.get_pixel(0, 0).0, [128, 128, 255]);
-        let m = image::open(dir.path().join("mask.png"))
-            .unwrap()
-            .into_rgb8();
+        let m = image::open(dir.path().join("mask.png")).unwrap().into_rgb8();
         assert_eq!(m.get_pixel(0, 0).0, [255, 255, 255]);
         assert_eq!(m.get_pixel(1, 0).0, mask_colour(mask::NO_SIGNAL));
         let text = std::fs::read_to_string(dir.path().join("maps.toml")).unwrap();

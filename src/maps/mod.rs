@@ -18,10 +18,18 @@ pub mod mask {
     pub const OUTSIDE_PASS: u32 = 2;
     /// No usable signal (trace too dark to fit).
     pub const NO_SIGNAL: u32 = 4;
-    /// The specular lobe could not be fitted (no energy, or σ outside the table's range).
+    /// No specular lobe was found (too little energy, or σ beyond the table's range): the pixel
+    /// is reported diffuse-only (ρ_s = 0). Informational: such a pixel is still valid.
     pub const NO_SPECULAR: u32 = 8;
     /// The camera ray misses the surface.
     pub const NO_SURFACE: u32 = 16;
+    /// The bits that make a pixel's estimate untrustworthy.
+    pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE;
+
+    /// Whether a pixel with mask `m` holds a trustworthy estimate.
+    pub fn is_valid(m: u32) -> bool {
+        m & INVALID == 0
+    }
 
     /// Human-readable names of the bits set in `m`.
     pub fn describe(m: u32) -> Vec<&'static str> {
@@ -30,7 +38,7 @@ pub mod mask {
             (CLIPPED, "clipped"),
             (OUTSIDE_PASS, "window outside pass"),
             (NO_SIGNAL, "no signal"),
-            (NO_SPECULAR, "no specular fit"),
+            (NO_SPECULAR, "diffuse only"),
             (NO_SURFACE, "no surface"),
         ] {
             if m & bit != 0 {
@@ -57,7 +65,13 @@ pub struct MaterialMaps {
 impl MaterialMaps {
     pub fn new(width: usize, height: usize) -> Self {
         let n = width * height;
-        Self { width, height, rho_d: vec![[0.0; 3]; n], rho_s: vec![[0.0; 3]; n], alpha: vec![0.0; n] }
+        Self {
+            width,
+            height,
+            rho_d: vec![[0.0; 3]; n],
+            rho_s: vec![[0.0; 3]; n],
+            alpha: vec![0.0; n],
+        }
     }
     pub fn len(&self) -> usize {
         self.width * self.height
@@ -73,7 +87,7 @@ pub struct Maps {
     pub material: MaterialMaps,
     /// RMS of trace − model over the analysis window, unit-irradiance reflectance units.
     pub residual: Vec<f32>,
-    /// Validity bits (see [`mask`]); 0 = valid.
+    /// Validity bits (see [`mask`]); valid when `mask::is_valid`.
     pub mask: Vec<u32>,
     /// Displacement d above the xz plane, mm (None: flat, d = 0).
     pub displacement_mm: Option<Vec<f32>>,
@@ -98,7 +112,10 @@ impl Maps {
     /// The world point seen by pixel (i, j): the camera ray through its centre meeting the
     /// surface y = d (flat: y = 0).
     pub fn surface_point(&self, i: usize, j: usize) -> Option<crate::Vec3> {
-        let d = self.displacement_mm.as_ref().map_or(0.0, |d| d[j * self.width() + i] as f64);
+        let d = self
+            .displacement_mm
+            .as_ref()
+            .map_or(0.0, |d| d[j * self.width() + i] as f64);
         self.camera.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, d)
     }
 

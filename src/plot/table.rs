@@ -65,9 +65,7 @@ fn validate(data: &TableData) -> Result<()> {
     let bad = |problem: String| LlsError::setting("table data", problem);
     let (nt, na) = (data.t_norm.len(), data.alphas.len());
     if nt == 0 || na == 0 {
-        return Err(bad(format!(
-            "the table is empty ({na} α rows × {nt} t columns)"
-        )));
+        return Err(bad(format!("the table is empty ({na} α rows × {nt} t columns)")));
     }
     for (name, len, want, of) in [
         ("diffuse", data.diffuse.len(), nt, "t_norm"),
@@ -76,17 +74,10 @@ fn validate(data: &TableData) -> Result<()> {
         ("sigma", data.sigma.len(), na, "alphas"),
     ] {
         if len != want {
-            return Err(bad(format!(
-                "`{name}` has {len} entries but `{of}` has {want}"
-            )));
+            return Err(bad(format!("`{name}` has {len} entries but `{of}` has {want}")));
         }
     }
-    if let Some((j, row)) = data
-        .specular
-        .iter()
-        .enumerate()
-        .find(|(_, r)| r.len() != nt)
-    {
+    if let Some((j, row)) = data.specular.iter().enumerate().find(|(_, r)| r.len() != nt) {
         return Err(bad(format!(
             "`specular[{j}]` has {} entries but `t_norm` has {nt}",
             row.len()
@@ -111,10 +102,7 @@ fn validate(data: &TableData) -> Result<()> {
     }
     for (name, v) in [("t_norm", &data.t_norm), ("alphas", &data.alphas)] {
         if let Some(i) = v.windows(2).position(|p| p[1] <= p[0]) {
-            return Err(bad(format!(
-                "`{name}` is not strictly increasing at index {}",
-                i + 1
-            )));
+            return Err(bad(format!("`{name}` is not strictly increasing at index {}", i + 1)));
         }
     }
     Ok(())
@@ -150,8 +138,7 @@ fn grey(v: f64) -> RGBColor {
     RGBColor(g, g, g)
 }
 
-type DrawResult<DB> =
-    std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+type DrawResult<DB> = std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
 /// Draws the figure: title, D(t) strip, heat map with μ/σ and markers, colour bar, caption.
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, data: &TableData) -> DrawResult<DB> {
@@ -175,11 +162,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, data: &TableData) -> 
         "Orange: lobe mean μ(α); light orange: μ ± σ. Cyan: t = 0 (t_d, light overhead); magenta: t = 1 (t_m, mirror angle).",
     ];
     for (k, line) in lines.iter().enumerate() {
-        caption.draw(&Text::new(
-            *line,
-            (MARGIN_PX as i32, 6 + 20 * k as i32),
-            text.clone(),
-        ))?;
+        caption.draw(&Text::new(*line, (MARGIN_PX as i32, 6 + 20 * k as i32), text.clone()))?;
     }
     Ok(())
 }
@@ -234,9 +217,11 @@ fn draw_strip<DB: DrawingBackend>(
         .axis_desc_style(("sans-serif", 14))
         .draw()?;
     let d = normalised(&data.diffuse);
-    chart.draw_series(d.iter().enumerate().map(|(i, &v)| {
-        Rectangle::new([(t_edges[i], 0.0), (t_edges[i + 1], 1.1)], grey(v).filled())
-    }))?;
+    chart.draw_series(
+        d.iter()
+            .enumerate()
+            .map(|(i, &v)| Rectangle::new([(t_edges[i], 0.0), (t_edges[i + 1], 1.1)], grey(v).filled())),
+    )?;
     chart.draw_series(LineSeries::new(
         data.t_norm.iter().zip(&d).map(|(&t, &v)| (t, v)),
         RGBColor(60, 140, 255).stroke_width(2),
@@ -269,9 +254,10 @@ fn draw_heat<DB: DrawingBackend>(
         .draw()?;
     for (j, row) in data.specular.iter().enumerate() {
         let (lo, hi) = (a_edges[j], a_edges[j + 1]);
-        let cells = normalised(row).into_iter().enumerate().map(move |(i, v)| {
-            Rectangle::new([(t_edges[i], lo), (t_edges[i + 1], hi)], grey(v).filled())
-        });
+        let cells = normalised(row)
+            .into_iter()
+            .enumerate()
+            .map(move |(i, v)| Rectangle::new([(t_edges[i], lo), (t_edges[i + 1], hi)], grey(v).filled()));
         chart.draw_series(cells)?;
     }
     let curve = |k: f64| -> Vec<(f64, f64)> {
@@ -396,11 +382,7 @@ mod tests {
         unsorted.alphas.swap(1, 2);
         for data in [empty, short_row, short_mu, short_d, nan, unsorted] {
             let r = write_table_png(&path, &data);
-            assert!(
-                matches!(r, Err(LlsError::Setting { .. })),
-                "{}: {r:?}",
-                data.title
-            );
+            assert!(matches!(r, Err(LlsError::Setting { .. })), "{}: {r:?}", data.title);
         }
         assert!(!path.exists());
     }

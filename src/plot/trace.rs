@@ -22,11 +22,7 @@ const SIZE_PX: (u32, u32) = (1000, 560);
 const LEGEND_W_PX: u32 = 290;
 
 /// Per-channel colours of the samples and the lobes (R, G, B).
-const CHANNEL: [RGBColor; 3] = [
-    RGBColor(215, 35, 35),
-    RGBColor(25, 150, 45),
-    RGBColor(35, 70, 220),
-];
+const CHANNEL: [RGBColor; 3] = [RGBColor(215, 35, 35), RGBColor(25, 150, 45), RGBColor(35, 70, 220)];
 /// Shading of the analysis window t_m ± Δ.
 const WINDOW: RGBColor = RGBColor(255, 210, 90);
 /// Colour of the t_d marker (cyan as in Fig. 6) and the t_m marker.
@@ -80,9 +76,7 @@ fn validate(data: &TraceData) -> Result<()> {
     let bad = |problem: String| LlsError::setting("trace data", problem);
     let n = data.t_frame.len();
     if n == 0 {
-        return Err(bad(
-            "`t_frame` is empty; a trace needs at least one sample".into()
-        ));
+        return Err(bad("`t_frame` is empty; a trace needs at least one sample".into()));
     }
     for (name, len) in [
         ("observed", data.observed.len()),
@@ -90,9 +84,7 @@ fn validate(data: &TraceData) -> Result<()> {
         ("specular_model", data.specular_model.len()),
     ] {
         if len != n {
-            return Err(bad(format!(
-                "`{name}` has {len} samples but `t_frame` has {n}"
-            )));
+            return Err(bad(format!("`{name}` has {len} samples but `t_frame` has {n}")));
         }
     }
     if let Some(i) = data.t_frame.iter().position(|t| !t.is_finite()) {
@@ -161,14 +153,10 @@ fn tick_label(v: f64, span: f64) -> String {
     format!("{v:.decimals$}")
 }
 
-type DrawResult<DB> =
-    std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+type DrawResult<DB> = std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
 /// Draws the whole figure: the title, the chart at the left and the legend panel at the right.
-fn draw<DB: DrawingBackend>(
-    root: &DrawingArea<DB, plotters::coord::Shift>,
-    data: &TraceData,
-) -> DrawResult<DB> {
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, plotters::coord::Shift>, data: &TraceData) -> DrawResult<DB> {
     root.fill(&WHITE)?;
     let body = root.titled(&data.title, ("sans-serif", 22))?;
     let (w, _) = body.dim_in_pixel();
@@ -179,17 +167,11 @@ fn draw<DB: DrawingBackend>(
 
 /// Samples of channel `c` as (t_frame, value) pairs, for one of the per-sample RGB vectors.
 fn channel(t: &[f64], v: &[[f32; 3]], c: usize) -> Vec<(f64, f64)> {
-    t.iter()
-        .zip(v)
-        .map(|(&t, rgb)| (t, rgb[c] as f64))
-        .collect()
+    t.iter().zip(v).map(|(&t, rgb)| (t, rgb[c] as f64)).collect()
 }
 
 /// The chart: window shading, markers, observed samples and the three model curves per channel.
-fn draw_chart<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    data: &TraceData,
-) -> DrawResult<DB> {
+fn draw_chart<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, data: &TraceData) -> DrawResult<DB> {
     let (x0, x1) = x_range(data);
     let (y0, y1) = y_range(data);
     let mut chart = ChartBuilder::on(area)
@@ -208,10 +190,7 @@ fn draw_chart<DB: DrawingBackend>(
         .axis_desc_style(("sans-serif", 15))
         .draw()?;
 
-    let (w0, w1) = (
-        data.window.0.min(data.window.1),
-        data.window.0.max(data.window.1),
-    );
+    let (w0, w1) = (data.window.0.min(data.window.1), data.window.0.max(data.window.1));
     chart.draw_series(std::iter::once(Rectangle::new(
         [(w0, y0), (w1, y1)],
         WINDOW.mix(0.22).filled(),
@@ -224,40 +203,20 @@ fn draw_chart<DB: DrawingBackend>(
             colour.stroke_width(2),
         )))?;
         let style = ("sans-serif", 15).into_font().color(&colour);
-        chart.draw_series(std::iter::once(Text::new(
-            format!(" {name}"),
-            (t, label_y),
-            style,
-        )))?;
+        chart.draw_series(std::iter::once(Text::new(format!(" {name}"), (t, label_y), style)))?;
     }
 
     let t = &data.t_frame;
     for (c, colour) in CHANNEL.iter().enumerate() {
         let obs = channel(t, &data.observed, c);
-        chart.draw_series(LineSeries::new(
-            obs.iter().copied(),
-            colour.mix(0.3).stroke_width(1),
-        ))?;
-        chart.draw_series(
-            obs.iter()
-                .map(|&p| Circle::new(p, 2, colour.mix(0.8).filled())),
-        )?;
+        chart.draw_series(LineSeries::new(obs.iter().copied(), colour.mix(0.3).stroke_width(1)))?;
+        chart.draw_series(obs.iter().map(|&p| Circle::new(p, 2, colour.mix(0.8).filled())))?;
 
         let diffuse = channel(t, &data.diffuse_model, c);
-        chart.draw_series(DashedLineSeries::new(
-            diffuse,
-            7,
-            4,
-            colour.mix(0.9).stroke_width(2),
-        ))?;
+        chart.draw_series(DashedLineSeries::new(diffuse, 7, 4, colour.mix(0.9).stroke_width(2)))?;
 
         let specular = channel(t, &data.specular_model, c);
-        chart.draw_series(DashedLineSeries::new(
-            specular,
-            2,
-            3,
-            colour.mix(0.9).stroke_width(2),
-        ))?;
+        chart.draw_series(DashedLineSeries::new(specular, 2, 3, colour.mix(0.9).stroke_width(2)))?;
 
         let sum: Vec<(f64, f64)> = t
             .iter()
@@ -270,10 +229,7 @@ fn draw_chart<DB: DrawingBackend>(
 }
 
 /// The legend panel: one swatch per curve kind (colour = channel), then the notes in a box.
-fn draw_legend<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    data: &TraceData,
-) -> DrawResult<DB> {
+fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, data: &TraceData) -> DrawResult<DB> {
     let grey = RGBColor(90, 90, 90);
     let text = ("sans-serif", 13).into_font().color(&BLACK);
     let (x, mut y) = (10i32, 24i32);
@@ -288,12 +244,7 @@ fn draw_legend<DB: DrawingBackend>(
                 PathElement::new(vec![(x + 17, y), (x + 29, y)], grey.stroke_width(2)),
             ],
             2 => (0..6)
-                .map(|k| {
-                    PathElement::new(
-                        vec![(x + 5 * k, y), (x + 5 * k + 2, y)],
-                        grey.stroke_width(2),
-                    )
-                })
+                .map(|k| PathElement::new(vec![(x + 5 * k, y), (x + 5 * k + 2, y)], grey.stroke_width(2)))
                 .collect(),
             _ => vec![PathElement::new(
                 vec![(x, y), (x + 29, y)],
@@ -317,16 +268,9 @@ fn draw_legend<DB: DrawingBackend>(
         area.draw(&Text::new(*label, (x + 38, y - 7), text.clone()))?;
         y += 22;
     }
-    area.draw(&Text::new(
-        "colour = channel (R, G, B)",
-        (x, y - 7),
-        text.clone(),
-    ))?;
+    area.draw(&Text::new("colour = channel (R, G, B)", (x, y - 7), text.clone()))?;
     y += 20;
-    area.draw(&Rectangle::new(
-        [(x, y - 6), (x + 12, y + 6)],
-        WINDOW.mix(0.4).filled(),
-    ))?;
+    area.draw(&Rectangle::new([(x, y - 6), (x + 12, y + 6)], WINDOW.mix(0.4).filled()))?;
     area.draw(&Text::new("window t_m ± Δ", (x + 38, y - 7), text.clone()))?;
     y += 30;
 
@@ -334,10 +278,7 @@ fn draw_legend<DB: DrawingBackend>(
         let line_h = 18;
         let (w, _) = area.dim_in_pixel();
         let box_h = line_h * data.notes.len() as i32 + 12;
-        area.draw(&Rectangle::new(
-            [(x, y), (w as i32 - 8, y + box_h)],
-            WHITE.filled(),
-        ))?;
+        area.draw(&Rectangle::new([(x, y), (w as i32 - 8, y + box_h)], WHITE.filled()))?;
         area.draw(&Rectangle::new(
             [(x, y), (w as i32 - 8, y + box_h)],
             grey.stroke_width(1),
@@ -378,11 +319,7 @@ mod tests {
             .enumerate()
             .map(|(i, (d, s))| {
                 let noise = 0.02 * ((i as f32 * 1.7).sin());
-                [
-                    d[0] + s[0] + noise,
-                    d[1] + s[1] - noise,
-                    d[2] + s[2] + 0.5 * noise,
-                ]
+                [d[0] + s[0] + noise, d[1] + s[1] - noise, d[2] + s[2] + 0.5 * noise]
             })
             .collect();
         TraceData {
@@ -451,11 +388,7 @@ mod tests {
         nan_marker.t_m = f64::NAN;
         for data in [empty, short, nan, nan_t, nan_marker] {
             let r = write_trace_svg(&path, &data);
-            assert!(
-                matches!(r, Err(LlsError::Setting { .. })),
-                "{}: {r:?}",
-                data.title
-            );
+            assert!(matches!(r, Err(LlsError::Setting { .. })), "{}: {r:?}", data.title);
         }
         assert!(!path.exists());
     }

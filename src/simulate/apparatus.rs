@@ -67,7 +67,13 @@ impl SimSettings {
     pub fn validate(&self) -> Result<()> {
         let bad = |s: &str, p: String| Err(LlsError::setting(s, p));
         if self.width < 8 || self.height < 8 || self.width > 20_000 || self.height > 20_000 {
-            return bad("size", format!("expected 8 to 20000 pixels per side, found {}×{}", self.width, self.height));
+            return bad(
+                "size",
+                format!(
+                    "expected 8 to 20000 pixels per side, found {}×{}",
+                    self.width, self.height
+                ),
+            );
         }
         if !(0.5..=60.0).contains(&self.fov_deg) {
             return bad("fov", format!("expected 0.5° to 60°, found {}", self.fov_deg));
@@ -91,7 +97,12 @@ impl SimSettings {
     pub fn camera(&self) -> Camera {
         let w = self.width as f64;
         let f = 0.5 * w / (0.5 * self.fov_deg.to_radians()).tan();
-        let k = Intrinsics { width: self.width, height: self.height, focal_px: f, principal_point_px: [0.5 * w, 0.5 * self.height as f64] };
+        let k = Intrinsics {
+            width: self.width,
+            height: self.height,
+            focal_px: f,
+            principal_point_px: [0.5 * w, 0.5 * self.height as f64],
+        };
         Camera::tilted(k, Vec3::zeros(), self.distance_mm, self.tilt_deg)
     }
 }
@@ -115,7 +126,12 @@ struct PixelSetup {
 /// Renders the capture of `target` into `scan_dir` (frames + `capture.toml`), which must exist,
 /// calling `progress(frames_done)` as frames finish. Returns the truth (for the caller to store
 /// elsewhere).
-pub fn simulate(target: &dyn Target, s: &SimSettings, scan_dir: &Path, progress: &(dyn Fn(u64) + Sync)) -> Result<Simulated> {
+pub fn simulate(
+    target: &dyn Target,
+    s: &SimSettings,
+    scan_dir: &Path,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Simulated> {
     s.validate()?;
     let cam = s.camera();
     let (w, h) = (cam.width(), cam.height());
@@ -129,7 +145,11 @@ pub fn simulate(target: &dyn Target, s: &SimSettings, scan_dir: &Path, progress:
             })?;
             let id = target.material_id(p.x, p.z);
             material_id.push(id.map_or(u16::MAX, |i| i as u16));
-            setup.push(PixelSetup { p, wo: cam.dir_to_camera(&p), mat: id.map_or(GEL, |i| mats[i].material) });
+            setup.push(PixelSetup {
+                p,
+                wo: cam.dir_to_camera(&p),
+                mat: id.map_or(GEL, |i| mats[i].material),
+            });
         }
     }
 
@@ -141,7 +161,14 @@ pub fn simulate(target: &dyn Target, s: &SimSettings, scan_dir: &Path, progress:
         radius_mm: s.rig.radius_mm(),
         length_mm: s.rig.tube_length_mm,
     };
-    let (d0, _) = radiance(&centre, &Vec3::y(), &cam.dir_to_camera(&centre), 0.1, &pose_at(0.0, centre.z), &s.strata);
+    let (d0, _) = radiance(
+        &centre,
+        &Vec3::y(),
+        &cam.dir_to_camera(&centre),
+        0.1,
+        &pose_at(0.0, centre.z),
+        &s.strata,
+    );
     let scale = s.exposure / d0;
 
     let mut passes = Vec::new();
@@ -168,7 +195,9 @@ pub fn simulate(target: &dyn Target, s: &SimSettings, scan_dir: &Path, progress:
                 return Err(LlsError::Interrupted);
             }
             let pose = pose_at(beta, start + k as f64 * s.step_mm);
-            let mut rng = rand::rngs::StdRng::seed_from_u64(s.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((pi as u64) << 40) ^ k as u64);
+            let mut rng = rand::rngs::StdRng::seed_from_u64(
+                s.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((pi as u64) << 40) ^ k as u64,
+            );
             let unit = Normal::new(0.0, 1.0).unwrap();
             let mut values = vec![0f32; w * h * 3];
             for (idx, px) in setup.iter().enumerate() {
@@ -180,7 +209,11 @@ pub fn simulate(target: &dyn Target, s: &SimSettings, scan_dir: &Path, progress:
                         v += sd * unit.sample(&mut rng);
                     }
                     let v = v.max(0.0);
-                    values[3 * idx + c] = if s.format == FrameFormat::Exr { v as f32 } else { s.response.to_encoded(v) as f32 };
+                    values[3 * idx + c] = if s.format == FrameFormat::Exr {
+                        v as f32
+                    } else {
+                        s.response.to_encoded(v) as f32
+                    };
                 }
             }
             let path = folder.join(format!("frame_{k:04}.{}", s.format.extension()));
@@ -203,7 +236,10 @@ pub fn simulate(target: &dyn Target, s: &SimSettings, scan_dir: &Path, progress:
 
     let cal = target.calibration_material();
     let region = strip_region(&material_id, w, h, cal as u16).ok_or_else(|| {
-        LlsError::setting("target", "the calibration strip is not visible in the simulated view".to_string())
+        LlsError::setting(
+            "target",
+            "the calibration strip is not visible in the simulated view".to_string(),
+        )
     })?;
     let manifest = RawManifest {
         format: "lls-capture".into(),
@@ -217,12 +253,21 @@ pub fn simulate(target: &dyn Target, s: &SimSettings, scan_dir: &Path, progress:
         },
         passes,
         calibration: RawCalibration {
-            diffuse_strip: RawStrip { region_px: [region.x0, region.y0, region.width, region.height], rho: mats[cal].material.rho_d },
+            diffuse_strip: RawStrip {
+                region_px: [region.x0, region.y0, region.width, region.height],
+                rho: mats[cal].material.rho_d,
+            },
         },
     };
     let text = toml::to_string_pretty(&manifest).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
-    let header = format!("# lls capture, simulated from the built-in target `{}`\n", target.name());
-    crate::atomic::write_file(&scan_dir.join(crate::capture::MANIFEST_NAME), (header + &text).as_bytes())?;
+    let header = format!(
+        "# lls capture, simulated from the built-in target `{}`\n",
+        target.name()
+    );
+    crate::atomic::write_file(
+        &scan_dir.join(crate::capture::MANIFEST_NAME),
+        (header + &text).as_bytes(),
+    )?;
 
     let mut material = MaterialMaps::new(w, h);
     for (k, px) in setup.iter().enumerate() {
@@ -240,7 +285,13 @@ pub fn simulate(target: &dyn Target, s: &SimSettings, scan_dir: &Path, progress:
         camera: cam.clone(),
         source: format!("ground truth of simulated `{}`", target.name()),
     };
-    Ok(Simulated { manifest, camera: cam, truth, material_id, material_names: mats.iter().map(|m| m.name.to_string()).collect() })
+    Ok(Simulated {
+        manifest,
+        camera: cam,
+        truth,
+        material_id,
+        material_names: mats.iter().map(|m| m.name.to_string()).collect(),
+    })
 }
 
 /// The largest rectangle of columns (inset by one pixel) lying wholly on material `id`.
@@ -264,5 +315,10 @@ fn strip_region(ids: &[u16], w: usize, h: usize, id: u16) -> Option<PixelRect> {
     // Keep only columns that are on the material over all rows y0..=y1.
     let cols: Vec<usize> = (x0..=x1).filter(|&i| (y0..=y1).all(|j| on(i, j))).collect();
     let (c0, c1) = (*cols.first()?, *cols.last()?);
-    Some(PixelRect { x0: c0 as u32, y0: y0 as u32, width: (c1 - c0 + 1) as u32, height: (y1 - y0 + 1) as u32 })
+    Some(PixelRect {
+        x0: c0 as u32,
+        y0: y0 as u32,
+        width: (c1 - c0 + 1) as u32,
+        height: (y1 - y0 + 1) as u32,
+    })
 }

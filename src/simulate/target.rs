@@ -37,7 +37,11 @@ pub trait Target: Sync {
 }
 
 /// The light box under its dark gel (§3: albedo < 0.07), where no object lies.
-pub const GEL: Material = Material { rho_d: [0.05, 0.05, 0.05], rho_s: [0.0; 3], alpha: 0.3 };
+pub const GEL: Material = Material {
+    rho_d: [0.05, 0.05, 0.05],
+    rho_s: [0.0; 3],
+    alpha: 0.3,
+};
 
 /// The paper's test object (Fig. 11), scaled to `width_mm` × `depth_mm`.
 pub struct TestCard {
@@ -62,16 +66,52 @@ impl TestCard {
     pub fn new(width_mm: f64, depth_mm: f64) -> Self {
         let m = |rho_d: [f64; 3], rho_s: [f64; 3], alpha: f64| Material { rho_d, rho_s, alpha };
         let materials = vec![
-            NamedMaterial { name: "diffuse strip", material: m([0.8, 0.8, 0.8], [0.0; 3], 0.3), scored: false },
-            NamedMaterial { name: "specular strip", material: m([0.02, 0.02, 0.02], [0.6, 0.6, 0.6], 0.01), scored: false },
-            NamedMaterial { name: "black toner", material: m([0.03, 0.03, 0.035], [0.045, 0.045, 0.045], 0.18), scored: true },
-            NamedMaterial { name: "red decal", material: m([0.55, 0.07, 0.06], [0.06, 0.06, 0.06], 0.05), scored: true },
-            NamedMaterial { name: "yellow decal", material: m([0.62, 0.5, 0.08], [0.05, 0.05, 0.05], 0.1), scored: true },
-            NamedMaterial { name: "green decal", material: m([0.1, 0.42, 0.15], [0.055, 0.055, 0.055], 0.2), scored: true },
-            NamedMaterial { name: "blue decal", material: m([0.08, 0.14, 0.5], [0.07, 0.07, 0.07], 0.3), scored: true },
-            NamedMaterial { name: "thumbprint", material: m([0.03, 0.03, 0.035], [0.075, 0.07, 0.065], 0.27), scored: true },
+            NamedMaterial {
+                name: "diffuse strip",
+                material: m([0.8, 0.8, 0.8], [0.0; 3], 0.3),
+                scored: false,
+            },
+            NamedMaterial {
+                name: "specular strip",
+                material: m([0.02, 0.02, 0.02], [0.6, 0.6, 0.6], 0.01),
+                scored: false,
+            },
+            NamedMaterial {
+                name: "black toner",
+                material: m([0.03, 0.03, 0.035], [0.045, 0.045, 0.045], 0.18),
+                scored: true,
+            },
+            NamedMaterial {
+                name: "red decal",
+                material: m([0.55, 0.07, 0.06], [0.06, 0.06, 0.06], 0.05),
+                scored: true,
+            },
+            NamedMaterial {
+                name: "yellow decal",
+                material: m([0.62, 0.5, 0.08], [0.05, 0.05, 0.05], 0.1),
+                scored: true,
+            },
+            NamedMaterial {
+                name: "green decal",
+                material: m([0.1, 0.42, 0.15], [0.055, 0.055, 0.055], 0.2),
+                scored: true,
+            },
+            NamedMaterial {
+                name: "blue decal",
+                material: m([0.08, 0.14, 0.5], [0.07, 0.07, 0.07], 0.3),
+                scored: true,
+            },
+            NamedMaterial {
+                name: "thumbprint",
+                material: m([0.03, 0.03, 0.035], [0.075, 0.07, 0.065], 0.27),
+                scored: true,
+            },
         ];
-        Self { width_mm, depth_mm, materials }
+        Self {
+            width_mm,
+            depth_mm,
+            materials,
+        }
     }
 }
 
@@ -87,7 +127,12 @@ impl Target for TestCard {
         "test-card"
     }
     fn extent_mm(&self) -> [f64; 4] {
-        [-0.5 * self.width_mm, 0.5 * self.width_mm, -0.5 * self.depth_mm, 0.5 * self.depth_mm]
+        [
+            -0.5 * self.width_mm,
+            0.5 * self.width_mm,
+            -0.5 * self.depth_mm,
+            0.5 * self.depth_mm,
+        ]
     }
     fn materials(&self) -> &[NamedMaterial] {
         &self.materials
@@ -118,7 +163,12 @@ impl Target for TestCard {
             let (du, dw) = (((u - cu).abs() - 0.22).max(0.0), ((w - cw).abs() - 0.3).max(0.0));
             du * du + dw * dw < 0.06 * 0.06
         };
-        for (cu, cw, id) in [(-0.4, -0.52, card::RED), (0.4, -0.52, card::YELLOW), (-0.4, 0.52, card::GREEN), (0.4, 0.52, card::BLUE)] {
+        for (cu, cw, id) in [
+            (-0.4, -0.52, card::RED),
+            (0.4, -0.52, card::YELLOW),
+            (-0.4, 0.52, card::GREEN),
+            (0.4, 0.52, card::BLUE),
+        ] {
             if decal(cu, cw) {
                 return Some(id);
             }

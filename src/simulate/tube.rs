@@ -18,15 +18,23 @@ use crate::Vec3;
 pub struct Strata {
     pub diffuse_psi: usize,
     pub diffuse_gamma: usize,
-    pub specular_psi: usize,
-    pub specular_gamma: usize,
+    /// Specular strata are spaced at most `specular_spacing · α` radians apart (in ψ and γ),
+    /// with at least `specular_min` along ψ and 2 across.
+    pub specular_spacing: f64,
+    pub specular_min: usize,
     /// Centre-line scan resolution used to bound the specular lobe.
     pub scan: usize,
 }
 
 impl Default for Strata {
     fn default() -> Self {
-        Self { diffuse_psi: 32, diffuse_gamma: 3, specular_psi: 64, specular_gamma: 8, scan: 160 }
+        Self {
+            diffuse_psi: 24,
+            diffuse_gamma: 2,
+            specular_spacing: 0.35,
+            specular_min: 16,
+            scan: 64,
+        }
     }
 }
 
@@ -87,26 +95,34 @@ pub fn radiance(p: &Vec3, n: &Vec3, wo: &Vec3, alpha: f64, tube: &TubePose, st: 
 
     let diffuse = integrate(st.diffuse_gamma, st.diffuse_psi, None, &|wi| wi.dot(n).max(0.0)) / std::f64::consts::PI;
 
-    // Bound the specular lobe along ψ on the centre line γ = 0. Moving the direction by an angle
-    // ε moves the half vector by at most ε, so δ ≥ δ_centre − (γ_max + half a scan step).
+    // Bound the specular lobe along ψ: scan the tube's centre line and both silhouette lines
+    // (γ = 0, ±γ_max). Moving the direction by an angle ε moves the half vector by at most
+    // ε/(2 cos θ_d) ≤ 1.5 ε (θ_d < 70°), so between scan points δ ≥ δ_scan − 1.5 (γ_max/2 + step/2).
     let (p0, p1) = ((x_lo / (rho - r)).atan(), (x_hi / (rho - r)).atan());
     let step = (p1 - p0) / st.scan as f64;
-    let margin = 1.5 * (g_max + step); // 1.5: the half vector turns by ε/(2 cos θ_d) ≤ 1.5 ε for θ_d < 70°
-    let limit = 6.5 * alpha.max(1e-3); // exp(−6.5²) ≈ 4e−19 of the peak
+    let margin = 1.5 * 0.5 * (g_max + step);
+    let limit = 4.5 * alpha.max(1e-3); // exp(−4.5²) ≈ 2e−9 of the peak
+    let cos_thresh = if limit.atan() + margin < std::f64::consts::FRAC_PI_2 { (limit.atan() + margin).cos() } else { -1.0 };
+    let edges = [e1, e1 * g_max.cos() + e2 * g_max.sin(), e1 * g_max.cos() - e2 * g_max.sin()];
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for k in 0..=st.scan {
         let psi = p0 + k as f64 * step;
-        let wi = e1 * psi.cos() + a * psi.sin();
-        let h = (wi + wo).normalize();
-        let delta = h.dot(n).clamp(-1.0, 1.0).acos();
-        if (delta - margin).max(0.0).tan() < limit {
+        let (sp, cp) = psi.sin_cos();
+        let near = edges.iter().any(|u| {
+            let h = u * cp + a * sp + wo;
+            h.dot(n) > cos_thresh * h.norm()
+        });
+        if near {
             lo = lo.min(psi);
             hi = hi.max(psi);
         }
     }
     let specular = if lo <= hi {
         let clip = (lo - margin, hi + margin);
-        integrate(st.specular_gamma, st.specular_psi, Some(clip), &|wi| {
+        let spacing = st.specular_spacing * alpha.max(1e-3);
+        let n_psi = (((clip.1 - clip.0) / spacing).ceil() as usize).clamp(st.specular_min, 160);
+        let n_gamma = ((2.0 * g_max / spacing).ceil() as usize).clamp(2, 12);
+        integrate(n_gamma, n_psi, Some(clip), &|wi| {
             let c = wi.dot(n);
             if c <= 0.0 {
                 0.0
@@ -131,16 +147,64 @@ mod tests {
         let p = Vec3::new(3.0, 0.0, 2.0);
         let n = Vec3::y();
         let wo = Vec3::new(0.05, 55f64.to_radians().cos(), 55f64.to_radians().sin()).normalize();
-        for &(z, alpha) in &[(-86.0, 0.05), (-80.0, 0.05), (-86.0, 0.2), (-40.0, 0.3), (0.0, 0.1), (-130.0, 0.3)] {
-            let pose = TubePose { centre_mm: Vec3::new(0.0, 60.0, z), axis: Vec3::x(), radius_mm: 5.0, length_mm: 500.0 };
+        for &(z, alpha) in &[
+            (-86.0, 0.05),
+            (-80.0, 0.05),
+            (-86.0, 0.2),
+            (-40.0, 0.3),
+            (0.0, 0.1),
+            (-130.0, 0.3),
+        ] {
+            let pose = TubePose {
+                centre_mm: Vec3::new(0.0, 60.0, z),
+                axis: Vec3::x(),
+                radius_mm: 5.0,
+                length_mm: 500.0,
+            };
             let (d, s) = radiance(&p, &n, &wo, alpha, &pose, &Strata::default());
-            let tube = Tube { centre_mm: pose.centre_mm, axis: pose.axis, radius_mm: 5.0, length_mm: 500.0 };
-            let samples = tube_samples(&p, &tube, &Quadrature { psi_panels: 200, phi_nodes: 8 });
+            let tube = Tube {
+                centre_mm: pose.centre_mm,
+                axis: pose.axis,
+                radius_mm: 5.0,
+                length_mm: 500.0,
+            };
+            let samples = tube_samples(
+                &p,
+                &tube,
+                &Quadrature {
+                    psi_panels: 200,
+                    phi_nodes: 8,
+                },
+            );
             let d2 = diffuse_radiance(&samples, &n);
             let mut s2 = [0.0];
             specular_radiance(&samples, &n, &wo, &[alpha], &mut s2);
             assert!((d - d2).abs() / d2 < 1e-3, "z={z}: diffuse {d} vs {d2}");
-            assert!((s - s2[0]).abs() <= 2e-3 * s2[0] + 1e-9, "z={z} α={alpha}: specular {s} vs {}", s2[0]);
+            assert!(
+                (s - s2[0]).abs() <= 2e-3 * s2[0] + 1e-9,
+                "z={z} α={alpha}: specular {s} vs {}",
+                s2[0]
+            );
+        }
+    }
+}
+#[cfg(test)]
+mod timing {
+    use super::*;
+    #[test]
+    fn time_radiance() {
+        let p = Vec3::new(3.0, 0.0, 2.0);
+        let n = Vec3::y();
+        let wo = Vec3::new(0.05, 55f64.to_radians().cos(), 55f64.to_radians().sin()).normalize();
+        for &alpha in &[0.01, 0.05, 0.3] {
+            let t = std::time::Instant::now();
+            let mut acc = 0.0;
+            let mut cnt = 0;
+            for k in 0..390 {
+                let pose = TubePose { centre_mm: Vec3::new(0.0, 60.0, -250.0 + k as f64), axis: Vec3::x(), radius_mm: 5.0, length_mm: 500.0 };
+                for _ in 0..20 { acc += radiance(&p, &n, &wo, alpha, &pose, &Strata::default()).1; cnt += 1; }
+            }
+            eprintln!("alpha {alpha}: {:.2} us per call {acc}", t.elapsed().as_secs_f64() * 1e6 / cnt as f64);
         }
     }
 }

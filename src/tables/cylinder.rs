@@ -33,7 +33,10 @@ pub struct Quadrature {
 
 impl Default for Quadrature {
     fn default() -> Self {
-        Self { psi_panels: 40, phi_nodes: 6 }
+        Self {
+            psi_panels: 40,
+            phi_nodes: 6,
+        }
     }
 }
 
@@ -173,9 +176,21 @@ mod tests {
     /// Solid angle of a long thin tube seen broadside ≈ 2r/ρ · π (integral of cos ψ over ψ).
     #[test]
     fn solid_angle_of_long_tube() {
-        let tube = Tube { centre_mm: Vec3::new(0.0, 60.0, 0.0), axis: Vec3::x(), radius_mm: 5.0, length_mm: 1e6 };
+        let tube = Tube {
+            centre_mm: Vec3::new(0.0, 60.0, 0.0),
+            axis: Vec3::x(),
+            radius_mm: 5.0,
+            length_mm: 1e6,
+        };
         let p = Vec3::zeros();
-        let s = tube_samples(&p, &tube, &Quadrature { psi_panels: 200, phi_nodes: 8 });
+        let s = tube_samples(
+            &p,
+            &tube,
+            &Quadrature {
+                psi_panels: 200,
+                phi_nodes: 8,
+            },
+        );
         let omega: f64 = s.iter().map(|s| s.d_omega).sum();
         // Exact: ∫∫ cos ψ dψ dγ over |γ| < asin(r/ρ), ψ ∈ (−π/2, π/2) = 2·2·asin(r/ρ).
         let exact = 4.0 * (5.0f64 / 60.0).asin();

@@ -32,11 +32,11 @@ impl Default for TableSettings {
     fn default() -> Self {
         Self {
             alphas: (0..=98).map(|k| 0.01 + 0.005 * k as f64).collect(),
-            tau_min: -1.0,
+            tau_min: -0.5,
             tau_step: 0.005,
-            tau_count: 801,
+            tau_count: 541,
             near_half_width: 0.15,
-            grid: (5, 5),
+            grid: (4, 4),
             quadrature: Quadrature::default(),
         }
     }
@@ -118,10 +118,19 @@ impl ReflectanceTable {
                 specular[k][i] = buf[k];
             }
         }
-        let (i0, i2, ia, ib) = (s.index_of(0.0), s.index_of(2.0), s.index_of(-s.near_half_width), s.index_of(s.near_half_width));
+        let (i0, i2, ia, ib) = (
+            s.index_of(0.0),
+            s.index_of(2.0),
+            s.index_of(-s.near_half_width),
+            s.index_of(s.near_half_width),
+        );
         let diffuse_stats = DiffuseStats {
             near: trapz(&diffuse, s, ia, ib, 0),
-            m: [trapz(&diffuse, s, i0, i2, 0), trapz(&diffuse, s, i0, i2, 1), trapz(&diffuse, s, i0, i2, 2)],
+            m: [
+                trapz(&diffuse, s, i0, i2, 0),
+                trapz(&diffuse, s, i0, i2, 1),
+                trapz(&diffuse, s, i0, i2, 2),
+            ],
             at_td: diffuse[i0],
         };
         let stats = specular
@@ -130,10 +139,20 @@ impl ReflectanceTable {
                 let sum = trapz(sp, s, i0, i2, 0);
                 let mu = trapz(sp, s, i0, i2, 1) / sum;
                 let m2 = trapz(sp, s, i0, i2, 2) / sum;
-                LobeStats { near: trapz(sp, s, ia, ib, 0), sum, mu, sigma: (m2 - mu * mu).max(0.0).sqrt() }
+                LobeStats {
+                    near: trapz(sp, s, ia, ib, 0),
+                    sum,
+                    mu,
+                    sigma: (m2 - mu * mu).max(0.0).sqrt(),
+                }
             })
             .collect();
-        Self { diffuse, specular, diffuse_stats, stats }
+        Self {
+            diffuse,
+            specular,
+            diffuse_stats,
+            stats,
+        }
     }
 
     /// D(τ) by linear interpolation (0 outside the grid).
@@ -178,17 +197,40 @@ pub struct PixelTable {
 
 impl TableSet {
     /// Renders the anchor tables for `pass` seen by `camera` on the plane y = `height_mm`.
-    pub fn render(camera: &Camera, rig: &LightRig, pass: &Pass, height_mm: f64, settings: &TableSettings) -> Option<Self> {
+    pub fn render(
+        camera: &Camera,
+        rig: &LightRig,
+        pass: &Pass,
+        height_mm: f64,
+        settings: &TableSettings,
+    ) -> Option<Self> {
         let (gw, gh) = settings.grid;
         let (w, h) = (camera.width() as f64, camera.height() as f64);
         let coords: Vec<(f64, f64)> = (0..gh)
-            .flat_map(|j| (0..gw).map(move |i| (w * i as f64 / (gw - 1).max(1) as f64, h * j as f64 / (gh - 1).max(1) as f64)))
+            .flat_map(|j| {
+                (0..gw).map(move |i| {
+                    (
+                        w * i as f64 / (gw - 1).max(1) as f64,
+                        h * j as f64 / (gh - 1).max(1) as f64,
+                    )
+                })
+            })
             .collect();
-        let geoms: Option<Vec<PixelGeometry>> =
-            coords.iter().map(|&(u, v)| register(camera, rig, pass, u, v, height_mm, Vec3::y())).collect();
+        let geoms: Option<Vec<PixelGeometry>> = coords
+            .iter()
+            .map(|&(u, v)| register(camera, rig, pass, u, v, height_mm, Vec3::y()))
+            .collect();
         let geoms = geoms?;
-        let anchors = geoms.par_iter().map(|g| ReflectanceTable::render(g, rig, pass, settings)).collect();
-        Some(Self { settings: settings.clone(), width: w, height: h, anchors })
+        let anchors = geoms
+            .par_iter()
+            .map(|g| ReflectanceTable::render(g, rig, pass, settings))
+            .collect();
+        Some(Self {
+            settings: settings.clone(),
+            width: w,
+            height: h,
+            anchors,
+        })
     }
 
     /// The anchors around continuous image point (u, v) with bilinear weights.
@@ -231,7 +273,11 @@ impl TableSet {
                 o.sigma += wgt * s.sigma;
             }
         }
-        PixelTable { diffuse: d, stats, corners }
+        PixelTable {
+            diffuse: d,
+            stats,
+            corners,
+        }
     }
 
     /// D(τ) and S_α(τ) at a pixel (corners from [`TableSet::corners`]) for fractional α index.
@@ -245,7 +291,8 @@ impl TableSet {
             }
             let t = &self.anchors[a];
             d += wgt * t.diffuse_at(&self.settings, tau);
-            sp += wgt * ((1.0 - f) * t.specular_at(&self.settings, k, tau) + f * t.specular_at(&self.settings, k + 1, tau));
+            sp += wgt
+                * ((1.0 - f) * t.specular_at(&self.settings, k, tau) + f * t.specular_at(&self.settings, k + 1, tau));
         }
         (d, sp)
     }
@@ -273,7 +320,12 @@ impl PixelTable {
         let f = idx - k as f64;
         let (a, b) = (self.stats[k], self.stats[k + 1]);
         let l = |x: f64, y: f64| x + f * (y - x);
-        LobeStats { near: l(a.near, b.near), sum: l(a.sum, b.sum), mu: l(a.mu, b.mu), sigma: l(a.sigma, b.sigma) }
+        LobeStats {
+            near: l(a.near, b.near),
+            sum: l(a.sum, b.sum),
+            mu: l(a.mu, b.mu),
+            sigma: l(a.sigma, b.sigma),
+        }
     }
 }
 
