@@ -30,15 +30,28 @@ pub fn score_materials(truth: &Maps, fit: &Maps, ids: &[u16], names: &[String]) 
         if pix.is_empty() {
             continue;
         }
-        let valid: Vec<usize> = pix.iter().copied().filter(|&k| crate::maps::mask::is_valid(fit.mask[k])).collect();
+        let valid: Vec<usize> = pix
+            .iter()
+            .copied()
+            .filter(|&k| crate::maps::mask::is_valid(fit.mask[k]))
+            .collect();
         let (t, f) = (&truth.material, &fit.material);
         let mut ed: Vec<f64> = valid
             .iter()
-            .map(|&k| (0..3).map(|c| (f.rho_d[k][c] - t.rho_d[k][c]).abs() as f64).sum::<f64>() / 3.0)
+            .map(|&k| {
+                (0..3)
+                    .map(|c| (f.rho_d[k][c] - t.rho_d[k][c]).abs() as f64)
+                    .sum::<f64>()
+                    / 3.0
+            })
             .collect();
         let ts = |k: usize| t.rho_s[k].iter().map(|&v| v as f64).sum::<f64>();
         let fs = |k: usize| f.rho_s[k].iter().map(|&v| v as f64).sum::<f64>();
-        let mut es: Vec<f64> = valid.iter().filter(|&&k| ts(k) > 0.0).map(|&k| (fs(k) - ts(k)).abs() / ts(k)).collect();
+        let mut es: Vec<f64> = valid
+            .iter()
+            .filter(|&&k| ts(k) > 0.0)
+            .map(|&k| (fs(k) - ts(k)).abs() / ts(k))
+            .collect();
         let mut ea: Vec<f64> = valid
             .iter()
             .filter(|&&k| ts(k) > 0.0 && t.alpha[k] > 0.0)
@@ -65,7 +78,10 @@ pub fn novel_lights() -> Vec<PointLight> {
         .iter()
         .map(|p| {
             let pos = crate::Vec3::new(p[0], p[1], p[2]);
-            PointLight { position_mm: pos, intensity: [pos.norm_squared(); 3] }
+            PointLight {
+                position_mm: pos,
+                intensity: [pos.norm_squared(); 3],
+            }
         })
         .collect()
 }

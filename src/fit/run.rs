@@ -48,7 +48,7 @@ pub struct FitReport {
     pub valid_pixels: usize,
     pub total_pixels: usize,
     /// Pixels with each mask bit set.
-    pub mask_counts: Vec<(String, usize)>,
+    pub mask_counts: std::collections::BTreeMap<String, usize>,
     pub seconds_tables: f64,
     pub seconds_frames: f64,
     pub seconds_fit: f64,

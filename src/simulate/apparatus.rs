@@ -115,6 +115,7 @@ pub struct Simulated {
     /// Material id per pixel (u16::MAX: outside the object).
     pub material_id: Vec<u16>,
     pub material_names: Vec<String>,
+    pub materials: Vec<super::NamedMaterial>,
 }
 
 struct PixelSetup {
@@ -291,6 +292,7 @@ pub fn simulate(
         truth,
         material_id,
         material_names: mats.iter().map(|m| m.name.to_string()).collect(),
+        materials: mats.to_vec(),
     })
 }
 

@@ -9,6 +9,7 @@
 
 pub mod apparatus;
 pub mod target;
+pub mod truth;
 pub mod tube;
 
 pub use apparatus::{simulate, SimSettings, Simulated};

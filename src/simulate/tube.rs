@@ -102,8 +102,16 @@ pub fn radiance(p: &Vec3, n: &Vec3, wo: &Vec3, alpha: f64, tube: &TubePose, st: 
     let step = (p1 - p0) / st.scan as f64;
     let margin = 1.5 * 0.5 * (g_max + step);
     let limit = 4.5 * alpha.max(1e-3); // exp(−4.5²) ≈ 2e−9 of the peak
-    let cos_thresh = if limit.atan() + margin < std::f64::consts::FRAC_PI_2 { (limit.atan() + margin).cos() } else { -1.0 };
-    let edges = [e1, e1 * g_max.cos() + e2 * g_max.sin(), e1 * g_max.cos() - e2 * g_max.sin()];
+    let cos_thresh = if limit.atan() + margin < std::f64::consts::FRAC_PI_2 {
+        (limit.atan() + margin).cos()
+    } else {
+        -1.0
+    };
+    let edges = [
+        e1,
+        e1 * g_max.cos() + e2 * g_max.sin(),
+        e1 * g_max.cos() - e2 * g_max.sin(),
+    ];
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for k in 0..=st.scan {
         let psi = p0 + k as f64 * step;
@@ -185,26 +193,6 @@ mod tests {
                 "z={z} α={alpha}: specular {s} vs {}",
                 s2[0]
             );
-        }
-    }
-}
-#[cfg(test)]
-mod timing {
-    use super::*;
-    #[test]
-    fn time_radiance() {
-        let p = Vec3::new(3.0, 0.0, 2.0);
-        let n = Vec3::y();
-        let wo = Vec3::new(0.05, 55f64.to_radians().cos(), 55f64.to_radians().sin()).normalize();
-        for &alpha in &[0.01, 0.05, 0.3] {
-            let t = std::time::Instant::now();
-            let mut acc = 0.0;
-            let mut cnt = 0;
-            for k in 0..390 {
-                let pose = TubePose { centre_mm: Vec3::new(0.0, 60.0, -250.0 + k as f64), axis: Vec3::x(), radius_mm: 5.0, length_mm: 500.0 };
-                for _ in 0..20 { acc += radiance(&p, &n, &wo, alpha, &pose, &Strata::default()).1; cnt += 1; }
-            }
-            eprintln!("alpha {alpha}: {:.2} us per call {acc}", t.elapsed().as_secs_f64() * 1e6 / cnt as f64);
         }
     }
 }

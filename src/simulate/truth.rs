@@ -1,0 +1,37 @@
+//! The ground-truth folder of a simulated capture (never read by the fitter): the true maps in
+//! the maps format, the material of each pixel (`material_id.png`, 8-bit, 255 = no object) and a
+//! legend (`truth.toml`).
+
+use super::Simulated;
+use crate::maps::io::write_maps;
+use crate::{LlsError, Result};
+use std::path::Path;
+
+/// Writes the truth of `sim` into the existing folder `dir`.
+pub fn write_truth(dir: &Path, sim: &Simulated) -> Result<()> {
+    write_maps(dir, &sim.truth)?;
+    let (w, h) = (sim.camera.width(), sim.camera.height());
+    let ids: Vec<u8> = sim
+        .material_id
+        .iter()
+        .map(|&i| if i == u16::MAX { 255 } else { i.min(254) as u8 })
+        .collect();
+    let img = image::GrayImage::from_raw(w as u32, h as u32, ids).expect("size matches");
+    let path = dir.join("material_id.png");
+    let tmp = crate::atomic::temp_sibling(&path);
+    img.save_with_format(&tmp, image::ImageFormat::Png)
+        .map_err(|e| LlsError::Image {
+            file: path.clone(),
+            problem: e.to_string(),
+        })?;
+    std::fs::rename(&tmp, &path).map_err(|e| LlsError::io(&path, e))?;
+    let mut legend = String::from("# Materials of the simulated target: id = index in this list\n");
+    for (i, m) in sim.materials.iter().enumerate() {
+        let mm = &m.material;
+        legend += &format!(
+            "[[material]]\nid = {i}\nname = \"{}\"\nrho_d = {:?}\nrho_s = {:?}\nalpha = {}\nscored = {}\n\n",
+            m.name, mm.rho_d, mm.rho_s, mm.alpha, m.scored
+        );
+    }
+    crate::atomic::write_file(&dir.join("truth.toml"), legend.as_bytes())
+}
