@@ -95,7 +95,7 @@ enum Command {
     Render {
         maps: PathBuf,
         /// X,Y,Z in mm (optionally ,I or ,R,G,B); repeat for several lights.
-        #[arg(long = "point-light", required = true, allow_negative_numbers = true)]
+        #[arg(long = "point-light", required = true, allow_hyphen_values = true)]
         point_light: Vec<String>,
         #[arg(long)]
         out: PathBuf,
