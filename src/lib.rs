@@ -8,6 +8,8 @@
 //!
 //! Read `ARCHITECTURE.md` at the repository root for the bird's-eye view.
 #![forbid(unsafe_code)]
+// Per-channel numeric code indexes several arrays with one channel index; iterator forms read worse.
+#![allow(clippy::needless_range_loop)]
 
 pub mod atomic;
 pub mod brdf;

@@ -17,9 +17,19 @@ fn check(c: &common::Case, tol_rho_d: f64, tol_rho_s: f64, tol_alpha: f64) {
         if !named.scored {
             continue;
         }
-        assert!(m.valid_fraction > 0.95, "{}: only {:.0}% valid", m.name, 100.0 * m.valid_fraction);
+        assert!(
+            m.valid_fraction > 0.95,
+            "{}: only {:.0}% valid",
+            m.name,
+            100.0 * m.valid_fraction
+        );
         assert!(m.rho_d_abs_err <= tol_rho_d, "{}: |Δρ_d| = {}", m.name, m.rho_d_abs_err);
-        assert!(m.rho_s_rel_err <= tol_rho_s, "{}: Δρ_s/ρ_s = {}", m.name, m.rho_s_rel_err);
+        assert!(
+            m.rho_s_rel_err <= tol_rho_s,
+            "{}: Δρ_s/ρ_s = {}",
+            m.name,
+            m.rho_s_rel_err
+        );
         assert!(m.alpha_rel_err <= tol_alpha, "{}: Δα/α = {}", m.name, m.alpha_rel_err);
     }
 }
@@ -53,7 +63,11 @@ fn calibration_strips_are_handled() {
     let m = &c.fit.maps;
     let strip: Vec<usize> = (0..ids.len()).filter(|&k| ids[k] == 0).collect();
     let diffuse_only = strip.iter().filter(|&&k| m.mask[k] & mask::NO_SPECULAR != 0).count();
-    assert!(diffuse_only as f64 > 0.95 * strip.len() as f64, "{diffuse_only} of {}", strip.len());
+    assert!(
+        diffuse_only as f64 > 0.95 * strip.len() as f64,
+        "{diffuse_only} of {}",
+        strip.len()
+    );
     let spec: Vec<usize> = (0..ids.len()).filter(|&k| ids[k] == 1).collect();
     let clipped = spec.iter().filter(|&&k| m.mask[k] & mask::CLIPPED != 0).count();
     assert!(clipped as f64 > 0.95 * spec.len() as f64, "{clipped} of {}", spec.len());
@@ -64,7 +78,10 @@ fn calibration_strips_are_handled() {
 fn residual_is_small_on_clean_data() {
     let c = common::clean();
     let m = &c.fit.maps;
-    let mut r: Vec<f64> = (0..m.mask.len()).filter(|&k| m.mask[k] == 0).map(|k| m.residual[k] as f64).collect();
+    let mut r: Vec<f64> = (0..m.mask.len())
+        .filter(|&k| m.mask[k] == 0)
+        .map(|k| m.residual[k] as f64)
+        .collect();
     let med = lls::metrics::median(&mut r);
     // Diffuse peaks are ρ_d·D(0) ≈ 0.03–0.6 × D(0) ≈ 0.08; a good fit leaves well under 1e-3.
     assert!(med < 1e-3, "median residual {med}");

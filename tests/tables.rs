@@ -6,9 +6,17 @@ use lls::tables::{ReflectanceTable, TableSettings};
 use lls::Vec3;
 
 fn setup(length_mm: f64) -> (Camera, LightRig, Pass) {
-    let k = Intrinsics { width: 160, height: 120, focal_px: 914.0, principal_point_px: [80.0, 60.0] };
+    let k = Intrinsics {
+        width: 160,
+        height: 120,
+        focal_px: 914.0,
+        principal_point_px: [80.0, 60.0],
+    };
     let cam = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
-    let rig = LightRig { tube_length_mm: length_mm, ..LightRig::default() };
+    let rig = LightRig {
+        tube_length_mm: length_mm,
+        ..LightRig::default()
+    };
     let pass = Pass {
         name: "p".into(),
         beta_rad: 0.0,
@@ -71,7 +79,11 @@ fn lobe_deviation_is_monotonic_in_alpha() {
     let t = ReflectanceTable::render(&g, &rig, &pass, &s);
     for k in 1..s.alphas.len() {
         if s.alphas[k] <= 0.4 {
-            assert!(t.stats[k].sigma > t.stats[k - 1].sigma, "σ not rising at α = {}", s.alphas[k]);
+            assert!(
+                t.stats[k].sigma > t.stats[k - 1].sigma,
+                "σ not rising at α = {}",
+                s.alphas[k]
+            );
         }
     }
     // The mirror-angle lobe of a shiny surface is centred near t = 1.

@@ -172,7 +172,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let mut scale = [0.0; 3];
     for c in 0..3 {
         scale[c] = crate::metrics::median(&mut per_channel[c]);
-        if !(scale[c] > 0.0) {
+        if scale[c].is_nan() || scale[c] <= 0.0 {
             return Err(LlsError::manifest(
                 capture.root.join(crate::capture::MANIFEST_NAME),
                 "calibration.diffuse_strip.region_px",

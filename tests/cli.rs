@@ -1,0 +1,257 @@
+//! The `lls` command line as a user runs it: a small simulated capture through `simulate`, `fit`,
+//! `render`, `trace` and `table`, and bad input that must fail with a message naming the file and
+//! field, writing nothing.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+fn lls(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_lls")).args(args).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    (out.status.success(), text)
+}
+
+/// A 40×30 capture simulated once through the CLI; tests copy it before breaking it.
+fn base() -> &'static PathBuf {
+    static B: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &B.get_or_init(|| {
+        let d = tempfile::tempdir().unwrap();
+        let scan = d.path().join("scan");
+        let (ok, text) = lls(&[
+            "simulate",
+            "--target",
+            "test-card",
+            "--out",
+            scan.to_str().unwrap(),
+            "--size",
+            "40x30",
+            "--step",
+            "2",
+        ]);
+        assert!(ok, "{text}");
+        assert!(d.path().join("scan-truth").join("rho_d.exr").exists());
+        (d, scan)
+    })
+    .1
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let t = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &t);
+        } else {
+            std::fs::copy(e.path(), t).unwrap();
+        }
+    }
+}
+
+fn scratch() -> (tempfile::TempDir, PathBuf) {
+    let d = tempfile::tempdir().unwrap();
+    let scan = d.path().join("scan");
+    copy_dir(base(), &scan);
+    (d, scan)
+}
+
+fn edit_manifest(scan: &Path, from: &str, to: &str) {
+    let p = scan.join("capture.toml");
+    let s = std::fs::read_to_string(&p).unwrap();
+    assert!(s.contains(from), "manifest lacks {from:?}");
+    std::fs::write(&p, s.replacen(from, to, 1)).unwrap();
+}
+
+/// Runs `fit` on a broken capture: it must fail, mention every `needles`, and write nothing.
+fn fit_fails(scan: &Path, needles: &[&str]) {
+    let out = scan.parent().unwrap().join("maps");
+    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!ok, "fit succeeded on bad input");
+    for n in needles {
+        assert!(text.contains(n), "message lacks {n:?}: {text}");
+    }
+    assert!(!text.contains("panicked"), "{text}");
+    assert!(!out.exists(), "output written despite the error");
+    let litter: Vec<_> = std::fs::read_dir(scan.parent().unwrap())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(litter.is_empty(), "temporary files left behind");
+}
+
+#[test]
+fn full_cli_round_trip() {
+    let (d, scan) = scratch();
+    let maps = d.path().join("maps");
+    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", maps.to_str().unwrap()]);
+    assert!(ok, "{text}");
+    for f in [
+        "rho_d.exr",
+        "rho_s.exr",
+        "alpha.exr",
+        "residual.exr",
+        "mask.exr",
+        "maps.toml",
+        "fit.toml",
+        "rho_d.png",
+    ] {
+        assert!(maps.join(f).exists(), "{f} missing");
+    }
+    // Refuses to overwrite without --force, then overwrites with it.
+    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", maps.to_str().unwrap()]);
+    assert!(!ok && text.contains("already exists"), "{text}");
+    let (ok, text) = lls(&[
+        "fit",
+        scan.to_str().unwrap(),
+        "--out",
+        maps.to_str().unwrap(),
+        "--force",
+    ]);
+    assert!(ok, "{text}");
+    let img = d.path().join("relit.png");
+    let (ok, text) = lls(&[
+        "render",
+        maps.to_str().unwrap(),
+        "--point-light",
+        "-100,150,50",
+        "--point-light",
+        "80,120,-40,2000",
+        "--out",
+        img.to_str().unwrap(),
+    ]);
+    assert!(ok, "{text}");
+    assert_eq!(image::open(&img).unwrap().width(), 40);
+    let exr = d.path().join("relit.exr");
+    let (ok, text) = lls(&[
+        "render",
+        maps.to_str().unwrap(),
+        "--point-light",
+        "0,200,0",
+        "--out",
+        exr.to_str().unwrap(),
+    ]);
+    assert!(ok, "{text}");
+    let svg = d.path().join("trace.svg");
+    let (ok, text) = lls(&[
+        "trace",
+        scan.to_str().unwrap(),
+        "--maps",
+        maps.to_str().unwrap(),
+        "--pixel",
+        "20,15",
+        "--out",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(ok, "{text}");
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+    let png = d.path().join("table.png");
+    let (ok, text) = lls(&["table", scan.to_str().unwrap(), "--out", png.to_str().unwrap()]);
+    assert!(ok, "{text}");
+    assert!(image::open(&png).is_ok());
+    // A pixel outside the image is a clear error.
+    let (ok, text) = lls(&[
+        "trace",
+        scan.to_str().unwrap(),
+        "--maps",
+        maps.to_str().unwrap(),
+        "--pixel",
+        "99,15",
+        "--out",
+        d.path().join("t2.svg").to_str().unwrap(),
+    ]);
+    assert!(!ok && text.contains("outside"), "{text}");
+}
+
+#[test]
+fn missing_frame_is_named() {
+    let (_d, scan) = scratch();
+    std::fs::remove_file(scan.join("pass0/frame_0007.png")).unwrap();
+    fit_fails(&scan, &["frame_0007.png", "frame 7", "not found"]);
+}
+
+#[test]
+fn unreadable_frame_is_named() {
+    let (_d, scan) = scratch();
+    std::fs::write(scan.join("pass0/frame_0011.png"), b"this is not a PNG").unwrap();
+    fit_fails(&scan, &["frame_0011.png", "frame 11", "decode"]);
+}
+
+#[test]
+fn frame_of_wrong_size_is_named() {
+    let (_d, scan) = scratch();
+    image::RgbImage::new(41, 30)
+        .save(scan.join("pass0/frame_0003.png"))
+        .unwrap();
+    fit_fails(&scan, &["frame_0003.png", "expected 40×30", "41×30"]);
+}
+
+#[test]
+fn missing_manifest_field_is_named() {
+    let (_d, scan) = scratch();
+    edit_manifest(&scan, "laser_offset_mm", "# laser_offset_mm");
+    fit_fails(&scan, &["capture.toml", "laser_offset_mm"]);
+}
+
+#[test]
+fn out_of_range_field_is_named() {
+    let (_d, scan) = scratch();
+    edit_manifest(&scan, "beta_deg = 0.0", "beta_deg = 90.0");
+    fit_fails(&scan, &["capture.toml", "pass[0].beta_deg", "±45"]);
+}
+
+#[test]
+fn wrong_unit_is_caught() {
+    // The light height given in metres instead of millimetres.
+    let (_d, scan) = scratch();
+    edit_manifest(&scan, "height_mm = 60.0", "height_mm = 0.06");
+    fit_fails(&scan, &["capture.toml", "light.height_mm", "mm"]);
+}
+
+#[test]
+fn calibration_region_outside_image_is_named() {
+    let (_d, scan) = scratch();
+    let p = scan.join("capture.toml");
+    let s = std::fs::read_to_string(&p).unwrap();
+    let start = s.find("region_px = [").unwrap();
+    let end = start + s[start..].find(']').unwrap() + 1;
+    std::fs::write(&p, format!("{}region_px = [30, 5, 20, 10]{}", &s[..start], &s[end..])).unwrap();
+    fit_fails(
+        &scan,
+        &[
+            "capture.toml",
+            "calibration.diffuse_strip.region_px",
+            "outside the 40×30 image",
+        ],
+    );
+}
+
+#[test]
+fn malformed_manifest_is_named() {
+    let (_d, scan) = scratch();
+    std::fs::write(scan.join("capture.toml"), "format = \"lls-capture\"\nversion = [").unwrap();
+    fit_fails(&scan, &["capture.toml", "parse"]);
+}
+
+#[test]
+fn bad_flags_are_rejected() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("s");
+    let (ok, text) = lls(&["simulate", "--out", out.to_str().unwrap(), "--size", "40by30"]);
+    assert!(!ok && text.contains("--size"), "{text}");
+    let (ok, text) = lls(&["simulate", "--out", out.to_str().unwrap(), "--format", "gif"]);
+    assert!(!ok && text.contains("--format"), "{text}");
+    let (ok, text) = lls(&["simulate", "--out", out.to_str().unwrap(), "--noise=-1"]);
+    assert!(!ok && text.contains("noise"), "{text}");
+    assert!(!out.exists());
+    let (ok, text) = lls(&[
+        "render",
+        d.path().to_str().unwrap(),
+        "--point-light",
+        "1,2",
+        "--out",
+        d.path().join("x.png").to_str().unwrap(),
+    ]);
+    assert!(!ok && !text.contains("panicked"), "{text}");
+}
