@@ -87,7 +87,9 @@ pub fn run_demo(
         log(&format!("{}: fitting", case.name));
         let capture = Capture::load(&scan)?;
         let stage = format!("{}: fit", case.name);
-        let fit = fit_capture(&capture, &FitSettings::default(), &|d, n| progress(&stage, d, n))?;
+        let mut fit = fit_capture(&capture, &FitSettings::default(), &|d, n| progress(&stage, d, n))?;
+        // Record where the capture will live once the demo folder is moved into place.
+        fit.maps.source = out.join(case.name).join("scan").display().to_string();
         write_maps(&maps_dir, &fit.maps)?;
         write_fit_report(&maps_dir, &fit.report)?;
         let lights = novel_lights();
@@ -122,7 +124,7 @@ pub fn run_demo(
 
 /// Writes a fit's report as `fit.toml` into a maps folder (read back by `lls trace`).
 pub fn write_fit_report(maps_dir: &Path, report: &FitReport) -> Result<()> {
-    let text = toml::to_string_pretty(report).map_err(|e| crate::LlsError::setting("report", e.to_string()))?;
+    let text = toml::to_string(report).map_err(|e| crate::LlsError::setting("report", e.to_string()))?;
     crate::atomic::write_file(&maps_dir.join("fit.toml"), text.as_bytes())
 }
 

@@ -53,6 +53,10 @@ enum Command {
         /// Gantry step between frames, mm.
         #[arg(long, default_value_t = 1.0)]
         step: f64,
+        /// Frames per pass (default: just enough for every pixel's window; fewer leaves some
+        /// pixels masked as "window outside pass").
+        #[arg(long)]
+        frames: Option<usize>,
         /// Light mounting angle β in degrees; repeat for several passes.
         #[arg(long, allow_negative_numbers = true)]
         beta: Vec<f64>,
@@ -208,6 +212,7 @@ fn run(cli: Cli) -> Result<()> {
             fov,
             tilt,
             step,
+            frames,
             beta,
             noise,
             read_noise,
@@ -234,6 +239,7 @@ fn run(cli: Cli) -> Result<()> {
                 fov_deg: fov,
                 tilt_deg: tilt,
                 step_mm: step,
+                frames,
                 betas_deg: if beta.is_empty() { vec![0.0] } else { beta },
                 noise_rel: noise,
                 read_noise,

@@ -255,3 +255,34 @@ fn bad_flags_are_rejected() {
     ]);
     assert!(!ok && !text.contains("panicked"), "{text}");
 }
+
+/// A sweep too short for some pixels: those are masked "window outside pass", never silently
+/// fitted as valid.
+#[test]
+fn short_sweep_masks_pixels_outside_the_pass() {
+    let d = tempfile::tempdir().unwrap();
+    let scan = d.path().join("short");
+    let maps = d.path().join("maps");
+    let (ok, text) = lls(&[
+        "simulate",
+        "--out",
+        scan.to_str().unwrap(),
+        "--size",
+        "40x30",
+        "--step",
+        "2",
+        "--frames",
+        "170",
+    ]);
+    assert!(ok, "{text}");
+    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", maps.to_str().unwrap()]);
+    assert!(ok, "{text}");
+    assert!(text.contains("window outside pass"), "{text}");
+    let m = lls::maps::io::read_maps(&maps).unwrap();
+    let outside = m
+        .mask
+        .iter()
+        .filter(|&&b| b & lls::maps::mask::OUTSIDE_PASS != 0)
+        .count();
+    assert!(outside > 0 && outside < m.mask.len(), "{outside} of {}", m.mask.len());
+}

@@ -236,8 +236,7 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
         camera: ManifestCamera::from_camera(&maps.camera),
     };
     let path = dir.join(MANIFEST);
-    let text =
-        toml::to_string_pretty(&manifest).map_err(|e| maps_err(&path, format!("cannot serialise manifest: {e}")))?;
+    let text = toml::to_string(&manifest).map_err(|e| maps_err(&path, format!("cannot serialise manifest: {e}")))?;
     crate::atomic::write_file(&path, text.as_bytes())
 }
 
@@ -247,7 +246,10 @@ fn units() -> BTreeMap<String, String> {
         ("rho_s", "linear Ward specular coefficient of eq. 1, unitless"),
         ("alpha", "Ward roughness, unitless (slope)"),
         ("residual", "RMS fit residual, unit-irradiance reflectance"),
-        ("mask", "validity bits, 0 = valid"),
+        (
+            "mask",
+            "validity bits: 1 clipped, 2 window outside pass, 4 no signal, 8 diffuse only (still valid), 16 no surface",
+        ),
         ("displacement", "mm above the xz plane"),
         ("normal", "unit vector, world frame (x, y, z)"),
         ("translucency", "linear translucency rho_trans, unitless"),

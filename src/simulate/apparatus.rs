@@ -28,6 +28,8 @@ pub struct SimSettings {
     pub step_mm: f64,
     /// One pass per mounting angle β, degrees.
     pub betas_deg: Vec<f64>,
+    /// Frames per pass; None sweeps just far enough for every pixel's whole window.
+    pub frames: Option<usize>,
     /// Linear value of a ρ_d = 1 surface at t_d in the image centre.
     pub exposure: f64,
     /// Photon-like noise: standard deviation as a fraction of the linear value.
@@ -51,6 +53,7 @@ impl Default for SimSettings {
             rig: LightRig::default(),
             step_mm: 1.0,
             betas_deg: vec![0.0],
+            frames: None,
             exposure: 0.7,
             noise_rel: 0.0,
             read_noise: 0.0,
@@ -86,6 +89,12 @@ impl SimSettings {
         }
         if !(self.noise_rel >= 0.0 && self.noise_rel < 1.0 && self.read_noise >= 0.0 && self.read_noise < 1.0) {
             return bad("noise", "noise levels must lie in [0, 1)".into());
+        }
+        if matches!(self.frames, Some(n) if !(3..=100_000).contains(&n)) {
+            return bad(
+                "frames",
+                format!("expected 3 to 100000 frames, found {:?}", self.frames),
+            );
         }
         if !(self.exposure > 0.0 && self.exposure <= 10.0) {
             return bad("exposure", format!("expected (0, 10], found {}", self.exposure));
@@ -186,7 +195,7 @@ pub fn simulate(
             start = start.min(sq - delta.abs() - 3.0 * s.step_mm);
             end = end.max(sp + (0.35 * delta.abs()).max(s.rig.laser_offset_mm + 10.0) + 3.0 * s.step_mm);
         }
-        let count = ((end - start) / s.step_mm).ceil() as usize + 1;
+        let count = s.frames.unwrap_or(((end - start) / s.step_mm).ceil() as usize + 1);
         let dir_name = format!("pass{pi}");
         let folder = scan_dir.join(&dir_name);
         std::fs::create_dir_all(&folder).map_err(|e| LlsError::io(&folder, e))?;
@@ -260,7 +269,7 @@ pub fn simulate(
             },
         },
     };
-    let text = toml::to_string_pretty(&manifest).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
+    let text = toml::to_string(&manifest).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
     let header = format!(
         "# lls capture, simulated from the built-in target `{}`\n",
         target.name()
