@@ -107,7 +107,7 @@ pub fn run_demo(
         reports.push(CaseReport {
             name: case.name.to_string(),
             description: case.description.to_string(),
-            frames: fit.report.frames,
+            frames: fit.report.frames.iter().sum(),
             scores,
             psnr_db,
             fit: fit.report,

@@ -32,9 +32,15 @@ enum Command {
     },
     /// Render a capture folder with the virtual apparatus.
     Simulate {
-        /// Built-in target.
+        /// Built-in target: test-card or manuscript.
         #[arg(long, default_value = "test-card")]
         target: String,
+        /// Render the laser line into the frames (default: on for the manuscript).
+        #[arg(long)]
+        laser: Option<bool>,
+        /// Also photograph the backlit object and the empty light box (default: on for the manuscript).
+        #[arg(long)]
+        backlight: Option<bool>,
         /// Capture folder to write.
         #[arg(long)]
         out: PathBuf,
@@ -86,9 +92,12 @@ enum Command {
         scan: PathBuf,
         #[arg(long)]
         out: PathBuf,
-        /// Which pass to fit (index in the manifest).
-        #[arg(long, default_value_t = 0)]
-        pass: usize,
+        /// Fit only this pass (index in the manifest); default: all passes.
+        #[arg(long)]
+        pass: Option<usize>,
+        /// Refit iterations with the recovered normals (§7.3); 0 disables.
+        #[arg(long, default_value_t = 1)]
+        refit: usize,
         /// Anchor grid of reflectance tables, CxR.
         #[arg(long, default_value = "4x4")]
         grid: String,
@@ -206,6 +215,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Simulate {
             target,
+            laser,
+            backlight,
             out,
             truth,
             size,
@@ -222,9 +233,11 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             force,
         } => {
-            if target != "test-card" {
-                bail!("--target: unknown target {target:?}; built-in targets: test-card");
-            }
+            let (tgt, relief): (Box<dyn lls::simulate::Target>, bool) = match target.as_str() {
+                "test-card" => (Box::new(lls::simulate::TestCard::default()), false),
+                "manuscript" => (Box::new(lls::simulate::Manuscript::default()), true),
+                other => bail!("--target: unknown target {other:?}; built-in targets: test-card, manuscript"),
+            };
             let (w, h) = parse_pair(&size, "size", 'x')?;
             let format = FrameFormat::parse(&format)
                 .with_context(|| format!("--format: expected png8, png16, tiff16, jpeg or exr, found {format:?}"))?;
@@ -247,6 +260,8 @@ fn run(cli: Cli) -> Result<()> {
                 response,
                 exposure,
                 seed,
+                laser: laser.unwrap_or(relief),
+                backlight: backlight.unwrap_or(relief),
                 ..Default::default()
             };
             settings.validate()?;
@@ -258,7 +273,7 @@ fn run(cli: Cli) -> Result<()> {
             let scan_dir = OutputDir::create(&out, force)?;
             let truth_dir = OutputDir::create(&truth, force)?;
             let pb = bar(&mp, 0, "simulate");
-            let sim = lls::simulate::simulate(&lls::simulate::TestCard::default(), &settings, scan_dir.path(), &|d| {
+            let sim = lls::simulate::simulate(tgt.as_ref(), &settings, scan_dir.path(), &|d| {
                 pb.set_length(pb.length().unwrap_or(0).max(d));
                 pb.set_position(d);
             })?;
@@ -272,6 +287,7 @@ fn run(cli: Cli) -> Result<()> {
             scan,
             out,
             pass,
+            refit,
             grid,
             force,
         } => {
@@ -283,6 +299,7 @@ fn run(cli: Cli) -> Result<()> {
             let dir = OutputDir::create(&out, force)?;
             let mut settings = lls::fit::FitSettings {
                 pass,
+                refit_iterations: refit,
                 ..Default::default()
             };
             settings.tables.grid = (gw, gh);
@@ -293,12 +310,15 @@ fn run(cli: Cli) -> Result<()> {
             })?;
             pb.finish_and_clear();
             lls::maps::io::write_maps(dir.path(), &fit.maps)?;
+            if fit.maps.displacement_mm.is_some() {
+                lls::maps::mesh::write_ply(&dir.path().join("surface.ply"), &fit.maps)?;
+            }
             lls::demo::write_fit_report(dir.path(), &fit.report)?;
             let path = dir.commit()?;
             let r = &fit.report;
             println!(
-                "Fitted pass {} ({} frames): {} of {} pixels valid; calibration scale {:.4}, {:.4}, {:.4} from {} strip pixels.",
-                r.pass, r.frames, r.valid_pixels, r.total_pixels, r.scale[0], r.scale[1], r.scale[2], r.strip_pixels
+                "Fitted pass(es) {} ({:?} frames): {} of {} pixels valid; calibration scale {:.4}, {:.4}, {:.4} from {} strip pixels; normals: {}.",
+                r.passes.join(", "), r.frames, r.valid_pixels, r.total_pixels, r.scale[0], r.scale[1], r.scale[2], r.strip_pixels, r.normals
             );
             for (name, n) in &r.mask_counts {
                 if *n > 0 {

@@ -53,6 +53,25 @@ pub struct Capture {
     /// Linear value at or above which a sample counts as clipped (default: 0.995 × the response's
     /// largest value).
     pub clip_linear: f64,
+    /// The laser line, when the frames show it (§7.1).
+    pub laser: Option<LaserSpec>,
+    /// Backlit and light-box frames (§8).
+    pub translucency: Option<TranslucencyFrames>,
+}
+
+/// The laser line seen in the frames.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LaserSpec {
+    /// 0 red, 1 green, 2 blue.
+    pub channel: usize,
+    pub max_relief_mm: f64,
+}
+
+/// The two photographs of §8.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TranslucencyFrames {
+    pub backlit: PathBuf,
+    pub lightbox: PathBuf,
 }
 
 // ---------------------------------------------------------------- raw TOML schema
@@ -67,6 +86,31 @@ pub struct RawManifest {
     #[serde(rename = "pass")]
     pub passes: Vec<RawPass>,
     pub calibration: RawCalibration,
+    /// The laser line of §3/§7.1, when the frames show it.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub laser: Option<RawLaser>,
+    /// The backlit and empty light-box photographs of §8.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub translucency: Option<RawTranslucency>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLaser {
+    /// Colour channel the laser shows in: "red", "green" or "blue".
+    pub channel: String,
+    /// Largest height of the object above the light box, mm (bounds the laser search; default 10).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub max_relief_mm: Option<f64>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawTranslucency {
+    /// The object lit from behind by the light box (tube and laser off).
+    pub backlit: String,
+    /// The light box alone, object removed, same exposure.
+    pub lightbox: String,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -244,8 +288,38 @@ impl Capture {
                 ));
             }
         }
+        let laser = match &raw.laser {
+            None => None,
+            Some(l) => {
+                let channel = match l.channel.as_str() {
+                    "red" => 0,
+                    "green" => 1,
+                    "blue" => 2,
+                    other => {
+                        return Err(err(
+                            "laser.channel",
+                            format!("expected \"red\", \"green\" or \"blue\", found {other:?}"),
+                        ))
+                    }
+                };
+                let max_relief_mm = l.max_relief_mm.unwrap_or(10.0);
+                if !(max_relief_mm.is_finite() && (0.1..=100.0).contains(&max_relief_mm)) {
+                    return Err(err(
+                        "laser.max_relief_mm",
+                        format!("expected 0.1 to 100 mm, found {max_relief_mm}"),
+                    ));
+                }
+                Some(LaserSpec { channel, max_relief_mm })
+            }
+        };
+        let translucency = raw.translucency.as_ref().map(|t| TranslucencyFrames {
+            backlit: root.join(&t.backlit),
+            lightbox: root.join(&t.lightbox),
+        });
         Ok(Capture {
             root: root.to_path_buf(),
+            laser,
+            translucency,
             camera,
             response,
             rig,

@@ -12,5 +12,5 @@ pub mod response;
 
 pub use camera::{Camera, Intrinsics};
 pub use light::{LightRig, Pass};
-pub use manifest::{Capture, DiffuseStrip, PixelRect, MANIFEST_NAME};
+pub use manifest::{Capture, DiffuseStrip, LaserSpec, PixelRect, TranslucencyFrames, MANIFEST_NAME};
 pub use response::Response;

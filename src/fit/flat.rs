@@ -32,6 +32,8 @@ pub struct PixelFit {
     pub alpha: f64,
     /// Fractional index of α in the table (for evaluating the model); NaN without a lobe.
     pub alpha_index: f64,
+    /// Mean τ of the diffuse-subtracted specular lobe, channels added (eq. 2; §7.2 uses it).
+    pub mu: f64,
     pub flags: u32,
 }
 
@@ -54,7 +56,18 @@ impl Default for EstimatorSettings {
 
 /// Fits one pixel.
 pub fn fit_pixel(obs: &Observation, table: &PixelTable, alphas: &[f64], s: &EstimatorSettings) -> PixelFit {
-    let d = &table.diffuse;
+    fit_pixel_with_diffuse(obs, table, &table.diffuse, alphas, s)
+}
+
+/// Fits one pixel with the given diffuse lobe (the refit of §7.3 passes D′ for the pixel's normal).
+pub fn fit_pixel_with_diffuse(
+    obs: &Observation,
+    table: &PixelTable,
+    diffuse: &crate::tables::table::DiffuseStats,
+    alphas: &[f64],
+    s: &EstimatorSettings,
+) -> PixelFit {
+    let d = diffuse;
     let mut fit = PixelFit {
         alpha_index: f64::NAN,
         ..Default::default()
@@ -77,6 +90,7 @@ pub fn fit_pixel(obs: &Observation, table: &PixelTable, alphas: &[f64], s: &Esti
             }
         }
         let total = m[0];
+        fit.mu = if total > 0.0 { m[1] / total } else { f64::NAN };
         let sigma = if total > 0.0 {
             let mu = m[1] / total;
             (m[2] / total - mu * mu).max(0.0).sqrt()

@@ -7,6 +7,8 @@
 
 pub mod accumulate;
 pub mod flat;
+pub mod laser;
 pub mod run;
+pub mod surface;
 
 pub use run::{fit_capture, FitOutput, FitReport, FitSettings};

@@ -7,6 +7,7 @@
 //! `j * width + i` for pixel (i, j), aligned with the capture's camera.
 
 pub mod io;
+pub mod mesh;
 
 use crate::capture::Camera;
 
@@ -23,8 +24,11 @@ pub mod mask {
     pub const NO_SPECULAR: u32 = 8;
     /// The camera ray misses the surface.
     pub const NO_SURFACE: u32 = 16;
+    /// The laser line was never seen clearly at this pixel (§7.1): its displacement was filled
+    /// in from its neighbours, so its geometry (and everything fitted with it) is uncertain.
+    pub const NO_LASER: u32 = 32;
     /// The bits that make a pixel's estimate untrustworthy.
-    pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE;
+    pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER;
 
     /// Whether a pixel with mask `m` holds a trustworthy estimate.
     pub fn is_valid(m: u32) -> bool {
@@ -40,6 +44,7 @@ pub mod mask {
             (NO_SIGNAL, "no signal"),
             (NO_SPECULAR, "diffuse only"),
             (NO_SURFACE, "no surface"),
+            (NO_LASER, "no laser"),
         ] {
             if m & bit != 0 {
                 v.push(name);

@@ -4,7 +4,9 @@ use super::target::{Material, Target, GEL};
 use super::tube::{radiance, Strata, TubePose};
 use crate::capture::frames::{write_encoded, FrameFormat};
 use crate::capture::light::across_dir;
-use crate::capture::manifest::{raw_camera, RawCalibration, RawLight, RawManifest, RawPass, RawStrip, FORMAT_VERSION};
+use crate::capture::manifest::{
+    raw_camera, RawCalibration, RawLaser, RawLight, RawManifest, RawPass, RawStrip, RawTranslucency, FORMAT_VERSION,
+};
 use crate::capture::{Camera, Intrinsics, LightRig, PixelRect, Response};
 use crate::maps::{Maps, MaterialMaps};
 use crate::{LlsError, Result, Vec3};
@@ -40,6 +42,16 @@ pub struct SimSettings {
     pub response: Response,
     pub seed: u64,
     pub strata: Strata,
+    /// Render the red laser line (§3, §7.1) into the frames.
+    pub laser: bool,
+    /// Laser line profile: standard deviation across the line, mm (slightly defocused).
+    pub laser_sigma_mm: f64,
+    /// Linear red value the laser adds on a ρ_d = 1 surface at the line's centre.
+    pub laser_gain: f64,
+    /// Also photograph the object backlit by the light box, and the empty light box (§8).
+    pub backlight: bool,
+    /// Linear value of the empty light box at the image centre.
+    pub lightbox_level: f64,
 }
 
 impl Default for SimSettings {
@@ -61,6 +73,11 @@ impl Default for SimSettings {
             response: Response::Linear,
             seed: 1,
             strata: Strata::default(),
+            laser: false,
+            laser_sigma_mm: 0.6,
+            laser_gain: 0.6,
+            backlight: false,
+            lightbox_level: 0.8,
         }
     }
 }
@@ -129,8 +146,46 @@ pub struct Simulated {
 
 struct PixelSetup {
     p: Vec3,
+    n: Vec3,
     wo: Vec3,
     mat: Material,
+    trans: [f64; 3],
+}
+
+/// Where the ray through (u, v) meets the target's height field: march down from above the
+/// highest point in small height steps, then bisect the crossing.
+fn surface_point(cam: &Camera, target: &dyn Target, u: f64, v: f64) -> Option<Vec3> {
+    let top = target.max_height_mm();
+    if top <= 0.0 {
+        return cam.point_on_plane(u, v, 0.0);
+    }
+    let d = cam.ray_dir(u, v);
+    let o = cam.position_mm;
+    let at = |y: f64| o + d * ((y - o.y) / d.y);
+    let above = |y: f64| {
+        let p = at(y);
+        p.y - target.height_mm(p.x, p.z)
+    };
+    let step = 0.02;
+    let mut y_hi = top + 0.1;
+    while y_hi > -1.0 {
+        let y_lo = y_hi - step;
+        if above(y_lo) <= 0.0 {
+            let (mut a, mut b) = (y_lo, y_hi); // above(a) ≤ 0 < above(b)
+            for _ in 0..40 {
+                let m = 0.5 * (a + b);
+                if above(m) <= 0.0 {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            let p = at(0.5 * (a + b));
+            return Some(Vec3::new(p.x, target.height_mm(p.x, p.z), p.z));
+        }
+        y_hi = y_lo;
+    }
+    None
 }
 
 /// Renders the capture of `target` into `scan_dir` (frames + `capture.toml`), which must exist,
@@ -150,23 +205,26 @@ pub fn simulate(
     let mut material_id = Vec::with_capacity(w * h);
     for j in 0..h {
         for i in 0..w {
-            let p = cam.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, 0.0).ok_or_else(|| {
+            let p = surface_point(&cam, target, i as f64 + 0.5, j as f64 + 0.5).ok_or_else(|| {
                 LlsError::setting("tilt", "the camera's view does not meet the light box".to_string())
             })?;
             let id = target.material_id(p.x, p.z);
             material_id.push(id.map_or(u16::MAX, |i| i as u16));
             setup.push(PixelSetup {
                 p,
+                n: super::target::height_normal(target, p.x, p.z),
                 wo: cam.dir_to_camera(&p),
-                mat: id.map_or(GEL, |i| mats[i].material),
+                mat: target.material_at(p.x, p.z).unwrap_or(GEL),
+                trans: target.translucency(p.x, p.z),
             });
         }
     }
 
     // Light scale: a ρ_d = 1 point in the image centre reads `exposure` at t_d.
     let centre = cam.point_on_plane(0.5 * w as f64, 0.5 * h as f64, 0.0).unwrap();
-    let pose_at = |beta: f64, s_along: f64| TubePose {
-        centre_mm: across_dir(beta) * s_along + Vec3::new(0.0, s.rig.height_mm, 0.0),
+    // The gantry moves the tube's centre along +z whatever its mounting angle β (§3).
+    let pose_at = |beta: f64, z_centre: f64| TubePose {
+        centre_mm: Vec3::new(0.0, s.rig.height_mm, z_centre),
         axis: crate::capture::light::axis_dir(beta),
         radius_mm: s.rig.radius_mm(),
         length_mm: s.rig.tube_length_mm,
@@ -186,14 +244,18 @@ pub fn simulate(
         let beta = beta_deg.to_radians();
         let nrm = across_dir(beta);
         // The sweep covers every pixel's window t_m ± Δ, the near-diffuse window and the laser.
+        // z of the tube's centre when its axis passes over a point X: X.z + X.x tan β; the laser
+        // plane (d behind the axis) crosses X when the centre is at (X·n̂ + d) / cos β.
+        let z_over = |x: &Vec3| x.z + x.x * beta.tan();
         let (mut start, mut end) = (f64::INFINITY, f64::NEG_INFINITY);
         for px in &setup {
-            let r = Vec3::new(-px.wo.x, px.wo.y, -px.wo.z);
-            let q = px.p + r * (s.rig.height_mm / r.y);
-            let (sp, sq) = (px.p.dot(&nrm), q.dot(&nrm));
-            let delta = sp - sq;
-            start = start.min(sq - delta.abs() - 3.0 * s.step_mm);
-            end = end.max(sp + (0.35 * delta.abs()).max(s.rig.laser_offset_mm + 10.0) + 3.0 * s.step_mm);
+            let r = px.n * (2.0 * px.n.dot(&px.wo)) - px.wo;
+            let q = px.p + r * ((s.rig.height_mm - px.p.y) / r.y.max(1e-3));
+            let (zp, zq) = (z_over(&px.p), z_over(&q));
+            let delta = (zp - zq).abs();
+            let z_laser = (px.p.dot(&nrm) + s.rig.laser_offset_mm) / beta.cos();
+            start = start.min(zq - delta - 3.0 * s.step_mm);
+            end = end.max((zp + 0.35 * delta).max(z_laser + 10.0) + 3.0 * s.step_mm);
         }
         let count = s.frames.unwrap_or(((end - start) / s.step_mm).ceil() as usize + 1);
         let dir_name = format!("pass{pi}");
@@ -210,10 +272,20 @@ pub fn simulate(
             );
             let unit = Normal::new(0.0, 1.0).unwrap();
             let mut values = vec![0f32; w * h * 3];
+            let laser_s = pose.centre_mm.dot(&nrm) - s.rig.laser_offset_mm;
             for (idx, px) in setup.iter().enumerate() {
-                let (dg, sg) = radiance(&px.p, &Vec3::y(), &px.wo, px.mat.alpha, &pose, &s.strata);
+                let (dg, sg) = radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &s.strata);
+                let laser = if s.laser {
+                    let off = px.p.dot(&nrm) - laser_s;
+                    s.laser_gain * px.mat.rho_d[0] * (-0.5 * (off / s.laser_sigma_mm).powi(2)).exp()
+                } else {
+                    0.0
+                };
                 for c in 0..3 {
                     let mut v = scale * (px.mat.rho_d[c] * dg + px.mat.rho_s[c] * sg);
+                    if c == 0 {
+                        v += laser;
+                    }
                     if s.noise_rel > 0.0 || s.read_noise > 0.0 {
                         let sd = ((s.noise_rel * v).powi(2) + s.read_noise.powi(2)).sqrt();
                         v += sd * unit.sample(&mut rng);
@@ -239,10 +311,49 @@ pub fn simulate(
             frame_count: Some(count),
             first_index: None,
             light_positions_mm: None,
-            light_start_mm: Some([nrm.x * start, nrm.z * start]),
-            light_step_mm: Some([nrm.x * s.step_mm, nrm.z * s.step_mm]),
+            light_start_mm: Some([0.0, start]),
+            light_step_mm: Some([0.0, s.step_mm]),
         });
     }
+
+    let translucency = if s.backlight {
+        // §8: the light box lit behind the object, then alone; its brightness falls off a little
+        // towards its edges, which the division removes.
+        let mut rng = rand::rngs::StdRng::seed_from_u64(s.seed ^ 0xB0C5);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let mut back = vec![0f32; w * h * 3];
+        let mut empty = vec![0f32; w * h * 3];
+        for (idx, px) in setup.iter().enumerate() {
+            let level = s.lightbox_level * (1.0 - 0.15 * ((px.p.x / 120.0).powi(2) + (px.p.z / 100.0).powi(2)));
+            for c in 0..3 {
+                let mut pair = [level * px.trans[c], level];
+                for v in pair.iter_mut() {
+                    if s.noise_rel > 0.0 || s.read_noise > 0.0 {
+                        let sd = ((s.noise_rel * *v).powi(2) + s.read_noise.powi(2)).sqrt();
+                        *v += sd * unit.sample(&mut rng);
+                    }
+                    *v = v.max(0.0);
+                    if s.format != FrameFormat::Exr {
+                        *v = s.response.to_encoded(*v);
+                    }
+                }
+                back[3 * idx + c] = pair[0] as f32;
+                empty[3 * idx + c] = pair[1] as f32;
+            }
+        }
+        let (b, e) = (
+            format!("backlit.{}", s.format.extension()),
+            format!("lightbox.{}", s.format.extension()),
+        );
+        write_encoded(&scan_dir.join(&b), w, h, &back, s.format)?;
+        write_encoded(&scan_dir.join(&e), w, h, &empty, s.format)?;
+        Some(RawTranslucency {
+            backlit: b,
+            lightbox: e,
+        })
+    } else {
+        None
+    };
 
     let cal = target.calibration_material();
     let region = strip_region(&material_id, w, h, cal as u16).ok_or_else(|| {
@@ -268,6 +379,11 @@ pub fn simulate(
                 rho: mats[cal].material.rho_d,
             },
         },
+        laser: s.laser.then(|| RawLaser {
+            channel: "red".into(),
+            max_relief_mm: Some((target.max_height_mm() + 2.0).max(5.0)),
+        }),
+        translucency,
     };
     let text = toml::to_string(&manifest).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
     let header = format!(
@@ -285,13 +401,21 @@ pub fn simulate(
         material.rho_s[k] = px.mat.rho_s.map(|v| v as f32);
         material.alpha[k] = px.mat.alpha as f32;
     }
+    let relief = target.max_height_mm() > 0.0;
     let truth = Maps {
         material,
         residual: vec![0.0; w * h],
         mask: vec![0; w * h],
-        displacement_mm: None,
-        normal: None,
-        translucency: None,
+        displacement_mm: relief.then(|| setup.iter().map(|px| px.p.y as f32).collect()),
+        normal: relief.then(|| {
+            setup
+                .iter()
+                .map(|px| [px.n.x as f32, px.n.y as f32, px.n.z as f32])
+                .collect()
+        }),
+        translucency: s
+            .backlight
+            .then(|| setup.iter().map(|px| px.trans.map(|v| v as f32)).collect()),
         camera: cam.clone(),
         source: format!("ground truth of simulated `{}`", target.name()),
     };

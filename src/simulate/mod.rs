@@ -8,9 +8,11 @@
 //! non-flat issue), and inter-reflections are ignored.
 
 pub mod apparatus;
+pub mod manuscript;
 pub mod target;
 pub mod truth;
 pub mod tube;
 
 pub use apparatus::{simulate, SimSettings, Simulated};
+pub use manuscript::Manuscript;
 pub use target::{Material, NamedMaterial, Target, TestCard};

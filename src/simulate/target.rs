@@ -34,6 +34,31 @@ pub trait Target: Sync {
     fn material_id(&self, x_mm: f64, z_mm: f64) -> Option<usize>;
     /// Index of the material used as the diffuse calibration strip, and its ρ_standard.
     fn calibration_material(&self) -> usize;
+    /// Height of the surface above the light box at (x, z), mm (flat objects: 0).
+    fn height_mm(&self, _x_mm: f64, _z_mm: f64) -> f64 {
+        0.0
+    }
+    /// Largest height of the surface, mm (bounds the ray march).
+    fn max_height_mm(&self) -> f64 {
+        0.0
+    }
+    /// Diffuse transmission ρ_trans per channel at (x, z) (§8; opaque objects: 0).
+    fn translucency(&self, _x_mm: f64, _z_mm: f64) -> [f64; 3] {
+        [0.0; 3]
+    }
+    /// Material at (x, z) including any spatial variation within a material (default: the
+    /// material's constants).
+    fn material_at(&self, x_mm: f64, z_mm: f64) -> Option<Material> {
+        self.material_id(x_mm, z_mm).map(|i| self.materials()[i].material)
+    }
+}
+
+/// Unit surface normal of a target's height field at (x, z), by central differences.
+pub fn height_normal(t: &dyn Target, x: f64, z: f64) -> crate::Vec3 {
+    let e = 0.02;
+    let dhdx = (t.height_mm(x + e, z) - t.height_mm(x - e, z)) / (2.0 * e);
+    let dhdz = (t.height_mm(x, z + e) - t.height_mm(x, z - e)) / (2.0 * e);
+    crate::Vec3::new(-dhdx, 1.0, -dhdz).normalize()
 }
 
 /// The light box under its dark gel (§3: albedo < 0.07), where no object lies.

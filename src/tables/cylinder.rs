@@ -134,6 +134,12 @@ pub fn diffuse_radiance(samples: &[DirSample], n: &Vec3) -> f64 {
     samples.iter().map(|s| s.wi.dot(n).max(0.0) * s.d_omega).sum::<f64>() * std::f64::consts::FRAC_1_PI
 }
 
+/// The vector (1/π) ∫ ω_i dω over the tube: the Lambertian lobe for any normal n̂ is n̂·V while
+/// the whole tube lies above the tangent plane (used for the refit's diffuse lobes, §7.3).
+pub fn diffuse_vector(samples: &[DirSample]) -> Vec3 {
+    samples.iter().fold(Vec3::zeros(), |acc, s| acc + s.wi * s.d_omega) * std::f64::consts::FRAC_1_PI
+}
+
 /// S_α for one tube position and each α in `alphas`: ∫ f_spec(ρ_s = 1) cos θ_i dω.
 pub fn specular_radiance(samples: &[DirSample], n: &Vec3, wo: &Vec3, alphas: &[f64], out: &mut [f64]) {
     out.iter_mut().for_each(|v| *v = 0.0);

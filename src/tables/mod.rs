@@ -13,6 +13,7 @@
 //! bilinearly per pixel ([`TableSet`]).
 
 pub mod cylinder;
+pub mod normal;
 pub mod table;
 
 pub use table::{LobeStats, PixelTable, ReflectanceTable, TableSet, TableSettings};

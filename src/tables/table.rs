@@ -7,7 +7,7 @@
 //! extended so that a rough lobe's tail at t_d is accounted for, see `fit::flat`).
 //! All integrals are in τ units (dτ), so a trace's sums over frames are divided by |Δ|.
 
-use super::cylinder::{diffuse_radiance, specular_radiance, tube_samples, Quadrature, Tube};
+use super::cylinder::{diffuse_radiance, diffuse_vector, specular_radiance, tube_samples, Quadrature, Tube};
 use crate::capture::{Camera, LightRig, Pass};
 use crate::registration::{register, PixelGeometry};
 use crate::Vec3;
@@ -79,6 +79,8 @@ pub struct DiffuseStats {
 #[derive(Clone, Debug)]
 pub struct ReflectanceTable {
     pub diffuse: Vec<f64>,
+    /// Integrals of the diffuse vector V (x, y, z components): D for normal n̂ is n̂·V (§7.3).
+    pub diffuse_vec_stats: [DiffuseStats; 3],
     /// `specular[k][i]` = S_{α_k}(τ_i).
     pub specular: Vec<Vec<f64>>,
     pub diffuse_stats: DiffuseStats,
@@ -101,6 +103,7 @@ impl ReflectanceTable {
     pub fn render(g: &PixelGeometry, rig: &LightRig, pass: &Pass, s: &TableSettings) -> Self {
         let na = s.alphas.len();
         let mut diffuse = vec![0.0; s.tau_count];
+        let mut dvec = vec![vec![0.0; s.tau_count]; 3];
         let mut specular = vec![vec![0.0; s.tau_count]; na];
         let mut buf = vec![0.0; na];
         for i in 0..s.tau_count {
@@ -113,6 +116,10 @@ impl ReflectanceTable {
             };
             let samples = tube_samples(&g.p_mm, &tube, &s.quadrature);
             diffuse[i] = diffuse_radiance(&samples, &g.normal);
+            let v = diffuse_vector(&samples);
+            for c in 0..3 {
+                dvec[c][i] = v[c];
+            }
             specular_radiance(&samples, &g.normal, &g.wo, &s.alphas, &mut buf);
             for k in 0..na {
                 specular[k][i] = buf[k];
@@ -124,15 +131,13 @@ impl ReflectanceTable {
             s.index_of(-s.near_half_width),
             s.index_of(s.near_half_width),
         );
-        let diffuse_stats = DiffuseStats {
-            near: trapz(&diffuse, s, ia, ib, 0),
-            m: [
-                trapz(&diffuse, s, i0, i2, 0),
-                trapz(&diffuse, s, i0, i2, 1),
-                trapz(&diffuse, s, i0, i2, 2),
-            ],
-            at_td: diffuse[i0],
+        let dstats = |f: &[f64]| DiffuseStats {
+            near: trapz(f, s, ia, ib, 0),
+            m: [trapz(f, s, i0, i2, 0), trapz(f, s, i0, i2, 1), trapz(f, s, i0, i2, 2)],
+            at_td: f[i0],
         };
+        let diffuse_stats = dstats(&diffuse);
+        let diffuse_vec_stats = [dstats(&dvec[0]), dstats(&dvec[1]), dstats(&dvec[2])];
         let stats = specular
             .iter()
             .map(|sp| {
@@ -149,6 +154,7 @@ impl ReflectanceTable {
             .collect();
         Self {
             diffuse,
+            diffuse_vec_stats,
             specular,
             diffuse_stats,
             stats,
@@ -190,6 +196,8 @@ pub struct TableSet {
 #[derive(Clone, Debug)]
 pub struct PixelTable {
     pub diffuse: DiffuseStats,
+    /// Diffuse-vector integrals (see [`ReflectanceTable::diffuse_vec_stats`]).
+    pub diffuse_vec: [DiffuseStats; 3],
     pub stats: Vec<LobeStats>,
     /// The four anchors and their bilinear weights (for evaluating lobes at any τ).
     pub corners: [(usize, f64); 4],
@@ -255,6 +263,7 @@ impl TableSet {
         let corners = self.corners(u, v);
         let na = self.settings.alphas.len();
         let mut d = DiffuseStats::default();
+        let mut dv = [DiffuseStats::default(); 3];
         let mut stats = vec![LobeStats::default(); na];
         for &(a, wgt) in &corners {
             if wgt == 0.0 {
@@ -266,6 +275,13 @@ impl TableSet {
             for k in 0..3 {
                 d.m[k] += wgt * t.diffuse_stats.m[k];
             }
+            for (o, v) in dv.iter_mut().zip(&t.diffuse_vec_stats) {
+                o.near += wgt * v.near;
+                o.at_td += wgt * v.at_td;
+                for k in 0..3 {
+                    o.m[k] += wgt * v.m[k];
+                }
+            }
             for (o, s) in stats.iter_mut().zip(&t.stats) {
                 o.near += wgt * s.near;
                 o.sum += wgt * s.sum;
@@ -275,6 +291,7 @@ impl TableSet {
         }
         PixelTable {
             diffuse: d,
+            diffuse_vec: dv,
             stats,
             corners,
         }
@@ -299,6 +316,20 @@ impl TableSet {
 }
 
 impl PixelTable {
+    /// The diffuse-lobe integrals for surface normal `n` (§7.3's D′ for that normal).
+    pub fn diffuse_for_normal(&self, n: &Vec3) -> DiffuseStats {
+        let v = &self.diffuse_vec;
+        let mut d = DiffuseStats::default();
+        for c in 0..3 {
+            d.near += n[c] * v[c].near;
+            d.at_td += n[c] * v[c].at_td;
+            for k in 0..3 {
+                d.m[k] += n[c] * v[c].m[k];
+            }
+        }
+        d
+    }
+
     /// Fractional α index whose lobe has deviation `sigma` (σ(α) rises with α). None when σ is
     /// above the table's range; clamps to the first entry below it.
     pub fn alpha_index_for_sigma(&self, sigma: f64) -> Option<f64> {

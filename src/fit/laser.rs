@@ -1,0 +1,218 @@
+//! Displacement from the laser line (paper §7.1, Fig. 8).
+//!
+//! The laser projects a vertical plane of light a fixed distance d behind the tube's axis. For
+//! each pixel we look for the frame at which the laser crosses its surface point: the trace's
+//! laser channel minus the mean of the other two (the tube's white light gives a smooth
+//! difference, the laser a sharp peak), with its median over the search window removed as a
+//! baseline. The peak is located with sub-frame accuracy by a parabola through the logarithms of
+//! the three samples around the maximum (exact for the slightly defocused, Gaussian line; plain
+//! parabola when a sample is not positive). The camera ray meets the laser plane at that time in
+//! P, whose height is the displacement. The search window per pixel spans the crossing times of
+//! heights from −1 mm to `max_relief_mm`, so each frame is only looked at where it can matter.
+//!
+//! A pixel where no clear peak is found (peak below 6 robust standard deviations of the window or
+//! below an absolute floor) is masked `NO_LASER` and given the median displacement of its valid
+//! neighbours (0 if none), so normals from the displacement stay defined.
+
+use crate::capture::frames::LinearFrame;
+use crate::capture::{Camera, LaserSpec, LightRig, Pass};
+use crate::Vec3;
+
+/// Per-pixel laser search state.
+#[derive(Clone, Debug)]
+pub struct LaserScan {
+    width: usize,
+    /// First frame of each pixel's window (None: the ray misses the plane) and window length.
+    starts: Vec<Option<usize>>,
+    len: usize,
+    /// `values[p * len + k]`: laser-minus-others at frame start + k.
+    values: Vec<f32>,
+    channel: usize,
+}
+
+/// The laser crossing frame of a point `p`: the tube's axis offset along n̂ equals p·n̂ + d.
+pub fn laser_frame(pass: &Pass, rig: &LightRig, p: &Vec3) -> Option<f64> {
+    let shifted = p + pass.across_dir() * rig.laser_offset_mm;
+    pass.frame_at_offset(&shifted, true)
+}
+
+impl LaserScan {
+    pub fn new(camera: &Camera, rig: &LightRig, pass: &Pass, spec: &LaserSpec) -> Self {
+        let (w, h) = (camera.width(), camera.height());
+        let mut ranges = Vec::with_capacity(w * h);
+        let mut len = 0usize;
+        for j in 0..h {
+            for i in 0..w {
+                let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
+                let r = camera
+                    .point_on_plane(u, v, -1.0)
+                    .zip(camera.point_on_plane(u, v, spec.max_relief_mm));
+                let range = r.and_then(|(lo, hi)| {
+                    let (a, b) = (laser_frame(pass, rig, &lo)?, laser_frame(pass, rig, &hi)?);
+                    Some((a.min(b) - 3.0, a.max(b) + 3.0))
+                });
+                if let Some((a, b)) = range {
+                    len = len.max((b.ceil() - a.floor()) as usize + 1);
+                }
+                ranges.push(range);
+            }
+        }
+        let len = len.clamp(1, 256);
+        let n = pass.frame_count() as f64;
+        let starts = ranges
+            .iter()
+            .map(|r| r.and_then(|(a, _)| (a < n).then(|| a.floor().max(0.0) as usize)))
+            .collect();
+        Self {
+            width: w,
+            starts,
+            len,
+            values: vec![f32::NAN; w * h * len],
+            channel: spec.channel,
+        }
+    }
+
+    /// Adds frame `f`, in parallel over rows.
+    pub fn add_frame(&mut self, f: usize, frame: &LinearFrame) {
+        use rayon::prelude::*;
+        let (w, len, ch) = (self.width, self.len, self.channel);
+        let starts = &self.starts;
+        self.values.par_chunks_mut(w * len).enumerate().for_each(|(j, row)| {
+            for i in 0..w {
+                let Some(s) = starts[j * w + i] else { continue };
+                if f < s || f >= s + len {
+                    continue;
+                }
+                let px = frame.pixel(i, j);
+                let others: f32 = (0..3).filter(|&c| c != ch).map(|c| px[c]).sum::<f32>() * 0.5;
+                row[i * len + f - s] = px[ch] - others;
+            }
+        });
+    }
+
+    /// Which of the pass's `n` frames any pixel's laser window needs.
+    pub fn wanted_frames(&self, n: usize) -> Vec<bool> {
+        let mut diff = vec![0i64; n + 1];
+        for &s in self.starts.iter().flatten() {
+            if s < n {
+                diff[s] += 1;
+                diff[(s + self.len).min(n)] -= 1;
+            }
+        }
+        let mut run = 0;
+        (0..n)
+            .map(|f| {
+                run += diff[f];
+                run > 0
+            })
+            .collect()
+    }
+
+    /// The fractional laser frame of pixel `k`, or None when no clear peak was seen.
+    pub fn peak(&self, k: usize) -> Option<f64> {
+        let s = self.starts[k]?;
+        let vals: Vec<f32> = self.values[k * self.len..(k + 1) * self.len].to_vec();
+        let finite: Vec<f32> = vals.iter().copied().filter(|v| v.is_finite()).collect();
+        if finite.len() < 5 {
+            return None;
+        }
+        let mut sorted = finite.clone();
+        sorted.sort_by(|a, b| a.total_cmp(b));
+        let med = sorted[sorted.len() / 2];
+        let mut dev: Vec<f32> = finite.iter().map(|v| (v - med).abs()).collect();
+        dev.sort_by(|a, b| a.total_cmp(b));
+        let robust_sd = 1.4826 * dev[dev.len() / 2];
+        let (imax, vmax) = vals
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_finite())
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, &v)| (i, v - med))?;
+        if vmax < 6.0 * robust_sd || vmax < 0.004 || imax == 0 || imax + 1 >= vals.len() {
+            return None;
+        }
+        let (a, b, c) = (vals[imax - 1] - med, vmax, vals[imax + 1] - med);
+        if !(a.is_finite() && c.is_finite()) {
+            return None;
+        }
+        let off = if a > 0.0 && c > 0.0 {
+            let (la, lb, lc) = (a.ln(), b.ln(), c.ln());
+            let den = la - 2.0 * lb + lc;
+            if den < 0.0 {
+                0.5 * (la - lc) / den
+            } else {
+                0.0
+            }
+        } else {
+            let den = a - 2.0 * b + c;
+            if den < 0.0 {
+                0.5 * (a - c) / den
+            } else {
+                0.0
+            }
+        };
+        Some(s as f64 + imax as f64 + (off as f64).clamp(-0.5, 0.5))
+    }
+}
+
+/// The surface point where the ray through (u, v) meets the laser plane at fractional frame `t`.
+pub fn point_from_laser(camera: &Camera, rig: &LightRig, pass: &Pass, u: f64, v: f64, t: f64) -> Option<Vec3> {
+    let n = pass.across_dir();
+    let c = pass.light_centre_mm(t, rig.height_mm);
+    let k = c.dot(&n) - rig.laser_offset_mm;
+    let dir = camera.ray_dir(u, v);
+    let den = dir.dot(&n);
+    if den.abs() < 1e-9 {
+        return None;
+    }
+    let s = (k - camera.position_mm.dot(&n)) / den;
+    (s > 0.0).then(|| camera.position_mm + dir * s)
+}
+
+/// Fills masked displacements with the median of valid neighbours within `radius` pixels.
+pub fn fill_missing(d: &mut [f32], valid: &[bool], w: usize, h: usize, radius: usize) {
+    let src = d.to_vec();
+    for j in 0..h {
+        for i in 0..w {
+            let k = j * w + i;
+            if valid[k] {
+                continue;
+            }
+            let mut near = Vec::new();
+            for jj in j.saturating_sub(radius)..(j + radius + 1).min(h) {
+                for ii in i.saturating_sub(radius)..(i + radius + 1).min(w) {
+                    if valid[jj * w + ii] {
+                        near.push(src[jj * w + ii]);
+                    }
+                }
+            }
+            near.sort_by(|a, b| a.total_cmp(b));
+            d[k] = near.get(near.len() / 2).copied().unwrap_or(0.0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_parabola_finds_gaussian_peak_exactly() {
+        let mut scan = LaserScan {
+            width: 1,
+            starts: vec![Some(10)],
+            len: 20,
+            values: vec![0.0; 20],
+            channel: 0,
+        };
+        let centre = 19.37;
+        for k in 0..20 {
+            let f = 10.0 + k as f64;
+            scan.values[k] = 0.01 + (0.5 * (-0.5 * ((f - centre) / 0.7).powi(2)).exp()) as f32;
+        }
+        let t = scan.peak(0).unwrap();
+        assert!((t - centre).abs() < 0.02, "{t}");
+        scan.values.iter_mut().for_each(|v| *v = 0.01);
+        assert!(scan.peak(0).is_none());
+    }
+}

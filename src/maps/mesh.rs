@@ -1,0 +1,101 @@
+//! The displaced surface as a triangle mesh (PLY), to inspect in any 3D viewer (paper §7.1: the
+//! displacement map "provides a geometric model of the object").
+//!
+//! One vertex per pixel at its surface point (world millimetres, y up), coloured with ρ_d in
+//! sRGB; two triangles per 2×2 block of pixels that all see the surface. Binary little-endian
+//! PLY, written by hand (the format is a short header and packed records).
+
+use super::Maps;
+use crate::Result;
+use std::path::Path;
+
+/// Writes `maps`' displaced surface to `path` atomically.
+pub fn write_ply(path: &Path, maps: &Maps) -> Result<()> {
+    let (w, h) = (maps.width(), maps.height());
+    let pts: Vec<Option<crate::Vec3>> = (0..w * h).map(|k| maps.surface_point(k % w, k / w)).collect();
+    let mut index = vec![u32::MAX; w * h];
+    let mut verts = Vec::new();
+    for (k, p) in pts.iter().enumerate() {
+        if let Some(p) = p {
+            index[k] = verts.len() as u32;
+            verts.push((*p, maps.material.rho_d[k]));
+        }
+    }
+    let mut faces = Vec::new();
+    for j in 0..h.saturating_sub(1) {
+        for i in 0..w.saturating_sub(1) {
+            let (a, b, c, d) = (
+                index[j * w + i],
+                index[j * w + i + 1],
+                index[(j + 1) * w + i],
+                index[(j + 1) * w + i + 1],
+            );
+            if [a, b, c, d].iter().all(|&v| v != u32::MAX) {
+                faces.push([a, c, b]);
+                faces.push([b, c, d]);
+            }
+        }
+    }
+    let mut out = format!(
+        "ply\nformat binary_little_endian 1.0\ncomment lls displaced surface, millimetres, world frame (y up)\n\
+         element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         property uchar red\nproperty uchar green\nproperty uchar blue\n\
+         element face {}\nproperty list uchar uint vertex_indices\nend_header\n",
+        verts.len(),
+        faces.len()
+    )
+    .into_bytes();
+    for (p, c) in &verts {
+        for v in [p.x as f32, p.y as f32, p.z as f32] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for &ch in c {
+            out.push((crate::capture::response::linear_to_srgb(ch as f64) * 255.0).round() as u8);
+        }
+    }
+    for f in &faces {
+        out.push(3);
+        for &v in f {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    crate::atomic::write_file(path, &out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::{Camera, Intrinsics};
+    use crate::maps::MaterialMaps;
+
+    #[test]
+    fn writes_a_valid_header_and_counts() {
+        let k = Intrinsics {
+            width: 4,
+            height: 3,
+            focal_px: 30.0,
+            principal_point_px: [2.0, 1.5],
+        };
+        let maps = Maps {
+            material: MaterialMaps::new(4, 3),
+            residual: vec![0.0; 12],
+            mask: vec![0; 12],
+            displacement_mm: Some(vec![0.5; 12]),
+            normal: None,
+            translucency: None,
+            camera: Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
+            source: String::new(),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("s.ply");
+        write_ply(&p, &maps).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        let text = String::from_utf8_lossy(&bytes[..200]);
+        assert!(
+            text.contains("element vertex 12") && text.contains("element face 12"),
+            "{text}"
+        );
+        let header_len = text.find("end_header\n").unwrap() + 11;
+        assert_eq!(bytes.len(), header_len + 12 * 15 + 12 * 13);
+    }
+}

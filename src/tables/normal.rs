@@ -1,0 +1,154 @@
+//! Reflectance tables for perturbed surface normals (paper §7.2, Fig. 9).
+//!
+//! For each pass, tables are rendered with the normal tilted by ±δ about z (x component ±sin δ)
+//! and about x (z component ±sin δ), keeping the registration (t_d, t_m) of the untilted
+//! surface. Their lobe means give the linear model of §7.2,
+//! μ(Δx, Δz) ≈ μ₀ + Δx (μ_x+ − μ_x−)/(2 sin δ) + Δz (μ_z+ − μ_z−)/(2 sin δ),
+//! per α and per anchor pixel (interpolated per pixel like the main tables). Deviation from the
+//! paper: every pass gets tables rendered for its own β instead of mirroring the +15° tables,
+//! and μ₀ is the untilted table's mean rather than the average of the four.
+
+use super::table::{ReflectanceTable, TableSettings};
+use crate::capture::{Camera, LightRig, Pass};
+use crate::registration::{register, PixelGeometry};
+use crate::Vec3;
+use rayon::prelude::*;
+
+/// Lobe-mean sensitivities at the anchors of one pass.
+#[derive(Clone, Debug)]
+pub struct NormalTables {
+    pub settings: TableSettings,
+    /// Tilt δ, radians.
+    pub delta_rad: f64,
+    /// Per anchor, per α: (μ₀, ∂μ/∂n_x, ∂μ/∂n_z).
+    anchors: Vec<Vec<[f64; 3]>>,
+    width: f64,
+    height: f64,
+}
+
+impl NormalTables {
+    /// Renders the perturbed tables on the plane y = `height_mm` (δ = 5° as in the paper).
+    pub fn render(camera: &Camera, rig: &LightRig, pass: &Pass, height_mm: f64, delta_deg: f64) -> Option<Self> {
+        let settings = TableSettings {
+            alphas: (0..=24).map(|k| 0.02 + 0.02 * k as f64).collect(),
+            tau_step: 0.01,
+            tau_count: 271,
+            grid: (3, 3),
+            ..TableSettings::default()
+        };
+        let (gw, gh) = settings.grid;
+        let (w, h) = (camera.width() as f64, camera.height() as f64);
+        let geoms: Option<Vec<PixelGeometry>> = (0..gh)
+            .flat_map(|j| (0..gw).map(move |i| (i, j)))
+            .map(|(i, j)| {
+                let (u, v) = (w * i as f64 / (gw - 1) as f64, h * j as f64 / (gh - 1) as f64);
+                register(camera, rig, pass, u, v, height_mm, Vec3::y())
+            })
+            .collect();
+        let geoms = geoms?;
+        let d = delta_deg.to_radians();
+        let (s, c) = d.sin_cos();
+        let normals = [
+            Vec3::y(),
+            Vec3::new(s, c, 0.0),
+            Vec3::new(-s, c, 0.0),
+            Vec3::new(0.0, c, s),
+            Vec3::new(0.0, c, -s),
+        ];
+        let anchors = geoms
+            .par_iter()
+            .map(|g| {
+                let mus: Vec<Vec<f64>> = normals
+                    .iter()
+                    .map(|n| {
+                        let gn = PixelGeometry { normal: *n, ..*g };
+                        ReflectanceTable::render(&gn, rig, pass, &settings)
+                            .stats
+                            .iter()
+                            .map(|st| st.mu)
+                            .collect()
+                    })
+                    .collect();
+                (0..settings.alphas.len())
+                    .map(|k| {
+                        [
+                            mus[0][k],
+                            (mus[1][k] - mus[2][k]) / (2.0 * s),
+                            (mus[3][k] - mus[4][k]) / (2.0 * s),
+                        ]
+                    })
+                    .collect()
+            })
+            .collect();
+        Some(Self {
+            settings,
+            delta_rad: d,
+            anchors,
+            width: w,
+            height: h,
+        })
+    }
+
+    /// (μ₀, ∂μ/∂n_x, ∂μ/∂n_z) at image point (u, v) for roughness `alpha`.
+    pub fn model(&self, u: f64, v: f64, alpha: f64) -> [f64; 3] {
+        let (gw, gh) = self.settings.grid;
+        let fx = (u / self.width * (gw - 1) as f64).clamp(0.0, (gw - 1) as f64);
+        let fy = (v / self.height * (gh - 1) as f64).clamp(0.0, (gh - 1) as f64);
+        let (ix, iy) = ((fx.floor() as usize).min(gw - 2), (fy.floor() as usize).min(gh - 2));
+        let (tx, ty) = (fx - ix as f64, fy - iy as f64);
+        let ai = crate::inspect::alpha_index(&self.settings.alphas, alpha);
+        let k = (ai.floor() as usize).min(self.settings.alphas.len() - 2);
+        let fa = ai - k as f64;
+        let mut out = [0.0; 3];
+        for (di, dj, wgt) in [
+            (0, 0, (1.0 - tx) * (1.0 - ty)),
+            (1, 0, tx * (1.0 - ty)),
+            (0, 1, (1.0 - tx) * ty),
+            (1, 1, tx * ty),
+        ] {
+            let a = &self.anchors[(iy + dj) * gw + ix + di];
+            for c in 0..3 {
+                out[c] += wgt * (a[k][c] * (1.0 - fa) + a[k + 1][c] * fa);
+            }
+        }
+        out
+    }
+}
+
+/// Solves the 2×2 system of §7.2 for the normal's x and z components from the lobe means of two
+/// passes, each with its model (μ₀, ∂μ/∂n_x, ∂μ/∂n_z). None when the system is singular
+/// (e.g. two passes at the same β).
+pub fn solve_normal(mu: [f64; 2], model: [[f64; 3]; 2]) -> Option<Vec3> {
+    let (a, b, c, d) = (model[0][1], model[0][2], model[1][1], model[1][2]);
+    let det = a * d - b * c;
+    let scale = (a.abs() + b.abs()) * (c.abs() + d.abs());
+    if det.abs() < 1e-6 * scale || scale == 0.0 {
+        return None;
+    }
+    let (r0, r1) = (mu[0] - model[0][0], mu[1] - model[1][0]);
+    let nx = (d * r0 - b * r1) / det;
+    let nz = (a * r1 - c * r0) / det;
+    let s2 = nx * nx + nz * nz;
+    if !(s2 < 0.5) {
+        return None;
+    }
+    Some(Vec3::new(nx, (1.0 - s2).sqrt(), nz))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_by_two_recovers_a_known_normal() {
+        let m = [[1.0, -0.8, 0.5], [1.1, 0.8, 0.5]];
+        let (nx, nz) = (0.05, -0.03);
+        let mu = [
+            m[0][0] + m[0][1] * nx + m[0][2] * nz,
+            m[1][0] + m[1][1] * nx + m[1][2] * nz,
+        ];
+        let n = solve_normal(mu, m).unwrap();
+        assert!((n.x - nx).abs() < 1e-12 && (n.z - nz).abs() < 1e-12);
+        assert!(solve_normal(mu, [m[0], m[0]]).is_none());
+    }
+}
