@@ -31,6 +31,10 @@ pub enum LlsError {
     /// An image (not a capture frame) could not be read or decoded.
     #[error("{file}: {problem}")]
     Image { file: PathBuf, problem: String },
+    /// A calibration photograph or bracket cannot be used (no board found and why, a bracket
+    /// without exposure times, …).
+    #[error("{file}: {problem}")]
+    Calibration { file: PathBuf, problem: String },
     /// A maps folder is incomplete or inconsistent.
     #[error("{file}: {problem}")]
     Maps { file: PathBuf, problem: String },

@@ -13,6 +13,7 @@
 
 pub mod atomic;
 pub mod brdf;
+pub mod calibrate;
 pub mod capture;
 pub mod demo;
 pub mod error;

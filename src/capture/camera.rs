@@ -5,6 +5,11 @@
 //! [i, i+1) × [j, j+1) in continuous image coordinates, so its centre is (i + 0.5, j + 0.5).
 //! World frame (§4.2): origin at the centre of the light box top, object on the xz plane, y up,
 //! millimetres. Unlike the paper, which assumes an orthographic view, every pixel gets its own ray.
+//!
+//! Lens distortion: the two-term radial (Brown) model on normalised image coordinates,
+//! x_d = x (1 + k1 r² + k2 r⁴), r² = x² + y² (Zhang 2000, §3.3), estimated by
+//! `lls calibrate camera`. [`Camera::project`] applies it; [`Camera::ray_dir`] inverts it by Newton
+//! iterations. With k1 = k2 = 0 (the default) both are the plain pinhole.
 
 use crate::Vec3;
 use nalgebra::Matrix3;
@@ -20,10 +25,58 @@ pub struct Intrinsics {
     pub principal_point_px: [f64; 2],
 }
 
+/// Radial lens distortion on normalised image coordinates (dimensionless coefficients).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RadialDistortion {
+    pub k1: f64,
+    pub k2: f64,
+}
+
+impl RadialDistortion {
+    /// True when both coefficients are zero (the plain pinhole).
+    pub fn is_none(&self) -> bool {
+        self.k1 == 0.0 && self.k2 == 0.0
+    }
+
+    /// Ideal normalised coordinates → distorted ones.
+    pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
+        let r2 = x * x + y * y;
+        let s = 1.0 + self.k1 * r2 + self.k2 * r2 * r2;
+        (x * s, y * s)
+    }
+
+    /// Distorted normalised coordinates → ideal ones (Newton on the radius; exact to ~1e-14 for
+    /// the small distortions of real lenses).
+    pub fn undistort(&self, xd: f64, yd: f64) -> (f64, f64) {
+        if self.is_none() {
+            return (xd, yd);
+        }
+        let rd = (xd * xd + yd * yd).sqrt();
+        if rd == 0.0 {
+            return (0.0, 0.0);
+        }
+        let mut r = rd;
+        for _ in 0..20 {
+            let r2 = r * r;
+            let f = r * (1.0 + self.k1 * r2 + self.k2 * r2 * r2) - rd;
+            let df = 1.0 + 3.0 * self.k1 * r2 + 5.0 * self.k2 * r2 * r2;
+            let step = f / df;
+            r -= step;
+            if step.abs() < 1e-15 {
+                break;
+            }
+        }
+        let s = r / rd;
+        (xd * s, yd * s)
+    }
+}
+
 /// A posed camera: intrinsics plus the rigid transform between camera and world.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
     pub intrinsics: Intrinsics,
+    /// Radial lens distortion (zero unless calibrated).
+    pub distortion: RadialDistortion,
     /// Camera centre in world millimetres.
     pub position_mm: Vec3,
     /// Rotation taking camera-frame directions to world directions (columns: camera x, y, z).
@@ -39,9 +92,16 @@ impl Camera {
         let world_from_camera = Matrix3::from_columns(&[x, y, z]);
         Self {
             intrinsics,
+            distortion: RadialDistortion::default(),
             position_mm,
             world_from_camera,
         }
+    }
+
+    /// The same camera with lens distortion `distortion`.
+    pub fn with_distortion(mut self, distortion: RadialDistortion) -> Self {
+        self.distortion = distortion;
+        self
     }
 
     /// The default rig of §3: looking at `target_mm` from `distance_mm` at `tilt_deg` from the
@@ -63,12 +123,11 @@ impl Camera {
     /// Unit world direction of the ray through continuous image point (u, v).
     pub fn ray_dir(&self, u: f64, v: f64) -> Vec3 {
         let k = &self.intrinsics;
-        let d = Vec3::new(
+        let (x, y) = self.distortion.undistort(
             (u - k.principal_point_px[0]) / k.focal_px,
             (v - k.principal_point_px[1]) / k.focal_px,
-            1.0,
         );
-        (self.world_from_camera * d).normalize()
+        (self.world_from_camera * Vec3::new(x, y, 1.0)).normalize()
     }
 
     /// The ray through the centre of pixel (i, j).
@@ -94,9 +153,10 @@ impl Camera {
             return None;
         }
         let k = &self.intrinsics;
+        let (x, y) = self.distortion.distort(c.x / c.z, c.y / c.z);
         Some((
-            k.focal_px * c.x / c.z + k.principal_point_px[0],
-            k.focal_px * c.y / c.z + k.principal_point_px[1],
+            k.focal_px * x + k.principal_point_px[0],
+            k.focal_px * y + k.principal_point_px[1],
         ))
     }
 
@@ -128,6 +188,20 @@ mod tests {
         let q = c.point_on_plane(13.25, 101.5, 0.0).unwrap();
         let (u, v) = c.project(&q).unwrap();
         assert!((u - 13.25).abs() < 1e-9 && (v - 101.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn distortion_roundtrips() {
+        let c = cam().with_distortion(RadialDistortion { k1: -0.3, k2: 0.8 });
+        for &(u, v) in &[(0.0, 0.0), (13.25, 101.5), (160.0, 120.0), (80.0, 60.0)] {
+            let q = c.point_on_plane(u, v, 0.0).unwrap();
+            let (u2, v2) = c.project(&q).unwrap();
+            assert!((u2 - u).abs() < 1e-9 && (v2 - v).abs() < 1e-9, "{u},{v} → {u2},{v2}");
+        }
+        // Barrel distortion (k1 < 0) pulls the image of a far-off-axis point inwards.
+        let plain = cam();
+        let p = plain.point_on_plane(150.0, 60.0, 0.0).unwrap();
+        assert!(c.project(&p).unwrap().0 < 150.0);
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! Raw serde structs mirror the TOML; [`Capture::load`] turns them into validated, typed values
 //! and reports the first problem as [`LlsError::Manifest`] naming the file and the field.
 
-use super::{Camera, Intrinsics, LightRig, Pass, Response};
+use super::{Camera, Intrinsics, LightRig, Pass, RadialDistortion, Response};
 use crate::{LlsError, Result, Vec3};
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
@@ -77,6 +77,12 @@ pub struct RawCamera {
     pub focal_px: f64,
     pub principal_point_px: [f64; 2],
     pub position_mm: [f64; 3],
+    /// Radial distortion coefficients on normalised coordinates (`lls calibrate camera`); 0 when
+    /// absent, so manifests written before they existed still parse.
+    #[serde(skip_serializing_if = "is_zero", default)]
+    pub k1: f64,
+    #[serde(skip_serializing_if = "is_zero", default)]
+    pub k2: f64,
     /// Rows of the rotation matrix taking camera directions (x right, y down, z forward) to world.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub world_from_camera: Option<[[f64; 3]; 3]>,
@@ -84,6 +90,10 @@ pub struct RawCamera {
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub look_at_mm: Option<[f64; 3]>,
     pub response: RawResponse,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -287,6 +297,15 @@ fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
         focal_px: c.focal_px,
         principal_point_px: c.principal_point_px,
     };
+    for (field, k) in [("camera.k1", c.k1), ("camera.k2", c.k2)] {
+        if !(k.is_finite() && k.abs() <= 10.0) {
+            return Err(err(
+                field,
+                format!("expected a radial distortion coefficient within ±10, found {k}"),
+            ));
+        }
+    }
+    let distortion = RadialDistortion { k1: c.k1, k2: c.k2 };
     let pos = Vec3::from(c.position_mm);
     if pos.y <= 0.0 {
         return Err(err(
@@ -308,11 +327,12 @@ fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
             }
             Ok(Camera {
                 intrinsics: intr,
+                distortion,
                 position_mm: pos,
                 world_from_camera: r,
             })
         }
-        (None, Some(t)) => Ok(Camera::look_at(intr, pos, Vec3::from(t), Vec3::y())),
+        (None, Some(t)) => Ok(Camera::look_at(intr, pos, Vec3::from(t), Vec3::y()).with_distortion(distortion)),
         _ => Err(err(
             "camera",
             "give exactly one of `world_from_camera` and `look_at_mm`".into(),
@@ -470,6 +490,8 @@ pub fn raw_camera(camera: &Camera, response: &Response, response_file: Option<St
         focal_px: camera.intrinsics.focal_px,
         principal_point_px: camera.intrinsics.principal_point_px,
         position_mm: [camera.position_mm.x, camera.position_mm.y, camera.position_mm.z],
+        k1: camera.distortion.k1,
+        k2: camera.distortion.k2,
         world_from_camera: Some([
             [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
             [m[(1, 0)], m[(1, 1)], m[(1, 2)]],

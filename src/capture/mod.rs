@@ -10,7 +10,7 @@ pub mod light;
 pub mod manifest;
 pub mod response;
 
-pub use camera::{Camera, Intrinsics};
+pub use camera::{Camera, Intrinsics, RadialDistortion};
 pub use light::{LightRig, Pass};
 pub use manifest::{Capture, DiffuseStrip, PixelRect, MANIFEST_NAME};
 pub use response::Response;

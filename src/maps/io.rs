@@ -133,6 +133,7 @@ impl ManifestCamera {
                 focal_px: self.focal_px,
                 principal_point_px: self.principal_point_px,
             },
+            distortion: Default::default(),
             position_mm: crate::Vec3::from(self.position_mm),
             world_from_camera: r,
         })

@@ -2,6 +2,7 @@
 //! the reflectance table with its lobe statistics (Fig. 6). The plotting code takes plain data,
 //! so it knows nothing of how the trace or the table were made.
 
+pub mod response;
 pub mod table;
 pub mod trace;
 

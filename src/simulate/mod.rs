@@ -8,6 +8,8 @@
 //! non-flat issue), and inter-reflections are ignored.
 
 pub mod apparatus;
+pub mod bracket;
+pub mod checkerboard;
 pub mod target;
 pub mod truth;
 pub mod tube;

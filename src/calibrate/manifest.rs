@@ -1,0 +1,107 @@
+//! Writing a calibrated camera into a capture manifest's `[camera]` table (`docs/capture-format.md`).
+//!
+//! The manifest is edited as a TOML table, so it may still lack the camera's numbers (a rig that
+//! knows only its photographs and physical constants); everything outside `[camera]` (and
+//! `[camera.response]`) is kept, and the comment lines at the top of the file too (comments
+//! elsewhere are lost: the `toml` crate does not keep them). The file is replaced atomically; an
+//! existing calibration (`camera.focal_px`) is replaced only with `force`.
+
+use crate::capture::Camera;
+use crate::{LlsError, Result};
+use std::path::Path;
+use toml::Value;
+
+/// The `[camera]` fields of a calibrated camera (not the response), as a TOML table.
+pub fn camera_table(c: &Camera) -> toml::Table {
+    let m = c.world_from_camera;
+    let mut t = toml::Table::new();
+    let arr = |v: &[f64]| Value::Array(v.iter().map(|&x| Value::Float(round(x))).collect());
+    t.insert("width".into(), Value::Integer(c.intrinsics.width as i64));
+    t.insert("height".into(), Value::Integer(c.intrinsics.height as i64));
+    t.insert("focal_px".into(), Value::Float(round(c.intrinsics.focal_px)));
+    t.insert("principal_point_px".into(), arr(&c.intrinsics.principal_point_px));
+    t.insert(
+        "position_mm".into(),
+        arr(&[c.position_mm.x, c.position_mm.y, c.position_mm.z]),
+    );
+    t.insert("k1".into(), Value::Float(round(c.distortion.k1)));
+    t.insert("k2".into(), Value::Float(round(c.distortion.k2)));
+    t.insert(
+        "world_from_camera".into(),
+        Value::Array((0..3).map(|r| arr(&[m[(r, 0)], m[(r, 1)], m[(r, 2)]])).collect()),
+    );
+    t
+}
+
+/// Nine significant digits: enough for µm and µrad, short enough to read.
+fn round(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let d = 9 - x.abs().log10().ceil() as i32;
+    let s = 10f64.powi(d);
+    (x * s).round() / s
+}
+
+/// The `[camera]` table as TOML text (what is printed when no manifest is given).
+pub fn camera_toml(c: &Camera) -> String {
+    let mut root = toml::Table::new();
+    root.insert("camera".into(), Value::Table(camera_table(c)));
+    toml::to_string(&root).unwrap_or_default()
+}
+
+/// Writes `camera` into the manifest at `path` (a file, or a capture folder holding
+/// `capture.toml`). Fails when the manifest already holds a calibration and `force` is false, or
+/// when its image size differs from the photographs'.
+pub fn write_camera_into_manifest(path: &Path, camera: &Camera, force: bool) -> Result<std::path::PathBuf> {
+    let file = if path.is_dir() {
+        path.join(crate::capture::MANIFEST_NAME)
+    } else {
+        path.to_path_buf()
+    };
+    let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
+    let mut root: toml::Table = toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
+        file: file.clone(),
+        message: e.to_string(),
+    })?;
+    let cam = root
+        .entry("camera")
+        .or_insert_with(|| Value::Table(toml::Table::new()))
+        .as_table_mut()
+        .ok_or_else(|| LlsError::manifest(&file, "camera", "expected a table"))?;
+    if cam.contains_key("focal_px") && !force {
+        return Err(LlsError::manifest(
+            &file,
+            "camera.focal_px",
+            "the manifest already holds a camera calibration; use --force to replace it",
+        ));
+    }
+    for (field, want) in [("width", camera.intrinsics.width), ("height", camera.intrinsics.height)] {
+        if let Some(v) = cam.get(field).and_then(|v| v.as_integer()) {
+            if v != want as i64 {
+                return Err(LlsError::manifest(
+                    &file,
+                    format!("camera.{field}"),
+                    format!("the manifest says {v} pixels but the checkerboard photographs are {want}"),
+                ));
+            }
+        }
+    }
+    cam.remove("look_at_mm");
+    for (k, v) in camera_table(camera) {
+        cam.insert(k, v);
+    }
+    if !cam.contains_key("response") {
+        let mut r = toml::Table::new();
+        r.insert("kind".into(), Value::String("srgb".into()));
+        cam.insert("response".into(), Value::Table(r));
+    }
+    let header: String = text
+        .lines()
+        .take_while(|l| l.trim_start().starts_with('#'))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let body = toml::to_string(&root).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
+    crate::atomic::write_file(&file, (header + &body).as_bytes())?;
+    Ok(file)
+}

@@ -1,0 +1,196 @@
+//! End-to-end tests of `lls calibrate` on the virtual apparatus's checkerboard photographs and
+//! exposure brackets (issue 4). Every figure asserted here is measured in `docs/figures.md`.
+
+use lls::calibrate::response::{recover_response, BracketImage, ResponseSettings};
+use lls::calibrate::{calibrate_camera, detect_board, BoardSpec, CalibrationSettings, CameraCalibration};
+use lls::capture::Camera;
+use lls::simulate::bracket::BracketSettings;
+use lls::simulate::checkerboard::{BoardPose, CheckerboardSettings};
+use lls::{LlsError, Vec3};
+use std::path::PathBuf;
+
+/// Renders a board photograph to grey 8-bit, as a file would hold it.
+fn photo(s: &CheckerboardSettings) -> image::GrayImage {
+    let enc = s.render().unwrap();
+    let (w, h) = (s.camera.width() as u32, s.camera.height() as u32);
+    image::GrayImage::from_raw(
+        w,
+        h,
+        enc.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect(),
+    )
+    .unwrap()
+}
+
+fn calibrate(shots: &[CheckerboardSettings]) -> CameraCalibration {
+    let views: Vec<(PathBuf, lls::calibrate::DetectedBoard)> = shots
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            let name = PathBuf::from(format!("board{k}.png"));
+            let d = detect_board(&photo(s), &s.board, &name).unwrap();
+            (name, d)
+        })
+        .collect();
+    let c = &shots[0].camera;
+    calibrate_camera(
+        &views,
+        c.intrinsics.width,
+        c.intrinsics.height,
+        &CalibrationSettings::default(),
+    )
+    .unwrap()
+}
+
+/// Pixel → board-plane mapping error (RMS mm) and viewing-direction error (max degrees) over the
+/// pixels that see the board.
+fn mapping_errors(est: &Camera, truth: &Camera, board: &BoardSpec) -> (f64, f64) {
+    let (hw, hd) = (
+        0.5 * (board.inner_cols + 1) as f64 * board.square_mm,
+        0.5 * (board.inner_rows + 1) as f64 * board.square_mm,
+    );
+    let (mut s2, mut n, mut worst) = (0.0, 0usize, 0f64);
+    for j in (0..truth.height()).step_by(4) {
+        for i in (0..truth.width()).step_by(4) {
+            let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
+            let p = truth.point_on_plane(u, v, 0.0).unwrap();
+            if p.x.abs() > hw || p.z.abs() > hd {
+                continue;
+            }
+            let q = est.point_on_plane(u, v, 0.0).unwrap();
+            s2 += (p - q).norm_squared();
+            n += 1;
+            let a = truth.ray_dir(u, v).angle(&est.ray_dir(u, v)).to_degrees();
+            worst = worst.max(a);
+        }
+    }
+    ((s2 / n as f64).sqrt(), worst)
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a / b - 1.0).abs()
+}
+
+fn small_board() -> CheckerboardSettings {
+    CheckerboardSettings::default()
+}
+
+fn tilted(s: &CheckerboardSettings) -> CheckerboardSettings {
+    CheckerboardSettings {
+        pose: BoardPose::tilted(-30.0, 20.0, Vec3::new(0.0, 40.0, 0.0)),
+        seed: s.seed + 1,
+        ..s.clone()
+    }
+}
+
+#[test]
+fn calib_board_at_55_deg_one_view_meets_tolerances() {
+    let s = small_board();
+    let truth = s.camera.clone();
+    let cal = calibrate(std::slice::from_ref(&s));
+    println!("{}", cal.summary());
+    let (mm, deg) = mapping_errors(&cal.camera, &truth, &s.board);
+    let df = rel(cal.camera.intrinsics.focal_px, truth.intrinsics.focal_px);
+    let dd = rel(cal.distance_mm, truth.position_mm.norm());
+    println!(
+        "one view: RMS {:.3} px, mapping {mm:.4} mm RMS, view dir {deg:.4}° max, focal {:.3} % (σ {:.2} %), distance {:.3} % (σ {:.2} %)",
+        cal.rms_px,
+        100.0 * df,
+        100.0 * cal.sigma_focal_px / cal.camera.intrinsics.focal_px,
+        100.0 * dd,
+        100.0 * cal.sigma_distance_mm / cal.distance_mm
+    );
+    assert_eq!(cal.views[0].detected.found(), 63);
+    assert!(cal.rms_px < 0.3, "reprojection RMS {}", cal.rms_px);
+    assert!(mm < 0.1, "pixel → world {mm} mm RMS");
+    assert!(deg < 0.1, "viewing direction {deg}°");
+    assert!(df < 0.02 && dd < 0.02, "focal {df}, distance {dd}");
+}
+
+#[test]
+fn calib_second_tilted_view_tightens_focal_and_distance() {
+    let s = small_board();
+    let truth = s.camera.clone();
+    let one = calibrate(std::slice::from_ref(&s));
+    let two = calibrate(&[s.clone(), tilted(&s)]);
+    println!("{}", two.summary());
+    let (mm, deg) = mapping_errors(&two.camera, &truth, &s.board);
+    println!(
+        "two views: RMS {:.3} px, mapping {mm:.4} mm, view dir {deg:.4}°, focal {:.3} % (σ {:.2} → {:.2} px), distance {:.3} % (σ {:.2} → {:.2} mm)",
+        two.rms_px,
+        100.0 * rel(two.camera.intrinsics.focal_px, truth.intrinsics.focal_px),
+        one.sigma_focal_px,
+        two.sigma_focal_px,
+        100.0 * rel(two.distance_mm, truth.position_mm.norm()),
+        one.sigma_distance_mm,
+        two.sigma_distance_mm
+    );
+    assert!(two.sigma_focal_px < 0.7 * one.sigma_focal_px);
+    assert!(two.sigma_distance_mm < 0.7 * one.sigma_distance_mm);
+    assert!(rel(two.camera.intrinsics.focal_px, truth.intrinsics.focal_px) < 0.02);
+    assert!(mm < 0.1 && deg < 0.1 && two.rms_px < 0.3);
+}
+
+#[test]
+fn calib_no_board_and_wrong_size_are_clear_errors() {
+    let s = small_board();
+    let blank = image::GrayImage::from_pixel(320, 240, image::Luma([128]));
+    let e = detect_board(&blank, &s.board, std::path::Path::new("blank.png")).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        matches!(e, LlsError::Calibration { .. }) && msg.contains("blank.png") && msg.contains("contrast"),
+        "{msg}"
+    );
+    let img = photo(&s);
+    let wrong = BoardSpec {
+        inner_cols: 8,
+        inner_rows: 6,
+        square_mm: 20.0,
+    };
+    let msg = detect_board(&img, &wrong, std::path::Path::new("b.png"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("wrong board size") && msg.contains("9×7") && msg.contains("8×6"),
+        "{msg}"
+    );
+    let blurred = CheckerboardSettings {
+        blur_px: 9.0,
+        ..s.clone()
+    };
+    let msg = detect_board(&photo(&blurred), &s.board, std::path::Path::new("c.png"))
+        .map(|d| format!("found {}", d.found()))
+        .unwrap_or_else(|e| e.to_string());
+    println!("{msg}");
+    assert!(msg.contains("blurred"), "{msg}");
+}
+
+#[test]
+fn calib_response_curve_within_2_percent() {
+    let b = BracketSettings::default();
+    let images: Vec<BracketImage> = (0..b.times_s.len())
+        .map(|k| BracketImage {
+            file: PathBuf::from(format!("b{k}.png")),
+            time_s: b.times_s[k],
+            width: b.width,
+            height: b.height,
+            rgb: b.render(k).unwrap(),
+        })
+        .collect();
+    let r = recover_response(&images, &ResponseSettings::default()).unwrap();
+    let (lo, hi) = ((0.05f64 * 255.0).ceil() as usize, (0.95f64 * 255.0).floor() as usize);
+    let worst = (lo..=hi)
+        .map(|z| rel(r.linear[z], b.curve.linear(z as f64 / 255.0)))
+        .fold(0f64, f64::max);
+    let rms = ((lo..=hi)
+        .map(|z| rel(r.linear[z], b.curve.linear(z as f64 / 255.0)).powi(2))
+        .sum::<f64>()
+        / (hi - lo + 1) as f64)
+        .sqrt();
+    println!(
+        "response: {} samples, worst {:.3} %, RMS {:.3} % over codes {lo}..{hi}",
+        r.sample_pixels,
+        100.0 * worst,
+        100.0 * rms
+    );
+    assert!(worst < 0.02, "worst relative error {worst}");
+}
