@@ -32,8 +32,9 @@ pub struct BracketImage {
 /// Settings of the solve.
 #[derive(Clone, Debug)]
 pub struct ResponseSettings {
-    /// Code bins per photograph and channel; one sample pixel per bin.
+    /// Code bins per photograph and channel, and sample pixels drawn from each.
     pub bins: usize,
+    pub per_bin: usize,
     /// Smoothness weight λ.
     pub lambda: f64,
     pub seed: u64,
@@ -42,8 +43,9 @@ pub struct ResponseSettings {
 impl Default for ResponseSettings {
     fn default() -> Self {
         Self {
-            bins: 16,
-            lambda: 20.0,
+            bins: 64,
+            per_bin: 32,
+            lambda: 3.0,
             seed: 1,
         }
     }
@@ -122,7 +124,8 @@ pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result
             problem: "all photographs have the same exposure time".into(),
         });
     }
-    // Sample (pixel, channel) pairs spread in value.
+    // Sample (pixel, channel) pairs spread in value: up to `per_bin` pixels per code bin of every
+    // photograph and channel.
     let npx = first.width * first.height;
     let mut rng = rand::rngs::StdRng::seed_from_u64(s.seed);
     let mut picks: Vec<(usize, usize)> = Vec::new();
@@ -135,8 +138,11 @@ pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result
                     bins[z * s.bins / 256].push(p);
                 }
             }
-            for b in bins.iter().filter(|b| !b.is_empty()) {
-                picks.push((b[rng.random_range(0..b.len())], c));
+            for b in bins.iter_mut().filter(|b| !b.is_empty()) {
+                for _ in 0..s.per_bin.min(b.len()) {
+                    let k = rng.random_range(0..b.len());
+                    picks.push((b.swap_remove(k), c));
+                }
             }
         }
     }
@@ -149,51 +155,86 @@ pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result
             problem: format!("only {n} usable sample pixels: the photographs are all black or all saturated"),
         });
     }
-    let p_count = images.len();
-    let rows = n * p_count + 254 + 1;
-    let cols = 256 + n;
-    let mut a = DMatrix::<f64>::zeros(rows, cols);
-    let mut b = DVector::<f64>::zeros(rows);
-    let mut r = 0;
-    for (i, &(px, c)) in picks.iter().enumerate() {
-        for im in images {
-            let z = im.rgb[3 * px + c];
-            let w = weight(z);
-            a[(r, z as usize)] = w;
-            a[(r, 256 + i)] = -w;
-            b[r] = w * im.time_s.ln();
-            r += 1;
+    // Normal equations of the weighted system, with every ln E_i eliminated (each couples only to
+    // its own P equations): a 256 × 256 system in g (Schur complement), solved by SVD.
+    let ln_t: Vec<f64> = images.iter().map(|im| im.time_s.ln()).collect();
+    let mut m = DMatrix::<f64>::zeros(256, 256);
+    let mut rhs = DVector::<f64>::zeros(256);
+    let mut used = 0usize;
+    for &(px, c) in &picks {
+        let mut u = [0f64; 256];
+        let mut touched: Vec<usize> = Vec::with_capacity(images.len());
+        let (mut a_sum, mut al_sum) = (0.0, 0.0);
+        for (j, im) in images.iter().enumerate() {
+            let z = im.rgb[3 * px + c] as usize;
+            let a = weight(z as u8).powi(2);
+            if a == 0.0 {
+                continue;
+            }
+            m[(z, z)] += a;
+            rhs[z] += a * ln_t[j];
+            if u[z] == 0.0 {
+                touched.push(z);
+            }
+            u[z] += a;
+            a_sum += a;
+            al_sum += a * ln_t[j];
+        }
+        if a_sum == 0.0 {
+            continue;
+        }
+        used += 1;
+        for &z1 in &touched {
+            rhs[z1] -= u[z1] * al_sum / a_sum;
+            for &z2 in &touched {
+                m[(z1, z2)] -= u[z1] * u[z2] / a_sum;
+            }
         }
     }
-    a[(r, 128)] = 1.0;
-    r += 1;
+    m[(128, 128)] += 1.0;
+    // Smoothness, scaled with the amount of data so λ means the same for any sample count.
+    let lam = s.lambda * (used as f64 * images.len() as f64 / 256.0).sqrt();
     for z in 1..255usize {
-        let w = s.lambda * weight(z as u8);
-        a[(r, z - 1)] = w;
-        a[(r, z)] = -2.0 * w;
-        a[(r, z + 1)] = w;
-        r += 1;
+        let w = lam * weight(z as u8);
+        let idx = [z - 1, z, z + 1];
+        let coef = [w, -2.0 * w, w];
+        for a in 0..3 {
+            for b in 0..3 {
+                m[(idx[a], idx[b])] += coef[a] * coef[b];
+            }
+        }
     }
-    let svd = a.clone().svd(true, true);
-    let x = svd.solve(&b, 1e-12).map_err(|e| LlsError::Calibration {
-        file: first.file.clone(),
-        problem: format!("the response system could not be solved: {e}"),
-    })?;
-    // Weighted RMS of the data equations.
-    let resid = &a * &x - &b;
+    let x = m
+        .svd(true, true)
+        .solve(&rhs, 1e-12)
+        .map_err(|e| LlsError::Calibration {
+            file: first.file.clone(),
+            problem: format!("the response system could not be solved: {e}"),
+        })?;
+    // ln E_i at the solution, the samples for the plot, and the weighted RMS of the data equations.
     let (mut s2, mut wsum) = (0.0, 0.0);
     let mut samples = Vec::new();
-    let mut k = 0;
-    for (i, &(px, c)) in picks.iter().enumerate() {
-        for im in images {
-            let z = im.rgb[3 * px + c];
-            let w = weight(z);
+    for &(px, c) in &picks {
+        let zs: Vec<usize> = images.iter().map(|im| im.rgb[3 * px + c] as usize).collect();
+        let (mut a_sum, mut num) = (0.0, 0.0);
+        for (j, &z) in zs.iter().enumerate() {
+            let a = weight(z as u8).powi(2);
+            a_sum += a;
+            num += a * (x[z] - ln_t[j]);
+        }
+        if a_sum == 0.0 {
+            continue;
+        }
+        let ln_e = num / a_sum;
+        for (j, &z) in zs.iter().enumerate() {
+            let w = weight(z as u8);
             if w > 0.0 {
-                s2 += resid[k] * resid[k];
+                s2 += (w * (x[z] - ln_e - ln_t[j])).powi(2);
                 wsum += w * w;
-                samples.push((z, x[256 + i] + im.time_s.ln()));
+                if samples.len() < 20_000 {
+                    samples.push((z as u8, ln_e + ln_t[j]));
+                }
             }
-            k += 1;
         }
     }
     let top = x[255];
@@ -210,7 +251,7 @@ pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result
         g,
         linear,
         samples,
-        sample_pixels: n,
+        sample_pixels: used,
         rms_ln: (s2 / wsum.max(1e-300)).sqrt(),
     })
 }

@@ -64,7 +64,7 @@ impl Default for BracketSettings {
         Self {
             width: 160,
             height: 120,
-            times_s: vec![1.0 / 64.0, 1.0 / 16.0, 1.0 / 4.0, 1.0, 4.0],
+            times_s: (-6..=2).map(|k| 2f64.powi(k)).collect(),
             peak: 4.0,
             decades: 4.0,
             curve: FilmicCurve::default(),

@@ -45,14 +45,15 @@ impl BoardPose {
         }
     }
 
-    /// Propped up: turned `about_z_deg` about its normal, then tilted `about_x_deg` about the world
-    /// x axis (positive lifts the far edge, turning the board towards the camera), centred at
-    /// `centre_mm`.
-    pub fn tilted(about_x_deg: f64, about_z_deg: f64, centre_mm: Vec3) -> Self {
+    /// Propped up: turned `turn_deg` about its normal, tilted `about_x_deg` about the world x axis
+    /// (positive lifts the far edge, turning the board towards the camera), then `about_z_deg`
+    /// about the world z axis (positive lifts its −x side), centred at `centre_mm`.
+    pub fn tilted(about_x_deg: f64, about_z_deg: f64, turn_deg: f64, centre_mm: Vec3) -> Self {
         let rx = Rotation3::from_axis_angle(&Vec3::x_axis(), about_x_deg.to_radians());
-        let ry = Rotation3::from_axis_angle(&Vec3::y_axis(), about_z_deg.to_radians());
+        let rz = Rotation3::from_axis_angle(&Vec3::z_axis(), about_z_deg.to_radians());
+        let ry = Rotation3::from_axis_angle(&Vec3::y_axis(), turn_deg.to_radians());
         Self {
-            world_from_board: (rx * ry).into_inner(),
+            world_from_board: (rz * rx * ry).into_inner(),
             centre_mm,
         }
     }
