@@ -80,6 +80,46 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Calibrate from photographs: the camera (checkerboard) or the response curve (bracket).
+    Calibrate {
+        #[command(subcommand)]
+        what: CalibrateCommand,
+    },
+    /// Render calibration photographs with the virtual apparatus: checkerboard views (the first
+    /// flat on the light box, the others propped up) and an exposure bracket, with their truth.
+    SimulateCalibration {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Image size of the checkerboard photographs, WxH.
+        #[arg(long, default_value = "640x480")]
+        size: String,
+        /// Horizontal field of view, degrees (the 9×7 board of 20 mm squares needs ≥ 19° at 600 mm).
+        #[arg(long, default_value_t = 25.0)]
+        fov: f64,
+        /// Camera distance from the board centre, mm.
+        #[arg(long, default_value_t = 600.0)]
+        distance: f64,
+        /// Camera angle from the board's normal, degrees.
+        #[arg(long, default_value_t = 55.0)]
+        tilt: f64,
+        /// Board photographs: the flat one, then propped-up ones (1 to 4).
+        #[arg(long, default_value_t = 2)]
+        views: usize,
+        /// Defocus blur (Gaussian σ, pixels).
+        #[arg(long, default_value_t = 0.8)]
+        blur: f64,
+        /// Photon-like noise, as a fraction of the signal.
+        #[arg(long, default_value_t = 0.01)]
+        noise: f64,
+        /// Radial distortion of the simulated lens.
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        k1: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        force: bool,
+    },
     /// Fit a capture folder and write the maps.
     Fit {
         /// Capture folder (with capture.toml).
@@ -137,6 +177,62 @@ enum Command {
         /// Largest α shown.
         #[arg(long, default_value_t = 0.35)]
         alpha_max: f64,
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum CalibrateCommand {
+    /// The camera (focal length, principal point, k1, k2, pose) from checkerboard photographs;
+    /// the first defines the world frame (board on the light box, centred at the origin).
+    Camera {
+        /// Board photographs: the first flat on the light box, any others tilted.
+        #[arg(required = true)]
+        photos: Vec<PathBuf>,
+        /// Inner corners along the board's x and z sides, COLSxROWS (squares − 1 each way).
+        #[arg(long, default_value = "9x7")]
+        squares: String,
+        /// Side of one square, mm.
+        #[arg(long, default_value_t = 20.0)]
+        square_mm: f64,
+        /// Capture manifest (or folder) whose [camera] table to write; without it, print it.
+        #[arg(long)]
+        manifest: Option<PathBuf>,
+        /// Hold the principal point at the image centre (the default with fewer than 3 photos).
+        #[arg(long)]
+        fix_principal_point: bool,
+        /// Do not estimate k1, k2 (estimated by default with 2 or more photos).
+        #[arg(long)]
+        no_distortion: bool,
+        /// Overlay PNG for the first photo (default: <photo>-corners.png beside each photo).
+        #[arg(long)]
+        overlay: Option<PathBuf>,
+        /// Replace existing overlays and an existing calibration in the manifest.
+        #[arg(long)]
+        force: bool,
+    },
+    /// The response curve (Debevec & Malik 1997) from an exposure bracket of a static scene.
+    Response {
+        /// The bracket's 8-bit photographs.
+        #[arg(required = true)]
+        photos: Vec<PathBuf>,
+        /// Exposure times in the photos' order, e.g. 1/30,1/15,1/8 (default: times.txt beside
+        /// the first photo, one per line).
+        #[arg(long)]
+        times: Option<String>,
+        /// Curve file to write (linear values for codes evenly spaced over [0, 1]).
+        #[arg(long)]
+        out: PathBuf,
+        /// Plot PNG (default: the curve file with .png).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Smoothness weight λ.
+        #[arg(long, default_value_t = 3.0)]
+        lambda: f64,
+        /// Capture manifest whose camera.response to point at the curve (kind = "table").
+        #[arg(long)]
+        manifest: Option<PathBuf>,
         #[arg(long)]
         force: bool,
     },
@@ -268,6 +364,47 @@ fn run(cli: Cli) -> Result<()> {
             let t = truth_dir.commit()?;
             println!("Wrote capture {} and ground truth {}.", s.display(), t.display());
         }
+        Command::Calibrate { what } => calibrate(what)?,
+        Command::SimulateCalibration {
+            out,
+            size,
+            fov,
+            distance,
+            tilt,
+            views,
+            blur,
+            noise,
+            k1,
+            seed,
+            force,
+        } => {
+            let (w, h) = parse_pair(&size, "size", 'x')?;
+            if !(1..=4).contains(&views) {
+                bail!("--views: expected 1 to 4 board photographs, found {views}");
+            }
+            let rig = lls::simulate::SimSettings {
+                width: w as u32,
+                height: h as u32,
+                fov_deg: fov,
+                distance_mm: distance,
+                tilt_deg: tilt,
+                ..Default::default()
+            };
+            rig.validate()?;
+            let settings = lls::simulate::checkerboard::CheckerboardSettings {
+                camera: rig
+                    .camera()
+                    .with_distortion(lls::capture::RadialDistortion { k1, k2: 0.0 }),
+                blur_px: blur,
+                noise_rel: noise,
+                seed,
+                ..Default::default()
+            };
+            let dir = OutputDir::create(&out, force)?;
+            let written = lls::simulate::calibration::write_calibration_set(dir.path(), &settings, views)?;
+            let path = dir.commit()?;
+            println!("Wrote {} ({written}).", path.display());
+        }
         Command::Fit {
             scan,
             out,
@@ -374,6 +511,169 @@ fn run(cli: Cli) -> Result<()> {
             let data = lls::inspect::table_data(&capture, pass, pixel, alpha_max)?;
             lls::plot::table::write_table_png(&out, &data)?;
             println!("Wrote {}.", out.display());
+        }
+    }
+    Ok(())
+}
+
+fn calibrate(what: CalibrateCommand) -> Result<()> {
+    match what {
+        CalibrateCommand::Camera {
+            photos,
+            squares,
+            square_mm,
+            manifest,
+            fix_principal_point,
+            no_distortion,
+            overlay,
+            force,
+        } => {
+            let (cols, rows) = parse_pair(&squares, "squares", 'x')?;
+            if cols < 2 || rows < 2 || cols > 100 || rows > 100 {
+                bail!("--squares: expected inner corners COLSxROWS, 2 to 100 each, found {squares}");
+            }
+            if !(square_mm > 0.1 && square_mm < 1000.0) {
+                bail!("--square-mm: expected 0.1 to 1000 mm, found {square_mm}");
+            }
+            let board = lls::calibrate::BoardSpec {
+                inner_cols: cols,
+                inner_rows: rows,
+                square_mm,
+            };
+            let overlays: Vec<PathBuf> = photos
+                .iter()
+                .enumerate()
+                .map(|(k, p)| match (&overlay, k) {
+                    (Some(o), 0) => o.clone(),
+                    _ => {
+                        let stem = p
+                            .file_stem()
+                            .map(|s| s.to_string_lossy().to_string())
+                            .unwrap_or_default();
+                        p.with_file_name(format!("{stem}-corners.png"))
+                    }
+                })
+                .collect();
+            for o in &overlays {
+                check_output_file(o, force)?;
+            }
+            let mut views = Vec::new();
+            let mut grays = Vec::new();
+            for p in &photos {
+                let g = lls::calibrate::corners::read_gray(p)?;
+                if let Some(first) = grays.first() {
+                    let first: &image::GrayImage = first;
+                    if first.dimensions() != g.dimensions() {
+                        bail!(
+                            "{}: {}×{} differs from {} ({}×{}): all board photographs must come from the same camera",
+                            p.display(),
+                            g.width(),
+                            g.height(),
+                            photos[0].display(),
+                            first.width(),
+                            first.height()
+                        );
+                    }
+                }
+                let d = lls::calibrate::detect_board(&g, &board, p)?;
+                views.push((p.clone(), d));
+                grays.push(g);
+            }
+            let settings = lls::calibrate::CalibrationSettings {
+                board,
+                fix_principal_point: fix_principal_point.then_some(true),
+                estimate_distortion: no_distortion.then_some(false),
+            };
+            let cal = lls::calibrate::calibrate_camera(&views, grays[0].width(), grays[0].height(), &settings)?;
+            println!("{}", cal.summary());
+            for ((v, g), o) in cal.views.iter().zip(&grays).zip(&overlays) {
+                lls::calibrate::overlay::write_overlay(o, g, v, &board)?;
+                println!(
+                    "Wrote {} (green: detected corners, red: reprojected grid).",
+                    o.display()
+                );
+            }
+            match manifest {
+                Some(m) => {
+                    let file = lls::calibrate::manifest::write_camera_into_manifest(&m, &cal.camera, force)?;
+                    println!("Wrote the [camera] table into {}.", file.display());
+                }
+                None => println!("\n{}", lls::calibrate::manifest::camera_toml(&cal.camera)),
+            }
+        }
+        CalibrateCommand::Response {
+            photos,
+            times,
+            out,
+            plot,
+            lambda,
+            manifest,
+            force,
+        } => {
+            let plot = plot.unwrap_or_else(|| out.with_extension("png"));
+            check_output_file(&out, force)?;
+            check_output_file(&plot, force)?;
+            let (list, source) = match times {
+                Some(t) => (t, "--times".to_string()),
+                None => {
+                    let f = photos[0].with_file_name("times.txt");
+                    let text = std::fs::read_to_string(&f).with_context(|| {
+                        format!(
+                            "no --times given and {} cannot be read (give the exposure times)",
+                            f.display()
+                        )
+                    })?;
+                    let list = text
+                        .lines()
+                        .map(|l| l.split('#').next().unwrap_or("").trim())
+                        .filter(|l| !l.is_empty())
+                        .collect::<Vec<_>>()
+                        .join(",");
+                    (list, f.display().to_string())
+                }
+            };
+            let times_s = list
+                .split(',')
+                .map(|s| {
+                    lls::calibrate::response::parse_time(s).with_context(|| {
+                        format!("{source}: {s:?} is not an exposure time in seconds (e.g. 1/30 or 0.5)")
+                    })
+                })
+                .collect::<Result<Vec<f64>>>()?;
+            if times_s.len() != photos.len() {
+                bail!(
+                    "{source}: {} exposure times for {} photographs",
+                    times_s.len(),
+                    photos.len()
+                );
+            }
+            if !(lambda > 0.0 && lambda < 1e4) {
+                bail!("--lambda: expected a weight in (0, 10000), found {lambda}");
+            }
+            let images = lls::calibrate::response::read_bracket(&photos, &times_s)?;
+            let settings = lls::calibrate::response::ResponseSettings {
+                lambda,
+                ..Default::default()
+            };
+            let r = lls::calibrate::response::recover_response(&images, &settings)?;
+            let note = format!(
+                "from {} photographs, {} sample pixels, λ = {lambda}",
+                photos.len(),
+                r.sample_pixels
+            );
+            lls::atomic::write_file(&out, r.curve_file_text(&note).as_bytes())?;
+            lls::plot::response::write_response_png(&plot, &r, None)?;
+            println!(
+                "Recovered the response from {} photographs ({} sample pixels, weighted RMS {:.4} in ln units).",
+                photos.len(),
+                r.sample_pixels,
+                r.rms_ln
+            );
+            println!("Wrote {} and {}.", out.display(), plot.display());
+            if let Some(m) = manifest {
+                let file = lls::calibrate::manifest::write_response_into_manifest(&m, &out, force)?;
+                println!("Set camera.response to kind = \"table\" in {}.", file.display());
+            }
         }
     }
     Ok(())

@@ -105,3 +105,56 @@ pub fn write_camera_into_manifest(path: &Path, camera: &Camera, force: bool) -> 
     crate::atomic::write_file(&file, (header + &body).as_bytes())?;
     Ok(file)
 }
+
+/// Points the manifest's `camera.response` at a recovered curve file (`kind = "table"`), by a
+/// path relative to the manifest's folder where the curve lies inside it. An existing table
+/// response naming another file is replaced only with `force`.
+pub fn write_response_into_manifest(path: &Path, curve: &Path, force: bool) -> Result<std::path::PathBuf> {
+    let file = if path.is_dir() {
+        path.join(crate::capture::MANIFEST_NAME)
+    } else {
+        path.to_path_buf()
+    };
+    let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
+    let mut root: toml::Table = toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
+        file: file.clone(),
+        message: e.to_string(),
+    })?;
+    let folder = file.parent().unwrap_or(Path::new("."));
+    let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let (curve_abs, folder_abs) = (abs(curve), abs(folder));
+    let name = curve_abs
+        .strip_prefix(&folder_abs)
+        .map(|p| p.to_path_buf())
+        .unwrap_or(curve_abs.clone())
+        .to_string_lossy()
+        .to_string();
+    let cam = root
+        .entry("camera")
+        .or_insert_with(|| Value::Table(toml::Table::new()))
+        .as_table_mut()
+        .ok_or_else(|| LlsError::manifest(&file, "camera", "expected a table"))?;
+    let resp = cam
+        .entry("response")
+        .or_insert_with(|| Value::Table(toml::Table::new()))
+        .as_table_mut()
+        .ok_or_else(|| LlsError::manifest(&file, "camera.response", "expected a table"))?;
+    let old = resp.get("file").and_then(|v| v.as_str()).map(str::to_string);
+    if old.as_deref().is_some_and(|o| o != name) && !force {
+        return Err(LlsError::manifest(
+            &file,
+            "camera.response.file",
+            format!("already names {:?}; use --force to replace it", old.unwrap_or_default()),
+        ));
+    }
+    resp.insert("kind".into(), Value::String("table".into()));
+    resp.insert("file".into(), Value::String(name));
+    let header: String = text
+        .lines()
+        .take_while(|l| l.trim_start().starts_with('#'))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let body = toml::to_string(&root).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
+    crate::atomic::write_file(&file, (header + &body).as_bytes())?;
+    Ok(file)
+}

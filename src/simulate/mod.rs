@@ -9,6 +9,7 @@
 
 pub mod apparatus;
 pub mod bracket;
+pub mod calibration;
 pub mod checkerboard;
 pub mod target;
 pub mod truth;
