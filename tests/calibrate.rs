@@ -194,3 +194,87 @@ fn calib_response_curve_within_2_percent() {
     );
     assert!(worst < 0.02, "worst relative error {worst}");
 }
+
+/// The commands end to end: simulate the calibration photographs, calibrate the camera into a
+/// manifest that lacks a camera, recover the response into it, and load the capture.
+#[test]
+fn calib_cli_writes_camera_and_response_into_a_manifest() {
+    let lls = env!("CARGO_BIN_EXE_lls");
+    let tmp = tempfile::tempdir().unwrap();
+    let sim = tmp.path().join("cal");
+    let run = |args: &[&str]| {
+        let o = std::process::Command::new(lls).args(args).output().unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr),
+        )
+    };
+    let (ok, out) = run(&["simulate-calibration", "--out", sim.to_str().unwrap(), "--views", "1"]);
+    assert!(ok, "{out}");
+    let scan = tmp.path().join("scan");
+    std::fs::create_dir(&scan).unwrap();
+    let manifest = scan.join("capture.toml");
+    std::fs::write(
+        &manifest,
+        "# rig constants only\nformat = \"lls-capture\"\nversion = 1\n\n[light]\ntube_diameter_mm = 10.0\ntube_length_mm = 500.0\nheight_mm = 60.0\nlaser_offset_mm = 38.0\n\n[[pass]]\nname = \"a\"\nbeta_deg = 0.0\nframe_pattern = \"f_{index:04}.png\"\nframe_count = 5\nlight_start_mm = [0.0, -100.0]\nlight_step_mm = [0.0, 1.0]\n\n[calibration.diffuse_strip]\nregion_px = [1, 1, 4, 100]\nrho = [0.8, 0.8, 0.8]\n",
+    )
+    .unwrap();
+    let board = sim.join("checkerboard.png");
+    let m = manifest.to_str().unwrap();
+    let (ok, out) = run(&[
+        "calibrate",
+        "camera",
+        board.to_str().unwrap(),
+        "--squares",
+        "9x7",
+        "--square-mm",
+        "20",
+        "--manifest",
+        m,
+    ]);
+    assert!(ok, "{out}");
+    assert!(
+        out.contains("reprojection RMS") && sim.join("checkerboard-corners.png").exists(),
+        "{out}"
+    );
+    // A second run must not silently replace the calibration or the overlay.
+    let (ok, out) = run(&["calibrate", "camera", board.to_str().unwrap(), "--manifest", m]);
+    assert!(!ok && out.contains("--force"), "{out}");
+    let curve = scan.join("response.txt");
+    let mut args = vec!["calibrate", "response"];
+    let frames: Vec<String> = (0..9)
+        .map(|k| sim.join(format!("bracket/frame_{k:02}.png")).display().to_string())
+        .collect();
+    args.extend(frames.iter().map(|s| s.as_str()));
+    args.extend(["--out", curve.to_str().unwrap(), "--manifest", m]);
+    let (ok, out) = run(&args);
+    assert!(ok, "{out}");
+    let cap = lls::capture::Capture::load(&scan).unwrap();
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    assert!(
+        text.starts_with("# rig constants only") && text.contains("file = \"response.txt\""),
+        "{text}"
+    );
+    let f = cap.camera.intrinsics.focal_px;
+    assert!(
+        (f / CheckerboardSettings::default().camera.intrinsics.focal_px - 1.0).abs() < 0.02,
+        "{f}"
+    );
+    match &cap.response {
+        lls::capture::Response::Table(t) => assert_eq!(t.len(), 256),
+        other => panic!("{other:?}"),
+    }
+    // Wrong size and a missing file fail with clear messages.
+    let (ok, out) = run(&[
+        "calibrate",
+        "camera",
+        board.to_str().unwrap(),
+        "--squares",
+        "8x6",
+        "--overlay",
+        tmp.path().join("o.png").to_str().unwrap(),
+    ]);
+    assert!(!ok && out.contains("wrong board size"), "{out}");
+    let (ok, out) = run(&["calibrate", "camera", "nope.png"]);
+    assert!(!ok && out.contains("nope.png") && out.contains("not found"), "{out}");
+}

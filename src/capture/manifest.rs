@@ -353,9 +353,16 @@ fn validate_response(r: &RawResponse, root: &Path, file: &Path) -> Result<(Respo
             let path = root.join(f);
             let text = std::fs::read_to_string(&path)
                 .map_err(|e| err("camera.response.file", format!("{}: {e}", path.display())))?;
+            // `#` starts a comment that runs to the end of its line.
             let vals: std::result::Result<Vec<f64>, _> = text
-                .split(|c: char| c == ',' || c.is_whitespace())
-                .filter(|s| !s.is_empty() && !s.starts_with('#'))
+                .lines()
+                .flat_map(|l| {
+                    l.split('#')
+                        .next()
+                        .unwrap_or("")
+                        .split(|c: char| c == ',' || c.is_whitespace())
+                })
+                .filter(|s| !s.is_empty())
                 .map(|s| s.parse::<f64>())
                 .collect();
             let vals = vals.map_err(|e| {
