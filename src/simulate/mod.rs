@@ -4,10 +4,12 @@
 //!
 //! It integrates eq. 1 over the tube with its own code ([`tube`]), independent of the fitter's
 //! reflectance tables. Limitations: each pixel sees the single surface point at its centre (no
-//! footprint integration), the object is flat (laser, backlight and height fields come with the
-//! non-flat issue), and inter-reflections are ignored.
+//! footprint integration), shadows and inter-reflections of the relief are ignored.
 
 pub mod apparatus;
+pub mod bracket;
+pub mod calibration;
+pub mod checkerboard;
 pub mod manuscript;
 pub mod target;
 pub mod truth;
