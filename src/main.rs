@@ -95,12 +95,27 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
-    /// Render maps under point lights (linear HDR; .exr, or .png in sRGB).
+    /// Render maps under point, directional and environment light (linear HDR; .exr, or .png in sRGB).
     Render {
         maps: PathBuf,
         /// X,Y,Z in mm (optionally ,I or ,R,G,B); repeat for several lights.
-        #[arg(long = "point-light", required = true, allow_hyphen_values = true)]
+        #[arg(long = "point-light", allow_hyphen_values = true)]
         point_light: Vec<String>,
+        /// Direction X,Y,Z towards the light (optionally ,E or ,R,G,B irradiance); repeatable.
+        #[arg(long = "dir-light", allow_hyphen_values = true)]
+        dir_light: Vec<String>,
+        /// Environment: an equirectangular .hdr or .exr file, or `sky` / `builtin`.
+        #[arg(long)]
+        env: Option<String>,
+        /// Multiplier of the environment's radiance.
+        #[arg(long, default_value_t = 1.0)]
+        env_scale: f32,
+        /// camera (the capture camera) or top (orthographic, from above).
+        #[arg(long, default_value = "camera")]
+        view: String,
+        /// Width in pixels of the top view (default: the maps' width).
+        #[arg(long)]
+        width: Option<usize>,
         #[arg(long)]
         out: PathBuf,
         /// Multiplier applied before sRGB encoding (PNG only).
@@ -108,6 +123,17 @@ enum Command {
         exposure: f32,
         #[arg(long)]
         force: bool,
+    },
+    /// Benchmarks (not tests): `lls bench relight`.
+    Bench {
+        /// What to benchmark: relight.
+        what: String,
+        /// Map size (square).
+        #[arg(long, default_value_t = 2048)]
+        size: usize,
+        /// Frames to time.
+        #[arg(long, default_value_t = 40)]
+        frames: usize,
     },
     /// Plot one pixel's reflectance trace with the fitted lobes (SVG).
     Trace {
@@ -310,28 +336,39 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render {
             maps,
             point_light,
+            dir_light,
+            env,
+            env_scale,
+            view,
+            width,
             out,
             exposure,
             force,
         } => {
             check_output_file(&out, force)?;
-            let lights = point_light
-                .iter()
-                .map(|s| lls::render::parse_point_light(s))
-                .collect::<lls::Result<Vec<_>>>()?;
+            let view = lls::render::View::parse(&view, width)?;
+            let scene = lls::render::Scene::from_flags(&point_light, &dir_light, env.as_deref(), env_scale)?;
             let m = lls::maps::io::read_maps(&maps)?;
-            let img = lls::render::render_point_lights(&m, &lights);
-            let ext = out
-                .extension()
-                .and_then(|e| e.to_str())
-                .unwrap_or("")
-                .to_ascii_lowercase();
-            match ext.as_str() {
-                "exr" => lls::maps::io::write_rgb_exr(&out, m.width(), m.height(), &img)?,
-                "png" => lls::maps::io::write_png_srgb(&out, m.width(), m.height(), &img, exposure)?,
-                _ => bail!("--out: expected a .exr or .png file, found {}", out.display()),
+            let img = lls::render::render(&m, &scene, &view)?;
+            lls::render::save_image(&out, &img, exposure)?;
+            println!("Wrote {} ({}×{}).", out.display(), img.width, img.height);
+        }
+        Command::Bench { what, size, frames } => {
+            if what != "relight" {
+                bail!("bench: unknown benchmark {what:?}; available: relight");
             }
-            println!("Wrote {}.", out.display());
+            if !(16..=8192).contains(&size) {
+                bail!("--size: expected 16..=8192, found {size}");
+            }
+            let r = lls::render::bench::relight_fps(size, frames)?;
+            println!(
+                "relight {0}×{0}, one point light, {1} threads: {2:.1} frames/s ({3:.1} ms/frame; view prepared in {4:.2} s)",
+                r.size,
+                r.threads,
+                r.fps,
+                1000.0 / r.fps,
+                r.prepare_s
+            );
         }
         Command::Trace {
             scan,

@@ -1,4 +1,4 @@
-//! CPU relighting of fitted maps under point lights (paper §9: rendering the recovered
+//! The reference point-light renderer (f64, capture camera only; paper §9: rendering the recovered
 //! reflectance under novel illumination), seen from the capture camera.
 //!
 //! For each pixel the surface point P is the camera ray meeting the displaced surface

@@ -1,0 +1,138 @@
+//! Point and directional lights for the fast renderer (paper §9, eq. 1), f32.
+//!
+//! Each light gives the surface an irradiance E_c at normal incidence (a point light: I_c / r²,
+//! I_c its radiant intensity and r the distance; a directional light: its E_c directly) from the
+//! direction ω_i. The outgoing radiance adds
+//!
+//! - reflection (light and viewer on the same side of the surface):
+//!   L_c += f_r,c(ω_i, ω_o) · E_c · (n̂·ω_i), f_r the Ward BRDF of eq. 1 in sr⁻¹;
+//! - transmission (light behind the surface, paper §8's diffuse translucency):
+//!   L_c += ρ_trans,c / π · E_c · |n̂·ω_i|.
+//!
+//! Units are whatever the intensities are in; the output is linear radiance in those units.
+//! No shadows. The f64 reference for point lights is [`super::point`].
+
+use super::vec3f::{dot, normalize, sub, V3};
+use super::view::Surface;
+use super::PointLight;
+use crate::{LlsError, Result, Vec3};
+
+/// A light at infinity.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DirLight {
+    /// Unit direction from the surface towards the light (world frame).
+    pub to_light: Vec3,
+    /// Irradiance per channel on a surface facing the light (arbitrary units).
+    pub irradiance: [f64; 3],
+}
+
+/// Any light the fast renderer takes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Light {
+    Point(PointLight),
+    Directional(DirLight),
+}
+
+/// Parses `X,Y,Z` (direction towards the light, any length), `X,Y,Z,E` or `X,Y,Z,R,G,B`
+/// (irradiance at normal incidence; default 1).
+pub fn parse_dir_light(s: &str) -> Result<DirLight> {
+    let bad = |problem: String| LlsError::setting("dir-light", format!("`{s}`: {problem}"));
+    let v = s
+        .split(',')
+        .map(|t| match t.trim().parse::<f64>() {
+            Ok(x) if x.is_finite() => Ok(x),
+            _ => Err(bad(format!("`{}` is not a finite number", t.trim()))),
+        })
+        .collect::<Result<Vec<f64>>>()?;
+    let irradiance = match v.len() {
+        3 => [1.0; 3],
+        4 => [v[3]; 3],
+        6 => [v[3], v[4], v[5]],
+        n => return Err(bad(format!("expected X,Y,Z[,E] or X,Y,Z,R,G,B, found {n} values"))),
+    };
+    let d = Vec3::new(v[0], v[1], v[2]);
+    if d.norm() == 0.0 {
+        return Err(bad("the direction is zero".into()));
+    }
+    if irradiance.iter().any(|&e| e < 0.0) {
+        return Err(bad("irradiances must be ≥ 0".into()));
+    }
+    Ok(DirLight {
+        to_light: d.normalize(),
+        irradiance,
+    })
+}
+
+/// A light reduced to what the per-pixel loop needs.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum LightF {
+    /// Position (mm) and intensity.
+    Point([f32; 3], V3),
+    /// Unit direction to the light and irradiance.
+    Dir(V3, V3),
+}
+
+impl From<&Light> for LightF {
+    fn from(l: &Light) -> Self {
+        let f = |a: [f64; 3]| a.map(|x| x as f32);
+        match l {
+            Light::Point(p) => LightF::Point(super::vec3f::from64(&p.position_mm), f(p.intensity)),
+            Light::Directional(d) => LightF::Dir(super::vec3f::from64(&d.to_light), f(d.irradiance)),
+        }
+    }
+}
+
+/// The Ward lobe of eq. 1 for ρ_s = 1 (sr⁻¹), f32; 0 unless both directions are above.
+#[inline]
+pub(crate) fn ward_lobe(n: V3, wi: V3, wo: V3, cos_i: f32, cos_o: f32, alpha: f32) -> f32 {
+    let h = [wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2]];
+    let hn = dot(h, n);
+    if hn <= 0.0 {
+        return 0.0;
+    }
+    let hn2 = hn * hn;
+    let tan2 = ((dot(h, h) - hn2) / hn2).max(0.0);
+    let a = alpha.max(crate::brdf::ALPHA_MIN as f32);
+    let a2 = a * a;
+    let e = tan2 / a2;
+    if e > 80.0 {
+        return 0.0;
+    }
+    (-e).exp() / (4.0 * std::f32::consts::PI * a2 * (cos_i * cos_o).sqrt())
+}
+
+/// Radiance at output pixel `o` of `s` from `lights`.
+#[inline]
+pub(crate) fn shade_direct(s: &Surface, o: usize, lights: &[LightF]) -> V3 {
+    let (p, n, wo) = (s.position_mm[o], s.normal[o], s.to_viewer[o]);
+    let cos_o = dot(n, wo);
+    let (rd, rs, alpha) = (s.rho_d[o], s.rho_s[o], s.alpha[o]);
+    let mut l = [0.0f32; 3];
+    for light in lights {
+        let (wi, e) = match *light {
+            LightF::Point(pos, i) => {
+                let d = sub(pos, p);
+                let r2 = dot(d, d);
+                if r2 <= 0.0 {
+                    continue;
+                }
+                (normalize(d), [i[0] / r2, i[1] / r2, i[2] / r2])
+            }
+            LightF::Dir(wi, e) => (wi, e),
+        };
+        let cos_i = dot(n, wi);
+        if cos_i > 0.0 && cos_o > 0.0 {
+            let lobe = ward_lobe(n, wi, wo, cos_i, cos_o, alpha);
+            for c in 0..3 {
+                l[c] += (rd[c] * std::f32::consts::FRAC_1_PI + rs[c] * lobe) * e[c] * cos_i;
+            }
+        } else if cos_i * cos_o < 0.0 {
+            if let Some(t) = &s.rho_trans {
+                for c in 0..3 {
+                    l[c] += t[o][c] * std::f32::consts::FRAC_1_PI * e[c] * cos_i.abs();
+                }
+            }
+        }
+    }
+    l
+}

@@ -1,0 +1,167 @@
+//! Views for the renderers (paper §9 renders the maps from any viewpoint): which surface point
+//! each output pixel sees, its normal, the direction to the viewer and its material.
+//!
+//! - [`View::Camera`]: the capture camera, one output pixel per map pixel; P is the camera ray
+//!   meeting the displaced surface ([`Maps::surface_point`]), ω_o points from P to the camera.
+//! - [`View::Top`]: an orthographic view straight down (ω_o = +y) of the maps' footprint on the
+//!   xz plane (the bounding box of the surface points), `width` pixels across and as many rows
+//!   as keep pixels square. Image right is world +x and image up is world −z, as in the capture
+//!   camera. Each output pixel takes the map pixel whose ray meets the surface at its (x, z)
+//!   (nearest neighbour; found by projecting (x, d, z) into the camera, refined twice for the
+//!   displacement d), so no resampling blur is introduced.
+//!
+//! Everything is precomputed once per view ([`Surface`]) in f64 and stored as f32 (points in
+//! world millimetres), so relighting a frame only streams these arrays.
+
+use super::vec3f::{from64, V3};
+use crate::maps::Maps;
+use crate::{LlsError, Result, Vec3};
+
+/// Where the image is seen from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum View {
+    /// The capture camera the maps are aligned with.
+    Camera,
+    /// Orthographic top view of the maps' footprint, `width` pixels wide.
+    Top { width: usize },
+}
+
+impl View {
+    /// Parses `camera` or `top` (the top view takes `width`, default the maps' width).
+    pub fn parse(s: &str, width: Option<usize>) -> Result<Self> {
+        match s {
+            "camera" => Ok(View::Camera),
+            "top" => Ok(View::Top { width: width.unwrap_or(0) }),
+            other => Err(LlsError::setting("view", format!("expected camera or top, found `{other}`"))),
+        }
+    }
+}
+
+/// Largest top-view width accepted.
+pub const MAX_TOP_WIDTH: usize = 16384;
+
+/// The surface as one view sees it: per output pixel, row-major.
+#[derive(Clone, Debug)]
+pub struct Surface {
+    pub width: usize,
+    pub height: usize,
+    /// Whether the pixel sees the surface (false: black background).
+    pub hit: Vec<bool>,
+    /// Surface point P, world mm.
+    pub position_mm: Vec<V3>,
+    /// Unit normal n̂, world frame.
+    pub normal: Vec<V3>,
+    /// Unit direction from P to the viewer, ω_o.
+    pub to_viewer: Vec<V3>,
+    pub rho_d: Vec<V3>,
+    pub rho_s: Vec<V3>,
+    pub alpha: Vec<f32>,
+    /// ρ_trans (None: opaque).
+    pub rho_trans: Option<Vec<V3>>,
+}
+
+impl Surface {
+    /// Precomputes the surface seen by `view` of `maps`.
+    pub fn new(maps: &Maps, view: &View) -> Result<Self> {
+        match view {
+            View::Camera => Ok(Self::camera(maps)),
+            View::Top { width } => Self::top(maps, if *width == 0 { maps.width() } else { *width }),
+        }
+    }
+
+    fn empty(width: usize, height: usize, translucent: bool) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            hit: vec![false; n],
+            position_mm: vec![[0.0; 3]; n],
+            normal: vec![[0.0, 1.0, 0.0]; n],
+            to_viewer: vec![[0.0, 1.0, 0.0]; n],
+            rho_d: vec![[0.0; 3]; n],
+            rho_s: vec![[0.0; 3]; n],
+            alpha: vec![0.0; n],
+            rho_trans: translucent.then(|| vec![[0.0; 3]; n]),
+        }
+    }
+
+    /// Output pixel `o` shows map pixel `k` at point `p` seen from direction `wo`.
+    fn set(&mut self, o: usize, maps: &Maps, k: usize, p: &Vec3, wo: &Vec3) {
+        let m = &maps.material;
+        self.hit[o] = true;
+        self.position_mm[o] = from64(p);
+        self.normal[o] = from64(&maps.normal_at(k).normalize());
+        self.to_viewer[o] = from64(wo);
+        self.rho_d[o] = m.rho_d[k];
+        self.rho_s[o] = m.rho_s[k];
+        self.alpha[o] = m.alpha[k];
+        if let (Some(t), Some(src)) = (self.rho_trans.as_mut(), maps.translucency.as_ref()) {
+            t[o] = src[k];
+        }
+    }
+
+    fn camera(maps: &Maps) -> Self {
+        let (w, h) = (maps.width(), maps.height());
+        let mut s = Self::empty(w, h, maps.translucency.is_some());
+        for j in 0..h {
+            for i in 0..w {
+                if let Some(p) = maps.surface_point(i, j) {
+                    let wo = maps.camera.dir_to_camera(&p);
+                    s.set(j * w + i, maps, j * w + i, &p, &wo);
+                }
+            }
+        }
+        s
+    }
+
+    fn top(maps: &Maps, width: usize) -> Result<Self> {
+        if width == 0 || width > MAX_TOP_WIDTH {
+            return Err(LlsError::setting(
+                "width",
+                format!("top-view width must be 1..={MAX_TOP_WIDTH}, found {width}"),
+            ));
+        }
+        let (w, h) = (maps.width(), maps.height());
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for j in 0..h {
+            for i in 0..w {
+                if let Some(p) = maps.surface_point(i, j) {
+                    lo = [lo[0].min(p.x), lo[1].min(p.z)];
+                    hi = [hi[0].max(p.x), hi[1].max(p.z)];
+                }
+            }
+        }
+        if !(hi[0] > lo[0] && hi[1] > lo[1]) {
+            return Err(LlsError::setting("view", "the maps show no surface to view from the top"));
+        }
+        let px = (hi[0] - lo[0]) / width as f64;
+        let height = (((hi[1] - lo[1]) / px).ceil() as usize).clamp(1, MAX_TOP_WIDTH);
+        let mut s = Self::empty(width, height, maps.translucency.is_some());
+        let pixel_of = |p: &Vec3| -> Option<usize> {
+            let (u, v) = maps.camera.project(p)?;
+            let (i, j) = (u.floor(), v.floor());
+            (i >= 0.0 && j >= 0.0 && (i as usize) < w && (j as usize) < h).then(|| j as usize * w + i as usize)
+        };
+        for b in 0..height {
+            for a in 0..width {
+                let (x, z) = (lo[0] + (a as f64 + 0.5) * px, lo[1] + (b as f64 + 0.5) * px);
+                let mut p = Vec3::new(x, 0.0, z);
+                let mut k = pixel_of(&p);
+                if let Some(d) = &maps.displacement_mm {
+                    for _ in 0..2 {
+                        if let Some(kk) = k {
+                            p.y = d[kk] as f64;
+                            k = pixel_of(&p);
+                        }
+                    }
+                }
+                let Some(k) = k else { continue };
+                if maps.surface_point(k % w, k / w).is_none() {
+                    continue;
+                }
+                s.set(b * width + a, maps, k, &p, &Vec3::y());
+            }
+        }
+        Ok(s)
+    }
+}
