@@ -315,7 +315,7 @@ impl Prefiltered {
 
 /// Radiance at output pixel `o` of `s` under the environment.
 pub(crate) fn shade_env(env: &Prefiltered, s: &Surface, o: usize) -> V3 {
-    let (n, wo) = (s.normal[o], s.to_viewer[o]);
+    let (n, wo) = (s.normal(o), s.to_viewer(o));
     let inv_pi = 1.0 / PI;
     let mut l = [0.0f32; 3];
     let front = dot(n, wo) > 0.0;

@@ -228,7 +228,7 @@ fn environment_specular_sees_the_sun() {
     let s = Surface::new(&maps, &View::Camera).unwrap();
     // The sun seen in the mirror direction is far brighter than an off-mirror direction.
     let o = 4 * W + 6;
-    let wo = s.to_viewer[o];
+    let wo = s.to_viewer(o);
     let mirror = [-wo[0], wo[1], -wo[2]];
     let sun = normalize([0.45, 0.64, -0.62]);
     let toward = sky.specular([0.0, 1.0, 0.0], [-sun[0], sun[1], -sun[2]], 0.03)[0];
@@ -255,7 +255,7 @@ fn top_view_geometry() {
     assert!(s.height > 5 && s.height < 200, "{}", s.height);
     let hits = s.hit.iter().filter(|&&h| h).count();
     assert!(hits > s.width * s.height / 2, "{hits}");
-    assert!(s.to_viewer.iter().all(|v| *v == [0.0, 1.0, 0.0]));
+    assert!((0..s.hit.len()).all(|o| s.to_viewer(o) == [0.0, 1.0, 0.0]));
     assert!(Surface::new(&maps, &View::Top { width: 0 }).is_ok());
     assert!(Surface::new(&maps, &View::Top { width: 1 << 20 }).is_err());
 }

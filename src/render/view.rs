@@ -40,6 +40,15 @@ impl View {
 /// Largest top-view width accepted.
 pub const MAX_TOP_WIDTH: usize = 16384;
 
+/// The viewer: a point (perspective camera) or a direction (orthographic view).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Viewer {
+    /// Camera centre, world mm.
+    Point(V3),
+    /// Unit direction towards the viewer.
+    Direction(V3),
+}
+
 /// The surface as one view sees it: per output pixel, row-major.
 #[derive(Clone, Debug)]
 pub struct Surface {
@@ -49,18 +58,40 @@ pub struct Surface {
     pub hit: Vec<bool>,
     /// Surface point P, world mm.
     pub position_mm: Vec<V3>,
-    /// Unit normal n̂, world frame.
-    pub normal: Vec<V3>,
-    /// Unit direction from P to the viewer, ω_o.
-    pub to_viewer: Vec<V3>,
+    /// Unit normal n̂, world frame (None: +y everywhere, the flat maps' case).
+    pub normal: Option<Vec<V3>>,
+    /// Where the viewer is (ω_o is computed per pixel, which streams less memory than storing it).
+    pub viewer: Viewer,
     pub rho_d: Vec<V3>,
     pub rho_s: Vec<V3>,
     pub alpha: Vec<f32>,
+    /// Light-independent part of Ward's lobe, 1/(4π α² √cos θ_o) (0 when ω_o is below the surface).
+    pub spec_norm: Vec<f32>,
+    /// 1/α².
+    pub inv_alpha2: Vec<f32>,
     /// ρ_trans (None: opaque).
     pub rho_trans: Option<Vec<V3>>,
 }
 
 impl Surface {
+    /// The unit normal at output pixel `o`.
+    #[inline]
+    pub fn normal(&self, o: usize) -> V3 {
+        match &self.normal {
+            Some(n) => n[o],
+            None => [0.0, 1.0, 0.0],
+        }
+    }
+
+    /// ω_o at output pixel `o`.
+    #[inline]
+    pub fn to_viewer(&self, o: usize) -> V3 {
+        match self.viewer {
+            Viewer::Point(c) => super::vec3f::normalize(super::vec3f::sub(c, self.position_mm[o])),
+            Viewer::Direction(d) => d,
+        }
+    }
+
     /// Precomputes the surface seen by `view` of `maps`.
     pub fn new(maps: &Maps, view: &View) -> Result<Self> {
         match view {
@@ -69,19 +100,21 @@ impl Surface {
         }
     }
 
-    fn empty(width: usize, height: usize, translucent: bool) -> Self {
+    fn empty(width: usize, height: usize, maps: &Maps, viewer: Viewer) -> Self {
         let n = width * height;
         Self {
             width,
             height,
             hit: vec![false; n],
             position_mm: vec![[0.0; 3]; n],
-            normal: vec![[0.0, 1.0, 0.0]; n],
-            to_viewer: vec![[0.0, 1.0, 0.0]; n],
+            normal: maps.normal.as_ref().map(|_| vec![[0.0, 1.0, 0.0]; n]),
+            viewer,
             rho_d: vec![[0.0; 3]; n],
             rho_s: vec![[0.0; 3]; n],
             alpha: vec![0.0; n],
-            rho_trans: translucent.then(|| vec![[0.0; 3]; n]),
+            spec_norm: vec![0.0; n],
+            inv_alpha2: vec![0.0; n],
+            rho_trans: maps.translucency.as_ref().map(|_| vec![[0.0; 3]; n]),
         }
     }
 
@@ -90,11 +123,20 @@ impl Surface {
         let m = &maps.material;
         self.hit[o] = true;
         self.position_mm[o] = from64(p);
-        self.normal[o] = from64(&maps.normal_at(k).normalize());
-        self.to_viewer[o] = from64(wo);
+        if let Some(n) = self.normal.as_mut() {
+            n[o] = from64(&maps.normal_at(k).normalize());
+        }
         self.rho_d[o] = m.rho_d[k];
         self.rho_s[o] = m.rho_s[k];
         self.alpha[o] = m.alpha[k];
+        let a = (m.alpha[k] as f64).max(crate::brdf::ALPHA_MIN);
+        let cos_o = maps.normal_at(k).normalize().dot(wo);
+        self.inv_alpha2[o] = (1.0 / (a * a)) as f32;
+        self.spec_norm[o] = if cos_o > 0.0 {
+            (1.0 / (4.0 * std::f64::consts::PI * a * a * cos_o.sqrt())) as f32
+        } else {
+            0.0
+        };
         if let (Some(t), Some(src)) = (self.rho_trans.as_mut(), maps.translucency.as_ref()) {
             t[o] = src[k];
         }
@@ -102,7 +144,7 @@ impl Surface {
 
     fn camera(maps: &Maps) -> Self {
         let (w, h) = (maps.width(), maps.height());
-        let mut s = Self::empty(w, h, maps.translucency.is_some());
+        let mut s = Self::empty(w, h, maps, Viewer::Point(from64(&maps.camera.position_mm)));
         for j in 0..h {
             for i in 0..w {
                 if let Some(p) = maps.surface_point(i, j) {
@@ -136,7 +178,7 @@ impl Surface {
         }
         let px = (hi[0] - lo[0]) / width as f64;
         let height = (((hi[1] - lo[1]) / px).ceil() as usize).clamp(1, MAX_TOP_WIDTH);
-        let mut s = Self::empty(width, height, maps.translucency.is_some());
+        let mut s = Self::empty(width, height, maps, Viewer::Direction([0.0, 1.0, 0.0]));
         let pixel_of = |p: &Vec3| -> Option<usize> {
             let (u, v) = maps.camera.project(p)?;
             let (i, j) = (u.floor(), v.floor());
