@@ -83,7 +83,7 @@ impl From<&Light> for LightF {
 }
 
 /// e^(−x) for 0 ≤ x ≤ 80, as 2^(−x log₂e) with the integer part in the exponent bits and a
-/// degree-6 Taylor polynomial for the fraction in [−½, ½] (relative error < 3e-6), about three
+/// degree-6 Taylor polynomial for the fraction in [−½, ½] (relative error < 1e-5, from rounding x log₂e), about three
 /// times faster than `f32::exp` in the relighting loop.
 #[inline]
 pub(crate) fn exp_neg(x: f32) -> f32 {
@@ -155,7 +155,7 @@ mod tests {
         for k in 0..=8000 {
             let x = k as f32 * 0.01;
             let (a, b) = (super::exp_neg(x), (-x).exp());
-            assert!((a - b).abs() <= 3e-6 * b, "{x}: {a} vs {b}");
+            assert!((a - b).abs() <= 1e-5 * b, "{x}: {a} vs {b}");
         }
     }
 }
