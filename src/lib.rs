@@ -17,6 +17,7 @@ pub mod capture;
 pub mod demo;
 pub mod error;
 pub mod evaluate;
+pub mod export;
 pub mod fit;
 pub mod inspect;
 pub mod maps;

@@ -124,6 +124,27 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Export maps for other tools: glTF binary, 16-bit PNGs, an OpenLIME BRDF package.
+    Export {
+        maps: PathBuf,
+        /// glTF 2.0 binary (.glb) of the surface with PBR textures.
+        #[arg(long)]
+        gltf: Option<PathBuf>,
+        /// Folder of 16-bit PNGs of every map (with maps-png.json).
+        #[arg(long)]
+        maps_png: Option<PathBuf>,
+        /// Folder with an OpenLIME BRDF-layer package (info.json, index.html, images/DeepZoom).
+        #[arg(long)]
+        openlime: Option<PathBuf>,
+        /// OpenLIME gloss range α_min,α_max.
+        #[arg(long, default_value = "0.01,0.5")]
+        alpha_limits: String,
+        /// Tile (DeepZoom) OpenLIME images larger than this many pixels on a side.
+        #[arg(long, default_value_t = 2048)]
+        tile_threshold: usize,
+        #[arg(long)]
+        force: bool,
+    },
     /// Benchmarks (not tests): `lls bench relight`.
     Bench {
         /// What to benchmark: relight.
@@ -352,6 +373,50 @@ fn run(cli: Cli) -> Result<()> {
             let img = lls::render::render(&m, &scene, &view)?;
             lls::render::save_image(&out, &img, exposure)?;
             println!("Wrote {} ({}×{}).", out.display(), img.width, img.height);
+        }
+        Command::Export {
+            maps,
+            gltf,
+            maps_png,
+            openlime,
+            alpha_limits,
+            tile_threshold,
+            force,
+        } => {
+            if gltf.is_none() && maps_png.is_none() && openlime.is_none() {
+                bail!("export: give at least one of --gltf FILE.glb, --maps-png DIR, --openlime DIR");
+            }
+            let limits: Vec<f32> = alpha_limits
+                .split(',')
+                .map(|t| t.trim().parse::<f32>())
+                .collect::<std::result::Result<_, _>>()
+                .with_context(|| format!("--alpha-limits: expected α_min,α_max, found {alpha_limits:?}"))?;
+            let [amin, amax] = limits[..] else {
+                bail!("--alpha-limits: expected two numbers α_min,α_max, found {alpha_limits:?}");
+            };
+            if let Some(g) = &gltf {
+                check_output_file(g, force)?;
+            }
+            for d in [&maps_png, &openlime].into_iter().flatten() {
+                check_output_file(d, force)?;
+            }
+            let m = lls::maps::io::read_maps(&maps)?;
+            if let Some(g) = &gltf {
+                lls::export::gltf::write_glb(&m, g)?;
+                println!("Wrote {}.", g.display());
+            }
+            if let Some(d) = &maps_png {
+                lls::export::pngs::write_maps_png(&m, d, force)?;
+                println!("Wrote {}.", d.display());
+            }
+            if let Some(d) = &openlime {
+                let settings = lls::export::openlime::OpenLimeSettings {
+                    alpha_limits: [amin, amax],
+                    tile_threshold,
+                };
+                lls::export::openlime::write_openlime(&m, d, &settings, force)?;
+                println!("Wrote {}.", d.display());
+            }
         }
         Command::Bench { what, size, frames } => {
             if what != "relight" {

@@ -1,0 +1,344 @@
+//! `lls export maps/ --gltf out.glb`: a glTF 2.0 binary of the captured surface (paper §9:
+//! rendering the recovered (ρ_d, ρ_s, α, n̂, d) in other renderers).
+//!
+//! - **Mesh**: a grid with one vertex per map pixel centre (every `step`-th pixel, `step` chosen
+//!   so the grid has at most [`MAX_GRID`] vertices a side, the last row and column always
+//!   included), at the surface point the pixel sees ([`Maps::surface_point`]: on the displaced
+//!   surface y = d when `displacement_mm` is present, else on the plane y = 0), in **metres**
+//!   in the world frame (origin at the light-box centre, y up, as glTF). Quads whose four
+//!   corners all see the surface become two triangles (counter-clockwise seen from +y).
+//! - **UV** (u, v) = ((i + ½)/W, (j + ½)/H): vertex and texel centres coincide, row 0 at v ≈ 0.
+//! - **Normals, tangents**: NORMAL = +y and TANGENT = (+x, w = +1) (bitangent −z, image up) when
+//!   a normal map is exported, so the normal texture holds the maps' world normal exactly:
+//!   texel = ((n_x, −n_z, n_y) + 1)/2, the lls `normal.png` convention; without `maps.normal`
+//!   the vertex normals are the grid's own (finite differences of the positions) and no normal
+//!   texture is written.
+//! - **Material** (one, [`super::mapping`]): baseColorTexture (sRGB), metallicRoughnessTexture
+//!   (linear: G = roughness, B = metallic = 0, R = 1), `KHR_materials_specular` with
+//!   specularColorTexture (sRGB, = F0) × specularColorFactor 25 and specularFactor 1.
+//!   Textures are full-resolution 8-bit PNGs embedded in the binary buffer.
+
+use super::mapping::ward_to_gltf;
+use super::png::{encode_u8, srgb_encode, to_u8};
+use crate::maps::Maps;
+use crate::{LlsError, Result, Vec3};
+use gltf_json as json;
+use json::validation::{Checked, USize64};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Most vertices along one side of the grid.
+pub const MAX_GRID: usize = 512;
+
+fn err(path: &Path, problem: impl Into<String>) -> LlsError {
+    LlsError::Image {
+        file: path.to_path_buf(),
+        problem: problem.into(),
+    }
+}
+
+/// Sample positions along an axis of `n` pixels: every `step`-th, plus the last.
+fn grid_axis(n: usize, step: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = (0..n).step_by(step).collect();
+    if v.last() != Some(&(n - 1)) {
+        v.push(n - 1);
+    }
+    v
+}
+
+struct Bin {
+    data: Vec<u8>,
+    views: Vec<json::buffer::View>,
+}
+
+impl Bin {
+    fn push(&mut self, bytes: &[u8], target: Option<json::buffer::Target>) -> json::Index<json::buffer::View> {
+        while self.data.len() % 4 != 0 {
+            self.data.push(0);
+        }
+        let offset = self.data.len();
+        self.data.extend_from_slice(bytes);
+        self.views.push(json::buffer::View {
+            buffer: json::Index::new(0),
+            byte_length: USize64(bytes.len() as u64),
+            byte_offset: Some(USize64(offset as u64)),
+            byte_stride: None,
+            name: None,
+            target: target.map(Checked::Valid),
+            extensions: None,
+            extras: Default::default(),
+        });
+        json::Index::new(self.views.len() as u32 - 1)
+    }
+}
+
+fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn accessor(
+    view: json::Index<json::buffer::View>,
+    count: usize,
+    component: json::accessor::ComponentType,
+    ty: json::accessor::Type,
+    min: Option<json::Value>,
+    max: Option<json::Value>,
+) -> json::Accessor {
+    json::Accessor {
+        buffer_view: Some(view),
+        byte_offset: None,
+        count: USize64(count as u64),
+        component_type: Checked::Valid(json::accessor::GenericComponentType(component)),
+        extensions: None,
+        extras: Default::default(),
+        type_: Checked::Valid(ty),
+        min,
+        max,
+        name: None,
+        normalized: false,
+        sparse: None,
+    }
+}
+
+/// Writes `maps` as a glTF binary to `path` (atomically; see the module docs).
+pub fn write_glb(maps: &Maps, path: &Path) -> Result<()> {
+    let bytes = glb_bytes(maps, path)?;
+    crate::atomic::write_file(path, &bytes)
+}
+
+/// The glTF binary of `maps`; `path` names it in errors.
+pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
+    let (w, h) = (maps.width(), maps.height());
+    if w < 2 || h < 2 {
+        return Err(err(path, format!("maps of {w}×{h} are too small for a mesh (need 2×2)")));
+    }
+    let step = w.max(h).div_ceil(MAX_GRID).max(1);
+    let (cols, rows) = (grid_axis(w, step), grid_axis(h, step));
+    let (gw, gh) = (cols.len(), rows.len());
+    let mut pos: Vec<Option<Vec3>> = Vec::with_capacity(gw * gh);
+    for &j in &rows {
+        for &i in &cols {
+            pos.push(maps.surface_point(i, j).map(|p| p / 1000.0));
+        }
+    }
+    let mut indices: Vec<u32> = Vec::new();
+    for r in 0..gh - 1 {
+        for c in 0..gw - 1 {
+            let (a, b, cc, d) = (r * gw + c, r * gw + c + 1, (r + 1) * gw + c, (r + 1) * gw + c + 1);
+            if [a, b, cc, d].iter().all(|&k| pos[k].is_some()) {
+                indices.extend([a, cc, b, b, cc, d].map(|k| k as u32));
+            }
+        }
+    }
+    if indices.is_empty() {
+        return Err(err(path, "no pixel of the maps sees the surface: nothing to mesh"));
+    }
+    let has_normal_map = maps.normal.is_some();
+    let (mut positions, mut normals, mut tangents, mut uvs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for (k, p) in pos.iter().enumerate() {
+        let (r, c) = (k / gw, k % gw);
+        let p = p.unwrap_or_else(Vec3::zeros);
+        let pf = [p.x as f32, p.y as f32, p.z as f32];
+        if pos[k].is_some() {
+            for a in 0..3 {
+                lo[a] = lo[a].min(pf[a]);
+                hi[a] = hi[a].max(pf[a]);
+            }
+        }
+        positions.extend(pf);
+        let n = if has_normal_map {
+            Vec3::y()
+        } else {
+            let at = |rr: usize, cc: usize| pos[rr * gw + cc];
+            let dx = at(r, (c + 1).min(gw - 1)).zip(at(r, c.saturating_sub(1))).map(|(a, b)| a - b);
+            let dz = at((r + 1).min(gh - 1), c).zip(at(r.saturating_sub(1), c)).map(|(a, b)| a - b);
+            match (dx, dz) {
+                (Some(dx), Some(dz)) if dz.cross(&dx).norm() > 0.0 => dz.cross(&dx).normalize(),
+                _ => Vec3::y(),
+            }
+        };
+        normals.extend([n.x as f32, n.y as f32, n.z as f32]);
+        tangents.extend([1.0f32, 0.0, 0.0, 1.0]);
+        uvs.extend([
+            (cols[c] as f32 + 0.5) / w as f32,
+            (rows[r] as f32 + 0.5) / h as f32,
+        ]);
+    }
+    let nv = gw * gh;
+
+    // Textures.
+    let n = w * h;
+    let m = &maps.material;
+    let mut base = Vec::with_capacity(n * 3);
+    let mut mr = Vec::with_capacity(n * 3);
+    let mut spec = Vec::with_capacity(n * 3);
+    for k in 0..n {
+        let g = ward_to_gltf(m.rho_d[k], m.rho_s[k], m.alpha[k]);
+        base.extend(g.base_color.map(|v| to_u8(srgb_encode(v))));
+        mr.extend([255, to_u8(g.roughness), 0]);
+        spec.extend(g.f0.map(|v| to_u8(srgb_encode(v))));
+    }
+    let mut pngs = vec![
+        ("baseColor", encode_u8(path, w, h, 3, &base)?),
+        ("metallicRoughness", encode_u8(path, w, h, 3, &mr)?),
+        ("specularColor", encode_u8(path, w, h, 3, &spec)?),
+    ];
+    if let Some(nm) = &maps.normal {
+        let enc = |x: f32| to_u8((x + 1.0) * 0.5);
+        let t: Vec<u8> = nm.iter().flat_map(|v| [enc(v[0]), enc(-v[2]), enc(v[1])]).collect();
+        pngs.push(("normal", encode_u8(path, w, h, 3, &t)?));
+    }
+
+    let mut bin = Bin {
+        data: Vec::new(),
+        views: Vec::new(),
+    };
+    use json::accessor::{ComponentType as C, Type as T};
+    use json::buffer::Target;
+    let mut root = json::Root::default();
+    let v_pos = bin.push(&f32_bytes(&positions), Some(Target::ArrayBuffer));
+    let v_nrm = bin.push(&f32_bytes(&normals), Some(Target::ArrayBuffer));
+    let v_tan = bin.push(&f32_bytes(&tangents), Some(Target::ArrayBuffer));
+    let v_uv = bin.push(&f32_bytes(&uvs), Some(Target::ArrayBuffer));
+    let idx_bytes: Vec<u8> = indices.iter().flat_map(|i| i.to_le_bytes()).collect();
+    let v_idx = bin.push(&idx_bytes, Some(Target::ElementArrayBuffer));
+    let a_pos = root.push(accessor(v_pos, nv, C::F32, T::Vec3, Some(json::Value::from(lo.to_vec())), Some(json::Value::from(hi.to_vec()))));
+    let a_nrm = root.push(accessor(v_nrm, nv, C::F32, T::Vec3, None, None));
+    let a_tan = root.push(accessor(v_tan, nv, C::F32, T::Vec4, None, None));
+    let a_uv = root.push(accessor(v_uv, nv, C::F32, T::Vec2, None, None));
+    let a_idx = root.push(accessor(v_idx, indices.len(), C::U32, T::Scalar, None, None));
+
+    let sampler = root.push(json::texture::Sampler {
+        mag_filter: Some(Checked::Valid(json::texture::MagFilter::Linear)),
+        min_filter: Some(Checked::Valid(json::texture::MinFilter::LinearMipmapLinear)),
+        wrap_s: Checked::Valid(json::texture::WrappingMode::ClampToEdge),
+        wrap_t: Checked::Valid(json::texture::WrappingMode::ClampToEdge),
+        name: None,
+        extensions: None,
+        extras: Default::default(),
+    });
+    let mut tex = BTreeMap::new();
+    for (name, png) in &pngs {
+        let view = bin.push(png, None);
+        let image = root.push(json::Image {
+            buffer_view: Some(view),
+            mime_type: Some(json::image::MimeType("image/png".into())),
+            name: Some((*name).into()),
+            uri: None,
+            extensions: None,
+            extras: Default::default(),
+        });
+        let t = root.push(json::Texture {
+            name: Some((*name).into()),
+            sampler: Some(sampler),
+            source: image,
+            extensions: None,
+            extras: Default::default(),
+        });
+        tex.insert(*name, t);
+    }
+    let info = |name: &str| json::texture::Info {
+        index: tex[name],
+        tex_coord: 0,
+        extensions: None,
+        extras: Default::default(),
+    };
+    let material = root.push(json::Material {
+        name: Some("lls Ward maps".into()),
+        pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+            base_color_texture: Some(info("baseColor")),
+            metallic_factor: json::material::StrengthFactor(1.0),
+            roughness_factor: json::material::StrengthFactor(1.0),
+            metallic_roughness_texture: Some(info("metallicRoughness")),
+            ..Default::default()
+        },
+        normal_texture: tex.get("normal").map(|&index| json::material::NormalTexture {
+            index,
+            scale: 1.0,
+            tex_coord: 0,
+            extensions: None,
+            extras: Default::default(),
+        }),
+        extensions: Some(json::extensions::material::Material {
+            specular: Some(json::extensions::material::Specular {
+                specular_factor: json::extensions::material::SpecularFactor(1.0),
+                specular_texture: None,
+                specular_color_factor: json::extensions::material::SpecularColorFactor([25.0; 3]),
+                specular_color_texture: Some(info("specularColor")),
+                extras: Default::default(),
+            }),
+            ..Default::default()
+        }),
+        ..Default::default()
+    });
+    let mut attributes = BTreeMap::new();
+    attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), a_pos);
+    attributes.insert(Checked::Valid(json::mesh::Semantic::Normals), a_nrm);
+    if has_normal_map {
+        attributes.insert(Checked::Valid(json::mesh::Semantic::Tangents), a_tan);
+    }
+    attributes.insert(Checked::Valid(json::mesh::Semantic::TexCoords(0)), a_uv);
+    let mesh = root.push(json::Mesh {
+        name: Some("surface".into()),
+        primitives: vec![json::mesh::Primitive {
+            attributes,
+            extensions: None,
+            extras: Default::default(),
+            indices: Some(a_idx),
+            material: Some(material),
+            mode: Checked::Valid(json::mesh::Mode::Triangles),
+            targets: None,
+        }],
+        weights: None,
+        extensions: None,
+        extras: Default::default(),
+    });
+    let node = root.push(json::Node {
+        mesh: Some(mesh),
+        name: Some("surface".into()),
+        ..Default::default()
+    });
+    let scene = root.push(json::Scene {
+        nodes: vec![node],
+        name: None,
+        extensions: None,
+        extras: Default::default(),
+    });
+    root.scene = Some(scene);
+    while bin.data.len() % 4 != 0 {
+        bin.data.push(0);
+    }
+    root.buffers.push(json::Buffer {
+        byte_length: USize64(bin.data.len() as u64),
+        name: None,
+        uri: None,
+        extensions: None,
+        extras: Default::default(),
+    });
+    root.buffer_views = std::mem::take(&mut bin.views);
+    root.extensions_used.push("KHR_materials_specular".into());
+    root.asset = json::Asset {
+        generator: Some(format!("lls {} (Linear Light Source Reflectometry)", env!("CARGO_PKG_VERSION"))),
+        version: "2.0".into(),
+        ..Default::default()
+    };
+    let mut js = root.to_vec().map_err(|e| err(path, format!("cannot serialise glTF JSON: {e}")))?;
+    while js.len() % 4 != 0 {
+        js.push(b' ');
+    }
+    let total = 12 + 8 + js.len() + 8 + bin.data.len();
+    let total = u32::try_from(total).map_err(|_| err(path, "the binary would exceed 4 GiB"))?;
+    let mut out = Vec::with_capacity(total as usize);
+    out.extend(b"glTF");
+    out.extend(2u32.to_le_bytes());
+    out.extend(total.to_le_bytes());
+    out.extend((js.len() as u32).to_le_bytes());
+    out.extend(b"JSON");
+    out.extend(&js);
+    out.extend((bin.data.len() as u32).to_le_bytes());
+    out.extend(b"BIN\0");
+    out.extend(&bin.data);
+    Ok(out)
+}

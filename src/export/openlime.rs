@@ -1,0 +1,251 @@
+//! `lls export maps/ --openlime dir/`: a package for the OpenLIME web viewer's BRDF layer
+//! (`LayerBRDF` / `ShaderBRDF.js`, cnr-isti-vclab/openlime), which renders isotropic Ward
+//! (paper §5, eq. 1; relighting as in §9) from four images:
+//!
+//! | channel | file | content |
+//! |---|---|---|
+//! | `kd` | `kd.png` or `kd.dzi` | ρ_d, sRGB 8-bit (the shader divides by π) |
+//! | `ks` | `ks.png` or `ks.dzi` | ρ_s, sRGB 8-bit, clamped to [0, 1] |
+//! | `normals` | `normals.png` or `.dzi` | (n + 1)/2, linear 8-bit, in the frame x = world +x, y = world −z (image up), z = world +y |
+//! | `gloss` | `gloss.png` or `.dzi` | gray 8-bit g with α = (1 − g·(g_max − g_min) − g_min)⁴, g_min = 1 − α_max^¼, g_max = 1 − α_min^¼ |
+//!
+//! α_min, α_max are the layer's `alphaLimits` (default 0.01, 0.5, OpenLIME's default); α outside
+//! is clamped. `info.json` holds the layer options to pass to `new OpenLIME.Layer(...)`
+//! (`type: "brdf"`, `layout`, `channels`, `colorspaces`, `alphaLimits`), plus the size and what
+//! each file encodes; `index.html` is a minimal page using it (it expects `js/openlime.min.js`
+//! and `skin/` from an OpenLIME release next to it).
+//!
+//! Maps larger than `tile_threshold` pixels on a side are written as DeepZoom pyramids
+//! (`<channel>.dzi` + `<channel>_files/<level>/<col>_<row>.png`, tile size 254, overlap 1,
+//! PNG; level L is the image halved (2×2 box filter of the code values) max_level − L times,
+//! max_level = ⌈log₂ max(W, H)⌉) with `layout: "deepzoom"`; smaller ones as single PNGs with
+//! `layout: "image"`.
+//!
+//! The maps stay in the capture camera's pixel grid; OpenLIME views them as an image with the
+//! viewer overhead (V = +z), so oblique captures appear with their perspective.
+
+use super::png::{encode_u8, srgb_encode, to_u8};
+use crate::atomic::OutputDir;
+use crate::maps::Maps;
+use crate::{LlsError, Result};
+use std::path::Path;
+
+/// DeepZoom tile size and overlap.
+pub const TILE_SIZE: usize = 254;
+pub const TILE_OVERLAP: usize = 1;
+
+/// Settings of the package.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OpenLimeSettings {
+    /// [α_min, α_max] of the gloss encoding.
+    pub alpha_limits: [f32; 2],
+    /// Maps wider or taller than this are tiled (DeepZoom).
+    pub tile_threshold: usize,
+}
+
+impl Default for OpenLimeSettings {
+    fn default() -> Self {
+        Self {
+            alpha_limits: [0.01, 0.5],
+            tile_threshold: 2048,
+        }
+    }
+}
+
+/// (g_min, g_max) of the gloss encoding for `alpha_limits`.
+fn gloss_range(alpha_limits: [f32; 2]) -> (f32, f32) {
+    (1.0 - alpha_limits[1].powf(0.25), 1.0 - alpha_limits[0].powf(0.25))
+}
+
+/// α → gloss g ∈ [0, 1] (α clamped to the limits).
+pub fn alpha_to_gloss(alpha: f32, alpha_limits: [f32; 2]) -> f32 {
+    let (gmin, gmax) = gloss_range(alpha_limits);
+    let a = if alpha.is_finite() { alpha.clamp(alpha_limits[0], alpha_limits[1]) } else { alpha_limits[1] };
+    ((1.0 - a.powf(0.25) - gmin) / (gmax - gmin)).clamp(0.0, 1.0)
+}
+
+/// gloss → α, as `ShaderBRDF.js` decodes it.
+pub fn gloss_to_alpha(gloss: f32, alpha_limits: [f32; 2]) -> f32 {
+    let (gmin, gmax) = gloss_range(alpha_limits);
+    (1.0 - gloss * (gmax - gmin) - gmin).powi(4)
+}
+
+/// One 8-bit image being exported.
+struct Plane {
+    width: usize,
+    height: usize,
+    channels: usize,
+    data: Vec<f32>,
+}
+
+impl Plane {
+    fn half(&self) -> Plane {
+        let (w, h) = (self.width.div_ceil(2), self.height.div_ceil(2));
+        let c = self.channels;
+        let mut data = vec![0.0; w * h * c];
+        for j in 0..h {
+            for i in 0..w {
+                for ch in 0..c {
+                    let mut s = 0.0;
+                    let mut n = 0.0;
+                    for (si, sj) in [(2 * i, 2 * j), (2 * i + 1, 2 * j), (2 * i, 2 * j + 1), (2 * i + 1, 2 * j + 1)] {
+                        if si < self.width && sj < self.height {
+                            s += self.data[(sj * self.width + si) * c + ch];
+                            n += 1.0;
+                        }
+                    }
+                    data[(j * w + i) * c + ch] = s / n;
+                }
+            }
+        }
+        Plane {
+            width: w,
+            height: h,
+            channels: c,
+            data,
+        }
+    }
+
+    fn crop_png(&self, what: &Path, x0: usize, y0: usize, x1: usize, y1: usize) -> Result<Vec<u8>> {
+        let c = self.channels;
+        let mut raw = Vec::with_capacity((x1 - x0) * (y1 - y0) * c);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                for ch in 0..c {
+                    raw.push(to_u8(self.data[(y * self.width + x) * c + ch]));
+                }
+            }
+        }
+        encode_u8(what, x1 - x0, y1 - y0, c, &raw)
+    }
+}
+
+/// Writes `<name>.dzi` and `<name>_files/` into `dir`.
+fn write_deepzoom(dir: &Path, name: &str, plane: Plane) -> Result<()> {
+    let max_level = (plane.width.max(plane.height) as f64).log2().ceil() as usize;
+    let dzi = format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<Image xmlns=\"http://schemas.microsoft.com/deepzoom/2008\" \
+         Format=\"png\" Overlap=\"{TILE_OVERLAP}\" TileSize=\"{TILE_SIZE}\">\n  <Size Width=\"{}\" Height=\"{}\"/>\n</Image>\n",
+        plane.width, plane.height
+    );
+    crate::atomic::write_file(&dir.join(format!("{name}.dzi")), dzi.as_bytes())?;
+    let files = dir.join(format!("{name}_files"));
+    let mut level_plane = plane;
+    for level in (0..=max_level).rev() {
+        let ldir = files.join(level.to_string());
+        std::fs::create_dir_all(&ldir).map_err(|e| LlsError::io(&ldir, e))?;
+        let (w, h) = (level_plane.width, level_plane.height);
+        for row in 0..h.div_ceil(TILE_SIZE) {
+            for col in 0..w.div_ceil(TILE_SIZE) {
+                let x0 = (col * TILE_SIZE).saturating_sub(TILE_OVERLAP);
+                let y0 = (row * TILE_SIZE).saturating_sub(TILE_OVERLAP);
+                let x1 = ((col + 1) * TILE_SIZE + TILE_OVERLAP).min(w);
+                let y1 = ((row + 1) * TILE_SIZE + TILE_OVERLAP).min(h);
+                let path = ldir.join(format!("{col}_{row}.png"));
+                let png = level_plane.crop_png(&path, x0, y0, x1, y1)?;
+                crate::atomic::write_file(&path, &png)?;
+            }
+        }
+        if level > 0 {
+            level_plane = level_plane.half();
+        }
+    }
+    Ok(())
+}
+
+/// Writes the OpenLIME package into the new folder `dir` (atomically; see the module docs).
+pub fn write_openlime(maps: &Maps, dir: &Path, settings: &OpenLimeSettings, force: bool) -> Result<()> {
+    let [amin, amax] = settings.alpha_limits;
+    if !(amin > 0.0 && amax > amin && amax <= 1.0) {
+        return Err(LlsError::setting(
+            "alpha-limits",
+            format!("expected 0 < α_min < α_max ≤ 1, found {amin}, {amax}"),
+        ));
+    }
+    let out = OutputDir::create(dir, force)?;
+    let (w, h) = (maps.width(), maps.height());
+    let m = &maps.material;
+    let srgb = |v: &[[f32; 3]]| v.iter().flat_map(|p| p.map(srgb_encode)).collect::<Vec<f32>>();
+    let normals: Vec<f32> = match &maps.normal {
+        Some(n) => n.iter().flat_map(|v| [(v[0] + 1.0) * 0.5, (-v[2] + 1.0) * 0.5, (v[1] + 1.0) * 0.5]).collect(),
+        None => [0.5, 0.5, 1.0].repeat(w * h),
+    };
+    let gloss: Vec<f32> = m.alpha.iter().map(|&a| alpha_to_gloss(a, settings.alpha_limits)).collect();
+    let planes = [
+        ("kd", 3, srgb(&m.rho_d)),
+        ("ks", 3, srgb(&m.rho_s)),
+        ("normals", 3, normals),
+        ("gloss", 1, gloss),
+    ];
+    let tiled = w.max(h) > settings.tile_threshold;
+    let mut channels = serde_json::Map::new();
+    for (name, c, data) in planes {
+        let plane = Plane {
+            width: w,
+            height: h,
+            channels: c,
+            data,
+        };
+        if tiled {
+            write_deepzoom(out.path(), name, plane)?;
+            channels.insert(name.into(), format!("{name}.dzi").into());
+        } else {
+            let file = format!("{name}.png");
+            let png = plane.crop_png(&dir.join(&file), 0, 0, w, h)?;
+            crate::atomic::write_file(&out.path().join(&file), &png)?;
+            channels.insert(name.into(), file.into());
+        }
+    }
+    let layer = serde_json::json!({
+        "type": "brdf",
+        "layout": if tiled { "deepzoom" } else { "image" },
+        "channels": channels,
+        "colorspaces": { "kd": "srgb", "ks": "srgb" },
+        "alphaLimits": [amin, amax],
+    });
+    let info = serde_json::json!({
+        "format": "lls-openlime",
+        "version": 1,
+        "width": w,
+        "height": h,
+        "source": maps.source,
+        "layer": layer,
+        "encoding": {
+            "kd": "rho_d (Lambertian albedo), sRGB 8-bit",
+            "ks": "rho_s (Ward specular coefficient of eq. 1), sRGB 8-bit, clamped to [0, 1]",
+            "normals": "(n + 1)/2, linear; x = world +x, y = world -z (image up), z = world +y",
+            "gloss": "alpha = (1 - gloss*(gmax - gmin) - gmin)^4, gmin = 1 - alphaLimits[1]^(1/4), gmax = 1 - alphaLimits[0]^(1/4)",
+        },
+    });
+    let text = serde_json::to_string_pretty(&info).map_err(|e| LlsError::setting("openlime", e.to_string()))?;
+    crate::atomic::write_file(&out.path().join("info.json"), text.as_bytes())?;
+    let html = format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head><meta charset=\"UTF-8\"><title>lls BRDF</title>\n\
+         <link rel=\"stylesheet\" href=\"skin/skin.css\"></head>\n<body style=\"margin:0;background:black\">\n\
+         <div class=\"openlime\" style=\"width:100vw;height:100vh\"></div>\n<script src=\"js/openlime.min.js\"></script>\n\
+         <script>\nconst lime = new OpenLIME.Viewer('.openlime');\n\
+         const layer = new OpenLIME.Layer({layer});\nlime.canvas.addLayer('brdf', layer);\nnew OpenLIME.UIBasic(lime);\n</script>\n</body>\n</html>\n",
+        layer = serde_json::to_string(&layer).unwrap_or_default()
+    );
+    crate::atomic::write_file(&out.path().join("index.html"), html.as_bytes())?;
+    out.commit()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gloss_roundtrip() {
+        let lim = [0.01, 0.5];
+        for k in 0..=100 {
+            let a = 0.01 + 0.49 * k as f32 / 100.0;
+            let back = gloss_to_alpha(alpha_to_gloss(a, lim), lim);
+            assert!((back - a).abs() < 1e-5, "{a} → {back}");
+        }
+        assert_eq!(alpha_to_gloss(0.5, lim), 0.0);
+        assert_eq!(alpha_to_gloss(0.01, lim), 1.0);
+        assert_eq!(alpha_to_gloss(2.0, lim), 0.0);
+    }
+}
