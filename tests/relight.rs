@@ -77,7 +77,18 @@ fn render_environment_lights_and_views() {
     // Built-in sky, both views, PNG and EXR.
     let (ok, t) = lls(&["render", m, "--env", "sky", "--out", &out("sky.exr")]);
     assert!(ok, "{t}");
-    let (ok, t) = lls(&["render", m, "--env", "builtin", "--view", "top", "--width", "64", "--out", &out("top.png")]);
+    let (ok, t) = lls(&[
+        "render",
+        m,
+        "--env",
+        "builtin",
+        "--view",
+        "top",
+        "--width",
+        "64",
+        "--out",
+        &out("top.png"),
+    ]);
     assert!(ok, "{t}");
     assert_eq!(image::open(out("top.png")).unwrap().width(), 64);
     let sky = read_exr(Path::new(&out("sky.exr")));
@@ -95,20 +106,38 @@ fn render_environment_lights_and_views() {
     flat.material.rho_s = vec![[0.0; 3]; W * H];
     let d2 = tempfile::tempdir().unwrap();
     let fm = write(&flat, d2.path());
-    let (ok, t) = lls(&["render", fm.to_str().unwrap(), "--env", hdr.to_str().unwrap(), "--out", &out("const.exr")]);
+    let (ok, t) = lls(&[
+        "render",
+        fm.to_str().unwrap(),
+        "--env",
+        hdr.to_str().unwrap(),
+        "--out",
+        &out("const.exr"),
+    ]);
     assert!(ok, "{t}");
     let img = read_exr(Path::new(&out("const.exr")));
     let lq = image::open(&hdr).unwrap().into_rgb32f().get_pixel(0, 0).0[0]; // RGBE-quantised L
     for (k, p) in img.pixels().enumerate() {
         for c in 0..3 {
             let expect = flat.material.rho_d[k][c] * lq;
-            assert!((p.0[c] - expect).abs() < 0.01 * expect, "pixel {k}: {} vs {expect}", p.0[c]);
+            assert!(
+                (p.0[c] - expect).abs() < 0.01 * expect,
+                "pixel {k}: {} vs {expect}",
+                p.0[c]
+            );
         }
     }
 
     // Directional and point lights together; a light from below shows only the transmission.
     let (ok, t) = lls(&[
-        "render", m, "--dir-light", "0.2,1,0.3,2", "--point-light", "50,200,100", "--out", &out("lights.exr"),
+        "render",
+        m,
+        "--dir-light",
+        "0.2,1,0.3,2",
+        "--point-light",
+        "50,200,100",
+        "--out",
+        &out("lights.exr"),
     ]);
     assert!(ok, "{t}");
     let (ok, t) = lls(&["render", m, "--dir-light", "0,-1,0,3", "--out", &out("below.exr")]);
@@ -137,7 +166,12 @@ fn render_environment_lights_and_views() {
 
 /// The Khronos validator's report on `glb`, or None when Node/npm (or the package) is missing.
 fn khronos_validate(glb: &Path) -> Option<String> {
-    let have = |c: &str| Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success());
+    let have = |c: &str| {
+        Command::new(c)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
     if !have("node") || !have("npm") {
         return None;
     }
@@ -162,7 +196,12 @@ fn khronos_validate(glb: &Path) -> Option<String> {
          .catch(e => { console.error(String(e)); process.exit(2); });\n",
     )
     .ok()?;
-    let out = Command::new("node").arg(&script).arg(glb).current_dir(&dir).output().ok()?;
+    let out = Command::new("node")
+        .arg(&script)
+        .arg(glb)
+        .current_dir(&dir)
+        .output()
+        .ok()?;
     let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "gltf-validator reports errors: {text}");
     Some(text)
@@ -211,7 +250,10 @@ fn export_gltf_pngs_openlime() {
     let pos = prim.get(&gltf::Semantic::Positions).unwrap();
     assert_eq!(pos.count(), W * H);
     let max_y = pos.max().unwrap()[1].as_f64().unwrap();
-    assert!((max_y - 0.5e-3 * (W - 1) as f64 / W as f64).abs() < 1e-4, "displacement in metres: {max_y}");
+    assert!(
+        (max_y - 0.5e-3 * (W - 1) as f64 / W as f64).abs() < 1e-4,
+        "displacement in metres: {max_y}"
+    );
     let mat = prim.material();
     let pbr = mat.pbr_metallic_roughness();
     assert!(pbr.base_color_texture().is_some() && pbr.metallic_roughness_texture().is_some());
@@ -256,7 +298,10 @@ fn export_gltf_pngs_openlime() {
     for c in ["kd", "ks", "normals", "gloss"] {
         assert_eq!(info["layer"]["channels"][c], format!("{c}.dzi"));
         let dzi = std::fs::read_to_string(ol.join(format!("{c}.dzi"))).unwrap();
-        assert!(dzi.contains("Width=\"40\"") && dzi.contains("TileSize=\"254\""), "{dzi}");
+        assert!(
+            dzi.contains("Width=\"40\"") && dzi.contains("TileSize=\"254\""),
+            "{dzi}"
+        );
         // max level = ⌈log₂ 40⌉ = 6 holds the full image; level 0 is 1×1.
         assert!(ol.join(format!("{c}_files/6/0_0.png")).exists());
         assert_eq!(image::open(ol.join(format!("{c}_files/0/0_0.png"))).unwrap().width(), 1);
@@ -264,7 +309,8 @@ fn export_gltf_pngs_openlime() {
     assert!(ol.join("index.html").exists());
     let lim = [0.01f32, 0.5];
     let g = image::open(ol.join("gloss_files/6/0_0.png")).unwrap().into_luma8();
-    let step = lls::export::openlime::gloss_to_alpha(0.0, lim) - lls::export::openlime::gloss_to_alpha(1.0 / 255.0, lim);
+    let step =
+        lls::export::openlime::gloss_to_alpha(0.0, lim) - lls::export::openlime::gloss_to_alpha(1.0 / 255.0, lim);
     for (i, expect) in [(0u32, 0.2f32), (W as u32 - 1, 0.08)] {
         let code = g.get_pixel(i, 3).0[0];
         let a = lls::export::openlime::gloss_to_alpha(code as f32 / 255.0, lim);

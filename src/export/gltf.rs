@@ -53,7 +53,7 @@ struct Bin {
 
 impl Bin {
     fn push(&mut self, bytes: &[u8], target: Option<json::buffer::Target>) -> json::Index<json::buffer::View> {
-        while self.data.len() % 4 != 0 {
+        while !self.data.len().is_multiple_of(4) {
             self.data.push(0);
         }
         let offset = self.data.len();
@@ -111,7 +111,10 @@ pub fn write_glb(maps: &Maps, path: &Path) -> Result<()> {
 pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
     let (w, h) = (maps.width(), maps.height());
     if w < 2 || h < 2 {
-        return Err(err(path, format!("maps of {w}×{h} are too small for a mesh (need 2×2)")));
+        return Err(err(
+            path,
+            format!("maps of {w}×{h} are too small for a mesh (need 2×2)"),
+        ));
     }
     let step = w.max(h).div_ceil(MAX_GRID).max(1);
     let (cols, rows) = (grid_axis(w, step), grid_axis(h, step));
@@ -152,8 +155,12 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
             Vec3::y()
         } else {
             let at = |rr: usize, cc: usize| pos[rr * gw + cc];
-            let dx = at(r, (c + 1).min(gw - 1)).zip(at(r, c.saturating_sub(1))).map(|(a, b)| a - b);
-            let dz = at((r + 1).min(gh - 1), c).zip(at(r.saturating_sub(1), c)).map(|(a, b)| a - b);
+            let dx = at(r, (c + 1).min(gw - 1))
+                .zip(at(r, c.saturating_sub(1)))
+                .map(|(a, b)| a - b);
+            let dz = at((r + 1).min(gh - 1), c)
+                .zip(at(r.saturating_sub(1), c))
+                .map(|(a, b)| a - b);
             match (dx, dz) {
                 (Some(dx), Some(dz)) if dz.cross(&dx).norm() > 0.0 => dz.cross(&dx).normalize(),
                 _ => Vec3::y(),
@@ -161,10 +168,7 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
         };
         normals.extend([n.x as f32, n.y as f32, n.z as f32]);
         tangents.extend([1.0f32, 0.0, 0.0, 1.0]);
-        uvs.extend([
-            (cols[c] as f32 + 0.5) / w as f32,
-            (rows[r] as f32 + 0.5) / h as f32,
-        ]);
+        uvs.extend([(cols[c] as f32 + 0.5) / w as f32, (rows[r] as f32 + 0.5) / h as f32]);
     }
     let nv = gw * gh;
 
@@ -204,7 +208,14 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
     let v_uv = bin.push(&f32_bytes(&uvs), Some(Target::ArrayBuffer));
     let idx_bytes: Vec<u8> = indices.iter().flat_map(|i| i.to_le_bytes()).collect();
     let v_idx = bin.push(&idx_bytes, Some(Target::ElementArrayBuffer));
-    let a_pos = root.push(accessor(v_pos, nv, C::F32, T::Vec3, Some(json::Value::from(lo.to_vec())), Some(json::Value::from(hi.to_vec()))));
+    let a_pos = root.push(accessor(
+        v_pos,
+        nv,
+        C::F32,
+        T::Vec3,
+        Some(json::Value::from(lo.to_vec())),
+        Some(json::Value::from(hi.to_vec())),
+    ));
     let a_nrm = root.push(accessor(v_nrm, nv, C::F32, T::Vec3, None, None));
     let a_tan = root.push(accessor(v_tan, nv, C::F32, T::Vec4, None, None));
     let a_uv = root.push(accessor(v_uv, nv, C::F32, T::Vec2, None, None));
@@ -269,7 +280,6 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
                 specular_color_texture: Some(info("specularColor")),
                 extras: Default::default(),
             }),
-            ..Default::default()
         }),
         ..Default::default()
     });
@@ -307,7 +317,7 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
         extras: Default::default(),
     });
     root.scene = Some(scene);
-    while bin.data.len() % 4 != 0 {
+    while !bin.data.len().is_multiple_of(4) {
         bin.data.push(0);
     }
     root.buffers.push(json::Buffer {
@@ -320,12 +330,17 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
     root.buffer_views = std::mem::take(&mut bin.views);
     root.extensions_used.push("KHR_materials_specular".into());
     root.asset = json::Asset {
-        generator: Some(format!("lls {} (Linear Light Source Reflectometry)", env!("CARGO_PKG_VERSION"))),
+        generator: Some(format!(
+            "lls {} (Linear Light Source Reflectometry)",
+            env!("CARGO_PKG_VERSION")
+        )),
         version: "2.0".into(),
         ..Default::default()
     };
-    let mut js = root.to_vec().map_err(|e| err(path, format!("cannot serialise glTF JSON: {e}")))?;
-    while js.len() % 4 != 0 {
+    let mut js = root
+        .to_vec()
+        .map_err(|e| err(path, format!("cannot serialise glTF JSON: {e}")))?;
+    while !js.len().is_multiple_of(4) {
         js.push(b' ');
     }
     let total = 12 + 8 + js.len() + 8 + bin.data.len();

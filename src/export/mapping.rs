@@ -34,7 +34,11 @@ pub fn ward_to_gltf(rho_d: [f32; 3], rho_s: [f32; 3], alpha: f32) -> GltfMateria
     let f0 = rho_s.map(|v| if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 });
     let keep = (1.0 - f0.iter().copied().fold(0.0, f32::max)).max(1e-3);
     let base_color = rho_d.map(|v| if v.is_finite() { (v / keep).clamp(0.0, 1.0) } else { 0.0 });
-    let a = if alpha.is_finite() { (ROUGHNESS_SCALE * alpha).clamp(0.0, 1.0) } else { 1.0 };
+    let a = if alpha.is_finite() {
+        (ROUGHNESS_SCALE * alpha).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
     GltfMaterial {
         base_color,
         roughness: a.sqrt(),

@@ -60,7 +60,11 @@ fn gloss_range(alpha_limits: [f32; 2]) -> (f32, f32) {
 /// α → gloss g ∈ [0, 1] (α clamped to the limits).
 pub fn alpha_to_gloss(alpha: f32, alpha_limits: [f32; 2]) -> f32 {
     let (gmin, gmax) = gloss_range(alpha_limits);
-    let a = if alpha.is_finite() { alpha.clamp(alpha_limits[0], alpha_limits[1]) } else { alpha_limits[1] };
+    let a = if alpha.is_finite() {
+        alpha.clamp(alpha_limits[0], alpha_limits[1])
+    } else {
+        alpha_limits[1]
+    };
     ((1.0 - a.powf(0.25) - gmin) / (gmax - gmin)).clamp(0.0, 1.0)
 }
 
@@ -88,7 +92,12 @@ impl Plane {
                 for ch in 0..c {
                     let mut s = 0.0;
                     let mut n = 0.0;
-                    for (si, sj) in [(2 * i, 2 * j), (2 * i + 1, 2 * j), (2 * i, 2 * j + 1), (2 * i + 1, 2 * j + 1)] {
+                    for (si, sj) in [
+                        (2 * i, 2 * j),
+                        (2 * i + 1, 2 * j),
+                        (2 * i, 2 * j + 1),
+                        (2 * i + 1, 2 * j + 1),
+                    ] {
                         if si < self.width && sj < self.height {
                             s += self.data[(sj * self.width + si) * c + ch];
                             n += 1.0;
@@ -167,10 +176,17 @@ pub fn write_openlime(maps: &Maps, dir: &Path, settings: &OpenLimeSettings, forc
     let m = &maps.material;
     let srgb = |v: &[[f32; 3]]| v.iter().flat_map(|p| p.map(srgb_encode)).collect::<Vec<f32>>();
     let normals: Vec<f32> = match &maps.normal {
-        Some(n) => n.iter().flat_map(|v| [(v[0] + 1.0) * 0.5, (-v[2] + 1.0) * 0.5, (v[1] + 1.0) * 0.5]).collect(),
+        Some(n) => n
+            .iter()
+            .flat_map(|v| [(v[0] + 1.0) * 0.5, (-v[2] + 1.0) * 0.5, (v[1] + 1.0) * 0.5])
+            .collect(),
         None => [0.5, 0.5, 1.0].repeat(w * h),
     };
-    let gloss: Vec<f32> = m.alpha.iter().map(|&a| alpha_to_gloss(a, settings.alpha_limits)).collect();
+    let gloss: Vec<f32> = m
+        .alpha
+        .iter()
+        .map(|&a| alpha_to_gloss(a, settings.alpha_limits))
+        .collect();
     let planes = [
         ("kd", 3, srgb(&m.rho_d)),
         ("ks", 3, srgb(&m.rho_s)),

@@ -51,33 +51,50 @@ pub fn write_maps_png(maps: &Maps, dir: &Path, force: bool) -> Result<()> {
     let out = OutputDir::create(dir, force)?;
     let (w, h) = (maps.width(), maps.height());
     let mut files = Vec::new();
-    let mut put = |name: &str, map: &str, unit: &str, channels: usize, offset: f32, scale: f32, values: Vec<f32>| -> Result<()> {
-        let q: Vec<u16> = values.iter().map(|&v| to_u16((v - offset) / scale)).collect();
-        let file = format!("{name}.png");
-        let path = out.path().join(&file);
-        let bytes = encode_u16(&dir.join(&file), w, h, channels, &q)?;
-        crate::atomic::write_file(&path, &bytes)?;
-        files.push(Entry {
-            file,
-            map: map.into(),
-            unit: unit.into(),
-            channels,
-            offset,
-            scale,
-        });
-        Ok(())
-    };
+    let mut put =
+        |name: &str, map: &str, unit: &str, channels: usize, offset: f32, scale: f32, values: Vec<f32>| -> Result<()> {
+            let q: Vec<u16> = values.iter().map(|&v| to_u16((v - offset) / scale)).collect();
+            let file = format!("{name}.png");
+            let path = out.path().join(&file);
+            let bytes = encode_u16(&dir.join(&file), w, h, channels, &q)?;
+            crate::atomic::write_file(&path, &bytes)?;
+            files.push(Entry {
+                file,
+                map: map.into(),
+                unit: unit.into(),
+                channels,
+                offset,
+                scale,
+            });
+            Ok(())
+        };
     let flat = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
     let m = &maps.material;
     let s = max_of(m.rho_d.iter().flatten().copied()).max(1.0);
     put("rho_d", "rho_d", "linear diffuse albedo", 3, 0.0, s, flat(&m.rho_d))?;
     let s = max_of(m.rho_s.iter().flatten().copied()).max(1.0);
-    put("rho_s", "rho_s", "linear Ward specular coefficient", 3, 0.0, s, flat(&m.rho_s))?;
+    put(
+        "rho_s",
+        "rho_s",
+        "linear Ward specular coefficient",
+        3,
+        0.0,
+        s,
+        flat(&m.rho_s),
+    )?;
     let s = max_of(m.alpha.iter().copied()).max(1.0);
     put("alpha", "alpha", "Ward roughness", 1, 0.0, s, m.alpha.clone())?;
     let s = max_of(maps.residual.iter().copied());
     let s = if s > 0.0 { s } else { 1.0 };
-    put("residual", "residual", "RMS fit residual, unit-irradiance reflectance", 1, 0.0, s, maps.residual.clone())?;
+    put(
+        "residual",
+        "residual",
+        "RMS fit residual, unit-irradiance reflectance",
+        1,
+        0.0,
+        s,
+        maps.residual.clone(),
+    )?;
     let bits: Vec<f32> = maps.mask.iter().map(|&b| b.min(65535) as f32).collect();
     put("mask", "mask", "mask bits (exact integers)", 1, 0.0, 65535.0, bits)?;
     if let Some(t) = &maps.translucency {
@@ -85,10 +102,32 @@ pub fn write_maps_png(maps: &Maps, dir: &Path, force: bool) -> Result<()> {
         put("translucency", "translucency", "linear rho_trans", 3, 0.0, s, flat(t))?;
     }
     if let Some(d) = &maps.displacement_mm {
-        let lo = d.iter().copied().filter(|x| x.is_finite()).fold(f32::INFINITY, f32::min);
-        let hi = d.iter().copied().filter(|x| x.is_finite()).fold(f32::NEG_INFINITY, f32::max);
-        let (lo, span) = if hi > lo { (lo, hi - lo) } else if lo.is_finite() { (lo, 1.0) } else { (0.0, 1.0) };
-        put("displacement", "displacement", "mm above the xz plane", 1, lo, span, d.clone())?;
+        let lo = d
+            .iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .fold(f32::INFINITY, f32::min);
+        let hi = d
+            .iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .fold(f32::NEG_INFINITY, f32::max);
+        let (lo, span) = if hi > lo {
+            (lo, hi - lo)
+        } else if lo.is_finite() {
+            (lo, 1.0)
+        } else {
+            (0.0, 1.0)
+        };
+        put(
+            "displacement",
+            "displacement",
+            "mm above the xz plane",
+            1,
+            lo,
+            span,
+            d.clone(),
+        )?;
     }
     if let Some(n) = &maps.normal {
         put("normal", "normal", "unit world normal x, y, z", 3, -1.0, 2.0, flat(n))?;

@@ -94,14 +94,22 @@ impl EnvMap {
             let sky = [0.75 - 0.5 * t, 0.85 - 0.35 * t, 1.0 - 0.1 * t];
             let ang = dot(d, sun).clamp(-1.0, 1.0).acos();
             let g = (-(ang * ang) / (2.0 * sigma * sigma)).exp() / (2.0 * PI * sigma * sigma);
-            [sky[0] * 0.32 + sun_e[0] * g, sky[1] * 0.32 + sun_e[1] * g, sky[2] * 0.32 + sun_e[2] * g]
+            [
+                sky[0] * 0.32 + sun_e[0] * g,
+                sky[1] * 0.32 + sun_e[1] * g,
+                sky[2] * 0.32 + sun_e[2] * g,
+            ]
         })
     }
 
     /// Reads an equirectangular `.hdr` (Radiance RGBE) or `.exr` file. Negative values are set
     /// to 0; a non-finite value is an error naming the texel.
     pub fn load(path: &Path) -> Result<Self> {
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
         if ext != "hdr" && ext != "exr" {
             return Err(LlsError::setting(
                 "env",
@@ -160,7 +168,11 @@ impl EnvMap {
                 texels[j * w + i] = scale(sum, 1.0 / wsum.max(1e-30));
             }
         }
-        Self { width: w, height: h, texels }
+        Self {
+            width: w,
+            height: h,
+            texels,
+        }
     }
 
     /// Bilinear radiance at direction `d` (wrapping in u, clamped in v).
@@ -296,7 +308,11 @@ impl Prefiltered {
             if hw <= 0.0 {
                 continue;
             }
-            let wi = [2.0 * hw * h[0] - wo[0], 2.0 * hw * h[1] - wo[1], 2.0 * hw * h[2] - wo[2]];
+            let wi = [
+                2.0 * hw * h[0] - wo[0],
+                2.0 * hw * h[1] - wo[1],
+                2.0 * hw * h[2] - wo[2],
+            ];
             let cos_i = dot(n, wi);
             if cos_i <= 0.0 {
                 continue;

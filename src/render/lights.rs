@@ -92,9 +92,10 @@ pub(crate) fn exp_neg(x: f32) -> f32 {
     let f = y - n;
     let l = std::f32::consts::LN_2;
     let p = 1.0
-        + f * (l
-            + f * (l * l / 2.0
-                + f * (l * l * l / 6.0 + f * (l * l * l * l / 24.0 + f * (l.powi(5) / 120.0 + f * l.powi(6) / 720.0)))));
+        + f * (l + f
+            * (l * l / 2.0
+                + f * (l * l * l / 6.0
+                    + f * (l * l * l * l / 24.0 + f * (l.powi(5) / 120.0 + f * l.powi(6) / 720.0)))));
     f32::from_bits(((n as i32 + 127) as u32) << 23) * p
 }
 
@@ -118,7 +119,10 @@ pub(crate) fn shade_direct(s: &Surface, o: usize, lights: &[LightF]) -> V3 {
                 }
                 let inv_r = 1.0 / r2.sqrt();
                 let inv_r2 = inv_r * inv_r;
-                ([d[0] * inv_r, d[1] * inv_r, d[2] * inv_r], [i[0] * inv_r2, i[1] * inv_r2, i[2] * inv_r2])
+                (
+                    [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r],
+                    [i[0] * inv_r2, i[1] * inv_r2, i[2] * inv_r2],
+                )
             }
             LightF::Dir(wi, e) => (wi, e),
         };

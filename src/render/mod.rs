@@ -46,7 +46,12 @@ pub struct Scene {
 impl Scene {
     /// The scene the CLI flags describe: `--point-light`s, `--dir-light`s and `--env` (scaled by
     /// `env_scale`). At least one of them is required.
-    pub fn from_flags(point_lights: &[String], dir_lights: &[String], env: Option<&str>, env_scale: f32) -> Result<Self> {
+    pub fn from_flags(
+        point_lights: &[String],
+        dir_lights: &[String],
+        env: Option<&str>,
+        env_scale: f32,
+    ) -> Result<Self> {
         let mut lights = Vec::new();
         for s in point_lights {
             lights.push(Light::Point(parse_point_light(s)?));
@@ -55,9 +60,14 @@ impl Scene {
             lights.push(Light::Directional(parse_dir_light(s)?));
         }
         if !(env_scale.is_finite() && env_scale >= 0.0) {
-            return Err(LlsError::setting("env-scale", format!("must be a finite number ≥ 0, found {env_scale}")));
+            return Err(LlsError::setting(
+                "env-scale",
+                format!("must be a finite number ≥ 0, found {env_scale}"),
+            ));
         }
-        let env = env.map(|e| load_env(e).map(|m| Prefiltered::new(&m, env_scale))).transpose()?;
+        let env = env
+            .map(|e| load_env(e).map(|m| Prefiltered::new(&m, env_scale)))
+            .transpose()?;
         if lights.is_empty() && env.is_none() {
             return Err(LlsError::setting(
                 "light",
@@ -118,7 +128,11 @@ pub fn relight(surface: &Surface, scene: &Scene, out: &mut [[f32; 3]]) {
 /// Writes `img` to `path`: `.exr` (linear f32) or `.png` (sRGB 8-bit of radiance × `exposure`),
 /// atomically.
 pub fn save_image(path: &Path, img: &Image, exposure: f32) -> Result<()> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "exr" => crate::maps::io::write_rgb_exr(path, img.width, img.height, &img.pixels),
         "png" => crate::maps::io::write_png_srgb(path, img.width, img.height, &img.pixels, exposure),

@@ -92,7 +92,10 @@ fn specular_sampling_matches_albedo() {
         for &a in &[0.02, 0.1, 0.25] {
             let expect = albedo(&wo, 0.0, 1.0, a);
             let got = env.specular([0.0, 1.0, 0.0], super::vec3f::from64(&wo), a as f32)[1] as f64;
-            assert!((got - expect).abs() < 0.02 * expect, "θ_o {th_o}, α {a}: {got} vs {expect}");
+            assert!(
+                (got - expect).abs() < 0.02 * expect,
+                "θ_o {th_o}, α {a}: {got} vs {expect}"
+            );
         }
     }
 }
@@ -239,7 +242,11 @@ fn environment_specular_sees_the_sun() {
 
 #[test]
 fn equirect_mapping_roundtrips() {
-    for d in [[0.0, 1.0, 0.0001], normalize([0.3, -0.4, 0.8]), normalize([-0.9, 0.1, -0.2])] {
+    for d in [
+        [0.0, 1.0, 0.0001],
+        normalize([0.3, -0.4, 0.8]),
+        normalize([-0.9, 0.1, -0.2]),
+    ] {
         let (u, v) = env::uv_of(d);
         let e = env::dir_of(u, v);
         assert!(dot(d, e) > 1.0 - 1e-5, "{d:?} {e:?}");

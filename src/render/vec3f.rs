@@ -52,7 +52,12 @@ mod tests {
 
     #[test]
     fn frame_is_orthonormal() {
-        for n in [[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], normalize([0.3, -0.2, 0.9]), [1.0, 0.0, 0.0]] {
+        for n in [
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, -1.0],
+            normalize([0.3, -0.2, 0.9]),
+            [1.0, 0.0, 0.0],
+        ] {
             let (t, b) = frame(n);
             for (x, y) in [(t, b), (t, n), (b, n)] {
                 assert!(dot(x, y).abs() < 1e-6);

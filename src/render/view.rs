@@ -31,8 +31,13 @@ impl View {
     pub fn parse(s: &str, width: Option<usize>) -> Result<Self> {
         match s {
             "camera" => Ok(View::Camera),
-            "top" => Ok(View::Top { width: width.unwrap_or(0) }),
-            other => Err(LlsError::setting("view", format!("expected camera or top, found `{other}`"))),
+            "top" => Ok(View::Top {
+                width: width.unwrap_or(0),
+            }),
+            other => Err(LlsError::setting(
+                "view",
+                format!("expected camera or top, found `{other}`"),
+            )),
         }
     }
 }
@@ -174,7 +179,10 @@ impl Surface {
             }
         }
         if !(hi[0] > lo[0] && hi[1] > lo[1]) {
-            return Err(LlsError::setting("view", "the maps show no surface to view from the top"));
+            return Err(LlsError::setting(
+                "view",
+                "the maps show no surface to view from the top",
+            ));
         }
         let px = (hi[0] - lo[0]) / width as f64;
         let height = (((hi[1] - lo[1]) / px).ceil() as usize).clamp(1, MAX_TOP_WIDTH);
