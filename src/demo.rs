@@ -17,11 +17,15 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Debug)]
 pub struct DemoCase {
     pub name: &'static str,
+    /// Built-in target: "test-card" or "manuscript".
+    pub target: &'static str,
     pub description: &'static str,
     pub sim: SimSettings,
 }
 
-/// The demo's cases: noise-free 16-bit linear, and 1 % noise with 8-bit sRGB quantisation.
+/// The demo's cases: the test card noise-free (16-bit linear) and with 1 % noise and 8-bit sRGB
+/// quantisation (§6), and the manuscript with two passes at ±15°, the laser and the backlight
+/// (§7–§8).
 pub fn cases() -> Vec<DemoCase> {
     let clean = SimSettings::default();
     let noisy = SimSettings {
@@ -34,15 +38,53 @@ pub fn cases() -> Vec<DemoCase> {
     vec![
         DemoCase {
             name: "test-card",
+            target: "test-card",
             description: "noise-free, 16-bit linear PNG",
             sim: clean,
         },
         DemoCase {
             name: "test-card-noisy",
+            target: "test-card",
             description: "1 % noise, 8-bit sRGB PNG",
             sim: noisy,
         },
+        DemoCase {
+            name: "manuscript",
+            target: "manuscript",
+            description: "two passes at ±15°, laser, backlight; noise-free",
+            sim: manuscript_settings(false),
+        },
     ]
+}
+
+/// The manuscript's capture: two passes at β = ±15°, laser and backlight (§7.2, §8).
+pub fn manuscript_settings(noisy: bool) -> SimSettings {
+    let base = SimSettings {
+        betas_deg: vec![15.0, -15.0],
+        laser: true,
+        backlight: true,
+        ..SimSettings::default()
+    };
+    if noisy {
+        SimSettings {
+            noise_rel: 0.01,
+            format: FrameFormat::Png8,
+            response: Response::Srgb,
+            seed: 9,
+            ..base
+        }
+    } else {
+        base
+    }
+}
+
+/// The built-in target of a case.
+pub fn target(name: &str) -> Option<Box<dyn crate::simulate::Target>> {
+    match name {
+        "test-card" => Some(Box::new(TestCard::default())),
+        "manuscript" => Some(Box::new(crate::simulate::Manuscript::default())),
+        _ => None,
+    }
 }
 
 /// What one case produced.
@@ -53,6 +95,8 @@ pub struct CaseReport {
     pub frames: usize,
     pub scores: Vec<MaterialScore>,
     pub psnr_db: Vec<f64>,
+    /// Displacement, normal, translucency and α-spread figures (non-flat cases).
+    pub geometry: Vec<crate::evaluate::GeometryScore>,
     pub fit: FitReport,
     pub seconds_simulate: f64,
 }
@@ -62,12 +106,20 @@ pub struct CaseReport {
 pub fn run_demo(
     out: &Path,
     force: bool,
+    only: Option<&str>,
     log: &dyn Fn(&str),
     progress: &(dyn Fn(&str, u64, u64) + Sync),
 ) -> Result<(PathBuf, Vec<CaseReport>)> {
     let dir = OutputDir::create(out, force)?;
     let mut reports = Vec::new();
-    for case in cases() {
+    let selected: Vec<DemoCase> = cases()
+        .into_iter()
+        .filter(|c| only.is_none_or(|o| c.target == o))
+        .collect();
+    if selected.is_empty() {
+        return Err(crate::LlsError::setting("only", "expected test-card or manuscript"));
+    }
+    for case in selected {
         let base = dir.path().join(case.name);
         let (scan, truth_dir, maps_dir, renders) = (
             base.join("scan"),
@@ -81,7 +133,8 @@ pub fn run_demo(
         log(&format!("{}: simulating ({})", case.name, case.description));
         let t = std::time::Instant::now();
         let stage = format!("{}: simulate", case.name);
-        let sim = simulate(&TestCard::default(), &case.sim, &scan, &|d| progress(&stage, d, 0))?;
+        let tgt = target(case.target).expect("demo targets are built in");
+        let sim = simulate(tgt.as_ref(), &case.sim, &scan, &|d| progress(&stage, d, 0))?;
         let seconds_simulate = t.elapsed().as_secs_f64();
         write_truth(&truth_dir, &sim)?;
         log(&format!("{}: fitting", case.name));
@@ -91,6 +144,9 @@ pub fn run_demo(
         // Record where the capture will live once the demo folder is moved into place.
         fit.maps.source = out.join(case.name).join("scan").display().to_string();
         write_maps(&maps_dir, &fit.maps)?;
+        if fit.maps.displacement_mm.is_some() {
+            crate::maps::mesh::write_ply(&maps_dir.join("surface.ply"), &fit.maps)?;
+        }
         write_fit_report(&maps_dir, &fit.report)?;
         let lights = novel_lights();
         for (i, l) in lights.iter().enumerate() {
@@ -104,12 +160,24 @@ pub fn run_demo(
         }
         let scores = score_materials(&sim.truth, &fit.maps, &sim.material_id, &sim.material_names);
         let psnr_db = relit_psnr(&sim.truth, &fit.maps, &lights);
+        let geometry = if sim.truth.displacement_mm.is_some() || sim.truth.translucency.is_some() {
+            crate::evaluate::score_geometry(
+                &sim.truth,
+                &fit.maps,
+                &fit.before_refit,
+                &sim.material_id,
+                &sim.material_names,
+            )
+        } else {
+            Vec::new()
+        };
         reports.push(CaseReport {
             name: case.name.to_string(),
             description: case.description.to_string(),
             frames: fit.report.frames.iter().sum(),
             scores,
             psnr_db,
+            geometry,
             fit: fit.report,
             seconds_simulate,
         });
@@ -137,13 +205,19 @@ pub fn format_report(reports: &[CaseReport]) -> String {
         s += &format!("## {} ({}, {} frames)\n\n```\n", r.name, r.description, r.frames);
         s += &format_scores(&r.scores);
         s += "```\n\n";
+        if !r.geometry.is_empty() {
+            s += "Geometry and translucency (median |Δd|, normal angle, max-channel |Δρ_trans|; α spread = half the 16–84 % range, before → after the §7.3 refit):\n\n```\n";
+            s += &crate::evaluate::format_geometry(&r.geometry);
+            s += "```\n\n";
+        }
         let p: Vec<String> = r.psnr_db.iter().map(|v| format!("{v:.1} dB")).collect();
         s += &format!("Relit PSNR: {}\n\n", p.join(", "));
         s += &format!(
-            "Valid pixels {} of {}; simulate {:.1} s, tables {:.1} s, frames {:.1} s, estimate {:.1} s.\n\n",
+            "Valid pixels {} of {}; simulate {:.1} s, laser {:.1} s, tables {:.1} s, frames {:.1} s, estimate {:.1} s.\n\n",
             r.fit.valid_pixels,
             r.fit.total_pixels,
             r.seconds_simulate,
+            r.fit.seconds_laser,
             r.fit.seconds_tables,
             r.fit.seconds_frames,
             r.fit.seconds_fit

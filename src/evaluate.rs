@@ -120,3 +120,97 @@ pub fn format_scores(scores: &[MaterialScore]) -> String {
     }
     s
 }
+
+/// Geometry and translucency figures for one material (non-flat captures, §7–§8).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct GeometryScore {
+    pub name: String,
+    /// Median |d_fit − d_true|, mm.
+    pub displacement_abs_err_mm: f64,
+    /// Median angle between fitted and true normals, degrees.
+    pub normal_err_deg: f64,
+    /// Median over pixels of the largest channel error |ρ_trans,fit − ρ_trans,true|.
+    pub translucency_abs_err: f64,
+    /// Spread of α inside the material: (84th − 16th percentile) / 2, before and after the refit.
+    pub alpha_spread_before: f64,
+    pub alpha_spread_after: f64,
+}
+
+/// Per-material geometry errors of `fit` against `truth` over the fit's valid pixels.
+pub fn score_geometry(
+    truth: &Maps,
+    fit: &Maps,
+    before_refit: &crate::maps::MaterialMaps,
+    ids: &[u16],
+    names: &[String],
+) -> Vec<GeometryScore> {
+    let mut out = Vec::new();
+    for (m, name) in names.iter().enumerate() {
+        let pix: Vec<usize> = (0..ids.len())
+            .filter(|&k| ids[k] as usize == m && crate::maps::mask::is_valid(fit.mask[k]))
+            .collect();
+        if pix.is_empty() {
+            continue;
+        }
+        let mut dd: Vec<f64> = match (&truth.displacement_mm, &fit.displacement_mm) {
+            (Some(t), Some(f)) => pix.iter().map(|&k| (f[k] - t[k]).abs() as f64).collect(),
+            _ => vec![],
+        };
+        let mut nd: Vec<f64> = match (&truth.normal, &fit.normal) {
+            (Some(t), Some(f)) => pix
+                .iter()
+                .map(|&k| {
+                    let a = crate::Vec3::new(t[k][0] as f64, t[k][1] as f64, t[k][2] as f64);
+                    let b = crate::Vec3::new(f[k][0] as f64, f[k][1] as f64, f[k][2] as f64);
+                    a.normalize().dot(&b.normalize()).clamp(-1.0, 1.0).acos().to_degrees()
+                })
+                .collect(),
+            _ => vec![],
+        };
+        let mut td: Vec<f64> = match (&truth.translucency, &fit.translucency) {
+            (Some(t), Some(f)) => pix
+                .iter()
+                .map(|&k| (0..3).map(|c| (f[k][c] - t[k][c]).abs() as f64).fold(0.0, f64::max))
+                .collect(),
+            _ => vec![],
+        };
+        let spread = |a: &[f32]| {
+            let mut v: Vec<f64> = pix.iter().map(|&k| a[k] as f64).filter(|&x| x > 0.0).collect();
+            if v.is_empty() {
+                return f64::NAN;
+            }
+            let hi = crate::metrics::percentile(&mut v, 84.0);
+            let lo = crate::metrics::percentile(&mut v, 16.0);
+            0.5 * (hi - lo)
+        };
+        out.push(GeometryScore {
+            name: name.clone(),
+            displacement_abs_err_mm: median(&mut dd),
+            normal_err_deg: median(&mut nd),
+            translucency_abs_err: median(&mut td),
+            alpha_spread_before: spread(&before_refit.alpha),
+            alpha_spread_after: spread(&fit.material.alpha),
+        });
+    }
+    out
+}
+
+/// A plain-text table of geometry scores.
+pub fn format_geometry(scores: &[GeometryScore]) -> String {
+    let mut s = format!(
+        "{:<16} {:>10} {:>10} {:>10} {:>16}\n",
+        "material", "|Δd| mm", "normal °", "|Δρ_trans|", "α spread b→a"
+    );
+    for g in scores {
+        s += &format!(
+            "{:<16} {:>10.4} {:>10.2} {:>10.4} {:>7.4} → {:>6.4}\n",
+            g.name,
+            g.displacement_abs_err_mm,
+            g.normal_err_deg,
+            g.translucency_abs_err,
+            g.alpha_spread_before,
+            g.alpha_spread_after
+        );
+    }
+    s
+}

@@ -51,10 +51,11 @@ pub fn trace_data(
         .ok_or_else(|| LlsError::setting("pass", format!("no pass {pass}")))?;
     check_frames_exist(p)?;
     let (u, v) = (pixel.0 as f64 + 0.5, pixel.1 as f64 + 0.5);
-    let g = register(&capture.camera, &capture.rig, p, u, v, 0.0, Vec3::y())
+    let surface = maps.surface_point(pixel.0, pixel.1).unwrap_or(Vec3::new(0.0, 0.0, 0.0));
+    let g = crate::registration::register_point(&capture.camera, &capture.rig, p, surface, Vec3::y())
         .ok_or_else(|| LlsError::setting("pixel", "this pixel does not see the surface".to_string()))?;
     let settings = TableSettings::default();
-    let tables = TableSet::render(&capture.camera, &capture.rig, p, 0.0, &settings)
+    let tables = TableSet::render(&capture.camera, &capture.rig, p, &[g.p_mm.y], &settings)
         .ok_or_else(|| LlsError::setting("capture", "cannot render tables for this view".to_string()))?;
     let (lo, hi) = (g.frame(2.6).min(g.frame(-0.5)), g.frame(2.6).max(g.frame(-0.5)));
     let n = p.frame_count();
@@ -66,7 +67,7 @@ pub fn trace_data(
         .collect::<Result<_>>()?;
     let k = pixel.1 * maps.width() + pixel.0;
     let m = &maps.material;
-    let corners = tables.corners(u, v);
+    let corners = tables.corners(u, v, g.p_mm.y);
     let ai = alpha_index(&settings.alphas, m.alpha[k] as f64);
     let (mut dm, mut sm, mut t_frame) = (Vec::new(), Vec::new(), Vec::new());
     for f in f0..=f1 {

@@ -26,6 +26,9 @@ enum Command {
     Demo {
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
+        /// Run only the cases of one target: test-card or manuscript.
+        #[arg(long)]
+        only: Option<String>,
         /// Replace an existing output folder.
         #[arg(long)]
         force: bool,
@@ -139,7 +142,7 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         refit: usize,
         /// Anchor grid of reflectance tables, CxR.
-        #[arg(long, default_value = "4x4")]
+        #[arg(long, default_value = "3x3")]
         grid: String,
         #[arg(long)]
         force: bool,
@@ -325,7 +328,7 @@ fn parse_pair(s: &str, what: &str, sep: char) -> Result<(usize, usize)> {
 fn run(cli: Cli) -> Result<()> {
     let mp = MultiProgress::new();
     match cli.command {
-        Command::Demo { out, force } => {
+        Command::Demo { out, only, force } => {
             let bars: Mutex<Vec<(String, ProgressBar)>> = Mutex::new(Vec::new());
             let progress = |stage: &str, done: u64, total: u64| {
                 let mut b = bars.lock().unwrap();
@@ -345,7 +348,7 @@ fn run(cli: Cli) -> Result<()> {
                 let _ = mp.println(s);
             };
             let t = std::time::Instant::now();
-            let (path, reports) = lls::demo::run_demo(&out, force, &log, &progress)?;
+            let (path, reports) = lls::demo::run_demo(&out, force, only.as_deref(), &log, &progress)?;
             for (_, pb) in bars.lock().unwrap().iter() {
                 pb.finish_and_clear();
             }

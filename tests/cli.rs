@@ -286,3 +286,44 @@ fn short_sweep_masks_pixels_outside_the_pass() {
         .count();
     assert!(outside > 0 && outside < m.mask.len(), "{outside} of {}", m.mask.len());
 }
+
+/// A manifest that announces a laser the frames do not show: every pixel is masked "no laser"
+/// (documented in docs/capture-format.md), never given a silent displacement.
+#[test]
+fn laser_never_seen_is_masked() {
+    let (d, scan) = scratch();
+    let p = scan.join("capture.toml");
+    let s = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, format!("{s}\n[laser]\nchannel = \"red\"\nmax_relief_mm = 5.0\n")).unwrap();
+    let maps = d.path().join("maps");
+    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", maps.to_str().unwrap()]);
+    assert!(ok, "{text}");
+    assert!(text.contains("no laser"), "{text}");
+    let m = lls::maps::io::read_maps(&maps).unwrap();
+    assert!(m.mask.iter().all(|&b| b & lls::maps::mask::NO_LASER != 0));
+}
+
+/// Two passes whose frames differ in size: the fit stops and names the frame.
+#[test]
+fn passes_of_different_frame_sizes_are_an_error() {
+    let d = tempfile::tempdir().unwrap();
+    let scan = d.path().join("two");
+    let (ok, text) = lls(&[
+        "simulate",
+        "--out",
+        scan.to_str().unwrap(),
+        "--size",
+        "40x30",
+        "--step",
+        "2",
+        "--beta",
+        "10",
+        "--beta",
+        "-10",
+    ]);
+    assert!(ok, "{text}");
+    image::RgbImage::new(48, 36)
+        .save(scan.join("pass1/frame_0005.png"))
+        .unwrap();
+    fit_fails(&scan, &["pass1/frame_0005.png", "beta-10", "expected 40×30", "48×36"]);
+}

@@ -184,17 +184,24 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             .collect(),
     };
     let seconds_laser = t0.elapsed().as_secs_f64();
-    let mut heights: Vec<f64> = points.iter().flatten().map(|p| p.y).collect();
-    let table_height = if heights.is_empty() {
-        0.0
+    // Tables at the lowest and highest surface (one level when the object is flat).
+    let heights: Vec<f64> = points.iter().flatten().map(|p| p.y).collect();
+    let (lo, hi) = heights
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| (a.min(y), b.max(y)));
+    let table_heights: Vec<f64> = if heights.is_empty() {
+        vec![0.0]
+    } else if hi - lo < 0.05 {
+        vec![lo]
     } else {
-        crate::metrics::median(&mut heights)
+        vec![lo, hi]
     };
+    let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
 
     let (mut seconds_tables, mut seconds_frames, mut seconds_fit) = (0.0, 0.0, 0.0);
     let mut passes = Vec::new();
     for &pi in &pass_ids {
-        let (pf, tt, tf, te) = fit_pass(capture, &capture.passes[pi], &points, table_height, s, &tick)?;
+        let (pf, tt, tf, te) = fit_pass(capture, &capture.passes[pi], &points, &table_heights, s, &tick)?;
         seconds_tables += tt;
         seconds_frames += tf;
         seconds_fit += te;
@@ -265,7 +272,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             let (mut sum, mut n) = (0.0, 0);
             for (pf, &pi) in passes.iter().zip(&pass_ids) {
                 if let Some(g) = pf.geometry[k] {
-                    let pt = pf.tables.corners((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+                    let pt = pf.tables.corners((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, g.p_mm.y);
                     sum += residual(
                         &pf.acc,
                         k,
@@ -413,7 +420,7 @@ fn fit_pass(
     capture: &Capture,
     pass: &Pass,
     points: &[Option<Vec3>],
-    table_height: f64,
+    table_heights: &[f64],
     s: &FitSettings,
     tick: &(dyn Fn() + Sync),
 ) -> Result<(PassFit, f64, f64, f64)> {
@@ -424,7 +431,7 @@ fn fit_pass(
         .par_iter()
         .map(|p| p.and_then(|p| register_point(cam, &capture.rig, pass, p, Vec3::y())))
         .collect();
-    let tables = TableSet::render(cam, &capture.rig, pass, table_height, &s.tables).ok_or_else(|| {
+    let tables = TableSet::render(cam, &capture.rig, pass, table_heights, &s.tables).ok_or_else(|| {
         LlsError::manifest(
             manifest_path(capture),
             "camera",
@@ -454,7 +461,7 @@ fn fit_pass(
             if !strip.region.contains(i, j) || acc.pixels[k].clipped || outside_pass(&g, a, n) {
                 continue;
             }
-            let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5);
+            let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5, g.p_mm.y);
             for c in 0..3 {
                 per_channel[c].push(acc.pixels[k].near[c] / pt.diffuse.near / strip.rho[c]);
             }
@@ -494,7 +501,7 @@ fn fit_pass(
                     ..Default::default()
                 };
             };
-            let pt = tables.pixel((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+            let pt = tables.pixel((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, g.p_mm.y);
             let mut fit = fit_pixel(&observation(&acc, k, &scale), &pt, alphas, &s.estimator);
             if acc.pixels[k].clipped {
                 fit.flags |= mask::CLIPPED;
@@ -533,10 +540,8 @@ fn observation(acc: &PassAccumulator, k: usize, scale: &[f64; 3]) -> Observation
 fn refit_pass(pf: &mut PassFit, normals: &[[f32; 3]], w: usize, alphas: &[f64], est: &EstimatorSettings) {
     let (acc, tables, geometry, scale) = (&pf.acc, &pf.tables, &pf.geometry, pf.scale);
     pf.fits.par_iter_mut().enumerate().for_each(|(k, fit)| {
-        if geometry[k].is_none() {
-            return;
-        }
-        let pt = tables.pixel((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+        let Some(g) = geometry[k] else { return };
+        let pt = tables.pixel((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, g.p_mm.y);
         let n = Vec3::new(normals[k][0] as f64, normals[k][1] as f64, normals[k][2] as f64);
         let d = pt.diffuse_for_normal(&n);
         let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
@@ -653,7 +658,7 @@ fn residual(
     a: f64,
     n: usize,
     tables: &TableSet,
-    corners: &[(usize, f64); 4],
+    corners: &crate::tables::table::Corners,
     fit: &PixelFit,
     scale: &[f64; 3],
 ) -> f64 {

@@ -249,8 +249,11 @@ pub fn simulate(
         let z_over = |x: &Vec3| x.z + x.x * beta.tan();
         let (mut start, mut end) = (f64::INFINITY, f64::NEG_INFINITY);
         for px in &setup {
-            let r = px.n * (2.0 * px.n.dot(&px.wo)) - px.wo;
-            let q = px.p + r * ((s.rig.height_mm - px.p.y) / r.y.max(1e-3));
+            let mut r = px.n * (2.0 * px.n.dot(&px.wo)) - px.wo;
+            if r.y < 0.3 {
+                r = Vec3::new(-px.wo.x, px.wo.y, -px.wo.z); // a steep facet: bound by the flat mirror
+            }
+            let q = px.p + r * ((s.rig.height_mm - px.p.y) / r.y);
             let (zp, zq) = (z_over(&px.p), z_over(&q));
             let delta = (zp - zq).abs();
             let z_laser = (px.p.dot(&nrm) + s.rig.laser_offset_mm) / beta.cos();

@@ -2,7 +2,7 @@
 //! strokes and embossed gold initials, with calibration strips at the sides.
 //!
 //! Vellum: cream diffuse, dull specular, translucent about 17/14/9 % in R/G/B (§9), the page
-//! curled up by about 3 mm towards its right edge. Ink: dark strokes, slightly less translucent.
+//! bulging up by 2.5–2.9 mm between the strips it rests on. Ink: dark strokes, slightly less translucent.
 //! Gold: coloured specular with low α, raised 0.3 mm above the page with 1 mm sloped edges, in the
 //! shape of a "D" and an "O". Heights are smooth (C¹), so normals are well defined.
 
@@ -110,11 +110,12 @@ impl Manuscript {
         xi < 1.6 || (zl > 3.7)
     }
 
-    /// Height of the curled page (mm).
+    /// Height of the curled page (mm): it bulges up by 2.5 mm between the calibration strips,
+    /// on which it rests at both edges (so the surface is continuous).
     fn page_height(&self, x: f64, z: f64) -> f64 {
         let (u, w) = self.unit(x, z);
-        let s = (u.clamp(-1.0, 1.0) + 1.0) / 2.0;
-        3.0 * s * s + 0.6 * w.clamp(-1.0, 1.0).powi(2)
+        let s = ((u + 0.8) / 1.6).clamp(0.0, 1.0);
+        (std::f64::consts::PI * s).sin() * (2.5 + 0.4 * w.clamp(-1.0, 1.0).powi(2))
     }
 }
 

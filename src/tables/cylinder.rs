@@ -34,8 +34,8 @@ pub struct Quadrature {
 impl Default for Quadrature {
     fn default() -> Self {
         Self {
-            psi_panels: 40,
-            phi_nodes: 6,
+            psi_panels: 32,
+            phi_nodes: 4,
         }
     }
 }

@@ -129,7 +129,7 @@ pub fn solve_normal(mu: [f64; 2], model: [[f64; 3]; 2]) -> Option<Vec3> {
     let nx = (d * r0 - b * r1) / det;
     let nz = (a * r1 - c * r0) / det;
     let s2 = nx * nx + nz * nz;
-    if !(s2 < 0.5) {
+    if s2.is_nan() || s2 >= 0.5 {
         return None;
     }
     Some(Vec3::new(nx, (1.0 - s2).sqrt(), nz))

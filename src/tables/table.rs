@@ -36,7 +36,7 @@ impl Default for TableSettings {
             tau_step: 0.005,
             tau_count: 541,
             near_half_width: 0.15,
-            grid: (4, 4),
+            grid: (3, 3),
             quadrature: Quadrature::default(),
         }
     }
@@ -188,9 +188,15 @@ pub struct TableSet {
     pub settings: TableSettings,
     width: f64,
     height: f64,
-    /// Row-major anchors, `grid.0` columns × `grid.1` rows; anchors span the image edges.
+    /// Surface heights (mm) the anchors are rendered at, ascending (one level for flat objects).
+    pub heights: Vec<f64>,
+    /// Anchors, level-major; within a level row-major, `grid.0` columns × `grid.1` rows spanning
+    /// the image edges.
     pub anchors: Vec<ReflectanceTable>,
 }
+
+/// Up to eight anchors (two height levels × four grid corners) and their weights.
+pub type Corners = [(usize, f64); 8];
 
 /// Statistics interpolated for one pixel.
 #[derive(Clone, Debug)]
@@ -199,36 +205,34 @@ pub struct PixelTable {
     /// Diffuse-vector integrals (see [`ReflectanceTable::diffuse_vec_stats`]).
     pub diffuse_vec: [DiffuseStats; 3],
     pub stats: Vec<LobeStats>,
-    /// The four anchors and their bilinear weights (for evaluating lobes at any τ).
-    pub corners: [(usize, f64); 4],
+    /// The anchors and their weights (for evaluating lobes at any τ).
+    pub corners: Corners,
 }
 
 impl TableSet {
-    /// Renders the anchor tables for `pass` seen by `camera` on the plane y = `height_mm`.
+    /// Renders the anchor tables for `pass` seen by `camera` on the planes y = `heights_mm`
+    /// (bilinear in the image, linear in height between the levels).
     pub fn render(
         camera: &Camera,
         rig: &LightRig,
         pass: &Pass,
-        height_mm: f64,
+        heights_mm: &[f64],
         settings: &TableSettings,
     ) -> Option<Self> {
         let (gw, gh) = settings.grid;
         let (w, h) = (camera.width() as f64, camera.height() as f64);
-        let coords: Vec<(f64, f64)> = (0..gh)
-            .flat_map(|j| {
-                (0..gw).map(move |i| {
-                    (
+        let mut geoms = Vec::new();
+        for &y in heights_mm {
+            for j in 0..gh {
+                for i in 0..gw {
+                    let (u, v) = (
                         w * i as f64 / (gw - 1).max(1) as f64,
                         h * j as f64 / (gh - 1).max(1) as f64,
-                    )
-                })
-            })
-            .collect();
-        let geoms: Option<Vec<PixelGeometry>> = coords
-            .iter()
-            .map(|&(u, v)| register(camera, rig, pass, u, v, height_mm, Vec3::y()))
-            .collect();
-        let geoms = geoms?;
+                    );
+                    geoms.push(register(camera, rig, pass, u, v, y, Vec3::y())?);
+                }
+            }
+        }
         let anchors = geoms
             .par_iter()
             .map(|g| ReflectanceTable::render(g, rig, pass, settings))
@@ -237,12 +241,13 @@ impl TableSet {
             settings: settings.clone(),
             width: w,
             height: h,
+            heights: heights_mm.to_vec(),
             anchors,
         })
     }
 
-    /// The anchors around continuous image point (u, v) with bilinear weights.
-    pub fn corners(&self, u: f64, v: f64) -> [(usize, f64); 4] {
+    /// The anchors around continuous image point (u, v) at surface height `y_mm`, with weights.
+    pub fn corners(&self, u: f64, v: f64, y_mm: f64) -> Corners {
         let (gw, gh) = self.settings.grid;
         let fx = (u / self.width * (gw - 1) as f64).clamp(0.0, (gw - 1) as f64);
         let fy = (v / self.height * (gh - 1) as f64).clamp(0.0, (gh - 1) as f64);
@@ -250,17 +255,31 @@ impl TableSet {
         let iy = (fy.floor() as usize).min(gh.saturating_sub(2));
         let (tx, ty) = (fx - ix as f64, fy - iy as f64);
         let at = |i: usize, j: usize| j.min(gh - 1) * gw + i.min(gw - 1);
-        [
+        let grid = [
             (at(ix, iy), (1.0 - tx) * (1.0 - ty)),
             (at(ix + 1, iy), tx * (1.0 - ty)),
             (at(ix, iy + 1), (1.0 - tx) * ty),
             (at(ix + 1, iy + 1), tx * ty),
-        ]
+        ];
+        let hs = &self.heights;
+        let (l0, l1, t) = if hs.len() < 2 {
+            (0, 0, 0.0)
+        } else {
+            let k = hs.partition_point(|&x| x <= y_mm).clamp(1, hs.len() - 1) - 1;
+            (k, k + 1, ((y_mm - hs[k]) / (hs[k + 1] - hs[k])).clamp(0.0, 1.0))
+        };
+        let per = gw * gh;
+        let mut out = [(0usize, 0.0f64); 8];
+        for (q, &(a, wgt)) in grid.iter().enumerate() {
+            out[q] = (l0 * per + a, wgt * (1.0 - t));
+            out[q + 4] = (l1 * per + a, wgt * t);
+        }
+        out
     }
 
-    /// Interpolated statistics at (u, v).
-    pub fn pixel(&self, u: f64, v: f64) -> PixelTable {
-        let corners = self.corners(u, v);
+    /// Interpolated statistics at (u, v) for a surface at height `y_mm`.
+    pub fn pixel(&self, u: f64, v: f64, y_mm: f64) -> PixelTable {
+        let corners = self.corners(u, v, y_mm);
         let na = self.settings.alphas.len();
         let mut d = DiffuseStats::default();
         let mut dv = [DiffuseStats::default(); 3];
@@ -298,7 +317,7 @@ impl TableSet {
     }
 
     /// D(τ) and S_α(τ) at a pixel (corners from [`TableSet::corners`]) for fractional α index.
-    pub fn lobes_at(&self, corners: &[(usize, f64); 4], alpha_index: f64, tau: f64) -> (f64, f64) {
+    pub fn lobes_at(&self, corners: &Corners, alpha_index: f64, tau: f64) -> (f64, f64) {
         let k = (alpha_index.floor() as usize).min(self.settings.alphas.len() - 2);
         let f = alpha_index - k as f64;
         let (mut d, mut sp) = (0.0, 0.0);

@@ -35,3 +35,30 @@ pub fn noisy() -> &'static Case {
     static C: OnceLock<Case> = OnceLock::new();
     C.get_or_init(|| run_case(lls::demo::cases()[1].sim.clone()))
 }
+
+/// The manuscript (two passes at ±15°, laser, backlight), noise-free and with 1 % noise, 8-bit sRGB.
+pub fn run_manuscript(noisy: bool) -> Case {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = dir.path().join("scan");
+    std::fs::create_dir_all(&scan).unwrap();
+    let sim = simulate(
+        &lls::simulate::Manuscript::default(),
+        &lls::demo::manuscript_settings(noisy),
+        &scan,
+        &|_| {},
+    )
+    .unwrap();
+    let capture = Capture::load(&scan).unwrap();
+    let fit = fit_capture(&capture, &FitSettings::default(), &|_, _| {}).unwrap();
+    Case { dir, scan, sim, fit }
+}
+
+pub fn manuscript_clean() -> &'static Case {
+    static C: OnceLock<Case> = OnceLock::new();
+    C.get_or_init(|| run_manuscript(false))
+}
+
+pub fn manuscript_noisy() -> &'static Case {
+    static C: OnceLock<Case> = OnceLock::new();
+    C.get_or_init(|| run_manuscript(true))
+}
