@@ -113,7 +113,20 @@ pub fn radiance(p: &Vec3, n: &Vec3, wo: &Vec3, alpha: f64, tube: &TubePose, st: 
         e1 * g_max.cos() - e2 * g_max.sin(),
     ];
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for k in 0..=st.scan {
+    // Quick rejection: every direction to the tube lies within γ_max of the plane through P and
+    // the axis; the half vector then turns by at least half the angle between the mirror
+    // direction of ω_o and that plane (|∂ĥ/∂ω_i| ≥ 1/2), so far from it there is no lobe.
+    let mirror = n * (2.0 * n.dot(wo)) - wo;
+    let off_plane = mirror.dot(&a.cross(&e1)).abs().min(1.0).asin();
+    let scan = if 0.5 * (off_plane - g_max) > limit.atan() + 0.02 {
+        0
+    } else {
+        st.scan
+    };
+    for k in 0..=scan {
+        if scan == 0 {
+            break;
+        }
         let psi = p0 + k as f64 * step;
         let (sp, cp) = psi.sin_cos();
         let near = edges.iter().any(|u| {
