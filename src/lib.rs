@@ -26,6 +26,7 @@ pub mod registration;
 pub mod render;
 pub mod simulate;
 pub mod tables;
+pub mod view;
 
 pub use error::{LlsError, Result};
 

@@ -109,6 +109,13 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Serve an interactive WebGL2 viewer of a maps folder on 127.0.0.1 (Ctrl-C stops it).
+    View {
+        maps: PathBuf,
+        /// Port on 127.0.0.1 (default: a free port chosen by the OS).
+        #[arg(long)]
+        port: Option<u16>,
+    },
     /// Plot one pixel's reflectance trace with the fitted lobes (SVG).
     Trace {
         scan: PathBuf,
@@ -332,6 +339,12 @@ fn run(cli: Cli) -> Result<()> {
                 _ => bail!("--out: expected a .exr or .png file, found {}", out.display()),
             }
             println!("Wrote {}.", out.display());
+        }
+        Command::View { maps, port } => {
+            lls::view::serve(&maps, port, |addr| {
+                println!("Viewing {} at http://{addr}/ (Ctrl-C to stop).", maps.display());
+            })?;
+            println!("Stopped.");
         }
         Command::Trace {
             scan,

@@ -1,0 +1,281 @@
+//! The interactive web viewer, `lls view maps/` (paper §9: the recovered maps rendered in real
+//! time under a moving point light, "as a floating-point pixel shader", and under an environment).
+//!
+//! A loopback-only HTTP server ([`server`]) hands a browser one HTML page, one script and one
+//! WebGL2 fragment shader (all embedded in the binary from `src/view/web/`), a JSON description of
+//! the maps and camera, and each map as raw little-endian f32 data. Nothing else is served: the
+//! routes are a fixed table ([`Assets::route`]), no URL names a file.
+//!
+//! # What the shader computes (mode `lit`)
+//! Exactly what [`crate::render::render_point_lights`] computes on the CPU, in f32 instead of f64,
+//! for the pixel (i, j) under the fragment (nearest map pixel, so zoomed pixels are blocks):
+//! - the ray through the pixel centre (i + ½, j + ½) of the capture camera (passed as uniforms:
+//!   centre, `world_from_camera`, focal length, principal point), meeting the plane
+//!   y = d(i, j) (the displacement map, 0 when absent) at P; no hit → black;
+//! - n̂ from the normal map (or +y), ω_o = (camera − P)/|camera − P|, ω_i = (light − P)/r;
+//! - L_c = f_r,c(ω_i, ω_o) · I_c · max(0, n̂·ω_i) / r², with f_r the Ward BRDF of eq. 1
+//!   ([`crate::brdf::ward`]: ρ_d/π + ρ_s · exp(−tan²δ/α²) / (4πα² √(cosθ_i cosθ_r)), α clamped
+//!   to [`crate::brdf::ALPHA_MIN`], zero when ω_i or ω_o is below the surface);
+//! - the display value is sRGB(clamp(exposure · L_c)), like `lls render --exposure` writes PNGs.
+//!
+//! Other modes: `diffuse` and `specular` keep one term of eq. 1; `raking` places the light at
+//! 10° elevation (same azimuth and distance) and multiplies the exposure by 1/sin 10° so a flat
+//! diffuse surface keeps its brightness while relief and gloss stand out; `normals` shows
+//! (n̂ in tangent space + 1)/2 (tangent +x, bitangent −z, normal +y: the purple of `normal.png`);
+//! `env` lights the maps with a built-in sky (constant sky radiance above the horizon, constant
+//! ground radiance below): the diffuse term is exact for that sky, ρ_d · (L_sky (1 + n_y) +
+//! L_ground (1 − n_y)) / 2; the specular term is ρ_s times the sky radiance in the mirror
+//! direction, blended over ±α around the horizon (the Ward lobe's albedo taken as 1, which holds
+//! for small α); translucency adds ρ_trans · L_ground (the light box below, transmitted). The map
+//! modes show each map: ρ_d, ρ_s and ρ_trans as sRGB × their 99th-percentile scale (like the
+//! PNG previews), α × 2, residual × its 99th-percentile scale, displacement from its minimum
+//! (black) to maximum (white), the mask in the colours of `mask.png`.
+//!
+//! The light is a point light at world millimetres; its intensity I defaults to |P_light − P_c|²
+//! (P_c the surface point at the image centre): unit irradiance at normal incidence there.
+//!
+//! Limitations: no shadows or interreflection (like the CPU renderer); the environment mode is
+//! an approximation, not the CPU environment renderer; maps travel as f32 (12 bytes per pixel
+//! per RGB map), so very large maps take a while to load and need a GPU with room for them.
+
+pub mod server;
+
+pub use server::{serve, ViewServer};
+
+use crate::maps::{mask, Maps};
+
+/// The page, script and shader, embedded at compile time.
+const INDEX_HTML: &str = include_str!("web/index.html");
+const VIEWER_JS: &str = include_str!("web/viewer.js");
+const WARD_FRAG: &str = include_str!("web/ward.frag");
+
+/// Content types of the routes.
+pub const HTML: &str = "text/html; charset=utf-8";
+pub const JAVASCRIPT: &str = "text/javascript; charset=utf-8";
+pub const GLSL: &str = "text/plain; charset=utf-8";
+pub const JSON: &str = "application/json";
+pub const BINARY: &str = "application/octet-stream";
+
+/// One servable body.
+#[derive(Clone, Debug)]
+pub struct Asset {
+    pub content_type: &'static str,
+    pub body: std::sync::Arc<[u8]>,
+}
+
+/// Everything the viewer serves for one maps folder: a fixed table from route to body, built once.
+#[derive(Clone, Debug)]
+pub struct Assets {
+    routes: Vec<(&'static str, Asset)>,
+}
+
+/// The names of the map routes `/maps/<name>.f32`, with their channel counts, in a fixed list
+/// (the only map URLs that exist).
+pub const MAP_ROUTES: [(&str, usize); 8] = [
+    ("rho_d", 3),
+    ("rho_s", 3),
+    ("alpha", 1),
+    ("normal", 3),
+    ("displacement", 1),
+    ("translucency", 3),
+    ("residual", 1),
+    ("mask", 1),
+];
+
+impl Assets {
+    /// Prepares the routes for `maps`: `/` (and `/index.html`), `/viewer.js`, `/ward.frag`,
+    /// `/maps.json` and `/maps/<name>.f32` for each map present. Non-finite map values are sent as 0.
+    pub fn new(maps: &Maps) -> Self {
+        let text = |content_type, s: &str| Asset {
+            content_type,
+            body: s.as_bytes().into(),
+        };
+        let mut routes = vec![
+            ("/", text(HTML, INDEX_HTML)),
+            ("/index.html", text(HTML, INDEX_HTML)),
+            ("/viewer.js", text(JAVASCRIPT, VIEWER_JS)),
+            ("/ward.frag", text(GLSL, WARD_FRAG)),
+            ("/maps.json", text(JSON, &meta_json(maps).to_string())),
+        ];
+        let m = &maps.material;
+        let rgb = |v: &[[f32; 3]]| f32_bytes(v.iter().flatten().copied());
+        let gray = |v: &[f32]| f32_bytes(v.iter().copied());
+        let mask_f: Vec<f32> = maps.mask.iter().map(|&b| b as f32).collect();
+        let mut bodies: Vec<(&'static str, Vec<u8>)> = vec![
+            ("/maps/rho_d.f32", rgb(&m.rho_d)),
+            ("/maps/rho_s.f32", rgb(&m.rho_s)),
+            ("/maps/alpha.f32", gray(&m.alpha)),
+            ("/maps/residual.f32", gray(&maps.residual)),
+            ("/maps/mask.f32", gray(&mask_f)),
+        ];
+        if let Some(n) = &maps.normal {
+            bodies.push(("/maps/normal.f32", rgb(n)));
+        }
+        if let Some(d) = &maps.displacement_mm {
+            bodies.push(("/maps/displacement.f32", gray(d)));
+        }
+        if let Some(t) = &maps.translucency {
+            bodies.push(("/maps/translucency.f32", rgb(t)));
+        }
+        for (route, body) in bodies {
+            routes.push((
+                route,
+                Asset {
+                    content_type: BINARY,
+                    body: body.into(),
+                },
+            ));
+        }
+        Self { routes }
+    }
+
+    /// The asset for a request target (`/path?query`): the query is ignored, the path must equal
+    /// a route exactly (no decoding, no normalisation), so `/../x`, `/%2e%2e/x`, `//etc/passwd`
+    /// or `http://host/` find nothing.
+    pub fn route(&self, target: &str) -> Option<&Asset> {
+        let path = target.split(['?', '#']).next().unwrap_or("");
+        self.routes.iter().find(|(r, _)| *r == path).map(|(_, a)| a)
+    }
+
+    /// The routes, in serving order.
+    pub fn paths(&self) -> impl Iterator<Item = &'static str> + '_ {
+        self.routes.iter().map(|(r, _)| *r)
+    }
+}
+
+/// Little-endian f32 bytes; non-finite values become 0.
+fn f32_bytes(values: impl Iterator<Item = f32>) -> Vec<u8> {
+    values
+        .flat_map(|v| if v.is_finite() { v } else { 0.0 }.to_le_bytes())
+        .collect()
+}
+
+/// `/maps.json`: size, camera, the maps present and display scales.
+fn meta_json(maps: &Maps) -> serde_json::Value {
+    let c = &maps.camera;
+    let r = c.world_from_camera;
+    let present: Vec<&str> = MAP_ROUTES
+        .iter()
+        .map(|(name, _)| *name)
+        .filter(|name| match *name {
+            "normal" => maps.normal.is_some(),
+            "displacement" => maps.displacement_mm.is_some(),
+            "translucency" => maps.translucency.is_some(),
+            _ => true,
+        })
+        .collect();
+    let valid: Vec<bool> = maps.mask.iter().map(|&b| mask::is_valid(b)).collect();
+    let m = &maps.material;
+    let centre = maps
+        .surface_point(maps.width() / 2, maps.height() / 2)
+        .unwrap_or_else(crate::Vec3::zeros);
+    let (d_min, d_max) = maps.displacement_mm.as_ref().map_or((0.0, 0.0), |d| {
+        d.iter()
+            .filter(|v| v.is_finite())
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            })
+    });
+    let rows = [0, 1, 2].map(|i| [r[(i, 0)], r[(i, 1)], r[(i, 2)]]);
+    serde_json::json!({
+        "format": "lls-view",
+        "version": 1,
+        "width": maps.width(),
+        "height": maps.height(),
+        "source": maps.source,
+        "maps": present,
+        "camera": {
+            "position_mm": [c.position_mm.x, c.position_mm.y, c.position_mm.z],
+            "world_from_camera": rows,
+            "focal_px": c.intrinsics.focal_px,
+            "principal_point_px": c.intrinsics.principal_point_px,
+        },
+        "centre_mm": [centre.x, centre.y, centre.z],
+        "scales": {
+            "rho_d": percentile_scale(m.rho_d.iter().flatten().copied(), &valid, 3),
+            "rho_s": percentile_scale(m.rho_s.iter().flatten().copied(), &valid, 3),
+            "translucency": maps.translucency.as_ref().map_or(1.0, |t| {
+                percentile_scale(t.iter().flatten().copied(), &valid, 3)
+            }),
+            "alpha": 2.0,
+            "residual": percentile_scale(maps.residual.iter().copied(), &valid, 1),
+            "displacement_min_mm": if d_min.is_finite() { d_min } else { 0.0 },
+            "displacement_max_mm": if d_max.is_finite() { d_max } else { 0.0 },
+        },
+    })
+}
+
+/// 1 / (99th percentile of the finite values of valid pixels, or of all when none is valid);
+/// 1 when that is not positive. The same rule as the maps folder's PNG previews.
+fn percentile_scale(values: impl Iterator<Item = f32>, valid: &[bool], per_pixel: usize) -> f64 {
+    let all: Vec<(bool, f64)> = values
+        .enumerate()
+        .map(|(k, v)| (valid.get(k / per_pixel).copied().unwrap_or(false), v as f64))
+        .filter(|(_, v)| v.is_finite())
+        .collect();
+    let any_valid = all.iter().any(|&(ok, _)| ok);
+    let mut v: Vec<f64> = all
+        .into_iter()
+        .filter(|&(ok, _)| ok || !any_valid)
+        .map(|(_, v)| v)
+        .collect();
+    let p99 = crate::metrics::percentile(&mut v, 99.0);
+    if p99.is_finite() && p99 > 0.0 {
+        1.0 / p99
+    } else {
+        1.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::{Camera, Intrinsics};
+    use crate::maps::MaterialMaps;
+
+    fn maps() -> Maps {
+        let k = Intrinsics {
+            width: 4,
+            height: 3,
+            focal_px: 20.0,
+            principal_point_px: [2.0, 1.5],
+        };
+        let mut material = MaterialMaps::new(4, 3);
+        material.rho_d[0] = [f32::NAN, 0.5, 1.0];
+        Maps {
+            material,
+            residual: vec![0.0; 12],
+            mask: vec![0; 12],
+            displacement_mm: None,
+            normal: None,
+            translucency: None,
+            camera: Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
+            source: "t".into(),
+        }
+    }
+
+    #[test]
+    fn routes_are_exact_and_absent_maps_are_missing() {
+        let a = Assets::new(&maps());
+        assert_eq!(a.route("/").unwrap().content_type, HTML);
+        assert_eq!(a.route("/?light=1,2,3&bare=1").unwrap().content_type, HTML);
+        assert_eq!(a.route("/maps/rho_d.f32").unwrap().body.len(), 12 * 3 * 4);
+        assert!(a.route("/maps/normal.f32").is_none());
+        for bad in [
+            "",
+            "/maps/",
+            "/maps/rho_d.f32/",
+            "/./viewer.js",
+            "/%2e%2e/Cargo.toml",
+            "//viewer.js",
+        ] {
+            assert!(a.route(bad).is_none(), "{bad}");
+        }
+        let b = &a.route("/maps/rho_d.f32").unwrap().body;
+        assert_eq!(&b[0..4], &0f32.to_le_bytes(), "NaN is sent as 0");
+        assert_eq!(&b[4..8], &0.5f32.to_le_bytes());
+        let meta: serde_json::Value = serde_json::from_slice(&a.route("/maps.json").unwrap().body).unwrap();
+        assert_eq!(meta["width"], 4);
+        assert_eq!(meta["maps"].as_array().unwrap().len(), 5);
+    }
+}
