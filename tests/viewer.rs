@@ -546,6 +546,41 @@ fn browser_render_matches_cpu_render() {
         panic!("page title {title:?}, not \"ready\"; loaded: {loads}; chromium log:\n{log}");
     }
     let png = browser.screenshot(W, H);
+    // Every other mode, and the interactive page, load and draw without an error.
+    let modes = [
+        "diffuse",
+        "specular",
+        "raking",
+        "normals",
+        "env",
+        "rho_d",
+        "rho_s",
+        "alpha",
+        "displacement",
+        "translucency",
+        "residual",
+        "mask",
+    ];
+    let base = format!("http://{}/", srv.addr);
+    let pages: Vec<String> = modes
+        .iter()
+        .map(|m| format!("{base}?mode={m}&bare=1"))
+        .chain([base.clone()])
+        .collect();
+    for page in &pages {
+        browser.call("Page.navigate", serde_json::json!({ "url": page }));
+        let t0 = std::time::Instant::now();
+        let title = loop {
+            // Only the new document's title counts (`location.href` tells it from the last one).
+            let probe = format!("location.href === {page:?} ? document.title : 'navigating'");
+            let t = browser.eval(&probe).as_str().unwrap_or("").to_string();
+            if t == "ready" || t.starts_with("error") || t0.elapsed() > Duration::from_secs(60) {
+                break t;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        assert_eq!(title, "ready", "{page}");
+    }
     let renderer = browser.eval(
         "(() => { const g = document.createElement('canvas').getContext('webgl2'); \
          const e = g.getExtension('WEBGL_debug_renderer_info'); \
