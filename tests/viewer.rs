@@ -296,8 +296,9 @@ fn serve_reads_a_maps_folder_and_reports_the_address() {
 // ---- the page in a headless browser ----
 
 fn chromium() -> Option<PathBuf> {
+    // `LLS_CHROMIUM` names the browser to use (a path that is not a file: no browser).
     if let Some(p) = std::env::var_os("LLS_CHROMIUM") {
-        return Some(PathBuf::from(p));
+        return Some(PathBuf::from(p)).filter(|p| p.is_file());
     }
     [
         "/usr/bin/chromium",
@@ -622,4 +623,54 @@ fn browser_render_matches_cpu_render() {
     // The view is not trivially dark: the test light shows both lobes.
     let mean: f32 = cpu.iter().flatten().sum::<f32>() / (3 * W * H) as f32;
     assert!(mean > 0.1, "test view too dark ({mean})");
+}
+
+#[test]
+fn cli_view_prints_address_and_stops_on_ctrl_c() {
+    let dir = tempfile::tempdir().unwrap();
+    lls::maps::io::write_maps(dir.path(), &test_maps()).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lls"))
+        .arg("view")
+        .arg(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut out, &mut line).unwrap();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://127.0.0.1:"))
+        .unwrap_or_else(|| panic!("no address in {line:?}"));
+    let addr: SocketAddr = url["http://".len()..].trim_end_matches('/').parse().unwrap();
+    assert_eq!(get(addr, "/maps.json").status, 200);
+    // Ctrl-C: the server stops, the command says so and exits 0.
+    assert!(Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let t = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(t.elapsed() < Duration::from_secs(10), "lls view did not stop on SIGINT");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut rest = String::new();
+    out.read_to_string(&mut rest).unwrap();
+    assert!(status.success(), "{status:?}");
+    assert!(rest.contains("Stopped."), "{rest:?}");
+
+    // Not a maps folder: an error naming maps.toml, exit code 1.
+    let empty = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lls"))
+        .arg("view")
+        .arg(empty.path())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("maps.toml"));
 }
