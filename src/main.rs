@@ -208,6 +208,13 @@ enum Command {
         #[arg(long, default_value_t = 40)]
         frames: usize,
     },
+    /// Serve an interactive WebGL2 viewer of a maps folder on 127.0.0.1 (Ctrl-C stops it).
+    View {
+        maps: PathBuf,
+        /// Port on 127.0.0.1 (default: a free port chosen by the OS).
+        #[arg(long)]
+        port: Option<u16>,
+    },
     /// Plot one pixel's reflectance trace with the fitted lobes (SVG).
     Trace {
         scan: PathBuf,
@@ -594,6 +601,12 @@ fn run(cli: Cli) -> Result<()> {
                 1000.0 / r.fps,
                 r.prepare_s
             );
+        }
+        Command::View { maps, port } => {
+            lls::view::serve(&maps, port, |addr| {
+                println!("Viewing {} at http://{addr}/ (Ctrl-C to stop).", maps.display());
+            })?;
+            println!("Stopped.");
         }
         Command::Trace {
             scan,
