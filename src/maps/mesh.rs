@@ -90,7 +90,7 @@ mod tests {
         let p = dir.path().join("s.ply");
         write_ply(&p, &maps).unwrap();
         let bytes = std::fs::read(&p).unwrap();
-        let text = String::from_utf8_lossy(&bytes[..200]);
+        let text = String::from_utf8_lossy(&bytes[..bytes.len().min(600)]);
         assert!(
             text.contains("element vertex 12") && text.contains("element face 12"),
             "{text}"
