@@ -278,6 +278,21 @@ enum CalibrateCommand {
         #[arg(long)]
         force: bool,
     },
+    /// The light's motion l(t) from the laser line in every frame of a pass (§4.2), written into
+    /// the capture manifest.
+    Light {
+        /// Capture folder (or its manifest); the camera must be calibrated.
+        scan: PathBuf,
+        /// Index of the pass to calibrate (0-based; default all passes).
+        #[arg(long)]
+        pass: Option<usize>,
+        /// Gantry step log to check against the laser: one position in mm per line, per frame.
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// Replace light positions already in the manifest.
+        #[arg(long)]
+        force: bool,
+    },
     /// The response curve (Debevec & Malik 1997) from an exposure bracket of a static scene.
     Response {
         /// The bracket's 8-bit photographs.
@@ -737,6 +752,40 @@ fn calibrate(what: CalibrateCommand) -> Result<()> {
                     println!("Wrote the [camera] table into {}.", file.display());
                 }
                 None => println!("\n{}", lls::calibrate::manifest::camera_toml(&cal.camera)),
+            }
+        }
+        CalibrateCommand::Light { scan, pass, log, force } => {
+            let capture = lls::calibrate::manifest::load_capture_for_light(&scan)?;
+            let passes: Vec<usize> = match pass {
+                Some(p) => vec![p],
+                None => (0..capture.passes.len()).collect(),
+            };
+            let log = log
+                .map(|l| lls::calibrate::light::read_log(&l).map(|v| (l, v)))
+                .transpose()?;
+            for p in passes {
+                let settings = lls::calibrate::light::LightSettings {
+                    pass: p,
+                    ..Default::default()
+                };
+                let motion = lls::calibrate::light::calibrate_light(&capture, &settings, &|_| {})?;
+                println!("{}", motion.summary());
+                if let Some((file, positions)) = &log {
+                    match lls::calibrate::light::check_log(&motion, capture.rig.laser_offset_mm, positions) {
+                        Some(c) => println!(
+                            "Gantry log {}: {} frames, origin {:+.3} mm, disagreement RMS {:.3} mm, worst {:+.3} mm at frame {}.",
+                            file.display(),
+                            c.frames,
+                            c.offset_mm,
+                            c.rms_mm,
+                            c.worst.1,
+                            c.worst.0
+                        ),
+                        None => println!("Gantry log {}: no frame in common with the laser.", file.display()),
+                    }
+                }
+                let file = lls::calibrate::manifest::write_light_into_manifest(&scan, p, &motion, force)?;
+                println!("Wrote the light positions of pass {p} into {}.", file.display());
             }
         }
         CalibrateCommand::Response {

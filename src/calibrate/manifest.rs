@@ -158,3 +158,91 @@ pub fn write_response_into_manifest(path: &Path, curve: &Path, force: bool) -> R
     crate::atomic::write_file(&file, (header + &body).as_bytes())?;
     Ok(file)
 }
+
+const LIGHT_FIELDS: [&str; 3] = ["light_positions_mm", "light_start_mm", "light_step_mm"];
+
+fn manifest_file(path: &Path) -> std::path::PathBuf {
+    if path.is_dir() {
+        path.join(crate::capture::MANIFEST_NAME)
+    } else {
+        path.to_path_buf()
+    }
+}
+
+/// Loads a capture for `lls calibrate light`: passes that have no light positions yet (they are
+/// what is being calibrated) get placeholder ones, so the rest of the manifest is validated as
+/// usual.
+pub fn load_capture_for_light(path: &Path) -> Result<crate::capture::Capture> {
+    let file = manifest_file(path);
+    let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
+    let syntax = |e: &dyn std::fmt::Display| LlsError::ManifestSyntax {
+        file: file.clone(),
+        message: e.to_string(),
+    };
+    let mut root: toml::Table = toml::from_str(&text).map_err(|e| syntax(&e))?;
+    if let Some(passes) = root.get_mut("pass").and_then(|p| p.as_array_mut()) {
+        for p in passes.iter_mut().filter_map(|p| p.as_table_mut()) {
+            if LIGHT_FIELDS.iter().all(|f| !p.contains_key(*f)) {
+                let pair = |a: f64, b: f64| Value::Array(vec![Value::Float(a), Value::Float(b)]);
+                p.insert("light_start_mm".into(), pair(0.0, 0.0));
+                p.insert("light_step_mm".into(), pair(0.0, 1.0));
+            }
+        }
+    }
+    let raw: crate::capture::manifest::RawManifest = root.try_into().map_err(|e| syntax(&e))?;
+    let dir = file.parent().unwrap_or(Path::new(".")).to_path_buf();
+    crate::capture::Capture::from_raw(raw, &dir, &file)
+}
+
+/// Writes a pass's light motion into the manifest: `light_start_mm` and `light_step_mm` (the
+/// fitted line) when no frame is an outlier, else `light_positions_mm` per frame (the line, and
+/// at a gantry slip the frame's own laser position). Existing positions are replaced only with
+/// `force`.
+pub fn write_light_into_manifest(
+    path: &Path,
+    pass: usize,
+    motion: &crate::calibrate::light::LightMotion,
+    force: bool,
+) -> Result<std::path::PathBuf> {
+    let file = manifest_file(path);
+    let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
+    let mut root: toml::Table = toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
+        file: file.clone(),
+        message: e.to_string(),
+    })?;
+    let field = format!("pass[{pass}]");
+    let p = root
+        .get_mut("pass")
+        .and_then(|p| p.as_array_mut())
+        .and_then(|a| a.get_mut(pass))
+        .and_then(|p| p.as_table_mut())
+        .ok_or_else(|| LlsError::manifest(&file, &field, "no such pass"))?;
+    if LIGHT_FIELDS.iter().any(|f| p.contains_key(*f)) && !force {
+        return Err(LlsError::manifest(
+            &file,
+            format!("{field}.light_start_mm"),
+            "the pass already has light positions; use --force to replace them",
+        ));
+    }
+    for f in LIGHT_FIELDS {
+        p.remove(f);
+    }
+    let pair = |v: [f64; 2]| Value::Array(v.iter().map(|&x| Value::Float(round(x))).collect());
+    if motion.outliers.is_empty() {
+        p.insert("light_start_mm".into(), pair(motion.start_mm));
+        p.insert("light_step_mm".into(), pair(motion.step_mm));
+    } else {
+        p.insert(
+            "light_positions_mm".into(),
+            Value::Array(motion.light_xz_mm.iter().map(|&c| pair(c)).collect()),
+        );
+    }
+    let header: String = text
+        .lines()
+        .take_while(|l| l.trim_start().starts_with('#'))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let body = toml::to_string(&root).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
+    crate::atomic::write_file(&file, (header + &body).as_bytes())?;
+    Ok(file)
+}

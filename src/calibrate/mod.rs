@@ -12,6 +12,7 @@
 //! - [`overlay`]: the detected corners and reprojected grid drawn on the photograph.
 //! - [`manifest`]: writes the result into a capture manifest's `[camera]` table.
 //! - [`response`]: Debevec & Malik 1997 response recovery with the smoothness term.
+//! - [`light`]: the light's motion l(t) from the laser line found in every frame (§4.2).
 //!
 //! The world frame is the one of §4.1: the first photograph's board, lying on the light box,
 //! centred at the origin, inner-corner columns along +x (image right), rows along +z (image
@@ -22,6 +23,7 @@
 pub mod camera_fit;
 pub mod corners;
 pub mod homography;
+pub mod light;
 pub mod manifest;
 pub mod overlay;
 pub mod response;

@@ -52,6 +52,9 @@ pub struct SimSettings {
     pub backlight: bool,
     /// Linear value of the empty light box at the image centre.
     pub lightbox_level: f64,
+    /// Per-frame error of the gantry along its motion (+z), mm (a slipping gantry, §4.2): added
+    /// to frame k's tube position, and the true per-frame positions go into the manifest.
+    pub light_offsets_mm: Option<Vec<f64>>,
 }
 
 impl Default for SimSettings {
@@ -78,6 +81,7 @@ impl Default for SimSettings {
             laser_gain: 0.6,
             backlight: false,
             lightbox_level: 0.8,
+            light_offsets_mm: None,
         }
     }
 }
@@ -261,6 +265,13 @@ pub fn simulate(
             end = end.max((zp + 0.35 * delta).max(z_laser + 10.0) + 3.0 * s.step_mm);
         }
         let count = s.frames.unwrap_or(((end - start) / s.step_mm).ceil() as usize + 1);
+        let offset = |k: usize| {
+            s.light_offsets_mm
+                .as_ref()
+                .and_then(|o| o.get(k).copied())
+                .unwrap_or(0.0)
+        };
+        let z_at = |k: usize| start + k as f64 * s.step_mm + offset(k);
         let dir_name = format!("pass{pi}");
         let folder = scan_dir.join(&dir_name);
         std::fs::create_dir_all(&folder).map_err(|e| LlsError::io(&folder, e))?;
@@ -269,7 +280,7 @@ pub fn simulate(
             if crate::interrupted() {
                 return Err(LlsError::Interrupted);
             }
-            let pose = pose_at(beta, start + k as f64 * s.step_mm);
+            let pose = pose_at(beta, z_at(k));
             let mut rng = rand::rngs::StdRng::seed_from_u64(
                 s.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((pi as u64) << 40) ^ k as u64,
             );
@@ -313,9 +324,12 @@ pub fn simulate(
             frame_pattern: Some(format!("{dir_name}/frame_{{index:04}}.{}", s.format.extension())),
             frame_count: Some(count),
             first_index: None,
-            light_positions_mm: None,
-            light_start_mm: Some([0.0, start]),
-            light_step_mm: Some([0.0, s.step_mm]),
+            light_positions_mm: s
+                .light_offsets_mm
+                .is_some()
+                .then(|| (0..count).map(|k| [0.0, z_at(k)]).collect()),
+            light_start_mm: s.light_offsets_mm.is_none().then_some([0.0, start]),
+            light_step_mm: s.light_offsets_mm.is_none().then_some([0.0, s.step_mm]),
         });
     }
 
