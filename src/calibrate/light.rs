@@ -29,8 +29,11 @@
 //!
 //! Deviation from the paper: automatic detection in every frame and a robust line fit instead of
 //! two hand-marked frames. Limitations: the gantry must move at constant speed (a straight line
-//! in t); β near ±90° (tube along z) is refused; the laser must be visible on y = 0 somewhere in
-//! each frame where it is used.
+//! in t; a slip is reported and kept per frame, a lasting change of speed is not modelled); β
+//! near ±90° (tube along z) is refused; the laser must be visible on y = 0 somewhere in each
+//! frame where it is used; all frames' laser differences are held in memory (4 bytes per pixel
+//! per frame); the laser must cross a pixel in well under 12 frames (the temporal median would
+//! otherwise take it for background).
 
 use crate::capture::frames::{read_linear, LinearFrame};
 use crate::capture::{Camera, Capture};
@@ -352,6 +355,11 @@ pub fn calibrate_light(capture: &Capture, s: &LightSettings, progress: &(dyn Fn(
             frame_laser(&capture.camera, beta, &pts, s)
         })
         .collect();
+    if std::env::var("LLS_DEBUG_LIGHT").is_ok() {
+        for (k, f) in frames.iter().enumerate() {
+            eprintln!("{k} {:?} {} {}", f.offset_mm, f.columns, f.inliers);
+        }
+    }
     let (t, y): (Vec<f64>, Vec<f64>) = frames
         .iter()
         .enumerate()
