@@ -17,12 +17,16 @@
 //! 2. **Back-projection.** Each image point is projected onto the light box's plane y = 0, and its
 //!    offset s = X·n̂ along the gantry's direction n̂ = (sin β, 0, cos β) is taken. Points on y = 0
 //!    (light box, calibration strips, a flat object) all share the laser plane's offset; points on
-//!    raised parts of an object are biased and spread. The frame's offset is the **mode**: the
-//!    mean of the densest 2 mm window of offsets, kept when it holds enough points (5, and a
-//!    tenth of the image width).
-//! 3. **Motion.** s(t) = s₀ + v·t over the frames where the laser was found, by iteratively
-//!    reweighted least squares with Huber weights (scale from the MAD). A frame whose residual
-//!    exceeds `slip_mm` (and 6 robust σ) is reported as an outlier — a gantry slip.
+//!    raised parts of an object are biased away from the camera and spread. The frame's offset is
+//!    the **mode**: the mean of a 2 mm window of offsets — the camera-side one among those
+//!    holding at least a third of the densest window's points — kept when it holds enough
+//!    points (5, and a tenth of the image width).
+//! 3. **Motion.** s(t) = s₀ + v·t over the frames where the laser was found: the line through
+//!    two frames with the most frames within 1.5 mm (RANSAC over pairs), then iteratively
+//!    reweighted least squares with Huber weights (scale from the MAD) on the frames within
+//!    `gross_mm` (10 mm) of it; frames further off are misdetections and dropped. A frame whose
+//!    residual exceeds `slip_mm` (and 6 robust σ) is reported as an outlier — a gantry slip —
+//!    unless it saw fewer than half the usual number of points (then it is dropped too).
 //! 4. **The light.** The tube's axis lies d in front of the laser plane: l(t) = l̂(t) + (d sin β,
 //!    h, d cos β). The axis centre keeps the manifest's x (0 if it had none) and the gantry moves
 //!    it along +z, so z(t) = (s(t) + d − x sin β) / cos β.
@@ -31,9 +35,10 @@
 //! two hand-marked frames. Limitations: the gantry must move at constant speed (a straight line
 //! in t; a slip is reported and kept per frame, a lasting change of speed is not modelled); β
 //! near ±90° (tube along z) is refused; the laser must be visible on y = 0 somewhere in each
-//! frame where it is used; all frames' laser differences are held in memory (4 bytes per pixel
-//! per frame); the laser must cross a pixel in well under 12 frames (the temporal median would
-//! otherwise take it for background).
+//! frame where it is used (on the manuscript, an object filling most of the view, positions come
+//! out 0.4 mm RMS and the frames where the line leaves the view look like slips); all frames'
+//! laser differences are held in memory (4 bytes per pixel per frame); the laser must cross a
+//! pixel in well under 12 frames (the temporal median would otherwise take it for background).
 
 use crate::capture::frames::{read_linear, LinearFrame};
 use crate::capture::{Camera, Capture};
@@ -51,6 +56,8 @@ pub struct LightSettings {
     pub min_frames: usize,
     /// Smallest residual reported as a gantry slip, mm.
     pub slip_mm: f64,
+    /// Residuals beyond this are misdetections rather than slips, mm.
+    pub gross_mm: f64,
     /// Half-width of the window whose population defines the per-frame mode, mm.
     pub mode_half_width_mm: f64,
     /// Half-length, in frames, of the per-pixel temporal median removed as the static background.
@@ -64,6 +71,7 @@ impl Default for LightSettings {
             min_points: 5,
             min_frames: 5,
             slip_mm: 0.5,
+            gross_mm: 10.0,
             mode_half_width_mm: 1.0,
             background_half_frames: 12,
         }
@@ -93,6 +101,10 @@ pub struct LightMotion {
     pub rms_mm: f64,
     /// Frames whose laser offset departs from the line (frame, residual mm).
     pub outliers: Vec<(usize, f64)>,
+    /// Frames whose detection lay more than `gross_mm` off the line, or off it with fewer than
+    /// half the usual number of points: taken as misdetections (their offset is cleared), not
+    /// as slips.
+    pub rejected: Vec<usize>,
     /// Tube axis centre (x, z) per frame: the line, or the frame's own laser at outliers.
     pub light_xz_mm: Vec<[f64; 2]>,
     /// The fitted line's first centre and step (x, z).
@@ -123,6 +135,13 @@ impl LightMotion {
             self.step_mm[0],
             self.step_mm[1],
         );
+        if !self.rejected.is_empty() {
+            s += &format!(
+                "\n{} frames' detections lay off the line with too few points, or far off it, and were ignored (first: frame {}).",
+                self.rejected.len(),
+                self.rejected[0]
+            );
+        }
         for &(k, r) in &self.outliers {
             s += &format!("\ngantry slip at frame {k}: {r:+.1} mm");
         }
@@ -185,7 +204,8 @@ fn column_peak(col: &[f64]) -> Option<f64> {
     let sd = 1.4826 * diffs[diffs.len() / 2] / std::f64::consts::SQRT_2;
     // Prominence over the higher of the samples two rows away: a step edge between two surfaces
     // has none, a line narrower than two rows stands out.
-    let (jmax, vmax) = (SIDE..h - SIDE)
+    // Rows near the image's edge are skipped: a line leaving the view leaves a tail there.
+    let (jmax, vmax) = (SIDE + 2..h - SIDE - 2)
         .filter(|&j| col[j] >= col[j - 1] && col[j] >= col[j + 1])
         .map(|j| (j, col[j] - col[j - SIDE].max(col[j + SIDE])))
         .max_by(|a, b| a.1.total_cmp(&b.1))?;
@@ -216,23 +236,34 @@ fn column_peak(col: &[f64]) -> Option<f64> {
 }
 
 /// The mode of offsets: the mean of the most populated window of width 2 `half_width`, with its
-/// population.
-pub fn offset_mode(offsets: &[f64], half_width: f64) -> Option<(f64, usize)> {
+/// population. With `toward` = ±1, the window furthest in that direction among those holding at
+/// least a third of the best population is taken instead (points raised above y = 0 project
+/// away from the camera, so the light box's points are the camera-side cluster).
+pub fn offset_mode(offsets: &[f64], half_width: f64, toward: f64) -> Option<(f64, usize)> {
     let mut s: Vec<f64> = offsets.iter().copied().filter(|v| v.is_finite()).collect();
     if s.is_empty() {
         return None;
     }
     s.sort_by(|a, b| a.total_cmp(b));
-    let (mut best, mut lo) = ((0, 0), 0);
-    for hi in 0..s.len() {
-        while s[hi] - s[lo] > 2.0 * half_width {
-            lo += 1;
-        }
-        if hi + 1 - lo > best.1 - best.0 {
-            best = (lo, hi + 1);
-        }
-    }
-    let win = &s[best.0..best.1];
+    let mut lo = 0;
+    let windows: Vec<(usize, usize)> = (0..s.len())
+        .map(|hi| {
+            while s[hi] - s[lo] > 2.0 * half_width {
+                lo += 1;
+            }
+            (lo, hi + 1)
+        })
+        .collect();
+    let best = windows.iter().map(|w| w.1 - w.0).max()?;
+    let enough = |w: &&(usize, usize)| 3 * (w.1 - w.0) >= best;
+    let pick = if toward > 0.0 {
+        windows.iter().rev().find(enough)
+    } else if toward < 0.0 {
+        windows.iter().find(enough)
+    } else {
+        windows.iter().find(|w| w.1 - w.0 == best)
+    }?;
+    let win = &s[pick.0..pick.1];
     // Re-centre once on the window's median, so the mean is not pulled by its edge.
     let med = win[win.len() / 2];
     let near: Vec<f64> = s.iter().copied().filter(|v| (v - med).abs() <= half_width).collect();
@@ -248,7 +279,12 @@ pub fn frame_laser(camera: &Camera, beta_rad: f64, points: &[(f64, f64)], s: &Li
         .filter_map(|&(u, v)| camera.point_on_plane(u, v, 0.0))
         .map(|p| p.dot(&n))
         .collect();
-    let mode = offset_mode(&offsets, s.mode_half_width_mm);
+    let toward = offsets
+        .iter()
+        .sum::<f64>()
+        .mul_add(-1.0 / offsets.len().max(1) as f64, camera.position_mm.dot(&n))
+        .signum();
+    let mode = offset_mode(&offsets, s.mode_half_width_mm, toward);
     let (offset_mm, inliers) = match mode {
         Some((m, k)) if k >= min_points => (Some(m), k),
         Some((_, k)) => (None, k),
@@ -261,11 +297,42 @@ pub fn frame_laser(camera: &Camera, beta_rad: f64, points: &[(f64, f64)], s: &Li
     }
 }
 
-/// A robust straight line y = a + b t: IRLS with Huber weights (k = 1.345 robust σ). Returns
-/// (a, b, robust σ).
-pub fn robust_line(t: &[f64], y: &[f64]) -> (f64, f64, f64) {
-    let mut w = vec![1.0; t.len()];
-    let (mut a, mut b, mut sigma) = (0.0, 0.0, 0.0);
+/// A robust straight line y = a + b t: the line through two samples with the most samples within
+/// `band` (RANSAC over pairs), then IRLS with Huber weights (k = 1.345 robust σ) on the samples
+/// within `gross` of it. Returns (a, b, robust σ, which samples were used).
+pub fn robust_line(t: &[f64], y: &[f64], band: f64, gross: f64) -> (f64, f64, f64, Vec<bool>) {
+    let n = t.len();
+    let stride = n.div_ceil(200).max(1);
+    let (mut a, mut b) = (0.0, 0.0);
+    let mut best = (0usize, f64::INFINITY);
+    for i in (0..n).step_by(stride) {
+        for j in (i + 1..n).step_by(stride) {
+            if (t[j] - t[i]).abs() < 1e-9 {
+                continue;
+            }
+            let bb = (y[j] - y[i]) / (t[j] - t[i]);
+            let aa = y[i] - bb * t[i];
+            let (mut count, mut sq) = (0, 0.0);
+            for (&tk, &yk) in t.iter().zip(y) {
+                let r = yk - aa - bb * tk;
+                if r.abs() <= band {
+                    count += 1;
+                    sq += r * r;
+                }
+            }
+            if count > best.0 || (count == best.0 && sq < best.1) {
+                best = (count, sq);
+                (a, b) = (aa, bb);
+            }
+        }
+    }
+    let used: Vec<bool> = t
+        .iter()
+        .zip(y)
+        .map(|(&tk, &yk)| (yk - a - b * tk).abs() <= gross)
+        .collect();
+    let mut w: Vec<f64> = used.iter().map(|&u| if u { 1.0 } else { 0.0 }).collect();
+    let mut sigma = 0.0;
     for _ in 0..30 {
         let (sw, st, sy, stt, sty) = t
             .iter()
@@ -286,16 +353,22 @@ pub fn robust_line(t: &[f64], y: &[f64]) -> (f64, f64, f64) {
         }
         b = (sw * sty - st * sy) / den;
         a = (sy - b * st) / sw;
-        let mut r: Vec<f64> = t.iter().zip(y).map(|(&t, &y)| (y - a - b * t).abs()).collect();
-        let mut sorted = r.clone();
+        let r: Vec<f64> = t.iter().zip(y).map(|(&t, &y)| (y - a - b * t).abs()).collect();
+        let mut sorted: Vec<f64> = r.iter().zip(&used).filter(|p| *p.1).map(|p| *p.0).collect();
         sorted.sort_by(|p, q| p.total_cmp(q));
         sigma = (1.4826 * sorted[sorted.len() / 2]).max(1e-6);
         let k = 1.345 * sigma;
-        for (wi, ri) in w.iter_mut().zip(r.iter_mut()) {
-            *wi = if *ri <= k { 1.0 } else { k / *ri };
+        for ((wi, ri), &u) in w.iter_mut().zip(&r).zip(&used) {
+            *wi = if !u {
+                0.0
+            } else if *ri <= k {
+                1.0
+            } else {
+                k / *ri
+            };
         }
     }
-    (a, b, sigma)
+    (a, b, sigma, used)
 }
 
 /// Finds the laser in every frame of the pass and fits the light's motion.
@@ -355,11 +428,6 @@ pub fn calibrate_light(capture: &Capture, s: &LightSettings, progress: &(dyn Fn(
             frame_laser(&capture.camera, beta, &pts, s)
         })
         .collect();
-    if std::env::var("LLS_DEBUG_LIGHT").is_ok() {
-        for (k, f) in frames.iter().enumerate() {
-            eprintln!("{k} {:?} {} {}", f.offset_mm, f.columns, f.inliers);
-        }
-    }
     let (t, y): (Vec<f64>, Vec<f64>) = frames
         .iter()
         .enumerate()
@@ -380,11 +448,16 @@ pub fn calibrate_light(capture: &Capture, s: &LightSettings, progress: &(dyn Fn(
             ),
         });
     }
-    let (s0, v, sigma) = robust_line(&t, &y);
+    let (s0, v, sigma, used) = robust_line(&t, &y, 1.5, s.gross_mm);
+    let rejected: Vec<usize> = t.iter().zip(&used).filter(|p| !p.1).map(|p| *p.0 as usize).collect();
+    let mut frames = frames;
+    for &k in &rejected {
+        frames[k].offset_mm = None;
+    }
     let limit = s.slip_mm.max(6.0 * sigma);
     let mut outliers = Vec::new();
     let mut sq = (0.0, 0usize);
-    for (&tk, &yk) in t.iter().zip(&y) {
+    for ((&tk, &yk), _) in t.iter().zip(&y).zip(&used).filter(|p| *p.1) {
         let r = yk - s0 - v * tk;
         if r.abs() > limit {
             outliers.push((tk as usize, r));
@@ -392,6 +465,25 @@ pub fn calibrate_light(capture: &Capture, s: &LightSettings, progress: &(dyn Fn(
             sq = (sq.0 + r * r, sq.1 + 1);
         }
     }
+    // An off-line frame that saw the laser in fewer than half the usual columns (the line leaving
+    // the view, or only on the object) is a doubtful detection, not a slip.
+    let mut counts: Vec<usize> = frames
+        .iter()
+        .filter(|f| f.offset_mm.is_some())
+        .map(|f| f.inliers)
+        .collect();
+    counts.sort_unstable();
+    let usual = counts.get(counts.len() / 2).copied().unwrap_or(0);
+    let mut rejected = rejected;
+    outliers.retain(|&(k, _)| {
+        let weak = 2 * frames[k].inliers < usual;
+        if weak {
+            rejected.push(k);
+            frames[k].offset_mm = None;
+        }
+        !weak
+    });
+    rejected.sort_unstable();
     let rms_mm = (sq.0 / sq.1.max(1) as f64).sqrt();
     let x = pass.light_xz_mm.first().map_or(0.0, |c| c[0]);
     let d = capture.rig.laser_offset_mm;
@@ -413,6 +505,7 @@ pub fn calibrate_light(capture: &Capture, s: &LightSettings, progress: &(dyn Fn(
         v_mm: v,
         rms_mm,
         outliers,
+        rejected,
         light_xz_mm,
         start_mm: [x, z_of(s0)],
         step_mm: [0.0, v / beta.cos()],
@@ -495,7 +588,8 @@ mod tests {
     fn mode_ignores_raised_points() {
         let mut o: Vec<f64> = (0..20).map(|k| 5.0 + 0.01 * k as f64).collect();
         o.extend((0..15).map(|k| 8.0 + 0.7 * k as f64));
-        let (m, n) = offset_mode(&o, 1.0).unwrap();
+        let (m, n) = offset_mode(&o, 1.0, 0.0).unwrap();
+        assert_eq!(offset_mode(&o, 1.0, -1.0).unwrap(), (m, n));
         assert!((m - 5.095).abs() < 1e-9 && n == 20, "{m} {n}");
     }
 
@@ -505,7 +599,9 @@ mod tests {
         let mut y: Vec<f64> = t.iter().map(|t| -30.0 + 0.98 * t).collect();
         y[20] += 2.0;
         y[21] += 2.0;
-        let (a, b, _) = robust_line(&t, &y);
+        y[40] -= 30.0;
+        let (a, b, _, used) = robust_line(&t, &y, 1.5, 10.0);
+        assert!(!used[40] && used[20]);
         assert!((a + 30.0).abs() < 1e-3 && (b - 0.98).abs() < 1e-4, "{a} {b}");
     }
 }
