@@ -122,6 +122,15 @@ fn gantry_slip_is_reported_as_outlier() {
     let frames: Vec<usize> = m.outliers.iter().map(|o| o.0).collect();
     assert_eq!(frames, slipped.clone().collect::<Vec<_>>(), "{:?}", m.outliers);
     assert!(m.outliers.iter().all(|o| (o.1 - 2.0).abs() < 0.3), "{:?}", m.outliers);
+    // The gantry's own log (it believes it moved evenly, from another origin) disagrees by the slip.
+    let p = &sim.manifest.passes[0];
+    let log: Vec<f64> = (0..p.frame_count.unwrap())
+        .map(|k| 500.0 + true_xz[0][1] + k as f64 * 1.0)
+        .collect();
+    let c = lls::calibrate::light::check_log(&m, s.rig.laser_offset_mm, &log).unwrap();
+    eprintln!("gantry log: {c:?}");
+    assert!((c.offset_mm - 500.0).abs() < 0.3, "{c:?}");
+    assert!(slipped.contains(&c.worst.0) && (c.worst.1 + 2.0).abs() < 0.4, "{c:?}");
     let text = std::fs::read_to_string(scan.join("capture.toml")).unwrap();
     assert!(text.contains("light_positions_mm") && !text.contains("light_step_mm"));
     let got = Capture::load(&scan).unwrap().passes[0].light_xz_mm.clone();
