@@ -216,23 +216,7 @@ fn column_peak(col: &[f64]) -> Option<f64> {
     let vmax = col[jmax] - base(jmax);
     let b0 = base(jmax);
     let (a, b, c) = (col[jmax - 1] - b0, vmax, col[jmax + 1] - b0);
-    let off = if a > 0.0 && c > 0.0 {
-        let (la, lb, lc) = (a.ln(), b.ln(), c.ln());
-        let den = la - 2.0 * lb + lc;
-        if den < 0.0 {
-            0.5 * (la - lc) / den
-        } else {
-            0.0
-        }
-    } else {
-        let den = a - 2.0 * b + c;
-        if den < 0.0 {
-            0.5 * (a - c) / den
-        } else {
-            0.0
-        }
-    };
-    Some(jmax as f64 + off.clamp(-0.5, 0.5))
+    Some(jmax as f64 + crate::fit::laser::peak_offset(a, b, c))
 }
 
 /// The mode of offsets: the mean of the most populated window of width 2 `half_width`, with its

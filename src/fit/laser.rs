@@ -135,24 +135,31 @@ impl LaserScan {
         if !(a.is_finite() && c.is_finite()) {
             return None;
         }
-        let off = if a > 0.0 && c > 0.0 {
-            let (la, lb, lc) = (a.ln(), b.ln(), c.ln());
-            let den = la - 2.0 * lb + lc;
-            if den < 0.0 {
-                0.5 * (la - lc) / den
-            } else {
-                0.0
-            }
-        } else {
-            let den = a - 2.0 * b + c;
-            if den < 0.0 {
-                0.5 * (a - c) / den
-            } else {
-                0.0
-            }
-        };
-        Some(s as f64 + imax as f64 + (off as f64).clamp(-0.5, 0.5))
+        Some(s as f64 + imax as f64 + peak_offset(a as f64, b as f64, c as f64))
     }
+}
+
+/// Sub-sample offset (within ±0.5) of the peak through samples a, b, c around a maximum b, after
+/// their baseline is removed: the vertex of the parabola through their logarithms (exact for a
+/// Gaussian line) when all three are positive, else of the parabola through the values.
+pub fn peak_offset(a: f64, b: f64, c: f64) -> f64 {
+    let off = if a > 0.0 && c > 0.0 {
+        let (la, lb, lc) = (a.ln(), b.ln(), c.ln());
+        let den = la - 2.0 * lb + lc;
+        if den < 0.0 {
+            0.5 * (la - lc) / den
+        } else {
+            0.0
+        }
+    } else {
+        let den = a - 2.0 * b + c;
+        if den < 0.0 {
+            0.5 * (a - c) / den
+        } else {
+            0.0
+        }
+    };
+    off.clamp(-0.5, 0.5)
 }
 
 /// The surface point where the ray through (u, v) meets the laser plane at fractional frame `t`.
