@@ -4,7 +4,7 @@
 
 use super::camera_fit::ViewResult;
 use super::BoardSpec;
-use crate::{LlsError, Result};
+use crate::Result;
 use image::{Rgb, RgbImage};
 use std::path::Path;
 
@@ -69,13 +69,6 @@ pub fn write_overlay(path: &Path, photo: &image::GrayImage, view: &ViewResult, b
             );
         }
     }
-    let mut png = Vec::new();
-    use image::ImageEncoder;
-    image::codecs::png::PngEncoder::new(&mut png)
-        .write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
-        .map_err(|e| LlsError::Image {
-            file: path.to_path_buf(),
-            problem: format!("cannot encode PNG: {e}"),
-        })?;
+    let png = crate::export::png::encode_u8(path, img.width() as usize, img.height() as usize, 3, img.as_raw())?;
     crate::atomic::write_file(path, &png)
 }

@@ -382,7 +382,6 @@ pub fn write_png_srgb(path: &Path, width: usize, height: usize, rgb_linear: &[[f
 
 /// Writes 8-bit RGB code values as a PNG, atomically.
 fn write_png_u8(path: &Path, width: usize, height: usize, rgb: &[[u8; 3]]) -> Result<()> {
-    use image::ImageEncoder;
     check_len(path, width, height, rgb.len())?;
     let (w, h) = match (u32::try_from(width), u32::try_from(height)) {
         (Ok(w), Ok(h)) => (w, h),
@@ -394,14 +393,8 @@ fn write_png_u8(path: &Path, width: usize, height: usize, rgb: &[[u8; 3]]) -> Re
         }
     };
     let raw: Vec<u8> = rgb.iter().flatten().copied().collect();
-    let mut bytes = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut bytes)
-        .write_image(&raw, w, h, image::ExtendedColorType::Rgb8)
-        .map_err(|e| LlsError::Image {
-            file: path.to_path_buf(),
-            problem: format!("cannot encode PNG: {e}"),
-        })?;
-    crate::atomic::write_file(path, &bytes)
+    let png = crate::export::png::encode_u8(path, w as usize, h as usize, 3, &raw)?;
+    crate::atomic::write_file(path, &png)
 }
 
 /// Reads a maps folder written by [`write_maps`].

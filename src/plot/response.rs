@@ -4,8 +4,7 @@
 
 use super::trace::{draw_error, ensure_font};
 use crate::calibrate::response::RecoveredResponse;
-use crate::{LlsError, Result};
-use image::ImageEncoder;
+use crate::Result;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -78,12 +77,6 @@ pub fn write_response_png(path: &Path, r: &RecoveredResponse, truth: Option<&[f6
             .map_err(|e| draw_error(path, e))?;
         root.present().map_err(|e| draw_error(path, e))?;
     }
-    let mut png = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut png)
-        .write_image(&rgb, w, h, image::ExtendedColorType::Rgb8)
-        .map_err(|e| LlsError::Image {
-            file: path.to_path_buf(),
-            problem: format!("cannot encode PNG: {e}"),
-        })?;
+    let png = crate::export::png::encode_u8(path, w as usize, h as usize, 3, &rgb)?;
     crate::atomic::write_file(path, &png)
 }

@@ -13,7 +13,6 @@
 use super::trace::{draw_error, ensure_font};
 use super::TableData;
 use crate::{LlsError, Result};
-use image::ImageEncoder;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -50,13 +49,7 @@ pub fn write_table_png(path: &Path, data: &TableData) -> Result<()> {
         draw(&root, data).map_err(|e| draw_error(path, e))?;
         root.present().map_err(|e| draw_error(path, e))?;
     }
-    let mut png = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut png)
-        .write_image(&rgb, w, h, image::ExtendedColorType::Rgb8)
-        .map_err(|e| LlsError::Image {
-            file: path.to_path_buf(),
-            problem: format!("cannot encode PNG: {e}"),
-        })?;
+    let png = crate::export::png::encode_u8(path, w as usize, h as usize, 3, &rgb)?;
     crate::atomic::write_file(path, &png)
 }
 

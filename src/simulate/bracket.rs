@@ -116,14 +116,7 @@ impl BracketSettings {
 
 /// Writes 8-bit RGB as a PNG (atomically).
 pub fn write_rgb8_png(path: &std::path::Path, w: usize, h: usize, rgb: &[u8]) -> Result<()> {
-    use image::ImageEncoder;
-    let mut png = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut png)
-        .write_image(rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8)
-        .map_err(|e| LlsError::Image {
-            file: path.to_path_buf(),
-            problem: format!("cannot encode PNG: {e}"),
-        })?;
+    let png = crate::export::png::encode_u8(path, w, h, 3, rgb)?;
     crate::atomic::write_file(path, &png)
 }
 

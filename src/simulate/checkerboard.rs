@@ -231,18 +231,11 @@ pub fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma_px: f64) -> Vec<f64>
 
 /// Writes encoded grey values in [0, 1] as an 8-bit grey PNG (atomically).
 pub fn write_gray_png(path: &std::path::Path, w: usize, h: usize, encoded: &[f32]) -> Result<()> {
-    use image::ImageEncoder;
     let bytes: Vec<u8> = encoded
         .iter()
         .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
         .collect();
-    let mut png = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut png)
-        .write_image(&bytes, w as u32, h as u32, image::ExtendedColorType::L8)
-        .map_err(|e| LlsError::Image {
-            file: path.to_path_buf(),
-            problem: format!("cannot encode PNG: {e}"),
-        })?;
+    let png = crate::export::png::encode_u8(path, w, h, 1, &bytes)?;
     crate::atomic::write_file(path, &png)
 }
 
