@@ -213,13 +213,14 @@ pub fn format_report(reports: &[CaseReport]) -> String {
         let p: Vec<String> = r.psnr_db.iter().map(|v| format!("{v:.1} dB")).collect();
         s += &format!("Relit PSNR: {}\n\n", p.join(", "));
         s += &format!(
-            "Valid pixels {} of {}; simulate {:.1} s, laser {:.1} s, tables {:.1} s, frames {:.1} s, estimate {:.1} s.\n\n",
+            "Valid pixels {} of {}; simulate {:.1} s, laser {:.1} s, tables {:.1} s, decode {:.1} s, accumulate {:.1} s, estimate {:.1} s.\n\n",
             r.fit.valid_pixels,
             r.fit.total_pixels,
             r.seconds_simulate,
             r.fit.seconds_laser,
             r.fit.seconds_tables,
-            r.fit.seconds_frames,
+            r.fit.seconds_decode,
+            r.fit.seconds_accumulate,
             r.fit.seconds_fit
         );
     }

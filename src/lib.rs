@@ -7,7 +7,9 @@
 //! with the virtual apparatus ([`simulate`]) beside them as the test oracle.
 //!
 //! Read `ARCHITECTURE.md` at the repository root for the bird's-eye view.
-#![forbid(unsafe_code)]
+// One exception, `fit::accumulate::kernel`: the AVX2 path of the per-frame update, called only
+// after the processor was checked to have AVX2.
+#![deny(unsafe_code)]
 // Per-channel numeric code indexes several arrays with one channel index; iterator forms read worse.
 #![allow(clippy::needless_range_loop)]
 

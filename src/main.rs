@@ -144,6 +144,24 @@ enum Command {
         /// Anchor grid of reflectance tables, CxR.
         #[arg(long, default_value = "3x3")]
         grid: String,
+        /// Fit only the pixels of this rectangle, X0,Y0,W,H (put tiles together with `lls merge`).
+        #[arg(long)]
+        tile: Option<String>,
+        /// Frames decoded in parallel per batch (memory: one decoded frame each).
+        #[arg(long, default_value_t = 16)]
+        batch: usize,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        #[arg(long)]
+        force: bool,
+    },
+    /// Put maps fitted in tiles (`lls fit --tile`) back together into one maps folder.
+    Merge {
+        /// The tiles' maps folders; together they must cover the image exactly once.
+        tiles: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
         #[arg(long)]
         force: bool,
     },
@@ -197,16 +215,27 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
-    /// Benchmarks (not tests): `lls bench relight`.
+    /// Benchmarks (not tests): `lls bench [fit]` (fit vs decoding, memory) and `lls bench relight`.
     Bench {
-        /// What to benchmark: relight.
+        /// What to benchmark: fit (default) or relight.
+        #[arg(default_value = "fit")]
         what: String,
-        /// Map size (square).
-        #[arg(long, default_value_t = 2048)]
-        size: usize,
-        /// Frames to time.
-        #[arg(long, default_value_t = 40)]
-        frames: usize,
+        /// fit: frame size WxH (default 3072x2048); relight: map size N or NxN (default 2048).
+        #[arg(long)]
+        size: Option<String>,
+        /// fit: frames per pass (default 400); relight: frames to time (default 40).
+        #[arg(long)]
+        frames: Option<usize>,
+        /// fit: passes (±15°, then 0°).
+        #[arg(long, default_value_t = 2)]
+        passes: usize,
+        /// fit: render and fit the laser line too (the fit's extra look at the first pass).
+        #[arg(long)]
+        laser: bool,
+        /// fit: folder of the generated capture (default: the system temp folder); kept and
+        /// reused by later runs of the same shape.
+        #[arg(long)]
+        dir: Option<PathBuf>,
     },
     /// Serve an interactive WebGL2 viewer of a maps folder on 127.0.0.1 (Ctrl-C stops it).
     View {
@@ -345,6 +374,60 @@ fn parse_pair(s: &str, what: &str, sep: char) -> Result<(usize, usize)> {
     let a = parts[0].trim().parse().with_context(|| format!("--{what}: {s:?}"))?;
     let b = parts[1].trim().parse().with_context(|| format!("--{what}: {s:?}"))?;
     Ok((a, b))
+}
+
+/// `lls bench fit`: generate (or reuse) the synthetic capture, time decoding alone, then the fit.
+fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<PathBuf>) -> Result<()> {
+    let dir = dir.unwrap_or_else(|| spec.default_dir());
+    let pb = bar(mp, 0, "generate capture");
+    let made = lls::fit::bench::ensure_capture(spec, &dir, &|d, n| {
+        pb.set_length(n);
+        pb.set_position(d);
+    })?;
+    pb.finish_and_clear();
+    println!(
+        "{} synthetic JPEG capture {}×{}, {} passes × {} frames{}: {}",
+        if made { "Generated" } else { "Reusing" },
+        spec.width,
+        spec.height,
+        spec.passes,
+        spec.frames,
+        if spec.laser { ", laser" } else { "" },
+        dir.display()
+    );
+    let capture = Capture::load(&dir)?;
+    let threads = rayon::current_num_threads();
+    let (decode_s, frames, mp_total) = lls::fit::bench::decode_floor(&capture, lls::fit::FitSettings::default().batch)?;
+    println!(
+        "decode only: {frames} frames in {decode_s:.2} s ({:.1} frames/s, {:.0} MP/s, {threads} threads)",
+        frames as f64 / decode_s,
+        mp_total / decode_s
+    );
+    let out = std::env::temp_dir().join(format!("lls-bench-maps-{}", std::process::id()));
+    let exe = std::env::current_exe()?;
+    let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
+    let _ = std::fs::remove_dir_all(&out);
+    let num = |k: &str| report.get(k).and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)));
+    println!("fit: {fit_s:.2} s wall = {:.2} × decode-only", fit_s / decode_s);
+    for (k, label) in [
+        ("seconds_laser", "laser look at pass 1"),
+        ("seconds_tables", "tables"),
+        ("seconds_decode", "decode (in the fit)"),
+        ("seconds_accumulate", "accumulate"),
+        ("seconds_fit", "estimates, normals, refit, residual"),
+    ] {
+        if let Some(v) = num(k) {
+            println!("  {label:38} {v:8.2} s");
+        }
+    }
+    if let Some(v) = num("frames_decoded") {
+        println!("  frames decoded by the fit: {v} (capture has {frames})");
+    }
+    match num("peak_rss_mb") {
+        Some(v) => println!("peak RSS of the fit: {:.0} MB ({:.2} GB)", v, v / 1024.0),
+        None => println!("peak RSS of the fit: not reported by this OS"),
+    }
+    Ok(())
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -498,21 +581,36 @@ fn run(cli: Cli) -> Result<()> {
             pass,
             refit,
             grid,
+            tile,
+            batch,
+            quiet,
             force,
         } => {
             let (gw, gh) = parse_pair(&grid, "grid", 'x')?;
             if !(1..=64).contains(&gw) || !(1..=64).contains(&gh) {
                 bail!("--grid: expected 1x1 to 64x64 anchors, found {grid}");
             }
+            let tile = match &tile {
+                Some(t) => Some(
+                    lls::capture::PixelRect::parse(t)
+                        .with_context(|| format!("--tile: expected X0,Y0,W,H with W, H > 0, found {t:?}"))?,
+                ),
+                None => None,
+            };
+            if !(1..=1024).contains(&batch) {
+                bail!("--batch: expected 1 to 1024 frames, found {batch}");
+            }
             let capture = Capture::load(&scan)?;
             let dir = OutputDir::create(&out, force)?;
             let mut settings = lls::fit::FitSettings {
                 pass,
                 refit_iterations: refit,
+                tile,
+                batch,
                 ..Default::default()
             };
             settings.tables.grid = (gw, gh);
-            let pb = bar(&mp, 0, "fit");
+            let pb = if quiet { ProgressBar::hidden() } else { bar(&mp, 0, "fit") };
             let fit = lls::fit::fit_capture(&capture, &settings, &|d, n| {
                 pb.set_length(n);
                 pb.set_position(d);
@@ -522,6 +620,9 @@ fn run(cli: Cli) -> Result<()> {
             if fit.maps.displacement_mm.is_some() {
                 lls::maps::mesh::write_ply(&dir.path().join("surface.ply"), &fit.maps)?;
             }
+            let mut fit = fit;
+            // Writing the maps is part of the fit's memory.
+            fit.report.peak_rss_mb = lls::fit::run::peak_rss_mb();
             lls::demo::write_fit_report(dir.path(), &fit.report)?;
             let path = dir.commit()?;
             let r = &fit.report;
@@ -535,6 +636,29 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             println!("Wrote {}.", path.display());
+        }
+        Command::Merge { tiles, out, force } => {
+            if tiles.is_empty() {
+                bail!("merge: give the tiles' maps folders");
+            }
+            let dir = OutputDir::create(&out, force)?;
+            let loaded: Vec<(PathBuf, lls::maps::Maps)> = tiles
+                .iter()
+                .map(|t| lls::maps::io::read_maps(t).map(|m| (t.clone(), m)))
+                .collect::<std::result::Result<_, _>>()?;
+            let merged = lls::maps::merge::merge_tiles(&loaded)?;
+            lls::maps::io::write_maps(dir.path(), &merged)?;
+            if merged.displacement_mm.is_some() {
+                lls::maps::mesh::write_ply(&dir.path().join("surface.ply"), &merged)?;
+            }
+            let path = dir.commit()?;
+            println!(
+                "Merged {} tiles into {}×{} maps: {}.",
+                loaded.len(),
+                merged.width(),
+                merged.height(),
+                path.display()
+            );
         }
         Command::Render {
             maps,
@@ -600,14 +724,39 @@ fn run(cli: Cli) -> Result<()> {
                 println!("Wrote {}.", d.display());
             }
         }
-        Command::Bench { what, size, frames } => {
-            if what != "relight" {
-                bail!("bench: unknown benchmark {what:?}; available: relight");
+        Command::Bench {
+            what,
+            size,
+            frames,
+            passes,
+            laser,
+            dir,
+        } => {
+            if what == "fit" {
+                let (w, h) = parse_pair(size.as_deref().unwrap_or("3072x2048"), "size", 'x')?;
+                let spec = lls::fit::bench::BenchSpec {
+                    width: w as u32,
+                    height: h as u32,
+                    frames: frames.unwrap_or(400),
+                    passes,
+                    laser,
+                };
+                return bench_fit(&mp, &spec, dir);
             }
+            if what != "relight" {
+                bail!("bench: unknown benchmark {what:?}; available: fit, relight");
+            }
+            let size_s = size.unwrap_or_else(|| "2048".into());
+            let size: usize = match size_s.split_once('x') {
+                Some((a, b)) if a == b => a.parse().ok(),
+                Some(_) => None,
+                None => size_s.parse().ok(),
+            }
+            .with_context(|| format!("--size: relight maps are square, N or NxN; found {size_s:?}"))?;
             if !(16..=8192).contains(&size) {
                 bail!("--size: expected 16..=8192, found {size}");
             }
-            let r = lls::render::bench::relight_fps(size, frames)?;
+            let r = lls::render::bench::relight_fps(size, frames.unwrap_or(40))?;
             println!(
                 "relight {0}×{0}, one point light, {1} threads: {2:.1} frames/s ({3:.1} ms/frame; view prepared in {4:.2} s)",
                 r.size,

@@ -53,6 +53,7 @@ fn test_maps(with_extras: bool) -> Maps {
         translucency: with_extras.then(|| vec![[0.17, 0.14, 0.09]; n]),
         camera: Camera::tilted(k, Vec3::zeros(), 600.0, 30.0),
         source: "tests/relight.rs".into(),
+        tile: None,
     }
 }
 

@@ -61,6 +61,7 @@ fn test_maps() -> Maps {
         translucency: Some(vec![[0.17, 0.14, 0.09]; n]),
         camera,
         source: "viewer test".into(),
+        tile: None,
     }
 }
 

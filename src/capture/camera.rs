@@ -113,6 +113,26 @@ impl Camera {
         Self::look_at(intrinsics, pos, target_mm, Vec3::y())
     }
 
+    /// The camera of the sub-image `rect` (same rays: the principal point moves with the origin).
+    pub fn cropped(&self, rect: &super::PixelRect) -> Self {
+        let mut c = self.clone();
+        c.intrinsics.width = rect.width;
+        c.intrinsics.height = rect.height;
+        c.intrinsics.principal_point_px[0] -= rect.x0 as f64;
+        c.intrinsics.principal_point_px[1] -= rect.y0 as f64;
+        c
+    }
+
+    /// The camera of the full image that `self`, the camera of sub-image `rect`, was cut from.
+    pub fn uncropped(&self, rect: &super::PixelRect, full_width: u32, full_height: u32) -> Self {
+        let mut c = self.clone();
+        c.intrinsics.width = full_width;
+        c.intrinsics.height = full_height;
+        c.intrinsics.principal_point_px[0] += rect.x0 as f64;
+        c.intrinsics.principal_point_px[1] += rect.y0 as f64;
+        c
+    }
+
     pub fn width(&self) -> usize {
         self.intrinsics.width as usize
     }

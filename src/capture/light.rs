@@ -96,7 +96,29 @@ impl Pass {
         if n < 2 {
             return None;
         }
-        let mut prev = self.across_offset_mm(0, p);
+        // When the ends bracket a crossing, bisection finds it in O(log n) (for a gantry that
+        // moves one way it is the only one; one that reverses in a slip crosses a point there
+        // several times, and any of those crossings, all within the slip, may be returned).
+        // Otherwise scan for the first.
+        let (o0, o1) = (self.across_offset_mm(0, p), self.across_offset_mm(n - 1, p));
+        if o0 > 0.0 && o1 < 0.0 || o0 < 0.0 && o1 > 0.0 {
+            let (mut lo, mut hi) = (0usize, n - 1);
+            while hi - lo > 1 {
+                let mid = (lo + hi) / 2;
+                let om = self.across_offset_mm(mid, p);
+                if (om >= 0.0) == (o0 >= 0.0) && om != 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            let (prev, cur) = (self.across_offset_mm(lo, p), self.across_offset_mm(lo + 1, p));
+            if prev == cur {
+                return Some(lo as f64);
+            }
+            return Some(lo as f64 + prev / (prev - cur));
+        }
+        let mut prev = o0;
         for i in 1..n {
             let cur = self.across_offset_mm(i, p);
             if (prev >= 0.0 && cur <= 0.0) || (prev <= 0.0 && cur >= 0.0) {

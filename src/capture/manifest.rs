@@ -25,6 +25,41 @@ pub struct PixelRect {
 }
 
 impl PixelRect {
+    /// The whole `width`×`height` image.
+    pub fn full(width: usize, height: usize) -> Self {
+        Self {
+            x0: 0,
+            y0: 0,
+            width: width as u32,
+            height: height as u32,
+        }
+    }
+    pub fn len(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Image pixel (i, j) of rectangle pixel `p` (row-major within the rectangle).
+    pub fn pixel(&self, p: usize) -> (usize, usize) {
+        let w = self.width as usize;
+        (self.x0 as usize + p % w, self.y0 as usize + p / w)
+    }
+    /// Whether `other` lies entirely inside this rectangle.
+    pub fn contains_rect(&self, other: &PixelRect) -> bool {
+        other.x0 >= self.x0
+            && other.y0 >= self.y0
+            && other.x0 + other.width <= self.x0 + self.width
+            && other.y0 + other.height <= self.y0 + self.height
+    }
+    /// Parses `X0,Y0,W,H`.
+    pub fn parse(s: &str) -> Option<Self> {
+        let v: Vec<u32> = s.split(',').map(|p| p.trim().parse().ok()).collect::<Option<_>>()?;
+        match v[..] {
+            [x0, y0, width, height] if width > 0 && height > 0 => Some(Self { x0, y0, width, height }),
+            _ => None,
+        }
+    }
     pub fn contains(&self, i: usize, j: usize) -> bool {
         i >= self.x0 as usize
             && i < (self.x0 + self.width) as usize

@@ -8,6 +8,7 @@ pub mod camera;
 pub mod frames;
 pub mod light;
 pub mod manifest;
+pub mod raw;
 pub mod response;
 
 pub use camera::{Camera, Intrinsics, RadialDistortion};

@@ -37,6 +37,30 @@ pub struct PixelFit {
     pub flags: u32,
 }
 
+/// A [`PixelFit`] as kept between the passes and the refit (single precision, 40 bytes).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StoredFit {
+    pub rho_d: [f32; 3],
+    pub rho_s: [f32; 3],
+    pub alpha: f32,
+    pub alpha_index: f32,
+    pub mu: f32,
+    pub flags: u32,
+}
+
+impl From<PixelFit> for StoredFit {
+    fn from(f: PixelFit) -> Self {
+        Self {
+            rho_d: f.rho_d.map(|v| v as f32),
+            rho_s: f.rho_s.map(|v| v as f32),
+            alpha: f.alpha as f32,
+            alpha_index: f.alpha_index as f32,
+            mu: f.mu as f32,
+            flags: f.flags,
+        }
+    }
+}
+
 /// Settings of the estimator.
 #[derive(Clone, Copy, Debug)]
 pub struct EstimatorSettings {
@@ -73,7 +97,8 @@ pub fn fit_pixel_with_diffuse(
         ..Default::default()
     };
     let mut spec_near = [0.0; 3]; // ρ_s,c ∫_near S_α
-    for _ in 0..s.iterations.max(1) {
+    for it in 0..s.iterations.max(1) {
+        let before = (fit.rho_d, fit.rho_s, fit.alpha_index);
         for c in 0..3 {
             fit.rho_d[c] = (obs.near[c] - spec_near[c]) / d.near;
         }
@@ -120,6 +145,14 @@ pub fn fit_pixel_with_diffuse(
                 fit.alpha_index = f64::NAN;
                 fit.flags |= mask::NO_SPECULAR;
             }
+        }
+        // Settled: another step would change nothing that the maps can show.
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(1.0) || (a.is_nan() && b.is_nan());
+        if it > 0
+            && (0..3).all(|c| same(before.0[c], fit.rho_d[c]) && same(before.1[c], fit.rho_s[c]))
+            && same(before.2, fit.alpha_index)
+        {
+            break;
         }
     }
     if fit.rho_s.iter().sum::<f64>() < s.min_rho_s {

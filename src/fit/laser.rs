@@ -14,7 +14,7 @@
 //! below an absolute floor) is masked `NO_LASER` and given the median displacement of its valid
 //! neighbours (0 if none), so normals from the displacement stay defined.
 
-use crate::capture::frames::LinearFrame;
+use crate::capture::raw::{Linearizer, RawFrame};
 use crate::capture::{Camera, LaserSpec, LightRig, Pass};
 use crate::Vec3;
 
@@ -73,7 +73,7 @@ impl LaserScan {
     }
 
     /// Adds frame `f`, in parallel over rows.
-    pub fn add_frame(&mut self, f: usize, frame: &LinearFrame) {
+    pub fn add_frame(&mut self, f: usize, frame: &RawFrame, lin: &Linearizer) {
         use rayon::prelude::*;
         let (w, len, ch) = (self.width, self.len, self.channel);
         let starts = &self.starts;
@@ -83,7 +83,7 @@ impl LaserScan {
                 if f < s || f >= s + len {
                     continue;
                 }
-                let px = frame.pixel(i, j);
+                let px = frame.linear_pixel(lin, i, j);
                 let others: f32 = (0..3).filter(|&c| c != ch).map(|c| px[c]).sum::<f32>() * 0.5;
                 row[i * len + f - s] = px[ch] - others;
             }

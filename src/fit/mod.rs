@@ -6,6 +6,7 @@
 //! ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
+pub mod bench;
 pub mod flat;
 pub mod laser;
 pub mod run;

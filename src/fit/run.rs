@@ -5,16 +5,24 @@
 //! Frames are decoded once per pass, plus once more for the first pass when the capture has a
 //! laser: the laser crosses a point after its specular and diffuse peaks (§4.2, Fig. 4), so the
 //! registration that the windows t_m ± Δ need is only known after the pass; the first look at the
-//! frames only reads each pixel's short laser window.
+//! frames only reads each pixel's short laser window (and skips frames no window needs).
+//!
+//! Memory is bounded by a few hundred bytes per pixel (the accumulators of `accumulate`, the
+//! per-pass estimates in single precision, the maps) plus one batch of decoded frames; it does
+//! not grow with the number of frames. A tile (`FitSettings::tile`) fits only the pixels of a
+//! rectangle, with every input that depends on other pixels (the laser's displacement and its
+//! normals, the table heights, the calibration strip) computed exactly as for the whole image, so
+//! tiles put together equal the whole fit bit for bit.
 
-use super::accumulate::{PassAccumulator, Windows};
-use super::flat::{fit_pixel, fit_pixel_with_diffuse, EstimatorSettings, Observation, PixelFit};
+use super::accumulate::{bin_of, PassAccumulator, Timing};
+use super::flat::{fit_pixel, fit_pixel_with_diffuse, EstimatorSettings, Observation, StoredFit};
 use super::laser::{fill_missing, point_from_laser, LaserScan};
 use super::surface::{blend_normals, normals_from_displacement};
 use crate::capture::frames::{read_linear, LinearFrame};
-use crate::capture::{Capture, Pass};
+use crate::capture::raw::{read_raw, Linearizer, RawFrame};
+use crate::capture::{Capture, Pass, PixelRect};
 use crate::maps::{mask, Maps, MaterialMaps};
-use crate::registration::{register_point, PixelGeometry};
+use crate::registration::register_point;
 use crate::tables::normal::{solve_normal, NormalTables};
 use crate::tables::{TableSet, TableSettings};
 use crate::{LlsError, Result, Vec3};
@@ -36,6 +44,8 @@ pub struct FitSettings {
     pub refit_iterations: usize,
     /// Normal perturbation δ of the §7.2 tables, degrees.
     pub normal_delta_deg: f64,
+    /// Fit only this rectangle of the image (`lls fit --tile`); None: the whole image.
+    pub tile: Option<PixelRect>,
 }
 
 impl Default for FitSettings {
@@ -43,11 +53,12 @@ impl Default for FitSettings {
         Self {
             tables: TableSettings::default(),
             estimator: EstimatorSettings::default(),
-            bins: 48,
-            batch: 8,
+            bins: 16,
+            batch: 16,
             pass: None,
             refit_iterations: 1,
             normal_delta_deg: 5.0,
+            tile: None,
         }
     }
 }
@@ -65,37 +76,60 @@ pub struct FitReport {
     pub strip_pixels: usize,
     pub valid_pixels: usize,
     pub total_pixels: usize,
+    /// The rectangle fitted `[x0, y0, width, height]` when a tile.
+    pub tile: Option<[u32; 4]>,
     /// Pixels with each mask bit set.
     pub mask_counts: std::collections::BTreeMap<String, usize>,
     pub laser: bool,
     pub normals: String,
     pub refit_iterations: usize,
+    /// Wall-clock seconds per stage: the laser's look at the first pass, tables, decoding the
+    /// frames, accumulating them, per-pixel estimates (normals, refit, residual included).
     pub seconds_laser: f64,
     pub seconds_tables: f64,
-    pub seconds_frames: f64,
+    pub seconds_decode: f64,
+    pub seconds_accumulate: f64,
     pub seconds_fit: f64,
+    /// Frames decoded in all (each pass once, plus the laser's look).
+    pub frames_decoded: usize,
+    /// Peak resident memory of the process, MB (None where the OS does not say).
+    pub peak_rss_mb: Option<f64>,
 }
 
-/// The result of fitting one pass.
-pub struct PassFit {
-    pub geometry: Vec<Option<PixelGeometry>>,
-    pub tables: TableSet,
-    pub acc: PassAccumulator,
-    pub scale: [f64; 3],
-    pub strip_pixels: usize,
-    pub fits: Vec<PixelFit>,
-}
-
-/// The maps, the report and per-pass state (kept for diagnostics such as `lls trace`).
+/// The maps and the report.
 pub struct FitOutput {
     pub maps: Maps,
     pub report: FitReport,
-    pub passes: Vec<PassFit>,
     /// Material estimates before the refit (equal to the maps' when there was none).
     pub before_refit: MaterialMaps,
 }
 
-/// Fits `capture`. `progress(done, total)` is called as frames are consumed.
+/// One pass after its frames: accumulators, tables, calibration and estimates of the tile.
+struct PassFit {
+    tables: TableSet,
+    acc: PassAccumulator,
+    scale: [f64; 3],
+    strip_pixels: usize,
+    fits: Vec<StoredFit>,
+}
+
+/// Time spent decoding and accumulating.
+#[derive(Default)]
+struct StreamTimes {
+    decode: f64,
+    consume: f64,
+    frames: usize,
+}
+
+/// Peak resident set size of this process in MB (Linux `VmHWM`).
+pub fn peak_rss_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// Fits `capture`. `progress(done, total)` is called as frames are decoded.
 pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<FitOutput> {
     let pass_ids: Vec<usize> = match s.pass {
         Some(p) if p < capture.passes.len() => vec![p],
@@ -129,6 +163,18 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     }
     let cam = &capture.camera;
     let (w, h) = (cam.width(), cam.height());
+    let full = PixelRect::full(w, h);
+    let tile = s.tile.unwrap_or(full);
+    if !full.contains_rect(&tile) || tile.is_empty() {
+        return Err(LlsError::setting(
+            "tile",
+            format!(
+                "{},{},{},{} does not lie inside the {w}×{h} image",
+                tile.x0, tile.y0, tile.width, tile.height
+            ),
+        ));
+    }
+    let n_tile = tile.len();
     let total_frames: u64 = pass_ids
         .iter()
         .map(|&p| capture.passes[p].frame_count() as u64)
@@ -145,85 +191,117 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             total_frames,
         )
     };
+    let lin = Linearizer::new(&capture.response);
+    let mut times = StreamTimes::default();
 
-    // §7.1: the surface point of every pixel, from the laser or on the plane y = 0.
+    // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
     let t0 = Instant::now();
-    let mut flags = vec![0u32; w * h];
-    let points: Vec<Option<Vec3>> = match &capture.laser {
+    let mut laser_ok: Option<Vec<bool>> = None;
+    let displacement_full: Option<Vec<f32>> = match &capture.laser {
         Some(spec) => {
             let pass = &capture.passes[pass_ids[0]];
             let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
             let wanted = scan.wanted_frames(pass.frame_count());
-            stream_frames(capture, pass, s.batch, &|f| wanted[f], &tick, |f, fr| {
-                scan.add_frame(f, fr)
+            stream_frames(capture, pass, s.batch, &|f| wanted[f], &tick, &mut times, |frames| {
+                for &(f, fr) in frames {
+                    scan.add_frame(f, fr, &lin)
+                }
             })?;
-            let mut disp = vec![0f32; w * h];
-            let mut ok = vec![false; w * h];
-            for k in 0..w * h {
-                let (u, v) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
-                if let Some(p) = scan
-                    .peak(k)
-                    .and_then(|t| point_from_laser(cam, &capture.rig, pass, u, v, t))
-                {
-                    if p.y > -1.0 - 1e-6 && p.y < spec.max_relief_mm + 1e-6 {
-                        disp[k] = p.y as f32;
-                        ok[k] = true;
-                    }
-                }
-                if !ok[k] {
-                    flags[k] |= mask::NO_LASER;
-                }
-            }
+            let results: Vec<Option<f32>> = (0..w * h)
+                .into_par_iter()
+                .map(|k| {
+                    let (u, v) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+                    let p = scan
+                        .peak(k)
+                        .and_then(|t| point_from_laser(cam, &capture.rig, pass, u, v, t))?;
+                    (p.y > -1.0 - 1e-6 && p.y < spec.max_relief_mm + 1e-6).then_some(p.y as f32)
+                })
+                .collect();
+            drop(scan);
+            let ok: Vec<bool> = results.iter().map(|r| r.is_some()).collect();
+            let mut disp: Vec<f32> = results.iter().map(|r| r.unwrap_or(0.0)).collect();
             fill_missing(&mut disp, &ok, w, h, 3);
-            (0..w * h)
-                .map(|k| cam.point_on_plane((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, disp[k] as f64))
-                .collect()
+            laser_ok = Some(ok);
+            Some(disp)
         }
-        None => (0..w * h)
-            .map(|k| cam.point_on_plane((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, 0.0))
-            .collect(),
+        None => None,
     };
     let seconds_laser = t0.elapsed().as_secs_f64();
-    // Tables at the lowest and highest surface (one level when the object is flat).
-    let heights: Vec<f64> = points.iter().flatten().map(|p| p.y).collect();
-    let (lo, hi) = heights
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| (a.min(y), b.max(y)));
-    let table_heights: Vec<f64> = if heights.is_empty() {
-        vec![0.0]
-    } else if hi - lo < 0.05 {
-        vec![lo]
-    } else {
-        vec![lo, hi]
+    let height_at = |i: usize, j: usize| displacement_full.as_ref().map_or(0.0, |d| d[j * w + i] as f64);
+    // Tables at the lowest and highest surface of the whole image (one level when flat).
+    let table_heights: Vec<f64> = match &displacement_full {
+        None => vec![0.0],
+        Some(d) => {
+            let (lo, hi) = d
+                .iter()
+                .enumerate()
+                .filter(|&(k, _)| cam.point_on_plane((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, d[k] as f64).is_some())
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, &y)| {
+                    (a.min(y as f64), b.max(y as f64))
+                });
+            if !lo.is_finite() {
+                vec![0.0]
+            } else if hi - lo < 0.05 {
+                vec![lo]
+            } else {
+                vec![lo, hi]
+            }
+        }
     };
     let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
 
-    let (mut seconds_tables, mut seconds_frames, mut seconds_fit) = (0.0, 0.0, 0.0);
+    let mut seconds_tables = 0.0;
+    let mut seconds_fit = 0.0;
     let mut passes = Vec::new();
     for &pi in &pass_ids {
-        let (pf, tt, tf, te) = fit_pass(capture, &capture.passes[pi], &points, &table_heights, s, &tick)?;
+        let (pf, tt, te) = fit_pass(capture, &capture.passes[pi], &tile, &height_at, &table_heights, s, &lin, &tick, &mut times)?;
         seconds_tables += tt;
-        seconds_frames += tf;
         seconds_fit += te;
         passes.push(pf);
     }
 
     let t3 = Instant::now();
     let alphas = &s.tables.alphas;
-    let mut material = combine(&passes, w, h, &mut flags);
+    let mut flags = vec![0u32; n_tile];
+    if let Some(ok) = &laser_ok {
+        for (p, f) in flags.iter_mut().enumerate() {
+            let (i, j) = tile.pixel(p);
+            if !ok[j * w + i] {
+                *f |= mask::NO_LASER;
+            }
+        }
+    }
+    let (tw, th) = (tile.width as usize, tile.height as usize);
+    let mut material = combine(&passes, tw, th, &mut flags);
     let before_refit = material.clone();
 
     // §7.2: normals from the two passes' lobe means, blended with the laser's (§7.1).
-    let displacement: Option<Vec<f32>> = capture
-        .laser
+    let crop = |v: &[[f32; 3]]| -> Vec<[f32; 3]> {
+        (0..n_tile)
+            .map(|p| {
+                let (i, j) = tile.pixel(p);
+                v[j * w + i]
+            })
+            .collect()
+    };
+    let laser_normals = displacement_full
         .as_ref()
-        .map(|_| points.iter().map(|p| p.map_or(0.0, |p| p.y as f32)).collect());
-    let laser_normals = displacement.as_ref().map(|d| normals_from_displacement(cam, d, 1.2));
+        .map(|d| crop(&normals_from_displacement(cam, d, 1.2)));
+    let displacement: Option<Vec<f32>> = displacement_full.as_ref().map(|d| {
+        (0..n_tile)
+            .map(|p| {
+                let (i, j) = tile.pixel(p);
+                d[j * w + i]
+            })
+            .collect()
+    });
     let normal_tables: Option<Vec<NormalTables>> = if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
+        let t = Instant::now();
         let nt: Option<Vec<_>> = pass_ids
             .iter()
             .map(|&pi| NormalTables::render(cam, &capture.rig, &capture.passes[pi], table_height, s.normal_delta_deg))
             .collect();
+        seconds_tables += t.elapsed().as_secs_f64();
         nt
     } else {
         None
@@ -233,16 +311,20 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             return None;
         }
         let spec: Option<Vec<Option<Vec3>>> = normal_tables.as_ref().map(|nt| {
-            (0..w * h)
+            (0..n_tile)
                 .into_par_iter()
-                .map(|k| {
-                    let (u, v) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
-                    let (a, b) = (&passes[0].fits[k], &passes[1].fits[k]);
-                    if !(a.mu.is_finite() && b.mu.is_finite()) || material.alpha[k] <= 0.0 {
+                .map(|p| {
+                    let (i, j) = tile.pixel(p);
+                    let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
+                    let (a, b) = (&passes[0].fits[p], &passes[1].fits[p]);
+                    if !(a.mu.is_finite() && b.mu.is_finite()) || material.alpha[p] <= 0.0 {
                         return None;
                     }
-                    let alpha = material.alpha[k] as f64;
-                    solve_normal([a.mu, b.mu], [nt[0].model(u, v, alpha), nt[1].model(u, v, alpha)])
+                    let alpha = material.alpha[p] as f64;
+                    solve_normal(
+                        [a.mu as f64, b.mu as f64],
+                        [nt[0].model(u, v, alpha), nt[1].model(u, v, alpha)],
+                    )
                 })
                 .collect()
         });
@@ -255,10 +337,10 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         for _ in 0..s.refit_iterations {
             let n_now = normals.clone().unwrap_or_default();
             for pf in passes.iter_mut() {
-                refit_pass(pf, &n_now, w, alphas, &s.estimator);
+                refit_pass(pf, &tile, &height_at, &n_now, alphas, &s.estimator);
             }
             let mut f2 = flags.clone();
-            material = combine(&passes, w, h, &mut f2);
+            material = combine(&passes, tw, th, &mut f2);
             flags = f2;
             normals = estimate_normals(&material, &passes);
         }
@@ -266,24 +348,21 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
 
     // Residuals per pass with the final estimates, averaged.
     let a = s.tables.near_half_width;
-    let residual: Vec<f32> = (0..w * h)
+    let residual: Vec<f32> = (0..n_tile)
         .into_par_iter()
-        .map(|k| {
+        .map(|p| {
+            let (i, j) = tile.pixel(p);
             let (mut sum, mut n) = (0.0, 0);
             for (pf, &pi) in passes.iter().zip(&pass_ids) {
-                if let Some(g) = pf.geometry[k] {
-                    let pt = pf.tables.corners((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, g.p_mm.y);
-                    sum += residual(
-                        &pf.acc,
-                        k,
-                        &g,
-                        a,
-                        capture.passes[pi].frame_count(),
-                        &pf.tables,
-                        &pt,
-                        &pf.fits[k],
-                        &pf.scale,
-                    );
+                if let Some(t) = pf.acc.timing(p) {
+                    let corners = pf.tables.corners(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
+                    let fit = &pf.fits[p];
+                    let fitted = Fitted {
+                        rho_d: fit.rho_d.map(|v| v as f64),
+                        rho_s: fit.rho_s.map(|v| v as f64),
+                        alpha_index: fit.alpha_index as f64,
+                    };
+                    sum += residual(&pf.acc, p, &t, a, capture.passes[pi].frame_count(), &pf.tables, &corners, &fitted, &pf.scale);
                     n += 1;
                 }
             }
@@ -294,10 +373,12 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             }
         })
         .collect();
+    let (scale, strip_pixels) = (passes[0].scale, passes[0].strip_pixels);
+    drop(passes);
 
     // §8: translucency from the backlit and empty light-box photographs.
     let translucency = match &capture.translucency {
-        Some(t) => Some(translucency_map(capture, &t.backlit, &t.lightbox)?),
+        Some(t) => Some(translucency_map(capture, &t.backlit, &t.lightbox, &tile)?),
         None => None,
     };
     seconds_fit += t3.elapsed().as_secs_f64();
@@ -308,37 +389,25 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         (None, Some(_)) => "laser displacement",
         (None, None) => "none (flat)",
     };
-    let mask_counts = [
-        mask::CLIPPED,
-        mask::OUTSIDE_PASS,
-        mask::NO_SIGNAL,
-        mask::NO_SPECULAR,
-        mask::NO_SURFACE,
-        mask::NO_LASER,
-    ]
-    .iter()
-    .map(|&b| {
-        (
-            mask::describe(b)[0].to_string(),
-            flags.iter().filter(|&&m| m & b != 0).count(),
-        )
-    })
-    .collect();
     let report = FitReport {
         passes: pass_ids.iter().map(|&p| capture.passes[p].name.clone()).collect(),
         frames: pass_ids.iter().map(|&p| capture.passes[p].frame_count()).collect(),
-        scale: passes[0].scale,
-        strip_pixels: passes[0].strip_pixels,
+        scale,
+        strip_pixels,
         valid_pixels: flags.iter().filter(|&&m| mask::is_valid(m)).count(),
-        total_pixels: w * h,
-        mask_counts,
+        total_pixels: n_tile,
+        tile: s.tile.map(|t| [t.x0, t.y0, t.width, t.height]),
+        mask_counts: mask::counts(&flags),
         laser: capture.laser.is_some(),
         normals: normals_kind.to_string(),
         refit_iterations: if normals.is_some() { s.refit_iterations } else { 0 },
         seconds_laser,
         seconds_tables,
-        seconds_frames,
+        seconds_decode: times.decode,
+        seconds_accumulate: times.consume,
         seconds_fit,
+        frames_decoded: times.frames,
+        peak_rss_mb: peak_rss_mb(),
     };
     let maps = Maps {
         material,
@@ -347,13 +416,17 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         displacement_mm: displacement,
         normal: normals,
         translucency,
-        camera: cam.clone(),
+        camera: if s.tile.is_some() { cam.cropped(&tile) } else { cam.clone() },
         source: capture.root.display().to_string(),
+        tile: s.tile.map(|t| crate::maps::Tile {
+            rect: t,
+            full_width: w as u32,
+            full_height: h as u32,
+        }),
     };
     Ok(FitOutput {
         maps,
         report,
-        passes,
         before_refit,
     })
 }
@@ -366,31 +439,39 @@ fn distinct_betas(capture: &Capture, ids: &[usize]) -> bool {
     (capture.passes[ids[0]].beta_rad - capture.passes[ids[1]].beta_rad).abs() > 1f64.to_radians()
 }
 
-/// Decodes the frames of `pass` for which `wanted(f)` holds, in parallel batches, in order.
+/// Decodes the frames of `pass` for which `wanted(f)` holds, in parallel batches whose buffers
+/// are reused, and hands each batch (in frame order) to `consume`.
+#[allow(clippy::too_many_arguments)]
 fn stream_frames(
     capture: &Capture,
     pass: &Pass,
     batch: usize,
     wanted: &(dyn Fn(usize) -> bool + Sync),
     tick: &(dyn Fn() + Sync),
-    mut consume: impl FnMut(usize, &LinearFrame),
+    times: &mut StreamTimes,
+    mut consume: impl FnMut(&[(usize, &RawFrame)]),
 ) -> Result<()> {
     let (w, h) = (capture.camera.width(), capture.camera.height());
     let n = pass.frame_count();
-    for start in (0..n).step_by(batch.max(1)) {
+    let batch = batch.max(1);
+    let mut bufs: Vec<RawFrame> = (0..batch).map(|_| RawFrame::default()).collect();
+    for start in (0..n).step_by(batch) {
         if crate::interrupted() {
             return Err(LlsError::Interrupted);
         }
-        let end = (start + batch.max(1)).min(n);
-        let frames: Vec<Option<LinearFrame>> = (start..end)
-            .into_par_iter()
-            .map(|f| {
+        let end = (start + batch).min(n);
+        let t = Instant::now();
+        let got: Vec<bool> = bufs[..end - start]
+            .par_iter_mut()
+            .enumerate()
+            .map(|(o, buf)| {
+                let f = start + o;
                 if !wanted(f) {
                     tick();
-                    return Ok(None);
+                    return Ok(false);
                 }
                 let path = &pass.frames[f];
-                let frame = read_linear(path, &capture.response).map_err(|e| frame_error(pass, f, e))?;
+                let frame = read_raw(path, &capture.response, std::mem::take(buf)).map_err(|e| frame_error(pass, f, e))?;
                 if frame.width != w || frame.height != h {
                     return Err(LlsError::Frame {
                         file: path.clone(),
@@ -402,35 +483,42 @@ fn stream_frames(
                         ),
                     });
                 }
+                *buf = frame;
                 tick();
-                Ok(Some(frame))
+                Ok(true)
             })
             .collect::<Result<Vec<_>>>()?;
-        for (o, frame) in frames.iter().enumerate() {
-            if let Some(fr) = frame {
-                consume(start + o, fr);
-            }
-        }
+        times.decode += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let frames: Vec<(usize, &RawFrame)> = got
+            .iter()
+            .enumerate()
+            .filter(|(_, &g)| g)
+            .map(|(o, _)| (start + o, &bufs[o]))
+            .collect();
+        times.frames += frames.len();
+        consume(&frames);
+        times.consume += t.elapsed().as_secs_f64();
     }
     Ok(())
 }
 
-/// Registration, tables, accumulation, calibration and the per-pixel estimate of one pass.
+/// Registration, tables, accumulation, calibration and the per-pixel estimate of one pass over
+/// the pixels of `tile`. Returns the pass and the seconds spent on tables and estimates.
+#[allow(clippy::too_many_arguments)]
 fn fit_pass(
     capture: &Capture,
     pass: &Pass,
-    points: &[Option<Vec3>],
+    tile: &PixelRect,
+    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
     table_heights: &[f64],
     s: &FitSettings,
+    lin: &Linearizer,
     tick: &(dyn Fn() + Sync),
-) -> Result<(PassFit, f64, f64, f64)> {
+    times: &mut StreamTimes,
+) -> Result<(PassFit, f64, f64)> {
     let cam = &capture.camera;
-    let (w, h) = (cam.width(), cam.height());
     let t0 = Instant::now();
-    let geometry: Vec<Option<PixelGeometry>> = points
-        .par_iter()
-        .map(|p| p.and_then(|p| register_point(cam, &capture.rig, pass, p, Vec3::y())))
-        .collect();
     let tables = TableSet::render(cam, &capture.rig, pass, table_heights, &s.tables).ok_or_else(|| {
         LlsError::manifest(
             manifest_path(capture),
@@ -440,33 +528,51 @@ fn fit_pass(
     })?;
     let seconds_tables = t0.elapsed().as_secs_f64();
 
-    let t1 = Instant::now();
     let a = s.tables.near_half_width;
-    let windows = geometry
-        .iter()
-        .map(|g| g.map(|g| Windows::from_geometry(&g, a)))
-        .collect();
-    let mut acc = PassAccumulator::new(w, windows, s.bins, capture.clip_linear as f32);
+    let timing = |rect: &PixelRect| -> Vec<Option<Timing>> {
+        (0..rect.len())
+            .into_par_iter()
+            .map(|p| {
+                let (i, j) = rect.pixel(p);
+                let point = cam.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j))?;
+                register_point(cam, &capture.rig, pass, point, Vec3::y()).map(|g| Timing::of(&g))
+            })
+            .collect()
+    };
+    let clip = capture.clip_linear as f32;
+    let mut acc = PassAccumulator::new(*tile, timing(tile), a, s.bins, clip);
+    // The calibration strip is accumulated as well when the tile does not hold it (§6.2).
+    let strip_rect = capture.diffuse_strip.region;
+    let mut strip_acc = (!tile.contains_rect(&strip_rect)).then(|| PassAccumulator::new(strip_rect, timing(&strip_rect), a, 1, clip));
     let n = pass.frame_count();
-    stream_frames(capture, pass, s.batch, &|_| true, tick, |f, fr| acc.add_frame(f, fr))?;
-    let seconds_frames = t1.elapsed().as_secs_f64();
+    stream_frames(capture, pass, s.batch, &|_| true, tick, times, |frames| {
+        acc.add_frames(frames, lin);
+        if let Some(sa) = strip_acc.as_mut() {
+            sa.add_frames(frames, lin);
+        }
+    })?;
+    acc.finish();
 
     let t2 = Instant::now();
     let strip = &capture.diffuse_strip;
+    let (sacc, srect) = match &strip_acc {
+        Some(sa) => (sa, strip_rect),
+        None => (&acc, *tile),
+    };
     let mut per_channel: [Vec<f64>; 3] = Default::default();
-    for j in 0..h {
-        for i in 0..w {
-            let k = j * w + i;
-            let Some(g) = geometry[k] else { continue };
-            if !strip.region.contains(i, j) || acc.pixels[k].clipped || outside_pass(&g, a, n) {
-                continue;
-            }
-            let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5, g.p_mm.y);
-            for c in 0..3 {
-                per_channel[c].push(acc.pixels[k].near[c] / pt.diffuse.near / strip.rho[c]);
-            }
+    for p in 0..srect.len() {
+        let (i, j) = srect.pixel(p);
+        let Some(t) = sacc.timing(p) else { continue };
+        let sums = sacc.sums(p);
+        if !strip.region.contains(i, j) || sums.clipped || outside_pass(&t, a, n) {
+            continue;
+        }
+        let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
+        for c in 0..3 {
+            per_channel[c].push(sums.near[c] / pt.diffuse.near / strip.rho[c]);
         }
     }
+    drop(strip_acc);
     let strip_pixels = per_channel[0].len();
     if strip_pixels == 0 {
         return Err(LlsError::manifest(
@@ -490,32 +596,33 @@ fn fit_pass(
         }
     }
     let alphas = &s.tables.alphas;
-    let fits: Vec<PixelFit> = (0..w * h)
+    let fits: Vec<StoredFit> = (0..tile.len())
         .into_par_iter()
-        .map(|k| {
-            let Some(g) = geometry[k] else {
-                return PixelFit {
+        .map(|p| {
+            let Some(t) = acc.timing(p) else {
+                return StoredFit {
                     flags: mask::NO_SURFACE,
-                    alpha_index: f64::NAN,
-                    mu: f64::NAN,
+                    alpha_index: f32::NAN,
+                    mu: f32::NAN,
                     ..Default::default()
                 };
             };
-            let pt = tables.pixel((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, g.p_mm.y);
-            let mut fit = fit_pixel(&observation(&acc, k, &scale), &pt, alphas, &s.estimator);
-            if acc.pixels[k].clipped {
+            let (i, j) = tile.pixel(p);
+            let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
+            let sums = acc.sums(p);
+            let mut fit = fit_pixel(&observation(&sums, &scale), &pt, alphas, &s.estimator);
+            if sums.clipped {
                 fit.flags |= mask::CLIPPED;
             }
-            if outside_pass(&g, a, n) {
+            if outside_pass(&t, a, n) {
                 fit.flags |= mask::OUTSIDE_PASS;
             }
-            fit
+            fit.into()
         })
         .collect();
     let seconds_fit = t2.elapsed().as_secs_f64();
     Ok((
         PassFit {
-            geometry,
             tables,
             acc,
             scale,
@@ -523,62 +630,86 @@ fn fit_pass(
             fits,
         },
         seconds_tables,
-        seconds_frames,
         seconds_fit,
     ))
 }
 
-fn observation(acc: &PassAccumulator, k: usize, scale: &[f64; 3]) -> Observation {
-    let px = &acc.pixels[k];
+fn observation(sums: &super::accumulate::PixelSums, scale: &[f64; 3]) -> Observation {
     Observation {
-        near: [0, 1, 2].map(|c| px.near[c] / scale[c]),
-        m: [0, 1, 2].map(|m| [0, 1, 2].map(|c| px.m[m][c] / scale[c])),
+        near: [0, 1, 2].map(|c| sums.near[c] / scale[c]),
+        m: [0, 1, 2].map(|m| [0, 1, 2].map(|c| sums.m[m][c] / scale[c])),
     }
 }
 
 /// Refits one pass with the diffuse lobes of the pixels' normals (§7.3).
-fn refit_pass(pf: &mut PassFit, normals: &[[f32; 3]], w: usize, alphas: &[f64], est: &EstimatorSettings) {
-    let (acc, tables, geometry, scale) = (&pf.acc, &pf.tables, &pf.geometry, pf.scale);
-    pf.fits.par_iter_mut().enumerate().for_each(|(k, fit)| {
-        let Some(g) = geometry[k] else { return };
-        let pt = tables.pixel((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, g.p_mm.y);
-        let n = Vec3::new(normals[k][0] as f64, normals[k][1] as f64, normals[k][2] as f64);
+fn refit_pass(
+    pf: &mut PassFit,
+    tile: &PixelRect,
+    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
+    normals: &[[f32; 3]],
+    alphas: &[f64],
+    est: &EstimatorSettings,
+) {
+    let (acc, tables, scale) = (&pf.acc, &pf.tables, pf.scale);
+    pf.fits.par_iter_mut().enumerate().for_each(|(p, fit)| {
+        if acc.timing(p).is_none() {
+            return;
+        }
+        let (i, j) = tile.pixel(p);
+        let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
+        let n = Vec3::new(normals[p][0] as f64, normals[p][1] as f64, normals[p][2] as f64);
         let d = pt.diffuse_for_normal(&n);
         let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
-        *fit = fit_pixel_with_diffuse(&observation(acc, k, &scale), &pt, &d, alphas, est);
-        fit.flags |= keep;
+        let mut new: StoredFit = fit_pixel_with_diffuse(&observation(&acc.sums(p), &scale), &pt, &d, alphas, est).into();
+        new.flags |= keep;
+        *fit = new;
     });
 }
 
 /// Averages the passes' estimates; ORs their flags into `flags` (diffuse-only only if all say so).
 fn combine(passes: &[PassFit], w: usize, h: usize, flags: &mut [u32]) -> MaterialMaps {
     let mut m = MaterialMaps::new(w, h);
+    let n = passes.len() as f64;
     for k in 0..w * h {
-        let fits: Vec<&PixelFit> = passes.iter().map(|p| &p.fits[k]).collect();
-        let mut f = 0u32;
-        for p in &fits {
-            f |= p.flags & !mask::NO_SPECULAR;
+        let (mut f, mut n_spec) = (0u32, 0usize);
+        let (mut rho_d, mut rho_s, mut alpha) = ([0.0f64; 3], [0.0f64; 3], 0.0f64);
+        for p in passes {
+            let fit = &p.fits[k];
+            f |= fit.flags & !mask::NO_SPECULAR;
+            for c in 0..3 {
+                rho_d[c] += fit.rho_d[c] as f64;
+            }
+            if fit.flags & mask::NO_SPECULAR == 0 {
+                n_spec += 1;
+                for c in 0..3 {
+                    rho_s[c] += fit.rho_s[c] as f64;
+                }
+                alpha += fit.alpha as f64;
+            }
         }
-        let spec: Vec<&&PixelFit> = fits.iter().filter(|p| p.flags & mask::NO_SPECULAR == 0).collect();
-        if spec.is_empty() {
+        if n_spec == 0 {
             f |= mask::NO_SPECULAR;
         }
         flags[k] = (flags[k] & mask::NO_LASER) | f;
-        let n = fits.len() as f64;
         for c in 0..3 {
-            m.rho_d[k][c] = (fits.iter().map(|p| p.rho_d[c]).sum::<f64>() / n) as f32;
-            if !spec.is_empty() {
-                m.rho_s[k][c] = (spec.iter().map(|p| p.rho_s[c]).sum::<f64>() / spec.len() as f64) as f32;
+            m.rho_d[k][c] = (rho_d[c] / n) as f32;
+            if n_spec > 0 {
+                m.rho_s[k][c] = (rho_s[c] / n_spec as f64) as f32;
             }
         }
-        if !spec.is_empty() {
-            m.alpha[k] = (spec.iter().map(|p| p.alpha).sum::<f64>() / spec.len() as f64) as f32;
+        if n_spec > 0 {
+            m.alpha[k] = (alpha / n_spec as f64) as f32;
         }
     }
     m
 }
 
-fn translucency_map(capture: &Capture, backlit: &std::path::Path, lightbox: &std::path::Path) -> Result<Vec<[f32; 3]>> {
+fn translucency_map(
+    capture: &Capture,
+    backlit: &std::path::Path,
+    lightbox: &std::path::Path,
+    tile: &PixelRect,
+) -> Result<Vec<[f32; 3]>> {
     let (w, h) = (capture.camera.width(), capture.camera.height());
     let read = |p: &std::path::Path, field: &str| -> Result<LinearFrame> {
         let f = read_linear(p, &capture.response)
@@ -601,8 +732,10 @@ fn translucency_map(capture: &Capture, backlit: &std::path::Path, lightbox: &std
         read(backlit, "translucency.backlit")?,
         read(lightbox, "translucency.lightbox")?,
     );
-    Ok((0..w * h)
-        .map(|k| {
+    Ok((0..tile.len())
+        .map(|p| {
+            let (i, j) = tile.pixel(p);
+            let k = j * w + i;
             [0, 1, 2].map(|c| {
                 if l.rgb[3 * k + c] > 1e-4 {
                     b.rgb[3 * k + c] / l.rgb[3 * k + c]
@@ -642,58 +775,71 @@ pub fn check_frames_exist(pass: &Pass) -> Result<()> {
     Ok(())
 }
 
-fn outside_pass(g: &PixelGeometry, a: f64, n: usize) -> bool {
-    let w = Windows::from_geometry(g, a);
-    let (lo, hi) = w.frames_of(-a, 2.0);
+fn outside_pass(t: &Timing, a: f64, n: usize) -> bool {
+    let (lo, hi) = t.frames_of(-a, 2.0);
     lo < 0.0 || hi > (n - 1) as f64
 }
 
-/// RMS over the stored bins of (binned trace − binned model), unit-irradiance units. The model is
-/// averaged over exactly the frames that fell in each bin.
+/// The estimates the residual compares with.
+struct Fitted {
+    rho_d: [f64; 3],
+    rho_s: [f64; 3],
+    alpha_index: f64,
+}
+
+/// RMS over the stored bins of (binned trace − binned model), unit-irradiance units. Each bin's
+/// model is the mean of D and S_α over the τ interval its frames cover (each frame standing for
+/// its 1/|Δ| of τ), from the tables' running integrals.
 #[allow(clippy::too_many_arguments)]
 fn residual(
     acc: &PassAccumulator,
-    k: usize,
-    g: &PixelGeometry,
+    p: usize,
+    t: &Timing,
     a: f64,
     n: usize,
     tables: &TableSet,
     corners: &crate::tables::table::Corners,
-    fit: &PixelFit,
+    fit: &Fitted,
     scale: &[f64; 3],
 ) -> f64 {
     let kb = acc.bin_count;
-    let win = Windows::from_geometry(g, a);
-    let (s0, s1) = win.span();
-    let mut model = vec![[0.0f64; 3]; kb];
-    let mut cnt = vec![0u32; kb];
-    let f0 = s0.ceil().max(0.0) as usize;
-    let f1 = (s1.floor().max(0.0) as usize).min(n - 1);
+    let (s0, s1) = t.frames_of(-a, 2.0);
+    let f0 = (s0.floor() - 1.0).max(0.0) as usize;
+    let f1 = ((s1.ceil() + 1.0).max(0.0) as usize).min(n - 1);
+    // τ range of the frames in each bin.
+    let mut range = [(f64::INFINITY, f64::NEG_INFINITY); super::accumulate::MAX_BINS];
     for f in f0..=f1 {
-        let tau = win.tau(f as f64);
-        if !(-a..2.0).contains(&tau) {
+        let tau = t.tau(f);
+        if let Some(b) = bin_of(tau, a as f32, kb) {
+            let r = &mut range[b];
+            *r = (r.0.min(tau as f64), r.1.max(tau as f64));
+        }
+    }
+    let half = 0.5 / (t.delta as f64).abs();
+    let mut obs = [None; super::accumulate::MAX_BINS];
+    acc.binned_into(p, &mut obs);
+    let (mut sum, mut m) = (0.0, 0usize);
+    // Adjacent bins share an edge: keep the running integrals of the last one.
+    let mut prev: Option<(f64, (f64, f64))> = None;
+    for b in 0..kb {
+        let (lo, hi) = range[b];
+        let Some(o) = obs[b] else { continue };
+        if lo > hi {
             continue;
         }
-        let b = ((((tau + a) / (2.0 + a)) * kb as f64).floor() as usize).min(kb - 1);
-        let (d, sp) = if fit.alpha_index.is_finite() {
-            tables.lobes_at(corners, fit.alpha_index, tau)
-        } else {
-            (tables.lobes_at(corners, 0.0, tau).0, 0.0)
+        let (e0, e1) = (lo - half, hi + half);
+        let c0 = match prev {
+            Some((e, c)) if (e - e0).abs() < 1e-9 => c,
+            _ => tables.cum_lobes(corners, fit.alpha_index, e0),
         };
+        let c1 = tables.cum_lobes(corners, fit.alpha_index, e1);
+        prev = Some((e1, c1));
+        let (d, sp) = ((c1.0 - c0.0) / (e1 - e0), (c1.1 - c0.1) / (e1 - e0));
         for c in 0..3 {
-            model[b][c] += fit.rho_d[c] * d + fit.rho_s[c] * sp;
-        }
-        cnt[b] += 1;
-    }
-    let obs = acc.binned(k);
-    let (mut sum, mut m) = (0.0, 0usize);
-    for b in 0..kb {
-        if let (Some(o), true) = (obs[b], cnt[b] > 0) {
-            for c in 0..3 {
-                let e = o[c] / scale[c] - model[b][c] / cnt[b] as f64;
-                sum += e * e;
-                m += 1;
-            }
+            let model = fit.rho_d[c] * d + fit.rho_s[c] * sp;
+            let e = o[c] / scale[c] - model;
+            sum += e * e;
+            m += 1;
         }
     }
     if m == 0 {

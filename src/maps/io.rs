@@ -67,6 +67,19 @@ struct Manifest {
     units: BTreeMap<String, String>,
     preview: PreviewScales,
     camera: ManifestCamera,
+    /// Present when the maps are one tile of a larger image (`lls fit --tile`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    tile: Option<ManifestTile>,
+}
+
+/// A tile's place in the full image; `camera` is the tile's own.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ManifestTile {
+    x0: u32,
+    y0: u32,
+    full_width: u32,
+    full_height: u32,
 }
 
 /// Multipliers applied to linear values before 8-bit encoding of the previews.
@@ -235,6 +248,12 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
                 .into(),
         },
         camera: ManifestCamera::from_camera(&maps.camera),
+        tile: maps.tile.map(|t| ManifestTile {
+            x0: t.rect.x0,
+            y0: t.rect.y0,
+            full_width: t.full_width,
+            full_height: t.full_height,
+        }),
     };
     let path = dir.join(MANIFEST);
     let text = toml::to_string(&manifest).map_err(|e| maps_err(&path, format!("cannot serialise manifest: {e}")))?;
@@ -422,6 +441,31 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
         return Err(maps_err(&mpath, format!("size {w}×{h} is invalid")));
     }
     let camera = man.camera.to_camera(&mpath)?;
+    let tile = match &man.tile {
+        None => None,
+        Some(t) => {
+            let rect = crate::capture::PixelRect {
+                x0: t.x0,
+                y0: t.y0,
+                width: w as u32,
+                height: h as u32,
+            };
+            if !crate::capture::PixelRect::full(t.full_width as usize, t.full_height as usize).contains_rect(&rect) {
+                return Err(maps_err(
+                    &mpath,
+                    format!(
+                        "tile at ({}, {}) of size {w}×{h} does not lie inside the {}×{} image",
+                        t.x0, t.y0, t.full_width, t.full_height
+                    ),
+                ));
+            }
+            Some(crate::maps::Tile {
+                rect,
+                full_width: t.full_width,
+                full_height: t.full_height,
+            })
+        }
+    };
     let listed = |name: &str| man.files.iter().any(|f| f == name);
     let read =
         |name: &str, channels: &[&str]| -> Result<Vec<Vec<f32>>> { read_exr_channels(&dir.join(name), w, h, channels) };
@@ -460,6 +504,7 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
         translucency: optional_rgb("translucency.exr")?,
         camera,
         source: man.source,
+        tile,
     })
 }
 
@@ -538,6 +583,7 @@ mod tests {
             translucency: Some(rgb(5)),
             camera,
             source: "captures/test \"quoted\"".into(),
+            tile: None,
         }
     }
 

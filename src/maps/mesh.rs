@@ -85,6 +85,7 @@ mod tests {
             translucency: None,
             camera: Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
             source: String::new(),
+            tile: None,
         };
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("s.ply");

@@ -7,6 +7,7 @@
 //! `j * width + i` for pixel (i, j), aligned with the capture's camera.
 
 pub mod io;
+pub mod merge;
 pub mod mesh;
 
 use crate::capture::Camera;
@@ -36,6 +37,14 @@ pub mod mask {
     }
 
     /// Human-readable names of the bits set in `m`.
+    /// Pixels with each bit set, by the bit's name.
+    pub fn counts(flags: &[u32]) -> std::collections::BTreeMap<String, usize> {
+        [CLIPPED, OUTSIDE_PASS, NO_SIGNAL, NO_SPECULAR, NO_SURFACE, NO_LASER]
+            .iter()
+            .map(|&b| (describe(b)[0].to_string(), flags.iter().filter(|&&m| m & b != 0).count()))
+            .collect()
+    }
+
     pub fn describe(m: u32) -> Vec<&'static str> {
         let mut v = Vec::new();
         for (bit, name) in [
@@ -104,6 +113,17 @@ pub struct Maps {
     pub camera: Camera,
     /// Where the maps came from (capture folder, as given), for the report.
     pub source: String,
+    /// Set when these maps are one tile of a larger image (`lls fit --tile`, put together by
+    /// `lls merge`); `camera` is then the tile's own (cropped) camera.
+    pub tile: Option<Tile>,
+}
+
+/// Where a tile's maps lie in the full image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Tile {
+    pub rect: crate::capture::PixelRect,
+    pub full_width: u32,
+    pub full_height: u32,
 }
 
 impl Maps {

@@ -49,6 +49,7 @@ pub fn synthetic_maps(size: usize) -> Maps {
         translucency: None,
         camera,
         source: "synthetic".into(),
+        tile: None,
     }
 }
 

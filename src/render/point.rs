@@ -145,6 +145,7 @@ mod tests {
             translucency: None,
             camera,
             source: "test".into(),
+            tile: None,
         }
     }
 

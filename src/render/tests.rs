@@ -31,6 +31,7 @@ fn uniform_maps(rho_d: f32, rho_s: f32, alpha: f32) -> Maps {
         translucency: None,
         camera: Camera::tilted(k, Vec3::zeros(), 600.0, 55.0),
         source: "test".into(),
+        tile: None,
     }
 }
 

@@ -55,6 +55,14 @@ pub struct SimSettings {
     /// Per-frame error of the gantry along its motion (+z), mm (a slipping gantry, §4.2): added
     /// to frame k's tube position, and the true per-frame positions go into the manifest.
     pub light_offsets_mm: Option<Vec<f64>>,
+    /// Benchmark path (`lls bench`): take the lobes from the fitter's own reflectance tables
+    /// (nearest anchor, flat surface) instead of integrating eq. 1 over the tube, with uniform
+    /// rather than Gaussian noise of the same deviation and table-driven encoding. Fast enough
+    /// to render a full-resolution capture; never used where the fit is checked against truth.
+    pub fast: bool,
+    /// Spread `frames` evenly over the sweep the windows need (the step then follows from the
+    /// frame count instead of `step_mm`); used by `lls bench --frames N`.
+    pub spread_frames: bool,
 }
 
 impl Default for SimSettings {
@@ -82,6 +90,8 @@ impl Default for SimSettings {
             backlight: false,
             lightbox_level: 0.8,
             light_offsets_mm: None,
+            fast: false,
+            spread_frames: false,
         }
     }
 }
@@ -264,18 +274,34 @@ pub fn simulate(
             start = start.min(zq - delta - 3.0 * s.step_mm);
             end = end.max((zp + 0.35 * delta).max(z_laser + 10.0) + 3.0 * s.step_mm);
         }
-        let count = s.frames.unwrap_or(((end - start) / s.step_mm).ceil() as usize + 1);
+        let (count, step_mm) = match s.frames {
+            Some(n) if s.spread_frames => (n, (end - start) / (n - 1) as f64),
+            Some(n) => (n, s.step_mm),
+            None => (((end - start) / s.step_mm).ceil() as usize + 1, s.step_mm),
+        };
         let offset = |k: usize| {
             s.light_offsets_mm
                 .as_ref()
                 .and_then(|o| o.get(k).copied())
                 .unwrap_or(0.0)
         };
-        let z_at = |k: usize| start + k as f64 * s.step_mm + offset(k);
+        let z_at = |k: usize| start + k as f64 * step_mm + offset(k);
         let dir_name = format!("pass{pi}");
         let folder = scan_dir.join(&dir_name);
         std::fs::create_dir_all(&folder).map_err(|e| LlsError::io(&folder, e))?;
         let done = std::sync::atomic::AtomicU64::new(0);
+        let fast = if s.fast {
+            let pass = crate::capture::Pass {
+                name: String::new(),
+                beta_rad: beta,
+                frames: Vec::new(),
+                light_xz_mm: (0..count).map(|k| [0.0, z_at(k)]).collect(),
+            };
+            Some(super::fast::FastLobes::new(&cam, &s.rig, &pass, setup.iter().map(|px| (px.p, px.mat.alpha)))?)
+        } else {
+            None
+        };
+        let encode = super::fast::EncodeTable::new(&s.response);
         (0..count).into_par_iter().try_for_each(|k| -> Result<()> {
             if crate::interrupted() {
                 return Err(LlsError::Interrupted);
@@ -287,11 +313,20 @@ pub fn simulate(
             let unit = Normal::new(0.0, 1.0).unwrap();
             let mut values = vec![0f32; w * h * 3];
             let laser_s = pose.centre_mm.dot(&nrm) - s.rig.laser_offset_mm;
+            let mut cheap_rng = super::fast::XorShift::new(s.seed ^ ((pi as u64) << 40) ^ k as u64);
             for (idx, px) in setup.iter().enumerate() {
-                let (dg, sg) = radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &s.strata);
+                let (dg, sg) = match &fast {
+                    Some(f) => f.lobes(idx, k),
+                    None => radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &s.strata),
+                };
                 let laser = if s.laser {
-                    let off = px.p.dot(&nrm) - laser_s;
-                    s.laser_gain * px.mat.rho_d[0] * (-0.5 * (off / s.laser_sigma_mm).powi(2)).exp()
+                    let off = (px.p.dot(&nrm) - laser_s) / s.laser_sigma_mm;
+                    // Beyond 8σ the line adds < 1e−14: skip the exponential.
+                    if off.abs() < 8.0 {
+                        s.laser_gain * px.mat.rho_d[0] * (-0.5 * off * off).exp()
+                    } else {
+                        0.0
+                    }
                 } else {
                     0.0
                 };
@@ -302,11 +337,13 @@ pub fn simulate(
                     }
                     if s.noise_rel > 0.0 || s.read_noise > 0.0 {
                         let sd = ((s.noise_rel * v).powi(2) + s.read_noise.powi(2)).sqrt();
-                        v += sd * unit.sample(&mut rng);
+                        v += sd * if fast.is_some() { cheap_rng.unit() } else { unit.sample(&mut rng) };
                     }
                     let v = v.max(0.0);
                     values[3 * idx + c] = if s.format == FrameFormat::Exr {
                         v as f32
+                    } else if fast.is_some() {
+                        encode.encode(v)
                     } else {
                         s.response.to_encoded(v) as f32
                     };
@@ -329,7 +366,7 @@ pub fn simulate(
                 .is_some()
                 .then(|| (0..count).map(|k| [0.0, z_at(k)]).collect()),
             light_start_mm: s.light_offsets_mm.is_none().then_some([0.0, start]),
-            light_step_mm: s.light_offsets_mm.is_none().then_some([0.0, s.step_mm]),
+            light_step_mm: s.light_offsets_mm.is_none().then_some([0.0, step_mm]),
         });
     }
 
@@ -435,6 +472,7 @@ pub fn simulate(
             .then(|| setup.iter().map(|px| px.trans.map(|v| v as f32)).collect()),
         camera: cam.clone(),
         source: format!("ground truth of simulated `{}`", target.name()),
+        tile: None,
     };
     Ok(Simulated {
         manifest,

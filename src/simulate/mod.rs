@@ -10,6 +10,7 @@ pub mod apparatus;
 pub mod bracket;
 pub mod calibration;
 pub mod checkerboard;
+pub mod fast;
 pub mod manuscript;
 pub mod target;
 pub mod truth;

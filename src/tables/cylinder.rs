@@ -10,7 +10,6 @@
 //! ignored (a neon tube's ends are dark). The virtual apparatus integrates the same physics on a
 //! separate path (`simulate::tube`), so the two check each other.
 
-use crate::brdf::ward_specular;
 use crate::Vec3;
 
 /// The tube at one instant: axis centre, unit axis direction, radius and length (mm).
@@ -143,6 +142,15 @@ pub fn diffuse_vector(samples: &[DirSample]) -> Vec3 {
 /// S_α for one tube position and each α in `alphas`: ∫ f_spec(ρ_s = 1) cos θ_i dω.
 pub fn specular_radiance(samples: &[DirSample], n: &Vec3, wo: &Vec3, alphas: &[f64], out: &mut [f64]) {
     out.iter_mut().for_each(|v| *v = 0.0);
+    let cos_o = wo.dot(n);
+    if cos_o <= 0.0 {
+        return;
+    }
+    // 1/α² per entry (α floored as in `brdf::ward_specular`).
+    let inv_a2: Vec<f64> = alphas
+        .iter()
+        .map(|&a| 1.0 / a.max(crate::brdf::ALPHA_MIN).powi(2))
+        .collect();
     for s in samples {
         let cos_i = s.wi.dot(n);
         if cos_i <= 0.0 {
@@ -154,12 +162,15 @@ pub fn specular_radiance(samples: &[DirSample], n: &Vec3, wo: &Vec3, alphas: &[f
             continue;
         }
         let tan2 = ((h.norm_squared() - hn * hn) / (hn * hn)).max(0.0);
-        // Skip α whose lobe is negligible here (exp(−60) ≈ 1e−26); α is ascending.
-        for (k, &a) in alphas.iter().enumerate().rev() {
-            if tan2 / (a * a) > 60.0 {
+        // Eq. 1's lobe, exp(−tan²δ/α²) / (4π α² √(cos_i cos_o)), with the α-independent factor
+        // hoisted. Skip α whose lobe is negligible here (exp(−60) ≈ 1e−26); α is ascending.
+        let base = cos_i * s.d_omega / (4.0 * std::f64::consts::PI * (cos_i * cos_o).sqrt());
+        for k in (0..alphas.len()).rev() {
+            let e = tan2 * inv_a2[k];
+            if e > 60.0 {
                 break;
             }
-            out[k] += ward_specular(n, &s.wi, wo, a) * cos_i * s.d_omega;
+            out[k] += base * inv_a2[k] * (-e).exp();
         }
     }
 }

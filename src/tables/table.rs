@@ -85,6 +85,9 @@ pub struct ReflectanceTable {
     pub specular: Vec<Vec<f64>>,
     pub diffuse_stats: DiffuseStats,
     pub stats: Vec<LobeStats>,
+    /// Running trapezoid integrals ∫_{τ_min}^{τ_i} of D and of each S_α (bin means, residual).
+    pub diffuse_cum: Vec<f64>,
+    pub specular_cum: Vec<Vec<f64>>,
 }
 
 /// Trapezoid integral of f(τ)·τ^pow over grid indices [i0, i1].
@@ -152,7 +155,16 @@ impl ReflectanceTable {
                 }
             })
             .collect();
+        let cum = |f: &[f64]| {
+            let mut out = vec![0.0; f.len()];
+            for i in 1..f.len() {
+                out[i] = out[i - 1] + 0.5 * (f[i - 1] + f[i]) * s.tau_step;
+            }
+            out
+        };
         Self {
+            diffuse_cum: cum(&diffuse),
+            specular_cum: specular.iter().map(|sp| cum(sp)).collect(),
             diffuse,
             diffuse_vec_stats,
             specular,
@@ -198,15 +210,17 @@ pub struct TableSet {
 /// Up to eight anchors (two height levels × four grid corners) and their weights.
 pub type Corners = [(usize, f64); 8];
 
-/// Statistics interpolated for one pixel.
+/// The tables of one pixel: the diffuse integrals interpolated, the lobe statistics read from
+/// the anchors on demand (the fit touches a handful of the α entries, not all of them).
 #[derive(Clone, Debug)]
-pub struct PixelTable {
+pub struct PixelTable<'a> {
+    set: &'a TableSet,
     pub diffuse: DiffuseStats,
     /// Diffuse-vector integrals (see [`ReflectanceTable::diffuse_vec_stats`]).
     pub diffuse_vec: [DiffuseStats; 3],
-    pub stats: Vec<LobeStats>,
-    /// The anchors and their weights (for evaluating lobes at any τ).
+    /// The anchors with non-zero weight (first `corner_count` entries).
     pub corners: Corners,
+    pub corner_count: usize,
 }
 
 impl TableSet {
@@ -277,17 +291,20 @@ impl TableSet {
         out
     }
 
-    /// Interpolated statistics at (u, v) for a surface at height `y_mm`.
-    pub fn pixel(&self, u: f64, v: f64, y_mm: f64) -> PixelTable {
-        let corners = self.corners(u, v, y_mm);
-        let na = self.settings.alphas.len();
+    /// The tables of pixel (u, v) for a surface at height `y_mm`.
+    pub fn pixel(&self, u: f64, v: f64, y_mm: f64) -> PixelTable<'_> {
+        let all = self.corners(u, v, y_mm);
+        let mut corners = [(0usize, 0.0f64); 8];
+        let mut n = 0;
+        for &(a, wgt) in &all {
+            if wgt != 0.0 {
+                corners[n] = (a, wgt);
+                n += 1;
+            }
+        }
         let mut d = DiffuseStats::default();
         let mut dv = [DiffuseStats::default(); 3];
-        let mut stats = vec![LobeStats::default(); na];
-        for &(a, wgt) in &corners {
-            if wgt == 0.0 {
-                continue;
-            }
+        for &(a, wgt) in &corners[..n] {
             let t = &self.anchors[a];
             d.near += wgt * t.diffuse_stats.near;
             d.at_td += wgt * t.diffuse_stats.at_td;
@@ -301,19 +318,45 @@ impl TableSet {
                     o.m[k] += wgt * v.m[k];
                 }
             }
-            for (o, s) in stats.iter_mut().zip(&t.stats) {
-                o.near += wgt * s.near;
-                o.sum += wgt * s.sum;
-                o.mu += wgt * s.mu;
-                o.sigma += wgt * s.sigma;
-            }
         }
         PixelTable {
+            set: self,
             diffuse: d,
             diffuse_vec: dv,
-            stats,
             corners,
+            corner_count: n,
         }
+    }
+
+    /// ∫_{τ_min}^{τ} of D and of S_α at a pixel (corners from [`TableSet::corners`]; α at
+    /// fractional index `alpha_index`, NaN for no lobe), from the running integrals. Means over
+    /// intervals are differences of two of these.
+    pub fn cum_lobes(&self, corners: &Corners, alpha_index: f64, tau: f64) -> (f64, f64) {
+        let s = &self.settings;
+        let last = s.tau_count - 1;
+        let x = ((tau - s.tau_min) / s.tau_step).clamp(0.0, last as f64);
+        let i = (x.floor() as usize).min(last - 1);
+        let t = x - i as f64;
+        let lerp = |f: &[f64]| f[i] + t * (f[i + 1] - f[i]);
+        let with_lobe = alpha_index.is_finite();
+        let (k, fa) = if with_lobe {
+            let k = (alpha_index.floor() as usize).min(s.alphas.len() - 2);
+            (k, alpha_index - k as f64)
+        } else {
+            (0, 0.0)
+        };
+        let (mut d, mut sp) = (0.0, 0.0);
+        for &(a, wgt) in corners {
+            if wgt == 0.0 {
+                continue;
+            }
+            let an = &self.anchors[a];
+            d += wgt * lerp(&an.diffuse_cum);
+            if with_lobe {
+                sp += wgt * ((1.0 - fa) * lerp(&an.specular_cum[k]) + fa * lerp(&an.specular_cum[k + 1]));
+            }
+        }
+        (d, sp)
     }
 
     /// D(τ) and S_α(τ) at a pixel (corners from [`TableSet::corners`]) for fractional α index.
@@ -334,7 +377,7 @@ impl TableSet {
     }
 }
 
-impl PixelTable {
+impl PixelTable<'_> {
     /// The diffuse-lobe integrals for surface normal `n` (§7.3's D′ for that normal).
     pub fn diffuse_for_normal(&self, n: &Vec3) -> DiffuseStats {
         let v = &self.diffuse_vec;
@@ -349,26 +392,60 @@ impl PixelTable {
         d
     }
 
+    /// Number of α entries.
+    pub fn alpha_count(&self) -> usize {
+        self.set.settings.alphas.len()
+    }
+
+    /// The lobe statistics of α entry `k`, interpolated over the pixel's anchors.
+    pub fn stats(&self, k: usize) -> LobeStats {
+        let mut o = LobeStats::default();
+        for &(a, wgt) in &self.corners[..self.corner_count] {
+            let s = &self.set.anchors[a].stats[k];
+            o.near += wgt * s.near;
+            o.sum += wgt * s.sum;
+            o.mu += wgt * s.mu;
+            o.sigma += wgt * s.sigma;
+        }
+        o
+    }
+
+    fn sigma(&self, k: usize) -> f64 {
+        self.corners[..self.corner_count]
+            .iter()
+            .map(|&(a, wgt)| wgt * self.set.anchors[a].stats[k].sigma)
+            .sum()
+    }
+
     /// Fractional α index whose lobe has deviation `sigma` (σ(α) rises with α). None when σ is
     /// above the table's range; clamps to the first entry below it.
     pub fn alpha_index_for_sigma(&self, sigma: f64) -> Option<f64> {
-        let st = &self.stats;
-        if !sigma.is_finite() || sigma > st[st.len() - 1].sigma {
+        let n = self.alpha_count();
+        if !sigma.is_finite() || sigma > self.sigma(n - 1) {
             return None;
         }
-        if sigma <= st[0].sigma {
+        if sigma <= self.sigma(0) {
             return Some(0.0);
         }
-        let k = st.partition_point(|s| s.sigma < sigma).max(1) - 1;
-        let (a, b) = (st[k].sigma, st[k + 1].sigma);
-        Some(k as f64 + if b > a { (sigma - a) / (b - a) } else { 0.0 })
+        // Largest k with σ_k < sigma (σ increasing), by bisection.
+        let (mut lo, mut hi) = (0usize, n - 1);
+        while hi - lo > 1 {
+            let mid = (lo + hi) / 2;
+            if self.sigma(mid) < sigma {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let (a, b) = (self.sigma(lo), self.sigma(lo + 1));
+        Some(lo as f64 + if b > a { (sigma - a) / (b - a) } else { 0.0 })
     }
 
     /// Statistics at a fractional α index.
     pub fn stats_at(&self, idx: f64) -> LobeStats {
-        let k = (idx.floor() as usize).min(self.stats.len() - 2);
+        let k = (idx.floor() as usize).min(self.alpha_count() - 2);
         let f = idx - k as f64;
-        let (a, b) = (self.stats[k], self.stats[k + 1]);
+        let (a, b) = (self.stats(k), self.stats(k + 1));
         let l = |x: f64, y: f64| x + f * (y - x);
         LobeStats {
             near: l(a.near, b.near),

@@ -153,6 +153,7 @@ mod tests {
             translucency: None,
             camera: Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
             source: "t".into(),
+            tile: None,
         };
         let s = ViewServer::bind(&maps, None).unwrap();
         assert!(s.addr().ip().is_loopback());

@@ -1,0 +1,217 @@
+//! Frames as decoded, before linearisation (§4.2: the photographs of a pass, read once each).
+//!
+//! The fit reads every frame of a pass once, in order. A frame stays in its encoded sample type
+//! (8-bit, 16-bit or float RGB) and is linearised one row at a time through a lookup table as the
+//! accumulator consumes it: an 8-bit 3072×2048 frame is 19 MB instead of 75 MB of f32, and the
+//! f32 row lives in cache. JPEG goes straight through `zune-jpeg` into a buffer that is reused
+//! from frame to frame (fresh buffers of this size cost page faults); other formats go through
+//! the `image` crate.
+
+use super::Response;
+use crate::{LlsError, Result};
+use std::path::Path;
+
+/// Interleaved RGB samples as stored in the file.
+#[derive(Clone, Debug)]
+pub enum Samples {
+    U8(Vec<u8>),
+    U16(Vec<u16>),
+    /// Already linear (float images, through the response when it is not linear).
+    F32(Vec<f32>),
+}
+
+/// A decoded frame in its file's sample type.
+#[derive(Clone, Debug)]
+pub struct RawFrame {
+    pub width: usize,
+    pub height: usize,
+    pub samples: Samples,
+}
+
+/// The response as lookup tables for 8- and 16-bit samples.
+#[derive(Clone, Debug)]
+pub struct Linearizer {
+    lut8: Vec<f32>,
+    lut16: Vec<f32>,
+}
+
+impl Linearizer {
+    pub fn new(response: &Response) -> Self {
+        Self {
+            lut8: response.lut(8),
+            lut16: response.lut(16),
+        }
+    }
+}
+
+impl Default for RawFrame {
+    fn default() -> Self {
+        Self {
+            width: 0,
+            height: 0,
+            samples: Samples::U8(Vec::new()),
+        }
+    }
+}
+
+impl RawFrame {
+    /// Linear RGB of pixels `x0..x0 + r.len()` of row `j`, as three planes.
+    pub fn linear_row(&self, lin: &Linearizer, j: usize, x0: usize, r: &mut [f32], g: &mut [f32], b: &mut [f32]) {
+        let n = r.len();
+        let (g, b) = (&mut g[..n], &mut b[..n]);
+        let s = 3 * (j * self.width + x0);
+        match &self.samples {
+            Samples::U8(v) => {
+                let (v, lut) = (&v[s..s + 3 * n], &lin.lut8[..256]);
+                for i in 0..n {
+                    r[i] = lut[v[3 * i] as usize];
+                    g[i] = lut[v[3 * i + 1] as usize];
+                    b[i] = lut[v[3 * i + 2] as usize];
+                }
+            }
+            Samples::U16(v) => {
+                let (v, lut) = (&v[s..s + 3 * n], &lin.lut16[..65536]);
+                for i in 0..n {
+                    r[i] = lut[v[3 * i] as usize];
+                    g[i] = lut[v[3 * i + 1] as usize];
+                    b[i] = lut[v[3 * i + 2] as usize];
+                }
+            }
+            Samples::F32(v) => {
+                let v = &v[s..s + 3 * n];
+                for i in 0..n {
+                    r[i] = v[3 * i];
+                    g[i] = v[3 * i + 1];
+                    b[i] = v[3 * i + 2];
+                }
+            }
+        }
+    }
+
+    /// Linear RGB of one pixel.
+    pub fn linear_pixel(&self, lin: &Linearizer, i: usize, j: usize) -> [f32; 3] {
+        let s = 3 * (j * self.width + i);
+        match &self.samples {
+            Samples::U8(v) => [0, 1, 2].map(|c| lin.lut8[v[s + c] as usize]),
+            Samples::U16(v) => [0, 1, 2].map(|c| lin.lut16[v[s + c] as usize]),
+            Samples::F32(v) => [v[s], v[s + 1], v[s + 2]],
+        }
+    }
+}
+
+/// Reads `path`, reusing `reuse`'s buffer when it is a JPEG of the same size. Float images are
+/// linearised through `response` here (integer ones later, through a [`Linearizer`]).
+pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame) -> Result<RawFrame> {
+    let img_err = |problem: String| LlsError::Image {
+        file: path.to_path_buf(),
+        problem,
+    };
+    if !path.exists() {
+        return Err(img_err("file not found".into()));
+    }
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if ext == "jpg" || ext == "jpeg" {
+        let data = std::fs::read(path).map_err(|e| img_err(format!("cannot read: {e}")))?;
+        return decode_jpeg(&data, reuse).map_err(img_err);
+    }
+    let reader = image::ImageReader::open(path)
+        .map_err(|e| img_err(format!("cannot open: {e}")))?
+        .with_guessed_format()
+        .map_err(|e| img_err(format!("cannot read: {e}")))?;
+    let img = reader.decode().map_err(|e| img_err(format!("cannot decode: {e}")))?;
+    let (width, height) = (img.width() as usize, img.height() as usize);
+    use image::DynamicImage as D;
+    let samples = match img {
+        D::ImageLuma8(_) | D::ImageLumaA8(_) | D::ImageRgb8(_) | D::ImageRgba8(_) => {
+            Samples::U8(img.into_rgb8().into_raw())
+        }
+        D::ImageLuma16(_) | D::ImageLumaA16(_) | D::ImageRgb16(_) | D::ImageRgba16(_) => {
+            Samples::U16(img.into_rgb16().into_raw())
+        }
+        other => {
+            let raw = other.into_rgb32f().into_raw();
+            Samples::F32(match response {
+                Response::Linear => raw,
+                r => raw.into_iter().map(|v| r.to_linear(v as f64) as f32).collect(),
+            })
+        }
+    };
+    Ok(RawFrame {
+        width,
+        height,
+        samples,
+    })
+}
+
+fn decode_jpeg(data: &[u8], reuse: RawFrame) -> std::result::Result<RawFrame, String> {
+    use zune_core::bytestream::ZCursor;
+    use zune_core::colorspace::ColorSpace;
+    use zune_core::options::DecoderOptions;
+    let options = DecoderOptions::default()
+        .jpeg_set_out_colorspace(ColorSpace::RGB)
+        .set_max_width(1 << 16)
+        .set_max_height(1 << 16);
+    let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(data), options);
+    dec.decode_headers().map_err(|e| format!("cannot decode: {e:?}"))?;
+    let (w, h) = dec.dimensions().ok_or("cannot decode: no image dimensions")?;
+    let size = dec.output_buffer_size().ok_or("cannot decode: image too large")?;
+    let mut buf = match reuse.samples {
+        Samples::U8(v) => v,
+        _ => Vec::new(),
+    };
+    buf.resize(size, 0);
+    dec.decode_into(&mut buf).map_err(|e| format!("cannot decode: {e:?}"))?;
+    Ok(RawFrame {
+        width: w,
+        height: h,
+        samples: Samples::U8(buf),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::frames::{read_linear, write_encoded, FrameFormat};
+
+    #[test]
+    fn raw_rows_match_the_linear_reader() {
+        let dir = tempfile::tempdir().unwrap();
+        let (w, h) = (9, 4);
+        let enc: Vec<f32> = (0..w * h * 3).map(|k| (k as f32 * 0.37).fract() * 0.9 + 0.05).collect();
+        for (fmt, resp) in [
+            (FrameFormat::Png8, Response::Srgb),
+            (FrameFormat::Png16, Response::Linear),
+            (FrameFormat::Tiff16, Response::Srgb),
+            (FrameFormat::Jpeg, Response::Srgb),
+            (FrameFormat::Exr, Response::Linear),
+        ] {
+            let p = dir.path().join(format!("f.{}", fmt.extension()));
+            write_encoded(&p, w, h, &enc, fmt).unwrap();
+            let lin = read_linear(&p, &resp).unwrap();
+            let raw = read_raw(&p, &resp, RawFrame::default()).unwrap();
+            let l = Linearizer::new(&resp);
+            let (mut r, mut g, mut b) = (vec![0.0; w - 2], vec![0.0; w - 2], vec![0.0; w - 2]);
+            for j in 0..h {
+                raw.linear_row(&l, j, 2, &mut r, &mut g, &mut b);
+                for i in 0..w - 2 {
+                    let want = lin.pixel(i + 2, j);
+                    // The image crate and zune-jpeg may round a JPEG's colour conversion apart.
+                    let tol = if fmt == FrameFormat::Jpeg { 0.02 } else { 1e-7 };
+                    for (c, got) in [r[i], g[i], b[i]].into_iter().enumerate() {
+                        assert!((got - want[c]).abs() <= tol, "{fmt:?} ({i},{j}) c{c}: {got} vs {}", want[c]);
+                    }
+                    assert_eq!(raw.linear_pixel(&l, i + 2, j), [r[i], g[i], b[i]]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_corrupt_jpeg_is_an_error_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bad.jpg");
+        std::fs::write(&p, [0xFF, 0xD8, 0xFF, 0x00, 1, 2, 3]).unwrap();
+        let e = read_raw(&p, &Response::Linear, RawFrame::default()).unwrap_err().to_string();
+        assert!(e.contains("bad.jpg") && e.contains("decode"), "{e}");
+    }
+}

@@ -1,0 +1,145 @@
+//! `lls bench` (issue 6): the fit of a full-resolution capture against the floor of decoding its
+//! frames once.
+//!
+//! A synthetic JPEG capture of the requested size is generated once (the virtual apparatus's
+//! fast path, see `simulate::fast`) into a folder outside the repository and reused by later
+//! runs with the same shape. Then, on the same machine and thread pool: the decode-only time of
+//! every frame of every pass (the same decoder and buffer reuse the fit uses: the floor), and the
+//! fit itself as a child process (`lls fit`), whose report gives the time per stage and the
+//! process's own peak resident memory.
+
+use crate::capture::raw::{read_raw, RawFrame};
+use crate::capture::Capture;
+use crate::simulate::{SimSettings, TestCard};
+use crate::{LlsError, Result};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The capture a benchmark runs on.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BenchSpec {
+    pub width: u32,
+    pub height: u32,
+    /// Frames per pass.
+    pub frames: usize,
+    pub passes: usize,
+    /// Render the laser line (the fit then takes its first look at the first pass).
+    pub laser: bool,
+}
+
+impl BenchSpec {
+    /// Mounting angles of the passes: ±15°, then 0°.
+    pub fn betas(&self) -> Vec<f64> {
+        [15.0, -15.0, 0.0, 30.0, -30.0][..self.passes.min(5)].to_vec()
+    }
+    /// Default folder for this shape (under the system's temporary directory).
+    pub fn default_dir(&self) -> PathBuf {
+        std::env::temp_dir().join(format!(
+            "lls-bench-{}x{}-{}f-{}p{}",
+            self.width,
+            self.height,
+            self.frames,
+            self.passes,
+            if self.laser { "-laser" } else { "" }
+        ))
+    }
+    pub fn validate(&self) -> Result<()> {
+        if !(1..=5).contains(&self.passes) {
+            return Err(LlsError::setting("passes", format!("expected 1 to 5, found {}", self.passes)));
+        }
+        if !(8..=100_000).contains(&self.frames) {
+            return Err(LlsError::setting("frames", format!("expected 8 to 100000, found {}", self.frames)));
+        }
+        Ok(())
+    }
+}
+
+const SPEC_FILE: &str = "bench-spec.toml";
+
+/// Generates the capture into `dir` unless it already holds one of this shape. Returns whether
+/// it was generated. `progress(done, total)` counts frames.
+pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<bool> {
+    spec.validate()?;
+    let marker = dir.join(SPEC_FILE);
+    if let Ok(text) = std::fs::read_to_string(&marker) {
+        if toml::from_str::<BenchSpec>(&text).ok().as_ref() == Some(spec) && dir.join(crate::capture::MANIFEST_NAME).is_file() {
+            return Ok(false);
+        }
+    }
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(|e| LlsError::io(dir, e))?;
+    }
+    std::fs::create_dir_all(dir).map_err(|e| LlsError::io(dir, e))?;
+    let settings = SimSettings {
+        width: spec.width,
+        height: spec.height,
+        frames: Some(spec.frames),
+        spread_frames: true,
+        betas_deg: spec.betas(),
+        noise_rel: 0.01,
+        format: crate::capture::frames::FrameFormat::Jpeg,
+        response: crate::capture::Response::Srgb,
+        laser: spec.laser,
+        fast: true,
+        ..Default::default()
+    };
+    let total = (spec.frames * spec.passes) as u64;
+    crate::simulate::simulate(&TestCard::default(), &settings, dir, &|d| progress(d, total))?;
+    let text = toml::to_string(spec).map_err(|e| LlsError::setting("bench", e.to_string()))?;
+    crate::atomic::write_file(&marker, text.as_bytes())?;
+    Ok(true)
+}
+
+/// Decode-only time of every frame of every pass, in batches of `batch` decoded in parallel
+/// into reused buffers, as the fit decodes them. Returns (seconds, frames, megapixels).
+pub fn decode_floor(capture: &Capture, batch: usize) -> Result<(f64, usize, f64)> {
+    let t = Instant::now();
+    let mut frames = 0;
+    let mut mp = 0.0;
+    let batch = batch.max(1);
+    let mut bufs: Vec<RawFrame> = (0..batch).map(|_| RawFrame::default()).collect();
+    for pass in &capture.passes {
+        for start in (0..pass.frame_count()).step_by(batch) {
+            if crate::interrupted() {
+                return Err(LlsError::Interrupted);
+            }
+            let end = (start + batch).min(pass.frame_count());
+            bufs[..end - start]
+                .par_iter_mut()
+                .enumerate()
+                .try_for_each(|(o, buf)| -> Result<()> {
+                    *buf = read_raw(&pass.frames[start + o], &capture.response, std::mem::take(buf))?;
+                    Ok(())
+                })?;
+            for b in &bufs[..end - start] {
+                frames += 1;
+                mp += (b.width * b.height) as f64 / 1e6;
+            }
+        }
+    }
+    Ok((t.elapsed().as_secs_f64(), frames, mp))
+}
+
+/// Runs `lls fit` (the executable `exe`) on `scan` into `out` as a child process; returns its
+/// wall-clock seconds and its `fit.toml`.
+pub fn run_fit(exe: &Path, scan: &Path, out: &Path) -> Result<(f64, toml::Table)> {
+    let t = Instant::now();
+    let status = std::process::Command::new(exe)
+        .arg("fit")
+        .arg(scan)
+        .arg("--out")
+        .arg(out)
+        .arg("--force")
+        .arg("--quiet")
+        .status()
+        .map_err(|e| LlsError::io(exe, e))?;
+    let wall = t.elapsed().as_secs_f64();
+    if !status.success() {
+        return Err(LlsError::setting("bench", format!("`lls fit` failed ({status})")));
+    }
+    let report = out.join("fit.toml");
+    let text = std::fs::read_to_string(&report).map_err(|e| LlsError::io(&report, e))?;
+    let table = toml::from_str(&text).map_err(|e| LlsError::setting("bench", format!("{}: {e}", report.display())))?;
+    Ok((wall, table))
+}
