@@ -59,7 +59,7 @@ pub fn percentile(values: &mut [f64], p: f64) -> f64 {
         return f64::NAN;
     }
     let rank = p.clamp(0.0, 100.0) / 100.0 * (n - 1) as f64;
-    let lo = (rank.floor() as usize).min(n - 1);
+    let lo = (rank as usize).min(n - 1);
     let frac = rank - lo as f64;
     let (_, &mut v_lo, above) = values.select_nth_unstable_by(lo, f64::total_cmp);
     if frac == 0.0 || above.is_empty() {

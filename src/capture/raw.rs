@@ -26,6 +26,8 @@ pub struct RawFrame {
     pub width: usize,
     pub height: usize,
     pub samples: Samples,
+    /// The file's bytes (kept so that the next read reuses the allocation).
+    pub file_bytes: Vec<u8>,
 }
 
 /// The response as lookup tables for 8- and 16-bit samples.
@@ -50,6 +52,7 @@ impl Default for RawFrame {
             width: 0,
             height: 0,
             samples: Samples::U8(Vec::new()),
+            file_bytes: Vec::new(),
         }
     }
 }
@@ -111,8 +114,16 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame) -> Result<Raw
     }
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     if ext == "jpg" || ext == "jpeg" {
-        let data = std::fs::read(path).map_err(|e| img_err(format!("cannot read: {e}")))?;
-        return decode_jpeg(&data, reuse).map_err(img_err);
+        use std::io::Read;
+        let mut reuse = reuse;
+        let mut data = std::mem::take(&mut reuse.file_bytes);
+        data.clear();
+        std::fs::File::open(path)
+            .and_then(|mut f| f.read_to_end(&mut data))
+            .map_err(|e| img_err(format!("cannot read: {e}")))?;
+        let mut frame = decode_jpeg(&data, reuse).map_err(img_err)?;
+        frame.file_bytes = data;
+        return Ok(frame);
     }
     let reader = image::ImageReader::open(path)
         .map_err(|e| img_err(format!("cannot open: {e}")))?
@@ -140,6 +151,7 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame) -> Result<Raw
         width,
         height,
         samples,
+        file_bytes: Vec::new(),
     })
 }
 
@@ -165,6 +177,7 @@ fn decode_jpeg(data: &[u8], reuse: RawFrame) -> std::result::Result<RawFrame, St
         width: w,
         height: h,
         samples: Samples::U8(buf),
+        file_bytes: Vec::new(),
     })
 }
 

@@ -25,7 +25,7 @@ impl Response {
             Response::Table(t) => {
                 let n = t.len();
                 let x = e.clamp(0.0, 1.0) * (n - 1) as f64;
-                let i = (x.floor() as usize).min(n - 2);
+                let i = (x as usize).min(n - 2);
                 let f = x - i as f64;
                 t[i] + f * (t[i + 1] - t[i])
             }

@@ -42,7 +42,10 @@ fn encode(what: &Path, width: usize, height: usize, raw: &[u8], ty: image::Exten
         _ => return Err(err("image too large".into())),
     };
     let mut bytes = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut bytes)
+    // Fast deflate: maps previews of a full-resolution fit are tens of megapixels, and the
+    // default level costs seconds each for a few percent of size.
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    PngEncoder::new_with_quality(&mut bytes, CompressionType::Fast, FilterType::Adaptive)
         .write_image(raw, w, h, ty)
         .map_err(|e| err(format!("cannot encode PNG: {e}")))?;
     Ok(bytes)

@@ -211,8 +211,12 @@ impl PassAccumulator {
                 let mut rgb = vec![0f32; 3 * w];
                 let (r, rest) = rgb.split_at_mut(w);
                 let (g, b) = rest.split_at_mut(w);
-                let bins_row = Bins { k, a, values: bins };
-                let mut bins_row = bins_row;
+                let mut bins_row = Bins { k, a, values: bins };
+                let mut scratch = Scratch {
+                    wts: [[0.0; CHUNK]; 4],
+                    bin: [0.0; CHUNK],
+                    inside: [0.0; CHUNK],
+                };
                 for &(f, frame) in frames {
                     let fi = f as i32;
                     if fi < rlo || fi > rhi {
@@ -235,7 +239,7 @@ impl PassAccumulator {
                     for c in c_first..=c_last {
                         if active(c) {
                             let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(w));
-                            kernel(x, &wf, &mut af, &mut cf, cur_b, &mut bins_row, i0, i1, [r, g, b]);
+                            kernel(&mut scratch, x, &wf, &mut af, &mut cf, cur_b, &mut bins_row, i0, i1, [r, g, b]);
                         }
                     }
                 }
@@ -297,6 +301,14 @@ impl PassAccumulator {
     }
 }
 
+/// Per-chunk working arrays of the kernel (kept across calls: zeroing them each call costs
+/// more than the arithmetic).
+struct Scratch {
+    wts: [[f32; CHUNK]; 4],
+    bin: [f32; CHUNK],
+    inside: [f32; CHUNK],
+}
+
 /// One row's residual bins.
 struct Bins<'a> {
     k: usize,
@@ -319,6 +331,7 @@ fn flush(bins: &mut [f16], sums: &mut [f32; 4], b: i16) {
 #[allow(clippy::too_many_arguments, unsafe_code)]
 #[inline(never)]
 fn kernel(
+    scratch: &mut Scratch,
     x: f32,
     w: &[&[f32]],
     a: &mut [&mut [f32]],
@@ -332,16 +345,17 @@ fn kernel(
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor supports AVX2 (checked just above).
-        unsafe { kernel_avx2(x, w, a, cur, cur_b, bins, i0, i1, rgb) };
+        unsafe { kernel_avx2(scratch, x, w, a, cur, cur_b, bins, i0, i1, rgb) };
         return;
     }
-    kernel_body(x, w, a, cur, cur_b, bins, i0, i1, rgb);
+    kernel_body(scratch, x, w, a, cur, cur_b, bins, i0, i1, rgb);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments, unsafe_code)]
 unsafe fn kernel_avx2(
+    scratch: &mut Scratch,
     x: f32,
     w: &[&[f32]],
     a: &mut [&mut [f32]],
@@ -352,7 +366,7 @@ unsafe fn kernel_avx2(
     i1: usize,
     rgb: [&[f32]; 3],
 ) {
-    kernel_body(x, w, a, cur, cur_b, bins, i0, i1, rgb);
+    kernel_body(scratch, x, w, a, cur, cur_b, bins, i0, i1, rgb);
 }
 
 /// The weights are computed into local arrays first, then each field is one multiply-add loop:
@@ -361,6 +375,7 @@ unsafe fn kernel_avx2(
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn kernel_body(
+    scratch: &mut Scratch,
     x: f32,
     w: &[&[f32]],
     a: &mut [&mut [f32]],
@@ -373,14 +388,15 @@ fn kernel_body(
 ) {
     let n = i1 - i0;
     debug_assert!(n <= CHUNK);
-    let (td, inv, ia) = (&w[0][i0..i1], &w[1][i0..i1], &w[2][i0..i1]);
-    let (nlo, nhi, mlo, mhi) = (&w[3][i0..i1], &w[4][i0..i1], &w[5][i0..i1], &w[6][i0..i1]);
+    let (td, inv, ia) = (&w[0][i0..i0 + n], &w[1][i0..i0 + n], &w[2][i0..i0 + n]);
+    let (nlo, nhi) = (&w[3][i0..i0 + n], &w[4][i0..i0 + n]);
+    let (mlo, mhi) = (&w[5][i0..i0 + n], &w[6][i0..i0 + n]);
     let (ha, kscale, kmax) = (bins.a, bins.k as f32 / (2.0 + bins.a), (bins.k - 1) as f32);
-    let mut wts = [[0f32; CHUNK]; 4];
-    let mut bin = [0f32; CHUNK];
-    let mut inside = [0f32; CHUNK];
+    let Scratch { wts, bin, inside } = scratch;
     {
-        let [wn, ws, w1, w2] = &mut wts;
+        let [wn, ws, w1, w2] = wts;
+        let (wn, ws, w1, w2) = (&mut wn[..n], &mut ws[..n], &mut w1[..n], &mut w2[..n]);
+        let (bin, inside) = (&mut bin[..n], &mut inside[..n]);
         for i in 0..n {
             wn[i] = (hat_cdf(nhi[i] - x) - hat_cdf(nlo[i] - x)) * ia[i];
             ws[i] = (hat_cdf(mhi[i] - x) - hat_cdf(mlo[i] - x)) * ia[i];
@@ -395,17 +411,19 @@ fn kernel_body(
     }
     let planes = [&rgb[0][i0..i1], &rgb[1][i0..i1], &rgb[2][i0..i1]];
     for (field, acc) in a.iter_mut().take(12).enumerate() {
-        let (wt, v) = (&wts[field / 3][..n], planes[field % 3]);
-        let acc = &mut acc[i0..i1];
+        // Every slice cut to length n: no bounds checks, so the loop vectorises.
+        let (wt, v) = (&wts[field / 3][..n], &planes[field % 3][..n]);
+        let acc = &mut acc[i0..i0 + n];
         for i in 0..n {
             acc[i] += wt[i] * v[i];
         }
     }
     {
-        let vmax = &mut a[12][i0..i1];
+        let vmax = &mut a[12][i0..i0 + n];
         let (wn, ws) = (&wts[0][..n], &wts[1][..n]);
+        let (pr, pg, pb) = (&planes[0][..n], &planes[1][..n], &planes[2][..n]);
         for i in 0..n {
-            let top = planes[0][i].max(planes[1][i]).max(planes[2][i]);
+            let top = pr[i].max(pg[i]).max(pb[i]);
             let seen = if wn[i] + ws[i] > 0.0 { top } else { 0.0 };
             vmax[i] = if seen > vmax[i] { seen } else { vmax[i] };
         }
@@ -424,13 +442,15 @@ fn kernel_body(
             cur_b[p] = b;
         }
     }
+    // Slices of length n, so that the loops carry no bounds checks (and vectorise).
+    let inside = &inside[..n];
     for c in 0..3 {
-        let (v, s) = (planes[c], &mut cur[c][i0..i1]);
+        let (v, s) = (&planes[c][..n], &mut cur[c][i0..i0 + n]);
         for i in 0..n {
             s[i] += inside[i] * v[i];
         }
     }
-    let s = &mut cur[3][i0..i1];
+    let s = &mut cur[3][i0..i0 + n];
     for i in 0..n {
         s[i] += inside[i];
     }
@@ -461,6 +481,7 @@ mod tests {
                 width: w,
                 height: h,
                 samples: Samples::F32((0..w * h).flat_map(|_| rgb).collect()),
+                file_bytes: Vec::new(),
             })
             .collect()
     }

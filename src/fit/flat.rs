@@ -91,12 +91,34 @@ pub fn fit_pixel_with_diffuse(
     alphas: &[f64],
     s: &EstimatorSettings,
 ) -> PixelFit {
+    fit_pixel_from(obs, table, diffuse, alphas, s, None)
+}
+
+/// [`fit_pixel_with_diffuse`] starting the fixed-point iteration from an earlier estimate's
+/// specular lobe (the refit starts from the first fit: same answer, fewer iterations).
+pub fn fit_pixel_from(
+    obs: &Observation,
+    table: &PixelTable,
+    diffuse: &crate::tables::table::DiffuseStats,
+    alphas: &[f64],
+    s: &EstimatorSettings,
+    start: Option<([f64; 3], f64)>,
+) -> PixelFit {
     let d = diffuse;
     let mut fit = PixelFit {
         alpha_index: f64::NAN,
         ..Default::default()
     };
     let mut spec_near = [0.0; 3]; // ρ_s,c ∫_near S_α
+    if let Some((rho_s, idx)) = start {
+        if idx.is_finite() {
+            let near = table.stats_at(idx).near;
+            for c in 0..3 {
+                spec_near[c] = rho_s[c] * near;
+            }
+            fit.alpha_index = idx;
+        }
+    }
     for it in 0..s.iterations.max(1) {
         let before = (fit.rho_d, fit.rho_s, fit.alpha_index);
         for c in 0..3 {
@@ -123,7 +145,7 @@ pub fn fit_pixel_with_diffuse(
             f64::NAN
         };
         let idx = if total > 0.0 {
-            table.alpha_index_for_sigma(sigma)
+            table.alpha_index_near(sigma, fit.alpha_index)
         } else {
             None
         };

@@ -15,7 +15,7 @@
 //! tiles put together equal the whole fit bit for bit.
 
 use super::accumulate::{bin_of, PassAccumulator, Timing};
-use super::flat::{fit_pixel, fit_pixel_with_diffuse, EstimatorSettings, Observation, StoredFit};
+use super::flat::{fit_pixel, fit_pixel_from, EstimatorSettings, Observation, StoredFit};
 use super::laser::{fill_missing, point_from_laser, LaserScan};
 use super::surface::{blend_normals, normals_from_displacement};
 use crate::capture::frames::{read_linear, LinearFrame};
@@ -660,7 +660,8 @@ fn refit_pass(
         let n = Vec3::new(normals[p][0] as f64, normals[p][1] as f64, normals[p][2] as f64);
         let d = pt.diffuse_for_normal(&n);
         let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
-        let mut new: StoredFit = fit_pixel_with_diffuse(&observation(&acc.sums(p), &scale), &pt, &d, alphas, est).into();
+        let start = Some((fit.rho_s.map(|v| v as f64), fit.alpha_index as f64));
+        let mut new: StoredFit = fit_pixel_from(&observation(&acc.sums(p), &scale), &pt, &d, alphas, est, start).into();
         new.flags |= keep;
         *fit = new;
     });
@@ -670,37 +671,43 @@ fn refit_pass(
 fn combine(passes: &[PassFit], w: usize, h: usize, flags: &mut [u32]) -> MaterialMaps {
     let mut m = MaterialMaps::new(w, h);
     let n = passes.len() as f64;
-    for k in 0..w * h {
-        let (mut f, mut n_spec) = (0u32, 0usize);
-        let (mut rho_d, mut rho_s, mut alpha) = ([0.0f64; 3], [0.0f64; 3], 0.0f64);
-        for p in passes {
-            let fit = &p.fits[k];
-            f |= fit.flags & !mask::NO_SPECULAR;
-            for c in 0..3 {
-                rho_d[c] += fit.rho_d[c] as f64;
-            }
-            if fit.flags & mask::NO_SPECULAR == 0 {
-                n_spec += 1;
+    m.rho_d
+        .par_iter_mut()
+        .zip(m.rho_s.par_iter_mut())
+        .zip(m.alpha.par_iter_mut())
+        .zip(flags.par_iter_mut())
+        .enumerate()
+        .for_each(|(k, (((out_d, out_s), out_a), flag))| {
+            let (mut f, mut n_spec) = (0u32, 0usize);
+            let (mut rho_d, mut rho_s, mut alpha) = ([0.0f64; 3], [0.0f64; 3], 0.0f64);
+            for p in passes {
+                let fit = &p.fits[k];
+                f |= fit.flags & !mask::NO_SPECULAR;
                 for c in 0..3 {
-                    rho_s[c] += fit.rho_s[c] as f64;
+                    rho_d[c] += fit.rho_d[c] as f64;
                 }
-                alpha += fit.alpha as f64;
+                if fit.flags & mask::NO_SPECULAR == 0 {
+                    n_spec += 1;
+                    for c in 0..3 {
+                        rho_s[c] += fit.rho_s[c] as f64;
+                    }
+                    alpha += fit.alpha as f64;
+                }
             }
-        }
-        if n_spec == 0 {
-            f |= mask::NO_SPECULAR;
-        }
-        flags[k] = (flags[k] & mask::NO_LASER) | f;
-        for c in 0..3 {
-            m.rho_d[k][c] = (rho_d[c] / n) as f32;
+            if n_spec == 0 {
+                f |= mask::NO_SPECULAR;
+            }
+            *flag = (*flag & mask::NO_LASER) | f;
+            for c in 0..3 {
+                out_d[c] = (rho_d[c] / n) as f32;
+                if n_spec > 0 {
+                    out_s[c] = (rho_s[c] / n_spec as f64) as f32;
+                }
+            }
             if n_spec > 0 {
-                m.rho_s[k][c] = (rho_s[c] / n_spec as f64) as f32;
+                *out_a = (alpha / n_spec as f64) as f32;
             }
-        }
-        if n_spec > 0 {
-            m.alpha[k] = (alpha / n_spec as f64) as f32;
-        }
-    }
+        });
     m
 }
 
@@ -780,6 +787,41 @@ fn outside_pass(t: &Timing, a: f64, n: usize) -> bool {
     lo < 0.0 || hi > (n - 1) as f64
 }
 
+/// The τ of the first and last frame (as [`Timing::tau`] computes it) that fall in each bin,
+/// (∞, −∞) for bins without frames. τ is monotonic in the frame, so each bin's frames are a run
+/// whose ends are found from the bin edges and checked with the exact per-frame formula.
+fn bin_tau_ranges(t: &Timing, a: f32, kb: usize, n: usize) -> [(f64, f64); super::accumulate::MAX_BINS] {
+    let mut range = [(f64::INFINITY, f64::NEG_INFINITY); super::accumulate::MAX_BINS];
+    let (lo, hi) = t.frames_of(-a as f64, 2.0);
+    let f0 = (lo.floor() - 1.0).max(0.0) as usize;
+    let f1 = ((hi.ceil() + 1.0).max(0.0) as usize).min(n - 1);
+    if f0 > f1 {
+        return range;
+    }
+    let bin = |f: usize| bin_of(t.tau(f), a, kb);
+    // Walk the frames from f0 bin by bin, jumping to near the next change of bin.
+    let per_bin = ((2.0 + a as f64) / kb as f64 * (t.delta as f64).abs()).max(1.0);
+    let mut f = f0;
+    while f <= f1 {
+        let Some(b) = bin(f) else {
+            f += 1;
+            continue;
+        };
+        // Last frame of this bin's run: jump ahead, then step back or forward to the edge.
+        let mut g = (f + per_bin.floor() as usize).saturating_sub(1).clamp(f, f1);
+        while g > f && bin(g) != Some(b) {
+            g -= 1;
+        }
+        while g < f1 && bin(g + 1) == Some(b) {
+            g += 1;
+        }
+        let (ta, tb) = (t.tau(f) as f64, t.tau(g) as f64);
+        range[b] = (ta.min(tb), ta.max(tb));
+        f = g + 1;
+    }
+    range
+}
+
 /// The estimates the residual compares with.
 struct Fitted {
     rho_d: [f64; 3],
@@ -803,37 +845,30 @@ fn residual(
     scale: &[f64; 3],
 ) -> f64 {
     let kb = acc.bin_count;
-    let (s0, s1) = t.frames_of(-a, 2.0);
-    let f0 = (s0.floor() - 1.0).max(0.0) as usize;
-    let f1 = ((s1.ceil() + 1.0).max(0.0) as usize).min(n - 1);
-    // τ range of the frames in each bin.
-    let mut range = [(f64::INFINITY, f64::NEG_INFINITY); super::accumulate::MAX_BINS];
-    for f in f0..=f1 {
-        let tau = t.tau(f);
-        if let Some(b) = bin_of(tau, a as f32, kb) {
-            let r = &mut range[b];
-            *r = (r.0.min(tau as f64), r.1.max(tau as f64));
-        }
-    }
+    let range = bin_tau_ranges(t, a as f32, kb, n);
     let half = 0.5 / (t.delta as f64).abs();
     let mut obs = [None; super::accumulate::MAX_BINS];
     acc.binned_into(p, &mut obs);
     let (mut sum, mut m) = (0.0, 0usize);
-    // Adjacent bins share an edge: keep the running integrals of the last one.
-    let mut prev: Option<(f64, (f64, f64))> = None;
+    // Adjacent bins share an edge (their frames' intervals tile τ): reuse the running
+    // integrals at the last bin's upper edge.
+    let mut prev: Option<(usize, f64, (f64, f64))> = None;
     for b in 0..kb {
         let (lo, hi) = range[b];
         let Some(o) = obs[b] else { continue };
         if lo > hi {
             continue;
         }
-        let (e0, e1) = (lo - half, hi + half);
+        let (mut e0, e1) = (lo - half, hi + half);
         let c0 = match prev {
-            Some((e, c)) if (e - e0).abs() < 1e-9 => c,
+            Some((pb, e, c)) if pb + 1 == b && (e - e0).abs() < 1e-4 => {
+                e0 = e;
+                c
+            }
             _ => tables.cum_lobes(corners, fit.alpha_index, e0),
         };
         let c1 = tables.cum_lobes(corners, fit.alpha_index, e1);
-        prev = Some((e1, c1));
+        prev = Some((b, e1, c1));
         let (d, sp) = ((c1.0 - c0.0) / (e1 - e0), (c1.1 - c0.1) / (e1 - e0));
         for c in 0..3 {
             let model = fit.rho_d[c] * d + fit.rho_s[c] * sp;
@@ -846,5 +881,27 @@ fn residual(
         0.0
     } else {
         (sum / m as f64).sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bin_ranges_match_a_frame_by_frame_scan() {
+        for (t_d, delta, n) in [(100.3, 40.0, 300), (50.7, -23.5, 200), (10.2, 86.1, 400), (5.0, 3.0, 30)] {
+            let t = Timing { t_d, delta };
+            let (a, kb) = (0.15f32, 16);
+            let got = bin_tau_ranges(&t, a, kb, n);
+            let mut want = [(f64::INFINITY, f64::NEG_INFINITY); super::super::accumulate::MAX_BINS];
+            for f in 0..n {
+                if let Some(b) = bin_of(t.tau(f), a, kb) {
+                    let v = t.tau(f) as f64;
+                    want[b] = (want[b].0.min(v), want[b].1.max(v));
+                }
+            }
+            assert_eq!(got, want, "t_d {t_d} Δ {delta}");
+        }
     }
 }

@@ -80,7 +80,9 @@ pub fn specular_weight(rho_s_mean: f64, alpha: f64) -> f64 {
 
 /// The blended normal map.
 pub fn blend_normals(m: &MaterialMaps, spec: Option<&[Option<Vec3>]>, laser: Option<&[[f32; 3]]>) -> Vec<[f32; 3]> {
+    use rayon::prelude::*;
     (0..m.len())
+        .into_par_iter()
         .map(|k| {
             let l = laser.map_or(Vec3::y(), |l| Vec3::new(l[k][0] as f64, l[k][1] as f64, l[k][2] as f64));
             let n = match spec.and_then(|s| s[k]) {

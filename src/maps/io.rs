@@ -377,7 +377,8 @@ fn write_exr_channels(path: &Path, width: usize, height: usize, channels: Vec<(&
     let layer = Layer::new(
         (width, height),
         LayerAttributes::default(),
-        Encoding::SMALL_LOSSLESS,
+        // RLE: the deflate of SMALL_LOSSLESS costs seconds on a full-resolution fit for ~2× on disk.
+        Encoding::FAST_LOSSLESS,
         AnyChannels::sort(list),
     );
     let mut bytes = std::io::Cursor::new(Vec::new());

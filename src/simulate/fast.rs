@@ -46,7 +46,7 @@ impl FastLobes {
                 let corners = tables.corners(u, v, 0.0);
                 let nearest = corners.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map_or(0, |c| c.0);
                 let ai = crate::inspect::alpha_index(&settings.alphas, alpha);
-                let k0 = (ai.floor() as usize).min(settings.alphas.len() - 2);
+                let k0 = (ai as usize).min(settings.alphas.len() - 2);
                 (timing, nearest as u16, k0 as u16, (ai - k0 as f64) as f32)
             })
             .collect();

@@ -94,10 +94,10 @@ impl NormalTables {
         let (gw, gh) = self.settings.grid;
         let fx = (u / self.width * (gw - 1) as f64).clamp(0.0, (gw - 1) as f64);
         let fy = (v / self.height * (gh - 1) as f64).clamp(0.0, (gh - 1) as f64);
-        let (ix, iy) = ((fx.floor() as usize).min(gw - 2), (fy.floor() as usize).min(gh - 2));
+        let (ix, iy) = ((fx as usize).min(gw - 2), (fy as usize).min(gh - 2));
         let (tx, ty) = (fx - ix as f64, fy - iy as f64);
         let ai = crate::inspect::alpha_index(&self.settings.alphas, alpha);
-        let k = (ai.floor() as usize).min(self.settings.alphas.len() - 2);
+        let k = (ai as usize).min(self.settings.alphas.len() - 2);
         let fa = ai - k as f64;
         let mut out = [0.0; 3];
         for (di, dj, wgt) in [

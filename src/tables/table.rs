@@ -85,9 +85,10 @@ pub struct ReflectanceTable {
     pub specular: Vec<Vec<f64>>,
     pub diffuse_stats: DiffuseStats,
     pub stats: Vec<LobeStats>,
-    /// Running trapezoid integrals ∫_{τ_min}^{τ_i} of D and of each S_α (bin means, residual).
-    pub diffuse_cum: Vec<f64>,
-    pub specular_cum: Vec<Vec<f64>>,
+    /// Running trapezoid integrals ∫_{τ_min}^{τ_i} of D and of each S_α (bin means, residual),
+    /// τ-major in single precision: row i holds D's then each α's, so one lookup touches two
+    /// short rows.
+    pub cumulative: Vec<f32>,
 }
 
 /// Trapezoid integral of f(τ)·τ^pow over grid indices [i0, i1].
@@ -162,9 +163,14 @@ impl ReflectanceTable {
             }
             out
         };
+        let (dc, sc): (Vec<f64>, Vec<Vec<f64>>) = (cum(&diffuse), specular.iter().map(|sp| cum(sp)).collect());
+        let mut cumulative = Vec::with_capacity(s.tau_count * (na + 1));
+        for i in 0..s.tau_count {
+            cumulative.push(dc[i] as f32);
+            cumulative.extend(sc.iter().map(|c| c[i] as f32));
+        }
         Self {
-            diffuse_cum: cum(&diffuse),
-            specular_cum: specular.iter().map(|sp| cum(sp)).collect(),
+            cumulative,
             diffuse,
             diffuse_vec_stats,
             specular,
@@ -189,7 +195,7 @@ fn lerp_grid(f: &[f64], s: &TableSettings, tau: f64) -> f64 {
     if x < 0.0 || x > (f.len() - 1) as f64 {
         return 0.0;
     }
-    let i = (x.floor() as usize).min(f.len() - 2);
+    let i = (x as usize).min(f.len() - 2);
     let t = x - i as f64;
     f[i] * (1.0 - t) + f[i + 1] * t
 }
@@ -216,8 +222,6 @@ pub type Corners = [(usize, f64); 8];
 pub struct PixelTable<'a> {
     set: &'a TableSet,
     pub diffuse: DiffuseStats,
-    /// Diffuse-vector integrals (see [`ReflectanceTable::diffuse_vec_stats`]).
-    pub diffuse_vec: [DiffuseStats; 3],
     /// The anchors with non-zero weight (first `corner_count` entries).
     pub corners: Corners,
     pub corner_count: usize,
@@ -265,8 +269,8 @@ impl TableSet {
         let (gw, gh) = self.settings.grid;
         let fx = (u / self.width * (gw - 1) as f64).clamp(0.0, (gw - 1) as f64);
         let fy = (v / self.height * (gh - 1) as f64).clamp(0.0, (gh - 1) as f64);
-        let ix = (fx.floor() as usize).min(gw.saturating_sub(2));
-        let iy = (fy.floor() as usize).min(gh.saturating_sub(2));
+        let ix = (fx as usize).min(gw.saturating_sub(2));
+        let iy = (fy as usize).min(gh.saturating_sub(2));
         let (tx, ty) = (fx - ix as f64, fy - iy as f64);
         let at = |i: usize, j: usize| j.min(gh - 1) * gw + i.min(gw - 1);
         let grid = [
@@ -303,7 +307,6 @@ impl TableSet {
             }
         }
         let mut d = DiffuseStats::default();
-        let mut dv = [DiffuseStats::default(); 3];
         for &(a, wgt) in &corners[..n] {
             let t = &self.anchors[a];
             d.near += wgt * t.diffuse_stats.near;
@@ -311,18 +314,10 @@ impl TableSet {
             for k in 0..3 {
                 d.m[k] += wgt * t.diffuse_stats.m[k];
             }
-            for (o, v) in dv.iter_mut().zip(&t.diffuse_vec_stats) {
-                o.near += wgt * v.near;
-                o.at_td += wgt * v.at_td;
-                for k in 0..3 {
-                    o.m[k] += wgt * v.m[k];
-                }
-            }
         }
         PixelTable {
             set: self,
             diffuse: d,
-            diffuse_vec: dv,
             corners,
             corner_count: n,
         }
@@ -335,25 +330,26 @@ impl TableSet {
         let s = &self.settings;
         let last = s.tau_count - 1;
         let x = ((tau - s.tau_min) / s.tau_step).clamp(0.0, last as f64);
-        let i = (x.floor() as usize).min(last - 1);
+        let i = (x as usize).min(last - 1);
         let t = x - i as f64;
-        let lerp = |f: &[f64]| f[i] + t * (f[i + 1] - f[i]);
         let with_lobe = alpha_index.is_finite();
         let (k, fa) = if with_lobe {
-            let k = (alpha_index.floor() as usize).min(s.alphas.len() - 2);
+            let k = (alpha_index as usize).min(s.alphas.len() - 2);
             (k, alpha_index - k as f64)
         } else {
             (0, 0.0)
         };
+        let row = s.alphas.len() + 1;
         let (mut d, mut sp) = (0.0, 0.0);
         for &(a, wgt) in corners {
             if wgt == 0.0 {
                 continue;
             }
-            let an = &self.anchors[a];
-            d += wgt * lerp(&an.diffuse_cum);
+            let c = &self.anchors[a].cumulative[i * row..(i + 2) * row];
+            let lerp = |j: usize| c[j] as f64 + t * (c[row + j] as f64 - c[j] as f64);
+            d += wgt * lerp(0);
             if with_lobe {
-                sp += wgt * ((1.0 - fa) * lerp(&an.specular_cum[k]) + fa * lerp(&an.specular_cum[k + 1]));
+                sp += wgt * ((1.0 - fa) * lerp(1 + k) + fa * lerp(2 + k));
             }
         }
         (d, sp)
@@ -361,7 +357,7 @@ impl TableSet {
 
     /// D(τ) and S_α(τ) at a pixel (corners from [`TableSet::corners`]) for fractional α index.
     pub fn lobes_at(&self, corners: &Corners, alpha_index: f64, tau: f64) -> (f64, f64) {
-        let k = (alpha_index.floor() as usize).min(self.settings.alphas.len() - 2);
+        let k = (alpha_index as usize).min(self.settings.alphas.len() - 2);
         let f = alpha_index - k as f64;
         let (mut d, mut sp) = (0.0, 0.0);
         for &(a, wgt) in corners {
@@ -380,13 +376,16 @@ impl TableSet {
 impl PixelTable<'_> {
     /// The diffuse-lobe integrals for surface normal `n` (§7.3's D′ for that normal).
     pub fn diffuse_for_normal(&self, n: &Vec3) -> DiffuseStats {
-        let v = &self.diffuse_vec;
         let mut d = DiffuseStats::default();
-        for c in 0..3 {
-            d.near += n[c] * v[c].near;
-            d.at_td += n[c] * v[c].at_td;
-            for k in 0..3 {
-                d.m[k] += n[c] * v[c].m[k];
+        for &(a, wgt) in &self.corners[..self.corner_count] {
+            let v = &self.set.anchors[a].diffuse_vec_stats;
+            for c in 0..3 {
+                let s = wgt * n[c];
+                d.near += s * v[c].near;
+                d.at_td += s * v[c].at_td;
+                for k in 0..3 {
+                    d.m[k] += s * v[c].m[k];
+                }
             }
         }
         d
@@ -420,12 +419,25 @@ impl PixelTable<'_> {
     /// Fractional α index whose lobe has deviation `sigma` (σ(α) rises with α). None when σ is
     /// above the table's range; clamps to the first entry below it.
     pub fn alpha_index_for_sigma(&self, sigma: f64) -> Option<f64> {
+        self.alpha_index_near(sigma, f64::NAN)
+    }
+
+    /// [`PixelTable::alpha_index_for_sigma`], trying the interval of fractional index `hint`
+    /// (the last estimate) before searching.
+    pub fn alpha_index_near(&self, sigma: f64, hint: f64) -> Option<f64> {
         let n = self.alpha_count();
         if !sigma.is_finite() || sigma > self.sigma(n - 1) {
             return None;
         }
         if sigma <= self.sigma(0) {
             return Some(0.0);
+        }
+        if hint.is_finite() && hint >= 0.0 {
+            let k = (hint as usize).min(n - 2);
+            let (a, b) = (self.sigma(k), self.sigma(k + 1));
+            if a < sigma && sigma <= b {
+                return Some(k as f64 + if b > a { (sigma - a) / (b - a) } else { 0.0 });
+            }
         }
         // Largest k with σ_k < sigma (σ increasing), by bisection.
         let (mut lo, mut hi) = (0usize, n - 1);
@@ -443,7 +455,7 @@ impl PixelTable<'_> {
 
     /// Statistics at a fractional α index.
     pub fn stats_at(&self, idx: f64) -> LobeStats {
-        let k = (idx.floor() as usize).min(self.alpha_count() - 2);
+        let k = (idx as usize).min(self.alpha_count() - 2);
         let f = idx - k as f64;
         let (a, b) = (self.stats(k), self.stats(k + 1));
         let l = |x: f64, y: f64| x + f * (y - x);
@@ -458,6 +470,6 @@ impl PixelTable<'_> {
 
 /// α at a fractional index.
 pub fn alpha_at(alphas: &[f64], idx: f64) -> f64 {
-    let k = (idx.floor() as usize).min(alphas.len() - 2);
+    let k = (idx as usize).min(alphas.len() - 2);
     alphas[k] + (idx - k as f64) * (alphas[k + 1] - alphas[k])
 }
