@@ -407,7 +407,11 @@ fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<
     let exe = std::env::current_exe()?;
     let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
     let _ = std::fs::remove_dir_all(&out);
-    let num = |k: &str| report.get(k).and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)));
+    let num = |k: &str| {
+        report
+            .get(k)
+            .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+    };
     println!("fit: {fit_s:.2} s wall = {:.2} × decode-only", fit_s / decode_s);
     for (k, label) in [
         ("seconds_laser", "laser look at pass 1"),
@@ -610,7 +614,11 @@ fn run(cli: Cli) -> Result<()> {
                 ..Default::default()
             };
             settings.tables.grid = (gw, gh);
-            let pb = if quiet { ProgressBar::hidden() } else { bar(&mp, 0, "fit") };
+            let pb = if quiet {
+                ProgressBar::hidden()
+            } else {
+                bar(&mp, 0, "fit")
+            };
             let fit = lls::fit::fit_capture(&capture, &settings, &|d, n| {
                 pb.set_length(n);
                 pb.set_position(d);

@@ -19,9 +19,17 @@ fn assert_identical(a: &Maps, b: &Maps) {
     assert_eq!(bits(&a.material.alpha), bits(&b.material.alpha), "alpha");
     assert_eq!(bits(&a.residual), bits(&b.residual), "residual");
     assert_eq!(a.mask, b.mask, "mask");
-    assert_eq!(a.displacement_mm.as_deref().map(bits), b.displacement_mm.as_deref().map(bits), "displacement");
+    assert_eq!(
+        a.displacement_mm.as_deref().map(bits),
+        b.displacement_mm.as_deref().map(bits),
+        "displacement"
+    );
     assert_eq!(a.normal.as_deref().map(bits3), b.normal.as_deref().map(bits3), "normal");
-    assert_eq!(a.translucency.as_deref().map(bits3), b.translucency.as_deref().map(bits3), "translucency");
+    assert_eq!(
+        a.translucency.as_deref().map(bits3),
+        b.translucency.as_deref().map(bits3),
+        "translucency"
+    );
     assert_eq!(a.camera, b.camera, "camera");
 }
 
@@ -53,7 +61,10 @@ fn tiles_of_a_manuscript_merge_into_the_whole_fit() {
             };
             let fit = fit_capture(&capture, &s, &|_, _| {}).unwrap();
             assert_eq!(fit.report.total_pixels, t.len());
-            assert_eq!(fit.report.scale, whole.report.scale, "the strip calibrates every tile alike");
+            assert_eq!(
+                fit.report.scale, whole.report.scale,
+                "the strip calibrates every tile alike"
+            );
             (PathBuf::from(format!("tile {t:?}")), fit.maps)
         })
         .collect();
@@ -71,7 +82,19 @@ fn lls(args: &[&str]) -> (bool, String) {
 fn fit_tile_and_merge_from_the_command_line() {
     let d = tempfile::tempdir().unwrap();
     let p = |s: &str| d.path().join(s).to_str().unwrap().to_string();
-    let (ok, text) = lls(&["simulate", "--out", &p("scan"), "--size", "48x36", "--step", "2", "--beta", "15", "--beta", "-15"]);
+    let (ok, text) = lls(&[
+        "simulate",
+        "--out",
+        &p("scan"),
+        "--size",
+        "48x36",
+        "--step",
+        "2",
+        "--beta",
+        "15",
+        "--beta",
+        "-15",
+    ]);
     assert!(ok, "{text}");
     let (ok, text) = lls(&["fit", &p("scan"), "--out", &p("whole")]);
     assert!(ok, "{text}");
@@ -119,6 +142,14 @@ fn grid_tiles_cover_the_image_once() {
         }
     }
     assert!(seen.iter().all(|&c| c == 1));
-    assert_eq!(PixelRect::parse("1,2,3,4"), Some(PixelRect { x0: 1, y0: 2, width: 3, height: 4 }));
+    assert_eq!(
+        PixelRect::parse("1,2,3,4"),
+        Some(PixelRect {
+            x0: 1,
+            y0: 2,
+            width: 3,
+            height: 4
+        })
+    );
     assert_eq!(PixelRect::parse("1,2,0,4"), None);
 }

@@ -112,7 +112,11 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame) -> Result<Raw
     if !path.exists() {
         return Err(img_err("file not found".into()));
     }
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     if ext == "jpg" || ext == "jpeg" {
         use std::io::Read;
         let mut reuse = reuse;
@@ -211,7 +215,11 @@ mod tests {
                     // The image crate and zune-jpeg may round a JPEG's colour conversion apart.
                     let tol = if fmt == FrameFormat::Jpeg { 0.02 } else { 1e-7 };
                     for (c, got) in [r[i], g[i], b[i]].into_iter().enumerate() {
-                        assert!((got - want[c]).abs() <= tol, "{fmt:?} ({i},{j}) c{c}: {got} vs {}", want[c]);
+                        assert!(
+                            (got - want[c]).abs() <= tol,
+                            "{fmt:?} ({i},{j}) c{c}: {got} vs {}",
+                            want[c]
+                        );
                     }
                     assert_eq!(raw.linear_pixel(&l, i + 2, j), [r[i], g[i], b[i]]);
                 }
@@ -224,7 +232,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("bad.jpg");
         std::fs::write(&p, [0xFF, 0xD8, 0xFF, 0x00, 1, 2, 3]).unwrap();
-        let e = read_raw(&p, &Response::Linear, RawFrame::default()).unwrap_err().to_string();
+        let e = read_raw(&p, &Response::Linear, RawFrame::default())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("bad.jpg") && e.contains("decode"), "{e}");
     }
 }

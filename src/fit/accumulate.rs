@@ -122,7 +122,13 @@ pub struct PixelSums {
 
 impl PassAccumulator {
     /// `timing` holds the rectangle's pixels, row-major (None: the pixel sees no surface).
-    pub fn new(rect: PixelRect, timing: Vec<Option<Timing>>, near_half_width: f64, bin_count: usize, clip: f32) -> Self {
+    pub fn new(
+        rect: PixelRect,
+        timing: Vec<Option<Timing>>,
+        near_half_width: f64,
+        bin_count: usize,
+        clip: f32,
+    ) -> Self {
         let (w, h) = (rect.width as usize, rect.height as usize);
         assert_eq!(timing.len(), w * h);
         let a = near_half_width;
@@ -224,7 +230,9 @@ impl PassAccumulator {
                     }
                     let spans = &chunk_span[j * chunks..(j + 1) * chunks];
                     let active = |c: usize| spans[c].0 <= fi && fi <= spans[c].1;
-                    let Some(c_first) = (0..chunks).find(|&c| active(c)) else { continue };
+                    let Some(c_first) = (0..chunks).find(|&c| active(c)) else {
+                        continue;
+                    };
                     let c_last = (0..chunks).rev().find(|&c| active(c)).unwrap_or(c_first);
                     let (i_lo, i_hi) = (c_first * CHUNK, ((c_last + 1) * CHUNK).min(w));
                     frame.linear_row(
@@ -239,7 +247,18 @@ impl PassAccumulator {
                     for c in c_first..=c_last {
                         if active(c) {
                             let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(w));
-                            kernel(&mut scratch, x, &wf, &mut af, &mut cf, cur_b, &mut bins_row, i0, i1, [r, g, b]);
+                            kernel(
+                                &mut scratch,
+                                x,
+                                &wf,
+                                &mut af,
+                                &mut cf,
+                                cur_b,
+                                &mut bins_row,
+                                i0,
+                                i1,
+                                [r, g, b],
+                            );
                         }
                     }
                 }
@@ -406,7 +425,11 @@ fn kernel_body(
             // As `bin_of`: bin ⌊(τ + a) K / (2 + a)⌋ for τ ∈ [−a, 2), of pixels with a surface.
             let q = ((tau + ha) * kscale).floor();
             bin[i] = if q > kmax { kmax } else { q };
-            inside[i] = if tau >= -ha && tau < 2.0 && inv[i] != 0.0 { 1.0 } else { 0.0 };
+            inside[i] = if tau >= -ha && tau < 2.0 && inv[i] != 0.0 {
+                1.0
+            } else {
+                0.0
+            };
         }
     }
     let planes = [&rgb[0][i0..i1], &rgb[1][i0..i1], &rgb[2][i0..i1]];
@@ -516,12 +539,21 @@ mod tests {
             results.push((0..w * h).map(|p| acc.sums(p).m[2][2]).collect::<Vec<_>>());
             let s = acc.sums(5);
             // ∫_0^2 1 dτ = 2, ∫ τ = 2, ∫ τ² = 8/3; near: 0.3.
-            assert!((s.m[0][0] - 2.0).abs() < 1e-5 && (s.m[1][1] - 4.0).abs() < 1e-5, "{s:?}");
+            assert!(
+                (s.m[0][0] - 2.0).abs() < 1e-5 && (s.m[1][1] - 4.0).abs() < 1e-5,
+                "{s:?}"
+            );
             // τ²·J is integrated as piecewise linear: O(h²) error with h = 1/Δ.
-            assert!((s.m[2][2] - 8.0).abs() < 2e-3 && (s.near[0] - 0.3).abs() < 1e-5, "{s:?}");
+            assert!(
+                (s.m[2][2] - 8.0).abs() < 2e-3 && (s.near[0] - 0.3).abs() < 1e-5,
+                "{s:?}"
+            );
             assert!(!s.clipped);
             let bins = acc.binned(5);
-            assert!(bins.iter().all(|b| b.is_some_and(|v| (v[1] - 2.0).abs() < 1e-3)), "{bins:?}");
+            assert!(
+                bins.iter().all(|b| b.is_some_and(|v| (v[1] - 2.0).abs() < 1e-3)),
+                "{bins:?}"
+            );
             assert_eq!(acc.sums(3).m[0][0], 0.0);
             assert!(acc.binned(3).iter().all(|b| b.is_none()));
         }
@@ -537,10 +569,7 @@ mod tests {
             width: 2,
             height: 1,
         };
-        let t = Timing {
-            t_d: 50.0,
-            delta: 20.0,
-        };
+        let t = Timing { t_d: 50.0, delta: 20.0 };
         let mut frames = constant_frames(2, 1, 100, [0.5; 3]);
         // Frame 40 is inside pixel 0's window (τ = 0.5); frame 90 is outside pixel 1's.
         if let Samples::F32(v) = &mut frames[40].samples {

@@ -46,10 +46,16 @@ impl BenchSpec {
     }
     pub fn validate(&self) -> Result<()> {
         if !(1..=5).contains(&self.passes) {
-            return Err(LlsError::setting("passes", format!("expected 1 to 5, found {}", self.passes)));
+            return Err(LlsError::setting(
+                "passes",
+                format!("expected 1 to 5, found {}", self.passes),
+            ));
         }
         if !(8..=100_000).contains(&self.frames) {
-            return Err(LlsError::setting("frames", format!("expected 8 to 100000, found {}", self.frames)));
+            return Err(LlsError::setting(
+                "frames",
+                format!("expected 8 to 100000, found {}", self.frames),
+            ));
         }
         Ok(())
     }
@@ -63,7 +69,9 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
     spec.validate()?;
     let marker = dir.join(SPEC_FILE);
     if let Ok(text) = std::fs::read_to_string(&marker) {
-        if toml::from_str::<BenchSpec>(&text).ok().as_ref() == Some(spec) && dir.join(crate::capture::MANIFEST_NAME).is_file() {
+        if toml::from_str::<BenchSpec>(&text).ok().as_ref() == Some(spec)
+            && dir.join(crate::capture::MANIFEST_NAME).is_file()
+        {
             return Ok(false);
         }
     }

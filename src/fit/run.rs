@@ -235,7 +235,10 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             let (lo, hi) = d
                 .iter()
                 .enumerate()
-                .filter(|&(k, _)| cam.point_on_plane((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, d[k] as f64).is_some())
+                .filter(|&(k, _)| {
+                    cam.point_on_plane((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, d[k] as f64)
+                        .is_some()
+                })
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, &y)| {
                     (a.min(y as f64), b.max(y as f64))
                 });
@@ -254,7 +257,17 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let mut seconds_fit = 0.0;
     let mut passes = Vec::new();
     for &pi in &pass_ids {
-        let (pf, tt, te) = fit_pass(capture, &capture.passes[pi], &tile, &height_at, &table_heights, s, &lin, &tick, &mut times)?;
+        let (pf, tt, te) = fit_pass(
+            capture,
+            &capture.passes[pi],
+            &tile,
+            &height_at,
+            &table_heights,
+            s,
+            &lin,
+            &tick,
+            &mut times,
+        )?;
         seconds_tables += tt;
         seconds_fit += te;
         passes.push(pf);
@@ -362,7 +375,17 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
                         rho_s: fit.rho_s.map(|v| v as f64),
                         alpha_index: fit.alpha_index as f64,
                     };
-                    sum += residual(&pf.acc, p, &t, a, capture.passes[pi].frame_count(), &pf.tables, &corners, &fitted, &pf.scale);
+                    sum += residual(
+                        &pf.acc,
+                        p,
+                        &t,
+                        a,
+                        capture.passes[pi].frame_count(),
+                        &pf.tables,
+                        &corners,
+                        &fitted,
+                        &pf.scale,
+                    );
                     n += 1;
                 }
             }
@@ -416,7 +439,11 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         displacement_mm: displacement,
         normal: normals,
         translucency,
-        camera: if s.tile.is_some() { cam.cropped(&tile) } else { cam.clone() },
+        camera: if s.tile.is_some() {
+            cam.cropped(&tile)
+        } else {
+            cam.clone()
+        },
         source: capture.root.display().to_string(),
         tile: s.tile.map(|t| crate::maps::Tile {
             rect: t,
@@ -471,7 +498,8 @@ fn stream_frames(
                     return Ok(false);
                 }
                 let path = &pass.frames[f];
-                let frame = read_raw(path, &capture.response, std::mem::take(buf)).map_err(|e| frame_error(pass, f, e))?;
+                let frame =
+                    read_raw(path, &capture.response, std::mem::take(buf)).map_err(|e| frame_error(pass, f, e))?;
                 if frame.width != w || frame.height != h {
                     return Err(LlsError::Frame {
                         file: path.clone(),
@@ -543,7 +571,8 @@ fn fit_pass(
     let mut acc = PassAccumulator::new(*tile, timing(tile), a, s.bins, clip);
     // The calibration strip is accumulated as well when the tile does not hold it (§6.2).
     let strip_rect = capture.diffuse_strip.region;
-    let mut strip_acc = (!tile.contains_rect(&strip_rect)).then(|| PassAccumulator::new(strip_rect, timing(&strip_rect), a, 1, clip));
+    let mut strip_acc =
+        (!tile.contains_rect(&strip_rect)).then(|| PassAccumulator::new(strip_rect, timing(&strip_rect), a, 1, clip));
     let n = pass.frame_count();
     stream_frames(capture, pass, s.batch, &|_| true, tick, times, |frames| {
         acc.add_frames(frames, lin);
@@ -890,7 +919,12 @@ mod tests {
 
     #[test]
     fn bin_ranges_match_a_frame_by_frame_scan() {
-        for (t_d, delta, n) in [(100.3, 40.0, 300), (50.7, -23.5, 200), (10.2, 86.1, 400), (5.0, 3.0, 30)] {
+        for (t_d, delta, n) in [
+            (100.3, 40.0, 300),
+            (50.7, -23.5, 200),
+            (10.2, 86.1, 400),
+            (5.0, 3.0, 30),
+        ] {
             let t = Timing { t_d, delta };
             let (a, kb) = (0.15f32, 16);
             let got = bin_tau_ranges(&t, a, kb, n);

@@ -20,7 +20,8 @@ pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
         return Err(LlsError::setting("tiles", "no tile folders given".to_string()));
     };
     let tile_of = |p: &std::path::Path, m: &Maps| {
-        m.tile.ok_or_else(|| bad(p, "these maps are not a tile (fitted without --tile)".into()))
+        m.tile
+            .ok_or_else(|| bad(p, "these maps are not a tile (fitted without --tile)".into()))
     };
     let t0 = tile_of(first_path, first)?;
     let (fw, fh) = (t0.full_width as usize, t0.full_height as usize);
@@ -40,14 +41,37 @@ pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
             ));
         }
         if !same_camera(&m.camera.uncropped(&t.rect, t.full_width, t.full_height), &camera) {
-            return Err(bad(p, format!("camera differs from {}'s: tiles of different captures?", first_path.display())));
+            return Err(bad(
+                p,
+                format!(
+                    "camera differs from {}'s: tiles of different captures?",
+                    first_path.display()
+                ),
+            ));
         }
         if m.source != first.source {
-            return Err(bad(p, format!("fitted from `{}`, {} from `{}`", m.source, first_path.display(), first.source)));
+            return Err(bad(
+                p,
+                format!(
+                    "fitted from `{}`, {} from `{}`",
+                    m.source,
+                    first_path.display(),
+                    first.source
+                ),
+            ));
         }
-        let kinds = |m: &Maps| (m.displacement_mm.is_some(), m.normal.is_some(), m.translucency.is_some());
+        let kinds = |m: &Maps| {
+            (
+                m.displacement_mm.is_some(),
+                m.normal.is_some(),
+                m.translucency.is_some(),
+            )
+        };
         if kinds(m) != kinds(first) {
-            return Err(bad(p, format!("holds a different set of maps than {}", first_path.display())));
+            return Err(bad(
+                p,
+                format!("holds a different set of maps than {}", first_path.display()),
+            ));
         }
         for q in 0..t.rect.len() {
             let (i, j) = t.rect.pixel(q);
@@ -60,7 +84,11 @@ pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
     if let Some(k) = covered.iter().position(|&c| c == 0) {
         return Err(LlsError::setting(
             "tiles",
-            format!("the tiles leave pixel ({}, {}) of the {fw}×{fh} image uncovered", k % fw, k / fw),
+            format!(
+                "the tiles leave pixel ({}, {}) of the {fw}×{fh} image uncovered",
+                k % fw,
+                k / fw
+            ),
         ));
     }
     let n = fw * fh;

@@ -41,7 +41,12 @@ pub mod mask {
     pub fn counts(flags: &[u32]) -> std::collections::BTreeMap<String, usize> {
         [CLIPPED, OUTSIDE_PASS, NO_SIGNAL, NO_SPECULAR, NO_SURFACE, NO_LASER]
             .iter()
-            .map(|&b| (describe(b)[0].to_string(), flags.iter().filter(|&&m| m & b != 0).count()))
+            .map(|&b| {
+                (
+                    describe(b)[0].to_string(),
+                    flags.iter().filter(|&&m| m & b != 0).count(),
+                )
+            })
             .collect()
     }
 

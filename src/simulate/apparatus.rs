@@ -297,7 +297,12 @@ pub fn simulate(
                 frames: Vec::new(),
                 light_xz_mm: (0..count).map(|k| [0.0, z_at(k)]).collect(),
             };
-            Some(super::fast::FastLobes::new(&cam, &s.rig, &pass, setup.iter().map(|px| (px.p, px.mat.alpha)))?)
+            Some(super::fast::FastLobes::new(
+                &cam,
+                &s.rig,
+                &pass,
+                setup.iter().map(|px| (px.p, px.mat.alpha)),
+            )?)
         } else {
             None
         };
@@ -337,7 +342,12 @@ pub fn simulate(
                     }
                     if s.noise_rel > 0.0 || s.read_noise > 0.0 {
                         let sd = ((s.noise_rel * v).powi(2) + s.read_noise.powi(2)).sqrt();
-                        v += sd * if fast.is_some() { cheap_rng.unit() } else { unit.sample(&mut rng) };
+                        v += sd
+                            * if fast.is_some() {
+                                cheap_rng.unit()
+                            } else {
+                                unit.sample(&mut rng)
+                            };
                     }
                     let v = v.max(0.0);
                     values[3 * idx + c] = if s.format == FrameFormat::Exr {

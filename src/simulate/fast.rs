@@ -128,7 +128,11 @@ mod tests {
         let t = EncodeTable::new(&Response::Srgb);
         for v in [0.0, 0.001, 0.01, 0.2, 0.5, 0.99, 1.0] {
             let want = Response::Srgb.to_encoded(v) as f32;
-            assert!((t.encode(v) - want).abs() < 0.5 / 255.0, "{v}: {} vs {want}", t.encode(v));
+            assert!(
+                (t.encode(v) - want).abs() < 0.5 / 255.0,
+                "{v}: {} vs {want}",
+                t.encode(v)
+            );
         }
     }
 }
