@@ -163,3 +163,34 @@ fn no_laser_is_a_clear_error() {
         "{e}"
     );
 }
+
+/// The manuscript (an object filling most of the view, raised up to 2.9 mm, 1 % noise, 8-bit
+/// sRGB): the laser on the raised page must not bias the positions, and the frames where the line
+/// leaves the strips must not look like slips.
+#[test]
+fn manuscript_light_positions_within_0_2_mm_no_false_slips() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = dir.path().join("scan");
+    std::fs::create_dir_all(&scan).unwrap();
+    let s = SimSettings {
+        width: 160,
+        height: 120,
+        laser: true,
+        noise_rel: 0.01,
+        format: lls::capture::frames::FrameFormat::Png8,
+        response: lls::capture::Response::Srgb,
+        ..SimSettings::default()
+    };
+    let sim = simulate(&lls::simulate::Manuscript::default(), &s, &scan, &|_| {}).unwrap();
+    let true_xz = truth(&sim);
+    spoil(&scan);
+    let m = calibrate(&scan);
+    let got = Capture::load(&scan).unwrap().passes[0].light_xz_mm.clone();
+    let rms = rms_z(&got, &true_xz);
+    eprintln!(
+        "manuscript: RMS {rms:.4} mm against the truth, fit RMS {:.4} mm",
+        m.rms_mm
+    );
+    assert!(m.outliers.is_empty(), "false slips: {:?}", m.outliers);
+    assert!(rms <= 0.2, "RMS {rms} mm");
+}
