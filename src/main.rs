@@ -299,7 +299,7 @@ enum CalibrateCommand {
         #[arg(required = true)]
         photos: Vec<PathBuf>,
         /// Exposure times in the photos' order, e.g. 1/30,1/15,1/8 (default: times.txt beside
-        /// the first photo, one per line).
+        /// the first photo, one per line, else each photo's EXIF ExposureTime).
         #[arg(long)]
         times: Option<String>,
         /// Curve file to write (linear values for codes evenly spaced over [0, 1]).
@@ -800,40 +800,7 @@ fn calibrate(what: CalibrateCommand) -> Result<()> {
             let plot = plot.unwrap_or_else(|| out.with_extension("png"));
             check_output_file(&out, force)?;
             check_output_file(&plot, force)?;
-            let (list, source) = match times {
-                Some(t) => (t, "--times".to_string()),
-                None => {
-                    let f = photos[0].with_file_name("times.txt");
-                    let text = std::fs::read_to_string(&f).with_context(|| {
-                        format!(
-                            "no --times given and {} cannot be read (give the exposure times)",
-                            f.display()
-                        )
-                    })?;
-                    let list = text
-                        .lines()
-                        .map(|l| l.split('#').next().unwrap_or("").trim())
-                        .filter(|l| !l.is_empty())
-                        .collect::<Vec<_>>()
-                        .join(",");
-                    (list, f.display().to_string())
-                }
-            };
-            let times_s = list
-                .split(',')
-                .map(|s| {
-                    lls::calibrate::response::parse_time(s).with_context(|| {
-                        format!("{source}: {s:?} is not an exposure time in seconds (e.g. 1/30 or 0.5)")
-                    })
-                })
-                .collect::<Result<Vec<f64>>>()?;
-            if times_s.len() != photos.len() {
-                bail!(
-                    "{source}: {} exposure times for {} photographs",
-                    times_s.len(),
-                    photos.len()
-                );
-            }
+            let (times_s, _) = lls::calibrate::response::bracket_times(&photos, times.as_deref())?;
             if !(lambda > 0.0 && lambda < 1e4) {
                 bail!("--lambda: expected a weight in (0, 10000), found {lambda}");
             }

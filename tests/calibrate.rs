@@ -278,3 +278,57 @@ fn calib_cli_writes_camera_and_response_into_a_manifest() {
     let (ok, out) = run(&["calibrate", "camera", "nope.png"]);
     assert!(!ok && out.contains("nope.png") && out.contains("not found"), "{out}");
 }
+
+/// A JPEG with its exposure time in EXIF (as a camera writes it).
+fn jpeg_with_exposure(path: &std::path::Path, time: Option<(u32, u32)>) {
+    use image::ImageEncoder;
+    let mut out = Vec::new();
+    let mut enc = image::codecs::jpeg::JpegEncoder::new(&mut out);
+    if let Some((num, denom)) = time {
+        let field = exif::Field {
+            tag: exif::Tag::ExposureTime,
+            ifd_num: exif::In::PRIMARY,
+            value: exif::Value::Rational(vec![exif::Rational { num, denom }]),
+        };
+        let mut w = exif::experimental::Writer::new();
+        w.push_field(&field);
+        let mut tiff = std::io::Cursor::new(Vec::new());
+        w.write(&mut tiff, false).unwrap();
+        enc.set_exif_metadata(tiff.into_inner()).unwrap();
+    }
+    let img = image::RgbImage::from_pixel(16, 16, image::Rgb([90, 120, 150]));
+    enc.write_image(img.as_raw(), 16, 16, image::ExtendedColorType::Rgb8)
+        .unwrap();
+    std::fs::write(path, out).unwrap();
+}
+
+#[test]
+fn calib_exposure_times_from_exif() {
+    use lls::calibrate::response::bracket_times;
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, c) = (
+        dir.path().join("a.jpg"),
+        dir.path().join("b.jpg"),
+        dir.path().join("c.jpg"),
+    );
+    jpeg_with_exposure(&a, Some((1, 30)));
+    jpeg_with_exposure(&b, Some((1, 8)));
+    jpeg_with_exposure(&c, None);
+    let (t, source) = bracket_times(&[a.clone(), b.clone()], None).unwrap();
+    assert_eq!(source, "EXIF");
+    assert!(
+        (t[0] - 1.0 / 30.0).abs() < 1e-12 && (t[1] - 0.125).abs() < 1e-12,
+        "{t:?}"
+    );
+    // --times wins over EXIF; a photo without an exposure time is named.
+    assert_eq!(
+        bracket_times(&[a.clone(), b.clone()], Some("1,2")).unwrap().0,
+        vec![1.0, 2.0]
+    );
+    let e = bracket_times(&[a.clone(), c], None).unwrap_err().to_string();
+    assert!(e.contains("c.jpg") && e.contains("no exposure time"), "{e}");
+    // times.txt beside the first photo wins over EXIF too.
+    std::fs::write(dir.path().join("times.txt"), "0.5\n0.25 # second\n").unwrap();
+    let (t, source) = bracket_times(&[a, b], None).unwrap();
+    assert!(t == vec![0.5, 0.25] && source.ends_with("times.txt"), "{t:?} {source}");
+}

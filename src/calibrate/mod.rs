@@ -11,7 +11,8 @@
 //!   one pose per view), the reprojection RMS and parameter uncertainties from (JᵀJ)⁻¹ σ².
 //! - [`overlay`]: the detected corners and reprojected grid drawn on the photograph.
 //! - [`manifest`]: writes the result into a capture manifest's `[camera]` table.
-//! - [`response`]: Debevec & Malik 1997 response recovery with the smoothness term.
+//! - [`response`]: Debevec & Malik 1997 response recovery with the smoothness term; [`exif`]: the
+//!   bracket's exposure times from the photographs' EXIF.
 //! - [`light`]: the light's motion l(t) from the laser line found in every frame (§4.2).
 //!
 //! The world frame is the one of §4.1: the first photograph's board, lying on the light box,
@@ -22,6 +23,7 @@
 
 pub mod camera_fit;
 pub mod corners;
+pub mod exif;
 pub mod homography;
 pub mod light;
 pub mod manifest;

@@ -80,6 +80,53 @@ pub fn parse_time(s: &str) -> Option<f64> {
     (v > 0.0 && v.is_finite()).then_some(v)
 }
 
+/// The bracket's exposure times, in the photos' order, and where they came from: `times` (a
+/// comma-separated list such as `1/30,1/15`), else `times.txt` beside the first photo (one per
+/// line, `#` comments), else each photo's EXIF `ExposureTime`.
+pub fn bracket_times(photos: &[PathBuf], times: Option<&str>) -> Result<(Vec<f64>, String)> {
+    let first = photos
+        .first()
+        .ok_or_else(|| LlsError::setting("photos", "no photographs given".to_string()))?;
+    let file = first.with_file_name("times.txt");
+    let (list, source) = match times {
+        Some(t) => (t.to_string(), "--times".to_string()),
+        None if file.exists() => {
+            let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
+            let list: Vec<&str> = text
+                .lines()
+                .map(|l| l.split('#').next().unwrap_or("").trim())
+                .filter(|l| !l.is_empty())
+                .collect();
+            (list.join(","), file.display().to_string())
+        }
+        None => {
+            let t = photos
+                .iter()
+                .map(|p| crate::calibrate::exif::exposure_time_s(p))
+                .collect::<Result<Vec<f64>>>()?;
+            return Ok((t, "EXIF".into()));
+        }
+    };
+    let t = list
+        .split(',')
+        .map(|s| {
+            parse_time(s).ok_or_else(|| {
+                LlsError::setting(
+                    "times",
+                    format!("{source}: {s:?} is not an exposure time in seconds (e.g. 1/30 or 0.5)"),
+                )
+            })
+        })
+        .collect::<Result<Vec<f64>>>()?;
+    if t.len() != photos.len() {
+        return Err(LlsError::setting(
+            "times",
+            format!("{source}: {} exposure times for {} photographs", t.len(), photos.len()),
+        ));
+    }
+    Ok((t, source))
+}
+
 /// Recovers the response from two or more photographs of a static scene.
 pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result<RecoveredResponse> {
     let first = images
