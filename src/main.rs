@@ -44,6 +44,11 @@ enum Command {
         /// Also photograph the backlit object and the empty light box (default: on for the manuscript).
         #[arg(long)]
         backlight: Option<bool>,
+        /// Write the capture as a rig leaves it: 8-bit frames through a filmic response, a board
+        /// photograph and a bracket, no camera numbers or light positions (laser on); then
+        /// `lls calibrate all`.
+        #[arg(long)]
+        photographs_only: bool,
         /// Capture folder to write.
         #[arg(long)]
         out: PathBuf,
@@ -250,6 +255,14 @@ enum Command {
 
 #[derive(Subcommand)]
 enum CalibrateCommand {
+    /// Camera, response and light positions from the manifest's [photographs] and the frames,
+    /// in that order, written into the manifest (then `lls fit` works).
+    All {
+        scan: PathBuf,
+        /// Replace an existing calibration, response.txt and light positions.
+        #[arg(long)]
+        force: bool,
+    },
     /// The camera (focal length, principal point, k1, k2, pose) from checkerboard photographs;
     /// the first defines the world frame (board on the light box, centred at the origin).
     Camera {
@@ -385,6 +398,7 @@ fn run(cli: Cli) -> Result<()> {
             target,
             laser,
             backlight,
+            photographs_only,
             out,
             truth,
             size,
@@ -428,9 +442,14 @@ fn run(cli: Cli) -> Result<()> {
                 response,
                 exposure,
                 seed,
-                laser: laser.unwrap_or(relief),
+                laser: laser.unwrap_or(relief || photographs_only),
                 backlight: backlight.unwrap_or(relief),
                 ..Default::default()
+            };
+            let photos = lls::simulate::photographs::PhotographSettings::default();
+            let settings = match photographs_only {
+                true => lls::simulate::photographs::frame_settings(&settings, &photos),
+                false => settings,
             };
             settings.validate()?;
             let truth = truth.unwrap_or_else(|| {
@@ -446,6 +465,9 @@ fn run(cli: Cli) -> Result<()> {
                 pb.set_position(d);
             })?;
             pb.finish_and_clear();
+            if photographs_only {
+                lls::simulate::photographs::write_photographs_only(scan_dir.path(), &settings, &photos)?;
+            }
             lls::simulate::truth::write_truth(truth_dir.path(), &sim)?;
             let s = scan_dir.commit()?;
             let t = truth_dir.commit()?;
@@ -671,6 +693,14 @@ fn run(cli: Cli) -> Result<()> {
 
 fn calibrate(what: CalibrateCommand) -> Result<()> {
     match what {
+        CalibrateCommand::All { scan, force } => {
+            let report = lls::calibrate::session::calibrate_all(&scan, force, &|_| {})?;
+            println!(
+                "{}\nWrote the camera, response and light positions into {}.",
+                report.summary(),
+                scan.display()
+            );
+        }
         CalibrateCommand::Camera {
             photos,
             squares,

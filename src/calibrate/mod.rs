@@ -14,6 +14,7 @@
 //! - [`response`]: Debevec & Malik 1997 response recovery with the smoothness term; [`exif`]: the
 //!   bracket's exposure times from the photographs' EXIF.
 //! - [`light`]: the light's motion l(t) from the laser line found in every frame (§4.2).
+//! - [`session`]: all three from the manifest's `[photographs]` in one step (`lls calibrate all`).
 //!
 //! The world frame is the one of §4.1: the first photograph's board, lying on the light box,
 //! centred at the origin, inner-corner columns along +x (image right), rows along +z (image
@@ -29,6 +30,7 @@ pub mod light;
 pub mod manifest;
 pub mod overlay;
 pub mod response;
+pub mod session;
 
 pub use camera_fit::{calibrate_camera, CalibrationSettings, CameraCalibration};
 pub use corners::{detect_board, DetectedBoard};

@@ -92,6 +92,28 @@ pub struct RawManifest {
     /// The backlit and empty light-box photographs of §8.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub translucency: Option<RawTranslucency>,
+    /// The calibration photographs `lls calibrate all` derives `[camera]` and the light
+    /// positions from (kept after calibration, as the record of where they came from).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub photographs: Option<RawPhotographs>,
+}
+
+/// `[photographs]`: the checkerboard (first flat on the light box, then any tilted views) and an
+/// optional exposure bracket, paths relative to the manifest's folder.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPhotographs {
+    pub checkerboard: Vec<String>,
+    /// Inner corners along the board's x (columns) and z (rows).
+    pub inner_corners: [usize; 2],
+    pub square_mm: f64,
+    /// Photographs of one static scene at several exposure times (times: `bracket_times`, else
+    /// `times.txt` beside the first, else EXIF).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub bracket: Option<Vec<String>>,
+    /// Exposure times in the bracket's order, e.g. "1/64,1/32".
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub bracket_times: Option<String>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -217,9 +239,23 @@ impl Capture {
             )
         };
         let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
-        let raw: RawManifest = toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
-            file: file.clone(),
-            message: e.to_string(),
+        let raw: RawManifest = toml::from_str(&text).map_err(|e| {
+            let table = toml::from_str::<toml::Table>(&text).unwrap_or_default();
+            let calibrated = table.get("camera").and_then(|c| c.get("focal_px")).is_some();
+            if !calibrated && table.contains_key("photographs") {
+                return LlsError::manifest(
+                    &file,
+                    "camera",
+                    format!(
+                        "not calibrated yet: the manifest lists calibration [photographs]; run `lls calibrate all {}` first",
+                        root.display()
+                    ),
+                );
+            }
+            LlsError::ManifestSyntax {
+                file: file.clone(),
+                message: e.to_string(),
+            }
         })?;
         Self::from_raw(raw, &root, &file)
     }

@@ -401,6 +401,7 @@ pub fn simulate(
             max_relief_mm: Some((target.max_height_mm() + 2.0).max(5.0)),
         }),
         translucency,
+        photographs: None,
     };
     let text = toml::to_string(&manifest).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
     let header = format!(

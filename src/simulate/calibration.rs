@@ -28,6 +28,26 @@ pub fn view_pose(k: usize) -> BoardPose {
     }
 }
 
+/// Writes the bracket's photographs `frame_NN.png` and `times.txt` into `bdir` (created).
+pub fn write_bracket(bdir: &Path, b: &BracketSettings) -> Result<()> {
+    std::fs::create_dir_all(bdir).map_err(|e| LlsError::io(bdir, e))?;
+    let mut times = String::from("# exposure time per frame, seconds, in frame order\n");
+    for (k, &t) in b.times_s.iter().enumerate() {
+        write_rgb8_png(
+            &bdir.join(format!("frame_{k:02}.png")),
+            b.width,
+            b.height,
+            &b.render(k)?,
+        )?;
+        times.push_str(&if t < 1.0 {
+            format!("1/{}\n", (1.0 / t).round())
+        } else {
+            format!("{t}\n")
+        });
+    }
+    crate::atomic::write_file(&bdir.join("times.txt"), times.as_bytes())
+}
+
 /// Writes `views` board photographs and the default bracket into `dir` (which exists).
 /// Returns a short description of what was written.
 pub fn write_calibration_set(dir: &Path, board: &CheckerboardSettings, views: usize) -> Result<String> {
@@ -51,22 +71,7 @@ pub fn write_calibration_set(dir: &Path, board: &CheckerboardSettings, views: us
         ..Default::default()
     };
     let bdir = dir.join("bracket");
-    std::fs::create_dir_all(&bdir).map_err(|e| LlsError::io(&bdir, e))?;
-    let mut times = String::from("# exposure time per frame, seconds, in frame order\n");
-    for (k, &t) in b.times_s.iter().enumerate() {
-        write_rgb8_png(
-            &bdir.join(format!("frame_{k:02}.png")),
-            b.width,
-            b.height,
-            &b.render(k)?,
-        )?;
-        times.push_str(&if t < 1.0 {
-            format!("1/{}\n", (1.0 / t).round())
-        } else {
-            format!("{t}\n")
-        });
-    }
-    crate::atomic::write_file(&bdir.join("times.txt"), times.as_bytes())?;
+    write_bracket(&bdir, &b)?;
     let curve: Vec<String> = (0..256)
         .map(|z| format!("{:.9e}", b.curve.linear(z as f64 / 255.0)))
         .collect();

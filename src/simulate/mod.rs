@@ -11,6 +11,7 @@ pub mod bracket;
 pub mod calibration;
 pub mod checkerboard;
 pub mod manuscript;
+pub mod photographs;
 pub mod target;
 pub mod truth;
 pub mod tube;
