@@ -15,7 +15,7 @@
 //!    brightness follows the albedo, which would pull a line lying across an albedo edge), it is
 //!    located to sub-pixel accuracy by a parabola through the logarithms of the three samples
 //!    around it, as in `fit::laser`. Frames are decoded in batches and only the 25-frame window
-//!    of laser differences is held: memory does not grow with the number of frames.
+//!    of laser differences and levels is held: memory does not grow with the number of frames.
 //! 2. **Back-projection and coarse offset.** Each image point is projected onto the light box's
 //!    plane y = 0, and its offset s = X·n̂ along the gantry's direction n̂ = (sin β, 0, cos β) is
 //!    taken. Points on y = 0 (light box, calibration strips, a flat object) all share the laser
