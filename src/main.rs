@@ -44,6 +44,11 @@ enum Command {
         /// Also photograph the backlit object and the empty light box (default: on for the manuscript).
         #[arg(long)]
         backlight: Option<bool>,
+        /// Write the capture as a rig leaves it: 8-bit frames through a filmic response, a board
+        /// photograph and a bracket, no camera numbers or light positions (laser on); then
+        /// `lls calibrate all`.
+        #[arg(long)]
+        photographs_only: bool,
         /// Capture folder to write.
         #[arg(long)]
         out: PathBuf,
@@ -279,6 +284,14 @@ enum Command {
 
 #[derive(Subcommand)]
 enum CalibrateCommand {
+    /// Camera, response and light positions from the manifest's [photographs] and the frames,
+    /// in that order, written into the manifest (then `lls fit` works).
+    All {
+        scan: PathBuf,
+        /// Replace an existing calibration, response.txt and light positions.
+        #[arg(long)]
+        force: bool,
+    },
     /// The camera (focal length, principal point, k1, k2, pose) from checkerboard photographs;
     /// the first defines the world frame (board on the light box, centred at the origin).
     Camera {
@@ -328,7 +341,7 @@ enum CalibrateCommand {
         #[arg(required = true)]
         photos: Vec<PathBuf>,
         /// Exposure times in the photos' order, e.g. 1/30,1/15,1/8 (default: times.txt beside
-        /// the first photo, one per line).
+        /// the first photo, one per line, else each photo's EXIF ExposureTime).
         #[arg(long)]
         times: Option<String>,
         /// Curve file to write (linear values for codes evenly spaced over [0, 1]).
@@ -472,6 +485,7 @@ fn run(cli: Cli) -> Result<()> {
             target,
             laser,
             backlight,
+            photographs_only,
             out,
             truth,
             size,
@@ -515,9 +529,14 @@ fn run(cli: Cli) -> Result<()> {
                 response,
                 exposure,
                 seed,
-                laser: laser.unwrap_or(relief),
+                laser: laser.unwrap_or(relief || photographs_only),
                 backlight: backlight.unwrap_or(relief),
                 ..Default::default()
+            };
+            let photos = lls::simulate::photographs::PhotographSettings::default();
+            let settings = match photographs_only {
+                true => lls::simulate::photographs::frame_settings(&settings, &photos),
+                false => settings,
             };
             settings.validate()?;
             let truth = truth.unwrap_or_else(|| {
@@ -533,6 +552,9 @@ fn run(cli: Cli) -> Result<()> {
                 pb.set_position(d);
             })?;
             pb.finish_and_clear();
+            if photographs_only {
+                lls::simulate::photographs::write_photographs_only(scan_dir.path(), &settings, &photos)?;
+            }
             lls::simulate::truth::write_truth(truth_dir.path(), &sim)?;
             let s = scan_dir.commit()?;
             let t = truth_dir.commit()?;
@@ -828,6 +850,14 @@ fn run(cli: Cli) -> Result<()> {
 
 fn calibrate(what: CalibrateCommand) -> Result<()> {
     match what {
+        CalibrateCommand::All { scan, force } => {
+            let report = lls::calibrate::session::calibrate_all(&scan, force, &|_| {})?;
+            println!(
+                "{}\nWrote the camera, response and light positions into {}.",
+                report.summary(),
+                scan.display()
+            );
+        }
         CalibrateCommand::Camera {
             photos,
             squares,
@@ -957,40 +987,7 @@ fn calibrate(what: CalibrateCommand) -> Result<()> {
             let plot = plot.unwrap_or_else(|| out.with_extension("png"));
             check_output_file(&out, force)?;
             check_output_file(&plot, force)?;
-            let (list, source) = match times {
-                Some(t) => (t, "--times".to_string()),
-                None => {
-                    let f = photos[0].with_file_name("times.txt");
-                    let text = std::fs::read_to_string(&f).with_context(|| {
-                        format!(
-                            "no --times given and {} cannot be read (give the exposure times)",
-                            f.display()
-                        )
-                    })?;
-                    let list = text
-                        .lines()
-                        .map(|l| l.split('#').next().unwrap_or("").trim())
-                        .filter(|l| !l.is_empty())
-                        .collect::<Vec<_>>()
-                        .join(",");
-                    (list, f.display().to_string())
-                }
-            };
-            let times_s = list
-                .split(',')
-                .map(|s| {
-                    lls::calibrate::response::parse_time(s).with_context(|| {
-                        format!("{source}: {s:?} is not an exposure time in seconds (e.g. 1/30 or 0.5)")
-                    })
-                })
-                .collect::<Result<Vec<f64>>>()?;
-            if times_s.len() != photos.len() {
-                bail!(
-                    "{source}: {} exposure times for {} photographs",
-                    times_s.len(),
-                    photos.len()
-                );
-            }
+            let (times_s, _) = lls::calibrate::response::bracket_times(&photos, times.as_deref())?;
             if !(lambda > 0.0 && lambda < 1e4) {
                 bail!("--lambda: expected a weight in (0, 10000), found {lambda}");
             }

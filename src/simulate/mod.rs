@@ -12,6 +12,7 @@ pub mod calibration;
 pub mod checkerboard;
 pub mod fast;
 pub mod manuscript;
+pub mod photographs;
 pub mod target;
 pub mod truth;
 pub mod tube;
