@@ -127,8 +127,9 @@ pub fn write_encoded(path: &Path, width: usize, height: usize, values: &[f32], f
     };
     let tmp = crate::atomic::temp_sibling(path);
     let (w, h) = (width as u32, height as u32);
-    let q8 = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-    let q16 = |v: f32| (v.clamp(0.0, 1.0) * 65535.0).round() as u16;
+    // Round half up (as `round` for these non-negative values, without a libm call).
+    let q8 = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+    let q16 = |v: f32| (v.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16;
     match format {
         FrameFormat::Png8 => {
             let buf: ImageBuffer<Rgb<u8>, _> =
