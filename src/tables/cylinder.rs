@@ -170,7 +170,9 @@ pub fn specular_radiance(samples: &[DirSample], n: &Vec3, wo: &Vec3, alphas: &[f
             if e > 60.0 {
                 break;
             }
-            out[k] += base * inv_a2[k] * (-e).exp();
+            // Single-precision exponential (relative error ~1e−7, twice as fast): the tables
+            // need 1e−4, and the sum over samples stays in f64.
+            out[k] += base * inv_a2[k] * ((-e) as f32).exp() as f64;
         }
     }
 }
