@@ -164,7 +164,7 @@ pub fn run_demo(
             crate::evaluate::score_geometry(
                 &sim.truth,
                 &fit.maps,
-                &fit.before_refit,
+                &fit.alpha_before_refit,
                 &sim.material_id,
                 &sim.material_names,
             )

@@ -140,7 +140,7 @@ pub struct GeometryScore {
 pub fn score_geometry(
     truth: &Maps,
     fit: &Maps,
-    before_refit: &crate::maps::MaterialMaps,
+    alpha_before_refit: &[f32],
     ids: &[u16],
     names: &[String],
 ) -> Vec<GeometryScore> {
@@ -188,7 +188,7 @@ pub fn score_geometry(
             displacement_abs_err_mm: median(&mut dd),
             normal_err_deg: median(&mut nd),
             translucency_abs_err: median(&mut td),
-            alpha_spread_before: spread(&before_refit.alpha),
+            alpha_spread_before: spread(alpha_before_refit),
             alpha_spread_after: spread(&fit.material.alpha),
         });
     }

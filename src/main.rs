@@ -153,7 +153,7 @@ enum Command {
         #[arg(long)]
         tile: Option<String>,
         /// Frames decoded in parallel per batch (memory: one decoded frame each).
-        #[arg(long, default_value_t = 16)]
+        #[arg(long, default_value_t = 8)]
         batch: usize,
         /// No progress bar.
         #[arg(long)]
@@ -429,9 +429,11 @@ fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<
     for (k, label) in [
         ("seconds_laser", "laser look at pass 1"),
         ("seconds_tables", "tables"),
+        ("seconds_setup", "registration, accumulator set-up"),
         ("seconds_decode", "decode (in the fit)"),
         ("seconds_accumulate", "accumulate"),
         ("seconds_fit", "estimates, normals, refit, residual"),
+        ("seconds_write", "writing the maps"),
     ] {
         if let Some(v) = num(k) {
             println!("  {label:38} {v:8.2} s");
@@ -646,13 +648,15 @@ fn run(cli: Cli) -> Result<()> {
                 pb.set_position(d);
             })?;
             pb.finish_and_clear();
+            let t_write = std::time::Instant::now();
             lls::maps::io::write_maps(dir.path(), &fit.maps)?;
             if fit.maps.displacement_mm.is_some() {
                 lls::maps::mesh::write_ply(&dir.path().join("surface.ply"), &fit.maps)?;
             }
             let mut fit = fit;
-            // Writing the maps is part of the fit's memory.
+            // Writing the maps is part of the fit's memory and time.
             fit.report.peak_rss_mb = lls::fit::run::peak_rss_mb();
+            fit.report.seconds_write = t_write.elapsed().as_secs_f64();
             lls::demo::write_fit_report(dir.path(), &fit.report)?;
             let path = dir.commit()?;
             let r = &fit.report;
@@ -770,6 +774,7 @@ fn run(cli: Cli) -> Result<()> {
                     frames: frames.unwrap_or(400),
                     passes,
                     laser,
+                    generator: lls::fit::bench::GENERATOR,
                 };
                 return bench_fit(&mp, &spec, dir);
             }

@@ -11,7 +11,7 @@ fn geometry(c: &common::Case) -> Vec<GeometryScore> {
     let g = score_geometry(
         &c.sim.truth,
         &c.fit.maps,
-        &c.fit.before_refit,
+        &c.fit.alpha_before_refit,
         &c.sim.material_id,
         &c.sim.material_names,
     );

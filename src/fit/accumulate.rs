@@ -109,7 +109,7 @@ pub struct PassAccumulator {
     /// Running sums of the bin being filled, per row: r, g, b and count planes.
     cur: Vec<f32>,
     /// The bin being filled (−1: none yet).
-    cur_b: Vec<i16>,
+    cur_b: Vec<f32>,
 }
 
 /// One pixel's accumulated integrals.
@@ -175,7 +175,7 @@ impl PassAccumulator {
             row_span,
             bins: vec![f16::NAN; w * h * 3 * bin_count],
             cur: vec![0.0; 4 * w * h],
-            cur_b: vec![-1; w * h],
+            cur_b: vec![-1.0; w * h],
         }
     }
 
@@ -214,27 +214,26 @@ impl PassAccumulator {
                 let wf: Vec<&[f32]> = wr.chunks_exact(w).collect();
                 let mut af: Vec<&mut [f32]> = acc.chunks_exact_mut(w).collect();
                 let mut cf: Vec<&mut [f32]> = cur.chunks_exact_mut(w).collect();
-                let mut rgb = vec![0f32; 3 * w];
-                let (r, rest) = rgb.split_at_mut(w);
-                let (g, b) = rest.split_at_mut(w);
                 let mut bins_row = Bins { k, a, values: bins };
                 let mut scratch = Scratch {
                     wts: [[0.0; CHUNK]; 4],
                     bin: [0.0; CHUNK],
                     inside: [0.0; CHUNK],
                 };
-                for &(f, frame) in frames {
-                    let fi = f as i32;
-                    if fi < rlo || fi > rhi {
-                        continue;
-                    }
-                    let spans = &chunk_span[j * chunks..(j + 1) * chunks];
-                    let active = |c: usize| spans[c].0 <= fi && fi <= spans[c].1;
-                    let Some(c_first) = (0..chunks).find(|&c| active(c)) else {
+                let spans = &chunk_span[j * chunks..(j + 1) * chunks];
+                let active = |c: usize, f: usize| spans[c].0 <= f as i32 && f as i32 <= spans[c].1;
+                // This row of every frame of the batch, linearised over the chunks it reaches.
+                let mut rgb = vec![0f32; 3 * w * frames.len()];
+                let mut used = vec![false; frames.len()];
+                for (o, &(f, frame)) in frames.iter().enumerate() {
+                    let Some(c_first) = (0..chunks).find(|&c| active(c, f)) else {
                         continue;
                     };
-                    let c_last = (0..chunks).rev().find(|&c| active(c)).unwrap_or(c_first);
+                    let c_last = (0..chunks).rev().find(|&c| active(c, f)).unwrap_or(c_first);
                     let (i_lo, i_hi) = (c_first * CHUNK, ((c_last + 1) * CHUNK).min(w));
+                    let plane = &mut rgb[3 * w * o..3 * w * (o + 1)];
+                    let (r, rest) = plane.split_at_mut(w);
+                    let (g, b) = rest.split_at_mut(w);
                     frame.linear_row(
                         lin,
                         y0 + j,
@@ -243,23 +242,30 @@ impl PassAccumulator {
                         &mut g[i_lo..i_hi],
                         &mut b[i_lo..i_hi],
                     );
-                    let x = f as f32;
-                    for c in c_first..=c_last {
-                        if active(c) {
-                            let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(w));
-                            kernel(
-                                &mut scratch,
-                                x,
-                                &wf,
-                                &mut af,
-                                &mut cf,
-                                cur_b,
-                                &mut bins_row,
-                                i0,
-                                i1,
-                                [r, g, b],
-                            );
+                    used[o] = true;
+                }
+                // Chunk by chunk, every frame in order: the chunk's state stays in L1.
+                for c in 0..chunks {
+                    let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(w));
+                    for (o, &(f, _)) in frames.iter().enumerate() {
+                        if !used[o] || !active(c, f) {
+                            continue;
                         }
+                        let plane = &rgb[3 * w * o..3 * w * (o + 1)];
+                        let (r, rest) = plane.split_at(w);
+                        let (g, b) = rest.split_at(w);
+                        kernel(
+                            &mut scratch,
+                            f as f32,
+                            &wf,
+                            &mut af,
+                            &mut cf,
+                            cur_b,
+                            &mut bins_row,
+                            i0,
+                            i1,
+                            [r, g, b],
+                        );
                     }
                 }
             });
@@ -276,6 +282,16 @@ impl PassAccumulator {
         }
         self.cur = Vec::new();
         self.cur_b = Vec::new();
+        // The window fields only serve the streaming; [`Timing`] stays.
+        self.win = Vec::new();
+        self.chunk_span = Vec::new();
+        self.row_span = Vec::new();
+    }
+
+    /// Frees the integrals ([`PassAccumulator::sums`] may not be called afterwards); the timing
+    /// and the bins stay.
+    pub fn release_sums(&mut self) {
+        self.acc = Vec::new();
     }
 
     /// Timing of rectangle pixel `p` (row-major within the rectangle).
@@ -316,7 +332,7 @@ impl PassAccumulator {
 
     /// Bytes held per pixel once [`PassAccumulator::finish`]ed (state that outlives the pass).
     pub fn bytes_per_pixel(bin_count: usize) -> usize {
-        4 * (WIN + ACC) + 2 * 3 * bin_count + std::mem::size_of::<Option<Timing>>()
+        4 * ACC + 2 * 3 * bin_count + std::mem::size_of::<Option<Timing>>()
     }
 }
 
@@ -335,9 +351,11 @@ struct Bins<'a> {
     values: &'a mut [f16],
 }
 
-/// Stores the mean of the running sums (r, g, b, count) into bin `b` and clears them.
-fn flush(bins: &mut [f16], sums: &mut [f32; 4], b: i16) {
-    if b >= 0 && sums[3] > 0.0 {
+/// Stores the mean of the running sums (r, g, b, count) into bin `b` (−1: none) and clears
+/// them.
+#[inline]
+fn flush(bins: &mut [f16], sums: &mut [f32; 4], b: f32) {
+    if b >= 0.0 && sums[3] > 0.0 {
         for c in 0..3 {
             bins[3 * b as usize + c] = f16::from_f32(sums[c] / sums[3]);
         }
@@ -355,7 +373,7 @@ fn kernel(
     w: &[&[f32]],
     a: &mut [&mut [f32]],
     cur: &mut [&mut [f32]],
-    cur_b: &mut [i16],
+    cur_b: &mut [f32],
     bins: &mut Bins,
     i0: usize,
     i1: usize,
@@ -379,7 +397,7 @@ unsafe fn kernel_avx2(
     w: &[&[f32]],
     a: &mut [&mut [f32]],
     cur: &mut [&mut [f32]],
-    cur_b: &mut [i16],
+    cur_b: &mut [f32],
     bins: &mut Bins,
     i0: usize,
     i1: usize,
@@ -399,7 +417,7 @@ fn kernel_body(
     w: &[&[f32]],
     a: &mut [&mut [f32]],
     cur: &mut [&mut [f32]],
-    cur_b: &mut [i16],
+    cur_b: &mut [f32],
     bins: &mut Bins,
     i0: usize,
     i1: usize,
@@ -451,10 +469,20 @@ fn kernel_body(
             vmax[i] = if seen > vmax[i] { seen } else { vmax[i] };
         }
     }
-    // New bins (rare): store the finished one's mean.
+    // New bins (a pixel every ~10 frames): store the finished one's mean. The test for any
+    // change is one vectorised pass; the scalar loop runs only when there is one.
     let k = bins.k;
+    let (bin, inside) = (&bin[..n], &inside[..n]);
+    let cb = &cur_b[i0..i0 + n];
+    let mut changes = 0u32;
     for i in 0..n {
-        let b = bin[i] as i16;
+        changes += (inside[i] != 0.0 && bin[i] != cb[i]) as u32;
+    }
+    if changes == 0 {
+        return add_to_bins(cur, i0, n, inside, &planes);
+    }
+    for i in 0..n {
+        let b = bin[i];
         if inside[i] != 0.0 && b != cur_b[i0 + i] {
             let p = i0 + i;
             let mut sums = [cur[0][p], cur[1][p], cur[2][p], cur[3][p]];
@@ -465,6 +493,12 @@ fn kernel_body(
             cur_b[p] = b;
         }
     }
+    add_to_bins(cur, i0, n, inside, &planes);
+}
+
+/// Adds the frame's samples to the running sums of the pixels inside the binned range.
+#[inline(always)]
+fn add_to_bins(cur: &mut [&mut [f32]], i0: usize, n: usize, inside: &[f32], planes: &[&[f32]; 3]) {
     // Slices of length n, so that the loops carry no bounds checks (and vectorise).
     let inside = &inside[..n];
     for c in 0..3 {

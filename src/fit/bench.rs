@@ -26,7 +26,13 @@ pub struct BenchSpec {
     pub passes: usize,
     /// Render the laser line (the fit then takes its first look at the first pass).
     pub laser: bool,
+    /// Version of the generator that wrote a capture (a capture from another is regenerated).
+    #[serde(default)]
+    pub generator: u32,
 }
+
+/// The current generator's version.
+pub const GENERATOR: u32 = 2;
 
 impl BenchSpec {
     /// Mounting angles of the passes: ±15°, then 0°.
@@ -62,6 +68,11 @@ impl BenchSpec {
 }
 
 const SPEC_FILE: &str = "bench-spec.toml";
+/// Photon-like and read noise and albedo texture of the synthetic frames, chosen so that a
+/// 3072×2048 frame encodes to ≈ 3 MB at q95 like a real camera's JPEG (see `docs/scale.md`).
+const BENCH_NOISE: f64 = 0.02;
+const BENCH_READ_NOISE: f64 = 0.002;
+const BENCH_TEXTURE: f64 = 0.1;
 
 /// Generates the capture into `dir` unless it already holds one of this shape. Returns whether
 /// it was generated. `progress(done, total)` counts frames.
@@ -85,7 +96,9 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
         frames: Some(spec.frames),
         spread_frames: true,
         betas_deg: spec.betas(),
-        noise_rel: 0.01,
+        noise_rel: BENCH_NOISE,
+        read_noise: BENCH_READ_NOISE,
+        fast_texture: BENCH_TEXTURE,
         format: crate::capture::frames::FrameFormat::Jpeg,
         response: crate::capture::Response::Srgb,
         laser: spec.laser,

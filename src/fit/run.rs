@@ -53,8 +53,8 @@ impl Default for FitSettings {
         Self {
             tables: TableSettings::default(),
             estimator: EstimatorSettings::default(),
-            bins: 16,
-            batch: 16,
+            bins: 12,
+            batch: 8,
             pass: None,
             refit_iterations: 1,
             normal_delta_deg: 5.0,
@@ -87,9 +87,13 @@ pub struct FitReport {
     /// frames, accumulating them, per-pixel estimates (normals, refit, residual included).
     pub seconds_laser: f64,
     pub seconds_tables: f64,
+    /// Registration of every pixel and the accumulators' set-up.
+    pub seconds_setup: f64,
     pub seconds_decode: f64,
     pub seconds_accumulate: f64,
     pub seconds_fit: f64,
+    /// Writing the maps folder (set by the command line after the fit).
+    pub seconds_write: f64,
     /// Frames decoded in all (each pass once, plus the laser's look).
     pub frames_decoded: usize,
     /// Peak resident memory of the process, MB (None where the OS does not say).
@@ -100,8 +104,8 @@ pub struct FitReport {
 pub struct FitOutput {
     pub maps: Maps,
     pub report: FitReport,
-    /// Material estimates before the refit (equal to the maps' when there was none).
-    pub before_refit: MaterialMaps,
+    /// The roughness map before the refit (equal to the maps' when there was none).
+    pub alpha_before_refit: Vec<f32>,
 }
 
 /// One pass after its frames: accumulators, tables, calibration and estimates of the tile.
@@ -116,9 +120,17 @@ struct PassFit {
 /// Time spent decoding and accumulating.
 #[derive(Default)]
 struct StreamTimes {
+    setup: f64,
     decode: f64,
     consume: f64,
     frames: usize,
+}
+
+/// With `LLS_TRACE_TIMES` set, prints the seconds since `t` (for profiling the stages).
+fn trace_time(what: &str, t: &Instant) {
+    if std::env::var_os("LLS_TRACE_TIMES").is_some() {
+        eprintln!("  [{what}: {:.2} s since stage start]", t.elapsed().as_secs_f64());
+    }
 }
 
 /// Peak resident set size of this process in MB (Linux `VmHWM`).
@@ -286,7 +298,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     }
     let (tw, th) = (tile.width as usize, tile.height as usize);
     let mut material = combine(&passes, tw, th, &mut flags);
-    let before_refit = material.clone();
+    let alpha_before_refit = material.alpha.clone();
 
     // §7.2: normals from the two passes' lobe means, blended with the laser's (§7.1).
     let crop = |v: &[[f32; 3]]| -> Vec<[f32; 3]> {
@@ -323,7 +335,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         if normal_tables.is_none() && laser_normals.is_none() {
             return None;
         }
-        let spec: Option<Vec<Option<Vec3>>> = normal_tables.as_ref().map(|nt| {
+        let spec: Option<Vec<Option<[f32; 3]>>> = normal_tables.as_ref().map(|nt| {
             (0..n_tile)
                 .into_par_iter()
                 .map(|p| {
@@ -338,12 +350,14 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
                         [a.mu as f64, b.mu as f64],
                         [nt[0].model(u, v, alpha), nt[1].model(u, v, alpha)],
                     )
+                    .map(|n| [n.x as f32, n.y as f32, n.z as f32])
                 })
                 .collect()
         });
         Some(blend_normals(material, spec.as_deref(), laser_normals.as_deref()))
     };
     let mut normals = estimate_normals(&material, &passes);
+    trace_time("combine + normals", &t3);
 
     // §7.3: refit ρ_d, ρ_s, α with the diffuse lobe of each pixel's normal.
     if normals.is_some() {
@@ -359,6 +373,11 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         }
     }
 
+    trace_time("refit + normals", &t3);
+    // The integrals have served; the residual needs only the bins.
+    for pf in passes.iter_mut() {
+        pf.acc.release_sums();
+    }
     // Residuals per pass with the final estimates, averaged.
     let a = s.tables.near_half_width;
     let residual: Vec<f32> = (0..n_tile)
@@ -396,6 +415,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             }
         })
         .collect();
+    trace_time("residual", &t3);
     let (scale, strip_pixels) = (passes[0].scale, passes[0].strip_pixels);
     drop(passes);
 
@@ -426,9 +446,11 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         refit_iterations: if normals.is_some() { s.refit_iterations } else { 0 },
         seconds_laser,
         seconds_tables,
+        seconds_setup: times.setup,
         seconds_decode: times.decode,
         seconds_accumulate: times.consume,
         seconds_fit,
+        seconds_write: 0.0,
         frames_decoded: times.frames,
         peak_rss_mb: peak_rss_mb(),
     };
@@ -454,7 +476,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     Ok(FitOutput {
         maps,
         report,
-        before_refit,
+        alpha_before_refit,
     })
 }
 
@@ -568,11 +590,13 @@ fn fit_pass(
             .collect()
     };
     let clip = capture.clip_linear as f32;
+    let t1 = Instant::now();
     let mut acc = PassAccumulator::new(*tile, timing(tile), a, s.bins, clip);
     // The calibration strip is accumulated as well when the tile does not hold it (§6.2).
     let strip_rect = capture.diffuse_strip.region;
     let mut strip_acc =
         (!tile.contains_rect(&strip_rect)).then(|| PassAccumulator::new(strip_rect, timing(&strip_rect), a, 1, clip));
+    times.setup += t1.elapsed().as_secs_f64();
     let n = pass.frame_count();
     stream_frames(capture, pass, s.batch, &|_| true, tick, times, |frames| {
         acc.add_frames(frames, lin);
@@ -650,6 +674,7 @@ fn fit_pass(
         })
         .collect();
     let seconds_fit = t2.elapsed().as_secs_f64();
+    trace_time("pass estimates", &t2);
     Ok((
         PassFit {
             tables,

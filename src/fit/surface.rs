@@ -79,7 +79,8 @@ pub fn specular_weight(rho_s_mean: f64, alpha: f64) -> f64 {
 }
 
 /// The blended normal map.
-pub fn blend_normals(m: &MaterialMaps, spec: Option<&[Option<Vec3>]>, laser: Option<&[[f32; 3]]>) -> Vec<[f32; 3]> {
+/// `spec` holds the two-pass specular normals (single precision, None where unsolved).
+pub fn blend_normals(m: &MaterialMaps, spec: Option<&[Option<[f32; 3]>]>, laser: Option<&[[f32; 3]]>) -> Vec<[f32; 3]> {
     use rayon::prelude::*;
     (0..m.len())
         .into_par_iter()
@@ -87,6 +88,7 @@ pub fn blend_normals(m: &MaterialMaps, spec: Option<&[Option<Vec3>]>, laser: Opt
             let l = laser.map_or(Vec3::y(), |l| Vec3::new(l[k][0] as f64, l[k][1] as f64, l[k][2] as f64));
             let n = match spec.and_then(|s| s[k]) {
                 Some(sn) => {
+                    let sn = Vec3::new(sn[0] as f64, sn[1] as f64, sn[2] as f64);
                     let rs = m.rho_s[k].iter().map(|&v| v as f64).sum::<f64>() / 3.0;
                     let wgt = specular_weight(rs, m.alpha[k] as f64);
                     (sn * wgt + l * (1.0 - wgt)).normalize()

@@ -192,43 +192,64 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
         check("translucency.exr", v.len())?;
     }
 
+    // Every file is encoded independently: in parallel (a full-resolution fit writes a dozen
+    // files of tens of megapixels).
+    use rayon::prelude::*;
+    type Job<'a> = Box<dyn Fn() -> Result<()> + Send + Sync + 'a>;
     let mut files = Vec::new();
-    let mut put = |name: &str| {
-        files.push(name.to_string());
-        dir.join(name)
-    };
+    let path = |name: &str| dir.join(name);
     let mask_f: Vec<f32> = maps.mask.iter().map(|&b| b as f32).collect();
-    write_rgb_exr(&put("rho_d.exr"), w, h, &m.rho_d)?;
-    write_rgb_exr(&put("rho_s.exr"), w, h, &m.rho_s)?;
-    write_gray_exr(&put("alpha.exr"), w, h, &m.alpha)?;
-    write_gray_exr(&put("residual.exr"), w, h, &maps.residual)?;
-    write_gray_exr(&put("mask.exr"), w, h, &mask_f)?;
+    let valid: Vec<bool> = maps.mask.iter().map(|&b| super::mask::is_valid(b)).collect();
+    let gray = |v: &[f32], s: f32| -> Vec<[u8; 3]> { v.iter().map(|&x| [quantize(x * s); 3]).collect() };
+    let mut jobs: Vec<Job> = Vec::new();
+    files.extend(["rho_d.exr", "rho_s.exr", "alpha.exr", "residual.exr", "mask.exr"].map(String::from));
+    jobs.push(Box::new(|| write_rgb_exr(&path("rho_d.exr"), w, h, &m.rho_d)));
+    jobs.push(Box::new(|| write_rgb_exr(&path("rho_s.exr"), w, h, &m.rho_s)));
+    jobs.push(Box::new(|| write_gray_exr(&path("alpha.exr"), w, h, &m.alpha)));
+    jobs.push(Box::new(|| write_gray_exr(&path("residual.exr"), w, h, &maps.residual)));
+    jobs.push(Box::new(|| write_gray_exr(&path("mask.exr"), w, h, &mask_f)));
     if let Some(d) = &maps.displacement_mm {
-        write_gray_exr(&put("displacement.exr"), w, h, d)?;
+        files.push("displacement.exr".into());
+        jobs.push(Box::new(move || write_gray_exr(&path("displacement.exr"), w, h, d)));
     }
     if let Some(v) = &maps.normal {
-        write_rgb_exr(&put("normal.exr"), w, h, v)?;
+        files.push("normal.exr".into());
+        jobs.push(Box::new(move || write_rgb_exr(&path("normal.exr"), w, h, v)));
     }
     if let Some(v) = &maps.translucency {
-        write_rgb_exr(&put("translucency.exr"), w, h, v)?;
+        files.push("translucency.exr".into());
+        jobs.push(Box::new(move || write_rgb_exr(&path("translucency.exr"), w, h, v)));
     }
 
-    let valid: Vec<bool> = maps.mask.iter().map(|&b| super::mask::is_valid(b)).collect();
     let rho_d_scale = percentile_scale(m.rho_d.iter().flatten().copied(), &valid, 3);
     let rho_s_scale = percentile_scale(m.rho_s.iter().flatten().copied(), &valid, 3);
     let residual_scale = percentile_scale(maps.residual.iter().copied(), &valid, 1);
-    write_png_srgb(&put("rho_d.png"), w, h, &m.rho_d, rho_d_scale)?;
-    write_png_srgb(&put("rho_s.png"), w, h, &m.rho_s, rho_s_scale)?;
-    let gray = |v: &[f32], s: f32| -> Vec<[u8; 3]> { v.iter().map(|&x| [quantize(x * s); 3]).collect() };
-    write_png_u8(&put("alpha.png"), w, h, &gray(&m.alpha, ALPHA_PREVIEW_SCALE))?;
-    write_png_u8(&put("residual.png"), w, h, &gray(&maps.residual, residual_scale))?;
-    let mask_rgb: Vec<[u8; 3]> = maps.mask.iter().map(|&b| mask_colour(b)).collect();
-    write_png_u8(&put("mask.png"), w, h, &mask_rgb)?;
+    files.extend(["rho_d.png", "rho_s.png", "alpha.png", "residual.png", "mask.png"].map(String::from));
+    jobs.push(Box::new(move || {
+        write_png_srgb(&path("rho_d.png"), w, h, &m.rho_d, rho_d_scale)
+    }));
+    jobs.push(Box::new(move || {
+        write_png_srgb(&path("rho_s.png"), w, h, &m.rho_s, rho_s_scale)
+    }));
+    jobs.push(Box::new(move || {
+        write_png_u8(&path("alpha.png"), w, h, &gray(&m.alpha, ALPHA_PREVIEW_SCALE))
+    }));
+    jobs.push(Box::new(move || {
+        write_png_u8(&path("residual.png"), w, h, &gray(&maps.residual, residual_scale))
+    }));
+    jobs.push(Box::new(move || {
+        let mask_rgb: Vec<[u8; 3]> = maps.mask.iter().map(|&b| mask_colour(b)).collect();
+        write_png_u8(&path("mask.png"), w, h, &mask_rgb)
+    }));
     if let Some(v) = &maps.normal {
-        let enc = |x: f32| quantize((x + 1.0) * 0.5);
-        let rgb: Vec<[u8; 3]> = v.iter().map(|n| [enc(n[0]), enc(-n[2]), enc(n[1])]).collect();
-        write_png_u8(&put("normal.png"), w, h, &rgb)?;
+        files.push("normal.png".into());
+        jobs.push(Box::new(move || {
+            let enc = |x: f32| quantize((x + 1.0) * 0.5);
+            let rgb: Vec<[u8; 3]> = v.iter().map(|n| [enc(n[0]), enc(-n[2]), enc(n[1])]).collect();
+            write_png_u8(&path("normal.png"), w, h, &rgb)
+        }));
     }
+    jobs.par_iter().try_for_each(|job| job())?;
 
     let manifest = Manifest {
         format: FORMAT.into(),

@@ -63,6 +63,10 @@ pub struct SimSettings {
     /// Spread `frames` evenly over the sweep the windows need (the step then follows from the
     /// frame count instead of `step_mm`); used by `lls bench --frames N`.
     pub spread_frames: bool,
+    /// Fast path only: a fixed per-pixel albedo texture of this relative amplitude (uniform,
+    /// white), so that the benchmark's JPEGs carry a real camera's entropy (≈ 3 MB a frame at
+    /// 3072×2048, q95) and decode as slowly.
+    pub fast_texture: f64,
 }
 
 impl Default for SimSettings {
@@ -92,6 +96,7 @@ impl Default for SimSettings {
             light_offsets_mm: None,
             fast: false,
             spread_frames: false,
+            fast_texture: 0.0,
         }
     }
 }
@@ -336,7 +341,12 @@ pub fn simulate(
                     0.0
                 };
                 for c in 0..3 {
-                    let mut v = scale * (px.mat.rho_d[c] * dg + px.mat.rho_s[c] * sg);
+                    let tex = if fast.is_some() {
+                        1.0 + s.fast_texture * super::fast::texture(idx, c)
+                    } else {
+                        1.0
+                    };
+                    let mut v = scale * (px.mat.rho_d[c] * tex * dg + px.mat.rho_s[c] * sg);
                     if c == 0 {
                         v += laser;
                     }

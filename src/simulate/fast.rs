@@ -91,6 +91,13 @@ impl EncodeTable {
     }
 }
 
+/// A fixed texture value in [−1, 1] for pixel `idx`, channel `c` (a hash: the same every frame).
+#[inline]
+pub fn texture(idx: usize, c: usize) -> f64 {
+    let mut r = XorShift::new((idx as u64) << 2 | c as u64);
+    r.unit() / 3f64.sqrt()
+}
+
 /// A xorshift64* generator for the benchmark's noise (hand-written: three lines, and the noise
 /// only has to cost little, not to be of simulation quality).
 pub struct XorShift(u64);
