@@ -137,32 +137,34 @@ impl PassAccumulator {
         let mut win = vec![0f32; WIN * w * h];
         let mut chunk_span = vec![(i32::MAX, i32::MIN); chunks * h];
         let mut row_span = vec![(i32::MAX, i32::MIN); h];
-        for j in 0..h {
-            let row = &mut win[j * WIN * w..(j + 1) * WIN * w];
-            for i in 0..w {
-                let Some(t) = timing[j * w + i] else { continue };
-                let (nlo, nhi) = t.frames_of(-a, a);
-                let (mlo, mhi) = t.frames_of(0.0, 2.0);
-                let vals = [
-                    t.t_d,
-                    1.0 / t.delta,
-                    1.0 / t.delta.abs(),
-                    nlo as f32,
-                    nhi as f32,
-                    mlo as f32,
-                    mhi as f32,
-                ];
-                for (k, v) in vals.into_iter().enumerate() {
-                    row[k * w + i] = v;
+        win.par_chunks_mut(WIN * w)
+            .zip(chunk_span.par_chunks_mut(chunks))
+            .zip(row_span.par_iter_mut())
+            .enumerate()
+            .for_each(|(j, ((row, cspan), rspan))| {
+                for i in 0..w {
+                    let Some(t) = timing[j * w + i] else { continue };
+                    let (nlo, nhi) = t.frames_of(-a, a);
+                    let (mlo, mhi) = t.frames_of(0.0, 2.0);
+                    let vals = [
+                        t.t_d,
+                        1.0 / t.delta,
+                        1.0 / t.delta.abs(),
+                        nlo as f32,
+                        nhi as f32,
+                        mlo as f32,
+                        mhi as f32,
+                    ];
+                    for (k, v) in vals.into_iter().enumerate() {
+                        row[k * w + i] = v;
+                    }
+                    let lo = (nlo.min(mlo).floor() as i32).saturating_sub(1);
+                    let hi = (nhi.max(mhi).ceil() as i32).saturating_add(1);
+                    let c = &mut cspan[i / CHUNK];
+                    *c = (c.0.min(lo), c.1.max(hi));
+                    *rspan = (rspan.0.min(lo), rspan.1.max(hi));
                 }
-                let lo = (nlo.min(mlo).floor() as i32).saturating_sub(1);
-                let hi = (nhi.max(mhi).ceil() as i32).saturating_add(1);
-                let c = &mut chunk_span[j * chunks + i / CHUNK];
-                *c = (c.0.min(lo), c.1.max(hi));
-                let r = &mut row_span[j];
-                *r = (r.0.min(lo), r.1.max(hi));
-            }
-        }
+            });
         Self {
             rect,
             near_half_width: a as f32,
