@@ -1,7 +1,8 @@
 //! Decoding and encoding frame images (§4.1: the photographs of each pass).
 //!
-//! Frames may be 8/16-bit PNG, 8/16-bit or float TIFF, JPEG, or OpenEXR (read through the `image`
-//! crate, whose JPEG decoder is `zune-jpeg`). Decoded frames are linear RGB f32, through the
+//! Frames may be 8/16-bit PNG, 8/16-bit or float TIFF, JPEG, or OpenEXR (decoded by
+//! [`super::raw`]: JPEG through `zune-jpeg`, the rest through the `image` crate).
+//! [`read_linear`] gives whole frames as linear RGB f32, through the
 //! capture's [`Response`]; integer images go through a lookup table. Float images (EXR, float
 //! TIFF) are taken as already linear unless the response says otherwise.
 
@@ -33,46 +34,19 @@ impl LinearFrame {
 }
 
 /// Reads an image as linear RGB. Errors carry the path; callers add the frame/pass context.
+/// (The same decoding as the fit's [`super::raw::read_raw`], linearised whole.)
 pub fn read_linear(path: &Path, response: &Response) -> Result<LinearFrame> {
-    let img_err = |problem: String| LlsError::Image {
-        file: path.to_path_buf(),
-        problem,
-    };
-    if !path.exists() {
-        return Err(img_err("file not found".into()));
+    let raw = super::raw::read_raw(path, response, super::raw::RawFrame::default())?;
+    let lin = super::raw::Linearizer::new(response);
+    let (w, h) = (raw.width, raw.height);
+    let mut rgb = vec![0f32; w * h * 3];
+    let (mut r, mut g, mut b) = (vec![0f32; w], vec![0f32; w], vec![0f32; w]);
+    for j in 0..h {
+        raw.linear_row(&lin, j, 0, &mut r, &mut g, &mut b);
+        for i in 0..w {
+            rgb[3 * (j * w + i)..3 * (j * w + i) + 3].copy_from_slice(&[r[i], g[i], b[i]]);
+        }
     }
-    let reader = image::ImageReader::open(path)
-        .map_err(|e| img_err(format!("cannot open: {e}")))?
-        .with_guessed_format()
-        .map_err(|e| img_err(format!("cannot read: {e}")))?;
-    let img = reader.decode().map_err(|e| img_err(format!("cannot decode: {e}")))?;
-    let (w, h) = (img.width() as usize, img.height() as usize);
-    use image::DynamicImage as D;
-    let rgb = match img {
-        D::ImageLuma8(_) | D::ImageLumaA8(_) | D::ImageRgb8(_) | D::ImageRgba8(_) => {
-            let lut = response.lut(8);
-            img.into_rgb8()
-                .into_raw()
-                .into_iter()
-                .map(|c| lut[c as usize])
-                .collect()
-        }
-        D::ImageLuma16(_) | D::ImageLumaA16(_) | D::ImageRgb16(_) | D::ImageRgba16(_) => {
-            let lut = response.lut(16);
-            img.into_rgb16()
-                .into_raw()
-                .into_iter()
-                .map(|c| lut[c as usize])
-                .collect()
-        }
-        other => {
-            let raw = other.into_rgb32f().into_raw();
-            match response {
-                Response::Linear => raw,
-                r => raw.into_iter().map(|v| r.to_linear(v as f64) as f32).collect(),
-            }
-        }
-    };
     Ok(LinearFrame {
         width: w,
         height: h,

@@ -64,22 +64,8 @@ impl RawFrame {
         let (g, b) = (&mut g[..n], &mut b[..n]);
         let s = 3 * (j * self.width + x0);
         match &self.samples {
-            Samples::U8(v) => {
-                let (v, lut) = (&v[s..s + 3 * n], &lin.lut8[..256]);
-                for i in 0..n {
-                    r[i] = lut[v[3 * i] as usize];
-                    g[i] = lut[v[3 * i + 1] as usize];
-                    b[i] = lut[v[3 * i + 2] as usize];
-                }
-            }
-            Samples::U16(v) => {
-                let (v, lut) = (&v[s..s + 3 * n], &lin.lut16[..65536]);
-                for i in 0..n {
-                    r[i] = lut[v[3 * i] as usize];
-                    g[i] = lut[v[3 * i + 1] as usize];
-                    b[i] = lut[v[3 * i + 2] as usize];
-                }
-            }
+            Samples::U8(v) => planes_through(&v[s..s + 3 * n], &lin.lut8[..256], r, g, b),
+            Samples::U16(v) => planes_through(&v[s..s + 3 * n], &lin.lut16[..65536], r, g, b),
             Samples::F32(v) => {
                 let v = &v[s..s + 3 * n];
                 for i in 0..n {
@@ -99,6 +85,16 @@ impl RawFrame {
             Samples::U16(v) => [0, 1, 2].map(|c| lin.lut16[v[s + c] as usize]),
             Samples::F32(v) => [v[s], v[s + 1], v[s + 2]],
         }
+    }
+}
+
+/// Interleaved integer samples → three planes through the lookup table `lut`.
+#[inline]
+fn planes_through<T: Copy + Into<usize>>(v: &[T], lut: &[f32], r: &mut [f32], g: &mut [f32], b: &mut [f32]) {
+    for i in 0..r.len() {
+        r[i] = lut[v[3 * i].into()];
+        g[i] = lut[v[3 * i + 1].into()];
+        b[i] = lut[v[3 * i + 2].into()];
     }
 }
 
