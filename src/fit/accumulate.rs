@@ -83,8 +83,10 @@ fn hat_cdf(z: f32) -> f32 {
     0.5 + z - 0.5 * z * z.abs()
 }
 
-/// ∫_{lo}^{hi} of the linear-interpolation hat function centred on frame `f`.
-pub fn hat_weight(f: f64, lo: f64, hi: f64) -> f64 {
+/// ∫_{lo}^{hi} of the linear-interpolation hat function centred on frame `f` (f64 twin of the
+/// kernel's weights, for checking them).
+#[cfg(test)]
+fn hat_weight(f: f64, lo: f64, hi: f64) -> f64 {
     let h = |z: f64| {
         let z = z.clamp(-1.0, 1.0);
         0.5 + z - 0.5 * z * z.abs()
@@ -326,15 +328,11 @@ impl PassAccumulator {
     }
 
     /// [`PassAccumulator::binned_into`] as a vector.
+    #[cfg(test)]
     pub fn binned(&self, p: usize) -> Vec<Option<[f64; 3]>> {
         let mut v = vec![None; self.bin_count];
         self.binned_into(p, &mut v);
         v
-    }
-
-    /// Bytes held per pixel once [`PassAccumulator::finish`]ed (state that outlives the pass).
-    pub fn bytes_per_pixel(bin_count: usize) -> usize {
-        4 * ACC + 2 * 3 * bin_count + std::mem::size_of::<Option<Timing>>()
     }
 }
 

@@ -80,22 +80,12 @@ impl Default for EstimatorSettings {
 
 /// Fits one pixel.
 pub fn fit_pixel(obs: &Observation, table: &PixelTable, alphas: &[f64], s: &EstimatorSettings) -> PixelFit {
-    fit_pixel_with_diffuse(obs, table, &table.diffuse, alphas, s)
+    fit_pixel_from(obs, table, &table.diffuse, alphas, s, None)
 }
 
-/// Fits one pixel with the given diffuse lobe (the refit of §7.3 passes D′ for the pixel's normal).
-pub fn fit_pixel_with_diffuse(
-    obs: &Observation,
-    table: &PixelTable,
-    diffuse: &crate::tables::table::DiffuseStats,
-    alphas: &[f64],
-    s: &EstimatorSettings,
-) -> PixelFit {
-    fit_pixel_from(obs, table, diffuse, alphas, s, None)
-}
-
-/// [`fit_pixel_with_diffuse`] starting the fixed-point iteration from an earlier estimate's
-/// specular lobe (the refit starts from the first fit: same answer, fewer iterations).
+/// Fits one pixel with the given diffuse lobe (the refit of §7.3 passes D′ for the pixel's
+/// normal), starting the fixed-point iteration from an earlier estimate's specular lobe when
+/// given (the refit starts from the first fit: same answer, fewer iterations).
 pub fn fit_pixel_from(
     obs: &Observation,
     table: &PixelTable,

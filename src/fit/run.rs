@@ -301,25 +301,10 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let alpha_before_refit = material.alpha.clone();
 
     // §7.2: normals from the two passes' lobe means, blended with the laser's (§7.1).
-    let crop = |v: &[[f32; 3]]| -> Vec<[f32; 3]> {
-        (0..n_tile)
-            .map(|p| {
-                let (i, j) = tile.pixel(p);
-                v[j * w + i]
-            })
-            .collect()
-    };
     let laser_normals = displacement_full
         .as_ref()
-        .map(|d| crop(&normals_from_displacement(cam, d, 1.2)));
-    let displacement: Option<Vec<f32>> = displacement_full.as_ref().map(|d| {
-        (0..n_tile)
-            .map(|p| {
-                let (i, j) = tile.pixel(p);
-                d[j * w + i]
-            })
-            .collect()
-    });
+        .map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
+    let displacement: Option<Vec<f32>> = displacement_full.as_ref().map(|d| crop(d, &tile, w));
     let normal_tables: Option<Vec<NormalTables>> = if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
         let t = Instant::now();
         let nt: Option<Vec<_>> = pass_ids
@@ -478,6 +463,16 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         report,
         alpha_before_refit,
     })
+}
+
+/// The values of `tile`'s pixels from a full-image map of width `w`.
+fn crop<T: Copy>(full: &[T], tile: &PixelRect, w: usize) -> Vec<T> {
+    (0..tile.len())
+        .map(|p| {
+            let (i, j) = tile.pixel(p);
+            full[j * w + i]
+        })
+        .collect()
 }
 
 fn manifest_path(capture: &Capture) -> std::path::PathBuf {

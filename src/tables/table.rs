@@ -417,13 +417,8 @@ impl PixelTable<'_> {
     }
 
     /// Fractional α index whose lobe has deviation `sigma` (σ(α) rises with α). None when σ is
-    /// above the table's range; clamps to the first entry below it.
-    pub fn alpha_index_for_sigma(&self, sigma: f64) -> Option<f64> {
-        self.alpha_index_near(sigma, f64::NAN)
-    }
-
-    /// [`PixelTable::alpha_index_for_sigma`], trying the interval of fractional index `hint`
-    /// (the last estimate) before searching.
+    /// above the table's range; clamps to the first entry below it. The interval of fractional
+    /// index `hint` (the last estimate; NaN for none) is tried before searching.
     pub fn alpha_index_near(&self, sigma: f64, hint: f64) -> Option<f64> {
         let n = self.alpha_count();
         if !sigma.is_finite() || sigma > self.sigma(n - 1) {
