@@ -6,20 +6,33 @@
 //!
 //! * `near` = ∫ J dτ over τ ∈ [−a, a] (diffuse, §6.2);
 //! * `m[k]` = ∫ τ^k J dτ over τ ∈ [0, 2] = t_m ± Δ, k = 0, 1, 2 (the moments of eq. 2–4);
-//! * a binned trace over τ ∈ [−a, 2) (mean of the frames in each bin, stored as f16) for the
-//!   residual map.
+//! * the mean of J over each of K equal bins of τ ∈ [−a, 2] (stored as f16), for the residual
+//!   map: the same exact integrals over fixed bins, so the model's bin means are a property of
+//!   the tables alone (see [`crate::tables::BinLobes`]).
 //!
 //! Integrals are in τ units (dτ = dt_frame / |Δ|). J is in camera linear units here; the fit
 //! divides by the calibration scale.
 //!
-//! Layout and cost (issue 6: the fit at the speed of decoding): the state is structure-of-arrays
-//! per image row (each field a contiguous run of the row's pixels, f32), so the per-frame update
-//! is a branch-free loop the compiler vectorises. The weight of frame f in the window [lo, hi]
-//! (frame units) is ∫ hat(x − f) dx over it = H(hi − f) − H(lo − f), H the hat's integral. A
-//! batch of frames is applied row by row (the row's state stays in cache for the whole batch),
-//! and chunks of 64 pixels whose windows do not reach a frame are skipped. The bins keep one
-//! running f32 sum per pixel for the bin being filled (a pixel's frames visit its bins in order)
-//! and store the bin's mean when the next bin starts.
+//! Weights. Frame f stands for the hat function hat(x − f) (support [f − 1, f + 1]) of the
+//! piecewise-linear trace, so its weight in a window [lo, hi] (frame units) is
+//! H(hi − f) − H(lo − f), H the hat's integral: interior frames weigh 1, the frames at the ends
+//! a part. A window of τ maps to frames through x = t_d − τ Δ, so with z = t_d − f the near
+//! window's weight is (H(z + aΔ) − H(z − aΔ)) / Δ and the moments' (H(z) − H(z − 2Δ)) / Δ (the
+//! sign of Δ takes care of the order). For the bins, q = (τ + a) K / (2 + a), mirrored to K − q
+//! when Δ > 0 so that q grows with the frame: frame f's hat then falls in bins ⌊q_f − s⌋ and the
+//! next (s = its half-width in bins, ≤ ½ when a bin spans ≥ 2 frames), split at their edge by H.
+//! Each pixel keeps running sums for those two bins and stores the lower one's mean when its
+//! frames have passed it. Pixels whose bins span fewer than 2 frames get no bins.
+//!
+//! Layout and cost (issue 6: the fit at the speed of decoding). The state is blocked: each image
+//! row is cut into blocks of 64 pixels, and each block holds its fields one after another
+//! (field-major, 64 lanes each), so one block's state is a contiguous 5–6 KB that stays in L1
+//! while a batch of frames passes over it, and no two fields alias in the cache (a row-wide
+//! field layout put them 12 KB apart, the same L1 sets). The per-frame update is one fused,
+//! branch-free loop over the block's 64 lanes, compiled for AVX-512 or AVX2 where the processor
+//! has them. Blocks whose windows do not reach a frame are skipped. The running fields (timing,
+//! the two bins' sums) serve only while streaming: [`PassAccumulator::finish`] hands their
+//! buffer back so the next pass reuses it instead of faulting in fresh pages.
 
 use crate::capture::raw::{Linearizer, RawFrame};
 use crate::capture::PixelRect;
@@ -27,12 +40,15 @@ use crate::registration::PixelGeometry;
 use half::f16;
 use rayon::prelude::*;
 
-/// Per-pixel window fields (frame units, f32): t_d, 1/Δ, 1/|Δ|, near window lo/hi, moment
-/// window lo/hi.
-const WIN: usize = 7;
-/// Accumulated fields: near r g b, m0 r g b, m1 r g b, m2 r g b, max sample in any window.
-const ACC: usize = 13;
-const CHUNK: usize = 64;
+/// Pixels per block.
+const L: usize = 64;
+/// Kept fields: near r g b, m0 r g b, m1 r g b, m2 r g b, max sample in any window.
+const KEEP: usize = 13;
+/// Running fields: t_d, 1/Δ, Δ, the current bin's r g b, the next bin's r g b, current bin.
+const RUN: usize = 10;
+const F_CUR: usize = 3;
+const F_NXT: usize = 6;
+const F_BIN: usize = 9;
 /// Most residual bins a pixel can have.
 pub const MAX_BINS: usize = 64;
 
@@ -50,7 +66,7 @@ impl Timing {
             delta: g.delta() as f32,
         }
     }
-    /// τ of frame `f`, computed exactly as the accumulator does.
+    /// τ of frame `f`.
     #[inline]
     pub fn tau(&self, f: usize) -> f32 {
         (self.t_d - f as f32) * (1.0 / self.delta)
@@ -63,14 +79,10 @@ impl Timing {
     }
 }
 
-/// The residual bin of τ (None outside [−a, 2)).
-#[inline]
-pub fn bin_of(tau: f32, a: f32, bins: usize) -> Option<usize> {
-    if tau >= -a && tau < 2.0 {
-        Some((((tau + a) * (bins as f32 / (2.0 + a))) as usize).min(bins - 1))
-    } else {
-        None
-    }
+/// The τ interval of residual bin `b` of `bins` over [−a, 2].
+pub fn bin_taus(b: usize, a: f64, bins: usize) -> (f64, f64) {
+    let w = (2.0 + a) / bins as f64;
+    (-a + b as f64 * w, -a + (b + 1) as f64 * w)
 }
 
 /// ∫_{−∞}^{z} of the unit hat function (support [−1, 1]), branch-free.
@@ -100,18 +112,20 @@ pub struct PassAccumulator {
     pub near_half_width: f32,
     pub bin_count: usize,
     pub clip: f32,
-    timing: Vec<Option<Timing>>,
-    win: Vec<f32>,
-    acc: Vec<f32>,
-    /// Frame span (first, last) of each chunk of each row, and of each row.
-    chunk_span: Vec<(i32, i32)>,
+    frame_count: usize,
+    /// Blocks per row.
+    blocks: usize,
+    /// (t_d, Δ) per pixel, row-major; t_d NaN: the pixel sees no surface.
+    timing: Vec<[f32; 2]>,
+    /// Kept fields, `[((row · blocks + block) · KEEP + field) · L + lane]`.
+    keep: Vec<f32>,
+    /// Running fields, the same way with RUN fields (empty after `finish`).
+    run: Vec<f32>,
+    /// Frame span (first, last) of each block of each row, and of each row.
+    block_span: Vec<(i32, i32)>,
     row_span: Vec<(i32, i32)>,
-    /// `bins[p * 3K + 3b + c]`: mean sample of bin b.
+    /// `bins[p · 3K + 3b + c]`: mean sample of bin b (NaN: not covered by the pass).
     bins: Vec<f16>,
-    /// Running sums of the bin being filled, per row: r, g, b and count planes.
-    cur: Vec<f32>,
-    /// The bin being filled (−1: none yet).
-    cur_b: Vec<f32>,
 }
 
 /// One pixel's accumulated integrals.
@@ -122,64 +136,96 @@ pub struct PixelSums {
     pub clipped: bool,
 }
 
+/// Constants of the per-frame kernel.
+#[derive(Clone, Copy)]
+struct Consts {
+    /// a, the near window's half-width.
+    a: f32,
+    /// K / (2 + a): bins per unit τ (and 1 / a bin's width).
+    ks: f32,
+    /// (2 + a) / K.
+    iks: f32,
+    /// K.
+    kk: f32,
+}
+
+/// A vector of `n` copies of `v`, written in parallel (the pages are faulted in by both
+/// threads, and written before they are read: no copy-on-write of the zero page).
+fn filled<T: Copy + Send + Sync>(n: usize, v: T, mut reuse: Vec<T>) -> Vec<T> {
+    reuse.clear();
+    (0..n).into_par_iter().map(|_| v).collect_into_vec(&mut reuse);
+    reuse
+}
+
 impl PassAccumulator {
-    /// `timing` holds the rectangle's pixels, row-major (None: the pixel sees no surface).
+    /// Accumulators for the pixels of `rect` (`timing_of(p)` for rectangle pixel p, row-major;
+    /// None: the pixel sees no surface) over a pass of `frame_count` frames. `spare` is a buffer
+    /// to reuse (from an earlier pass's [`PassAccumulator::finish`]), or empty.
     pub fn new(
         rect: PixelRect,
-        timing: Vec<Option<Timing>>,
+        timing_of: &(dyn Fn(usize) -> Option<Timing> + Sync),
         near_half_width: f64,
         bin_count: usize,
         clip: f32,
+        frame_count: usize,
+        spare: Vec<f32>,
     ) -> Self {
         let (w, h) = (rect.width as usize, rect.height as usize);
-        assert_eq!(timing.len(), w * h);
         let a = near_half_width;
         assert!((1..=MAX_BINS).contains(&bin_count), "1 to {MAX_BINS} residual bins");
-        let chunks = w.div_ceil(CHUNK);
-        let mut win = vec![0f32; WIN * w * h];
-        let mut chunk_span = vec![(i32::MAX, i32::MIN); chunks * h];
+        let blocks = w.div_ceil(L);
+        let mut timing = Vec::new();
+        (0..w * h)
+            .into_par_iter()
+            .map(|p| timing_of(p).map_or([f32::NAN, 0.0], |t| [t.t_d, t.delta]))
+            .collect_into_vec(&mut timing);
+        // Bins narrower than 2 frames would need a frame's weight spread over more than two.
+        let min_delta = 2.0 * bin_count as f32 / (2.0 + a as f32);
+        let mut run = filled(RUN * L * blocks * h, 0.0f32, spare);
+        let mut block_span = vec![(i32::MAX, i32::MIN); blocks * h];
         let mut row_span = vec![(i32::MAX, i32::MIN); h];
-        win.par_chunks_mut(WIN * w)
-            .zip(chunk_span.par_chunks_mut(chunks))
+        run.par_chunks_mut(RUN * L * blocks)
+            .zip(block_span.par_chunks_mut(blocks))
             .zip(row_span.par_iter_mut())
             .enumerate()
-            .for_each(|(j, ((row, cspan), rspan))| {
-                for i in 0..w {
-                    let Some(t) = timing[j * w + i] else { continue };
-                    let (nlo, nhi) = t.frames_of(-a, a);
-                    let (mlo, mhi) = t.frames_of(0.0, 2.0);
-                    let vals = [
-                        t.t_d,
-                        1.0 / t.delta,
-                        1.0 / t.delta.abs(),
-                        nlo as f32,
-                        nhi as f32,
-                        mlo as f32,
-                        mhi as f32,
-                    ];
-                    for (k, v) in vals.into_iter().enumerate() {
-                        row[k * w + i] = v;
+            .for_each(|(j, ((row, bspan), rspan))| {
+                for (c, blk) in row.chunks_exact_mut(RUN * L).enumerate() {
+                    blk[F_BIN * L..].fill(f32::INFINITY);
+                    for l in 0..L.min(w - c * L) {
+                        let [t_d, delta] = timing[j * w + c * L + l];
+                        if t_d.is_nan() {
+                            continue;
+                        }
+                        blk[l] = t_d;
+                        blk[L + l] = 1.0 / delta;
+                        blk[2 * L + l] = delta;
+                        if delta.abs() >= min_delta {
+                            blk[F_BIN * L + l] = -1.0;
+                        }
+                        let (lo, hi) = Timing { t_d, delta }.frames_of(-a, 2.0);
+                        let lo = (lo.floor() as i32).saturating_sub(1);
+                        let hi = (hi.ceil() as i32).saturating_add(1);
+                        let s = &mut bspan[c];
+                        *s = (s.0.min(lo), s.1.max(hi));
+                        *rspan = (rspan.0.min(lo), rspan.1.max(hi));
                     }
-                    let lo = (nlo.min(mlo).floor() as i32).saturating_sub(1);
-                    let hi = (nhi.max(mhi).ceil() as i32).saturating_add(1);
-                    let c = &mut cspan[i / CHUNK];
-                    *c = (c.0.min(lo), c.1.max(hi));
-                    *rspan = (rspan.0.min(lo), rspan.1.max(hi));
                 }
             });
+        let keep = filled(KEEP * L * blocks * h, 0.0, Vec::new());
+        let bins = filled(w * h * 3 * bin_count, f16::NAN, Vec::new());
         Self {
             rect,
             near_half_width: a as f32,
             bin_count,
             clip,
+            frame_count,
+            blocks,
             timing,
-            win,
-            acc: vec![0.0; ACC * w * h],
-            chunk_span,
+            keep,
+            run,
+            block_span,
             row_span,
-            bins: vec![f16::NAN; w * h * 3 * bin_count],
-            cur: vec![0.0; 4 * w * h],
-            cur_b: vec![-1.0; w * h],
+            bins,
         }
     }
 
@@ -187,137 +233,140 @@ impl PassAccumulator {
         self.rect.width as usize
     }
 
+    fn consts(&self) -> Consts {
+        let a = self.near_half_width;
+        let k = self.bin_count as f32;
+        Consts {
+            a,
+            ks: k / (2.0 + a),
+            iks: (2.0 + a) / k,
+            kk: k,
+        }
+    }
+
     /// Pixels in the rectangle.
     pub fn len(&self) -> usize {
-        self.timing.len()
+        self.rect.len()
     }
     pub fn is_empty(&self) -> bool {
-        self.timing.is_empty()
+        self.rect.is_empty()
     }
 
     /// Adds frames (index, frame), in ascending order, in parallel over rows.
     pub fn add_frames(&mut self, frames: &[(usize, &RawFrame)], lin: &Linearizer) {
         let w = self.width();
         let (x0, y0) = (self.rect.x0 as usize, self.rect.y0 as usize);
-        let chunks = w.div_ceil(CHUNK);
-        let k = self.bin_count;
-        let a = self.near_half_width;
-        let (win, chunk_span, row_span) = (&self.win, &self.chunk_span, &self.row_span);
-        self.acc
-            .par_chunks_mut(ACC * w)
+        let (blocks, k, consts) = (self.blocks, self.bin_count, self.consts());
+        let (block_span, row_span) = (&self.block_span, &self.row_span);
+        let reaches = |(lo, hi): (i32, i32)| frames.iter().any(|&(f, _)| lo <= f as i32 && f as i32 <= hi);
+        self.keep
+            .par_chunks_mut(KEEP * L * blocks)
+            .zip(self.run.par_chunks_mut(RUN * L * blocks))
             .zip(self.bins.par_chunks_mut(3 * k * w))
-            .zip(self.cur.par_chunks_mut(4 * w))
-            .zip(self.cur_b.par_chunks_mut(w))
             .enumerate()
-            .for_each(|(j, (((acc, bins), cur), cur_b))| {
-                let (rlo, rhi) = row_span[j];
-                if frames.iter().all(|&(f, _)| (f as i32) < rlo || (f as i32) > rhi) {
+            .for_each(|(j, ((keep, run), bins))| {
+                if !reaches(row_span[j]) {
                     return;
                 }
-                let wr = &win[j * WIN * w..(j + 1) * WIN * w];
-                let wf: Vec<&[f32]> = wr.chunks_exact(w).collect();
-                let mut af: Vec<&mut [f32]> = acc.chunks_exact_mut(w).collect();
-                let mut cf: Vec<&mut [f32]> = cur.chunks_exact_mut(w).collect();
-                let mut bins_row = Bins { k, a, values: bins };
-                let mut scratch = Scratch {
-                    wts: [[0.0; CHUNK]; 4],
-                    bin: [0.0; CHUNK],
-                    inside: [0.0; CHUNK],
-                };
-                let spans = &chunk_span[j * chunks..(j + 1) * chunks];
-                let active = |c: usize, f: usize| spans[c].0 <= f as i32 && f as i32 <= spans[c].1;
-                // This row of every frame of the batch, linearised over the chunks it reaches.
-                let mut rgb = vec![0f32; 3 * w * frames.len()];
-                let mut used = vec![false; frames.len()];
-                for (o, &(f, frame)) in frames.iter().enumerate() {
-                    let Some(c_first) = (0..chunks).find(|&c| active(c, f)) else {
+                // One frame's samples of one block, linearised; lanes past the row's end stay 0.
+                let mut rgb = [0f32; 3 * L];
+                for c in 0..blocks {
+                    let (lo, hi) = block_span[j * blocks + c];
+                    if !reaches((lo, hi)) {
                         continue;
-                    };
-                    let c_last = (0..chunks).rev().find(|&c| active(c, f)).unwrap_or(c_first);
-                    let (i_lo, i_hi) = (c_first * CHUNK, ((c_last + 1) * CHUNK).min(w));
-                    let plane = &mut rgb[3 * w * o..3 * w * (o + 1)];
-                    let (r, rest) = plane.split_at_mut(w);
-                    let (g, b) = rest.split_at_mut(w);
-                    frame.linear_row(
-                        lin,
-                        y0 + j,
-                        x0 + i_lo,
-                        &mut r[i_lo..i_hi],
-                        &mut g[i_lo..i_hi],
-                        &mut b[i_lo..i_hi],
-                    );
-                    used[o] = true;
-                }
-                // Chunk by chunk, every frame in order: the chunk's state stays in L1.
-                for c in 0..chunks {
-                    let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(w));
-                    for (o, &(f, _)) in frames.iter().enumerate() {
-                        if !used[o] || !active(c, f) {
+                    }
+                    let kb: &mut [f32; KEEP * L] = (&mut keep[c * KEEP * L..(c + 1) * KEEP * L]).try_into().unwrap();
+                    let rb: &mut [f32; RUN * L] = (&mut run[c * RUN * L..(c + 1) * RUN * L]).try_into().unwrap();
+                    let (i0, n) = (c * L, L.min(w - c * L));
+                    let bins = &mut bins[3 * k * i0..3 * k * (i0 + n)];
+                    for &(f, frame) in frames {
+                        if (f as i32) < lo || (f as i32) > hi {
                             continue;
                         }
-                        let plane = &rgb[3 * w * o..3 * w * (o + 1)];
-                        let (r, rest) = plane.split_at(w);
-                        let (g, b) = rest.split_at(w);
-                        kernel(
-                            &mut scratch,
-                            f as f32,
-                            &wf,
-                            &mut af,
-                            &mut cf,
-                            cur_b,
-                            &mut bins_row,
-                            i0,
-                            i1,
-                            [r, g, b],
-                        );
+                        let (r, rest) = rgb.split_at_mut(L);
+                        let (g, b) = rest.split_at_mut(L);
+                        frame.linear_row(lin, y0 + j, x0 + i0, &mut r[..n], &mut g[..n], &mut b[..n]);
+                        kernel(f as f32, kb, rb, &rgb, &consts, bins, n);
                     }
                 }
             });
     }
 
-    /// Stores the bins still being filled and frees the running sums.
-    pub fn finish(&mut self) {
-        let (w, k) = (self.width(), self.bin_count);
-        for p in 0..self.cur_b.len() {
-            let (j, i) = (p / w, p % w);
-            let row = &mut self.cur[4 * w * j..4 * w * (j + 1)];
-            let mut sums = [row[i], row[w + i], row[2 * w + i], row[3 * w + i]];
-            flush(&mut self.bins[3 * k * p..3 * k * (p + 1)], &mut sums, self.cur_b[p]);
-        }
-        self.cur = Vec::new();
-        self.cur_b = Vec::new();
-        // The window fields only serve the streaming; [`Timing`] stays.
-        self.win = Vec::new();
-        self.chunk_span = Vec::new();
+    /// Stores the bins still being filled, marks the bins the pass does not cover, and returns
+    /// the running fields' buffer (for the next pass's [`PassAccumulator::new`]).
+    pub fn finish(&mut self) -> Vec<f32> {
+        let (w, k, blocks, n) = (self.width(), self.bin_count, self.blocks, self.frame_count);
+        let (consts, a) = (self.consts(), self.near_half_width as f64);
+        let timing = &self.timing;
+        self.bins
+            .par_chunks_mut(3 * k * w)
+            .zip(self.run.par_chunks(RUN * L * blocks))
+            .enumerate()
+            .for_each(|(j, (bins, run))| {
+                for i in 0..w {
+                    let rb = &run[(i / L) * RUN * L..(i / L + 1) * RUN * L];
+                    let l = i % L;
+                    let pb = &mut bins[3 * k * i..3 * k * (i + 1)];
+                    let cb = rb[F_BIN * L + l];
+                    if !cb.is_finite() {
+                        continue;
+                    }
+                    let backwards = rb[L + l] >= 0.0;
+                    for (q, field) in [(cb, F_CUR), (cb + 1.0, F_NXT)] {
+                        if q >= 0.0 && q < consts.kk {
+                            let sums = [0, 1, 2].map(|ch| rb[(field + ch) * L + l]);
+                            store_bin(pb, q as usize, backwards, k, sums, consts.ks);
+                        }
+                    }
+                    let [t_d, delta] = timing[j * w + i];
+                    let t = Timing { t_d, delta };
+                    for b in 0..k {
+                        let (t0, t1) = bin_taus(b, a, k);
+                        let (lo, hi) = t.frames_of(t0, t1);
+                        if lo < 0.0 || hi > (n - 1) as f64 {
+                            pb[3 * b..3 * b + 3].fill(f16::NAN);
+                        }
+                    }
+                }
+            });
+        self.block_span = Vec::new();
         self.row_span = Vec::new();
+        std::mem::take(&mut self.run)
     }
 
     /// Frees the integrals ([`PassAccumulator::sums`] may not be called afterwards); the timing
     /// and the bins stay.
     pub fn release_sums(&mut self) {
-        self.acc = Vec::new();
+        self.keep = Vec::new();
+    }
+
+    /// Frees the timing ([`PassAccumulator::timing`] may not be called afterwards).
+    pub fn release_timing(&mut self) {
+        self.timing = Vec::new();
     }
 
     /// Timing of rectangle pixel `p` (row-major within the rectangle).
     pub fn timing(&self, p: usize) -> Option<Timing> {
-        self.timing[p]
+        let [t_d, delta] = self.timing[p];
+        (!t_d.is_nan()).then_some(Timing { t_d, delta })
     }
 
     /// The integrals of rectangle pixel `p`.
     pub fn sums(&self, p: usize) -> PixelSums {
         let w = self.width();
         let (j, i) = (p / w, p % w);
-        let row = &self.acc[j * ACC * w..(j + 1) * ACC * w];
-        let at = |f: usize| row[f * w + i] as f64;
+        let blk = &self.keep[(j * self.blocks + i / L) * KEEP * L..][..KEEP * L];
+        let at = |f: usize| blk[f * L + i % L] as f64;
         PixelSums {
             near: [at(0), at(1), at(2)],
             m: [0, 1, 2].map(|k| [at(3 + 3 * k), at(4 + 3 * k), at(5 + 3 * k)]),
-            clipped: row[12 * w + i] >= self.clip,
+            clipped: blk[12 * L + i % L] >= self.clip,
         }
     }
 
-    /// The mean sample of each bin of rectangle pixel `p` into `out` (None for bins no frame
-    /// fell in; `out` holds `bin_count` entries).
+    /// The mean sample of each bin of rectangle pixel `p` into `out` (None for bins the pass
+    /// does not cover, and for all bins of a pixel whose bins span fewer than 2 frames; `out`
+    /// holds `bin_count` entries).
     pub fn binned_into(&self, p: usize, out: &mut [Option<[f64; 3]>]) {
         let k = self.bin_count;
         let b = &self.bins[3 * k * p..3 * k * (p + 1)];
@@ -336,180 +385,166 @@ impl PassAccumulator {
     }
 }
 
-/// Per-chunk working arrays of the kernel (kept across calls: zeroing them each call costs
-/// more than the arithmetic).
-struct Scratch {
-    wts: [[f32; CHUNK]; 4],
-    bin: [f32; CHUNK],
-    inside: [f32; CHUNK],
-}
-
-/// One row's residual bins.
-struct Bins<'a> {
-    k: usize,
-    a: f32,
-    values: &'a mut [f16],
-}
-
-/// Stores the mean of the running sums (r, g, b, count) into bin `b` (−1: none) and clears
-/// them.
+/// Stores the mean of a bin from its weighted sums (τ units: sum / width = sum · ks) into bin
+/// `q` counted in the direction the frames visit them (`backwards`: from the last).
 #[inline]
-fn flush(bins: &mut [f16], sums: &mut [f32; 4], b: f32) {
-    if b >= 0.0 && sums[3] > 0.0 {
-        for c in 0..3 {
-            bins[3 * b as usize + c] = f16::from_f32(sums[c] / sums[3]);
-        }
+fn store_bin(bins: &mut [f16], q: usize, backwards: bool, k: usize, sums: [f32; 3], ks: f32) {
+    let b = if backwards { k - 1 - q } else { q };
+    for c in 0..3 {
+        bins[3 * b + c] = f16::from_f32(sums[c] * ks);
     }
-    *sums = [0.0; 4];
 }
 
-/// The per-frame update of pixels [i0, i1) (at most one chunk) of one row, with the AVX2
-/// instruction set where the processor has it (same arithmetic, twice the lanes).
-#[allow(clippy::too_many_arguments, unsafe_code)]
+/// The per-frame update of one block (`n` real lanes), with AVX-512 or AVX2 where the processor
+/// has them (the same arithmetic, lane by lane, on wider vectors).
+#[allow(unsafe_code)]
 #[inline(never)]
 fn kernel(
-    scratch: &mut Scratch,
     x: f32,
-    w: &[&[f32]],
-    a: &mut [&mut [f32]],
-    cur: &mut [&mut [f32]],
-    cur_b: &mut [f32],
-    bins: &mut Bins,
-    i0: usize,
-    i1: usize,
-    rgb: [&[f32]; 3],
+    kb: &mut [f32; KEEP * L],
+    rb: &mut [f32; RUN * L],
+    rgb: &[f32; 3 * L],
+    k: &Consts,
+    bins: &mut [f16],
+    n: usize,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor supports AVX2 (checked just above).
-        unsafe { kernel_avx2(scratch, x, w, a, cur, cur_b, bins, i0, i1, rgb) };
-        return;
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the processor supports AVX-512F (checked just above).
+            unsafe { kernel_avx512(x, kb, rb, rgb, k, bins, n) };
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor supports AVX2 (checked just above).
+            unsafe { kernel_avx2(x, kb, rb, rgb, k, bins, n) };
+            return;
+        }
     }
-    kernel_body(scratch, x, w, a, cur, cur_b, bins, i0, i1, rgb);
+    kernel_body(x, kb, rb, rgb, k, bins, n);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[allow(unsafe_code)]
+unsafe fn kernel_avx512(
+    x: f32,
+    kb: &mut [f32; KEEP * L],
+    rb: &mut [f32; RUN * L],
+    rgb: &[f32; 3 * L],
+    k: &Consts,
+    bins: &mut [f16],
+    n: usize,
+) {
+    kernel_body(x, kb, rb, rgb, k, bins, n);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments, unsafe_code)]
+#[allow(unsafe_code)]
 unsafe fn kernel_avx2(
-    scratch: &mut Scratch,
     x: f32,
-    w: &[&[f32]],
-    a: &mut [&mut [f32]],
-    cur: &mut [&mut [f32]],
-    cur_b: &mut [f32],
-    bins: &mut Bins,
-    i0: usize,
-    i1: usize,
-    rgb: [&[f32]; 3],
+    kb: &mut [f32; KEEP * L],
+    rb: &mut [f32; RUN * L],
+    rgb: &[f32; 3 * L],
+    k: &Consts,
+    bins: &mut [f16],
+    n: usize,
 ) {
-    kernel_body(scratch, x, w, a, cur, cur_b, bins, i0, i1, rgb);
+    kernel_body(x, kb, rb, rgb, k, bins, n);
 }
 
-/// The weights are computed into local arrays first, then each field is one multiply-add loop:
-/// both shapes vectorise. The bin of each pixel is computed alongside; a pixel entering a new
-/// bin (every ~10 frames) stores the last one's mean.
-#[allow(clippy::too_many_arguments)]
+/// One fused loop over the lanes computes the weights and updates the window integrals; the
+/// bins' weights wait in two small arrays while the (rare) lanes whose frames have left a bin
+/// store it and move on; then the bins' running sums are updated.
 #[inline(always)]
 fn kernel_body(
-    scratch: &mut Scratch,
     x: f32,
-    w: &[&[f32]],
-    a: &mut [&mut [f32]],
-    cur: &mut [&mut [f32]],
-    cur_b: &mut [f32],
-    bins: &mut Bins,
-    i0: usize,
-    i1: usize,
-    rgb: [&[f32]; 3],
+    kb: &mut [f32; KEEP * L],
+    rb: &mut [f32; RUN * L],
+    rgb: &[f32; 3 * L],
+    k: &Consts,
+    bins: &mut [f16],
+    n: usize,
 ) {
-    let n = i1 - i0;
-    debug_assert!(n <= CHUNK);
-    let (td, inv, ia) = (&w[0][i0..i0 + n], &w[1][i0..i0 + n], &w[2][i0..i0 + n]);
-    let (nlo, nhi) = (&w[3][i0..i0 + n], &w[4][i0..i0 + n]);
-    let (mlo, mhi) = (&w[5][i0..i0 + n], &w[6][i0..i0 + n]);
-    let (ha, kscale, kmax) = (bins.a, bins.k as f32 / (2.0 + bins.a), (bins.k - 1) as f32);
-    let Scratch { wts, bin, inside } = scratch;
-    {
-        let [wn, ws, w1, w2] = wts;
-        let (wn, ws, w1, w2) = (&mut wn[..n], &mut ws[..n], &mut w1[..n], &mut w2[..n]);
-        let (bin, inside) = (&mut bin[..n], &mut inside[..n]);
-        for i in 0..n {
-            wn[i] = (hat_cdf(nhi[i] - x) - hat_cdf(nlo[i] - x)) * ia[i];
-            ws[i] = (hat_cdf(mhi[i] - x) - hat_cdf(mlo[i] - x)) * ia[i];
-            let tau = (td[i] - x) * inv[i];
-            w1[i] = ws[i] * tau;
-            w2[i] = w1[i] * tau;
-            // As `bin_of`: bin ⌊(τ + a) K / (2 + a)⌋ for τ ∈ [−a, 2), of pixels with a surface.
-            let q = ((tau + ha) * kscale).floor();
-            bin[i] = if q > kmax { kmax } else { q };
-            inside[i] = if tau >= -ha && tau < 2.0 && inv[i] != 0.0 {
-                1.0
-            } else {
-                0.0
-            };
-        }
+    let mut wc = [0f32; L];
+    let mut wx = [0f32; L];
+    let mut b0s = [0f32; L];
+    let mut moved = 0u32;
+    for i in 0..L {
+        let (t_d, inv, delta) = (rb[i], rb[L + i], rb[2 * L + i]);
+        let (r, g, b) = (rgb[i], rgb[L + i], rgb[2 * L + i]);
+        let ia = inv.abs();
+        let z = t_d - x;
+        let tau = z * inv;
+        let ad = k.a * delta;
+        let wn = (hat_cdf(z + ad) - hat_cdf(z - ad)) * inv;
+        let ws = (hat_cdf(z) - hat_cdf(z - (delta + delta))) * inv;
+        let w1 = ws * tau;
+        let w2 = w1 * tau;
+        kb[i] += wn * r;
+        kb[L + i] += wn * g;
+        kb[2 * L + i] += wn * b;
+        kb[3 * L + i] += ws * r;
+        kb[4 * L + i] += ws * g;
+        kb[5 * L + i] += ws * b;
+        kb[6 * L + i] += w1 * r;
+        kb[7 * L + i] += w1 * g;
+        kb[8 * L + i] += w1 * b;
+        kb[9 * L + i] += w2 * r;
+        kb[10 * L + i] += w2 * g;
+        kb[11 * L + i] += w2 * b;
+        let top = if r > g { r } else { g };
+        let top = if b > top { b } else { top };
+        let seen = if wn + ws > 0.0 { top } else { 0.0 };
+        let m = kb[12 * L + i];
+        kb[12 * L + i] = if seen > m { seen } else { m };
+        // The bins, in the direction of travel (q grows with the frame).
+        let qf = (tau + k.a) * k.ks;
+        let q = if inv < 0.0 { qf } else { k.kk - qf };
+        let b0 = (q - k.ks * ia).floor();
+        let below = hat_cdf((b0 + 1.0 - q) * (delta.abs() * k.iks));
+        wc[i] = if b0 >= 0.0 && b0 < k.kk { below * ia } else { 0.0 };
+        wx[i] = if b0 >= -1.0 && b0 < k.kk - 1.0 {
+            (1.0 - below) * ia
+        } else {
+            0.0
+        };
+        let b0 = if b0 > k.kk { k.kk } else { b0 };
+        b0s[i] = b0;
+        moved += (b0 > rb[F_BIN * L + i]) as u32;
     }
-    let planes = [&rgb[0][i0..i1], &rgb[1][i0..i1], &rgb[2][i0..i1]];
-    for (field, acc) in a.iter_mut().take(12).enumerate() {
-        // Every slice cut to length n: no bounds checks, so the loop vectorises.
-        let (wt, v) = (&wts[field / 3][..n], &planes[field % 3][..n]);
-        let acc = &mut acc[i0..i0 + n];
-        for i in 0..n {
-            acc[i] += wt[i] * v[i];
-        }
-    }
-    {
-        let vmax = &mut a[12][i0..i0 + n];
-        let (wn, ws) = (&wts[0][..n], &wts[1][..n]);
-        let (pr, pg, pb) = (&planes[0][..n], &planes[1][..n], &planes[2][..n]);
-        for i in 0..n {
-            let top = pr[i].max(pg[i]).max(pb[i]);
-            let seen = if wn[i] + ws[i] > 0.0 { top } else { 0.0 };
-            vmax[i] = if seen > vmax[i] { seen } else { vmax[i] };
-        }
-    }
-    // New bins (a pixel every ~10 frames): store the finished one's mean. The test for any
-    // change is one vectorised pass; the scalar loop runs only when there is one.
-    let k = bins.k;
-    let (bin, inside) = (&bin[..n], &inside[..n]);
-    let cb = &cur_b[i0..i0 + n];
-    let mut changes = 0u32;
-    for i in 0..n {
-        changes += (inside[i] != 0.0 && bin[i] != cb[i]) as u32;
-    }
-    if changes == 0 {
-        return add_to_bins(cur, i0, n, inside, &planes);
-    }
-    for i in 0..n {
-        let b = bin[i];
-        if inside[i] != 0.0 && b != cur_b[i0 + i] {
-            let p = i0 + i;
-            let mut sums = [cur[0][p], cur[1][p], cur[2][p], cur[3][p]];
-            flush(&mut bins.values[3 * k * p..3 * k * (p + 1)], &mut sums, cur_b[p]);
-            for c in 0..4 {
-                cur[c][p] = 0.0;
+    if moved != 0 {
+        let kn = k.kk as usize;
+        for l in 0..n {
+            while rb[F_BIN * L + l] < b0s[l] {
+                let q = rb[F_BIN * L + l];
+                if q >= 0.0 {
+                    let sums = [0, 1, 2].map(|c| rb[(F_CUR + c) * L + l]);
+                    store_bin(
+                        &mut bins[3 * kn * l..3 * kn * (l + 1)],
+                        q as usize,
+                        rb[L + l] >= 0.0,
+                        kn,
+                        sums,
+                        k.ks,
+                    );
+                }
+                for c in 0..3 {
+                    rb[(F_CUR + c) * L + l] = rb[(F_NXT + c) * L + l];
+                    rb[(F_NXT + c) * L + l] = 0.0;
+                }
+                rb[F_BIN * L + l] = q + 1.0;
             }
-            cur_b[p] = b;
         }
     }
-    add_to_bins(cur, i0, n, inside, &planes);
-}
-
-/// Adds the frame's samples to the running sums of the pixels inside the binned range.
-#[inline(always)]
-fn add_to_bins(cur: &mut [&mut [f32]], i0: usize, n: usize, inside: &[f32], planes: &[&[f32]; 3]) {
-    // Slices of length n, so that the loops carry no bounds checks (and vectorise).
-    let inside = &inside[..n];
     for c in 0..3 {
-        let (v, s) = (&planes[c][..n], &mut cur[c][i0..i0 + n]);
-        for i in 0..n {
-            s[i] += inside[i] * v[i];
+        let v = &rgb[c * L..(c + 1) * L];
+        let (cur, nxt) = rb[(F_CUR + c) * L..].split_at_mut(3 * L);
+        for i in 0..L {
+            cur[i] += wc[i] * v[i];
+            nxt[i] += wx[i] * v[i];
         }
-    }
-    let s = &mut cur[3][i0..i0 + n];
-    for i in 0..n {
-        s[i] += inside[i];
     }
 }
 
@@ -532,62 +567,68 @@ mod tests {
         assert!((total - (hi - lo)).abs() < 1e-12);
     }
 
-    fn constant_frames(w: usize, h: usize, n: usize, rgb: [f32; 3]) -> Vec<RawFrame> {
+    fn frames_from(w: usize, h: usize, n: usize, rgb: impl Fn(usize, usize) -> [f32; 3]) -> Vec<RawFrame> {
         (0..n)
-            .map(|_| RawFrame {
+            .map(|f| RawFrame {
                 width: w,
                 height: h,
-                samples: Samples::F32((0..w * h).flat_map(|_| rgb).collect()),
+                samples: Samples::F32((0..w * h).flat_map(|p| rgb(f, p)).collect()),
                 file_bytes: Vec::new(),
             })
             .collect()
     }
 
-    #[test]
-    fn moments_of_a_constant_trace_in_any_batching() {
-        let (w, h) = (70, 2); // more than one chunk per row
-        let rect = PixelRect {
+    fn rect(w: usize, h: usize) -> PixelRect {
+        PixelRect {
             x0: 0,
             y0: 0,
             width: w as u32,
             height: h as u32,
-        };
-        let timing: Vec<Option<Timing>> = (0..w * h)
-            .map(|p| {
-                (p != 3).then_some(Timing {
-                    t_d: 100.0 + (p % 7) as f32 * 0.3,
-                    delta: if p % 2 == 0 { 40.0 } else { -40.0 },
-                })
+        }
+    }
+
+    fn run_all(acc: &mut PassAccumulator, frames: &[RawFrame], batch: usize) {
+        for (s, chunk) in frames.chunks(batch).enumerate() {
+            let refs: Vec<(usize, &RawFrame)> = chunk.iter().enumerate().map(|(o, f)| (s * batch + o, f)).collect();
+            acc.add_frames(&refs, &Linearizer::new(&Response::Linear));
+        }
+        acc.finish();
+    }
+
+    #[test]
+    fn moments_of_a_constant_trace_in_any_batching() {
+        let (w, h) = (70, 2); // more than one block per row
+        let timing = |p: usize| {
+            (p != 3).then_some(Timing {
+                t_d: 100.0 + (p % 7) as f32 * 0.3,
+                delta: if p.is_multiple_of(2) { 40.0 } else { -40.0 },
             })
-            .collect();
-        let frames = constant_frames(w, h, 200, [1.0, 2.0, 3.0]);
-        let lin = Linearizer::new(&Response::Linear);
+        };
+        let frames = frames_from(w, h, 200, |_, _| [1.0, 2.0, 3.0]);
         let mut results = Vec::new();
         for batch in [1, 7, 200] {
-            let mut acc = PassAccumulator::new(rect, timing.clone(), 0.15, 16, 10.0);
-            for (s, chunk) in frames.chunks(batch).enumerate() {
-                let refs: Vec<(usize, &RawFrame)> = chunk.iter().enumerate().map(|(o, f)| (s * batch + o, f)).collect();
-                acc.add_frames(&refs, &lin);
-            }
-            acc.finish();
+            let mut acc = PassAccumulator::new(rect(w, h), &timing, 0.15, 16, 10.0, 200, Vec::new());
+            run_all(&mut acc, &frames, batch);
             results.push((0..w * h).map(|p| acc.sums(p).m[2][2]).collect::<Vec<_>>());
-            let s = acc.sums(5);
-            // ∫_0^2 1 dτ = 2, ∫ τ = 2, ∫ τ² = 8/3; near: 0.3.
-            assert!(
-                (s.m[0][0] - 2.0).abs() < 1e-5 && (s.m[1][1] - 4.0).abs() < 1e-5,
-                "{s:?}"
-            );
-            // τ²·J is integrated as piecewise linear: O(h²) error with h = 1/Δ.
-            assert!(
-                (s.m[2][2] - 8.0).abs() < 2e-3 && (s.near[0] - 0.3).abs() < 1e-5,
-                "{s:?}"
-            );
-            assert!(!s.clipped);
-            let bins = acc.binned(5);
-            assert!(
-                bins.iter().all(|b| b.is_some_and(|v| (v[1] - 2.0).abs() < 1e-3)),
-                "{bins:?}"
-            );
+            for p in [5, 6, 68] {
+                let s = acc.sums(p);
+                // ∫_0^2 1 dτ = 2, ∫ τ = 2, ∫ τ² = 8/3; near: 0.3.
+                assert!(
+                    (s.m[0][0] - 2.0).abs() < 1e-5 && (s.m[1][1] - 4.0).abs() < 1e-5,
+                    "{s:?}"
+                );
+                // τ²·J is integrated as piecewise linear: O(h²) error with h = 1/Δ.
+                assert!(
+                    (s.m[2][2] - 8.0).abs() < 2e-3 && (s.near[0] - 0.3).abs() < 1e-5,
+                    "{s:?}"
+                );
+                assert!(!s.clipped);
+                let bins = acc.binned(p);
+                assert!(
+                    bins.iter().all(|b| b.is_some_and(|v| (v[1] - 2.0).abs() < 2e-3)),
+                    "{p}: {bins:?}"
+                );
+            }
             assert_eq!(acc.sums(3).m[0][0], 0.0);
             assert!(acc.binned(3).iter().all(|b| b.is_none()));
         }
@@ -595,27 +636,61 @@ mod tests {
         assert_eq!(results[0], results[2]);
     }
 
+    /// The bins of a trace linear in the frame hold its mean over each fixed τ interval, for
+    /// either sign of Δ and with bin edges anywhere between frames; bins the pass does not cover
+    /// are None, and so are all bins of a pixel whose bins are narrower than 2 frames.
+    #[test]
+    fn bins_are_exact_means_over_fixed_intervals_of_tau() {
+        let n = 160;
+        let times = [(60.3, 23.7), (95.55, -31.2), (40.0, 30.0), (158.0, 20.0), (80.0, 1.5)];
+        let timing = |p: usize| times.get(p).map(|&(t_d, delta)| Timing { t_d, delta });
+        let trace = |f: usize, p: usize| {
+            let v = 0.5 + 0.01 * f as f32 + 0.1 * p as f32;
+            [v, 2.0 * v, 0.25]
+        };
+        let frames = frames_from(times.len(), 1, n, trace);
+        let (a, k) = (0.15, 12);
+        let mut acc = PassAccumulator::new(rect(times.len(), 1), &timing, a, k, 10.0, n, Vec::new());
+        run_all(&mut acc, &frames, 5);
+        for (p, &(t_d, delta)) in times.iter().enumerate() {
+            let t = Timing { t_d, delta };
+            let bins = acc.binned(p);
+            for (b, got) in bins.iter().enumerate() {
+                let (t0, t1) = bin_taus(b, a, k);
+                let (lo, hi) = t.frames_of(t0, t1);
+                let covered = lo >= 0.0 && hi <= (n - 1) as f64;
+                if p == 4 || !covered {
+                    assert!(got.is_none(), "pixel {p} bin {b}: {got:?}");
+                    continue;
+                }
+                // Mean of J over the bin's frames = J at the middle frame (J linear in f).
+                let mid = 0.5 * (lo + hi);
+                let want = 0.5 + 0.01 * mid + 0.1 * p as f64;
+                let got = got.expect("covered bin");
+                assert!(
+                    (got[0] - want).abs() < 2e-3 * want,
+                    "pixel {p} bin {b}: {} vs {want}",
+                    got[0]
+                );
+                assert!((got[1] - 2.0 * want).abs() < 4e-3 * want && (got[2] - 0.25).abs() < 1e-3);
+            }
+        }
+        assert!(acc.binned(3).iter().any(|b| b.is_none()) && acc.binned(3).iter().any(|b| b.is_some()));
+    }
+
     #[test]
     fn a_sample_at_the_clip_level_inside_a_window_flags_the_pixel() {
-        let rect = PixelRect {
-            x0: 0,
-            y0: 0,
-            width: 2,
-            height: 1,
-        };
         let t = Timing { t_d: 50.0, delta: 20.0 };
-        let mut frames = constant_frames(2, 1, 100, [0.5; 3]);
         // Frame 40 is inside pixel 0's window (τ = 0.5); frame 90 is outside pixel 1's.
-        if let Samples::F32(v) = &mut frames[40].samples {
-            v[0] = 1.0;
-        }
-        if let Samples::F32(v) = &mut frames[90].samples {
-            v[3] = 1.0;
-        }
-        let mut acc = PassAccumulator::new(rect, vec![Some(t), Some(t)], 0.15, 8, 1.0);
-        let refs: Vec<(usize, &RawFrame)> = frames.iter().enumerate().collect();
-        acc.add_frames(&refs, &Linearizer::new(&Response::Linear));
-        acc.finish();
+        let frames = frames_from(2, 1, 100, |f, p| {
+            if (f, p) == (40, 0) || (f, p) == (90, 1) {
+                [1.0; 3]
+            } else {
+                [0.5; 3]
+            }
+        });
+        let mut acc = PassAccumulator::new(rect(2, 1), &|_| Some(t), 0.15, 8, 1.0, 100, Vec::new());
+        run_all(&mut acc, &frames, 100);
         assert!(acc.sums(0).clipped);
         assert!(!acc.sums(1).clipped);
     }

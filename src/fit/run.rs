@@ -14,17 +14,17 @@
 //! normals, the table heights, the calibration strip) computed exactly as for the whole image, so
 //! tiles put together equal the whole fit bit for bit.
 
-use super::accumulate::{bin_of, PassAccumulator, Timing};
+use super::accumulate::{PassAccumulator, Timing};
 use super::flat::{fit_pixel, fit_pixel_from, EstimatorSettings, Observation, StoredFit};
 use super::laser::{fill_missing, point_from_laser, LaserScan};
-use super::surface::{blend_normals, normals_from_displacement};
+use super::surface::{blend_normal, normals_from_displacement};
 use crate::capture::frames::{read_linear, LinearFrame};
 use crate::capture::raw::{read_raw, Linearizer, RawFrame};
 use crate::capture::{Capture, Pass, PixelRect};
 use crate::maps::{mask, Maps, MaterialMaps};
 use crate::registration::register_point;
 use crate::tables::normal::{solve_normal, NormalTables};
-use crate::tables::{TableSet, TableSettings};
+use crate::tables::{BinLobes, TableSet, TableSettings};
 use crate::{LlsError, Result, Vec3};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -127,9 +127,20 @@ struct StreamTimes {
 }
 
 /// With `LLS_TRACE_TIMES` set, prints the seconds since `t` (for profiling the stages).
-fn trace_time(what: &str, t: &Instant) {
+pub fn trace_time(what: &str, t: &Instant) {
     if std::env::var_os("LLS_TRACE_TIMES").is_some() {
-        eprintln!("  [{what}: {:.2} s since stage start]", t.elapsed().as_secs_f64());
+        let minflt = std::fs::read_to_string("/proc/self/stat")
+            .ok()
+            .and_then(|s| {
+                s.rsplit(')')
+                    .next()
+                    .and_then(|r| r.split_whitespace().nth(7).map(String::from))
+            })
+            .unwrap_or_default();
+        eprintln!(
+            "  [{what}: {:.2} s since stage start; {minflt} minor faults]",
+            t.elapsed().as_secs_f64()
+        );
     }
 }
 
@@ -268,6 +279,8 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let mut seconds_tables = 0.0;
     let mut seconds_fit = 0.0;
     let mut passes = Vec::new();
+    // The accumulators' running fields: one buffer, reused by each pass.
+    let mut spare = Vec::new();
     for &pi in &pass_ids {
         let (pf, tt, te) = fit_pass(
             capture,
@@ -279,6 +292,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             &lin,
             &tick,
             &mut times,
+            &mut spare,
         )?;
         seconds_tables += tt;
         seconds_fit += te;
@@ -297,7 +311,8 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         }
     }
     let (tw, th) = (tile.width as usize, tile.height as usize);
-    let mut material = combine(&passes, tw, th, &mut flags);
+    let mut material = MaterialMaps::new(tw, th);
+    combine(&passes, &mut material, &mut flags);
     let alpha_before_refit = material.alpha.clone();
 
     // §7.2: normals from the two passes' lobe means, blended with the laser's (§7.1).
@@ -316,45 +331,41 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     } else {
         None
     };
-    let estimate_normals = |material: &MaterialMaps, passes: &[PassFit]| -> Option<Vec<[f32; 3]>> {
-        if normal_tables.is_none() && laser_normals.is_none() {
-            return None;
-        }
-        let spec: Option<Vec<Option<[f32; 3]>>> = normal_tables.as_ref().map(|nt| {
-            (0..n_tile)
-                .into_par_iter()
-                .map(|p| {
-                    let (i, j) = tile.pixel(p);
-                    let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
-                    let (a, b) = (&passes[0].fits[p], &passes[1].fits[p]);
-                    if !(a.mu.is_finite() && b.mu.is_finite()) || material.alpha[p] <= 0.0 {
-                        return None;
-                    }
-                    let alpha = material.alpha[p] as f64;
-                    solve_normal(
-                        [a.mu as f64, b.mu as f64],
-                        [nt[0].model(u, v, alpha), nt[1].model(u, v, alpha)],
-                    )
-                    .map(|n| [n.x as f32, n.y as f32, n.z as f32])
-                })
-                .collect()
+    // Normals into `out`, pixel by pixel: the two passes' solve blended with the laser's.
+    let estimate_normals = |material: &MaterialMaps, passes: &[PassFit], out: &mut [[f32; 3]]| {
+        out.par_iter_mut().enumerate().for_each(|(p, out)| {
+            let spec = normal_tables.as_ref().and_then(|nt| {
+                let (i, j) = tile.pixel(p);
+                let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
+                let (a, b) = (&passes[0].fits[p], &passes[1].fits[p]);
+                if !(a.mu.is_finite() && b.mu.is_finite()) || material.alpha[p] <= 0.0 {
+                    return None;
+                }
+                let alpha = material.alpha[p] as f64;
+                solve_normal(
+                    [a.mu as f64, b.mu as f64],
+                    [nt[0].model(u, v, alpha), nt[1].model(u, v, alpha)],
+                )
+                .map(|n| [n.x as f32, n.y as f32, n.z as f32])
+            });
+            *out = blend_normal(material, p, spec, laser_normals.as_deref());
         });
-        Some(blend_normals(material, spec.as_deref(), laser_normals.as_deref()))
     };
-    let mut normals = estimate_normals(&material, &passes);
+    let mut normals: Option<Vec<[f32; 3]>> =
+        (normal_tables.is_some() || laser_normals.is_some()).then(|| vec![[0.0; 3]; n_tile]);
+    if let Some(n) = normals.as_mut() {
+        estimate_normals(&material, &passes, n);
+    }
     trace_time("combine + normals", &t3);
 
-    // §7.3: refit ρ_d, ρ_s, α with the diffuse lobe of each pixel's normal.
-    if normals.is_some() {
+    // §7.3: refit ρ_d, ρ_s, α with the diffuse lobe of each pixel's normal (all in place).
+    if let Some(normals) = normals.as_mut() {
         for _ in 0..s.refit_iterations {
-            let n_now = normals.clone().unwrap_or_default();
             for pf in passes.iter_mut() {
-                refit_pass(pf, &tile, &height_at, &n_now, alphas, &s.estimator);
+                refit_pass(pf, &tile, &height_at, normals, alphas, &s.estimator);
             }
-            let mut f2 = flags.clone();
-            material = combine(&passes, tw, th, &mut f2);
-            flags = f2;
-            normals = estimate_normals(&material, &passes);
+            combine(&passes, &mut material, &mut flags);
+            estimate_normals(&material, &passes, normals);
         }
     }
 
@@ -365,13 +376,15 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     }
     // Residuals per pass with the final estimates, averaged.
     let a = s.tables.near_half_width;
+    drop(spare);
+    let bin_lobes: Vec<BinLobes> = passes.iter().map(|pf| pf.tables.bin_lobes(a, s.bins)).collect();
     let residual: Vec<f32> = (0..n_tile)
         .into_par_iter()
         .map(|p| {
             let (i, j) = tile.pixel(p);
             let (mut sum, mut n) = (0.0, 0);
-            for (pf, &pi) in passes.iter().zip(&pass_ids) {
-                if let Some(t) = pf.acc.timing(p) {
+            for (pf, bl) in passes.iter().zip(&bin_lobes) {
+                if pf.fits[p].flags & mask::NO_SURFACE == 0 {
                     let corners = pf.tables.corners(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
                     let fit = &pf.fits[p];
                     let fitted = Fitted {
@@ -379,17 +392,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
                         rho_s: fit.rho_s.map(|v| v as f64),
                         alpha_index: fit.alpha_index as f64,
                     };
-                    sum += residual(
-                        &pf.acc,
-                        p,
-                        &t,
-                        a,
-                        capture.passes[pi].frame_count(),
-                        &pf.tables,
-                        &corners,
-                        &fitted,
-                        &pf.scale,
-                    );
+                    sum += residual(&pf.acc, p, bl, &corners, &fitted, &pf.scale);
                     n += 1;
                 }
             }
@@ -410,6 +413,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         None => None,
     };
     seconds_fit += t3.elapsed().as_secs_f64();
+    trace_time("translucency, end of fit", &t3);
 
     let normals_kind = match (&normal_tables, &laser_normals) {
         (Some(_), Some(_)) => "two-pass specular blended with laser",
@@ -561,6 +565,7 @@ fn fit_pass(
     lin: &Linearizer,
     tick: &(dyn Fn() + Sync),
     times: &mut StreamTimes,
+    spare: &mut Vec<f32>,
 ) -> Result<(PassFit, f64, f64)> {
     let cam = &capture.camera;
     let t0 = Instant::now();
@@ -574,32 +579,38 @@ fn fit_pass(
     let seconds_tables = t0.elapsed().as_secs_f64();
 
     let a = s.tables.near_half_width;
-    let timing = |rect: &PixelRect| -> Vec<Option<Timing>> {
-        (0..rect.len())
-            .into_par_iter()
-            .map(|p| {
-                let (i, j) = rect.pixel(p);
-                let point = cam.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j))?;
-                register_point(cam, &capture.rig, pass, point, Vec3::y()).map(|g| Timing::of(&g))
-            })
-            .collect()
+    let timing = |(i, j): (usize, usize)| -> Option<Timing> {
+        let point = cam.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j))?;
+        register_point(cam, &capture.rig, pass, point, Vec3::y()).map(|g| Timing::of(&g))
     };
     let clip = capture.clip_linear as f32;
+    let n = pass.frame_count();
     let t1 = Instant::now();
-    let mut acc = PassAccumulator::new(*tile, timing(tile), a, s.bins, clip);
+    let mut acc = PassAccumulator::new(
+        *tile,
+        &|p| timing(tile.pixel(p)),
+        a,
+        s.bins,
+        clip,
+        n,
+        std::mem::take(spare),
+    );
     // The calibration strip is accumulated as well when the tile does not hold it (§6.2).
     let strip_rect = capture.diffuse_strip.region;
-    let mut strip_acc =
-        (!tile.contains_rect(&strip_rect)).then(|| PassAccumulator::new(strip_rect, timing(&strip_rect), a, 1, clip));
+    let mut strip_acc = (!tile.contains_rect(&strip_rect))
+        .then(|| PassAccumulator::new(strip_rect, &|p| timing(strip_rect.pixel(p)), a, 1, clip, n, Vec::new()));
     times.setup += t1.elapsed().as_secs_f64();
-    let n = pass.frame_count();
     stream_frames(capture, pass, s.batch, &|_| true, tick, times, |frames| {
         acc.add_frames(frames, lin);
         if let Some(sa) = strip_acc.as_mut() {
             sa.add_frames(frames, lin);
         }
     })?;
-    acc.finish();
+    *spare = acc.finish();
+    trace_time("streamed", &t1);
+    if let Some(sa) = strip_acc.as_mut() {
+        sa.finish();
+    }
 
     let t2 = Instant::now();
     let strip = &capture.diffuse_strip;
@@ -668,6 +679,8 @@ fn fit_pass(
             fit.into()
         })
         .collect();
+    // The estimates' flags say which pixels see a surface from here on.
+    acc.release_timing();
     let seconds_fit = t2.elapsed().as_secs_f64();
     trace_time("pass estimates", &t2);
     Ok((
@@ -701,7 +714,7 @@ fn refit_pass(
 ) {
     let (acc, tables, scale) = (&pf.acc, &pf.tables, pf.scale);
     pf.fits.par_iter_mut().enumerate().for_each(|(p, fit)| {
-        if acc.timing(p).is_none() {
+        if fit.flags & mask::NO_SURFACE != 0 {
             return;
         }
         let (i, j) = tile.pixel(p);
@@ -717,8 +730,7 @@ fn refit_pass(
 }
 
 /// Averages the passes' estimates; ORs their flags into `flags` (diffuse-only only if all say so).
-fn combine(passes: &[PassFit], w: usize, h: usize, flags: &mut [u32]) -> MaterialMaps {
-    let mut m = MaterialMaps::new(w, h);
+fn combine(passes: &[PassFit], m: &mut MaterialMaps, flags: &mut [u32]) {
     let n = passes.len() as f64;
     m.rho_d
         .par_iter_mut()
@@ -747,17 +759,15 @@ fn combine(passes: &[PassFit], w: usize, h: usize, flags: &mut [u32]) -> Materia
                 f |= mask::NO_SPECULAR;
             }
             *flag = (*flag & mask::NO_LASER) | f;
+            // Without a lobe in any pass ρ_s and α are 0 (every output is written: the maps are
+            // combined in place again after the refit).
+            let per = n_spec.max(1) as f64;
             for c in 0..3 {
                 out_d[c] = (rho_d[c] / n) as f32;
-                if n_spec > 0 {
-                    out_s[c] = (rho_s[c] / n_spec as f64) as f32;
-                }
+                out_s[c] = (rho_s[c] / per) as f32;
             }
-            if n_spec > 0 {
-                *out_a = (alpha / n_spec as f64) as f32;
-            }
+            *out_a = (alpha / per) as f32;
         });
-    m
 }
 
 fn translucency_map(
@@ -836,41 +846,6 @@ fn outside_pass(t: &Timing, a: f64, n: usize) -> bool {
     lo < 0.0 || hi > (n - 1) as f64
 }
 
-/// The τ of the first and last frame (as [`Timing::tau`] computes it) that fall in each bin,
-/// (∞, −∞) for bins without frames. τ is monotonic in the frame, so each bin's frames are a run
-/// whose ends are found from the bin edges and checked with the exact per-frame formula.
-fn bin_tau_ranges(t: &Timing, a: f32, kb: usize, n: usize) -> [(f64, f64); super::accumulate::MAX_BINS] {
-    let mut range = [(f64::INFINITY, f64::NEG_INFINITY); super::accumulate::MAX_BINS];
-    let (lo, hi) = t.frames_of(-a as f64, 2.0);
-    let f0 = (lo.floor() - 1.0).max(0.0) as usize;
-    let f1 = ((hi.ceil() + 1.0).max(0.0) as usize).min(n - 1);
-    if f0 > f1 {
-        return range;
-    }
-    let bin = |f: usize| bin_of(t.tau(f), a, kb);
-    // Walk the frames from f0 bin by bin, jumping to near the next change of bin.
-    let per_bin = ((2.0 + a as f64) / kb as f64 * (t.delta as f64).abs()).max(1.0);
-    let mut f = f0;
-    while f <= f1 {
-        let Some(b) = bin(f) else {
-            f += 1;
-            continue;
-        };
-        // Last frame of this bin's run: jump ahead, then step back or forward to the edge.
-        let mut g = (f + per_bin.floor() as usize).saturating_sub(1).clamp(f, f1);
-        while g > f && bin(g) != Some(b) {
-            g -= 1;
-        }
-        while g < f1 && bin(g + 1) == Some(b) {
-            g += 1;
-        }
-        let (ta, tb) = (t.tau(f) as f64, t.tau(g) as f64);
-        range[b] = (ta.min(tb), ta.max(tb));
-        f = g + 1;
-    }
-    range
-}
-
 /// The estimates the residual compares with.
 struct Fitted {
     rho_d: [f64; 3],
@@ -878,47 +853,23 @@ struct Fitted {
     alpha_index: f64,
 }
 
-/// RMS over the stored bins of (binned trace − binned model), unit-irradiance units. Each bin's
-/// model is the mean of D and S_α over the τ interval its frames cover (each frame standing for
-/// its 1/|Δ| of τ), from the tables' running integrals.
-#[allow(clippy::too_many_arguments)]
+/// RMS over the stored bins of (binned trace − binned model), unit-irradiance units. The bins
+/// are exact means over fixed intervals of τ (`accumulate`), the model's means over the same
+/// intervals come from the tables ([`BinLobes`]).
 fn residual(
     acc: &PassAccumulator,
     p: usize,
-    t: &Timing,
-    a: f64,
-    n: usize,
-    tables: &TableSet,
+    lobes: &BinLobes,
     corners: &crate::tables::table::Corners,
     fit: &Fitted,
     scale: &[f64; 3],
 ) -> f64 {
-    let kb = acc.bin_count;
-    let range = bin_tau_ranges(t, a as f32, kb, n);
-    let half = 0.5 / (t.delta as f64).abs();
     let mut obs = [None; super::accumulate::MAX_BINS];
     acc.binned_into(p, &mut obs);
     let (mut sum, mut m) = (0.0, 0usize);
-    // Adjacent bins share an edge (their frames' intervals tile τ): reuse the running
-    // integrals at the last bin's upper edge.
-    let mut prev: Option<(usize, f64, (f64, f64))> = None;
-    for b in 0..kb {
-        let (lo, hi) = range[b];
-        let Some(o) = obs[b] else { continue };
-        if lo > hi {
-            continue;
-        }
-        let (mut e0, e1) = (lo - half, hi + half);
-        let c0 = match prev {
-            Some((pb, e, c)) if pb + 1 == b && (e - e0).abs() < 1e-4 => {
-                e0 = e;
-                c
-            }
-            _ => tables.cum_lobes(corners, fit.alpha_index, e0),
-        };
-        let c1 = tables.cum_lobes(corners, fit.alpha_index, e1);
-        prev = Some((b, e1, c1));
-        let (d, sp) = ((c1.0 - c0.0) / (e1 - e0), (c1.1 - c0.1) / (e1 - e0));
+    for (b, o) in obs[..acc.bin_count].iter().enumerate() {
+        let Some(o) = o else { continue };
+        let (d, sp) = lobes.at(corners, fit.alpha_index, b);
         for c in 0..3 {
             let model = fit.rho_d[c] * d + fit.rho_s[c] * sp;
             let e = o[c] / scale[c] - model;
@@ -930,32 +881,5 @@ fn residual(
         0.0
     } else {
         (sum / m as f64).sqrt()
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn bin_ranges_match_a_frame_by_frame_scan() {
-        for (t_d, delta, n) in [
-            (100.3, 40.0, 300),
-            (50.7, -23.5, 200),
-            (10.2, 86.1, 400),
-            (5.0, 3.0, 30),
-        ] {
-            let t = Timing { t_d, delta };
-            let (a, kb) = (0.15f32, 16);
-            let got = bin_tau_ranges(&t, a, kb, n);
-            let mut want = [(f64::INFINITY, f64::NEG_INFINITY); super::super::accumulate::MAX_BINS];
-            for f in 0..n {
-                if let Some(b) = bin_of(t.tau(f), a, kb) {
-                    let v = t.tau(f) as f64;
-                    want[b] = (want[b].0.min(v), want[b].1.max(v));
-                }
-            }
-            assert_eq!(got, want, "t_d {t_d} Δ {delta}");
-        }
     }
 }

@@ -78,26 +78,20 @@ pub fn specular_weight(rho_s_mean: f64, alpha: f64) -> f64 {
     ((rho_s_mean / alpha - 0.2) / 0.3).clamp(0.0, 1.0)
 }
 
-/// The blended normal map.
-/// `spec` holds the two-pass specular normals (single precision, None where unsolved).
-pub fn blend_normals(m: &MaterialMaps, spec: Option<&[Option<[f32; 3]>]>, laser: Option<&[[f32; 3]]>) -> Vec<[f32; 3]> {
-    use rayon::prelude::*;
-    (0..m.len())
-        .into_par_iter()
-        .map(|k| {
-            let l = laser.map_or(Vec3::y(), |l| Vec3::new(l[k][0] as f64, l[k][1] as f64, l[k][2] as f64));
-            let n = match spec.and_then(|s| s[k]) {
-                Some(sn) => {
-                    let sn = Vec3::new(sn[0] as f64, sn[1] as f64, sn[2] as f64);
-                    let rs = m.rho_s[k].iter().map(|&v| v as f64).sum::<f64>() / 3.0;
-                    let wgt = specular_weight(rs, m.alpha[k] as f64);
-                    (sn * wgt + l * (1.0 - wgt)).normalize()
-                }
-                None => l,
-            };
-            [n.x as f32, n.y as f32, n.z as f32]
-        })
-        .collect()
+/// The blended normal of pixel `k`: the two-pass specular normal `spec` (single precision, None
+/// where unsolved) weighted by the lobe's strength against the laser's normal (or +y).
+pub fn blend_normal(m: &MaterialMaps, k: usize, spec: Option<[f32; 3]>, laser: Option<&[[f32; 3]]>) -> [f32; 3] {
+    let l = laser.map_or(Vec3::y(), |l| Vec3::new(l[k][0] as f64, l[k][1] as f64, l[k][2] as f64));
+    let n = match spec {
+        Some(sn) => {
+            let sn = Vec3::new(sn[0] as f64, sn[1] as f64, sn[2] as f64);
+            let rs = m.rho_s[k].iter().map(|&v| v as f64).sum::<f64>() / 3.0;
+            let wgt = specular_weight(rs, m.alpha[k] as f64);
+            (sn * wgt + l * (1.0 - wgt)).normalize()
+        }
+        None => l,
+    };
+    [n.x as f32, n.y as f32, n.z as f32]
 }
 
 #[cfg(test)]

@@ -363,20 +363,35 @@ fn srgb_encode(l: f32) -> f32 {
 
 /// Writes a linear RGB float image as a 32-bit float OpenEXR file (channels R, G, B), atomically.
 pub fn write_rgb_exr(path: &Path, width: usize, height: usize, rgb: &[[f32; 3]]) -> Result<()> {
+    use exr::prelude::*;
     check_len(path, width, height, rgb.len())?;
-    let chan = |c: usize| rgb.iter().map(|p| p[c]).collect::<Vec<f32>>();
-    write_exr_channels(
-        path,
-        width,
-        height,
-        vec![("R", chan(0)), ("G", chan(1)), ("B", chan(2))],
-    )
+    // The encoder reads the pixels through a closure: no per-channel copies of a map.
+    let channels = SpecificChannels::rgb(|p: Vec2<usize>| {
+        let v = rgb[p.y() * width + p.x()];
+        (v[0], v[1], v[2])
+    });
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    let image = Image::from_encoded_channels((width, height), exr_encoding(), channels);
+    image.write().to_buffered(&mut bytes).map_err(|e| exr_error(path, e))?;
+    crate::atomic::write_file(path, &bytes.into_inner())
 }
 
 /// Writes a single-channel float image (channel Y) as OpenEXR, atomically.
 fn write_gray_exr(path: &Path, width: usize, height: usize, values: &[f32]) -> Result<()> {
+    use exr::prelude::*;
     check_len(path, width, height, values.len())?;
-    write_exr_channels(path, width, height, vec![("Y", values.to_vec())])
+    let channels = SpecificChannels::build()
+        .with_channel("Y")
+        .with_pixel_fn(|p: Vec2<usize>| (values[p.y() * width + p.x()],));
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    let image = Image::from_encoded_channels((width, height), exr_encoding(), channels);
+    image.write().to_buffered(&mut bytes).map_err(|e| exr_error(path, e))?;
+    crate::atomic::write_file(path, &bytes.into_inner())
+}
+
+/// RLE: the deflate of SMALL_LOSSLESS costs seconds on a full-resolution fit for ~2× on disk.
+fn exr_encoding() -> exr::prelude::Encoding {
+    exr::prelude::Encoding::FAST_LOSSLESS
 }
 
 fn check_len(path: &Path, width: usize, height: usize, len: usize) -> Result<()> {
@@ -389,28 +404,11 @@ fn check_len(path: &Path, width: usize, height: usize, len: usize) -> Result<()>
     Ok(())
 }
 
-fn write_exr_channels(path: &Path, width: usize, height: usize, channels: Vec<(&str, Vec<f32>)>) -> Result<()> {
-    use exr::prelude::*;
-    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = channels
-        .into_iter()
-        .map(|(name, v)| AnyChannel::new(name, FlatSamples::F32(v)))
-        .collect();
-    let layer = Layer::new(
-        (width, height),
-        LayerAttributes::default(),
-        // RLE: the deflate of SMALL_LOSSLESS costs seconds on a full-resolution fit for ~2× on disk.
-        Encoding::FAST_LOSSLESS,
-        AnyChannels::sort(list),
-    );
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    Image::from_layer(layer)
-        .write()
-        .to_buffered(&mut bytes)
-        .map_err(|e| LlsError::Image {
-            file: path.to_path_buf(),
-            problem: format!("cannot encode OpenEXR: {e}"),
-        })?;
-    crate::atomic::write_file(path, &bytes.into_inner())
+fn exr_error(path: &Path, e: exr::error::Error) -> LlsError {
+    LlsError::Image {
+        file: path.to_path_buf(),
+        problem: format!("cannot encode OpenEXR: {e}"),
+    }
 }
 
 /// Writes linear RGB × `scale` as an sRGB-encoded 8-bit PNG, atomically (values clamped to

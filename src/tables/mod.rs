@@ -16,4 +16,4 @@ pub mod cylinder;
 pub mod normal;
 pub mod table;
 
-pub use table::{LobeStats, PixelTable, ReflectanceTable, TableSet, TableSettings};
+pub use table::{BinLobes, LobeStats, PixelTable, ReflectanceTable, TableSet, TableSettings};

@@ -323,36 +323,35 @@ impl TableSet {
         }
     }
 
-    /// ∫_{τ_min}^{τ} of D and of S_α at a pixel (corners from [`TableSet::corners`]; α at
-    /// fractional index `alpha_index`, NaN for no lobe), from the running integrals. Means over
-    /// intervals are differences of two of these.
-    pub fn cum_lobes(&self, corners: &Corners, alpha_index: f64, tau: f64) -> (f64, f64) {
+    /// The means of D and of each S_α over the `bins` equal bins of τ ∈ [−a, 2] at every anchor
+    /// (the accumulator's residual bins: `fit::accumulate`), from the running integrals.
+    pub fn bin_lobes(&self, a: f64, bins: usize) -> BinLobes {
         let s = &self.settings;
-        let last = s.tau_count - 1;
-        let x = ((tau - s.tau_min) / s.tau_step).clamp(0.0, last as f64);
-        let i = (x as usize).min(last - 1);
-        let t = x - i as f64;
-        let with_lobe = alpha_index.is_finite();
-        let (k, fa) = if with_lobe {
-            let k = (alpha_index as usize).min(s.alphas.len() - 2);
-            (k, alpha_index - k as f64)
-        } else {
-            (0, 0.0)
-        };
         let row = s.alphas.len() + 1;
-        let (mut d, mut sp) = (0.0, 0.0);
-        for &(a, wgt) in corners {
-            if wgt == 0.0 {
-                continue;
-            }
-            let c = &self.anchors[a].cumulative[i * row..(i + 2) * row];
-            let lerp = |j: usize| c[j] as f64 + t * (c[row + j] as f64 - c[j] as f64);
-            d += wgt * lerp(0);
-            if with_lobe {
-                sp += wgt * ((1.0 - fa) * lerp(1 + k) + fa * lerp(2 + k));
+        let cum = |t: &ReflectanceTable, tau: f64, j: usize| {
+            let last = s.tau_count - 1;
+            let x = ((tau - s.tau_min) / s.tau_step).clamp(0.0, last as f64);
+            let i = (x as usize).min(last - 1);
+            let f = x - i as f64;
+            let c = &t.cumulative;
+            c[i * row + j] as f64 + f * (c[(i + 1) * row + j] as f64 - c[i * row + j] as f64)
+        };
+        let width = (2.0 + a) / bins as f64;
+        let mut means = Vec::with_capacity(self.anchors.len() * bins * row);
+        for t in &self.anchors {
+            for b in 0..bins {
+                let (t0, t1) = (-a + b as f64 * width, -a + (b + 1) as f64 * width);
+                for j in 0..row {
+                    means.push(((cum(t, t1, j) - cum(t, t0, j)) / width) as f32);
+                }
             }
         }
-        (d, sp)
+        BinLobes {
+            bins,
+            row,
+            alphas: s.alphas.len(),
+            means,
+        }
     }
 
     /// D(τ) and S_α(τ) at a pixel (corners from [`TableSet::corners`]) for fractional α index.
@@ -368,6 +367,43 @@ impl TableSet {
             d += wgt * t.diffuse_at(&self.settings, tau);
             sp += wgt
                 * ((1.0 - f) * t.specular_at(&self.settings, k, tau) + f * t.specular_at(&self.settings, k + 1, tau));
+        }
+        (d, sp)
+    }
+}
+
+/// Means of D and S_α over fixed bins of τ at each anchor of a [`TableSet`]
+/// ([`TableSet::bin_lobes`]): the model side of the residual map.
+#[derive(Clone, Debug)]
+pub struct BinLobes {
+    bins: usize,
+    row: usize,
+    alphas: usize,
+    /// `means[(anchor · bins + b) · row + j]`: j = 0 D, j = 1 + k S_{α_k}.
+    means: Vec<f32>,
+}
+
+impl BinLobes {
+    /// Mean D and S_α over bin `b` at a pixel (corners from [`TableSet::corners`]; α at
+    /// fractional index `alpha_index`, NaN for no lobe).
+    pub fn at(&self, corners: &Corners, alpha_index: f64, b: usize) -> (f64, f64) {
+        let with_lobe = alpha_index.is_finite();
+        let (k, fa) = if with_lobe {
+            let k = (alpha_index as usize).min(self.alphas - 2);
+            (k, alpha_index - k as f64)
+        } else {
+            (0, 0.0)
+        };
+        let (mut d, mut sp) = (0.0, 0.0);
+        for &(a, wgt) in corners {
+            if wgt == 0.0 {
+                continue;
+            }
+            let m = &self.means[(a * self.bins + b) * self.row..][..self.row];
+            d += wgt * m[0] as f64;
+            if with_lobe {
+                sp += wgt * ((1.0 - fa) * m[1 + k] as f64 + fa * m[2 + k] as f64);
+            }
         }
         (d, sp)
     }
