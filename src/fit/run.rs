@@ -866,10 +866,11 @@ fn residual(
 ) -> f64 {
     let mut obs = [None; super::accumulate::MAX_BINS];
     acc.binned_into(p, &mut obs);
+    let mut means = [(0.0, 0.0); super::accumulate::MAX_BINS];
+    lobes.means_into(corners, fit.alpha_index, &mut means);
     let (mut sum, mut m) = (0.0, 0usize);
-    for (b, o) in obs[..acc.bin_count].iter().enumerate() {
+    for (o, &(d, sp)) in obs[..acc.bin_count].iter().zip(&means) {
         let Some(o) = o else { continue };
-        let (d, sp) = lobes.at(corners, fit.alpha_index, b);
         for c in 0..3 {
             let model = fit.rho_d[c] * d + fit.rho_s[c] * sp;
             let e = o[c] / scale[c] - model;

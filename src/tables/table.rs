@@ -384,9 +384,9 @@ pub struct BinLobes {
 }
 
 impl BinLobes {
-    /// Mean D and S_α over bin `b` at a pixel (corners from [`TableSet::corners`]; α at
-    /// fractional index `alpha_index`, NaN for no lobe).
-    pub fn at(&self, corners: &Corners, alpha_index: f64, b: usize) -> (f64, f64) {
+    /// Mean D and S_α over every bin at a pixel into `out` (one entry per bin; corners from
+    /// [`TableSet::corners`]; α at fractional index `alpha_index`, NaN for no lobe).
+    pub fn means_into(&self, corners: &Corners, alpha_index: f64, out: &mut [(f64, f64)]) {
         let with_lobe = alpha_index.is_finite();
         let (k, fa) = if with_lobe {
             let k = (alpha_index as usize).min(self.alphas - 2);
@@ -394,18 +394,20 @@ impl BinLobes {
         } else {
             (0, 0.0)
         };
-        let (mut d, mut sp) = (0.0, 0.0);
+        let out = &mut out[..self.bins];
+        out.fill((0.0, 0.0));
         for &(a, wgt) in corners {
             if wgt == 0.0 {
                 continue;
             }
-            let m = &self.means[(a * self.bins + b) * self.row..][..self.row];
-            d += wgt * m[0] as f64;
-            if with_lobe {
-                sp += wgt * ((1.0 - fa) * m[1 + k] as f64 + fa * m[2 + k] as f64);
+            let anchor = &self.means[a * self.bins * self.row..(a + 1) * self.bins * self.row];
+            for (o, m) in out.iter_mut().zip(anchor.chunks_exact(self.row)) {
+                o.0 += wgt * m[0] as f64;
+                if with_lobe {
+                    o.1 += wgt * ((1.0 - fa) * m[1 + k] as f64 + fa * m[2 + k] as f64);
+                }
             }
         }
-        (d, sp)
     }
 }
 
