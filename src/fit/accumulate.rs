@@ -40,8 +40,9 @@ use crate::registration::PixelGeometry;
 use half::f16;
 use rayon::prelude::*;
 
-/// Pixels per block.
+/// Pixels per block (one bit each in the kernel's mask of lanes that change bins).
 const L: usize = 64;
+const _: () = assert!(L == 64);
 /// Kept fields: near r g b, m0 r g b, m1 r g b, m2 r g b, max sample in any window.
 const KEEP: usize = 13;
 /// Running fields: t_d, 1/Δ, Δ, the current bin's r g b, the next bin's r g b, current bin.
@@ -124,9 +125,28 @@ pub struct PassAccumulator {
     /// Frame span (first, last) of each block of each row, and of each row.
     block_span: Vec<(i32, i32)>,
     row_span: Vec<(i32, i32)>,
-    /// `bins[p · 3K + 3b + c]`: mean sample of bin b (NaN: not covered by the pass).
+    /// Mean sample of bin b, channel c, blocked like the fields:
+    /// `[((row · blocks + block) · 3K + 3b + c) · L + lane]` (NaN: not covered by the pass). A
+    /// block's lanes store a bin at about the same frame, into the same few cache lines.
     bins: Vec<f16>,
+    /// Per pixel after `finish`: [`PixelStatus`] bits.
+    status: Vec<u8>,
 }
+
+/// What a pass saw of one pixel (known once its frames have gone by).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PixelStatus {
+    /// The pixel sees a surface (it has a timing).
+    pub surface: bool,
+    /// Its window τ ∈ [−a, 2] reaches beyond the pass's frames.
+    pub outside_pass: bool,
+    /// A sample inside a window reached the clip level.
+    pub clipped: bool,
+}
+
+const ST_SURFACE: u8 = 1;
+const ST_OUTSIDE: u8 = 2;
+const ST_CLIPPED: u8 = 4;
 
 /// One pixel's accumulated integrals.
 #[derive(Clone, Copy, Debug, Default)]
@@ -212,7 +232,7 @@ impl PassAccumulator {
                 }
             });
         let keep = filled(KEEP * L * blocks * h, 0.0, Vec::new());
-        let bins = filled(w * h * 3 * bin_count, f16::NAN, Vec::new());
+        let bins = filled(blocks * h * 3 * bin_count * L, f16::NAN, Vec::new());
         Self {
             rect,
             near_half_width: a as f32,
@@ -226,6 +246,7 @@ impl PassAccumulator {
             block_span,
             row_span,
             bins,
+            status: Vec::new(),
         }
     }
 
@@ -262,7 +283,7 @@ impl PassAccumulator {
         self.keep
             .par_chunks_mut(KEEP * L * blocks)
             .zip(self.run.par_chunks_mut(RUN * L * blocks))
-            .zip(self.bins.par_chunks_mut(3 * k * w))
+            .zip(self.bins.par_chunks_mut(3 * k * L * blocks))
             .enumerate()
             .for_each(|(j, ((keep, run), bins))| {
                 if !reaches(row_span[j]) {
@@ -278,7 +299,7 @@ impl PassAccumulator {
                     let kb: &mut [f32; KEEP * L] = (&mut keep[c * KEEP * L..(c + 1) * KEEP * L]).try_into().unwrap();
                     let rb: &mut [f32; RUN * L] = (&mut run[c * RUN * L..(c + 1) * RUN * L]).try_into().unwrap();
                     let (i0, n) = (c * L, L.min(w - c * L));
-                    let bins = &mut bins[3 * k * i0..3 * k * (i0 + n)];
+                    let bins = &mut bins[3 * k * L * c..3 * k * L * (c + 1)];
                     for &(f, frame) in frames {
                         if (f as i32) < lo || (f as i32) > hi {
                             continue;
@@ -292,21 +313,22 @@ impl PassAccumulator {
             });
     }
 
-    /// Stores the bins still being filled, marks the bins the pass does not cover, and returns
-    /// the running fields' buffer (for the next pass's [`PassAccumulator::new`]).
+    /// Stores the bins still being filled, marks the bins the pass does not cover, sets each
+    /// pixel's [`PixelStatus`] (the timing is freed) and returns the running fields' buffer (for
+    /// the next pass's [`PassAccumulator::new`]).
     pub fn finish(&mut self) -> Vec<f32> {
         let (w, k, blocks, n) = (self.width(), self.bin_count, self.blocks, self.frame_count);
         let (consts, a) = (self.consts(), self.near_half_width as f64);
         let timing = &self.timing;
         self.bins
-            .par_chunks_mut(3 * k * w)
+            .par_chunks_mut(3 * k * L * blocks)
             .zip(self.run.par_chunks(RUN * L * blocks))
             .enumerate()
             .for_each(|(j, (bins, run))| {
                 for i in 0..w {
                     let rb = &run[(i / L) * RUN * L..(i / L + 1) * RUN * L];
                     let l = i % L;
-                    let pb = &mut bins[3 * k * i..3 * k * (i + 1)];
+                    let pb = &mut bins[3 * k * L * (i / L)..3 * k * L * (i / L + 1)];
                     let cb = rb[F_BIN * L + l];
                     if !cb.is_finite() {
                         continue;
@@ -315,7 +337,7 @@ impl PassAccumulator {
                     for (q, field) in [(cb, F_CUR), (cb + 1.0, F_NXT)] {
                         if q >= 0.0 && q < consts.kk {
                             let sums = [0, 1, 2].map(|ch| rb[(field + ch) * L + l]);
-                            store_bin(pb, q as usize, backwards, k, sums, consts.ks);
+                            store_bin(pb, l, q as usize, backwards, k, sums, consts.ks);
                         }
                     }
                     let [t_d, delta] = timing[j * w + i];
@@ -324,31 +346,53 @@ impl PassAccumulator {
                         let (t0, t1) = bin_taus(b, a, k);
                         let (lo, hi) = t.frames_of(t0, t1);
                         if lo < 0.0 || hi > (n - 1) as f64 {
-                            pb[3 * b..3 * b + 3].fill(f16::NAN);
+                            for c in 0..3 {
+                                pb[(3 * b + c) * L + l] = f16::NAN;
+                            }
                         }
                     }
                 }
             });
+        let (a, last) = (a, (n as f64) - 1.0);
+        let keep = &self.keep;
+        let clip = self.clip;
+        let mut status = Vec::new();
+        (0..w * self.rect.height as usize)
+            .into_par_iter()
+            .map(|p| {
+                let [t_d, delta] = timing[p];
+                if t_d.is_nan() {
+                    return 0;
+                }
+                let (lo, hi) = Timing { t_d, delta }.frames_of(-a, 2.0);
+                let (j, i) = (p / w, p % w);
+                let vmax = keep[((j * blocks + i / L) * KEEP + 12) * L + i % L];
+                ST_SURFACE
+                    | if lo < 0.0 || hi > last { ST_OUTSIDE } else { 0 }
+                    | if vmax >= clip { ST_CLIPPED } else { 0 }
+            })
+            .collect_into_vec(&mut status);
+        self.status = status;
+        self.timing = Vec::new();
         self.block_span = Vec::new();
         self.row_span = Vec::new();
         std::mem::take(&mut self.run)
+    }
+
+    /// What the pass saw of rectangle pixel `p` (after [`PassAccumulator::finish`]).
+    pub fn status(&self, p: usize) -> PixelStatus {
+        let s = self.status[p];
+        PixelStatus {
+            surface: s & ST_SURFACE != 0,
+            outside_pass: s & ST_OUTSIDE != 0,
+            clipped: s & ST_CLIPPED != 0,
+        }
     }
 
     /// Frees the integrals ([`PassAccumulator::sums`] may not be called afterwards); the timing
     /// and the bins stay.
     pub fn release_sums(&mut self) {
         self.keep = Vec::new();
-    }
-
-    /// Frees the timing ([`PassAccumulator::timing`] may not be called afterwards).
-    pub fn release_timing(&mut self) {
-        self.timing = Vec::new();
-    }
-
-    /// Timing of rectangle pixel `p` (row-major within the rectangle).
-    pub fn timing(&self, p: usize) -> Option<Timing> {
-        let [t_d, delta] = self.timing[p];
-        (!t_d.is_nan()).then_some(Timing { t_d, delta })
     }
 
     /// The integrals of rectangle pixel `p`.
@@ -368,10 +412,12 @@ impl PassAccumulator {
     /// does not cover, and for all bins of a pixel whose bins span fewer than 2 frames; `out`
     /// holds `bin_count` entries).
     pub fn binned_into(&self, p: usize, out: &mut [Option<[f64; 3]>]) {
-        let k = self.bin_count;
-        let b = &self.bins[3 * k * p..3 * k * (p + 1)];
+        let (k, w) = (self.bin_count, self.width());
+        let (j, i) = (p / w, p % w);
+        let b = &self.bins[(j * self.blocks + i / L) * 3 * k * L..][..3 * k * L];
+        let l = i % L;
         for (q, o) in out[..k].iter_mut().enumerate() {
-            let v = [b[3 * q].to_f64(), b[3 * q + 1].to_f64(), b[3 * q + 2].to_f64()];
+            let v = [0, 1, 2].map(|c| b[(3 * q + c) * L + l].to_f64());
             *o = (!v.iter().any(|x| x.is_nan())).then_some(v);
         }
     }
@@ -386,12 +432,13 @@ impl PassAccumulator {
 }
 
 /// Stores the mean of a bin from its weighted sums (τ units: sum / width = sum · ks) into bin
-/// `q` counted in the direction the frames visit them (`backwards`: from the last).
+/// `q` of lane `l` of a block's bins, q counted in the direction the frames visit the bins
+/// (`backwards`: from the last).
 #[inline]
-fn store_bin(bins: &mut [f16], q: usize, backwards: bool, k: usize, sums: [f32; 3], ks: f32) {
+fn store_bin(bins: &mut [f16], l: usize, q: usize, backwards: bool, k: usize, sums: [f32; 3], ks: f32) {
     let b = if backwards { k - 1 - q } else { q };
     for c in 0..3 {
-        bins[3 * b + c] = f16::from_f32(sums[c] * ks);
+        bins[(3 * b + c) * L + l] = f16::from_f32(sums[c] * ks);
     }
 }
 
@@ -470,7 +517,6 @@ fn kernel_body(
     let mut wc = [0f32; L];
     let mut wx = [0f32; L];
     let mut b0s = [0f32; L];
-    let mut moved = 0u32;
     for i in 0..L {
         let (t_d, inv, delta) = (rb[i], rb[L + i], rb[2 * L + i]);
         let (r, g, b) = (rgb[i], rgb[L + i], rgb[2 * L + i]);
@@ -510,25 +556,25 @@ fn kernel_body(
         } else {
             0.0
         };
-        let b0 = if b0 > k.kk { k.kk } else { b0 };
-        b0s[i] = b0;
-        moved += (b0 > rb[F_BIN * L + i]) as u32;
+        b0s[i] = if b0 > k.kk { k.kk } else { b0 };
     }
+    // The lanes whose frames have left their bin, as a bit mask (a compare and a mask move):
+    // in most frames some lane of the block moves on, but only a few do.
+    let mut moved = 0u64;
+    for i in 0..L {
+        moved |= ((b0s[i] > rb[F_BIN * L + i]) as u64) << i;
+    }
+    moved &= u64::MAX >> (L - n);
     if moved != 0 {
         let kn = k.kk as usize;
-        for l in 0..n {
+        while moved != 0 {
+            let l = moved.trailing_zeros() as usize;
+            moved &= moved - 1;
             while rb[F_BIN * L + l] < b0s[l] {
                 let q = rb[F_BIN * L + l];
                 if q >= 0.0 {
                     let sums = [0, 1, 2].map(|c| rb[(F_CUR + c) * L + l]);
-                    store_bin(
-                        &mut bins[3 * kn * l..3 * kn * (l + 1)],
-                        q as usize,
-                        rb[L + l] >= 0.0,
-                        kn,
-                        sums,
-                        k.ks,
-                    );
+                    store_bin(bins, l, q as usize, rb[L + l] >= 0.0, kn, sums, k.ks);
                 }
                 for c in 0..3 {
                     rb[(F_CUR + c) * L + l] = rb[(F_NXT + c) * L + l];

@@ -9,6 +9,7 @@ pub mod accumulate;
 pub mod bench;
 pub mod flat;
 pub mod laser;
+pub mod pixel;
 pub mod run;
 pub mod surface;
 

@@ -1,6 +1,7 @@
 //! Fitting a whole capture (paper §4.2, §6, §7, §8): laser displacement → per-pass registration,
-//! tables, one streaming pass over the frames, calibration and per-pixel estimates → normals from
-//! two passes blended with the laser's → refit with the normals → translucency → maps.
+//! tables, one streaming pass over the frames and calibration → per pixel (`pixel`): the passes'
+//! estimates, normals from two passes blended with the laser's, refit with the normals,
+//! residual → translucency → maps.
 //!
 //! Frames are decoded once per pass, plus once more for the first pass when the capture has a
 //! laser: the laser crosses a point after its specular and diffuse peaks (§4.2, Fig. 4), so the
@@ -8,22 +9,22 @@
 //! frames only reads each pixel's short laser window (and skips frames no window needs).
 //!
 //! Memory is bounded by a few hundred bytes per pixel (the accumulators of `accumulate`, the
-//! per-pass estimates in single precision, the maps) plus one batch of decoded frames; it does
-//! not grow with the number of frames. A tile (`FitSettings::tile`) fits only the pixels of a
+//! maps) plus one batch of decoded frames; it does not grow with the number of frames. A tile (`FitSettings::tile`) fits only the pixels of a
 //! rectangle, with every input that depends on other pixels (the laser's displacement and its
 //! normals, the table heights, the calibration strip) computed exactly as for the whole image, so
 //! tiles put together equal the whole fit bit for bit.
 
 use super::accumulate::{PassAccumulator, Timing};
-use super::flat::{fit_pixel, fit_pixel_from, EstimatorSettings, Observation, StoredFit};
+use super::flat::EstimatorSettings;
 use super::laser::{fill_missing, point_from_laser, LaserScan};
-use super::surface::{blend_normal, normals_from_displacement};
+use super::pixel::{PassData, PixelContext, Scratch};
+use super::surface::normals_from_displacement;
 use crate::capture::frames::{read_linear, LinearFrame};
 use crate::capture::raw::{read_raw, Linearizer, RawFrame};
 use crate::capture::{Capture, Pass, PixelRect};
 use crate::maps::{mask, Maps, MaterialMaps};
 use crate::registration::register_point;
-use crate::tables::normal::{solve_normal, NormalTables};
+use crate::tables::normal::NormalTables;
 use crate::tables::{BinLobes, TableSet, TableSettings};
 use crate::{LlsError, Result, Vec3};
 use rayon::prelude::*;
@@ -108,13 +109,12 @@ pub struct FitOutput {
     pub alpha_before_refit: Vec<f32>,
 }
 
-/// One pass after its frames: accumulators, tables, calibration and estimates of the tile.
+/// One pass after its frames: accumulators, tables and calibration.
 struct PassFit {
     tables: TableSet,
     acc: PassAccumulator,
     scale: [f64; 3],
     strip_pixels: usize,
-    fits: Vec<StoredFit>,
 }
 
 /// Time spent decoding and accumulating.
@@ -298,24 +298,11 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         seconds_fit += te;
         passes.push(pf);
     }
+    // Freed before the maps are allocated, which then reuse its pages.
+    drop(spare);
 
     let t3 = Instant::now();
-    let alphas = &s.tables.alphas;
-    let mut flags = vec![0u32; n_tile];
-    if let Some(ok) = &laser_ok {
-        for (p, f) in flags.iter_mut().enumerate() {
-            let (i, j) = tile.pixel(p);
-            if !ok[j * w + i] {
-                *f |= mask::NO_LASER;
-            }
-        }
-    }
-    let (tw, th) = (tile.width as usize, tile.height as usize);
-    let mut material = MaterialMaps::new(tw, th);
-    combine(&passes, &mut material, &mut flags);
-    let alpha_before_refit = material.alpha.clone();
-
-    // §7.2: normals from the two passes' lobe means, blended with the laser's (§7.1).
+    // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
     let laser_normals = displacement_full
         .as_ref()
         .map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
@@ -331,79 +318,69 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     } else {
         None
     };
-    // Normals into `out`, pixel by pixel: the two passes' solve blended with the laser's.
-    let estimate_normals = |material: &MaterialMaps, passes: &[PassFit], out: &mut [[f32; 3]]| {
-        out.par_iter_mut().enumerate().for_each(|(p, out)| {
-            let spec = normal_tables.as_ref().and_then(|nt| {
-                let (i, j) = tile.pixel(p);
-                let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
-                let (a, b) = (&passes[0].fits[p], &passes[1].fits[p]);
-                if !(a.mu.is_finite() && b.mu.is_finite()) || material.alpha[p] <= 0.0 {
-                    return None;
-                }
-                let alpha = material.alpha[p] as f64;
-                solve_normal(
-                    [a.mu as f64, b.mu as f64],
-                    [nt[0].model(u, v, alpha), nt[1].model(u, v, alpha)],
-                )
-                .map(|n| [n.x as f32, n.y as f32, n.z as f32])
-            });
-            *out = blend_normal(material, p, spec, laser_normals.as_deref());
-        });
-    };
-    let mut normals: Option<Vec<[f32; 3]>> =
-        (normal_tables.is_some() || laser_normals.is_some()).then(|| vec![[0.0; 3]; n_tile]);
-    if let Some(n) = normals.as_mut() {
-        estimate_normals(&material, &passes, n);
-    }
-    trace_time("combine + normals", &t3);
-
-    // §7.3: refit ρ_d, ρ_s, α with the diffuse lobe of each pixel's normal (all in place).
-    if let Some(normals) = normals.as_mut() {
-        for _ in 0..s.refit_iterations {
-            for pf in passes.iter_mut() {
-                refit_pass(pf, &tile, &height_at, normals, alphas, &s.estimator);
-            }
-            combine(&passes, &mut material, &mut flags);
-            estimate_normals(&material, &passes, normals);
-        }
-    }
-
-    trace_time("refit + normals", &t3);
-    // The integrals have served; the residual needs only the bins.
-    for pf in passes.iter_mut() {
-        pf.acc.release_sums();
-    }
-    // Residuals per pass with the final estimates, averaged.
     let a = s.tables.near_half_width;
-    drop(spare);
     let bin_lobes: Vec<BinLobes> = passes.iter().map(|pf| pf.tables.bin_lobes(a, s.bins)).collect();
-    let residual: Vec<f32> = (0..n_tile)
-        .into_par_iter()
-        .map(|p| {
-            let (i, j) = tile.pixel(p);
-            let (mut sum, mut n) = (0.0, 0);
-            for (pf, bl) in passes.iter().zip(&bin_lobes) {
-                if pf.fits[p].flags & mask::NO_SURFACE == 0 {
-                    let corners = pf.tables.corners(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
-                    let fit = &pf.fits[p];
-                    let fitted = Fitted {
-                        rho_d: fit.rho_d.map(|v| v as f64),
-                        rho_s: fit.rho_s.map(|v| v as f64),
-                        alpha_index: fit.alpha_index as f64,
-                    };
-                    sum += residual(&pf.acc, p, bl, &corners, &fitted, &pf.scale);
-                    n += 1;
+    let ctx = PixelContext {
+        passes: passes
+            .iter()
+            .zip(&bin_lobes)
+            .map(|(pf, bl)| PassData {
+                tables: &pf.tables,
+                acc: &pf.acc,
+                scale: pf.scale,
+                bin_lobes: bl,
+            })
+            .collect(),
+        normal_tables: normal_tables.as_deref(),
+        laser_normals: laser_normals.as_deref(),
+        alphas: &s.tables.alphas,
+        estimator: s.estimator,
+        refit_iterations: s.refit_iterations,
+    };
+
+    // Every pixel's estimates, normal, refit and residual (`pixel`), written straight into the
+    // maps, a row at a time.
+    let (tw, th) = (tile.width as usize, tile.height as usize);
+    let mut material = MaterialMaps::new(tw, th);
+    let mut alpha_before_refit = vec![0f32; n_tile];
+    let mut residual = vec![0f32; n_tile];
+    let mut flags = vec![0u32; n_tile];
+    let mut normals: Option<Vec<[f32; 3]>> = ctx.has_normals().then(|| vec![[0.0; 3]; n_tile]);
+    let mut normal_rows: Vec<Option<&mut [[f32; 3]]>> = match normals.as_mut() {
+        Some(n) => n.chunks_mut(tw).map(Some).collect(),
+        None => (0..th).map(|_| None).collect(),
+    };
+    material
+        .rho_d
+        .par_chunks_mut(tw)
+        .zip(material.rho_s.par_chunks_mut(tw))
+        .zip(material.alpha.par_chunks_mut(tw))
+        .zip(alpha_before_refit.par_chunks_mut(tw))
+        .zip(residual.par_chunks_mut(tw))
+        .zip(flags.par_chunks_mut(tw))
+        .zip(normal_rows.par_iter_mut())
+        .enumerate()
+        .for_each(|(r, ((((((rho_d, rho_s), alpha), alpha0), res), flag), nrow))| {
+            let mut scratch = Scratch::default();
+            for c in 0..tw {
+                let p = r * tw + c;
+                let (i, j) = tile.pixel(p);
+                let out = ctx.pixel(p, i as f64 + 0.5, j as f64 + 0.5, height_at(i, j), &mut scratch);
+                rho_d[c] = out.rho_d;
+                rho_s[c] = out.rho_s;
+                alpha[c] = out.alpha;
+                alpha0[c] = out.alpha_before_refit;
+                res[c] = out.residual;
+                let no_laser = laser_ok.as_ref().is_some_and(|ok| !ok[j * w + i]);
+                flag[c] = out.flags | if no_laser { mask::NO_LASER } else { 0 };
+                if let (Some(row), Some(n)) = (nrow.as_mut(), out.normal) {
+                    row[c] = n;
                 }
             }
-            if n == 0 {
-                0.0
-            } else {
-                (sum / n as f64) as f32
-            }
-        })
-        .collect();
-    trace_time("residual", &t3);
+        });
+    drop(normal_rows);
+    trace_time("per-pixel estimates, normals, refit, residual", &t3);
+    drop(ctx);
     let (scale, strip_pixels) = (passes[0].scale, passes[0].strip_pixels);
     drop(passes);
 
@@ -619,13 +596,14 @@ fn fit_pass(
         None => (&acc, *tile),
     };
     let mut per_channel: [Vec<f64>; 3] = Default::default();
-    for p in 0..srect.len() {
-        let (i, j) = srect.pixel(p);
-        let Some(t) = sacc.timing(p) else { continue };
-        let sums = sacc.sums(p);
-        if !strip.region.contains(i, j) || sums.clipped || outside_pass(&t, a, n) {
+    for q in 0..strip_rect.len() {
+        let (i, j) = strip_rect.pixel(q);
+        let p = (j - srect.y0 as usize) * srect.width as usize + (i - srect.x0 as usize);
+        let st = sacc.status(p);
+        if !st.surface || st.clipped || st.outside_pass {
             continue;
         }
+        let sums = sacc.sums(p);
         let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
         for c in 0..3 {
             per_channel[c].push(sums.near[c] / pt.diffuse.near / strip.rho[c]);
@@ -654,120 +632,18 @@ fn fit_pass(
             ));
         }
     }
-    let alphas = &s.tables.alphas;
-    let fits: Vec<StoredFit> = (0..tile.len())
-        .into_par_iter()
-        .map(|p| {
-            let Some(t) = acc.timing(p) else {
-                return StoredFit {
-                    flags: mask::NO_SURFACE,
-                    alpha_index: f32::NAN,
-                    mu: f32::NAN,
-                    ..Default::default()
-                };
-            };
-            let (i, j) = tile.pixel(p);
-            let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
-            let sums = acc.sums(p);
-            let mut fit = fit_pixel(&observation(&sums, &scale), &pt, alphas, &s.estimator);
-            if sums.clipped {
-                fit.flags |= mask::CLIPPED;
-            }
-            if outside_pass(&t, a, n) {
-                fit.flags |= mask::OUTSIDE_PASS;
-            }
-            fit.into()
-        })
-        .collect();
-    // The estimates' flags say which pixels see a surface from here on.
-    acc.release_timing();
     let seconds_fit = t2.elapsed().as_secs_f64();
-    trace_time("pass estimates", &t2);
+    trace_time("calibration", &t2);
     Ok((
         PassFit {
             tables,
             acc,
             scale,
             strip_pixels,
-            fits,
         },
         seconds_tables,
         seconds_fit,
     ))
-}
-
-fn observation(sums: &super::accumulate::PixelSums, scale: &[f64; 3]) -> Observation {
-    Observation {
-        near: [0, 1, 2].map(|c| sums.near[c] / scale[c]),
-        m: [0, 1, 2].map(|m| [0, 1, 2].map(|c| sums.m[m][c] / scale[c])),
-    }
-}
-
-/// Refits one pass with the diffuse lobes of the pixels' normals (§7.3).
-fn refit_pass(
-    pf: &mut PassFit,
-    tile: &PixelRect,
-    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
-    normals: &[[f32; 3]],
-    alphas: &[f64],
-    est: &EstimatorSettings,
-) {
-    let (acc, tables, scale) = (&pf.acc, &pf.tables, pf.scale);
-    pf.fits.par_iter_mut().enumerate().for_each(|(p, fit)| {
-        if fit.flags & mask::NO_SURFACE != 0 {
-            return;
-        }
-        let (i, j) = tile.pixel(p);
-        let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
-        let n = Vec3::new(normals[p][0] as f64, normals[p][1] as f64, normals[p][2] as f64);
-        let d = pt.diffuse_for_normal(&n);
-        let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
-        let start = Some((fit.rho_s.map(|v| v as f64), fit.alpha_index as f64));
-        let mut new: StoredFit = fit_pixel_from(&observation(&acc.sums(p), &scale), &pt, &d, alphas, est, start).into();
-        new.flags |= keep;
-        *fit = new;
-    });
-}
-
-/// Averages the passes' estimates; ORs their flags into `flags` (diffuse-only only if all say so).
-fn combine(passes: &[PassFit], m: &mut MaterialMaps, flags: &mut [u32]) {
-    let n = passes.len() as f64;
-    m.rho_d
-        .par_iter_mut()
-        .zip(m.rho_s.par_iter_mut())
-        .zip(m.alpha.par_iter_mut())
-        .zip(flags.par_iter_mut())
-        .enumerate()
-        .for_each(|(k, (((out_d, out_s), out_a), flag))| {
-            let (mut f, mut n_spec) = (0u32, 0usize);
-            let (mut rho_d, mut rho_s, mut alpha) = ([0.0f64; 3], [0.0f64; 3], 0.0f64);
-            for p in passes {
-                let fit = &p.fits[k];
-                f |= fit.flags & !mask::NO_SPECULAR;
-                for c in 0..3 {
-                    rho_d[c] += fit.rho_d[c] as f64;
-                }
-                if fit.flags & mask::NO_SPECULAR == 0 {
-                    n_spec += 1;
-                    for c in 0..3 {
-                        rho_s[c] += fit.rho_s[c] as f64;
-                    }
-                    alpha += fit.alpha as f64;
-                }
-            }
-            if n_spec == 0 {
-                f |= mask::NO_SPECULAR;
-            }
-            *flag = (*flag & mask::NO_LASER) | f;
-            // Without a lobe in any pass ρ_s and α are 0 (every output is written: the maps are
-            // combined in place again after the refit).
-            let per = n_spec.max(1) as f64;
-            for c in 0..3 {
-                out_d[c] = (rho_d[c] / n) as f32;
-                out_s[c] = (rho_s[c] / per) as f32;
-            }
-            *out_a = (alpha / per) as f32;
-        });
 }
 
 fn translucency_map(
@@ -839,48 +715,4 @@ pub fn check_frames_exist(pass: &Pass) -> Result<()> {
         }
     }
     Ok(())
-}
-
-fn outside_pass(t: &Timing, a: f64, n: usize) -> bool {
-    let (lo, hi) = t.frames_of(-a, 2.0);
-    lo < 0.0 || hi > (n - 1) as f64
-}
-
-/// The estimates the residual compares with.
-struct Fitted {
-    rho_d: [f64; 3],
-    rho_s: [f64; 3],
-    alpha_index: f64,
-}
-
-/// RMS over the stored bins of (binned trace − binned model), unit-irradiance units. The bins
-/// are exact means over fixed intervals of τ (`accumulate`), the model's means over the same
-/// intervals come from the tables ([`BinLobes`]).
-fn residual(
-    acc: &PassAccumulator,
-    p: usize,
-    lobes: &BinLobes,
-    corners: &crate::tables::table::Corners,
-    fit: &Fitted,
-    scale: &[f64; 3],
-) -> f64 {
-    let mut obs = [None; super::accumulate::MAX_BINS];
-    acc.binned_into(p, &mut obs);
-    let mut means = [(0.0, 0.0); super::accumulate::MAX_BINS];
-    lobes.means_into(corners, fit.alpha_index, &mut means);
-    let (mut sum, mut m) = (0.0, 0usize);
-    for (o, &(d, sp)) in obs[..acc.bin_count].iter().zip(&means) {
-        let Some(o) = o else { continue };
-        for c in 0..3 {
-            let model = fit.rho_d[c] * d + fit.rho_s[c] * sp;
-            let e = o[c] / scale[c] - model;
-            sum += e * e;
-            m += 1;
-        }
-    }
-    if m == 0 {
-        0.0
-    } else {
-        (sum / m as f64).sqrt()
-    }
 }

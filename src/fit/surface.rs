@@ -9,7 +9,6 @@
 //! normal takes the laser normal (or +y without a laser).
 
 use crate::capture::Camera;
-use crate::maps::MaterialMaps;
 use crate::Vec3;
 
 /// Separable Gaussian blur of a scalar map.
@@ -78,15 +77,16 @@ pub fn specular_weight(rho_s_mean: f64, alpha: f64) -> f64 {
     ((rho_s_mean / alpha - 0.2) / 0.3).clamp(0.0, 1.0)
 }
 
-/// The blended normal of pixel `k`: the two-pass specular normal `spec` (single precision, None
-/// where unsolved) weighted by the lobe's strength against the laser's normal (or +y).
-pub fn blend_normal(m: &MaterialMaps, k: usize, spec: Option<[f32; 3]>, laser: Option<&[[f32; 3]]>) -> [f32; 3] {
-    let l = laser.map_or(Vec3::y(), |l| Vec3::new(l[k][0] as f64, l[k][1] as f64, l[k][2] as f64));
+/// The blended normal of a pixel with specular colour `rho_s` and roughness `alpha`: the
+/// two-pass specular normal `spec` (single precision, None where unsolved) weighted by the
+/// lobe's strength against the laser's normal `laser` (or +y without a laser).
+pub fn blend_normal(rho_s: [f32; 3], alpha: f32, spec: Option<[f32; 3]>, laser: Option<[f32; 3]>) -> [f32; 3] {
+    let l = laser.map_or(Vec3::y(), |l| Vec3::new(l[0] as f64, l[1] as f64, l[2] as f64));
     let n = match spec {
         Some(sn) => {
             let sn = Vec3::new(sn[0] as f64, sn[1] as f64, sn[2] as f64);
-            let rs = m.rho_s[k].iter().map(|&v| v as f64).sum::<f64>() / 3.0;
-            let wgt = specular_weight(rs, m.alpha[k] as f64);
+            let rs = rho_s.iter().map(|&v| v as f64).sum::<f64>() / 3.0;
+            let wgt = specular_weight(rs, alpha as f64);
             (sn * wgt + l * (1.0 - wgt)).normalize()
         }
         None => l,

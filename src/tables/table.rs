@@ -225,6 +225,11 @@ pub struct PixelTable<'a> {
     /// The anchors with non-zero weight (first `corner_count` entries).
     pub corners: Corners,
     pub corner_count: usize,
+    /// The per-α statistics of those anchors, in the same order (read on every iteration of
+    /// the fit: one indirection, not two).
+    lobes: [&'a [LobeStats]; 8],
+    /// σ of the first and the last α entry (the bounds every α search checks first).
+    sigma_ends: (f64, f64),
 }
 
 impl TableSet {
@@ -315,12 +320,20 @@ impl TableSet {
                 d.m[k] += wgt * t.diffuse_stats.m[k];
             }
         }
-        PixelTable {
+        let mut lobes: [&[LobeStats]; 8] = [&[]; 8];
+        for (l, &(a, _)) in lobes.iter_mut().zip(&corners[..n]) {
+            *l = &self.anchors[a].stats;
+        }
+        let mut t = PixelTable {
             set: self,
             diffuse: d,
             corners,
             corner_count: n,
-        }
+            lobes,
+            sigma_ends: (0.0, 0.0),
+        };
+        t.sigma_ends = (t.sigma(0), t.sigma(self.settings.alphas.len() - 1));
+        t
     }
 
     /// The means of D and of each S_α over the `bins` equal bins of τ ∈ [−a, 2] at every anchor
@@ -437,8 +450,8 @@ impl PixelTable<'_> {
     /// The lobe statistics of α entry `k`, interpolated over the pixel's anchors.
     pub fn stats(&self, k: usize) -> LobeStats {
         let mut o = LobeStats::default();
-        for &(a, wgt) in &self.corners[..self.corner_count] {
-            let s = &self.set.anchors[a].stats[k];
+        for (&(_, wgt), l) in self.corners[..self.corner_count].iter().zip(&self.lobes) {
+            let s = &l[k];
             o.near += wgt * s.near;
             o.sum += wgt * s.sum;
             o.mu += wgt * s.mu;
@@ -448,10 +461,11 @@ impl PixelTable<'_> {
     }
 
     fn sigma(&self, k: usize) -> f64 {
-        self.corners[..self.corner_count]
-            .iter()
-            .map(|&(a, wgt)| wgt * self.set.anchors[a].stats[k].sigma)
-            .sum()
+        let mut s = 0.0;
+        for (&(_, wgt), l) in self.corners[..self.corner_count].iter().zip(&self.lobes) {
+            s += wgt * l[k].sigma;
+        }
+        s
     }
 
     /// Fractional α index whose lobe has deviation `sigma` (σ(α) rises with α). None when σ is
@@ -459,10 +473,10 @@ impl PixelTable<'_> {
     /// index `hint` (the last estimate; NaN for none) is tried before searching.
     pub fn alpha_index_near(&self, sigma: f64, hint: f64) -> Option<f64> {
         let n = self.alpha_count();
-        if !sigma.is_finite() || sigma > self.sigma(n - 1) {
+        if !sigma.is_finite() || sigma > self.sigma_ends.1 {
             return None;
         }
-        if sigma <= self.sigma(0) {
+        if sigma <= self.sigma_ends.0 {
             return Some(0.0);
         }
         if hint.is_finite() && hint >= 0.0 {

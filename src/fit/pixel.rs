@@ -1,0 +1,234 @@
+//! Everything a pixel needs once the frames have gone by (paper §6.2–6.3, §7.2, §7.3): each
+//! pass's estimate, their combination, the two-pass normal blended with the laser's, the refit
+//! with the diffuse lobe of that normal, and the residual of the final estimates.
+//!
+//! Every step reads only the pixel's own accumulators and the tables, so one function does them
+//! all for one pixel and the fit writes its maps directly: no per-pass estimate maps, no
+//! intermediate material or normal maps are held (issue 6: on the machines measured, fresh
+//! memory costs more than the arithmetic; `docs/scale.md`).
+
+use super::accumulate::{PassAccumulator, PixelSums, MAX_BINS};
+use super::flat::{fit_pixel, fit_pixel_from, EstimatorSettings, Observation, StoredFit};
+use super::surface::blend_normal;
+use crate::maps::mask;
+use crate::tables::normal::{solve_normal, NormalTables};
+use crate::tables::{BinLobes, PixelTable, TableSet};
+use crate::Vec3;
+
+/// One pass after its frames: its tables, accumulators, calibration scale and residual model.
+pub struct PassData<'a> {
+    pub tables: &'a TableSet,
+    pub acc: &'a PassAccumulator,
+    pub scale: [f64; 3],
+    pub bin_lobes: &'a BinLobes,
+}
+
+/// What the per-pixel work needs besides the pixel.
+pub struct PixelContext<'a> {
+    pub passes: Vec<PassData<'a>>,
+    /// The §7.2 tables of passes 0 and 1 (None: no two passes at distinct β).
+    pub normal_tables: Option<&'a [NormalTables]>,
+    /// Normals from the laser's displacement, per pixel of the tile.
+    pub laser_normals: Option<&'a [[f32; 3]]>,
+    pub alphas: &'a [f64],
+    pub estimator: EstimatorSettings,
+    pub refit_iterations: usize,
+}
+
+/// The maps' values at one pixel.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PixelResult {
+    pub rho_d: [f32; 3],
+    pub rho_s: [f32; 3],
+    pub alpha: f32,
+    pub alpha_before_refit: f32,
+    /// None when the fit has no normals (one pass and no laser).
+    pub normal: Option<[f32; 3]>,
+    pub residual: f32,
+    /// Mask bits (without `NO_LASER`, which the caller knows).
+    pub flags: u32,
+}
+
+/// Working space reused from pixel to pixel.
+#[derive(Default)]
+pub struct Scratch<'a> {
+    tables: Vec<PixelTable<'a>>,
+    fits: Vec<StoredFit>,
+}
+
+/// The passes' estimates averaged (ρ_s and α over the passes that found a lobe), with their
+/// flags ORed (diffuse-only only if all say so).
+struct Combined {
+    rho_d: [f32; 3],
+    rho_s: [f32; 3],
+    alpha: f32,
+    flags: u32,
+}
+
+fn combine(fits: &[StoredFit]) -> Combined {
+    let (mut f, mut n_spec) = (0u32, 0usize);
+    let (mut rho_d, mut rho_s, mut alpha) = ([0.0f64; 3], [0.0f64; 3], 0.0f64);
+    for fit in fits {
+        f |= fit.flags & !mask::NO_SPECULAR;
+        for c in 0..3 {
+            rho_d[c] += fit.rho_d[c] as f64;
+        }
+        if fit.flags & mask::NO_SPECULAR == 0 {
+            n_spec += 1;
+            for c in 0..3 {
+                rho_s[c] += fit.rho_s[c] as f64;
+            }
+            alpha += fit.alpha as f64;
+        }
+    }
+    if n_spec == 0 {
+        f |= mask::NO_SPECULAR;
+    }
+    // Without a lobe in any pass ρ_s and α stay 0.
+    let (n, per) = (fits.len() as f64, n_spec.max(1) as f64);
+    Combined {
+        rho_d: rho_d.map(|v| (v / n) as f32),
+        rho_s: rho_s.map(|v| (v / per) as f32),
+        alpha: (alpha / per) as f32,
+        flags: f,
+    }
+}
+
+/// The calibrated observation of a pixel (unit-irradiance units).
+pub fn observation(sums: &PixelSums, scale: &[f64; 3]) -> Observation {
+    Observation {
+        near: [0, 1, 2].map(|c| sums.near[c] / scale[c]),
+        m: [0, 1, 2].map(|m| [0, 1, 2].map(|c| sums.m[m][c] / scale[c])),
+    }
+}
+
+impl<'a> PixelContext<'a> {
+    /// Whether the fit has normals (and so a refit).
+    pub fn has_normals(&self) -> bool {
+        self.normal_tables.is_some() || self.laser_normals.is_some()
+    }
+
+    /// The maps' values at tile pixel `p`, image point (u, v) on a surface at height `y_mm`.
+    pub fn pixel(&self, p: usize, u: f64, v: f64, y_mm: f64, scratch: &mut Scratch<'a>) -> PixelResult {
+        let Scratch { tables, fits } = scratch;
+        tables.clear();
+        fits.clear();
+        // §6.2–6.3: each pass on its own.
+        for pd in &self.passes {
+            let pt = pd.tables.pixel(u, v, y_mm);
+            let st = pd.acc.status(p);
+            let fit = if st.surface {
+                let mut f = fit_pixel(
+                    &observation(&pd.acc.sums(p), &pd.scale),
+                    &pt,
+                    self.alphas,
+                    &self.estimator,
+                );
+                if st.clipped {
+                    f.flags |= mask::CLIPPED;
+                }
+                if st.outside_pass {
+                    f.flags |= mask::OUTSIDE_PASS;
+                }
+                f.into()
+            } else {
+                StoredFit {
+                    flags: mask::NO_SURFACE,
+                    alpha_index: f32::NAN,
+                    mu: f32::NAN,
+                    ..Default::default()
+                }
+            };
+            tables.push(pt);
+            fits.push(fit);
+        }
+        let mut m = combine(fits);
+        let alpha_before_refit = m.alpha;
+        let mut normal = self.normal(p, u, v, fits, &m);
+        // §7.3: refit with the diffuse lobe of the pixel's normal, starting from the first fit.
+        if let Some(n0) = normal {
+            let mut n = n0;
+            for _ in 0..self.refit_iterations {
+                let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+                for ((pd, pt), fit) in self.passes.iter().zip(tables.iter()).zip(fits.iter_mut()) {
+                    if fit.flags & mask::NO_SURFACE != 0 {
+                        continue;
+                    }
+                    let d = pt.diffuse_for_normal(&nv);
+                    let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
+                    let start = Some((fit.rho_s.map(|v| v as f64), fit.alpha_index as f64));
+                    let obs = observation(&pd.acc.sums(p), &pd.scale);
+                    let mut new: StoredFit = fit_pixel_from(&obs, pt, &d, self.alphas, &self.estimator, start).into();
+                    new.flags |= keep;
+                    *fit = new;
+                }
+                m = combine(fits);
+                n = self.normal(p, u, v, fits, &m).unwrap_or(n);
+            }
+            normal = Some(n);
+        }
+        // The residual of the final estimates, averaged over the passes that see the surface.
+        let (mut sum, mut count) = (0.0, 0);
+        for ((pd, pt), fit) in self.passes.iter().zip(tables.iter()).zip(fits.iter()) {
+            if fit.flags & mask::NO_SURFACE == 0 {
+                sum += residual(pd, p, &pt.corners, fit);
+                count += 1;
+            }
+        }
+        PixelResult {
+            rho_d: m.rho_d,
+            rho_s: m.rho_s,
+            alpha: m.alpha,
+            alpha_before_refit,
+            normal,
+            residual: if count == 0 { 0.0 } else { (sum / count as f64) as f32 },
+            flags: m.flags,
+        }
+    }
+
+    /// §7.2: the normal from the two passes' lobe means (when both have one), blended with the
+    /// laser's (§7.1); None when the fit has no normals.
+    fn normal(&self, p: usize, u: f64, v: f64, fits: &[StoredFit], m: &Combined) -> Option<[f32; 3]> {
+        if !self.has_normals() {
+            return None;
+        }
+        let spec = self.normal_tables.and_then(|nt| {
+            let (a, b) = (&fits[0], &fits[1]);
+            if !(a.mu.is_finite() && b.mu.is_finite()) || m.alpha <= 0.0 {
+                return None;
+            }
+            let alpha = m.alpha as f64;
+            solve_normal(
+                [a.mu as f64, b.mu as f64],
+                [nt[0].model(u, v, alpha), nt[1].model(u, v, alpha)],
+            )
+            .map(|n| [n.x as f32, n.y as f32, n.z as f32])
+        });
+        Some(blend_normal(m.rho_s, m.alpha, spec, self.laser_normals.map(|l| l[p])))
+    }
+}
+
+/// RMS over the stored bins of (binned trace − binned model), unit-irradiance units. The bins
+/// are exact means over fixed intervals of τ (`accumulate`), the model's means over the same
+/// intervals come from the tables ([`BinLobes`]).
+fn residual(pd: &PassData, p: usize, corners: &crate::tables::table::Corners, fit: &StoredFit) -> f64 {
+    let mut obs = [None; MAX_BINS];
+    pd.acc.binned_into(p, &mut obs);
+    let mut means = [(0.0, 0.0); MAX_BINS];
+    pd.bin_lobes.means_into(corners, fit.alpha_index as f64, &mut means);
+    let (mut sum, mut m) = (0.0, 0usize);
+    for (o, &(d, sp)) in obs[..pd.acc.bin_count].iter().zip(&means) {
+        let Some(o) = o else { continue };
+        for c in 0..3 {
+            let model = fit.rho_d[c] as f64 * d + fit.rho_s[c] as f64 * sp;
+            let e = o[c] / pd.scale[c] - model;
+            sum += e * e;
+            m += 1;
+        }
+    }
+    if m == 0 {
+        0.0
+    } else {
+        (sum / m as f64).sqrt()
+    }
+}
