@@ -241,6 +241,10 @@ enum Command {
         /// reused by later runs of the same shape.
         #[arg(long)]
         dir: Option<PathBuf>,
+        /// fit: run the fit this many times after the floor, each reported (on a VM whose host
+        /// backs memory lazily the first run also pays for fresh pages; see docs/scale.md).
+        #[arg(long, default_value_t = 1)]
+        runs: usize,
     },
     /// Serve an interactive WebGL2 viewer of a maps folder on 127.0.0.1 (Ctrl-C stops it).
     View {
@@ -390,7 +394,7 @@ fn parse_pair(s: &str, what: &str, sep: char) -> Result<(usize, usize)> {
 }
 
 /// `lls bench fit`: generate (or reuse) the synthetic capture, time decoding alone, then the fit.
-fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<PathBuf>) -> Result<()> {
+fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<PathBuf>, runs: usize) -> Result<()> {
     let dir = dir.unwrap_or_else(|| spec.default_dir());
     let pb = bar(mp, 0, "generate capture");
     let made = lls::fit::bench::ensure_capture(spec, &dir, &|d, n| {
@@ -418,14 +422,27 @@ fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<
     );
     let out = std::env::temp_dir().join(format!("lls-bench-maps-{}", std::process::id()));
     let exe = std::env::current_exe()?;
-    let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
-    let _ = std::fs::remove_dir_all(&out);
+    for run in 1..=runs.max(1) {
+        let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
+        let _ = std::fs::remove_dir_all(&out);
+        let which = if runs > 1 {
+            format!(" (run {run} of {runs})")
+        } else {
+            String::new()
+        };
+        print_fit_run(&which, fit_s, decode_s, frames, &report);
+    }
+    Ok(())
+}
+
+/// One fit's line and stages for `lls bench fit`.
+fn print_fit_run(which: &str, fit_s: f64, decode_s: f64, frames: usize, report: &toml::Table) {
     let num = |k: &str| {
         report
             .get(k)
             .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
     };
-    println!("fit: {fit_s:.2} s wall = {:.2} × decode-only", fit_s / decode_s);
+    println!("fit{which}: {fit_s:.2} s wall = {:.2} × decode-only", fit_s / decode_s);
     for (k, label) in [
         ("seconds_laser", "laser look at pass 1"),
         ("seconds_tables", "tables"),
@@ -446,7 +463,6 @@ fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<
         Some(v) => println!("peak RSS of the fit: {:.0} MB ({:.2} GB)", v, v / 1024.0),
         None => println!("peak RSS of the fit: not reported by this OS"),
     }
-    Ok(())
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -766,6 +782,7 @@ fn run(cli: Cli) -> Result<()> {
             passes,
             laser,
             dir,
+            runs,
         } => {
             if what == "fit" {
                 let (w, h) = parse_pair(size.as_deref().unwrap_or("3072x2048"), "size", 'x')?;
@@ -777,7 +794,7 @@ fn run(cli: Cli) -> Result<()> {
                     laser,
                     generator: lls::fit::bench::GENERATOR,
                 };
-                return bench_fit(&mp, &spec, dir);
+                return bench_fit(&mp, &spec, dir, runs);
             }
             if what != "relight" {
                 bail!("bench: unknown benchmark {what:?}; available: fit, relight");

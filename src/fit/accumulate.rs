@@ -31,7 +31,7 @@
 //! field layout put them 12 KB apart, the same L1 sets). The per-frame update is one fused,
 //! branch-free loop over the block's 64 lanes, compiled for AVX-512 or AVX2 where the processor
 //! has them. Blocks whose windows do not reach a frame are skipped. The running fields (timing,
-//! the two bins' sums) serve only while streaming: [`PassAccumulator::finish`] hands their
+//! the two bins' sums, the largest sample) serve only while streaming: [`PassAccumulator::finish`] hands their
 //! buffer back so the next pass reuses it instead of faulting in fresh pages.
 
 use crate::capture::raw::{Linearizer, RawFrame};
@@ -43,13 +43,15 @@ use rayon::prelude::*;
 /// Pixels per block (one bit each in the kernel's mask of lanes that change bins).
 const L: usize = 64;
 const _: () = assert!(L == 64);
-/// Kept fields: near r g b, m0 r g b, m1 r g b, m2 r g b, max sample in any window.
-const KEEP: usize = 13;
-/// Running fields: t_d, 1/Δ, Δ, the current bin's r g b, the next bin's r g b, current bin.
-const RUN: usize = 10;
+/// Kept fields: near r g b, m0 r g b, m1 r g b, m2 r g b.
+const KEEP: usize = 12;
+/// Running fields: t_d, 1/Δ (0: no surface), Δ, the current bin's r g b, the next bin's r g b,
+/// the current bin, the largest sample in any window.
+const RUN: usize = 11;
 const F_CUR: usize = 3;
 const F_NXT: usize = 6;
 const F_BIN: usize = 9;
+const F_MAX: usize = 10;
 /// Most residual bins a pixel can have.
 pub const MAX_BINS: usize = 64;
 
@@ -116,8 +118,6 @@ pub struct PassAccumulator {
     frame_count: usize,
     /// Blocks per row.
     blocks: usize,
-    /// (t_d, Δ) per pixel, row-major; t_d NaN: the pixel sees no surface.
-    timing: Vec<[f32; 2]>,
     /// Kept fields, `[((row · blocks + block) · KEEP + field) · L + lane]`.
     keep: Vec<f32>,
     /// Running fields, the same way with RUN fields (empty after `finish`).
@@ -194,11 +194,6 @@ impl PassAccumulator {
         let a = near_half_width;
         assert!((1..=MAX_BINS).contains(&bin_count), "1 to {MAX_BINS} residual bins");
         let blocks = w.div_ceil(L);
-        let mut timing = Vec::new();
-        (0..w * h)
-            .into_par_iter()
-            .map(|p| timing_of(p).map_or([f32::NAN, 0.0], |t| [t.t_d, t.delta]))
-            .collect_into_vec(&mut timing);
         // Bins narrower than 2 frames would need a frame's weight spread over more than two.
         let min_delta = 2.0 * bin_count as f32 / (2.0 + a as f32);
         let mut run = filled(RUN * L * blocks * h, 0.0f32, spare);
@@ -210,12 +205,11 @@ impl PassAccumulator {
             .enumerate()
             .for_each(|(j, ((row, bspan), rspan))| {
                 for (c, blk) in row.chunks_exact_mut(RUN * L).enumerate() {
-                    blk[F_BIN * L..].fill(f32::INFINITY);
+                    blk[F_BIN * L..(F_BIN + 1) * L].fill(f32::INFINITY);
                     for l in 0..L.min(w - c * L) {
-                        let [t_d, delta] = timing[j * w + c * L + l];
-                        if t_d.is_nan() {
+                        let Some(Timing { t_d, delta }) = timing_of(j * w + c * L + l) else {
                             continue;
-                        }
+                        };
                         blk[l] = t_d;
                         blk[L + l] = 1.0 / delta;
                         blk[2 * L + l] = delta;
@@ -240,7 +234,6 @@ impl PassAccumulator {
             clip,
             frame_count,
             blocks,
-            timing,
             keep,
             run,
             block_span,
@@ -314,17 +307,15 @@ impl PassAccumulator {
     }
 
     /// Stores the bins still being filled, marks the bins the pass does not cover, sets each
-    /// pixel's [`PixelStatus`] (the timing is freed) and returns the running fields' buffer (for
+    /// pixel's [`PixelStatus`] and returns the running fields' buffer (for
     /// the next pass's [`PassAccumulator::new`]).
     pub fn finish(&mut self) -> Vec<f32> {
         let (w, k, blocks, n) = (self.width(), self.bin_count, self.blocks, self.frame_count);
         let (consts, a) = (self.consts(), self.near_half_width as f64);
-        let timing = &self.timing;
         self.bins
             .par_chunks_mut(3 * k * L * blocks)
             .zip(self.run.par_chunks(RUN * L * blocks))
-            .enumerate()
-            .for_each(|(j, (bins, run))| {
+            .for_each(|(bins, run)| {
                 for i in 0..w {
                     let rb = &run[(i / L) * RUN * L..(i / L + 1) * RUN * L];
                     let l = i % L;
@@ -340,8 +331,10 @@ impl PassAccumulator {
                             store_bin(pb, l, q as usize, backwards, k, sums, consts.ks);
                         }
                     }
-                    let [t_d, delta] = timing[j * w + i];
-                    let t = Timing { t_d, delta };
+                    let t = Timing {
+                        t_d: rb[l],
+                        delta: rb[2 * L + l],
+                    };
                     for b in 0..k {
                         let (t0, t1) = bin_taus(b, a, k);
                         let (lo, hi) = t.frames_of(t0, t1);
@@ -353,27 +346,28 @@ impl PassAccumulator {
                     }
                 }
             });
-        let (a, last) = (a, (n as f64) - 1.0);
-        let keep = &self.keep;
+        let last = (n as f64) - 1.0;
+        let run = &self.run;
         let clip = self.clip;
         let mut status = Vec::new();
         (0..w * self.rect.height as usize)
             .into_par_iter()
             .map(|p| {
-                let [t_d, delta] = timing[p];
-                if t_d.is_nan() {
+                let (j, i) = (p / w, p % w);
+                let rb = &run[(j * blocks + i / L) * RUN * L..][..RUN * L];
+                let l = i % L;
+                if rb[L + l] == 0.0 {
                     return 0;
                 }
+                let (t_d, delta) = (rb[l], rb[2 * L + l]);
                 let (lo, hi) = Timing { t_d, delta }.frames_of(-a, 2.0);
-                let (j, i) = (p / w, p % w);
-                let vmax = keep[((j * blocks + i / L) * KEEP + 12) * L + i % L];
+                let vmax = rb[F_MAX * L + l];
                 ST_SURFACE
                     | if lo < 0.0 || hi > last { ST_OUTSIDE } else { 0 }
                     | if vmax >= clip { ST_CLIPPED } else { 0 }
             })
             .collect_into_vec(&mut status);
         self.status = status;
-        self.timing = Vec::new();
         self.block_span = Vec::new();
         self.row_span = Vec::new();
         std::mem::take(&mut self.run)
@@ -389,13 +383,7 @@ impl PassAccumulator {
         }
     }
 
-    /// Frees the integrals ([`PassAccumulator::sums`] may not be called afterwards); the timing
-    /// and the bins stay.
-    pub fn release_sums(&mut self) {
-        self.keep = Vec::new();
-    }
-
-    /// The integrals of rectangle pixel `p`.
+    /// The integrals of rectangle pixel `p` (after [`PassAccumulator::finish`]).
     pub fn sums(&self, p: usize) -> PixelSums {
         let w = self.width();
         let (j, i) = (p / w, p % w);
@@ -404,7 +392,7 @@ impl PassAccumulator {
         PixelSums {
             near: [at(0), at(1), at(2)],
             m: [0, 1, 2].map(|k| [at(3 + 3 * k), at(4 + 3 * k), at(5 + 3 * k)]),
-            clipped: blk[12 * L + i % L] >= self.clip,
+            clipped: self.status[p] & ST_CLIPPED != 0,
         }
     }
 
@@ -543,8 +531,8 @@ fn kernel_body(
         let top = if r > g { r } else { g };
         let top = if b > top { b } else { top };
         let seen = if wn + ws > 0.0 { top } else { 0.0 };
-        let m = kb[12 * L + i];
-        kb[12 * L + i] = if seen > m { seen } else { m };
+        let m = rb[F_MAX * L + i];
+        rb[F_MAX * L + i] = if seen > m { seen } else { m };
         // The bins, in the direction of travel (q grows with the frame).
         let qf = (tau + k.a) * k.ks;
         let q = if inv < 0.0 { qf } else { k.kk - qf };

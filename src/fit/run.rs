@@ -9,10 +9,11 @@
 //! frames only reads each pixel's short laser window (and skips frames no window needs).
 //!
 //! Memory is bounded by a few hundred bytes per pixel (the accumulators of `accumulate`, the
-//! maps) plus one batch of decoded frames; it does not grow with the number of frames. A tile (`FitSettings::tile`) fits only the pixels of a
-//! rectangle, with every input that depends on other pixels (the laser's displacement and its
-//! normals, the table heights, the calibration strip) computed exactly as for the whole image, so
-//! tiles put together equal the whole fit bit for bit.
+//! maps) plus one batch of decoded frames; it does not grow with the number of frames. A tile
+//! (`FitSettings::tile`) fits only the pixels of a rectangle, with every input that depends on
+//! other pixels (the laser's displacement and its normals, the table heights, the calibration
+//! strip) computed exactly as for the whole image, so tiles put together equal the whole fit bit
+//! for bit.
 
 use super::accumulate::{PassAccumulator, Timing};
 use super::flat::EstimatorSettings;

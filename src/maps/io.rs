@@ -431,8 +431,7 @@ fn write_png_u8(path: &Path, width: usize, height: usize, rgb: &[[u8; 3]]) -> Re
             })
         }
     };
-    let raw: Vec<u8> = rgb.iter().flatten().copied().collect();
-    let png = crate::export::png::encode_u8(path, w as usize, h as usize, 3, &raw)?;
+    let png = crate::export::png::encode_u8(path, w as usize, h as usize, 3, rgb.as_flattened())?;
     crate::atomic::write_file(path, &png)
 }
 
