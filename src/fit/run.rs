@@ -308,13 +308,14 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         .as_ref()
         .map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
     let displacement: Option<Vec<f32>> = displacement_full.as_ref().map(|d| crop(d, &tile, w));
+    let mut seconds_normal_tables = 0.0;
     let normal_tables: Option<Vec<NormalTables>> = if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
         let t = Instant::now();
         let nt: Option<Vec<_>> = pass_ids
             .iter()
             .map(|&pi| NormalTables::render(cam, &capture.rig, &capture.passes[pi], table_height, s.normal_delta_deg))
             .collect();
-        seconds_tables += t.elapsed().as_secs_f64();
+        seconds_normal_tables = t.elapsed().as_secs_f64();
         nt
     } else {
         None
@@ -390,7 +391,9 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         Some(t) => Some(translucency_map(capture, &t.backlit, &t.lightbox, &tile)?),
         None => None,
     };
-    seconds_fit += t3.elapsed().as_secs_f64();
+    // The normal tables count as tables, not estimates.
+    seconds_tables += seconds_normal_tables;
+    seconds_fit += t3.elapsed().as_secs_f64() - seconds_normal_tables;
     trace_time("translucency, end of fit", &t3);
 
     let normals_kind = match (&normal_tables, &laser_normals) {
