@@ -156,6 +156,15 @@ pub struct PixelSums {
     pub clipped: bool,
 }
 
+/// One block's state as the per-frame kernel sees it: kept and running fields, the bins, and
+/// how many of its lanes are pixels.
+struct Block<'a> {
+    kb: &'a mut [f32; KEEP * L],
+    rb: &'a mut [f32; RUN * L],
+    bins: &'a mut [f16],
+    n: usize,
+}
+
 /// Constants of the per-frame kernel.
 #[derive(Clone, Copy)]
 struct Consts {
@@ -289,10 +298,13 @@ impl PassAccumulator {
                     if !reaches((lo, hi)) {
                         continue;
                     }
-                    let kb: &mut [f32; KEEP * L] = (&mut keep[c * KEEP * L..(c + 1) * KEEP * L]).try_into().unwrap();
-                    let rb: &mut [f32; RUN * L] = (&mut run[c * RUN * L..(c + 1) * RUN * L]).try_into().unwrap();
                     let (i0, n) = (c * L, L.min(w - c * L));
-                    let bins = &mut bins[3 * k * L * c..3 * k * L * (c + 1)];
+                    let mut blk = Block {
+                        kb: (&mut keep[c * KEEP * L..(c + 1) * KEEP * L]).try_into().unwrap(),
+                        rb: (&mut run[c * RUN * L..(c + 1) * RUN * L]).try_into().unwrap(),
+                        bins: &mut bins[3 * k * L * c..3 * k * L * (c + 1)],
+                        n,
+                    };
                     for &(f, frame) in frames {
                         if (f as i32) < lo || (f as i32) > hi {
                             continue;
@@ -300,7 +312,7 @@ impl PassAccumulator {
                         let (r, rest) = rgb.split_at_mut(L);
                         let (g, b) = rest.split_at_mut(L);
                         frame.linear_row(lin, y0 + j, x0 + i0, &mut r[..n], &mut g[..n], &mut b[..n]);
-                        kernel(f as f32, kb, rb, &rgb, &consts, bins, n);
+                        kernel(f as f32, &mut blk, &rgb, &consts);
                     }
                 }
             });
@@ -434,74 +446,44 @@ fn store_bin(bins: &mut [f16], l: usize, q: usize, backwards: bool, k: usize, su
 /// has them (the same arithmetic, lane by lane, on wider vectors).
 #[allow(unsafe_code)]
 #[inline(never)]
-fn kernel(
-    x: f32,
-    kb: &mut [f32; KEEP * L],
-    rb: &mut [f32; RUN * L],
-    rgb: &[f32; 3 * L],
-    k: &Consts,
-    bins: &mut [f16],
-    n: usize,
-) {
+fn kernel(x: f32, blk: &mut Block, rgb: &[f32; 3 * L], k: &Consts) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the processor supports AVX-512F (checked just above).
-            unsafe { kernel_avx512(x, kb, rb, rgb, k, bins, n) };
+            unsafe { kernel_avx512(x, blk, rgb, k) };
             return;
         }
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor supports AVX2 (checked just above).
-            unsafe { kernel_avx2(x, kb, rb, rgb, k, bins, n) };
+            unsafe { kernel_avx2(x, blk, rgb, k) };
             return;
         }
     }
-    kernel_body(x, kb, rb, rgb, k, bins, n);
+    kernel_body(x, blk, rgb, k);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[allow(unsafe_code)]
-unsafe fn kernel_avx512(
-    x: f32,
-    kb: &mut [f32; KEEP * L],
-    rb: &mut [f32; RUN * L],
-    rgb: &[f32; 3 * L],
-    k: &Consts,
-    bins: &mut [f16],
-    n: usize,
-) {
-    kernel_body(x, kb, rb, rgb, k, bins, n);
+unsafe fn kernel_avx512(x: f32, blk: &mut Block, rgb: &[f32; 3 * L], k: &Consts) {
+    kernel_body(x, blk, rgb, k);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
-unsafe fn kernel_avx2(
-    x: f32,
-    kb: &mut [f32; KEEP * L],
-    rb: &mut [f32; RUN * L],
-    rgb: &[f32; 3 * L],
-    k: &Consts,
-    bins: &mut [f16],
-    n: usize,
-) {
-    kernel_body(x, kb, rb, rgb, k, bins, n);
+unsafe fn kernel_avx2(x: f32, blk: &mut Block, rgb: &[f32; 3 * L], k: &Consts) {
+    kernel_body(x, blk, rgb, k);
 }
 
 /// One fused loop over the lanes computes the weights and updates the window integrals; the
 /// bins' weights wait in two small arrays while the (rare) lanes whose frames have left a bin
 /// store it and move on; then the bins' running sums are updated.
 #[inline(always)]
-fn kernel_body(
-    x: f32,
-    kb: &mut [f32; KEEP * L],
-    rb: &mut [f32; RUN * L],
-    rgb: &[f32; 3 * L],
-    k: &Consts,
-    bins: &mut [f16],
-    n: usize,
-) {
+fn kernel_body(x: f32, blk: &mut Block, rgb: &[f32; 3 * L], k: &Consts) {
+    let Block { kb, rb, bins, n } = blk;
+    let n = *n;
     let mut wc = [0f32; L];
     let mut wx = [0f32; L];
     let mut b0s = [0f32; L];

@@ -390,8 +390,13 @@ fn write_gray_exr(path: &Path, width: usize, height: usize, values: &[f32]) -> R
 }
 
 /// RLE: the deflate of SMALL_LOSSLESS costs seconds on a full-resolution fit for ~2× on disk.
+/// Blocks in increasing order: the blocks are compressed in parallel, and without an order the
+/// file's bytes would differ from run to run (the pixels would not).
 fn exr_encoding() -> exr::prelude::Encoding {
-    exr::prelude::Encoding::FAST_LOSSLESS
+    exr::prelude::Encoding {
+        line_order: exr::prelude::LineOrder::Increasing,
+        ..exr::prelude::Encoding::FAST_LOSSLESS
+    }
 }
 
 fn check_len(path: &Path, width: usize, height: usize, len: usize) -> Result<()> {
