@@ -31,8 +31,9 @@
 //! field layout put them 12 KB apart, the same L1 sets). The per-frame update is one fused,
 //! branch-free loop over the block's 64 lanes, compiled for AVX-512 or AVX2 where the processor
 //! has them. Blocks whose windows do not reach a frame are skipped. The running fields (timing,
-//! the two bins' sums, the largest sample) serve only while streaming: [`PassAccumulator::finish`] hands their
-//! buffer back so the next pass reuses it instead of faulting in fresh pages.
+//! the two bins' sums, the largest sample) serve only while streaming: after
+//! [`PassAccumulator::finish`] a pixel keeps three status bits, and the buffer goes back to the
+//! caller so that the next pass reuses it instead of faulting in fresh pages.
 
 use crate::capture::raw::{Linearizer, RawFrame};
 use crate::capture::PixelRect;
