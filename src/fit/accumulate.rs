@@ -154,7 +154,6 @@ const ST_CLIPPED: u8 = 4;
 pub struct PixelSums {
     pub near: [f64; 3],
     pub m: [[f64; 3]; 3],
-    pub clipped: bool,
 }
 
 /// One block's state as the per-frame kernel sees it: kept and running fields, the bins, and
@@ -268,14 +267,6 @@ impl PassAccumulator {
         }
     }
 
-    /// Pixels in the rectangle.
-    pub fn len(&self) -> usize {
-        self.rect.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.rect.is_empty()
-    }
-
     /// Adds frames (index, frame), in ascending order, in parallel over rows.
     pub fn add_frames(&mut self, frames: &[(usize, &RawFrame)], lin: &Linearizer) {
         let w = self.width();
@@ -323,20 +314,41 @@ impl PassAccumulator {
     /// pixel's [`PixelStatus`] and returns the running fields' buffer (for
     /// the next pass's [`PassAccumulator::new`]).
     pub fn finish(&mut self) -> Vec<f32> {
-        let (w, k, blocks, n) = (self.width(), self.bin_count, self.blocks, self.frame_count);
-        let (consts, a) = (self.consts(), self.near_half_width as f64);
+        let (w, h, k, blocks, n) = (
+            self.width(),
+            self.rect.height as usize,
+            self.bin_count,
+            self.blocks,
+            self.frame_count,
+        );
+        let (consts, a, clip, last) = (self.consts(), self.near_half_width as f64, self.clip, (n as f64) - 1.0);
+        let mut status = vec![0u8; w * h];
+        // One walk over the pixels, row by row: the bins still being filled, the bins the pass
+        // does not cover, the status.
         self.bins
             .par_chunks_mut(3 * k * L * blocks)
             .zip(self.run.par_chunks(RUN * L * blocks))
-            .for_each(|(bins, run)| {
-                for i in 0..w {
+            .zip(status.par_chunks_mut(w))
+            .for_each(|((bins, run), status)| {
+                for (i, st) in status.iter_mut().enumerate() {
                     let rb = &run[(i / L) * RUN * L..(i / L + 1) * RUN * L];
                     let l = i % L;
-                    let pb = &mut bins[3 * k * L * (i / L)..3 * k * L * (i / L + 1)];
+                    if rb[L + l] == 0.0 {
+                        continue; // no surface: status 0, bins NaN
+                    }
+                    let t = Timing {
+                        t_d: rb[l],
+                        delta: rb[2 * L + l],
+                    };
+                    let (lo, hi) = t.frames_of(-a, 2.0);
+                    *st = ST_SURFACE
+                        | if lo < 0.0 || hi > last { ST_OUTSIDE } else { 0 }
+                        | if rb[F_MAX * L + l] >= clip { ST_CLIPPED } else { 0 };
                     let cb = rb[F_BIN * L + l];
                     if !cb.is_finite() {
-                        continue;
+                        continue; // bins narrower than 2 frames: none
                     }
+                    let pb = &mut bins[3 * k * L * (i / L)..3 * k * L * (i / L + 1)];
                     let backwards = rb[L + l] >= 0.0;
                     for (q, field) in [(cb, F_CUR), (cb + 1.0, F_NXT)] {
                         if q >= 0.0 && q < consts.kk {
@@ -344,14 +356,10 @@ impl PassAccumulator {
                             store_bin(pb, l, q as usize, backwards, k, sums, consts.ks);
                         }
                     }
-                    let t = Timing {
-                        t_d: rb[l],
-                        delta: rb[2 * L + l],
-                    };
                     for b in 0..k {
                         let (t0, t1) = bin_taus(b, a, k);
                         let (lo, hi) = t.frames_of(t0, t1);
-                        if lo < 0.0 || hi > (n - 1) as f64 {
+                        if lo < 0.0 || hi > last {
                             for c in 0..3 {
                                 pb[(3 * b + c) * L + l] = f16::NAN;
                             }
@@ -359,27 +367,6 @@ impl PassAccumulator {
                     }
                 }
             });
-        let last = (n as f64) - 1.0;
-        let run = &self.run;
-        let clip = self.clip;
-        let mut status = Vec::new();
-        (0..w * self.rect.height as usize)
-            .into_par_iter()
-            .map(|p| {
-                let (j, i) = (p / w, p % w);
-                let rb = &run[(j * blocks + i / L) * RUN * L..][..RUN * L];
-                let l = i % L;
-                if rb[L + l] == 0.0 {
-                    return 0;
-                }
-                let (t_d, delta) = (rb[l], rb[2 * L + l]);
-                let (lo, hi) = Timing { t_d, delta }.frames_of(-a, 2.0);
-                let vmax = rb[F_MAX * L + l];
-                ST_SURFACE
-                    | if lo < 0.0 || hi > last { ST_OUTSIDE } else { 0 }
-                    | if vmax >= clip { ST_CLIPPED } else { 0 }
-            })
-            .collect_into_vec(&mut status);
         self.status = status;
         self.block_span = Vec::new();
         self.row_span = Vec::new();
@@ -405,7 +392,6 @@ impl PassAccumulator {
         PixelSums {
             near: [at(0), at(1), at(2)],
             m: [0, 1, 2].map(|k| [at(3 + 3 * k), at(4 + 3 * k), at(5 + 3 * k)]),
-            clipped: self.status[p] & ST_CLIPPED != 0,
         }
     }
 
@@ -639,7 +625,7 @@ mod tests {
                     (s.m[2][2] - 8.0).abs() < 2e-3 && (s.near[0] - 0.3).abs() < 1e-5,
                     "{s:?}"
                 );
-                assert!(!s.clipped);
+                assert!(!acc.status(p).clipped);
                 let bins = acc.binned(p);
                 assert!(
                     bins.iter().all(|b| b.is_some_and(|v| (v[1] - 2.0).abs() < 2e-3)),
@@ -708,7 +694,7 @@ mod tests {
         });
         let mut acc = PassAccumulator::new(rect(2, 1), &|_| Some(t), 0.15, 8, 1.0, 100, Vec::new());
         run_all(&mut acc, &frames, 100);
-        assert!(acc.sums(0).clipped);
-        assert!(!acc.sums(1).clipped);
+        assert!(acc.status(0).clipped);
+        assert!(!acc.status(1).clipped);
     }
 }

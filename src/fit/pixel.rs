@@ -53,6 +53,7 @@ pub struct PixelResult {
 #[derive(Default)]
 pub struct Scratch<'a> {
     tables: Vec<PixelTable<'a>>,
+    observations: Vec<Observation>,
     fits: Vec<StoredFit>,
 }
 
@@ -110,20 +111,29 @@ impl<'a> PixelContext<'a> {
 
     /// The maps' values at tile pixel `p`, image point (u, v) on a surface at height `y_mm`.
     pub fn pixel(&self, p: usize, u: f64, v: f64, y_mm: f64, scratch: &mut Scratch<'a>) -> PixelResult {
-        let Scratch { tables, fits } = scratch;
+        let Scratch {
+            tables,
+            observations,
+            fits,
+        } = scratch;
         tables.clear();
+        observations.clear();
         fits.clear();
         // §6.2–6.3: each pass on its own.
         for pd in &self.passes {
             let pt = pd.tables.pixel(u, v, y_mm);
             let st = pd.acc.status(p);
+            // Read once: the refit fits the same observation.
+            let obs = if st.surface {
+                observation(&pd.acc.sums(p), &pd.scale)
+            } else {
+                Observation {
+                    near: [0.0; 3],
+                    m: [[0.0; 3]; 3],
+                }
+            };
             let fit = if st.surface {
-                let mut f = fit_pixel(
-                    &observation(&pd.acc.sums(p), &pd.scale),
-                    &pt,
-                    self.alphas,
-                    &self.estimator,
-                );
+                let mut f = fit_pixel(&obs, &pt, self.alphas, &self.estimator);
                 if st.clipped {
                     f.flags |= mask::CLIPPED;
                 }
@@ -140,6 +150,7 @@ impl<'a> PixelContext<'a> {
                 }
             };
             tables.push(pt);
+            observations.push(obs);
             fits.push(fit);
         }
         let mut m = combine(fits);
@@ -150,15 +161,14 @@ impl<'a> PixelContext<'a> {
             let mut n = n0;
             for _ in 0..self.refit_iterations {
                 let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-                for ((pd, pt), fit) in self.passes.iter().zip(tables.iter()).zip(fits.iter_mut()) {
+                for ((obs, pt), fit) in observations.iter().zip(tables.iter()).zip(fits.iter_mut()) {
                     if fit.flags & mask::NO_SURFACE != 0 {
                         continue;
                     }
                     let d = pt.diffuse_for_normal(&nv);
                     let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
                     let start = Some((fit.rho_s.map(|v| v as f64), fit.alpha_index as f64));
-                    let obs = observation(&pd.acc.sums(p), &pd.scale);
-                    let mut new: StoredFit = fit_pixel_from(&obs, pt, &d, self.alphas, &self.estimator, start).into();
+                    let mut new: StoredFit = fit_pixel_from(obs, pt, &d, self.alphas, &self.estimator, start).into();
                     new.flags |= keep;
                     *fit = new;
                 }
