@@ -12,6 +12,23 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).map_err(|e| LlsError::io(path, e))
 }
 
+/// Writes `path` atomically through `write`, which streams into a buffered temporary sibling
+/// (for large outputs: no in-memory copy of the whole file). The temporary file is removed when
+/// `write` fails.
+pub fn write_with(path: &Path, write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<()>) -> Result<()> {
+    use std::io::Write;
+    let tmp = temp_sibling(path);
+    let file = std::fs::File::create(&tmp).map_err(|e| LlsError::io(&tmp, e))?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+    let done = write(&mut w).and_then(|()| w.flush().map_err(|e| LlsError::io(&tmp, e)));
+    drop(w);
+    if let Err(e) = done {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, path).map_err(|e| LlsError::io(path, e))
+}
+
 /// A temporary path beside `path` (same folder, so the rename is atomic).
 pub fn temp_sibling(path: &Path) -> PathBuf {
     let name = path

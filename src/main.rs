@@ -414,7 +414,7 @@ fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<
     );
     let capture = Capture::load(&dir)?;
     let threads = rayon::current_num_threads();
-    let (decode_s, frames, mp_total) = lls::fit::bench::decode_floor(&capture, lls::fit::FitSettings::default().batch)?;
+    let (decode_s, frames, mp_total) = lls::fit::bench::decode_floor(&capture)?;
     println!(
         "decode only: {frames} frames in {decode_s:.2} s ({:.1} frames/s, {:.0} MP/s, {threads} threads)",
         frames as f64 / decode_s,

@@ -33,6 +33,19 @@ pub fn to_u16(v: f32) -> u16 {
 }
 
 fn encode(what: &Path, width: usize, height: usize, raw: &[u8], ty: image::ExtendedColorType) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    encode_into(&mut bytes, what, width, height, raw, ty)?;
+    Ok(bytes)
+}
+
+fn encode_into(
+    out: &mut impl std::io::Write,
+    what: &Path,
+    width: usize,
+    height: usize,
+    raw: &[u8],
+    ty: image::ExtendedColorType,
+) -> Result<()> {
     let err = |problem: String| LlsError::Image {
         file: what.to_path_buf(),
         problem,
@@ -41,24 +54,36 @@ fn encode(what: &Path, width: usize, height: usize, raw: &[u8], ty: image::Exten
         (Ok(w), Ok(h)) => (w, h),
         _ => return Err(err("image too large".into())),
     };
-    let mut bytes = Vec::new();
     // Fast deflate: maps previews of a full-resolution fit are tens of megapixels, and the
     // default level costs seconds each for a few percent of size.
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-    PngEncoder::new_with_quality(&mut bytes, CompressionType::Fast, FilterType::Adaptive)
+    PngEncoder::new_with_quality(out, CompressionType::Fast, FilterType::Adaptive)
         .write_image(raw, w, h, ty)
-        .map_err(|e| err(format!("cannot encode PNG: {e}")))?;
-    Ok(bytes)
+        .map_err(|e| err(format!("cannot encode PNG: {e}")))
 }
 
 /// 8-bit PNG with `channels` (1, 3 or 4) interleaved code values. `what` names it in errors.
 pub fn encode_u8(what: &Path, width: usize, height: usize, channels: usize, data: &[u8]) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    encode_u8_into(&mut bytes, what, width, height, channels, data)?;
+    Ok(bytes)
+}
+
+/// [`encode_u8`] streamed into `out`.
+pub fn encode_u8_into(
+    out: &mut impl std::io::Write,
+    what: &Path,
+    width: usize,
+    height: usize,
+    channels: usize,
+    data: &[u8],
+) -> Result<()> {
     let ty = match channels {
         1 => image::ExtendedColorType::L8,
         3 => image::ExtendedColorType::Rgb8,
         _ => image::ExtendedColorType::Rgba8,
     };
-    encode(what, width, height, data, ty)
+    encode_into(out, what, width, height, data, ty)
 }
 
 /// 16-bit PNG with `channels` (1 or 3) interleaved code values.

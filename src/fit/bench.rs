@@ -4,7 +4,8 @@
 //! A synthetic JPEG capture of the requested size is generated once (the virtual apparatus's
 //! fast path, see `simulate::fast`) into a folder outside the repository and reused by later
 //! runs with the same shape. Then, on the same machine and thread pool: the decode-only time of
-//! every frame of every pass (the same decoder and buffer reuse the fit uses: the floor), and the
+//! every frame of every pass (the same decoder and buffer reuse the fit uses, every thread taking
+//! the next frame as soon as it is free: the floor), and the
 //! fit itself as a child process (`lls fit`), whose report gives the time per stage and the
 //! process's own peak resident memory.
 
@@ -112,32 +113,25 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
     Ok(true)
 }
 
-/// Decode-only time of every frame of every pass, in batches of `batch` decoded in parallel
-/// into reused buffers, as the fit decodes them. Returns (seconds, frames, megapixels).
-pub fn decode_floor(capture: &Capture, batch: usize) -> Result<(f64, usize, f64)> {
+/// Decode-only time of every frame of every pass with no barrier between batches: each thread
+/// takes the next frame as soon as it is done with one, into its own reused buffer (the
+/// fastest this decoder reads the capture on these threads). Returns (seconds, frames, megapixels).
+pub fn decode_floor(capture: &Capture) -> Result<(f64, usize, f64)> {
     let t = Instant::now();
     let mut frames = 0;
     let mut mp = 0.0;
-    let batch = batch.max(1);
-    let mut bufs: Vec<RawFrame> = (0..batch).map(|_| RawFrame::default()).collect();
     for pass in &capture.passes {
-        for start in (0..pass.frame_count()).step_by(batch) {
-            if crate::interrupted() {
-                return Err(LlsError::Interrupted);
-            }
-            let end = (start + batch).min(pass.frame_count());
-            bufs[..end - start]
-                .par_iter_mut()
-                .enumerate()
-                .try_for_each(|(o, buf)| -> Result<()> {
-                    *buf = read_raw(&pass.frames[start + o], &capture.response, std::mem::take(buf))?;
-                    Ok(())
-                })?;
-            for b in &bufs[..end - start] {
-                frames += 1;
-                mp += (b.width * b.height) as f64 / 1e6;
-            }
-        }
+        let px: Vec<usize> = pass
+            .frames
+            .par_iter()
+            .with_max_len(1)
+            .map_init(RawFrame::default, |buf, path| -> Result<usize> {
+                *buf = read_raw(path, &capture.response, std::mem::take(buf))?;
+                Ok(buf.width * buf.height)
+            })
+            .collect::<Result<_>>()?;
+        frames += px.len();
+        mp += px.iter().sum::<usize>() as f64 / 1e6;
     }
     Ok((t.elapsed().as_secs_f64(), frames, mp))
 }

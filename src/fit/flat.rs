@@ -83,89 +83,126 @@ pub fn fit_pixel(obs: &Observation, table: &PixelTable, alphas: &[f64], s: &Esti
     fit_pixel_from(obs, table, &table.diffuse, alphas, s, None)
 }
 
+/// The next α index of the iteration x → g(x) from its last two steps: the secant root of
+/// g(x) − x (the plain step converges only linearly, with a ratio of 0.1–0.3), kept within three
+/// plain steps of the last one; the plain step g when there is no earlier one.
+fn secant(previous: Option<(f64, f64)>, x: f64, g: f64) -> f64 {
+    let Some((xp, gp)) = previous else { return g };
+    let (h, hp) = (g - x, gp - xp);
+    let den = h - hp;
+    if den == 0.0 {
+        return g;
+    }
+    let root = x - h * (x - xp) / den;
+    let reach = 3.0 * h.abs();
+    if root.is_finite() {
+        root.clamp(x.min(g) - reach, x.max(g) + reach)
+    } else {
+        g
+    }
+}
+
 /// Fits one pixel with the given diffuse lobe (the refit of §7.3 passes D′ for the pixel's
-/// normal), starting the fixed-point iteration from an earlier estimate's specular lobe when
-/// given (the refit starts from the first fit: same answer, fewer iterations).
+/// normal), starting the fixed-point iteration from an earlier estimate's α index when given
+/// (the refit starts from the first fit: same answer, fewer iterations).
+///
+/// The fixed point of steps 1–3 is solved with its linear part eliminated: for a given α the
+/// two conditions ρ_d = (near − ρ_s ∫_near S_α) / ∫_near D and ρ_s = (m0 − ρ_d ∫_0^2 D) /
+/// ∫_0^2 S_α are a 2 × 2 linear system per channel, solved in closed form, so only α is
+/// iterated (through σ of the diffuse-subtracted moments). Alternating the two conditions
+/// instead converges geometrically with the ratio of the lobes' overlaps, which for rough
+/// lobes took more than the iteration budget.
 pub fn fit_pixel_from(
     obs: &Observation,
     table: &PixelTable,
     diffuse: &crate::tables::table::DiffuseStats,
     alphas: &[f64],
     s: &EstimatorSettings,
-    start: Option<([f64; 3], f64)>,
+    start_alpha_index: Option<f64>,
 ) -> PixelFit {
     let d = diffuse;
     let mut fit = PixelFit {
         alpha_index: f64::NAN,
         ..Default::default()
     };
-    let mut spec_near = [0.0; 3]; // ρ_s,c ∫_near S_α
-    if let Some((rho_s, idx)) = start {
-        if idx.is_finite() {
-            let near = table.stats_at(idx).near;
-            for c in 0..3 {
-                spec_near[c] = rho_s[c] * near;
-            }
-            fit.alpha_index = idx;
-        }
-    }
-    for it in 0..s.iterations.max(1) {
-        let before = (fit.rho_d, fit.rho_s, fit.alpha_index);
-        for c in 0..3 {
-            fit.rho_d[c] = (obs.near[c] - spec_near[c]) / d.near;
-        }
-        // Moments of the diffuse-subtracted trace, channels added.
-        let mut m = [0.0; 3];
-        let mut m0c = [0.0; 3];
-        for c in 0..3 {
-            for k in 0..3 {
-                let v = obs.m[k][c] - fit.rho_d[c] * d.m[k];
-                m[k] += v;
-                if k == 0 {
-                    m0c[c] = v;
-                }
-            }
-        }
-        let total = m[0];
-        fit.mu = if total > 0.0 { m[1] / total } else { f64::NAN };
-        let sigma = if total > 0.0 {
-            let mu = m[1] / total;
-            (m[2] / total - mu * mu).max(0.0).sqrt()
-        } else {
-            f64::NAN
-        };
-        let idx = if total > 0.0 {
-            table.alpha_index_near(sigma, fit.alpha_index)
-        } else {
-            None
-        };
+    // The α index being tried; None: no lobe (ρ_d from the near window alone).
+    let mut idx = start_alpha_index.filter(|i| i.is_finite());
+    let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(1.0);
+    let last_index = (alphas.len() - 1) as f64;
+    // The previous α step (index tried, index it led to), for the secant.
+    let mut previous: Option<(f64, f64)> = None;
+    for _ in 0..s.iterations.max(1) {
         match idx {
-            Some(idx) => {
-                let st = table.stats_at(idx);
-                fit.alpha_index = idx;
-                fit.alpha = alpha_at(alphas, idx);
+            Some(i) => {
+                let st = table.stats_at(i);
+                let det = d.near * st.sum - d.m[0] * st.near;
                 for c in 0..3 {
-                    fit.rho_s[c] = (m0c[c] / st.sum).max(0.0);
-                    spec_near[c] = fit.rho_s[c] * st.near;
+                    let rho_s = if det > 0.0 {
+                        (d.near * obs.m[0][c] - d.m[0] * obs.near[c]) / det
+                    } else {
+                        // Degenerate lobes (the specular as concentrated near t_d as the
+                        // diffuse is in t_m ± Δ): the specular window alone decides.
+                        (obs.m[0][c] - obs.near[c] / d.near * d.m[0]) / st.sum
+                    };
+                    if rho_s > 0.0 {
+                        fit.rho_s[c] = rho_s;
+                        fit.rho_d[c] = (obs.near[c] - rho_s * st.near) / d.near;
+                    } else {
+                        fit.rho_s[c] = 0.0;
+                        fit.rho_d[c] = obs.near[c] / d.near;
+                    }
                 }
+                fit.alpha_index = i;
+                fit.alpha = alpha_at(alphas, i);
                 fit.flags &= !mask::NO_SPECULAR;
             }
             None => {
+                for c in 0..3 {
+                    fit.rho_d[c] = obs.near[c] / d.near;
+                }
                 fit.rho_s = [0.0; 3];
-                spec_near = [0.0; 3];
                 fit.alpha = 0.0;
                 fit.alpha_index = f64::NAN;
                 fit.flags |= mask::NO_SPECULAR;
             }
         }
+        // Moments of the diffuse-subtracted trace, channels added (eq. 2–3).
+        let mut m = [0.0; 3];
+        for c in 0..3 {
+            for k in 0..3 {
+                m[k] += obs.m[k][c] - fit.rho_d[c] * d.m[k];
+            }
+        }
+        let total = m[0];
+        let next = if total > 0.0 {
+            let mu = m[1] / total;
+            fit.mu = mu;
+            let sigma = (m[2] / total - mu * mu).max(0.0).sqrt();
+            table.alpha_index_near(sigma, idx.unwrap_or(f64::NAN))
+        } else {
+            fit.mu = f64::NAN;
+            None
+        };
         // Settled: another step would change nothing that the maps can show.
-        let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(1.0) || (a.is_nan() && b.is_nan());
-        if it > 0
-            && (0..3).all(|c| same(before.0[c], fit.rho_d[c]) && same(before.1[c], fit.rho_s[c]))
-            && same(before.2, fit.alpha_index)
-        {
+        let settled = match (idx, next) {
+            (Some(a), Some(b)) => same(a, b),
+            (None, None) => true,
+            _ => false,
+        };
+        if settled {
             break;
         }
+        idx = match (idx, next) {
+            (Some(x), Some(g)) => {
+                let step = secant(previous, x, g).clamp(0.0, last_index);
+                previous = Some((x, g));
+                Some(step)
+            }
+            _ => {
+                previous = None;
+                next
+            }
+        };
     }
     if fit.rho_s.iter().sum::<f64>() < s.min_rho_s {
         // Too little specular energy to trust σ: report a diffuse-only pixel.
@@ -181,4 +218,106 @@ pub fn fit_pixel_from(
         fit.flags |= mask::NO_SIGNAL;
     }
     fit
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::{Camera, Intrinsics, LightRig, Pass};
+    use crate::tables::{table::LobeStats, TableSet, TableSettings};
+    use crate::Vec3;
+
+    fn tables() -> TableSet {
+        let k = Intrinsics {
+            width: 64,
+            height: 48,
+            focal_px: 400.0,
+            principal_point_px: [32.0, 24.0],
+        };
+        let cam = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
+        let pass = Pass {
+            name: "p".into(),
+            beta_rad: 0.0,
+            frames: vec![],
+            light_xz_mm: (0..600).map(|i| [0.0, -300.0 + i as f64]).collect(),
+        };
+        let s = TableSettings {
+            grid: (2, 2),
+            ..TableSettings::default()
+        };
+        TableSet::render(&cam, &LightRig::default(), &pass, &[0.0], &s).unwrap()
+    }
+
+    /// The observation the model predicts for ρ_d, ρ_s and α index `idx` (moments from the
+    /// lobe's sum, mean and deviation).
+    fn predicted(
+        d: &crate::tables::table::DiffuseStats,
+        st: &LobeStats,
+        rho_d: [f64; 3],
+        rho_s: [f64; 3],
+    ) -> Observation {
+        let sm = [st.sum, st.sum * st.mu, st.sum * (st.sigma * st.sigma + st.mu * st.mu)];
+        Observation {
+            near: [0, 1, 2].map(|c| rho_d[c] * d.near + rho_s[c] * st.near),
+            m: [0, 1, 2].map(|k| [0, 1, 2].map(|c| rho_d[c] * d.m[k] + rho_s[c] * sm[k])),
+        }
+    }
+
+    #[test]
+    fn the_fixed_point_recovers_the_model_from_smooth_to_rough_lobes() {
+        // An observation made from the model itself is fitted back exactly, within the default
+        // iteration budget, for sharp and for rough lobes (where the lobes overlap most and
+        // alternating the two linear conditions converged slowly).
+        let set = tables();
+        let alphas = &set.settings.alphas;
+        let pt = set.pixel(32.0, 24.0, 0.0);
+        let s = EstimatorSettings::default();
+        for idx in [4.3, 20.5, 47.25, 80.6, 95.1] {
+            let st = pt.stats_at(idx);
+            let (rho_d, rho_s) = ([0.5, 0.3, 0.1], [0.08, 0.05, 0.04]);
+            let fit = fit_pixel(&predicted(&pt.diffuse, &st, rho_d, rho_s), &pt, alphas, &s);
+            assert_eq!(fit.flags & mask::NO_SPECULAR, 0, "α index {idx}: a lobe");
+            assert!(
+                (fit.alpha_index - idx).abs() < 1e-6,
+                "α index {} vs {idx}",
+                fit.alpha_index
+            );
+            for c in 0..3 {
+                assert!(
+                    (fit.rho_d[c] - rho_d[c]).abs() < 1e-7 * rho_d[c],
+                    "ρ_d {:?} vs {rho_d:?}",
+                    fit.rho_d
+                );
+                assert!(
+                    (fit.rho_s[c] - rho_s[c]).abs() < 1e-6 * rho_s[c],
+                    "ρ_s {:?} vs {rho_s:?}",
+                    fit.rho_s
+                );
+            }
+            // Starting from a nearby index (the refit) gives the same answer.
+            let again = fit_pixel_from(
+                &predicted(&pt.diffuse, &st, rho_d, rho_s),
+                &pt,
+                &pt.diffuse,
+                alphas,
+                &s,
+                Some(idx + 0.7),
+            );
+            assert!((again.alpha_index - idx).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn a_trace_without_a_lobe_is_diffuse_only() {
+        let set = tables();
+        let pt = set.pixel(20.0, 30.0, 0.0);
+        let st = pt.stats_at(10.0);
+        let obs = predicted(&pt.diffuse, &st, [0.4, 0.2, 0.3], [0.0; 3]);
+        let fit = fit_pixel(&obs, &pt, &set.settings.alphas, &EstimatorSettings::default());
+        assert_ne!(fit.flags & mask::NO_SPECULAR, 0);
+        assert_eq!(fit.rho_s, [0.0; 3]);
+        for (c, want) in [0.4, 0.2, 0.3].into_iter().enumerate() {
+            assert!((fit.rho_d[c] - want).abs() < 1e-9);
+        }
+    }
 }

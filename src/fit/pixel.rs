@@ -167,7 +167,7 @@ impl<'a> PixelContext<'a> {
                     }
                     let d = pt.diffuse_for_normal(&nv);
                     let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
-                    let start = Some((fit.rho_s.map(|v| v as f64), fit.alpha_index as f64));
+                    let start = Some(fit.alpha_index as f64);
                     let mut new: StoredFit = fit_pixel_from(obs, pt, &d, self.alphas, &self.estimator, start).into();
                     new.flags |= keep;
                     *fit = new;

@@ -370,10 +370,8 @@ pub fn write_rgb_exr(path: &Path, width: usize, height: usize, rgb: &[[f32; 3]])
         let v = rgb[p.y() * width + p.x()];
         (v[0], v[1], v[2])
     });
-    let mut bytes = std::io::Cursor::new(Vec::new());
     let image = Image::from_encoded_channels((width, height), exr_encoding(), channels);
-    image.write().to_buffered(&mut bytes).map_err(|e| exr_error(path, e))?;
-    crate::atomic::write_file(path, &bytes.into_inner())
+    crate::atomic::write_with(path, |w| image.write().to_buffered(w).map_err(|e| exr_error(path, e)))
 }
 
 /// Writes a single-channel float image (channel Y) as OpenEXR, atomically.
@@ -383,10 +381,8 @@ fn write_gray_exr(path: &Path, width: usize, height: usize, values: &[f32]) -> R
     let channels = SpecificChannels::build()
         .with_channel("Y")
         .with_pixel_fn(|p: Vec2<usize>| (values[p.y() * width + p.x()],));
-    let mut bytes = std::io::Cursor::new(Vec::new());
     let image = Image::from_encoded_channels((width, height), exr_encoding(), channels);
-    image.write().to_buffered(&mut bytes).map_err(|e| exr_error(path, e))?;
-    crate::atomic::write_file(path, &bytes.into_inner())
+    crate::atomic::write_with(path, |w| image.write().to_buffered(w).map_err(|e| exr_error(path, e)))
 }
 
 /// RLE: the deflate of SMALL_LOSSLESS costs seconds on a full-resolution fit for ~2× on disk.
@@ -436,8 +432,9 @@ fn write_png_u8(path: &Path, width: usize, height: usize, rgb: &[[u8; 3]]) -> Re
             })
         }
     };
-    let png = crate::export::png::encode_u8(path, w as usize, h as usize, 3, rgb.as_flattened())?;
-    crate::atomic::write_file(path, &png)
+    crate::atomic::write_with(path, |out| {
+        crate::export::png::encode_u8_into(out, path, w as usize, h as usize, 3, rgb.as_flattened())
+    })
 }
 
 /// Reads a maps folder written by [`write_maps`].
