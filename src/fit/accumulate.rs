@@ -28,9 +28,11 @@
 //! row is cut into blocks of 64 pixels, and each block holds its fields one after another
 //! (field-major, 64 lanes each), so one block's state is a contiguous 5–6 KB that stays in L1
 //! while a batch of frames passes over it, and no two fields alias in the cache (a row-wide
-//! field layout put them 12 KB apart, the same L1 sets). The per-frame update is one fused,
-//! branch-free loop over the block's 64 lanes, compiled for AVX-512 or AVX2 where the processor
-//! has them. Blocks whose windows do not reach a frame are skipped. The running fields (timing,
+//! field layout put them 12 KB apart, the same L1 sets). The update is branch-free and compiled
+//! for AVX-512 or AVX2 where the processor has them: the window integrals of up to 8 frames are
+//! summed in registers, 16 lanes at a time, before the block's fields are written once; the bins
+//! go frame by frame, and lanes that leave the same bin in the same frame store it as one vector
+//! row. Blocks whose windows do not reach a frame are skipped. The running fields (timing,
 //! the two bins' sums, the largest sample) serve only while streaming: after
 //! [`PassAccumulator::finish`] a pixel keeps three status bits, and the buffer goes back to the
 //! caller so that the next pass reuses it instead of faulting in fresh pages.
@@ -39,11 +41,16 @@ use crate::capture::raw::{Linearizer, RawFrame};
 use crate::capture::PixelRect;
 use crate::registration::PixelGeometry;
 use half::f16;
+use half::slice::HalfFloatSliceExt;
 use rayon::prelude::*;
 
 /// Pixels per block (one bit each in the kernel's mask of lanes that change bins).
 const L: usize = 64;
 const _: () = assert!(L == 64);
+/// Frames handed to the kernel at once: their window integrals are summed in registers.
+const G: usize = 8;
+/// Lanes the kernel's window integrals work on at a time (one AVX-512 vector).
+const V: usize = 16;
 /// Kept fields: near r g b, m0 r g b, m1 r g b, m2 r g b.
 const KEEP: usize = 12;
 /// Running fields: t_d, 1/Δ (0: no surface), Δ, the current bin's r g b, the next bin's r g b,
@@ -165,6 +172,17 @@ struct Block<'a> {
     n: usize,
 }
 
+/// The frames of a batch and where one block lies in them.
+struct BlockRow<'a> {
+    frames: &'a [(usize, &'a RawFrame)],
+    lin: &'a Linearizer,
+    /// Image row and first column of the block.
+    y: usize,
+    x0: usize,
+    /// The block's frame span: frames outside it touch none of its windows.
+    span: (i32, i32),
+}
+
 /// Constants of the per-frame kernel.
 #[derive(Clone, Copy)]
 struct Consts {
@@ -283,8 +301,6 @@ impl PassAccumulator {
                 if !reaches(row_span[j]) {
                     return;
                 }
-                // One frame's samples of one block, linearised; lanes past the row's end stay 0.
-                let mut rgb = [0f32; 3 * L];
                 for c in 0..blocks {
                     let (lo, hi) = block_span[j * blocks + c];
                     if !reaches((lo, hi)) {
@@ -297,15 +313,14 @@ impl PassAccumulator {
                         bins: &mut bins[3 * k * L * c..3 * k * L * (c + 1)],
                         n,
                     };
-                    for &(f, frame) in frames {
-                        if (f as i32) < lo || (f as i32) > hi {
-                            continue;
-                        }
-                        let (r, rest) = rgb.split_at_mut(L);
-                        let (g, b) = rest.split_at_mut(L);
-                        frame.linear_row(lin, y0 + j, x0 + i0, &mut r[..n], &mut g[..n], &mut b[..n]);
-                        kernel(f as f32, &mut blk, &rgb, &consts);
-                    }
+                    let row = BlockRow {
+                        frames,
+                        lin,
+                        y: y0 + j,
+                        x0: x0 + i0,
+                        span: (lo, hi),
+                    };
+                    kernel(&row, &mut blk, &consts);
                 }
             });
     }
@@ -418,6 +433,68 @@ impl PassAccumulator {
     }
 }
 
+/// Lanes `v + i` for the set bits i of `m` leave their current bin: its mean is stored and the
+/// next bin's sums become the current ones. The common case — every such lane leaves the same
+/// bin by one step, in the same direction — is done for the V lanes at once (a converted,
+/// selected row of each channel); the others lane by lane.
+#[inline(always)]
+fn move_on(v: usize, m: u64, b0s: &[f32; L], rb: &mut [f32; RUN * L], bins: &mut [f16], k: &Consts) {
+    let kn = k.kk as usize;
+    let lanes = || (0..V).filter(move |i| (m >> i) & 1 == 1);
+    let first = lanes().next().unwrap_or(0) + v;
+    let (q, backwards) = (rb[F_BIN * L + first], rb[L + first] >= 0.0);
+    let uniform = lanes().all(|i| {
+        let l = v + i;
+        rb[F_BIN * L + l] == q && b0s[l] <= q + 1.0 && (rb[L + l] >= 0.0) == backwards
+    });
+    if !uniform {
+        for i in lanes() {
+            let l = v + i;
+            while rb[F_BIN * L + l] < b0s[l] {
+                let q = rb[F_BIN * L + l];
+                if q >= 0.0 {
+                    let sums = [0, 1, 2].map(|c| rb[(F_CUR + c) * L + l]);
+                    store_bin(bins, l, q as usize, rb[L + l] >= 0.0, kn, sums, k.ks);
+                }
+                for c in 0..3 {
+                    rb[(F_CUR + c) * L + l] = rb[(F_NXT + c) * L + l];
+                    rb[(F_NXT + c) * L + l] = 0.0;
+                }
+                rb[F_BIN * L + l] = q + 1.0;
+            }
+        }
+        return;
+    }
+    let sel = |i: usize| (m >> i) & 1 == 1;
+    if q >= 0.0 {
+        let qi = q as usize;
+        let b = if backwards { kn - 1 - qi } else { qi };
+        for c in 0..3 {
+            let mut means = [0f32; V];
+            for (i, x) in means.iter_mut().enumerate() {
+                *x = rb[(F_CUR + c) * L + v + i] * k.ks;
+            }
+            let mut halves = [f16::ZERO; V];
+            halves.convert_from_f32_slice(&means);
+            let row = &mut bins[(3 * b + c) * L + v..(3 * b + c) * L + v + V];
+            for (i, (o, h)) in row.iter_mut().zip(halves).enumerate() {
+                *o = if sel(i) { h } else { *o };
+            }
+        }
+    }
+    for i in 0..V {
+        let l = v + i;
+        let mv = sel(i);
+        for c in 0..3 {
+            let (cur, nxt) = (rb[(F_CUR + c) * L + l], rb[(F_NXT + c) * L + l]);
+            rb[(F_CUR + c) * L + l] = if mv { nxt } else { cur };
+            rb[(F_NXT + c) * L + l] = if mv { 0.0 } else { nxt };
+        }
+        let bin = rb[F_BIN * L + l];
+        rb[F_BIN * L + l] = if mv { bin + 1.0 } else { bin };
+    }
+}
+
 /// Stores the mean of a bin from its weighted sums (τ units: sum / width = sum · ks) into bin
 /// `q` of lane `l` of a block's bins, q counted in the direction the frames visit the bins
 /// (`backwards`: from the last).
@@ -429,80 +506,135 @@ fn store_bin(bins: &mut [f16], l: usize, q: usize, backwards: bool, k: usize, su
     }
 }
 
-/// The per-frame update of one block (`n` real lanes), with AVX-512 or AVX2 where the processor
+/// The update of one block by a few frames, with AVX-512 or AVX2 where the processor
 /// has them (the same arithmetic, lane by lane, on wider vectors).
 #[allow(unsafe_code)]
 #[inline(never)]
-fn kernel(x: f32, blk: &mut Block, rgb: &[f32; 3 * L], k: &Consts) {
+fn kernel(row: &BlockRow, blk: &mut Block, k: &Consts) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the processor supports AVX-512F (checked just above).
-            unsafe { kernel_avx512(x, blk, rgb, k) };
+            unsafe { kernel_avx512(row, blk, k) };
             return;
         }
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor supports AVX2 (checked just above).
-            unsafe { kernel_avx2(x, blk, rgb, k) };
+            unsafe { kernel_avx2(row, blk, k) };
             return;
         }
     }
-    kernel_body(x, blk, rgb, k);
+    kernel_body(row, blk, k);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[allow(unsafe_code)]
-unsafe fn kernel_avx512(x: f32, blk: &mut Block, rgb: &[f32; 3 * L], k: &Consts) {
-    kernel_body(x, blk, rgb, k);
+unsafe fn kernel_avx512(row: &BlockRow, blk: &mut Block, k: &Consts) {
+    kernel_body(row, blk, k);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
-unsafe fn kernel_avx2(x: f32, blk: &mut Block, rgb: &[f32; 3 * L], k: &Consts) {
-    kernel_body(x, blk, rgb, k);
+unsafe fn kernel_avx2(row: &BlockRow, blk: &mut Block, k: &Consts) {
+    kernel_body(row, blk, k);
 }
 
-/// One fused loop over the lanes computes the weights and updates the window integrals; the
-/// bins' weights wait in two small arrays while the (rare) lanes whose frames have left a bin
-/// store it and move on; then the bins' running sums are updated.
+/// The block's frames of the batch (those in its span), linearised (lanes past the row's end
+/// stay 0) and added G at a time.
 #[inline(always)]
-fn kernel_body(x: f32, blk: &mut Block, rgb: &[f32; 3 * L], k: &Consts) {
+fn kernel_body(row: &BlockRow, blk: &mut Block, k: &Consts) {
+    let n = blk.n;
+    let mut rgbs = [[0f32; 3 * L]; G];
+    let mut xs = [0f32; G];
+    let (lo, hi) = row.span;
+    let mut todo = row
+        .frames
+        .iter()
+        .filter(|&&(f, _)| lo <= f as i32 && f as i32 <= hi)
+        .peekable();
+    while todo.peek().is_some() {
+        let mut nf = 0;
+        for &(f, frame) in todo.by_ref().take(G) {
+            let (r, rest) = rgbs[nf].split_at_mut(L);
+            let (g, b) = rest.split_at_mut(L);
+            frame.linear_row(row.lin, row.y, row.x0, &mut r[..n], &mut g[..n], &mut b[..n]);
+            xs[nf] = f as f32;
+            nf += 1;
+        }
+        update(&xs[..nf], &rgbs[..nf], blk, k);
+    }
+}
+
+/// The update of one block (`n` real lanes) by frames `xs` (ascending; samples `rgbs`). The
+/// window integrals and the largest sample first: V lanes at a time, every frame's terms summed
+/// in registers before the block's fields are written once (the same additions, in the same
+/// order, as one frame at a time). Then the bins, frame by frame: their weights wait in two
+/// small arrays while the (rare) lanes whose frames have left a bin store it and move on, and
+/// the bins' running sums are updated.
+#[inline(always)]
+fn update(xs: &[f32], rgbs: &[[f32; 3 * L]], blk: &mut Block, k: &Consts) {
     let Block { kb, rb, bins, n } = blk;
     let n = *n;
+    for v in (0..L).step_by(V) {
+        let mut acc = [[0f32; V]; KEEP];
+        for (f, a) in acc.iter_mut().enumerate() {
+            a.copy_from_slice(&kb[f * L + v..f * L + v + V]);
+        }
+        let mut top_seen = [0f32; V];
+        top_seen.copy_from_slice(&rb[F_MAX * L + v..F_MAX * L + v + V]);
+        let at = |f: usize| -> [f32; V] { rb[f * L + v..f * L + v + V].try_into().unwrap() };
+        let (t_d, inv, delta) = (at(0), at(1), at(2));
+        for (&x, rgb) in xs.iter().zip(rgbs) {
+            for i in 0..V {
+                let (r, g, b) = (rgb[v + i], rgb[L + v + i], rgb[2 * L + v + i]);
+                let z = t_d[i] - x;
+                let tau = z * inv[i];
+                let ad = k.a * delta[i];
+                let wn = (hat_cdf(z + ad) - hat_cdf(z - ad)) * inv[i];
+                let ws = (hat_cdf(z) - hat_cdf(z - (delta[i] + delta[i]))) * inv[i];
+                let w1 = ws * tau;
+                let w2 = w1 * tau;
+                acc[0][i] += wn * r;
+                acc[1][i] += wn * g;
+                acc[2][i] += wn * b;
+                acc[3][i] += ws * r;
+                acc[4][i] += ws * g;
+                acc[5][i] += ws * b;
+                acc[6][i] += w1 * r;
+                acc[7][i] += w1 * g;
+                acc[8][i] += w1 * b;
+                acc[9][i] += w2 * r;
+                acc[10][i] += w2 * g;
+                acc[11][i] += w2 * b;
+                let top = if r > g { r } else { g };
+                let top = if b > top { b } else { top };
+                let seen = if wn + ws > 0.0 { top } else { 0.0 };
+                top_seen[i] = if seen > top_seen[i] { seen } else { top_seen[i] };
+            }
+        }
+        for (f, a) in acc.iter().enumerate() {
+            kb[f * L + v..f * L + v + V].copy_from_slice(a);
+        }
+        rb[F_MAX * L + v..F_MAX * L + v + V].copy_from_slice(&top_seen);
+    }
+    for (&x, rgb) in xs.iter().zip(rgbs) {
+        bins_update(x, rgb, rb, bins, n, k);
+    }
+}
+
+/// One frame's part of the bins of a block: the two bins its hat falls in (in the direction
+/// of travel, q growing with the frame), the lanes that move on to the next bin, the running sums.
+#[inline(always)]
+fn bins_update(x: f32, rgb: &[f32; 3 * L], rb: &mut [f32; RUN * L], bins: &mut [f16], n: usize, k: &Consts) {
     let mut wc = [0f32; L];
     let mut wx = [0f32; L];
     let mut b0s = [0f32; L];
     for i in 0..L {
         let (t_d, inv, delta) = (rb[i], rb[L + i], rb[2 * L + i]);
-        let (r, g, b) = (rgb[i], rgb[L + i], rgb[2 * L + i]);
         let ia = inv.abs();
-        let z = t_d - x;
-        let tau = z * inv;
-        let ad = k.a * delta;
-        let wn = (hat_cdf(z + ad) - hat_cdf(z - ad)) * inv;
-        let ws = (hat_cdf(z) - hat_cdf(z - (delta + delta))) * inv;
-        let w1 = ws * tau;
-        let w2 = w1 * tau;
-        kb[i] += wn * r;
-        kb[L + i] += wn * g;
-        kb[2 * L + i] += wn * b;
-        kb[3 * L + i] += ws * r;
-        kb[4 * L + i] += ws * g;
-        kb[5 * L + i] += ws * b;
-        kb[6 * L + i] += w1 * r;
-        kb[7 * L + i] += w1 * g;
-        kb[8 * L + i] += w1 * b;
-        kb[9 * L + i] += w2 * r;
-        kb[10 * L + i] += w2 * g;
-        kb[11 * L + i] += w2 * b;
-        let top = if r > g { r } else { g };
-        let top = if b > top { b } else { top };
-        let seen = if wn + ws > 0.0 { top } else { 0.0 };
-        let m = rb[F_MAX * L + i];
-        rb[F_MAX * L + i] = if seen > m { seen } else { m };
-        // The bins, in the direction of travel (q grows with the frame).
+        let tau = (t_d - x) * inv;
         let qf = (tau + k.a) * k.ks;
         let q = if inv < 0.0 { qf } else { k.kk - qf };
         let b0 = (q - k.ks * ia).floor();
@@ -523,21 +655,10 @@ fn kernel_body(x: f32, blk: &mut Block, rgb: &[f32; 3 * L], k: &Consts) {
     }
     moved &= u64::MAX >> (L - n);
     if moved != 0 {
-        let kn = k.kk as usize;
-        while moved != 0 {
-            let l = moved.trailing_zeros() as usize;
-            moved &= moved - 1;
-            while rb[F_BIN * L + l] < b0s[l] {
-                let q = rb[F_BIN * L + l];
-                if q >= 0.0 {
-                    let sums = [0, 1, 2].map(|c| rb[(F_CUR + c) * L + l]);
-                    store_bin(bins, l, q as usize, rb[L + l] >= 0.0, kn, sums, k.ks);
-                }
-                for c in 0..3 {
-                    rb[(F_CUR + c) * L + l] = rb[(F_NXT + c) * L + l];
-                    rb[(F_NXT + c) * L + l] = 0.0;
-                }
-                rb[F_BIN * L + l] = q + 1.0;
+        for v in (0..L).step_by(V) {
+            let m = (moved >> v) & ((1u64 << V) - 1);
+            if m != 0 {
+                move_on(v, m, &b0s, rb, bins, k);
             }
         }
     }
@@ -679,6 +800,59 @@ mod tests {
             }
         }
         assert!(acc.binned(3).iter().any(|b| b.is_none()) && acc.binned(3).iter().any(|b| b.is_some()));
+    }
+
+    /// Lanes that leave a bin together (a vector row at a time) store each lane's exact means,
+    /// as lanes that move alone do, whatever mix of timings shares a block.
+    #[test]
+    fn lanes_moving_together_store_exact_means() {
+        let (w, n) = (80, 120);
+        // Runs of equal timing (moving together), a lane with its own, both signs of Δ.
+        let timing = |p: usize| match p {
+            0..=39 => Timing {
+                t_d: 50.25,
+                delta: 24.0,
+            },
+            40 => Timing { t_d: 51.0, delta: 23.0 },
+            41..=63 => Timing {
+                t_d: 70.5,
+                delta: -26.0,
+            },
+            _ => Timing {
+                t_d: 40.0 + p as f32 * 0.1,
+                delta: 22.0,
+            },
+        };
+        let trace = |f: usize, p: usize| {
+            let v = 0.3 + 0.004 * f as f32 + 0.001 * p as f32;
+            [v, 0.5 * v, 0.2]
+        };
+        let frames = frames_from(w, 1, n, trace);
+        let (a, k) = (0.15, 12);
+        let mut acc = PassAccumulator::new(rect(w, 1), &|p| Some(timing(p)), a, k, 10.0, n, Vec::new());
+        run_all(&mut acc, &frames, 8);
+        for p in 0..w {
+            let t = timing(p);
+            let mut covered = 0;
+            for (b, got) in acc.binned(p).iter().enumerate() {
+                let (t0, t1) = bin_taus(b, a, k);
+                let (lo, hi) = t.frames_of(t0, t1);
+                if lo < 0.0 || hi > (n - 1) as f64 {
+                    assert!(got.is_none(), "pixel {p} bin {b}");
+                    continue;
+                }
+                covered += 1;
+                let want = 0.3 + 0.004 * 0.5 * (lo + hi) + 0.001 * p as f64;
+                let got = got.expect("covered bin");
+                assert!(
+                    (got[0] - want).abs() < 2e-3 * want,
+                    "pixel {p} bin {b}: {} vs {want}",
+                    got[0]
+                );
+                assert!((got[2] - 0.2).abs() < 1e-3);
+            }
+            assert!(covered >= 6, "pixel {p}: {covered} bins");
+        }
     }
 
     #[test]
