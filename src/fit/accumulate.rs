@@ -223,7 +223,9 @@ impl PassAccumulator {
         let blocks = w.div_ceil(L);
         // Bins narrower than 2 frames would need a frame's weight spread over more than two.
         let min_delta = 2.0 * bin_count as f32 / (2.0 + a as f32);
+        let t = std::time::Instant::now();
         let mut run = filled(RUN * L * blocks * h, 0.0f32, spare);
+        super::run::trace_time("set-up: running fields allocated", &t);
         let mut block_span = vec![(i32::MAX, i32::MIN); blocks * h];
         let mut row_span = vec![(i32::MAX, i32::MIN); h];
         run.par_chunks_mut(RUN * L * blocks)
@@ -252,8 +254,10 @@ impl PassAccumulator {
                     }
                 }
             });
+        super::run::trace_time("set-up: timing of every pixel", &t);
         let keep = filled(KEEP * L * blocks * h, 0.0, Vec::new());
         let bins = filled(blocks * h * 3 * bin_count * L, f16::NAN, Vec::new());
+        super::run::trace_time("set-up: integrals and bins allocated", &t);
         Self {
             rect,
             near_half_width: a as f32,

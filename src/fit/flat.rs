@@ -131,25 +131,31 @@ pub fn fit_pixel_from(
     let last_index = (alphas.len() - 1) as f64;
     // The previous α step (index tried, index it led to), for the secant.
     let mut previous: Option<(f64, f64)> = None;
+    // What does not depend on α, once: 1 / ∫_near D, the numerators of ρ_s (the 2 × 2 system's
+    // determinant is the only α-dependent denominator), the channels' moments added.
+    let inv_near = 1.0 / d.near;
+    let num_s: [f64; 3] = [0, 1, 2].map(|c| d.near * obs.m[0][c] - d.m[0] * obs.near[c]);
+    let moments: [f64; 3] = [0, 1, 2].map(|k| obs.m[k].iter().sum());
     for _ in 0..s.iterations.max(1) {
         match idx {
             Some(i) => {
                 let st = table.stats_at(i);
                 let det = d.near * st.sum - d.m[0] * st.near;
+                // Degenerate lobes (the specular as concentrated near t_d as the diffuse is in
+                // t_m ± Δ): the specular window alone decides.
+                let (scale, inv) = if det > 0.0 {
+                    (1.0, 1.0 / det)
+                } else {
+                    (inv_near, 1.0 / st.sum)
+                };
                 for c in 0..3 {
-                    let rho_s = if det > 0.0 {
-                        (d.near * obs.m[0][c] - d.m[0] * obs.near[c]) / det
-                    } else {
-                        // Degenerate lobes (the specular as concentrated near t_d as the
-                        // diffuse is in t_m ± Δ): the specular window alone decides.
-                        (obs.m[0][c] - obs.near[c] / d.near * d.m[0]) / st.sum
-                    };
+                    let rho_s = num_s[c] * scale * inv;
                     if rho_s > 0.0 {
                         fit.rho_s[c] = rho_s;
-                        fit.rho_d[c] = (obs.near[c] - rho_s * st.near) / d.near;
+                        fit.rho_d[c] = (obs.near[c] - rho_s * st.near) * inv_near;
                     } else {
                         fit.rho_s[c] = 0.0;
-                        fit.rho_d[c] = obs.near[c] / d.near;
+                        fit.rho_d[c] = obs.near[c] * inv_near;
                     }
                 }
                 fit.alpha_index = i;
@@ -158,7 +164,7 @@ pub fn fit_pixel_from(
             }
             None => {
                 for c in 0..3 {
-                    fit.rho_d[c] = obs.near[c] / d.near;
+                    fit.rho_d[c] = obs.near[c] * inv_near;
                 }
                 fit.rho_s = [0.0; 3];
                 fit.alpha = 0.0;
@@ -167,17 +173,14 @@ pub fn fit_pixel_from(
             }
         }
         // Moments of the diffuse-subtracted trace, channels added (eq. 2–3).
-        let mut m = [0.0; 3];
-        for c in 0..3 {
-            for k in 0..3 {
-                m[k] += obs.m[k][c] - fit.rho_d[c] * d.m[k];
-            }
-        }
+        let rho_d_sum: f64 = fit.rho_d.iter().sum();
+        let m = [0, 1, 2].map(|k| moments[k] - rho_d_sum * d.m[k]);
         let total = m[0];
         let next = if total > 0.0 {
-            let mu = m[1] / total;
+            let inv_total = 1.0 / total;
+            let mu = m[1] * inv_total;
             fit.mu = mu;
-            let sigma = (m[2] / total - mu * mu).max(0.0).sqrt();
+            let sigma = (m[2] * inv_total - mu * mu).max(0.0).sqrt();
             table.alpha_index_near(sigma, idx.unwrap_or(f64::NAN))
         } else {
             fit.mu = f64::NAN;
