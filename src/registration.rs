@@ -82,24 +82,11 @@ pub fn register_point(camera: &Camera, rig: &LightRig, pass: &Pass, p_mm: Vec3, 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::capture::Intrinsics;
 
     #[test]
     fn mirror_time_reflects_into_camera() {
-        let k = Intrinsics {
-            width: 64,
-            height: 48,
-            focal_px: 400.0,
-            principal_point_px: [32.0, 24.0],
-        };
-        let cam = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
+        let (cam, pass) = crate::capture::test_rig(-250.0, 400);
         let rig = LightRig::default();
-        let pass = Pass {
-            name: "a".into(),
-            beta_rad: 0.0,
-            frames: vec![],
-            light_xz_mm: (0..400).map(|i| [0.0, -250.0 + i as f64]).collect(),
-        };
         let g = register(&cam, &rig, &pass, 10.5, 40.5, 0.0, Vec3::y()).unwrap();
         // The specular peak comes first (§4.2): t_m < t_d, Δ ≈ h tan 55° frames.
         assert!(g.delta() > 70.0 && g.delta() < 100.0, "{}", g.delta());

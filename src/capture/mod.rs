@@ -15,3 +15,22 @@ pub use camera::{Camera, Intrinsics, RadialDistortion};
 pub use light::{LightRig, Pass};
 pub use manifest::{Capture, DiffuseStrip, LaserSpec, PixelRect, TranslucencyFrames, MANIFEST_NAME};
 pub use response::Response;
+
+/// A small rig for unit tests: a 64×48 camera (focal length 400 px) 600 mm from the origin at
+/// 55°, and a pass at β = 0 whose tube moves along z in 1 mm steps, `n` positions from `z0_mm`.
+#[cfg(test)]
+pub(crate) fn test_rig(z0_mm: f64, n: usize) -> (Camera, Pass) {
+    let k = Intrinsics {
+        width: 64,
+        height: 48,
+        focal_px: 400.0,
+        principal_point_px: [32.0, 24.0],
+    };
+    let pass = Pass {
+        name: "p".into(),
+        beta_rad: 0.0,
+        frames: vec![],
+        light_xz_mm: (0..n).map(|i| [0.0, z0_mm + i as f64]).collect(),
+    };
+    (Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0), pass)
+}

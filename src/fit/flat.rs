@@ -12,7 +12,8 @@
 //!
 //! Deviation from the paper (`NOTES.md`: rough lobes reach t_d): the specular lobe's own share of
 //! the near window, ρ_s ∫S_α, is subtracted before ρ_d is taken, and steps 1–3 are iterated until
-//! ρ_d, ρ_s and α settle (a fixed-point solve of the joint model).
+//! ρ_d, ρ_s and α settle (a fixed-point solve of the joint model; for each α its linear part,
+//! ρ_d and ρ_s, is solved in closed form and α is iterated by secant: [`fit_pixel_from`]).
 
 use crate::maps::mask;
 use crate::tables::{table::alpha_at, PixelTable};
@@ -226,24 +227,11 @@ pub fn fit_pixel_from(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::capture::{Camera, Intrinsics, LightRig, Pass};
+    use crate::capture::LightRig;
     use crate::tables::{table::LobeStats, TableSet, TableSettings};
-    use crate::Vec3;
 
     fn tables() -> TableSet {
-        let k = Intrinsics {
-            width: 64,
-            height: 48,
-            focal_px: 400.0,
-            principal_point_px: [32.0, 24.0],
-        };
-        let cam = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
-        let pass = Pass {
-            name: "p".into(),
-            beta_rad: 0.0,
-            frames: vec![],
-            light_xz_mm: (0..600).map(|i| [0.0, -300.0 + i as f64]).collect(),
-        };
+        let (cam, pass) = crate::capture::test_rig(-300.0, 600);
         let s = TableSettings {
             grid: (2, 2),
             ..TableSettings::default()
