@@ -144,6 +144,26 @@ mod tests {
     }
 
     #[test]
+    fn streamed_file_appears_whole_or_not_at_all() {
+        use std::io::Write;
+        let base = tempfile::tempdir().unwrap();
+        let path = base.path().join("a.bin");
+        write_with(&path, |w| {
+            w.write_all(&[7u8; 3_000_000]).map_err(|e| LlsError::io(&path, e))
+        })
+        .unwrap();
+        assert_eq!(std::fs::read(&path).unwrap().len(), 3_000_000);
+        // A writer that fails half-way leaves the old file and no temporary one.
+        let failed = write_with(&path, |w| {
+            w.write_all(&[1u8; 2_000_000]).unwrap();
+            Err(LlsError::setting("test", "stopped"))
+        });
+        assert!(failed.is_err());
+        assert_eq!(std::fs::read(&path).unwrap(), vec![7u8; 3_000_000]);
+        assert_eq!(std::fs::read_dir(base.path()).unwrap().count(), 1);
+    }
+
+    #[test]
     fn refuses_existing_without_force() {
         let base = tempfile::tempdir().unwrap();
         let out = base.path().join("maps");

@@ -126,6 +126,9 @@ pub fn decode_floor(capture: &Capture) -> Result<(f64, usize, f64)> {
             .par_iter()
             .with_max_len(1)
             .map_init(RawFrame::default, |buf, path| -> Result<usize> {
+                if crate::interrupted() {
+                    return Err(LlsError::Interrupted);
+                }
                 *buf = read_raw(path, &capture.response, std::mem::take(buf))?;
                 Ok(buf.width * buf.height)
             })
