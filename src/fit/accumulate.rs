@@ -422,9 +422,16 @@ impl PassAccumulator {
         let (j, i) = (p / w, p % w);
         let b = &self.bins[(j * self.blocks + i / L) * 3 * k * L..][..3 * k * L];
         let l = i % L;
+        // The lane's 3K values, then converted together.
+        let mut halves = [f16::ZERO; 3 * MAX_BINS];
+        for (h, &v) in halves.iter_mut().zip(b[l..].iter().step_by(L)) {
+            *h = v;
+        }
+        let mut v = [0f64; 3 * MAX_BINS];
+        halves[..3 * k].convert_to_f64_slice(&mut v[..3 * k]);
         for (q, o) in out[..k].iter_mut().enumerate() {
-            let v = [0, 1, 2].map(|c| b[(3 * q + c) * L + l].to_f64());
-            *o = (!v.iter().any(|x| x.is_nan())).then_some(v);
+            let m = [v[3 * q], v[3 * q + 1], v[3 * q + 2]];
+            *o = (!m.iter().any(|x| x.is_nan())).then_some(m);
         }
     }
 

@@ -352,9 +352,9 @@ impl TableSet {
         let width = (2.0 + a) / bins as f64;
         let mut means = Vec::with_capacity(self.anchors.len() * bins * row);
         for t in &self.anchors {
-            for b in 0..bins {
-                let (t0, t1) = (-a + b as f64 * width, -a + (b + 1) as f64 * width);
-                for j in 0..row {
+            for j in 0..row {
+                for b in 0..bins {
+                    let (t0, t1) = (-a + b as f64 * width, -a + (b + 1) as f64 * width);
                     means.push(((cum(t, t1, j) - cum(t, t0, j)) / width) as f32);
                 }
             }
@@ -392,7 +392,8 @@ pub struct BinLobes {
     bins: usize,
     row: usize,
     alphas: usize,
-    /// `means[(anchor · bins + b) · row + j]`: j = 0 D, j = 1 + k S_{α_k}.
+    /// `means[(anchor · row + j) · bins + b]`: j = 0 D, j = 1 + k S_{α_k} (a lobe's bins side
+    /// by side).
     means: Vec<f32>,
 }
 
@@ -413,11 +414,13 @@ impl BinLobes {
             if wgt == 0.0 {
                 continue;
             }
-            let anchor = &self.means[a * self.bins * self.row..(a + 1) * self.bins * self.row];
-            for (o, m) in out.iter_mut().zip(anchor.chunks_exact(self.row)) {
-                o.0 += wgt * m[0] as f64;
-                if with_lobe {
-                    o.1 += wgt * ((1.0 - fa) * m[1 + k] as f64 + fa * m[2 + k] as f64);
+            let lobe = |j: usize| &self.means[(a * self.row + j) * self.bins..(a * self.row + j + 1) * self.bins];
+            for (o, &d) in out.iter_mut().zip(lobe(0)) {
+                o.0 += wgt * d as f64;
+            }
+            if with_lobe {
+                for ((o, &s0), &s1) in out.iter_mut().zip(lobe(1 + k)).zip(lobe(2 + k)) {
+                    o.1 += wgt * ((1.0 - fa) * s0 as f64 + fa * s1 as f64);
                 }
             }
         }
