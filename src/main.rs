@@ -673,7 +673,7 @@ fn run(cli: Cli) -> Result<()> {
             // Writing the maps is part of the fit's memory and time.
             fit.report.peak_rss_mb = lls::fit::run::peak_rss_mb();
             fit.report.seconds_write = t_write.elapsed().as_secs_f64();
-            lls::fit::run::trace_time("maps written", &t_write);
+            lls::fit::trace::trace_time("maps written", &t_write);
             lls::demo::write_fit_report(dir.path(), &fit.report)?;
             let path = dir.commit()?;
             let r = &fit.report;

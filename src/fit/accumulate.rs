@@ -225,7 +225,7 @@ impl PassAccumulator {
         let min_delta = 2.0 * bin_count as f32 / (2.0 + a as f32);
         let t = std::time::Instant::now();
         let mut run = filled(RUN * L * blocks * h, 0.0f32, spare);
-        super::run::trace_time("set-up: running fields allocated", &t);
+        super::trace::trace_time("set-up: running fields allocated", &t);
         let mut block_span = vec![(i32::MAX, i32::MIN); blocks * h];
         let mut row_span = vec![(i32::MAX, i32::MIN); h];
         run.par_chunks_mut(RUN * L * blocks)
@@ -254,10 +254,10 @@ impl PassAccumulator {
                     }
                 }
             });
-        super::run::trace_time("set-up: timing of every pixel", &t);
+        super::trace::trace_time("set-up: timing of every pixel", &t);
         let keep = filled(KEEP * L * blocks * h, 0.0, Vec::new());
         let bins = filled(blocks * h * 3 * bin_count * L, f16::NAN, Vec::new());
-        super::run::trace_time("set-up: integrals and bins allocated", &t);
+        super::trace::trace_time("set-up: integrals and bins allocated", &t);
         Self {
             rect,
             near_half_width: a as f32,
@@ -607,18 +607,12 @@ fn update(xs: &[f32], rgbs: &[[f32; 3 * L]], blk: &mut Block, k: &Consts) {
                 let ws = (hat_cdf(z) - hat_cdf(z - (delta[i] + delta[i]))) * inv[i];
                 let w1 = ws * tau;
                 let w2 = w1 * tau;
-                acc[0][i] += wn * r;
-                acc[1][i] += wn * g;
-                acc[2][i] += wn * b;
-                acc[3][i] += ws * r;
-                acc[4][i] += ws * g;
-                acc[5][i] += ws * b;
-                acc[6][i] += w1 * r;
-                acc[7][i] += w1 * g;
-                acc[8][i] += w1 * b;
-                acc[9][i] += w2 * r;
-                acc[10][i] += w2 * g;
-                acc[11][i] += w2 * b;
+                // Kept fields in order: near, m0, m1, m2, each r g b.
+                for (q, w) in [wn, ws, w1, w2].into_iter().enumerate() {
+                    for (c, x) in [r, g, b].into_iter().enumerate() {
+                        acc[3 * q + c][i] += w * x;
+                    }
+                }
                 let top = if r > g { r } else { g };
                 let top = if b > top { b } else { top };
                 let seen = if wn + ws > 0.0 { top } else { 0.0 };

@@ -12,5 +12,6 @@ pub mod laser;
 pub mod pixel;
 pub mod run;
 pub mod surface;
+pub mod trace;
 
 pub use run::{fit_capture, FitOutput, FitReport, FitSettings};

@@ -20,6 +20,7 @@ use super::flat::EstimatorSettings;
 use super::laser::{fill_missing, point_from_laser, LaserScan};
 use super::pixel::{PassData, PixelContext, Scratch};
 use super::surface::normals_from_displacement;
+use super::trace::trace_time;
 use crate::capture::frames::{read_linear, LinearFrame};
 use crate::capture::raw::{read_raw, Linearizer, RawFrame};
 use crate::capture::{Capture, Pass, PixelRect};
@@ -125,24 +126,6 @@ struct StreamTimes {
     decode: f64,
     consume: f64,
     frames: usize,
-}
-
-/// With `LLS_TRACE_TIMES` set, prints the seconds since `t` (for profiling the stages).
-pub fn trace_time(what: &str, t: &Instant) {
-    if std::env::var_os("LLS_TRACE_TIMES").is_some() {
-        let minflt = std::fs::read_to_string("/proc/self/stat")
-            .ok()
-            .and_then(|s| {
-                s.rsplit(')')
-                    .next()
-                    .and_then(|r| r.split_whitespace().nth(7).map(String::from))
-            })
-            .unwrap_or_default();
-        eprintln!(
-            "  [{what}: {:.2} s since stage start; {minflt} minor faults]",
-            t.elapsed().as_secs_f64()
-        );
-    }
 }
 
 /// Peak resident set size of this process in MB (Linux `VmHWM`).
