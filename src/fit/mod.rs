@@ -1,8 +1,8 @@
 //! Fitting the reflectance model to the traces (paper §6: flat surfaces).
 //!
-//! [`accumulate`] streams the frames once into per-pixel accumulators (the trace's integrals over
-//! the near-diffuse window and over the analysis window t_m ± Δ, plus a coarse binned trace for
-//! the residual); [`flat`] turns those, the calibration strip and the reflectance tables into
+//! [`stream`] decodes each frame once, ahead of its use; [`accumulate`] takes them into per-pixel
+//! accumulators (the trace's integrals over the near-diffuse window and over the analysis window
+//! t_m ± Δ, plus a coarse binned trace for the residual); [`flat`] turns those, the calibration strip and the reflectance tables into
 //! ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
@@ -11,6 +11,7 @@ pub mod flat;
 pub mod laser;
 pub mod pixel;
 pub mod run;
+pub mod stream;
 pub mod surface;
 pub mod trace;
 

@@ -19,10 +19,11 @@ use super::accumulate::{PassAccumulator, Timing};
 use super::flat::EstimatorSettings;
 use super::laser::{fill_missing, point_from_laser, LaserScan};
 use super::pixel::{PassData, PixelContext, Scratch};
+use super::stream::{stream_frames, StreamTimes};
 use super::surface::normals_from_displacement;
 use super::trace::trace_time;
 use crate::capture::frames::{read_linear, LinearFrame};
-use crate::capture::raw::{read_raw, Linearizer, RawFrame};
+use crate::capture::raw::Linearizer;
 use crate::capture::{Capture, Pass, PixelRect};
 use crate::maps::{mask, Maps, MaterialMaps};
 use crate::registration::register_point;
@@ -39,7 +40,7 @@ pub struct FitSettings {
     pub estimator: EstimatorSettings,
     /// Bins of the stored coarse trace (residual).
     pub bins: usize,
-    /// Frames decoded in parallel per batch.
+    /// Frames accumulated together (and decoded frames held: the decoders run ahead into them).
     pub batch: usize,
     /// Fit only this pass (index into the manifest's passes); None: all passes.
     pub pass: Option<usize>,
@@ -117,15 +118,6 @@ struct PassFit {
     acc: PassAccumulator,
     scale: [f64; 3],
     strip_pixels: usize,
-}
-
-/// Time spent decoding and accumulating.
-#[derive(Default)]
-struct StreamTimes {
-    setup: f64,
-    decode: f64,
-    consume: f64,
-    frames: usize,
 }
 
 /// Peak resident set size of this process in MB (Linux `VmHWM`).
@@ -209,11 +201,20 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             let pass = &capture.passes[pass_ids[0]];
             let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
             let wanted = scan.wanted_frames(pass.frame_count());
-            stream_frames(capture, pass, s.batch, &|f| wanted[f], &tick, &mut times, |frames| {
-                for &(f, fr) in frames {
-                    scan.add_frame(f, fr, &lin)
-                }
-            })?;
+            stream_frames(
+                pass,
+                (w, h),
+                &capture.response,
+                s.batch,
+                &|f| wanted[f],
+                &tick,
+                &mut times,
+                |frames| {
+                    for &(f, fr) in frames {
+                        scan.add_frame(f, fr, &lin)
+                    }
+                },
+            )?;
             let results: Vec<Option<f32>> = (0..w * h)
                 .into_par_iter()
                 .map(|k| {
@@ -299,6 +300,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             .map(|&pi| NormalTables::render(cam, &capture.rig, &capture.passes[pi], table_height, s.normal_delta_deg))
             .collect();
         seconds_normal_tables = t.elapsed().as_secs_f64();
+        trace_time("normal tables", &t);
         nt
     } else {
         None
@@ -451,71 +453,6 @@ fn distinct_betas(capture: &Capture, ids: &[usize]) -> bool {
     (capture.passes[ids[0]].beta_rad - capture.passes[ids[1]].beta_rad).abs() > 1f64.to_radians()
 }
 
-/// Decodes the frames of `pass` for which `wanted(f)` holds, in parallel batches whose buffers
-/// are reused, and hands each batch (in frame order) to `consume`.
-#[allow(clippy::too_many_arguments)]
-fn stream_frames(
-    capture: &Capture,
-    pass: &Pass,
-    batch: usize,
-    wanted: &(dyn Fn(usize) -> bool + Sync),
-    tick: &(dyn Fn() + Sync),
-    times: &mut StreamTimes,
-    mut consume: impl FnMut(&[(usize, &RawFrame)]),
-) -> Result<()> {
-    let (w, h) = (capture.camera.width(), capture.camera.height());
-    let n = pass.frame_count();
-    let batch = batch.max(1);
-    let mut bufs: Vec<RawFrame> = (0..batch).map(|_| RawFrame::default()).collect();
-    for start in (0..n).step_by(batch) {
-        if crate::interrupted() {
-            return Err(LlsError::Interrupted);
-        }
-        let end = (start + batch).min(n);
-        let t = Instant::now();
-        let got: Vec<bool> = bufs[..end - start]
-            .par_iter_mut()
-            .enumerate()
-            .map(|(o, buf)| {
-                let f = start + o;
-                if !wanted(f) {
-                    tick();
-                    return Ok(false);
-                }
-                let path = &pass.frames[f];
-                let frame =
-                    read_raw(path, &capture.response, std::mem::take(buf)).map_err(|e| frame_error(pass, f, e))?;
-                if frame.width != w || frame.height != h {
-                    return Err(LlsError::Frame {
-                        file: path.clone(),
-                        pass: pass.name.clone(),
-                        frame: f,
-                        problem: format!(
-                            "expected {w}×{h} pixels (the manifest's camera), found {}×{}",
-                            frame.width, frame.height
-                        ),
-                    });
-                }
-                *buf = frame;
-                tick();
-                Ok(true)
-            })
-            .collect::<Result<Vec<_>>>()?;
-        times.decode += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let frames: Vec<(usize, &RawFrame)> = got
-            .iter()
-            .enumerate()
-            .filter(|(_, &g)| g)
-            .map(|(o, _)| (start + o, &bufs[o]))
-            .collect();
-        times.frames += frames.len();
-        consume(&frames);
-        times.consume += t.elapsed().as_secs_f64();
-    }
-    Ok(())
-}
-
 /// Registration, tables, accumulation, calibration and the per-pixel estimate of one pass over
 /// the pixels of `tile`. Returns the pass and the seconds spent on tables and estimates.
 #[allow(clippy::too_many_arguments)]
@@ -541,6 +478,7 @@ fn fit_pass(
         )
     })?;
     let seconds_tables = t0.elapsed().as_secs_f64();
+    trace_time("tables", &t0);
 
     let a = s.tables.near_half_width;
     let timing = |(i, j): (usize, usize)| -> Option<Timing> {
@@ -564,12 +502,22 @@ fn fit_pass(
     let mut strip_acc = (!tile.contains_rect(&strip_rect))
         .then(|| PassAccumulator::new(strip_rect, &|p| timing(strip_rect.pixel(p)), a, 1, clip, n, Vec::new()));
     times.setup += t1.elapsed().as_secs_f64();
-    stream_frames(capture, pass, s.batch, &|_| true, tick, times, |frames| {
-        acc.add_frames(frames, lin);
-        if let Some(sa) = strip_acc.as_mut() {
-            sa.add_frames(frames, lin);
-        }
-    })?;
+    let size = (cam.width(), cam.height());
+    stream_frames(
+        pass,
+        size,
+        &capture.response,
+        s.batch,
+        &|_| true,
+        tick,
+        times,
+        |frames| {
+            acc.add_frames(frames, lin);
+            if let Some(sa) = strip_acc.as_mut() {
+                sa.add_frames(frames, lin);
+            }
+        },
+    )?;
     *spare = acc.finish();
     trace_time("streamed", &t1);
     if let Some(sa) = strip_acc.as_mut() {
@@ -674,19 +622,6 @@ fn translucency_map(
             })
         })
         .collect())
-}
-
-fn frame_error(pass: &Pass, f: usize, e: LlsError) -> LlsError {
-    let problem = match e {
-        LlsError::Image { problem, .. } => problem,
-        other => other.to_string(),
-    };
-    LlsError::Frame {
-        file: pass.frames[f].clone(),
-        pass: pass.name.clone(),
-        frame: f,
-        problem,
-    }
 }
 
 /// Fails before any work if a frame file is missing.
