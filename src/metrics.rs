@@ -69,9 +69,46 @@ pub fn percentile(values: &mut [f64], p: f64) -> f64 {
     v_lo + frac * (v_hi - v_lo)
 }
 
+/// [`percentile`] of single-precision values (the same value: the order and the interpolation
+/// are those of the values widened to f64), without widening a copy of them.
+pub fn percentile_f32(values: &mut [f32], p: f64) -> f64 {
+    let n = values.len();
+    if n == 0 || !p.is_finite() {
+        return f64::NAN;
+    }
+    let rank = p.clamp(0.0, 100.0) / 100.0 * (n - 1) as f64;
+    let lo = (rank as usize).min(n - 1);
+    let frac = rank - lo as f64;
+    let (_, &mut v_lo, above) = values.select_nth_unstable_by(lo, f32::total_cmp);
+    if frac == 0.0 || above.is_empty() {
+        return v_lo as f64;
+    }
+    let v_hi = above.iter().copied().fold(f32::INFINITY, f32::min);
+    v_lo as f64 + frac * (v_hi as f64 - v_lo as f64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn percentile_of_f32_values_is_that_of_their_f64() {
+        // Pseudo-random values with repeats and a negative zero.
+        let v: Vec<f32> = (0..1001u32)
+            .map(|i| ((i.wrapping_mul(2_654_435_761) >> 20) % 97) as f32 * 0.37 - 5.0)
+            .chain([-0.0, 0.0])
+            .collect();
+        for p in [0.0, 1.0, 50.0, 99.0, 99.9, 100.0] {
+            let mut a = v.clone();
+            let mut b: Vec<f64> = v.iter().map(|&x| x as f64).collect();
+            assert_eq!(
+                percentile_f32(&mut a, p).to_bits(),
+                percentile(&mut b, p).to_bits(),
+                "p {p}"
+            );
+        }
+        assert!(percentile_f32(&mut [], 50.0).is_nan());
+    }
 
     #[test]
     fn psnr_known_value() {

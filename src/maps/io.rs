@@ -221,9 +221,15 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
         jobs.push(Box::new(move || write_rgb_exr(&path("translucency.exr"), w, h, v)));
     }
 
-    let rho_d_scale = percentile_scale(m.rho_d.iter().flatten().copied(), &valid, 3);
-    let rho_s_scale = percentile_scale(m.rho_s.iter().flatten().copied(), &valid, 3);
-    let residual_scale = percentile_scale(maps.residual.iter().copied(), &valid, 1);
+    let (rho_d_scale, (rho_s_scale, residual_scale)) = rayon::join(
+        || percentile_scale(m.rho_d.as_flattened(), &valid, 3),
+        || {
+            rayon::join(
+                || percentile_scale(m.rho_s.as_flattened(), &valid, 3),
+                || percentile_scale(&maps.residual, &valid, 1),
+            )
+        },
+    );
     files.extend(["rho_d.png", "rho_s.png", "alpha.png", "residual.png", "mask.png"].map(String::from));
     jobs.push(Box::new(move || {
         write_png_srgb(&path("rho_d.png"), w, h, &m.rho_d, rho_d_scale)
@@ -300,21 +306,20 @@ fn units() -> BTreeMap<String, String> {
     .collect()
 }
 
-/// 1 / (99th percentile of the finite values of valid pixels); 1 when that is not positive.
+/// 1 / (99th percentile of the finite values of valid pixels, of all pixels when none is valid);
+/// 1 when that is not positive.
 /// `per_pixel` values belong to each pixel of `valid`.
-fn percentile_scale(values: impl Iterator<Item = f32>, valid: &[bool], per_pixel: usize) -> f32 {
-    let all: Vec<(usize, f64)> = values
+fn percentile_scale(values: &[f32], valid: &[bool], per_pixel: usize) -> f32 {
+    use rayon::prelude::*;
+    let is_valid = |k: usize| valid.get(k / per_pixel).copied().unwrap_or(false);
+    let any_valid = values.par_iter().enumerate().any(|(k, v)| v.is_finite() && is_valid(k));
+    let mut v: Vec<f32> = values
+        .par_iter()
         .enumerate()
-        .map(|(k, v)| (k / per_pixel, v as f64))
-        .filter(|(_, v)| v.is_finite())
+        .filter(|&(k, v)| v.is_finite() && (!any_valid || is_valid(k)))
+        .map(|(_, &v)| v)
         .collect();
-    let any_valid = all.iter().any(|&(p, _)| valid.get(p).copied().unwrap_or(false));
-    let mut v: Vec<f64> = all
-        .into_iter()
-        .filter(|&(p, _)| !any_valid || valid.get(p).copied().unwrap_or(false))
-        .map(|(_, v)| v)
-        .collect();
-    let p99 = crate::metrics::percentile(&mut v, 99.0);
+    let p99 = crate::metrics::percentile_f32(&mut v, 99.0);
     if p99.is_finite() && p99 > 0.0 {
         (1.0 / p99) as f32
     } else {
