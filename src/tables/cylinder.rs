@@ -163,17 +163,55 @@ pub fn specular_radiance(samples: &[DirSample], n: &Vec3, wo: &Vec3, alphas: &[f
         }
         let tan2 = ((h.norm_squared() - hn * hn) / (hn * hn)).max(0.0);
         // Eq. 1's lobe, exp(−tan²δ/α²) / (4π α² √(cos_i cos_o)), with the α-independent factor
-        // hoisted. Skip α whose lobe is negligible here (exp(−60) ≈ 1e−26); α is ascending.
+        // hoisted. Skip α whose lobe is negligible here (exp(−60) ≈ 1e−26): α is ascending, so
+        // those are the first ones.
         let base = cos_i * s.d_omega / (4.0 * std::f64::consts::PI * (cos_i * cos_o).sqrt());
-        for k in (0..alphas.len()).rev() {
-            let e = tan2 * inv_a2[k];
-            if e > 60.0 {
-                break;
-            }
-            // Single-precision exponential (relative error ~1e−7, twice as fast): the tables
-            // need 1e−4, and the sum over samples stays in f64.
-            out[k] += base * inv_a2[k] * ((-e) as f32).exp() as f64;
+        let first = inv_a2.partition_point(|&v| tan2 * v > 60.0);
+        add_lobes(&mut out[first..], &inv_a2[first..], tan2, base);
+    }
+}
+
+/// out[k] += base · (1/α_k²) · exp(−tan²δ / α_k²) for every k: the inner loop of
+/// [`specular_radiance`], compiled for AVX-512 or AVX2 where the processor has them (the same
+/// arithmetic lane by lane, so the tables do not depend on the machine).
+#[allow(unsafe_code)]
+fn add_lobes(out: &mut [f64], inv_a2: &[f64], tan2: f64, base: f64) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the processor supports AVX-512F (checked just above).
+            unsafe { add_lobes_avx512(out, inv_a2, tan2, base) };
+            return;
         }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor supports AVX2 (checked just above).
+            unsafe { add_lobes_avx2(out, inv_a2, tan2, base) };
+            return;
+        }
+    }
+    add_lobes_body(out, inv_a2, tan2, base);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[allow(unsafe_code)]
+unsafe fn add_lobes_avx512(out: &mut [f64], inv_a2: &[f64], tan2: f64, base: f64) {
+    add_lobes_body(out, inv_a2, tan2, base);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+unsafe fn add_lobes_avx2(out: &mut [f64], inv_a2: &[f64], tan2: f64, base: f64) {
+    add_lobes_body(out, inv_a2, tan2, base);
+}
+
+#[inline(always)]
+fn add_lobes_body(out: &mut [f64], inv_a2: &[f64], tan2: f64, base: f64) {
+    for (o, &ia) in out.iter_mut().zip(inv_a2) {
+        // Single-precision exponential (relative error < 3e−7): the tables need 1e−4, and the
+        // sum over samples stays in f64.
+        *o += base * ia * super::exp::exp_nonpositive(-(tan2 * ia)) as f64;
     }
 }
 

@@ -13,6 +13,7 @@
 //! bilinearly per pixel ([`TableSet`]).
 
 pub mod cylinder;
+pub mod exp;
 pub mod normal;
 pub mod table;
 
