@@ -296,7 +296,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let normal_tables: Option<Vec<NormalTables>> = if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
         let t = Instant::now();
         let nt: Option<Vec<_>> = pass_ids
-            .iter()
+            .par_iter()
             .map(|&pi| NormalTables::render(cam, &capture.rig, &capture.passes[pi], table_height, s.normal_delta_deg))
             .collect();
         seconds_normal_tables = t.elapsed().as_secs_f64();

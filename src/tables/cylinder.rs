@@ -97,31 +97,37 @@ pub fn tube_samples(p: &Vec3, tube: &Tube, q: &Quadrature) -> Vec<DirSample> {
     let psi_a = ((-half - s0) / rho).atan();
     let psi_b = ((half - s0) / rho).atan();
     let dpsi = (psi_b - psi_a) / q.psi_panels as f64;
-    let mut out = Vec::with_capacity(q.phi_nodes * q.psi_panels * 4);
+    // The axis coordinate and its weights per ψ node, shared by the φ nodes.
+    let along: Vec<(f64, f64, f64)> = (0..q.psi_panels)
+        .flat_map(|panel| {
+            let lo = psi_a + panel as f64 * dpsi;
+            px.iter().zip(&pw).map(move |(&xm, &wm)| {
+                let psi = lo + 0.5 * dpsi * (xm + 1.0);
+                let wpsi = 0.5 * dpsi * wm;
+                let s = s0 + rho * psi.tan();
+                let ds_dpsi = rho / (psi.cos() * psi.cos());
+                (s, ds_dpsi, wpsi)
+            })
+        })
+        .collect();
+    let mut out = Vec::with_capacity(q.phi_nodes * along.len());
     for (k, &xk) in gx.iter().enumerate() {
         let phi = phi_v * xk;
         let wphi = phi_v * gw[k];
         let normal = e1 * phi.cos() + e2 * phi.sin();
         let x_perp = normal * r; // surface point relative to the axis, in the cross-section
-        for panel in 0..q.psi_panels {
-            let lo = psi_a + panel as f64 * dpsi;
-            for (m, &xm) in px.iter().enumerate() {
-                let psi = lo + 0.5 * dpsi * (xm + 1.0);
-                let wpsi = 0.5 * dpsi * pw[m];
-                let s = s0 + rho * psi.tan();
-                let ds_dpsi = rho / (psi.cos() * psi.cos());
-                let x = tube.centre_mm + a * s + x_perp;
-                let d = x - p;
-                let dist2 = d.norm_squared();
-                let dist = dist2.sqrt();
-                let wi = d / dist;
-                let cos_l = -normal.dot(&wi);
-                if cos_l <= 0.0 {
-                    continue;
-                }
-                let d_omega = cos_l / dist2 * r * wphi * ds_dpsi * wpsi;
-                out.push(DirSample { wi, d_omega });
+        for &(s, ds_dpsi, wpsi) in &along {
+            let x = tube.centre_mm + a * s + x_perp;
+            let d = x - p;
+            let dist2 = d.norm_squared();
+            let dist = dist2.sqrt();
+            let wi = d / dist;
+            let cos_l = -normal.dot(&wi);
+            if cos_l <= 0.0 {
+                continue;
             }
+            let d_omega = cos_l / dist2 * r * wphi * ds_dpsi * wpsi;
+            out.push(DirSample { wi, d_omega });
         }
     }
     out

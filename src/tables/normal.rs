@@ -58,16 +58,9 @@ impl NormalTables {
         let anchors = geoms
             .par_iter()
             .map(|g| {
-                let mus: Vec<Vec<f64>> = normals
+                let mus: Vec<Vec<f64>> = ReflectanceTable::lobe_stats_for_normals(g, rig, pass, &settings, &normals)
                     .iter()
-                    .map(|n| {
-                        let gn = PixelGeometry { normal: *n, ..*g };
-                        ReflectanceTable::render(&gn, rig, pass, &settings)
-                            .stats
-                            .iter()
-                            .map(|st| st.mu)
-                            .collect()
-                    })
+                    .map(|stats| stats.iter().map(|st| st.mu).collect())
                     .collect();
                 (0..settings.alphas.len())
                     .map(|k| {

@@ -91,6 +91,35 @@ pub struct ReflectanceTable {
     pub cumulative: Vec<f32>,
 }
 
+/// The tube at τ of geometry `g` in `pass`.
+fn tube_at(g: &PixelGeometry, rig: &LightRig, pass: &Pass, tau: f64) -> Tube {
+    Tube {
+        centre_mm: pass.light_centre_mm(g.frame(tau), rig.height_mm),
+        axis: pass.axis_dir(),
+        radius_mm: rig.radius_mm(),
+        length_mm: rig.tube_length_mm,
+    }
+}
+
+/// The statistics of one specular lobe S_α sampled on the τ grid (§6.3, eq. 2–4).
+fn lobe_stats(sp: &[f64], s: &TableSettings) -> LobeStats {
+    let (i0, i2, ia, ib) = (
+        s.index_of(0.0),
+        s.index_of(2.0),
+        s.index_of(-s.near_half_width),
+        s.index_of(s.near_half_width),
+    );
+    let sum = trapz(sp, s, i0, i2, 0);
+    let mu = trapz(sp, s, i0, i2, 1) / sum;
+    let m2 = trapz(sp, s, i0, i2, 2) / sum;
+    LobeStats {
+        near: trapz(sp, s, ia, ib, 0),
+        sum,
+        mu,
+        sigma: (m2 - mu * mu).max(0.0).sqrt(),
+    }
+}
+
 /// Trapezoid integral of f(τ)·τ^pow over grid indices [i0, i1].
 fn trapz(f: &[f64], s: &TableSettings, i0: usize, i1: usize, pow: i32) -> f64 {
     let mut acc = 0.0;
@@ -111,14 +140,7 @@ impl ReflectanceTable {
         let mut specular = vec![vec![0.0; s.tau_count]; na];
         let mut buf = vec![0.0; na];
         for i in 0..s.tau_count {
-            let t_frame = g.frame(s.tau(i));
-            let tube = Tube {
-                centre_mm: pass.light_centre_mm(t_frame, rig.height_mm),
-                axis: pass.axis_dir(),
-                radius_mm: rig.radius_mm(),
-                length_mm: rig.tube_length_mm,
-            };
-            let samples = tube_samples(&g.p_mm, &tube, &s.quadrature);
+            let samples = tube_samples(&g.p_mm, &tube_at(g, rig, pass, s.tau(i)), &s.quadrature);
             diffuse[i] = diffuse_radiance(&samples, &g.normal);
             let v = diffuse_vector(&samples);
             for c in 0..3 {
@@ -142,20 +164,7 @@ impl ReflectanceTable {
         };
         let diffuse_stats = dstats(&diffuse);
         let diffuse_vec_stats = [dstats(&dvec[0]), dstats(&dvec[1]), dstats(&dvec[2])];
-        let stats = specular
-            .iter()
-            .map(|sp| {
-                let sum = trapz(sp, s, i0, i2, 0);
-                let mu = trapz(sp, s, i0, i2, 1) / sum;
-                let m2 = trapz(sp, s, i0, i2, 2) / sum;
-                LobeStats {
-                    near: trapz(sp, s, ia, ib, 0),
-                    sum,
-                    mu,
-                    sigma: (m2 - mu * mu).max(0.0).sqrt(),
-                }
-            })
-            .collect();
+        let stats = specular.iter().map(|sp| lobe_stats(sp, s)).collect();
         let cum = |f: &[f64]| {
             let mut out = vec![0.0; f.len()];
             for i in 1..f.len() {
@@ -177,6 +186,34 @@ impl ReflectanceTable {
             diffuse_stats,
             stats,
         }
+    }
+
+    /// The lobe statistics for each of `normals` at `g`'s point, view and timing: the same
+    /// values as [`ReflectanceTable::render`]'s `stats` with `g.normal` set to each, with the
+    /// tube sampled once per τ for all of them (§7.2's perturbed tables need only these).
+    pub fn lobe_stats_for_normals(
+        g: &PixelGeometry,
+        rig: &LightRig,
+        pass: &Pass,
+        s: &TableSettings,
+        normals: &[Vec3],
+    ) -> Vec<Vec<LobeStats>> {
+        let na = s.alphas.len();
+        let mut specular = vec![vec![vec![0.0; s.tau_count]; na]; normals.len()];
+        let mut buf = vec![0.0; na];
+        for i in 0..s.tau_count {
+            let samples = tube_samples(&g.p_mm, &tube_at(g, rig, pass, s.tau(i)), &s.quadrature);
+            for (sp, n) in specular.iter_mut().zip(normals) {
+                specular_radiance(&samples, n, &g.wo, &s.alphas, &mut buf);
+                for k in 0..na {
+                    sp[k][i] = buf[k];
+                }
+            }
+        }
+        specular
+            .iter()
+            .map(|sp| sp.iter().map(|f| lobe_stats(f, s)).collect())
+            .collect()
     }
 
     /// D(τ) by linear interpolation (0 outside the grid).
