@@ -3,11 +3,14 @@
 //!
 //! Decoding runs ahead of the accumulation (issue 6: the fit at the speed of decoding). One
 //! decoder thread per core takes the next frame as soon as it is free, into a ring of reused
-//! frame buffers twice the batch; the consumer takes the frames a batch at a time, in frame
-//! order, while the decoders fill the other half of the ring. Waiting for a whole batch to be
-//! decoded before accumulating it (fork and join per batch) left a core idle at the end of
-//! every batch for about half a frame's decode: ≈ 2.5 s of the 2 × 400 frames at 3072 × 2048.
-//! The batches, their order and so the sums are the same either way (maps bit-identical).
+//! frame buffers (the batch and two more per decoder); the consumer takes the frames a batch at
+//! a time, in frame order, while the decoders go on into the rest of the ring. Decoding each
+//! batch as a fork-join (rayon splitting the batch between the threads) left a core idle at
+//! every batch's end, waiting for the batch's slowest frame, and with no slack in the ring (as
+//! many buffers as the batch) the decoders still waited there. Measured at 3072 × 2048 × 2 × 400
+//! with `LLS_TRACE_TIMES=1` (CPU seconds over wall seconds while a pass streams): 93–95 % of the
+//! two cores busy without slack, 98 % with two frames per decoder (and with a ring of twice the
+//! batch). The batches, their order and so the sums are the same either way: maps bit-identical.
 
 use crate::capture::raw::{read_raw, RawFrame};
 use crate::capture::{Pass, Response};
@@ -61,7 +64,10 @@ pub fn stream_frames(
 ) -> Result<()> {
     let n = pass.frame_count();
     let batch = batch.max(1);
-    let ring_len = batch.min(n.max(1));
+    // Two frames ahead per decoder: while a batch is consumed the decoders keep working (with
+    // no slack they wait at every batch's end for the slowest frame of it).
+    let threads = rayon::current_num_threads().max(1);
+    let ring_len = (batch + 2 * threads).min(n.max(1));
     let ring = Mutex::new(Ring {
         slots: (0..ring_len)
             .map(|_| Slot {
@@ -75,7 +81,7 @@ pub fn stream_frames(
     });
     let changed = Condvar::new();
     let next = AtomicUsize::new(0);
-    let decoders = rayon::current_num_threads().clamp(1, ring_len);
+    let decoders = threads.min(ring_len);
     let lock = || ring.lock().unwrap_or_else(|e| e.into_inner());
 
     let decoder = || loop {
