@@ -152,7 +152,7 @@ enum Command {
         /// Fit only the pixels of this rectangle, X0,Y0,W,H (put tiles together with `lls merge`).
         #[arg(long)]
         tile: Option<String>,
-        /// Frames accumulated together; decoding runs ahead into as many buffers (memory: one decoded frame each).
+        /// Frames accumulated together (memory: a decoded frame each, and two per core that decoding runs ahead into).
         #[arg(long, default_value_t = 8)]
         batch: usize,
         /// No progress bar.

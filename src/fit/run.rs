@@ -40,7 +40,7 @@ pub struct FitSettings {
     pub estimator: EstimatorSettings,
     /// Bins of the stored coarse trace (residual).
     pub bins: usize,
-    /// Frames accumulated together (and decoded frames held: the decoders run ahead into them).
+    /// Frames accumulated together (a decoded frame held each, and two per core that decoding runs ahead into).
     pub batch: usize,
     /// Fit only this pass (index into the manifest's passes); None: all passes.
     pub pass: Option<usize>,
