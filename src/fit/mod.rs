@@ -2,8 +2,8 @@
 //!
 //! [`stream`] decodes each frame once, ahead of its use; [`accumulate`] takes them into per-pixel
 //! accumulators (the trace's integrals over the near-diffuse window and over the analysis window
-//! t_m ± Δ, plus a coarse binned trace for the residual); [`flat`] turns those, the calibration strip and the reflectance tables into
-//! ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
+//! t_m ± Δ, plus a coarse binned trace for the residual); [`flat`] turns those, the calibration
+//! strip and the reflectance tables into ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
 pub mod bench;
