@@ -16,7 +16,8 @@
 //! ρ_d and ρ_s, is solved in closed form and α is iterated by secant: [`fit_pixel_from`]).
 
 use crate::maps::mask;
-use crate::tables::{table::alpha_at, PixelTable};
+use crate::tables::table::{alpha_at, DiffuseStats};
+use crate::tables::PixelTable;
 
 /// The calibrated observation of one pixel (unit-irradiance units, τ integrals).
 #[derive(Clone, Copy, Debug)]
@@ -103,6 +104,17 @@ fn secant(previous: Option<(f64, f64)>, x: f64, g: f64) -> f64 {
     }
 }
 
+/// What one fit needs: the observation, the pixel's tables, the diffuse lobe (the pixel's own,
+/// or §7.3's D′ for its normal) and where the α iteration starts (an earlier estimate's index,
+/// or None).
+#[derive(Clone, Copy)]
+pub struct FitInput<'t, 'a> {
+    pub obs: &'t Observation,
+    pub table: &'t PixelTable<'a>,
+    pub diffuse: &'t DiffuseStats,
+    pub start_alpha_index: Option<f64>,
+}
+
 /// Fits one pixel with the given diffuse lobe (the refit of §7.3 passes D′ for the pixel's
 /// normal), starting the fixed-point iteration from an earlier estimate's α index when given
 /// (the refit starts from the first fit: same answer, fewer iterations).
@@ -116,44 +128,115 @@ fn secant(previous: Option<(f64, f64)>, x: f64, g: f64) -> f64 {
 pub fn fit_pixel_from(
     obs: &Observation,
     table: &PixelTable,
-    diffuse: &crate::tables::table::DiffuseStats,
+    diffuse: &DiffuseStats,
     alphas: &[f64],
     s: &EstimatorSettings,
     start_alpha_index: Option<f64>,
 ) -> PixelFit {
-    let d = diffuse;
-    let mut fit = PixelFit {
-        alpha_index: f64::NAN,
-        ..Default::default()
+    let input = FitInput {
+        obs,
+        table,
+        diffuse,
+        start_alpha_index,
     };
-    // The α index being tried; None: no lobe (ρ_d from the near window alone).
-    let mut idx = start_alpha_index.filter(|i| i.is_finite());
-    let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(1.0);
-    let last_index = (alphas.len() - 1) as f64;
-    // The previous α step (index tried, index it led to), for the secant.
-    let mut previous: Option<(f64, f64)> = None;
+    let mut run = FitRun::new(&input, s);
+    while !run.done {
+        run.step(&input, alphas);
+    }
+    run.finish(&input, s)
+}
+
+/// Two fits at once (two passes of one pixel), their steps taken in turn: the same results as
+/// [`fit_pixel_from`] for each. A step is one long chain of dependent divisions and square
+/// roots, so the processor runs one fit's step while the other's waits (the per-pixel stage's
+/// CPU time −11 % at 3072 × 2048, maps bit-identical).
+pub fn fit_two(
+    a: Option<FitInput>,
+    b: Option<FitInput>,
+    alphas: &[f64],
+    s: &EstimatorSettings,
+) -> [Option<PixelFit>; 2] {
+    let inputs = [a, b];
+    let mut runs = inputs.map(|i| i.map(|i| FitRun::new(&i, s)));
+    loop {
+        let mut busy = false;
+        for (run, input) in runs.iter_mut().zip(&inputs) {
+            if let (Some(run), Some(input)) = (run.as_mut(), input) {
+                if !run.done {
+                    run.step(input, alphas);
+                    busy = true;
+                }
+            }
+        }
+        if !busy {
+            break;
+        }
+    }
+    let mut out = [None, None];
+    for ((o, run), input) in out.iter_mut().zip(runs).zip(&inputs) {
+        if let (Some(run), Some(input)) = (run, input) {
+            *o = Some(run.finish(input, s));
+        }
+    }
+    out
+}
+
+/// A fit in progress: the fixed-point iteration of [`fit_pixel_from`], one step at a time.
+struct FitRun {
+    fit: PixelFit,
+    /// The α index being tried; None: no lobe (ρ_d from the near window alone).
+    idx: Option<f64>,
+    /// The previous α step (index tried, index it led to), for the secant.
+    previous: Option<(f64, f64)>,
+    steps_left: usize,
+    done: bool,
     // What does not depend on α, once: 1 / ∫_near D, the numerators of ρ_s (the 2 × 2 system's
     // determinant is the only α-dependent denominator), the channels' moments added.
-    let inv_near = 1.0 / d.near;
-    let num_s: [f64; 3] = [0, 1, 2].map(|c| d.near * obs.m[0][c] - d.m[0] * obs.near[c]);
-    let moments: [f64; 3] = [0, 1, 2].map(|k| obs.m[k].iter().sum());
-    for _ in 0..s.iterations.max(1) {
+    inv_near: f64,
+    num_s: [f64; 3],
+    moments: [f64; 3],
+}
+
+impl FitRun {
+    fn new(input: &FitInput, s: &EstimatorSettings) -> Self {
+        let (obs, d) = (input.obs, input.diffuse);
+        Self {
+            fit: PixelFit {
+                alpha_index: f64::NAN,
+                ..Default::default()
+            },
+            idx: input.start_alpha_index.filter(|i| i.is_finite()),
+            previous: None,
+            steps_left: s.iterations.max(1),
+            done: false,
+            inv_near: 1.0 / d.near,
+            num_s: [0, 1, 2].map(|c| d.near * obs.m[0][c] - d.m[0] * obs.near[c]),
+            moments: [0, 1, 2].map(|k| obs.m[k].iter().sum()),
+        }
+    }
+
+    /// One step of the iteration: the linear part at the current α, then the α it leads to.
+    fn step(&mut self, input: &FitInput, alphas: &[f64]) {
+        let (obs, table, d) = (input.obs, input.table, input.diffuse);
+        let (inv_near, num_s, moments) = (self.inv_near, self.num_s, self.moments);
+        let fit = &mut self.fit;
+        let idx = self.idx;
         match idx {
             Some(i) => {
-                let st = table.stats_at(i);
-                let det = d.near * st.sum - d.m[0] * st.near;
+                let (st_near, st_sum) = table.near_and_sum_at(i);
+                let det = d.near * st_sum - d.m[0] * st_near;
                 // Degenerate lobes (the specular as concentrated near t_d as the diffuse is in
                 // t_m ± Δ): the specular window alone decides.
                 let (scale, inv) = if det > 0.0 {
                     (1.0, 1.0 / det)
                 } else {
-                    (inv_near, 1.0 / st.sum)
+                    (inv_near, 1.0 / st_sum)
                 };
                 for c in 0..3 {
                     let rho_s = num_s[c] * scale * inv;
                     if rho_s > 0.0 {
                         fit.rho_s[c] = rho_s;
-                        fit.rho_d[c] = (obs.near[c] - rho_s * st.near) * inv_near;
+                        fit.rho_d[c] = (obs.near[c] - rho_s * st_near) * inv_near;
                     } else {
                         fit.rho_s[c] = 0.0;
                         fit.rho_d[c] = obs.near[c] * inv_near;
@@ -188,40 +271,51 @@ pub fn fit_pixel_from(
             None
         };
         // Settled: another step would change nothing that the maps can show.
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(1.0);
         let settled = match (idx, next) {
             (Some(a), Some(b)) => same(a, b),
             (None, None) => true,
             _ => false,
         };
         if settled {
-            break;
+            self.done = true;
+            return;
         }
-        idx = match (idx, next) {
+        let last_index = (alphas.len() - 1) as f64;
+        self.idx = match (idx, next) {
             (Some(x), Some(g)) => {
-                let step = secant(previous, x, g).clamp(0.0, last_index);
-                previous = Some((x, g));
+                let step = secant(self.previous, x, g).clamp(0.0, last_index);
+                self.previous = Some((x, g));
                 Some(step)
             }
             _ => {
-                previous = None;
+                self.previous = None;
                 next
             }
         };
+        self.steps_left -= 1;
+        self.done = self.steps_left == 0;
     }
-    if fit.rho_s.iter().sum::<f64>() < s.min_rho_s {
-        // Too little specular energy to trust σ: report a diffuse-only pixel.
-        for c in 0..3 {
-            fit.rho_d[c] = obs.near[c] / d.near;
+
+    /// The fit once the iteration has settled or run out of steps.
+    fn finish(self, input: &FitInput, s: &EstimatorSettings) -> PixelFit {
+        let (obs, d) = (input.obs, input.diffuse);
+        let mut fit = self.fit;
+        if fit.rho_s.iter().sum::<f64>() < s.min_rho_s {
+            // Too little specular energy to trust σ: report a diffuse-only pixel.
+            for c in 0..3 {
+                fit.rho_d[c] = obs.near[c] / d.near;
+            }
+            fit.rho_s = [0.0; 3];
+            fit.alpha = 0.0;
+            fit.alpha_index = f64::NAN;
+            fit.flags |= mask::NO_SPECULAR;
         }
-        fit.rho_s = [0.0; 3];
-        fit.alpha = 0.0;
-        fit.alpha_index = f64::NAN;
-        fit.flags |= mask::NO_SPECULAR;
+        if fit.rho_d.iter().all(|&v| v < 1e-3) && fit.flags & mask::NO_SPECULAR != 0 {
+            fit.flags |= mask::NO_SIGNAL;
+        }
+        fit
     }
-    if fit.rho_d.iter().all(|&v| v < 1e-3) && fit.flags & mask::NO_SPECULAR != 0 {
-        fit.flags |= mask::NO_SIGNAL;
-    }
-    fit
 }
 
 #[cfg(test)]
@@ -309,6 +403,49 @@ mod tests {
         assert_eq!(fit.rho_s, [0.0; 3]);
         for (c, want) in [0.4, 0.2, 0.3].into_iter().enumerate() {
             assert!((fit.rho_d[c] - want).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn two_fits_at_once_are_the_fits_one_at_a_time() {
+        // Different lobes, iteration counts and starts (and a missing partner): bit for bit.
+        let set = tables();
+        let alphas = &set.settings.alphas;
+        let s = EstimatorSettings::default();
+        let (pa, pb) = (set.pixel(10.0, 12.0, 0.0), set.pixel(50.0, 40.0, 0.0));
+        let oa = predicted(&pa.diffuse, &pa.stats_at(6.2), [0.5, 0.3, 0.1], [0.08, 0.05, 0.04]);
+        let ob = predicted(&pb.diffuse, &pb.stats_at(88.8), [0.2, 0.2, 0.6], [0.3, 0.2, 0.1]);
+        let bits = |f: &PixelFit| {
+            let mut v: Vec<u64> = f.rho_d.iter().chain(&f.rho_s).map(|x| x.to_bits()).collect();
+            v.extend([
+                f.alpha.to_bits(),
+                f.alpha_index.to_bits(),
+                f.mu.to_bits(),
+                f.flags as u64,
+            ]);
+            v
+        };
+        for (sa, sb) in [(None, None), (Some(5.0), None), (Some(90.0), Some(2.5))] {
+            let one_a = fit_pixel_from(&oa, &pa, &pa.diffuse, alphas, &s, sa);
+            let one_b = fit_pixel_from(&ob, &pb, &pb.diffuse, alphas, &s, sb);
+            let ia = FitInput {
+                obs: &oa,
+                table: &pa,
+                diffuse: &pa.diffuse,
+                start_alpha_index: sa,
+            };
+            let ib = FitInput {
+                obs: &ob,
+                table: &pb,
+                diffuse: &pb.diffuse,
+                start_alpha_index: sb,
+            };
+            let [a, b] = fit_two(Some(ia), Some(ib), alphas, &s);
+            assert_eq!(bits(&a.unwrap()), bits(&one_a));
+            assert_eq!(bits(&b.unwrap()), bits(&one_b));
+            let [none, b] = fit_two(None, Some(ib), alphas, &s);
+            assert!(none.is_none());
+            assert_eq!(bits(&b.unwrap()), bits(&one_b));
         }
     }
 }

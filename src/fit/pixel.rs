@@ -7,8 +7,8 @@
 //! intermediate material or normal maps are held (issue 6: on the machines measured, fresh
 //! memory costs more than the arithmetic; `docs/scale.md`).
 
-use super::accumulate::{PassAccumulator, PixelSums, MAX_BINS};
-use super::flat::{fit_pixel, fit_pixel_from, EstimatorSettings, Observation, StoredFit};
+use super::accumulate::{PassAccumulator, PixelStatus, PixelSums, MAX_BINS};
+use super::flat::{fit_two, EstimatorSettings, FitInput, Observation, StoredFit};
 use super::surface::blend_normal;
 use crate::maps::mask;
 use crate::tables::normal::{solve_normal, NormalTables};
@@ -54,6 +54,7 @@ pub struct PixelResult {
 pub struct Scratch<'a> {
     tables: Vec<PixelTable<'a>>,
     observations: Vec<Observation>,
+    statuses: Vec<PixelStatus>,
     fits: Vec<StoredFit>,
 }
 
@@ -114,14 +115,15 @@ impl<'a> PixelContext<'a> {
         let Scratch {
             tables,
             observations,
+            statuses,
             fits,
         } = scratch;
         tables.clear();
         observations.clear();
         fits.clear();
+        statuses.clear();
         // §6.2–6.3: each pass on its own.
         for pd in &self.passes {
-            let pt = pd.tables.pixel(u, v, y_mm);
             let st = pd.acc.status(p);
             // Read once: the refit fits the same observation.
             let obs = if st.surface {
@@ -132,26 +134,42 @@ impl<'a> PixelContext<'a> {
                     m: [[0.0; 3]; 3],
                 }
             };
-            let fit = if st.surface {
-                let mut f = fit_pixel(&obs, &pt, self.alphas, &self.estimator);
-                if st.clipped {
-                    f.flags |= mask::CLIPPED;
-                }
-                if st.outside_pass {
-                    f.flags |= mask::OUTSIDE_PASS;
-                }
-                f.into()
-            } else {
-                StoredFit {
-                    flags: mask::NO_SURFACE,
-                    alpha_index: f32::NAN,
-                    mu: f32::NAN,
-                    ..Default::default()
-                }
-            };
-            tables.push(pt);
+            tables.push(pd.tables.pixel(u, v, y_mm));
             observations.push(obs);
-            fits.push(fit);
+            statuses.push(st);
+        }
+        // The passes' fits two at a time (`fit_two` interleaves them).
+        let n = tables.len();
+        for k in (0..n).step_by(2) {
+            let input = |i: usize| {
+                (i < n && statuses[i].surface).then(|| FitInput {
+                    obs: &observations[i],
+                    table: &tables[i],
+                    diffuse: &tables[i].diffuse,
+                    start_alpha_index: None,
+                })
+            };
+            let pair = fit_two(input(k), input(k + 1), self.alphas, &self.estimator);
+            for (i, f) in (k..n.min(k + 2)).zip(pair) {
+                fits.push(match f {
+                    Some(f) => {
+                        let mut f: StoredFit = f.into();
+                        if statuses[i].clipped {
+                            f.flags |= mask::CLIPPED;
+                        }
+                        if statuses[i].outside_pass {
+                            f.flags |= mask::OUTSIDE_PASS;
+                        }
+                        f
+                    }
+                    None => StoredFit {
+                        flags: mask::NO_SURFACE,
+                        alpha_index: f32::NAN,
+                        mu: f32::NAN,
+                        ..Default::default()
+                    },
+                });
+            }
         }
         let mut m = combine(fits);
         let alpha_before_refit = m.alpha;
@@ -161,16 +179,27 @@ impl<'a> PixelContext<'a> {
             let mut n = n0;
             for _ in 0..self.refit_iterations {
                 let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-                for ((obs, pt), fit) in observations.iter().zip(tables.iter()).zip(fits.iter_mut()) {
-                    if fit.flags & mask::NO_SURFACE != 0 {
-                        continue;
+                let np = tables.len();
+                for k in (0..np).step_by(2) {
+                    let sees = |i: usize| i < np && fits[i].flags & mask::NO_SURFACE == 0;
+                    let diffuse = [k, k + 1].map(|i| sees(i).then(|| tables[i].diffuse_for_normal(&nv)));
+                    let [a, b] = [0, 1].map(|o| {
+                        diffuse[o].as_ref().map(|d| FitInput {
+                            obs: &observations[k + o],
+                            table: &tables[k + o],
+                            diffuse: d,
+                            start_alpha_index: Some(fits[k + o].alpha_index as f64),
+                        })
+                    });
+                    let pair = fit_two(a, b, self.alphas, &self.estimator);
+                    for (i, new) in (k..np.min(k + 2)).zip(pair) {
+                        if let Some(new) = new {
+                            let keep = fits[i].flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
+                            let mut new: StoredFit = new.into();
+                            new.flags |= keep;
+                            fits[i] = new;
+                        }
                     }
-                    let d = pt.diffuse_for_normal(&nv);
-                    let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
-                    let start = Some(fit.alpha_index as f64);
-                    let mut new: StoredFit = fit_pixel_from(obs, pt, &d, self.alphas, &self.estimator, start).into();
-                    new.flags |= keep;
-                    *fit = new;
                 }
                 m = combine(fits);
                 n = self.normal(p, u, v, fits, &m).unwrap_or(n);

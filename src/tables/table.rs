@@ -540,6 +540,22 @@ impl PixelTable<'_> {
         Some(lo as f64 + if b > a { (sigma - a) / (b - a) } else { 0.0 })
     }
 
+    /// ∫_near S_α and ∫_0^2 S_α at a fractional α index (what the estimator's linear part
+    /// needs; the same values as [`PixelTable::stats_at`]'s).
+    pub fn near_and_sum_at(&self, idx: f64) -> (f64, f64) {
+        let k = (idx as usize).min(self.alpha_count() - 2);
+        let f = idx - k as f64;
+        let (mut a, mut b) = ((0.0, 0.0), (0.0, 0.0));
+        for (&(_, wgt), l) in self.corners[..self.corner_count].iter().zip(&self.lobes) {
+            let (s, t) = (&l[k], &l[k + 1]);
+            a.0 += wgt * s.near;
+            a.1 += wgt * s.sum;
+            b.0 += wgt * t.near;
+            b.1 += wgt * t.sum;
+        }
+        (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
+    }
+
     /// Statistics at a fractional α index.
     pub fn stats_at(&self, idx: f64) -> LobeStats {
         let k = (idx as usize).min(self.alpha_count() - 2);
