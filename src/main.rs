@@ -447,8 +447,8 @@ fn print_fit_run(which: &str, fit_s: f64, decode_s: f64, frames: usize, report: 
         ("seconds_laser", "laser look at pass 1"),
         ("seconds_tables", "tables"),
         ("seconds_setup", "registration, accumulator set-up"),
-        ("seconds_decode", "decode (in the fit)"),
-        ("seconds_accumulate", "accumulate"),
+        ("seconds_decode", "waiting for decoded frames"),
+        ("seconds_accumulate", "accumulate (decoding alongside)"),
         ("seconds_fit", "estimates, normals, refit, residual"),
         ("seconds_write", "writing the maps"),
     ] {

@@ -93,7 +93,9 @@ pub struct FitReport {
     pub seconds_tables: f64,
     /// Registration of every pixel and the accumulators' set-up.
     pub seconds_setup: f64,
+    /// Waiting for decoded frames (the decoders run ahead, also while frames are accumulated).
     pub seconds_decode: f64,
+    /// Accumulating the frames (with the decoders working alongside).
     pub seconds_accumulate: f64,
     pub seconds_fit: f64,
     /// Writing the maps folder (set by the command line after the fit).
