@@ -54,24 +54,21 @@ pub fn median(values: &mut [f64]) -> f64 {
 /// interpolation between the closest ranks (rank = p/100 · (n − 1), as numpy's default). Empty
 /// input or a non-finite `p` gives NaN.
 pub fn percentile(values: &mut [f64], p: f64) -> f64 {
-    let n = values.len();
-    if n == 0 || !p.is_finite() {
-        return f64::NAN;
-    }
-    let rank = p.clamp(0.0, 100.0) / 100.0 * (n - 1) as f64;
-    let lo = (rank as usize).min(n - 1);
-    let frac = rank - lo as f64;
-    let (_, &mut v_lo, above) = values.select_nth_unstable_by(lo, f64::total_cmp);
-    if frac == 0.0 || above.is_empty() {
-        return v_lo;
-    }
-    let v_hi = above.iter().copied().fold(f64::INFINITY, f64::min);
-    v_lo + frac * (v_hi - v_lo)
+    percentile_by(values, p, f64::total_cmp, |v| v)
 }
 
 /// [`percentile`] of single-precision values (the same value: the order and the interpolation
 /// are those of the values widened to f64), without widening a copy of them.
 pub fn percentile_f32(values: &mut [f32], p: f64) -> f64 {
+    percentile_by(values, p, f32::total_cmp, f64::from)
+}
+
+fn percentile_by<T: Copy>(
+    values: &mut [T],
+    p: f64,
+    order: fn(&T, &T) -> std::cmp::Ordering,
+    wide: fn(T) -> f64,
+) -> f64 {
     let n = values.len();
     if n == 0 || !p.is_finite() {
         return f64::NAN;
@@ -79,12 +76,13 @@ pub fn percentile_f32(values: &mut [f32], p: f64) -> f64 {
     let rank = p.clamp(0.0, 100.0) / 100.0 * (n - 1) as f64;
     let lo = (rank as usize).min(n - 1);
     let frac = rank - lo as f64;
-    let (_, &mut v_lo, above) = values.select_nth_unstable_by(lo, f32::total_cmp);
+    let (_, &mut v_lo, above) = values.select_nth_unstable_by(lo, order);
+    let v_lo = wide(v_lo);
     if frac == 0.0 || above.is_empty() {
-        return v_lo as f64;
+        return v_lo;
     }
-    let v_hi = above.iter().copied().fold(f32::INFINITY, f32::min);
-    v_lo as f64 + frac * (v_hi as f64 - v_lo as f64)
+    let v_hi = above.iter().map(|&v| wide(v)).fold(f64::INFINITY, f64::min);
+    v_lo + frac * (v_hi - v_lo)
 }
 
 #[cfg(test)]
