@@ -576,3 +576,35 @@ pub fn alpha_at(alphas: &[f64], idx: f64) -> f64 {
     let k = (idx as usize).min(alphas.len() - 2);
     alphas[k] + (idx - k as f64) * (alphas[k + 1] - alphas[k])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shared_tube_samples_give_the_statistics_of_a_table_per_normal() {
+        // §7.2's tilted normals through one sampling of the tube: the same numbers, bit for bit,
+        // as rendering a whole table for each normal.
+        let (cam, pass) = crate::capture::test_rig(-300.0, 600);
+        let rig = LightRig::default();
+        let g = register(&cam, &rig, &pass, 20.5, 30.5, 0.0, Vec3::y()).unwrap();
+        let s = TableSettings {
+            alphas: vec![0.02, 0.1, 0.3],
+            tau_step: 0.01,
+            tau_count: 271,
+            ..TableSettings::default()
+        };
+        let (sn, cs) = 5f64.to_radians().sin_cos();
+        let normals = [Vec3::y(), Vec3::new(sn, cs, 0.0), Vec3::new(0.0, cs, -sn)];
+        let shared = ReflectanceTable::lobe_stats_for_normals(&g, &rig, &pass, &s, &normals);
+        for (n, stats) in normals.iter().zip(&shared) {
+            let one = ReflectanceTable::render(&PixelGeometry { normal: *n, ..g }, &rig, &pass, &s);
+            let bits = |l: &LobeStats| [l.near, l.sum, l.mu, l.sigma].map(f64::to_bits);
+            assert_eq!(
+                one.stats.iter().map(bits).collect::<Vec<_>>(),
+                stats.iter().map(bits).collect::<Vec<_>>()
+            );
+            assert!(stats.iter().all(|l| l.sum > 0.0), "{stats:?}");
+        }
+    }
+}
