@@ -111,7 +111,7 @@ fn secant(previous: Option<(f64, f64)>, x: f64, g: f64) -> f64 {
 pub struct FitInput<'t, 'a> {
     pub obs: &'t Observation,
     pub table: &'t PixelTable<'a>,
-    pub diffuse: &'t DiffuseStats,
+    pub diffuse: DiffuseStats,
     pub start_alpha_index: Option<f64>,
 }
 
@@ -136,7 +136,7 @@ pub fn fit_pixel_from(
     let input = FitInput {
         obs,
         table,
-        diffuse,
+        diffuse: *diffuse,
         start_alpha_index,
     };
     let mut run = FitRun::new(&input, s);
@@ -181,6 +181,23 @@ pub fn fit_two(
     out
 }
 
+/// The fits of `n` passes of one pixel, two at a time through [`fit_two`]: `input(i)` is pass
+/// i's (None: nothing to fit there), and `out` receives one result per pass, in order.
+pub fn fit_in_pairs<'t, 'a: 't>(
+    n: usize,
+    input: impl Fn(usize) -> Option<FitInput<'t, 'a>>,
+    alphas: &[f64],
+    s: &EstimatorSettings,
+    out: &mut Vec<Option<PixelFit>>,
+) {
+    out.clear();
+    for k in (0..n).step_by(2) {
+        let second = if k + 1 < n { input(k + 1) } else { None };
+        let pair = fit_two(input(k), second, alphas, s);
+        out.extend(pair.into_iter().take(n - k));
+    }
+}
+
 /// A fit in progress: the fixed-point iteration of [`fit_pixel_from`], one step at a time.
 struct FitRun {
     fit: PixelFit,
@@ -199,7 +216,7 @@ struct FitRun {
 
 impl FitRun {
     fn new(input: &FitInput, s: &EstimatorSettings) -> Self {
-        let (obs, d) = (input.obs, input.diffuse);
+        let (obs, d) = (input.obs, &input.diffuse);
         Self {
             fit: PixelFit {
                 alpha_index: f64::NAN,
@@ -217,7 +234,7 @@ impl FitRun {
 
     /// One step of the iteration: the linear part at the current α, then the α it leads to.
     fn step(&mut self, input: &FitInput, alphas: &[f64]) {
-        let (obs, table, d) = (input.obs, input.table, input.diffuse);
+        let (obs, table, d) = (input.obs, input.table, &input.diffuse);
         let (inv_near, num_s, moments) = (self.inv_near, self.num_s, self.moments);
         let fit = &mut self.fit;
         let idx = self.idx;
@@ -299,7 +316,7 @@ impl FitRun {
 
     /// The fit once the iteration has settled or run out of steps.
     fn finish(self, input: &FitInput, s: &EstimatorSettings) -> PixelFit {
-        let (obs, d) = (input.obs, input.diffuse);
+        let (obs, d) = (input.obs, &input.diffuse);
         let mut fit = self.fit;
         if fit.rho_s.iter().sum::<f64>() < s.min_rho_s {
             // Too little specular energy to trust σ: report a diffuse-only pixel.
@@ -431,13 +448,13 @@ mod tests {
             let ia = FitInput {
                 obs: &oa,
                 table: &pa,
-                diffuse: &pa.diffuse,
+                diffuse: pa.diffuse,
                 start_alpha_index: sa,
             };
             let ib = FitInput {
                 obs: &ob,
                 table: &pb,
-                diffuse: &pb.diffuse,
+                diffuse: pb.diffuse,
                 start_alpha_index: sb,
             };
             let [a, b] = fit_two(Some(ia), Some(ib), alphas, &s);

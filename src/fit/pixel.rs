@@ -8,7 +8,7 @@
 //! memory costs more than the arithmetic; `docs/scale.md`).
 
 use super::accumulate::{PassAccumulator, PixelStatus, PixelSums, MAX_BINS};
-use super::flat::{fit_two, EstimatorSettings, FitInput, Observation, StoredFit};
+use super::flat::{fit_in_pairs, EstimatorSettings, FitInput, Observation, PixelFit, StoredFit};
 use super::surface::blend_normal;
 use crate::maps::mask;
 use crate::tables::normal::{solve_normal, NormalTables};
@@ -56,6 +56,7 @@ pub struct Scratch<'a> {
     observations: Vec<Observation>,
     statuses: Vec<PixelStatus>,
     fits: Vec<StoredFit>,
+    results: Vec<Option<PixelFit>>,
 }
 
 /// The passes' estimates averaged (ρ_s and α over the passes that found a lobe), with their
@@ -117,6 +118,7 @@ impl<'a> PixelContext<'a> {
             observations,
             statuses,
             fits,
+            results,
         } = scratch;
         tables.clear();
         observations.clear();
@@ -138,38 +140,35 @@ impl<'a> PixelContext<'a> {
             observations.push(obs);
             statuses.push(st);
         }
-        // The passes' fits two at a time (`fit_two` interleaves them).
-        let n = tables.len();
-        for k in (0..n).step_by(2) {
-            let input = |i: usize| {
-                (i < n && statuses[i].surface).then(|| FitInput {
-                    obs: &observations[i],
-                    table: &tables[i],
-                    diffuse: &tables[i].diffuse,
-                    start_alpha_index: None,
-                })
-            };
-            let pair = fit_two(input(k), input(k + 1), self.alphas, &self.estimator);
-            for (i, f) in (k..n.min(k + 2)).zip(pair) {
-                fits.push(match f {
-                    Some(f) => {
-                        let mut f: StoredFit = f.into();
-                        if statuses[i].clipped {
-                            f.flags |= mask::CLIPPED;
-                        }
-                        if statuses[i].outside_pass {
-                            f.flags |= mask::OUTSIDE_PASS;
-                        }
-                        f
+        // The passes' fits, two at a time (`fit_two` interleaves them).
+        let input = |i: usize| {
+            statuses[i].surface.then(|| FitInput {
+                obs: &observations[i],
+                table: &tables[i],
+                diffuse: tables[i].diffuse,
+                start_alpha_index: None,
+            })
+        };
+        fit_in_pairs(tables.len(), input, self.alphas, &self.estimator, results);
+        for (f, st) in results.iter().zip(statuses.iter()) {
+            fits.push(match f {
+                Some(f) => {
+                    let mut f: StoredFit = (*f).into();
+                    if st.clipped {
+                        f.flags |= mask::CLIPPED;
                     }
-                    None => StoredFit {
-                        flags: mask::NO_SURFACE,
-                        alpha_index: f32::NAN,
-                        mu: f32::NAN,
-                        ..Default::default()
-                    },
-                });
-            }
+                    if st.outside_pass {
+                        f.flags |= mask::OUTSIDE_PASS;
+                    }
+                    f
+                }
+                None => StoredFit {
+                    flags: mask::NO_SURFACE,
+                    alpha_index: f32::NAN,
+                    mu: f32::NAN,
+                    ..Default::default()
+                },
+            });
         }
         let mut m = combine(fits);
         let alpha_before_refit = m.alpha;
@@ -179,26 +178,21 @@ impl<'a> PixelContext<'a> {
             let mut n = n0;
             for _ in 0..self.refit_iterations {
                 let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-                let np = tables.len();
-                for k in (0..np).step_by(2) {
-                    let sees = |i: usize| i < np && fits[i].flags & mask::NO_SURFACE == 0;
-                    let diffuse = [k, k + 1].map(|i| sees(i).then(|| tables[i].diffuse_for_normal(&nv)));
-                    let [a, b] = [0, 1].map(|o| {
-                        diffuse[o].as_ref().map(|d| FitInput {
-                            obs: &observations[k + o],
-                            table: &tables[k + o],
-                            diffuse: d,
-                            start_alpha_index: Some(fits[k + o].alpha_index as f64),
-                        })
-                    });
-                    let pair = fit_two(a, b, self.alphas, &self.estimator);
-                    for (i, new) in (k..np.min(k + 2)).zip(pair) {
-                        if let Some(new) = new {
-                            let keep = fits[i].flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
-                            let mut new: StoredFit = new.into();
-                            new.flags |= keep;
-                            fits[i] = new;
-                        }
+                let input = |i: usize| {
+                    (fits[i].flags & mask::NO_SURFACE == 0).then(|| FitInput {
+                        obs: &observations[i],
+                        table: &tables[i],
+                        diffuse: tables[i].diffuse_for_normal(&nv),
+                        start_alpha_index: Some(fits[i].alpha_index as f64),
+                    })
+                };
+                fit_in_pairs(tables.len(), input, self.alphas, &self.estimator, results);
+                for (fit, new) in fits.iter_mut().zip(results.iter()) {
+                    if let Some(new) = new {
+                        let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
+                        let mut new: StoredFit = (*new).into();
+                        new.flags |= keep;
+                        *fit = new;
                     }
                 }
                 m = combine(fits);

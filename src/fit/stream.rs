@@ -35,8 +35,9 @@ pub struct StreamTimes {
 #[derive(Default)]
 struct Slot {
     buf: Option<RawFrame>,
-    /// The frame whose decode is done in this slot, with whether it was wanted (decoded).
-    ready: Option<(usize, bool)>,
+    /// Set when the decode of the slot's frame is done: whether it was wanted (decoded). A slot
+    /// holds one frame at a time (the next one waits until this one is consumed).
+    ready: Option<bool>,
 }
 
 struct Ring {
@@ -119,7 +120,7 @@ pub fn stream_frames(
         match outcome {
             Ok(()) => {
                 r.slots[slot].buf = Some(buf);
-                r.slots[slot].ready = Some((f, want));
+                r.slots[slot].ready = Some(want);
             }
             Err(e) => {
                 r.error.get_or_insert(e);
@@ -149,7 +150,7 @@ pub fn stream_frames(
                         if crate::interrupted() {
                             return Err(LlsError::Interrupted);
                         }
-                        let done = (start..end).all(|f| r.slots[f % ring_len].ready.is_some_and(|(g, _)| g == f));
+                        let done = (start..end).all(|f| r.slots[f % ring_len].ready.is_some());
                         if done {
                             break;
                         }
@@ -161,7 +162,7 @@ pub fn stream_frames(
                     }
                     for f in start..end {
                         let s = &mut r.slots[f % ring_len];
-                        let (_, want) = s.ready.take().unwrap_or((f, false));
+                        let want = s.ready.take().unwrap_or(false);
                         taken.push((f, want, s.buf.take().unwrap_or_default()));
                     }
                 }
@@ -211,7 +212,7 @@ fn decode_frame(pass: &Pass, (w, h): (usize, usize), response: &Response, f: usi
 }
 
 /// An error reading frame `f`, naming the file, the pass and the frame.
-pub fn frame_error(pass: &Pass, f: usize, e: LlsError) -> LlsError {
+fn frame_error(pass: &Pass, f: usize, e: LlsError) -> LlsError {
     let problem = match e {
         LlsError::Image { problem, .. } => problem,
         other => other.to_string(),
