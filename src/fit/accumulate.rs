@@ -278,6 +278,22 @@ impl PassAccumulator {
         self.rect.width as usize
     }
 
+    /// Which of the pass's frames touch some pixel's window (before [`PassAccumulator::finish`]):
+    /// the others add nothing, so they need not be decoded. A sweep that starts before the
+    /// first window and goes on after the last (a margin a real capture also has) has frames
+    /// no pixel needs.
+    pub fn frames_needed(&self) -> Vec<bool> {
+        let n = self.frame_count;
+        let mut needed = vec![false; n];
+        for &(lo, hi) in &self.row_span {
+            let (lo, hi) = (lo.max(0), hi.min(n as i32 - 1));
+            for f in lo..=hi {
+                needed[f as usize] = true;
+            }
+        }
+        needed
+    }
+
     fn consts(&self) -> Consts {
         let a = self.near_half_width;
         let k = self.bin_count as f32;
@@ -857,6 +873,52 @@ mod tests {
                 assert!((got[2] - 0.2).abs() < 1e-3);
             }
             assert!(covered >= 6, "pixel {p}: {covered} bins");
+        }
+    }
+
+    /// The frames no window reaches add nothing: accumulating only the needed ones gives the
+    /// same integrals, bins and status, bit for bit; a sweep past both ends of every window
+    /// has frames not needed at both ends.
+    #[test]
+    fn frames_not_needed_change_nothing() {
+        let (w, h, n) = (70, 3, 150);
+        let timing = |p: usize| {
+            (p != 5).then_some(Timing {
+                t_d: 60.0 + (p % 13) as f32 * 0.7 + (p / w) as f32 * 3.0,
+                delta: if p.is_multiple_of(3) { 14.0 } else { -15.5 },
+            })
+        };
+        let trace = |f: usize, p: usize| {
+            let v = 0.2 + 0.3 * (-(((f as f32) - 62.0) / 9.0).powi(2)).exp() + 0.001 * p as f32;
+            [v, 0.5 * v, 0.1 + v * v]
+        };
+        let frames = frames_from(w, h, n, trace);
+        let (a, k, clip) = (0.15, 12, 0.45);
+        let mut all = PassAccumulator::new(rect(w, h), &timing, a, k, clip, n, Vec::new());
+        let mut some = PassAccumulator::new(rect(w, h), &timing, a, k, clip, n, Vec::new());
+        let needed = some.frames_needed();
+        assert!(!needed[0] && !needed[n - 1], "{needed:?}");
+        let first = needed.iter().position(|&x| x).unwrap();
+        let last = needed.iter().rposition(|&x| x).unwrap();
+        assert!(first > 0 && last < n - 1 && needed[first..=last].iter().all(|&x| x));
+        run_all(&mut all, &frames, 8);
+        let lin = Linearizer::new(&Response::Linear);
+        for (s, chunk) in frames.chunks(8).enumerate() {
+            let refs: Vec<(usize, &RawFrame)> = chunk
+                .iter()
+                .enumerate()
+                .map(|(o, f)| (s * 8 + o, f))
+                .filter(|&(f, _)| needed[f])
+                .collect();
+            some.add_frames(&refs, &lin);
+        }
+        some.finish();
+        for p in 0..w * h {
+            let (x, y) = (all.sums(p), some.sums(p));
+            assert_eq!((x.near, x.m), (y.near, y.m), "pixel {p}");
+            assert_eq!(all.status(p), some.status(p));
+            let (bx, by) = (all.binned(p), some.binned(p));
+            assert_eq!(format!("{bx:?}"), format!("{by:?}"), "pixel {p}");
         }
     }
 

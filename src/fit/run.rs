@@ -503,6 +503,11 @@ fn fit_pass(
     let strip_rect = capture.diffuse_strip.region;
     let mut strip_acc = (!tile.contains_rect(&strip_rect))
         .then(|| PassAccumulator::new(strip_rect, &|p| timing(strip_rect.pixel(p)), a, 1, clip, n, Vec::new()));
+    // Frames no window of the tile or the strip reaches add nothing: they are not decoded.
+    let mut needed = acc.frames_needed();
+    if let Some(sa) = &strip_acc {
+        needed.iter_mut().zip(sa.frames_needed()).for_each(|(a, b)| *a |= b);
+    }
     times.setup += t1.elapsed().as_secs_f64();
     let size = (cam.width(), cam.height());
     stream_frames(
@@ -510,7 +515,7 @@ fn fit_pass(
         size,
         &capture.response,
         s.batch,
-        &|_| true,
+        &|f| needed[f],
         tick,
         times,
         |frames| {

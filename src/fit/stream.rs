@@ -110,6 +110,13 @@ pub fn stream_frames(
                 Ok(b) => (Ok(()), b),
                 Err(e) => (Err(e), RawFrame::default()),
             }
+        } else if !pass.frames[f].is_file() {
+            // Not needed, but a capture with a frame missing is still a broken capture.
+            let e = LlsError::Image {
+                file: pass.frames[f].clone(),
+                problem: "file not found".into(),
+            };
+            (Err(frame_error(pass, f, e)), buf)
         } else {
             (Ok(()), buf)
         };
@@ -294,8 +301,12 @@ mod tests {
         std::fs::write(&pass.frames[6], b"not a PNG").unwrap();
         let e = run(&pass, 2, &|_| true).unwrap_err().to_string();
         assert!(e.contains("frame_0006.png") && e.contains("frame 6"), "{e}");
-        // Not wanted, it is not read.
+        // Not wanted, it is not read; but a frame missing is an error all the same.
         assert!(run(&pass, 2, &|f| f != 6).is_ok());
+        std::fs::remove_file(&pass.frames[2]).unwrap();
+        let e = run(&pass, 2, &|f| f != 2 && f != 6).unwrap_err().to_string();
+        assert!(e.contains("frame_0002.png") && e.contains("not found"), "{e}");
+        image::RgbImage::new(4, 3).save(&pass.frames[2]).unwrap();
         // A frame of the wrong size.
         image::RgbImage::new(5, 3).save(&pass.frames[6]).unwrap();
         let e = run(&pass, 4, &|_| true).unwrap_err().to_string();
