@@ -153,7 +153,7 @@ enum Command {
         #[arg(long)]
         tile: Option<String>,
         /// Frames accumulated together (memory: a decoded frame each, and two per core that decoding runs ahead into).
-        #[arg(long, default_value_t = 8)]
+        #[arg(long, default_value_t = 16)]
         batch: usize,
         /// No progress bar.
         #[arg(long)]

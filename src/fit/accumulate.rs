@@ -468,13 +468,17 @@ impl PassAccumulator {
 fn move_on(v: usize, m: u64, b0s: &[f32; L], rb: &mut [f32; RUN * L], bins: &mut [f16], k: &Consts) {
     let kn = k.kk as usize;
     let lanes = || (0..V).filter(move |i| (m >> i) & 1 == 1);
-    let first = lanes().next().unwrap_or(0) + v;
+    let first = m.trailing_zeros() as usize + v;
     let (q, backwards) = (rb[F_BIN * L + first], rb[L + first] >= 0.0);
-    let uniform = lanes().all(|i| {
+    // Which lanes leave bin q by one step in the same direction, as a bit mask (branch-free,
+    // so that it is a few vector compares).
+    let mut alike = 0u64;
+    for i in 0..V {
         let l = v + i;
-        rb[F_BIN * L + l] == q && b0s[l] <= q + 1.0 && (rb[L + l] >= 0.0) == backwards
-    });
-    if !uniform {
+        let same = rb[F_BIN * L + l] == q && b0s[l] <= q + 1.0 && (rb[L + l] >= 0.0) == backwards;
+        alike |= (same as u64) << i;
+    }
+    if alike & m != m {
         for i in lanes() {
             let l = v + i;
             while rb[F_BIN * L + l] < b0s[l] {
@@ -496,16 +500,13 @@ fn move_on(v: usize, m: u64, b0s: &[f32; L], rb: &mut [f32; RUN * L], bins: &mut
     if q >= 0.0 {
         let qi = q as usize;
         let b = if backwards { kn - 1 - qi } else { qi };
+        // The moving lanes as a mask of all-ones halves, to blend with bit operations.
+        let keep: [u16; V] = std::array::from_fn(|i| ((m >> i) & 1) as u16 * 0xffff);
         for c in 0..3 {
-            let mut means = [0f32; V];
-            for (i, x) in means.iter_mut().enumerate() {
-                *x = rb[(F_CUR + c) * L + v + i] * k.ks;
-            }
-            let mut halves = [f16::ZERO; V];
-            halves.convert_from_f32_slice(&means);
             let row = &mut bins[(3 * b + c) * L + v..(3 * b + c) * L + v + V];
-            for (i, (o, h)) in row.iter_mut().zip(halves).enumerate() {
-                *o = if sel(i) { h } else { *o };
+            for (i, o) in row.iter_mut().enumerate() {
+                let h = f16_bits(rb[(F_CUR + c) * L + v + i] * k.ks);
+                *o = f16::from_bits((h & keep[i]) | (o.to_bits() & !keep[i]));
             }
         }
     }
@@ -520,6 +521,40 @@ fn move_on(v: usize, m: u64, b0s: &[f32; L], rb: &mut [f32; RUN * L], bins: &mut
         let bin = rb[F_BIN * L + l];
         rb[F_BIN * L + l] = if mv { bin + 1.0 } else { bin };
     }
+}
+
+/// The bits of the half-precision float nearest `x` (ties to even), for finite `x`: the same
+/// as `half::f16::from_f32`, but plain integer and float arithmetic with selects, so that the
+/// compiler converts a vector of lanes at once (the `half` crate converts four at a time
+/// through a call that checks for F16C first). Written by hand: no crate has a vectorisable
+/// conversion. Method: F. Giesen, "float_to_half_fast3_rtne" (public domain).
+#[inline(always)]
+fn f16_bits(x: f32) -> u16 {
+    const F16_MAX: u32 = (127 + 16) << 23; // 65536.0: rounds to infinity from here on
+    const MIN_NORMAL: u32 = 113 << 23; // 2^-14, the smallest normal half
+    const DENORM_MAGIC: u32 = ((127 - 15) + (23 - 10) + 1) << 23; // 0.5
+    let u = x.to_bits();
+    let sign = (u >> 16) & 0x8000;
+    let a = u & 0x7fff_ffff;
+    // Subnormal halves (and zero): adding 0.5 puts the 10 mantissa bits at the bottom, rounded
+    // to nearest even by the addition itself.
+    let sub = (f32::from_bits(a) + f32::from_bits(DENORM_MAGIC))
+        .to_bits()
+        .wrapping_sub(DENORM_MAGIC);
+    // Normal halves: rebias the exponent and round the 13 dropped bits to nearest even.
+    let odd = (a >> 13) & 1;
+    let norm = a
+        .wrapping_add(((15u32.wrapping_sub(127)) << 23).wrapping_add(0xfff))
+        .wrapping_add(odd)
+        >> 13;
+    let o = if a >= F16_MAX {
+        0x7c00
+    } else if a < MIN_NORMAL {
+        sub
+    } else {
+        norm
+    };
+    (o | sign) as u16
 }
 
 /// Stores the mean of a bin from its weighted sums (τ units: sum / width = sum · ks) into bin
@@ -698,6 +733,37 @@ mod tests {
     use super::*;
     use crate::capture::raw::Samples;
     use crate::capture::Response;
+
+    /// The vectorisable conversion to half precision rounds as the `half` crate does, across
+    /// subnormals, normals, ties and overflow.
+    #[test]
+    fn half_precision_bits_equal_the_half_crates() {
+        let mut xs: Vec<f32> = vec![
+            0.0, -0.0, 1.0, 65504.0, 65519.99, 65520.0, 1e9, 6.1e-5, 5.96e-8, 2.98e-8, 1e-12,
+        ];
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..200_000 {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let bits = (seed >> 32) as u32;
+            let x = f32::from_bits(bits);
+            if x.is_finite() {
+                xs.push(x);
+            }
+        }
+        // Every tie between neighbouring halves (and the values just beside them).
+        for h in (0u16..0x7c00).step_by(7) {
+            let (a, b) = (f16::from_bits(h).to_f32() as f64, f16::from_bits(h + 1).to_f32() as f64);
+            let mid = ((a + b) / 2.0) as f32;
+            xs.extend([
+                mid,
+                f32::from_bits(mid.to_bits() + 1),
+                f32::from_bits(mid.to_bits() - 1),
+            ]);
+        }
+        for x in xs {
+            assert_eq!(f16_bits(x), f16::from_f32(x).to_bits(), "{x:e}");
+        }
+    }
 
     #[test]
     fn hat_weights_integrate_linear_functions_exactly() {

@@ -350,6 +350,27 @@ mod tests {
         TableSet::render(&cam, &LightRig::default(), &pass, &[0.0], &s).unwrap()
     }
 
+    /// The search from a hint (the iteration's last α index) finds the interval bisection
+    /// finds, for any hint and σ across (and beyond) the table's range.
+    #[test]
+    fn alpha_index_from_any_hint_equals_the_bisection() {
+        let set = tables();
+        let t = set.pixel(20.5, 30.5, 0.0);
+        let n = t.alpha_count();
+        let (lo, hi) = (t.stats_at(0.0).sigma, t.stats_at((n - 1) as f64).sigma);
+        for q in 0..=400 {
+            let sigma = lo - 0.01 + (hi - lo + 0.02) * q as f64 / 400.0;
+            let want = t.alpha_index_near(sigma, f64::NAN).map(f64::to_bits);
+            for hint in (0..2 * n).map(|h| h as f64 * 0.5).chain([f64::NAN, -1.0, 1e9]) {
+                assert_eq!(
+                    t.alpha_index_near(sigma, hint).map(f64::to_bits),
+                    want,
+                    "σ {sigma}, hint {hint}"
+                );
+            }
+        }
+    }
+
     /// The observation the model predicts for ρ_d, ρ_s and α index `idx` (moments from the
     /// lobe's sum, mean and deviation).
     fn predicted(

@@ -58,7 +58,7 @@ impl Default for FitSettings {
             tables: TableSettings::default(),
             estimator: EstimatorSettings::default(),
             bins: 12,
-            batch: 8,
+            batch: 16,
             pass: None,
             refit_iterations: 1,
             normal_delta_deg: 5.0,

@@ -510,7 +510,8 @@ impl PixelTable<'_> {
 
     /// Fractional α index whose lobe has deviation `sigma` (σ(α) rises with α). None when σ is
     /// above the table's range; clamps to the first entry below it. The interval of fractional
-    /// index `hint` (the last estimate; NaN for none) is tried before searching.
+    /// index `hint` (the last estimate; NaN for none) and its neighbours are tried before
+    /// searching (an iteration's next σ is seldom more than a few entries away).
     pub fn alpha_index_near(&self, sigma: f64, hint: f64) -> Option<f64> {
         let n = self.alpha_count();
         if !sigma.is_finite() || sigma > self.sigma_ends.1 {
@@ -519,11 +520,24 @@ impl PixelTable<'_> {
         if sigma <= self.sigma_ends.0 {
             return Some(0.0);
         }
+        let at = |k: usize, a: f64, b: f64| Some(k as f64 + if b > a { (sigma - a) / (b - a) } else { 0.0 });
         if hint.is_finite() && hint >= 0.0 {
-            let k = (hint as usize).min(n - 2);
-            let (a, b) = (self.sigma(k), self.sigma(k + 1));
-            if a < sigma && sigma <= b {
-                return Some(k as f64 + if b > a { (sigma - a) / (b - a) } else { 0.0 });
+            // The interval (σ_k, σ_k+1] holding σ, walking from the hint's up or down.
+            let mut k = (hint as usize).min(n - 2);
+            let (mut a, mut b) = (self.sigma(k), self.sigma(k + 1));
+            for _ in 0..4 {
+                if a < sigma && sigma <= b {
+                    return at(k, a, b);
+                }
+                if sigma > b && k + 2 < n {
+                    k += 1;
+                    (a, b) = (b, self.sigma(k + 1));
+                } else if sigma <= a && k > 0 {
+                    k -= 1;
+                    (a, b) = (self.sigma(k), a);
+                } else {
+                    break;
+                }
             }
         }
         // Largest k with σ_k < sigma (σ increasing), by bisection.
@@ -536,8 +550,7 @@ impl PixelTable<'_> {
                 hi = mid;
             }
         }
-        let (a, b) = (self.sigma(lo), self.sigma(lo + 1));
-        Some(lo as f64 + if b > a { (sigma - a) / (b - a) } else { 0.0 })
+        at(lo, self.sigma(lo), self.sigma(lo + 1))
     }
 
     /// ∫_near S_α and ∫_0^2 S_α at a fractional α index (what the estimator's linear part
