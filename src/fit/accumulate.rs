@@ -41,7 +41,6 @@ use crate::capture::raw::{Linearizer, RawFrame};
 use crate::capture::PixelRect;
 use crate::registration::PixelGeometry;
 use half::f16;
-use half::slice::HalfFloatSliceExt;
 use rayon::prelude::*;
 
 /// Pixels per block (one bit each in the kernel's mask of lanes that change bins).
@@ -438,15 +437,8 @@ impl PassAccumulator {
         let (j, i) = (p / w, p % w);
         let b = &self.bins[(j * self.blocks + i / L) * 3 * k * L..][..3 * k * L];
         let l = i % L;
-        // The lane's 3K values, then converted together.
-        let mut halves = [f16::ZERO; 3 * MAX_BINS];
-        for (h, &v) in halves.iter_mut().zip(b[l..].iter().step_by(L)) {
-            *h = v;
-        }
-        let mut v = [0f64; 3 * MAX_BINS];
-        halves[..3 * k].convert_to_f64_slice(&mut v[..3 * k]);
         for (q, o) in out[..k].iter_mut().enumerate() {
-            let m = [v[3 * q], v[3 * q + 1], v[3 * q + 2]];
+            let m = [0, 1, 2].map(|c| f16_value(b[(3 * q + c) * L + l].to_bits()) as f64);
             *o = (!m.iter().any(|x| x.is_nan())).then_some(m);
         }
     }
@@ -555,6 +547,26 @@ fn f16_bits(x: f32) -> u16 {
         norm
     };
     (o | sign) as u16
+}
+
+/// The value of half-precision bits `h`, exactly (as `half::f16::to_f32`, inlined plain
+/// arithmetic instead of a call; by hand, as [`f16_bits`]). Method: F. Giesen,
+/// "half_to_float" (public domain).
+#[inline(always)]
+fn f16_value(h: u16) -> f32 {
+    const SHIFTED_EXP: u32 = 0x7c00 << 13;
+    let h = h as u32;
+    let mut o = (h & 0x7fff) << 13;
+    let exp = o & SHIFTED_EXP;
+    o += (127 - 15) << 23;
+    let v = if exp == SHIFTED_EXP {
+        f32::from_bits(o + ((128 - 16) << 23)) // infinity or NaN
+    } else if exp == 0 {
+        f32::from_bits(o + (1 << 23)) - f32::from_bits(113 << 23) // zero or subnormal
+    } else {
+        f32::from_bits(o)
+    };
+    f32::from_bits(v.to_bits() | ((h & 0x8000) << 16))
 }
 
 /// Stores the mean of a bin from its weighted sums (τ units: sum / width = sum · ks) into bin
@@ -762,6 +774,14 @@ mod tests {
         }
         for x in xs {
             assert_eq!(f16_bits(x), f16::from_f32(x).to_bits(), "{x:e}");
+        }
+        // And back: every half's value, exactly (NaNs as NaNs).
+        for h in 0..=u16::MAX {
+            let (got, want) = (f16_value(h), f16::from_bits(h).to_f32());
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "{h:#x}: {got} vs {want}"
+            );
         }
     }
 

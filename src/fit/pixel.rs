@@ -7,7 +7,7 @@
 //! intermediate material or normal maps are held (issue 6: on the machines measured, fresh
 //! memory costs more than the arithmetic; `docs/scale.md`).
 
-use super::accumulate::{PassAccumulator, PixelStatus, PixelSums, MAX_BINS};
+use super::accumulate::{PassAccumulator, PixelStatus, PixelSums};
 use super::flat::{fit_in_pairs, EstimatorSettings, FitInput, Observation, PixelFit, StoredFit};
 use super::surface::blend_normal;
 use crate::maps::mask;
@@ -57,6 +57,15 @@ pub struct Scratch<'a> {
     statuses: Vec<PixelStatus>,
     fits: Vec<StoredFit>,
     results: Vec<Option<PixelFit>>,
+    /// A pass's binned trace and the model's bin means (the residual's).
+    bins: ResidualBins,
+}
+
+/// The residual's working space: one entry per bin.
+#[derive(Default)]
+struct ResidualBins {
+    observed: Vec<Option<[f64; 3]>>,
+    model: Vec<(f64, f64)>,
 }
 
 /// The passes' estimates averaged (ρ_s and α over the passes that found a lobe), with their
@@ -119,6 +128,7 @@ impl<'a> PixelContext<'a> {
             statuses,
             fits,
             results,
+            bins,
         } = scratch;
         tables.clear();
         observations.clear();
@@ -204,7 +214,7 @@ impl<'a> PixelContext<'a> {
         let (mut sum, mut count) = (0.0, 0);
         for ((pd, pt), fit) in self.passes.iter().zip(tables.iter()).zip(fits.iter()) {
             if fit.flags & mask::NO_SURFACE == 0 {
-                sum += residual(pd, p, &pt.corners, fit);
+                sum += residual(pd, p, &pt.corners, fit, bins);
                 count += 1;
             }
         }
@@ -244,13 +254,22 @@ impl<'a> PixelContext<'a> {
 /// RMS over the stored bins of (binned trace − binned model), unit-irradiance units. The bins
 /// are exact means over fixed intervals of τ (`accumulate`), the model's means over the same
 /// intervals come from the tables ([`BinLobes`]).
-fn residual(pd: &PassData, p: usize, corners: &crate::tables::table::Corners, fit: &StoredFit) -> f64 {
-    let mut obs = [None; MAX_BINS];
-    pd.acc.binned_into(p, &mut obs);
-    let mut means = [(0.0, 0.0); MAX_BINS];
-    pd.bin_lobes.means_into(corners, fit.alpha_index as f64, &mut means);
+fn residual(
+    pd: &PassData,
+    p: usize,
+    corners: &crate::tables::table::Corners,
+    fit: &StoredFit,
+    bins: &mut ResidualBins,
+) -> f64 {
+    let k = pd.acc.bin_count;
+    // Sized once (filled entirely below): no arrays of the largest bin count to clear per pixel.
+    bins.observed.resize(k, None);
+    bins.model.resize(k, (0.0, 0.0));
+    let (obs, means) = (&mut bins.observed[..k], &mut bins.model[..k]);
+    pd.acc.binned_into(p, obs);
+    pd.bin_lobes.means_into(corners, fit.alpha_index as f64, means);
     let (mut sum, mut m) = (0.0, 0usize);
-    for (o, &(d, sp)) in obs[..pd.acc.bin_count].iter().zip(&means) {
+    for (o, &(d, sp)) in obs.iter().zip(means.iter()) {
         let Some(o) = o else { continue };
         for c in 0..3 {
             let model = fit.rho_d[c] as f64 * d + fit.rho_s[c] as f64 * sp;
