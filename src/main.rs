@@ -245,6 +245,11 @@ enum Command {
         /// backs memory lazily the first run also pays for fresh pages; see docs/scale.md).
         #[arg(long, default_value_t = 1)]
         runs: usize,
+        /// fit: measure the floor and the fit alternately this many times and report each pair's
+        /// ratio and their median (for a host whose speed drifts between minutes); instead of
+        /// one floor before `--runs` fits.
+        #[arg(long)]
+        pairs: Option<usize>,
     },
     /// Serve an interactive WebGL2 viewer of a maps folder on 127.0.0.1 (Ctrl-C stops it).
     View {
@@ -393,8 +398,15 @@ fn parse_pair(s: &str, what: &str, sep: char) -> Result<(usize, usize)> {
     Ok((a, b))
 }
 
-/// `lls bench fit`: generate (or reuse) the synthetic capture, time decoding alone, then the fit.
-fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<PathBuf>, runs: usize) -> Result<()> {
+/// `lls bench fit`: generate (or reuse) the synthetic capture, time decoding alone, then the fit
+/// (`runs` times after one floor, or `pairs` times alternating with the floor).
+fn bench_fit(
+    mp: &MultiProgress,
+    spec: &lls::fit::bench::BenchSpec,
+    dir: Option<PathBuf>,
+    runs: usize,
+    pairs: Option<usize>,
+) -> Result<()> {
     let dir = dir.unwrap_or_else(|| spec.default_dir());
     let pb = bar(mp, 0, "generate capture");
     let made = lls::fit::bench::ensure_capture(spec, &dir, &|d, n| {
@@ -414,14 +426,36 @@ fn bench_fit(mp: &MultiProgress, spec: &lls::fit::bench::BenchSpec, dir: Option<
     );
     let capture = Capture::load(&dir)?;
     let threads = rayon::current_num_threads();
-    let (decode_s, frames, mp_total) = lls::fit::bench::decode_floor(&capture)?;
-    println!(
-        "decode only: {frames} frames in {decode_s:.2} s ({:.1} frames/s, {:.0} MP/s, {threads} threads)",
-        frames as f64 / decode_s,
-        mp_total / decode_s
-    );
+    let floor = || -> Result<(f64, usize)> {
+        let (decode_s, frames, mp_total) = lls::fit::bench::decode_floor(&capture)?;
+        println!(
+            "decode only: {frames} frames in {decode_s:.2} s ({:.1} frames/s, {:.0} MP/s, {threads} threads)",
+            frames as f64 / decode_s,
+            mp_total / decode_s
+        );
+        Ok((decode_s, frames))
+    };
     let out = std::env::temp_dir().join(format!("lls-bench-maps-{}", std::process::id()));
     let exe = std::env::current_exe()?;
+    if let Some(pairs) = pairs {
+        let mut ratios = Vec::new();
+        for pair in 1..=pairs {
+            let (decode_s, frames) = floor()?;
+            let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
+            let _ = std::fs::remove_dir_all(&out);
+            print_fit_run(&format!(" (pair {pair} of {pairs})"), fit_s, decode_s, frames, &report);
+            ratios.push(fit_s / decode_s);
+        }
+        let list: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
+        let median = lls::metrics::median(&mut ratios.clone());
+        let noun = if pairs == 1 { "pair" } else { "pairs" };
+        println!(
+            "fit / floor over {pairs} {noun}: {} (median {median:.2})",
+            list.join(", ")
+        );
+        return Ok(());
+    }
+    let (decode_s, frames) = floor()?;
     for run in 1..=runs.max(1) {
         let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
         let _ = std::fs::remove_dir_all(&out);
@@ -783,7 +817,11 @@ fn run(cli: Cli) -> Result<()> {
             laser,
             dir,
             runs,
+            pairs,
         } => {
+            if pairs == Some(0) {
+                bail!("--pairs: expected at least 1 pair of floor and fit, found 0");
+            }
             if what == "fit" {
                 let (w, h) = parse_pair(size.as_deref().unwrap_or("3072x2048"), "size", 'x')?;
                 let spec = lls::fit::bench::BenchSpec {
@@ -794,7 +832,7 @@ fn run(cli: Cli) -> Result<()> {
                     laser,
                     generator: lls::fit::bench::GENERATOR,
                 };
-                return bench_fit(&mp, &spec, dir, runs);
+                return bench_fit(&mp, &spec, dir, runs, pairs);
             }
             if what != "relight" {
                 bail!("bench: unknown benchmark {what:?}; available: fit, relight");

@@ -327,3 +327,43 @@ fn passes_of_different_frame_sizes_are_an_error() {
         .unwrap();
     fit_fails(&scan, &["pass1/frame_0005.png", "beta-10", "expected 40×30", "48×36"]);
 }
+
+/// `lls bench --pairs N`: the floor and the fit alternately, each pair's ratio and their median,
+/// on a small generated capture (kept in the folder given).
+#[test]
+fn bench_pairs_floor_and_fit() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path().join("bench");
+    let args = ["bench", "--size", "192x128", "--frames", "40", "--passes", "2"];
+    let (ok, text) = lls(&[&args[..], &["--pairs", "2", "--dir", dir.to_str().unwrap()]].concat());
+    assert!(ok, "{text}");
+    assert_eq!(text.matches("decode only: 80 frames").count(), 2, "{text}");
+    assert!(
+        text.contains("fit (pair 1 of 2)") && text.contains("fit (pair 2 of 2)"),
+        "{text}"
+    );
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("fit / floor over 2 pairs"))
+        .expect(&text);
+    let ratios: Vec<f64> = line
+        .split(": ")
+        .nth(1)
+        .unwrap()
+        .split(" (median ")
+        .next()
+        .unwrap()
+        .split(", ")
+        .map(|r| r.parse().unwrap())
+        .collect();
+    assert!(ratios.len() == 2 && ratios.iter().all(|&r| r > 0.0), "{line}");
+    let decoded: usize = text
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("frames decoded by the fit: "))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .expect(&text);
+    assert!(decoded > 0 && decoded <= 80, "{decoded}");
+    let (ok, text) = lls(&[&args[..], &["--pairs", "0", "--dir", dir.to_str().unwrap()]].concat());
+    assert!(!ok && text.contains("--pairs"), "{text}");
+}

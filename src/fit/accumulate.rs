@@ -60,7 +60,7 @@ const F_NXT: usize = 6;
 const F_BIN: usize = 9;
 const F_MAX: usize = 10;
 /// Most residual bins a pixel can have.
-pub const MAX_BINS: usize = 64;
+const MAX_BINS: usize = 64;
 
 /// Timing of one pixel in one pass, frame units: t_d and Δ = t_d − t_m (see `registration`).
 #[derive(Clone, Copy, Debug, PartialEq)]
