@@ -576,7 +576,7 @@ fn f16_value(h: u16) -> f32 {
 fn store_bin(bins: &mut [f16], l: usize, q: usize, backwards: bool, k: usize, sums: [f32; 3], ks: f32) {
     let b = if backwards { k - 1 - q } else { q };
     for c in 0..3 {
-        bins[(3 * b + c) * L + l] = f16::from_f32(sums[c] * ks);
+        bins[(3 * b + c) * L + l] = f16::from_bits(f16_bits(sums[c] * ks));
     }
 }
 
