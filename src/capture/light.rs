@@ -83,8 +83,14 @@ impl Pass {
 
     /// Signed horizontal distance from the tube axis (at frame `i`) to point `p`, along n̂.
     pub fn across_offset_mm(&self, i: usize, p: &Vec3) -> f64 {
+        self.offset_along(i, p, &self.across_dir())
+    }
+
+    /// [`Pass::across_offset_mm`] with n̂ given (a search asks for many frames' offsets of one
+    /// point: n̂'s sine and cosine once, not per frame).
+    #[inline]
+    fn offset_along(&self, i: usize, p: &Vec3, n: &Vec3) -> f64 {
         let c = self.light_xz_mm[i];
-        let n = self.across_dir();
         (p.x - c[0]) * n.x + (p.z - c[1]) * n.z
     }
 
@@ -96,23 +102,25 @@ impl Pass {
         if n < 2 {
             return None;
         }
+        let dir = self.across_dir();
+        let offset = |i: usize| self.offset_along(i, p, &dir);
         // When the ends bracket a crossing, bisection finds it in O(log n) (for a gantry that
         // moves one way it is the only one; one that reverses in a slip crosses a point there
         // several times, and any of those crossings, all within the slip, may be returned).
         // Otherwise scan for the first.
-        let (o0, o1) = (self.across_offset_mm(0, p), self.across_offset_mm(n - 1, p));
+        let (o0, o1) = (offset(0), offset(n - 1));
         if o0 > 0.0 && o1 < 0.0 || o0 < 0.0 && o1 > 0.0 {
             let (mut lo, mut hi) = (0usize, n - 1);
             while hi - lo > 1 {
                 let mid = (lo + hi) / 2;
-                let om = self.across_offset_mm(mid, p);
+                let om = offset(mid);
                 if (om >= 0.0) == (o0 >= 0.0) && om != 0.0 {
                     lo = mid;
                 } else {
                     hi = mid;
                 }
             }
-            let (prev, cur) = (self.across_offset_mm(lo, p), self.across_offset_mm(lo + 1, p));
+            let (prev, cur) = (offset(lo), offset(lo + 1));
             if prev == cur {
                 return Some(lo as f64);
             }
@@ -120,7 +128,7 @@ impl Pass {
         }
         let mut prev = o0;
         for i in 1..n {
-            let cur = self.across_offset_mm(i, p);
+            let cur = offset(i);
             if (prev >= 0.0 && cur <= 0.0) || (prev <= 0.0 && cur >= 0.0) {
                 if prev == cur {
                     return Some(i as f64 - 1.0);
@@ -132,13 +140,13 @@ impl Pass {
         if !extrapolate {
             return None;
         }
-        let (a, b) = if self.across_offset_mm(0, p).abs() < self.across_offset_mm(n - 1, p).abs() {
+        let (a, b) = if offset(0).abs() < offset(n - 1).abs() {
             (0, 1)
         } else {
             (n - 2, n - 1)
         };
-        let oa = self.across_offset_mm(a, p);
-        let ob = self.across_offset_mm(b, p);
+        let oa = offset(a);
+        let ob = offset(b);
         if (oa - ob).abs() < 1e-12 {
             return None;
         }

@@ -615,11 +615,54 @@ unsafe fn kernel_avx2(row: &BlockRow, blk: &mut Block, k: &Consts) {
     kernel_body(row, blk, k);
 }
 
+/// Asks for the cache lines of the bins that the block's first and last lanes store next (their
+/// current bin and the one after, three channels each): a bin is stored long after the block's
+/// bins were last touched, and the store blends into the row it lands in, so without this the
+/// kernel waited on memory there (a sixth of its samples at 1536 × 1024).
+#[inline(always)]
+fn prefetch_bins(blk: &Block, k: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let mut done = usize::MAX;
+        for l in [0, blk.n - 1] {
+            let bin = blk.rb[F_BIN * L + l];
+            if !bin.is_finite() {
+                continue; // no surface, or no bins
+            }
+            let backwards = blk.rb[L + l] >= 0.0;
+            let q0 = bin.max(0.0) as usize;
+            if q0 == done {
+                continue; // the same bins as the first lane's
+            }
+            done = q0;
+            for q in [q0, q0 + 1] {
+                if q >= k {
+                    continue;
+                }
+                let b = if backwards { k - 1 - q } else { q };
+                let rows = &blk.bins[3 * b * L..3 * (b + 1) * L];
+                // 32 halves to a 64-byte line.
+                for line in rows.chunks(32) {
+                    // SAFETY: a prefetch only hints the cache; the address lies in `rows`.
+                    #[allow(unsafe_code)]
+                    unsafe {
+                        _mm_prefetch(line.as_ptr() as *const i8, _MM_HINT_T0)
+                    };
+                }
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (blk, k);
+}
+
 /// The block's frames of the batch (those in its span), linearised (lanes past the row's end
 /// stay 0) and added G at a time.
 #[inline(always)]
 fn kernel_body(row: &BlockRow, blk: &mut Block, k: &Consts) {
     let n = blk.n;
+    prefetch_bins(blk, k.kk as usize);
     let mut rgbs = [[0f32; 3 * L]; G];
     let mut xs = [0f32; G];
     let (lo, hi) = row.span;
