@@ -427,12 +427,22 @@ fn bench_fit(
     let capture = Capture::load(&dir)?;
     let threads = rayon::current_num_threads();
     let floor = || -> Result<(f64, usize)> {
+        let before = lls::fit::trace::ProcessUsage::now();
         let (decode_s, frames, mp_total) = lls::fit::bench::decode_floor(&capture)?;
+        let used = lls::fit::trace::ProcessUsage::now()
+            .zip(before)
+            .map(|(a, b)| a.since(&b));
         println!(
             "decode only: {frames} frames in {decode_s:.2} s ({:.1} frames/s, {:.0} MP/s, {threads} threads)",
             frames as f64 / decode_s,
             mp_total / decode_s
         );
+        if let Some(u) = used {
+            println!(
+                "CPU of the floor: {:.1} s user + {:.1} s system; {} minor page faults",
+                u.cpu_seconds_user, u.cpu_seconds_system, u.minor_page_faults
+            );
+        }
         Ok((decode_s, frames))
     };
     let out = std::env::temp_dir().join(format!("lls-bench-maps-{}", std::process::id()));
@@ -496,6 +506,13 @@ fn print_fit_run(which: &str, fit_s: f64, decode_s: f64, frames: usize, report: 
     match num("peak_rss_mb") {
         Some(v) => println!("peak RSS of the fit: {:.0} MB ({:.2} GB)", v, v / 1024.0),
         None => println!("peak RSS of the fit: not reported by this OS"),
+    }
+    if let (Some(u), Some(s), Some(f)) = (
+        num("cpu_seconds_user"),
+        num("cpu_seconds_system"),
+        num("minor_page_faults"),
+    ) {
+        println!("CPU of the fit: {u:.1} s user + {s:.1} s system; {f:.0} minor page faults");
     }
 }
 
@@ -706,6 +723,11 @@ fn run(cli: Cli) -> Result<()> {
             let mut fit = fit;
             // Writing the maps is part of the fit's memory and time.
             fit.report.peak_rss_mb = lls::fit::run::peak_rss_mb();
+            if let Some(u) = lls::fit::trace::ProcessUsage::now() {
+                fit.report.cpu_seconds_user = Some(u.cpu_seconds_user);
+                fit.report.cpu_seconds_system = Some(u.cpu_seconds_system);
+                fit.report.minor_page_faults = Some(u.minor_page_faults);
+            }
             fit.report.seconds_write = t_write.elapsed().as_secs_f64();
             lls::fit::trace::trace_time("maps written", &t_write);
             lls::demo::write_fit_report(dir.path(), &fit.report)?;

@@ -364,6 +364,17 @@ fn bench_pairs_floor_and_fit() {
         .and_then(|v| v.parse().ok())
         .expect(&text);
     assert!(decoded > 0 && decoded <= 80, "{decoded}");
+    // Each floor and each fit says its CPU seconds and page faults (Linux); the fit faults in
+    // at least its accumulators (a few hundred bytes per pixel: > 192 × 128 × 100 B / 4 KB).
+    if cfg!(target_os = "linux") {
+        assert_eq!(text.matches("CPU of the floor: ").count(), 2, "{text}");
+        let faults: Vec<u64> = text
+            .lines()
+            .filter_map(|l| l.strip_prefix("CPU of the fit: "))
+            .filter_map(|l| l.split("; ").nth(1)?.split(' ').next()?.parse().ok())
+            .collect();
+        assert!(faults.len() == 2 && faults.iter().all(|&f| f > 600), "{text}");
+    }
     let (ok, text) = lls(&[&args[..], &["--pairs", "0", "--dir", dir.to_str().unwrap()]].concat());
     assert!(!ok && text.contains("--pairs"), "{text}");
 }

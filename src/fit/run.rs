@@ -104,6 +104,13 @@ pub struct FitReport {
     pub frames_decoded: usize,
     /// Peak resident memory of the process, MB (None where the OS does not say).
     pub peak_rss_mb: Option<f64>,
+    /// CPU seconds of the whole process (user, system) and its minor page faults, maps written
+    /// included (set by the command line; None where the OS does not say). On a virtual machine
+    /// whose host backs memory lazily, the system seconds are mostly first touches of fresh
+    /// memory (`docs/scale.md`).
+    pub cpu_seconds_user: Option<f64>,
+    pub cpu_seconds_system: Option<f64>,
+    pub minor_page_faults: Option<u64>,
 }
 
 /// The maps and the report.
@@ -410,6 +417,9 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         seconds_write: 0.0,
         frames_decoded: times.frames,
         peak_rss_mb: peak_rss_mb(),
+        cpu_seconds_user: None,
+        cpu_seconds_system: None,
+        minor_page_faults: None,
     };
     let maps = Maps {
         material,

@@ -5,20 +5,68 @@
 
 use std::time::Instant;
 
+/// CPU seconds and minor page faults of this process so far (Linux `/proc/self/stat`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ProcessUsage {
+    pub cpu_seconds_user: f64,
+    pub cpu_seconds_system: f64,
+    pub minor_page_faults: u64,
+}
+
+impl ProcessUsage {
+    /// This process's usage so far; None where the OS does not say.
+    pub fn now() -> Option<Self> {
+        // After the command's name: state is field 0, minflt 7, utime 11, stime 12 (clock
+        // ticks, 100 per second on Linux).
+        let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+        let fields: Vec<&str> = stat.rsplit(')').next()?.split_whitespace().collect();
+        let field = |i: usize| fields.get(i)?.parse::<u64>().ok();
+        Some(Self {
+            cpu_seconds_user: field(11)? as f64 / 100.0,
+            cpu_seconds_system: field(12)? as f64 / 100.0,
+            minor_page_faults: field(7)?,
+        })
+    }
+
+    /// What was used since `earlier`.
+    pub fn since(&self, earlier: &Self) -> Self {
+        Self {
+            cpu_seconds_user: self.cpu_seconds_user - earlier.cpu_seconds_user,
+            cpu_seconds_system: self.cpu_seconds_system - earlier.cpu_seconds_system,
+            minor_page_faults: self.minor_page_faults.saturating_sub(earlier.minor_page_faults),
+        }
+    }
+}
+
 /// With `LLS_TRACE_TIMES` set, prints the seconds since `t` (for profiling the stages).
 pub fn trace_time(what: &str, t: &Instant) {
     if std::env::var_os("LLS_TRACE_TIMES").is_none() {
         return;
     }
-    // /proc/self/stat after the command's name: state is field 0, minflt 7, utime 11, stime 12
-    // (clock ticks, 100 per second on Linux).
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let fields: Vec<&str> = stat.rsplit(')').next().unwrap_or("").split_whitespace().collect();
-    let field = |i: usize| fields.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    let u = ProcessUsage::now().unwrap_or_default();
     eprintln!(
         "  [{what}: {:.2} s since stage start; {:.1} CPU s in all; {} minor faults]",
         t.elapsed().as_secs_f64(),
-        (field(11) + field(12)) / 100.0,
-        field(7)
+        u.cpu_seconds_user + u.cpu_seconds_system,
+        u.minor_page_faults
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn usage_grows_with_work_and_memory() {
+        let Some(a) = ProcessUsage::now() else {
+            return; // not Linux
+        };
+        // Touch 64 MB of fresh memory: at least that many 4 KB pages are faulted in.
+        let v = vec![1u8; 64 << 20];
+        let b = ProcessUsage::now().unwrap();
+        assert!(v.iter().step_by(4096).all(|&x| x == 1));
+        let d = b.since(&a);
+        assert!(d.minor_page_faults >= (64 << 20) / 4096 / 2, "{d:?}");
+        assert!(d.cpu_seconds_user >= 0.0 && d.cpu_seconds_system >= 0.0);
+    }
 }
