@@ -426,7 +426,7 @@ fn bench_fit(
     );
     let capture = Capture::load(&dir)?;
     let threads = rayon::current_num_threads();
-    let floor = || -> Result<(f64, usize)> {
+    let floor = || -> Result<(f64, usize, Option<lls::fit::trace::ProcessUsage>)> {
         let before = lls::fit::trace::ProcessUsage::now();
         let (decode_s, frames, mp_total) = lls::fit::bench::decode_floor(&capture)?;
         let used = lls::fit::trace::ProcessUsage::now()
@@ -443,17 +443,18 @@ fn bench_fit(
                 u.cpu_seconds_user, u.cpu_seconds_system, u.minor_page_faults
             );
         }
-        Ok((decode_s, frames))
+        Ok((decode_s, frames, used))
     };
     let out = std::env::temp_dir().join(format!("lls-bench-maps-{}", std::process::id()));
     let exe = std::env::current_exe()?;
     if let Some(pairs) = pairs {
         let mut ratios = Vec::new();
         for pair in 1..=pairs {
-            let (decode_s, frames) = floor()?;
+            let (decode_s, frames, used) = floor()?;
             let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
             let _ = std::fs::remove_dir_all(&out);
-            print_fit_run(&format!(" (pair {pair} of {pairs})"), fit_s, decode_s, frames, &report);
+            let which = format!(" (pair {pair} of {pairs})");
+            print_fit_run(&which, fit_s, decode_s, frames, used.as_ref(), &report);
             ratios.push(fit_s / decode_s);
         }
         let list: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
@@ -465,7 +466,7 @@ fn bench_fit(
         );
         return Ok(());
     }
-    let (decode_s, frames) = floor()?;
+    let (decode_s, frames, used) = floor()?;
     for run in 1..=runs.max(1) {
         let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
         let _ = std::fs::remove_dir_all(&out);
@@ -474,13 +475,20 @@ fn bench_fit(
         } else {
             String::new()
         };
-        print_fit_run(&which, fit_s, decode_s, frames, &report);
+        print_fit_run(&which, fit_s, decode_s, frames, used.as_ref(), &report);
     }
     Ok(())
 }
 
-/// One fit's line and stages for `lls bench fit`.
-fn print_fit_run(which: &str, fit_s: f64, decode_s: f64, frames: usize, report: &toml::Table) {
+/// One fit's line and stages for `lls bench fit` (`floor`: the CPU the floor used, to compare).
+fn print_fit_run(
+    which: &str,
+    fit_s: f64,
+    decode_s: f64,
+    frames: usize,
+    floor: Option<&lls::fit::trace::ProcessUsage>,
+    report: &toml::Table,
+) {
     let num = |k: &str| {
         report
             .get(k)
@@ -513,6 +521,15 @@ fn print_fit_run(which: &str, fit_s: f64, decode_s: f64, frames: usize, report: 
         num("minor_page_faults"),
     ) {
         println!("CPU of the fit: {u:.1} s user + {s:.1} s system; {f:.0} minor page faults");
+        // Both keep every core busy, so their CPU seconds compare as their wall times would
+        // without the system's share (on a VM that backs memory lazily, mostly first touches).
+        if let Some(fl) = floor.filter(|fl| fl.cpu_seconds_user > 0.0) {
+            println!(
+                "  fit / floor in CPU seconds: user {:.2}, user + system {:.2}",
+                u / fl.cpu_seconds_user,
+                (u + s) / (fl.cpu_seconds_user + fl.cpu_seconds_system)
+            );
+        }
     }
 }
 

@@ -374,6 +374,7 @@ fn bench_pairs_floor_and_fit() {
             .filter_map(|l| l.split("; ").nth(1)?.split(' ').next()?.parse().ok())
             .collect();
         assert!(faults.len() == 2 && faults.iter().all(|&f| f > 600), "{text}");
+        assert_eq!(text.matches("fit / floor in CPU seconds: user ").count(), 2, "{text}");
     }
     let (ok, text) = lls(&[&args[..], &["--pairs", "0", "--dir", dir.to_str().unwrap()]].concat());
     assert!(!ok && text.contains("--pairs"), "{text}");
