@@ -85,7 +85,9 @@ pub fn stream_frames(
     let decoders = threads.min(ring_len);
     let lock = || ring.lock().unwrap_or_else(|e| e.into_inner());
 
-    let decoder = || loop {
+    // Each decoder reads its files into one buffer of its own (`file_bytes`), not one per slot
+    // of the ring: the ring need not hold a file's bytes once it is decoded.
+    let decoder_loop = |file_bytes: &mut Vec<u8>| loop {
         let f = next.fetch_add(1, Ordering::Relaxed);
         if f >= n {
             return;
@@ -106,8 +108,13 @@ pub fn stream_frames(
         let (outcome, buf) = if crate::interrupted() {
             (Err(LlsError::Interrupted), buf)
         } else if want {
+            let mut buf = buf;
+            buf.file_bytes = std::mem::take(file_bytes);
             match decode_frame(pass, size, response, f, buf) {
-                Ok(b) => (Ok(()), b),
+                Ok(mut b) => {
+                    *file_bytes = std::mem::take(&mut b.file_bytes);
+                    (Ok(()), b)
+                }
                 Err(e) => (Err(e), RawFrame::default()),
             }
         } else if !pass.frames[f].is_file() {
@@ -138,6 +145,7 @@ pub fn stream_frames(
         changed.notify_all();
     };
 
+    let decoder = || decoder_loop(&mut Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..decoders {
             scope.spawn(decoder);
