@@ -61,12 +61,19 @@ mod tests {
         let Some(a) = ProcessUsage::now() else {
             return; // not Linux
         };
-        // Touch 64 MB of fresh memory: at least that many 4 KB pages are faulted in.
+        // Touch 64 MB of fresh memory (mapped afresh at this size: 16 384 pages of 4 KB, or
+        // fewer huge ones), then keep this thread busy for 150 ms.
         let v = vec![1u8; 64 << 20];
+        let t = Instant::now();
+        let mut x = 1u64;
+        while t.elapsed().as_millis() < 150 {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        }
         let b = ProcessUsage::now().unwrap();
         assert!(v.iter().step_by(4096).all(|&x| x == 1));
         let d = b.since(&a);
-        assert!(d.minor_page_faults >= (64 << 20) / 4096 / 2, "{d:?}");
-        assert!(d.cpu_seconds_user >= 0.0 && d.cpu_seconds_system >= 0.0);
+        assert!(d.minor_page_faults >= 32, "{d:?}");
+        // Ticks of 10 ms: at least 0.1 s of the 0.15 s shows (other tests only add to it).
+        assert!(d.cpu_seconds_user + d.cpu_seconds_system >= 0.1, "{d:?}");
     }
 }
