@@ -458,7 +458,7 @@ fn bench_fit(
             ratios.push(fit_s / decode_s);
         }
         let list: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
-        let median = lls::metrics::median(&mut ratios.clone());
+        let median = lls::metrics::median(&mut ratios);
         let noun = if pairs == 1 { "pair" } else { "pairs" };
         println!(
             "fit / floor over {pairs} {noun}: {} (median {median:.2})",

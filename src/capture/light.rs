@@ -81,13 +81,9 @@ impl Pass {
         Vec3::new(xz[0], height_mm, xz[1])
     }
 
-    /// Signed horizontal distance from the tube axis (at frame `i`) to point `p`, along n̂.
-    pub fn across_offset_mm(&self, i: usize, p: &Vec3) -> f64 {
-        self.offset_along(i, p, &self.across_dir())
-    }
-
-    /// [`Pass::across_offset_mm`] with n̂ given (a search asks for many frames' offsets of one
-    /// point: n̂'s sine and cosine once, not per frame).
+    /// Signed horizontal distance (mm) from the tube axis at frame `i` to point `p`, along n̂
+    /// (`n`, [`Pass::across_dir`]: a search asks for many frames' offsets of one point, so n̂'s
+    /// sine and cosine are taken once, not per frame).
     #[inline]
     fn offset_along(&self, i: usize, p: &Vec3, n: &Vec3) -> f64 {
         let c = self.light_xz_mm[i];

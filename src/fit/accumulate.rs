@@ -490,8 +490,7 @@ fn move_on(v: usize, m: u64, b0s: &[f32; L], rb: &mut [f32; RUN * L], bins: &mut
     }
     let sel = |i: usize| (m >> i) & 1 == 1;
     if q >= 0.0 {
-        let qi = q as usize;
-        let b = if backwards { kn - 1 - qi } else { qi };
+        let b = stored_bin(q as usize, backwards, kn);
         // The moving lanes as a mask of all-ones halves, to blend with bit operations.
         let keep: [u16; V] = std::array::from_fn(|i| ((m >> i) & 1) as u16 * 0xffff);
         for c in 0..3 {
@@ -569,12 +568,23 @@ fn f16_value(h: u16) -> f32 {
     f32::from_bits(v.to_bits() | ((h & 0x8000) << 16))
 }
 
+/// Where bin `q`, counted in the direction the frames visit the bins (`backwards`: from the
+/// last), is stored among a pixel's `k` bins.
+#[inline(always)]
+fn stored_bin(q: usize, backwards: bool, k: usize) -> usize {
+    if backwards {
+        k - 1 - q
+    } else {
+        q
+    }
+}
+
 /// Stores the mean of a bin from its weighted sums (τ units: sum / width = sum · ks) into bin
 /// `q` of lane `l` of a block's bins, q counted in the direction the frames visit the bins
 /// (`backwards`: from the last).
 #[inline]
 fn store_bin(bins: &mut [f16], l: usize, q: usize, backwards: bool, k: usize, sums: [f32; 3], ks: f32) {
-    let b = if backwards { k - 1 - q } else { q };
+    let b = stored_bin(q, backwards, k);
     for c in 0..3 {
         bins[(3 * b + c) * L + l] = f16::from_bits(f16_bits(sums[c] * ks));
     }
@@ -640,7 +650,7 @@ fn prefetch_bins(blk: &Block, k: usize) {
                 if q >= k {
                     continue;
                 }
-                let b = if backwards { k - 1 - q } else { q };
+                let b = stored_bin(q, backwards, k);
                 let rows = &blk.bins[3 * b * L..3 * (b + 1) * L];
                 // 32 halves to a 64-byte line.
                 for line in rows.chunks(32) {
