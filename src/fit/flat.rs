@@ -16,7 +16,7 @@
 //! ρ_d and ρ_s, is solved in closed form and α is iterated by secant: [`fit_pixel_from`]).
 
 use crate::maps::mask;
-use crate::tables::table::{alpha_at, DiffuseStats};
+use crate::tables::table::{alpha_at, DiffuseStats, LobePair};
 use crate::tables::PixelTable;
 
 /// The calibrated observation of one pixel (unit-irradiance units, τ integrals).
@@ -212,6 +212,8 @@ struct FitRun {
     inv_near: f64,
     num_s: [f64; 3],
     moments: [f64; 3],
+    /// The tables' entries around the last α tried.
+    pair: Option<LobePair>,
 }
 
 impl FitRun {
@@ -229,6 +231,7 @@ impl FitRun {
             inv_near: 1.0 / d.near,
             num_s: [0, 1, 2].map(|c| d.near * obs.m[0][c] - d.m[0] * obs.near[c]),
             moments: [0, 1, 2].map(|k| obs.m[k].iter().sum()),
+            pair: None,
         }
     }
 
@@ -240,7 +243,15 @@ impl FitRun {
         let idx = self.idx;
         match idx {
             Some(i) => {
-                let (st_near, st_sum) = table.near_and_sum_at(i);
+                // The entries around α, read again only when α has left them (an iteration
+                // that has nearly settled tries α in the same interval again).
+                let k = table.entry_below(i);
+                let pair = match self.pair {
+                    Some(p) if p.k == k => p,
+                    _ => table.lobe_pair(k),
+                };
+                self.pair = Some(pair);
+                let (st_near, st_sum) = pair.near_and_sum_at(i);
                 let det = d.near * st_sum - d.m[0] * st_near;
                 // Degenerate lobes (the specular as concentrated near t_d as the diffuse is in
                 // t_m ± Δ): the specular window alone decides.
@@ -282,7 +293,8 @@ impl FitRun {
             let mu = m[1] * inv_total;
             fit.mu = mu;
             let sigma = (m[2] * inv_total - mu * mu).max(0.0).sqrt();
-            table.alpha_index_near(sigma, idx.unwrap_or(f64::NAN))
+            // The search starts in the interval of the α tried: its σ are in `pair`.
+            table.alpha_index_from(sigma, idx.unwrap_or(f64::NAN), self.pair.as_ref())
         } else {
             fit.mu = f64::NAN;
             None
@@ -366,6 +378,41 @@ mod tests {
                     t.alpha_index_near(sigma, hint).map(f64::to_bits),
                     want,
                     "σ {sigma}, hint {hint}"
+                );
+                // Reading the hint's interval from a look-up's pair (that interval's, or
+                // another's, which is not used) changes nothing.
+                let k = if hint.is_finite() && hint >= 0.0 {
+                    (hint as usize).min(n - 2)
+                } else {
+                    0
+                };
+                for pair in [t.lobe_pair(k), t.lobe_pair((k + 3) % (n - 1))] {
+                    assert_eq!(
+                        t.alpha_index_from(sigma, hint, Some(&pair)).map(f64::to_bits),
+                        want,
+                        "σ {sigma}, hint {hint}, pair at {}",
+                        pair.k
+                    );
+                }
+            }
+        }
+    }
+
+    /// A look-up's pair of entries interpolates exactly as the table does.
+    #[test]
+    fn a_pair_of_entries_gives_the_tables_integrals() {
+        let set = tables();
+        for (u, v) in [(20.5, 30.5), (0.0, 0.0), (63.0, 47.0)] {
+            let t = set.pixel(u, v, 0.0);
+            let n = t.alpha_count();
+            for q in 0..=10 * (n - 1) {
+                let idx = q as f64 * 0.1;
+                let k = t.entry_below(idx);
+                let (a, b) = (t.near_and_sum_at(idx), t.lobe_pair(k).near_and_sum_at(idx));
+                assert_eq!(
+                    (a.0.to_bits(), a.1.to_bits()),
+                    (b.0.to_bits(), b.1.to_bits()),
+                    "index {idx}"
                 );
             }
         }

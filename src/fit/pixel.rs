@@ -28,6 +28,8 @@ pub struct PixelContext<'a> {
     pub passes: Vec<PassData<'a>>,
     /// The §7.2 tables of passes 0 and 1 (None: no two passes at distinct β).
     pub normal_tables: Option<&'a [NormalTables]>,
+    /// Whether those tables read at the same places (`NormalTables::reads_like`).
+    pub shared_normal_reads: bool,
     /// Normals from the laser's displacement, per pixel of the tile.
     pub laser_normals: Option<&'a [[f32; 3]]>,
     pub alphas: &'a [f64],
@@ -241,11 +243,15 @@ impl<'a> PixelContext<'a> {
                 return None;
             }
             let alpha = m.alpha as f64;
-            solve_normal(
-                [a.mu as f64, b.mu as f64],
-                [nt[0].model(u, v, alpha), nt[1].model(u, v, alpha)],
-            )
-            .map(|n| [n.x as f32, n.y as f32, n.z as f32])
+            // Both passes' tables share their grid and α entries: where to read is found once.
+            let wts = nt[0].weights(u, v, alpha);
+            let second = if self.shared_normal_reads {
+                nt[1].model_with(&wts)
+            } else {
+                nt[1].model(u, v, alpha)
+            };
+            let models = [nt[0].model_with(&wts), second];
+            solve_normal([a.mu as f64, b.mu as f64], models).map(|n| [n.x as f32, n.y as f32, n.z as f32])
         });
         Some(blend_normal(m.rho_s, m.alpha, spec, self.laser_normals.map(|l| l[p])))
     }
@@ -269,13 +275,15 @@ fn residual(
     pd.acc.binned_into(p, obs);
     pd.bin_lobes.means_into(corners, fit.alpha_index as f64, means);
     let (mut sum, mut m) = (0.0, 0usize);
-    for (o, &(d, sp)) in obs.iter().zip(means.iter()) {
-        let Some(o) = o else { continue };
-        for c in 0..3 {
-            let model = fit.rho_d[c] as f64 * d + fit.rho_s[c] as f64 * sp;
-            let e = o[c] / pd.scale[c] - model;
-            sum += e * e;
-            m += 1;
+    {
+        for (o, &(d, sp)) in obs.iter().zip(means.iter()) {
+            let Some(o) = o else { continue };
+            for c in 0..3 {
+                let model = fit.rho_d[c] as f64 * d + fit.rho_s[c] as f64 * sp;
+                let e = o[c] / pd.scale[c] - model;
+                sum += e * e;
+                m += 1;
+            }
         }
     }
     if m == 0 {

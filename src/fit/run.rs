@@ -328,6 +328,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             })
             .collect(),
         normal_tables: normal_tables.as_deref(),
+        shared_normal_reads: normal_tables.as_ref().is_some_and(|nt| nt[0].reads_like(&nt[1])),
         laser_normals: laser_normals.as_deref(),
         alphas: &s.tables.alphas,
         estimator: s.estimator,

@@ -82,8 +82,9 @@ impl NormalTables {
         })
     }
 
-    /// (μ₀, ∂μ/∂n_x, ∂μ/∂n_z) at image point (u, v) for roughness `alpha`.
-    pub fn model(&self, u: f64, v: f64, alpha: f64) -> [f64; 3] {
+    /// Where [`NormalTables::model`] reads at image point (u, v) for roughness `alpha`: the same
+    /// for every pass's tables (they share their grid and α entries).
+    pub fn weights(&self, u: f64, v: f64, alpha: f64) -> ModelWeights {
         let (gw, gh) = self.settings.grid;
         let fx = (u / self.width * (gw - 1) as f64).clamp(0.0, (gw - 1) as f64);
         let fy = (v / self.height * (gh - 1) as f64).clamp(0.0, (gh - 1) as f64);
@@ -92,6 +93,14 @@ impl NormalTables {
         let ai = crate::inspect::alpha_index(&self.settings.alphas, alpha);
         let k = (ai as usize).min(self.settings.alphas.len() - 2);
         let fa = ai - k as f64;
+        ModelWeights { ix, iy, tx, ty, k, fa }
+    }
+
+    /// [`NormalTables::model`] with its weights (these tables' or, where
+    /// [`NormalTables::reads_like`] holds, another pass's).
+    pub fn model_with(&self, m: &ModelWeights) -> [f64; 3] {
+        let (gw, _) = self.settings.grid;
+        let (ix, iy, tx, ty, k, fa) = (m.ix, m.iy, m.tx, m.ty, m.k, m.fa);
         let mut out = [0.0; 3];
         for (di, dj, wgt) in [
             (0, 0, (1.0 - tx) * (1.0 - ty)),
@@ -106,6 +115,30 @@ impl NormalTables {
         }
         out
     }
+
+    /// Whether `other`'s [`NormalTables::weights`] are these tables' too (same grid, image
+    /// size and α entries: the tables of a capture's passes).
+    pub fn reads_like(&self, other: &NormalTables) -> bool {
+        self.settings.grid == other.settings.grid
+            && self.settings.alphas == other.settings.alphas
+            && (self.width, self.height) == (other.width, other.height)
+    }
+
+    /// (μ₀, ∂μ/∂n_x, ∂μ/∂n_z) at image point (u, v) for roughness `alpha`.
+    pub fn model(&self, u: f64, v: f64, alpha: f64) -> [f64; 3] {
+        self.model_with(&self.weights(u, v, alpha))
+    }
+}
+
+/// The interpolation weights of one image point and roughness ([`NormalTables::weights`]).
+#[derive(Clone, Copy, Debug)]
+pub struct ModelWeights {
+    ix: usize,
+    iy: usize,
+    tx: f64,
+    ty: f64,
+    k: usize,
+    fa: f64,
 }
 
 /// Solves the 2×2 system of §7.2 for the normal's x and z components from the lobe means of two
@@ -143,5 +176,39 @@ mod tests {
         let n = solve_normal(mu, m).unwrap();
         assert!((n.x - nx).abs() < 1e-12 && (n.z - nz).abs() < 1e-12);
         assert!(solve_normal(mu, [m[0], m[0]]).is_none());
+    }
+
+    /// The passes' tables read at the same places: one pass's weights give the other's model
+    /// bit for bit.
+    #[test]
+    fn passes_share_where_their_models_read() {
+        let (cam, base) = crate::capture::test_rig(-300.0, 600);
+        let pass = |beta_deg: f64| {
+            let n = crate::capture::light::across_dir(beta_deg.to_radians());
+            Pass {
+                beta_rad: beta_deg.to_radians(),
+                light_xz_mm: (0..600)
+                    .map(|i| [n.x * (i as f64 - 300.0), n.z * (i as f64 - 300.0)])
+                    .collect(),
+                ..base.clone()
+            }
+        };
+        let rig = LightRig::default();
+        let nt: Vec<NormalTables> = [15.0, -15.0]
+            .map(|b| NormalTables::render(&cam, &rig, &pass(b), 0.0, 5.0).unwrap())
+            .into();
+        assert!(nt[0].reads_like(&nt[1]) && nt[1].reads_like(&nt[0]));
+        for (u, v) in [(0.0, 0.0), (10.5, 40.2), (63.9, 47.9), (32.0, 24.0)] {
+            for alpha in [0.0, 0.013, 0.02, 0.137, 0.3, 0.48, 0.5, 0.9] {
+                let w = nt[0].weights(u, v, alpha);
+                for t in &nt {
+                    assert_eq!(
+                        t.model_with(&w).map(f64::to_bits),
+                        t.model(u, v, alpha).map(f64::to_bits),
+                        "({u}, {v}), α {alpha}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -269,6 +269,26 @@ pub struct PixelTable<'a> {
     sigma_ends: (f64, f64),
 }
 
+/// What a fit reads of two neighbouring α entries k, k + 1 of a pixel's tables
+/// ([`PixelTable::lobe_pair`]).
+#[derive(Clone, Copy, Debug)]
+pub struct LobePair {
+    pub k: usize,
+    near: [f64; 2],
+    sum: [f64; 2],
+    sigma: [f64; 2],
+}
+
+impl LobePair {
+    /// ∫_near S_α and ∫_0^2 S_α at fractional index `idx` in [k, k + 1] (bit for bit
+    /// [`PixelTable::near_and_sum_at`]).
+    pub fn near_and_sum_at(&self, idx: f64) -> (f64, f64) {
+        let f = idx - self.k as f64;
+        let (a, b) = ((self.near[0], self.sum[0]), (self.near[1], self.sum[1]));
+        (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
+    }
+}
+
 impl TableSet {
     /// Renders the anchor tables for `pass` seen by `camera` on the planes y = `heights_mm`
     /// (bilinear in the image, linear in height between the levels).
@@ -513,6 +533,12 @@ impl PixelTable<'_> {
     /// index `hint` (the last estimate; NaN for none) and its neighbours are tried before
     /// searching (an iteration's next σ is seldom more than a few entries away).
     pub fn alpha_index_near(&self, sigma: f64, hint: f64) -> Option<f64> {
+        self.alpha_index_from(sigma, hint, None)
+    }
+
+    /// [`PixelTable::alpha_index_near`], reading σ of the hint's interval from `pair` when it
+    /// holds that interval (the fit's last look-up: [`PixelTable::lobe_pair`]).
+    pub fn alpha_index_from(&self, sigma: f64, hint: f64, pair: Option<&LobePair>) -> Option<f64> {
         let n = self.alpha_count();
         if !sigma.is_finite() || sigma > self.sigma_ends.1 {
             return None;
@@ -524,7 +550,10 @@ impl PixelTable<'_> {
         if hint.is_finite() && hint >= 0.0 {
             // The interval (σ_k, σ_k+1] holding σ, walking from the hint's up or down.
             let mut k = (hint as usize).min(n - 2);
-            let (mut a, mut b) = (self.sigma(k), self.sigma(k + 1));
+            let (mut a, mut b) = match pair {
+                Some(p) if p.k == k => (p.sigma[0], p.sigma[1]),
+                _ => (self.sigma(k), self.sigma(k + 1)),
+            };
             for _ in 0..4 {
                 if a < sigma && sigma <= b {
                     return at(k, a, b);
@@ -567,6 +596,32 @@ impl PixelTable<'_> {
             b.1 += wgt * t.sum;
         }
         (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
+    }
+
+    /// The α entry below fractional index `idx` (the first of the two it lies between).
+    pub fn entry_below(&self, idx: f64) -> usize {
+        (idx as usize).min(self.alpha_count() - 2)
+    }
+
+    /// ∫_near S, ∫_0^2 S and σ of α entries k and k + 1 (one walk over the anchors; the same
+    /// values as [`PixelTable::near_and_sum_at`] and [`PixelTable::alpha_index_near`] read).
+    pub fn lobe_pair(&self, k: usize) -> LobePair {
+        let (mut a, mut b) = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
+        for (&(_, wgt), l) in self.corners[..self.corner_count].iter().zip(&self.lobes) {
+            let (s, t) = (&l[k], &l[k + 1]);
+            a.0 += wgt * s.near;
+            a.1 += wgt * s.sum;
+            a.2 += wgt * s.sigma;
+            b.0 += wgt * t.near;
+            b.1 += wgt * t.sum;
+            b.2 += wgt * t.sigma;
+        }
+        LobePair {
+            k,
+            near: [a.0, b.0],
+            sum: [a.1, b.1],
+            sigma: [a.2, b.2],
+        }
     }
 
     /// Statistics at a fractional α index.
