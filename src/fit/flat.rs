@@ -146,44 +146,16 @@ pub fn fit_pixel_from(
     run.finish(&input, s)
 }
 
-/// Two fits at once (two passes of one pixel), their steps taken in turn: the same results as
-/// [`fit_pixel_from`] for each. A step is one long chain of dependent divisions and square
-/// roots, so the processor runs one fit's step while the other's waits (the per-pixel stage's
-/// CPU time −11 % at 3072 × 2048, maps bit-identical).
-pub fn fit_two(
-    a: Option<FitInput>,
-    b: Option<FitInput>,
-    alphas: &[f64],
-    s: &EstimatorSettings,
-) -> [Option<PixelFit>; 2] {
-    let inputs = [a, b];
-    let mut runs = inputs.map(|i| i.map(|i| FitRun::new(&i, s)));
-    loop {
-        let mut busy = false;
-        for (run, input) in runs.iter_mut().zip(&inputs) {
-            if let (Some(run), Some(input)) = (run.as_mut(), input) {
-                if !run.done {
-                    run.step(input, alphas);
-                    busy = true;
-                }
-            }
-        }
-        if !busy {
-            break;
-        }
-    }
-    let mut out = [None, None];
-    for ((o, run), input) in out.iter_mut().zip(runs).zip(&inputs) {
-        if let (Some(run), Some(input)) = (run, input) {
-            *o = Some(run.finish(input, s));
-        }
-    }
-    out
-}
+/// How many fits [`fit_many`] takes through their steps together.
+pub const LANES: usize = 32;
 
-/// The fits of `n` passes of one pixel, two at a time through [`fit_two`]: `input(i)` is pass
-/// i's (None: nothing to fit there), and `out` receives one result per pass, in order.
-pub fn fit_in_pairs<'t, 'a: 't>(
+/// The fits of `n` inputs (`input(k)`: fit k's, None: nothing to fit there), up to [`LANES`] at
+/// once, into `out` (one result per input, in order): the same results as [`fit_pixel_from`]
+/// for each, bit for bit. A step is one long chain of dependent divisions and square roots, so
+/// the steps of the fits in a group are taken phase by phase across the group — the table
+/// look-up of every fit, then every linear part, then every σ search, then every secant — which
+/// puts independent chains side by side for the processor to overlap (`docs/scale.md`).
+pub fn fit_many<'t, 'a: 't>(
     n: usize,
     input: impl Fn(usize) -> Option<FitInput<'t, 'a>>,
     alphas: &[f64],
@@ -191,10 +163,49 @@ pub fn fit_in_pairs<'t, 'a: 't>(
     out: &mut Vec<Option<PixelFit>>,
 ) {
     out.clear();
-    for k in (0..n).step_by(2) {
-        let second = if k + 1 < n { input(k + 1) } else { None };
-        let pair = fit_two(input(k), second, alphas, s);
-        out.extend(pair.into_iter().take(n - k));
+    for k0 in (0..n).step_by(LANES) {
+        let m = LANES.min(n - k0);
+        let inputs: [Option<FitInput>; LANES] = std::array::from_fn(|j| if j < m { input(k0 + j) } else { None });
+        let mut runs: [Option<FitRun>; LANES] = std::array::from_fn(|j| inputs[j].as_ref().map(|i| FitRun::new(i, s)));
+        loop {
+            let mut busy = false;
+            for (run, input) in runs.iter_mut().zip(&inputs) {
+                if let (Some(run), Some(input)) = (run.as_mut(), input) {
+                    if !run.done {
+                        run.look_up(input);
+                        busy = true;
+                    }
+                }
+            }
+            if !busy {
+                break;
+            }
+            for (run, input) in runs.iter_mut().zip(&inputs) {
+                if let (Some(run), Some(input)) = (run.as_mut(), input) {
+                    if !run.done {
+                        run.linear_part(input, alphas);
+                    }
+                }
+            }
+            for (run, input) in runs.iter_mut().zip(&inputs) {
+                if let (Some(run), Some(input)) = (run.as_mut(), input) {
+                    if !run.done {
+                        run.search(input);
+                    }
+                }
+            }
+            for run in runs.iter_mut().flatten() {
+                if !run.done {
+                    run.advance(alphas);
+                }
+            }
+        }
+        for (run, input) in runs.into_iter().zip(&inputs).take(m) {
+            out.push(match (run, input) {
+                (Some(run), Some(input)) => Some(run.finish(input, s)),
+                _ => None,
+            });
+        }
     }
 }
 
@@ -214,6 +225,11 @@ struct FitRun {
     moments: [f64; 3],
     /// The tables' entries around the last α tried.
     pair: Option<LobePair>,
+    // What a step's phases hand on ([`fit_many`]): the lobe's integrals at the α tried, the
+    // deviation of the diffuse-subtracted trace, the α index it leads to.
+    lobe: Option<(f64, f64)>,
+    sigma: Option<f64>,
+    next: Option<f64>,
 }
 
 impl FitRun {
@@ -232,26 +248,42 @@ impl FitRun {
             num_s: [0, 1, 2].map(|c| d.near * obs.m[0][c] - d.m[0] * obs.near[c]),
             moments: [0, 1, 2].map(|k| obs.m[k].iter().sum()),
             pair: None,
+            lobe: None,
+            sigma: None,
+            next: None,
         }
     }
 
-    /// One step of the iteration: the linear part at the current α, then the α it leads to.
+    /// One step of the iteration: the linear part at the current α, then the α it leads to
+    /// (in four phases, which [`fit_many`] takes across fits).
     fn step(&mut self, input: &FitInput, alphas: &[f64]) {
-        let (obs, table, d) = (input.obs, input.table, &input.diffuse);
+        self.look_up(input);
+        self.linear_part(input, alphas);
+        self.search(input);
+        self.advance(alphas);
+    }
+
+    /// The lobe's integrals at the α tried. The entries around α are read again only when α
+    /// has left them (an iteration that has nearly settled tries α in the same interval again).
+    fn look_up(&mut self, input: &FitInput) {
+        self.lobe = self.idx.map(|i| {
+            let k = input.table.entry_below(i);
+            let pair = match self.pair {
+                Some(p) if p.k == k => p,
+                _ => input.table.lobe_pair(k),
+            };
+            self.pair = Some(pair);
+            pair.near_and_sum_at(i)
+        });
+    }
+
+    /// The linear part at the α tried, and the deviation of the trace without its diffuse lobe.
+    fn linear_part(&mut self, input: &FitInput, alphas: &[f64]) {
+        let (obs, d) = (input.obs, &input.diffuse);
         let (inv_near, num_s, moments) = (self.inv_near, self.num_s, self.moments);
         let fit = &mut self.fit;
-        let idx = self.idx;
-        match idx {
-            Some(i) => {
-                // The entries around α, read again only when α has left them (an iteration
-                // that has nearly settled tries α in the same interval again).
-                let k = table.entry_below(i);
-                let pair = match self.pair {
-                    Some(p) if p.k == k => p,
-                    _ => table.lobe_pair(k),
-                };
-                self.pair = Some(pair);
-                let (st_near, st_sum) = pair.near_and_sum_at(i);
+        match (self.idx, self.lobe) {
+            (Some(i), Some((st_near, st_sum))) => {
                 let det = d.near * st_sum - d.m[0] * st_near;
                 // Degenerate lobes (the specular as concentrated near t_d as the diffuse is in
                 // t_m ± Δ): the specular window alone decides.
@@ -274,7 +306,7 @@ impl FitRun {
                 fit.alpha = alpha_at(alphas, i);
                 fit.flags &= !mask::NO_SPECULAR;
             }
-            None => {
+            _ => {
                 for c in 0..3 {
                     fit.rho_d[c] = obs.near[c] * inv_near;
                 }
@@ -288,17 +320,29 @@ impl FitRun {
         let rho_d_sum: f64 = fit.rho_d.iter().sum();
         let m = [0, 1, 2].map(|k| moments[k] - rho_d_sum * d.m[k]);
         let total = m[0];
-        let next = if total > 0.0 {
+        self.sigma = if total > 0.0 {
             let inv_total = 1.0 / total;
             let mu = m[1] * inv_total;
             fit.mu = mu;
-            let sigma = (m[2] * inv_total - mu * mu).max(0.0).sqrt();
-            // The search starts in the interval of the α tried: its σ are in `pair`.
-            table.alpha_index_from(sigma, idx.unwrap_or(f64::NAN), self.pair.as_ref())
+            Some((m[2] * inv_total - mu * mu).max(0.0).sqrt())
         } else {
             fit.mu = f64::NAN;
             None
         };
+    }
+
+    /// The α index whose lobe has that deviation, searched from the interval of the α tried
+    /// (whose σ are in `pair`).
+    fn search(&mut self, input: &FitInput) {
+        let hint = self.idx.unwrap_or(f64::NAN);
+        self.next = self
+            .sigma
+            .and_then(|sigma| input.table.alpha_index_from(sigma, hint, self.pair.as_ref()));
+    }
+
+    /// Settled, or the next α index to try (secant).
+    fn advance(&mut self, alphas: &[f64]) {
+        let (idx, next) = (self.idx, self.next);
         // Settled: another step would change nothing that the maps can show.
         let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(1.0);
         let settled = match (idx, next) {
@@ -492,14 +536,12 @@ mod tests {
     }
 
     #[test]
-    fn two_fits_at_once_are_the_fits_one_at_a_time() {
-        // Different lobes, iteration counts and starts (and a missing partner): bit for bit.
+    fn fits_taken_together_are_the_fits_one_at_a_time() {
+        // Different pixels, lobes, iteration counts and starts, gaps with nothing to fit, and
+        // more fits than one group of lanes holds: bit for bit.
         let set = tables();
         let alphas = &set.settings.alphas;
         let s = EstimatorSettings::default();
-        let (pa, pb) = (set.pixel(10.0, 12.0, 0.0), set.pixel(50.0, 40.0, 0.0));
-        let oa = predicted(&pa.diffuse, &pa.stats_at(6.2), [0.5, 0.3, 0.1], [0.08, 0.05, 0.04]);
-        let ob = predicted(&pb.diffuse, &pb.stats_at(88.8), [0.2, 0.2, 0.6], [0.3, 0.2, 0.1]);
         let bits = |f: &PixelFit| {
             let mut v: Vec<u64> = f.rho_d.iter().chain(&f.rho_s).map(|x| x.to_bits()).collect();
             v.extend([
@@ -510,27 +552,51 @@ mod tests {
             ]);
             v
         };
-        for (sa, sb) in [(None, None), (Some(5.0), None), (Some(90.0), Some(2.5))] {
-            let one_a = fit_pixel_from(&oa, &pa, &pa.diffuse, alphas, &s, sa);
-            let one_b = fit_pixel_from(&ob, &pb, &pb.diffuse, alphas, &s, sb);
-            let ia = FitInput {
-                obs: &oa,
-                table: &pa,
-                diffuse: pa.diffuse,
-                start_alpha_index: sa,
-            };
-            let ib = FitInput {
-                obs: &ob,
-                table: &pb,
-                diffuse: pb.diffuse,
-                start_alpha_index: sb,
-            };
-            let [a, b] = fit_two(Some(ia), Some(ib), alphas, &s);
-            assert_eq!(bits(&a.unwrap()), bits(&one_a));
-            assert_eq!(bits(&b.unwrap()), bits(&one_b));
-            let [none, b] = fit_two(None, Some(ib), alphas, &s);
-            assert!(none.is_none());
-            assert_eq!(bits(&b.unwrap()), bits(&one_b));
+        let n = 2 * LANES + 5;
+        let tables: Vec<_> = (0..n)
+            .map(|k| set.pixel(3.0 + 1.7 * k as f64, 60.0 - 1.3 * k as f64, 0.0))
+            .collect();
+        let observations: Vec<Observation> = (0..n)
+            .map(|k| {
+                let t = &tables[k];
+                let idx = (k as f64 * 7.31) % (t.alpha_count() - 1) as f64;
+                let rho_s = if k % 6 == 5 {
+                    [0.0; 3]
+                } else {
+                    [0.08, 0.05, 0.02 + 0.01 * (k % 4) as f64]
+                };
+                let mut o = predicted(&t.diffuse, &t.stats_at(idx), [0.5, 0.3 - 0.004 * k as f64, 0.1], rho_s);
+                // Off the model (noise): the fits take different numbers of steps.
+                for c in 0..3 {
+                    o.m[2][c] *= 1.0 + 0.04 * (k as f64 + c as f64).sin();
+                }
+                o
+            })
+            .collect();
+        let start = |k: usize| match k % 3 {
+            0 => None,
+            1 => Some((k as f64 * 3.7) % 90.0),
+            _ => Some(f64::NAN),
+        };
+        let input = |k: usize| {
+            (k % 7 != 3).then(|| FitInput {
+                obs: &observations[k],
+                table: &tables[k],
+                diffuse: tables[k].diffuse,
+                start_alpha_index: start(k),
+            })
+        };
+        let mut out = Vec::new();
+        fit_many(n, input, alphas, &s, &mut out);
+        assert_eq!(out.len(), n);
+        for (k, got) in out.iter().enumerate() {
+            if k % 7 == 3 {
+                assert!(got.is_none(), "fit {k}: nothing to fit");
+                continue;
+            }
+            let t = &tables[k];
+            let one = fit_pixel_from(&observations[k], t, &t.diffuse, alphas, &s, start(k));
+            assert_eq!(bits(got.as_ref().unwrap()), bits(&one), "fit {k}");
         }
     }
 }

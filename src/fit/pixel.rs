@@ -3,12 +3,14 @@
 //! with the diffuse lobe of that normal, and the residual of the final estimates.
 //!
 //! Every step reads only the pixel's own accumulators and the tables, so one function does them
-//! all for one pixel and the fit writes its maps directly: no per-pass estimate maps, no
-//! intermediate material or normal maps are held (issue 6: on the machines measured, fresh
-//! memory costs more than the arithmetic; `docs/scale.md`).
+//! all for a few neighbouring pixels (their passes' fits taken together: [`fit_many`]) and the
+//! fit writes its maps directly: no per-pass estimate maps, no intermediate material or normal
+//! maps are held (issue 6: on the machines measured, fresh memory costs more than the
+//! arithmetic; `docs/scale.md`). A pixel's results depend on that pixel alone, whichever
+//! neighbours it is taken with: a tile's maps are the full fit's, bit for bit.
 
 use super::accumulate::{PassAccumulator, PixelStatus, PixelSums};
-use super::flat::{fit_in_pairs, EstimatorSettings, FitInput, Observation, PixelFit, StoredFit};
+use super::flat::{fit_many, EstimatorSettings, FitInput, Observation, PixelFit, StoredFit, LANES};
 use super::surface::blend_normal;
 use crate::maps::mask;
 use crate::tables::normal::{solve_normal, NormalTables};
@@ -51,7 +53,17 @@ pub struct PixelResult {
     pub flags: u32,
 }
 
-/// Working space reused from pixel to pixel.
+/// A pixel to fit: its index in the tile and its image point (u, v), on a surface at height
+/// `y_mm`.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelAt {
+    pub p: usize,
+    pub u: f64,
+    pub v: f64,
+    pub y_mm: f64,
+}
+
+/// Working space reused from pixel to pixel (entries per pixel and pass: pixel-major).
 #[derive(Default)]
 pub struct Scratch<'a> {
     tables: Vec<PixelTable<'a>>,
@@ -59,6 +71,8 @@ pub struct Scratch<'a> {
     statuses: Vec<PixelStatus>,
     fits: Vec<StoredFit>,
     results: Vec<Option<PixelFit>>,
+    /// Per pixel: the passes combined and the normal.
+    combined: Vec<(Combined, Option<[f32; 3]>)>,
     /// A pass's binned trace and the model's bin means (the residual's).
     bins: ResidualBins,
 }
@@ -72,6 +86,7 @@ struct ResidualBins {
 
 /// The passes' estimates averaged (ρ_s and α over the passes that found a lobe), with their
 /// flags ORed (diffuse-only only if all say so).
+#[derive(Clone, Copy)]
 struct Combined {
     rho_d: [f32; 3],
     rho_s: [f32; 3],
@@ -122,46 +137,59 @@ impl<'a> PixelContext<'a> {
         self.normal_tables.is_some() || self.laser_normals.is_some()
     }
 
-    /// The maps' values at tile pixel `p`, image point (u, v) on a surface at height `y_mm`.
-    pub fn pixel(&self, p: usize, u: f64, v: f64, y_mm: f64, scratch: &mut Scratch<'a>) -> PixelResult {
+    /// How many pixels [`PixelContext::pixels`] takes at once: as many as fill the lanes of
+    /// [`fit_many`] with their passes' fits.
+    pub fn chunk_len(&self) -> usize {
+        (LANES / self.passes.len().max(1)).max(1)
+    }
+
+    /// The maps' values at pixels `at` (best [`PixelContext::chunk_len`] of them, neighbours)
+    /// into `out`, one per pixel.
+    pub fn pixels(&self, at: &[PixelAt], scratch: &mut Scratch<'a>, out: &mut Vec<PixelResult>) {
         let Scratch {
             tables,
             observations,
             statuses,
             fits,
             results,
+            combined,
             bins,
         } = scratch;
+        let np = self.passes.len();
         tables.clear();
         observations.clear();
         fits.clear();
         statuses.clear();
+        combined.clear();
+        out.clear();
         // §6.2–6.3: each pass on its own.
-        for pd in &self.passes {
-            let st = pd.acc.status(p);
-            // Read once: the refit fits the same observation.
-            let obs = if st.surface {
-                observation(&pd.acc.sums(p), &pd.scale)
-            } else {
-                Observation {
-                    near: [0.0; 3],
-                    m: [[0.0; 3]; 3],
-                }
-            };
-            tables.push(pd.tables.pixel(u, v, y_mm));
-            observations.push(obs);
-            statuses.push(st);
+        for a in at {
+            for pd in &self.passes {
+                let st = pd.acc.status(a.p);
+                // Read once: the refit fits the same observation.
+                let obs = if st.surface {
+                    observation(&pd.acc.sums(a.p), &pd.scale)
+                } else {
+                    Observation {
+                        near: [0.0; 3],
+                        m: [[0.0; 3]; 3],
+                    }
+                };
+                tables.push(pd.tables.pixel(a.u, a.v, a.y_mm));
+                observations.push(obs);
+                statuses.push(st);
+            }
         }
-        // The passes' fits, two at a time (`fit_two` interleaves them).
-        let input = |i: usize| {
-            statuses[i].surface.then(|| FitInput {
-                obs: &observations[i],
-                table: &tables[i],
-                diffuse: tables[i].diffuse,
+        // Every pass of every pixel, taken together (`fit_many`).
+        let input = |k: usize| {
+            statuses[k].surface.then(|| FitInput {
+                obs: &observations[k],
+                table: &tables[k],
+                diffuse: tables[k].diffuse,
                 start_alpha_index: None,
             })
         };
-        fit_in_pairs(tables.len(), input, self.alphas, &self.estimator, results);
+        fit_many(tables.len(), input, self.alphas, &self.estimator, results);
         for (f, st) in results.iter().zip(statuses.iter()) {
             fits.push(match f {
                 Some(f) => {
@@ -182,52 +210,66 @@ impl<'a> PixelContext<'a> {
                 },
             });
         }
-        let mut m = combine(fits);
-        let alpha_before_refit = m.alpha;
-        let mut normal = self.normal(p, u, v, fits, &m);
+        for (q, a) in at.iter().enumerate() {
+            let pf = &fits[q * np..(q + 1) * np];
+            let m = combine(pf);
+            out.push(PixelResult {
+                alpha_before_refit: m.alpha,
+                ..Default::default()
+            });
+            combined.push((m, self.normal(a.p, a.u, a.v, pf, &m)));
+        }
         // §7.3: refit with the diffuse lobe of the pixel's normal, starting from the first fit.
-        if let Some(n0) = normal {
-            let mut n = n0;
-            for _ in 0..self.refit_iterations {
+        let refits = if self.has_normals() { self.refit_iterations } else { 0 };
+        for _ in 0..refits {
+            let input = |k: usize| {
+                let n = combined[k / np].1?;
                 let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-                let input = |i: usize| {
-                    (fits[i].flags & mask::NO_SURFACE == 0).then(|| FitInput {
-                        obs: &observations[i],
-                        table: &tables[i],
-                        diffuse: tables[i].diffuse_for_normal(&nv),
-                        start_alpha_index: Some(fits[i].alpha_index as f64),
-                    })
-                };
-                fit_in_pairs(tables.len(), input, self.alphas, &self.estimator, results);
-                for (fit, new) in fits.iter_mut().zip(results.iter()) {
-                    if let Some(new) = new {
-                        let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
-                        let mut new: StoredFit = (*new).into();
-                        new.flags |= keep;
-                        *fit = new;
-                    }
+                (fits[k].flags & mask::NO_SURFACE == 0).then(|| FitInput {
+                    obs: &observations[k],
+                    table: &tables[k],
+                    diffuse: tables[k].diffuse_for_normal(&nv),
+                    start_alpha_index: Some(fits[k].alpha_index as f64),
+                })
+            };
+            fit_many(tables.len(), input, self.alphas, &self.estimator, results);
+            for (fit, new) in fits.iter_mut().zip(results.iter()) {
+                if let Some(new) = new {
+                    let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
+                    let mut new: StoredFit = (*new).into();
+                    new.flags |= keep;
+                    *fit = new;
                 }
-                m = combine(fits);
-                n = self.normal(p, u, v, fits, &m).unwrap_or(n);
             }
-            normal = Some(n);
-        }
-        // The residual of the final estimates, averaged over the passes that see the surface.
-        let (mut sum, mut count) = (0.0, 0);
-        for ((pd, pt), fit) in self.passes.iter().zip(tables.iter()).zip(fits.iter()) {
-            if fit.flags & mask::NO_SURFACE == 0 {
-                sum += residual(pd, p, &pt.corners, fit, bins);
-                count += 1;
+            for (q, a) in at.iter().enumerate() {
+                let (m, normal) = &mut combined[q];
+                if let Some(n) = normal {
+                    let pf = &fits[q * np..(q + 1) * np];
+                    *m = combine(pf);
+                    *n = self.normal(a.p, a.u, a.v, pf, m).unwrap_or(*n);
+                }
             }
         }
-        PixelResult {
-            rho_d: m.rho_d,
-            rho_s: m.rho_s,
-            alpha: m.alpha,
-            alpha_before_refit,
-            normal,
-            residual: if count == 0 { 0.0 } else { (sum / count as f64) as f32 },
-            flags: m.flags,
+        for ((q, a), o) in at.iter().enumerate().zip(out.iter_mut()) {
+            // The residual of the final estimates, averaged over the passes that see the surface.
+            let (mut sum, mut count) = (0.0, 0);
+            for (k, pd) in (q * np..).zip(&self.passes) {
+                let fit = &fits[k];
+                if fit.flags & mask::NO_SURFACE == 0 {
+                    sum += residual(pd, a.p, &tables[k].corners, fit, bins);
+                    count += 1;
+                }
+            }
+            let (m, normal) = &combined[q];
+            *o = PixelResult {
+                rho_d: m.rho_d,
+                rho_s: m.rho_s,
+                alpha: m.alpha,
+                alpha_before_refit: o.alpha_before_refit,
+                normal: *normal,
+                residual: if count == 0 { 0.0 } else { (sum / count as f64) as f32 },
+                flags: m.flags,
+            };
         }
     }
 

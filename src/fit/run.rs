@@ -18,7 +18,7 @@
 use super::accumulate::{PassAccumulator, Timing};
 use super::flat::EstimatorSettings;
 use super::laser::{fill_missing, point_from_laser, LaserScan};
-use super::pixel::{PassData, PixelContext, Scratch};
+use super::pixel::{PassData, PixelAt, PixelContext, Scratch};
 use super::stream::{stream_frames, StreamTimes};
 use super::surface::normals_from_displacement;
 use super::trace::trace_time;
@@ -335,8 +335,8 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         refit_iterations: s.refit_iterations,
     };
 
-    // Every pixel's estimates, normal, refit and residual (`pixel`), written straight into the
-    // maps, a row at a time.
+    // Every pixel's estimates, normal, refit and residual (`PixelContext::pixels`, a few
+    // neighbours at a time), written straight into the maps, a row at a time.
     let (tw, th) = (tile.width as usize, tile.height as usize);
     let mut material = MaterialMaps::new(tw, th);
     let mut alpha_before_refit = vec![0f32; n_tile];
@@ -359,19 +359,33 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         .enumerate()
         .for_each(|(r, ((((((rho_d, rho_s), alpha), alpha0), res), flag), nrow))| {
             let mut scratch = Scratch::default();
-            for c in 0..tw {
-                let p = r * tw + c;
-                let (i, j) = tile.pixel(p);
-                let out = ctx.pixel(p, i as f64 + 0.5, j as f64 + 0.5, height_at(i, j), &mut scratch);
-                rho_d[c] = out.rho_d;
-                rho_s[c] = out.rho_s;
-                alpha[c] = out.alpha;
-                alpha0[c] = out.alpha_before_refit;
-                res[c] = out.residual;
-                let no_laser = laser_ok.as_ref().is_some_and(|ok| !ok[j * w + i]);
-                flag[c] = out.flags | if no_laser { mask::NO_LASER } else { 0 };
-                if let (Some(row), Some(n)) = (nrow.as_mut(), out.normal) {
-                    row[c] = n;
+            let (mut at, mut out) = (Vec::new(), Vec::new());
+            for c0 in (0..tw).step_by(ctx.chunk_len()) {
+                at.clear();
+                for c in c0..(c0 + ctx.chunk_len()).min(tw) {
+                    let p = r * tw + c;
+                    let (i, j) = tile.pixel(p);
+                    at.push(PixelAt {
+                        p,
+                        u: i as f64 + 0.5,
+                        v: j as f64 + 0.5,
+                        y_mm: height_at(i, j),
+                    });
+                }
+                ctx.pixels(&at, &mut scratch, &mut out);
+                for (a, out) in at.iter().zip(&out) {
+                    let c = a.p - r * tw;
+                    let (i, j) = tile.pixel(a.p);
+                    rho_d[c] = out.rho_d;
+                    rho_s[c] = out.rho_s;
+                    alpha[c] = out.alpha;
+                    alpha0[c] = out.alpha_before_refit;
+                    res[c] = out.residual;
+                    let no_laser = laser_ok.as_ref().is_some_and(|ok| !ok[j * w + i]);
+                    flag[c] = out.flags | if no_laser { mask::NO_LASER } else { 0 };
+                    if let (Some(row), Some(n)) = (nrow.as_mut(), out.normal) {
+                        row[c] = n;
+                    }
                 }
             }
         });
