@@ -28,6 +28,7 @@ pub mod metrics;
 pub mod plot;
 pub mod registration;
 pub mod render;
+pub mod retain;
 pub mod simulate;
 pub mod tables;
 pub mod view;

@@ -9,6 +9,11 @@ use lls::capture::{Capture, Response};
 use std::path::PathBuf;
 use std::sync::Mutex;
 
+/// Freed blocks of a megabyte and more are kept for the next big allocations instead of being
+/// handed back to the OS (`lls::retain`: fresh pages are dear on the machines measured).
+#[global_allocator]
+static ALLOCATOR: lls::retain::Retaining = lls::retain::Retaining;
+
 #[derive(Parser)]
 #[command(
     name = "lls",
@@ -733,6 +738,7 @@ fn run(cli: Cli) -> Result<()> {
             })?;
             pb.finish_and_clear();
             let t_write = std::time::Instant::now();
+            lls::retain::give_back();
             lls::maps::io::write_maps(dir.path(), &fit.maps)?;
             if fit.maps.displacement_mm.is_some() {
                 lls::maps::mesh::write_ply(&dir.path().join("surface.ply"), &fit.maps)?;
