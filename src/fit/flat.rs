@@ -442,7 +442,8 @@ mod tests {
         }
     }
 
-    /// A look-up's pair of entries interpolates exactly as the table does.
+    /// A look-up's pair of entries holds the table's statistics and interpolates as the table
+    /// does, bit for bit.
     #[test]
     fn a_pair_of_entries_gives_the_tables_integrals() {
         let set = tables();
@@ -452,12 +453,14 @@ mod tests {
             for q in 0..=10 * (n - 1) {
                 let idx = q as f64 * 0.1;
                 let k = t.entry_below(idx);
-                let (a, b) = (t.near_and_sum_at(idx), t.lobe_pair(k).near_and_sum_at(idx));
+                let (want, pair) = (t.stats_at(idx), t.lobe_pair(k));
+                let got = pair.near_and_sum_at(idx);
                 assert_eq!(
-                    (a.0.to_bits(), a.1.to_bits()),
-                    (b.0.to_bits(), b.1.to_bits()),
+                    (got.0.to_bits(), got.1.to_bits()),
+                    (want.near.to_bits(), want.sum.to_bits()),
                     "index {idx}"
                 );
+                assert_eq!(pair.k, (idx as usize).min(n - 2));
             }
         }
     }

@@ -143,8 +143,9 @@ impl<'a> PixelContext<'a> {
         (LANES / self.passes.len().max(1)).max(1)
     }
 
-    /// The maps' values at pixels `at` (best [`PixelContext::chunk_len`] of them, neighbours)
-    /// into `out`, one per pixel.
+    /// The maps' values at pixels `at` into `out`, one per pixel. Any number of pixels; their
+    /// fits are fastest when `at` holds [`PixelContext::chunk_len`] neighbours (one group of
+    /// [`fit_many`]'s lanes).
     pub fn pixels(&self, at: &[PixelAt], scratch: &mut Scratch<'a>, out: &mut Vec<PixelResult>) {
         let Scratch {
             tables,

@@ -280,8 +280,8 @@ pub struct LobePair {
 }
 
 impl LobePair {
-    /// ∫_near S_α and ∫_0^2 S_α at fractional index `idx` in [k, k + 1] (bit for bit
-    /// [`PixelTable::near_and_sum_at`]).
+    /// ∫_near S_α and ∫_0^2 S_α at fractional index `idx` in [k, k + 1] (what the estimator's
+    /// linear part needs; bit for bit those of [`PixelTable::stats_at`]).
     pub fn near_and_sum_at(&self, idx: f64) -> (f64, f64) {
         let f = idx - self.k as f64;
         let (a, b) = ((self.near[0], self.sum[0]), (self.near[1], self.sum[1]));
@@ -582,29 +582,14 @@ impl PixelTable<'_> {
         at(lo, self.sigma(lo), self.sigma(lo + 1))
     }
 
-    /// ∫_near S_α and ∫_0^2 S_α at a fractional α index (what the estimator's linear part
-    /// needs; the same values as [`PixelTable::stats_at`]'s).
-    pub fn near_and_sum_at(&self, idx: f64) -> (f64, f64) {
-        let k = (idx as usize).min(self.alpha_count() - 2);
-        let f = idx - k as f64;
-        let (mut a, mut b) = ((0.0, 0.0), (0.0, 0.0));
-        for (&(_, wgt), l) in self.corners[..self.corner_count].iter().zip(&self.lobes) {
-            let (s, t) = (&l[k], &l[k + 1]);
-            a.0 += wgt * s.near;
-            a.1 += wgt * s.sum;
-            b.0 += wgt * t.near;
-            b.1 += wgt * t.sum;
-        }
-        (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
-    }
-
     /// The α entry below fractional index `idx` (the first of the two it lies between).
     pub fn entry_below(&self, idx: f64) -> usize {
         (idx as usize).min(self.alpha_count() - 2)
     }
 
-    /// ∫_near S, ∫_0^2 S and σ of α entries k and k + 1 (one walk over the anchors; the same
-    /// values as [`PixelTable::near_and_sum_at`] and [`PixelTable::alpha_index_near`] read).
+    /// ∫_near S, ∫_0^2 S and σ of α entries k and k + 1, interpolated over the pixel's anchors
+    /// (one walk over them; the values [`PixelTable::stats`] gives, and those
+    /// [`PixelTable::alpha_index_near`] reads).
     pub fn lobe_pair(&self, k: usize) -> LobePair {
         let (mut a, mut b) = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
         for (&(_, wgt), l) in self.corners[..self.corner_count].iter().zip(&self.lobes) {
