@@ -83,7 +83,8 @@ impl NormalTables {
     }
 
     /// Where [`NormalTables::model`] reads at image point (u, v) for roughness `alpha`: the same
-    /// for every pass's tables (they share their grid and α entries).
+    /// for another pass's tables where [`NormalTables::reads_like`] holds (same grid, image size
+    /// and α entries, as a capture's passes have).
     pub fn weights(&self, u: f64, v: f64, alpha: f64) -> ModelWeights {
         let (gw, gh) = self.settings.grid;
         let fx = (u / self.width * (gw - 1) as f64).clamp(0.0, (gw - 1) as f64);
