@@ -167,38 +167,23 @@ pub fn fit_many<'t, 'a: 't>(
         let m = LANES.min(n - k0);
         let inputs: [Option<FitInput>; LANES] = std::array::from_fn(|j| if j < m { input(k0 + j) } else { None });
         let mut runs: [Option<FitRun>; LANES] = std::array::from_fn(|j| inputs[j].as_ref().map(|i| FitRun::new(i, s)));
-        loop {
+        // Each phase of a step for every fit still running; false when none is.
+        let mut phase = |f: &mut dyn FnMut(&mut FitRun, &FitInput)| {
             let mut busy = false;
             for (run, input) in runs.iter_mut().zip(&inputs) {
                 if let (Some(run), Some(input)) = (run.as_mut(), input) {
                     if !run.done {
-                        run.look_up(input);
+                        f(run, input);
                         busy = true;
                     }
                 }
             }
-            if !busy {
-                break;
-            }
-            for (run, input) in runs.iter_mut().zip(&inputs) {
-                if let (Some(run), Some(input)) = (run.as_mut(), input) {
-                    if !run.done {
-                        run.linear_part(input, alphas);
-                    }
-                }
-            }
-            for (run, input) in runs.iter_mut().zip(&inputs) {
-                if let (Some(run), Some(input)) = (run.as_mut(), input) {
-                    if !run.done {
-                        run.search(input);
-                    }
-                }
-            }
-            for run in runs.iter_mut().flatten() {
-                if !run.done {
-                    run.advance(alphas);
-                }
-            }
+            busy
+        };
+        while phase(&mut |run, input| run.look_up(input)) {
+            phase(&mut |run, input| run.linear_part(input, alphas));
+            phase(&mut |run, input| run.search(input));
+            phase(&mut |run, _| run.advance(alphas));
         }
         for (run, input) in runs.into_iter().zip(&inputs).take(m) {
             out.push(match (run, input) {
@@ -225,9 +210,8 @@ struct FitRun {
     moments: [f64; 3],
     /// The tables' entries around the last α tried.
     pair: Option<LobePair>,
-    // What a step's phases hand on ([`fit_many`]): the lobe's integrals at the α tried, the
-    // deviation of the diffuse-subtracted trace, the α index it leads to.
-    lobe: Option<(f64, f64)>,
+    // What a step's phases hand on ([`fit_many`]): the deviation of the diffuse-subtracted
+    // trace, the α index it leads to.
     sigma: Option<f64>,
     next: Option<f64>,
 }
@@ -248,7 +232,6 @@ impl FitRun {
             num_s: [0, 1, 2].map(|c| d.near * obs.m[0][c] - d.m[0] * obs.near[c]),
             moments: [0, 1, 2].map(|k| obs.m[k].iter().sum()),
             pair: None,
-            lobe: None,
             sigma: None,
             next: None,
         }
@@ -263,18 +246,15 @@ impl FitRun {
         self.advance(alphas);
     }
 
-    /// The lobe's integrals at the α tried. The entries around α are read again only when α
-    /// has left them (an iteration that has nearly settled tries α in the same interval again).
+    /// The tables' entries around the α tried. They are read again only when α has left them
+    /// (an iteration that has nearly settled tries α in the same interval again).
     fn look_up(&mut self, input: &FitInput) {
-        self.lobe = self.idx.map(|i| {
+        if let Some(i) = self.idx {
             let k = input.table.entry_below(i);
-            let pair = match self.pair {
-                Some(p) if p.k == k => p,
-                _ => input.table.lobe_pair(k),
-            };
-            self.pair = Some(pair);
-            pair.near_and_sum_at(i)
-        });
+            if self.pair.is_none_or(|p| p.k != k) {
+                self.pair = Some(input.table.lobe_pair(k));
+            }
+        }
     }
 
     /// The linear part at the α tried, and the deviation of the trace without its diffuse lobe.
@@ -282,8 +262,10 @@ impl FitRun {
         let (obs, d) = (input.obs, &input.diffuse);
         let (inv_near, num_s, moments) = (self.inv_near, self.num_s, self.moments);
         let fit = &mut self.fit;
-        match (self.idx, self.lobe) {
-            (Some(i), Some((st_near, st_sum))) => {
+        // The lobe's integrals at the α tried (`pair` holds its entries once `look_up` ran).
+        match (self.idx, self.pair) {
+            (Some(i), Some(pair)) => {
+                let (st_near, st_sum) = pair.near_and_sum_at(i);
                 let det = d.near * st_sum - d.m[0] * st_near;
                 // Degenerate lobes (the specular as concentrated near t_d as the diffuse is in
                 // t_m ± Δ): the specular window alone decides.

@@ -373,8 +373,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
                     });
                 }
                 ctx.pixels(&at, &mut scratch, &mut out);
-                for (a, out) in at.iter().zip(&out) {
-                    let c = a.p - r * tw;
+                for (c, (a, out)) in (c0..).zip(at.iter().zip(&out)) {
                     let (i, j) = tile.pixel(a.p);
                     rho_d[c] = out.rho_d;
                     rho_s[c] = out.rho_s;
