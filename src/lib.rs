@@ -21,6 +21,7 @@ pub mod demo;
 pub mod error;
 pub mod evaluate;
 pub mod export;
+pub mod filled;
 pub mod fit;
 pub mod inspect;
 pub mod maps;

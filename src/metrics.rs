@@ -63,6 +63,93 @@ pub fn percentile_f32(values: &mut [f32], p: f64) -> f64 {
     percentile_by(values, p, f32::total_cmp, f64::from)
 }
 
+/// [`percentile_f32`] of the finite values at the indices where `keep` holds, without copying
+/// them: the same value, bit for bit. Two counting passes over each value's order-preserving
+/// bits (its sign-flipped IEEE bits, which sort as `total_cmp` does) find the two order
+/// statistics the interpolation needs — the top 16 bits first, then the low 16 bits within the
+/// one or two buckets that hold those ranks — so a map of tens of megapixels needs no copy of
+/// its values (hand-written: a radix select; the select crates sort copies).
+pub fn percentile_f32_where(values: &[f32], keep: impl Fn(usize) -> bool + Sync, p: f64) -> f64 {
+    use rayon::prelude::*;
+    const CHUNK: usize = 1 << 16;
+    const BUCKETS: usize = 1 << 16;
+    let key = |v: f32| {
+        let b = v.to_bits();
+        if b >> 31 == 1 {
+            !b
+        } else {
+            b | 0x8000_0000
+        }
+    };
+    let value = |k: u32| f32::from_bits(if k >> 31 == 1 { k & 0x7fff_ffff } else { !k });
+    // Counts of the kept finite values' keys, binned by `bin` (None: not counted), over `bins`.
+    let count = |bins: usize, bin: &(dyn Fn(u32) -> Option<usize> + Sync)| -> Vec<u64> {
+        values
+            .par_chunks(CHUNK)
+            .enumerate()
+            .fold(
+                || vec![0u64; bins],
+                |mut h, (c, chunk)| {
+                    for (i, &v) in chunk.iter().enumerate() {
+                        if v.is_finite() && keep(c * CHUNK + i) {
+                            if let Some(b) = bin(key(v)) {
+                                h[b] += 1;
+                            }
+                        }
+                    }
+                    h
+                },
+            )
+            .reduce(
+                || vec![0u64; bins],
+                |mut a, b| {
+                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                    a
+                },
+            )
+    };
+    // The bin holding the `r`-th value (from 0) of `counts`, and that value's rank within it.
+    let find = |counts: &[u64], mut r: u64| {
+        for (b, &c) in counts.iter().enumerate() {
+            if r < c {
+                return (b, r);
+            }
+            r -= c;
+        }
+        unreachable!("rank below the total count")
+    };
+    let high = count(BUCKETS, &|k| Some((k >> 16) as usize));
+    let n = high.iter().sum::<u64>() as usize;
+    if n == 0 || !p.is_finite() {
+        return f64::NAN;
+    }
+    let rank = p.clamp(0.0, 100.0) / 100.0 * (n - 1) as f64;
+    let lo = (rank as usize).min(n - 1);
+    let frac = rank - lo as f64;
+    let hi = if frac == 0.0 || lo + 1 == n { lo } else { lo + 1 };
+    let ((b_lo, r_lo), (b_hi, r_hi)) = (find(&high, lo as u64), find(&high, hi as u64));
+    // The low 16 bits within the bucket of each rank (two halves of one count when they differ).
+    let low = count(2 * BUCKETS, &|k| {
+        let (b, l) = ((k >> 16) as usize, (k & 0xffff) as usize);
+        if b == b_lo {
+            Some(l)
+        } else if b == b_hi {
+            Some(BUCKETS + l)
+        } else {
+            None
+        }
+    });
+    let at = |b: usize, r: u64| {
+        let half = if b == b_lo { &low[..BUCKETS] } else { &low[BUCKETS..] };
+        value(((b as u32) << 16) | find(half, r).0 as u32) as f64
+    };
+    let v_lo = at(b_lo, r_lo);
+    if hi == lo {
+        return v_lo;
+    }
+    v_lo + frac * (at(b_hi, r_hi) - v_lo)
+}
+
 fn percentile_by<T: Copy>(
     values: &mut [T],
     p: f64,
@@ -106,6 +193,42 @@ mod tests {
             );
         }
         assert!(percentile_f32(&mut [], 50.0).is_nan());
+    }
+
+    #[test]
+    fn percentile_without_a_copy_is_that_of_a_copy() {
+        // Values with repeats, both zeros, negatives, non-finite values and a tight cluster (one
+        // bucket of the top bits), kept by an index rule; several sizes and percentiles.
+        let base: Vec<f32> = (0..20_011u32)
+            .map(|i| {
+                let h = i.wrapping_mul(2_654_435_761);
+                match h % 11 {
+                    0 => f32::NAN,
+                    1 => f32::INFINITY,
+                    2 => -0.0,
+                    3 => 0.0,
+                    4 => 1.0 + (h >> 24) as f32 * 1e-7,
+                    _ => ((h >> 12) % 5000) as f32 * 0.013 - 20.0,
+                }
+            })
+            .collect();
+        for n in [0, 1, 2, 3, 17, 1000, 20_011] {
+            let v = &base[..n];
+            for keep_rule in [0u32, 2, 3] {
+                let keep = |k: usize| keep_rule == 0 || k as u32 % keep_rule != 1;
+                let mut copy: Vec<f32> = (0..n).filter(|&k| v[k].is_finite() && keep(k)).map(|k| v[k]).collect();
+                for p in [0.0, 0.5, 25.0, 50.0, 99.0, 99.9, 100.0, f64::NAN] {
+                    let want = percentile_f32(&mut copy, p);
+                    let got = percentile_f32_where(v, keep, p);
+                    assert!(
+                        want.to_bits() == got.to_bits() || (want.is_nan() && got.is_nan()),
+                        "n {n}, rule {keep_rule}, p {p}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+        // A constant map: every value in one bucket.
+        assert_eq!(percentile_f32_where(&[0.25; 999], |_| true, 99.0), 0.25);
     }
 
     #[test]

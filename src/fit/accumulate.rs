@@ -39,6 +39,7 @@
 
 use crate::capture::raw::{Linearizer, RawFrame};
 use crate::capture::PixelRect;
+use crate::filled::{filled, filled_reusing};
 use crate::registration::PixelGeometry;
 use half::f16;
 use rayon::prelude::*;
@@ -195,14 +196,6 @@ struct Consts {
     kk: f32,
 }
 
-/// A vector of `n` copies of `v`, written in parallel (the pages are faulted in by both
-/// threads, and written before they are read: no copy-on-write of the zero page).
-fn filled<T: Copy + Send + Sync>(n: usize, v: T, mut reuse: Vec<T>) -> Vec<T> {
-    reuse.clear();
-    (0..n).into_par_iter().map(|_| v).collect_into_vec(&mut reuse);
-    reuse
-}
-
 impl PassAccumulator {
     /// Accumulators for the pixels of `rect` (`timing_of(p)` for rectangle pixel p, row-major;
     /// None: the pixel sees no surface) over a pass of `frame_count` frames. `spare` is a buffer
@@ -223,7 +216,7 @@ impl PassAccumulator {
         // Bins narrower than 2 frames would need a frame's weight spread over more than two.
         let min_delta = 2.0 * bin_count as f32 / (2.0 + a as f32);
         let t = std::time::Instant::now();
-        let mut run = filled(RUN * L * blocks * h, 0.0f32, spare);
+        let mut run = filled_reusing(RUN * L * blocks * h, 0.0f32, spare);
         super::trace::trace_time("set-up: running fields allocated", &t);
         let mut block_span = vec![(i32::MAX, i32::MIN); blocks * h];
         let mut row_span = vec![(i32::MAX, i32::MIN); h];
@@ -254,8 +247,8 @@ impl PassAccumulator {
                 }
             });
         super::trace::trace_time("set-up: timing of every pixel", &t);
-        let keep = filled(KEEP * L * blocks * h, 0.0, Vec::new());
-        let bins = filled(blocks * h * 3 * bin_count * L, f16::NAN, Vec::new());
+        let keep = filled(KEEP * L * blocks * h, 0.0);
+        let bins = filled(blocks * h * 3 * bin_count * L, f16::NAN);
         super::trace::trace_time("set-up: integrals and bins allocated", &t);
         Self {
             rect,

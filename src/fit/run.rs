@@ -25,6 +25,7 @@ use super::trace::trace_time;
 use crate::capture::frames::{read_linear, LinearFrame};
 use crate::capture::raw::Linearizer;
 use crate::capture::{Capture, Pass, PixelRect};
+use crate::filled::filled;
 use crate::maps::{mask, Maps, MaterialMaps};
 use crate::registration::register_point;
 use crate::tables::normal::NormalTables;
@@ -339,10 +340,10 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     // neighbours at a time), written straight into the maps, a row at a time.
     let (tw, th) = (tile.width as usize, tile.height as usize);
     let mut material = MaterialMaps::new(tw, th);
-    let mut alpha_before_refit = vec![0f32; n_tile];
-    let mut residual = vec![0f32; n_tile];
-    let mut flags = vec![0u32; n_tile];
-    let mut normals: Option<Vec<[f32; 3]>> = ctx.has_normals().then(|| vec![[0.0; 3]; n_tile]);
+    let mut alpha_before_refit = filled(n_tile, 0f32);
+    let mut residual = filled(n_tile, 0f32);
+    let mut flags = filled(n_tile, 0u32);
+    let mut normals: Option<Vec<[f32; 3]>> = ctx.has_normals().then(|| filled(n_tile, [0.0; 3]));
     let mut normal_rows: Vec<Option<&mut [[f32; 3]]>> = match normals.as_mut() {
         Some(n) => n.chunks_mut(tw).map(Some).collect(),
         None => (0..th).map(|_| None).collect(),

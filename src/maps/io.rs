@@ -222,11 +222,11 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
     }
 
     let (rho_d_scale, (rho_s_scale, residual_scale)) = rayon::join(
-        || percentile_scale(m.rho_d.as_flattened(), &valid, 3),
+        || percentile_scale(m.rho_d.as_flattened(), &valid, 3) as f32,
         || {
             rayon::join(
-                || percentile_scale(m.rho_s.as_flattened(), &valid, 3),
-                || percentile_scale(&maps.residual, &valid, 1),
+                || percentile_scale(m.rho_s.as_flattened(), &valid, 3) as f32,
+                || percentile_scale(&maps.residual, &valid, 1) as f32,
             )
         },
     );
@@ -307,21 +307,15 @@ fn units() -> BTreeMap<String, String> {
 }
 
 /// 1 / (99th percentile of the finite values of valid pixels, of all pixels when none is valid);
-/// 1 when that is not positive.
+/// 1 when that is not positive (the PNG previews' and the viewer's scale).
 /// `per_pixel` values belong to each pixel of `valid`.
-fn percentile_scale(values: &[f32], valid: &[bool], per_pixel: usize) -> f32 {
+pub fn percentile_scale(values: &[f32], valid: &[bool], per_pixel: usize) -> f64 {
     use rayon::prelude::*;
     let is_valid = |k: usize| valid.get(k / per_pixel).copied().unwrap_or(false);
     let any_valid = values.par_iter().enumerate().any(|(k, v)| v.is_finite() && is_valid(k));
-    let mut v: Vec<f32> = values
-        .par_iter()
-        .enumerate()
-        .filter(|&(k, v)| v.is_finite() && (!any_valid || is_valid(k)))
-        .map(|(_, &v)| v)
-        .collect();
-    let p99 = crate::metrics::percentile_f32(&mut v, 99.0);
+    let p99 = crate::metrics::percentile_f32_where(values, |k| !any_valid || is_valid(k), 99.0);
     if p99.is_finite() && p99 > 0.0 {
-        (1.0 / p99) as f32
+        1.0 / p99
     } else {
         1.0
     }

@@ -11,6 +11,7 @@ pub mod merge;
 pub mod mesh;
 
 use crate::capture::Camera;
+use crate::filled::filled;
 
 /// Mask bits: a pixel is valid when its mask is 0.
 pub mod mask {
@@ -87,9 +88,9 @@ impl MaterialMaps {
         Self {
             width,
             height,
-            rho_d: vec![[0.0; 3]; n],
-            rho_s: vec![[0.0; 3]; n],
-            alpha: vec![0.0; n],
+            rho_d: filled(n, [0.0; 3]),
+            rho_s: filled(n, [0.0; 3]),
+            alpha: filled(n, 0.0),
         }
     }
     pub fn len(&self) -> usize {

@@ -42,6 +42,7 @@ pub mod server;
 
 pub use server::{serve, ViewServer};
 
+use crate::maps::io::percentile_scale;
 use crate::maps::{mask, Maps};
 
 /// The page, script and shader, embedded at compile time.
@@ -192,39 +193,17 @@ fn meta_json(maps: &Maps) -> serde_json::Value {
         },
         "centre_mm": [centre.x, centre.y, centre.z],
         "scales": {
-            "rho_d": percentile_scale(m.rho_d.iter().flatten().copied(), &valid, 3),
-            "rho_s": percentile_scale(m.rho_s.iter().flatten().copied(), &valid, 3),
+            "rho_d": percentile_scale(m.rho_d.as_flattened(), &valid, 3),
+            "rho_s": percentile_scale(m.rho_s.as_flattened(), &valid, 3),
             "translucency": maps.translucency.as_ref().map_or(1.0, |t| {
-                percentile_scale(t.iter().flatten().copied(), &valid, 3)
+                percentile_scale(t.as_flattened(), &valid, 3)
             }),
             "alpha": 2.0,
-            "residual": percentile_scale(maps.residual.iter().copied(), &valid, 1),
+            "residual": percentile_scale(&maps.residual, &valid, 1),
             "displacement_min_mm": if d_min.is_finite() { d_min } else { 0.0 },
             "displacement_max_mm": if d_max.is_finite() { d_max } else { 0.0 },
         },
     })
-}
-
-/// 1 / (99th percentile of the finite values of valid pixels, or of all when none is valid);
-/// 1 when that is not positive. The same rule as the maps folder's PNG previews.
-fn percentile_scale(values: impl Iterator<Item = f32>, valid: &[bool], per_pixel: usize) -> f64 {
-    let all: Vec<(bool, f64)> = values
-        .enumerate()
-        .map(|(k, v)| (valid.get(k / per_pixel).copied().unwrap_or(false), v as f64))
-        .filter(|(_, v)| v.is_finite())
-        .collect();
-    let any_valid = all.iter().any(|&(ok, _)| ok);
-    let mut v: Vec<f64> = all
-        .into_iter()
-        .filter(|&(ok, _)| ok || !any_valid)
-        .map(|(_, v)| v)
-        .collect();
-    let p99 = crate::metrics::percentile(&mut v, 99.0);
-    if p99.is_finite() && p99 > 0.0 {
-        1.0 / p99
-    } else {
-        1.0
-    }
 }
 
 #[cfg(test)]
