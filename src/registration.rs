@@ -8,7 +8,7 @@
 //! extrapolated beyond the pass's ends, which the fit then masks). Δ = t_d − t_m; the trace is
 //! analysed over t_m ± Δ. Unlike the paper this is exact perspective per pixel.
 
-use crate::capture::{Camera, LightRig, Pass};
+use crate::capture::{Camera, LightRig, Pass, Sweep};
 use crate::Vec3;
 
 /// The registered geometry of one pixel in one pass.
@@ -59,14 +59,41 @@ pub fn register(
 
 /// Registers a known surface point `p_mm` (used once the laser gives P, §7.1).
 pub fn register_point(camera: &Camera, rig: &LightRig, pass: &Pass, p_mm: Vec3, normal: Vec3) -> Option<PixelGeometry> {
+    let (wo, q) = mirror_point(camera, rig, p_mm, normal)?;
+    let t_d = pass.frame_at_offset(&p_mm, true)?;
+    let t_m = pass.frame_at_offset(&q, true)?;
+    geometry(p_mm, normal, wo, t_d, t_m)
+}
+
+/// [`register_point`] for one of many neighbouring points (every pixel of a pass): the same
+/// geometry, bit for bit, its two crossings searched from the last point's (`hints`: t_d's and
+/// t_m's frames, any values at first).
+pub fn register_point_near(
+    camera: &Camera,
+    rig: &LightRig,
+    sweep: &Sweep,
+    p_mm: Vec3,
+    normal: Vec3,
+    hints: &mut [usize; 2],
+) -> Option<PixelGeometry> {
+    let (wo, q) = mirror_point(camera, rig, p_mm, normal)?;
+    let t_d = sweep.frame_at_offset(&p_mm, true, &mut hints[0])?;
+    let t_m = sweep.frame_at_offset(&q, true, &mut hints[1])?;
+    geometry(p_mm, normal, wo, t_d, t_m)
+}
+
+/// ω_o at `p_mm` and where its mirror ray about `normal` meets the tube's height; None when it
+/// never rises to it.
+fn mirror_point(camera: &Camera, rig: &LightRig, p_mm: Vec3, normal: Vec3) -> Option<(Vec3, Vec3)> {
     let wo = camera.dir_to_camera(&p_mm);
     let r = normal * (2.0 * normal.dot(&wo)) - wo;
     if r.y <= 1e-6 || p_mm.y >= rig.height_mm {
         return None;
     }
-    let q = p_mm + r * ((rig.height_mm - p_mm.y) / r.y);
-    let t_d = pass.frame_at_offset(&p_mm, true)?;
-    let t_m = pass.frame_at_offset(&q, true)?;
+    Some((wo, p_mm + r * ((rig.height_mm - p_mm.y) / r.y)))
+}
+
+fn geometry(p_mm: Vec3, normal: Vec3, wo: Vec3, t_d: f64, t_m: f64) -> Option<PixelGeometry> {
     if (t_d - t_m).abs() < 1e-6 {
         return None;
     }

@@ -150,6 +150,99 @@ impl Pass {
     }
 }
 
+/// A pass prepared for finding the crossing frames of many points (registering every pixel,
+/// §4.2): n̂ taken once, and — where the light's positions move one way across n̂, as a gantry
+/// does — a search that starts from a neighbouring point's answer. Its answers are those of
+/// [`Pass::frame_at_offset`], bit for bit: when the sweep moves one way and the ends bracket the
+/// point, the frame interval holding the crossing is unique, and both searches find it; for any
+/// other sweep or point this defers to [`Pass::frame_at_offset`].
+#[derive(Clone, Debug)]
+pub struct Sweep<'a> {
+    pass: &'a Pass,
+    across: Vec3,
+    one_way: bool,
+}
+
+impl<'a> Sweep<'a> {
+    pub fn new(pass: &'a Pass) -> Self {
+        let across = pass.across_dir();
+        let along = |c: &[f64; 2]| c[0] * across.x + c[1] * across.z;
+        // Each step moves the light by at least a micrometre across n̂, all the same way, or
+        // not at all (a repeated position): no rounding of the offsets can then reorder them.
+        let steps: Vec<f64> = pass
+            .light_xz_mm
+            .windows(2)
+            .filter(|w| w[0] != w[1])
+            .map(|w| along(&w[1]) - along(&w[0]))
+            .collect();
+        let one_way = steps.iter().all(|&d| d >= 1e-3) || steps.iter().all(|&d| d <= -1e-3);
+        Self { pass, across, one_way }
+    }
+
+    /// [`Pass::frame_at_offset`] of `p`, searched from frame `*hint` (any value; set to the
+    /// frame found, for the next point).
+    pub fn frame_at_offset(&self, p: &Vec3, extrapolate: bool, hint: &mut usize) -> Option<f64> {
+        let n = self.pass.light_xz_mm.len();
+        if n < 2 || !self.one_way {
+            return self.pass.frame_at_offset(p, extrapolate);
+        }
+        let offset = |i: usize| self.pass.offset_along(i, p, &self.across);
+        let (o0, o1) = (offset(0), offset(n - 1));
+        if !(o0 > 0.0 && o1 < 0.0 || o0 < 0.0 && o1 > 0.0) {
+            return self.pass.frame_at_offset(p, extrapolate);
+        }
+        // True on frames before the crossing, false from it on (one interval: the sweep moves
+        // one way); true at 0, false at n − 1. The predicate of `Pass::frame_at_offset`'s
+        // bisection.
+        let before = |i: usize| {
+            let o = offset(i);
+            (o >= 0.0) == (o0 >= 0.0) && o != 0.0
+        };
+        // Gallop from the hint to an interval [lo, hi] with before(lo), !before(hi); bisect it.
+        let (mut lo, mut hi);
+        let start = (*hint).min(n - 2);
+        let mut step = 1;
+        if before(start) {
+            lo = start;
+            loop {
+                let next = (lo + step).min(n - 1);
+                if before(next) {
+                    lo = next;
+                    step *= 2;
+                } else {
+                    hi = next;
+                    break;
+                }
+            }
+        } else {
+            hi = start;
+            loop {
+                let next = hi.saturating_sub(step);
+                if before(next) {
+                    lo = next;
+                    break;
+                }
+                hi = next;
+                step *= 2;
+            }
+        }
+        while hi - lo > 1 {
+            let mid = (lo + hi) / 2;
+            if before(mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        *hint = lo;
+        let (prev, cur) = (offset(lo), offset(lo + 1));
+        if prev == cur {
+            return Some(lo as f64);
+        }
+        Some(lo as f64 + prev / (prev - cur))
+    }
+}
+
 /// Unit direction of the tube's axis for mounting angle β.
 pub fn axis_dir(beta_rad: f64) -> Vec3 {
     Vec3::new(beta_rad.cos(), 0.0, -beta_rad.sin())
@@ -186,6 +279,36 @@ mod tests {
         let off = (pt - c).dot(&p.across_dir());
         assert!(off.abs() < 1e-9, "{off}");
         assert!(p.axis_dir().dot(&p.across_dir()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn sweep_search_from_any_hint_is_the_bisection() {
+        // One-way sweeps (with a repeated position and uneven steps), a sweep that reverses
+        // (deferred to the pass), points inside, at and beyond the ends; every hint.
+        let mut uneven = pass(15.0);
+        for (i, c) in uneven.light_xz_mm.iter_mut().enumerate() {
+            let t = i as f64 + 0.3 * (i as f64 * 0.7).sin();
+            let n = across_dir(15f64.to_radians());
+            *c = [n.x * (t - 50.0), n.z * (t - 50.0)];
+        }
+        uneven.light_xz_mm[40] = uneven.light_xz_mm[39];
+        let mut slip = pass(0.0);
+        slip.light_xz_mm[30] = slip.light_xz_mm[33];
+        for (k, p) in [pass(15.0), pass(-15.0), uneven, slip].into_iter().enumerate() {
+            let sweep = Sweep::new(&p);
+            assert_eq!(sweep.one_way, k < 3, "sweep {k}");
+            for q in 0..60 {
+                let pt = Vec3::new(q as f64 * 0.37 - 9.0, 0.0, q as f64 * 1.9 - 60.0);
+                for extrapolate in [false, true] {
+                    let want = p.frame_at_offset(&pt, extrapolate);
+                    for h in [0, 1, 17, 49, 50, 98, 99, 500] {
+                        let mut hint = h;
+                        let got = sweep.frame_at_offset(&pt, extrapolate, &mut hint);
+                        assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "{pt:?} hint {h}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

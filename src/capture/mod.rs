@@ -12,7 +12,7 @@ pub mod raw;
 pub mod response;
 
 pub use camera::{Camera, Intrinsics, RadialDistortion};
-pub use light::{LightRig, Pass};
+pub use light::{LightRig, Pass, Sweep};
 pub use manifest::{Capture, DiffuseStrip, LaserSpec, PixelRect, TranslucencyFrames, MANIFEST_NAME};
 pub use response::Response;
 

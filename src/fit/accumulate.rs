@@ -422,26 +422,39 @@ impl PassAccumulator {
         }
     }
 
-    /// The mean sample of each bin of rectangle pixel `p` into `out` (None for bins the pass
-    /// does not cover, and for all bins of a pixel whose bins span fewer than 2 frames; `out`
-    /// holds `bin_count` entries).
-    pub fn binned_into(&self, p: usize, out: &mut [Option<[f64; 3]>]) {
+    /// The mean sample of each bin of rectangle pixel `p` into `out` (3 per bin, r, g, b, for
+    /// `bin_count` bins), and which bins hold one: bit q of the mask is set when bin q does
+    /// (clear for bins the pass does not cover, and for all bins of a pixel whose bins span
+    /// fewer than 2 frames).
+    pub fn bin_means_into(&self, p: usize, out: &mut [f32]) -> u64 {
         let (k, w) = (self.bin_count, self.width());
         let (j, i) = (p / w, p % w);
         let b = &self.bins[(j * self.blocks + i / L) * 3 * k * L..][..3 * k * L];
-        let l = i % L;
-        for (q, o) in out[..k].iter_mut().enumerate() {
-            let m = [0, 1, 2].map(|c| f16_value(b[(3 * q + c) * L + l].to_bits()) as f64);
-            *o = (!m.iter().any(|x| x.is_nan())).then_some(m);
+        let (out, l) = (&mut out[..3 * k], i % L);
+        // A pixel's bins lie a block's width apart: read them first, then convert them together
+        // (a vectorised loop).
+        let mut h = [0u16; 3 * MAX_BINS];
+        for (q, h) in h[..3 * k].iter_mut().enumerate() {
+            *h = b[q * L + l].to_bits();
         }
+        for (o, &h) in out.iter_mut().zip(&h[..3 * k]) {
+            *o = f16_value(h);
+        }
+        let mut covered = 0u64;
+        for (q, m) in out.chunks_exact(3).enumerate() {
+            covered |= (!(m[0].is_nan() | m[1].is_nan() | m[2].is_nan()) as u64) << q;
+        }
+        covered
     }
 
-    /// [`PassAccumulator::binned_into`] as a vector.
+    /// [`PassAccumulator::bin_means_into`] as one entry per bin (None where the mask is clear).
     #[cfg(test)]
     pub fn binned(&self, p: usize) -> Vec<Option<[f64; 3]>> {
-        let mut v = vec![None; self.bin_count];
-        self.binned_into(p, &mut v);
-        v
+        let mut v = vec![0.0; 3 * self.bin_count];
+        let covered = self.bin_means_into(p, &mut v);
+        (0..self.bin_count)
+            .map(|q| ((covered >> q) & 1 == 1).then(|| [0, 1, 2].map(|c| v[3 * q + c] as f64)))
+            .collect()
     }
 }
 
@@ -548,17 +561,19 @@ fn f16_bits(x: f32) -> u16 {
 fn f16_value(h: u16) -> f32 {
     const SHIFTED_EXP: u32 = 0x7c00 << 13;
     let h = h as u32;
-    let mut o = (h & 0x7fff) << 13;
-    let exp = o & SHIFTED_EXP;
-    o += (127 - 15) << 23;
+    let o = ((h & 0x7fff) << 13) + ((127 - 15) << 23);
+    let exp = ((h & 0x7fff) << 13) & SHIFTED_EXP;
+    // All three candidates, then a selection (no branches: a loop of these is vectorised).
+    let inf_nan = o + ((128 - 16) << 23);
+    let sub = (f32::from_bits(o + (1 << 23)) - f32::from_bits(113 << 23)).to_bits();
     let v = if exp == SHIFTED_EXP {
-        f32::from_bits(o + ((128 - 16) << 23)) // infinity or NaN
+        inf_nan
     } else if exp == 0 {
-        f32::from_bits(o + (1 << 23)) - f32::from_bits(113 << 23) // zero or subnormal
+        sub // zero or subnormal
     } else {
-        f32::from_bits(o)
+        o
     };
-    f32::from_bits(v.to_bits() | ((h & 0x8000) << 16))
+    f32::from_bits(v | ((h & 0x8000) << 16))
 }
 
 /// Where bin `q`, counted in the direction the frames visit the bins (`backwards`: from the

@@ -80,8 +80,11 @@ pub struct Scratch<'a> {
 /// The residual's working space: one entry per bin.
 #[derive(Default)]
 struct ResidualBins {
-    observed: Vec<Option<[f64; 3]>>,
-    model: Vec<(f64, f64)>,
+    /// The pass's bin means, r, g, b per bin.
+    observed: Vec<f32>,
+    /// The model's: the diffuse lobe's and the specular lobe's, per bin.
+    diffuse: Vec<f64>,
+    specular: Vec<f64>,
 }
 
 /// The passes' estimates averaged (ρ_s and α over the passes that found a lobe), with their
@@ -312,21 +315,23 @@ fn residual(
 ) -> f64 {
     let k = pd.acc.bin_count;
     // Sized once (filled entirely below): no arrays of the largest bin count to clear per pixel.
-    bins.observed.resize(k, None);
-    bins.model.resize(k, (0.0, 0.0));
-    let (obs, means) = (&mut bins.observed[..k], &mut bins.model[..k]);
-    pd.acc.binned_into(p, obs);
-    pd.bin_lobes.means_into(corners, fit.alpha_index as f64, means);
+    bins.observed.resize(3 * k, 0.0);
+    bins.diffuse.resize(k, 0.0);
+    bins.specular.resize(k, 0.0);
+    let covered = pd.acc.bin_means_into(p, &mut bins.observed);
+    pd.bin_lobes
+        .means_into(corners, fit.alpha_index as f64, &mut bins.diffuse, &mut bins.specular);
     let (mut sum, mut m) = (0.0, 0usize);
-    {
-        for (o, &(d, sp)) in obs.iter().zip(means.iter()) {
-            let Some(o) = o else { continue };
-            for c in 0..3 {
-                let model = fit.rho_d[c] as f64 * d + fit.rho_s[c] as f64 * sp;
-                let e = o[c] / pd.scale[c] - model;
-                sum += e * e;
-                m += 1;
-            }
+    let model_means = bins.diffuse.iter().zip(&bins.specular);
+    for (q, (o, (&d, &sp))) in bins.observed.chunks_exact(3).zip(model_means).enumerate() {
+        if (covered >> q) & 1 == 0 {
+            continue;
+        }
+        for c in 0..3 {
+            let model = fit.rho_d[c] as f64 * d + fit.rho_s[c] as f64 * sp;
+            let e = o[c] as f64 / pd.scale[c] - model;
+            sum += e * e;
+            m += 1;
         }
     }
     if m == 0 {

@@ -24,10 +24,10 @@ use super::surface::normals_from_displacement;
 use super::trace::trace_time;
 use crate::capture::frames::{read_linear, LinearFrame};
 use crate::capture::raw::Linearizer;
-use crate::capture::{Capture, Pass, PixelRect};
+use crate::capture::{Capture, Pass, PixelRect, Sweep};
 use crate::filled::filled;
 use crate::maps::{mask, Maps, MaterialMaps};
-use crate::registration::register_point;
+use crate::registration::register_point_near;
 use crate::tables::normal::NormalTables;
 use crate::tables::{BinLobes, TableSet, TableSettings};
 use crate::{LlsError, Result, Vec3};
@@ -508,9 +508,20 @@ fn fit_pass(
     trace_time("tables", &t0);
 
     let a = s.tables.near_half_width;
+    // Neighbouring pixels cross the light at neighbouring frames: each thread's searches start
+    // from its last pixel's.
+    thread_local! {
+        static HINTS: std::cell::Cell<[usize; 2]> = const { std::cell::Cell::new([0; 2]) };
+    }
+    let sweep = Sweep::new(pass);
     let timing = |(i, j): (usize, usize)| -> Option<Timing> {
         let point = cam.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j))?;
-        register_point(cam, &capture.rig, pass, point, Vec3::y()).map(|g| Timing::of(&g))
+        HINTS.with(|h| {
+            let mut hints = h.get();
+            let g = register_point_near(cam, &capture.rig, &sweep, point, Vec3::y(), &mut hints);
+            h.set(hints);
+            g.map(|g| Timing::of(&g))
+        })
     };
     let clip = capture.clip_linear as f32;
     let n = pass.frame_count();

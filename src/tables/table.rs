@@ -455,9 +455,10 @@ pub struct BinLobes {
 }
 
 impl BinLobes {
-    /// Mean D and S_α over every bin at a pixel into `out` (one entry per bin; corners from
-    /// [`TableSet::corners`]; α at fractional index `alpha_index`, NaN for no lobe).
-    pub fn means_into(&self, corners: &Corners, alpha_index: f64, out: &mut [(f64, f64)]) {
+    /// Mean D and S_α over every bin at a pixel into `d` and `s` (one entry per bin, each
+    /// written: two arrays, not pairs, so that the loops over bins are vectorised; corners from
+    /// [`TableSet::corners`]; α at fractional index `alpha_index`, NaN for no lobe: S left 0).
+    pub fn means_into(&self, corners: &Corners, alpha_index: f64, d: &mut [f64], s: &mut [f64]) {
         let with_lobe = alpha_index.is_finite();
         let (k, fa) = if with_lobe {
             let k = (alpha_index as usize).min(self.alphas - 2);
@@ -465,19 +466,20 @@ impl BinLobes {
         } else {
             (0, 0.0)
         };
-        let out = &mut out[..self.bins];
-        out.fill((0.0, 0.0));
+        let (d, s) = (&mut d[..self.bins], &mut s[..self.bins]);
+        d.fill(0.0);
+        s.fill(0.0);
         for &(a, wgt) in corners {
             if wgt == 0.0 {
                 continue;
             }
             let lobe = |j: usize| &self.means[(a * self.row + j) * self.bins..(a * self.row + j + 1) * self.bins];
-            for (o, &d) in out.iter_mut().zip(lobe(0)) {
-                o.0 += wgt * d as f64;
+            for (o, &x) in d.iter_mut().zip(lobe(0)) {
+                *o += wgt * x as f64;
             }
             if with_lobe {
-                for ((o, &s0), &s1) in out.iter_mut().zip(lobe(1 + k)).zip(lobe(2 + k)) {
-                    o.1 += wgt * ((1.0 - fa) * s0 as f64 + fa * s1 as f64);
+                for ((o, &s0), &s1) in s.iter_mut().zip(lobe(1 + k)).zip(lobe(2 + k)) {
+                    *o += wgt * ((1.0 - fa) * s0 as f64 + fa * s1 as f64);
                 }
             }
         }
