@@ -111,6 +111,25 @@ mod tests {
     use super::*;
 
     #[test]
+    fn neighbours_register_as_one_at_a_time() {
+        // A row of pixels, searched from each other's crossings: the geometry of each alone.
+        let (cam, pass) = crate::capture::test_rig(-250.0, 400);
+        let rig = LightRig::default();
+        let sweep = Sweep::new(&pass);
+        let mut hints = [0, 0];
+        for i in (0..160).step_by(3) {
+            let p = cam.point_on_plane(i as f64 + 0.5, 40.5, 0.0).unwrap();
+            let want = register_point(&cam, &rig, &pass, p, Vec3::y()).unwrap();
+            let got = register_point_near(&cam, &rig, &sweep, p, Vec3::y(), &mut hints).unwrap();
+            assert_eq!(
+                (got.t_d.to_bits(), got.t_m.to_bits()),
+                (want.t_d.to_bits(), want.t_m.to_bits())
+            );
+            assert_eq!(got.wo, want.wo);
+        }
+    }
+
+    #[test]
     fn mirror_time_reflects_into_camera() {
         let (cam, pass) = crate::capture::test_rig(-250.0, 400);
         let rig = LightRig::default();

@@ -106,21 +106,7 @@ impl Pass {
         // Otherwise scan for the first.
         let (o0, o1) = (offset(0), offset(n - 1));
         if o0 > 0.0 && o1 < 0.0 || o0 < 0.0 && o1 > 0.0 {
-            let (mut lo, mut hi) = (0usize, n - 1);
-            while hi - lo > 1 {
-                let mid = (lo + hi) / 2;
-                let om = offset(mid);
-                if (om >= 0.0) == (o0 >= 0.0) && om != 0.0 {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            let (prev, cur) = (offset(lo), offset(lo + 1));
-            if prev == cur {
-                return Some(lo as f64);
-            }
-            return Some(lo as f64 + prev / (prev - cur));
+            return Some(bisect_crossing(0, n - 1, o0, &offset).0);
         }
         let mut prev = o0;
         for i in 1..n {
@@ -192,12 +178,8 @@ impl<'a> Sweep<'a> {
             return self.pass.frame_at_offset(p, extrapolate);
         }
         // True on frames before the crossing, false from it on (one interval: the sweep moves
-        // one way); true at 0, false at n − 1. The predicate of `Pass::frame_at_offset`'s
-        // bisection.
-        let before = |i: usize| {
-            let o = offset(i);
-            (o >= 0.0) == (o0 >= 0.0) && o != 0.0
-        };
+        // one way); true at 0, false at n − 1.
+        let before = |i: usize| before_crossing(offset(i), o0);
         // Gallop from the hint to an interval [lo, hi] with before(lo), !before(hi); bisect it.
         let (mut lo, mut hi);
         let start = (*hint).min(n - 2);
@@ -226,21 +208,36 @@ impl<'a> Sweep<'a> {
                 step *= 2;
             }
         }
-        while hi - lo > 1 {
-            let mid = (lo + hi) / 2;
-            if before(mid) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        *hint = lo;
-        let (prev, cur) = (offset(lo), offset(lo + 1));
-        if prev == cur {
-            return Some(lo as f64);
-        }
-        Some(lo as f64 + prev / (prev - cur))
+        let (t, frame) = bisect_crossing(lo, hi, o0, &offset);
+        *hint = frame;
+        Some(t)
     }
+}
+
+/// Whether offset `o` lies on the side of the first frame's offset `o0` (and is not 0): the
+/// frame comes before the crossing.
+fn before_crossing(o: f64, o0: f64) -> bool {
+    (o >= 0.0) == (o0 >= 0.0) && o != 0.0
+}
+
+/// The crossing between frames `lo` and `hi` (`lo` before it, `hi` not, by
+/// [`before_crossing`] against `o0`; offsets from `offset`): bisected to one frame, then
+/// interpolated between the offsets at its ends. The fractional frame and the frame it lies
+/// after.
+fn bisect_crossing(mut lo: usize, mut hi: usize, o0: f64, offset: &impl Fn(usize) -> f64) -> (f64, usize) {
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if before_crossing(offset(mid), o0) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let (prev, cur) = (offset(lo), offset(lo + 1));
+    if prev == cur {
+        return (lo as f64, lo);
+    }
+    (lo as f64 + prev / (prev - cur), lo)
 }
 
 /// Unit direction of the tube's axis for mounting angle β.
