@@ -70,44 +70,7 @@ pub fn percentile_f32(values: &mut [f32], p: f64) -> f64 {
 /// one or two buckets that hold those ranks — so a map of tens of megapixels needs no copy of
 /// its values (hand-written: a radix select; the select crates sort copies).
 pub fn percentile_f32_where(values: &[f32], keep: impl Fn(usize) -> bool + Sync, p: f64) -> f64 {
-    use rayon::prelude::*;
-    const CHUNK: usize = 1 << 16;
     const BUCKETS: usize = 1 << 16;
-    let key = |v: f32| {
-        let b = v.to_bits();
-        if b >> 31 == 1 {
-            !b
-        } else {
-            b | 0x8000_0000
-        }
-    };
-    let value = |k: u32| f32::from_bits(if k >> 31 == 1 { k & 0x7fff_ffff } else { !k });
-    // Counts of the kept finite values' keys, binned by `bin` (None: not counted), over `bins`.
-    let count = |bins: usize, bin: &(dyn Fn(u32) -> Option<usize> + Sync)| -> Vec<u64> {
-        values
-            .par_chunks(CHUNK)
-            .enumerate()
-            .fold(
-                || vec![0u64; bins],
-                |mut h, (c, chunk)| {
-                    for (i, &v) in chunk.iter().enumerate() {
-                        if v.is_finite() && keep(c * CHUNK + i) {
-                            if let Some(b) = bin(key(v)) {
-                                h[b] += 1;
-                            }
-                        }
-                    }
-                    h
-                },
-            )
-            .reduce(
-                || vec![0u64; bins],
-                |mut a, b| {
-                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                    a
-                },
-            )
-    };
     // The bin holding the `r`-th value (from 0) of `counts`, and that value's rank within it.
     let find = |counts: &[u64], mut r: u64| {
         for (b, &c) in counts.iter().enumerate() {
@@ -118,7 +81,7 @@ pub fn percentile_f32_where(values: &[f32], keep: impl Fn(usize) -> bool + Sync,
         }
         unreachable!("rank below the total count")
     };
-    let high = count(BUCKETS, &|k| Some((k >> 16) as usize));
+    let high = key_counts(values, &keep, BUCKETS, &|k| Some((k >> 16) as usize));
     let n = high.iter().sum::<u64>() as usize;
     if n == 0 || !p.is_finite() {
         return f64::NAN;
@@ -129,7 +92,7 @@ pub fn percentile_f32_where(values: &[f32], keep: impl Fn(usize) -> bool + Sync,
     let hi = if frac == 0.0 || lo + 1 == n { lo } else { lo + 1 };
     let ((b_lo, r_lo), (b_hi, r_hi)) = (find(&high, lo as u64), find(&high, hi as u64));
     // The low 16 bits within the bucket of each rank (two halves of one count when they differ).
-    let low = count(2 * BUCKETS, &|k| {
+    let low = key_counts(values, &keep, 2 * BUCKETS, &|k| {
         let (b, l) = ((k >> 16) as usize, (k & 0xffff) as usize);
         if b == b_lo {
             Some(l)
@@ -141,13 +104,64 @@ pub fn percentile_f32_where(values: &[f32], keep: impl Fn(usize) -> bool + Sync,
     });
     let at = |b: usize, r: u64| {
         let half = if b == b_lo { &low[..BUCKETS] } else { &low[BUCKETS..] };
-        value(((b as u32) << 16) | find(half, r).0 as u32) as f64
+        from_order_key(((b as u32) << 16) | find(half, r).0 as u32) as f64
     };
     let v_lo = at(b_lo, r_lo);
     if hi == lo {
         return v_lo;
     }
     v_lo + frac * (at(b_hi, r_hi) - v_lo)
+}
+
+/// The order-preserving key of a value: its IEEE bits with the sign flipped (negative values:
+/// all bits flipped), which sort as `total_cmp` does.
+fn order_key(v: f32) -> u32 {
+    let b = v.to_bits();
+    if b >> 31 == 1 {
+        !b
+    } else {
+        b | 0x8000_0000
+    }
+}
+
+/// The value of an [`order_key`].
+fn from_order_key(k: u32) -> f32 {
+    f32::from_bits(if k >> 31 == 1 { k & 0x7fff_ffff } else { !k })
+}
+
+/// Counts of the finite values at the indices `keep` holds, by the bin `bin` gives their
+/// [`order_key`] (None: not counted), over `bins` bins; on every core.
+fn key_counts(
+    values: &[f32],
+    keep: &(impl Fn(usize) -> bool + Sync),
+    bins: usize,
+    bin: &(impl Fn(u32) -> Option<usize> + Sync),
+) -> Vec<u64> {
+    use rayon::prelude::*;
+    const CHUNK: usize = 1 << 16;
+    values
+        .par_chunks(CHUNK)
+        .enumerate()
+        .fold(
+            || vec![0u64; bins],
+            |mut h, (c, chunk)| {
+                for (i, &v) in chunk.iter().enumerate() {
+                    if v.is_finite() && keep(c * CHUNK + i) {
+                        if let Some(b) = bin(order_key(v)) {
+                            h[b] += 1;
+                        }
+                    }
+                }
+                h
+            },
+        )
+        .reduce(
+            || vec![0u64; bins],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        )
 }
 
 fn percentile_by<T: Copy>(
