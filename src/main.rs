@@ -526,6 +526,11 @@ fn print_fit_run(
         num("minor_page_faults"),
     ) {
         println!("CPU of the fit: {u:.1} s user + {s:.1} s system; {f:.0} minor page faults");
+        // Most of the fit's system time is its first touches of ≈ 2 GB: on a VM whose host
+        // backs memory lazily a fault costs 1–50 µs from minute to minute (docs/scale.md).
+        if f > 0.0 {
+            println!("  system time per page fault: {:.1} µs", s / f * 1e6);
+        }
         // Both keep every core busy, so their CPU seconds compare as their wall times would
         // without the system's share (on a VM that backs memory lazily, mostly first touches).
         if let Some(fl) = floor.filter(|fl| fl.cpu_seconds_user > 0.0) {

@@ -375,6 +375,12 @@ fn bench_pairs_floor_and_fit() {
             .collect();
         assert!(faults.len() == 2 && faults.iter().all(|&f| f > 600), "{text}");
         assert_eq!(text.matches("fit / floor in CPU seconds: user ").count(), 2, "{text}");
+        let per_fault: Vec<f64> = text
+            .lines()
+            .filter_map(|l| l.trim().strip_prefix("system time per page fault: "))
+            .filter_map(|l| l.split(' ').next()?.parse().ok())
+            .collect();
+        assert!(per_fault.len() == 2 && per_fault.iter().all(|&us| us >= 0.0), "{text}");
     }
     let (ok, text) = lls(&[&args[..], &["--pairs", "0", "--dir", dir.to_str().unwrap()]].concat());
     assert!(!ok && text.contains("--pairs"), "{text}");
