@@ -58,12 +58,14 @@ pub fn percentile(values: &mut [f64], p: f64) -> f64 {
 }
 
 /// [`percentile`] of single-precision values (the same value: the order and the interpolation
-/// are those of the values widened to f64), without widening a copy of them.
+/// are those of the values widened to f64), without widening a copy of them: the reference
+/// [`percentile_f32_where`] is tested against (the maps use that one, which copies nothing).
+#[cfg(test)]
 pub fn percentile_f32(values: &mut [f32], p: f64) -> f64 {
     percentile_by(values, p, f32::total_cmp, f64::from)
 }
 
-/// [`percentile_f32`] of the finite values at the indices where `keep` holds, without copying
+/// The percentile (as [`percentile`] takes it, of the values widened to f64) of the finite values at the indices where `keep` holds, without copying
 /// them: the same value, bit for bit. Two counting passes over each value's order-preserving
 /// bits (its sign-flipped IEEE bits, which sort as `total_cmp` does) find the two order
 /// statistics the interpolation needs — the top 16 bits first, then the low 16 bits within the

@@ -105,7 +105,7 @@ impl Pass {
         // several times, and any of those crossings, all within the slip, may be returned).
         // Otherwise scan for the first.
         let (o0, o1) = (offset(0), offset(n - 1));
-        if o0 > 0.0 && o1 < 0.0 || o0 < 0.0 && o1 > 0.0 {
+        if ends_bracket(o0, o1) {
             return Some(bisect_crossing(0, n - 1, o0, &offset).0);
         }
         let mut prev = o0;
@@ -174,7 +174,7 @@ impl<'a> Sweep<'a> {
         }
         let offset = |i: usize| self.pass.offset_along(i, p, &self.across);
         let (o0, o1) = (offset(0), offset(n - 1));
-        if !(o0 > 0.0 && o1 < 0.0 || o0 < 0.0 && o1 > 0.0) {
+        if !ends_bracket(o0, o1) {
             return self.pass.frame_at_offset(p, extrapolate);
         }
         // True on frames before the crossing, false from it on (one interval: the sweep moves
@@ -212,6 +212,12 @@ impl<'a> Sweep<'a> {
         *hint = frame;
         Some(t)
     }
+}
+
+/// Whether the first and last frames' offsets `o0`, `o1` lie on either side of the point (the
+/// sweep crosses it in between).
+fn ends_bracket(o0: f64, o1: f64) -> bool {
+    o0 > 0.0 && o1 < 0.0 || o0 < 0.0 && o1 > 0.0
 }
 
 /// Whether offset `o` lies on the side of the first frame's offset `o0` (and is not 0): the

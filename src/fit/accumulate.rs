@@ -561,8 +561,9 @@ fn f16_bits(x: f32) -> u16 {
 fn f16_value(h: u16) -> f32 {
     const SHIFTED_EXP: u32 = 0x7c00 << 13;
     let h = h as u32;
-    let o = ((h & 0x7fff) << 13) + ((127 - 15) << 23);
-    let exp = ((h & 0x7fff) << 13) & SHIFTED_EXP;
+    let magnitude = (h & 0x7fff) << 13;
+    let exp = magnitude & SHIFTED_EXP;
+    let o = magnitude + ((127 - 15) << 23);
     // All three candidates, then a selection (no branches: a loop of these is vectorised).
     let inf_nan = o + ((128 - 16) << 23);
     let sub = (f32::from_bits(o + (1 << 23)) - f32::from_bits(113 << 23)).to_bits();
