@@ -65,8 +65,9 @@ pub fn percentile_f32(values: &mut [f32], p: f64) -> f64 {
     percentile_by(values, p, f32::total_cmp, f64::from)
 }
 
-/// The percentile (as [`percentile`] takes it, of the values widened to f64) of the finite values at the indices where `keep` holds, without copying
-/// them: the same value, bit for bit. Two counting passes over each value's order-preserving
+/// The percentile (as [`percentile`] takes it, of the values widened to f64) of the finite
+/// values at the indices where `keep` holds, without copying them: the same value, bit for bit,
+/// as a sorted copy gives. Two counting passes over each value's order-preserving
 /// bits (its sign-flipped IEEE bits, which sort as `total_cmp` does) find the two order
 /// statistics the interpolation needs — the top 16 bits first, then the low 16 bits within the
 /// one or two buckets that hold those ranks — so a map of tens of megapixels needs no copy of
