@@ -459,7 +459,14 @@ fn bench_fit(
             let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
             let _ = std::fs::remove_dir_all(&out);
             let which = format!(" (pair {pair} of {pairs})");
-            print_fit_run(&which, fit_s, decode_s, frames, used.as_ref(), &report);
+            print_fit_run(
+                &which,
+                fit_s,
+                decode_s,
+                (frames, spec.height as usize),
+                used.as_ref(),
+                &report,
+            );
             ratios.push(fit_s / decode_s);
         }
         let list: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
@@ -480,17 +487,25 @@ fn bench_fit(
         } else {
             String::new()
         };
-        print_fit_run(&which, fit_s, decode_s, frames, used.as_ref(), &report);
+        print_fit_run(
+            &which,
+            fit_s,
+            decode_s,
+            (frames, spec.height as usize),
+            used.as_ref(),
+            &report,
+        );
     }
     Ok(())
 }
 
-/// One fit's line and stages for `lls bench fit` (`floor`: the CPU the floor used, to compare).
+/// One fit's line and stages for `lls bench fit` (`frames` of the capture, each `height` rows;
+/// `floor`: the CPU the floor used, to compare).
 fn print_fit_run(
     which: &str,
     fit_s: f64,
     decode_s: f64,
-    frames: usize,
+    (frames, height): (usize, usize),
     floor: Option<&lls::fit::trace::ProcessUsage>,
     report: &toml::Table,
 ) {
@@ -514,7 +529,13 @@ fn print_fit_run(
         }
     }
     if let Some(v) = num("frames_decoded") {
-        println!("  frames decoded by the fit: {v} (capture has {frames})");
+        // The fraction of the decoded frames' rows: a frame is decoded only as far down as the
+        // fit needs it (baseline JPEG).
+        let rows = num("frame_rows_decoded")
+            .filter(|_| v > 0.0)
+            .map(|r| format!(", {:.1} % of their rows", 100.0 * r / (v * height as f64)))
+            .unwrap_or_default();
+        println!("  frames decoded by the fit: {v} (capture has {frames}){rows}");
     }
     match num("peak_rss_mb") {
         Some(v) => println!("peak RSS of the fit: {:.0} MB ({:.2} GB)", v, v / 1024.0),

@@ -364,6 +364,14 @@ fn bench_pairs_floor_and_fit() {
         .and_then(|v| v.parse().ok())
         .expect(&text);
     assert!(decoded > 0 && decoded <= 80, "{decoded}");
+    // A frame is decoded only as far down as a window needs it: in the benchmark's sweep the
+    // bottom rows of many frames are not (baseline JPEG).
+    let rows: f64 = text
+        .lines()
+        .find_map(|l| l.split("), ").nth(1)?.strip_suffix(" % of their rows"))
+        .and_then(|v| v.parse().ok())
+        .expect(&text);
+    assert!(rows > 30.0 && rows < 95.0, "{rows} % of the rows");
     // Each floor and each fit says its CPU seconds and page faults (Linux); the fit faults in
     // at least its accumulators (a few hundred bytes per pixel: > 192 × 128 × 100 B / 4 KB).
     if cfg!(target_os = "linux") {

@@ -36,7 +36,7 @@ impl LinearFrame {
 /// Reads an image as linear RGB. Errors carry the path; callers add the frame/pass context.
 /// (The same decoding as the fit's [`super::raw::read_raw`], linearised whole.)
 pub fn read_linear(path: &Path, response: &Response) -> Result<LinearFrame> {
-    let raw = super::raw::read_raw(path, response, super::raw::RawFrame::default())?;
+    let raw = super::raw::read_raw(path, response, super::raw::RawFrame::default(), usize::MAX)?;
     let lin = super::raw::Linearizer::new(response);
     let (w, h) = (raw.width, raw.height);
     let mut rgb = vec![0f32; w * h * 3];

@@ -5,7 +5,8 @@
 //! accumulator consumes it: an 8-bit 3072×2048 frame is 19 MB instead of 75 MB of f32, and the
 //! f32 row lives in cache. JPEG goes straight through `zune-jpeg` into a buffer that is reused
 //! from frame to frame (fresh buffers of this size cost page faults); other formats go through
-//! the `image` crate.
+//! the `image` crate. A baseline JPEG read for its top rows only is decoded that far and no
+//! further ([`super::jpeg_rows`]): the rest of the frame no window needs.
 
 use super::Response;
 use crate::{LlsError, Result};
@@ -25,6 +26,8 @@ pub enum Samples {
 pub struct RawFrame {
     pub width: usize,
     pub height: usize,
+    /// Rows decoded, from the top: `height`, or fewer where the frame was read for its top rows.
+    pub rows: usize,
     pub samples: Samples,
     /// The file's bytes (kept so that the next read reuses the allocation).
     pub file_bytes: Vec<u8>,
@@ -51,6 +54,7 @@ impl Default for RawFrame {
         Self {
             width: 0,
             height: 0,
+            rows: 0,
             samples: Samples::U8(Vec::new()),
             file_bytes: Vec::new(),
         }
@@ -58,8 +62,10 @@ impl Default for RawFrame {
 }
 
 impl RawFrame {
-    /// Linear RGB of pixels `x0..x0 + r.len()` of row `j`, as three planes.
+    /// Linear RGB of pixels `x0..x0 + r.len()` of row `j` (one of the rows decoded), as three
+    /// planes.
     pub fn linear_row(&self, lin: &Linearizer, j: usize, x0: usize, r: &mut [f32], g: &mut [f32], b: &mut [f32]) {
+        debug_assert!(j < self.rows, "row {j} of the {} decoded", self.rows);
         let n = r.len();
         let (g, b) = (&mut g[..n], &mut b[..n]);
         let s = 3 * (j * self.width + x0);
@@ -77,8 +83,9 @@ impl RawFrame {
         }
     }
 
-    /// Linear RGB of one pixel.
+    /// Linear RGB of one pixel (of the rows decoded).
     pub fn linear_pixel(&self, lin: &Linearizer, i: usize, j: usize) -> [f32; 3] {
+        debug_assert!(j < self.rows, "row {j} of the {} decoded", self.rows);
         let s = 3 * (j * self.width + i);
         match &self.samples {
             Samples::U8(v) => [0, 1, 2].map(|c| lin.lut8[v[s + c] as usize]),
@@ -99,8 +106,11 @@ fn planes_through<T: Copy + Into<usize>>(v: &[T], lut: &[f32], r: &mut [f32], g:
 }
 
 /// Reads `path`, reusing `reuse`'s buffer when it is a JPEG of the same size. Float images are
-/// linearised through `response` here (integer ones later, through a [`Linearizer`]).
-pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame) -> Result<RawFrame> {
+/// linearised through `response` here (integer ones later, through a [`Linearizer`]). Only the
+/// top `rows` rows are asked for (`usize::MAX`: all): a baseline JPEG is decoded that far (a
+/// few rows more, to a whole row of its blocks), other files whole; [`RawFrame::rows`] says how
+/// far.
+pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) -> Result<RawFrame> {
     let img_err = |problem: String| LlsError::Image {
         file: path.to_path_buf(),
         problem,
@@ -121,7 +131,14 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame) -> Result<Raw
         std::fs::File::open(path)
             .and_then(|mut f| f.read_to_end(&mut data))
             .map_err(|e| img_err(format!("cannot read: {e}")))?;
-        let mut frame = decode_jpeg(&data, reuse).map_err(img_err)?;
+        // (`data` is kept only as a buffer to reuse, so its header is not put back.)
+        let shortened = super::jpeg_rows::declare_top_rows(&mut data, rows);
+        let whole = shortened.map(|(height, _)| height);
+        let mut frame = decode_jpeg(&data, reuse, whole).map_err(img_err)?;
+        if let Some((height, declared)) = shortened {
+            debug_assert_eq!(frame.rows, declared);
+            frame.height = height;
+        }
         frame.file_bytes = data;
         return Ok(frame);
     }
@@ -150,12 +167,17 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame) -> Result<Raw
     Ok(RawFrame {
         width,
         height,
+        rows: height,
         samples,
         file_bytes: Vec::new(),
     })
 }
 
-fn decode_jpeg(data: &[u8], reuse: RawFrame) -> std::result::Result<RawFrame, String> {
+/// Decodes a JPEG into `reuse`'s buffer. `whole_height`: the file's own height where its header
+/// was shortened; the buffer is kept large enough for the whole frame, so that a ring of frames
+/// read to varying depths does not grow its buffers one after another (each growth a fresh block
+/// of memory, and the smaller blocks left behind of no use to the next growth).
+fn decode_jpeg(data: &[u8], reuse: RawFrame, whole_height: Option<usize>) -> std::result::Result<RawFrame, String> {
     use zune_core::bytestream::ZCursor;
     use zune_core::colorspace::ColorSpace;
     use zune_core::options::DecoderOptions;
@@ -171,11 +193,14 @@ fn decode_jpeg(data: &[u8], reuse: RawFrame) -> std::result::Result<RawFrame, St
         Samples::U8(v) => v,
         _ => Vec::new(),
     };
+    let whole = whole_height.map_or(size, |wh| size / h * wh);
+    buf.reserve(whole.saturating_sub(buf.len()));
     buf.resize(size, 0);
     dec.decode_into(&mut buf).map_err(|e| format!("cannot decode: {e:?}"))?;
     Ok(RawFrame {
         width: w,
         height: h,
+        rows: h,
         samples: Samples::U8(buf),
         file_bytes: Vec::new(),
     })
@@ -201,7 +226,7 @@ mod tests {
             let p = dir.path().join(format!("f.{}", fmt.extension()));
             write_encoded(&p, w, h, &enc, fmt).unwrap();
             let lin = read_linear(&p, &resp).unwrap();
-            let raw = read_raw(&p, &resp, RawFrame::default()).unwrap();
+            let raw = read_raw(&p, &resp, RawFrame::default(), usize::MAX).unwrap();
             let l = Linearizer::new(&resp);
             let (mut r, mut g, mut b) = (vec![0.0; w - 2], vec![0.0; w - 2], vec![0.0; w - 2]);
             for j in 0..h {
@@ -223,12 +248,48 @@ mod tests {
         }
     }
 
+    /// A JPEG read for its top rows: decoded to a whole row of blocks past them, no further;
+    /// those rows are the whole read's, and the frame keeps its size. Other formats are read
+    /// whole.
+    #[test]
+    fn a_frame_read_for_its_top_rows_holds_them_as_read_whole() {
+        let dir = tempfile::tempdir().unwrap();
+        let (w, h) = (40, 48);
+        let enc: Vec<f32> = (0..w * h * 3).map(|k| (k as f32 * 0.61).fract() * 0.9 + 0.05).collect();
+        let l = Linearizer::new(&Response::Srgb);
+        for fmt in [FrameFormat::Jpeg, FrameFormat::Png8] {
+            let p = dir.path().join(format!("f.{}", fmt.extension()));
+            write_encoded(&p, w, h, &enc, fmt).unwrap();
+            let whole = read_raw(&p, &Response::Srgb, RawFrame::default(), usize::MAX).unwrap();
+            assert_eq!((whole.width, whole.height, whole.rows), (w, h, h));
+            let mut buf = RawFrame::default();
+            // (rows, whether a JPEG is cut short: 47 rows leave no row of blocks out).
+            for (rows, cut) in [(3, true), (17, true), (32, true), (47, false)] {
+                let top = read_raw(&p, &Response::Srgb, buf, rows).unwrap();
+                assert_eq!((top.width, top.height), (w, h), "{fmt:?} {rows}");
+                assert!(top.rows >= rows && top.rows <= h, "{fmt:?} {rows}: {}", top.rows);
+                assert_eq!(
+                    top.rows < h,
+                    cut && fmt == FrameFormat::Jpeg,
+                    "{fmt:?} {rows}: {}",
+                    top.rows
+                );
+                for j in 0..rows {
+                    for i in 0..w {
+                        assert_eq!(top.linear_pixel(&l, i, j), whole.linear_pixel(&l, i, j), "({i},{j})");
+                    }
+                }
+                buf = top;
+            }
+        }
+    }
+
     #[test]
     fn a_corrupt_jpeg_is_an_error_naming_the_file() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("bad.jpg");
         std::fs::write(&p, [0xFF, 0xD8, 0xFF, 0x00, 1, 2, 3]).unwrap();
-        let e = read_raw(&p, &Response::Linear, RawFrame::default())
+        let e = read_raw(&p, &Response::Linear, RawFrame::default(), usize::MAX)
             .unwrap_err()
             .to_string();
         assert!(e.contains("bad.jpg") && e.contains("decode"), "{e}");

@@ -270,20 +270,23 @@ impl PassAccumulator {
         self.rect.width as usize
     }
 
-    /// Which of the pass's frames touch some pixel's window (before [`PassAccumulator::finish`]):
-    /// the others add nothing, so they need not be decoded. A sweep that starts before the
-    /// first window and goes on after the last (a margin a real capture also has) has frames
-    /// no pixel needs.
-    pub fn frames_needed(&self) -> Vec<bool> {
+    /// How many image rows, from the top, each of the pass's frames must hold for the windows
+    /// (before [`PassAccumulator::finish`]): one past the last row of the rectangle with a
+    /// window that frame touches, 0 where it touches none. The kernel reads no other row of a
+    /// frame, so a frame need be decoded only that far, and a frame of 0 rows not at all. A
+    /// sweep that starts before the first window and goes on after the last (a margin a real
+    /// capture also has) has frames no pixel needs.
+    pub fn rows_needed(&self) -> Vec<usize> {
         let n = self.frame_count;
-        let mut needed = vec![false; n];
-        for &(lo, hi) in &self.row_span {
-            let (lo, hi) = (lo.max(0), hi.min(n as i32 - 1));
-            for f in lo..=hi {
-                needed[f as usize] = true;
+        let mut rows = vec![0; n];
+        // Rows in order, so each frame is left with its last row.
+        for (j, &(lo, hi)) in self.row_span.iter().enumerate() {
+            let end = self.rect.y0 as usize + j + 1;
+            for f in lo.max(0)..=hi.min(n as i32 - 1) {
+                rows[f as usize] = end;
             }
         }
-        needed
+        rows
     }
 
     fn consts(&self) -> Consts {
@@ -865,6 +868,7 @@ mod tests {
             .map(|f| RawFrame {
                 width: w,
                 height: h,
+                rows: h,
                 samples: Samples::F32((0..w * h).flat_map(|p| rgb(f, p)).collect()),
                 file_bytes: Vec::new(),
             })
@@ -1024,12 +1028,14 @@ mod tests {
         }
     }
 
-    /// The frames no window reaches add nothing: accumulating only the needed ones gives the
-    /// same integrals, bins and status, bit for bit; a sweep past both ends of every window
-    /// has frames not needed at both ends.
+    /// Only the rows a frame's windows reach matter: accumulating each frame cut to its
+    /// [`PassAccumulator::rows_needed`] (none at all where that is 0) gives the same integrals,
+    /// bins and status, bit for bit, for a rectangle below the frame's top; a sweep past both
+    /// ends of every window has frames not needed at both ends, and frames needed by the top
+    /// rows only.
     #[test]
-    fn frames_not_needed_change_nothing() {
-        let (w, h, n) = (70, 3, 150);
+    fn rows_not_needed_change_nothing() {
+        let (w, h, n, y0) = (70, 3, 150, 2);
         let timing = |p: usize| {
             (p != 5).then_some(Timing {
                 t_d: 60.0 + (p % 13) as f32 * 0.7 + (p / w) as f32 * 3.0,
@@ -1040,23 +1046,40 @@ mod tests {
             let v = 0.2 + 0.3 * (-(((f as f32) - 62.0) / 9.0).powi(2)).exp() + 0.001 * p as f32;
             [v, 0.5 * v, 0.1 + v * v]
         };
-        let frames = frames_from(w, h, n, trace);
+        let frames = frames_from(w, y0 + h, n, trace);
         let (a, k, clip) = (0.15, 12, 0.45);
-        let mut all = PassAccumulator::new(rect(w, h), &timing, a, k, clip, n, Vec::new());
-        let mut some = PassAccumulator::new(rect(w, h), &timing, a, k, clip, n, Vec::new());
-        let needed = some.frames_needed();
-        assert!(!needed[0] && !needed[n - 1], "{needed:?}");
-        let first = needed.iter().position(|&x| x).unwrap();
-        let last = needed.iter().rposition(|&x| x).unwrap();
-        assert!(first > 0 && last < n - 1 && needed[first..=last].iter().all(|&x| x));
+        let r = PixelRect {
+            y0: y0 as u32,
+            ..rect(w, h)
+        };
+        let mut all = PassAccumulator::new(r, &timing, a, k, clip, n, Vec::new());
+        let mut some = PassAccumulator::new(r, &timing, a, k, clip, n, Vec::new());
+        let rows = some.rows_needed();
+        assert!(rows[0] == 0 && rows[n - 1] == 0, "{rows:?}");
+        let first = rows.iter().position(|&x| x > 0).unwrap();
+        let last = rows.iter().rposition(|&x| x > 0).unwrap();
+        assert!(first > 0 && last < n - 1 && rows[first..=last].iter().all(|&x| x > y0 && x <= y0 + h));
+        assert!(rows.iter().any(|&x| x > 0 && x < y0 + h), "{rows:?}");
         run_all(&mut all, &frames, 8);
+        let cut: Vec<RawFrame> = frames
+            .iter()
+            .zip(&rows)
+            .map(|(f, &r)| RawFrame {
+                rows: r,
+                samples: match &f.samples {
+                    Samples::F32(v) => Samples::F32(v[..3 * w * r].to_vec()),
+                    _ => unreachable!(),
+                },
+                ..f.clone()
+            })
+            .collect();
         let lin = Linearizer::new(&Response::Linear);
-        for (s, chunk) in frames.chunks(8).enumerate() {
+        for (s, chunk) in cut.chunks(8).enumerate() {
             let refs: Vec<(usize, &RawFrame)> = chunk
                 .iter()
                 .enumerate()
                 .map(|(o, f)| (s * 8 + o, f))
-                .filter(|&(f, _)| needed[f])
+                .filter(|&(f, _)| rows[f] > 0)
                 .collect();
             some.add_frames(&refs, &lin);
         }

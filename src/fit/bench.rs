@@ -129,7 +129,7 @@ pub fn decode_floor(capture: &Capture) -> Result<(f64, usize, f64)> {
                 if crate::interrupted() {
                     return Err(LlsError::Interrupted);
                 }
-                *buf = read_raw(path, &capture.response, std::mem::take(buf))?;
+                *buf = read_raw(path, &capture.response, std::mem::take(buf), usize::MAX)?;
                 Ok(buf.width * buf.height)
             })
             .collect::<Result<_>>()?;

@@ -6,7 +6,9 @@
 //! Frames are decoded once per pass, plus once more for the first pass when the capture has a
 //! laser: the laser crosses a point after its specular and diffuse peaks (§4.2, Fig. 4), so the
 //! registration that the windows t_m ± Δ need is only known after the pass; the first look at the
-//! frames only reads each pixel's short laser window (and skips frames no window needs).
+//! frames only reads each pixel's short laser window (and skips frames no window needs). Nor
+//! is a frame decoded further down than the last row with a window it falls in (a baseline
+//! JPEG's top rows alone, `capture::jpeg_rows`): in a sweep the rows below see the tube later.
 //!
 //! Memory is bounded by a few hundred bytes per pixel (the accumulators of `accumulate`, the
 //! maps) plus one batch of decoded frames; it does not grow with the number of frames. A tile
@@ -103,6 +105,9 @@ pub struct FitReport {
     pub seconds_write: f64,
     /// Frames decoded in all (each pass once, plus the laser's look).
     pub frames_decoded: usize,
+    /// Rows of those frames decoded (a frame is decoded only as far down as a window needs it,
+    /// where its format allows).
+    pub frame_rows_decoded: usize,
     /// Peak resident memory of the process, MB (None where the OS does not say).
     pub peak_rss_mb: Option<f64>,
     /// CPU seconds of the whole process (user, system) and its minor page faults, maps written
@@ -216,7 +221,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
                 (w, h),
                 &capture.response,
                 s.batch,
-                &|f| wanted[f],
+                &|f| if wanted[f] { h } else { 0 },
                 &tick,
                 &mut times,
                 |frames| {
@@ -431,6 +436,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         seconds_fit,
         seconds_write: 0.0,
         frames_decoded: times.frames,
+        frame_rows_decoded: times.rows,
         peak_rss_mb: peak_rss_mb(),
         cpu_seconds_user: None,
         cpu_seconds_system: None,
@@ -539,10 +545,13 @@ fn fit_pass(
     let strip_rect = capture.diffuse_strip.region;
     let mut strip_acc = (!tile.contains_rect(&strip_rect))
         .then(|| PassAccumulator::new(strip_rect, &|p| timing(strip_rect.pixel(p)), a, 1, clip, n, Vec::new()));
-    // Frames no window of the tile or the strip reaches add nothing: they are not decoded.
-    let mut needed = acc.frames_needed();
+    // Frames no window of the tile or the strip reaches add nothing: they are not decoded; nor
+    // are a frame's rows below the last one a window of the tile or the strip reaches.
+    let mut rows = acc.rows_needed();
     if let Some(sa) = &strip_acc {
-        needed.iter_mut().zip(sa.frames_needed()).for_each(|(a, b)| *a |= b);
+        rows.iter_mut()
+            .zip(sa.rows_needed())
+            .for_each(|(a, b)| *a = (*a).max(b));
     }
     times.setup += t1.elapsed().as_secs_f64();
     let size = (cam.width(), cam.height());
@@ -551,7 +560,7 @@ fn fit_pass(
         size,
         &capture.response,
         s.batch,
-        &|f| needed[f],
+        &|f| rows[f],
         tick,
         times,
         |frames| {

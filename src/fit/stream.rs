@@ -29,6 +29,8 @@ pub struct StreamTimes {
     /// Consuming the batches.
     pub consume: f64,
     pub frames: usize,
+    /// Rows decoded, over all frames decoded (a frame read for its top rows counts those).
+    pub rows: usize,
 }
 
 /// A slot of the ring: the buffer (absent while a decoder works on it) and what it holds.
@@ -48,9 +50,10 @@ struct Ring {
     stop: bool,
 }
 
-/// Decodes the frames of `pass` for which `wanted(f)` holds (each of the camera's `size`, read
-/// through `response`) and hands them to `consume` in batches of `batch` frames, in frame order
-/// (frames not wanted are left out of their batch). Stops at the first frame that cannot be read,
+/// Decodes the frames of `pass` (each of the camera's `size`, read through `response`), frame
+/// `f` as far as its top `rows(f)` rows (all of a file that cannot be decoded in part; none, and
+/// the frame left out of its batch, where `rows(f)` is 0), and hands them to `consume` in
+/// batches of `batch` frames, in frame order. Stops at the first frame that cannot be read,
 /// with an error naming it, or on Ctrl-C.
 #[allow(clippy::too_many_arguments)]
 pub fn stream_frames(
@@ -58,7 +61,7 @@ pub fn stream_frames(
     size: (usize, usize),
     response: &Response,
     batch: usize,
-    wanted: &(dyn Fn(usize) -> bool + Sync),
+    rows: &(dyn Fn(usize) -> usize + Sync),
     tick: &(dyn Fn() + Sync),
     times: &mut StreamTimes,
     mut consume: impl FnMut(&[(usize, &RawFrame)]),
@@ -104,13 +107,13 @@ pub fn stream_frames(
             }
             r.slots[slot].buf.take().unwrap_or_default()
         };
-        let want = wanted(f);
+        let want = rows(f);
         let (outcome, buf) = if crate::interrupted() {
             (Err(LlsError::Interrupted), buf)
-        } else if want {
+        } else if want > 0 {
             let mut buf = buf;
             buf.file_bytes = std::mem::take(file_bytes);
-            match decode_frame(pass, size, response, f, buf) {
+            match decode_frame(pass, size, response, f, buf, want) {
                 Ok(mut b) => {
                     *file_bytes = std::mem::take(&mut b.file_bytes);
                     (Ok(()), b)
@@ -134,7 +137,7 @@ pub fn stream_frames(
         match outcome {
             Ok(()) => {
                 r.slots[slot].buf = Some(buf);
-                r.slots[slot].ready = Some(want);
+                r.slots[slot].ready = Some(want > 0);
             }
             Err(e) => {
                 r.error.get_or_insert(e);
@@ -189,6 +192,7 @@ pub fn stream_frames(
                     .map(|(f, _, fr)| (*f, fr))
                     .collect();
                 times.frames += frames.len();
+                times.rows += frames.iter().map(|(_, fr)| fr.rows).sum::<usize>();
                 consume(&frames);
                 times.consume += t.elapsed().as_secs_f64();
                 let mut r = lock();
@@ -208,10 +212,18 @@ pub fn stream_frames(
     })
 }
 
-/// Decodes frame `f` of `pass` into `buf`, checking its size against the camera's (w, h).
-fn decode_frame(pass: &Pass, (w, h): (usize, usize), response: &Response, f: usize, buf: RawFrame) -> Result<RawFrame> {
+/// Decodes frame `f` of `pass` into `buf`, its top `rows` rows at least, checking its size
+/// against the camera's (w, h).
+fn decode_frame(
+    pass: &Pass,
+    (w, h): (usize, usize),
+    response: &Response,
+    f: usize,
+    buf: RawFrame,
+    rows: usize,
+) -> Result<RawFrame> {
     let path = &pass.frames[f];
-    let frame = read_raw(path, response, buf).map_err(|e| frame_error(pass, f, e))?;
+    let frame = read_raw(path, response, buf, rows).map_err(|e| frame_error(pass, f, e))?;
     if frame.width != w || frame.height != h {
         return Err(LlsError::Frame {
             file: path.clone(),
@@ -260,25 +272,18 @@ mod tests {
         pass
     }
 
-    fn run(pass: &Pass, batch: usize, wanted: &(dyn Fn(usize) -> bool + Sync)) -> Result<Vec<Vec<(usize, u8)>>> {
+    /// The frames each batch held (index, first sample), for frames read `rows(f)` rows deep.
+    fn run(pass: &Pass, batch: usize, rows: &(dyn Fn(usize) -> usize + Sync)) -> Result<Vec<Vec<(usize, u8)>>> {
         let mut batches = Vec::new();
         let mut times = StreamTimes::default();
-        stream_frames(
-            pass,
-            (4, 3),
-            &Response::Linear,
-            batch,
-            wanted,
-            &|| {},
-            &mut times,
-            |fs| {
-                let seen = fs.iter().map(|&(f, fr)| match &fr.samples {
-                    Samples::U8(v) => (f, v[0]),
-                    _ => (f, 255),
-                });
-                batches.push(seen.collect());
-            },
-        )?;
+        stream_frames(pass, (4, 3), &Response::Linear, batch, rows, &|| {}, &mut times, |fs| {
+            // A PNG is decoded whole, whatever the rows asked.
+            let seen = fs.iter().map(|&(f, fr)| match &fr.samples {
+                Samples::U8(v) if fr.rows == 3 => (f, v[0]),
+                _ => (f, 255),
+            });
+            batches.push(seen.collect());
+        })?;
         Ok(batches)
     }
 
@@ -288,7 +293,7 @@ mod tests {
         let pass = frames(d.path(), 11);
         for batch in [1, 3, 4, 20] {
             let wanted = |f: usize| f % 4 != 1;
-            let got = run(&pass, batch, &wanted).unwrap();
+            let got = run(&pass, batch, &|f| if wanted(f) { 1 + f % 3 } else { 0 }).unwrap();
             let expect: Vec<Vec<(usize, u8)>> = (0..11)
                 .step_by(batch)
                 .map(|s| {
@@ -307,17 +312,19 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         let pass = frames(d.path(), 9);
         std::fs::write(&pass.frames[6], b"not a PNG").unwrap();
-        let e = run(&pass, 2, &|_| true).unwrap_err().to_string();
+        let e = run(&pass, 2, &|_| 3).unwrap_err().to_string();
         assert!(e.contains("frame_0006.png") && e.contains("frame 6"), "{e}");
         // Not wanted, it is not read; but a frame missing is an error all the same.
-        assert!(run(&pass, 2, &|f| f != 6).is_ok());
+        assert!(run(&pass, 2, &|f| usize::from(f != 6)).is_ok());
         std::fs::remove_file(&pass.frames[2]).unwrap();
-        let e = run(&pass, 2, &|f| f != 2 && f != 6).unwrap_err().to_string();
+        let e = run(&pass, 2, &|f| usize::from(f != 2 && f != 6))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("frame_0002.png") && e.contains("not found"), "{e}");
         image::RgbImage::new(4, 3).save(&pass.frames[2]).unwrap();
         // A frame of the wrong size.
         image::RgbImage::new(5, 3).save(&pass.frames[6]).unwrap();
-        let e = run(&pass, 4, &|_| true).unwrap_err().to_string();
+        let e = run(&pass, 4, &|_| 3).unwrap_err().to_string();
         assert!(e.contains("expected 4×3") && e.contains("5×3"), "{e}");
     }
 }
