@@ -90,22 +90,31 @@ impl LaserScan {
         });
     }
 
-    /// Which of the pass's `n` frames any pixel's laser window needs.
-    pub fn wanted_frames(&self, n: usize) -> Vec<bool> {
+    /// How many rows, from the top, each of the pass's `n` frames must hold for the laser
+    /// windows: 0 where no pixel's window holds the frame (it need not be decoded), else at least
+    /// one past the last row with a window that holds it (one past the last row whose windows'
+    /// hull holds it: the rows below see the laser later, or not at all).
+    pub fn rows_needed(&self, n: usize) -> Vec<usize> {
         let mut diff = vec![0i64; n + 1];
-        for &s in self.starts.iter().flatten() {
-            if s < n {
+        let mut rows = vec![0; n];
+        for (j, row) in self.starts.chunks(self.width).enumerate() {
+            let (mut lo, mut hi) = (usize::MAX, 0);
+            for &s in row.iter().flatten().filter(|&&s| s < n) {
                 diff[s] += 1;
                 diff[(s + self.len).min(n)] -= 1;
+                (lo, hi) = (lo.min(s), hi.max((s + self.len).min(n)));
             }
+            // Rows in order, so each frame is left with its last row.
+            rows[lo.min(hi)..hi].fill(j + 1);
         }
         let mut run = 0;
-        (0..n)
-            .map(|f| {
-                run += diff[f];
-                run > 0
-            })
-            .collect()
+        for (f, r) in rows.iter_mut().enumerate() {
+            run += diff[f];
+            if run == 0 {
+                *r = 0;
+            }
+        }
+        rows
     }
 
     /// The fractional laser frame of pixel `k`, or None when no clear peak was seen.
@@ -202,6 +211,43 @@ pub fn fill_missing(d: &mut [f32], valid: &[bool], w: usize, h: usize, radius: u
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Each frame's depth is at least one past the last row with a window that holds it, and
+    /// 0 exactly where no window does (also in a gap between one row's windows).
+    #[test]
+    fn laser_rows_needed_cover_every_window_holding_a_frame() {
+        let (w, len, n) = (3, 4, 40);
+        // Rows 0–3; row 1 with a gap between its windows (frames 12–14 in none), row 2 seeing
+        // no plane, row 3 with a gap (34–36) and a window past the pass's end.
+        let starts = [
+            [Some(2), Some(3), Some(4)],
+            [Some(8), None, Some(15)],
+            [None, None, None],
+            [Some(30), Some(37), Some(45)],
+        ];
+        let scan = LaserScan {
+            width: w,
+            starts: starts.iter().flatten().copied().collect(),
+            len,
+            values: Vec::new(),
+            channel: 0,
+        };
+        let rows = scan.rows_needed(n);
+        for (f, &r) in rows.iter().enumerate() {
+            let holds = |s: &Option<usize>| s.is_some_and(|s| s <= f && f < s + len);
+            let last = starts.iter().rposition(|row| row.iter().any(holds));
+            match last {
+                None => assert_eq!(r, 0, "frame {f}"),
+                Some(j) => assert!(r > j && r <= starts.len(), "frame {f}: {r} rows, row {j} needs it"),
+            }
+        }
+        assert_eq!(rows[2..8], [1; 6]);
+        assert_eq!(rows[8..12], [2; 4]);
+        assert_eq!(rows[12..15], [0; 3]);
+        assert_eq!(rows[15..19], [2; 4]);
+        assert_eq!(rows[19..30], [0; 11]);
+        assert_eq!(rows[30..40], [4, 4, 4, 4, 0, 0, 0, 4, 4, 4]);
+    }
 
     #[test]
     fn log_parabola_finds_gaussian_peak_exactly() {

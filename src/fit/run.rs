@@ -215,13 +215,13 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         Some(spec) => {
             let pass = &capture.passes[pass_ids[0]];
             let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
-            let wanted = scan.wanted_frames(pass.frame_count());
+            let rows = scan.rows_needed(pass.frame_count());
             stream_frames(
                 pass,
                 (w, h),
                 &capture.response,
                 s.batch,
-                &|f| if wanted[f] { h } else { 0 },
+                &|f| rows[f],
                 &tick,
                 &mut times,
                 |frames| {
