@@ -452,6 +452,8 @@ fn bench_fit(
     };
     let out = std::env::temp_dir().join(format!("lls-bench-maps-{}", std::process::id()));
     let exe = std::env::current_exe()?;
+    // Rows per frame, for the share of rows the fit decoded.
+    let rows = spec.height as usize;
     if let Some(pairs) = pairs {
         let mut ratios = Vec::new();
         for pair in 1..=pairs {
@@ -459,14 +461,7 @@ fn bench_fit(
             let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
             let _ = std::fs::remove_dir_all(&out);
             let which = format!(" (pair {pair} of {pairs})");
-            print_fit_run(
-                &which,
-                fit_s,
-                decode_s,
-                (frames, spec.height as usize),
-                used.as_ref(),
-                &report,
-            );
+            print_fit_run(&which, fit_s, decode_s, (frames, rows), used.as_ref(), &report);
             ratios.push(fit_s / decode_s);
         }
         let list: Vec<String> = ratios.iter().map(|r| format!("{r:.2}")).collect();
@@ -487,14 +482,7 @@ fn bench_fit(
         } else {
             String::new()
         };
-        print_fit_run(
-            &which,
-            fit_s,
-            decode_s,
-            (frames, spec.height as usize),
-            used.as_ref(),
-            &report,
-        );
+        print_fit_run(&which, fit_s, decode_s, (frames, rows), used.as_ref(), &report);
     }
     Ok(())
 }
