@@ -49,6 +49,12 @@ fn baseline_header(data: &[u8]) -> Option<FrameHeader> {
             return None;
         }
         let marker = *data.get(p + 1)?;
+        // Markers without a length (TEM, RSTn, a second SOI): not where a frame header is
+        // expected, but they are stepped over as markers.
+        if matches!(marker, 0x01 | 0xD0..=0xD8) {
+            p += 2;
+            continue;
+        }
         let len = u16::from_be_bytes([*data.get(p + 2)?, *data.get(p + 3)?]) as usize;
         match marker {
             0xC0 | 0xC1 => {
@@ -180,6 +186,11 @@ mod tests {
         let mut dnl = data.clone();
         dnl[sof + 5..sof + 7].copy_from_slice(&[0, 0]);
         assert_eq!(declare_top_rows(&mut dnl, 8), None);
+        // A marker without a length before the frame header is stepped over.
+        let mut tem = data[..2].to_vec();
+        tem.extend([0xFF, 0x01]);
+        tem.extend(&data[2..]);
+        assert_eq!(declare_top_rows(&mut tem, 8), Some((32, 8)));
         for bad in [
             &b""[..],
             &[0xFF, 0xD8],
