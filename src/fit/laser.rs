@@ -3,16 +3,20 @@
 //! The laser projects a vertical plane of light a fixed distance d behind the tube's axis. For
 //! each pixel we look for the frame at which the laser crosses its surface point: the trace's
 //! laser channel minus the mean of the other two (the tube's white light gives a smooth
-//! difference, the laser a sharp peak), with its median over the search window removed as a
-//! baseline. The peak is located with sub-frame accuracy by a parabola through the logarithms of
-//! the three samples around the maximum (exact for the slightly defocused, Gaussian line; plain
-//! parabola when a sample is not positive). The camera ray meets the laser plane at that time in
-//! P, whose height is the displacement. The search window per pixel spans the crossing times of
-//! heights from −1 mm to `max_relief_mm`, so each frame is only looked at where it can matter.
+//! difference, the laser a sharp peak), less a baseline: a least-squares parabola over the
+//! search window, fitted again without the five samples around the line (on a surface that
+//! reflects little of the laser's colour the tube's light is a ramp as large as the line, which
+//! a constant baseline, the window's median, left in the noise estimate). The peak is located
+//! with sub-frame accuracy by a parabola through the logarithms of the three samples around the
+//! maximum (exact for the slightly defocused, Gaussian line; plain parabola when a sample is not
+//! positive). The camera ray meets the laser plane at that time in P, whose height is the
+//! displacement. The search window per pixel spans the crossing times of heights from −1 mm to
+//! `max_relief_mm`, so each frame is only looked at where it can matter.
 //!
-//! A pixel where no clear peak is found (peak below 6 robust standard deviations of the window or
-//! below an absolute floor) is masked `NO_LASER` and given the median displacement of its valid
-//! neighbours (0 if none), so normals from the displacement stay defined.
+//! A pixel where no clear peak is found (peak below 6 robust standard deviations of the
+//! window's residuals or below an absolute floor) is masked `NO_LASER` and given the median
+//! displacement of its valid neighbours (0 if none), so normals from the displacement stay
+//! defined.
 
 use crate::capture::raw::{Linearizer, RawFrame};
 use crate::capture::{Camera, LaserSpec, LightRig, Pass};
@@ -120,32 +124,81 @@ impl LaserScan {
     /// The fractional laser frame of pixel `k`, or None when no clear peak was seen.
     pub fn peak(&self, k: usize) -> Option<f64> {
         let s = self.starts[k]?;
-        let vals: Vec<f32> = self.values[k * self.len..(k + 1) * self.len].to_vec();
-        let finite: Vec<f32> = vals.iter().copied().filter(|v| v.is_finite()).collect();
-        if finite.len() < 5 {
-            return None;
-        }
-        let mut sorted = finite.clone();
-        sorted.sort_by(|a, b| a.total_cmp(b));
-        let med = sorted[sorted.len() / 2];
-        let mut dev: Vec<f32> = finite.iter().map(|v| (v - med).abs()).collect();
+        let vals = &self.values[k * self.len..(k + 1) * self.len];
+        let d = detrended(vals)?;
+        let finite: Vec<f32> = d.iter().copied().filter(|v| v.is_finite()).collect();
+        let mut dev: Vec<f32> = finite.iter().map(|v| v.abs()).collect();
         dev.sort_by(|a, b| a.total_cmp(b));
         let robust_sd = 1.4826 * dev[dev.len() / 2];
-        let (imax, vmax) = vals
+        let (imax, vmax) = d
             .iter()
             .enumerate()
             .filter(|(_, v)| v.is_finite())
             .max_by(|a, b| a.1.total_cmp(b.1))
-            .map(|(i, &v)| (i, v - med))?;
+            .map(|(i, &v)| (i, v))?;
         if vmax < 6.0 * robust_sd || vmax < 0.004 || imax == 0 || imax + 1 >= vals.len() {
             return None;
         }
-        let (a, b, c) = (vals[imax - 1] - med, vmax, vals[imax + 1] - med);
+        let (a, b, c) = (d[imax - 1], vmax, d[imax + 1]);
         if !(a.is_finite() && c.is_finite()) {
             return None;
         }
         Some(s as f64 + imax as f64 + peak_offset(a as f64, b as f64, c as f64))
     }
+}
+
+/// A laser window's samples less their baseline: the tube's light, seen through the laser
+/// channel minus the others, is smooth over the window but not flat — on a surface that
+/// reflects little of the laser's colour it is a ramp as large as the laser's own peak, which a
+/// constant baseline (the window's median) leaves in the noise estimate. So the baseline is a
+/// least-squares parabola over the window, fitted again without the five samples around the
+/// largest residual (where the laser line is). None where fewer than 8 samples are finite.
+fn detrended(vals: &[f32]) -> Option<Vec<f32>> {
+    let fit = |skip: Option<usize>| -> Option<[f64; 3]> {
+        // Normal equations of y ≈ c0 + c1 x + c2 x², x centred on the window.
+        let x0 = 0.5 * (vals.len() as f64 - 1.0);
+        let (mut sx, mut sy) = ([0.0f64; 5], [0.0f64; 3]);
+        let mut n = 0;
+        for (i, &v) in vals.iter().enumerate() {
+            if !v.is_finite() || skip.is_some_and(|m| i.abs_diff(m) <= 2) {
+                continue;
+            }
+            let x = i as f64 - x0;
+            let mut p = 1.0;
+            for (k, sxk) in sx.iter_mut().enumerate() {
+                *sxk += p;
+                if k < 3 {
+                    sy[k] += p * v as f64;
+                }
+                p *= x;
+            }
+            n += 1;
+        }
+        if n < 8 {
+            return None;
+        }
+        let m = nalgebra::Matrix3::new(sx[0], sx[1], sx[2], sx[1], sx[2], sx[3], sx[2], sx[3], sx[4]);
+        let c = m.lu().solve(&nalgebra::Vector3::from(sy))?;
+        Some([c[0], c[1], c[2]])
+    };
+    let residual = |c: [f64; 3]| -> Vec<f32> {
+        let x0 = 0.5 * (vals.len() as f64 - 1.0);
+        vals.iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                let x = i as f64 - x0;
+                (v as f64 - (c[0] + c[1] * x + c[2] * x * x)) as f32
+            })
+            .collect()
+    };
+    let first = residual(fit(None)?);
+    let imax = first
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.is_finite())
+        .max_by(|a, b| a.1.total_cmp(b.1))?
+        .0;
+    Some(residual(fit(Some(imax))?))
 }
 
 /// Sub-sample offset (within ±0.5) of the peak through samples a, b, c around a maximum b, after
@@ -266,6 +319,43 @@ mod tests {
         let t = scan.peak(0).unwrap();
         assert!((t - centre).abs() < 0.02, "{t}");
         scan.values.iter_mut().for_each(|v| *v = 0.01);
+        assert!(scan.peak(0).is_none());
+    }
+
+    /// On a surface that reflects little of the laser's colour the tube's light gives a ramp
+    /// (here the one the simulator gives on the test card's blue decal: −0.129 → −0.098 over
+    /// the window, against a line 0.044 high), which the window's median left in the noise
+    /// estimate (the line below 6 of its robust deviations); against a parabola fitted to the
+    /// window without the line, the line stands out and is located as on a flat baseline.
+    /// Without a line, a curved baseline and noise give no peak.
+    #[test]
+    fn a_line_on_a_sloped_baseline_is_found() {
+        let (len, start) = (19, 369);
+        let centre = 374.3;
+        let baseline = |k: usize| -0.1285 + 0.0017 * k as f64 + 0.00002 * (k * k) as f64;
+        let line = |k: usize| 0.044 * (-0.5 * (((start + k) as f64 - centre) / 0.7).powi(2)).exp();
+        let noise = |k: usize| 0.0004 * ((k as f64 * 2.7).sin());
+        let mut scan = LaserScan {
+            width: 1,
+            starts: vec![Some(start)],
+            len,
+            values: (0..len).map(|k| (baseline(k) + line(k) + noise(k)) as f32).collect(),
+            channel: 0,
+        };
+        let t = scan.peak(0).expect("the line on a ramp");
+        assert!((t - centre).abs() < 0.05, "{t}");
+        scan.values = (0..len).map(|k| (baseline(k) + noise(k)) as f32).collect();
+        assert!(scan.peak(0).is_none());
+        // Too few samples for the baseline: no peak rather than a guess.
+        scan.values = (0..len)
+            .map(|k| {
+                if k % 3 == 0 {
+                    (baseline(k) + line(k)) as f32
+                } else {
+                    f32::NAN
+                }
+            })
+            .collect();
         assert!(scan.peak(0).is_none());
     }
 }
