@@ -6,7 +6,8 @@
 //! difference, the laser a sharp peak), less a baseline: a least-squares parabola over the
 //! search window, fitted again without the five samples around the line (on a surface that
 //! reflects little of the laser's colour the tube's light is a ramp as large as the line, which
-//! a constant baseline, the window's median, left in the noise estimate). The peak is located
+//! a constant baseline, the window's median, left in the noise estimate; a window too short for
+//! the parabola, from a shallow `max_relief_mm`, keeps the median). The peak is located
 //! with sub-frame accuracy by a parabola through the logarithms of the three samples around the
 //! maximum (exact for the slightly defocused, Gaussian line; plain parabola when a sample is not
 //! positive). The camera ray meets the laser plane at that time in P, whose height is the
@@ -125,7 +126,7 @@ impl LaserScan {
     pub fn peak(&self, k: usize) -> Option<f64> {
         let s = self.starts[k]?;
         let vals = &self.values[k * self.len..(k + 1) * self.len];
-        let d = detrended(vals)?;
+        let d = detrended(vals).or_else(|| less_median(vals))?;
         let finite: Vec<f32> = d.iter().copied().filter(|v| v.is_finite()).collect();
         let mut dev: Vec<f32> = finite.iter().map(|v| v.abs()).collect();
         dev.sort_by(|a, b| a.total_cmp(b));
@@ -147,12 +148,25 @@ impl LaserScan {
     }
 }
 
+/// A window too short for [`detrended`]'s parabola (a shallow `max_relief_mm`) less its median,
+/// or None where fewer than 5 samples are finite.
+fn less_median(vals: &[f32]) -> Option<Vec<f32>> {
+    let mut sorted: Vec<f32> = vals.iter().copied().filter(|v| v.is_finite()).collect();
+    if sorted.len() < 5 {
+        return None;
+    }
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let med = sorted[sorted.len() / 2];
+    Some(vals.iter().map(|v| v - med).collect())
+}
+
 /// A laser window's samples less their baseline: the tube's light, seen through the laser
 /// channel minus the others, is smooth over the window but not flat — on a surface that
 /// reflects little of the laser's colour it is a ramp as large as the laser's own peak, which a
 /// constant baseline (the window's median) leaves in the noise estimate. So the baseline is a
 /// least-squares parabola over the window, fitted again without the five samples around the
-/// largest residual (where the laser line is). None where fewer than 8 samples are finite.
+/// largest residual (where the laser line is). None where fewer than 8 finite samples are left
+/// for that fit.
 fn detrended(vals: &[f32]) -> Option<Vec<f32>> {
     let fit = |skip: Option<usize>| -> Option<[f64; 3]> {
         // Normal equations of y ≈ c0 + c1 x + c2 x², x centred on the window.
@@ -346,10 +360,10 @@ mod tests {
         assert!((t - centre).abs() < 0.05, "{t}");
         scan.values = (0..len).map(|k| (baseline(k) + noise(k)) as f32).collect();
         assert!(scan.peak(0).is_none());
-        // Too few samples for the baseline: no peak rather than a guess.
+        // Too few samples for any baseline: no peak rather than a guess.
         scan.values = (0..len)
             .map(|k| {
-                if k % 3 == 0 {
+                if k % 5 == 0 {
                     (baseline(k) + line(k)) as f32
                 } else {
                     f32::NAN
@@ -357,5 +371,16 @@ mod tests {
             })
             .collect();
         assert!(scan.peak(0).is_none());
+        // A window too short for the parabola (9 frames; 4 left without the line's 5): the
+        // window's median as the baseline, as on a flat surface.
+        let short = LaserScan {
+            width: 1,
+            starts: vec![Some(370)],
+            len: 9,
+            values: (0..9).map(|k| (0.02 + line(k + 1) + noise(k)) as f32).collect(),
+            channel: 0,
+        };
+        let t = short.peak(0).expect("a line in a short window");
+        assert!((t - centre).abs() < 0.05, "{t}");
     }
 }
