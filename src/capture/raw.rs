@@ -132,13 +132,8 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
             .and_then(|mut f| f.read_to_end(&mut data))
             .map_err(|e| img_err(format!("cannot read: {e}")))?;
         // (`data` is kept only as a buffer to reuse, so its header is not put back.)
-        let shortened = super::jpeg_rows::declare_top_rows(&mut data, rows);
-        let whole = shortened.map(|(height, _)| height);
-        let mut frame = decode_jpeg(&data, reuse, whole).map_err(img_err)?;
-        if let Some((height, declared)) = shortened {
-            debug_assert_eq!(frame.rows, declared);
-            frame.height = height;
-        }
+        let whole_height = super::jpeg_rows::declare_top_rows(&mut data, rows).map(|(height, _)| height);
+        let mut frame = decode_jpeg(&data, reuse, whole_height).map_err(img_err)?;
         frame.file_bytes = data;
         return Ok(frame);
     }
@@ -174,7 +169,8 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
 }
 
 /// Decodes a JPEG into `reuse`'s buffer. `whole_height`: the file's own height where its header
-/// was shortened; the buffer is kept large enough for the whole frame, so that a ring of frames
+/// was shortened (the frame's height; the rows decoded are those declared). The buffer is kept
+/// large enough for the whole frame, so that a ring of frames
 /// read to varying depths does not grow its buffers one after another (each growth a fresh block
 /// of memory, and the smaller blocks left behind of no use to the next growth).
 fn decode_jpeg(data: &[u8], reuse: RawFrame, whole_height: Option<usize>) -> std::result::Result<RawFrame, String> {
@@ -199,7 +195,7 @@ fn decode_jpeg(data: &[u8], reuse: RawFrame, whole_height: Option<usize>) -> std
     dec.decode_into(&mut buf).map_err(|e| format!("cannot decode: {e:?}"))?;
     Ok(RawFrame {
         width: w,
-        height: h,
+        height: whole_height.unwrap_or(h),
         rows: h,
         samples: Samples::U8(buf),
         file_bytes: Vec::new(),

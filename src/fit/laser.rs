@@ -127,16 +127,10 @@ impl LaserScan {
         let s = self.starts[k]?;
         let vals = &self.values[k * self.len..(k + 1) * self.len];
         let d = detrended(vals).or_else(|| less_median(vals))?;
-        let finite: Vec<f32> = d.iter().copied().filter(|v| v.is_finite()).collect();
-        let mut dev: Vec<f32> = finite.iter().map(|v| v.abs()).collect();
+        let mut dev: Vec<f32> = d.iter().filter(|v| v.is_finite()).map(|v| v.abs()).collect();
         dev.sort_by(|a, b| a.total_cmp(b));
         let robust_sd = 1.4826 * dev[dev.len() / 2];
-        let (imax, vmax) = d
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.is_finite())
-            .max_by(|a, b| a.1.total_cmp(b.1))
-            .map(|(i, &v)| (i, v))?;
+        let (imax, vmax) = largest_finite(&d)?;
         if vmax < 6.0 * robust_sd || vmax < 0.004 || imax == 0 || imax + 1 >= vals.len() {
             return None;
         }
@@ -168,9 +162,10 @@ fn less_median(vals: &[f32]) -> Option<Vec<f32>> {
 /// largest residual (where the laser line is). None where fewer than 8 finite samples are left
 /// for that fit.
 fn detrended(vals: &[f32]) -> Option<Vec<f32>> {
+    // x centred on the window.
+    let x0 = 0.5 * (vals.len() as f64 - 1.0);
     let fit = |skip: Option<usize>| -> Option<[f64; 3]> {
-        // Normal equations of y ≈ c0 + c1 x + c2 x², x centred on the window.
-        let x0 = 0.5 * (vals.len() as f64 - 1.0);
+        // Normal equations of y ≈ c0 + c1 x + c2 x².
         let (mut sx, mut sy) = ([0.0f64; 5], [0.0f64; 3]);
         let mut n = 0;
         for (i, &v) in vals.iter().enumerate() {
@@ -196,7 +191,6 @@ fn detrended(vals: &[f32]) -> Option<Vec<f32>> {
         Some([c[0], c[1], c[2]])
     };
     let residual = |c: [f64; 3]| -> Vec<f32> {
-        let x0 = 0.5 * (vals.len() as f64 - 1.0);
         vals.iter()
             .enumerate()
             .map(|(i, &v)| {
@@ -205,14 +199,17 @@ fn detrended(vals: &[f32]) -> Option<Vec<f32>> {
             })
             .collect()
     };
-    let first = residual(fit(None)?);
-    let imax = first
-        .iter()
+    let (imax, _) = largest_finite(&residual(fit(None)?))?;
+    Some(residual(fit(Some(imax))?))
+}
+
+/// The index and value of the largest finite sample.
+fn largest_finite(v: &[f32]) -> Option<(usize, f32)> {
+    v.iter()
+        .copied()
         .enumerate()
         .filter(|(_, v)| v.is_finite())
-        .max_by(|a, b| a.1.total_cmp(b.1))?
-        .0;
-    Some(residual(fit(Some(imax))?))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 /// Sub-sample offset (within ±0.5) of the peak through samples a, b, c around a maximum b, after
