@@ -39,8 +39,24 @@ pub enum LlsError {
     #[error("{file}: {problem}")]
     Maps { file: PathBuf, problem: String },
     /// The output already exists and `--force` was not given.
-    #[error("{path} already exists (use --force to overwrite)")]
+    #[error("{path} already exists (use --force to replace what lls wrote there)")]
     OutputExists { path: PathBuf },
+    /// The output exists but lls did not write it, so not even `--force` replaces it.
+    #[error(
+        "{path} exists and was not written by lls (no {marker} marker; it holds {holds}): not even --force replaces it; remove it yourself or choose another output"
+    )]
+    NotOurs {
+        path: PathBuf,
+        marker: &'static str,
+        holds: String,
+    },
+    /// An output would be, contain or lie inside one of the command's inputs.
+    #[error("output {output} would {relation} the input {input}: choose an output outside the command's inputs")]
+    OutputOverlapsInput {
+        output: PathBuf,
+        input: PathBuf,
+        relation: &'static str,
+    },
     /// Invalid settings given by the caller (CLI flags or API arguments).
     #[error("invalid setting `{setting}`: {problem}")]
     Setting { setting: String, problem: String },
@@ -48,12 +64,10 @@ pub enum LlsError {
     #[error("interrupted; no output was written")]
     Interrupted,
     /// An I/O error on a path.
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    /// (The OS error is part of the message and deliberately not a `source`, so a report of
+    /// the error chain does not print it twice.)
+    #[error("{path}: {error}")]
+    Io { path: PathBuf, error: std::io::Error },
 }
 
 impl LlsError {
@@ -76,7 +90,7 @@ impl LlsError {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         LlsError::Io {
             path: path.into(),
-            source,
+            error: source,
         }
     }
 }

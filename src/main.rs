@@ -3,7 +3,8 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use lls::atomic::{check_output_file, OutputDir};
+use lls::atomic::{check_apart, check_output_file, OutputDir};
+use std::path::Path;
 use lls::capture::frames::FrameFormat;
 use lls::capture::{Capture, Response};
 use std::path::PathBuf;
@@ -376,7 +377,14 @@ enum CalibrateCommand {
 }
 
 fn main() {
-    let _ = ctrlc::set_handler(lls::request_interrupt);
+    // SIGINT, SIGTERM and SIGHUP: long loops stop and discard their temporary outputs; a second
+    // signal ends the process at once (a later run sweeps what it left, `lls::atomic`).
+    let _ = ctrlc::set_handler(|| {
+        if lls::interrupted() {
+            std::process::exit(130);
+        }
+        lls::request_interrupt();
+    });
     if let Err(e) = run(Cli::parse()) {
         eprintln!("error: {e:#}");
         std::process::exit(1);
@@ -649,6 +657,7 @@ fn run(cli: Cli) -> Result<()> {
                 s.push("-truth");
                 PathBuf::from(s)
             });
+            check_apart(&[&out, &truth], &[])?;
             let scan_dir = OutputDir::create(&out, force)?;
             let truth_dir = OutputDir::create(&truth, force)?;
             let pb = bar(&mp, 0, "simulate");
@@ -731,6 +740,7 @@ fn run(cli: Cli) -> Result<()> {
             if !(1..=1024).contains(&batch) {
                 bail!("--batch: expected 1 to 1024 frames, found {batch}");
             }
+            check_apart(&[&out], &[&scan])?;
             let capture = Capture::load(&scan)?;
             let dir = OutputDir::create(&out, force)?;
             let mut settings = lls::fit::FitSettings {
@@ -785,6 +795,8 @@ fn run(cli: Cli) -> Result<()> {
             if tiles.is_empty() {
                 bail!("merge: give the tiles' maps folders");
             }
+            let inputs: Vec<&Path> = tiles.iter().map(PathBuf::as_path).collect();
+            check_apart(&[&out], &inputs)?;
             let dir = OutputDir::create(&out, force)?;
             let loaded: Vec<(PathBuf, lls::maps::Maps)> = tiles
                 .iter()
@@ -816,6 +828,8 @@ fn run(cli: Cli) -> Result<()> {
             exposure,
             force,
         } => {
+            let env_file = env.as_deref().map(Path::new).filter(|p| p.exists());
+            check_apart(&[&out], &[Some(maps.as_path()), env_file].into_iter().flatten().collect::<Vec<_>>())?;
             check_output_file(&out, force)?;
             let view = lls::render::View::parse(&view, width)?;
             let scene = lls::render::Scene::from_flags(&point_light, &dir_light, env.as_deref(), env_scale)?;
@@ -844,6 +858,8 @@ fn run(cli: Cli) -> Result<()> {
             let [amin, amax] = limits[..] else {
                 bail!("--alpha-limits: expected two numbers α_min,α_max, found {alpha_limits:?}");
             };
+            let outputs: Vec<&Path> = [&gltf, &maps_png, &openlime].into_iter().flatten().map(PathBuf::as_path).collect();
+            check_apart(&outputs, &[&maps])?;
             if let Some(g) = &gltf {
                 check_output_file(g, force)?;
             }
@@ -930,6 +946,7 @@ fn run(cli: Cli) -> Result<()> {
             pass,
             force,
         } => {
+            check_apart(&[&out], &[&scan, &maps])?;
             check_output_file(&out, force)?;
             let pixel = parse_pair(&pixel, "pixel", ',')?;
             let capture = Capture::load(&scan)?;
@@ -957,6 +974,7 @@ fn run(cli: Cli) -> Result<()> {
             alpha_max,
             force,
         } => {
+            check_apart(&[&out], &[&scan])?;
             check_output_file(&out, force)?;
             let pixel = pixel.map(|p| parse_pair(&p, "pixel", ',')).transpose()?;
             let capture = Capture::load(&scan)?;
@@ -1014,6 +1032,8 @@ fn calibrate(what: CalibrateCommand) -> Result<()> {
                     }
                 })
                 .collect();
+            let inputs: Vec<&Path> = photos.iter().map(PathBuf::as_path).collect();
+            check_apart(&overlays.iter().map(PathBuf::as_path).collect::<Vec<_>>(), &inputs)?;
             for o in &overlays {
                 check_output_file(o, force)?;
             }
@@ -1105,6 +1125,8 @@ fn calibrate(what: CalibrateCommand) -> Result<()> {
             force,
         } => {
             let plot = plot.unwrap_or_else(|| out.with_extension("png"));
+            let inputs: Vec<&Path> = photos.iter().map(PathBuf::as_path).collect();
+            check_apart(&[&out, &plot], &inputs)?;
             check_output_file(&out, force)?;
             check_output_file(&plot, force)?;
             let (times_s, _) = lls::calibrate::response::bracket_times(&photos, times.as_deref())?;

@@ -87,7 +87,15 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
             return Ok(false);
         }
     }
-    if dir.exists() {
+    // Only a benchmark capture of an older spec is replaced (never a folder lls did not make).
+    if std::fs::symlink_metadata(dir).is_ok() {
+        if !marker.is_file() && !crate::atomic::written_by_lls(dir) {
+            return Err(LlsError::NotOurs {
+                path: dir.to_path_buf(),
+                marker: crate::atomic::MARKER,
+                holds: format!("no {SPEC_FILE} of a benchmark capture"),
+            });
+        }
         std::fs::remove_dir_all(dir).map_err(|e| LlsError::io(dir, e))?;
     }
     std::fs::create_dir_all(dir).map_err(|e| LlsError::io(dir, e))?;
