@@ -199,7 +199,7 @@ fn signals_leave_nothing_behind() {
     }
     let d = tempfile::tempdir().unwrap();
     let scan = d.path().join("scan");
-    let sim = ["simulate", "--out", "scan", "--size", "320x240", "--step", "0.5"];
+    let sim = ["simulate", "--out", "scan", "--size", "64x48"];
     let (code, text) = lls(d.path(), &sim);
     assert_eq!(code, 0, "{text}");
     for signal in ["INT", "TERM", "HUP"] {

@@ -162,8 +162,9 @@ fn write_deepzoom(dir: &Path, name: &str, plane: Plane) -> Result<()> {
     Ok(())
 }
 
-/// Writes the OpenLIME package into the new folder `dir` (atomically; see the module docs).
-pub fn write_openlime(maps: &Maps, dir: &Path, settings: &OpenLimeSettings, force: bool) -> Result<()> {
+/// Writes the OpenLIME package into the output folder `out` (which the caller commits, so that
+/// it lands together with a command's other outputs; see the module docs).
+pub fn write_openlime(maps: &Maps, out: &OutputDir, settings: &OpenLimeSettings) -> Result<()> {
     let [amin, amax] = settings.alpha_limits;
     if !(amin > 0.0 && amax > amin && amax <= 1.0) {
         return Err(LlsError::setting(
@@ -171,7 +172,7 @@ pub fn write_openlime(maps: &Maps, dir: &Path, settings: &OpenLimeSettings, forc
             format!("expected 0 < α_min < α_max ≤ 1, found {amin}, {amax}"),
         ));
     }
-    let out = OutputDir::create(dir, force)?;
+    let dir = out.final_path();
     let (w, h) = (maps.width(), maps.height());
     let m = &maps.material;
     let srgb = |v: &[[f32; 3]]| v.iter().flat_map(|p| p.map(srgb_encode)).collect::<Vec<f32>>();
@@ -243,9 +244,7 @@ pub fn write_openlime(maps: &Maps, dir: &Path, settings: &OpenLimeSettings, forc
          const layer = new OpenLIME.Layer({layer});\nlime.canvas.addLayer('brdf', layer);\nnew OpenLIME.UIBasic(lime);\n</script>\n</body>\n</html>\n",
         layer = serde_json::to_string(&layer).unwrap_or_default()
     );
-    crate::atomic::write_file(&out.path().join("index.html"), html.as_bytes())?;
-    out.commit()?;
-    Ok(())
+    crate::atomic::write_file(&out.path().join("index.html"), html.as_bytes())
 }
 
 #[cfg(test)]

@@ -17,7 +17,6 @@ use super::png::{encode_u16, to_u16};
 use crate::atomic::OutputDir;
 use crate::maps::Maps;
 use crate::{LlsError, Result};
-use std::path::Path;
 
 /// The index file's name.
 pub const INDEX: &str = "maps-png.json";
@@ -45,10 +44,10 @@ fn max_of(v: impl Iterator<Item = f32>) -> f32 {
     v.filter(|x| x.is_finite()).fold(0.0, f32::max)
 }
 
-/// Writes the 16-bit PNGs and `maps-png.json` into the new folder `dir` (atomically; an existing
-/// folder only with `force`).
-pub fn write_maps_png(maps: &Maps, dir: &Path, force: bool) -> Result<()> {
-    let out = OutputDir::create(dir, force)?;
+/// Writes the 16-bit PNGs and `maps-png.json` into the output folder `out` (which the caller
+/// commits, so that it lands together with a command's other outputs).
+pub fn write_maps_png(maps: &Maps, out: &OutputDir) -> Result<()> {
+    let dir = out.final_path();
     let (w, h) = (maps.width(), maps.height());
     let mut files = Vec::new();
     let mut put =
@@ -141,6 +140,5 @@ pub fn write_maps_png(maps: &Maps, dir: &Path, force: bool) -> Result<()> {
     };
     let json = serde_json::to_string_pretty(&index).map_err(|e| LlsError::setting("maps-png", e.to_string()))?;
     crate::atomic::write_file(&out.path().join(INDEX), json.as_bytes())?;
-    out.commit()?;
     Ok(())
 }

@@ -1,0 +1,198 @@
+//! `lls fit` (a capture into maps, §6–§8) and `lls merge` (tiles back into one maps folder).
+
+use super::values::{count_in, pair};
+use super::{progress, Output};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{MultiProgress, ProgressBar};
+use lls::atomic::{check_apart, OutputDir};
+use lls::capture::Capture;
+use std::path::{Path, PathBuf};
+
+/// Fit a capture folder and write the maps.
+#[derive(Args)]
+#[command(
+    allow_negative_numbers = true,
+    after_help = "Examples:\n  lls fit scan/ --out maps/\n  lls fit ms/ --out ms-flat/ --refit 0          # without the §7.3 refit\n  lls fit scan/ --out tiles/top --tile 0,0,3072,1024"
+)]
+pub struct FitArgs {
+    /// Capture folder (with capture.toml).
+    scan: PathBuf,
+    /// Maps folder to write (EXR maps, PNG previews, maps.toml, fit.toml).
+    #[arg(long, short = 'o')]
+    out: PathBuf,
+    /// Fit only this pass (index in the manifest); default: all passes.
+    #[arg(long)]
+    pass: Option<usize>,
+    /// Refit iterations with the recovered normals (§7.3); 0 disables.
+    #[arg(long, default_value_t = 1)]
+    refit: usize,
+    /// Anchor grid of reflectance tables, CxR.
+    #[arg(long, default_value = "3x3")]
+    grid: String,
+    /// Fit only the pixels of this rectangle, X0,Y0,W,H (put tiles together with `lls merge`).
+    #[arg(long)]
+    tile: Option<String>,
+    /// Frames accumulated together (memory: a decoded frame each, and two per core that decoding runs ahead into).
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
+    /// No progress bar.
+    #[arg(long, short = 'q')]
+    quiet: bool,
+    /// Replace a maps folder that lls wrote before.
+    #[arg(long, short = 'f')]
+    force: bool,
+}
+
+/// A validated `lls fit`.
+pub struct Fit {
+    scan: PathBuf,
+    settings: lls::fit::FitSettings,
+    quiet: bool,
+    out: Output,
+}
+
+impl FitArgs {
+    /// The flags checked and turned into settings.
+    pub fn settings(self) -> Result<Fit> {
+        let (gw, gh) = pair("grid", &self.grid, 'x', 64)?;
+        if gw == 0 || gh == 0 {
+            bail!("--grid: expected 1x1 to 64x64 anchors, found {}", self.grid);
+        }
+        let tile = match &self.tile {
+            Some(t) => Some(
+                lls::capture::PixelRect::parse(t)
+                    .with_context(|| format!("--tile: expected X0,Y0,W,H with W, H > 0, found {t:?}"))?,
+            ),
+            None => None,
+        };
+        count_in("batch", self.batch, 1, 1024, "frames")?;
+        count_in("refit", self.refit, 0, 100, "iterations")?;
+        check_apart(&[&self.out], &[&self.scan])?;
+        let mut settings = lls::fit::FitSettings {
+            pass: self.pass,
+            refit_iterations: self.refit,
+            tile,
+            batch: self.batch,
+            ..Default::default()
+        };
+        settings.tables.grid = (gw, gh);
+        Ok(Fit {
+            scan: self.scan,
+            settings,
+            quiet: self.quiet,
+            out: Output::new(self.out, self.force),
+        })
+    }
+}
+
+/// Loads the capture, fits it and writes the maps folder, then says what it wrote.
+pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
+    let capture = Capture::load(&f.scan)?;
+    let dir = OutputDir::create(&f.out.path, f.out.force)?;
+    let pb = match f.quiet {
+        true => ProgressBar::hidden(),
+        false => progress::bar(mp, 0, "fit"),
+    };
+    let fit = lls::fit::fit_capture(&capture, &f.settings, &|d, n| {
+        pb.set_length(n);
+        pb.set_position(d);
+    })?;
+    pb.finish_and_clear();
+    let report = write_fit(dir.path(), fit)?;
+    let path = dir.commit()?;
+    print_summary(&report);
+    println!("Wrote {}.", path.display());
+    Ok(())
+}
+
+/// Writes the maps, the mesh and `fit.toml` (with the time and memory the whole fit took,
+/// writing included) into `dir`.
+fn write_fit(dir: &Path, mut fit: lls::fit::FitOutput) -> Result<lls::fit::FitReport> {
+    let t_write = std::time::Instant::now();
+    lls::retain::give_back();
+    lls::maps::io::write_maps(dir, &fit.maps)?;
+    if fit.maps.displacement_mm.is_some() {
+        lls::maps::mesh::write_ply(&dir.join("surface.ply"), &fit.maps)?;
+    }
+    fit.report.peak_rss_mb = lls::fit::run::peak_rss_mb();
+    if let Some(u) = lls::fit::trace::ProcessUsage::now() {
+        fit.report.cpu_seconds_user = Some(u.cpu_seconds_user);
+        fit.report.cpu_seconds_system = Some(u.cpu_seconds_system);
+        fit.report.minor_page_faults = Some(u.minor_page_faults);
+    }
+    fit.report.seconds_write = t_write.elapsed().as_secs_f64();
+    lls::fit::trace::trace_time("maps written", &t_write);
+    lls::demo::write_fit_report(dir, &fit.report)?;
+    Ok(fit.report)
+}
+
+/// The fit's one-line summary and its mask counts.
+fn print_summary(r: &lls::fit::FitReport) {
+    println!(
+        "Fitted pass(es) {} ({:?} frames): {} of {} pixels valid; calibration scale {:.4}, {:.4}, {:.4} from {} strip pixels; normals: {}.",
+        r.passes.join(", "), r.frames, r.valid_pixels, r.total_pixels, r.scale[0], r.scale[1], r.scale[2], r.strip_pixels, r.normals
+    );
+    for (name, n) in &r.mask_counts {
+        if *n > 0 {
+            println!("  {n} pixels: {name}");
+        }
+    }
+}
+
+/// Put maps fitted in tiles (`lls fit --tile`) back together into one maps folder.
+#[derive(Args)]
+#[command(after_help = "Example:\n  lls merge tiles/top tiles/bottom --out maps/")]
+pub struct MergeArgs {
+    /// The tiles' maps folders; together they must cover the image exactly once.
+    #[arg(required = true)]
+    tiles: Vec<PathBuf>,
+    /// Maps folder to write.
+    #[arg(long, short = 'o')]
+    out: PathBuf,
+    /// Replace a maps folder that lls wrote before.
+    #[arg(long, short = 'f')]
+    force: bool,
+}
+
+/// A validated `lls merge`.
+pub struct Merge {
+    tiles: Vec<PathBuf>,
+    out: Output,
+}
+
+impl MergeArgs {
+    /// The flags checked.
+    pub fn settings(self) -> Result<Merge> {
+        let inputs: Vec<&Path> = self.tiles.iter().map(PathBuf::as_path).collect();
+        check_apart(&[&self.out], &inputs)?;
+        Ok(Merge {
+            tiles: self.tiles,
+            out: Output::new(self.out, self.force),
+        })
+    }
+}
+
+/// Reads the tiles, merges them and writes the maps folder.
+pub fn run_merge(m: Merge) -> Result<()> {
+    let dir = OutputDir::create(&m.out.path, m.out.force)?;
+    let loaded: Vec<(PathBuf, lls::maps::Maps)> = m
+        .tiles
+        .iter()
+        .map(|t| lls::maps::io::read_maps(t).map(|maps| (t.clone(), maps)))
+        .collect::<std::result::Result<_, _>>()?;
+    let merged = lls::maps::merge::merge_tiles(&loaded)?;
+    lls::maps::io::write_maps(dir.path(), &merged)?;
+    if merged.displacement_mm.is_some() {
+        lls::maps::mesh::write_ply(&dir.path().join("surface.ply"), &merged)?;
+    }
+    let path = dir.commit()?;
+    println!(
+        "Merged {} tiles into {}×{} maps: {}.",
+        loaded.len(),
+        merged.width(),
+        merged.height(),
+        path.display()
+    );
+    Ok(())
+}

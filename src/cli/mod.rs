@@ -1,0 +1,114 @@
+//! The `lls` command line, a thin layer over the library (ripgrep's model): clap turns the
+//! arguments into one `…Args` value per command, its `settings()` checks every flag (naming it
+//! and what was expected) and turns it into one validated settings value, and a small `run`
+//! hands that to the library. One file per command family; nothing here computes a result.
+
+mod bench;
+mod calibrate;
+mod demo;
+mod export;
+mod fit;
+mod inspect;
+mod progress;
+mod render;
+mod simulate;
+mod values;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use indicatif::MultiProgress;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "lls",
+    version,
+    about = "Linear Light Source Reflectometry (Gardner et al. 2003)",
+    after_help = "Start with `lls demo`; a capture goes `lls simulate` (or a rig) → `lls calibrate all` → `lls fit` → `lls render` / `lls export` / `lls view`.\nEach command's --help has examples."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate the built-in targets, fit them, write maps, renders and a report.
+    Demo(demo::DemoArgs),
+    /// Render a capture folder with the virtual apparatus.
+    Simulate(simulate::SimulateArgs),
+    /// Calibrate from photographs: the camera (checkerboard), the response curve (bracket), the
+    /// light's motion (laser), or all of them.
+    Calibrate {
+        #[command(subcommand)]
+        what: calibrate::CalibrateCommand,
+    },
+    /// Render calibration photographs with the virtual apparatus: checkerboard views (the first
+    /// flat on the light box, the others propped up) and an exposure bracket, with their truth.
+    SimulateCalibration(simulate::SimulateCalibrationArgs),
+    /// Fit a capture folder and write the maps.
+    Fit(fit::FitArgs),
+    /// Put maps fitted in tiles (`lls fit --tile`) back together into one maps folder.
+    Merge(fit::MergeArgs),
+    /// Render maps under point, directional and environment light (linear HDR; .exr, or .png in sRGB).
+    Render(render::RenderArgs),
+    /// Export maps for other tools: glTF binary, 16-bit PNGs, an OpenLIME BRDF package.
+    Export(export::ExportArgs),
+    /// Benchmarks (not tests): `lls bench [fit]` (fit vs decoding, memory) and `lls bench relight`.
+    Bench(bench::BenchArgs),
+    /// Serve an interactive WebGL2 viewer of a maps folder on 127.0.0.1 (Ctrl-C stops it).
+    View(inspect::ViewArgs),
+    /// Plot one pixel's reflectance trace with the fitted lobes (SVG).
+    Trace(inspect::TraceArgs),
+    /// Draw the reflectance table with μ and σ (PNG).
+    Table(inspect::TableArgs),
+}
+
+/// An output path and whether `--force` may replace what lls wrote there before.
+struct Output {
+    path: PathBuf,
+    force: bool,
+}
+
+impl Output {
+    fn new(path: PathBuf, force: bool) -> Self {
+        Self { path, force }
+    }
+}
+
+/// Parses the arguments and runs the command; returns the process's exit code: 0 on success
+/// (and for `--help`, `--version`), 1 for any error, flags included.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 1 } else { 0 };
+        }
+    };
+    match run(cli.command) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            1
+        }
+    }
+}
+
+fn run(command: Command) -> Result<()> {
+    let mp = MultiProgress::new();
+    match command {
+        Command::Demo(a) => demo::run(a, &mp),
+        Command::Simulate(a) => simulate::run(a.settings()?, &mp),
+        Command::Calibrate { what } => calibrate::run(what),
+        Command::SimulateCalibration(a) => simulate::run_calibration(a.settings()?),
+        Command::Fit(a) => fit::run(a.settings()?, &mp),
+        Command::Merge(a) => fit::run_merge(a.settings()?),
+        Command::Render(a) => render::run(a.settings()?),
+        Command::Export(a) => export::run(a.settings()?),
+        Command::Bench(a) => bench::run(a.settings()?, &mp),
+        Command::View(a) => inspect::run_view(a),
+        Command::Trace(a) => inspect::run_trace(a.settings()?),
+        Command::Table(a) => inspect::run_table(a.settings()?),
+    }
+}

@@ -1,0 +1,265 @@
+//! `lls simulate` and `lls simulate-calibration`: captures and calibration photographs from the
+//! virtual apparatus.
+
+use super::values::{count_in, in_range, positive, size, FormatArg, ResponseArg, TargetArg};
+use super::{progress, Output};
+use anyhow::{bail, Result};
+use clap::Args;
+use indicatif::MultiProgress;
+use lls::atomic::{check_apart, OutputDir};
+use lls::simulate::{photographs, SimSettings};
+use std::path::PathBuf;
+
+/// Render a capture folder with the virtual apparatus.
+#[derive(Args)]
+#[command(
+    allow_negative_numbers = true,
+    after_help = "Examples:\n  lls simulate --out scan/                       # the test card; truth in scan-truth/\n  lls simulate --target manuscript --out ms/ --beta 15 --beta -15\n  lls simulate --out noisy/ --noise 0.01 --format png8 --response srgb"
+)]
+pub struct SimulateArgs {
+    /// Built-in target.
+    #[arg(long, value_enum, default_value = "test-card")]
+    target: TargetArg,
+    /// Render the laser line into the frames (default: on for the manuscript).
+    #[arg(long)]
+    laser: Option<bool>,
+    /// Also photograph the backlit object and the empty light box (default: on for the manuscript).
+    #[arg(long)]
+    backlight: Option<bool>,
+    /// Write the capture as a rig leaves it: 8-bit frames through a filmic response, a board
+    /// photograph and a bracket, no camera numbers or light positions (laser on); then
+    /// `lls calibrate all`.
+    #[arg(long)]
+    photographs_only: bool,
+    /// Capture folder to write.
+    #[arg(long, short = 'o')]
+    out: PathBuf,
+    /// Ground-truth folder (default: `<out>-truth`), never read by the fitter.
+    #[arg(long)]
+    truth: Option<PathBuf>,
+    /// Image size, WxH.
+    #[arg(long, default_value = "160x120")]
+    size: String,
+    /// Horizontal field of view, degrees.
+    #[arg(long, default_value_t = 10.0)]
+    fov: f64,
+    /// Camera angle from the surface normal, degrees.
+    #[arg(long, default_value_t = 55.0)]
+    tilt: f64,
+    /// Gantry step between frames, mm.
+    #[arg(long, default_value_t = 1.0)]
+    step: f64,
+    /// Frames per pass (default: just enough for every pixel's window; fewer leaves some
+    /// pixels masked as "window outside pass").
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Light mounting angle β in degrees; repeat for several passes.
+    #[arg(long)]
+    beta: Vec<f64>,
+    /// Photon-like noise, as a fraction of the signal (0.01 = 1 %).
+    #[arg(long, default_value_t = 0.0)]
+    noise: f64,
+    /// Read noise, as a fraction of full scale.
+    #[arg(long, default_value_t = 0.0)]
+    read_noise: f64,
+    /// Frame format.
+    #[arg(long, value_enum, default_value = "png16")]
+    format: FormatArg,
+    /// Encoding of integer frames.
+    #[arg(long, value_enum, default_value = "linear")]
+    response: ResponseArg,
+    /// Linear value of a white diffuse surface at t_d.
+    #[arg(long, default_value_t = 0.7)]
+    exposure: f64,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Replace capture and truth folders that lls wrote before.
+    #[arg(long, short = 'f')]
+    force: bool,
+}
+
+/// A validated `lls simulate`.
+pub struct Simulate {
+    target: TargetArg,
+    settings: SimSettings,
+    photographs_only: bool,
+    out: Output,
+    truth: Output,
+}
+
+impl SimulateArgs {
+    /// The flags checked and turned into settings.
+    pub fn settings(self) -> Result<Simulate> {
+        let (width, height) = size("size", &self.size, 65_536)?;
+        in_range("fov", self.fov, 0.1, 120.0, "°")?;
+        in_range("tilt", self.tilt, 0.0, 85.0, "°")?;
+        positive("step", self.step, 1000.0, " mm")?;
+        if let Some(n) = self.frames {
+            count_in("frames", n, 1, 100_000, "frames per pass")?;
+        }
+        for &b in &self.beta {
+            in_range("beta", b, -60.0, 60.0, "°")?;
+        }
+        in_range("noise", self.noise, 0.0, 1.0, "")?;
+        in_range("read-noise", self.read_noise, 0.0, 1.0, "")?;
+        positive("exposure", self.exposure, 1e6, "")?;
+        let relief = self.target == TargetArg::Manuscript;
+        let settings = SimSettings {
+            width,
+            height,
+            fov_deg: self.fov,
+            tilt_deg: self.tilt,
+            step_mm: self.step,
+            frames: self.frames,
+            betas_deg: if self.beta.is_empty() { vec![0.0] } else { self.beta },
+            noise_rel: self.noise,
+            read_noise: self.read_noise,
+            format: self.format.into(),
+            response: self.response.into(),
+            exposure: self.exposure,
+            seed: self.seed,
+            laser: self.laser.unwrap_or(relief || self.photographs_only),
+            backlight: self.backlight.unwrap_or(relief),
+            ..Default::default()
+        };
+        let settings = match self.photographs_only {
+            true => photographs::frame_settings(&settings, &photographs::PhotographSettings::default()),
+            false => settings,
+        };
+        settings.validate()?;
+        let truth = self.truth.unwrap_or_else(|| {
+            let mut s = self.out.as_os_str().to_owned();
+            s.push("-truth");
+            PathBuf::from(s)
+        });
+        check_apart(&[&self.out, &truth], &[])?;
+        Ok(Simulate {
+            target: self.target,
+            settings,
+            photographs_only: self.photographs_only,
+            out: Output::new(self.out, self.force),
+            truth: Output::new(truth, self.force),
+        })
+    }
+}
+
+/// Renders the capture and its truth, each folder landing whole or not at all.
+pub fn run(s: Simulate, mp: &MultiProgress) -> Result<()> {
+    let target: Box<dyn lls::simulate::Target> = match s.target {
+        TargetArg::TestCard => Box::new(lls::simulate::TestCard::default()),
+        TargetArg::Manuscript => Box::new(lls::simulate::Manuscript::default()),
+    };
+    let scan_dir = OutputDir::create(&s.out.path, s.out.force)?;
+    let truth_dir = OutputDir::create(&s.truth.path, s.truth.force)?;
+    let pb = progress::bar(mp, 0, "simulate");
+    let sim = lls::simulate::simulate(target.as_ref(), &s.settings, scan_dir.path(), &|d| {
+        pb.set_length(pb.length().unwrap_or(0).max(d));
+        pb.set_position(d);
+    })?;
+    pb.finish_and_clear();
+    if s.photographs_only {
+        let photos = photographs::PhotographSettings::default();
+        photographs::write_photographs_only(scan_dir.path(), &s.settings, &photos)?;
+    }
+    lls::simulate::truth::write_truth(truth_dir.path(), &sim)?;
+    let scan = scan_dir.commit()?;
+    let truth = truth_dir.commit()?;
+    println!("Wrote capture {} and ground truth {}.", scan.display(), truth.display());
+    Ok(())
+}
+
+/// Render calibration photographs with the virtual apparatus: checkerboard views (the first
+/// flat on the light box, the others propped up) and an exposure bracket, with their truth.
+#[derive(Args)]
+#[command(
+    allow_negative_numbers = true,
+    after_help = "Example:\n  lls simulate-calibration --out cal/ --k1 -0.1\n  lls calibrate camera cal/checkerboard.png cal/checkerboard-tilted-1.png"
+)]
+pub struct SimulateCalibrationArgs {
+    /// Output folder.
+    #[arg(long, short = 'o')]
+    out: PathBuf,
+    /// Image size of the checkerboard photographs, WxH.
+    #[arg(long, default_value = "640x480")]
+    size: String,
+    /// Horizontal field of view, degrees (the 9×7 board of 20 mm squares needs ≥ 19° at 600 mm).
+    #[arg(long, default_value_t = 25.0)]
+    fov: f64,
+    /// Camera distance from the board centre, mm.
+    #[arg(long, default_value_t = 600.0)]
+    distance: f64,
+    /// Camera angle from the board's normal, degrees.
+    #[arg(long, default_value_t = 55.0)]
+    tilt: f64,
+    /// Board photographs: the flat one, then propped-up ones (1 to 4).
+    #[arg(long, default_value_t = 2)]
+    views: usize,
+    /// Defocus blur (Gaussian σ, pixels).
+    #[arg(long, default_value_t = 0.8)]
+    blur: f64,
+    /// Photon-like noise, as a fraction of the signal.
+    #[arg(long, default_value_t = 0.01)]
+    noise: f64,
+    /// Radial distortion of the simulated lens.
+    #[arg(long, default_value_t = 0.0)]
+    k1: f64,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Replace a folder that lls wrote before.
+    #[arg(long, short = 'f')]
+    force: bool,
+}
+
+/// A validated `lls simulate-calibration`.
+pub struct SimulateCalibration {
+    settings: lls::simulate::checkerboard::CheckerboardSettings,
+    views: usize,
+    out: Output,
+}
+
+impl SimulateCalibrationArgs {
+    /// The flags checked and turned into settings.
+    pub fn settings(self) -> Result<SimulateCalibration> {
+        let (width, height) = size("size", &self.size, 65_536)?;
+        if !(1..=4).contains(&self.views) {
+            bail!("--views: expected 1 to 4 board photographs, found {}", self.views);
+        }
+        in_range("blur", self.blur, 0.0, 20.0, " px")?;
+        in_range("noise", self.noise, 0.0, 1.0, "")?;
+        in_range("k1", self.k1, -1.0, 1.0, "")?;
+        let rig = SimSettings {
+            width,
+            height,
+            fov_deg: self.fov,
+            distance_mm: self.distance,
+            tilt_deg: self.tilt,
+            ..Default::default()
+        };
+        rig.validate()?;
+        let settings = lls::simulate::checkerboard::CheckerboardSettings {
+            camera: rig
+                .camera()
+                .with_distortion(lls::capture::RadialDistortion { k1: self.k1, k2: 0.0 }),
+            blur_px: self.blur,
+            noise_rel: self.noise,
+            seed: self.seed,
+            ..Default::default()
+        };
+        Ok(SimulateCalibration {
+            settings,
+            views: self.views,
+            out: Output::new(self.out, self.force),
+        })
+    }
+}
+
+/// Writes the board photographs, the bracket and their truth.
+pub fn run_calibration(s: SimulateCalibration) -> Result<()> {
+    let dir = OutputDir::create(&s.out.path, s.out.force)?;
+    let written = lls::simulate::calibration::write_calibration_set(dir.path(), &s.settings, s.views)?;
+    let path = dir.commit()?;
+    println!("Wrote {} ({written}).", path.display());
+    Ok(())
+}
