@@ -148,7 +148,7 @@ pub fn detect_board(img: &image::GrayImage, spec: &BoardSpec, file: &Path) -> Re
         return Err(board_error(
             file,
             format!(
-                "wrong board size: found a grid of {nu}×{nv} inner corners, but --squares says {cols}×{rows} (count inner corners: squares − 1 along each side)"
+                "wrong board size: found a grid of {nu}×{nv} inner corners, but --inner-corners says {cols}×{rows} (count inner corners: squares − 1 along each side)"
             ),
         ));
     } else {
