@@ -2,8 +2,7 @@
 //! and the reflectance table at a pixel (Fig. 6), as plain data for [`crate::plot`].
 
 use crate::capture::frames::read_linear;
-use crate::capture::Capture;
-use crate::fit::run::check_frames_exist;
+use crate::capture::{check_frames, Capture};
 use crate::maps::Maps;
 use crate::plot::{TableData, TraceData};
 use crate::registration::register;
@@ -35,6 +34,38 @@ fn check_pixel(capture: &Capture, pixel: (usize, usize)) -> Result<()> {
     Ok(())
 }
 
+/// The maps' own pixel for image pixel `pixel` of the capture: the same where the maps cover the
+/// whole image, shifted into the tile where they are a tile's (issue 19: a tile's maps were
+/// indexed as the whole image's). An error where the maps are not of this capture's size or the
+/// pixel lies outside their tile.
+pub fn maps_pixel(capture: &Capture, maps: &Maps, pixel: (usize, usize)) -> Result<(usize, usize)> {
+    let (w, h) = (capture.camera.width(), capture.camera.height());
+    let (full_w, full_h, rect) = match &maps.tile {
+        Some(t) => (t.full_width as usize, t.full_height as usize, t.rect),
+        None => (
+            maps.width(),
+            maps.height(),
+            crate::capture::PixelRect::full(maps.width(), maps.height()),
+        ),
+    };
+    if (full_w, full_h) != (w, h) || (rect.width as usize, rect.height as usize) != (maps.width(), maps.height()) {
+        return Err(LlsError::setting(
+            "maps",
+            format!("the maps are of a {full_w}×{full_h} image, the capture's camera is {w}×{h}"),
+        ));
+    }
+    if !rect.contains(pixel.0, pixel.1) {
+        return Err(LlsError::setting(
+            "pixel",
+            format!(
+                "({}, {}) lies outside the tile {},{},{},{} these maps hold (trace a pixel inside it, or merge the tiles first)",
+                pixel.0, pixel.1, rect.x0, rect.y0, rect.width, rect.height
+            ),
+        ));
+    }
+    Ok((pixel.0 - rect.x0 as usize, pixel.1 - rect.y0 as usize))
+}
+
 /// The trace of `pixel` in pass `pass` with the model of the fitted `maps` (calibration `scale`
 /// per channel, from the fit's report). Decodes only the frames of the pixel's window.
 pub fn trace_data(
@@ -49,9 +80,10 @@ pub fn trace_data(
         .passes
         .get(pass)
         .ok_or_else(|| LlsError::setting("pass", format!("no pass {pass}")))?;
-    check_frames_exist(p)?;
+    check_frames(capture, &[pass])?;
+    let (li, lj) = maps_pixel(capture, maps, pixel)?;
     let (u, v) = (pixel.0 as f64 + 0.5, pixel.1 as f64 + 0.5);
-    let surface = maps.surface_point(pixel.0, pixel.1).unwrap_or(Vec3::new(0.0, 0.0, 0.0));
+    let surface = maps.surface_point(li, lj).unwrap_or(Vec3::new(0.0, 0.0, 0.0));
     let g = crate::registration::register_point(&capture.camera, &capture.rig, p, surface, Vec3::y())
         .ok_or_else(|| LlsError::setting("pixel", "this pixel does not see the surface".to_string()))?;
     let settings = TableSettings::default();
@@ -65,7 +97,7 @@ pub fn trace_data(
         .into_par_iter()
         .map(|f| read_linear(&p.frames[f], &capture.response).map(|fr| fr.pixel(pixel.0, pixel.1)))
         .collect::<Result<_>>()?;
-    let k = pixel.1 * maps.width() + pixel.0;
+    let k = lj * maps.width() + li;
     let m = &maps.material;
     let corners = tables.corners(u, v, g.p_mm.y);
     let ai = alpha_index(&settings.alphas, m.alpha[k] as f64);

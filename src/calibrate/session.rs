@@ -116,6 +116,7 @@ fn read_photographs(file: &Path) -> Result<RawPhotographs> {
             "no photographs listed",
         ));
     }
+    p.check_paths(file)?;
     Ok(p)
 }
 

@@ -4,69 +4,18 @@
 //! Raw serde structs mirror the TOML; [`Capture::load`] turns them into validated, typed values
 //! and reports the first problem as [`LlsError::Manifest`] naming the file and the field.
 
+use super::limits::*;
+pub use super::rect::PixelRect;
+pub use super::schema::*;
 use super::{Camera, Intrinsics, LightRig, Pass, RadialDistortion, Response};
 use crate::{LlsError, Result, Vec3};
 use nalgebra::Matrix3;
-use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 
 /// File name of the manifest inside a capture folder.
 pub const MANIFEST_NAME: &str = "capture.toml";
 /// The manifest format version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
-
-/// A rectangle of pixels: x0, y0 (top-left, inclusive), width, height.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct PixelRect {
-    pub x0: u32,
-    pub y0: u32,
-    pub width: u32,
-    pub height: u32,
-}
-
-impl PixelRect {
-    /// The whole `width`×`height` image.
-    pub fn full(width: usize, height: usize) -> Self {
-        Self {
-            x0: 0,
-            y0: 0,
-            width: width as u32,
-            height: height as u32,
-        }
-    }
-    pub fn len(&self) -> usize {
-        self.width as usize * self.height as usize
-    }
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// Image pixel (i, j) of rectangle pixel `p` (row-major within the rectangle).
-    pub fn pixel(&self, p: usize) -> (usize, usize) {
-        let w = self.width as usize;
-        (self.x0 as usize + p % w, self.y0 as usize + p / w)
-    }
-    /// Whether `other` lies entirely inside this rectangle.
-    pub fn contains_rect(&self, other: &PixelRect) -> bool {
-        other.x0 >= self.x0
-            && other.y0 >= self.y0
-            && other.x0 + other.width <= self.x0 + self.width
-            && other.y0 + other.height <= self.y0 + self.height
-    }
-    /// Parses `X0,Y0,W,H`.
-    pub fn parse(s: &str) -> Option<Self> {
-        let v: Vec<u32> = s.split(',').map(|p| p.trim().parse().ok()).collect::<Option<_>>()?;
-        match v[..] {
-            [x0, y0, width, height] if width > 0 && height > 0 => Some(Self { x0, y0, width, height }),
-            _ => None,
-        }
-    }
-    pub fn contains(&self, i: usize, j: usize) -> bool {
-        i >= self.x0 as usize
-            && i < (self.x0 + self.width) as usize
-            && j >= self.y0 as usize
-            && j < (self.y0 + self.height) as usize
-    }
-}
 
 /// The diffuse calibration strip of §6.2: a region of known diffuse reflectance ρ_standard.
 #[derive(Clone, Debug, PartialEq)]
@@ -109,157 +58,6 @@ pub struct TranslucencyFrames {
     pub lightbox: PathBuf,
 }
 
-// ---------------------------------------------------------------- raw TOML schema
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawManifest {
-    pub format: String,
-    pub version: u32,
-    pub camera: RawCamera,
-    pub light: RawLight,
-    #[serde(rename = "pass")]
-    pub passes: Vec<RawPass>,
-    pub calibration: RawCalibration,
-    /// The laser line of §3/§7.1, when the frames show it.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub laser: Option<RawLaser>,
-    /// The backlit and empty light-box photographs of §8.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub translucency: Option<RawTranslucency>,
-    /// The calibration photographs `lls calibrate all` derives `[camera]` and the light
-    /// positions from (kept after calibration, as the record of where they came from).
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub photographs: Option<RawPhotographs>,
-}
-
-/// `[photographs]`: the checkerboard (first flat on the light box, then any tilted views) and an
-/// optional exposure bracket, paths relative to the manifest's folder.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawPhotographs {
-    pub checkerboard: Vec<String>,
-    /// Inner corners along the board's x (columns) and z (rows).
-    pub inner_corners: [usize; 2],
-    pub square_mm: f64,
-    /// Photographs of one static scene at several exposure times (times: `bracket_times`, else
-    /// `times.txt` beside the first, else EXIF).
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub bracket: Option<Vec<String>>,
-    /// Exposure times in the bracket's order, e.g. "1/64,1/32".
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub bracket_times: Option<String>,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawLaser {
-    /// Colour channel the laser shows in: "red", "green" or "blue".
-    pub channel: String,
-    /// Largest height of the object above the light box, mm (bounds the laser search; default 10).
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub max_relief_mm: Option<f64>,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawTranslucency {
-    /// The object lit from behind by the light box (tube and laser off).
-    pub backlit: String,
-    /// The light box alone, object removed, same exposure.
-    pub lightbox: String,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawCamera {
-    pub width: u32,
-    pub height: u32,
-    pub focal_px: f64,
-    pub principal_point_px: [f64; 2],
-    pub position_mm: [f64; 3],
-    /// Radial distortion coefficients on normalised coordinates (`lls calibrate camera`); 0 when
-    /// absent, so manifests written before they existed still parse.
-    #[serde(skip_serializing_if = "is_zero", default)]
-    pub k1: f64,
-    #[serde(skip_serializing_if = "is_zero", default)]
-    pub k2: f64,
-    /// Rows of the rotation matrix taking camera directions (x right, y down, z forward) to world.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub world_from_camera: Option<[[f64; 3]; 3]>,
-    /// Alternative to `world_from_camera`: the point the camera looks at (world up is up).
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub look_at_mm: Option<[f64; 3]>,
-    pub response: RawResponse,
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawResponse {
-    /// "linear", "srgb" or "table".
-    pub kind: String,
-    /// For "table": a text file of linear values, one per line (or comma separated), for encoded
-    /// values evenly spaced over [0, 1].
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub file: Option<String>,
-    /// Linear value treated as clipped; default 0.995 of the curve's top.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub clip_linear: Option<f64>,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawLight {
-    pub tube_diameter_mm: f64,
-    pub tube_length_mm: f64,
-    pub height_mm: f64,
-    pub laser_offset_mm: f64,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawPass {
-    pub name: String,
-    pub beta_deg: f64,
-    /// Explicit ordered list of frame files, relative to the capture folder …
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub frames: Option<Vec<String>>,
-    /// … or a pattern with `{index}` or `{index:04}` and a count.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub frame_pattern: Option<String>,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub frame_count: Option<usize>,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub first_index: Option<usize>,
-    /// Tube axis centre (x, z) per frame, mm …
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub light_positions_mm: Option<Vec<[f64; 2]>>,
-    /// … or the first frame's centre and the step between frames, mm.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub light_start_mm: Option<[f64; 2]>,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub light_step_mm: Option<[f64; 2]>,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawCalibration {
-    pub diffuse_strip: RawStrip,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawStrip {
-    /// [x0, y0, width, height] in pixels.
-    pub region_px: [u32; 4],
-    /// ρ_standard per channel (R, G, B), in (0, 1].
-    pub rho: [f64; 3],
-}
-
 // ---------------------------------------------------------------- validation
 
 impl Capture {
@@ -273,6 +71,16 @@ impl Capture {
                 path.to_path_buf(),
             )
         };
+        let len = super::frame_check::regular_file(&file).map_err(|p| LlsError::Image {
+            file: file.clone(),
+            problem: p,
+        })?;
+        if len > MAX_MANIFEST_BYTES {
+            return Err(LlsError::ManifestSyntax {
+                file,
+                message: format!("{len} bytes; a manifest is at most {MAX_MANIFEST_BYTES}"),
+            });
+        }
         let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
         let raw: RawManifest = toml::from_str(&text).map_err(|e| {
             let table = toml::from_str::<toml::Table>(&text).unwrap_or_default();
@@ -334,9 +142,41 @@ impl Capture {
         if raw.passes.is_empty() {
             return Err(err("pass", "at least one [[pass]] is required".into()));
         }
-        let mut passes = Vec::new();
+        if raw.passes.len() > MAX_PASSES {
+            return Err(err(
+                "pass",
+                format!("at most {MAX_PASSES} passes, found {}", raw.passes.len()),
+            ));
+        }
+        let mut passes: Vec<Pass> = Vec::new();
         for (k, p) in raw.passes.iter().enumerate() {
-            passes.push(validate_pass(p, k, root, file)?);
+            let pass = validate_pass(p, k, root, file)?;
+            if let Some(q) = passes.iter().position(|q| q.frames == pass.frames) {
+                return Err(err(
+                    &format!("pass[{k}]"),
+                    format!(
+                        "the same frames as pass[{q}] (`{}`): a pass listed twice?",
+                        passes[q].name
+                    ),
+                ));
+            }
+            if let Some(q) = passes.iter().position(|q| q.name == pass.name) {
+                return Err(err(
+                    &format!("pass[{k}].name"),
+                    format!("`{}` is also pass[{q}]'s name", pass.name),
+                ));
+            }
+            passes.push(pass);
+        }
+        let pixels = camera.intrinsics.width as u64 * camera.intrinsics.height as u64;
+        let frames: u64 = passes.iter().map(|p| p.frames.len() as u64).sum();
+        if pixels.saturating_mul(frames) > MAX_PIXEL_FRAMES {
+            return Err(err(
+                "pass",
+                format!(
+                    "{pixels} pixels × {frames} frames is more than the {MAX_PIXEL_FRAMES} pixel-frames a capture may hold"
+                ),
+            ));
         }
         let s = &raw.calibration.diffuse_strip;
         let region = PixelRect {
@@ -352,7 +192,7 @@ impl Capture {
                 "width and height must be > 0".into(),
             ));
         }
-        if region.x0 + region.width > w || region.y0 + region.height > h {
+        if !PixelRect::full(w as usize, h as usize).contains_rect(&region) {
             return Err(err(
                 "calibration.diffuse_strip.region_px",
                 format!(
@@ -393,10 +233,16 @@ impl Capture {
                 Some(LaserSpec { channel, max_relief_mm })
             }
         };
-        let translucency = raw.translucency.as_ref().map(|t| TranslucencyFrames {
-            backlit: root.join(&t.backlit),
-            lightbox: root.join(&t.lightbox),
-        });
+        let translucency = match raw.translucency.as_ref() {
+            None => None,
+            Some(t) => Some(TranslucencyFrames {
+                backlit: inside(root, file, "translucency.backlit", &t.backlit)?,
+                lightbox: inside(root, file, "translucency.lightbox", &t.lightbox)?,
+            }),
+        };
+        if let Some(ph) = &raw.photographs {
+            ph.check_paths(file)?;
+        }
         Ok(Capture {
             root: root.to_path_buf(),
             laser,
@@ -409,6 +255,71 @@ impl Capture {
             clip_linear,
         })
     }
+}
+
+/// `name`, a path relative to the capture folder `root` that stays inside it, joined to it
+/// (a capture folder is self-contained: no absolute paths, no `..` out of it).
+pub fn inside(root: &Path, file: &Path, field: &str, name: &str) -> Result<PathBuf> {
+    let err = |problem: String| LlsError::manifest(file, field, problem);
+    if name.is_empty() {
+        return Err(err("an empty file name".into()));
+    }
+    if name.len() > MAX_PATH_BYTES {
+        return Err(err(format!(
+            "a file name of {} bytes (at most {MAX_PATH_BYTES})",
+            name.len()
+        )));
+    }
+    if name.contains('\0') {
+        return Err(err(format!("{name:?} contains a NUL character")));
+    }
+    let mut depth = 0i64;
+    for c in Path::new(name).components() {
+        match c {
+            Component::Normal(n) if n.len() > 255 => {
+                return Err(err(format!("a file name component of {} bytes (at most 255)", n.len())))
+            }
+            Component::Normal(_) => depth += 1,
+            Component::CurDir => {}
+            Component::ParentDir => depth -= 1,
+            Component::RootDir | Component::Prefix(_) => {
+                return Err(err(format!(
+                    "{name:?} is an absolute path; paths are relative to the capture folder, which is self-contained"
+                )))
+            }
+        }
+        if depth < 0 {
+            return Err(err(format!(
+                "{name:?} climbs out of the capture folder; paths stay inside it"
+            )));
+        }
+    }
+    Ok(root.join(name))
+}
+
+impl RawPhotographs {
+    /// Checks that every photograph's path stays inside the capture folder (see [`inside`]).
+    pub fn check_paths(&self, file: &Path) -> Result<()> {
+        let root = Path::new("");
+        for (k, p) in self.checkerboard.iter().enumerate() {
+            inside(root, file, &format!("photographs.checkerboard[{k}]"), p)?;
+        }
+        for (k, p) in self.bracket.iter().flatten().enumerate() {
+            inside(root, file, &format!("photographs.bracket[{k}]"), p)?;
+        }
+        Ok(())
+    }
+}
+
+fn finite<const N: usize>(file: &Path, field: &str, v: [f64; N]) -> Result<()> {
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(LlsError::manifest(
+            file,
+            field,
+            format!("expected finite numbers, found {v:?}"),
+        ));
+    }
+    Ok(())
 }
 
 fn positive(file: &Path, field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
@@ -424,10 +335,21 @@ fn positive(file: &Path, field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
 
 fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
     let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
-    if c.width == 0 || c.height == 0 || c.width > 100_000 || c.height > 100_000 {
+    for (field, v) in [("camera.width", c.width), ("camera.height", c.height)] {
+        if v == 0 || v > MAX_CAMERA_SIDE_PX {
+            return Err(err(
+                field,
+                format!("expected 1 to {MAX_CAMERA_SIDE_PX} pixels, found {v}"),
+            ));
+        }
+    }
+    if c.width as u64 * c.height as u64 > MAX_CAMERA_PIXELS {
         return Err(err(
             "camera.width",
-            format!("image size {}×{} is out of range", c.width, c.height),
+            format!(
+                "image size {}×{} is more than {MAX_CAMERA_PIXELS} pixels",
+                c.width, c.height
+            ),
         ));
     }
     if !(c.focal_px.is_finite() && c.focal_px > 1.0) {
@@ -436,6 +358,19 @@ fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
             format!("expected a focal length in pixels > 1, found {}", c.focal_px),
         ));
     }
+    finite(file, "camera.principal_point_px", c.principal_point_px)?;
+    let (w, h) = (c.width as f64, c.height as f64);
+    let [cx, cy] = c.principal_point_px;
+    if !((-w..=2.0 * w).contains(&cx) && (-h..=2.0 * h).contains(&cy)) {
+        return Err(err(
+            "camera.principal_point_px",
+            format!(
+                "[{cx}, {cy}] lies more than an image's size outside the {}×{} image",
+                c.width, c.height
+            ),
+        ));
+    }
+    finite(file, "camera.position_mm", c.position_mm)?;
     let intr = Intrinsics {
         width: c.width,
         height: c.height,
@@ -460,6 +395,11 @@ fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
     }
     match (c.world_from_camera, c.look_at_mm) {
         (Some(m), None) => {
+            finite(
+                file,
+                "camera.world_from_camera",
+                [m[0], m[1], m[2]].concat().try_into().unwrap_or([f64::NAN; 9]),
+            )?;
             let r = Matrix3::from_row_slice(&[
                 m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
             ]);
@@ -477,6 +417,10 @@ fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
                 world_from_camera: r,
             })
         }
+        (None, Some(t)) if !t.iter().all(|v| v.is_finite()) || Vec3::from(t) == pos => Err(err(
+            "camera.look_at_mm",
+            format!("expected a finite point other than the camera's position, found {t:?}"),
+        )),
         (None, Some(t)) => Ok(Camera::look_at(intr, pos, Vec3::from(t), Vec3::y()).with_distortion(distortion)),
         _ => Err(err(
             "camera",
@@ -495,7 +439,17 @@ fn validate_response(r: &RawResponse, root: &Path, file: &Path) -> Result<(Respo
                 .file
                 .as_ref()
                 .ok_or_else(|| err("camera.response.file", "kind = \"table\" needs a curve file".into()))?;
-            let path = root.join(f);
+            let path = inside(root, file, "camera.response.file", f)?;
+            let len = super::frame_check::check_input_file(file, "camera.response.file", &path)?;
+            if len > MAX_RESPONSE_FILE_BYTES {
+                return Err(err(
+                    "camera.response.file",
+                    format!(
+                        "{}: {len} bytes; a curve file is at most {MAX_RESPONSE_FILE_BYTES}",
+                        path.display()
+                    ),
+                ));
+            }
             let text = std::fs::read_to_string(&path)
                 .map_err(|e| err("camera.response.file", format!("{}: {e}", path.display())))?;
             // `#` starts a comment that runs to the end of its line.
@@ -516,6 +470,17 @@ fn validate_response(r: &RawResponse, root: &Path, file: &Path) -> Result<(Respo
                     format!("{}: not a list of numbers ({e})", path.display()),
                 )
             })?;
+            if let Some(k) = vals.iter().position(|v| !v.is_finite()) {
+                return Err(err(
+                    "camera.response.file",
+                    format!(
+                        "{}: value {} is {}; expected finite linear values",
+                        path.display(),
+                        k + 1,
+                        vals[k]
+                    ),
+                ));
+            }
             if vals.len() < 2 || vals.windows(2).any(|w| w[1] < w[0]) {
                 return Err(err(
                     "camera.response.file",
@@ -533,10 +498,10 @@ fn validate_response(r: &RawResponse, root: &Path, file: &Path) -> Result<(Respo
     };
     let top = resp.to_linear(1.0);
     let clip = r.clip_linear.unwrap_or(0.995 * top);
-    if clip.is_nan() || clip <= 0.0 {
+    if !clip.is_finite() || clip <= 0.0 {
         return Err(err(
             "camera.response.clip_linear",
-            format!("expected > 0, found {clip}"),
+            format!("expected a finite value > 0, found {clip}"),
         ));
     }
     Ok((resp, clip))
@@ -552,12 +517,29 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
         ));
     }
     let names: Vec<String> = match (&p.frames, &p.frame_pattern) {
-        (Some(list), None) => list.clone(),
+        (Some(list), None) => {
+            if list.len() > MAX_FRAMES_PER_PASS {
+                return Err(err(
+                    "frames",
+                    format!("at most {MAX_FRAMES_PER_PASS} frames per pass, found {}", list.len()),
+                ));
+            }
+            list.clone()
+        }
         (None, Some(pat)) => {
             let n = p
                 .frame_count
                 .ok_or_else(|| err("frame_count", "required with frame_pattern".into()))?;
+            if !(MIN_FRAMES_PER_PASS..=MAX_FRAMES_PER_PASS).contains(&n) {
+                return Err(err(
+                    "frame_count",
+                    format!("expected {MIN_FRAMES_PER_PASS} to {MAX_FRAMES_PER_PASS} frames per pass, found {n}"),
+                ));
+            }
             let first = p.first_index.unwrap_or(0);
+            if first > usize::MAX / 2 {
+                return Err(err("first_index", format!("{first} is too large")));
+            }
             (first..first + n)
                 .map(|i| expand_pattern(pat, i))
                 .collect::<Option<Vec<_>>>()
@@ -570,12 +552,20 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
         }
         _ => return Err(err("frames", "give exactly one of `frames` and `frame_pattern`".into())),
     };
-    if names.len() < 3 {
+    if names.len() < MIN_FRAMES_PER_PASS {
         return Err(err(
             "frames",
-            format!("a pass needs at least 3 frames, found {}", names.len()),
+            format!(
+                "a pass needs at least {MIN_FRAMES_PER_PASS} frames, found {}",
+                names.len()
+            ),
         ));
     }
+    let field_of_frames = if p.frames.is_some() { "frames" } else { "frame_pattern" };
+    let frames = names
+        .iter()
+        .map(|s| inside(root, file, &field(field_of_frames), s))
+        .collect::<Result<Vec<_>>>()?;
     let n = names.len();
     let light_xz_mm = match (&p.light_positions_mm, p.light_start_mm, p.light_step_mm) {
         (Some(list), None, None) => {
@@ -588,6 +578,14 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
             list.clone()
         }
         (None, Some(s), Some(d)) => {
+            finite(file, &field("light_start_mm"), s)?;
+            finite(file, &field("light_step_mm"), d)?;
+            if s.iter().any(|v| v.abs() > 1e6) {
+                return Err(err(
+                    "light_start_mm",
+                    format!("expected a position within ±1000000 mm, found {s:?}"),
+                ));
+            }
             if d[0].abs() + d[1].abs() < 1e-9 || d[0].abs() + d[1].abs() > 100.0 {
                 return Err(err(
                     "light_step_mm",
@@ -614,7 +612,7 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
     Ok(Pass {
         name: p.name.clone(),
         beta_rad: p.beta_deg.to_radians(),
-        frames: names.iter().map(|s| root.join(s)).collect(),
+        frames,
         light_xz_mm,
     })
 }
@@ -631,31 +629,6 @@ pub fn expand_pattern(pat: &str, i: usize) -> Option<String> {
         format!("{i:0width$}")
     };
     Some(format!("{}{}{}", &pat[..start], num, &pat[end + 1..]))
-}
-
-/// Builds the raw manifest for a capture (used by the simulator to write `capture.toml`).
-pub fn raw_camera(camera: &Camera, response: &Response, response_file: Option<String>) -> RawCamera {
-    let m = camera.world_from_camera;
-    RawCamera {
-        width: camera.intrinsics.width,
-        height: camera.intrinsics.height,
-        focal_px: camera.intrinsics.focal_px,
-        principal_point_px: camera.intrinsics.principal_point_px,
-        position_mm: [camera.position_mm.x, camera.position_mm.y, camera.position_mm.z],
-        k1: camera.distortion.k1,
-        k2: camera.distortion.k2,
-        world_from_camera: Some([
-            [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-            [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-            [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
-        ]),
-        look_at_mm: None,
-        response: RawResponse {
-            kind: response.kind().to_string(),
-            file: response_file,
-            clip_linear: None,
-        },
-    }
 }
 
 #[cfg(test)]

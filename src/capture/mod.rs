@@ -5,16 +5,22 @@
 //! are decoded lazily by [`frames`] while fitting streams over them.
 
 pub mod camera;
+pub mod frame_check;
 pub mod frames;
 pub mod jpeg_rows;
 pub mod light;
+pub mod limits;
 pub mod manifest;
 pub mod raw;
+pub mod rect;
 pub mod response;
+pub mod schema;
 
 pub use camera::{Camera, Intrinsics, RadialDistortion};
+pub use frame_check::check_frames;
 pub use light::{LightRig, Pass, Sweep};
-pub use manifest::{Capture, DiffuseStrip, LaserSpec, PixelRect, TranslucencyFrames, MANIFEST_NAME};
+pub use manifest::{Capture, DiffuseStrip, LaserSpec, TranslucencyFrames, MANIFEST_NAME};
+pub use rect::PixelRect;
 pub use response::Response;
 
 /// A small rig for unit tests: a 64×48 camera (focal length 400 px) 600 mm from the origin at

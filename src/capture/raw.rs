@@ -115,9 +115,8 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
         file: path.to_path_buf(),
         problem,
     };
-    if !path.exists() {
-        return Err(img_err("file not found".into()));
-    }
+    // Not missing, a directory or a FIFO (opening one would block).
+    super::frame_check::regular_file(path).map_err(img_err)?;
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -159,6 +158,20 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
             })
         }
     };
+    if let Samples::F32(v) = &samples {
+        // Float frames are used as they are: a NaN or an infinity would spread through every
+        // sum it enters (one pass over the samples, beside the decoding's own cost).
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            let p = k / 3;
+            return Err(img_err(format!(
+                "sample {} of pixel ({}, {}) is {}: a frame holds finite values",
+                ["R", "G", "B"][k % 3],
+                p % width.max(1),
+                p / width.max(1),
+                v[k]
+            )));
+        }
+    }
     Ok(RawFrame {
         width,
         height,
@@ -277,6 +290,25 @@ mod tests {
                 }
                 buf = top;
             }
+        }
+    }
+
+    /// Issue 19: an EXR frame of NaN or inf was fitted into "the calibration region is dark".
+    #[test]
+    fn a_float_frame_with_nan_or_inf_is_an_error_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("nan.exr");
+        for bad in [f32::NAN, f32::INFINITY] {
+            let mut v = vec![0.5f32; 4 * 3 * 3];
+            v[3 * 5 + 1] = bad;
+            write_encoded(&p, 4, 3, &v, FrameFormat::Exr).unwrap();
+            let e = read_raw(&p, &Response::Linear, RawFrame::default(), usize::MAX)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("nan.exr") && e.contains("pixel (1, 1)") && e.contains("finite"),
+                "{e}"
+            );
         }
     }
 

@@ -7,6 +7,7 @@
 
 pub mod accumulate;
 pub mod bench;
+pub mod coverage;
 pub mod flat;
 pub mod laser;
 pub mod pixel;

@@ -158,21 +158,14 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
         }
         None => (0..capture.passes.len()).collect(),
     };
-    for &p in &pass_ids {
-        check_frames_exist(&capture.passes[p])?;
-    }
+    // Every frame's header (and every file the fit reads) before any work or allocation.
+    crate::capture::check_frames(capture, &pass_ids)?;
     if let Some(t) = &capture.translucency {
         for (field, path) in [
             ("translucency.backlit", &t.backlit),
             ("translucency.lightbox", &t.lightbox),
         ] {
-            if !path.is_file() {
-                return Err(LlsError::manifest(
-                    manifest_path(capture),
-                    field,
-                    format!("{}: file not found", path.display()),
-                ));
-            }
+            crate::capture::frame_check::check_input_file(&manifest_path(capture), field, path)?;
         }
     }
     let cam = &capture.camera;
@@ -596,9 +589,16 @@ fn fit_pass(
             per_channel[c].push(sums.near[c] / pt.diffuse.near / strip.rho[c]);
         }
     }
+    let not_covered = per_channel[0]
+        .is_empty()
+        .then(|| super::coverage::strip_outside_pass(capture, pass, sacc, &strip_rect, &srect))
+        .flatten();
     drop(strip_acc);
     let strip_pixels = per_channel[0].len();
     if strip_pixels == 0 {
+        if let Some(e) = not_covered {
+            return Err(e);
+        }
         return Err(LlsError::manifest(
             manifest_path(capture),
             "calibration.diffuse_strip.region_px",
@@ -674,19 +674,4 @@ fn translucency_map(
             })
         })
         .collect())
-}
-
-/// Fails before any work if a frame file is missing.
-pub fn check_frames_exist(pass: &Pass) -> Result<()> {
-    for (f, path) in pass.frames.iter().enumerate() {
-        if !path.is_file() {
-            return Err(LlsError::Frame {
-                file: path.clone(),
-                pass: pass.name.clone(),
-                frame: f,
-                problem: "file not found".into(),
-            });
-        }
-    }
-    Ok(())
 }

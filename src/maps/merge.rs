@@ -26,6 +26,13 @@ pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
     let t0 = tile_of(first_path, first)?;
     let (fw, fh) = (t0.full_width as usize, t0.full_height as usize);
     let camera = first.camera.uncropped(&t0.rect, t0.full_width, t0.full_height);
+    let limits = crate::capture::limits::MAX_CAMERA_PIXELS;
+    if t0.full_width == 0 || t0.full_height == 0 || (fw as u64).saturating_mul(fh as u64) > limits {
+        return Err(bad(
+            first_path,
+            format!("a tile of a {fw}×{fh} image: expected 1 to {limits} pixels"),
+        ));
+    }
     let mut covered = vec![0u8; fw * fh];
     for (p, m) in tiles {
         let t = tile_of(p, m)?;
@@ -71,6 +78,17 @@ pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
             return Err(bad(
                 p,
                 format!("holds a different set of maps than {}", first_path.display()),
+            ));
+        }
+        if !PixelRect::full(fw, fh).contains_rect(&t.rect)
+            || (t.rect.width as usize, t.rect.height as usize) != (m.width(), m.height())
+        {
+            return Err(bad(
+                p,
+                format!(
+                    "tile {},{},{},{} does not lie inside the {fw}×{fh} image, or its maps are not of its size",
+                    t.rect.x0, t.rect.y0, t.rect.width, t.rect.height
+                ),
             ));
         }
         for q in 0..t.rect.len() {

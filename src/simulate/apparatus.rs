@@ -126,11 +126,50 @@ impl SimSettings {
         if !(self.noise_rel >= 0.0 && self.noise_rel < 1.0 && self.read_noise >= 0.0 && self.read_noise < 1.0) {
             return bad("noise", "noise levels must lie in [0, 1)".into());
         }
-        if matches!(self.frames, Some(n) if !(3..=100_000).contains(&n)) {
+        use crate::capture::limits::{
+            MAX_FRAMES_PER_PASS, MAX_PASSES, MAX_SIMULATED_PIXEL_FRAMES, MIN_FRAMES_PER_PASS,
+        };
+        if let Some(n) = self.frames {
+            if !(MIN_FRAMES_PER_PASS..=MAX_FRAMES_PER_PASS).contains(&n) {
+                return bad(
+                    "frames",
+                    format!("expected {MIN_FRAMES_PER_PASS} to {MAX_FRAMES_PER_PASS} frames, found {n}"),
+                );
+            }
+            let work = self.width as u64 * self.height as u64 * n as u64 * self.betas_deg.len() as u64;
+            if work > MAX_SIMULATED_PIXEL_FRAMES {
+                return bad(
+                    "frames",
+                    format!(
+                        "{}×{} pixels × {n} frames × {} passes is more than the {MAX_SIMULATED_PIXEL_FRAMES} pixel-frames a simulation may render",
+                        self.width,
+                        self.height,
+                        self.betas_deg.len()
+                    ),
+                );
+            }
+        }
+        if self.betas_deg.is_empty() || self.betas_deg.len() > MAX_PASSES {
             return bad(
-                "frames",
-                format!("expected 3 to 100000 frames, found {:?}", self.frames),
+                "beta",
+                format!("expected 1 to {MAX_PASSES} passes, found {}", self.betas_deg.len()),
             );
+        }
+        for (k, &b) in self.betas_deg.iter().enumerate() {
+            // The manifest's own range (`pass[k].beta_deg`): the tube's sweep grows as 1 / cos β.
+            if !(b.is_finite() && b.abs() <= 45.0) {
+                return bad("beta", format!("expected an angle in degrees within ±45, found {b}"));
+            }
+            // Passes are named by β to the degree (`beta+10`).
+            if let Some(a) = self.betas_deg[..k]
+                .iter()
+                .find(|&&a| format!("{a:+.0}") == format!("{b:+.0}"))
+            {
+                return bad(
+                    "beta",
+                    format!("{a}° and {b}° make two passes named beta{b:+.0} (one pass per mounting angle, whole degrees apart)"),
+                );
+            }
         }
         if !(self.exposure > 0.0 && self.exposure <= 10.0) {
             return bad("exposure", format!("expected (0, 10], found {}", self.exposure));

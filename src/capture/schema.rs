@@ -1,0 +1,241 @@
+//! The serde schema of `capture.toml`: raw structs that mirror the TOML exactly (format
+//! `lls-capture`, version 1, `docs/capture-format.md`). Nothing here is validated; that is
+//! [`super::manifest`]'s work (`Capture::from_raw`). Fixed-length arrays are read through
+//! [`exact`] so that `[0.0, 1.0, 2.0]` where two numbers belong is an error, not a silently
+//! dropped third number.
+
+use super::{Camera, Response};
+use serde::{Deserialize, Deserializer, Serialize};
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawManifest {
+    pub format: String,
+    pub version: u32,
+    pub camera: RawCamera,
+    pub light: RawLight,
+    #[serde(rename = "pass")]
+    pub passes: Vec<RawPass>,
+    pub calibration: RawCalibration,
+    /// The laser line of §3/§7.1, when the frames show it.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub laser: Option<RawLaser>,
+    /// The backlit and empty light-box photographs of §8.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub translucency: Option<RawTranslucency>,
+    /// The calibration photographs `lls calibrate all` derives `[camera]` and the light
+    /// positions from (kept after calibration, as the record of where they came from).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub photographs: Option<RawPhotographs>,
+}
+
+/// `[photographs]`: the checkerboard (first flat on the light box, then any tilted views) and an
+/// optional exposure bracket, paths relative to the manifest's folder.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPhotographs {
+    pub checkerboard: Vec<String>,
+    /// Inner corners along the board's x (columns) and z (rows).
+    #[serde(deserialize_with = "exact")]
+    pub inner_corners: [usize; 2],
+    pub square_mm: f64,
+    /// Photographs of one static scene at several exposure times (times: `bracket_times`, else
+    /// `times.txt` beside the first, else EXIF).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub bracket: Option<Vec<String>>,
+    /// Exposure times in the bracket's order, e.g. "1/64,1/32".
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub bracket_times: Option<String>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLaser {
+    /// Colour channel the laser shows in: "red", "green" or "blue".
+    pub channel: String,
+    /// Largest height of the object above the light box, mm (bounds the laser search; default 10).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub max_relief_mm: Option<f64>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawTranslucency {
+    /// The object lit from behind by the light box (tube and laser off).
+    pub backlit: String,
+    /// The light box alone, object removed, same exposure.
+    pub lightbox: String,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawCamera {
+    pub width: u32,
+    pub height: u32,
+    pub focal_px: f64,
+    #[serde(deserialize_with = "exact")]
+    pub principal_point_px: [f64; 2],
+    #[serde(deserialize_with = "exact")]
+    pub position_mm: [f64; 3],
+    /// Radial distortion coefficients on normalised coordinates (`lls calibrate camera`); 0 when
+    /// absent, so manifests written before they existed still parse.
+    #[serde(skip_serializing_if = "is_zero", default)]
+    pub k1: f64,
+    #[serde(skip_serializing_if = "is_zero", default)]
+    pub k2: f64,
+    /// Rows of the rotation matrix taking camera directions (x right, y down, z forward) to world.
+    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_matrix")]
+    pub world_from_camera: Option<[[f64; 3]; 3]>,
+    /// Alternative to `world_from_camera`: the point the camera looks at (world up is up).
+    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
+    pub look_at_mm: Option<[f64; 3]>,
+    pub response: RawResponse,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawResponse {
+    /// "linear", "srgb" or "table".
+    pub kind: String,
+    /// For "table": a text file of linear values, one per line (or comma separated), for encoded
+    /// values evenly spaced over [0, 1].
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub file: Option<String>,
+    /// Linear value treated as clipped; default 0.995 of the curve's top.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub clip_linear: Option<f64>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLight {
+    pub tube_diameter_mm: f64,
+    pub tube_length_mm: f64,
+    pub height_mm: f64,
+    pub laser_offset_mm: f64,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPass {
+    pub name: String,
+    pub beta_deg: f64,
+    /// Explicit ordered list of frame files, relative to the capture folder …
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub frames: Option<Vec<String>>,
+    /// … or a pattern with `{index}` or `{index:04}` and a count.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub frame_pattern: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub frame_count: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub first_index: Option<usize>,
+    /// Tube axis centre (x, z) per frame, mm …
+    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_list")]
+    pub light_positions_mm: Option<Vec<[f64; 2]>>,
+    /// … or the first frame's centre and the step between frames, mm.
+    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
+    pub light_start_mm: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
+    pub light_step_mm: Option<[f64; 2]>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawCalibration {
+    pub diffuse_strip: RawStrip,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawStrip {
+    /// [x0, y0, width, height] in pixels.
+    #[serde(deserialize_with = "exact")]
+    pub region_px: [u32; 4],
+    /// ρ_standard per channel (R, G, B), in (0, 1].
+    #[serde(deserialize_with = "exact")]
+    pub rho: [f64; 3],
+}
+
+/// Builds the raw manifest for a capture (used by the simulator to write `capture.toml`).
+pub fn raw_camera(camera: &Camera, response: &Response, response_file: Option<String>) -> RawCamera {
+    let m = camera.world_from_camera;
+    RawCamera {
+        width: camera.intrinsics.width,
+        height: camera.intrinsics.height,
+        focal_px: camera.intrinsics.focal_px,
+        principal_point_px: camera.intrinsics.principal_point_px,
+        position_mm: [camera.position_mm.x, camera.position_mm.y, camera.position_mm.z],
+        k1: camera.distortion.k1,
+        k2: camera.distortion.k2,
+        world_from_camera: Some([
+            [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+            [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+            [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+        ]),
+        look_at_mm: None,
+        response: RawResponse {
+            kind: response.kind().to_string(),
+            file: response_file,
+            clip_linear: None,
+        },
+    }
+}
+
+/// An array of exactly `N` values (serde's own reading of `[T; N]` from TOML stops after `N`
+/// and ignores the rest).
+fn to_array<E: serde::de::Error, T, const N: usize>(v: Vec<T>) -> Result<[T; N], E> {
+    let n = v.len();
+    v.try_into()
+        .map_err(|_| E::custom(format!("expected an array of {N} numbers, found {n}")))
+}
+
+fn exact<'de, D: Deserializer<'de>, T: Deserialize<'de>, const N: usize>(d: D) -> Result<[T; N], D::Error> {
+    to_array(Vec::<T>::deserialize(d)?)
+}
+
+fn exact_opt<'de, D: Deserializer<'de>, T: Deserialize<'de>, const N: usize>(d: D) -> Result<Option<[T; N]>, D::Error> {
+    Ok(Some(to_array(Vec::<T>::deserialize(d)?)?))
+}
+
+fn exact_list<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Vec<[f64; 2]>>, D::Error> {
+    let rows = Vec::<Vec<f64>>::deserialize(d)?;
+    Ok(Some(rows.into_iter().map(to_array).collect::<Result<_, _>>()?))
+}
+
+fn exact_matrix<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[[f64; 3]; 3]>, D::Error> {
+    let rows = Vec::<Vec<f64>>::deserialize(d)?;
+    let rows: Vec<[f64; 3]> = rows.into_iter().map(to_array).collect::<Result<_, _>>()?;
+    Ok(Some(to_array(rows)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 19: `light_step_mm = [0.0, 1.0, 2.0]` had its third number silently dropped.
+    #[test]
+    fn arrays_of_the_wrong_length_are_refused() {
+        #[derive(Deserialize)]
+        struct T {
+            #[serde(default, deserialize_with = "exact_opt")]
+            a: Option<[f64; 2]>,
+            #[serde(default, deserialize_with = "exact_matrix")]
+            m: Option<[[f64; 3]; 3]>,
+        }
+        assert_eq!(toml::from_str::<T>("a = [0.0, 1.0]").unwrap().a, Some([0.0, 1.0]));
+        let m = toml::from_str::<T>("m = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]")
+            .unwrap()
+            .m;
+        assert_eq!(m.unwrap()[2], [0.0, 0.0, 1.0]);
+        assert!(toml::from_str::<T>("").unwrap().a.is_none());
+        for bad in ["a = [0.0, 1.0, 2.0]", "a = [1.0]", "m = [[1.0, 0.0, 0.0], [0.0, 1.0]]"] {
+            let e = toml::from_str::<T>(bad).err().expect(bad).to_string();
+            assert!(e.contains("expected an array of"), "{bad}: {e}");
+        }
+    }
+}
