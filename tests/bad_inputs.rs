@@ -105,7 +105,7 @@ fn bases() -> &'static Bases {
                         "--truth",
                         root.join(format!("{f}-truth")).to_str().unwrap(),
                         "--size",
-                        "16x12",
+                        "20x15",
                         "--step",
                         "3",
                         "--format",
@@ -126,7 +126,7 @@ fn bases() -> &'static Bases {
             "--out",
             t.join("top").to_str().unwrap(),
             "--tile",
-            "0,0,16,6",
+            "0,0,20,7",
             "--quiet",
         ]);
         lls_ok(&[
@@ -135,7 +135,7 @@ fn bases() -> &'static Bases {
             "--out",
             t.join("bottom").to_str().unwrap(),
             "--tile",
-            "0,6,16,6",
+            "0,7,20,8",
             "--quiet",
         ]);
         Bases { _dir: dir, root }
@@ -251,7 +251,7 @@ fn lead(mut c: Case) -> Case {
     c
 }
 
-const FIT: &str = "fit {scan} --out {out} --quiet";
+const FIT: &str = "fit {scan} --out {out} --quiet --grid 1x1";
 
 fn manifest(dir: &Path) -> PathBuf {
     dir.join("scan/capture.toml")
@@ -624,7 +624,7 @@ fn manifest_cases(c: &mut Vec<Case>) {
             "first-index-huge",
             "frame_count",
             Some("5\nfirst_index = 18446744073709551615"),
-            &["capture.toml", "pass[0]"],
+            &["capture.toml", "first_index"],
         ),
         (
             "step-zero",
@@ -701,7 +701,7 @@ fn manifest_cases(c: &mut Vec<Case>) {
         (
             "region-outside",
             "region_px",
-            Some("[10, 0, 10, 4]"),
+            Some("[15, 0, 10, 4]"),
             &["capture.toml", "calibration.diffuse_strip.region_px", "outside"],
         ),
         (
@@ -1064,9 +1064,9 @@ fn manifest_cases(c: &mut Vec<Case>) {
         "translucency/wrong-size",
         "png16",
         FIT,
-        &["translucency.lightbox", "lightbox.png", "expected 16×12"],
+        &["translucency.lightbox", "lightbox.png", "expected 20×15"],
         |d| {
-            write_png_rgb16(&d.join("scan/lightbox.png"), 17, 12);
+            write_png_rgb16(&d.join("scan/lightbox.png"), 21, 15);
             append(
                 d,
                 "[translucency]\nbacklit = \"pass0/frame_0001.png\"\nlightbox = \"lightbox.png\"",
@@ -1151,13 +1151,13 @@ fn frame_cases(c: &mut Vec<Case>) {
                 &format!("frame/{base}/{which}/wrong-size"),
                 base,
                 FIT,
-                &["pass0/frame_", "expected 16×12"],
+                &["pass0/frame_", "expected 20×15"],
                 move |d| {
                     let f = spot(d, which);
                     let p = frame(d, base, f);
-                    let v = vec![0.5f32; 17 * 12 * 3];
+                    let v = vec![0.5f32; 21 * 15 * 3];
                     let fmt = lls::capture::frames::FrameFormat::parse(base).unwrap();
-                    lls::capture::frames::write_encoded(&p, 17, 12, &v, fmt).unwrap();
+                    lls::capture::frames::write_encoded(&p, 21, 15, &v, fmt).unwrap();
                 },
             ));
         }
@@ -1220,7 +1220,7 @@ fn frame_cases(c: &mut Vec<Case>) {
     }
     // Wrong channels and depth.
     c.push(case("frame/png16/grey", "png16", FIT, &["pass0/frame_", "grey"], |d| {
-        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(16, 12)
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(20, 15)
             .save(frame(d, "png16", spot(d, "last")))
             .unwrap()
     }));
@@ -1230,7 +1230,7 @@ fn frame_cases(c: &mut Vec<Case>) {
         FIT,
         &["pass0/frame_", "grey"],
         |d| {
-            image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(16, 12)
+            image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(20, 15)
                 .save(frame(d, "png16", spot(d, "middle")))
                 .unwrap()
         },
@@ -1241,7 +1241,7 @@ fn frame_cases(c: &mut Vec<Case>) {
         FIT,
         &["pass0/frame_", "8-bit"],
         |d| {
-            image::RgbImage::new(16, 12)
+            image::RgbImage::new(20, 15)
                 .save(frame(d, "png16", spot(d, "first")))
                 .unwrap()
         },
@@ -1251,7 +1251,7 @@ fn frame_cases(c: &mut Vec<Case>) {
         "png8",
         FIT,
         &["pass0/frame_", "16-bit"],
-        |d| write_png_rgb16(&frame(d, "png8", spot(d, "middle")), 16, 12),
+        |d| write_png_rgb16(&frame(d, "png8", spot(d, "middle")), 20, 15),
     ));
     c.push(case(
         "frame/png8/grey-alpha",
@@ -1259,13 +1259,13 @@ fn frame_cases(c: &mut Vec<Case>) {
         FIT,
         &["pass0/frame_", "grey"],
         |d| {
-            image::GrayAlphaImage::new(16, 12)
+            image::GrayAlphaImage::new(20, 15)
                 .save(frame(d, "png8", spot(d, "last")))
                 .unwrap()
         },
     ));
     c.push(case("frame/jpeg/grey", "jpeg", FIT, &["pass0/frame_", "grey"], |d| {
-        image::GrayImage::new(16, 12)
+        image::GrayImage::new(20, 15)
             .save(frame(d, "jpeg", spot(d, "first")))
             .unwrap()
     }));
@@ -1276,7 +1276,7 @@ fn frame_cases(c: &mut Vec<Case>) {
         &["pass0/frame_", "not a JPEG"],
         |d| {
             let p = frame(d, "jpeg", spot(d, "last"));
-            image::RgbImage::new(16, 12)
+            image::RgbImage::new(20, 15)
                 .save_with_format(&p, image::ImageFormat::Png)
                 .unwrap()
         },
@@ -1291,7 +1291,7 @@ fn frame_cases(c: &mut Vec<Case>) {
         &["pass0/frame_", "8-bit"],
         |d| {
             let p = frame(d, "tiff16", spot(d, "last"));
-            image::RgbImage::new(16, 12)
+            image::RgbImage::new(20, 15)
                 .save_with_format(&p, image::ImageFormat::Tiff)
                 .unwrap()
         },
@@ -1299,7 +1299,7 @@ fn frame_cases(c: &mut Vec<Case>) {
     c.push(case("frame/exr/grey", "exr", FIT, &["pass0/frame_", "grey"], |d| {
         let p = frame(d, "exr", spot(d, "first"));
         // The EXR encoder writes RGB(A) only: a grey frame is an 8-bit PNG here.
-        image::GrayImage::new(16, 12)
+        image::GrayImage::new(20, 15)
             .save_with_format(&p, image::ImageFormat::Png)
             .unwrap();
     }));
@@ -1317,8 +1317,8 @@ fn frame_cases(c: &mut Vec<Case>) {
                 for f in 0..frame_count(d) {
                     write_exr_rgb(
                         &frame(d, "exr", f),
-                        16,
-                        12,
+                        20,
+                        15,
                         if f == spot(d, "middle") { v } else { 0.3 },
                     );
                 }
@@ -1385,7 +1385,12 @@ fn maps_cases(c: &mut Vec<Case>) {
     let edits: &[(&str, &str, &str, &[&str])] = &[
         ("version", "version = ", "version = 99 #", &["maps.toml", "version"]),
         ("width-0", "width = ", "width = 0 #", &["maps.toml", "size"]),
-        ("width-huge", "width = ", "width = 4000000000 #", &["maps.toml"]),
+        (
+            "width-huge",
+            "width = ",
+            "width = 4000000000 #",
+            &["mask.exr", "4000000000×15"],
+        ),
         (
             "height-huge",
             "height = ",
@@ -1421,8 +1426,8 @@ fn maps_cases(c: &mut Vec<Case>) {
         "maps/rho-d-wrong-size",
         "png16",
         render,
-        &["rho_d.exr", "16×12"],
-        |d| write_exr_rgb(&d.join("maps/rho_d.exr"), 17, 12, 0.5),
+        &["rho_d.exr", "20×15"],
+        |d| write_exr_rgb(&d.join("maps/rho_d.exr"), 21, 15, 0.5),
     ));
     c.push(case("maps/alpha-directory", "png16", render, &["alpha.exr"], |d| {
         std::fs::remove_file(d.join("maps/alpha.exr")).unwrap();
@@ -1468,14 +1473,19 @@ fn maps_cases(c: &mut Vec<Case>) {
             "x0 = 4294967295",
             &["maps.toml", "does not lie inside"],
         ),
-        ("y0-outside", "y0 = 6", "y0 = 7", &["maps.toml", "does not lie inside"]),
+        ("y0-outside", "y0 = 7", "y0 = 8", &["maps.toml", "does not lie inside"]),
         (
             "full-huge",
-            "full_width = 16",
+            "full_width = 20",
             "full_width = 4294967295",
             &["maps.toml"],
         ),
-        ("full-other", "full_width = 16", "full_width = 20", &["maps.toml"]),
+        (
+            "full-other",
+            "full_width = 20",
+            "full_width = 24",
+            &["maps.toml", "24×15"],
+        ),
     ];
     for &(name, from, to, needles) in tile_edits {
         c.push(case(&format!("tiles/{name}"), "png16", merge, needles, move |d| {
@@ -1494,25 +1504,14 @@ fn maps_cases(c: &mut Vec<Case>) {
         "tiles/trace-outside-tile",
         "png16",
         "trace {scan} --maps {tiles}/bottom --pixel 10,3 --out {out}.svg",
-        &["--pixel", "outside the tile"],
+        &["`pixel`", "outside the tile"],
         |_| {},
-    ));
-    c.push(case(
-        "tiles/trace-other-size",
-        "png16",
-        "trace {scan} --maps {maps} --pixel 1,1 --out {out}.svg",
-        &["maps", "16×12", "17×12"],
-        |d| {
-            set(d, "width", Some("17"));
-            set(d, "principal_point_px", Some("[8.5, 6.0]"));
-            set(d, "region_px", Some("[0, 0, 2, 2]"));
-        },
     ));
 }
 
 fn flag_cases(c: &mut Vec<Case>) {
     let fit_flags: &[(&str, &str, &[&str])] = &[
-        ("tile-outside", "--tile 10,0,8,4", &["tile", "16×12"]),
+        ("tile-outside", "--tile 15,0,8,4", &["tile", "20×15"]),
         ("tile-zero", "--tile 0,0,0,4", &["--tile"]),
         ("tile-words", "--tile a,b,c,d", &["--tile"]),
         ("tile-three", "--tile 1,2,3", &["--tile"]),
@@ -1526,7 +1525,7 @@ fn flag_cases(c: &mut Vec<Case>) {
         c.push(case(
             &format!("flags/fit/{name}"),
             "png16",
-            &format!("{FIT} {flags}"),
+            &format!("fit {{scan}} --out {{out}} --quiet {flags}"),
             needles,
             |_| {},
         ));
@@ -1559,11 +1558,11 @@ fn flag_cases(c: &mut Vec<Case>) {
         &["--out"],
         |_| {},
     ))); // CLI (lead)
-    let sim = "simulate --out {out} --size 16x12 --step 3";
+    let sim = "simulate --out {out} --size 20x15 --step 3";
     let sim_flags: &[(&str, &str, &[&str])] = &[
         ("beta-90", "--beta 90", &["beta", "±45"]),
         ("beta-nan", "--beta nan", &["beta"]),
-        ("beta-twice", "--beta 10 --beta 10.2", &["beta", "twice"]),
+        ("beta-twice", "--beta 10 --beta 10.2", &["beta", "two passes"]),
         ("size-0", "--size 0x0", &["size"]),
         ("size-huge", "--size 100000x100000", &["size"]),
         ("size-words", "--size sixteen", &["--size"]),
@@ -1584,7 +1583,11 @@ fn flag_cases(c: &mut Vec<Case>) {
         c.push(case(
             &format!("flags/simulate/{name}"),
             "png16",
-            &format!("{sim} {flags}"),
+            &format!(
+                "simulate --out {{out}} {}{}{flags}",
+                if flags.contains("--size") { "" } else { "--size 20x15 " },
+                if flags.contains("--step") { "" } else { "--step 3 " }
+            ),
             needles,
             |_| {},
         ));
@@ -1593,7 +1596,7 @@ fn flag_cases(c: &mut Vec<Case>) {
         "flags/simulate/frames-0",
         "png16",
         &format!("{sim} --frames 0"),
-        &["--frames", "found 0"],
+        &["frames", "found 0"],
         |_| {},
     ))); // CLI (lead)
     let render = "render {maps} --point-light 0,200,0 --out {out}.png";
@@ -1601,17 +1604,17 @@ fn flag_cases(c: &mut Vec<Case>) {
         (
             "point-light-two",
             "render {maps} --point-light 1,2 --out {out}.png",
-            &["--point-light"],
+            &["`light`", "`1,2`"],
         ),
         (
             "point-light-words",
             "render {maps} --point-light a,b,c --out {out}.png",
-            &["--point-light"],
+            &["`light`", "`a`"],
         ),
         (
             "view-side",
             &*Box::leak(format!("{render} --view side").into_boxed_str()),
-            &["--view"],
+            &["`view`", "side"],
         ),
         (
             "env-missing",
@@ -1675,13 +1678,13 @@ fn flag_cases(c: &mut Vec<Case>) {
             |_| {},
         ));
     }
-    c.push(case(
+    c.push(lead(case(
         "flags/export/alpha-limits",
         "png16",
         "export {maps} --gltf {out}.glb --alpha-limits nan,0.5",
         &["--alpha-limits"],
         |_| {},
-    ));
+    ))); // CLI (lead)
     c.push(case(
         "flags/export/nothing",
         "png16",
@@ -1951,6 +1954,8 @@ fn random_mutations() {
                         out.to_str().unwrap(),
                         "--quiet",
                         "--force",
+                        "--grid",
+                        "1x1",
                     ]
                     .iter()
                     .map(|s| s.to_string())

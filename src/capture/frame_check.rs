@@ -84,6 +84,9 @@ pub fn read_header(path: &Path) -> std::result::Result<FrameHeader, String> {
     if magic.starts_with(b"\x89PNG") {
         check_png_end(&mut file, len)?;
     }
+    if magic.starts_with(&[0x76, 0x2F, 0x31, 0x01]) {
+        check_exr_end(&mut file, len)?;
+    }
     file.seek(SeekFrom::Start(0)).map_err(|e| format!("cannot read: {e}"))?;
     let reader = image::ImageReader::new(std::io::BufReader::new(file))
         .with_guessed_format()
@@ -131,6 +134,106 @@ fn check_png_end(file: &mut std::fs::File, len: u64) -> std::result::Result<(), 
         return Err(format!(
             "truncated: the PNG file ({len} bytes) does not end with its IEND chunk"
         ));
+    }
+    Ok(())
+}
+
+/// A single-part OpenEXR (scan lines or tiles of one level) holds every chunk its offset table
+/// points to: the chunk furthest into the file is read for its length (a file cut short lacks
+/// it). Deep, multi-part and mip-mapped files are checked by their header only.
+fn check_exr_end(file: &mut std::fs::File, len: u64) -> std::result::Result<(), String> {
+    let cut = || format!("truncated: the OpenEXR file ({len} bytes) lacks data its offset table points to");
+    let mut r = std::io::BufReader::new(&mut *file);
+    r.seek(SeekFrom::Start(4)).map_err(|e| format!("cannot read: {e}"))?;
+    let mut b4 = [0u8; 4];
+    r.read_exact(&mut b4).map_err(|_| cut())?;
+    let flags = u32::from_le_bytes(b4);
+    let tiled = flags & 0x200 != 0;
+    if flags & (0x800 | 0x1000) != 0 {
+        return Ok(());
+    }
+    let zstr = |r: &mut std::io::BufReader<&mut std::fs::File>| -> std::result::Result<Vec<u8>, String> {
+        let mut v = Vec::new();
+        loop {
+            let mut b = [0u8; 1];
+            r.read_exact(&mut b).map_err(|_| cut())?;
+            if b[0] == 0 {
+                return Ok(v);
+            }
+            if v.len() > 255 {
+                return Err("cannot decode: an OpenEXR attribute name of more than 255 bytes".into());
+            }
+            v.push(b[0]);
+        }
+    };
+    let (mut window, mut compression, mut chunk_count, mut tiles) = (None, None, None, None);
+    loop {
+        let name = zstr(&mut r)?;
+        if name.is_empty() {
+            break;
+        }
+        zstr(&mut r)?;
+        r.read_exact(&mut b4).map_err(|_| cut())?;
+        let size = i32::from_le_bytes(b4);
+        let pos = r.stream_position().map_err(|_| cut())?;
+        if size < 0 || pos + size as u64 > len {
+            return Err(cut());
+        }
+        let mut value = vec![0u8; size as usize];
+        r.read_exact(&mut value).map_err(|_| cut())?;
+        match (&name[..], value.len()) {
+            (b"dataWindow", 16) => {
+                let i = |k: usize| i32::from_le_bytes([value[k], value[k + 1], value[k + 2], value[k + 3]]) as i64;
+                window = Some((i(0), i(4), i(8), i(12)));
+            }
+            (b"chunkCount", 4) => {
+                chunk_count = Some(u32::from_le_bytes([value[0], value[1], value[2], value[3]]) as u64)
+            }
+            (b"tiles", 9) => {
+                let u = |k: usize| u32::from_le_bytes([value[k], value[k + 1], value[k + 2], value[k + 3]]) as u64;
+                tiles = Some((u(0), u(4), value[8] & 0x0F));
+            }
+            (b"compression", 1) => compression = Some(value[0]),
+            _ => {}
+        }
+    }
+    let (Some((x0, y0, x1, y1)), Some(c)) = (window, compression) else {
+        return Err("cannot decode: the OpenEXR header lacks dataWindow or compression".into());
+    };
+    let lines: i64 = match c {
+        0..=2 => 1,
+        3 | 5 => 16,
+        4 | 6..=8 => 32,
+        9 => 256,
+        _ => return Err(format!("cannot decode: unknown OpenEXR compression {c}")),
+    };
+    let (w, h) = ((x1 - x0 + 1).max(0) as u64, (y1 - y0 + 1).max(0) as u64);
+    let chunks = match (chunk_count, tiled, tiles) {
+        (Some(n), _, _) => n,
+        (None, false, _) => h.div_ceil(lines as u64),
+        (None, true, Some((tw, th, 0))) if tw > 0 && th > 0 => w.div_ceil(tw) * h.div_ceil(th),
+        // Mip-mapped tiles: the count depends on the levels; header only.
+        (None, true, _) => return Ok(()),
+    };
+    if chunks == 0 || chunks.saturating_mul(8) > len {
+        return Err(cut());
+    }
+    let mut last = 0u64;
+    let mut b8 = [0u8; 8];
+    for _ in 0..chunks {
+        r.read_exact(&mut b8).map_err(|_| cut())?;
+        last = last.max(u64::from_le_bytes(b8));
+    }
+    if last.saturating_add(8) > len {
+        return Err(cut());
+    }
+    // The chunk's data size follows its coordinates: y (scan lines), or x, y and the levels (tiles).
+    let coords = if tiled { 16 } else { 4 };
+    r.seek(SeekFrom::Start(last + coords)).map_err(|_| cut())?;
+    r.read_exact(&mut b4).map_err(|_| cut())?;
+    let size = i32::from_le_bytes(b4);
+    if size < 0 || last + coords + 4 + size as u64 > len {
+        return Err(cut());
     }
     Ok(())
 }
@@ -286,7 +389,7 @@ mod tests {
             // Cut to half its length.
             let bytes = std::fs::read(&p).unwrap();
             std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
-            if matches!(fmt, FrameFormat::Jpeg | FrameFormat::Png8 | FrameFormat::Png16) {
+            if fmt != FrameFormat::Tiff16 {
                 let e = read_header(&p).unwrap_err();
                 assert!(e.contains("truncated"), "{fmt:?}: {e}");
             }
