@@ -778,6 +778,16 @@ fn manifest_cases(c: &mut Vec<Case>) {
         }));
     }
     c.push(case(
+        "manifest/pixels-huge",
+        "png16",
+        FIT,
+        &["capture.toml", "camera.width", "1073741824 pixels"],
+        |d| {
+            set(d, "width", Some("40000"));
+            set(d, "height", Some("40000"));
+        },
+    ));
+    c.push(case(
         "manifest/unknown-field",
         "png16",
         FIT,
@@ -2001,4 +2011,24 @@ fn frame_count_of(scan: &Path) -> usize {
         let l = s.lines().find(|l| l.starts_with("frame_count")).unwrap();
         l.split('=').nth(1).unwrap().trim().parse().unwrap()
     })
+}
+
+/// Issue 19: `lls trace` on a tile's maps indexed them as the whole image's (index out of
+/// bounds); a pixel inside the tile is traced from the tile's own maps.
+#[test]
+fn trace_of_a_tile_reads_the_pixel_inside_it() {
+    let b = bases();
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("t.svg");
+    lls_ok(&[
+        "trace",
+        b.root.join("png16").to_str().unwrap(),
+        "--maps",
+        b.root.join("tiles/bottom").to_str().unwrap(),
+        "--pixel",
+        "10,9",
+        "--out",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
 }
