@@ -5,12 +5,13 @@
 //! and reports the first problem as [`LlsError::Manifest`] naming the file and the field.
 
 use super::limits::*;
+pub use super::paths::inside;
 pub use super::rect::PixelRect;
 pub use super::schema::*;
 use super::{Camera, Intrinsics, LightRig, Pass, RadialDistortion, Response};
 use crate::{LlsError, Result, Vec3};
 use nalgebra::Matrix3;
-use std::path::{Component, Path, PathBuf};
+use std::path::{Path, PathBuf};
 
 /// File name of the manifest inside a capture folder.
 pub const MANIFEST_NAME: &str = "capture.toml";
@@ -254,60 +255,6 @@ impl Capture {
             diffuse_strip: DiffuseStrip { region, rho: s.rho },
             clip_linear,
         })
-    }
-}
-
-/// `name`, a path relative to the capture folder `root` that stays inside it, joined to it
-/// (a capture folder is self-contained: no absolute paths, no `..` out of it).
-pub fn inside(root: &Path, file: &Path, field: &str, name: &str) -> Result<PathBuf> {
-    let err = |problem: String| LlsError::manifest(file, field, problem);
-    if name.is_empty() {
-        return Err(err("an empty file name".into()));
-    }
-    if name.len() > MAX_PATH_BYTES {
-        return Err(err(format!(
-            "a file name of {} bytes (at most {MAX_PATH_BYTES})",
-            name.len()
-        )));
-    }
-    if name.contains('\0') {
-        return Err(err(format!("{name:?} contains a NUL character")));
-    }
-    let mut depth = 0i64;
-    for c in Path::new(name).components() {
-        match c {
-            Component::Normal(n) if n.len() > 255 => {
-                return Err(err(format!("a file name component of {} bytes (at most 255)", n.len())))
-            }
-            Component::Normal(_) => depth += 1,
-            Component::CurDir => {}
-            Component::ParentDir => depth -= 1,
-            Component::RootDir | Component::Prefix(_) => {
-                return Err(err(format!(
-                    "{name:?} is an absolute path; paths are relative to the capture folder, which is self-contained"
-                )))
-            }
-        }
-        if depth < 0 {
-            return Err(err(format!(
-                "{name:?} climbs out of the capture folder; paths stay inside it"
-            )));
-        }
-    }
-    Ok(root.join(name))
-}
-
-impl RawPhotographs {
-    /// Checks that every photograph's path stays inside the capture folder (see [`inside`]).
-    pub fn check_paths(&self, file: &Path) -> Result<()> {
-        let root = Path::new("");
-        for (k, p) in self.checkerboard.iter().enumerate() {
-            inside(root, file, &format!("photographs.checkerboard[{k}]"), p)?;
-        }
-        for (k, p) in self.bracket.iter().flatten().enumerate() {
-            inside(root, file, &format!("photographs.bracket[{k}]"), p)?;
-        }
-        Ok(())
     }
 }
 

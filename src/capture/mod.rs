@@ -11,6 +11,7 @@ pub mod jpeg_rows;
 pub mod light;
 pub mod limits;
 pub mod manifest;
+pub mod paths;
 pub mod raw;
 pub mod rect;
 pub mod response;
