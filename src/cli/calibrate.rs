@@ -2,9 +2,9 @@
 //! light's motion from the laser (§4.2), or all three from a capture's `[photographs]`.
 
 use super::values::{pair, positive};
+use super::Output;
 use anyhow::{bail, Context, Result};
 use clap::Subcommand;
-use lls::atomic::{check_apart, check_output_file};
 use std::path::{Path, PathBuf};
 
 /// What to calibrate.
@@ -135,9 +135,13 @@ pub fn run(what: CalibrateCommand) -> Result<()> {
         } => {
             let plot = plot.unwrap_or_else(|| out.with_extension("png"));
             let inputs: Vec<&Path> = photos.iter().map(PathBuf::as_path).collect();
-            check_apart(&[&out, &plot], &inputs)?;
-            check_output_file(&out, force)?;
-            check_output_file(&plot, force)?;
+            let (curve, plot_png) = (
+                Output::new("out", out.clone(), force),
+                Output::new("plot", plot.clone(), force),
+            );
+            super::outputs_apart(&[&curve, &plot_png], &inputs)?;
+            curve.check_file()?;
+            plot_png.check_file()?;
             positive("lambda", lambda, 1e4, "")?;
             if let Some(m) = &manifest {
                 check_manifest_readable(m)?;
@@ -200,9 +204,13 @@ impl CameraCalibration {
             })
             .collect();
         let inputs: Vec<&Path> = photos.iter().map(PathBuf::as_path).collect();
-        check_apart(&overlays.iter().map(PathBuf::as_path).collect::<Vec<_>>(), &inputs)?;
-        for o in &overlays {
-            check_output_file(o, force)?;
+        let outputs: Vec<Output> = overlays
+            .iter()
+            .map(|o| Output::new("overlay", o.clone(), force))
+            .collect();
+        super::outputs_apart(&outputs.iter().collect::<Vec<_>>(), &inputs)?;
+        for o in &outputs {
+            o.check_file()?;
         }
         if let Some(m) = &manifest {
             check_manifest_readable(m)?;

@@ -5,8 +5,7 @@
 use super::Output;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use lls::atomic::{check_apart, OutputDir, PendingFile};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Export maps for other tools: glTF binary, 16-bit PNGs, an OpenLIME BRDF package.
 #[derive(Args)]
@@ -69,22 +68,21 @@ impl ExportArgs {
                 self.tile_threshold
             );
         }
-        let outputs: Vec<&Path> = [&self.gltf, &self.maps_png, &self.openlime]
-            .into_iter()
-            .flatten()
-            .map(PathBuf::as_path)
-            .collect();
-        check_apart(&outputs, &[&self.maps])?;
         let force = self.force;
+        let gltf = self.gltf.map(|p| Output::new("gltf", p, force));
+        let maps_png = self.maps_png.map(|p| Output::new("maps-png", p, force));
+        let openlime = self.openlime.map(|p| Output::new("openlime", p, force));
+        let outputs: Vec<&Output> = [&gltf, &maps_png, &openlime].into_iter().flatten().collect();
+        super::outputs_apart(&outputs, &[&self.maps])?;
         let settings = lls::export::openlime::OpenLimeSettings {
             alpha_limits: [amin, amax],
             tile_threshold: self.tile_threshold,
         };
         Ok(Export {
             maps: self.maps,
-            gltf: self.gltf.map(|p| Output::new(p, force)),
-            maps_png: self.maps_png.map(|p| Output::new(p, force)),
-            openlime: self.openlime.map(|p| (Output::new(p, force), settings)),
+            gltf,
+            maps_png,
+            openlime: openlime.map(|o| (o, settings)),
         })
     }
 }
@@ -92,21 +90,9 @@ impl ExportArgs {
 /// Prepares every target (so one that cannot be written fails first), writes them all, then
 /// moves them into place together.
 pub fn run(e: Export) -> Result<()> {
-    let glb = e
-        .gltf
-        .as_ref()
-        .map(|o| PendingFile::create(&o.path, o.force))
-        .transpose()?;
-    let pngs = e
-        .maps_png
-        .as_ref()
-        .map(|o| OutputDir::create(&o.path, o.force))
-        .transpose()?;
-    let lime = e
-        .openlime
-        .as_ref()
-        .map(|(o, s)| OutputDir::create(&o.path, o.force).map(|d| (d, s)))
-        .transpose()?;
+    let glb = e.gltf.as_ref().map(Output::pending_file).transpose()?;
+    let pngs = e.maps_png.as_ref().map(Output::dir).transpose()?;
+    let lime = e.openlime.as_ref().map(|(o, s)| o.dir().map(|d| (d, s))).transpose()?;
     let maps = lls::maps::io::read_maps(&e.maps)?;
     if let Some(f) = &glb {
         f.write(&lls::export::gltf::glb_bytes(&maps, f.final_path())?)?;

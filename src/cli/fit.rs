@@ -5,7 +5,6 @@ use super::{progress, Output};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar};
-use lls::atomic::{check_apart, OutputDir};
 use lls::capture::Capture;
 use std::path::{Path, PathBuf};
 
@@ -68,7 +67,8 @@ impl FitArgs {
         };
         count_in("batch", self.batch, 1, 1024, "frames")?;
         count_in("refit", self.refit, 0, 100, "iterations")?;
-        check_apart(&[&self.out], &[&self.scan])?;
+        let out = Output::new("out", self.out, self.force);
+        out.apart_from(&[&self.scan])?;
         let mut settings = lls::fit::FitSettings {
             pass: self.pass,
             refit_iterations: self.refit,
@@ -81,7 +81,7 @@ impl FitArgs {
             scan: self.scan,
             settings,
             quiet: self.quiet,
-            out: Output::new(self.out, self.force),
+            out,
         })
     }
 }
@@ -89,7 +89,7 @@ impl FitArgs {
 /// Loads the capture, fits it and writes the maps folder, then says what it wrote.
 pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
     let capture = Capture::load(&f.scan)?;
-    let dir = OutputDir::create(&f.out.path, f.out.force)?;
+    let dir = f.out.dir()?;
     let pb = match f.quiet {
         true => ProgressBar::hidden(),
         false => progress::bar(mp, 0, "fit"),
@@ -165,17 +165,15 @@ impl MergeArgs {
     /// The flags checked.
     pub fn settings(self) -> Result<Merge> {
         let inputs: Vec<&Path> = self.tiles.iter().map(PathBuf::as_path).collect();
-        check_apart(&[&self.out], &inputs)?;
-        Ok(Merge {
-            tiles: self.tiles,
-            out: Output::new(self.out, self.force),
-        })
+        let out = Output::new("out", self.out, self.force);
+        out.apart_from(&inputs)?;
+        Ok(Merge { tiles: self.tiles, out })
     }
 }
 
 /// Reads the tiles, merges them and writes the maps folder.
 pub fn run_merge(m: Merge) -> Result<()> {
-    let dir = OutputDir::create(&m.out.path, m.out.force)?;
+    let dir = m.out.dir()?;
     let loaded: Vec<(PathBuf, lls::maps::Maps)> = m
         .tiles
         .iter()

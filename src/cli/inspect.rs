@@ -5,7 +5,6 @@ use super::values::pair;
 use super::Output;
 use anyhow::{bail, Result};
 use clap::Args;
-use lls::atomic::{check_apart, check_output_file};
 use lls::capture::Capture;
 use std::path::PathBuf;
 
@@ -45,14 +44,15 @@ impl TraceArgs {
     /// The flags checked.
     pub fn settings(self) -> Result<Trace> {
         let pixel = pair("pixel", &self.pixel, ',', 1 << 20)?;
-        check_apart(&[&self.out], &[&self.scan, &self.maps])?;
-        check_output_file(&self.out, self.force)?;
+        let out = Output::new("out", self.out, self.force);
+        out.apart_from(&[&self.scan, &self.maps])?;
+        out.check_file()?;
         Ok(Trace {
             scan: self.scan,
             maps: self.maps,
             pixel,
             pass: self.pass,
-            out: Output::new(self.out, self.force),
+            out,
         })
     }
 }
@@ -121,14 +121,15 @@ impl TableArgs {
     pub fn settings(self) -> Result<Table> {
         let pixel = self.pixel.map(|p| pair("pixel", &p, ',', 1 << 20)).transpose()?;
         super::values::in_range("alpha-max", self.alpha_max, 0.01, 1.0, "")?;
-        check_apart(&[&self.out], &[&self.scan])?;
-        check_output_file(&self.out, self.force)?;
+        let out = Output::new("out", self.out, self.force);
+        out.apart_from(&[&self.scan])?;
+        out.check_file()?;
         Ok(Table {
             scan: self.scan,
             pixel,
             pass: self.pass,
             alpha_max: self.alpha_max,
-            out: Output::new(self.out, self.force),
+            out,
         })
     }
 }

@@ -14,10 +14,11 @@ mod render;
 mod simulate;
 mod values;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::MultiProgress;
-use std::path::PathBuf;
+use lls::atomic::{check_apart, check_output_file, OutputDir, PendingFile};
+use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
 #[command(
@@ -64,16 +65,54 @@ enum Command {
     Table(inspect::TableArgs),
 }
 
-/// An output path and whether `--force` may replace what lls wrote there before.
+/// An output of a command: its flag (for messages), its path, and whether `--force` may replace
+/// what lls wrote there before.
 struct Output {
+    flag: &'static str,
     path: PathBuf,
     force: bool,
 }
 
 impl Output {
-    fn new(path: PathBuf, force: bool) -> Self {
-        Self { path, force }
+    fn new(flag: &'static str, path: PathBuf, force: bool) -> Self {
+        Self { flag, path, force }
     }
+
+    /// The error's context: the flag that named this output.
+    fn context(&self) -> String {
+        format!("--{}", self.flag)
+    }
+
+    /// Refuses this output where it is, contains or lies inside one of `inputs`.
+    fn apart_from(&self, inputs: &[&Path]) -> Result<()> {
+        check_apart(&[&self.path], inputs).with_context(|| self.context())
+    }
+
+    /// Checks that the output file may be written (before any work).
+    fn check_file(&self) -> Result<()> {
+        check_output_file(&self.path, self.force).with_context(|| self.context())
+    }
+
+    /// Starts the output folder (before any work).
+    fn dir(&self) -> Result<OutputDir> {
+        OutputDir::create(&self.path, self.force).with_context(|| self.context())
+    }
+
+    /// Starts the output file, to be moved into place with the command's other outputs.
+    fn pending_file(&self) -> Result<PendingFile> {
+        PendingFile::create(&self.path, self.force).with_context(|| self.context())
+    }
+}
+
+/// Refuses outputs that overlap one of `inputs` or each other, naming their flags.
+fn outputs_apart(outputs: &[&Output], inputs: &[&Path]) -> Result<()> {
+    for (k, a) in outputs.iter().enumerate() {
+        a.apart_from(inputs)?;
+        for b in &outputs[k + 1..] {
+            check_apart(&[&a.path, &b.path], &[]).with_context(|| format!("--{} and --{}", a.flag, b.flag))?;
+        }
+    }
+    Ok(())
 }
 
 /// Parses the arguments and runs the command; returns the process's exit code: 0 on success

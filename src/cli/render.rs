@@ -4,7 +4,6 @@ use super::values::{in_range, positive};
 use super::Output;
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
-use lls::atomic::{check_apart, check_output_file};
 use std::path::{Path, PathBuf};
 
 /// Where the rendering is seen from.
@@ -68,7 +67,8 @@ impl RenderArgs {
     pub fn settings(self) -> Result<Render> {
         let env_file = self.env.as_deref().map(Path::new).filter(|p| p.exists());
         let inputs: Vec<&Path> = [Some(self.maps.as_path()), env_file].into_iter().flatten().collect();
-        check_apart(&[&self.out], &inputs)?;
+        let out = Output::new("out", self.out, self.force);
+        out.apart_from(&inputs)?;
         positive("exposure", self.exposure as f64, 1e6, "")?;
         in_range("env-scale", self.env_scale as f64, 0.0, 1e6, "")?;
         let view = match (self.view, self.width) {
@@ -82,11 +82,11 @@ impl RenderArgs {
             }
             (ViewArg::Top, w) => lls::render::View::Top { width: w.unwrap_or(0) },
         };
-        let ext = self.out.extension().and_then(|e| e.to_str()).unwrap_or("");
+        let ext = out.path.extension().and_then(|e| e.to_str()).unwrap_or("");
         if !ext.eq_ignore_ascii_case("png") && !ext.eq_ignore_ascii_case("exr") {
-            bail!("--out {}: expected a .exr or .png file", self.out.display());
+            bail!("--out {}: expected a .exr or .png file", out.path.display());
         }
-        check_output_file(&self.out, self.force)?;
+        out.check_file()?;
         let scene =
             lls::render::Scene::from_flags(&self.point_light, &self.dir_light, self.env.as_deref(), self.env_scale)?;
         Ok(Render {
@@ -94,7 +94,7 @@ impl RenderArgs {
             scene,
             view,
             exposure: self.exposure,
-            out: Output::new(self.out, self.force),
+            out,
         })
     }
 }

@@ -6,7 +6,6 @@ use super::{progress, Output};
 use anyhow::{bail, Result};
 use clap::Args;
 use indicatif::MultiProgress;
-use lls::atomic::{check_apart, OutputDir};
 use lls::simulate::{photographs, SimSettings};
 use std::path::PathBuf;
 
@@ -98,9 +97,6 @@ impl SimulateArgs {
         if let Some(n) = self.frames {
             count_in("frames", n, 1, 100_000, "frames per pass")?;
         }
-        for &b in &self.beta {
-            in_range("beta", b, -60.0, 60.0, "°")?;
-        }
         in_range("noise", self.noise, 0.0, 1.0, "")?;
         in_range("read-noise", self.read_noise, 0.0, 1.0, "")?;
         positive("exposure", self.exposure, 1e6, "")?;
@@ -133,13 +129,15 @@ impl SimulateArgs {
             s.push("-truth");
             PathBuf::from(s)
         });
-        check_apart(&[&self.out, &truth], &[])?;
+        let out = Output::new("out", self.out, self.force);
+        let truth = Output::new("truth", truth, self.force);
+        super::outputs_apart(&[&out, &truth], &[])?;
         Ok(Simulate {
             target: self.target,
             settings,
             photographs_only: self.photographs_only,
-            out: Output::new(self.out, self.force),
-            truth: Output::new(truth, self.force),
+            out,
+            truth,
         })
     }
 }
@@ -150,8 +148,8 @@ pub fn run(s: Simulate, mp: &MultiProgress) -> Result<()> {
         TargetArg::TestCard => Box::new(lls::simulate::TestCard::default()),
         TargetArg::Manuscript => Box::new(lls::simulate::Manuscript::default()),
     };
-    let scan_dir = OutputDir::create(&s.out.path, s.out.force)?;
-    let truth_dir = OutputDir::create(&s.truth.path, s.truth.force)?;
+    let scan_dir = s.out.dir()?;
+    let truth_dir = s.truth.dir()?;
     let pb = progress::bar(mp, 0, "simulate");
     let sim = lls::simulate::simulate(target.as_ref(), &s.settings, scan_dir.path(), &|d| {
         pb.set_length(pb.length().unwrap_or(0).max(d));
@@ -250,14 +248,14 @@ impl SimulateCalibrationArgs {
         Ok(SimulateCalibration {
             settings,
             views: self.views,
-            out: Output::new(self.out, self.force),
+            out: Output::new("out", self.out, self.force),
         })
     }
 }
 
 /// Writes the board photographs, the bracket and their truth.
 pub fn run_calibration(s: SimulateCalibration) -> Result<()> {
-    let dir = OutputDir::create(&s.out.path, s.out.force)?;
+    let dir = s.out.dir()?;
     let written = lls::simulate::calibration::write_calibration_set(dir.path(), &s.settings, s.views)?;
     let path = dir.commit()?;
     println!("Wrote {} ({written}).", path.display());

@@ -1,4 +1,4 @@
-//! Cases over the commands' flags; those the command line fixes are marked `// CLI (lead)`.
+//! Cases over the commands' flags; those the command line fixes are marked `// fixed in the command line (src/cli, src/atomic.rs)`.
 
 use crate::harness::*;
 
@@ -23,34 +23,34 @@ pub fn flag_cases(c: &mut Vec<Case>) {
             |_| {},
         ));
     }
-    c.push(lead(case(
+    c.push(case(
         "flags/fit/tile-overflow",
         "png16",
         &format!("{FIT} --tile 4294967295,0,2,2"),
         &["--tile"],
         |_| {},
-    ))); // CLI (lead)
-    c.push(lead(case(
+    )); // fixed in the command line (src/cli, src/atomic.rs)
+    c.push(case(
         "flags/fit/out-is-input",
         "png16",
         "fit {scan} --out {scan} --force --quiet",
         &["--out"],
         |_| {},
-    ))); // CLI (lead)
-    c.push(lead(case(
+    )); // fixed in the command line (src/cli, src/atomic.rs)
+    c.push(case(
         "flags/fit/out-inside-input",
         "png16",
         "fit {scan} --out {scan}/maps --force --quiet",
         &["--out"],
         |_| {},
-    ))); // CLI (lead)
-    c.push(lead(case(
+    )); // fixed in the command line (src/cli, src/atomic.rs)
+    c.push(case(
         "flags/fit/out-under-a-file",
         "png16",
         "fit {scan} --out {scan}/capture.toml/maps --quiet",
         &["--out"],
         |_| {},
-    ))); // CLI (lead)
+    )); // fixed in the command line (src/cli, src/atomic.rs)
     let sim = "simulate --out {out} --size 20x15 --step 3";
     let sim_flags: &[(&str, &str, &[&str])] = &[
         ("beta-90", "--beta 90", &["beta", "±45"]),
@@ -85,13 +85,13 @@ pub fn flag_cases(c: &mut Vec<Case>) {
             |_| {},
         ));
     }
-    c.push(lead(case(
+    c.push(case(
         "flags/simulate/frames-0",
         "png16",
         &format!("{sim} --frames 0"),
         &["frames", "found 0"],
         |_| {},
-    ))); // CLI (lead)
+    )); // fixed in the command line (src/cli, src/atomic.rs)
     let render = "render {maps} --point-light 0,200,0 --out {out}.png";
     let render_flags: &[(&str, &str, &[&str])] = &[
         (
@@ -107,7 +107,7 @@ pub fn flag_cases(c: &mut Vec<Case>) {
         (
             "view-side",
             &*Box::leak(format!("{render} --view side").into_boxed_str()),
-            &["`view`", "side"],
+            &["--view", "side"],
         ),
         (
             "env-missing",
@@ -123,27 +123,27 @@ pub fn flag_cases(c: &mut Vec<Case>) {
     for &(name, args, needles) in render_flags {
         c.push(case(&format!("flags/render/{name}"), "png16", args, needles, |_| {}));
     }
-    c.push(lead(case(
+    c.push(case(
         "flags/render/exposure-nan",
         "png16",
         &format!("{render} --exposure nan"),
         &["--exposure"],
         |_| {},
-    ))); // CLI (lead)
-    c.push(lead(case(
+    )); // fixed in the command line (src/cli, src/atomic.rs)
+    c.push(case(
         "flags/render/exposure-negative",
         "png16",
         &format!("{render} --exposure=-1"),
         &["--exposure"],
         |_| {},
-    ))); // CLI (lead)
-    c.push(lead(case(
+    )); // fixed in the command line (src/cli, src/atomic.rs)
+    c.push(case(
         "flags/render/width-0",
         "png16",
         &format!("{render} --view top --width 0"),
         &["--width"],
         |_| {},
-    ))); // CLI (lead)
+    )); // fixed in the command line (src/cli, src/atomic.rs)
     let trace = "trace {scan} --maps {maps} --out {out}.svg";
     for (name, flags, needles) in [
         ("pixel-outside", "--pixel 99,5", &["pixel", "outside"][..]),
@@ -171,13 +171,13 @@ pub fn flag_cases(c: &mut Vec<Case>) {
             |_| {},
         ));
     }
-    c.push(lead(case(
+    c.push(case(
         "flags/export/alpha-limits",
         "png16",
         "export {maps} --gltf {out}.glb --alpha-limits nan,0.5",
         &["--alpha-limits"],
         |_| {},
-    ))); // CLI (lead)
+    )); // fixed in the command line (src/cli, src/atomic.rs)
     c.push(case(
         "flags/export/nothing",
         "png16",
@@ -189,28 +189,28 @@ pub fn flag_cases(c: &mut Vec<Case>) {
         "flags/merge/none",
         "png16",
         "merge --out {out}",
-        &["tiles"],
+        &["<TILES>"],
         |_| {},
     ));
-    c.push(lead(case(
+    c.push(case(
         "flags/calibrate/square-negative",
         "png16",
         "calibrate camera {scan}/pass0/frame_0000.png --square-mm -20 --manifest {scan}/capture.toml",
         &["--square-mm"],
         |_| {},
-    ))); // CLI (lead)
-    c.push(lead(case(
+    )); // fixed in the command line (src/cli, src/atomic.rs)
+    c.push(case(
         "flags/calibrate/overlay-before-manifest",
         "png16",
         "calibrate camera {scan}/pass0/frame_0000.png --manifest {dir}/nowhere.toml --overlay {out}.png",
         &["nowhere.toml"],
         |_| {},
-    ))); // CLI (lead)
-    c.push(lead(case(
+    )); // fixed in the command line (src/cli, src/atomic.rs)
+    c.push(case(
         "flags/export/partial-output",
         "png16",
         "export {maps} --gltf {out}.glb --maps-png {out}-png --openlime {maps}/rho_d.exr/x",
         &["openlime"],
         |_| {},
-    ))); // CLI (lead)
+    )); // fixed in the command line (src/cli, src/atomic.rs)
 }

@@ -203,8 +203,6 @@ pub type Prepare = Box<dyn Fn(&Path) + Send + Sync>;
 
 pub struct Case {
     pub name: String,
-    /// Fixed in the command line by the lead (`// CLI (lead)`).
-    pub lead: bool,
     /// Base capture copied to `scan/` (a format of [`FORMATS`]).
     pub base: &'static str,
     /// Arguments; `{scan}`, `{out}`, `{maps}`, `{tiles}`, `{dir}` stand for the case's paths.
@@ -222,17 +220,11 @@ pub fn case(
 ) -> Case {
     Case {
         name: name.to_string(),
-        lead: false,
         base,
         args: args.split(' ').map(str::to_string).collect(),
         prepare: Box::new(prepare),
         needles: needles.iter().map(|s| s.to_string()).collect(),
     }
-}
-
-pub fn lead(mut c: Case) -> Case {
-    c.lead = true;
-    c
 }
 
 pub const FIT: &str = "fit {scan} --out {out} --quiet --grid 1x1";

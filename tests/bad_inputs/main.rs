@@ -9,9 +9,6 @@
 //!
 //! Then `random_mutations`: seeded random byte mutations of a manifest and of frame headers,
 //! each fitted; the only outcomes allowed are exit 0 and exit 1.
-//!
-//! Cases marked `// CLI (lead)` are fixed in the command line (`src/main.rs`, `src/atomic.rs`);
-//! they are run and reported, and enforced once `LEAD_CASES_ENFORCED` is true.
 
 mod cases_flags;
 mod cases_frames;
@@ -25,9 +22,6 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-/// True once the command line's fixes (cases marked `// CLI (lead)`) are merged.
-const LEAD_CASES_ENFORCED: bool = false;
 
 fn all_cases() -> Vec<Case> {
     let mut c = Vec::new();
@@ -90,7 +84,7 @@ fn corpus() {
     let t_bases = t.elapsed();
     let dir = tempfile::tempdir().unwrap();
     let next = AtomicUsize::new(0);
-    let failures = Mutex::new(Vec::<(bool, String)>::new());
+    let failures = Mutex::new(Vec::<String>::new());
     let threads = std::thread::available_parallelism().map_or(2, |n| n.get()) + 1;
     std::thread::scope(|s| {
         for _ in 0..threads {
@@ -100,7 +94,7 @@ fn corpus() {
                 let d = dir.path().join(format!("case{k:03}"));
                 std::fs::create_dir(&d).unwrap();
                 if let Some(f) = run_case(c, &d) {
-                    failures.lock().unwrap().push((c.lead, f));
+                    failures.lock().unwrap().push(f);
                 }
                 // A FIFO or a link loop left in the folder is harmless; the folder goes.
                 let _ = std::fs::remove_dir_all(&d);
@@ -108,26 +102,18 @@ fn corpus() {
         }
     });
     let failures = failures.into_inner().unwrap();
-    let (lead_f, mine): (Vec<_>, Vec<_>) = failures.into_iter().partition(|(l, _)| *l);
-    let n_lead = cases.iter().filter(|c| c.lead).count();
     eprintln!(
-        "bad-input corpus: {} cases ({} marked CLI (lead)) in {:.1} s (bases {:.1} s); {} failed, {} of the lead's",
+        "bad-input corpus: {} cases in {:.1} s (bases {:.1} s); {} failed",
         cases.len(),
-        n_lead,
         t.elapsed().as_secs_f64(),
         t_bases.as_secs_f64(),
-        mine.len() + lead_f.len(),
-        lead_f.len()
+        failures.len()
     );
-    for (_, f) in &lead_f {
-        eprintln!("CLI (lead), not yet fixed: {f}");
-    }
     assert!(cases.len() >= 150, "{} cases", cases.len());
-    let shown: Vec<&str> = mine.iter().map(|(_, f)| f.as_str()).collect();
-    assert!(mine.is_empty(), "{} cases failed:\n{}", mine.len(), shown.join("\n"));
     assert!(
-        !LEAD_CASES_ENFORCED || lead_f.is_empty(),
-        "{} CLI (lead) cases failed",
-        lead_f.len()
+        failures.is_empty(),
+        "{} cases failed:\n{}",
+        failures.len(),
+        failures.join("\n")
     );
 }
