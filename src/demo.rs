@@ -98,7 +98,7 @@ pub struct CaseReport {
     /// Displacement, normal, translucency and α-spread figures (non-flat cases).
     pub geometry: Vec<crate::evaluate::GeometryScore>,
     pub fit: FitReport,
-    pub seconds_simulate: f64,
+    pub simulate_s: f64,
 }
 
 /// Runs every case into `out` (atomically; refuses to overwrite without `force`).
@@ -135,7 +135,7 @@ pub fn run_demo(
         let stage = format!("{}: simulate", case.name);
         let tgt = target(case.target).expect("demo targets are built in");
         let sim = simulate(tgt.as_ref(), &case.sim, &scan, &|d| progress(&stage, d, 0))?;
-        let seconds_simulate = t.elapsed().as_secs_f64();
+        let simulate_s = t.elapsed().as_secs_f64();
         write_truth(&truth_dir, &sim)?;
         log(&format!("{}: fitting", case.name));
         let capture = Capture::load(&scan)?;
@@ -179,7 +179,7 @@ pub fn run_demo(
             psnr_db,
             geometry,
             fit: fit.report,
-            seconds_simulate,
+            simulate_s,
         });
     }
     let text = format_report(&reports);
@@ -216,12 +216,12 @@ pub fn format_report(reports: &[CaseReport]) -> String {
             "Valid pixels {} of {}; simulate {:.1} s, laser {:.1} s, tables {:.1} s, decode {:.1} s, accumulate {:.1} s, estimate {:.1} s.\n\n",
             r.fit.valid_pixels,
             r.fit.total_pixels,
-            r.seconds_simulate,
-            r.fit.seconds_laser,
-            r.fit.seconds_tables,
-            r.fit.seconds_decode,
-            r.fit.seconds_accumulate,
-            r.fit.seconds_fit
+            r.simulate_s,
+            r.fit.laser_s,
+            r.fit.tables_s,
+            r.fit.decode_s,
+            r.fit.accumulate_s,
+            r.fit.fit_s
         );
     }
     s

@@ -7,22 +7,10 @@ use crate::fit::run::check_frames_exist;
 use crate::maps::Maps;
 use crate::plot::{TableData, TraceData};
 use crate::registration::register;
+use crate::tables::table::alpha_index;
 use crate::tables::{TableSet, TableSettings};
 use crate::{LlsError, Result, Vec3};
 use rayon::prelude::*;
-
-/// Fractional index of `alpha` in an ascending grid (clamped).
-pub fn alpha_index(alphas: &[f64], alpha: f64) -> f64 {
-    let n = alphas.len();
-    if alpha <= alphas[0] {
-        return 0.0;
-    }
-    if alpha >= alphas[n - 1] {
-        return (n - 1) as f64;
-    }
-    let k = alphas.partition_point(|&a| a <= alpha) - 1;
-    k as f64 + (alpha - alphas[k]) / (alphas[k + 1] - alphas[k])
-}
 
 fn check_pixel(capture: &Capture, pixel: (usize, usize)) -> Result<()> {
     let (w, h) = (capture.camera.width(), capture.camera.height());

@@ -7,13 +7,16 @@
 //! with the virtual apparatus ([`simulate`]) beside them as the test oracle.
 //!
 //! Read `ARCHITECTURE.md` at the repository root for the bird's-eye view.
-// One exception, `fit::accumulate::kernel`: the AVX2 path of the per-frame update, called only
-// after the processor was checked to have AVX2.
+// `unsafe` is denied but in three files, on the items marked `#[allow(unsafe_code)]` (11 in all):
+// `fit/accumulate/kernel.rs` and `tables/cylinder.rs` call their loops' AVX-512 / AVX2
+// compilations after checking the processor has them; `retain.rs` is the binary's
+// `GlobalAlloc`. `tests/architecture.rs` fails on `unsafe` anywhere else.
 #![deny(unsafe_code)]
 // Per-channel numeric code indexes several arrays with one channel index; iterator forms read worse.
 #![allow(clippy::needless_range_loop)]
 
 pub mod atomic;
+pub mod bench;
 pub mod brdf;
 pub mod calibrate;
 pub mod capture;
@@ -23,12 +26,14 @@ pub mod evaluate;
 pub mod export;
 pub mod filled;
 pub mod fit;
+pub mod image_io;
 pub mod inspect;
 pub mod maps;
 pub mod metrics;
 pub mod plot;
 pub mod registration;
 pub mod render;
+#[cfg(feature = "retain")]
 pub mod retain;
 pub mod simulate;
 pub mod tables;

@@ -10,7 +10,9 @@ use std::path::PathBuf;
 use std::sync::Mutex;
 
 /// Freed blocks of a megabyte and more are kept for the next big allocations instead of being
-/// handed back to the OS (`lls::retain`: fresh pages are dear on the machines measured).
+/// handed back to the OS (`lls::retain`, cargo feature `retain`: fresh pages are dear on the
+/// machines measured; peak RSS 2.16 → 2.24 GB, `docs/scale.md`).
+#[cfg(feature = "retain")]
 #[global_allocator]
 static ALLOCATOR: lls::retain::Retaining = lls::retain::Retaining;
 
@@ -407,14 +409,14 @@ fn parse_pair(s: &str, what: &str, sep: char) -> Result<(usize, usize)> {
 /// (`runs` times after one floor, or `pairs` times alternating with the floor).
 fn bench_fit(
     mp: &MultiProgress,
-    spec: &lls::fit::bench::BenchSpec,
+    spec: &lls::bench::BenchSpec,
     dir: Option<PathBuf>,
     runs: usize,
     pairs: Option<usize>,
 ) -> Result<()> {
     let dir = dir.unwrap_or_else(|| spec.default_dir());
     let pb = bar(mp, 0, "generate capture");
-    let made = lls::fit::bench::ensure_capture(spec, &dir, &|d, n| {
+    let made = lls::bench::ensure_capture(spec, &dir, &|d, n| {
         pb.set_length(n);
         pb.set_position(d);
     })?;
@@ -433,7 +435,7 @@ fn bench_fit(
     let threads = rayon::current_num_threads();
     let floor = || -> Result<(f64, usize, Option<lls::fit::trace::ProcessUsage>)> {
         let before = lls::fit::trace::ProcessUsage::now();
-        let (decode_s, frames, mp_total) = lls::fit::bench::decode_floor(&capture)?;
+        let (decode_s, frames, mp_total) = lls::bench::decode_floor(&capture)?;
         let used = lls::fit::trace::ProcessUsage::now()
             .zip(before)
             .map(|(a, b)| a.since(&b));
@@ -445,7 +447,7 @@ fn bench_fit(
         if let Some(u) = used {
             println!(
                 "CPU of the floor: {:.1} s user + {:.1} s system; {} minor page faults",
-                u.cpu_seconds_user, u.cpu_seconds_system, u.minor_page_faults
+                u.cpu_user_s, u.cpu_system_s, u.minor_page_faults
             );
         }
         Ok((decode_s, frames, used))
@@ -458,7 +460,7 @@ fn bench_fit(
         let mut ratios = Vec::new();
         for pair in 1..=pairs {
             let (decode_s, frames, used) = floor()?;
-            let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
+            let (fit_s, report) = lls::bench::run_fit(&exe, &dir, &out)?;
             let _ = std::fs::remove_dir_all(&out);
             let which = format!(" (pair {pair} of {pairs})");
             print_fit_run(&which, fit_s, decode_s, (frames, rows), used.as_ref(), &report);
@@ -475,7 +477,7 @@ fn bench_fit(
     }
     let (decode_s, frames, used) = floor()?;
     for run in 1..=runs.max(1) {
-        let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
+        let (fit_s, report) = lls::bench::run_fit(&exe, &dir, &out)?;
         let _ = std::fs::remove_dir_all(&out);
         let which = if runs > 1 {
             format!(" (run {run} of {runs})")
@@ -542,11 +544,11 @@ fn print_fit_run(
         }
         // Both keep every core busy, so their CPU seconds compare as their wall times would
         // without the system's share (on a VM that backs memory lazily, mostly first touches).
-        if let Some(fl) = floor.filter(|fl| fl.cpu_seconds_user > 0.0) {
+        if let Some(fl) = floor.filter(|fl| fl.cpu_user_s > 0.0) {
             println!(
                 "  fit / floor in CPU seconds: user {:.2}, user + system {:.2}",
-                u / fl.cpu_seconds_user,
-                (u + s) / (fl.cpu_seconds_user + fl.cpu_seconds_system)
+                u / fl.cpu_user_s,
+                (u + s) / (fl.cpu_user_s + fl.cpu_system_s)
             );
         }
     }
@@ -752,6 +754,7 @@ fn run(cli: Cli) -> Result<()> {
             })?;
             pb.finish_and_clear();
             let t_write = std::time::Instant::now();
+            #[cfg(feature = "retain")]
             lls::retain::give_back();
             lls::maps::io::write_maps(dir.path(), &fit.maps)?;
             if fit.maps.displacement_mm.is_some() {
@@ -761,11 +764,11 @@ fn run(cli: Cli) -> Result<()> {
             // Writing the maps is part of the fit's memory and time.
             fit.report.peak_rss_mb = lls::fit::run::peak_rss_mb();
             if let Some(u) = lls::fit::trace::ProcessUsage::now() {
-                fit.report.cpu_seconds_user = Some(u.cpu_seconds_user);
-                fit.report.cpu_seconds_system = Some(u.cpu_seconds_system);
+                fit.report.cpu_user_s = Some(u.cpu_user_s);
+                fit.report.cpu_system_s = Some(u.cpu_system_s);
                 fit.report.minor_page_faults = Some(u.minor_page_faults);
             }
-            fit.report.seconds_write = t_write.elapsed().as_secs_f64();
+            fit.report.write_s = t_write.elapsed().as_secs_f64();
             lls::fit::trace::trace_time("maps written", &t_write);
             lls::demo::write_fit_report(dir.path(), &fit.report)?;
             let path = dir.commit()?;
@@ -883,13 +886,13 @@ fn run(cli: Cli) -> Result<()> {
             }
             if what == "fit" {
                 let (w, h) = parse_pair(size.as_deref().unwrap_or("3072x2048"), "size", 'x')?;
-                let spec = lls::fit::bench::BenchSpec {
+                let spec = lls::bench::BenchSpec {
                     width: w as u32,
                     height: h as u32,
                     frames: frames.unwrap_or(400),
                     passes,
                     laser,
-                    generator: lls::fit::bench::GENERATOR,
+                    generator: lls::bench::GENERATOR,
                 };
                 return bench_fit(&mp, &spec, dir, runs, pairs);
             }

@@ -50,6 +50,14 @@ pub fn median(values: &mut [f64]) -> f64 {
     percentile(values, 50.0)
 }
 
+/// The upper median of `values` (sorted in place by `total_cmp`): the value at index n / 2, the
+/// higher of the two middle values for an even count; None when empty. The robust statistics of
+/// the light's calibration use it (`calibrate::light`), [`median`] elsewhere.
+pub fn upper_median(values: &mut [f64]) -> Option<f64> {
+    values.sort_by(|a, b| a.total_cmp(b));
+    values.get(values.len() / 2).copied()
+}
+
 /// The `p`-th percentile (`p` in 0..=100, clamped) of `values`, reordered in place, with linear
 /// interpolation between the closest ranks (rank = p/100 · (n − 1), as numpy's default). Empty
 /// input or a non-finite `p` gives NaN.

@@ -13,8 +13,16 @@
 //! Written by hand: the crates that keep freed memory (mimalloc, jemalloc) are C libraries, and
 //! the pure-Rust ones manage a fixed arena. Small allocations go to the system allocator as
 //! they are; only blocks of [`BIG`] bytes and more are kept, never given back while the process
-//! runs (its peak resident memory is the same: the kept blocks are reused before new ones are
-//! asked for).
+//! runs (but their pages are, before the maps are written: [`give_back`]).
+//!
+//! Measured effect (`docs/scale.md`, "Fresh memory is not free"; 3072×2048, 2 passes × 200
+//! frames, two pairs alternating with the system allocator): page faults 841 000 → 653 000,
+//! system CPU 3.10 / 2.21 → 2.53 / 1.68 s, wall 24.36 / 22.14 → 22.56 / 21.69 s — and peak
+//! resident memory **up**, 2.16 → 2.24 GB: a kept block that a bigger request cannot use stays
+//! resident beside the new one.
+//!
+//! Behind the cargo feature `retain` (on by default); `cargo build --no-default-features` builds
+//! `lls` on the system allocator. Only the binary uses this module.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::Mutex;

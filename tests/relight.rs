@@ -3,7 +3,9 @@
 //! view; `lls export` to glTF (read back with the `gltf` crate and, when Node is present, the
 //! Khronos validator), 16-bit PNGs and an OpenLIME package.
 
-use lls::capture::{Camera, Intrinsics};
+mod common;
+
+use common::fixtures;
 use lls::maps::{Maps, MaterialMaps};
 use lls::Vec3;
 use std::path::{Path, PathBuf};
@@ -21,12 +23,6 @@ fn lls(args: &[&str]) -> (bool, String) {
 /// Two materials (left: diffuse, right: glossy), a gentle bump in the normals and displacement,
 /// translucency 0.17/0.14/0.09 (the paper's vellum).
 fn test_maps(with_extras: bool) -> Maps {
-    let k = Intrinsics {
-        width: W as u32,
-        height: H as u32,
-        focal_px: 120.0,
-        principal_point_px: [W as f64 / 2.0, H as f64 / 2.0],
-    };
     let n = W * H;
     let mut m = MaterialMaps::new(W, H);
     let mut normal = Vec::with_capacity(n);
@@ -44,17 +40,13 @@ fn test_maps(with_extras: bool) -> Maps {
         });
         disp.push(0.5 * (i as f32 / W as f32));
     }
-    Maps {
-        material: m,
-        residual: vec![0.001; n],
-        mask: (0..n).map(|k| if k == 0 { 8 } else { 0 }).collect(),
-        displacement_mm: with_extras.then_some(disp),
-        normal: with_extras.then_some(normal),
-        translucency: with_extras.then(|| vec![[0.17, 0.14, 0.09]; n]),
-        camera: Camera::tilted(k, Vec3::zeros(), 600.0, 30.0),
-        source: "tests/relight.rs".into(),
-        tile: None,
-    }
+    let mut maps = fixtures::maps(m, fixtures::camera(W, H, 120.0, 30.0), "tests/relight.rs");
+    maps.residual = vec![0.001; n];
+    maps.mask = (0..n).map(|k| if k == 0 { 8 } else { 0 }).collect();
+    maps.displacement_mm = with_extras.then_some(disp);
+    maps.normal = with_extras.then_some(normal);
+    maps.translucency = with_extras.then(|| vec![[0.17, 0.14, 0.09]; n]);
+    maps
 }
 
 fn write(maps: &Maps, dir: &Path) -> PathBuf {

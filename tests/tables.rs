@@ -1,18 +1,15 @@
 //! Reflectance-table checks against closed forms (paper §6.1).
 
-use lls::capture::{Camera, Intrinsics, LightRig, Pass};
+mod common;
+
+use common::fixtures;
+use lls::capture::{Camera, LightRig, Pass};
 use lls::registration::register;
 use lls::tables::{ReflectanceTable, TableSettings};
 use lls::Vec3;
 
 fn setup(length_mm: f64) -> (Camera, LightRig, Pass) {
-    let k = Intrinsics {
-        width: 160,
-        height: 120,
-        focal_px: 914.0,
-        principal_point_px: [80.0, 60.0],
-    };
-    let cam = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
+    let cam = fixtures::camera(160, 120, 914.0, 55.0);
     let rig = LightRig {
         tube_length_mm: length_mm,
         ..LightRig::default()

@@ -2,7 +2,9 @@
 //! over real sockets, and the page in headless Chromium against the CPU renderer (paper §9: the
 //! real-time shader must show what `render_point_lights` computes).
 
-use lls::capture::{Camera, Intrinsics};
+mod common;
+
+use common::fixtures;
 use lls::maps::{Maps, MaterialMaps};
 use lls::render::{parse_point_light, render_point_lights};
 use lls::view::ViewServer;
@@ -21,13 +23,7 @@ const H: usize = 80;
 /// A W×H map with four materials in quadrants, smooth bumps in the normals, a gentle displacement
 /// and translucency, seen by a tilted camera (as `src/render.rs` tests build them).
 fn test_maps() -> Maps {
-    let k = Intrinsics {
-        width: W as u32,
-        height: H as u32,
-        focal_px: 360.0,
-        principal_point_px: [W as f64 / 2.0, H as f64 / 2.0],
-    };
-    let camera = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
+    let camera = fixtures::camera(W, H, 360.0, 55.0);
     let n = W * H;
     let mut material = MaterialMaps::new(W, H);
     let mut normal = Vec::with_capacity(n);
@@ -52,17 +48,13 @@ fn test_maps() -> Maps {
             disp.push(0.5 * ((i as f32 * 0.1).sin() + (j as f32 * 0.07).cos()));
         }
     }
-    Maps {
-        material,
-        residual: (0..n).map(|k| (k % 13) as f32 * 1e-3).collect(),
-        mask: (0..n).map(|k| [0, 0, 0, 8, 0, 1, 0, 4][k % 8]).collect(),
-        displacement_mm: Some(disp),
-        normal: Some(normal),
-        translucency: Some(vec![[0.17, 0.14, 0.09]; n]),
-        camera,
-        source: "viewer test".into(),
-        tile: None,
-    }
+    let mut maps = fixtures::maps(material, camera, "viewer test");
+    maps.residual = (0..n).map(|k| (k % 13) as f32 * 1e-3).collect();
+    maps.mask = (0..n).map(|k| [0, 0, 0, 8, 0, 1, 0, 4][k % 8]).collect();
+    maps.displacement_mm = Some(disp);
+    maps.normal = Some(normal);
+    maps.translucency = Some(vec![[0.17, 0.14, 0.09]; n]);
+    maps
 }
 
 /// A server for `maps` on a free port in a thread; dropping the guard stops it.

@@ -171,42 +171,10 @@ pub fn calibrate_camera(
         .map(|v| v.0.clone())
         .ok_or_else(|| LlsError::setting("photos", "give at least one checkerboard photograph"))?;
     let board = s.board.corners_mm();
-    let obs: Vec<Obs> = views
-        .iter()
-        .map(|(_, d)| {
-            let (b, p): (Vec<_>, Vec<_>) = d
-                .corners_px
-                .iter()
-                .enumerate()
-                .filter_map(|(k, c)| c.map(|c| (board[k], c)))
-                .unzip();
-            Obs { board_mm: b, px: p }
-        })
-        .collect();
+    let obs = observations(views, &board);
     let centre = [0.5 * width as f64, 0.5 * height as f64];
-    let mut hs = Vec::new();
-    for ((file, _), o) in views.iter().zip(&obs) {
-        hs.push(fit_homography(&o.board_mm, &o.px).ok_or_else(|| LlsError::Calibration {
-            file: file.clone(),
-            problem: "the corners are degenerate (no homography)".into(),
-        })?);
-    }
-    let f0 = focal_from_homographies(&hs, centre).ok_or_else(|| LlsError::Calibration {
-        file: first.clone(),
-        problem: "cannot estimate the focal length: the board is seen face-on (tilt the camera or the board)".into(),
-    })?;
-    let fix_pp = s.fix_principal_point.unwrap_or(views.len() < 3);
-    let distortion = s.estimate_distortion.unwrap_or(views.len() >= 2);
-    let mut free = vec![F];
-    let mut estimated = vec!["focal_px"];
-    if !fix_pp {
-        free.extend([1, 2]);
-        estimated.push("principal_point_px");
-    }
-    if distortion {
-        free.extend([3, 4]);
-        estimated.extend(["k1", "k2"]);
-    }
+    let (hs, f0) = homographies(views, &obs, centre)?;
+    let (free, estimated) = free_intrinsics(s, views.len());
     let base = [f0, centre[0], centre[1], 0.0, 0.0];
     let mut r0 = Vec::new();
     let mut p0: Vec<f64> = free.iter().map(|&i| base[i]).collect();
@@ -230,13 +198,124 @@ pub fn calibrate_camera(
             problem: format!("the camera fit did not converge ({:?})", report.termination),
         });
     }
-    let res = problem.residuals_at(&p);
+    let u = uncertainties(&problem, &p);
+    let k = problem.intrinsics(&p);
+    let (rot, _) = problem.pose(&p, 0);
+    let c = camera_position(&problem, &p);
+    let intrinsics = Intrinsics {
+        width,
+        height,
+        focal_px: k[F],
+        principal_point_px: [k[1], k[2]],
+    };
+    let dist = RadialDistortion { k1: k[3], k2: k[4] };
+    let camera = Camera {
+        intrinsics,
+        distortion: dist,
+        position_mm: Vec3::new(c.x, c.y, c.z),
+        world_from_camera: rot.transpose(),
+    };
+    if camera.position_mm.y <= 0.0 {
+        return Err(LlsError::Calibration {
+            file: first,
+            problem: "the fitted camera lies below the board (a mirrored photograph?)".into(),
+        });
+    }
+    Ok(CameraCalibration {
+        distance_mm: c.norm(),
+        camera,
+        views: view_results(&problem, &p, views, &board),
+        rms_px: u.rms_px,
+        initial_focal_px: f0,
+        sigma_focal_px: u.sigma_focal_px,
+        sigma_distance_mm: u.sigma_distance_mm,
+        focal_distance_correlation: u.focal_distance_correlation,
+        sigma_position_mm: u.sigma_position_mm,
+        sigma_principal_point_px: u.sigma_principal_point_px,
+        sigma_k: u.sigma_k,
+        estimated,
+        corners_used: u.corners_used,
+    })
+}
+
+/// The intrinsics estimated (indices into [f, cx, cy, k1, k2], and their names): f always; the
+/// principal point from three views on, k1 and k2 from two, unless the settings say.
+fn free_intrinsics(s: &CalibrationSettings, views: usize) -> (Vec<usize>, Vec<&'static str>) {
+    let fix_pp = s.fix_principal_point.unwrap_or(views < 3);
+    let distortion = s.estimate_distortion.unwrap_or(views >= 2);
+    let mut free = vec![F];
+    let mut estimated = vec!["focal_px"];
+    if !fix_pp {
+        free.extend([1, 2]);
+        estimated.push("principal_point_px");
+    }
+    if distortion {
+        free.extend([3, 4]);
+        estimated.extend(["k1", "k2"]);
+    }
+    (free, estimated)
+}
+
+/// Each view's homography from the board and Zhang's focal length from them (the starting
+/// point of the fit).
+fn homographies(views: &[(PathBuf, DetectedBoard)], obs: &[Obs], centre: [f64; 2]) -> Result<(Vec<Matrix3<f64>>, f64)> {
+    let mut hs = Vec::new();
+    for ((file, _), o) in views.iter().zip(obs) {
+        hs.push(fit_homography(&o.board_mm, &o.px).ok_or_else(|| LlsError::Calibration {
+            file: file.clone(),
+            problem: "the corners are degenerate (no homography)".into(),
+        })?);
+    }
+    let f0 = focal_from_homographies(&hs, centre).ok_or_else(|| LlsError::Calibration {
+        file: views[0].0.clone(),
+        problem: "cannot estimate the focal length: the board is seen face-on (tilt the camera or the board)".into(),
+    })?;
+    Ok((hs, f0))
+}
+
+/// Each view's detected corners paired with the board's (mm).
+fn observations(views: &[(PathBuf, DetectedBoard)], board: &[[f64; 2]]) -> Vec<Obs> {
+    views
+        .iter()
+        .map(|(_, d)| {
+            let (b, p): (Vec<_>, Vec<_>) = d
+                .corners_px
+                .iter()
+                .enumerate()
+                .filter_map(|(k, c)| c.map(|c| (board[k], c)))
+                .unzip();
+            Obs { board_mm: b, px: p }
+        })
+        .collect()
+}
+
+/// The camera's position in the world (the first board's frame) at parameters `p`.
+fn camera_position(problem: &Problem, p: &DVector<f64>) -> Vector3<f64> {
+    let (r, t) = problem.pose(p, 0);
+    -(r.transpose() * t)
+}
+
+/// The fit's residual and its parameters' standard deviations ((JᵀJ)⁻¹σ², propagated to first
+/// order to the camera's distance and position).
+struct Uncertainties {
+    rms_px: f64,
+    corners_used: usize,
+    sigma_focal_px: f64,
+    sigma_distance_mm: f64,
+    focal_distance_correlation: f64,
+    sigma_position_mm: [f64; 3],
+    sigma_principal_point_px: Option<[f64; 2]>,
+    sigma_k: Option<[f64; 2]>,
+}
+
+fn uncertainties(problem: &Problem, p: &DVector<f64>) -> Uncertainties {
+    let res = problem.residuals_at(p);
     let m = res.len();
     let n = p.len();
     let ssr = res.norm_squared();
     let corners_used = m / 2;
     let rms_px = (ssr / corners_used as f64).sqrt();
-    let jac = problem.jacobian_at(&p);
+    let jac = problem.jacobian_at(p);
     let sigma2 = if m > n { ssr / (m - n) as f64 } else { f64::NAN };
     let jtj = jac.transpose() * &jac;
     let cov = jtj
@@ -245,13 +324,7 @@ pub fn calibrate_camera(
         .or_else(|| jtj.pseudo_inverse(1e-12).ok())
         .unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN))
         * sigma2;
-    let k = problem.intrinsics(&p);
-    let (rot, t) = problem.pose(&p, 0);
-    let position = |pp: &DVector<f64>| -> Vector3<f64> {
-        let (r, t) = problem.pose(pp, 0);
-        -(r.transpose() * t)
-    };
-    let c = position(&p);
+    let position = |pp: &DVector<f64>| camera_position(problem, pp);
     // σ of a function of the parameters by first-order propagation.
     let grad = |g: &dyn Fn(&DVector<f64>) -> f64| -> DVector<f64> {
         DVector::from_iterator(
@@ -272,33 +345,31 @@ pub fn calibrate_camera(
     let cov_fd = (cov.row(0) * &g_dist)[(0, 0)];
     let focal_distance_correlation = cov_fd / (sigma_focal_px * sigma_distance_mm);
     let sigma_position_mm = [0, 1, 2].map(|a| var(&grad(&|pp| position(pp)[a])).sqrt());
-    let sd = |name: usize| free.iter().position(|&i| i == name).map(|q| cov[(q, q)].sqrt());
-    let sigma_principal_point_px = sd(1).zip(sd(2)).map(|(a, b)| [a, b]);
-    let sigma_k = sd(3).zip(sd(4)).map(|(a, b)| [a, b]);
-
-    let intrinsics = Intrinsics {
-        width,
-        height,
-        focal_px: k[F],
-        principal_point_px: [k[1], k[2]],
-    };
-    let dist = RadialDistortion { k1: k[3], k2: k[4] };
-    let camera = Camera {
-        intrinsics,
-        distortion: dist,
-        position_mm: Vec3::new(c.x, c.y, c.z),
-        world_from_camera: rot.transpose(),
-    };
-    if camera.position_mm.y <= 0.0 {
-        return Err(LlsError::Calibration {
-            file: first,
-            problem: "the fitted camera lies below the board (a mirrored photograph?)".into(),
-        });
+    let sd = |name: usize| problem.free.iter().position(|&i| i == name).map(|q| cov[(q, q)].sqrt());
+    Uncertainties {
+        rms_px,
+        corners_used,
+        sigma_focal_px,
+        sigma_distance_mm,
+        focal_distance_correlation,
+        sigma_position_mm,
+        sigma_principal_point_px: sd(1).zip(sd(2)).map(|(a, b)| [a, b]),
+        sigma_k: sd(3).zip(sd(4)).map(|(a, b)| [a, b]),
     }
-    let _ = t;
+}
+
+/// Each view's pose, reprojected board and reprojection RMS at parameters `p`.
+fn view_results(
+    problem: &Problem,
+    p: &DVector<f64>,
+    views: &[(PathBuf, DetectedBoard)],
+    board: &[[f64; 2]],
+) -> Vec<ViewResult> {
+    let k = problem.intrinsics(p);
+    let dist = RadialDistortion { k1: k[3], k2: k[4] };
     let mut out_views = Vec::new();
     for (v, (file, det)) in views.iter().enumerate() {
-        let (r, t) = problem.pose(&p, v);
+        let (r, t) = problem.pose(p, v);
         let reprojected_px: Vec<[f64; 2]> = board
             .iter()
             .map(|b| {
@@ -323,21 +394,7 @@ pub fn calibrate_camera(
             rms_px: (s2 / cnt.max(1) as f64).sqrt(),
         });
     }
-    Ok(CameraCalibration {
-        distance_mm: c.norm(),
-        camera,
-        views: out_views,
-        rms_px,
-        initial_focal_px: f0,
-        sigma_focal_px,
-        sigma_distance_mm,
-        focal_distance_correlation,
-        sigma_position_mm,
-        sigma_principal_point_px,
-        sigma_k,
-        estimated,
-        corners_used,
-    })
+    out_views
 }
 
 impl CameraCalibration {
@@ -388,6 +445,21 @@ impl CameraCalibration {
             "position       ({:.2}, {:.2}, {:.2}) ± ({:.2}, {:.2}, {:.2}) mm",
             p.x, p.y, p.z, sp[0], sp[1], sp[2]
         );
+        self.intrinsics_lines(&mut s);
+        let view = c.dir_to_camera(&Vec3::zeros());
+        let _ = write!(
+            s,
+            "view angle     {:.2}° from the board's normal",
+            view.y.acos().to_degrees()
+        );
+        s
+    }
+
+    /// The principal point's and the distortion's lines of [`CameraCalibration::summary`].
+    fn intrinsics_lines(&self, s: &mut String) {
+        use std::fmt::Write;
+        let c = &self.camera;
+        let k = &c.intrinsics;
         match self.sigma_principal_point_px {
             Some(sg) => {
                 let _ = writeln!(
@@ -416,12 +488,5 @@ impl CameraCalibration {
                 let _ = writeln!(s, "distortion     not estimated (one view; give more photographs)");
             }
         }
-        let view = c.dir_to_camera(&Vec3::zeros());
-        let _ = write!(
-            s,
-            "view angle     {:.2}° from the board's normal",
-            view.y.acos().to_degrees()
-        );
-        s
     }
 }

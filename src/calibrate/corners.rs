@@ -18,6 +18,7 @@
 
 use super::homography::{apply, fit_homography};
 use super::BoardSpec;
+use crate::metrics::upper_median;
 use crate::{LlsError, Result};
 use std::path::Path;
 
@@ -132,6 +133,25 @@ pub fn detect_board(img: &image::GrayImage, spec: &BoardSpec, file: &Path) -> Re
             )
         })
         .collect();
+    let mut corners_px = grid_corners(&labels, spec, file, &blurred_note)?;
+    let (rejected, rms) = verify_corners(&mut corners_px, spec, file, &blurred_note)?;
+    Ok(DetectedBoard {
+        corners_px,
+        rejected,
+        homography_rms_px: rms,
+        edge_sigma_px,
+    })
+}
+
+/// The detector's labelled corners (grid u, v, pixel) put in the board's order (row-major inner
+/// corners, a board seen turned by 90° rotated back); refused when the grid is not the board's.
+fn grid_corners(
+    labels: &[(i32, i32, [f64; 2])],
+    spec: &BoardSpec,
+    file: &Path,
+    blurred_note: &str,
+) -> Result<Vec<Option<[f64; 2]>>> {
+    let want = spec.corner_count();
     let (u0, v0) = labels
         .iter()
         .fold((i32::MAX, i32::MAX), |(a, b), l| (a.min(l.0), b.min(l.1)));
@@ -161,12 +181,24 @@ pub fn detect_board(img: &image::GrayImage, spec: &BoardSpec, file: &Path) -> Re
         ));
     };
     let mut corners_px: Vec<Option<[f64; 2]>> = vec![None; want];
-    for &(u, v, p) in &labels {
+    for &(u, v, p) in labels {
         let (a, b) = ((u - u0) as usize, (v - v0) as usize);
         // A board seen turned by 90°: a proper rotation of the labels keeps the frame right-handed.
         let (i, j) = if transposed { (b, nu - 1 - a) } else { (a, b) };
         corners_px[j * cols + i] = Some(p);
     }
+    Ok(corners_px)
+}
+
+/// Drops the corners off a robust homography of the board (three rounds, 5 σ or 2 px); returns
+/// the dropped ones and the last round's RMS, or an error when too few survive.
+fn verify_corners(
+    corners_px: &mut [Option<[f64; 2]>],
+    spec: &BoardSpec,
+    file: &Path,
+    blurred_note: &str,
+) -> Result<(Vec<usize>, f64)> {
+    let want = spec.corner_count();
     let board = spec.corners_mm();
     let mut rejected = Vec::new();
     let mut rms = 0.0;
@@ -193,9 +225,7 @@ pub fn detect_board(img: &image::GrayImage, spec: &BoardSpec, file: &Path) -> Re
                 ((q[0] - pk[0]).powi(2) + (q[1] - pk[1]).powi(2)).sqrt()
             })
             .collect();
-        let mut sorted = res.clone();
-        sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
-        let sigma = 1.4826 * sorted[sorted.len() / 2];
+        let sigma = 1.4826 * upper_median(&mut res.clone()).unwrap_or(0.0);
         let threshold = (5.0 * sigma).max(2.0);
         rms = (res.iter().map(|r| r * r).sum::<f64>() / res.len() as f64).sqrt();
         let bad: Vec<usize> = idx
@@ -212,12 +242,7 @@ pub fn detect_board(img: &image::GrayImage, spec: &BoardSpec, file: &Path) -> Re
             rejected.push(k);
         }
     }
-    Ok(DetectedBoard {
-        corners_px,
-        rejected,
-        homography_rms_px: rms,
-        edge_sigma_px,
-    })
+    Ok((rejected, rms))
 }
 
 /// Reads a photograph as 8-bit grey (any format the `image` crate reads).

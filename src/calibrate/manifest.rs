@@ -54,101 +54,102 @@ pub fn camera_toml(c: &Camera) -> String {
 /// `capture.toml`). Fails when the manifest already holds a calibration and `force` is false, or
 /// when its image size differs from the photographs'.
 pub fn write_camera_into_manifest(path: &Path, camera: &Camera, force: bool) -> Result<std::path::PathBuf> {
-    let file = if path.is_dir() {
-        path.join(crate::capture::MANIFEST_NAME)
-    } else {
-        path.to_path_buf()
-    };
-    let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
-    let mut root: toml::Table = toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
-        file: file.clone(),
-        message: e.to_string(),
-    })?;
-    let cam = root
-        .entry("camera")
-        .or_insert_with(|| Value::Table(toml::Table::new()))
-        .as_table_mut()
-        .ok_or_else(|| LlsError::manifest(&file, "camera", "expected a table"))?;
-    if cam.contains_key("focal_px") && !force {
-        return Err(LlsError::manifest(
-            &file,
-            "camera.focal_px",
-            "the manifest already holds a camera calibration; use --force to replace it",
-        ));
-    }
-    for (field, want) in [("width", camera.intrinsics.width), ("height", camera.intrinsics.height)] {
-        if let Some(v) = cam.get(field).and_then(|v| v.as_integer()) {
-            if v != want as i64 {
-                return Err(LlsError::manifest(
-                    &file,
-                    format!("camera.{field}"),
-                    format!("the manifest says {v} pixels but the checkerboard photographs are {want}"),
-                ));
+    edit_manifest(path, |file, root| {
+        let cam = root
+            .entry("camera")
+            .or_insert_with(|| Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| LlsError::manifest(file, "camera", "expected a table"))?;
+        if cam.contains_key("focal_px") && !force {
+            return Err(LlsError::manifest(
+                file,
+                "camera.focal_px",
+                "the manifest already holds a camera calibration; use --force to replace it",
+            ));
+        }
+        for (field, want) in [("width", camera.intrinsics.width), ("height", camera.intrinsics.height)] {
+            if let Some(v) = cam.get(field).and_then(|v| v.as_integer()) {
+                if v != want as i64 {
+                    return Err(LlsError::manifest(
+                        file,
+                        format!("camera.{field}"),
+                        format!("the manifest says {v} pixels but the checkerboard photographs are {want}"),
+                    ));
+                }
             }
         }
-    }
-    cam.remove("look_at_mm");
-    for (k, v) in camera_table(camera) {
-        cam.insert(k, v);
-    }
-    if !cam.contains_key("response") {
-        let mut r = toml::Table::new();
-        r.insert("kind".into(), Value::String("srgb".into()));
-        cam.insert("response".into(), Value::Table(r));
-    }
-    let header: String = text
-        .lines()
-        .take_while(|l| l.trim_start().starts_with('#'))
-        .map(|l| format!("{l}\n"))
-        .collect();
-    let body = toml::to_string(&root).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
-    crate::atomic::write_file(&file, (header + &body).as_bytes())?;
-    Ok(file)
+        cam.remove("look_at_mm");
+        for (k, v) in camera_table(camera) {
+            cam.insert(k, v);
+        }
+        if !cam.contains_key("response") {
+            let mut r = toml::Table::new();
+            r.insert("kind".into(), Value::String("srgb".into()));
+            cam.insert("response".into(), Value::Table(r));
+        }
+        Ok(())
+    })
 }
 
 /// Points the manifest's `camera.response` at a recovered curve file (`kind = "table"`), by a
 /// path relative to the manifest's folder where the curve lies inside it. An existing table
 /// response naming another file is replaced only with `force`.
 pub fn write_response_into_manifest(path: &Path, curve: &Path, force: bool) -> Result<std::path::PathBuf> {
-    let file = if path.is_dir() {
+    edit_manifest(path, |file, root| {
+        let folder = file.parent().unwrap_or(Path::new("."));
+        let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        let (curve_abs, folder_abs) = (abs(curve), abs(folder));
+        let name = curve_abs
+            .strip_prefix(&folder_abs)
+            .map(|p| p.to_path_buf())
+            .unwrap_or(curve_abs.clone())
+            .to_string_lossy()
+            .to_string();
+        let cam = root
+            .entry("camera")
+            .or_insert_with(|| Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| LlsError::manifest(file, "camera", "expected a table"))?;
+        let resp = cam
+            .entry("response")
+            .or_insert_with(|| Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| LlsError::manifest(file, "camera.response", "expected a table"))?;
+        let old = resp.get("file").and_then(|v| v.as_str()).map(str::to_string);
+        if old.as_deref().is_some_and(|o| o != name) && !force {
+            return Err(LlsError::manifest(
+                file,
+                "camera.response.file",
+                format!("already names {:?}; use --force to replace it", old.unwrap_or_default()),
+            ));
+        }
+        resp.insert("kind".into(), Value::String("table".into()));
+        resp.insert("file".into(), Value::String(name));
+        Ok(())
+    })
+}
+
+const LIGHT_FIELDS: [&str; 3] = ["light_positions_mm", "light_start_mm", "light_step_mm"];
+
+/// The manifest at `path` (a file, or a capture folder holding `capture.toml`).
+fn manifest_file(path: &Path) -> std::path::PathBuf {
+    if path.is_dir() {
         path.join(crate::capture::MANIFEST_NAME)
     } else {
         path.to_path_buf()
-    };
+    }
+}
+
+/// Reads the manifest at `path`, lets `edit` change its TOML (given the file, for errors), and
+/// writes it back atomically, its leading comment lines kept. Returns the file.
+fn edit_manifest(path: &Path, edit: impl FnOnce(&Path, &mut toml::Table) -> Result<()>) -> Result<std::path::PathBuf> {
+    let file = manifest_file(path);
     let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
     let mut root: toml::Table = toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
         file: file.clone(),
         message: e.to_string(),
     })?;
-    let folder = file.parent().unwrap_or(Path::new("."));
-    let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-    let (curve_abs, folder_abs) = (abs(curve), abs(folder));
-    let name = curve_abs
-        .strip_prefix(&folder_abs)
-        .map(|p| p.to_path_buf())
-        .unwrap_or(curve_abs.clone())
-        .to_string_lossy()
-        .to_string();
-    let cam = root
-        .entry("camera")
-        .or_insert_with(|| Value::Table(toml::Table::new()))
-        .as_table_mut()
-        .ok_or_else(|| LlsError::manifest(&file, "camera", "expected a table"))?;
-    let resp = cam
-        .entry("response")
-        .or_insert_with(|| Value::Table(toml::Table::new()))
-        .as_table_mut()
-        .ok_or_else(|| LlsError::manifest(&file, "camera.response", "expected a table"))?;
-    let old = resp.get("file").and_then(|v| v.as_str()).map(str::to_string);
-    if old.as_deref().is_some_and(|o| o != name) && !force {
-        return Err(LlsError::manifest(
-            &file,
-            "camera.response.file",
-            format!("already names {:?}; use --force to replace it", old.unwrap_or_default()),
-        ));
-    }
-    resp.insert("kind".into(), Value::String("table".into()));
-    resp.insert("file".into(), Value::String(name));
+    edit(&file, &mut root)?;
     let header: String = text
         .lines()
         .take_while(|l| l.trim_start().starts_with('#'))
@@ -157,16 +158,6 @@ pub fn write_response_into_manifest(path: &Path, curve: &Path, force: bool) -> R
     let body = toml::to_string(&root).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
     crate::atomic::write_file(&file, (header + &body).as_bytes())?;
     Ok(file)
-}
-
-const LIGHT_FIELDS: [&str; 3] = ["light_positions_mm", "light_start_mm", "light_step_mm"];
-
-fn manifest_file(path: &Path) -> std::path::PathBuf {
-    if path.is_dir() {
-        path.join(crate::capture::MANIFEST_NAME)
-    } else {
-        path.to_path_buf()
-    }
 }
 
 /// Loads a capture for `lls calibrate light`: passes that have no light positions yet (they are
@@ -204,45 +195,34 @@ pub fn write_light_into_manifest(
     motion: &crate::calibrate::light::LightMotion,
     force: bool,
 ) -> Result<std::path::PathBuf> {
-    let file = manifest_file(path);
-    let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
-    let mut root: toml::Table = toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
-        file: file.clone(),
-        message: e.to_string(),
-    })?;
-    let field = format!("pass[{pass}]");
-    let p = root
-        .get_mut("pass")
-        .and_then(|p| p.as_array_mut())
-        .and_then(|a| a.get_mut(pass))
-        .and_then(|p| p.as_table_mut())
-        .ok_or_else(|| LlsError::manifest(&file, &field, "no such pass"))?;
-    if LIGHT_FIELDS.iter().any(|f| p.contains_key(*f)) && !force {
-        return Err(LlsError::manifest(
-            &file,
-            format!("{field}.light_start_mm"),
-            "the pass already has light positions; use --force to replace them",
-        ));
-    }
-    for f in LIGHT_FIELDS {
-        p.remove(f);
-    }
-    let pair = |v: [f64; 2]| Value::Array(v.iter().map(|&x| Value::Float(round(x))).collect());
-    if motion.outliers.is_empty() {
-        p.insert("light_start_mm".into(), pair(motion.start_mm));
-        p.insert("light_step_mm".into(), pair(motion.step_mm));
-    } else {
-        p.insert(
-            "light_positions_mm".into(),
-            Value::Array(motion.light_xz_mm.iter().map(|&c| pair(c)).collect()),
-        );
-    }
-    let header: String = text
-        .lines()
-        .take_while(|l| l.trim_start().starts_with('#'))
-        .map(|l| format!("{l}\n"))
-        .collect();
-    let body = toml::to_string(&root).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
-    crate::atomic::write_file(&file, (header + &body).as_bytes())?;
-    Ok(file)
+    edit_manifest(path, |file, root| {
+        let field = format!("pass[{pass}]");
+        let p = root
+            .get_mut("pass")
+            .and_then(|p| p.as_array_mut())
+            .and_then(|a| a.get_mut(pass))
+            .and_then(|p| p.as_table_mut())
+            .ok_or_else(|| LlsError::manifest(file, &field, "no such pass"))?;
+        if LIGHT_FIELDS.iter().any(|f| p.contains_key(*f)) && !force {
+            return Err(LlsError::manifest(
+                file,
+                format!("{field}.light_start_mm"),
+                "the pass already has light positions; use --force to replace them",
+            ));
+        }
+        for f in LIGHT_FIELDS {
+            p.remove(f);
+        }
+        let pair = |v: [f64; 2]| Value::Array(v.iter().map(|&x| Value::Float(round(x))).collect());
+        if motion.outliers.is_empty() {
+            p.insert("light_start_mm".into(), pair(motion.start_mm));
+            p.insert("light_step_mm".into(), pair(motion.step_mm));
+        } else {
+            p.insert(
+                "light_positions_mm".into(),
+                Value::Array(motion.light_xz_mm.iter().map(|&c| pair(c)).collect()),
+            );
+        }
+        Ok(())
+    })
 }

@@ -69,6 +69,6 @@ pub fn write_overlay(path: &Path, photo: &image::GrayImage, view: &ViewResult, b
             );
         }
     }
-    let png = crate::export::png::encode_u8(path, img.width() as usize, img.height() as usize, 3, img.as_raw())?;
+    let png = crate::image_io::png::encode_u8(path, img.width() as usize, img.height() as usize, 3, img.as_raw())?;
     crate::atomic::write_file(path, &png)
 }

@@ -129,6 +129,61 @@ pub fn bracket_times(photos: &[PathBuf], times: Option<&str>) -> Result<(Vec<f64
 
 /// Recovers the response from two or more photographs of a static scene.
 pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result<RecoveredResponse> {
+    check_bracket(images)?;
+    let first = &images[0];
+    let picks = sample_pixels(images, s);
+    let n = picks.len();
+    if n < 8 {
+        return Err(LlsError::Calibration {
+            file: first.file.clone(),
+            problem: format!("only {n} usable sample pixels: the photographs are all black or all saturated"),
+        });
+    }
+    let ln_t: Vec<f64> = images.iter().map(|im| im.time_s.ln()).collect();
+    let (mut m, rhs, used) = normal_equations(images, &picks, &ln_t);
+    m[(128, 128)] += 1.0;
+    // Smoothness, scaled with the amount of data so λ means the same for any sample count.
+    let lam = s.lambda * (used as f64 * images.len() as f64 / 256.0).sqrt();
+    for z in 1..255usize {
+        let w = lam * weight(z as u8);
+        let idx = [z - 1, z, z + 1];
+        let coef = [w, -2.0 * w, w];
+        for a in 0..3 {
+            for b in 0..3 {
+                m[(idx[a], idx[b])] += coef[a] * coef[b];
+            }
+        }
+    }
+    let x = m
+        .svd(true, true)
+        .solve(&rhs, 1e-12)
+        .map_err(|e| LlsError::Calibration {
+            file: first.file.clone(),
+            problem: format!("the response system could not be solved: {e}"),
+        })?;
+    let (mut samples, rms_ln) = samples_at(images, &picks, &ln_t, &x);
+    let top = x[255];
+    let g: Vec<f64> = (0..256).map(|z| x[z] - top).collect();
+    for smp in &mut samples {
+        smp.1 -= top;
+    }
+    let mut linear: Vec<f64> = g.iter().map(|v| v.exp()).collect();
+    linear[0] = 0.0;
+    for z in 1..256 {
+        linear[z] = linear[z].max(linear[z - 1]);
+    }
+    Ok(RecoveredResponse {
+        g,
+        linear,
+        samples,
+        sample_pixels: used,
+        rms_ln,
+    })
+}
+
+/// Fails unless the bracket is two or more photographs of one size with positive exposure
+/// times, at least two of them distinct.
+fn check_bracket(images: &[BracketImage]) -> Result<()> {
     let first = images
         .first()
         .ok_or_else(|| LlsError::setting("bracket", "give at least two photographs"))?;
@@ -171,9 +226,13 @@ pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result
             problem: "all photographs have the same exposure time".into(),
         });
     }
-    // Sample (pixel, channel) pairs spread in value: up to `per_bin` pixels per code bin of every
-    // photograph and channel.
-    let npx = first.width * first.height;
+    Ok(())
+}
+
+/// Sample (pixel, channel) pairs spread in value: up to `per_bin` pixels per code bin of every
+/// photograph and channel, sorted, without repeats.
+fn sample_pixels(images: &[BracketImage], s: &ResponseSettings) -> Vec<(usize, usize)> {
+    let npx = images[0].width * images[0].height;
     let mut rng = rand::rngs::StdRng::seed_from_u64(s.seed);
     let mut picks: Vec<(usize, usize)> = Vec::new();
     for im in images {
@@ -195,20 +254,21 @@ pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result
     }
     picks.sort_unstable();
     picks.dedup();
-    let n = picks.len();
-    if n < 8 {
-        return Err(LlsError::Calibration {
-            file: first.file.clone(),
-            problem: format!("only {n} usable sample pixels: the photographs are all black or all saturated"),
-        });
-    }
-    // Normal equations of the weighted system, with every ln E_i eliminated (each couples only to
-    // its own P equations): a 256 × 256 system in g (Schur complement), solved by SVD.
-    let ln_t: Vec<f64> = images.iter().map(|im| im.time_s.ln()).collect();
+    picks
+}
+
+/// Normal equations of the weighted data equations, with every ln E_i eliminated (each couples
+/// only to its own P equations): a 256 × 256 system in g (Schur complement). Returns the matrix,
+/// the right-hand side and how many samples took part.
+fn normal_equations(
+    images: &[BracketImage],
+    picks: &[(usize, usize)],
+    ln_t: &[f64],
+) -> (DMatrix<f64>, DVector<f64>, usize) {
     let mut m = DMatrix::<f64>::zeros(256, 256);
     let mut rhs = DVector::<f64>::zeros(256);
     let mut used = 0usize;
-    for &(px, c) in &picks {
+    for &(px, c) in picks {
         let mut u = [0f64; 256];
         let mut touched: Vec<usize> = Vec::with_capacity(images.len());
         let (mut a_sum, mut al_sum) = (0.0, 0.0);
@@ -238,30 +298,20 @@ pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result
             }
         }
     }
-    m[(128, 128)] += 1.0;
-    // Smoothness, scaled with the amount of data so λ means the same for any sample count.
-    let lam = s.lambda * (used as f64 * images.len() as f64 / 256.0).sqrt();
-    for z in 1..255usize {
-        let w = lam * weight(z as u8);
-        let idx = [z - 1, z, z + 1];
-        let coef = [w, -2.0 * w, w];
-        for a in 0..3 {
-            for b in 0..3 {
-                m[(idx[a], idx[b])] += coef[a] * coef[b];
-            }
-        }
-    }
-    let x = m
-        .svd(true, true)
-        .solve(&rhs, 1e-12)
-        .map_err(|e| LlsError::Calibration {
-            file: first.file.clone(),
-            problem: format!("the response system could not be solved: {e}"),
-        })?;
-    // ln E_i at the solution, the samples for the plot, and the weighted RMS of the data equations.
+    (m, rhs, used)
+}
+
+/// ln E_i at the solution `x` = g: the samples for the plot (code, ln E + ln t; at most 20 000)
+/// and the weighted RMS of the data equations.
+fn samples_at(
+    images: &[BracketImage],
+    picks: &[(usize, usize)],
+    ln_t: &[f64],
+    x: &DVector<f64>,
+) -> (Vec<(u8, f64)>, f64) {
     let (mut s2, mut wsum) = (0.0, 0.0);
     let mut samples = Vec::new();
-    for &(px, c) in &picks {
+    for &(px, c) in picks {
         let zs: Vec<usize> = images.iter().map(|im| im.rgb[3 * px + c] as usize).collect();
         let (mut a_sum, mut num) = (0.0, 0.0);
         for (j, &z) in zs.iter().enumerate() {
@@ -284,23 +334,7 @@ pub fn recover_response(images: &[BracketImage], s: &ResponseSettings) -> Result
             }
         }
     }
-    let top = x[255];
-    let g: Vec<f64> = (0..256).map(|z| x[z] - top).collect();
-    for smp in &mut samples {
-        smp.1 -= top;
-    }
-    let mut linear: Vec<f64> = g.iter().map(|v| v.exp()).collect();
-    linear[0] = 0.0;
-    for z in 1..256 {
-        linear[z] = linear[z].max(linear[z - 1]);
-    }
-    Ok(RecoveredResponse {
-        g,
-        linear,
-        samples,
-        sample_pixels: used,
-        rms_ln: (s2 / wsum.max(1e-300)).sqrt(),
-    })
+    (samples, (s2 / wsum.max(1e-300)).sqrt())
 }
 
 impl RecoveredResponse {

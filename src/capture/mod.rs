@@ -7,6 +7,7 @@
 pub mod camera;
 pub mod frames;
 pub mod jpeg_rows;
+pub mod laser_line;
 pub mod light;
 pub mod manifest;
 pub mod raw;

@@ -74,24 +74,7 @@ impl Response {
     }
 }
 
-/// The sRGB transfer function, encoded → linear.
-pub fn srgb_to_linear(e: f64) -> f64 {
-    if e <= 0.04045 {
-        e / 12.92
-    } else {
-        ((e + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-/// The sRGB transfer function, linear → encoded (clamped to [0, 1]).
-pub fn linear_to_srgb(l: f64) -> f64 {
-    let l = l.clamp(0.0, 1.0);
-    if l <= 0.0031308 {
-        12.92 * l
-    } else {
-        1.055 * l.powf(1.0 / 2.4) - 0.055
-    }
-}
+pub use crate::image_io::srgb::{linear_to_srgb, srgb_to_linear};
 
 #[cfg(test)]
 mod tests {

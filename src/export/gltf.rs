@@ -19,7 +19,8 @@
 //!   Textures are full-resolution 8-bit PNGs embedded in the binary buffer.
 
 use super::mapping::ward_to_gltf;
-use super::png::{encode_u8, srgb_encode, to_u8};
+use crate::image_io::png::encode_u8;
+use crate::image_io::{srgb_encode, to_u8};
 use crate::maps::Maps;
 use crate::{LlsError, Result, Vec3};
 use gltf_json as json;
@@ -109,70 +110,119 @@ pub fn write_glb(maps: &Maps, path: &Path) -> Result<()> {
 
 /// The glTF binary of `maps`; `path` names it in errors.
 pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
-    let (w, h) = (maps.width(), maps.height());
-    if w < 2 || h < 2 {
-        return Err(err(
-            path,
-            format!("maps of {w}×{h} are too small for a mesh (need 2×2)"),
-        ));
-    }
-    let step = w.max(h).div_ceil(MAX_GRID).max(1);
-    let (cols, rows) = (grid_axis(w, step), grid_axis(h, step));
-    let (gw, gh) = (cols.len(), rows.len());
-    let mut pos: Vec<Option<Vec3>> = Vec::with_capacity(gw * gh);
-    for &j in &rows {
-        for &i in &cols {
-            pos.push(maps.surface_point(i, j).map(|p| p / 1000.0));
-        }
-    }
-    let mut indices: Vec<u32> = Vec::new();
-    for r in 0..gh - 1 {
-        for c in 0..gw - 1 {
-            let (a, b, cc, d) = (r * gw + c, r * gw + c + 1, (r + 1) * gw + c, (r + 1) * gw + c + 1);
-            if [a, b, cc, d].iter().all(|&k| pos[k].is_some()) {
-                indices.extend([a, cc, b, b, cc, d].map(|k| k as u32));
-            }
-        }
-    }
-    if indices.is_empty() {
-        return Err(err(path, "no pixel of the maps sees the surface: nothing to mesh"));
-    }
-    let has_normal_map = maps.normal.is_some();
-    let (mut positions, mut normals, mut tangents, mut uvs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-    for (k, p) in pos.iter().enumerate() {
-        let (r, c) = (k / gw, k % gw);
-        let p = p.unwrap_or_else(Vec3::zeros);
-        let pf = [p.x as f32, p.y as f32, p.z as f32];
-        if pos[k].is_some() {
-            for a in 0..3 {
-                lo[a] = lo[a].min(pf[a]);
-                hi[a] = hi[a].max(pf[a]);
-            }
-        }
-        positions.extend(pf);
-        let n = if has_normal_map {
-            Vec3::y()
-        } else {
-            let at = |rr: usize, cc: usize| pos[rr * gw + cc];
-            let dx = at(r, (c + 1).min(gw - 1))
-                .zip(at(r, c.saturating_sub(1)))
-                .map(|(a, b)| a - b);
-            let dz = at((r + 1).min(gh - 1), c)
-                .zip(at(r.saturating_sub(1), c))
-                .map(|(a, b)| a - b);
-            match (dx, dz) {
-                (Some(dx), Some(dz)) if dz.cross(&dx).norm() > 0.0 => dz.cross(&dx).normalize(),
-                _ => Vec3::y(),
-            }
-        };
-        normals.extend([n.x as f32, n.y as f32, n.z as f32]);
-        tangents.extend([1.0f32, 0.0, 0.0, 1.0]);
-        uvs.extend([(cols[c] as f32 + 0.5) / w as f32, (rows[r] as f32 + 0.5) / h as f32]);
-    }
-    let nv = gw * gh;
+    let mesh = GridMesh::of(maps, path)?;
+    let pngs = textures(maps, path)?;
+    let mut bin = Bin {
+        data: Vec::new(),
+        views: Vec::new(),
+    };
+    let mut root = json::Root::default();
+    let accessors = push_accessors(&mut root, &mut bin, &mesh);
+    let material = push_material(&mut root, &mut bin, &pngs);
+    push_scene(&mut root, &accessors, material, maps.normal.is_some());
+    container(root, bin, path)
+}
 
-    // Textures.
+/// The displaced grid mesh (metres): one vertex per grid node, two triangles per grid cell
+/// whose four corners see the surface.
+struct GridMesh {
+    positions: Vec<f32>,
+    normals: Vec<f32>,
+    tangents: Vec<f32>,
+    uvs: Vec<f32>,
+    indices: Vec<u32>,
+    /// The bounds of the vertices that see the surface.
+    lo: [f32; 3],
+    hi: [f32; 3],
+    vertices: usize,
+}
+
+impl GridMesh {
+    fn of(maps: &Maps, path: &Path) -> Result<Self> {
+        let (w, h) = (maps.width(), maps.height());
+        if w < 2 || h < 2 {
+            return Err(err(
+                path,
+                format!("maps of {w}×{h} are too small for a mesh (need 2×2)"),
+            ));
+        }
+        let step = w.max(h).div_ceil(MAX_GRID).max(1);
+        let (cols, rows) = (grid_axis(w, step), grid_axis(h, step));
+        let (gw, gh) = (cols.len(), rows.len());
+        let mut pos: Vec<Option<Vec3>> = Vec::with_capacity(gw * gh);
+        for &j in &rows {
+            for &i in &cols {
+                pos.push(maps.surface_point(i, j).map(|p| p / 1000.0));
+            }
+        }
+        let mut indices: Vec<u32> = Vec::new();
+        for r in 0..gh - 1 {
+            for c in 0..gw - 1 {
+                let (a, b, cc, d) = (r * gw + c, r * gw + c + 1, (r + 1) * gw + c, (r + 1) * gw + c + 1);
+                if [a, b, cc, d].iter().all(|&k| pos[k].is_some()) {
+                    indices.extend([a, cc, b, b, cc, d].map(|k| k as u32));
+                }
+            }
+        }
+        if indices.is_empty() {
+            return Err(err(path, "no pixel of the maps sees the surface: nothing to mesh"));
+        }
+        let has_normal_map = maps.normal.is_some();
+        let (mut positions, mut normals, mut tangents, mut uvs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for (k, p) in pos.iter().enumerate() {
+            let (r, c) = (k / gw, k % gw);
+            let p = p.unwrap_or_else(Vec3::zeros);
+            let pf = [p.x as f32, p.y as f32, p.z as f32];
+            if pos[k].is_some() {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(pf[a]);
+                    hi[a] = hi[a].max(pf[a]);
+                }
+            }
+            positions.extend(pf);
+            let n = if has_normal_map {
+                Vec3::y()
+            } else {
+                grid_normal(&pos, gw, gh, r, c)
+            };
+            normals.extend([n.x as f32, n.y as f32, n.z as f32]);
+            tangents.extend([1.0f32, 0.0, 0.0, 1.0]);
+            uvs.extend([(cols[c] as f32 + 0.5) / w as f32, (rows[r] as f32 + 0.5) / h as f32]);
+        }
+        Ok(Self {
+            positions,
+            normals,
+            tangents,
+            uvs,
+            indices,
+            lo,
+            hi,
+            vertices: gw * gh,
+        })
+    }
+}
+
+/// The normal of grid node (r, c) from its neighbours' central differences (+y where they
+/// do not all see the surface).
+fn grid_normal(pos: &[Option<Vec3>], gw: usize, gh: usize, r: usize, c: usize) -> Vec3 {
+    let at = |rr: usize, cc: usize| pos[rr * gw + cc];
+    let dx = at(r, (c + 1).min(gw - 1))
+        .zip(at(r, c.saturating_sub(1)))
+        .map(|(a, b)| a - b);
+    let dz = at((r + 1).min(gh - 1), c)
+        .zip(at(r.saturating_sub(1), c))
+        .map(|(a, b)| a - b);
+    match (dx, dz) {
+        (Some(dx), Some(dz)) if dz.cross(&dx).norm() > 0.0 => dz.cross(&dx).normalize(),
+        _ => Vec3::y(),
+    }
+}
+
+/// The PNG textures: base colour, metallic-roughness, specular colour, and the normal map
+/// where the maps have normals.
+fn textures(maps: &Maps, path: &Path) -> Result<Vec<(&'static str, Vec<u8>)>> {
+    let (w, h) = (maps.width(), maps.height());
     let n = w * h;
     let m = &maps.material;
     let mut base = Vec::with_capacity(n * 3);
@@ -194,33 +244,47 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
         let t: Vec<u8> = nm.iter().flat_map(|v| [enc(v[0]), enc(-v[2]), enc(v[1])]).collect();
         pngs.push(("normal", encode_u8(path, w, h, 3, &t)?));
     }
+    Ok(pngs)
+}
 
-    let mut bin = Bin {
-        data: Vec::new(),
-        views: Vec::new(),
-    };
+/// The mesh's accessors: positions, normals, tangents, texture coordinates, indices.
+struct Accessors {
+    pos: json::Index<json::Accessor>,
+    nrm: json::Index<json::Accessor>,
+    tan: json::Index<json::Accessor>,
+    uv: json::Index<json::Accessor>,
+    idx: json::Index<json::Accessor>,
+}
+
+/// The mesh's buffers into `bin` and their accessors into `root`.
+fn push_accessors(root: &mut json::Root, bin: &mut Bin, mesh: &GridMesh) -> Accessors {
     use json::accessor::{ComponentType as C, Type as T};
     use json::buffer::Target;
-    let mut root = json::Root::default();
-    let v_pos = bin.push(&f32_bytes(&positions), Some(Target::ArrayBuffer));
-    let v_nrm = bin.push(&f32_bytes(&normals), Some(Target::ArrayBuffer));
-    let v_tan = bin.push(&f32_bytes(&tangents), Some(Target::ArrayBuffer));
-    let v_uv = bin.push(&f32_bytes(&uvs), Some(Target::ArrayBuffer));
-    let idx_bytes: Vec<u8> = indices.iter().flat_map(|i| i.to_le_bytes()).collect();
+    let nv = mesh.vertices;
+    let v_pos = bin.push(&f32_bytes(&mesh.positions), Some(Target::ArrayBuffer));
+    let v_nrm = bin.push(&f32_bytes(&mesh.normals), Some(Target::ArrayBuffer));
+    let v_tan = bin.push(&f32_bytes(&mesh.tangents), Some(Target::ArrayBuffer));
+    let v_uv = bin.push(&f32_bytes(&mesh.uvs), Some(Target::ArrayBuffer));
+    let idx_bytes: Vec<u8> = mesh.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
     let v_idx = bin.push(&idx_bytes, Some(Target::ElementArrayBuffer));
-    let a_pos = root.push(accessor(
-        v_pos,
-        nv,
-        C::F32,
-        T::Vec3,
-        Some(json::Value::from(lo.to_vec())),
-        Some(json::Value::from(hi.to_vec())),
-    ));
-    let a_nrm = root.push(accessor(v_nrm, nv, C::F32, T::Vec3, None, None));
-    let a_tan = root.push(accessor(v_tan, nv, C::F32, T::Vec4, None, None));
-    let a_uv = root.push(accessor(v_uv, nv, C::F32, T::Vec2, None, None));
-    let a_idx = root.push(accessor(v_idx, indices.len(), C::U32, T::Scalar, None, None));
+    Accessors {
+        pos: root.push(accessor(
+            v_pos,
+            nv,
+            C::F32,
+            T::Vec3,
+            Some(json::Value::from(mesh.lo.to_vec())),
+            Some(json::Value::from(mesh.hi.to_vec())),
+        )),
+        nrm: root.push(accessor(v_nrm, nv, C::F32, T::Vec3, None, None)),
+        tan: root.push(accessor(v_tan, nv, C::F32, T::Vec4, None, None)),
+        uv: root.push(accessor(v_uv, nv, C::F32, T::Vec2, None, None)),
+        idx: root.push(accessor(v_idx, mesh.indices.len(), C::U32, T::Scalar, None, None)),
+    }
+}
 
+/// The textures (into `bin`, as images and textures of `root`) and the material that uses them.
+fn push_material(root: &mut json::Root, bin: &mut Bin, pngs: &[(&str, Vec<u8>)]) -> json::Index<json::Material> {
     let sampler = root.push(json::texture::Sampler {
         mag_filter: Some(Checked::Valid(json::texture::MagFilter::Linear)),
         min_filter: Some(Checked::Valid(json::texture::MinFilter::LinearMipmapLinear)),
@@ -231,7 +295,7 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
         extras: Default::default(),
     });
     let mut tex = BTreeMap::new();
-    for (name, png) in &pngs {
+    for (name, png) in pngs {
         let view = bin.push(png, None);
         let image = root.push(json::Image {
             buffer_view: Some(view),
@@ -256,7 +320,7 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
         extensions: None,
         extras: Default::default(),
     };
-    let material = root.push(json::Material {
+    root.push(json::Material {
         name: Some("lls Ward maps".into()),
         pbr_metallic_roughness: json::material::PbrMetallicRoughness {
             base_color_texture: Some(info("baseColor")),
@@ -282,21 +346,25 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
             }),
         }),
         ..Default::default()
-    });
+    })
+}
+
+/// The mesh (tangents only with a normal map), its node and the scene.
+fn push_scene(root: &mut json::Root, a: &Accessors, material: json::Index<json::Material>, has_normal_map: bool) {
     let mut attributes = BTreeMap::new();
-    attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), a_pos);
-    attributes.insert(Checked::Valid(json::mesh::Semantic::Normals), a_nrm);
+    attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), a.pos);
+    attributes.insert(Checked::Valid(json::mesh::Semantic::Normals), a.nrm);
     if has_normal_map {
-        attributes.insert(Checked::Valid(json::mesh::Semantic::Tangents), a_tan);
+        attributes.insert(Checked::Valid(json::mesh::Semantic::Tangents), a.tan);
     }
-    attributes.insert(Checked::Valid(json::mesh::Semantic::TexCoords(0)), a_uv);
+    attributes.insert(Checked::Valid(json::mesh::Semantic::TexCoords(0)), a.uv);
     let mesh = root.push(json::Mesh {
         name: Some("surface".into()),
         primitives: vec![json::mesh::Primitive {
             attributes,
             extensions: None,
             extras: Default::default(),
-            indices: Some(a_idx),
+            indices: Some(a.idx),
             material: Some(material),
             mode: Checked::Valid(json::mesh::Mode::Triangles),
             targets: None,
@@ -317,6 +385,11 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
         extras: Default::default(),
     });
     root.scene = Some(scene);
+}
+
+/// The GLB container: header, the JSON chunk (`root`, with its buffer and asset) and the binary
+/// chunk (`bin`).
+fn container(mut root: json::Root, mut bin: Bin, path: &Path) -> Result<Vec<u8>> {
     while !bin.data.len().is_multiple_of(4) {
         bin.data.push(0);
     }

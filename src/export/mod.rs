@@ -6,5 +6,4 @@
 pub mod gltf;
 pub mod mapping;
 pub mod openlime;
-pub mod png;
 pub mod pngs;

@@ -24,8 +24,9 @@
 //! The maps stay in the capture camera's pixel grid; OpenLIME views them as an image with the
 //! viewer overhead (V = +z), so oblique captures appear with their perspective.
 
-use super::png::{encode_u8, srgb_encode, to_u8};
 use crate::atomic::OutputDir;
+use crate::image_io::png::encode_u8;
+use crate::image_io::{srgb_encode, to_u8};
 use crate::maps::Maps;
 use crate::{LlsError, Result};
 use std::path::Path;
@@ -162,6 +163,18 @@ fn write_deepzoom(dir: &Path, name: &str, plane: Plane) -> Result<()> {
     Ok(())
 }
 
+/// The `index.html` that shows `layer` in OpenLIME's viewer.
+fn viewer_html(layer: &serde_json::Value) -> String {
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head><meta charset=\"UTF-8\"><title>lls BRDF</title>\n\
+         <link rel=\"stylesheet\" href=\"skin/skin.css\"></head>\n<body style=\"margin:0;background:black\">\n\
+         <div class=\"openlime\" style=\"width:100vw;height:100vh\"></div>\n<script src=\"js/openlime.min.js\"></script>\n\
+         <script>\nconst lime = new OpenLIME.Viewer('.openlime');\n\
+         const layer = new OpenLIME.Layer({layer});\nlime.canvas.addLayer('brdf', layer);\nnew OpenLIME.UIBasic(lime);\n</script>\n</body>\n</html>\n",
+        layer = serde_json::to_string(&layer).unwrap_or_default()
+    )
+}
+
 /// Writes the OpenLIME package into the new folder `dir` (atomically; see the module docs).
 pub fn write_openlime(maps: &Maps, dir: &Path, settings: &OpenLimeSettings, force: bool) -> Result<()> {
     let [amin, amax] = settings.alpha_limits;
@@ -235,14 +248,7 @@ pub fn write_openlime(maps: &Maps, dir: &Path, settings: &OpenLimeSettings, forc
     });
     let text = serde_json::to_string_pretty(&info).map_err(|e| LlsError::setting("openlime", e.to_string()))?;
     crate::atomic::write_file(&out.path().join("info.json"), text.as_bytes())?;
-    let html = format!(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head><meta charset=\"UTF-8\"><title>lls BRDF</title>\n\
-         <link rel=\"stylesheet\" href=\"skin/skin.css\"></head>\n<body style=\"margin:0;background:black\">\n\
-         <div class=\"openlime\" style=\"width:100vw;height:100vh\"></div>\n<script src=\"js/openlime.min.js\"></script>\n\
-         <script>\nconst lime = new OpenLIME.Viewer('.openlime');\n\
-         const layer = new OpenLIME.Layer({layer});\nlime.canvas.addLayer('brdf', layer);\nnew OpenLIME.UIBasic(lime);\n</script>\n</body>\n</html>\n",
-        layer = serde_json::to_string(&layer).unwrap_or_default()
-    );
+    let html = viewer_html(&layer);
     crate::atomic::write_file(&out.path().join("index.html"), html.as_bytes())?;
     out.commit()?;
     Ok(())

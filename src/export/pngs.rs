@@ -13,8 +13,9 @@
 //! | `displacement.png` | gray | d in mm; offset = min d, scale = max d − min d (or 1) |
 //! | `normal.png` | RGB | world normal x, y, z; offset −1, scale 2 (i.e. (n + 1)/2) |
 
-use super::png::{encode_u16, to_u16};
 use crate::atomic::OutputDir;
+use crate::image_io::png::encode_u16;
+use crate::image_io::to_u16;
 use crate::maps::Maps;
 use crate::{LlsError, Result};
 use std::path::Path;
@@ -43,6 +44,28 @@ pub struct Index {
 
 fn max_of(v: impl Iterator<Item = f32>) -> f32 {
     v.filter(|x| x.is_finite()).fold(0.0, f32::max)
+}
+
+/// The displacement's offset and scale onto [0, 1]: its finite minimum and range (1 when flat,
+/// (0, 1) when no value is finite).
+fn offset_and_span(d: &[f32]) -> (f32, f32) {
+    let lo = d
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .fold(f32::INFINITY, f32::min);
+    let hi = d
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .fold(f32::NEG_INFINITY, f32::max);
+    if hi > lo {
+        (lo, hi - lo)
+    } else if lo.is_finite() {
+        (lo, 1.0)
+    } else {
+        (0.0, 1.0)
+    }
 }
 
 /// Writes the 16-bit PNGs and `maps-png.json` into the new folder `dir` (atomically; an existing
@@ -84,8 +107,9 @@ pub fn write_maps_png(maps: &Maps, dir: &Path, force: bool) -> Result<()> {
     )?;
     let s = max_of(m.alpha.iter().copied()).max(1.0);
     put("alpha", "alpha", "Ward roughness", 1, 0.0, s, m.alpha.clone())?;
-    let s = max_of(maps.residual.iter().copied());
-    let s = if s > 0.0 { s } else { 1.0 };
+    let s = Some(max_of(maps.residual.iter().copied()))
+        .filter(|&s| s > 0.0)
+        .unwrap_or(1.0);
     put(
         "residual",
         "residual",
@@ -102,23 +126,7 @@ pub fn write_maps_png(maps: &Maps, dir: &Path, force: bool) -> Result<()> {
         put("translucency", "translucency", "linear rho_trans", 3, 0.0, s, flat(t))?;
     }
     if let Some(d) = &maps.displacement_mm {
-        let lo = d
-            .iter()
-            .copied()
-            .filter(|x| x.is_finite())
-            .fold(f32::INFINITY, f32::min);
-        let hi = d
-            .iter()
-            .copied()
-            .filter(|x| x.is_finite())
-            .fold(f32::NEG_INFINITY, f32::max);
-        let (lo, span) = if hi > lo {
-            (lo, hi - lo)
-        } else if lo.is_finite() {
-            (lo, 1.0)
-        } else {
-            (0.0, 1.0)
-        };
+        let (lo, span) = offset_and_span(d);
         put(
             "displacement",
             "displacement",

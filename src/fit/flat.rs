@@ -16,8 +16,8 @@
 //! ρ_d and ρ_s, is solved in closed form and α is iterated by secant: [`fit_pixel_from`]).
 
 use crate::maps::mask;
-use crate::tables::table::{alpha_at, DiffuseStats, LobePair};
 use crate::tables::PixelTable;
+use crate::tables::{alpha_at, DiffuseStats, LobePair};
 
 /// The calibrated observation of one pixel (unit-irradiance units, τ integrals).
 #[derive(Clone, Copy, Debug)]

@@ -19,9 +19,13 @@
 //! displacement of its valid neighbours (0 if none), so normals from the displacement stay
 //! defined.
 
+use super::stream::{stream_frames, StreamTimes};
+use crate::capture::laser_line::peak_offset;
 use crate::capture::raw::{Linearizer, RawFrame};
+use crate::capture::Capture;
 use crate::capture::{Camera, LaserSpec, LightRig, Pass};
-use crate::Vec3;
+use crate::{Result, Vec3};
+use rayon::prelude::*;
 
 /// Per-pixel laser search state.
 #[derive(Clone, Debug)]
@@ -79,7 +83,6 @@ impl LaserScan {
 
     /// Adds frame `f`, in parallel over rows.
     pub fn add_frame(&mut self, f: usize, frame: &RawFrame, lin: &Linearizer) {
-        use rayon::prelude::*;
         let (w, len, ch) = (self.width, self.len, self.channel);
         let starts = &self.starts;
         self.values.par_chunks_mut(w * len).enumerate().for_each(|(j, row)| {
@@ -212,29 +215,6 @@ fn largest_finite(v: &[f32]) -> Option<(usize, f32)> {
         .max_by(|a, b| a.1.total_cmp(&b.1))
 }
 
-/// Sub-sample offset (within ±0.5) of the peak through samples a, b, c around a maximum b, after
-/// their baseline is removed: the vertex of the parabola through their logarithms (exact for a
-/// Gaussian line) when all three are positive, else of the parabola through the values.
-pub fn peak_offset(a: f64, b: f64, c: f64) -> f64 {
-    let off = if a > 0.0 && c > 0.0 {
-        let (la, lb, lc) = (a.ln(), b.ln(), c.ln());
-        let den = la - 2.0 * lb + lc;
-        if den < 0.0 {
-            0.5 * (la - lc) / den
-        } else {
-            0.0
-        }
-    } else {
-        let den = a - 2.0 * b + c;
-        if den < 0.0 {
-            0.5 * (a - c) / den
-        } else {
-            0.0
-        }
-    };
-    off.clamp(-0.5, 0.5)
-}
-
 /// The surface point where the ray through (u, v) meets the laser plane at fractional frame `t`.
 pub fn point_from_laser(camera: &Camera, rig: &LightRig, pass: &Pass, u: f64, v: f64, t: f64) -> Option<Vec3> {
     let n = pass.across_dir();
@@ -270,6 +250,60 @@ pub fn fill_missing(d: &mut [f32], valid: &[bool], w: usize, h: usize, radius: u
             d[k] = near.get(near.len() / 2).copied().unwrap_or(0.0);
         }
     }
+}
+
+/// §7.1 over the whole image: the surface height found by the laser.
+pub struct LaserHeights {
+    /// Per pixel of the image, mm; where the laser was not found, filled from its neighbours.
+    pub displacement_mm: Vec<f32>,
+    /// Per pixel: whether the laser was found there.
+    pub found: Vec<bool>,
+}
+
+/// §7.1: streams the laser's look at `pass` (each pixel's short laser window) and turns the
+/// line's crossing into every pixel's surface height.
+pub fn laser_heights(
+    capture: &Capture,
+    pass: &Pass,
+    spec: &LaserSpec,
+    batch: usize,
+    lin: &Linearizer,
+    tick: &(dyn Fn() + Sync),
+    times: &mut StreamTimes,
+) -> Result<LaserHeights> {
+    let cam = &capture.camera;
+    let (w, h) = (cam.width(), cam.height());
+    let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
+    let rows = scan.rows_needed(pass.frame_count());
+    stream_frames(
+        pass,
+        (w, h),
+        &capture.response,
+        batch,
+        &|f| rows[f],
+        tick,
+        times,
+        |frames| {
+            for &(f, fr) in frames {
+                scan.add_frame(f, fr, lin)
+            }
+        },
+    )?;
+    let results: Vec<Option<f32>> = (0..w * h)
+        .into_par_iter()
+        .map(|k| {
+            let (u, v) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+            let p = scan
+                .peak(k)
+                .and_then(|t| point_from_laser(cam, &capture.rig, pass, u, v, t))?;
+            (p.y > -1.0 - 1e-6 && p.y < spec.max_relief_mm + 1e-6).then_some(p.y as f32)
+        })
+        .collect();
+    drop(scan);
+    let found: Vec<bool> = results.iter().map(|r| r.is_some()).collect();
+    let mut displacement_mm: Vec<f32> = results.iter().map(|r| r.unwrap_or(0.0)).collect();
+    fill_missing(&mut displacement_mm, &found, w, h, 3);
+    Ok(LaserHeights { displacement_mm, found })
 }
 
 #[cfg(test)]

@@ -6,9 +6,9 @@
 //! strip and the reflectance tables into ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
-pub mod bench;
 pub mod flat;
 pub mod laser;
+mod pass;
 pub mod pixel;
 pub mod run;
 pub mod stream;

@@ -12,10 +12,13 @@
 use super::accumulate::{PassAccumulator, PixelStatus, PixelSums};
 use super::flat::{fit_many, EstimatorSettings, FitInput, Observation, PixelFit, StoredFit, LANES};
 use super::surface::blend_normal;
-use crate::maps::mask;
+use crate::capture::PixelRect;
+use crate::filled::filled;
+use crate::maps::{mask, MaterialMaps};
 use crate::tables::normal::{solve_normal, NormalTables};
 use crate::tables::{BinLobes, PixelTable, TableSet};
 use crate::Vec3;
+use rayon::prelude::*;
 
 /// One pass after its frames: its tables, accumulators, calibration scale and residual model.
 pub struct PassData<'a> {
@@ -309,7 +312,7 @@ impl<'a> PixelContext<'a> {
 fn residual(
     pd: &PassData,
     p: usize,
-    corners: &crate::tables::table::Corners,
+    corners: &crate::tables::Corners,
     fit: &StoredFit,
     bins: &mut ResidualBins,
 ) -> f64 {
@@ -338,6 +341,90 @@ fn residual(
         0.0
     } else {
         (sum / m as f64).sqrt()
+    }
+}
+
+/// The per-pixel maps of a tile, as [`pixel_maps`] fills them.
+pub struct PixelMaps {
+    /// ρ_d, ρ_s, α.
+    pub material: MaterialMaps,
+    /// α before the §7.3 refit.
+    pub alpha_before_refit: Vec<f32>,
+    /// The residual of the fit.
+    pub residual: Vec<f32>,
+    /// Mask bits (`maps::mask`).
+    pub flags: Vec<u32>,
+    /// Unit normals, where the capture gives them.
+    pub normals: Option<Vec<[f32; 3]>>,
+}
+
+/// Every pixel's estimates, normal, refit and residual (`PixelContext::pixels`, a few
+/// neighbours at a time), written straight into the maps, a row at a time. `no_laser(i, j)`:
+/// the laser was not found at image pixel (i, j).
+pub fn pixel_maps(
+    ctx: &PixelContext,
+    tile: &PixelRect,
+    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
+    no_laser: &(dyn Fn(usize, usize) -> bool + Sync),
+) -> PixelMaps {
+    let n_tile = tile.len();
+    let (tw, th) = (tile.width as usize, tile.height as usize);
+    let mut material = MaterialMaps::new(tw, th);
+    let mut alpha_before_refit = filled(n_tile, 0f32);
+    let mut residual = filled(n_tile, 0f32);
+    let mut flags = filled(n_tile, 0u32);
+    let mut normals: Option<Vec<[f32; 3]>> = ctx.has_normals().then(|| filled(n_tile, [0.0; 3]));
+    let mut normal_rows: Vec<Option<&mut [[f32; 3]]>> = match normals.as_mut() {
+        Some(n) => n.chunks_mut(tw).map(Some).collect(),
+        None => (0..th).map(|_| None).collect(),
+    };
+    material
+        .rho_d
+        .par_chunks_mut(tw)
+        .zip(material.rho_s.par_chunks_mut(tw))
+        .zip(material.alpha.par_chunks_mut(tw))
+        .zip(alpha_before_refit.par_chunks_mut(tw))
+        .zip(residual.par_chunks_mut(tw))
+        .zip(flags.par_chunks_mut(tw))
+        .zip(normal_rows.par_iter_mut())
+        .enumerate()
+        .for_each(|(r, ((((((rho_d, rho_s), alpha), alpha0), res), flag), nrow))| {
+            let mut scratch = Scratch::default();
+            let (mut at, mut out) = (Vec::new(), Vec::new());
+            for c0 in (0..tw).step_by(ctx.chunk_len()) {
+                at.clear();
+                for c in c0..(c0 + ctx.chunk_len()).min(tw) {
+                    let p = r * tw + c;
+                    let (i, j) = tile.pixel(p);
+                    at.push(PixelAt {
+                        p,
+                        u: i as f64 + 0.5,
+                        v: j as f64 + 0.5,
+                        y_mm: height_at(i, j),
+                    });
+                }
+                ctx.pixels(&at, &mut scratch, &mut out);
+                for (c, (a, out)) in (c0..).zip(at.iter().zip(&out)) {
+                    let (i, j) = tile.pixel(a.p);
+                    rho_d[c] = out.rho_d;
+                    rho_s[c] = out.rho_s;
+                    alpha[c] = out.alpha;
+                    alpha0[c] = out.alpha_before_refit;
+                    res[c] = out.residual;
+                    flag[c] = out.flags | if no_laser(i, j) { mask::NO_LASER } else { 0 };
+                    if let (Some(row), Some(n)) = (nrow.as_mut(), out.normal) {
+                        row[c] = n;
+                    }
+                }
+            }
+        });
+    drop(normal_rows);
+    PixelMaps {
+        material,
+        alpha_before_refit,
+        residual,
+        flags,
+        normals,
     }
 }
 

@@ -17,22 +17,20 @@
 //! strip) computed exactly as for the whole image, so tiles put together equal the whole fit bit
 //! for bit.
 
-use super::accumulate::{PassAccumulator, Timing};
 use super::flat::EstimatorSettings;
-use super::laser::{fill_missing, point_from_laser, LaserScan};
-use super::pixel::{PassData, PixelAt, PixelContext, Scratch};
-use super::stream::{stream_frames, StreamTimes};
+use super::laser::laser_heights;
+use super::pass::{fit_pass, PassFit};
+use super::pixel::{pixel_maps, PassData, PixelContext, PixelMaps};
+use super::stream::StreamTimes;
 use super::surface::normals_from_displacement;
 use super::trace::trace_time;
 use crate::capture::frames::{read_linear, LinearFrame};
 use crate::capture::raw::Linearizer;
-use crate::capture::{Capture, Pass, PixelRect, Sweep};
-use crate::filled::filled;
-use crate::maps::{mask, Maps, MaterialMaps};
-use crate::registration::register_point_near;
+use crate::capture::{Camera, Capture, Pass, PixelRect};
+use crate::maps::{mask, Maps};
 use crate::tables::normal::NormalTables;
-use crate::tables::{BinLobes, TableSet, TableSettings};
-use crate::{LlsError, Result, Vec3};
+use crate::tables::{BinLobes, TableSettings};
+use crate::{LlsError, Result};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -92,17 +90,24 @@ pub struct FitReport {
     pub refit_iterations: usize,
     /// Wall-clock seconds per stage: the laser's look at the first pass, tables, decoding the
     /// frames, accumulating them, per-pixel estimates (normals, refit, residual included).
-    pub seconds_laser: f64,
-    pub seconds_tables: f64,
+    #[serde(rename = "seconds_laser")]
+    pub laser_s: f64,
+    #[serde(rename = "seconds_tables")]
+    pub tables_s: f64,
     /// Registration of every pixel and the accumulators' set-up.
-    pub seconds_setup: f64,
+    #[serde(rename = "seconds_setup")]
+    pub setup_s: f64,
     /// Waiting for decoded frames (the decoders run ahead, also while frames are accumulated).
-    pub seconds_decode: f64,
+    #[serde(rename = "seconds_decode")]
+    pub decode_s: f64,
     /// Accumulating the frames (with the decoders working alongside).
-    pub seconds_accumulate: f64,
-    pub seconds_fit: f64,
+    #[serde(rename = "seconds_accumulate")]
+    pub accumulate_s: f64,
+    #[serde(rename = "seconds_fit")]
+    pub fit_s: f64,
     /// Writing the maps folder (set by the command line after the fit).
-    pub seconds_write: f64,
+    #[serde(rename = "seconds_write")]
+    pub write_s: f64,
     /// Frames decoded in all (each pass once, plus the laser's look).
     pub frames_decoded: usize,
     /// Rows of those frames decoded (a frame is decoded only as far down as a window needs it,
@@ -114,8 +119,10 @@ pub struct FitReport {
     /// included (set by the command line; None where the OS does not say). On a virtual machine
     /// whose host backs memory lazily, the system seconds are mostly first touches of fresh
     /// memory (`docs/scale.md`).
-    pub cpu_seconds_user: Option<f64>,
-    pub cpu_seconds_system: Option<f64>,
+    #[serde(rename = "cpu_seconds_user")]
+    pub cpu_user_s: Option<f64>,
+    #[serde(rename = "cpu_seconds_system")]
+    pub cpu_system_s: Option<f64>,
     pub minor_page_faults: Option<u64>,
 }
 
@@ -127,14 +134,6 @@ pub struct FitOutput {
     pub alpha_before_refit: Vec<f32>,
 }
 
-/// One pass after its frames: accumulators, tables and calibration.
-struct PassFit {
-    tables: TableSet,
-    acc: PassAccumulator,
-    scale: [f64; 3],
-    strip_pixels: usize,
-}
-
 /// Peak resident set size of this process in MB (Linux `VmHWM`).
 pub fn peak_rss_mb() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -144,23 +143,291 @@ pub fn peak_rss_mb() -> Option<f64> {
 }
 
 /// Fits `capture`. `progress(done, total)` is called as frames are decoded.
+///
+/// The paper's stages, one function each: the inputs checked ([`pass_ids`], [`tile_of`]),
+/// §7.1 the laser's displacement (`laser::laser_heights`), per pass the tables, the streamed
+/// accumulation and the calibration (`pass::fit_pass`), §7.2 the perturbed-normal tables
+/// ([`normal_tables`]), every pixel's estimates ([`estimate_pixels`]), §8 the translucency
+/// ([`translucency_map`]).
 pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<FitOutput> {
-    let pass_ids: Vec<usize> = match s.pass {
-        Some(p) if p < capture.passes.len() => vec![p],
-        Some(p) => {
-            return Err(LlsError::setting(
-                "pass",
-                format!(
-                    "the capture has {} pass(es); index {p} does not exist",
-                    capture.passes.len()
-                ),
-            ))
-        }
-        None => (0..capture.passes.len()).collect(),
-    };
+    let pass_ids = pass_ids(capture, s)?;
     for &p in &pass_ids {
         check_frames_exist(&capture.passes[p])?;
     }
+    check_translucency_files(capture)?;
+    let cam = &capture.camera;
+    let w = cam.width();
+    let tile = tile_of(s, w, cam.height())?;
+    let total_frames = frames_to_decode(capture, &pass_ids);
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let tick = || {
+        progress(
+            done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
+            total_frames,
+        )
+    };
+    let lin = Linearizer::new(&capture.response);
+    let mut times = StreamTimes::default();
+    let mut seconds = Seconds::default();
+
+    // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
+    let t0 = Instant::now();
+    let first = &capture.passes[pass_ids[0]];
+    let laser = (capture.laser.as_ref())
+        .map(|spec| laser_heights(capture, first, spec, s.batch, &lin, &tick, &mut times))
+        .transpose()?;
+    seconds.laser = t0.elapsed().as_secs_f64();
+    let displacement_full = laser.as_ref().map(|l| &l.displacement_mm[..]);
+    let height_at = |i: usize, j: usize| displacement_full.map_or(0.0, |d| d[j * w + i] as f64);
+    let table_heights = table_heights(cam, displacement_full);
+    let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
+
+    // Per pass: tables, the frames streamed into the accumulators, the calibration.
+    let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
+    let passes = fit_passes(
+        capture,
+        &pass_ids,
+        &tile,
+        heights,
+        s,
+        &lin,
+        &tick,
+        &mut times,
+        &mut seconds,
+    )?;
+
+    let t3 = Instant::now();
+    // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
+    let laser_normals = displacement_full.map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
+    let displacement: Option<Vec<f32>> = displacement_full.map(|d| crop(d, &tile, w));
+    let (normal_tables, seconds_normal_tables) = if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
+        normal_tables(capture, &pass_ids, table_height, s.normal_delta_deg)
+    } else {
+        (None, 0.0)
+    };
+    let no_laser = |i: usize, j: usize| laser.as_ref().is_some_and(|l| !l.found[j * w + i]);
+    let normals = (normal_tables.as_deref(), laser_normals.as_deref());
+    let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
+    trace_time("per-pixel estimates, normals, refit, residual", &t3);
+    let (scale, strip_pixels) = (passes[0].scale, passes[0].strip_pixels);
+    drop(passes);
+
+    // §8: translucency from the backlit and empty light-box photographs.
+    let translucency = match &capture.translucency {
+        Some(t) => Some(translucency_map(capture, &t.backlit, &t.lightbox, &tile)?),
+        None => None,
+    };
+    // The normal tables count as tables, not estimates.
+    seconds.tables += seconds_normal_tables;
+    seconds.fit += t3.elapsed().as_secs_f64() - seconds_normal_tables;
+    trace_time("translucency, end of fit", &t3);
+
+    let normals_kind = match normals {
+        (Some(_), Some(_)) => "two-pass specular blended with laser",
+        (Some(_), None) => "two-pass specular",
+        (None, Some(_)) => "laser displacement",
+        (None, None) => "none (flat)",
+    };
+    let report = fit_report(
+        capture,
+        s,
+        &pass_ids,
+        (scale, strip_pixels),
+        &out,
+        normals_kind,
+        &seconds,
+        &times,
+    );
+    let alpha_before_refit = std::mem::take(&mut out.alpha_before_refit);
+    Ok(FitOutput {
+        maps: tile_maps(capture, s, &tile, out, displacement, translucency),
+        report,
+        alpha_before_refit,
+    })
+}
+
+/// The maps of `tile` from its per-pixel maps and the optional ones.
+fn tile_maps(
+    capture: &Capture,
+    s: &FitSettings,
+    tile: &PixelRect,
+    out: PixelMaps,
+    displacement_mm: Option<Vec<f32>>,
+    translucency: Option<Vec<[f32; 3]>>,
+) -> Maps {
+    let cam = &capture.camera;
+    Maps {
+        material: out.material,
+        residual: out.residual,
+        mask: out.flags,
+        displacement_mm,
+        normal: out.normals,
+        translucency,
+        camera: if s.tile.is_some() {
+            cam.cropped(tile)
+        } else {
+            cam.clone()
+        },
+        source: capture.root.display().to_string(),
+        tile: s.tile.map(|t| crate::maps::Tile {
+            rect: t,
+            full_width: cam.width() as u32,
+            full_height: cam.height() as u32,
+        }),
+    }
+}
+
+/// [`fit_pass`] over the passes `pass_ids` in turn; `heights`: the surface height at an image
+/// pixel and the tables' heights.
+#[allow(clippy::too_many_arguments)]
+fn fit_passes(
+    capture: &Capture,
+    pass_ids: &[usize],
+    tile: &PixelRect,
+    (height_at, table_heights): (&(dyn Fn(usize, usize) -> f64 + Sync), &[f64]),
+    s: &FitSettings,
+    lin: &Linearizer,
+    tick: &(dyn Fn() + Sync),
+    times: &mut StreamTimes,
+    seconds: &mut Seconds,
+) -> Result<Vec<PassFit>> {
+    let mut passes = Vec::new();
+    // The accumulators' running fields: one buffer, reused by each pass.
+    let mut spare = Vec::new();
+    for &pi in pass_ids {
+        let pass = &capture.passes[pi];
+        let fitted = fit_pass(
+            capture,
+            pass,
+            tile,
+            height_at,
+            table_heights,
+            s,
+            lin,
+            tick,
+            times,
+            &mut spare,
+        )?;
+        seconds.tables += fitted.1;
+        seconds.fit += fitted.2;
+        passes.push(fitted.0);
+    }
+    // Freed before the maps are allocated, which then reuse its pages.
+    drop(spare);
+    Ok(passes)
+}
+
+/// Wall-clock seconds of the fit's stages that are not the streaming's ([`StreamTimes`]).
+#[derive(Default)]
+struct Seconds {
+    laser: f64,
+    tables: f64,
+    fit: f64,
+}
+
+/// Frames decoded in all: each pass once, plus the laser's look at the first.
+fn frames_to_decode(capture: &Capture, pass_ids: &[usize]) -> u64 {
+    pass_ids
+        .iter()
+        .map(|&p| capture.passes[p].frame_count() as u64)
+        .sum::<u64>()
+        + if capture.laser.is_some() {
+            capture.passes[pass_ids[0]].frame_count() as u64
+        } else {
+            0
+        }
+}
+
+/// Every pixel of `tile` from the passes' accumulators, tables and calibration: the bins'
+/// model means, then [`pixel_maps`]. `normals`: the §7.2 tables and the laser's normals.
+fn estimate_pixels(
+    passes: &[PassFit],
+    (normal_tables, laser_normals): (Option<&[NormalTables]>, Option<&[[f32; 3]]>),
+    s: &FitSettings,
+    tile: &PixelRect,
+    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
+    no_laser: &(dyn Fn(usize, usize) -> bool + Sync),
+) -> PixelMaps {
+    let a = s.tables.near_half_width;
+    let bin_lobes: Vec<BinLobes> = passes.iter().map(|pf| pf.tables.bin_lobes(a, s.bins)).collect();
+    let ctx = PixelContext {
+        passes: passes
+            .iter()
+            .zip(&bin_lobes)
+            .map(|(pf, bl)| PassData {
+                tables: &pf.tables,
+                acc: &pf.acc,
+                scale: pf.scale,
+                bin_lobes: bl,
+            })
+            .collect(),
+        normal_tables,
+        shared_normal_reads: normal_tables.is_some_and(|nt| nt[0].reads_like(&nt[1])),
+        laser_normals,
+        alphas: &s.tables.alphas,
+        estimator: s.estimator,
+        refit_iterations: s.refit_iterations,
+    };
+    pixel_maps(&ctx, tile, height_at, no_laser)
+}
+
+/// The report of a fit: `calibration` the first pass's (scale, strip pixels).
+#[allow(clippy::too_many_arguments)]
+fn fit_report(
+    capture: &Capture,
+    s: &FitSettings,
+    pass_ids: &[usize],
+    (scale, strip_pixels): ([f64; 3], usize),
+    out: &PixelMaps,
+    normals_kind: &str,
+    seconds: &Seconds,
+    times: &StreamTimes,
+) -> FitReport {
+    FitReport {
+        passes: pass_ids.iter().map(|&p| capture.passes[p].name.clone()).collect(),
+        frames: pass_ids.iter().map(|&p| capture.passes[p].frame_count()).collect(),
+        scale,
+        strip_pixels,
+        valid_pixels: out.flags.iter().filter(|&&m| mask::is_valid(m)).count(),
+        total_pixels: out.flags.len(),
+        tile: s.tile.map(|t| [t.x0, t.y0, t.width, t.height]),
+        mask_counts: mask::counts(&out.flags),
+        laser: capture.laser.is_some(),
+        normals: normals_kind.to_string(),
+        refit_iterations: if out.normals.is_some() { s.refit_iterations } else { 0 },
+        laser_s: seconds.laser,
+        tables_s: seconds.tables,
+        setup_s: times.setup,
+        decode_s: times.decode,
+        accumulate_s: times.consume,
+        fit_s: seconds.fit,
+        write_s: 0.0,
+        frames_decoded: times.frames,
+        frame_rows_decoded: times.rows,
+        peak_rss_mb: peak_rss_mb(),
+        cpu_user_s: None,
+        cpu_system_s: None,
+        minor_page_faults: None,
+    }
+}
+
+/// The passes to fit: `FitSettings::pass`, or all.
+fn pass_ids(capture: &Capture, s: &FitSettings) -> Result<Vec<usize>> {
+    match s.pass {
+        Some(p) if p < capture.passes.len() => Ok(vec![p]),
+        Some(p) => Err(LlsError::setting(
+            "pass",
+            format!(
+                "the capture has {} pass(es); index {p} does not exist",
+                capture.passes.len()
+            ),
+        )),
+        None => Ok((0..capture.passes.len()).collect()),
+    }
+}
+
+/// Fails before any work if a §8 photograph is missing.
+fn check_translucency_files(capture: &Capture) -> Result<()> {
     if let Some(t) = &capture.translucency {
         for (field, path) in [
             ("translucency.backlit", &t.backlit),
@@ -175,8 +442,11 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             }
         }
     }
-    let cam = &capture.camera;
-    let (w, h) = (cam.width(), cam.height());
+    Ok(())
+}
+
+/// The rectangle to fit (`FitSettings::tile`, or the whole `w`×`h` image), checked.
+fn tile_of(s: &FitSettings, w: usize, h: usize) -> Result<PixelRect> {
     let full = PixelRect::full(w, h);
     let tile = s.tile.unwrap_or(full);
     if !full.contains_rect(&tile) || tile.is_empty() {
@@ -188,71 +458,13 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
             ),
         ));
     }
-    let n_tile = tile.len();
-    let total_frames: u64 = pass_ids
-        .iter()
-        .map(|&p| capture.passes[p].frame_count() as u64)
-        .sum::<u64>()
-        + if capture.laser.is_some() {
-            capture.passes[pass_ids[0]].frame_count() as u64
-        } else {
-            0
-        };
-    let done = std::sync::atomic::AtomicU64::new(0);
-    let tick = || {
-        progress(
-            done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
-            total_frames,
-        )
-    };
-    let lin = Linearizer::new(&capture.response);
-    let mut times = StreamTimes::default();
+    Ok(tile)
+}
 
-    // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
-    let t0 = Instant::now();
-    let mut laser_ok: Option<Vec<bool>> = None;
-    let displacement_full: Option<Vec<f32>> = match &capture.laser {
-        Some(spec) => {
-            let pass = &capture.passes[pass_ids[0]];
-            let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
-            let rows = scan.rows_needed(pass.frame_count());
-            stream_frames(
-                pass,
-                (w, h),
-                &capture.response,
-                s.batch,
-                &|f| rows[f],
-                &tick,
-                &mut times,
-                |frames| {
-                    for &(f, fr) in frames {
-                        scan.add_frame(f, fr, &lin)
-                    }
-                },
-            )?;
-            let results: Vec<Option<f32>> = (0..w * h)
-                .into_par_iter()
-                .map(|k| {
-                    let (u, v) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
-                    let p = scan
-                        .peak(k)
-                        .and_then(|t| point_from_laser(cam, &capture.rig, pass, u, v, t))?;
-                    (p.y > -1.0 - 1e-6 && p.y < spec.max_relief_mm + 1e-6).then_some(p.y as f32)
-                })
-                .collect();
-            drop(scan);
-            let ok: Vec<bool> = results.iter().map(|r| r.is_some()).collect();
-            let mut disp: Vec<f32> = results.iter().map(|r| r.unwrap_or(0.0)).collect();
-            fill_missing(&mut disp, &ok, w, h, 3);
-            laser_ok = Some(ok);
-            Some(disp)
-        }
-        None => None,
-    };
-    let seconds_laser = t0.elapsed().as_secs_f64();
-    let height_at = |i: usize, j: usize| displacement_full.as_ref().map_or(0.0, |d| d[j * w + i] as f64);
-    // Tables at the lowest and highest surface of the whole image (one level when flat).
-    let table_heights: Vec<f64> = match &displacement_full {
+/// Tables at the lowest and highest surface of the whole image (one level when flat).
+fn table_heights(cam: &Camera, displacement: Option<&[f32]>) -> Vec<f64> {
+    let w = cam.width();
+    match displacement {
         None => vec![0.0],
         Some(d) => {
             let (lo, hi) = d
@@ -273,199 +485,33 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
                 vec![lo, hi]
             }
         }
-    };
-    let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
-
-    let mut seconds_tables = 0.0;
-    let mut seconds_fit = 0.0;
-    let mut passes = Vec::new();
-    // The accumulators' running fields: one buffer, reused by each pass.
-    let mut spare = Vec::new();
-    for &pi in &pass_ids {
-        let (pf, tt, te) = fit_pass(
-            capture,
-            &capture.passes[pi],
-            &tile,
-            &height_at,
-            &table_heights,
-            s,
-            &lin,
-            &tick,
-            &mut times,
-            &mut spare,
-        )?;
-        seconds_tables += tt;
-        seconds_fit += te;
-        passes.push(pf);
     }
-    // Freed before the maps are allocated, which then reuse its pages.
-    drop(spare);
+}
 
-    let t3 = Instant::now();
-    // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
-    let laser_normals = displacement_full
-        .as_ref()
-        .map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
-    let displacement: Option<Vec<f32>> = displacement_full.as_ref().map(|d| crop(d, &tile, w));
-    let mut seconds_normal_tables = 0.0;
-    let normal_tables: Option<Vec<NormalTables>> = if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
-        let t = Instant::now();
-        let nt: Option<Vec<_>> = pass_ids
-            .par_iter()
-            .map(|&pi| NormalTables::render(cam, &capture.rig, &capture.passes[pi], table_height, s.normal_delta_deg))
-            .collect();
-        seconds_normal_tables = t.elapsed().as_secs_f64();
-        trace_time("normal tables", &t);
-        nt
-    } else {
-        None
-    };
-    let a = s.tables.near_half_width;
-    let bin_lobes: Vec<BinLobes> = passes.iter().map(|pf| pf.tables.bin_lobes(a, s.bins)).collect();
-    let ctx = PixelContext {
-        passes: passes
-            .iter()
-            .zip(&bin_lobes)
-            .map(|(pf, bl)| PassData {
-                tables: &pf.tables,
-                acc: &pf.acc,
-                scale: pf.scale,
-                bin_lobes: bl,
-            })
-            .collect(),
-        normal_tables: normal_tables.as_deref(),
-        shared_normal_reads: normal_tables.as_ref().is_some_and(|nt| nt[0].reads_like(&nt[1])),
-        laser_normals: laser_normals.as_deref(),
-        alphas: &s.tables.alphas,
-        estimator: s.estimator,
-        refit_iterations: s.refit_iterations,
-    };
-
-    // Every pixel's estimates, normal, refit and residual (`PixelContext::pixels`, a few
-    // neighbours at a time), written straight into the maps, a row at a time.
-    let (tw, th) = (tile.width as usize, tile.height as usize);
-    let mut material = MaterialMaps::new(tw, th);
-    let mut alpha_before_refit = filled(n_tile, 0f32);
-    let mut residual = filled(n_tile, 0f32);
-    let mut flags = filled(n_tile, 0u32);
-    let mut normals: Option<Vec<[f32; 3]>> = ctx.has_normals().then(|| filled(n_tile, [0.0; 3]));
-    let mut normal_rows: Vec<Option<&mut [[f32; 3]]>> = match normals.as_mut() {
-        Some(n) => n.chunks_mut(tw).map(Some).collect(),
-        None => (0..th).map(|_| None).collect(),
-    };
-    material
-        .rho_d
-        .par_chunks_mut(tw)
-        .zip(material.rho_s.par_chunks_mut(tw))
-        .zip(material.alpha.par_chunks_mut(tw))
-        .zip(alpha_before_refit.par_chunks_mut(tw))
-        .zip(residual.par_chunks_mut(tw))
-        .zip(flags.par_chunks_mut(tw))
-        .zip(normal_rows.par_iter_mut())
-        .enumerate()
-        .for_each(|(r, ((((((rho_d, rho_s), alpha), alpha0), res), flag), nrow))| {
-            let mut scratch = Scratch::default();
-            let (mut at, mut out) = (Vec::new(), Vec::new());
-            for c0 in (0..tw).step_by(ctx.chunk_len()) {
-                at.clear();
-                for c in c0..(c0 + ctx.chunk_len()).min(tw) {
-                    let p = r * tw + c;
-                    let (i, j) = tile.pixel(p);
-                    at.push(PixelAt {
-                        p,
-                        u: i as f64 + 0.5,
-                        v: j as f64 + 0.5,
-                        y_mm: height_at(i, j),
-                    });
-                }
-                ctx.pixels(&at, &mut scratch, &mut out);
-                for (c, (a, out)) in (c0..).zip(at.iter().zip(&out)) {
-                    let (i, j) = tile.pixel(a.p);
-                    rho_d[c] = out.rho_d;
-                    rho_s[c] = out.rho_s;
-                    alpha[c] = out.alpha;
-                    alpha0[c] = out.alpha_before_refit;
-                    res[c] = out.residual;
-                    let no_laser = laser_ok.as_ref().is_some_and(|ok| !ok[j * w + i]);
-                    flag[c] = out.flags | if no_laser { mask::NO_LASER } else { 0 };
-                    if let (Some(row), Some(n)) = (nrow.as_mut(), out.normal) {
-                        row[c] = n;
-                    }
-                }
-            }
-        });
-    drop(normal_rows);
-    trace_time("per-pixel estimates, normals, refit, residual", &t3);
-    drop(ctx);
-    let (scale, strip_pixels) = (passes[0].scale, passes[0].strip_pixels);
-    drop(passes);
-
-    // §8: translucency from the backlit and empty light-box photographs.
-    let translucency = match &capture.translucency {
-        Some(t) => Some(translucency_map(capture, &t.backlit, &t.lightbox, &tile)?),
-        None => None,
-    };
-    // The normal tables count as tables, not estimates.
-    seconds_tables += seconds_normal_tables;
-    seconds_fit += t3.elapsed().as_secs_f64() - seconds_normal_tables;
-    trace_time("translucency, end of fit", &t3);
-
-    let normals_kind = match (&normal_tables, &laser_normals) {
-        (Some(_), Some(_)) => "two-pass specular blended with laser",
-        (Some(_), None) => "two-pass specular",
-        (None, Some(_)) => "laser displacement",
-        (None, None) => "none (flat)",
-    };
-    let report = FitReport {
-        passes: pass_ids.iter().map(|&p| capture.passes[p].name.clone()).collect(),
-        frames: pass_ids.iter().map(|&p| capture.passes[p].frame_count()).collect(),
-        scale,
-        strip_pixels,
-        valid_pixels: flags.iter().filter(|&&m| mask::is_valid(m)).count(),
-        total_pixels: n_tile,
-        tile: s.tile.map(|t| [t.x0, t.y0, t.width, t.height]),
-        mask_counts: mask::counts(&flags),
-        laser: capture.laser.is_some(),
-        normals: normals_kind.to_string(),
-        refit_iterations: if normals.is_some() { s.refit_iterations } else { 0 },
-        seconds_laser,
-        seconds_tables,
-        seconds_setup: times.setup,
-        seconds_decode: times.decode,
-        seconds_accumulate: times.consume,
-        seconds_fit,
-        seconds_write: 0.0,
-        frames_decoded: times.frames,
-        frame_rows_decoded: times.rows,
-        peak_rss_mb: peak_rss_mb(),
-        cpu_seconds_user: None,
-        cpu_seconds_system: None,
-        minor_page_faults: None,
-    };
-    let maps = Maps {
-        material,
-        residual,
-        mask: flags,
-        displacement_mm: displacement,
-        normal: normals,
-        translucency,
-        camera: if s.tile.is_some() {
-            cam.cropped(&tile)
-        } else {
-            cam.clone()
-        },
-        source: capture.root.display().to_string(),
-        tile: s.tile.map(|t| crate::maps::Tile {
-            rect: t,
-            full_width: w as u32,
-            full_height: h as u32,
-        }),
-    };
-    Ok(FitOutput {
-        maps,
-        report,
-        alpha_before_refit,
-    })
+/// §7.2: the perturbed-normal tables of each pass at `table_height` (None where one cannot be
+/// rendered), and the seconds they took.
+fn normal_tables(
+    capture: &Capture,
+    pass_ids: &[usize],
+    table_height: f64,
+    delta_deg: f64,
+) -> (Option<Vec<NormalTables>>, f64) {
+    let t = Instant::now();
+    let nt = pass_ids
+        .par_iter()
+        .map(|&pi| {
+            NormalTables::render(
+                &capture.camera,
+                &capture.rig,
+                &capture.passes[pi],
+                table_height,
+                delta_deg,
+            )
+        })
+        .collect();
+    let seconds = t.elapsed().as_secs_f64();
+    trace_time("normal tables", &t);
+    (nt, seconds)
 }
 
 /// The values of `tile`'s pixels from a full-image map of width `w`.
@@ -478,159 +524,12 @@ fn crop<T: Copy>(full: &[T], tile: &PixelRect, w: usize) -> Vec<T> {
         .collect()
 }
 
-fn manifest_path(capture: &Capture) -> std::path::PathBuf {
+pub(super) fn manifest_path(capture: &Capture) -> std::path::PathBuf {
     capture.root.join(crate::capture::MANIFEST_NAME)
 }
 
 fn distinct_betas(capture: &Capture, ids: &[usize]) -> bool {
     (capture.passes[ids[0]].beta_rad - capture.passes[ids[1]].beta_rad).abs() > 1f64.to_radians()
-}
-
-/// Registration, tables, accumulation, calibration and the per-pixel estimate of one pass over
-/// the pixels of `tile`. Returns the pass and the seconds spent on tables and estimates.
-#[allow(clippy::too_many_arguments)]
-fn fit_pass(
-    capture: &Capture,
-    pass: &Pass,
-    tile: &PixelRect,
-    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
-    table_heights: &[f64],
-    s: &FitSettings,
-    lin: &Linearizer,
-    tick: &(dyn Fn() + Sync),
-    times: &mut StreamTimes,
-    spare: &mut Vec<f32>,
-) -> Result<(PassFit, f64, f64)> {
-    let cam = &capture.camera;
-    let t0 = Instant::now();
-    let tables = TableSet::render(cam, &capture.rig, pass, table_heights, &s.tables).ok_or_else(|| {
-        LlsError::manifest(
-            manifest_path(capture),
-            "camera",
-            "the view's corners do not see the light's mirror reflection; check the camera pose",
-        )
-    })?;
-    let seconds_tables = t0.elapsed().as_secs_f64();
-    trace_time("tables", &t0);
-
-    let a = s.tables.near_half_width;
-    // Neighbouring pixels cross the light at neighbouring frames: each thread's searches start
-    // from its last pixel's.
-    thread_local! {
-        static HINTS: std::cell::Cell<[usize; 2]> = const { std::cell::Cell::new([0; 2]) };
-    }
-    let sweep = Sweep::new(pass);
-    let timing = |(i, j): (usize, usize)| -> Option<Timing> {
-        let point = cam.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j))?;
-        HINTS.with(|h| {
-            let mut hints = h.get();
-            let g = register_point_near(cam, &capture.rig, &sweep, point, Vec3::y(), &mut hints);
-            h.set(hints);
-            g.map(|g| Timing::of(&g))
-        })
-    };
-    let clip = capture.clip_linear as f32;
-    let n = pass.frame_count();
-    let t1 = Instant::now();
-    let mut acc = PassAccumulator::new(
-        *tile,
-        &|p| timing(tile.pixel(p)),
-        a,
-        s.bins,
-        clip,
-        n,
-        std::mem::take(spare),
-    );
-    // The calibration strip is accumulated as well when the tile does not hold it (§6.2).
-    let strip_rect = capture.diffuse_strip.region;
-    let mut strip_acc = (!tile.contains_rect(&strip_rect))
-        .then(|| PassAccumulator::new(strip_rect, &|p| timing(strip_rect.pixel(p)), a, 1, clip, n, Vec::new()));
-    // Frames no window of the tile or the strip reaches add nothing: they are not decoded; nor
-    // are a frame's rows below the last one a window of the tile or the strip reaches.
-    let mut rows = acc.rows_needed();
-    if let Some(sa) = &strip_acc {
-        rows.iter_mut()
-            .zip(sa.rows_needed())
-            .for_each(|(a, b)| *a = (*a).max(b));
-    }
-    times.setup += t1.elapsed().as_secs_f64();
-    let size = (cam.width(), cam.height());
-    stream_frames(
-        pass,
-        size,
-        &capture.response,
-        s.batch,
-        &|f| rows[f],
-        tick,
-        times,
-        |frames| {
-            acc.add_frames(frames, lin);
-            if let Some(sa) = strip_acc.as_mut() {
-                sa.add_frames(frames, lin);
-            }
-        },
-    )?;
-    *spare = acc.finish();
-    trace_time("streamed", &t1);
-    if let Some(sa) = strip_acc.as_mut() {
-        sa.finish();
-    }
-
-    let t2 = Instant::now();
-    let strip = &capture.diffuse_strip;
-    let (sacc, srect) = match &strip_acc {
-        Some(sa) => (sa, strip_rect),
-        None => (&acc, *tile),
-    };
-    let mut per_channel: [Vec<f64>; 3] = Default::default();
-    for q in 0..strip_rect.len() {
-        let (i, j) = strip_rect.pixel(q);
-        let p = (j - srect.y0 as usize) * srect.width as usize + (i - srect.x0 as usize);
-        let st = sacc.status(p);
-        if !st.surface || st.clipped || st.outside_pass {
-            continue;
-        }
-        let sums = sacc.sums(p);
-        let pt = tables.pixel(i as f64 + 0.5, j as f64 + 0.5, height_at(i, j));
-        for c in 0..3 {
-            per_channel[c].push(sums.near[c] / pt.diffuse.near / strip.rho[c]);
-        }
-    }
-    drop(strip_acc);
-    let strip_pixels = per_channel[0].len();
-    if strip_pixels == 0 {
-        return Err(LlsError::manifest(
-            manifest_path(capture),
-            "calibration.diffuse_strip.region_px",
-            format!(
-                "pass `{}`: no pixel of the calibration region is usable (all clipped, or its window lies outside the pass)",
-                pass.name
-            ),
-        ));
-    }
-    let mut scale = [0.0; 3];
-    for c in 0..3 {
-        scale[c] = crate::metrics::median(&mut per_channel[c]);
-        if scale[c].is_nan() || scale[c] <= 0.0 {
-            return Err(LlsError::manifest(
-                manifest_path(capture),
-                "calibration.diffuse_strip.region_px",
-                format!("the calibration region is dark in channel {c}; is it on the diffuse strip?"),
-            ));
-        }
-    }
-    let seconds_fit = t2.elapsed().as_secs_f64();
-    trace_time("calibration", &t2);
-    Ok((
-        PassFit {
-            tables,
-            acc,
-            scale,
-            strip_pixels,
-        },
-        seconds_tables,
-        seconds_fit,
-    ))
 }
 
 fn translucency_map(

@@ -50,6 +50,139 @@ struct Ring {
     stop: bool,
 }
 
+/// The ring and what the decoders and the consumer share of it.
+struct Shared {
+    ring: Mutex<Ring>,
+    changed: Condvar,
+    /// The next frame a decoder takes.
+    next: AtomicUsize,
+    ring_len: usize,
+    /// Frames of the pass.
+    n: usize,
+}
+
+/// What a decoder reads: the pass, the camera's size, the response, the rows wanted per frame.
+struct Source<'a> {
+    pass: &'a Pass,
+    size: (usize, usize),
+    response: &'a Response,
+    rows: &'a (dyn Fn(usize) -> usize + Sync),
+    tick: &'a (dyn Fn() + Sync),
+}
+
+impl Shared {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Ring> {
+        self.ring.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// One decoder: takes the next frame until none is left (or the ring stops), decodes it
+    /// into its slot once the slot is free. It reads its files into one buffer of its own
+    /// (`file_bytes`), not one per slot of the ring: the ring need not hold a file's bytes once
+    /// it is decoded.
+    fn decode_loop(&self, src: &Source, file_bytes: &mut Vec<u8>) {
+        let (pass, ring_len) = (src.pass, self.ring_len);
+        loop {
+            let f = self.next.fetch_add(1, Ordering::Relaxed);
+            if f >= self.n {
+                return;
+            }
+            let slot = f % ring_len;
+            // The slot is free once the frame `ring_len` before this one has been consumed.
+            let buf = {
+                let mut r = self.lock();
+                while !r.stop && r.consumed + ring_len <= f {
+                    r = self.changed.wait(r).unwrap_or_else(|e| e.into_inner());
+                }
+                if r.stop {
+                    return;
+                }
+                r.slots[slot].buf.take().unwrap_or_default()
+            };
+            let want = (src.rows)(f);
+            let (outcome, buf) = if crate::interrupted() {
+                (Err(LlsError::Interrupted), buf)
+            } else if want > 0 {
+                let mut buf = buf;
+                buf.file_bytes = std::mem::take(file_bytes);
+                match decode_frame(pass, src.size, src.response, f, buf, want) {
+                    Ok(mut b) => {
+                        *file_bytes = std::mem::take(&mut b.file_bytes);
+                        (Ok(()), b)
+                    }
+                    Err(e) => (Err(e), RawFrame::default()),
+                }
+            } else if !pass.frames[f].is_file() {
+                // Not needed, but a capture with a frame missing is still a broken capture.
+                let e = LlsError::Image {
+                    file: pass.frames[f].clone(),
+                    problem: "file not found".into(),
+                };
+                (Err(frame_error(pass, f, e)), buf)
+            } else {
+                (Ok(()), buf)
+            };
+            if outcome.is_ok() {
+                (src.tick)();
+            }
+            let mut r = self.lock();
+            match outcome {
+                Ok(()) => {
+                    r.slots[slot].buf = Some(buf);
+                    r.slots[slot].ready = Some(want > 0);
+                }
+                Err(e) => {
+                    r.error.get_or_insert(e);
+                    r.stop = true;
+                }
+            }
+            drop(r);
+            self.changed.notify_all();
+        }
+    }
+
+    /// Waits for frames `start..end`, then takes their buffers out of the ring (frame, whether
+    /// it was decoded, buffer) while the batch is consumed.
+    fn take_batch(&self, start: usize, end: usize) -> Result<Vec<(usize, bool, RawFrame)>> {
+        let mut taken = Vec::with_capacity(end - start);
+        let mut r = self.lock();
+        loop {
+            if let Some(e) = r.error.take() {
+                return Err(e);
+            }
+            if crate::interrupted() {
+                return Err(LlsError::Interrupted);
+            }
+            let done = (start..end).all(|f| r.slots[f % self.ring_len].ready.is_some());
+            if done {
+                break;
+            }
+            // A timeout so that Ctrl-C is seen even while a decoder is stuck in a frame.
+            r = self
+                .changed
+                .wait_timeout(r, Duration::from_millis(100))
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+        for f in start..end {
+            let s = &mut r.slots[f % self.ring_len];
+            let want = s.ready.take().unwrap_or(false);
+            taken.push((f, want, s.buf.take().unwrap_or_default()));
+        }
+        Ok(taken)
+    }
+
+    /// Puts a consumed batch's buffers back; frames below `end` are consumed.
+    fn put_back(&self, taken: Vec<(usize, bool, RawFrame)>, end: usize) {
+        let mut r = self.lock();
+        for (f, _, buf) in taken {
+            r.slots[f % self.ring_len].buf = Some(buf);
+        }
+        r.consumed = end;
+        drop(r);
+        self.changed.notify_all();
+    }
+}
+
 /// Decodes the frames of `pass` (each of the camera's `size`, read through `response`), frame
 /// `f` as far as its top `rows(f)` rows (all of a file that cannot be decoded in part; none, and
 /// the frame left out of its batch, where `rows(f)` is 0), and hands them to `consume` in
@@ -72,83 +205,32 @@ pub fn stream_frames(
     // no slack they wait at every batch's end for the slowest frame of it).
     let threads = rayon::current_num_threads().max(1);
     let ring_len = (batch + 2 * threads).min(n.max(1));
-    let ring = Mutex::new(Ring {
-        slots: (0..ring_len)
-            .map(|_| Slot {
-                buf: Some(RawFrame::default()),
-                ready: None,
-            })
-            .collect(),
-        consumed: 0,
-        error: None,
-        stop: false,
-    });
-    let changed = Condvar::new();
-    let next = AtomicUsize::new(0);
-    let decoders = threads.min(ring_len);
-    let lock = || ring.lock().unwrap_or_else(|e| e.into_inner());
-
-    // Each decoder reads its files into one buffer of its own (`file_bytes`), not one per slot
-    // of the ring: the ring need not hold a file's bytes once it is decoded.
-    let decoder_loop = |file_bytes: &mut Vec<u8>| loop {
-        let f = next.fetch_add(1, Ordering::Relaxed);
-        if f >= n {
-            return;
-        }
-        let slot = f % ring_len;
-        // The slot is free once the frame `ring_len` before this one has been consumed.
-        let buf = {
-            let mut r = lock();
-            while !r.stop && r.consumed + ring_len <= f {
-                r = changed.wait(r).unwrap_or_else(|e| e.into_inner());
-            }
-            if r.stop {
-                return;
-            }
-            r.slots[slot].buf.take().unwrap_or_default()
-        };
-        let want = rows(f);
-        let (outcome, buf) = if crate::interrupted() {
-            (Err(LlsError::Interrupted), buf)
-        } else if want > 0 {
-            let mut buf = buf;
-            buf.file_bytes = std::mem::take(file_bytes);
-            match decode_frame(pass, size, response, f, buf, want) {
-                Ok(mut b) => {
-                    *file_bytes = std::mem::take(&mut b.file_bytes);
-                    (Ok(()), b)
-                }
-                Err(e) => (Err(e), RawFrame::default()),
-            }
-        } else if !pass.frames[f].is_file() {
-            // Not needed, but a capture with a frame missing is still a broken capture.
-            let e = LlsError::Image {
-                file: pass.frames[f].clone(),
-                problem: "file not found".into(),
-            };
-            (Err(frame_error(pass, f, e)), buf)
-        } else {
-            (Ok(()), buf)
-        };
-        if outcome.is_ok() {
-            tick();
-        }
-        let mut r = lock();
-        match outcome {
-            Ok(()) => {
-                r.slots[slot].buf = Some(buf);
-                r.slots[slot].ready = Some(want > 0);
-            }
-            Err(e) => {
-                r.error.get_or_insert(e);
-                r.stop = true;
-            }
-        }
-        drop(r);
-        changed.notify_all();
+    let shared = Shared {
+        ring: Mutex::new(Ring {
+            slots: (0..ring_len)
+                .map(|_| Slot {
+                    buf: Some(RawFrame::default()),
+                    ready: None,
+                })
+                .collect(),
+            consumed: 0,
+            error: None,
+            stop: false,
+        }),
+        changed: Condvar::new(),
+        next: AtomicUsize::new(0),
+        ring_len,
+        n,
     };
-
-    let decoder = || decoder_loop(&mut Vec::new());
+    let src = Source {
+        pass,
+        size,
+        response,
+        rows,
+        tick,
+    };
+    let decoders = threads.min(ring_len);
+    let decoder = || shared.decode_loop(&src, &mut Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..decoders {
             scope.spawn(decoder);
@@ -157,33 +239,7 @@ pub fn stream_frames(
             for start in (0..n).step_by(batch) {
                 let end = (start + batch).min(n);
                 let t = Instant::now();
-                // Wait for the batch, then take its buffers out of the ring while it is consumed.
-                let mut taken: Vec<(usize, bool, RawFrame)> = Vec::with_capacity(end - start);
-                {
-                    let mut r = lock();
-                    loop {
-                        if let Some(e) = r.error.take() {
-                            return Err(e);
-                        }
-                        if crate::interrupted() {
-                            return Err(LlsError::Interrupted);
-                        }
-                        let done = (start..end).all(|f| r.slots[f % ring_len].ready.is_some());
-                        if done {
-                            break;
-                        }
-                        // A timeout so that Ctrl-C is seen even while a decoder is stuck in a frame.
-                        r = changed
-                            .wait_timeout(r, Duration::from_millis(100))
-                            .unwrap_or_else(|e| e.into_inner())
-                            .0;
-                    }
-                    for f in start..end {
-                        let s = &mut r.slots[f % ring_len];
-                        let want = s.ready.take().unwrap_or(false);
-                        taken.push((f, want, s.buf.take().unwrap_or_default()));
-                    }
-                }
+                let taken = shared.take_batch(start, end)?;
                 times.decode += t.elapsed().as_secs_f64();
                 let t = Instant::now();
                 let frames: Vec<(usize, &RawFrame)> = taken
@@ -195,19 +251,13 @@ pub fn stream_frames(
                 times.rows += frames.iter().map(|(_, fr)| fr.rows).sum::<usize>();
                 consume(&frames);
                 times.consume += t.elapsed().as_secs_f64();
-                let mut r = lock();
-                for (f, _, buf) in taken {
-                    r.slots[f % ring_len].buf = Some(buf);
-                }
-                r.consumed = end;
-                drop(r);
-                changed.notify_all();
+                shared.put_back(taken, end);
             }
             Ok(())
         })();
         // Decoders waiting for a slot or about to take a frame stop here.
-        lock().stop = true;
-        changed.notify_all();
+        shared.lock().stop = true;
+        shared.changed.notify_all();
         result
     })
 }

@@ -8,8 +8,8 @@ use std::time::Instant;
 /// CPU seconds and minor page faults of this process so far (Linux `/proc/self/stat`).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ProcessUsage {
-    pub cpu_seconds_user: f64,
-    pub cpu_seconds_system: f64,
+    pub cpu_user_s: f64,
+    pub cpu_system_s: f64,
     pub minor_page_faults: u64,
 }
 
@@ -22,8 +22,8 @@ impl ProcessUsage {
         let fields: Vec<&str> = stat.rsplit(')').next()?.split_whitespace().collect();
         let field = |i: usize| fields.get(i)?.parse::<u64>().ok();
         Some(Self {
-            cpu_seconds_user: field(11)? as f64 / 100.0,
-            cpu_seconds_system: field(12)? as f64 / 100.0,
+            cpu_user_s: field(11)? as f64 / 100.0,
+            cpu_system_s: field(12)? as f64 / 100.0,
             minor_page_faults: field(7)?,
         })
     }
@@ -31,8 +31,8 @@ impl ProcessUsage {
     /// What was used since `earlier`.
     pub fn since(&self, earlier: &Self) -> Self {
         Self {
-            cpu_seconds_user: self.cpu_seconds_user - earlier.cpu_seconds_user,
-            cpu_seconds_system: self.cpu_seconds_system - earlier.cpu_seconds_system,
+            cpu_user_s: self.cpu_user_s - earlier.cpu_user_s,
+            cpu_system_s: self.cpu_system_s - earlier.cpu_system_s,
             minor_page_faults: self.minor_page_faults.saturating_sub(earlier.minor_page_faults),
         }
     }
@@ -47,7 +47,7 @@ pub fn trace_time(what: &str, t: &Instant) {
     eprintln!(
         "  [{what}: {:.2} s since stage start; {:.1} CPU s in all; {} minor faults]",
         t.elapsed().as_secs_f64(),
-        u.cpu_seconds_user + u.cpu_seconds_system,
+        u.cpu_user_s + u.cpu_system_s,
         u.minor_page_faults
     );
 }
@@ -74,6 +74,6 @@ mod tests {
         let d = b.since(&a);
         assert!(d.minor_page_faults >= 32, "{d:?}");
         // Ticks of 10 ms: at least 0.1 s of the 0.15 s shows (other tests only add to it).
-        assert!(d.cpu_seconds_user + d.cpu_seconds_system >= 0.1, "{d:?}");
+        assert!(d.cpu_user_s + d.cpu_system_s >= 0.1, "{d:?}");
     }
 }

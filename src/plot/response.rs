@@ -77,6 +77,6 @@ pub fn write_response_png(path: &Path, r: &RecoveredResponse, truth: Option<&[f6
             .map_err(|e| draw_error(path, e))?;
         root.present().map_err(|e| draw_error(path, e))?;
     }
-    let png = crate::export::png::encode_u8(path, w as usize, h as usize, 3, &rgb)?;
+    let png = crate::image_io::png::encode_u8(path, w as usize, h as usize, 3, &rgb)?;
     crate::atomic::write_file(path, &png)
 }

@@ -1,13 +1,14 @@
 //! Rendering a capture: camera, tube motion, exposure, noise, response and quantisation.
 
-use super::target::{Material, Target, GEL};
+use super::shading::{Shading, SurfacePixel, TubeShading};
+use super::target::{Target, GEL};
 use super::tube::{radiance, Strata, TubePose};
 use crate::capture::frames::{write_encoded, FrameFormat};
 use crate::capture::light::across_dir;
 use crate::capture::manifest::{
     raw_camera, RawCalibration, RawLaser, RawLight, RawManifest, RawPass, RawStrip, RawTranslucency, FORMAT_VERSION,
 };
-use crate::capture::{Camera, Intrinsics, LightRig, PixelRect, Response};
+use crate::capture::{Camera, Intrinsics, LightRig, Pass, PixelRect, Response};
 use crate::maps::{Maps, MaterialMaps};
 use crate::{LlsError, Result, Vec3};
 use rand::SeedableRng;
@@ -55,18 +56,9 @@ pub struct SimSettings {
     /// Per-frame error of the gantry along its motion (+z), mm (a slipping gantry, §4.2): added
     /// to frame k's tube position, and the true per-frame positions go into the manifest.
     pub light_offsets_mm: Option<Vec<f64>>,
-    /// Benchmark path (`lls bench`): take the lobes from the fitter's own reflectance tables
-    /// (nearest anchor, flat surface) instead of integrating eq. 1 over the tube, with uniform
-    /// rather than Gaussian noise of the same deviation and table-driven encoding. Fast enough
-    /// to render a full-resolution capture; never used where the fit is checked against truth.
-    pub fast: bool,
     /// Spread `frames` evenly over the sweep the windows need (the step then follows from the
     /// frame count instead of `step_mm`); used by `lls bench --frames N`.
     pub spread_frames: bool,
-    /// Fast path only: a fixed per-pixel albedo texture of this relative amplitude (uniform,
-    /// white), so that the benchmark's JPEGs carry a real camera's entropy (≈ 3 MB a frame at
-    /// 3072×2048, q95) and decode as slowly.
-    pub fast_texture: f64,
 }
 
 impl Default for SimSettings {
@@ -94,9 +86,7 @@ impl Default for SimSettings {
             backlight: false,
             lightbox_level: 0.8,
             light_offsets_mm: None,
-            fast: false,
             spread_frames: false,
-            fast_texture: 0.0,
         }
     }
 }
@@ -163,14 +153,6 @@ pub struct Simulated {
     pub materials: Vec<super::NamedMaterial>,
 }
 
-struct PixelSetup {
-    p: Vec3,
-    n: Vec3,
-    wo: Vec3,
-    mat: Material,
-    trans: [f64; 3],
-}
-
 /// Where the ray through (u, v) meets the target's height field: march down from above the
 /// highest point in small height steps, then bisect the crossing.
 fn surface_point(cam: &Camera, target: &dyn Target, u: f64, v: f64) -> Option<Vec3> {
@@ -209,27 +191,66 @@ fn surface_point(cam: &Camera, target: &dyn Target, u: f64, v: f64) -> Option<Ve
 
 /// Renders the capture of `target` into `scan_dir` (frames + `capture.toml`), which must exist,
 /// calling `progress(frames_done)` as frames finish. Returns the truth (for the caller to store
-/// elsewhere).
+/// elsewhere). The lobes come from the simulator's own integration of eq. 1 over the tube
+/// ([`TubeShading`]); [`simulate_with`] takes another [`Shading`].
 pub fn simulate(
     target: &dyn Target,
     s: &SimSettings,
     scan_dir: &Path,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Simulated> {
+    simulate_with(target, s, &TubeShading, scan_dir, progress)
+}
+
+/// [`simulate`] with the frames' values made by `shading`.
+pub fn simulate_with<S: Shading>(
+    target: &dyn Target,
+    s: &SimSettings,
+    shading: &S,
+    scan_dir: &Path,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Simulated> {
     s.validate()?;
     let cam = s.camera();
-    let (w, h) = (cam.width(), cam.height());
+    let (setup, material_id) = view_pixels(&cam, target)?;
+    let scale = light_scale(s, &cam);
+    let mut passes = Vec::new();
+    for (pi, &beta_deg) in s.betas_deg.iter().enumerate() {
+        let sweep = Sweep::of(s, &setup, pi, beta_deg);
+        render_pass(s, shading, &cam, &setup, &sweep, scale, scan_dir, progress)?;
+        passes.push(sweep.raw_pass(s));
+    }
+    let translucency = if s.backlight {
+        Some(render_backlight(s, &cam, &setup, scan_dir)?)
+    } else {
+        None
+    };
+    let manifest = write_manifest(target, s, &cam, &material_id, passes, translucency, scan_dir)?;
     let mats = target.materials();
+    Ok(Simulated {
+        manifest,
+        truth: truth_maps(target, s, &cam, &setup),
+        camera: cam,
+        material_id,
+        material_names: mats.iter().map(|m| m.name.to_string()).collect(),
+        materials: mats.to_vec(),
+    })
+}
+
+/// Every pixel's surface point, normal, view direction and material, row-major, and its
+/// material id (u16::MAX: outside the object).
+fn view_pixels(cam: &Camera, target: &dyn Target) -> Result<(Vec<SurfacePixel>, Vec<u16>)> {
+    let (w, h) = (cam.width(), cam.height());
     let mut setup = Vec::with_capacity(w * h);
     let mut material_id = Vec::with_capacity(w * h);
     for j in 0..h {
         for i in 0..w {
-            let p = surface_point(&cam, target, i as f64 + 0.5, j as f64 + 0.5).ok_or_else(|| {
+            let p = surface_point(cam, target, i as f64 + 0.5, j as f64 + 0.5).ok_or_else(|| {
                 LlsError::setting("tilt", "the camera's view does not meet the light box".to_string())
             })?;
             let id = target.material_id(p.x, p.z);
             material_id.push(id.map_or(u16::MAX, |i| i as u16));
-            setup.push(PixelSetup {
+            setup.push(SurfacePixel {
                 p,
                 n: super::target::height_normal(target, p.x, p.z),
                 wo: cam.dir_to_camera(&p),
@@ -238,36 +259,57 @@ pub fn simulate(
             });
         }
     }
+    Ok((setup, material_id))
+}
 
-    // Light scale: a ρ_d = 1 point in the image centre reads `exposure` at t_d.
+/// The tube's pose with its centre at z = `z_centre` (mm): the gantry moves the tube's centre
+/// along +z whatever its mounting angle β (§3).
+fn tube_pose(rig: &LightRig, beta_rad: f64, z_centre: f64) -> TubePose {
+    TubePose {
+        centre_mm: Vec3::new(0.0, rig.height_mm, z_centre),
+        axis: crate::capture::light::axis_dir(beta_rad),
+        radius_mm: rig.radius_mm(),
+        length_mm: rig.tube_length_mm,
+    }
+}
+
+/// Light scale: a ρ_d = 1 point in the image centre reads `exposure` at t_d.
+fn light_scale(s: &SimSettings, cam: &Camera) -> f64 {
+    let (w, h) = (cam.width(), cam.height());
     let centre = cam.point_on_plane(0.5 * w as f64, 0.5 * h as f64, 0.0).unwrap();
-    // The gantry moves the tube's centre along +z whatever its mounting angle β (§3).
-    let pose_at = |beta: f64, z_centre: f64| TubePose {
-        centre_mm: Vec3::new(0.0, s.rig.height_mm, z_centre),
-        axis: crate::capture::light::axis_dir(beta),
-        radius_mm: s.rig.radius_mm(),
-        length_mm: s.rig.tube_length_mm,
-    };
     let (d0, _) = radiance(
         &centre,
         &Vec3::y(),
         &cam.dir_to_camera(&centre),
         0.1,
-        &pose_at(0.0, centre.z),
+        &tube_pose(&s.rig, 0.0, centre.z),
         &s.strata,
     );
-    let scale = s.exposure / d0;
+    s.exposure / d0
+}
 
-    let mut passes = Vec::new();
-    for (pi, &beta_deg) in s.betas_deg.iter().enumerate() {
+/// One pass's sweep: where the tube's centre is at each frame.
+struct Sweep<'a> {
+    index: usize,
+    beta_deg: f64,
+    beta_rad: f64,
+    /// z of the tube's centre at frame 0 (before the gantry's error), mm.
+    start_mm: f64,
+    step_mm: f64,
+    count: usize,
+    offsets_mm: Option<&'a [f64]>,
+}
+
+impl<'a> Sweep<'a> {
+    /// The sweep covers every pixel's window t_m ± Δ, the near-diffuse window and the laser.
+    fn of(s: &'a SimSettings, setup: &[SurfacePixel], index: usize, beta_deg: f64) -> Self {
         let beta = beta_deg.to_radians();
         let nrm = across_dir(beta);
-        // The sweep covers every pixel's window t_m ± Δ, the near-diffuse window and the laser.
         // z of the tube's centre when its axis passes over a point X: X.z + X.x tan β; the laser
         // plane (d behind the axis) crosses X when the centre is at (X·n̂ + d) / cos β.
         let z_over = |x: &Vec3| x.z + x.x * beta.tan();
         let (mut start, mut end) = (f64::INFINITY, f64::NEG_INFINITY);
-        for px in &setup {
+        for px in setup {
             let mut r = px.n * (2.0 * px.n.dot(&px.wo)) - px.wo;
             if r.y < 0.3 {
                 r = Vec3::new(-px.wo.x, px.wo.y, -px.wo.z); // a steep facet: bound by the flat mirror
@@ -284,153 +326,173 @@ pub fn simulate(
             Some(n) => (n, s.step_mm),
             None => (((end - start) / s.step_mm).ceil() as usize + 1, s.step_mm),
         };
-        let offset = |k: usize| {
-            s.light_offsets_mm
-                .as_ref()
-                .and_then(|o| o.get(k).copied())
-                .unwrap_or(0.0)
-        };
-        let z_at = |k: usize| start + k as f64 * step_mm + offset(k);
-        let dir_name = format!("pass{pi}");
-        let folder = scan_dir.join(&dir_name);
-        std::fs::create_dir_all(&folder).map_err(|e| LlsError::io(&folder, e))?;
-        let done = std::sync::atomic::AtomicU64::new(0);
-        let fast = if s.fast {
-            let pass = crate::capture::Pass {
-                name: String::new(),
-                beta_rad: beta,
-                frames: Vec::new(),
-                light_xz_mm: (0..count).map(|k| [0.0, z_at(k)]).collect(),
-            };
-            Some(super::fast::FastLobes::new(
-                &cam,
-                &s.rig,
-                &pass,
-                setup.iter().map(|px| (px.p, px.mat.alpha)),
-            )?)
-        } else {
-            None
-        };
-        let encode = super::fast::EncodeTable::new(&s.response);
-        (0..count).into_par_iter().try_for_each(|k| -> Result<()> {
-            if crate::interrupted() {
-                return Err(LlsError::Interrupted);
-            }
-            let pose = pose_at(beta, z_at(k));
-            let mut rng = rand::rngs::StdRng::seed_from_u64(
-                s.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((pi as u64) << 40) ^ k as u64,
-            );
-            let unit = Normal::new(0.0, 1.0).unwrap();
-            let mut values = vec![0f32; w * h * 3];
-            let laser_s = pose.centre_mm.dot(&nrm) - s.rig.laser_offset_mm;
-            let mut cheap_rng = super::fast::XorShift::new(s.seed ^ ((pi as u64) << 40) ^ k as u64);
-            for (idx, px) in setup.iter().enumerate() {
-                let (dg, sg) = match &fast {
-                    Some(f) => f.lobes(idx, k),
-                    None => radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &s.strata),
-                };
-                let laser = if s.laser {
-                    let off = (px.p.dot(&nrm) - laser_s) / s.laser_sigma_mm;
-                    // Beyond 8σ the line adds < 1e−14: skip the exponential.
-                    if off.abs() < 8.0 {
-                        s.laser_gain * px.mat.rho_d[0] * (-0.5 * off * off).exp()
-                    } else {
-                        0.0
-                    }
-                } else {
-                    0.0
-                };
-                for c in 0..3 {
-                    let tex = if fast.is_some() {
-                        1.0 + s.fast_texture * super::fast::texture(idx, c)
-                    } else {
-                        1.0
-                    };
-                    let mut v = scale * (px.mat.rho_d[c] * tex * dg + px.mat.rho_s[c] * sg);
-                    if c == 0 {
-                        v += laser;
-                    }
-                    if s.noise_rel > 0.0 || s.read_noise > 0.0 {
-                        let sd = ((s.noise_rel * v).powi(2) + s.read_noise.powi(2)).sqrt();
-                        v += sd
-                            * if fast.is_some() {
-                                cheap_rng.unit()
-                            } else {
-                                unit.sample(&mut rng)
-                            };
-                    }
-                    let v = v.max(0.0);
-                    values[3 * idx + c] = if s.format == FrameFormat::Exr {
-                        v as f32
-                    } else if fast.is_some() {
-                        encode.encode(v)
-                    } else {
-                        s.response.to_encoded(v) as f32
-                    };
-                }
-            }
-            let path = folder.join(format!("frame_{k:04}.{}", s.format.extension()));
-            write_encoded(&path, w, h, &values, s.format)?;
-            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
-            Ok(())
-        })?;
-        passes.push(RawPass {
-            name: format!("beta{beta_deg:+.0}"),
+        Self {
+            index,
             beta_deg,
-            frames: None,
-            frame_pattern: Some(format!("{dir_name}/frame_{{index:04}}.{}", s.format.extension())),
-            frame_count: Some(count),
-            first_index: None,
-            light_positions_mm: s
-                .light_offsets_mm
-                .is_some()
-                .then(|| (0..count).map(|k| [0.0, z_at(k)]).collect()),
-            light_start_mm: s.light_offsets_mm.is_none().then_some([0.0, start]),
-            light_step_mm: s.light_offsets_mm.is_none().then_some([0.0, step_mm]),
-        });
+            beta_rad: beta,
+            start_mm: start,
+            step_mm,
+            count,
+            offsets_mm: s.light_offsets_mm.as_deref(),
+        }
     }
 
-    let translucency = if s.backlight {
-        // §8: the light box lit behind the object, then alone; its brightness falls off a little
-        // towards its edges, which the division removes.
-        let mut rng = rand::rngs::StdRng::seed_from_u64(s.seed ^ 0xB0C5);
-        let unit = Normal::new(0.0, 1.0).unwrap();
-        let mut back = vec![0f32; w * h * 3];
-        let mut empty = vec![0f32; w * h * 3];
+    /// z of the tube's centre at frame `k`, the gantry's error included, mm.
+    fn z_at(&self, k: usize) -> f64 {
+        let offset = self.offsets_mm.and_then(|o| o.get(k).copied()).unwrap_or(0.0);
+        self.start_mm + k as f64 * self.step_mm + offset
+    }
+
+    fn dir_name(&self) -> String {
+        format!("pass{}", self.index)
+    }
+
+    /// The pass as the fitter's types hold it (no frames: they are not written yet).
+    fn pass(&self) -> Pass {
+        Pass {
+            name: String::new(),
+            beta_rad: self.beta_rad,
+            frames: Vec::new(),
+            light_xz_mm: (0..self.count).map(|k| [0.0, self.z_at(k)]).collect(),
+        }
+    }
+
+    /// The manifest's entry for the pass.
+    fn raw_pass(&self, s: &SimSettings) -> RawPass {
+        let exact = self.offsets_mm.is_some();
+        RawPass {
+            name: format!("beta{:+.0}", self.beta_deg),
+            beta_deg: self.beta_deg,
+            frames: None,
+            frame_pattern: Some(format!(
+                "{}/frame_{{index:04}}.{}",
+                self.dir_name(),
+                s.format.extension()
+            )),
+            frame_count: Some(self.count),
+            first_index: None,
+            light_positions_mm: exact.then(|| (0..self.count).map(|k| [0.0, self.z_at(k)]).collect()),
+            light_start_mm: (!exact).then_some([0.0, self.start_mm]),
+            light_step_mm: (!exact).then_some([0.0, self.step_mm]),
+        }
+    }
+}
+
+/// Renders and writes every frame of one pass (frames in parallel).
+#[allow(clippy::too_many_arguments)]
+fn render_pass<S: Shading>(
+    s: &SimSettings,
+    shading: &S,
+    cam: &Camera,
+    setup: &[SurfacePixel],
+    sweep: &Sweep,
+    scale: f64,
+    scan_dir: &Path,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<()> {
+    let (w, h) = (cam.width(), cam.height());
+    let nrm = across_dir(sweep.beta_rad);
+    let folder = scan_dir.join(sweep.dir_name());
+    std::fs::create_dir_all(&folder).map_err(|e| LlsError::io(&folder, e))?;
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let prepared = shading.prepare(cam, &s.rig, &sweep.pass(), setup, &s.response)?;
+    (0..sweep.count).into_par_iter().try_for_each(|k| -> Result<()> {
+        if crate::interrupted() {
+            return Err(LlsError::Interrupted);
+        }
+        let pose = tube_pose(&s.rig, sweep.beta_rad, sweep.z_at(k));
+        let mut noise = shading.noise(s.seed, sweep.index, k);
+        let mut values = vec![0f32; w * h * 3];
+        let laser_s = pose.centre_mm.dot(&nrm) - s.rig.laser_offset_mm;
         for (idx, px) in setup.iter().enumerate() {
-            let level = s.lightbox_level * (1.0 - 0.15 * ((px.p.x / 120.0).powi(2) + (px.p.z / 100.0).powi(2)));
-            for c in 0..3 {
-                let mut pair = [level * px.trans[c], level];
-                for v in pair.iter_mut() {
-                    if s.noise_rel > 0.0 || s.read_noise > 0.0 {
-                        let sd = ((s.noise_rel * *v).powi(2) + s.read_noise.powi(2)).sqrt();
-                        *v += sd * unit.sample(&mut rng);
-                    }
-                    *v = v.max(0.0);
-                    if s.format != FrameFormat::Exr {
-                        *v = s.response.to_encoded(*v);
-                    }
+            let (dg, sg) = shading.lobes(&prepared, px, idx, k, &pose, &s.strata);
+            let laser = if s.laser {
+                let off = (px.p.dot(&nrm) - laser_s) / s.laser_sigma_mm;
+                // Beyond 8σ the line adds < 1e−14: skip the exponential.
+                if off.abs() < 8.0 {
+                    s.laser_gain * px.mat.rho_d[0] * (-0.5 * off * off).exp()
+                } else {
+                    0.0
                 }
-                back[3 * idx + c] = pair[0] as f32;
-                empty[3 * idx + c] = pair[1] as f32;
+            } else {
+                0.0
+            };
+            for c in 0..3 {
+                let tex = shading.texture(idx, c);
+                let mut v = scale * (px.mat.rho_d[c] * tex * dg + px.mat.rho_s[c] * sg);
+                if c == 0 {
+                    v += laser;
+                }
+                if s.noise_rel > 0.0 || s.read_noise > 0.0 {
+                    let sd = ((s.noise_rel * v).powi(2) + s.read_noise.powi(2)).sqrt();
+                    v += sd * shading.deviate(&mut noise);
+                }
+                let v = v.max(0.0);
+                values[3 * idx + c] = if s.format == FrameFormat::Exr {
+                    v as f32
+                } else {
+                    shading.encode(&prepared, &s.response, v)
+                };
             }
         }
-        let (b, e) = (
-            format!("backlit.{}", s.format.extension()),
-            format!("lightbox.{}", s.format.extension()),
-        );
-        write_encoded(&scan_dir.join(&b), w, h, &back, s.format)?;
-        write_encoded(&scan_dir.join(&e), w, h, &empty, s.format)?;
-        Some(RawTranslucency {
-            backlit: b,
-            lightbox: e,
-        })
-    } else {
-        None
-    };
+        let path = folder.join(format!("frame_{k:04}.{}", s.format.extension()));
+        write_encoded(&path, w, h, &values, s.format)?;
+        progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+        Ok(())
+    })
+}
 
+/// §8: the light box lit behind the object, then alone; its brightness falls off a little
+/// towards its edges, which the division removes. Writes both photographs.
+fn render_backlight(s: &SimSettings, cam: &Camera, setup: &[SurfacePixel], scan_dir: &Path) -> Result<RawTranslucency> {
+    let (w, h) = (cam.width(), cam.height());
+    let mut rng = rand::rngs::StdRng::seed_from_u64(s.seed ^ 0xB0C5);
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let mut back = vec![0f32; w * h * 3];
+    let mut empty = vec![0f32; w * h * 3];
+    for (idx, px) in setup.iter().enumerate() {
+        let level = s.lightbox_level * (1.0 - 0.15 * ((px.p.x / 120.0).powi(2) + (px.p.z / 100.0).powi(2)));
+        for c in 0..3 {
+            let mut pair = [level * px.trans[c], level];
+            for v in pair.iter_mut() {
+                if s.noise_rel > 0.0 || s.read_noise > 0.0 {
+                    let sd = ((s.noise_rel * *v).powi(2) + s.read_noise.powi(2)).sqrt();
+                    *v += sd * unit.sample(&mut rng);
+                }
+                *v = v.max(0.0);
+                if s.format != FrameFormat::Exr {
+                    *v = s.response.to_encoded(*v);
+                }
+            }
+            back[3 * idx + c] = pair[0] as f32;
+            empty[3 * idx + c] = pair[1] as f32;
+        }
+    }
+    let (b, e) = (
+        format!("backlit.{}", s.format.extension()),
+        format!("lightbox.{}", s.format.extension()),
+    );
+    write_encoded(&scan_dir.join(&b), w, h, &back, s.format)?;
+    write_encoded(&scan_dir.join(&e), w, h, &empty, s.format)?;
+    Ok(RawTranslucency {
+        backlit: b,
+        lightbox: e,
+    })
+}
+
+/// Writes `capture.toml` into `scan_dir` and returns it.
+fn write_manifest(
+    target: &dyn Target,
+    s: &SimSettings,
+    cam: &Camera,
+    material_id: &[u16],
+    passes: Vec<RawPass>,
+    translucency: Option<RawTranslucency>,
+    scan_dir: &Path,
+) -> Result<RawManifest> {
+    let mats = target.materials();
     let cal = target.calibration_material();
-    let region = strip_region(&material_id, w, h, cal as u16).ok_or_else(|| {
+    let region = strip_region(material_id, cam.width(), cam.height(), cal as u16).ok_or_else(|| {
         LlsError::setting(
             "target",
             "the calibration strip is not visible in the simulated view".to_string(),
@@ -439,7 +501,7 @@ pub fn simulate(
     let manifest = RawManifest {
         format: "lls-capture".into(),
         version: FORMAT_VERSION,
-        camera: raw_camera(&cam, &s.response, None),
+        camera: raw_camera(cam, &s.response, None),
         light: RawLight {
             tube_diameter_mm: s.rig.tube_diameter_mm,
             tube_length_mm: s.rig.tube_length_mm,
@@ -469,7 +531,12 @@ pub fn simulate(
         &scan_dir.join(crate::capture::MANIFEST_NAME),
         (header + &text).as_bytes(),
     )?;
+    Ok(manifest)
+}
 
+/// The true maps of the simulated view.
+fn truth_maps(target: &dyn Target, s: &SimSettings, cam: &Camera, setup: &[SurfacePixel]) -> Maps {
+    let (w, h) = (cam.width(), cam.height());
     let mut material = MaterialMaps::new(w, h);
     for (k, px) in setup.iter().enumerate() {
         material.rho_d[k] = px.mat.rho_d.map(|v| v as f32);
@@ -477,7 +544,7 @@ pub fn simulate(
         material.alpha[k] = px.mat.alpha as f32;
     }
     let relief = target.max_height_mm() > 0.0;
-    let truth = Maps {
+    Maps {
         material,
         residual: vec![0.0; w * h],
         mask: vec![0; w * h],
@@ -494,15 +561,7 @@ pub fn simulate(
         camera: cam.clone(),
         source: format!("ground truth of simulated `{}`", target.name()),
         tile: None,
-    };
-    Ok(Simulated {
-        manifest,
-        camera: cam,
-        truth,
-        material_id,
-        material_names: mats.iter().map(|m| m.name.to_string()).collect(),
-        materials: mats.to_vec(),
-    })
+    }
 }
 
 /// The largest rectangle of columns (inset by one pixel) lying wholly on material `id`.

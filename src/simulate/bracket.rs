@@ -116,7 +116,7 @@ impl BracketSettings {
 
 /// Writes 8-bit RGB as a PNG (atomically).
 pub fn write_rgb8_png(path: &std::path::Path, w: usize, h: usize, rgb: &[u8]) -> Result<()> {
-    let png = crate::export::png::encode_u8(path, w, h, 3, rgb)?;
+    let png = crate::image_io::png::encode_u8(path, w, h, 3, rgb)?;
     crate::atomic::write_file(path, &png)
 }
 

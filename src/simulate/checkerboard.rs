@@ -231,11 +231,8 @@ pub fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma_px: f64) -> Vec<f64>
 
 /// Writes encoded grey values in [0, 1] as an 8-bit grey PNG (atomically).
 pub fn write_gray_png(path: &std::path::Path, w: usize, h: usize, encoded: &[f32]) -> Result<()> {
-    let bytes: Vec<u8> = encoded
-        .iter()
-        .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
-        .collect();
-    let png = crate::export::png::encode_u8(path, w, h, 1, &bytes)?;
+    let bytes: Vec<u8> = encoded.iter().map(|&v| crate::image_io::to_u8(v)).collect();
+    let png = crate::image_io::png::encode_u8(path, w, h, 1, &bytes)?;
     crate::atomic::write_file(path, &png)
 }
 

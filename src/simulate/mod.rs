@@ -10,13 +10,14 @@ pub mod apparatus;
 pub mod bracket;
 pub mod calibration;
 pub mod checkerboard;
-pub mod fast;
 pub mod manuscript;
 pub mod photographs;
+pub mod shading;
 pub mod target;
 pub mod truth;
 pub mod tube;
 
-pub use apparatus::{simulate, SimSettings, Simulated};
+pub use apparatus::{simulate, simulate_with, SimSettings, Simulated};
 pub use manuscript::Manuscript;
+pub use shading::{Shading, SurfacePixel, TubeShading};
 pub use target::{Material, NamedMaterial, Target, TestCard};

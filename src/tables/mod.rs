@@ -12,9 +12,13 @@
 //! (θ_r, φ_r, the tube's finite length and lateral position), and the statistics are interpolated
 //! bilinearly per pixel ([`TableSet`]).
 
+pub mod anchors;
+pub mod bin_lobes;
 pub mod cylinder;
 pub mod exp;
 pub mod normal;
 pub mod table;
 
-pub use table::{BinLobes, LobeStats, PixelTable, ReflectanceTable, TableSet, TableSettings};
+pub use anchors::{Corners, LobePair, PixelTable, TableSet};
+pub use bin_lobes::BinLobes;
+pub use table::{alpha_at, alpha_index, DiffuseStats, LobeStats, ReflectanceTable, TableSettings};

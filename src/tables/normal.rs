@@ -91,7 +91,7 @@ impl NormalTables {
         let fy = (v / self.height * (gh - 1) as f64).clamp(0.0, (gh - 1) as f64);
         let (ix, iy) = ((fx as usize).min(gw - 2), (fy as usize).min(gh - 2));
         let (tx, ty) = (fx - ix as f64, fy - iy as f64);
-        let ai = crate::inspect::alpha_index(&self.settings.alphas, alpha);
+        let ai = crate::tables::table::alpha_index(&self.settings.alphas, alpha);
         let k = (ai as usize).min(self.settings.alphas.len() - 2);
         let fa = ai - k as f64;
         ModelWeights { ix, iy, tx, ty, k, fa }

@@ -2,6 +2,8 @@
 
 #![allow(dead_code)]
 
+pub mod fixtures;
+
 use lls::capture::Capture;
 use lls::fit::{fit_capture, FitOutput, FitSettings};
 use lls::simulate::{simulate, SimSettings, Simulated, TestCard};

@@ -1,12 +1,17 @@
-//! The benchmark path of the virtual apparatus (issue 6: a full-resolution capture generated in
-//! minutes): the lobes come from the fitter's own reflectance tables (§6.1) at the pixel's
-//! nearest anchor instead of from the tube integrator. The frames are then not an independent
-//! test of the fit — `lls bench` measures speed and memory, not accuracy — so nothing that checks
-//! estimates against truth uses this path.
+//! The benchmark's shading of the virtual apparatus (issue 6: a full-resolution capture generated
+//! in minutes): the lobes come from the fitter's own reflectance tables (§6.1) at the pixel's
+//! nearest anchor instead of from the tube integrator, the noise is uniform rather than Gaussian
+//! (of the same deviation), the encoding goes through a table, and the albedo carries a fixed
+//! texture so that the JPEGs have a real camera's entropy (≈ 3 MB a frame at 3072×2048, q95) and
+//! decode as slowly. The frames are then not an independent test of the fit — `lls bench`
+//! measures speed and memory, not accuracy — so nothing that checks estimates against truth uses
+//! this path; it lives here, not in `simulate`, so that the simulator never calls `tables`.
 
 use crate::capture::{Camera, LightRig, Pass, Response};
 use crate::fit::accumulate::Timing;
 use crate::registration::register_point;
+use crate::simulate::shading::{Shading, SurfacePixel};
+use crate::simulate::tube::{Strata, TubePose};
 use crate::tables::{TableSet, TableSettings};
 use crate::{LlsError, Result, Vec3};
 use rayon::prelude::*;
@@ -45,7 +50,7 @@ impl FastLobes {
                 );
                 let corners = tables.corners(u, v, 0.0);
                 let nearest = corners.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map_or(0, |c| c.0);
-                let ai = crate::inspect::alpha_index(&settings.alphas, alpha);
+                let ai = crate::tables::table::alpha_index(&settings.alphas, alpha);
                 let k0 = (ai as usize).min(settings.alphas.len() - 2);
                 (timing, nearest as u16, k0 as u16, (ai - k0 as f64) as f32)
             })
@@ -77,6 +82,7 @@ pub struct EncodeTable {
 
 impl EncodeTable {
     const N: usize = 16384;
+    /// The table of `response`.
     pub fn new(response: &Response) -> Self {
         Self {
             table: (0..Self::N)
@@ -84,6 +90,7 @@ impl EncodeTable {
                 .collect(),
         }
     }
+    /// Linear `v` → encoded (clamped to [0, 1], rounded down to the table's step).
     #[inline]
     pub fn encode(&self, v: f64) -> f32 {
         let x = (v.clamp(0.0, 1.0) * (Self::N - 1) as f64) as usize;
@@ -103,6 +110,7 @@ pub fn texture(idx: usize, c: usize) -> f64 {
 pub struct XorShift(u64);
 
 impl XorShift {
+    /// A generator seeded by `seed` (any value).
     pub fn new(seed: u64) -> Self {
         Self(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
     }
@@ -114,6 +122,62 @@ impl XorShift {
         self.0 ^= self.0 >> 27;
         let u = (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
         (2.0 * u - 1.0) * 3f64.sqrt()
+    }
+}
+
+/// [`Shading`] for `lls bench`: [`FastLobes`], [`XorShift`] noise, an [`EncodeTable`] and a
+/// [`texture`] of relative amplitude `texture` on the diffuse albedo.
+pub struct FastShading {
+    /// Relative amplitude of the fixed per-pixel albedo texture (uniform, white).
+    pub texture: f64,
+}
+
+impl Shading for FastShading {
+    type Pass = (FastLobes, EncodeTable);
+    type Noise = XorShift;
+
+    fn prepare(
+        &self,
+        camera: &Camera,
+        rig: &LightRig,
+        pass: &Pass,
+        pixels: &[SurfacePixel],
+        response: &Response,
+    ) -> Result<Self::Pass> {
+        let lobes = FastLobes::new(camera, rig, pass, pixels.iter().map(|px| (px.p, px.mat.alpha)))?;
+        Ok((lobes, EncodeTable::new(response)))
+    }
+
+    fn noise(&self, seed: u64, pass_index: usize, frame: usize) -> XorShift {
+        XorShift::new(seed ^ ((pass_index as u64) << 40) ^ frame as u64)
+    }
+
+    #[inline]
+    fn lobes(
+        &self,
+        pass: &Self::Pass,
+        _: &SurfacePixel,
+        idx: usize,
+        frame: usize,
+        _: &TubePose,
+        _: &Strata,
+    ) -> (f64, f64) {
+        pass.0.lobes(idx, frame)
+    }
+
+    #[inline]
+    fn texture(&self, idx: usize, c: usize) -> f64 {
+        1.0 + self.texture * texture(idx, c)
+    }
+
+    #[inline]
+    fn deviate(&self, noise: &mut XorShift) -> f64 {
+        noise.unit()
+    }
+
+    #[inline]
+    fn encode(&self, pass: &Self::Pass, _: &Response, v: f64) -> f32 {
+        pass.1.encode(v)
     }
 }
 

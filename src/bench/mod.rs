@@ -1,17 +1,19 @@
 //! `lls bench` (issue 6): the fit of a full-resolution capture against the floor of decoding its
 //! frames once.
 //!
-//! A synthetic JPEG capture of the requested size is generated once (the virtual apparatus's
-//! fast path, see `simulate::fast`) into a folder outside the repository and reused by later
+//! A synthetic JPEG capture of the requested size is generated once (the virtual apparatus with
+//! the benchmark's own fast shading, [`fast`]) into a folder outside the repository and reused by later
 //! runs with the same shape. Then, on the same machine and thread pool: the decode-only time of
 //! every frame of every pass (the same decoder and buffer reuse the fit uses, every thread taking
 //! the next frame as soon as it is free: the floor), and the
 //! fit itself as a child process (`lls fit`), whose report gives the time per stage and the
 //! process's own peak resident memory.
 
+pub mod fast;
+
 use crate::capture::raw::{read_raw, RawFrame};
 use crate::capture::Capture;
-use crate::simulate::{SimSettings, TestCard};
+use crate::simulate::{simulate_with, SimSettings, TestCard};
 use crate::{LlsError, Result};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -99,15 +101,14 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
         betas_deg: spec.betas(),
         noise_rel: BENCH_NOISE,
         read_noise: BENCH_READ_NOISE,
-        fast_texture: BENCH_TEXTURE,
         format: crate::capture::frames::FrameFormat::Jpeg,
         response: crate::capture::Response::Srgb,
         laser: spec.laser,
-        fast: true,
         ..Default::default()
     };
     let total = (spec.frames * spec.passes) as u64;
-    crate::simulate::simulate(&TestCard::default(), &settings, dir, &|d| progress(d, total))?;
+    let shading = fast::FastShading { texture: BENCH_TEXTURE };
+    simulate_with(&TestCard::default(), &settings, &shading, dir, &|d| progress(d, total))?;
     let text = toml::to_string(spec).map_err(|e| LlsError::setting("bench", e.to_string()))?;
     crate::atomic::write_file(&marker, text.as_bytes())?;
     Ok(true)

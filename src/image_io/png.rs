@@ -1,36 +1,8 @@
-//! PNG encoding for the exporters: 8-bit sRGB / linear and 16-bit linear code values, to bytes.
+//! PNG encoding: 8- and 16-bit code values, to bytes (fast deflate).
 
 use crate::{LlsError, Result};
 use image::ImageEncoder;
 use std::path::Path;
-
-/// Linear [0, 1] → sRGB-encoded [0, 1] (NaN → 0).
-pub fn srgb_encode(l: f32) -> f32 {
-    let l = if l.is_nan() { 0.0 } else { l.clamp(0.0, 1.0) };
-    if l <= 0.003_130_8 {
-        12.92 * l
-    } else {
-        1.055 * l.powf(1.0 / 2.4) - 0.055
-    }
-}
-
-/// [0, 1] → 0..=255 (NaN → 0).
-pub fn to_u8(v: f32) -> u8 {
-    if v.is_nan() {
-        0
-    } else {
-        (v.clamp(0.0, 1.0) * 255.0).round() as u8
-    }
-}
-
-/// [0, 1] → 0..=65535 (NaN → 0).
-pub fn to_u16(v: f32) -> u16 {
-    if v.is_nan() {
-        0
-    } else {
-        (v.clamp(0.0, 1.0) * 65535.0).round() as u16
-    }
-}
 
 fn encode(what: &Path, width: usize, height: usize, raw: &[u8], ty: image::ExtendedColorType) -> Result<Vec<u8>> {
     let mut bytes = Vec::new();

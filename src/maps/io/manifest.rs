@@ -1,0 +1,131 @@
+//! `maps.toml`, the maps folder's manifest: its serde schema and the camera's conversion.
+
+use super::maps_err;
+use crate::capture::camera::{Camera, Intrinsics};
+use crate::Result;
+use nalgebra::Matrix3;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// `maps.toml`.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct Manifest {
+    pub format: String,
+    pub version: u32,
+    pub width: usize,
+    pub height: usize,
+    /// The capture folder the maps were fitted from, as given.
+    pub source: String,
+    /// Every file of the folder except the manifest.
+    pub files: Vec<String>,
+    /// Map name → unit / meaning.
+    pub units: BTreeMap<String, String>,
+    pub preview: PreviewScales,
+    pub camera: ManifestCamera,
+    /// Present when the maps are one tile of a larger image (`lls fit --tile`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tile: Option<ManifestTile>,
+}
+
+/// A tile's place in the full image; `camera` is the tile's own.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ManifestTile {
+    pub x0: u32,
+    pub y0: u32,
+    pub full_width: u32,
+    pub full_height: u32,
+}
+
+/// Multipliers applied to linear values before 8-bit encoding of the previews.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct PreviewScales {
+    pub rho_d_scale: f32,
+    pub rho_s_scale: f32,
+    pub alpha_scale: f32,
+    pub residual_scale: f32,
+    pub normal_encoding: String,
+}
+
+/// The camera the maps are aligned with (same fields as the capture manifest's camera, without
+/// the response: maps are linear).
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ManifestCamera {
+    pub width: u32,
+    pub height: u32,
+    pub focal_px: f64,
+    pub principal_point_px: [f64; 2],
+    pub position_mm: [f64; 3],
+    /// Rows of the rotation taking camera directions (x right, y down, z forward) to world.
+    pub world_from_camera: [[f64; 3]; 3],
+}
+
+impl ManifestCamera {
+    pub(super) fn from_camera(c: &Camera) -> Self {
+        let m = c.world_from_camera;
+        Self {
+            width: c.intrinsics.width,
+            height: c.intrinsics.height,
+            focal_px: c.intrinsics.focal_px,
+            principal_point_px: c.intrinsics.principal_point_px,
+            position_mm: [c.position_mm.x, c.position_mm.y, c.position_mm.z],
+            world_from_camera: [0, 1, 2].map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]]),
+        }
+    }
+
+    pub(super) fn to_camera(&self, file: &Path) -> Result<Camera> {
+        let m = self.world_from_camera;
+        let r = Matrix3::from_row_slice(&[
+            m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
+        ]);
+        let orth = (r.transpose() * r - Matrix3::identity()).norm();
+        if !(orth < 1e-6 && (r.determinant() - 1.0).abs() < 1e-6) {
+            return Err(maps_err(file, "camera.world_from_camera is not a rotation matrix"));
+        }
+        let finite = self.focal_px.is_finite()
+            && self.focal_px > 0.0
+            && self
+                .principal_point_px
+                .iter()
+                .chain(&self.position_mm)
+                .all(|v| v.is_finite());
+        if !finite {
+            return Err(maps_err(file, "camera intrinsics or position are not finite"));
+        }
+        Ok(Camera {
+            intrinsics: Intrinsics {
+                width: self.width,
+                height: self.height,
+                focal_px: self.focal_px,
+                principal_point_px: self.principal_point_px,
+            },
+            distortion: Default::default(),
+            position_mm: crate::Vec3::from(self.position_mm),
+            world_from_camera: r,
+        })
+    }
+}
+
+/// Map name → unit / meaning, as `maps.toml` lists them.
+pub(super) fn units() -> BTreeMap<String, String> {
+    [
+        ("rho_d", "linear diffuse albedo, unitless (f_d = rho_d/pi)"),
+        ("rho_s", "linear Ward specular coefficient of eq. 1, unitless"),
+        ("alpha", "Ward roughness, unitless (slope)"),
+        ("residual", "RMS fit residual, unit-irradiance reflectance"),
+        (
+            "mask",
+            "validity bits: 1 clipped, 2 window outside pass, 4 no signal, 8 diffuse only (still valid), 16 no surface",
+        ),
+        ("displacement", "mm above the xz plane"),
+        ("normal", "unit vector, world frame (x, y, z)"),
+        ("translucency", "linear translucency rho_trans, unitless"),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect()
+}
