@@ -454,9 +454,8 @@ fn functions(text: &str) -> Vec<(String, usize, usize)> {
     for (i, line) in lines.iter().enumerate() {
         let trimmed = line.trim_start();
         let indent = &line[..line.len() - trimmed.len()];
-        let mut words = trimmed.split_whitespace().peekable();
         let mut is_fn = false;
-        while let Some(w) = words.next() {
+        for w in trimmed.split_whitespace() {
             match w {
                 "pub" | "const" | "unsafe" | "async" | "extern" | "\"C\"" | "default" => continue,
                 w if w.starts_with("pub(") => continue,

@@ -74,71 +74,46 @@ pub fn write_maps_png(maps: &Maps, dir: &Path, force: bool) -> Result<()> {
     let out = OutputDir::create(dir, force)?;
     let (w, h) = (maps.width(), maps.height());
     let mut files = Vec::new();
-    let mut put =
-        |name: &str, map: &str, unit: &str, channels: usize, offset: f32, scale: f32, values: Vec<f32>| -> Result<()> {
-            let q: Vec<u16> = values.iter().map(|&v| to_u16((v - offset) / scale)).collect();
-            let file = format!("{name}.png");
-            let path = out.path().join(&file);
-            let bytes = encode_u16(&dir.join(&file), w, h, channels, &q)?;
-            crate::atomic::write_file(&path, &bytes)?;
-            files.push(Entry {
-                file,
-                map: map.into(),
-                unit: unit.into(),
-                channels,
-                offset,
-                scale,
-            });
-            Ok(())
-        };
+    // Each map's PNG, under its own name (`name.png`, `map = name`).
+    let mut put = |name: &str, unit: &str, channels: usize, offset: f32, scale: f32, values: Vec<f32>| -> Result<()> {
+        let q: Vec<u16> = values.iter().map(|&v| to_u16((v - offset) / scale)).collect();
+        let file = format!("{name}.png");
+        let path = out.path().join(&file);
+        let bytes = encode_u16(&dir.join(&file), w, h, channels, &q)?;
+        crate::atomic::write_file(&path, &bytes)?;
+        files.push(Entry {
+            file,
+            map: name.into(),
+            unit: unit.into(),
+            channels,
+            offset,
+            scale,
+        });
+        Ok(())
+    };
     let flat = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
     let m = &maps.material;
     let s = max_of(m.rho_d.iter().flatten().copied()).max(1.0);
-    put("rho_d", "rho_d", "linear diffuse albedo", 3, 0.0, s, flat(&m.rho_d))?;
+    put("rho_d", "linear diffuse albedo", 3, 0.0, s, flat(&m.rho_d))?;
     let s = max_of(m.rho_s.iter().flatten().copied()).max(1.0);
-    put(
-        "rho_s",
-        "rho_s",
-        "linear Ward specular coefficient",
-        3,
-        0.0,
-        s,
-        flat(&m.rho_s),
-    )?;
+    put("rho_s", "linear Ward specular coefficient", 3, 0.0, s, flat(&m.rho_s))?;
     let s = max_of(m.alpha.iter().copied()).max(1.0);
-    put("alpha", "alpha", "Ward roughness", 1, 0.0, s, m.alpha.clone())?;
-    let s = Some(max_of(maps.residual.iter().copied()))
-        .filter(|&s| s > 0.0)
-        .unwrap_or(1.0);
-    put(
-        "residual",
-        "residual",
-        "RMS fit residual, unit-irradiance reflectance",
-        1,
-        0.0,
-        s,
-        maps.residual.clone(),
-    )?;
+    put("alpha", "Ward roughness", 1, 0.0, s, m.alpha.clone())?;
+    let s = Some(max_of(maps.residual.iter().copied())).filter(|&s| s > 0.0);
+    let unit = "RMS fit residual, unit-irradiance reflectance";
+    put("residual", unit, 1, 0.0, s.unwrap_or(1.0), maps.residual.clone())?;
     let bits: Vec<f32> = maps.mask.iter().map(|&b| b.min(65535) as f32).collect();
-    put("mask", "mask", "mask bits (exact integers)", 1, 0.0, 65535.0, bits)?;
+    put("mask", "mask bits (exact integers)", 1, 0.0, 65535.0, bits)?;
     if let Some(t) = &maps.translucency {
         let s = max_of(t.iter().flatten().copied()).max(1.0);
-        put("translucency", "translucency", "linear rho_trans", 3, 0.0, s, flat(t))?;
+        put("translucency", "linear rho_trans", 3, 0.0, s, flat(t))?;
     }
     if let Some(d) = &maps.displacement_mm {
         let (lo, span) = offset_and_span(d);
-        put(
-            "displacement",
-            "displacement",
-            "mm above the xz plane",
-            1,
-            lo,
-            span,
-            d.clone(),
-        )?;
+        put("displacement", "mm above the xz plane", 1, lo, span, d.clone())?;
     }
     if let Some(n) = &maps.normal {
-        put("normal", "normal", "unit world normal x, y, z", 3, -1.0, 2.0, flat(n))?;
+        put("normal", "unit world normal x, y, z", 3, -1.0, 2.0, flat(n))?;
     }
     let index = Index {
         format: "lls-maps-png".into(),

@@ -158,25 +158,21 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let cam = &capture.camera;
     let w = cam.width();
     let tile = tile_of(s, w, cam.height())?;
-    let total_frames = frames_to_decode(capture, &pass_ids);
-    let done = std::sync::atomic::AtomicU64::new(0);
-    let tick = || {
-        progress(
-            done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
-            total_frames,
-        )
+    let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
+    let mut run = Run {
+        lin: Linearizer::new(&capture.response),
+        tick: &tick,
+        times: StreamTimes::default(),
+        seconds: Seconds::default(),
     };
-    let lin = Linearizer::new(&capture.response);
-    let mut times = StreamTimes::default();
-    let mut seconds = Seconds::default();
 
     // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
     let t0 = Instant::now();
     let first = &capture.passes[pass_ids[0]];
     let laser = (capture.laser.as_ref())
-        .map(|spec| laser_heights(capture, first, spec, s.batch, &lin, &tick, &mut times))
+        .map(|spec| laser_heights(capture, first, spec, s.batch, &run.lin, &tick, &mut run.times))
         .transpose()?;
-    seconds.laser = t0.elapsed().as_secs_f64();
+    run.seconds.laser = t0.elapsed().as_secs_f64();
     let displacement_full = laser.as_ref().map(|l| &l.displacement_mm[..]);
     let height_at = |i: usize, j: usize| displacement_full.map_or(0.0, |d| d[j * w + i] as f64);
     let table_heights = table_heights(cam, displacement_full);
@@ -184,17 +180,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
 
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
-    let passes = fit_passes(
-        capture,
-        &pass_ids,
-        &tile,
-        heights,
-        s,
-        &lin,
-        &tick,
-        &mut times,
-        &mut seconds,
-    )?;
+    let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run)?;
 
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
@@ -209,35 +195,20 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
-    let (scale, strip_pixels) = (passes[0].scale, passes[0].strip_pixels);
+    let calibration = (passes[0].scale, passes[0].strip_pixels);
     drop(passes);
 
     // §8: translucency from the backlit and empty light-box photographs.
-    let translucency = match &capture.translucency {
-        Some(t) => Some(translucency_map(capture, &t.backlit, &t.lightbox, &tile)?),
-        None => None,
-    };
+    let translucency = (capture.translucency.as_ref())
+        .map(|t| translucency_map(capture, &t.backlit, &t.lightbox, &tile))
+        .transpose()?;
     // The normal tables count as tables, not estimates.
-    seconds.tables += seconds_normal_tables;
-    seconds.fit += t3.elapsed().as_secs_f64() - seconds_normal_tables;
+    run.seconds.tables += seconds_normal_tables;
+    run.seconds.fit += t3.elapsed().as_secs_f64() - seconds_normal_tables;
     trace_time("translucency, end of fit", &t3);
 
-    let normals_kind = match normals {
-        (Some(_), Some(_)) => "two-pass specular blended with laser",
-        (Some(_), None) => "two-pass specular",
-        (None, Some(_)) => "laser displacement",
-        (None, None) => "none (flat)",
-    };
-    let report = fit_report(
-        capture,
-        s,
-        &pass_ids,
-        (scale, strip_pixels),
-        &out,
-        normals_kind,
-        &seconds,
-        &times,
-    );
+    let kind = normals_kind(normals.0.is_some(), normals.1.is_some());
+    let report = fit_report(capture, s, &pass_ids, calibration, &out, kind, &run);
     let alpha_before_refit = std::mem::take(&mut out.alpha_before_refit);
     Ok(FitOutput {
         maps: tile_maps(capture, s, &tile, out, displacement, translucency),
@@ -279,17 +250,13 @@ fn tile_maps(
 
 /// [`fit_pass`] over the passes `pass_ids` in turn; `heights`: the surface height at an image
 /// pixel and the tables' heights.
-#[allow(clippy::too_many_arguments)]
 fn fit_passes(
     capture: &Capture,
     pass_ids: &[usize],
     tile: &PixelRect,
     (height_at, table_heights): (&(dyn Fn(usize, usize) -> f64 + Sync), &[f64]),
     s: &FitSettings,
-    lin: &Linearizer,
-    tick: &(dyn Fn() + Sync),
-    times: &mut StreamTimes,
-    seconds: &mut Seconds,
+    run: &mut Run,
 ) -> Result<Vec<PassFit>> {
     let mut passes = Vec::new();
     // The accumulators' running fields: one buffer, reused by each pass.
@@ -303,18 +270,26 @@ fn fit_passes(
             height_at,
             table_heights,
             s,
-            lin,
-            tick,
-            times,
+            &run.lin,
+            run.tick,
+            &mut run.times,
             &mut spare,
         )?;
-        seconds.tables += fitted.1;
-        seconds.fit += fitted.2;
+        run.seconds.tables += fitted.1;
+        run.seconds.fit += fitted.2;
         passes.push(fitted.0);
     }
     // Freed before the maps are allocated, which then reuse its pages.
     drop(spare);
     Ok(passes)
+}
+
+/// The running state of a fit: the frames' linearisation, the progress tick, the stages' times.
+struct Run<'a> {
+    lin: Linearizer,
+    tick: &'a (dyn Fn() + Sync),
+    times: StreamTimes,
+    seconds: Seconds,
 }
 
 /// Wall-clock seconds of the fit's stages that are not the streaming's ([`StreamTimes`]).
@@ -323,6 +298,22 @@ struct Seconds {
     laser: f64,
     tables: f64,
     fit: f64,
+}
+
+/// `tick()` counts a frame decoded and calls `progress(done, total)`.
+fn ticker(progress: &(dyn Fn(u64, u64) + Sync), total: u64) -> impl Fn() + Sync + '_ {
+    let done = std::sync::atomic::AtomicU64::new(0);
+    move || progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total)
+}
+
+/// How the fit's normals were found: from §7.2's two passes, from the laser, both, or none.
+fn normals_kind(two_pass: bool, laser: bool) -> &'static str {
+    match (two_pass, laser) {
+        (true, true) => "two-pass specular blended with laser",
+        (true, false) => "two-pass specular",
+        (false, true) => "laser displacement",
+        (false, false) => "none (flat)",
+    }
 }
 
 /// Frames decoded in all: each pass once, plus the laser's look at the first.
@@ -372,7 +363,6 @@ fn estimate_pixels(
 }
 
 /// The report of a fit: `calibration` the first pass's (scale, strip pixels).
-#[allow(clippy::too_many_arguments)]
 fn fit_report(
     capture: &Capture,
     s: &FitSettings,
@@ -380,9 +370,9 @@ fn fit_report(
     (scale, strip_pixels): ([f64; 3], usize),
     out: &PixelMaps,
     normals_kind: &str,
-    seconds: &Seconds,
-    times: &StreamTimes,
+    run: &Run,
 ) -> FitReport {
+    let (seconds, times) = (&run.seconds, &run.times);
     FitReport {
         passes: pass_ids.iter().map(|&p| capture.passes[p].name.clone()).collect(),
         frames: pass_ids.iter().map(|&p| capture.passes[p].frame_count()).collect(),

@@ -39,6 +39,34 @@ pub(super) struct ManifestTile {
     pub full_height: u32,
 }
 
+impl ManifestTile {
+    /// The tile of a `w`×`h` maps folder whose manifest is `file`, checked to lie inside its
+    /// image.
+    pub(super) fn to_tile(&self, w: usize, h: usize, file: &Path) -> Result<crate::maps::Tile> {
+        let t = self;
+        let rect = crate::capture::PixelRect {
+            x0: t.x0,
+            y0: t.y0,
+            width: w as u32,
+            height: h as u32,
+        };
+        if !crate::capture::PixelRect::full(t.full_width as usize, t.full_height as usize).contains_rect(&rect) {
+            return Err(maps_err(
+                file,
+                format!(
+                    "tile at ({}, {}) of size {w}×{h} does not lie inside the {}×{} image",
+                    t.x0, t.y0, t.full_width, t.full_height
+                ),
+            ));
+        }
+        Ok(crate::maps::Tile {
+            rect,
+            full_width: t.full_width,
+            full_height: t.full_height,
+        })
+    }
+}
+
 /// Multipliers applied to linear values before 8-bit encoding of the previews.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -233,54 +233,13 @@ fn preview_jobs<'a>(
 
 /// Reads a maps folder written by [`write_maps`].
 pub fn read_maps(dir: &Path) -> Result<Maps> {
-    let mpath = dir.join(MANIFEST);
-    if !mpath.is_file() {
-        return Err(maps_err(&mpath, "not found (is this a maps folder?)"));
-    }
-    let text = std::fs::read_to_string(&mpath).map_err(|e| LlsError::io(&mpath, e))?;
-    let man: Manifest = toml::from_str(&text).map_err(|e| maps_err(&mpath, format!("cannot parse: {e}")))?;
-    if man.format != FORMAT {
-        return Err(maps_err(
-            &mpath,
-            format!("format is `{}`, expected `{FORMAT}`", man.format),
-        ));
-    }
-    if man.version != VERSION {
-        return Err(maps_err(
-            &mpath,
-            format!("version {} is not supported (expected {VERSION})", man.version),
-        ));
-    }
+    let (mpath, man) = read_manifest(dir)?;
     let (w, h) = (man.width, man.height);
     if w == 0 || h == 0 || w.checked_mul(h).is_none() {
         return Err(maps_err(&mpath, format!("size {w}×{h} is invalid")));
     }
     let camera = man.camera.to_camera(&mpath)?;
-    let tile = match &man.tile {
-        None => None,
-        Some(t) => {
-            let rect = crate::capture::PixelRect {
-                x0: t.x0,
-                y0: t.y0,
-                width: w as u32,
-                height: h as u32,
-            };
-            if !crate::capture::PixelRect::full(t.full_width as usize, t.full_height as usize).contains_rect(&rect) {
-                return Err(maps_err(
-                    &mpath,
-                    format!(
-                        "tile at ({}, {}) of size {w}×{h} does not lie inside the {}×{} image",
-                        t.x0, t.y0, t.full_width, t.full_height
-                    ),
-                ));
-            }
-            Some(crate::maps::Tile {
-                rect,
-                full_width: t.full_width,
-                full_height: t.full_height,
-            })
-        }
-    };
+    let tile = man.tile.as_ref().map(|t| t.to_tile(w, h, &mpath)).transpose()?;
     let listed = |name: &str| man.files.iter().any(|f| f == name);
     let read =
         |name: &str, channels: &[&str]| -> Result<Vec<Vec<f32>>> { read_exr_channels(&dir.join(name), w, h, channels) };
@@ -321,4 +280,27 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
         source: man.source,
         tile,
     })
+}
+
+/// `maps.toml` of the folder `dir` (its path and contents), its format and version checked.
+fn read_manifest(dir: &Path) -> Result<(std::path::PathBuf, Manifest)> {
+    let mpath = dir.join(MANIFEST);
+    if !mpath.is_file() {
+        return Err(maps_err(&mpath, "not found (is this a maps folder?)"));
+    }
+    let text = std::fs::read_to_string(&mpath).map_err(|e| LlsError::io(&mpath, e))?;
+    let man: Manifest = toml::from_str(&text).map_err(|e| maps_err(&mpath, format!("cannot parse: {e}")))?;
+    if man.format != FORMAT {
+        return Err(maps_err(
+            &mpath,
+            format!("format is `{}`, expected `{FORMAT}`", man.format),
+        ));
+    }
+    if man.version != VERSION {
+        return Err(maps_err(
+            &mpath,
+            format!("version {} is not supported (expected {VERSION})", man.version),
+        ));
+    }
+    Ok((mpath, man))
 }
