@@ -80,10 +80,6 @@ const LONG_FILES: &[(&str, &str)] = &[
         "capture/manifest.rs",
         "the serde schema and the typed `Capture`: split with issue 19's changes to it",
     ),
-    (
-        "tests/viewer.rs",
-        "one headless-Chromium harness and its three scenarios; splitting it spreads the harness",
-    ),
 ];
 
 /// Functions allowed over [`MAX_FN_LINES`] (`path::name`), and why.
@@ -105,11 +101,6 @@ const LONG_FNS: &[(&str, &str)] = &[
     (
         "demo.rs::run_demo",
         "holds the fit.toml writer, which moves to `maps/fit_report.rs`",
-    ),
-    (
-        "fit/pixel.rs::pixels",
-        "the per-pixel stage's group step, phase by phase across a group of fits: its split is a \
-         performance change to measure (docs/scale.md), not yet done",
     ),
     (
         "simulate/tube.rs::radiance",

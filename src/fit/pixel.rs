@@ -100,6 +100,51 @@ struct Combined {
     flags: u32,
 }
 
+/// A pass's table at pixel `a`, its observation (read once: the refit fits the same one) and
+/// what the pass saw there.
+fn read_pass<'a>(pd: &PassData<'a>, a: &PixelAt) -> (PixelTable<'a>, Observation, PixelStatus) {
+    let st = pd.acc.status(a.p);
+    let obs = if st.surface {
+        observation(&pd.acc.sums(a.p), &pd.scale)
+    } else {
+        Observation {
+            near: [0.0; 3],
+            m: [[0.0; 3]; 3],
+        }
+    };
+    (pd.tables.pixel(a.u, a.v, a.y_mm), obs, st)
+}
+
+/// A pass's first fit as stored, with the status's mask bits (no fit: no surface).
+fn stored_fit(f: &Option<PixelFit>, st: &PixelStatus) -> StoredFit {
+    match f {
+        Some(f) => {
+            let mut f: StoredFit = (*f).into();
+            if st.clipped {
+                f.flags |= mask::CLIPPED;
+            }
+            if st.outside_pass {
+                f.flags |= mask::OUTSIDE_PASS;
+            }
+            f
+        }
+        None => StoredFit {
+            flags: mask::NO_SURFACE,
+            alpha_index: f32::NAN,
+            mu: f32::NAN,
+            ..Default::default()
+        },
+    }
+}
+
+/// A refit as stored, keeping the first fit's clipped / outside / no-surface bits.
+fn refitted(fit: &StoredFit, new: &PixelFit) -> StoredFit {
+    let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
+    let mut new: StoredFit = (*new).into();
+    new.flags |= keep;
+    new
+}
+
 fn combine(fits: &[StoredFit]) -> Combined {
     let (mut f, mut n_spec) = (0u32, 0usize);
     let (mut rho_d, mut rho_s, mut alpha) = ([0.0f64; 3], [0.0f64; 3], 0.0f64);
@@ -172,17 +217,8 @@ impl<'a> PixelContext<'a> {
         // §6.2–6.3: each pass on its own.
         for a in at {
             for pd in &self.passes {
-                let st = pd.acc.status(a.p);
-                // Read once: the refit fits the same observation.
-                let obs = if st.surface {
-                    observation(&pd.acc.sums(a.p), &pd.scale)
-                } else {
-                    Observation {
-                        near: [0.0; 3],
-                        m: [[0.0; 3]; 3],
-                    }
-                };
-                tables.push(pd.tables.pixel(a.u, a.v, a.y_mm));
+                let (table, obs, st) = read_pass(pd, a);
+                tables.push(table);
                 observations.push(obs);
                 statuses.push(st);
             }
@@ -197,26 +233,7 @@ impl<'a> PixelContext<'a> {
             })
         };
         fit_many(tables.len(), input, self.alphas, &self.estimator, results);
-        for (f, st) in results.iter().zip(statuses.iter()) {
-            fits.push(match f {
-                Some(f) => {
-                    let mut f: StoredFit = (*f).into();
-                    if st.clipped {
-                        f.flags |= mask::CLIPPED;
-                    }
-                    if st.outside_pass {
-                        f.flags |= mask::OUTSIDE_PASS;
-                    }
-                    f
-                }
-                None => StoredFit {
-                    flags: mask::NO_SURFACE,
-                    alpha_index: f32::NAN,
-                    mu: f32::NAN,
-                    ..Default::default()
-                },
-            });
-        }
+        fits.extend(results.iter().zip(statuses.iter()).map(|(f, st)| stored_fit(f, st)));
         for (q, a) in at.iter().enumerate() {
             let pf = &fits[q * np..(q + 1) * np];
             let m = combine(pf);
@@ -229,44 +246,11 @@ impl<'a> PixelContext<'a> {
         // §7.3: refit with the diffuse lobe of the pixel's normal, starting from the first fit.
         let refits = if self.has_normals() { self.refit_iterations } else { 0 };
         for _ in 0..refits {
-            let input = |k: usize| {
-                let n = combined[k / np].1?;
-                let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-                (fits[k].flags & mask::NO_SURFACE == 0).then(|| FitInput {
-                    obs: &observations[k],
-                    table: &tables[k],
-                    diffuse: tables[k].diffuse_for_normal(&nv),
-                    start_alpha_index: Some(fits[k].alpha_index as f64),
-                })
-            };
-            fit_many(tables.len(), input, self.alphas, &self.estimator, results);
-            for (fit, new) in fits.iter_mut().zip(results.iter()) {
-                if let Some(new) = new {
-                    let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
-                    let mut new: StoredFit = (*new).into();
-                    new.flags |= keep;
-                    *fit = new;
-                }
-            }
-            for (q, a) in at.iter().enumerate() {
-                let (m, normal) = &mut combined[q];
-                if let Some(n) = normal {
-                    let pf = &fits[q * np..(q + 1) * np];
-                    *m = combine(pf);
-                    *n = self.normal(a.p, a.u, a.v, pf, m).unwrap_or(*n);
-                }
-            }
+            self.refit(at, tables, observations, fits, combined, results);
         }
         for ((q, a), o) in at.iter().enumerate().zip(out.iter_mut()) {
-            // The residual of the final estimates, averaged over the passes that see the surface.
-            let (mut sum, mut count) = (0.0, 0);
-            for (k, pd) in (q * np..).zip(&self.passes) {
-                let fit = &fits[k];
-                if fit.flags & mask::NO_SURFACE == 0 {
-                    sum += residual(pd, a.p, &tables[k].corners, fit, bins);
-                    count += 1;
-                }
-            }
+            let range = q * np..(q + 1) * np;
+            let (sum, count) = self.residual_sum(a, &fits[range.clone()], &tables[range], bins);
             let (m, normal) = &combined[q];
             *o = PixelResult {
                 rho_d: m.rho_d,
@@ -282,6 +266,63 @@ impl<'a> PixelContext<'a> {
 
     /// §7.2: the normal from the two passes' lobe means (when both have one), blended with the
     /// laser's (§7.1); None when the fit has no normals.
+    /// §7.3, one iteration: every fit again with the diffuse lobe of its pixel's normal,
+    /// starting from its last α; then each pixel's combination and normal again.
+    fn refit(
+        &self,
+        at: &[PixelAt],
+        tables: &[PixelTable<'a>],
+        observations: &[Observation],
+        fits: &mut [StoredFit],
+        combined: &mut [(Combined, Option<[f32; 3]>)],
+        results: &mut Vec<Option<PixelFit>>,
+    ) {
+        let np = self.passes.len();
+        let input = |k: usize| {
+            let n = combined[k / np].1?;
+            let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+            (fits[k].flags & mask::NO_SURFACE == 0).then(|| FitInput {
+                obs: &observations[k],
+                table: &tables[k],
+                diffuse: tables[k].diffuse_for_normal(&nv),
+                start_alpha_index: Some(fits[k].alpha_index as f64),
+            })
+        };
+        fit_many(tables.len(), input, self.alphas, &self.estimator, results);
+        for (fit, new) in fits.iter_mut().zip(results.iter()) {
+            if let Some(new) = new {
+                *fit = refitted(fit, new);
+            }
+        }
+        for (q, a) in at.iter().enumerate() {
+            let (m, normal) = &mut combined[q];
+            if let Some(n) = normal {
+                let pf = &fits[q * np..(q + 1) * np];
+                *m = combine(pf);
+                *n = self.normal(a.p, a.u, a.v, pf, m).unwrap_or(*n);
+            }
+        }
+    }
+
+    /// The residual of a pixel's final estimates summed over the passes that see the surface
+    /// (`fits`, `tables`: the pixel's, one per pass), and how many those are.
+    fn residual_sum(
+        &self,
+        a: &PixelAt,
+        fits: &[StoredFit],
+        tables: &[PixelTable],
+        bins: &mut ResidualBins,
+    ) -> (f64, usize) {
+        let (mut sum, mut count) = (0.0, 0);
+        for ((fit, table), pd) in fits.iter().zip(tables).zip(&self.passes) {
+            if fit.flags & mask::NO_SURFACE == 0 {
+                sum += residual(pd, a.p, &table.corners, fit, bins);
+                count += 1;
+            }
+        }
+        (sum, count)
+    }
+
     fn normal(&self, p: usize, u: f64, v: f64, fits: &[StoredFit], m: &Combined) -> Option<[f32; 3]> {
         if !self.has_normals() {
             return None;

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod fixtures;
+pub mod viewer;
 
 use lls::capture::Capture;
 use lls::fit::{fit_capture, FitOutput, FitSettings};
