@@ -4,7 +4,9 @@
 mod cli;
 
 /// Freed blocks of a megabyte and more are kept for the next big allocations instead of being
-/// handed back to the OS (`lls::retain`: fresh pages are dear on the machines measured).
+/// handed back to the OS (`lls::retain`, cargo feature `retain`: fresh pages are dear on the
+/// machines measured; peak RSS 2.16 → 2.24 GB, `docs/scale.md`).
+#[cfg(feature = "retain")]
 #[global_allocator]
 static ALLOCATOR: lls::retain::Retaining = lls::retain::Retaining;
 

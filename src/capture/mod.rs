@@ -8,6 +8,7 @@ pub mod camera;
 pub mod frame_check;
 pub mod frames;
 pub mod jpeg_rows;
+pub mod laser_line;
 pub mod light;
 pub mod limits;
 pub mod manifest;

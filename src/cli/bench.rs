@@ -6,8 +6,8 @@ use super::values::{count_in, size};
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::MultiProgress;
+use lls::bench::BenchSpec;
 use lls::capture::Capture;
-use lls::fit::bench::BenchSpec;
 use lls::fit::trace::ProcessUsage;
 use std::path::PathBuf;
 
@@ -99,7 +99,7 @@ impl BenchArgs {
                     frames: self.frames.unwrap_or(400),
                     passes: self.passes,
                     laser: self.laser,
-                    generator: lls::fit::bench::GENERATOR,
+                    generator: lls::bench::GENERATOR,
                 };
                 spec.validate()?;
                 let dir = self.dir.unwrap_or_else(|| spec.default_dir());
@@ -151,7 +151,7 @@ struct Floor {
 /// Generates (or reuses) the synthetic capture, then times floors and fits by `schedule`.
 fn fit(mp: &MultiProgress, spec: &BenchSpec, dir: PathBuf, schedule: Schedule) -> Result<()> {
     let pb = progress::bar(mp, 0, "generate capture");
-    let made = lls::fit::bench::ensure_capture(spec, &dir, &|d, n| {
+    let made = lls::bench::ensure_capture(spec, &dir, &|d, n| {
         pb.set_length(n);
         pb.set_position(d);
     })?;
@@ -171,7 +171,7 @@ fn fit(mp: &MultiProgress, spec: &BenchSpec, dir: PathBuf, schedule: Schedule) -
     let exe = std::env::current_exe()?;
     let rows = spec.height as usize;
     let fit_once = |which: &str, floor: &Floor| -> Result<f64> {
-        let (fit_s, report) = lls::fit::bench::run_fit(&exe, &dir, &out)?;
+        let (fit_s, report) = lls::bench::run_fit(&exe, &dir, &out)?;
         let _ = std::fs::remove_dir_all(&out);
         print_fit_run(which, fit_s, floor, rows, &report);
         Ok(fit_s / floor.decode_s)
@@ -210,7 +210,7 @@ fn fit(mp: &MultiProgress, spec: &BenchSpec, dir: PathBuf, schedule: Schedule) -
 fn decode_floor(capture: &Capture) -> Result<Floor> {
     let threads = rayon::current_num_threads();
     let before = ProcessUsage::now();
-    let (decode_s, frames, mp_total) = lls::fit::bench::decode_floor(capture)?;
+    let (decode_s, frames, mp_total) = lls::bench::decode_floor(capture)?;
     let used = ProcessUsage::now().zip(before).map(|(a, b)| a.since(&b));
     println!(
         "decode only: {frames} frames in {decode_s:.2} s ({:.1} frames/s, {:.0} MP/s, {threads} threads)",
@@ -220,7 +220,7 @@ fn decode_floor(capture: &Capture) -> Result<Floor> {
     if let Some(u) = &used {
         println!(
             "CPU of the floor: {:.1} s user + {:.1} s system; {} minor page faults",
-            u.cpu_seconds_user, u.cpu_seconds_system, u.minor_page_faults
+            u.cpu_user_s, u.cpu_system_s, u.minor_page_faults
         );
     }
     Ok(Floor { decode_s, frames, used })
@@ -269,11 +269,7 @@ fn print_fit_run(which: &str, fit_s: f64, floor: &Floor, rows: usize, report: &t
 /// The fit's CPU against the floor's (both keep every core busy, so their CPU seconds compare as
 /// their wall times would without the system's share).
 fn print_fit_cpu(num: &dyn Fn(&str) -> Option<f64>, floor: &Floor) {
-    let (Some(u), Some(s), Some(f)) = (
-        num("cpu_seconds_user"),
-        num("cpu_seconds_system"),
-        num("minor_page_faults"),
-    ) else {
+    let (Some(u), Some(s), Some(f)) = (num("cpu_user_s"), num("cpu_system_s"), num("minor_page_faults")) else {
         return;
     };
     println!("CPU of the fit: {u:.1} s user + {s:.1} s system; {f:.0} minor page faults");
@@ -282,11 +278,11 @@ fn print_fit_cpu(num: &dyn Fn(&str) -> Option<f64>, floor: &Floor) {
     if f > 0.0 {
         println!("  system time per page fault: {:.1} µs", s / f * 1e6);
     }
-    if let Some(fl) = floor.used.as_ref().filter(|fl| fl.cpu_seconds_user > 0.0) {
+    if let Some(fl) = floor.used.as_ref().filter(|fl| fl.cpu_user_s > 0.0) {
         println!(
             "  fit / floor in CPU seconds: user {:.2}, user + system {:.2}",
-            u / fl.cpu_seconds_user,
-            (u + s) / (fl.cpu_seconds_user + fl.cpu_seconds_system)
+            u / fl.cpu_user_s,
+            (u + s) / (fl.cpu_user_s + fl.cpu_system_s)
         );
     }
 }

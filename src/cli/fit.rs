@@ -110,6 +110,7 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
 /// writing included) into `dir`.
 fn write_fit(dir: &Path, mut fit: lls::fit::FitOutput) -> Result<lls::fit::FitReport> {
     let t_write = std::time::Instant::now();
+    #[cfg(feature = "retain")]
     lls::retain::give_back();
     lls::maps::io::write_maps(dir, &fit.maps)?;
     if fit.maps.displacement_mm.is_some() {
@@ -117,11 +118,11 @@ fn write_fit(dir: &Path, mut fit: lls::fit::FitOutput) -> Result<lls::fit::FitRe
     }
     fit.report.peak_rss_mb = lls::fit::run::peak_rss_mb();
     if let Some(u) = lls::fit::trace::ProcessUsage::now() {
-        fit.report.cpu_seconds_user = Some(u.cpu_seconds_user);
-        fit.report.cpu_seconds_system = Some(u.cpu_seconds_system);
+        fit.report.cpu_user_s = Some(u.cpu_user_s);
+        fit.report.cpu_system_s = Some(u.cpu_system_s);
         fit.report.minor_page_faults = Some(u.minor_page_faults);
     }
-    fit.report.seconds_write = t_write.elapsed().as_secs_f64();
+    fit.report.write_s = t_write.elapsed().as_secs_f64();
     lls::fit::trace::trace_time("maps written", &t_write);
     lls::demo::write_fit_report(dir, &fit.report)?;
     Ok(fit.report)

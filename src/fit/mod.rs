@@ -6,10 +6,10 @@
 //! strip and the reflectance tables into ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
-pub mod bench;
 pub mod coverage;
 pub mod flat;
 pub mod laser;
+mod pass;
 pub mod pixel;
 pub mod run;
 pub mod stream;

@@ -12,10 +12,13 @@
 use super::accumulate::{PassAccumulator, PixelStatus, PixelSums};
 use super::flat::{fit_many, EstimatorSettings, FitInput, Observation, PixelFit, StoredFit, LANES};
 use super::surface::blend_normal;
-use crate::maps::mask;
+use crate::capture::PixelRect;
+use crate::filled::filled;
+use crate::maps::{mask, MaterialMaps};
 use crate::tables::normal::{solve_normal, NormalTables};
 use crate::tables::{BinLobes, PixelTable, TableSet};
 use crate::Vec3;
+use rayon::prelude::*;
 
 /// One pass after its frames: its tables, accumulators, calibration scale and residual model.
 pub struct PassData<'a> {
@@ -97,6 +100,51 @@ struct Combined {
     flags: u32,
 }
 
+/// A pass's table at pixel `a`, its observation (read once: the refit fits the same one) and
+/// what the pass saw there.
+fn read_pass<'a>(pd: &PassData<'a>, a: &PixelAt) -> (PixelTable<'a>, Observation, PixelStatus) {
+    let st = pd.acc.status(a.p);
+    let obs = if st.surface {
+        observation(&pd.acc.sums(a.p), &pd.scale)
+    } else {
+        Observation {
+            near: [0.0; 3],
+            m: [[0.0; 3]; 3],
+        }
+    };
+    (pd.tables.pixel(a.u, a.v, a.y_mm), obs, st)
+}
+
+/// A pass's first fit as stored, with the status's mask bits (no fit: no surface).
+fn stored_fit(f: &Option<PixelFit>, st: &PixelStatus) -> StoredFit {
+    match f {
+        Some(f) => {
+            let mut f: StoredFit = (*f).into();
+            if st.clipped {
+                f.flags |= mask::CLIPPED;
+            }
+            if st.outside_pass {
+                f.flags |= mask::OUTSIDE_PASS;
+            }
+            f
+        }
+        None => StoredFit {
+            flags: mask::NO_SURFACE,
+            alpha_index: f32::NAN,
+            mu: f32::NAN,
+            ..Default::default()
+        },
+    }
+}
+
+/// A refit as stored, keeping the first fit's clipped / outside / no-surface bits.
+fn refitted(fit: &StoredFit, new: &PixelFit) -> StoredFit {
+    let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
+    let mut new: StoredFit = (*new).into();
+    new.flags |= keep;
+    new
+}
+
 fn combine(fits: &[StoredFit]) -> Combined {
     let (mut f, mut n_spec) = (0u32, 0usize);
     let (mut rho_d, mut rho_s, mut alpha) = ([0.0f64; 3], [0.0f64; 3], 0.0f64);
@@ -169,17 +217,8 @@ impl<'a> PixelContext<'a> {
         // §6.2–6.3: each pass on its own.
         for a in at {
             for pd in &self.passes {
-                let st = pd.acc.status(a.p);
-                // Read once: the refit fits the same observation.
-                let obs = if st.surface {
-                    observation(&pd.acc.sums(a.p), &pd.scale)
-                } else {
-                    Observation {
-                        near: [0.0; 3],
-                        m: [[0.0; 3]; 3],
-                    }
-                };
-                tables.push(pd.tables.pixel(a.u, a.v, a.y_mm));
+                let (table, obs, st) = read_pass(pd, a);
+                tables.push(table);
                 observations.push(obs);
                 statuses.push(st);
             }
@@ -194,26 +233,7 @@ impl<'a> PixelContext<'a> {
             })
         };
         fit_many(tables.len(), input, self.alphas, &self.estimator, results);
-        for (f, st) in results.iter().zip(statuses.iter()) {
-            fits.push(match f {
-                Some(f) => {
-                    let mut f: StoredFit = (*f).into();
-                    if st.clipped {
-                        f.flags |= mask::CLIPPED;
-                    }
-                    if st.outside_pass {
-                        f.flags |= mask::OUTSIDE_PASS;
-                    }
-                    f
-                }
-                None => StoredFit {
-                    flags: mask::NO_SURFACE,
-                    alpha_index: f32::NAN,
-                    mu: f32::NAN,
-                    ..Default::default()
-                },
-            });
-        }
+        fits.extend(results.iter().zip(statuses.iter()).map(|(f, st)| stored_fit(f, st)));
         for (q, a) in at.iter().enumerate() {
             let pf = &fits[q * np..(q + 1) * np];
             let m = combine(pf);
@@ -226,44 +246,11 @@ impl<'a> PixelContext<'a> {
         // §7.3: refit with the diffuse lobe of the pixel's normal, starting from the first fit.
         let refits = if self.has_normals() { self.refit_iterations } else { 0 };
         for _ in 0..refits {
-            let input = |k: usize| {
-                let n = combined[k / np].1?;
-                let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-                (fits[k].flags & mask::NO_SURFACE == 0).then(|| FitInput {
-                    obs: &observations[k],
-                    table: &tables[k],
-                    diffuse: tables[k].diffuse_for_normal(&nv),
-                    start_alpha_index: Some(fits[k].alpha_index as f64),
-                })
-            };
-            fit_many(tables.len(), input, self.alphas, &self.estimator, results);
-            for (fit, new) in fits.iter_mut().zip(results.iter()) {
-                if let Some(new) = new {
-                    let keep = fit.flags & (mask::CLIPPED | mask::OUTSIDE_PASS | mask::NO_SURFACE);
-                    let mut new: StoredFit = (*new).into();
-                    new.flags |= keep;
-                    *fit = new;
-                }
-            }
-            for (q, a) in at.iter().enumerate() {
-                let (m, normal) = &mut combined[q];
-                if let Some(n) = normal {
-                    let pf = &fits[q * np..(q + 1) * np];
-                    *m = combine(pf);
-                    *n = self.normal(a.p, a.u, a.v, pf, m).unwrap_or(*n);
-                }
-            }
+            self.refit(at, tables, observations, fits, combined, results);
         }
         for ((q, a), o) in at.iter().enumerate().zip(out.iter_mut()) {
-            // The residual of the final estimates, averaged over the passes that see the surface.
-            let (mut sum, mut count) = (0.0, 0);
-            for (k, pd) in (q * np..).zip(&self.passes) {
-                let fit = &fits[k];
-                if fit.flags & mask::NO_SURFACE == 0 {
-                    sum += residual(pd, a.p, &tables[k].corners, fit, bins);
-                    count += 1;
-                }
-            }
+            let range = q * np..(q + 1) * np;
+            let (sum, count) = self.residual_sum(a, &fits[range.clone()], &tables[range], bins);
             let (m, normal) = &combined[q];
             *o = PixelResult {
                 rho_d: m.rho_d,
@@ -279,6 +266,63 @@ impl<'a> PixelContext<'a> {
 
     /// §7.2: the normal from the two passes' lobe means (when both have one), blended with the
     /// laser's (§7.1); None when the fit has no normals.
+    /// §7.3, one iteration: every fit again with the diffuse lobe of its pixel's normal,
+    /// starting from its last α; then each pixel's combination and normal again.
+    fn refit(
+        &self,
+        at: &[PixelAt],
+        tables: &[PixelTable<'a>],
+        observations: &[Observation],
+        fits: &mut [StoredFit],
+        combined: &mut [(Combined, Option<[f32; 3]>)],
+        results: &mut Vec<Option<PixelFit>>,
+    ) {
+        let np = self.passes.len();
+        let input = |k: usize| {
+            let n = combined[k / np].1?;
+            let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+            (fits[k].flags & mask::NO_SURFACE == 0).then(|| FitInput {
+                obs: &observations[k],
+                table: &tables[k],
+                diffuse: tables[k].diffuse_for_normal(&nv),
+                start_alpha_index: Some(fits[k].alpha_index as f64),
+            })
+        };
+        fit_many(tables.len(), input, self.alphas, &self.estimator, results);
+        for (fit, new) in fits.iter_mut().zip(results.iter()) {
+            if let Some(new) = new {
+                *fit = refitted(fit, new);
+            }
+        }
+        for (q, a) in at.iter().enumerate() {
+            let (m, normal) = &mut combined[q];
+            if let Some(n) = normal {
+                let pf = &fits[q * np..(q + 1) * np];
+                *m = combine(pf);
+                *n = self.normal(a.p, a.u, a.v, pf, m).unwrap_or(*n);
+            }
+        }
+    }
+
+    /// The residual of a pixel's final estimates summed over the passes that see the surface
+    /// (`fits`, `tables`: the pixel's, one per pass), and how many those are.
+    fn residual_sum(
+        &self,
+        a: &PixelAt,
+        fits: &[StoredFit],
+        tables: &[PixelTable],
+        bins: &mut ResidualBins,
+    ) -> (f64, usize) {
+        let (mut sum, mut count) = (0.0, 0);
+        for ((fit, table), pd) in fits.iter().zip(tables).zip(&self.passes) {
+            if fit.flags & mask::NO_SURFACE == 0 {
+                sum += residual(pd, a.p, &table.corners, fit, bins);
+                count += 1;
+            }
+        }
+        (sum, count)
+    }
+
     fn normal(&self, p: usize, u: f64, v: f64, fits: &[StoredFit], m: &Combined) -> Option<[f32; 3]> {
         if !self.has_normals() {
             return None;
@@ -309,7 +353,7 @@ impl<'a> PixelContext<'a> {
 fn residual(
     pd: &PassData,
     p: usize,
-    corners: &crate::tables::table::Corners,
+    corners: &crate::tables::Corners,
     fit: &StoredFit,
     bins: &mut ResidualBins,
 ) -> f64 {
@@ -338,6 +382,90 @@ fn residual(
         0.0
     } else {
         (sum / m as f64).sqrt()
+    }
+}
+
+/// The per-pixel maps of a tile, as [`pixel_maps`] fills them.
+pub struct PixelMaps {
+    /// ρ_d, ρ_s, α.
+    pub material: MaterialMaps,
+    /// α before the §7.3 refit.
+    pub alpha_before_refit: Vec<f32>,
+    /// The residual of the fit.
+    pub residual: Vec<f32>,
+    /// Mask bits (`maps::mask`).
+    pub flags: Vec<u32>,
+    /// Unit normals, where the capture gives them.
+    pub normals: Option<Vec<[f32; 3]>>,
+}
+
+/// Every pixel's estimates, normal, refit and residual (`PixelContext::pixels`, a few
+/// neighbours at a time), written straight into the maps, a row at a time. `no_laser(i, j)`:
+/// the laser was not found at image pixel (i, j).
+pub fn pixel_maps(
+    ctx: &PixelContext,
+    tile: &PixelRect,
+    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
+    no_laser: &(dyn Fn(usize, usize) -> bool + Sync),
+) -> PixelMaps {
+    let n_tile = tile.len();
+    let (tw, th) = (tile.width as usize, tile.height as usize);
+    let mut material = MaterialMaps::new(tw, th);
+    let mut alpha_before_refit = filled(n_tile, 0f32);
+    let mut residual = filled(n_tile, 0f32);
+    let mut flags = filled(n_tile, 0u32);
+    let mut normals: Option<Vec<[f32; 3]>> = ctx.has_normals().then(|| filled(n_tile, [0.0; 3]));
+    let mut normal_rows: Vec<Option<&mut [[f32; 3]]>> = match normals.as_mut() {
+        Some(n) => n.chunks_mut(tw).map(Some).collect(),
+        None => (0..th).map(|_| None).collect(),
+    };
+    material
+        .rho_d
+        .par_chunks_mut(tw)
+        .zip(material.rho_s.par_chunks_mut(tw))
+        .zip(material.alpha.par_chunks_mut(tw))
+        .zip(alpha_before_refit.par_chunks_mut(tw))
+        .zip(residual.par_chunks_mut(tw))
+        .zip(flags.par_chunks_mut(tw))
+        .zip(normal_rows.par_iter_mut())
+        .enumerate()
+        .for_each(|(r, ((((((rho_d, rho_s), alpha), alpha0), res), flag), nrow))| {
+            let mut scratch = Scratch::default();
+            let (mut at, mut out) = (Vec::new(), Vec::new());
+            for c0 in (0..tw).step_by(ctx.chunk_len()) {
+                at.clear();
+                for c in c0..(c0 + ctx.chunk_len()).min(tw) {
+                    let p = r * tw + c;
+                    let (i, j) = tile.pixel(p);
+                    at.push(PixelAt {
+                        p,
+                        u: i as f64 + 0.5,
+                        v: j as f64 + 0.5,
+                        y_mm: height_at(i, j),
+                    });
+                }
+                ctx.pixels(&at, &mut scratch, &mut out);
+                for (c, (a, out)) in (c0..).zip(at.iter().zip(&out)) {
+                    let (i, j) = tile.pixel(a.p);
+                    rho_d[c] = out.rho_d;
+                    rho_s[c] = out.rho_s;
+                    alpha[c] = out.alpha;
+                    alpha0[c] = out.alpha_before_refit;
+                    res[c] = out.residual;
+                    flag[c] = out.flags | if no_laser(i, j) { mask::NO_LASER } else { 0 };
+                    if let (Some(row), Some(n)) = (nrow.as_mut(), out.normal) {
+                        row[c] = n;
+                    }
+                }
+            }
+        });
+    drop(normal_rows);
+    PixelMaps {
+        material,
+        alpha_before_refit,
+        residual,
+        flags,
+        normals,
     }
 }
 

@@ -2,6 +2,9 @@
 
 #![allow(dead_code)]
 
+pub mod fixtures;
+pub mod viewer;
+
 use lls::capture::Capture;
 use lls::fit::{fit_capture, FitOutput, FitSettings};
 use lls::simulate::{simulate, SimSettings, Simulated, TestCard};
