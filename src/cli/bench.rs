@@ -269,7 +269,7 @@ fn print_fit_run(which: &str, fit_s: f64, floor: &Floor, rows: usize, report: &t
 /// The fit's CPU against the floor's (both keep every core busy, so their CPU seconds compare as
 /// their wall times would without the system's share).
 fn print_fit_cpu(num: &dyn Fn(&str) -> Option<f64>, floor: &Floor) {
-    let (Some(u), Some(s), Some(f)) = (num("cpu_user_s"), num("cpu_system_s"), num("minor_page_faults")) else {
+    let (Some(u), Some(s), Some(f)) = (num("cpu_seconds_user"), num("cpu_seconds_system"), num("minor_page_faults")) else {
         return;
     };
     println!("CPU of the fit: {u:.1} s user + {s:.1} s system; {f:.0} minor page faults");
