@@ -102,11 +102,6 @@ const LONG_FNS: &[(&str, &str)] = &[
         "demo.rs::run_demo",
         "holds the fit.toml writer, which moves to `maps/fit_report.rs`",
     ),
-    (
-        "simulate/tube.rs::radiance",
-        "one integral of eq. 1 over the tube, its bounds and strata in the order the module doc \
-         derives them",
-    ),
 ];
 
 /// The checkout checked: this one, or the one `LLS_ARCH_ROOT` names (to check another branch's
