@@ -147,7 +147,7 @@ pub fn run_demo(
         if fit.maps.displacement_mm.is_some() {
             crate::maps::mesh::write_ply(&maps_dir.join("surface.ply"), &fit.maps)?;
         }
-        write_fit_report(&maps_dir, &fit.report)?;
+        crate::maps::report::write(&maps_dir, &fit.report)?;
         let lights = novel_lights();
         for (i, l) in lights.iter().enumerate() {
             let a = render_point_lights(&sim.truth, std::slice::from_ref(l));
@@ -188,12 +188,6 @@ pub fn run_demo(
     crate::atomic::write_file(&dir.path().join("report.json"), json.as_bytes())?;
     let path = dir.commit()?;
     Ok((path, reports))
-}
-
-/// Writes a fit's report as `fit.toml` into a maps folder (read back by `lls trace`).
-pub fn write_fit_report(maps_dir: &Path, report: &FitReport) -> Result<()> {
-    let text = toml::to_string(report).map_err(|e| crate::LlsError::setting("report", e.to_string()))?;
-    crate::atomic::write_file(&maps_dir.join("fit.toml"), text.as_bytes())
 }
 
 /// The recovered-vs-true report as Markdown.

@@ -149,8 +149,8 @@ pub fn decode_floor(capture: &Capture) -> Result<(f64, usize, f64)> {
 }
 
 /// Runs `lls fit` (the executable `exe`) on `scan` into `out` as a child process; returns its
-/// wall-clock seconds and its `fit.toml`.
-pub fn run_fit(exe: &Path, scan: &Path, out: &Path) -> Result<(f64, toml::Table)> {
+/// wall-clock seconds and its report (`fit.toml`).
+pub fn run_fit(exe: &Path, scan: &Path, out: &Path) -> Result<(f64, crate::maps::report::FitReport)> {
     let t = Instant::now();
     let status = std::process::Command::new(exe)
         .arg("fit")
@@ -165,8 +165,5 @@ pub fn run_fit(exe: &Path, scan: &Path, out: &Path) -> Result<(f64, toml::Table)
     if !status.success() {
         return Err(LlsError::setting("bench", format!("`lls fit` failed ({status})")));
     }
-    let report = out.join("fit.toml");
-    let text = std::fs::read_to_string(&report).map_err(|e| LlsError::io(&report, e))?;
-    let table = toml::from_str(&text).map_err(|e| LlsError::setting("bench", format!("{}: {e}", report.display())))?;
-    Ok((wall, table))
+    Ok((wall, crate::maps::report::read(out)?))
 }

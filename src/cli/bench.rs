@@ -9,6 +9,7 @@ use indicatif::MultiProgress;
 use lls::bench::BenchSpec;
 use lls::capture::Capture;
 use lls::fit::trace::ProcessUsage;
+use lls::maps::report::FitReport;
 use std::path::PathBuf;
 
 /// Which benchmark.
@@ -227,56 +228,53 @@ fn decode_floor(capture: &Capture) -> Result<Floor> {
 }
 
 /// One fit's line and stages (the capture's frames each `rows` rows; the floor's CPU to compare).
-fn print_fit_run(which: &str, fit_s: f64, floor: &Floor, rows: usize, report: &toml::Table) {
-    let num = |k: &str| {
-        report
-            .get(k)
-            .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
-    };
+fn print_fit_run(which: &str, fit_s: f64, floor: &Floor, rows: usize, r: &FitReport) {
     println!(
         "fit{which}: {fit_s:.2} s wall = {:.2} × decode-only",
         fit_s / floor.decode_s
     );
-    for (k, label) in [
-        ("seconds_laser", "laser look at pass 1"),
-        ("seconds_tables", "tables"),
-        ("seconds_setup", "registration, accumulator set-up"),
-        ("seconds_decode", "waiting for decoded frames"),
-        ("seconds_accumulate", "accumulate (decoding alongside)"),
-        ("seconds_fit", "estimates, normals, refit, residual"),
-        ("seconds_write", "writing the maps"),
+    for (v, label) in [
+        (r.laser_s, "laser look at pass 1"),
+        (r.tables_s, "tables"),
+        (r.setup_s, "registration, accumulator set-up"),
+        (r.decode_s, "waiting for decoded frames"),
+        (r.accumulate_s, "accumulate (decoding alongside)"),
+        (r.fit_s, "estimates, normals, refit, residual"),
+        (r.write_s, "writing the maps"),
     ] {
-        if let Some(v) = num(k) {
-            println!("  {label:38} {v:8.2} s");
-        }
+        println!("  {label:38} {v:8.2} s");
     }
-    if let Some(v) = num("frames_decoded") {
-        // The fraction of the decoded frames' rows: a frame is decoded only as far down as the
-        // fit needs it (baseline JPEG).
-        let share = num("frame_rows_decoded")
-            .filter(|_| v > 0.0)
-            .map(|r| format!(", {:.1} % of their rows", 100.0 * r / (v * rows as f64)))
-            .unwrap_or_default();
-        println!("  frames decoded by the fit: {v} (capture has {}){share}", floor.frames);
-    }
-    match num("peak_rss_mb") {
+    // The fraction of the decoded frames' rows: a frame is decoded only as far down as the fit
+    // needs it (baseline JPEG).
+    let share = match r.frames_decoded {
+        0 => String::new(),
+        n => format!(
+            ", {:.1} % of their rows",
+            100.0 * r.frame_rows_decoded as f64 / (n as f64 * rows as f64)
+        ),
+    };
+    println!(
+        "  frames decoded by the fit: {} (capture has {}){share}",
+        r.frames_decoded, floor.frames
+    );
+    match r.peak_rss_mb {
         Some(v) => println!("peak RSS of the fit: {:.0} MB ({:.2} GB)", v, v / 1024.0),
         None => println!("peak RSS of the fit: not reported by this OS"),
     }
-    print_fit_cpu(&num, floor);
+    print_fit_cpu(r, floor);
 }
 
 /// The fit's CPU against the floor's (both keep every core busy, so their CPU seconds compare as
 /// their wall times would without the system's share).
-fn print_fit_cpu(num: &dyn Fn(&str) -> Option<f64>, floor: &Floor) {
-    let (Some(u), Some(s), Some(f)) = (num("cpu_seconds_user"), num("cpu_seconds_system"), num("minor_page_faults")) else {
+fn print_fit_cpu(r: &FitReport, floor: &Floor) {
+    let (Some(u), Some(s), Some(f)) = (r.cpu_user_s, r.cpu_system_s, r.minor_page_faults) else {
         return;
     };
-    println!("CPU of the fit: {u:.1} s user + {s:.1} s system; {f:.0} minor page faults");
+    println!("CPU of the fit: {u:.1} s user + {s:.1} s system; {f} minor page faults");
     // Most of the fit's system time is its first touches of ≈ 2 GB: on a VM whose host backs
     // memory lazily a fault costs 1–50 µs from minute to minute (docs/scale.md).
-    if f > 0.0 {
-        println!("  system time per page fault: {:.1} µs", s / f * 1e6);
+    if f > 0 {
+        println!("  system time per page fault: {:.1} µs", s / f as f64 * 1e6);
     }
     if let Some(fl) = floor.used.as_ref().filter(|fl| fl.cpu_user_s > 0.0) {
         println!(

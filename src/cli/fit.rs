@@ -99,33 +99,11 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
         pb.set_position(d);
     })?;
     pb.finish_and_clear();
-    let report = write_fit(dir.path(), fit)?;
+    let report = lls::fit::output::write_fit(dir.path(), fit)?;
     let path = dir.commit()?;
     print_summary(&report);
     println!("Wrote {}.", path.display());
     Ok(())
-}
-
-/// Writes the maps, the mesh and `fit.toml` (with the time and memory the whole fit took,
-/// writing included) into `dir`.
-fn write_fit(dir: &Path, mut fit: lls::fit::FitOutput) -> Result<lls::fit::FitReport> {
-    let t_write = std::time::Instant::now();
-    #[cfg(feature = "retain")]
-    lls::retain::give_back();
-    lls::maps::io::write_maps(dir, &fit.maps)?;
-    if fit.maps.displacement_mm.is_some() {
-        lls::maps::mesh::write_ply(&dir.join("surface.ply"), &fit.maps)?;
-    }
-    fit.report.peak_rss_mb = lls::fit::run::peak_rss_mb();
-    if let Some(u) = lls::fit::trace::ProcessUsage::now() {
-        fit.report.cpu_user_s = Some(u.cpu_user_s);
-        fit.report.cpu_system_s = Some(u.cpu_system_s);
-        fit.report.minor_page_faults = Some(u.minor_page_faults);
-    }
-    fit.report.write_s = t_write.elapsed().as_secs_f64();
-    lls::fit::trace::trace_time("maps written", &t_write);
-    lls::demo::write_fit_report(dir, &fit.report)?;
-    Ok(fit.report)
 }
 
 /// The fit's one-line summary and its mask counts.
@@ -181,9 +159,24 @@ pub fn run_merge(m: Merge) -> Result<()> {
         .map(|t| lls::maps::io::read_maps(t).map(|maps| (t.clone(), maps)))
         .collect::<std::result::Result<_, _>>()?;
     let merged = lls::maps::merge::merge_tiles(&loaded)?;
+    // The tiles' reports merged, where every tile has one (maps written by `lls fit --tile`).
+    let with_report = m.tiles.iter().all(|t| t.join(lls::maps::report::FILE).is_file());
+    let reports = match with_report {
+        true => m
+            .tiles
+            .iter()
+            .map(|t| lls::maps::report::read(t).map(|r| (t.clone(), r)))
+            .collect::<std::result::Result<Vec<_>, _>>()?,
+        false => Vec::new(),
+    };
     lls::maps::io::write_maps(dir.path(), &merged)?;
     if merged.displacement_mm.is_some() {
         lls::maps::mesh::write_ply(&dir.path().join("surface.ply"), &merged)?;
+    }
+    if with_report {
+        lls::maps::report::write(dir.path(), &lls::maps::report::FitReport::merged(&reports)?)?;
+    } else {
+        println!("No fit.toml written: not every tile has one (maps not written by `lls fit --tile`).");
     }
     let path = dir.commit()?;
     println!(

@@ -3,7 +3,7 @@
 
 use super::values::pair;
 use super::Output;
-use anyhow::{bail, Result};
+use anyhow::Result;
 use clap::Args;
 use lls::capture::Capture;
 use std::path::PathBuf;
@@ -61,27 +61,11 @@ impl TraceArgs {
 pub fn run_trace(t: Trace) -> Result<()> {
     let capture = Capture::load(&t.scan)?;
     let maps = lls::maps::io::read_maps(&t.maps)?;
-    let scale = fit_scale(&t.maps)?;
+    let scale = lls::maps::report::read(&t.maps)?.scale;
     let data = lls::inspect::trace_data(&capture, &maps, scale, t.pass, t.pixel)?;
     lls::plot::trace::write_trace_svg(&t.out.path, &data)?;
     println!("Wrote {}.", t.out.path.display());
     Ok(())
-}
-
-/// The calibration scale the maps were fitted with (their `fit.toml`).
-fn fit_scale(maps: &std::path::Path) -> Result<[f64; 3]> {
-    let path = maps.join("fit.toml");
-    let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let v: toml::Value = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let scale: Vec<f64> = v
-        .get("scale")
-        .and_then(|s| s.as_array())
-        .map(|a| a.iter().filter_map(|x| x.as_float()).collect())
-        .unwrap_or_default();
-    match scale[..] {
-        [r, g, b] => Ok([r, g, b]),
-        _ => bail!("{}: field `scale`: expected three numbers", path.display()),
-    }
 }
 
 /// Draw the reflectance table with μ and σ (PNG).

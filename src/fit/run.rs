@@ -68,63 +68,7 @@ impl Default for FitSettings {
     }
 }
 
-/// What happened during a fit, for the user and `fit.toml`.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct FitReport {
-    /// Names of the passes fitted.
-    pub passes: Vec<String>,
-    /// Frames per pass.
-    pub frames: Vec<usize>,
-    /// Calibration scale k per channel of the first pass: camera linear units per unit of the
-    /// table's D (§6.2).
-    pub scale: [f64; 3],
-    pub strip_pixels: usize,
-    pub valid_pixels: usize,
-    pub total_pixels: usize,
-    /// The rectangle fitted `[x0, y0, width, height]` when a tile.
-    pub tile: Option<[u32; 4]>,
-    /// Pixels with each mask bit set.
-    pub mask_counts: std::collections::BTreeMap<String, usize>,
-    pub laser: bool,
-    pub normals: String,
-    pub refit_iterations: usize,
-    /// Wall-clock seconds per stage: the laser's look at the first pass, tables, decoding the
-    /// frames, accumulating them, per-pixel estimates (normals, refit, residual included).
-    #[serde(rename = "seconds_laser")]
-    pub laser_s: f64,
-    #[serde(rename = "seconds_tables")]
-    pub tables_s: f64,
-    /// Registration of every pixel and the accumulators' set-up.
-    #[serde(rename = "seconds_setup")]
-    pub setup_s: f64,
-    /// Waiting for decoded frames (the decoders run ahead, also while frames are accumulated).
-    #[serde(rename = "seconds_decode")]
-    pub decode_s: f64,
-    /// Accumulating the frames (with the decoders working alongside).
-    #[serde(rename = "seconds_accumulate")]
-    pub accumulate_s: f64,
-    #[serde(rename = "seconds_fit")]
-    pub fit_s: f64,
-    /// Writing the maps folder (set by the command line after the fit).
-    #[serde(rename = "seconds_write")]
-    pub write_s: f64,
-    /// Frames decoded in all (each pass once, plus the laser's look).
-    pub frames_decoded: usize,
-    /// Rows of those frames decoded (a frame is decoded only as far down as a window needs it,
-    /// where its format allows).
-    pub frame_rows_decoded: usize,
-    /// Peak resident memory of the process, MB (None where the OS does not say).
-    pub peak_rss_mb: Option<f64>,
-    /// CPU seconds of the whole process (user, system) and its minor page faults, maps written
-    /// included (set by the command line; None where the OS does not say). On a virtual machine
-    /// whose host backs memory lazily, the system seconds are mostly first touches of fresh
-    /// memory (`docs/scale.md`).
-    #[serde(rename = "cpu_seconds_user")]
-    pub cpu_user_s: Option<f64>,
-    #[serde(rename = "cpu_seconds_system")]
-    pub cpu_system_s: Option<f64>,
-    pub minor_page_faults: Option<u64>,
-}
+pub use crate::maps::report::FitReport;
 
 /// The maps and the report.
 pub struct FitOutput {

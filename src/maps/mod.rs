@@ -9,6 +9,7 @@
 pub mod io;
 pub mod merge;
 pub mod mesh;
+pub mod report;
 
 use crate::capture::Camera;
 use crate::filled::filled;
