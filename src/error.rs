@@ -60,6 +60,10 @@ pub enum LlsError {
     /// Invalid settings given by the caller (CLI flags or API arguments).
     #[error("invalid setting `{setting}`: {problem}")]
     Setting { setting: String, problem: String },
+    /// A device of the rig (stage, camera) failed or was stopped; `lls capture run --resume`
+    /// continues where it stopped.
+    #[error("{device}: {problem}")]
+    Rig { device: String, problem: String },
     /// The work was interrupted (Ctrl-C); nothing was written.
     #[error("interrupted; no output was written")]
     Interrupted,
@@ -83,6 +87,13 @@ impl LlsError {
     pub fn setting(setting: impl Into<String>, problem: impl Into<String>) -> Self {
         LlsError::Setting {
             setting: setting.into(),
+            problem: problem.into(),
+        }
+    }
+    /// Shorthand for a rig device's error.
+    pub fn rig(device: impl Into<String>, problem: impl Into<String>) -> Self {
+        LlsError::Rig {
+            device: device.into(),
             problem: problem.into(),
         }
     }

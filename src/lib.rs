@@ -30,6 +30,7 @@ pub mod plot;
 pub mod registration;
 pub mod render;
 pub mod retain;
+pub mod rig;
 pub mod simulate;
 pub mod tables;
 pub mod view;

@@ -5,6 +5,7 @@
 
 mod bench;
 mod calibrate;
+mod capture;
 mod demo;
 mod export;
 mod fit;
@@ -42,6 +43,12 @@ enum Command {
     Calibrate {
         #[command(subcommand)]
         what: calibrate::CalibrateCommand,
+    },
+    /// Drive a rig: `init` writes a capture plan, `run` photographs it (stage + camera), `run
+    /// --resume` continues after a fault (docs/capture.md).
+    Capture {
+        #[command(subcommand)]
+        what: capture::CaptureCommand,
     },
     /// Render calibration photographs with the virtual apparatus: checkerboard views (the first
     /// flat on the light box, the others propped up) and an exposure bracket, with their truth.
@@ -101,6 +108,10 @@ fn run(command: Command) -> Result<()> {
         Command::Demo(a) => demo::run(a, &mp),
         Command::Simulate(a) => simulate::run(a.settings()?, &mp),
         Command::Calibrate { what } => calibrate::run(what),
+        Command::Capture { what } => match what {
+            capture::CaptureCommand::Init(a) => capture::run_init(a.settings()?),
+            capture::CaptureCommand::Run(a) => capture::run_run(a, &mp),
+        },
         Command::SimulateCalibration(a) => simulate::run_calibration(a.settings()?),
         Command::Fit(a) => fit::run(a.settings()?, &mp),
         Command::Merge(a) => fit::run_merge(a.settings()?),

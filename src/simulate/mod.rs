@@ -11,6 +11,7 @@ pub mod bracket;
 pub mod calibration;
 pub mod checkerboard;
 pub mod fast;
+pub mod frame;
 pub mod manuscript;
 pub mod photographs;
 pub mod target;

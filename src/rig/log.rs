@@ -1,0 +1,161 @@
+//! The step log `capture.log.csv`: one line per photograph with the time, the step, the stage's
+//! commanded and reported position (mm from its zero), the exposure the camera reported and the
+//! file. Appended and flushed to disk line by line, so it survives a power cut; a resumed run
+//! appends to it. (`capture.toml` is the record of what is done; the log is the history,
+//! retakes included.)
+
+use crate::{LlsError, Result};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The log's file name inside the capture folder.
+pub const LOG_NAME: &str = "capture.log.csv";
+
+const HEADER: &str = "time_unix_s,step,pass,frame,commanded_mm,reported_mm,exposure,file\n";
+
+/// One line of the log.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LogLine {
+    pub time_unix_s: f64,
+    pub step: String,
+    pub pass: Option<usize>,
+    pub frame: Option<usize>,
+    pub commanded_mm: Option<f64>,
+    pub reported_mm: Option<f64>,
+    pub exposure: String,
+    pub file: String,
+}
+
+/// The open log.
+pub struct StepLog {
+    path: PathBuf,
+    file: std::fs::File,
+}
+
+impl StepLog {
+    /// Opens `dir/capture.log.csv` for appending (writing the header if new).
+    pub fn open(dir: &Path) -> Result<Self> {
+        let path = dir.join(LOG_NAME);
+        let new = !path.exists();
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(|e| LlsError::io(&path, e))?;
+        let mut log = Self { path, file };
+        if new {
+            log.append_raw(HEADER)?;
+        }
+        Ok(log)
+    }
+
+    fn append_raw(&mut self, text: &str) -> Result<()> {
+        self.file
+            .write_all(text.as_bytes())
+            .and_then(|_| self.file.sync_data())
+            .map_err(|e| LlsError::io(&self.path, e))
+    }
+
+    /// Appends one line and flushes it to disk.
+    pub fn append(&mut self, l: &LogLine) -> Result<()> {
+        let opt = |v: Option<usize>| v.map(|v| v.to_string()).unwrap_or_default();
+        let mm = |v: Option<f64>| v.map(|v| format!("{v:.3}")).unwrap_or_default();
+        let line = format!(
+            "{:.3},{},{},{},{},{},{},{}\n",
+            l.time_unix_s,
+            l.step,
+            opt(l.pass),
+            opt(l.frame),
+            mm(l.commanded_mm),
+            mm(l.reported_mm),
+            csv_field(&l.exposure),
+            csv_field(&l.file)
+        );
+        self.append_raw(&line)
+    }
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Seconds since the Unix epoch, now.
+pub fn now_unix_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// Reads a log back: its lines (fields unquoted), for tests and `lls calibrate light`'s prior.
+pub fn read_log(dir: &Path) -> Result<Vec<LogLine>> {
+    let path = dir.join(LOG_NAME);
+    let text = std::fs::read_to_string(&path).map_err(|e| LlsError::io(&path, e))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate().skip(1) {
+        let f = split_csv(line);
+        if f.len() != 8 {
+            return Err(LlsError::rig(
+                path.display().to_string(),
+                format!("line {}: expected 8 fields", n + 1),
+            ));
+        }
+        let num = |s: &str| s.parse::<f64>().ok();
+        out.push(LogLine {
+            time_unix_s: num(&f[0]).unwrap_or(0.0),
+            step: f[1].clone(),
+            pass: f[2].parse().ok(),
+            frame: f[3].parse().ok(),
+            commanded_mm: num(&f[4]),
+            reported_mm: num(&f[5]),
+            exposure: f[6].clone(),
+            file: f[7].clone(),
+        });
+    }
+    Ok(out)
+}
+
+fn split_csv(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quoted, mut chars) = (Vec::new(), String::new(), false, line.chars().peekable());
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                cur.push('"');
+                chars.next();
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lines_round_trip_with_quoted_fields() {
+        let dir = tempfile::tempdir().unwrap();
+        let line = LogLine {
+            time_unix_s: 12.5,
+            step: "frame".into(),
+            pass: Some(1),
+            frame: Some(7),
+            commanded_mm: Some(7.0),
+            reported_mm: Some(7.001),
+            exposure: "1/8 s, f/16".into(),
+            file: "pass1/frame_0007.jpg".into(),
+        };
+        let mut log = StepLog::open(dir.path()).unwrap();
+        log.append(&line).unwrap();
+        drop(log);
+        StepLog::open(dir.path()).unwrap().append(&line).unwrap();
+        assert_eq!(read_log(dir.path()).unwrap(), vec![line.clone(), line]);
+    }
+}

@@ -1,0 +1,164 @@
+//! What has been photographed: the capture's own `capture.toml`, as the rig writes it — the
+//! light constants, the diffuse strip, `[photographs]` (§4.1's checkerboard views, the bracket),
+//! each pass's `frames` list as far as it goes, `[laser]`, and `[translucency]` (§8) once both
+//! its photographs exist. It is rewritten atomically after every photograph, so the folder is a
+//! valid capture (docs/capture-format.md, "Calibration photographs") at every moment; `lls
+//! calibrate all` then adds `[camera]` and the light positions. It is also the only record of
+//! progress: `--resume` continues at the first [`Step`] it does not list.
+
+use super::plan::{format_time, RigPlan, Step};
+use crate::capture::manifest::{
+    RawCalibration, RawLaser, RawLight, RawPass, RawPhotographs, RawStrip, RawTranslucency, FORMAT_VERSION,
+};
+use crate::capture::MANIFEST_NAME;
+use crate::{LlsError, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// `capture.toml` before calibration (no `[camera]`; kept if `lls calibrate all` added it).
+#[derive(Debug, Serialize, Deserialize)]
+pub struct Record {
+    pub format: String,
+    pub version: u32,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub camera: Option<toml::Value>,
+    pub light: RawLight,
+    #[serde(rename = "pass", default)]
+    pub passes: Vec<RawPass>,
+    pub calibration: RawCalibration,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub laser: Option<RawLaser>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub translucency: Option<RawTranslucency>,
+    pub photographs: RawPhotographs,
+}
+
+impl Record {
+    /// The empty record of a new capture.
+    pub fn new(plan: &RigPlan) -> Self {
+        let l = plan.light;
+        Self {
+            format: "lls-capture".into(),
+            version: FORMAT_VERSION,
+            camera: None,
+            light: RawLight {
+                tube_diameter_mm: l.tube_diameter_mm,
+                tube_length_mm: l.tube_length_mm,
+                height_mm: l.height_mm,
+                laser_offset_mm: l.laser_offset_mm,
+            },
+            passes: Vec::new(),
+            calibration: RawCalibration {
+                diffuse_strip: RawStrip {
+                    region_px: plan.strip_px,
+                    rho: plan.strip_rho,
+                },
+            },
+            laser: Some(RawLaser {
+                channel: plan.laser_channel.clone(),
+                max_relief_mm: Some(plan.max_relief_mm),
+            }),
+            translucency: None,
+            photographs: RawPhotographs {
+                checkerboard: Vec::new(),
+                inner_corners: plan.inner_corners,
+                square_mm: plan.square_mm,
+                bracket: None,
+                bracket_times: None,
+            },
+        }
+    }
+
+    /// Reads `dir/capture.toml`.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let file = dir.join(MANIFEST_NAME);
+        let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
+        toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
+            file,
+            message: e.to_string(),
+        })
+    }
+
+    /// Writes `dir/capture.toml` atomically.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        let text = toml::to_string(self).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
+        let header = "# lls capture written by `lls capture run` after every photograph\n\
+                      # (run `lls calibrate all` on this folder, then `lls fit`)\n";
+        crate::atomic::write_file(&dir.join(MANIFEST_NAME), (header.to_string() + &text).as_bytes())
+    }
+
+    /// Whether `step` is recorded as taken.
+    pub fn has(&self, plan: &RigPlan, step: Step) -> bool {
+        match step {
+            Step::Checkerboard(v) => v < self.photographs.checkerboard.len(),
+            Step::Bracket(k) => self.photographs.bracket.as_ref().is_some_and(|b| k < b.len()),
+            Step::Frame { pass, frame } => self
+                .passes
+                .iter()
+                .find(|p| p.name == plan.pass_name(pass))
+                .and_then(|p| p.frames.as_ref())
+                .is_some_and(|f| frame < f.len()),
+            Step::Backlit | Step::Lightbox => self.translucency.is_some(),
+        }
+    }
+
+    /// Records `file` (relative to the folder) as `step`'s photograph. The backlit photograph is
+    /// held in `pending_backlit` until the empty light box completes the §8 pair.
+    pub fn add(&mut self, plan: &RigPlan, step: Step, file: String, pending_backlit: &mut Option<String>) {
+        match step {
+            Step::Checkerboard(_) => self.photographs.checkerboard.push(file),
+            Step::Bracket(_) => {
+                self.photographs.bracket.get_or_insert_with(Vec::new).push(file);
+                let n = self.photographs.bracket.as_ref().map_or(0, Vec::len);
+                let times: Vec<String> = plan.bracket_s[..n].iter().map(|&t| format_time(t)).collect();
+                self.photographs.bracket_times = Some(times.join(","));
+            }
+            Step::Frame { pass, .. } => {
+                let name = plan.pass_name(pass);
+                let at = match self.passes.iter().position(|p| p.name == name) {
+                    Some(i) => i,
+                    None => {
+                        self.passes.push(empty_pass(name, plan.passes_deg[pass]));
+                        self.passes.len() - 1
+                    }
+                };
+                self.passes[at].frames.get_or_insert_with(Vec::new).push(file);
+            }
+            Step::Backlit => *pending_backlit = Some(file),
+            Step::Lightbox => {
+                if let Some(backlit) = pending_backlit.take() {
+                    self.translucency = Some(RawTranslucency {
+                        backlit,
+                        lightbox: file,
+                    });
+                }
+            }
+        }
+    }
+
+    /// Photographs recorded, of every kind.
+    pub fn count(&self) -> usize {
+        self.photographs.checkerboard.len()
+            + self.photographs.bracket.as_ref().map_or(0, Vec::len)
+            + self
+                .passes
+                .iter()
+                .map(|p| p.frames.as_ref().map_or(0, Vec::len))
+                .sum::<usize>()
+            + 2 * self.translucency.is_some() as usize
+    }
+}
+
+fn empty_pass(name: String, beta_deg: f64) -> RawPass {
+    RawPass {
+        name,
+        beta_deg,
+        frames: Some(Vec::new()),
+        frame_pattern: None,
+        frame_count: None,
+        first_index: None,
+        light_positions_mm: None,
+        light_start_mm: None,
+        light_step_mm: None,
+    }
+}

@@ -1,0 +1,243 @@
+//! `lls capture init` and `lls capture run`: the rig's own program (paper §3: "a program … to
+//! photograph and translate the gantry in a synchronized manner"). The run takes every step of
+//! the plan that `capture.toml` does not yet record, in order — the calibration photographs of
+//! §4.1, the exposure bracket, each pass (move, wait until still, settle, shoot), the §8
+//! photographs — prompting where a person must act, and after every photograph rewrites
+//! `capture.toml` atomically and appends to `capture.log.csv`. Any fault (a stage alarm, a lost
+//! reply, a vanished port, a busy camera past its retries, a changed exposure, Ctrl-C) halts the
+//! stage and stops with a message; the folder is then a valid partial capture and `--resume`
+//! continues at the first missing photograph.
+
+use super::camera::{open_camera, Camera, Shot};
+use super::log::{now_unix_s, read_log, LogLine, StepLog};
+use super::plan::{RigPlan, Step};
+use super::prompt::Prompter;
+use super::record::Record;
+use super::stage::{check_soft_limits, open_stage, Stage};
+use crate::atomic::OutputDir;
+use crate::{LlsError, Result};
+use std::path::{Path, PathBuf};
+
+/// How `lls capture run` goes.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunOptions {
+    /// Continue a capture that already has photographs.
+    pub resume: bool,
+    /// Answer every prompt by its default.
+    pub assume_yes: bool,
+}
+
+/// What a run did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunReport {
+    /// Photographs taken by this run, and those already there before it.
+    pub taken: usize,
+    pub already: usize,
+    pub total: usize,
+}
+
+/// Writes a new capture folder at `dir`: the plan (`rig.toml`) and an empty `capture.toml`.
+pub fn init_capture(dir: &Path, plan: &RigPlan, force: bool) -> Result<PathBuf> {
+    plan.validate()?;
+    let out = OutputDir::create(dir, force)?;
+    plan.save(out.path())?;
+    Record::new(plan).save(out.path())?;
+    out.commit()
+}
+
+/// Where `step`'s photograph goes, relative to the folder and without its extension.
+pub fn stem(step: Step) -> String {
+    match step {
+        Step::Checkerboard(0) => "calibration/checkerboard".into(),
+        Step::Checkerboard(v) => format!("calibration/checkerboard-tilted-{v}"),
+        Step::Bracket(k) => format!("calibration/bracket/frame_{k:02}"),
+        Step::Frame { pass, frame } => format!("pass{pass}/frame_{frame:04}"),
+        Step::Backlit => "backlit".into(),
+        Step::Lightbox => "lightbox".into(),
+    }
+}
+
+/// Takes every photograph of the plan in `dir` that is not yet recorded; `progress(done,
+/// total)` after each.
+pub fn run_capture(dir: &Path, opts: RunOptions, progress: &dyn Fn(usize, usize)) -> Result<RunReport> {
+    let plan = RigPlan::load(dir)?;
+    let mut record = Record::load(dir)?;
+    let steps = plan.steps();
+    let already = steps.iter().filter(|s| record.has(&plan, **s)).count();
+    let total = steps.len();
+    if already == total {
+        return Err(LlsError::rig(
+            "capture",
+            format!("{} is complete ({total} photographs)", dir.display()),
+        ));
+    }
+    if already > 0 && !opts.resume {
+        return Err(LlsError::rig(
+            "capture",
+            format!(
+                "{} already has {already} of {total} photographs; continue it with --resume",
+                dir.display()
+            ),
+        ));
+    }
+    let prompter = Prompter::new(opts.assume_yes);
+    let mut camera = open_camera(&plan)?;
+    let mut stage = open_stage(&plan, prompter)?;
+    let mut run = Run {
+        dir,
+        plan: &plan,
+        prompter,
+        log: StepLog::open(dir)?,
+        locked: locked_exposure(dir, &record),
+        pending_backlit: None,
+        first: true,
+        lights: None,
+    };
+    let result = (|| {
+        stage.prepare()?;
+        let mut taken = 0;
+        for &step in &steps {
+            if record.has(&plan, step) {
+                continue;
+            }
+            if crate::interrupted() {
+                return Err(stopped(dir, "Ctrl-C"));
+            }
+            run.take(step, stage.as_mut(), camera.as_mut(), &mut record)?;
+            taken += 1;
+            progress(already + taken, total);
+        }
+        run.set_lights(stage.as_mut(), false)?;
+        Ok(taken)
+    })();
+    match result {
+        Ok(taken) => Ok(RunReport { taken, already, total }),
+        Err(e) => {
+            stage.halt();
+            Err(e)
+        }
+    }
+}
+
+fn stopped(dir: &Path, why: &str) -> LlsError {
+    LlsError::rig(
+        "capture",
+        format!(
+            "stopped by {why}, stage halted; {} is a valid partial capture: `lls capture run {} --resume` continues it",
+            dir.display(),
+            dir.display()
+        ),
+    )
+}
+
+/// The exposure the passes' frames were locked at, from the log (a resumed run checks against it).
+fn locked_exposure(dir: &Path, record: &Record) -> Option<String> {
+    let first = record.passes.first()?.frames.as_ref()?.first()?.clone();
+    read_log(dir)
+        .ok()?
+        .into_iter()
+        .find(|l| l.file == first)
+        .map(|l| l.exposure)
+}
+
+struct Run<'a> {
+    dir: &'a Path,
+    plan: &'a RigPlan,
+    prompter: Prompter,
+    log: StepLog,
+    locked: Option<String>,
+    pending_backlit: Option<String>,
+    /// No photograph taken yet by this run (a resumed pass prompts to check the scene).
+    first: bool,
+    lights: Option<bool>,
+}
+
+impl Run<'_> {
+    fn set_lights(&mut self, stage: &mut dyn Stage, on: bool) -> Result<()> {
+        if self.lights != Some(on) {
+            stage.lights(on, on)?;
+            self.lights = Some(on);
+        }
+        Ok(())
+    }
+
+    fn take(&mut self, step: Step, stage: &mut dyn Stage, camera: &mut dyn Camera, record: &mut Record) -> Result<()> {
+        match (self.plan.prompt(step), step) {
+            (Some(p), _) => self.prompter.ask(&p)?,
+            (None, Step::Frame { pass, frame }) if self.first => self.prompter.ask(&format!(
+                "Resuming pass {pass} at frame {frame}: check that nothing moved (object, camera, tube mount at β = {:+} °).",
+                self.plan.passes_deg[pass]
+            ))?,
+            _ => {}
+        }
+        self.first = false;
+        let (mut commanded, mut reported, mut light_z) = (None, None, None);
+        match step {
+            Step::Frame { frame, .. } => {
+                self.set_lights(stage, true)?;
+                let mm = self.plan.position_mm(frame);
+                check_soft_limits(mm, self.plan.length_mm)?;
+                let at = stage.move_to(mm)?;
+                std::thread::sleep(std::time::Duration::from_millis(self.plan.settle_ms));
+                (commanded, reported, light_z) = (Some(mm), Some(at), Some(self.plan.origin_mm + at));
+            }
+            Step::Backlit | Step::Lightbox => self.set_lights(stage, false)?,
+            _ => {}
+        }
+        let stem = stem(step);
+        if let Some(parent) = self.dir.join(&stem).parent() {
+            std::fs::create_dir_all(parent).map_err(|e| LlsError::io(parent, e))?;
+        }
+        let shot = Shot {
+            step,
+            stem,
+            light_z_mm: light_z,
+            exposure_s: match step {
+                Step::Bracket(k) => Some(self.plan.bracket_s[k]),
+                _ => None,
+            },
+        };
+        let taken = camera.shoot(self.dir, &shot)?;
+        self.check_exposure(step, &taken.exposure)?;
+        self.log.append(&LogLine {
+            time_unix_s: now_unix_s(),
+            step: step.kind().into(),
+            pass: match step {
+                Step::Frame { pass, .. } => Some(pass),
+                _ => None,
+            },
+            frame: match step {
+                Step::Frame { frame, .. } => Some(frame),
+                _ => None,
+            },
+            commanded_mm: commanded,
+            reported_mm: reported,
+            exposure: taken.exposure.clone(),
+            file: taken.file.clone(),
+        })?;
+        record.add(self.plan, step, taken.file, &mut self.pending_backlit);
+        record.save(self.dir)
+    }
+
+    /// Pass frames and the §8 photographs must share one exposure (locked at the first frame).
+    fn check_exposure(&mut self, step: Step, exposure: &str) -> Result<()> {
+        if matches!(step, Step::Checkerboard(_) | Step::Bracket(_)) {
+            return Ok(());
+        }
+        match &self.locked {
+            None => self.locked = Some(exposure.to_string()),
+            Some(l) if l != exposure => {
+                return Err(LlsError::rig(
+                    "camera",
+                    format!(
+                        "the exposure changed from `{l}` to `{exposure}` at {:?}: set the camera to manual exposure (and fixed white balance) as for the first frame, then `lls capture run {} --resume` (this photograph is not recorded)",
+                        step,
+                        self.dir.display()
+                    ),
+                ))
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
