@@ -11,7 +11,7 @@ use std::path::PathBuf;
 #[derive(Subcommand)]
 pub enum CaptureCommand {
     /// Write a capture folder's plan (`rig.toml`) and empty `capture.toml`.
-    Init(InitArgs),
+    Init(Box<InitArgs>),
     /// Take the plan's photographs (or, with --resume, those still missing).
     Run(RunArgs),
 }

@@ -109,7 +109,7 @@ fn run(command: Command) -> Result<()> {
         Command::Simulate(a) => simulate::run(a.settings()?, &mp),
         Command::Calibrate { what } => calibrate::run(what),
         Command::Capture { what } => match what {
-            capture::CaptureCommand::Init(a) => capture::run_init(a.settings()?),
+            capture::CaptureCommand::Init(a) => capture::run_init((*a).settings()?),
             capture::CaptureCommand::Run(a) => capture::run_run(a, &mp),
         },
         Command::SimulateCalibration(a) => simulate::run_calibration(a.settings()?),

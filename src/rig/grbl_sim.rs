@@ -236,8 +236,7 @@ impl Grbl {
     /// Runs one block; `Ok(Some(reply))` where a fault changes the reply.
     fn gcode(&mut self, text: &str) -> Result<Option<Reply>, u32> {
         let mut target: [Option<f64>; 3] = [None; 3];
-        let mut words = text.split_whitespace().flat_map(split_words).peekable();
-        while let Some((letter, value)) = words.next() {
+        for (letter, value) in text.split_whitespace().flat_map(split_words) {
             let v: f64 = value.parse().map_err(|_| 2u32)?;
             match letter {
                 'G' if v == 90.0 => self.absolute = true,

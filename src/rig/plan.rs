@@ -180,7 +180,7 @@ impl RigPlan {
         if self.frames_per_pass() < 2 {
             return bad("length-mm", "a pass needs at least 2 frames".into());
         }
-        if self.passes_deg.is_empty() || self.passes_deg.iter().any(|b| !(b.abs() <= 60.0)) {
+        if self.passes_deg.is_empty() || self.passes_deg.iter().any(|b| b.is_nan() || b.abs() > 60.0) {
             return bad(
                 "passes",
                 format!("expected 1 or more angles within ±60°, found {:?}", self.passes_deg),

@@ -114,20 +114,29 @@ pub fn run_capture(dir: &Path, opts: RunOptions, progress: &dyn Fn(usize, usize)
         Ok(taken) => Ok(RunReport { taken, already, total }),
         Err(e) => {
             stage.halt();
-            Err(e)
+            let done = steps.iter().filter(|s| record.has(&plan, **s)).count();
+            Err(with_resume_hint(e, dir, done, total))
         }
     }
 }
 
-fn stopped(dir: &Path, why: &str) -> LlsError {
-    LlsError::rig(
-        "capture",
-        format!(
-            "stopped by {why}, stage halted; {} is a valid partial capture: `lls capture run {} --resume` continues it",
-            dir.display(),
-            dir.display()
-        ),
-    )
+/// A stop's message with what is kept and how to go on.
+fn with_resume_hint(e: LlsError, dir: &Path, done: usize, total: usize) -> LlsError {
+    match e {
+        LlsError::Rig { device, problem } => LlsError::Rig {
+            device,
+            problem: format!(
+                "{problem}\n  The stage was halted; {} is a valid partial capture ({done} of {total} photographs): `lls capture run {} --resume` continues it.",
+                dir.display(),
+                dir.display()
+            ),
+        },
+        e => e,
+    }
+}
+
+fn stopped(_dir: &Path, why: &str) -> LlsError {
+    LlsError::rig("capture", format!("stopped by {why}"))
 }
 
 /// The exposure the passes' frames were locked at, from the log (a resumed run checks against it).
