@@ -207,7 +207,6 @@ impl Run<'_> {
             },
         };
         let taken = camera.shoot(self.dir, &shot)?;
-        self.check_exposure(step, &taken.exposure)?;
         self.log.append(&LogLine {
             time_unix_s: now_unix_s(),
             step: step.kind().into(),
@@ -224,6 +223,8 @@ impl Run<'_> {
             exposure: taken.exposure.clone(),
             file: taken.file.clone(),
         })?;
+        // Logged (the history holds the rejected shot too), recorded only if its exposure holds.
+        self.check_exposure(step, &taken.exposure)?;
         record.add(self.plan, step, taken.file, &mut self.pending_backlit);
         record.save(self.dir)
     }
