@@ -35,6 +35,7 @@ pub mod registration;
 pub mod render;
 #[cfg(feature = "retain")]
 pub mod retain;
+pub mod rig;
 pub mod simulate;
 pub mod tables;
 pub mod view;

@@ -10,6 +10,7 @@ pub mod apparatus;
 pub mod bracket;
 pub mod calibration;
 pub mod checkerboard;
+pub mod frame;
 pub mod manuscript;
 pub mod photographs;
 pub mod shading;
