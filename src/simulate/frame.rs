@@ -6,8 +6,7 @@
 //!
 //! A frame rendered here with the tube centre at `z` and frame index `k` of pass `pass` is bit
 //! for bit the frame `simulate` writes when its sweep puts frame `k` at the same `z` (same noise
-//! seeds, same arithmetic); `tests/capture.rs` holds them to it. Limitation: the fast
-//! (benchmark) path and `light_offsets_mm` are not supported; the target's relief is found as
+//! seeds, same arithmetic); `tests/capture.rs` holds them to it. Limitation: `light_offsets_mm` (simulated gantry slips) is not supported; the target's relief is found as
 //! `simulate` finds it.
 
 use super::bracket::{BracketSettings, FilmicCurve};
@@ -47,13 +46,13 @@ pub struct FrameRenderer {
 }
 
 impl FrameRenderer {
-    /// Sets up `target` under `s` (validated; `s.fast` and `s.light_offsets_mm` must be off).
+    /// Sets up `target` under `s` (validated; `s.light_offsets_mm` must be off).
     pub fn new(target: &dyn Target, s: &SimSettings) -> Result<Self> {
         s.validate()?;
-        if s.fast || s.light_offsets_mm.is_some() {
+        if s.light_offsets_mm.is_some() {
             return Err(LlsError::setting(
                 "simulate",
-                "the frame renderer has no fast path or gantry slips",
+                "the frame renderer does not simulate gantry slips (light_offsets_mm)",
             ));
         }
         let cam = s.camera();
