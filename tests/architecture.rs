@@ -33,8 +33,9 @@ const LAYERS: &[&[&str]] = &[
     &["fit"],
     // Consumers of the maps and of the fit.
     &["render", "export", "view", "plot", "evaluate", "inspect"],
-    // Whole runs: the demo and the benchmark (which use the simulator and the fitter together).
-    &["bench", "demo"],
+    // Whole runs: the demo and the benchmark (which use the simulator and the fitter together),
+    // and the rig's own program (`lls capture`: the stage, the camera, the virtual apparatus).
+    &["bench", "demo", "rig"],
 ];
 
 /// Same-layer imports that are allowed (user → used).
