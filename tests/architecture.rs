@@ -71,38 +71,13 @@ const MAX_FILE_LINES: usize = 600;
 const MAX_FN_LINES: usize = 80;
 
 /// Files allowed over [`MAX_FILE_LINES`] (paths under `src/` or `tests/`), and why.
-const LONG_FILES: &[(&str, &str)] = &[
-    (
-        "main.rs",
-        "the CLI, being rewritten into `src/cli/` (issue 22, the binary's half)",
-    ),
-    (
-        "capture/manifest.rs",
-        "the serde schema and the typed `Capture`: split with issue 19's changes to it",
-    ),
-];
+const LONG_FILES: &[(&str, &str)] = &[];
 
 /// Functions allowed over [`MAX_FN_LINES`] (`path::name`), and why.
-const LONG_FNS: &[(&str, &str)] = &[
-    ("main.rs::run", "the CLI's dispatch, being rewritten into `src/cli/`"),
-    (
-        "main.rs::calibrate",
-        "the CLI's dispatch, being rewritten into `src/cli/`",
-    ),
-    ("main.rs::bench_fit", "the CLI, being rewritten into `src/cli/`"),
-    (
-        "capture/manifest.rs::from_raw",
-        "the manifest's validation, field by field (issue 19 splits it)",
-    ),
-    (
-        "maps/merge.rs::merge_tiles",
-        "checks then copies every map of every tile (issue 19 edits it)",
-    ),
-    (
-        "demo.rs::run_demo",
-        "holds the fit.toml writer, which moves to `maps/fit_report.rs`",
-    ),
-];
+const LONG_FNS: &[(&str, &str)] = &[(
+    "demo.rs::run_demo",
+    "holds the fit.toml writer, which moves to `maps/fit_report.rs`",
+)];
 
 /// The checkout checked: this one, or the one `LLS_ARCH_ROOT` names (to check another branch's
 /// sources with this test: `LLS_ARCH_ROOT=../other cargo test --test architecture`).

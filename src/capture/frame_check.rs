@@ -138,6 +138,16 @@ fn check_png_end(file: &mut std::fs::File, len: u64) -> std::result::Result<(), 
     Ok(())
 }
 
+/// What [`check_exr_end`] needs of a single-part OpenEXR header: the data window (x0, y0, x1,
+/// y1, pixels, inclusive), the compression code, and the `chunkCount` and `tiles` attributes
+/// (tile width, tile height, level mode) where present.
+struct ExrHeader {
+    window: (i64, i64, i64, i64),
+    compression: u8,
+    chunk_count: Option<u64>,
+    tiles: Option<(u64, u64, u8)>,
+}
+
 /// A single-part OpenEXR (scan lines or tiles of one level) holds every chunk its offset table
 /// points to: the chunk furthest into the file is read for its length (a file cut short lacks
 /// it). Deep, multi-part and mip-mapped files are checked by their header only.
@@ -152,27 +162,67 @@ fn check_exr_end(file: &mut std::fs::File, len: u64) -> std::result::Result<(), 
     if flags & (0x800 | 0x1000) != 0 {
         return Ok(());
     }
-    let zstr = |r: &mut std::io::BufReader<&mut std::fs::File>| -> std::result::Result<Vec<u8>, String> {
-        let mut v = Vec::new();
-        loop {
-            let mut b = [0u8; 1];
-            r.read_exact(&mut b).map_err(|_| cut())?;
-            if b[0] == 0 {
-                return Ok(v);
-            }
-            if v.len() > 255 {
-                return Err("cannot decode: an OpenEXR attribute name of more than 255 bytes".into());
-            }
-            v.push(b[0]);
-        }
+    let header = exr_header(&mut r, len, &cut)?;
+    let Some(chunks) = exr_chunks(&header, tiled)? else {
+        return Ok(());
     };
+    if chunks == 0 || chunks.saturating_mul(8) > len {
+        return Err(cut());
+    }
+    let mut last = 0u64;
+    let mut b8 = [0u8; 8];
+    for _ in 0..chunks {
+        r.read_exact(&mut b8).map_err(|_| cut())?;
+        last = last.max(u64::from_le_bytes(b8));
+    }
+    if last.saturating_add(8) > len {
+        return Err(cut());
+    }
+    // The chunk's data size follows its coordinates: y (scan lines), or x, y and the levels (tiles).
+    let coords = if tiled { 16 } else { 4 };
+    r.seek(SeekFrom::Start(last + coords)).map_err(|_| cut())?;
+    r.read_exact(&mut b4).map_err(|_| cut())?;
+    let size = i32::from_le_bytes(b4);
+    if size < 0 || last + coords + 4 + size as u64 > len {
+        return Err(cut());
+    }
+    Ok(())
+}
+
+/// Reads a NUL-terminated OpenEXR string (an attribute's name or type) of at most 255 bytes.
+fn exr_zstr(
+    r: &mut std::io::BufReader<&mut std::fs::File>,
+    cut: &dyn Fn() -> String,
+) -> std::result::Result<Vec<u8>, String> {
+    let mut v = Vec::new();
+    loop {
+        let mut b = [0u8; 1];
+        r.read_exact(&mut b).map_err(|_| cut())?;
+        if b[0] == 0 {
+            return Ok(v);
+        }
+        if v.len() > 255 {
+            return Err("cannot decode: an OpenEXR attribute name of more than 255 bytes".into());
+        }
+        v.push(b[0]);
+    }
+}
+
+/// Reads the header's attributes (from just after the version field to the empty name that
+/// ends them), keeping those [`ExrHeader`] holds.
+fn exr_header(
+    r: &mut std::io::BufReader<&mut std::fs::File>,
+    len: u64,
+    cut: &dyn Fn() -> String,
+) -> std::result::Result<ExrHeader, String> {
+    let mut b4 = [0u8; 4];
     let (mut window, mut compression, mut chunk_count, mut tiles) = (None, None, None, None);
     loop {
-        let name = zstr(&mut r)?;
+        let name = exr_zstr(r, cut)?;
         if name.is_empty() {
             break;
         }
-        zstr(&mut r)?;
+        exr_zstr(r, cut)?;
         r.read_exact(&mut b4).map_err(|_| cut())?;
         let size = i32::from_le_bytes(b4);
         let pos = r.stream_position().map_err(|_| cut())?;
@@ -197,9 +247,23 @@ fn check_exr_end(file: &mut std::fs::File, len: u64) -> std::result::Result<(), 
             _ => {}
         }
     }
-    let (Some((x0, y0, x1, y1)), Some(c)) = (window, compression) else {
+    let (Some(window), Some(compression)) = (window, compression) else {
         return Err("cannot decode: the OpenEXR header lacks dataWindow or compression".into());
     };
+    Ok(ExrHeader {
+        window,
+        compression,
+        chunk_count,
+        tiles,
+    })
+}
+
+/// The number of chunks (entries of the offset table): `chunkCount`, or derived from the data
+/// window and the scan lines per chunk of the compression (or the tile size). `None` for
+/// mip-mapped tiles, whose count depends on the levels (checked by their header only).
+fn exr_chunks(h: &ExrHeader, tiled: bool) -> std::result::Result<Option<u64>, String> {
+    let (x0, y0, x1, y1) = h.window;
+    let c = h.compression;
     let lines: i64 = match c {
         0..=2 => 1,
         3 | 5 => 16,
@@ -207,35 +271,14 @@ fn check_exr_end(file: &mut std::fs::File, len: u64) -> std::result::Result<(), 
         9 => 256,
         _ => return Err(format!("cannot decode: unknown OpenEXR compression {c}")),
     };
-    let (w, h) = ((x1 - x0 + 1).max(0) as u64, (y1 - y0 + 1).max(0) as u64);
-    let chunks = match (chunk_count, tiled, tiles) {
-        (Some(n), _, _) => n,
-        (None, false, _) => h.div_ceil(lines as u64),
-        (None, true, Some((tw, th, 0))) if tw > 0 && th > 0 => w.div_ceil(tw) * h.div_ceil(th),
+    let (w, ht) = ((x1 - x0 + 1).max(0) as u64, (y1 - y0 + 1).max(0) as u64);
+    Ok(match (h.chunk_count, tiled, h.tiles) {
+        (Some(n), _, _) => Some(n),
+        (None, false, _) => Some(ht.div_ceil(lines as u64)),
+        (None, true, Some((tw, th, 0))) if tw > 0 && th > 0 => Some(w.div_ceil(tw) * ht.div_ceil(th)),
         // Mip-mapped tiles: the count depends on the levels; header only.
-        (None, true, _) => return Ok(()),
-    };
-    if chunks == 0 || chunks.saturating_mul(8) > len {
-        return Err(cut());
-    }
-    let mut last = 0u64;
-    let mut b8 = [0u8; 8];
-    for _ in 0..chunks {
-        r.read_exact(&mut b8).map_err(|_| cut())?;
-        last = last.max(u64::from_le_bytes(b8));
-    }
-    if last.saturating_add(8) > len {
-        return Err(cut());
-    }
-    // The chunk's data size follows its coordinates: y (scan lines), or x, y and the levels (tiles).
-    let coords = if tiled { 16 } else { 4 };
-    r.seek(SeekFrom::Start(last + coords)).map_err(|_| cut())?;
-    r.read_exact(&mut b4).map_err(|_| cut())?;
-    let size = i32::from_le_bytes(b4);
-    if size < 0 || last + coords + 4 + size as u64 > len {
-        return Err(cut());
-    }
-    Ok(())
+        (None, true, _) => None,
+    })
 }
 
 /// Walks a JPEG's markers from SOI to its frame header (SOFn), and checks the file ends with

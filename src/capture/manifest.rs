@@ -5,12 +5,12 @@
 //! and reports the first problem as [`LlsError::Manifest`] naming the file and the field.
 
 use super::limits::*;
+use super::manifest_camera::{validate_camera, validate_response};
 pub use super::paths::inside;
 pub use super::rect::PixelRect;
 pub use super::schema::*;
-use super::{Camera, Intrinsics, LightRig, Pass, RadialDistortion, Response};
-use crate::{LlsError, Result, Vec3};
-use nalgebra::Matrix3;
+use super::{Camera, LightRig, Pass, Response};
+use crate::{LlsError, Result};
 use std::path::{Path, PathBuf};
 
 /// File name of the manifest inside a capture folder.
@@ -21,7 +21,9 @@ pub const FORMAT_VERSION: u32 = 1;
 /// The diffuse calibration strip of §6.2: a region of known diffuse reflectance ρ_standard.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DiffuseStrip {
+    /// Where the strip lies in the image (pixels).
     pub region: PixelRect,
+    /// Its diffuse reflectance ρ_standard per channel (R, G, B), in (0, 1].
     pub rho: [f64; 3],
 }
 
@@ -30,10 +32,15 @@ pub struct DiffuseStrip {
 pub struct Capture {
     /// The capture folder (frame paths are resolved against it).
     pub root: PathBuf,
+    /// The calibrated camera (intrinsics, distortion, pose in the world frame, mm).
     pub camera: Camera,
+    /// The camera's response: encoded frame values → linear radiance.
     pub response: Response,
+    /// The linear light source: the tube's size and height, and the laser's offset (mm).
     pub rig: LightRig,
+    /// The passes of the tube over the sample, one per mounting angle β.
     pub passes: Vec<Pass>,
+    /// The diffuse calibration strip of §6.2.
     pub diffuse_strip: DiffuseStrip,
     /// Linear value at or above which a sample counts as clipped (default: 0.995 × the response's
     /// largest value).
@@ -49,13 +56,17 @@ pub struct Capture {
 pub struct LaserSpec {
     /// 0 red, 1 green, 2 blue.
     pub channel: usize,
+    /// The highest the surface may rise above y = 0 (mm, default 10): each frame is searched for
+    /// the line only where a point up to that height could show it.
     pub max_relief_mm: f64,
 }
 
 /// The two photographs of §8.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TranslucencyFrames {
+    /// The object lit from behind by the light box.
     pub backlit: PathBuf,
+    /// The light box alone, the object removed (the division's denominator).
     pub lightbox: PathBuf,
 }
 
@@ -121,54 +132,8 @@ impl Capture {
         }
         let camera = validate_camera(&raw.camera, file)?;
         let (response, clip_linear) = validate_response(&raw.camera.response, root, file)?;
-        let l = &raw.light;
-        positive(file, "light.tube_diameter_mm", l.tube_diameter_mm, 1.0, 100.0)?;
-        positive(file, "light.tube_length_mm", l.tube_length_mm, 10.0, 10_000.0)?;
-        positive(file, "light.height_mm", l.height_mm, 1.0, 2000.0)?;
-        if l.height_mm <= l.tube_diameter_mm / 2.0 {
-            return Err(err("light.height_mm", "must exceed the tube radius".into()));
-        }
-        if !(0.0..=1000.0).contains(&l.laser_offset_mm) {
-            return Err(err(
-                "light.laser_offset_mm",
-                format!("expected 0 to 1000 mm, found {}", l.laser_offset_mm),
-            ));
-        }
-        let rig = LightRig {
-            tube_diameter_mm: l.tube_diameter_mm,
-            tube_length_mm: l.tube_length_mm,
-            height_mm: l.height_mm,
-            laser_offset_mm: l.laser_offset_mm,
-        };
-        if raw.passes.is_empty() {
-            return Err(err("pass", "at least one [[pass]] is required".into()));
-        }
-        if raw.passes.len() > MAX_PASSES {
-            return Err(err(
-                "pass",
-                format!("at most {MAX_PASSES} passes, found {}", raw.passes.len()),
-            ));
-        }
-        let mut passes: Vec<Pass> = Vec::new();
-        for (k, p) in raw.passes.iter().enumerate() {
-            let pass = validate_pass(p, k, root, file)?;
-            if let Some(q) = passes.iter().position(|q| q.frames == pass.frames) {
-                return Err(err(
-                    &format!("pass[{k}]"),
-                    format!(
-                        "the same frames as pass[{q}] (`{}`): a pass listed twice?",
-                        passes[q].name
-                    ),
-                ));
-            }
-            if let Some(q) = passes.iter().position(|q| q.name == pass.name) {
-                return Err(err(
-                    &format!("pass[{k}].name"),
-                    format!("`{}` is also pass[{q}]'s name", pass.name),
-                ));
-            }
-            passes.push(pass);
-        }
+        let rig = validate_light(&raw.light, file)?;
+        let passes = validate_passes(&raw.passes, root, file)?;
         let pixels = camera.intrinsics.width as u64 * camera.intrinsics.height as u64;
         let frames: u64 = passes.iter().map(|p| p.frames.len() as u64).sum();
         if pixels.saturating_mul(frames) > MAX_PIXEL_FRAMES {
@@ -179,61 +144,8 @@ impl Capture {
                 ),
             ));
         }
-        let s = &raw.calibration.diffuse_strip;
-        let region = PixelRect {
-            x0: s.region_px[0],
-            y0: s.region_px[1],
-            width: s.region_px[2],
-            height: s.region_px[3],
-        };
-        let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
-        if region.width == 0 || region.height == 0 {
-            return Err(err(
-                "calibration.diffuse_strip.region_px",
-                "width and height must be > 0".into(),
-            ));
-        }
-        if !PixelRect::full(w as usize, h as usize).contains_rect(&region) {
-            return Err(err(
-                "calibration.diffuse_strip.region_px",
-                format!(
-                    "region [{}, {}, {}, {}] lies outside the {w}×{h} image",
-                    region.x0, region.y0, region.width, region.height
-                ),
-            ));
-        }
-        for (c, &r) in s.rho.iter().enumerate() {
-            if !(r > 0.0 && r <= 1.0) {
-                return Err(err(
-                    "calibration.diffuse_strip.rho",
-                    format!("channel {c}: expected a reflectance in (0, 1], found {r}"),
-                ));
-            }
-        }
-        let laser = match &raw.laser {
-            None => None,
-            Some(l) => {
-                let channel = match l.channel.as_str() {
-                    "red" => 0,
-                    "green" => 1,
-                    "blue" => 2,
-                    other => {
-                        return Err(err(
-                            "laser.channel",
-                            format!("expected \"red\", \"green\" or \"blue\", found {other:?}"),
-                        ))
-                    }
-                };
-                let max_relief_mm = l.max_relief_mm.unwrap_or(10.0);
-                if !(max_relief_mm.is_finite() && (0.1..=100.0).contains(&max_relief_mm)) {
-                    return Err(err(
-                        "laser.max_relief_mm",
-                        format!("expected 0.1 to 100 mm, found {max_relief_mm}"),
-                    ));
-                }
-                Some(LaserSpec { channel, max_relief_mm })
-            }
-        };
+        let diffuse_strip = validate_strip(&raw.calibration.diffuse_strip, &camera, file)?;
+        let laser = raw.laser.as_ref().map(|l| validate_laser(l, file)).transpose()?;
         let translucency = match raw.translucency.as_ref() {
             None => None,
             Some(t) => Some(TranslucencyFrames {
@@ -252,13 +164,132 @@ impl Capture {
             response,
             rig,
             passes,
-            diffuse_strip: DiffuseStrip { region, rho: s.rho },
+            diffuse_strip,
             clip_linear,
         })
     }
 }
 
-fn finite<const N: usize>(file: &Path, field: &str, v: [f64; N]) -> Result<()> {
+/// The `[light]` table: the tube's diameter and length, its height over the sample and the
+/// laser's offset from it (all mm).
+fn validate_light(l: &RawLight, file: &Path) -> Result<LightRig> {
+    let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
+    positive(file, "light.tube_diameter_mm", l.tube_diameter_mm, 1.0, 100.0)?;
+    positive(file, "light.tube_length_mm", l.tube_length_mm, 10.0, 10_000.0)?;
+    positive(file, "light.height_mm", l.height_mm, 1.0, 2000.0)?;
+    if l.height_mm <= l.tube_diameter_mm / 2.0 {
+        return Err(err("light.height_mm", "must exceed the tube radius".into()));
+    }
+    if !(0.0..=1000.0).contains(&l.laser_offset_mm) {
+        return Err(err(
+            "light.laser_offset_mm",
+            format!("expected 0 to 1000 mm, found {}", l.laser_offset_mm),
+        ));
+    }
+    Ok(LightRig {
+        tube_diameter_mm: l.tube_diameter_mm,
+        tube_length_mm: l.tube_length_mm,
+        height_mm: l.height_mm,
+        laser_offset_mm: l.laser_offset_mm,
+    })
+}
+
+/// The `[[pass]]` list: 1 to [`MAX_PASSES`] passes, each valid, no two with the same frames or
+/// the same name.
+fn validate_passes(raw: &[RawPass], root: &Path, file: &Path) -> Result<Vec<Pass>> {
+    let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
+    if raw.is_empty() {
+        return Err(err("pass", "at least one [[pass]] is required".into()));
+    }
+    if raw.len() > MAX_PASSES {
+        return Err(err("pass", format!("at most {MAX_PASSES} passes, found {}", raw.len())));
+    }
+    let mut passes: Vec<Pass> = Vec::new();
+    for (k, p) in raw.iter().enumerate() {
+        let pass = validate_pass(p, k, root, file)?;
+        if let Some(q) = passes.iter().position(|q| q.frames == pass.frames) {
+            return Err(err(
+                &format!("pass[{k}]"),
+                format!(
+                    "the same frames as pass[{q}] (`{}`): a pass listed twice?",
+                    passes[q].name
+                ),
+            ));
+        }
+        if let Some(q) = passes.iter().position(|q| q.name == pass.name) {
+            return Err(err(
+                &format!("pass[{k}].name"),
+                format!("`{}` is also pass[{q}]'s name", pass.name),
+            ));
+        }
+        passes.push(pass);
+    }
+    Ok(passes)
+}
+
+/// The `[calibration.diffuse_strip]` table: a non-empty region (pixels) inside the image, and
+/// its reflectance ρ_standard per channel in (0, 1].
+fn validate_strip(s: &RawStrip, camera: &Camera, file: &Path) -> Result<DiffuseStrip> {
+    let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
+    let region = PixelRect {
+        x0: s.region_px[0],
+        y0: s.region_px[1],
+        width: s.region_px[2],
+        height: s.region_px[3],
+    };
+    let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
+    if region.width == 0 || region.height == 0 {
+        return Err(err(
+            "calibration.diffuse_strip.region_px",
+            "width and height must be > 0".into(),
+        ));
+    }
+    if !PixelRect::full(w as usize, h as usize).contains_rect(&region) {
+        return Err(err(
+            "calibration.diffuse_strip.region_px",
+            format!(
+                "region [{}, {}, {}, {}] lies outside the {w}×{h} image",
+                region.x0, region.y0, region.width, region.height
+            ),
+        ));
+    }
+    for (c, &r) in s.rho.iter().enumerate() {
+        if !(r > 0.0 && r <= 1.0) {
+            return Err(err(
+                "calibration.diffuse_strip.rho",
+                format!("channel {c}: expected a reflectance in (0, 1], found {r}"),
+            ));
+        }
+    }
+    Ok(DiffuseStrip { region, rho: s.rho })
+}
+
+/// The `[laser]` table: the colour channel the line shows in, and the largest relief (mm) it
+/// measures (default 10 mm).
+fn validate_laser(l: &RawLaser, file: &Path) -> Result<LaserSpec> {
+    let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
+    let channel = match l.channel.as_str() {
+        "red" => 0,
+        "green" => 1,
+        "blue" => 2,
+        other => {
+            return Err(err(
+                "laser.channel",
+                format!("expected \"red\", \"green\" or \"blue\", found {other:?}"),
+            ))
+        }
+    };
+    let max_relief_mm = l.max_relief_mm.unwrap_or(10.0);
+    if !(max_relief_mm.is_finite() && (0.1..=100.0).contains(&max_relief_mm)) {
+        return Err(err(
+            "laser.max_relief_mm",
+            format!("expected 0.1 to 100 mm, found {max_relief_mm}"),
+        ));
+    }
+    Ok(LaserSpec { channel, max_relief_mm })
+}
+
+pub(super) fn finite<const N: usize>(file: &Path, field: &str, v: [f64; N]) -> Result<()> {
     if v.iter().any(|x| !x.is_finite()) {
         return Err(LlsError::manifest(
             file,
@@ -280,180 +311,8 @@ fn positive(file: &Path, field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
     Ok(())
 }
 
-fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
-    let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
-    for (field, v) in [("camera.width", c.width), ("camera.height", c.height)] {
-        if v == 0 || v > MAX_CAMERA_SIDE_PX {
-            return Err(err(
-                field,
-                format!("expected 1 to {MAX_CAMERA_SIDE_PX} pixels, found {v}"),
-            ));
-        }
-    }
-    if c.width as u64 * c.height as u64 > MAX_CAMERA_PIXELS {
-        return Err(err(
-            "camera.width",
-            format!(
-                "image size {}×{} is more than {MAX_CAMERA_PIXELS} pixels",
-                c.width, c.height
-            ),
-        ));
-    }
-    if !(c.focal_px.is_finite() && c.focal_px > 1.0) {
-        return Err(err(
-            "camera.focal_px",
-            format!("expected a focal length in pixels > 1, found {}", c.focal_px),
-        ));
-    }
-    finite(file, "camera.principal_point_px", c.principal_point_px)?;
-    let (w, h) = (c.width as f64, c.height as f64);
-    let [cx, cy] = c.principal_point_px;
-    if !((-w..=2.0 * w).contains(&cx) && (-h..=2.0 * h).contains(&cy)) {
-        return Err(err(
-            "camera.principal_point_px",
-            format!(
-                "[{cx}, {cy}] lies more than an image's size outside the {}×{} image",
-                c.width, c.height
-            ),
-        ));
-    }
-    finite(file, "camera.position_mm", c.position_mm)?;
-    let intr = Intrinsics {
-        width: c.width,
-        height: c.height,
-        focal_px: c.focal_px,
-        principal_point_px: c.principal_point_px,
-    };
-    for (field, k) in [("camera.k1", c.k1), ("camera.k2", c.k2)] {
-        if !(k.is_finite() && k.abs() <= 10.0) {
-            return Err(err(
-                field,
-                format!("expected a radial distortion coefficient within ±10, found {k}"),
-            ));
-        }
-    }
-    let distortion = RadialDistortion { k1: c.k1, k2: c.k2 };
-    let pos = Vec3::from(c.position_mm);
-    if pos.y <= 0.0 {
-        return Err(err(
-            "camera.position_mm",
-            format!("camera must be above the xz plane (y > 0 mm), found y = {}", pos.y),
-        ));
-    }
-    match (c.world_from_camera, c.look_at_mm) {
-        (Some(m), None) => {
-            finite(
-                file,
-                "camera.world_from_camera",
-                [m[0], m[1], m[2]].concat().try_into().unwrap_or([f64::NAN; 9]),
-            )?;
-            let r = Matrix3::from_row_slice(&[
-                m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
-            ]);
-            let orth = (r.transpose() * r - Matrix3::identity()).norm();
-            if orth > 1e-6 || (r.determinant() - 1.0).abs() > 1e-6 {
-                return Err(err(
-                    "camera.world_from_camera",
-                    "expected a rotation matrix (orthonormal, det +1)".into(),
-                ));
-            }
-            Ok(Camera {
-                intrinsics: intr,
-                distortion,
-                position_mm: pos,
-                world_from_camera: r,
-            })
-        }
-        (None, Some(t)) if !t.iter().all(|v| v.is_finite()) || Vec3::from(t) == pos => Err(err(
-            "camera.look_at_mm",
-            format!("expected a finite point other than the camera's position, found {t:?}"),
-        )),
-        (None, Some(t)) => Ok(Camera::look_at(intr, pos, Vec3::from(t), Vec3::y()).with_distortion(distortion)),
-        _ => Err(err(
-            "camera",
-            "give exactly one of `world_from_camera` and `look_at_mm`".into(),
-        )),
-    }
-}
-
-fn validate_response(r: &RawResponse, root: &Path, file: &Path) -> Result<(Response, f64)> {
-    let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
-    let resp = match r.kind.as_str() {
-        "linear" => Response::Linear,
-        "srgb" => Response::Srgb,
-        "table" => {
-            let f = r
-                .file
-                .as_ref()
-                .ok_or_else(|| err("camera.response.file", "kind = \"table\" needs a curve file".into()))?;
-            let path = inside(root, file, "camera.response.file", f)?;
-            let len = super::frame_check::check_input_file(file, "camera.response.file", &path)?;
-            if len > MAX_RESPONSE_FILE_BYTES {
-                return Err(err(
-                    "camera.response.file",
-                    format!(
-                        "{}: {len} bytes; a curve file is at most {MAX_RESPONSE_FILE_BYTES}",
-                        path.display()
-                    ),
-                ));
-            }
-            let text = std::fs::read_to_string(&path)
-                .map_err(|e| err("camera.response.file", format!("{}: {e}", path.display())))?;
-            // `#` starts a comment that runs to the end of its line.
-            let vals: std::result::Result<Vec<f64>, _> = text
-                .lines()
-                .flat_map(|l| {
-                    l.split('#')
-                        .next()
-                        .unwrap_or("")
-                        .split(|c: char| c == ',' || c.is_whitespace())
-                })
-                .filter(|s| !s.is_empty())
-                .map(|s| s.parse::<f64>())
-                .collect();
-            let vals = vals.map_err(|e| {
-                err(
-                    "camera.response.file",
-                    format!("{}: not a list of numbers ({e})", path.display()),
-                )
-            })?;
-            if let Some(k) = vals.iter().position(|v| !v.is_finite()) {
-                return Err(err(
-                    "camera.response.file",
-                    format!(
-                        "{}: value {} is {}; expected finite linear values",
-                        path.display(),
-                        k + 1,
-                        vals[k]
-                    ),
-                ));
-            }
-            if vals.len() < 2 || vals.windows(2).any(|w| w[1] < w[0]) {
-                return Err(err(
-                    "camera.response.file",
-                    format!("{}: expected ≥ 2 non-decreasing values", path.display()),
-                ));
-            }
-            Response::Table(vals)
-        }
-        other => {
-            return Err(err(
-                "camera.response.kind",
-                format!("expected \"linear\", \"srgb\" or \"table\", found {other:?}"),
-            ))
-        }
-    };
-    let top = resp.to_linear(1.0);
-    let clip = r.clip_linear.unwrap_or(0.995 * top);
-    if !clip.is_finite() || clip <= 0.0 {
-        return Err(err(
-            "camera.response.clip_linear",
-            format!("expected a finite value > 0, found {clip}"),
-        ));
-    }
-    Ok((resp, clip))
-}
-
+/// One `[[pass]]` (the `k`-th): the tilt β (degrees, within ±45), the frames, and one light
+/// position (x, z; mm, world frame) per frame.
 fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass> {
     let field = |f: &str| format!("pass[{k}].{f}");
     let err = |f: &str, problem: String| LlsError::manifest(file, field(f), problem);
@@ -463,7 +322,41 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
             format!("expected an angle in degrees within ±45, found {}", p.beta_deg),
         ));
     }
-    let names: Vec<String> = match (&p.frames, &p.frame_pattern) {
+    let names = pass_frame_names(p, k, file)?;
+    if names.len() < MIN_FRAMES_PER_PASS {
+        return Err(err(
+            "frames",
+            format!(
+                "a pass needs at least {MIN_FRAMES_PER_PASS} frames, found {}",
+                names.len()
+            ),
+        ));
+    }
+    let field_of_frames = if p.frames.is_some() { "frames" } else { "frame_pattern" };
+    let frames = names
+        .iter()
+        .map(|s| inside(root, file, &field(field_of_frames), s))
+        .collect::<Result<Vec<_>>>()?;
+    let light_xz_mm = pass_light_positions(p, k, names.len(), file)?;
+    if light_xz_mm.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(err(
+            "light_positions_mm",
+            "positions must be finite numbers (mm)".into(),
+        ));
+    }
+    Ok(Pass {
+        name: p.name.clone(),
+        beta_rad: p.beta_deg.to_radians(),
+        frames,
+        light_xz_mm,
+    })
+}
+
+/// The pass's frame names (relative to the capture folder): its `frames` list, or its
+/// `frame_pattern` expanded over `frame_count` indices from `first_index`.
+fn pass_frame_names(p: &RawPass, k: usize, file: &Path) -> Result<Vec<String>> {
+    let err = |f: &str, problem: String| LlsError::manifest(file, format!("pass[{k}].{f}"), problem);
+    Ok(match (&p.frames, &p.frame_pattern) {
         (Some(list), None) => {
             if list.len() > MAX_FRAMES_PER_PASS {
                 return Err(err(
@@ -498,23 +391,15 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
                 })?
         }
         _ => return Err(err("frames", "give exactly one of `frames` and `frame_pattern`".into())),
-    };
-    if names.len() < MIN_FRAMES_PER_PASS {
-        return Err(err(
-            "frames",
-            format!(
-                "a pass needs at least {MIN_FRAMES_PER_PASS} frames, found {}",
-                names.len()
-            ),
-        ));
-    }
-    let field_of_frames = if p.frames.is_some() { "frames" } else { "frame_pattern" };
-    let frames = names
-        .iter()
-        .map(|s| inside(root, file, &field(field_of_frames), s))
-        .collect::<Result<Vec<_>>>()?;
-    let n = names.len();
-    let light_xz_mm = match (&p.light_positions_mm, p.light_start_mm, p.light_step_mm) {
+    })
+}
+
+/// The light's position (x, z; mm, world frame) at each of the pass's `n` frames: the
+/// `light_positions_mm` list, or `light_start_mm` plus `i` × `light_step_mm` at frame `i`.
+fn pass_light_positions(p: &RawPass, k: usize, n: usize, file: &Path) -> Result<Vec<[f64; 2]>> {
+    let field = |f: &str| format!("pass[{k}].{f}");
+    let err = |f: &str, problem: String| LlsError::manifest(file, field(f), problem);
+    match (&p.light_positions_mm, p.light_start_mm, p.light_step_mm) {
         (Some(list), None, None) => {
             if list.len() != n {
                 return Err(err(
@@ -522,7 +407,7 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
                     format!("expected one position per frame ({n}), found {}", list.len()),
                 ));
             }
-            list.clone()
+            Ok(list.clone())
         }
         (None, Some(s), Some(d)) => {
             finite(file, &field("light_start_mm"), s)?;
@@ -539,29 +424,15 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
                     format!("expected a step between frames of 0 to 100 mm, found {d:?}"),
                 ));
             }
-            (0..n)
+            Ok((0..n)
                 .map(|i| [s[0] + d[0] * i as f64, s[1] + d[1] * i as f64])
-                .collect()
+                .collect())
         }
-        _ => {
-            return Err(err(
-                "light_positions_mm",
-                "give `light_positions_mm`, or `light_start_mm` and `light_step_mm`".into(),
-            ))
-        }
-    };
-    if light_xz_mm.iter().flatten().any(|v| !v.is_finite()) {
-        return Err(err(
+        _ => Err(err(
             "light_positions_mm",
-            "positions must be finite numbers (mm)".into(),
-        ));
+            "give `light_positions_mm`, or `light_start_mm` and `light_step_mm`".into(),
+        )),
     }
-    Ok(Pass {
-        name: p.name.clone(),
-        beta_rad: p.beta_deg.to_radians(),
-        frames,
-        light_xz_mm,
-    })
 }
 
 /// Expands `{index}` or `{index:0N}` in a frame pattern.

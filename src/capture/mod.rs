@@ -12,6 +12,7 @@ pub mod laser_line;
 pub mod light;
 pub mod limits;
 pub mod manifest;
+mod manifest_camera;
 pub mod paths;
 pub mod raw;
 pub mod rect;

@@ -6,22 +6,14 @@
 //! it exactly once, then copies every pixel: the result equals the untiled fit bit for bit
 //! (see `fit::run` for why each tile's pixels are).
 
-use super::{Maps, MaterialMaps};
+use super::{Maps, MaterialMaps, Tile};
 use crate::capture::PixelRect;
 use crate::{LlsError, Result};
 
 /// Merges `tiles` (with the folders they came from, for messages).
 pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
-    let bad = |path: &std::path::Path, problem: String| LlsError::Maps {
-        file: path.join("maps.toml"),
-        problem,
-    };
     let Some((first_path, first)) = tiles.first() else {
         return Err(LlsError::setting("tiles", "no tile folders given".to_string()));
-    };
-    let tile_of = |p: &std::path::Path, m: &Maps| {
-        m.tile
-            .ok_or_else(|| bad(p, "these maps are not a tile (fitted without --tile)".into()))
     };
     let t0 = tile_of(first_path, first)?;
     let (fw, fh) = (t0.full_width as usize, t0.full_height as usize);
@@ -35,62 +27,8 @@ pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
     }
     let mut covered = vec![0u8; fw * fh];
     for (p, m) in tiles {
+        check_tile(p, m, (first_path, first), &camera, t0)?;
         let t = tile_of(p, m)?;
-        if (t.full_width, t.full_height) != (t0.full_width, t0.full_height) {
-            return Err(bad(
-                p,
-                format!(
-                    "tile of a {}×{} image; {} is of a {fw}×{fh} image",
-                    t.full_width,
-                    t.full_height,
-                    first_path.display()
-                ),
-            ));
-        }
-        if !same_camera(&m.camera.uncropped(&t.rect, t.full_width, t.full_height), &camera) {
-            return Err(bad(
-                p,
-                format!(
-                    "camera differs from {}'s: tiles of different captures?",
-                    first_path.display()
-                ),
-            ));
-        }
-        if m.source != first.source {
-            return Err(bad(
-                p,
-                format!(
-                    "fitted from `{}`, {} from `{}`",
-                    m.source,
-                    first_path.display(),
-                    first.source
-                ),
-            ));
-        }
-        let kinds = |m: &Maps| {
-            (
-                m.displacement_mm.is_some(),
-                m.normal.is_some(),
-                m.translucency.is_some(),
-            )
-        };
-        if kinds(m) != kinds(first) {
-            return Err(bad(
-                p,
-                format!("holds a different set of maps than {}", first_path.display()),
-            ));
-        }
-        if !PixelRect::full(fw, fh).contains_rect(&t.rect)
-            || (t.rect.width as usize, t.rect.height as usize) != (m.width(), m.height())
-        {
-            return Err(bad(
-                p,
-                format!(
-                    "tile {},{},{},{} does not lie inside the {fw}×{fh} image, or its maps are not of its size",
-                    t.rect.x0, t.rect.y0, t.rect.width, t.rect.height
-                ),
-            ));
-        }
         for q in 0..t.rect.len() {
             let (i, j) = t.rect.pixel(q);
             covered[j * fw + i] += 1;
@@ -109,6 +47,101 @@ pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
             ),
         ));
     }
+    Ok(copy_tiles(tiles, first, camera, fw, fh))
+}
+
+/// A problem with the tile in folder `path`, named against its `maps.toml`.
+fn bad(path: &std::path::Path, problem: String) -> LlsError {
+    LlsError::Maps {
+        file: path.join("maps.toml"),
+        problem,
+    }
+}
+
+/// The tile the maps in `p` were fitted on, or an error if they were fitted whole.
+fn tile_of(p: &std::path::Path, m: &Maps) -> Result<Tile> {
+    m.tile
+        .ok_or_else(|| bad(p, "these maps are not a tile (fitted without --tile)".into()))
+}
+
+/// Checks one tile against the first: a tile of an image of the same size, the same camera once
+/// uncropped (`camera`), the same source and set of maps, and a rectangle inside the image of
+/// its maps' size.
+fn check_tile(
+    p: &std::path::Path,
+    m: &Maps,
+    (first_path, first): (&std::path::Path, &Maps),
+    camera: &crate::capture::Camera,
+    t0: Tile,
+) -> Result<()> {
+    let (fw, fh) = (t0.full_width as usize, t0.full_height as usize);
+    let t = tile_of(p, m)?;
+    if (t.full_width, t.full_height) != (t0.full_width, t0.full_height) {
+        return Err(bad(
+            p,
+            format!(
+                "tile of a {}×{} image; {} is of a {fw}×{fh} image",
+                t.full_width,
+                t.full_height,
+                first_path.display()
+            ),
+        ));
+    }
+    if !same_camera(&m.camera.uncropped(&t.rect, t.full_width, t.full_height), camera) {
+        return Err(bad(
+            p,
+            format!(
+                "camera differs from {}'s: tiles of different captures?",
+                first_path.display()
+            ),
+        ));
+    }
+    if m.source != first.source {
+        return Err(bad(
+            p,
+            format!(
+                "fitted from `{}`, {} from `{}`",
+                m.source,
+                first_path.display(),
+                first.source
+            ),
+        ));
+    }
+    let kinds = |m: &Maps| {
+        (
+            m.displacement_mm.is_some(),
+            m.normal.is_some(),
+            m.translucency.is_some(),
+        )
+    };
+    if kinds(m) != kinds(first) {
+        return Err(bad(
+            p,
+            format!("holds a different set of maps than {}", first_path.display()),
+        ));
+    }
+    if !PixelRect::full(fw, fh).contains_rect(&t.rect)
+        || (t.rect.width as usize, t.rect.height as usize) != (m.width(), m.height())
+    {
+        return Err(bad(
+            p,
+            format!(
+                "tile {},{},{},{} does not lie inside the {fw}×{fh} image, or its maps are not of its size",
+                t.rect.x0, t.rect.y0, t.rect.width, t.rect.height
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Copies every pixel of every (checked) tile into `fw`×`fh` maps with the full `camera`.
+fn copy_tiles(
+    tiles: &[(std::path::PathBuf, Maps)],
+    first: &Maps,
+    camera: crate::capture::Camera,
+    fw: usize,
+    fh: usize,
+) -> Maps {
     let n = fw * fh;
     let mut out = Maps {
         material: MaterialMaps::new(fw, fh),
@@ -142,7 +175,7 @@ pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
             }
         }
     }
-    Ok(out)
+    out
 }
 
 fn same_camera(a: &crate::capture::Camera, b: &crate::capture::Camera) -> bool {

@@ -1,14 +1,15 @@
 //! Rendering a capture: camera, tube motion, exposure, noise, response and quantisation.
 
 use super::shading::{Shading, SurfacePixel, TubeShading};
+use super::sweep::{tube_pose, Sweep};
 use super::target::{Target, GEL};
-use super::tube::{radiance, Strata, TubePose};
+use super::tube::{radiance, Strata};
 use crate::capture::frames::{write_encoded, FrameFormat};
 use crate::capture::light::across_dir;
 use crate::capture::manifest::{
     raw_camera, RawCalibration, RawLaser, RawLight, RawManifest, RawPass, RawStrip, RawTranslucency, FORMAT_VERSION,
 };
-use crate::capture::{Camera, Intrinsics, LightRig, Pass, PixelRect, Response};
+use crate::capture::{Camera, Intrinsics, LightRig, PixelRect, Response};
 use crate::maps::{Maps, MaterialMaps};
 use crate::{LlsError, Result, Vec3};
 use rand::SeedableRng;
@@ -19,13 +20,17 @@ use std::path::Path;
 /// Everything the simulated rig does, with the defaults of §3 scaled to a small test size.
 #[derive(Clone, Debug)]
 pub struct SimSettings {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
     /// Horizontal field of view, degrees (a long lens: nearly orthographic).
     pub fov_deg: f64,
+    /// Distance from the camera to the world origin (the sample's centre on y = 0), mm.
     pub distance_mm: f64,
     /// Camera angle from the surface normal (§3: about 55°).
     pub tilt_deg: f64,
+    /// The tube (diameter, length, height over y = 0) and the laser's offset behind it, mm.
     pub rig: LightRig,
     /// Gantry step between frames, mm.
     pub step_mm: f64,
@@ -39,9 +44,13 @@ pub struct SimSettings {
     pub noise_rel: f64,
     /// Read noise: standard deviation in linear units of full scale.
     pub read_noise: f64,
+    /// The frames' file format and bit depth.
     pub format: FrameFormat,
+    /// The camera's response applied to linear values before quantisation.
     pub response: Response,
+    /// Seed of the noise generators (the same seed renders the same frames).
     pub seed: u64,
+    /// Stratification of the simulator's integral of eq. 1 over the tube.
     pub strata: Strata,
     /// Render the red laser line (§3, §7.1) into the frames.
     pub laser: bool,
@@ -183,12 +192,18 @@ impl SimSettings {
 
 /// A simulated capture before it is written: what the fitter gets and what it must not see.
 pub struct Simulated {
+    /// The manifest written as `capture.toml`.
     pub manifest: RawManifest,
+    /// The camera the frames were rendered with.
     pub camera: Camera,
+    /// The true maps of the view (ρ_d, ρ_s, α and, where simulated, heights, normals and
+    /// translucency): the fitter must not see them.
     pub truth: Maps,
     /// Material id per pixel (u16::MAX: outside the object).
     pub material_id: Vec<u16>,
+    /// The materials' names, indexed by material id.
     pub material_names: Vec<String>,
+    /// The materials themselves (name, true BRDF parameters, whether scored), indexed by id.
     pub materials: Vec<super::NamedMaterial>,
 }
 
@@ -301,17 +316,6 @@ fn view_pixels(cam: &Camera, target: &dyn Target) -> Result<(Vec<SurfacePixel>, 
     Ok((setup, material_id))
 }
 
-/// The tube's pose with its centre at z = `z_centre` (mm): the gantry moves the tube's centre
-/// along +z whatever its mounting angle β (§3).
-fn tube_pose(rig: &LightRig, beta_rad: f64, z_centre: f64) -> TubePose {
-    TubePose {
-        centre_mm: Vec3::new(0.0, rig.height_mm, z_centre),
-        axis: crate::capture::light::axis_dir(beta_rad),
-        radius_mm: rig.radius_mm(),
-        length_mm: rig.tube_length_mm,
-    }
-}
-
 /// Light scale: a ρ_d = 1 point in the image centre reads `exposure` at t_d.
 fn light_scale(s: &SimSettings, cam: &Camera) -> f64 {
     let (w, h) = (cam.width(), cam.height());
@@ -325,96 +329,6 @@ fn light_scale(s: &SimSettings, cam: &Camera) -> f64 {
         &s.strata,
     );
     s.exposure / d0
-}
-
-/// One pass's sweep: where the tube's centre is at each frame.
-struct Sweep<'a> {
-    index: usize,
-    beta_deg: f64,
-    beta_rad: f64,
-    /// z of the tube's centre at frame 0 (before the gantry's error), mm.
-    start_mm: f64,
-    step_mm: f64,
-    count: usize,
-    offsets_mm: Option<&'a [f64]>,
-}
-
-impl<'a> Sweep<'a> {
-    /// The sweep covers every pixel's window t_m ± Δ, the near-diffuse window and the laser.
-    fn of(s: &'a SimSettings, setup: &[SurfacePixel], index: usize, beta_deg: f64) -> Self {
-        let beta = beta_deg.to_radians();
-        let nrm = across_dir(beta);
-        // z of the tube's centre when its axis passes over a point X: X.z + X.x tan β; the laser
-        // plane (d behind the axis) crosses X when the centre is at (X·n̂ + d) / cos β.
-        let z_over = |x: &Vec3| x.z + x.x * beta.tan();
-        let (mut start, mut end) = (f64::INFINITY, f64::NEG_INFINITY);
-        for px in setup {
-            let mut r = px.n * (2.0 * px.n.dot(&px.wo)) - px.wo;
-            if r.y < 0.3 {
-                r = Vec3::new(-px.wo.x, px.wo.y, -px.wo.z); // a steep facet: bound by the flat mirror
-            }
-            let q = px.p + r * ((s.rig.height_mm - px.p.y) / r.y);
-            let (zp, zq) = (z_over(&px.p), z_over(&q));
-            let delta = (zp - zq).abs();
-            let z_laser = (px.p.dot(&nrm) + s.rig.laser_offset_mm) / beta.cos();
-            start = start.min(zq - delta - 3.0 * s.step_mm);
-            end = end.max((zp + 0.35 * delta).max(z_laser + 10.0) + 3.0 * s.step_mm);
-        }
-        let (count, step_mm) = match s.frames {
-            Some(n) if s.spread_frames => (n, (end - start) / (n - 1) as f64),
-            Some(n) => (n, s.step_mm),
-            None => (((end - start) / s.step_mm).ceil() as usize + 1, s.step_mm),
-        };
-        Self {
-            index,
-            beta_deg,
-            beta_rad: beta,
-            start_mm: start,
-            step_mm,
-            count,
-            offsets_mm: s.light_offsets_mm.as_deref(),
-        }
-    }
-
-    /// z of the tube's centre at frame `k`, the gantry's error included, mm.
-    fn z_at(&self, k: usize) -> f64 {
-        let offset = self.offsets_mm.and_then(|o| o.get(k).copied()).unwrap_or(0.0);
-        self.start_mm + k as f64 * self.step_mm + offset
-    }
-
-    fn dir_name(&self) -> String {
-        format!("pass{}", self.index)
-    }
-
-    /// The pass as the fitter's types hold it (no frames: they are not written yet).
-    fn pass(&self) -> Pass {
-        Pass {
-            name: String::new(),
-            beta_rad: self.beta_rad,
-            frames: Vec::new(),
-            light_xz_mm: (0..self.count).map(|k| [0.0, self.z_at(k)]).collect(),
-        }
-    }
-
-    /// The manifest's entry for the pass.
-    fn raw_pass(&self, s: &SimSettings) -> RawPass {
-        let exact = self.offsets_mm.is_some();
-        RawPass {
-            name: format!("beta{:+.0}", self.beta_deg),
-            beta_deg: self.beta_deg,
-            frames: None,
-            frame_pattern: Some(format!(
-                "{}/frame_{{index:04}}.{}",
-                self.dir_name(),
-                s.format.extension()
-            )),
-            frame_count: Some(self.count),
-            first_index: None,
-            light_positions_mm: exact.then(|| (0..self.count).map(|k| [0.0, self.z_at(k)]).collect()),
-            light_start_mm: (!exact).then_some([0.0, self.start_mm]),
-            light_step_mm: (!exact).then_some([0.0, self.step_mm]),
-        }
-    }
 }
 
 /// Renders and writes every frame of one pass (frames in parallel).

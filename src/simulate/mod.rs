@@ -13,6 +13,7 @@ pub mod checkerboard;
 pub mod manuscript;
 pub mod photographs;
 pub mod shading;
+mod sweep;
 pub mod target;
 pub mod truth;
 pub mod tube;

@@ -14,6 +14,7 @@ mod cases_flags;
 mod cases_frames;
 mod cases_manifest;
 mod cases_maps;
+mod cases_passes;
 mod harness;
 mod mutations;
 
@@ -26,6 +27,7 @@ use std::time::{Duration, Instant};
 fn all_cases() -> Vec<Case> {
     let mut c = Vec::new();
     cases_manifest::manifest_cases(&mut c);
+    cases_passes::pass_cases(&mut c);
     cases_frames::frame_cases(&mut c);
     cases_maps::maps_cases(&mut c);
     cases_flags::flag_cases(&mut c);
