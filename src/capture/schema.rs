@@ -7,15 +7,22 @@
 use super::{Camera, Response};
 use serde::{Deserialize, Deserializer, Serialize};
 
+/// The whole `capture.toml`, as written.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawManifest {
+    /// The format's name; must be `"lls-capture"`.
     pub format: String,
+    /// The format's version (this build reads [`super::manifest::FORMAT_VERSION`]).
     pub version: u32,
+    /// `[camera]`: the calibrated camera and its response.
     pub camera: RawCamera,
+    /// `[light]`: the linear light source's geometry.
     pub light: RawLight,
+    /// `[[pass]]`: the sweeps of the tube over the sample, one per mounting angle β.
     #[serde(rename = "pass")]
     pub passes: Vec<RawPass>,
+    /// `[calibration]`: the reference the frames' scale is calibrated on (§6.2).
     pub calibration: RawCalibration,
     /// The laser line of §3/§7.1, when the frames show it.
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -34,10 +41,13 @@ pub struct RawManifest {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawPhotographs {
+    /// The checkerboard photographs: first the board flat on the light box (it defines the world
+    /// frame's y = 0 plane), then any tilted views.
     pub checkerboard: Vec<String>,
     /// Inner corners along the board's x (columns) and z (rows).
     #[serde(deserialize_with = "exact")]
     pub inner_corners: [usize; 2],
+    /// Side of one checkerboard square, mm.
     pub square_mm: f64,
     /// Photographs of one static scene at several exposure times (times: `bracket_times`, else
     /// `times.txt` beside the first, else EXIF).
@@ -48,6 +58,7 @@ pub struct RawPhotographs {
     pub bracket_times: Option<String>,
 }
 
+/// `[laser]`: the laser line the frames show (§3, §7.1).
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawLaser {
@@ -58,6 +69,7 @@ pub struct RawLaser {
     pub max_relief_mm: Option<f64>,
 }
 
+/// `[translucency]`: the two photographs of §8, paths relative to the manifest's folder.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawTranslucency {
@@ -67,20 +79,28 @@ pub struct RawTranslucency {
     pub lightbox: String,
 }
 
+/// `[camera]`: intrinsics, distortion, pose in the world frame (mm) and response.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawCamera {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// Focal length, pixels.
     pub focal_px: f64,
+    /// Principal point (x right, y down from the top-left corner), pixels.
     #[serde(deserialize_with = "exact")]
     pub principal_point_px: [f64; 2],
+    /// The camera's centre of projection, world frame, mm (y > 0: above the sample).
     #[serde(deserialize_with = "exact")]
     pub position_mm: [f64; 3],
     /// Radial distortion coefficients on normalised coordinates (`lls calibrate camera`); 0 when
     /// absent, so manifests written before they existed still parse.
     #[serde(skip_serializing_if = "is_zero", default)]
     pub k1: f64,
+    /// The second radial distortion coefficient (of r⁴; `k1` is of r²), on normalised
+    /// coordinates; 0 when absent.
     #[serde(skip_serializing_if = "is_zero", default)]
     pub k2: f64,
     /// Rows of the rotation matrix taking camera directions (x right, y down, z forward) to world.
@@ -89,6 +109,7 @@ pub struct RawCamera {
     /// Alternative to `world_from_camera`: the point the camera looks at (world up is up).
     #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
     pub look_at_mm: Option<[f64; 3]>,
+    /// `[camera.response]`: the camera's response curve.
     pub response: RawResponse,
 }
 
@@ -96,6 +117,7 @@ fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
 
+/// `[camera.response]`: how encoded frame values map to linear radiance.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawResponse {
@@ -110,19 +132,27 @@ pub struct RawResponse {
     pub clip_linear: Option<f64>,
 }
 
+/// `[light]`: the tube and the laser mounted beside it (§3), mm.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawLight {
+    /// The tube's diameter, mm (1 to 100).
     pub tube_diameter_mm: f64,
+    /// The tube's length, mm (10 to 10 000).
     pub tube_length_mm: f64,
+    /// Height h of the tube's axis above the light box (the xz plane), mm (above the tube's radius).
     pub height_mm: f64,
+    /// The distance d from the tube's axis back to the laser plane, mm (0 to 1000; §3: 38).
     pub laser_offset_mm: f64,
 }
 
+/// One `[[pass]]`: a sweep of the tube at one mounting angle β.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawPass {
+    /// The pass's name (unique in the manifest; names its outputs and messages).
     pub name: String,
+    /// The tube's mounting angle β about the y axis, degrees (within ±45; 0: axis along x).
     pub beta_deg: f64,
     /// Explicit ordered list of frame files, relative to the capture folder …
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -130,8 +160,10 @@ pub struct RawPass {
     /// … or a pattern with `{index}` or `{index:04}` and a count.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub frame_pattern: Option<String>,
+    /// With `frame_pattern`: the number of frames.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub frame_count: Option<usize>,
+    /// With `frame_pattern`: the first frame's index (default 0).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub first_index: Option<usize>,
     /// Tube axis centre (x, z) per frame, mm …
@@ -140,16 +172,20 @@ pub struct RawPass {
     /// … or the first frame's centre and the step between frames, mm.
     #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
     pub light_start_mm: Option<[f64; 2]>,
+    /// With `light_start_mm`: the (x, z) step of the tube's centre from one frame to the next, mm.
     #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
     pub light_step_mm: Option<[f64; 2]>,
 }
 
+/// `[calibration]`: the reference of known reflectance.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawCalibration {
+    /// `[calibration.diffuse_strip]`: the diffuse strip of §6.2.
     pub diffuse_strip: RawStrip,
 }
 
+/// The diffuse calibration strip: where it is in the image, and its reflectance.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawStrip {
