@@ -14,6 +14,7 @@ pub mod frame;
 pub mod manuscript;
 pub mod photographs;
 pub mod shading;
+mod sweep;
 pub mod target;
 pub mod truth;
 pub mod tube;
