@@ -110,6 +110,28 @@ fn fit_tile_and_merge_from_the_command_line() {
         lls::maps::io::read_maps(&d.path().join("whole")).unwrap(),
     );
     assert_identical(&a, &b);
+    // The merged report is the whole fit's: the same passes, scale and pixel counts; and
+    // `lls trace` reads the merged maps with it.
+    let (m, w) = (
+        lls::maps::report::read(&d.path().join("merged")).unwrap(),
+        lls::maps::report::read(&d.path().join("whole")).unwrap(),
+    );
+    assert_eq!((&m.passes, m.scale, m.tile), (&w.passes, w.scale, None));
+    assert_eq!(
+        (m.valid_pixels, m.total_pixels, &m.mask_counts),
+        (w.valid_pixels, w.total_pixels, &w.mask_counts)
+    );
+    let (ok, text) = lls(&[
+        "trace",
+        &p("scan"),
+        "--maps",
+        &p("merged"),
+        "--pixel",
+        "20,25",
+        "--out",
+        &p("t.svg"),
+    ]);
+    assert!(ok, "{text}");
 
     // A tile's maps stand alone (its own camera): they render.
     let (ok, text) = lls(&["render", &p("b"), "--point-light", "0,300,0", "--out", &p("b.png")]);

@@ -165,3 +165,75 @@ fn max_option(a: Option<f64>, b: Option<f64>) -> Option<f64> {
 fn sum_option(a: Option<f64>, b: Option<f64>) -> Option<f64> {
     a.zip(b).map(|(a, b)| a + b)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tile_report(valid: usize, total: usize, clipped: usize, cpu_s: Option<f64>) -> FitReport {
+        FitReport {
+            passes: vec!["beta+15".into(), "beta-15".into()],
+            frames: vec![40, 40],
+            scale: [8.25, 8.5, 8.0],
+            strip_pixels: 620,
+            valid_pixels: valid,
+            total_pixels: total,
+            tile: Some([0, 0, 4, 4]),
+            mask_counts: BTreeMap::from([("clipped".to_string(), clipped)]),
+            laser: false,
+            normals: "two-pass specular".into(),
+            refit_iterations: 1,
+            laser_s: 0.0,
+            tables_s: 1.0,
+            setup_s: 0.5,
+            decode_s: 0.25,
+            accumulate_s: 2.0,
+            fit_s: 3.0,
+            write_s: 0.5,
+            frames_decoded: 80,
+            frame_rows_decoded: 800,
+            peak_rss_mb: Some(100.0),
+            cpu_user_s: cpu_s,
+            cpu_system_s: Some(1.0),
+            minor_page_faults: Some(10),
+        }
+    }
+
+    #[test]
+    fn reports_round_trip_and_merge_by_summing() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = tile_report(10, 16, 2, Some(4.0));
+        write(dir.path(), &a).unwrap();
+        assert_eq!(read(dir.path()).unwrap(), a);
+        let b = FitReport {
+            peak_rss_mb: Some(150.0),
+            ..tile_report(5, 8, 1, Some(2.0))
+        };
+        let m = FitReport::merged(&[("a".into(), a.clone()), ("b".into(), b)]).unwrap();
+        assert_eq!((m.valid_pixels, m.total_pixels, m.tile), (15, 24, None));
+        assert_eq!(m.mask_counts["clipped"], 3);
+        assert_eq!((m.fit_s, m.frames_decoded, m.peak_rss_mb), (6.0, 160, Some(150.0)));
+        assert_eq!((m.cpu_user_s, m.minor_page_faults), (Some(6.0), Some(20)));
+        // An unknown figure in one tile leaves the sum unknown.
+        let c = tile_report(5, 8, 1, None);
+        let m = FitReport::merged(&[("a".into(), a.clone()), ("c".into(), c)]).unwrap();
+        assert_eq!(m.cpu_user_s, None);
+        // Tiles of another fit are refused, naming the tile.
+        let other = FitReport {
+            scale: [1.0, 1.0, 1.0],
+            ..a.clone()
+        };
+        let e = FitReport::merged(&[("a".into(), a), ("other".into(), other)]).unwrap_err();
+        assert!(e.to_string().contains("other"), "{e}");
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_report_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join(FILE), "scale = 3").unwrap();
+        let e = read(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("fit.toml") && e.contains("not a fit report"), "{e}");
+        let e = read(&dir.path().join("none")).unwrap_err().to_string();
+        assert!(e.contains("fit.toml"), "{e}");
+    }
+}
