@@ -47,6 +47,7 @@ impl Default for Ranges {
 }
 
 impl Ranges {
+    /// No free range (`const`, so that the allocator's static can hold it).
     pub const fn new() -> Self {
         Self {
             free: [(0, 0); MAX_RANGES],

@@ -22,10 +22,13 @@ use std::time::Instant;
 /// The capture a benchmark runs on.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BenchSpec {
+    /// Image width of the generated capture, pixels.
     pub width: u32,
+    /// Image height of the generated capture, pixels.
     pub height: u32,
     /// Frames per pass.
     pub frames: usize,
+    /// Passes, one per mounting angle of [`BenchSpec::betas`] (1 to 5).
     pub passes: usize,
     /// Render the laser line (the fit then takes its first look at the first pass).
     pub laser: bool,
@@ -53,6 +56,7 @@ impl BenchSpec {
             if self.laser { "-laser" } else { "" }
         ))
     }
+    /// Checks the shape: 1 to 5 passes and 8 to 100 000 frames per pass (errors name the field).
     pub fn validate(&self) -> Result<()> {
         if !(1..=5).contains(&self.passes) {
             return Err(LlsError::setting(

@@ -40,7 +40,9 @@ pub use corners::{detect_board, DetectedBoard};
 pub struct BoardSpec {
     /// Inner corners along the board's x axis (columns) and z axis (rows).
     pub inner_cols: usize,
+    /// Inner corners along the board's z axis (rows).
     pub inner_rows: usize,
+    /// Side of one square, mm.
     pub square_mm: f64,
 }
 

@@ -22,10 +22,15 @@ use std::path::PathBuf;
 /// One photograph of the bracket: 8-bit RGB and its exposure time.
 #[derive(Clone, Debug)]
 pub struct BracketImage {
+    /// The photograph's file (named in errors).
     pub file: PathBuf,
+    /// Exposure time Δt_j, seconds.
     pub time_s: f64,
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// Encoded 8-bit RGB, row-major, 3 bytes per pixel.
     pub rgb: Vec<u8>,
 }
 
@@ -34,9 +39,11 @@ pub struct BracketImage {
 pub struct ResponseSettings {
     /// Code bins per photograph and channel, and sample pixels drawn from each.
     pub bins: usize,
+    /// Sample pixels drawn from each non-empty bin.
     pub per_bin: usize,
     /// Smoothness weight λ.
     pub lambda: f64,
+    /// Seed of the sample draw (the same seed draws the same pixels).
     pub seed: u64,
 }
 
@@ -62,6 +69,7 @@ pub struct RecoveredResponse {
     pub samples: Vec<(u8, f64)>,
     /// Number of sample pixels, and the weighted RMS of the data equations (in ln units).
     pub sample_pixels: usize,
+    /// Weighted RMS of the data equations g(Z_ij) − ln E_i − ln Δt_j, in ln units.
     pub rms_ln: f64,
 }
 

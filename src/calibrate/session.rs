@@ -21,13 +21,16 @@ pub const RESPONSE_FILE: &str = "response.txt";
 
 /// What `calibrate all` found.
 pub struct SessionReport {
+    /// The camera from the checkerboard photographs (§4.1).
     pub camera: CameraCalibration,
     /// The recovered curve and its file, when the manifest lists a bracket.
     pub response: Option<(super::response::RecoveredResponse, PathBuf)>,
+    /// Every pass's light motion from its laser (§4.2), in the manifest's order.
     pub light: Vec<LightMotion>,
 }
 
 impl SessionReport {
+    /// A human summary: the camera's, the response's and every pass's, one after the other.
     pub fn summary(&self) -> String {
         let mut s = self.camera.summary();
         if let Some((r, file)) = &self.response {

@@ -17,7 +17,9 @@ use nalgebra::Matrix3;
 /// Image size and pinhole parameters, in pixels.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Intrinsics {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
     /// Focal length in pixels (square pixels).
     pub focal_px: f64,
@@ -28,7 +30,9 @@ pub struct Intrinsics {
 /// Radial lens distortion on normalised image coordinates (dimensionless coefficients).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RadialDistortion {
+    /// Coefficient of r² (Zhang 2000, §3.3).
     pub k1: f64,
+    /// Coefficient of r⁴.
     pub k2: f64,
 }
 
@@ -74,6 +78,7 @@ impl RadialDistortion {
 /// A posed camera: intrinsics plus the rigid transform between camera and world.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
+    /// Image size, focal length and principal point.
     pub intrinsics: Intrinsics,
     /// Radial lens distortion (zero unless calibrated).
     pub distortion: RadialDistortion,
@@ -133,9 +138,11 @@ impl Camera {
         c
     }
 
+    /// Image width, pixels.
     pub fn width(&self) -> usize {
         self.intrinsics.width as usize
     }
+    /// Image height, pixels.
     pub fn height(&self) -> usize {
         self.intrinsics.height as usize
     }

@@ -20,7 +20,9 @@ use std::path::Path;
 /// What a frame's header says.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FrameHeader {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
     /// Colour channels (1 grey, 3 RGB), alpha not counted.
     pub colour_channels: u8,

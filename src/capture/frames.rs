@@ -13,12 +13,16 @@ use std::path::Path;
 /// A decoded frame: linear RGB, row-major, interleaved.
 #[derive(Clone, Debug)]
 pub struct LinearFrame {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// Linear RGB, `3 * (j * width + i)` for pixel (i, j).
     pub rgb: Vec<f32>,
 }
 
 impl LinearFrame {
+    /// A black frame of the given size.
     pub fn new(width: usize, height: usize) -> Self {
         Self {
             width,
@@ -26,6 +30,7 @@ impl LinearFrame {
             rgb: vec![0.0; width * height * 3],
         }
     }
+    /// Linear RGB of pixel (i, j) (column i, row j); panics outside the frame.
     #[inline]
     pub fn pixel(&self, i: usize, j: usize) -> [f32; 3] {
         let k = 3 * (j * self.width + i);
@@ -71,6 +76,7 @@ pub enum FrameFormat {
 }
 
 impl FrameFormat {
+    /// The file extension this format writes (`png`, `tif`, `jpg`, `exr`).
     pub fn extension(self) -> &'static str {
         match self {
             FrameFormat::Png8 | FrameFormat::Png16 => "png",
@@ -79,6 +85,8 @@ impl FrameFormat {
             FrameFormat::Exr => "exr",
         }
     }
+    /// The format a name stands for (`png8`/`png`, `png16`, `tiff16`/`tiff`/`tif`, `jpeg`/`jpg`,
+    /// `exr`); None for any other name.
     pub fn parse(s: &str) -> Option<Self> {
         Some(match s {
             "png8" | "png" => FrameFormat::Png8,

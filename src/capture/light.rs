@@ -12,7 +12,9 @@ use crate::Vec3;
 /// Physical constants of the light rig.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LightRig {
+    /// Diameter of the luminous cylinder, mm (§3: 1 cm).
     pub tube_diameter_mm: f64,
+    /// Length of the luminous cylinder along its axis, mm (§3: 50 cm).
     pub tube_length_mm: f64,
     /// Height h of the tube's axis above the light box (the xz plane).
     pub height_mm: f64,
@@ -33,6 +35,7 @@ impl Default for LightRig {
 }
 
 impl LightRig {
+    /// Radius of the tube, mm (half its diameter).
     pub fn radius_mm(&self) -> f64 {
         0.5 * self.tube_diameter_mm
     }
@@ -41,6 +44,7 @@ impl LightRig {
 /// One sweep of the light over the object.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Pass {
+    /// The pass's name in the manifest (named in errors and outputs).
     pub name: String,
     /// Mounting angle β about the y axis, radians.
     pub beta_rad: f64,
@@ -61,6 +65,7 @@ impl Pass {
         across_dir(self.beta_rad)
     }
 
+    /// Number of frames of the pass.
     pub fn frame_count(&self) -> usize {
         self.frames.len()
     }
@@ -150,6 +155,7 @@ pub struct Sweep<'a> {
 }
 
 impl<'a> Sweep<'a> {
+    /// Prepares `pass`: takes n̂ and checks whether its light positions move one way across it.
     pub fn new(pass: &'a Pass) -> Self {
         let across = pass.across_dir();
         let along = |c: &[f64; 2]| c[0] * across.x + c[1] * across.z;

@@ -15,7 +15,9 @@ use std::path::Path;
 /// Interleaved RGB samples as stored in the file.
 #[derive(Clone, Debug)]
 pub enum Samples {
+    /// 8-bit encoded samples.
     U8(Vec<u8>),
+    /// 16-bit encoded samples.
     U16(Vec<u16>),
     /// Already linear (float images, through the response when it is not linear).
     F32(Vec<f32>),
@@ -24,10 +26,13 @@ pub enum Samples {
 /// A decoded frame in its file's sample type.
 #[derive(Clone, Debug)]
 pub struct RawFrame {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels (of the whole frame, decoded or not).
     pub height: usize,
     /// Rows decoded, from the top: `height`, or fewer where the frame was read for its top rows.
     pub rows: usize,
+    /// The decoded rows' samples, interleaved RGB, row-major.
     pub samples: Samples,
     /// The file's bytes (kept so that the next read reuses the allocation).
     pub file_bytes: Vec<u8>,
@@ -41,6 +46,7 @@ pub struct Linearizer {
 }
 
 impl Linearizer {
+    /// The lookup tables of `response` for 8- and 16-bit codes.
     pub fn new(response: &Response) -> Self {
         Self {
             lut8: response.lut(8),

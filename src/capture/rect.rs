@@ -7,9 +7,13 @@ use serde::{Deserialize, Serialize};
 /// A rectangle of pixels: x0, y0 (top-left, inclusive), width, height.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PixelRect {
+    /// Left edge, image pixels (inclusive).
     pub x0: u32,
+    /// Top edge, image pixels (inclusive).
     pub y0: u32,
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
 }
 
@@ -23,9 +27,11 @@ impl PixelRect {
             height: height as u32,
         }
     }
+    /// Number of pixels, width × height.
     pub fn len(&self) -> usize {
         self.width as usize * self.height as usize
     }
+    /// Whether the rectangle holds no pixel.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -55,6 +61,7 @@ impl PixelRect {
             _ => None,
         }
     }
+    /// Whether image pixel (i, j) lies inside the rectangle.
     pub fn contains(&self, i: usize, j: usize) -> bool {
         let e = self.end();
         i >= self.x0 as usize && (i as u64) < e.0 && j >= self.y0 as usize && (j as u64) < e.1

@@ -10,7 +10,9 @@
 /// A camera response curve.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Response {
+    /// Encoded values are linear already (raw, EXR, linear TIFF).
     Linear,
+    /// The sRGB curve of IEC 61966-2-1.
     Srgb,
     /// Linear value at encoded value i/(n−1), i = 0..n; increasing.
     Table(Vec<f64>),

@@ -22,31 +22,44 @@ use crate::tables::{alpha_at, DiffuseStats, LobePair};
 /// The calibrated observation of one pixel (unit-irradiance units, τ integrals).
 #[derive(Clone, Copy, Debug)]
 pub struct Observation {
+    /// ∫ J dτ over the near window τ ∈ [−a, a], per channel, divided by the calibration scale.
     pub near: [f64; 3],
+    /// `m[k][c]` = ∫ τ^k J dτ over τ ∈ [0, 2], k = 0, 1, 2 (eq. 2–4), divided by the calibration
+    /// scale.
     pub m: [[f64; 3]; 3],
 }
 
 /// The fitted parameters of one pixel.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PixelFit {
+    /// Diffuse albedo ρ_d per channel (linear RGB).
     pub rho_d: [f64; 3],
+    /// Specular albedo ρ_s per channel (linear RGB).
     pub rho_s: [f64; 3],
+    /// Ward roughness α (NaN without a lobe).
     pub alpha: f64,
     /// Fractional index of α in the table (for evaluating the model); NaN without a lobe.
     pub alpha_index: f64,
     /// Mean τ of the diffuse-subtracted specular lobe, channels added (eq. 2; §7.2 uses it).
     pub mu: f64,
+    /// Mask bits ([`crate::maps::mask`]).
     pub flags: u32,
 }
 
 /// A [`PixelFit`] as kept between the passes and the refit (single precision, 40 bytes).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct StoredFit {
+    /// [`PixelFit::rho_d`].
     pub rho_d: [f32; 3],
+    /// [`PixelFit::rho_s`].
     pub rho_s: [f32; 3],
+    /// [`PixelFit::alpha`].
     pub alpha: f32,
+    /// [`PixelFit::alpha_index`].
     pub alpha_index: f32,
+    /// [`PixelFit::mu`].
     pub mu: f32,
+    /// [`PixelFit::flags`].
     pub flags: u32,
 }
 
@@ -66,6 +79,7 @@ impl From<PixelFit> for StoredFit {
 /// Settings of the estimator.
 #[derive(Clone, Copy, Debug)]
 pub struct EstimatorSettings {
+    /// Most steps of the α iteration (at least one is taken).
     pub iterations: usize,
     /// Specular energy below which no lobe is fitted (Σ_c ρ_s,c).
     pub min_rho_s: f64,
@@ -109,9 +123,13 @@ fn secant(previous: Option<(f64, f64)>, x: f64, g: f64) -> f64 {
 /// or None).
 #[derive(Clone, Copy)]
 pub struct FitInput<'t, 'a> {
+    /// The pixel's calibrated integrals.
     pub obs: &'t Observation,
+    /// The pixel's tables, interpolated from the anchors.
     pub table: &'t PixelTable<'a>,
+    /// The diffuse lobe's statistics to fit with.
     pub diffuse: DiffuseStats,
+    /// Fractional α index the iteration starts from (None: the default start).
     pub start_alpha_index: Option<f64>,
 }
 

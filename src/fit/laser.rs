@@ -46,6 +46,8 @@ pub fn laser_frame(pass: &Pass, rig: &LightRig, p: &Vec3) -> Option<f64> {
 }
 
 impl LaserScan {
+    /// Search state for one pass: per pixel, the window of frames in which its laser crossing can
+    /// lie for heights between −1 mm and `spec.max_relief_mm` (±3 frames; at most 256 frames).
     pub fn new(camera: &Camera, rig: &LightRig, pass: &Pass, spec: &LaserSpec) -> Self {
         let (w, h) = (camera.width(), camera.height());
         let mut ranges = Vec::with_capacity(w * h);

@@ -22,14 +22,19 @@ use rayon::prelude::*;
 
 /// One pass after its frames: its tables, accumulators, calibration scale and residual model.
 pub struct PassData<'a> {
+    /// The pass's anchor tables (§6.1).
     pub tables: &'a TableSet,
+    /// The pass's accumulated integrals.
     pub acc: &'a PassAccumulator,
+    /// Calibration scale k per channel (§6.2): camera linear units per unit of reflectance.
     pub scale: [f64; 3],
+    /// The tables' mean lobes over the residual's τ bins.
     pub bin_lobes: &'a BinLobes,
 }
 
 /// What the per-pixel work needs besides the pixel.
 pub struct PixelContext<'a> {
+    /// Every pass of the fit, in the capture's order.
     pub passes: Vec<PassData<'a>>,
     /// The §7.2 tables of passes 0 and 1 (None: no two passes at distinct β).
     pub normal_tables: Option<&'a [NormalTables]>,
@@ -37,20 +42,28 @@ pub struct PixelContext<'a> {
     pub shared_normal_reads: bool,
     /// Normals from the laser's displacement, per pixel of the tile.
     pub laser_normals: Option<&'a [[f32; 3]]>,
+    /// The tables' roughness values α, ascending.
     pub alphas: &'a [f64],
+    /// Settings of the per-pixel estimator.
     pub estimator: EstimatorSettings,
+    /// Refits with the diffuse lobe of the pixel's normal (§7.3); none when the fit has no normals.
     pub refit_iterations: usize,
 }
 
 /// The maps' values at one pixel.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PixelResult {
+    /// Diffuse albedo ρ_d (linear RGB).
     pub rho_d: [f32; 3],
+    /// Specular albedo ρ_s (linear RGB).
     pub rho_s: [f32; 3],
+    /// Ward roughness α after the §7.3 refit.
     pub alpha: f32,
+    /// Ward roughness α before the refit.
     pub alpha_before_refit: f32,
     /// None when the fit has no normals (one pass and no laser).
     pub normal: Option<[f32; 3]>,
+    /// RMS of trace − model over the analysis window, unit-irradiance reflectance units.
     pub residual: f32,
     /// Mask bits (without `NO_LASER`, which the caller knows).
     pub flags: u32,
@@ -60,9 +73,13 @@ pub struct PixelResult {
 /// `y_mm`.
 #[derive(Clone, Copy, Debug)]
 pub struct PixelAt {
+    /// Index of the pixel in the tile (row-major).
     pub p: usize,
+    /// Image point u (column), continuous pixel coordinates.
     pub u: f64,
+    /// Image point v (row), continuous pixel coordinates.
     pub v: f64,
+    /// Height of the surface point above the xz plane, mm.
     pub y_mm: f64,
 }
 

@@ -37,7 +37,9 @@ use std::time::Instant;
 /// Settings of `lls fit`.
 #[derive(Clone, Debug)]
 pub struct FitSettings {
+    /// Settings of the reflectance tables (§6.1).
     pub tables: TableSettings,
+    /// Settings of the per-pixel estimator (§6.2–6.3).
     pub estimator: EstimatorSettings,
     /// Bins of the stored coarse trace (residual).
     pub bins: usize,
@@ -72,7 +74,9 @@ pub use crate::maps::report::FitReport;
 
 /// The maps and the report.
 pub struct FitOutput {
+    /// The fitted maps.
     pub maps: Maps,
+    /// The fit's report (`fit.toml`: settings, stage times, memory, pixel counts).
     pub report: FitReport,
     /// The roughness map before the refit (equal to the maps' when there was none).
     pub alpha_before_refit: Vec<f32>,

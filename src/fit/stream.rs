@@ -22,12 +22,14 @@ use std::time::{Duration, Instant};
 /// Seconds spent per part of streaming, and frames decoded.
 #[derive(Default)]
 pub struct StreamTimes {
+    /// Setting up the accumulators (registering every pixel of the tile and the strip).
     pub setup: f64,
     /// Waiting for frames to be decoded (what the decoders did not get done while the
     /// previous batch was consumed).
     pub decode: f64,
     /// Consuming the batches.
     pub consume: f64,
+    /// Frames decoded.
     pub frames: usize,
     /// Rows decoded, over all frames decoded (a frame read for its top rows counts those).
     pub rows: usize,

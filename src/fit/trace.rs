@@ -8,8 +8,11 @@ use std::time::Instant;
 /// CPU seconds and minor page faults of this process so far (Linux `/proc/self/stat`).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ProcessUsage {
+    /// CPU seconds spent in user mode.
     pub cpu_user_s: f64,
+    /// CPU seconds spent in the kernel on the process's behalf.
     pub cpu_system_s: f64,
+    /// Minor page faults (pages mapped without reading from disk).
     pub minor_page_faults: u64,
 }
 

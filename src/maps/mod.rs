@@ -38,7 +38,6 @@ pub mod mask {
         m & INVALID == 0
     }
 
-    /// Human-readable names of the bits set in `m`.
     /// Pixels with each bit set, by the bit's name.
     pub fn counts(flags: &[u32]) -> std::collections::BTreeMap<String, usize> {
         [CLIPPED, OUTSIDE_PASS, NO_SIGNAL, NO_SPECULAR, NO_SURFACE, NO_LASER]
@@ -52,6 +51,7 @@ pub mod mask {
             .collect()
     }
 
+    /// Human-readable names of the bits set in `m`, lowest bit first.
     pub fn describe(m: u32) -> Vec<&'static str> {
         let mut v = Vec::new();
         for (bit, name) in [
@@ -73,7 +73,9 @@ pub mod mask {
 /// The reflectance parameters per pixel.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MaterialMaps {
+    /// Width in pixels (the camera's, or the tile's).
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
     /// Diffuse colour ρ_d (linear RGB).
     pub rho_d: Vec<[f32; 3]>,
@@ -84,6 +86,7 @@ pub struct MaterialMaps {
 }
 
 impl MaterialMaps {
+    /// Maps of the given size, every value 0.
     pub fn new(width: usize, height: usize) -> Self {
         let n = width * height;
         Self {
@@ -94,9 +97,11 @@ impl MaterialMaps {
             alpha: filled(n, 0.0),
         }
     }
+    /// Number of pixels, width × height.
     pub fn len(&self) -> usize {
         self.width * self.height
     }
+    /// Whether the maps hold no pixel.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -105,6 +110,7 @@ impl MaterialMaps {
 /// Everything a fit produces, plus what renderers need to place the maps in the world.
 #[derive(Clone, Debug)]
 pub struct Maps {
+    /// ρ_d, ρ_s and α per pixel.
     pub material: MaterialMaps,
     /// RMS of trace − model over the analysis window, unit-irradiance reflectance units.
     pub residual: Vec<f32>,
@@ -128,15 +134,20 @@ pub struct Maps {
 /// Where a tile's maps lie in the full image.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Tile {
+    /// The tile's rectangle in the full image.
     pub rect: crate::capture::PixelRect,
+    /// Width of the full image, pixels.
     pub full_width: u32,
+    /// Height of the full image, pixels.
     pub full_height: u32,
 }
 
 impl Maps {
+    /// Width of the maps, pixels.
     pub fn width(&self) -> usize {
         self.material.width
     }
+    /// Height of the maps, pixels.
     pub fn height(&self) -> usize {
         self.material.height
     }

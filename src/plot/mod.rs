@@ -9,6 +9,7 @@ pub mod trace;
 /// One pixel's reflectance trace and the fitted model, for `lls trace`.
 #[derive(Clone, Debug)]
 pub struct TraceData {
+    /// Title printed above the plot.
     pub title: String,
     /// Fractional frame index of each sample.
     pub t_frame: Vec<f64>,
@@ -20,6 +21,7 @@ pub struct TraceData {
     pub specular_model: Vec<[f32; 3]>,
     /// t_d, t_m (fractional frames).
     pub t_d: f64,
+    /// The mirror frame t_m, fractional frames.
     pub t_m: f64,
     /// The analysis window t_m ± Δ.
     pub window: (f64, f64),
@@ -30,6 +32,7 @@ pub struct TraceData {
 /// A reflectance table for `lls table`.
 #[derive(Clone, Debug)]
 pub struct TableData {
+    /// Title printed above the plot.
     pub title: String,
     /// Normalised time t (0 = light overhead, 1 = mirror angle) of each column.
     pub t_norm: Vec<f64>,
@@ -41,5 +44,6 @@ pub struct TableData {
     pub diffuse: Vec<f64>,
     /// Lobe mean μ and deviation σ (in t units) per α, over the analysis window t ∈ [0, 2].
     pub mu: Vec<f64>,
+    /// Lobe deviation σ per α, in t units.
     pub sigma: Vec<f64>,
 }

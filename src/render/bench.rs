@@ -12,8 +12,11 @@ use std::time::Instant;
 /// What the benchmark measured.
 #[derive(Clone, Debug)]
 pub struct BenchReport {
+    /// Side of the square synthetic map, pixels.
     pub size: usize,
+    /// Frames relit.
     pub frames: usize,
+    /// Threads of rayon's pool the frames were relit on.
     pub threads: usize,
     /// Time to prepare the view (per-pixel geometry and materials), s.
     pub prepare_s: f64,

@@ -46,7 +46,9 @@ pub const IRRADIANCE_SOURCE_WIDTH: usize = 128;
 /// An equirectangular radiance map.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EnvMap {
+    /// Width in texels (longitude).
     pub width: usize,
+    /// Height in texels (latitude, zenith to nadir).
     pub height: usize,
     /// Linear RGB radiance, row-major, row 0 at the zenith.
     pub texels: Vec<V3>,

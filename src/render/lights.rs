@@ -29,7 +29,9 @@ pub struct DirLight {
 /// Any light the fast renderer takes.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Light {
+    /// A point light (inverse-square falloff).
     Point(PointLight),
+    /// A light at infinity.
     Directional(DirLight),
 }
 

@@ -38,6 +38,7 @@ use std::path::Path;
 /// What lights the maps.
 #[derive(Clone, Debug, Default)]
 pub struct Scene {
+    /// Point and directional lights, each adding its reflection and transmission.
     pub lights: Vec<Light>,
     /// A prefiltered environment (None: black surroundings).
     pub env: Option<Prefiltered>,
@@ -81,8 +82,11 @@ impl Scene {
 /// A rendered image: linear RGB radiance, row-major.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Image {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// Linear RGB radiance per pixel, index `j * width + i`.
     pub pixels: Vec<[f32; 3]>,
 }
 

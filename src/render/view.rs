@@ -23,7 +23,10 @@ pub enum View {
     /// The capture camera the maps are aligned with.
     Camera,
     /// Orthographic top view of the maps' footprint, `width` pixels wide.
-    Top { width: usize },
+    Top {
+        /// Width of the image, pixels (0: the maps' width).
+        width: usize,
+    },
 }
 
 impl View {
@@ -57,7 +60,9 @@ pub enum Viewer {
 /// The surface as one view sees it: per output pixel, row-major.
 #[derive(Clone, Debug)]
 pub struct Surface {
+    /// Width of the output image, pixels.
     pub width: usize,
+    /// Height of the output image, pixels.
     pub height: usize,
     /// Whether the pixel sees the surface (false: black background).
     pub hit: Vec<bool>,
@@ -67,8 +72,11 @@ pub struct Surface {
     pub normal: Option<Vec<V3>>,
     /// Where the viewer is (ω_o is computed per pixel, which streams less memory than storing it).
     pub viewer: Viewer,
+    /// Diffuse albedo ρ_d of the map pixel seen (linear RGB).
     pub rho_d: Vec<V3>,
+    /// Specular albedo ρ_s of the map pixel seen (linear RGB).
     pub rho_s: Vec<V3>,
+    /// Ward roughness α of the map pixel seen.
     pub alpha: Vec<f32>,
     /// Light-independent part of Ward's lobe, 1/(4π α² √cos θ_o) (0 when ω_o is below the surface).
     pub spec_norm: Vec<f32>,

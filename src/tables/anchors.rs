@@ -11,6 +11,7 @@ use rayon::prelude::*;
 /// Tables at a grid of anchor pixels for one pass, interpolated bilinearly per pixel.
 #[derive(Clone, Debug)]
 pub struct TableSet {
+    /// The settings the anchors were rendered with.
     pub settings: TableSettings,
     pub(super) width: f64,
     pub(super) height: f64,
@@ -29,9 +30,11 @@ pub type Corners = [(usize, f64); 8];
 #[derive(Clone, Debug)]
 pub struct PixelTable<'a> {
     set: &'a TableSet,
+    /// The diffuse integrals, interpolated bilinearly from the anchors (ρ_d = 1).
     pub diffuse: DiffuseStats,
     /// The anchors with non-zero weight (first `corner_count` entries).
     pub corners: Corners,
+    /// How many entries of `corners` are used.
     pub corner_count: usize,
     /// The per-α statistics of those anchors, in the same order (read on every iteration of
     /// the fit: one indirection, not two).
@@ -44,6 +47,7 @@ pub struct PixelTable<'a> {
 /// ([`PixelTable::lobe_pair`]).
 #[derive(Clone, Copy, Debug)]
 pub struct LobePair {
+    /// Index of the lower α entry of the pair.
     pub k: usize,
     near: [f64; 2],
     sum: [f64; 2],

@@ -15,9 +15,13 @@ use crate::Vec3;
 /// The tube at one instant: axis centre, unit axis direction, radius and length (mm).
 #[derive(Clone, Copy, Debug)]
 pub struct Tube {
+    /// Centre of the tube's axis, world mm.
     pub centre_mm: Vec3,
+    /// Unit direction of the axis, â.
     pub axis: Vec3,
+    /// Radius of the tube, mm.
     pub radius_mm: f64,
+    /// Length of the luminous part along the axis, mm.
     pub length_mm: f64,
 }
 
@@ -42,7 +46,9 @@ impl Default for Quadrature {
 /// A sample of the tube as seen from a point: incident direction and solid-angle weight.
 #[derive(Clone, Copy, Debug)]
 pub struct DirSample {
+    /// Unit direction from the surface point towards the sample, ω_i.
     pub wi: Vec3,
+    /// Solid angle the sample stands for, sr (cos θ_l dA / r², times its quadrature weight).
     pub d_omega: f64,
 }
 

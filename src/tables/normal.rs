@@ -17,6 +17,7 @@ use rayon::prelude::*;
 /// Lobe-mean sensitivities at the anchors of one pass.
 #[derive(Clone, Debug)]
 pub struct NormalTables {
+    /// The settings of the untilted tables these were rendered with.
     pub settings: TableSettings,
     /// Tilt δ, radians.
     pub delta_rad: f64,

@@ -17,13 +17,17 @@ use crate::Vec3;
 pub struct TableSettings {
     /// Roughness values, ascending.
     pub alphas: Vec<f64>,
+    /// τ of the first table entry.
     pub tau_min: f64,
+    /// Step between table entries, τ units.
     pub tau_step: f64,
+    /// Table entries per lobe.
     pub tau_count: usize,
     /// Half width a of the near-diffuse window [−a, a].
     pub near_half_width: f64,
     /// Anchor grid (columns, rows) over the image.
     pub grid: (usize, usize),
+    /// Resolution of the numerical integration over the tube.
     pub quadrature: Quadrature,
 }
 
@@ -42,6 +46,7 @@ impl Default for TableSettings {
 }
 
 impl TableSettings {
+    /// τ of table entry `i`.
     pub fn tau(&self, i: usize) -> f64 {
         self.tau_min + self.tau_step * i as f64
     }
@@ -77,12 +82,15 @@ pub struct DiffuseStats {
 /// The table for one geometry.
 #[derive(Clone, Debug)]
 pub struct ReflectanceTable {
+    /// `diffuse[i]` = D(τ_i) for ρ_d = 1.
     pub diffuse: Vec<f64>,
     /// Integrals of the diffuse vector V (x, y, z components): D for normal n̂ is n̂·V (§7.3).
     pub diffuse_vec_stats: [DiffuseStats; 3],
     /// `specular[k][i]` = S_{α_k}(τ_i).
     pub specular: Vec<Vec<f64>>,
+    /// Integrals of D over the near window and the analysis window.
     pub diffuse_stats: DiffuseStats,
+    /// Statistics of each S_α, one per entry of `TableSettings::alphas`.
     pub stats: Vec<LobeStats>,
     /// Running trapezoid integrals ∫_{τ_min}^{τ_i} of D and of each S_α (bin means, residual),
     /// τ-major in single precision: row i holds D's then each α's, so one lookup touches two

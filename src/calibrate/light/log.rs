@@ -10,9 +10,11 @@ use crate::{LlsError, Result};
 pub struct LogCheck {
     /// Median log − laser, mm (the log's origin).
     pub offset_mm: f64,
+    /// RMS of the per-frame disagreement after removing `offset_mm`, mm.
     pub rms_mm: f64,
     /// Largest disagreement (frame, mm).
     pub worst: (usize, f64),
+    /// Frames compared (those with both a log position and a laser offset).
     pub frames: usize,
 }
 

@@ -115,17 +115,22 @@ pub struct FrameLaser {
     pub offset_mm: Option<f64>,
     /// Image columns with a clear peak, and how many of them agreed with the mode.
     pub columns: usize,
+    /// Of those columns, how many lay within the mode's window and were averaged.
     pub inliers: usize,
 }
 
 /// The fitted light motion of one pass.
 #[derive(Clone, Debug)]
 pub struct LightMotion {
+    /// The pass's name in the manifest.
     pub pass_name: String,
+    /// Mounting angle β of the pass about the y axis, radians (§4.2).
     pub beta_rad: f64,
+    /// The laser as detected in each frame, in frame order.
     pub frames: Vec<FrameLaser>,
     /// Laser-plane offset s(t) = s₀ + v t, mm and mm per frame.
     pub s0_mm: f64,
+    /// The line's slope v, mm per frame.
     pub v_mm: f64,
     /// RMS residual of the inlier frames, mm.
     pub rms_mm: f64,
@@ -142,10 +147,12 @@ pub struct LightMotion {
     pub light_xz_mm: Vec<[f64; 2]>,
     /// The fitted line's first centre and step (x, z).
     pub start_mm: [f64; 2],
+    /// The tube centre's step per frame (x, z), mm.
     pub step_mm: [f64; 2],
 }
 
 impl LightMotion {
+    /// Frames in which the laser was found (`offset_mm` is `Some`).
     pub fn found_frames(&self) -> usize {
         self.frames.iter().filter(|f| f.offset_mm.is_some()).count()
     }

@@ -45,8 +45,11 @@ pub fn offset_mode(offsets: &[f64], half_width: f64, toward: f64) -> Option<(f64
 /// other side of the laser plane's).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample {
+    /// Image column of the laser peak, pixels.
     pub column: usize,
+    /// Offset s = X·n̂ of the back-projection X onto y = 0, mm.
     pub offset_mm: f64,
+    /// +1 when the camera lies on the +n̂ side of this sample's offset, −1 otherwise.
     pub camera_side: f64,
 }
 

@@ -78,11 +78,14 @@ const MAX_BINS: usize = 64;
 /// Timing of one pixel in one pass, frame units: t_d and Δ = t_d − t_m (see `registration`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Timing {
+    /// Fractional frame t_d at which the light's diffuse peak crosses the pixel (§4.2).
     pub t_d: f32,
+    /// Δ = t_d − t_m, frames (negative when the mirror frame t_m comes after t_d).
     pub delta: f32,
 }
 
 impl Timing {
+    /// The timing of a registered pixel, in single precision.
     pub fn of(g: &PixelGeometry) -> Self {
         Self {
             t_d: g.t_d as f32,
@@ -121,9 +124,13 @@ fn hat_weight(f: f64, lo: f64, hi: f64) -> f64 {
 
 /// Accumulators of one pass for the pixels of a rectangle of the image.
 pub struct PassAccumulator {
+    /// The rectangle of the image these accumulators cover.
     pub rect: PixelRect,
+    /// Half width a of the near-diffuse window τ ∈ [−a, a] (§6.2).
     pub near_half_width: f32,
+    /// Residual bins K over τ ∈ [−a, 2] (1 to 64).
     pub bin_count: usize,
+    /// Linear level at or above which a sample counts as clipped ([`PixelStatus::clipped`]).
     pub clip: f32,
     frame_count: usize,
     /// Blocks per row.
@@ -161,7 +168,9 @@ const ST_CLIPPED: u8 = 4;
 /// One pixel's accumulated integrals.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PixelSums {
+    /// ∫ J dτ over the near window τ ∈ [−a, a], per channel, camera linear units.
     pub near: [f64; 3],
+    /// `m[k][c]` = ∫ τ^k J dτ over τ ∈ [0, 2], k = 0, 1, 2 (the moments of eq. 2–4), channel c.
     pub m: [[f64; 3]; 3],
 }
 
