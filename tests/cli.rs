@@ -328,6 +328,29 @@ fn passes_of_different_frame_sizes_are_an_error() {
     fit_fails(&scan, &["pass1/frame_0005.png", "beta-10", "expected 40×30", "48×36"]);
 }
 
+/// `lls calibrate camera` on board photographs of two sizes: it stops before any board search and
+/// names the photograph, its size, the first photograph and that one's size.
+#[test]
+fn board_photos_of_different_sizes_are_named() {
+    let d = tempfile::tempdir().unwrap();
+    let (flat, tilted) = (d.path().join("flat.png"), d.path().join("tilted.png"));
+    image::GrayImage::new(64, 48).save(&flat).unwrap();
+    image::GrayImage::new(48, 64).save(&tilted).unwrap();
+    let (ok, text) = lls(&["calibrate", "camera", flat.to_str().unwrap(), tilted.to_str().unwrap()]);
+    assert!(!ok, "calibration succeeded on photographs of two sizes: {text}");
+    let expected = format!(
+        "{}: 48×64 differs from {} (64×48): all board photographs must come from the same camera",
+        tilted.display(),
+        flat.display()
+    );
+    assert!(text.contains(&expected), "message lacks {expected:?}: {text}");
+    assert!(!text.contains("panicked"), "{text}");
+    assert!(
+        !d.path().join("flat-corners.png").exists(),
+        "an overlay was written despite the error"
+    );
+}
+
 /// `lls bench --pairs N`: the floor and the fit alternately, each pair's ratio and their median,
 /// on a small generated capture (kept in the folder given).
 #[test]

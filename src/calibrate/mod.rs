@@ -10,6 +10,7 @@
 //! - [`camera_fit`]: Levenberg–Marquardt on all parameters (focal length, principal point, k1, k2,
 //!   one pose per view), the reprojection RMS and parameter uncertainties from (JᵀJ)⁻¹ σ².
 //! - [`overlay`]: the detected corners and reprojected grid drawn on the photograph.
+//! - [`photos`]: the board photographs read as grey, checked to share one size.
 //! - [`manifest`]: writes the result into a capture manifest's `[camera]` table.
 //! - [`response`]: Debevec & Malik 1997 response recovery with the smoothness term; [`exif`]: the
 //!   bracket's exposure times from the photographs' EXIF.
@@ -29,6 +30,7 @@ pub mod homography;
 pub mod light;
 pub mod manifest;
 pub mod overlay;
+pub mod photos;
 pub mod response;
 pub mod session;
 

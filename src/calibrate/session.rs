@@ -51,28 +51,12 @@ impl SessionReport {
 
 /// The board photographs' camera: corners detected in each, then the joint fit.
 pub fn calibrate_photos(photos: &[PathBuf], board: &BoardSpec) -> Result<CameraCalibration> {
+    let grays = super::photos::read_board_photos(photos, "photographs.checkerboard")?;
     let mut views = Vec::new();
-    let mut size: Option<(u32, u32)> = None;
-    for p in photos {
-        let g = super::corners::read_gray(p)?;
-        match size {
-            Some(s) if s != g.dimensions() => {
-                return Err(LlsError::Calibration {
-                    file: p.clone(),
-                    problem: format!(
-                        "{}×{} differs from the first board photograph's {}×{}: all must come from the same camera",
-                        g.width(),
-                        g.height(),
-                        s.0,
-                        s.1
-                    ),
-                })
-            }
-            _ => size = Some(g.dimensions()),
-        }
-        views.push((p.clone(), detect_board(&g, board, p)?));
+    for (p, g) in photos.iter().zip(&grays) {
+        views.push((p.clone(), detect_board(g, board, p)?));
     }
-    let (w, h) = size.ok_or_else(|| LlsError::setting("photographs.checkerboard", "no photographs listed"))?;
+    let (w, h) = grays[0].dimensions();
     let settings = CalibrationSettings {
         board: *board,
         fix_principal_point: None,

@@ -260,25 +260,10 @@ fn check_manifest_readable(path: &Path) -> Result<()> {
 }
 
 fn camera(c: CameraCalibration) -> Result<()> {
+    let grays = lls::calibrate::photos::read_board_photos(&c.photos, "photos")?;
     let mut views = Vec::new();
-    let mut grays: Vec<image::GrayImage> = Vec::new();
-    for p in &c.photos {
-        let g = lls::calibrate::corners::read_gray(p)?;
-        if let Some(first) = grays.first() {
-            if first.dimensions() != g.dimensions() {
-                bail!(
-                    "{}: {}×{} differs from {} ({}×{}): all board photographs must come from the same camera",
-                    p.display(),
-                    g.width(),
-                    g.height(),
-                    c.photos[0].display(),
-                    first.width(),
-                    first.height()
-                );
-            }
-        }
-        views.push((p.clone(), lls::calibrate::detect_board(&g, &c.board, p)?));
-        grays.push(g);
+    for (p, g) in c.photos.iter().zip(&grays) {
+        views.push((p.clone(), lls::calibrate::detect_board(g, &c.board, p)?));
     }
     let cal = lls::calibrate::calibrate_camera(&views, grays[0].width(), grays[0].height(), &c.settings)?;
     println!("{}", cal.summary());
