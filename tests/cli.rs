@@ -2,6 +2,9 @@
 //! `render`, `trace` and `table`, and bad input that must fail with a message naming the file and
 //! field, writing nothing.
 
+mod common;
+
+use common::files::copy_dir;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
@@ -12,41 +15,37 @@ fn lls(args: &[&str]) -> (bool, String) {
     (out.status.success(), text)
 }
 
+/// `lls simulate --out OUT --size 40x30 --step 2` and `extra`, which must succeed.
+fn simulate_small(out: &Path, extra: &[&str]) {
+    let args = [
+        "simulate",
+        "--out",
+        out.to_str().unwrap(),
+        "--size",
+        "40x30",
+        "--step",
+        "2",
+    ];
+    let (ok, text) = lls(&[&args[..], extra].concat());
+    assert!(ok, "{text}");
+}
+
+/// `lls fit SCAN --out OUT` and `extra`.
+fn fit(scan: &Path, out: &Path, extra: &[&str]) -> (bool, String) {
+    lls(&[&["fit", scan.to_str().unwrap(), "--out", out.to_str().unwrap()], extra].concat())
+}
+
 /// A 40×30 capture simulated once through the CLI; tests copy it before breaking it.
 fn base() -> &'static PathBuf {
     static B: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
     &B.get_or_init(|| {
         let d = tempfile::tempdir().unwrap();
         let scan = d.path().join("scan");
-        let (ok, text) = lls(&[
-            "simulate",
-            "--target",
-            "test-card",
-            "--out",
-            scan.to_str().unwrap(),
-            "--size",
-            "40x30",
-            "--step",
-            "2",
-        ]);
-        assert!(ok, "{text}");
+        simulate_small(&scan, &["--target", "test-card"]);
         assert!(d.path().join("scan-truth").join("rho_d.exr").exists());
         (d, scan)
     })
     .1
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let t = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &t);
-        } else {
-            std::fs::copy(e.path(), t).unwrap();
-        }
-    }
 }
 
 fn scratch() -> (tempfile::TempDir, PathBuf) {
@@ -66,7 +65,7 @@ fn edit_manifest(scan: &Path, from: &str, to: &str) {
 /// Runs `fit` on a broken capture: it must fail, mention every `needles`, and write nothing.
 fn fit_fails(scan: &Path, needles: &[&str]) {
     let out = scan.parent().unwrap().join("maps");
-    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let (ok, text) = fit(scan, &out, &[]);
     assert!(!ok, "fit succeeded on bad input");
     for n in needles {
         assert!(text.contains(n), "message lacks {n:?}: {text}");
@@ -85,7 +84,7 @@ fn fit_fails(scan: &Path, needles: &[&str]) {
 fn full_cli_round_trip() {
     let (d, scan) = scratch();
     let maps = d.path().join("maps");
-    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", maps.to_str().unwrap()]);
+    let (ok, text) = fit(&scan, &maps, &[]);
     assert!(ok, "{text}");
     for f in [
         "rho_d.exr",
@@ -100,15 +99,9 @@ fn full_cli_round_trip() {
         assert!(maps.join(f).exists(), "{f} missing");
     }
     // Refuses to overwrite without --force, then overwrites with it.
-    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", maps.to_str().unwrap()]);
+    let (ok, text) = fit(&scan, &maps, &[]);
     assert!(!ok && text.contains("already exists"), "{text}");
-    let (ok, text) = lls(&[
-        "fit",
-        scan.to_str().unwrap(),
-        "--out",
-        maps.to_str().unwrap(),
-        "--force",
-    ]);
+    let (ok, text) = fit(&scan, &maps, &["--force"]);
     assert!(ok, "{text}");
     let img = d.path().join("relit.png");
     let (ok, text) = lls(&[
@@ -263,19 +256,8 @@ fn short_sweep_masks_pixels_outside_the_pass() {
     let d = tempfile::tempdir().unwrap();
     let scan = d.path().join("short");
     let maps = d.path().join("maps");
-    let (ok, text) = lls(&[
-        "simulate",
-        "--out",
-        scan.to_str().unwrap(),
-        "--size",
-        "40x30",
-        "--step",
-        "2",
-        "--frames",
-        "170",
-    ]);
-    assert!(ok, "{text}");
-    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", maps.to_str().unwrap()]);
+    simulate_small(&scan, &["--frames", "170"]);
+    let (ok, text) = fit(&scan, &maps, &[]);
     assert!(ok, "{text}");
     assert!(text.contains("window outside pass"), "{text}");
     let m = lls::maps::io::read_maps(&maps).unwrap();
@@ -296,7 +278,7 @@ fn laser_never_seen_is_masked() {
     let s = std::fs::read_to_string(&p).unwrap();
     std::fs::write(&p, format!("{s}\n[laser]\nchannel = \"red\"\nmax_relief_mm = 5.0\n")).unwrap();
     let maps = d.path().join("maps");
-    let (ok, text) = lls(&["fit", scan.to_str().unwrap(), "--out", maps.to_str().unwrap()]);
+    let (ok, text) = fit(&scan, &maps, &[]);
     assert!(ok, "{text}");
     assert!(text.contains("no laser"), "{text}");
     let m = lls::maps::io::read_maps(&maps).unwrap();
@@ -308,20 +290,7 @@ fn laser_never_seen_is_masked() {
 fn passes_of_different_frame_sizes_are_an_error() {
     let d = tempfile::tempdir().unwrap();
     let scan = d.path().join("two");
-    let (ok, text) = lls(&[
-        "simulate",
-        "--out",
-        scan.to_str().unwrap(),
-        "--size",
-        "40x30",
-        "--step",
-        "2",
-        "--beta",
-        "10",
-        "--beta",
-        "-10",
-    ]);
-    assert!(ok, "{text}");
+    simulate_small(&scan, &["--beta", "10", "--beta", "-10"]);
     image::RgbImage::new(48, 36)
         .save(scan.join("pass1/frame_0005.png"))
         .unwrap();

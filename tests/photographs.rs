@@ -4,6 +4,9 @@
 //! positions, and the fit then meets the core tolerances against ground truth. Frames are 8-bit
 //! through the camera's non-linear (filmic) response, decoded through the recovered curve.
 
+mod common;
+
+use common::scores::{assert_scored_within, Tolerances};
 use lls::calibrate::session::calibrate_all;
 use lls::capture::Capture;
 use lls::evaluate::{format_scores, score_materials};
@@ -100,17 +103,11 @@ fn photographs_only_capture_calibrates_and_fits() {
         format_scores(&scores),
         t2.elapsed().as_secs_f64()
     );
-    for (m, named) in scores.iter().zip(&sim.materials) {
-        if named.scored {
-            assert!(
-                m.valid_fraction > 0.95,
-                "{}: {:.0}% valid",
-                m.name,
-                100.0 * m.valid_fraction
-            );
-            assert!(m.rho_d_abs_err <= 0.02, "{}: |Δρ_d| = {}", m.name, m.rho_d_abs_err);
-            assert!(m.rho_s_rel_err <= 0.05, "{}: Δρ_s/ρ_s = {}", m.name, m.rho_s_rel_err);
-            assert!(m.alpha_rel_err <= 0.05, "{}: Δα/α = {}", m.name, m.alpha_rel_err);
-        }
-    }
+    let tol = Tolerances {
+        valid_fraction: 0.95,
+        rho_d_abs: 0.02,
+        rho_s_rel: 0.05,
+        alpha_rel: 0.05,
+    };
+    assert_scored_within(&scores, &sim.materials, &tol);
 }

@@ -27,6 +27,19 @@ pub struct Intrinsics {
     pub principal_point_px: [f64; 2],
 }
 
+impl Intrinsics {
+    /// A `width`×`height` image of focal length `focal_px` whose principal point is the image
+    /// centre (width/2, height/2).
+    pub fn centred(width: u32, height: u32, focal_px: f64) -> Self {
+        Self {
+            width,
+            height,
+            focal_px,
+            principal_point_px: [width as f64 / 2.0, height as f64 / 2.0],
+        }
+    }
+}
+
 /// Radial lens distortion on normalised image coordinates (dimensionless coefficients).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RadialDistortion {
@@ -198,13 +211,7 @@ mod tests {
     use super::*;
 
     fn cam() -> Camera {
-        let k = Intrinsics {
-            width: 160,
-            height: 120,
-            focal_px: 900.0,
-            principal_point_px: [80.0, 60.0],
-        };
-        Camera::tilted(k, Vec3::zeros(), 600.0, 55.0)
+        Camera::tilted(Intrinsics::centred(160, 120, 900.0), Vec3::zeros(), 600.0, 55.0)
     }
 
     #[test]

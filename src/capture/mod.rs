@@ -30,12 +30,7 @@ pub use response::Response;
 /// 55°, and a pass at β = 0 whose tube moves along z in 1 mm steps, `n` positions from `z0_mm`.
 #[cfg(test)]
 pub(crate) fn test_rig(z0_mm: f64, n: usize) -> (Camera, Pass) {
-    let k = Intrinsics {
-        width: 64,
-        height: 48,
-        focal_px: 400.0,
-        principal_point_px: [32.0, 24.0],
-    };
+    let k = Intrinsics::centred(64, 48, 400.0);
     let pass = Pass {
         name: "p".into(),
         beta_rad: 0.0,

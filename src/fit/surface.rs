@@ -101,12 +101,7 @@ mod tests {
 
     #[test]
     fn tilted_plane_gives_its_normal() {
-        let k = Intrinsics {
-            width: 40,
-            height: 30,
-            focal_px: 228.0,
-            principal_point_px: [20.0, 15.0],
-        };
+        let k = Intrinsics::centred(40, 30, 228.0);
         let cam = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
         // Height rising 0.1 mm per mm along +x: normal ∝ (−0.1, 1, 0).
         let disp: Vec<f32> = (0..40 * 30)

@@ -70,22 +70,14 @@ mod tests {
 
     #[test]
     fn writes_a_valid_header_and_counts() {
-        let k = Intrinsics {
-            width: 4,
-            height: 3,
-            focal_px: 30.0,
-            principal_point_px: [2.0, 1.5],
-        };
+        let k = Intrinsics::centred(4, 3, 30.0);
         let maps = Maps {
-            material: MaterialMaps::new(4, 3),
-            residual: vec![0.0; 12],
-            mask: vec![0; 12],
             displacement_mm: Some(vec![0.5; 12]),
-            normal: None,
-            translucency: None,
-            camera: Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
-            source: String::new(),
-            tile: None,
+            ..Maps::new(
+                MaterialMaps::new(4, 3),
+                Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
+                "",
+            )
         };
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("s.ply");

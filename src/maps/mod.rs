@@ -152,6 +152,23 @@ impl Maps {
         self.material.height
     }
 
+    /// Maps of `material` aligned with `camera`'s pixels: residual 0, every pixel valid, no
+    /// displacement, normal or translucency map, not a tile; `source` says where they came from.
+    pub fn new(material: MaterialMaps, camera: Camera, source: impl Into<String>) -> Self {
+        let n = material.len();
+        Self {
+            material,
+            residual: vec![0.0; n],
+            mask: vec![0; n],
+            displacement_mm: None,
+            normal: None,
+            translucency: None,
+            camera,
+            source: source.into(),
+            tile: None,
+        }
+    }
+
     /// The world point seen by pixel (i, j): the camera ray through its centre meeting the
     /// surface y = d (flat: y = 0).
     pub fn surface_point(&self, i: usize, j: usize) -> Option<crate::Vec3> {

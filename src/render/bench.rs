@@ -26,12 +26,7 @@ pub struct BenchReport {
 
 /// A `size` × `size` map with varying ρ_d, ρ_s and α (stripes and a checker).
 pub fn synthetic_maps(size: usize) -> Maps {
-    let k = Intrinsics {
-        width: size as u32,
-        height: size as u32,
-        focal_px: size as f64 / (2.0 * 5f64.to_radians().tan()),
-        principal_point_px: [size as f64 / 2.0; 2],
-    };
+    let k = Intrinsics::centred(size as u32, size as u32, size as f64 / (2.0 * 5f64.to_radians().tan()));
     let camera = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
     let n = size * size;
     let mut m = MaterialMaps::new(size, size);
@@ -43,17 +38,7 @@ pub fn synthetic_maps(size: usize) -> Maps {
         m.rho_s[k] = [0.05 + 0.1 * check; 3];
         m.alpha[k] = 0.05 + 0.05 * band;
     }
-    Maps {
-        material: m,
-        residual: vec![0.0; n],
-        mask: vec![0; n],
-        displacement_mm: None,
-        normal: None,
-        translucency: None,
-        camera,
-        source: "synthetic".into(),
-        tile: None,
-    }
+    Maps::new(m, camera, "synthetic")
 }
 
 /// Runs the benchmark: `frames` relit frames of a `size`² map.

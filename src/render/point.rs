@@ -117,36 +117,13 @@ pub fn parse_point_light(s: &str) -> Result<PointLight> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::capture::{Camera, Intrinsics};
-    use crate::maps::MaterialMaps;
     use std::f64::consts::PI;
 
     const W: usize = 9;
     const H: usize = 7;
 
     fn uniform_maps(rho_d: f32, rho_s: f32, alpha: f32) -> Maps {
-        let k = Intrinsics {
-            width: W as u32,
-            height: H as u32,
-            focal_px: 20.0,
-            principal_point_px: [4.5, 3.5],
-        };
-        let camera = Camera::tilted(k, Vec3::zeros(), 600.0, 55.0);
-        let mut material = MaterialMaps::new(W, H);
-        material.rho_d = vec![[rho_d; 3]; W * H];
-        material.rho_s = vec![[rho_s; 3]; W * H];
-        material.alpha = vec![alpha; W * H];
-        Maps {
-            material,
-            residual: vec![0.0; W * H],
-            mask: vec![0; W * H],
-            displacement_mm: None,
-            normal: None,
-            translucency: None,
-            camera,
-            source: "test".into(),
-            tile: None,
-        }
+        super::super::tests::uniform_maps_of_size(W, H, rho_d, rho_s, alpha)
     }
 
     fn rel(a: f64, b: f64) -> f64 {

@@ -12,27 +12,18 @@ const W: usize = 12;
 const H: usize = 9;
 
 fn uniform_maps(rho_d: f32, rho_s: f32, alpha: f32) -> Maps {
-    let k = Intrinsics {
-        width: W as u32,
-        height: H as u32,
-        focal_px: 20.0,
-        principal_point_px: [W as f64 / 2.0, H as f64 / 2.0],
-    };
-    let mut material = MaterialMaps::new(W, H);
-    material.rho_d = vec![[rho_d; 3]; W * H];
-    material.rho_s = vec![[rho_s; 3]; W * H];
-    material.alpha = vec![alpha; W * H];
-    Maps {
-        material,
-        residual: vec![0.0; W * H],
-        mask: vec![0; W * H],
-        displacement_mm: None,
-        normal: None,
-        translucency: None,
-        camera: Camera::tilted(k, Vec3::zeros(), 600.0, 55.0),
-        source: "test".into(),
-        tile: None,
-    }
+    uniform_maps_of_size(W, H, rho_d, rho_s, alpha)
+}
+
+/// `w`×`h` maps of one material (grey ρ_d, ρ_s and α), seen by a camera of focal length 20 px
+/// 600 mm from the origin, tilted 55°.
+pub(super) fn uniform_maps_of_size(w: usize, h: usize, rho_d: f32, rho_s: f32, alpha: f32) -> Maps {
+    let k = Intrinsics::centred(w as u32, h as u32, 20.0);
+    let mut material = MaterialMaps::new(w, h);
+    material.rho_d = vec![[rho_d; 3]; w * h];
+    material.rho_s = vec![[rho_s; 3]; w * h];
+    material.alpha = vec![alpha; w * h];
+    Maps::new(material, Camera::tilted(k, Vec3::zeros(), 600.0, 55.0), "test")
 }
 
 fn dir(theta: f64, phi: f64) -> Vec3 {

@@ -213,25 +213,10 @@ mod tests {
     use crate::maps::MaterialMaps;
 
     fn maps() -> Maps {
-        let k = Intrinsics {
-            width: 4,
-            height: 3,
-            focal_px: 20.0,
-            principal_point_px: [2.0, 1.5],
-        };
+        let k = Intrinsics::centred(4, 3, 20.0);
         let mut material = MaterialMaps::new(4, 3);
         material.rho_d[0] = [f32::NAN, 0.5, 1.0];
-        Maps {
-            material,
-            residual: vec![0.0; 12],
-            mask: vec![0; 12],
-            displacement_mm: None,
-            normal: None,
-            translucency: None,
-            camera: Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
-            source: "t".into(),
-            tile: None,
-        }
+        Maps::new(material, Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0), "t")
     }
 
     #[test]

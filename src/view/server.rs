@@ -285,23 +285,12 @@ mod tests {
     use crate::maps::MaterialMaps;
 
     fn tiny_maps() -> Maps {
-        let k = Intrinsics {
-            width: 2,
-            height: 2,
-            focal_px: 10.0,
-            principal_point_px: [1.0, 1.0],
-        };
-        Maps {
-            material: MaterialMaps::new(2, 2),
-            residual: vec![0.0; 4],
-            mask: vec![0; 4],
-            displacement_mm: None,
-            normal: None,
-            translucency: None,
-            camera: Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
-            source: "t".into(),
-            tile: None,
-        }
+        let k = Intrinsics::centred(2, 2, 10.0);
+        Maps::new(
+            MaterialMaps::new(2, 2),
+            Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
+            "t",
+        )
     }
 
     #[test]

@@ -126,18 +126,9 @@ pub fn bases() -> &'static Bases {
     })
 }
 
-pub fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let t = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &t);
-        } else {
-            std::fs::copy(e.path(), t).unwrap();
-        }
-    }
-}
+#[path = "../common/files.rs"]
+mod files;
+pub use files::copy_dir;
 
 // ---------------------------------------------------------------- snapshots
 

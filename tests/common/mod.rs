@@ -2,7 +2,9 @@
 
 #![allow(dead_code)]
 
+pub mod files;
 pub mod fixtures;
+pub mod scores;
 pub mod viewer;
 
 use lls::capture::Capture;
