@@ -15,7 +15,7 @@ pub enum LlsError {
     Manifest {
         /// The manifest file.
         file: PathBuf,
-        /// The field, as written in the file (`camera.focal_px`, `passes[1].frames`).
+        /// The field, as written in the file (`light.height_mm`, `pass[0].beta_deg`).
         field: String,
         /// What is wrong and what was expected.
         problem: String,

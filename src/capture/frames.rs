@@ -30,7 +30,7 @@ impl LinearFrame {
             rgb: vec![0.0; width * height * 3],
         }
     }
-    /// Linear RGB of pixel (i, j) (column i, row j); panics outside the frame.
+    /// Linear RGB of pixel (i, j): column i < `width`, row j < `height`.
     #[inline]
     pub fn pixel(&self, i: usize, j: usize) -> [f32; 3] {
         let k = 3 * (j * self.width + i);

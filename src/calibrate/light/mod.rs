@@ -115,7 +115,7 @@ pub struct FrameLaser {
     pub offset_mm: Option<f64>,
     /// Image columns with a clear peak, and how many of them agreed with the mode.
     pub columns: usize,
-    /// Of those columns, how many lay within the mode's window and were averaged.
+    /// Of those columns, how many agreed with the offset found (the samples it is the mean of).
     pub inliers: usize,
 }
 
