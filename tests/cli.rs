@@ -35,6 +35,21 @@ fn fit(scan: &Path, out: &Path, extra: &[&str]) -> (bool, String) {
     lls(&[&["fit", scan.to_str().unwrap(), "--out", out.to_str().unwrap()], extra].concat())
 }
 
+/// `lls render MAPS --out OUT` and `lights`.
+fn render(maps: &Path, out: &Path, lights: &[&str]) -> (bool, String) {
+    lls(&[
+        &["render", maps.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        lights,
+    ]
+    .concat())
+}
+
+/// `lls trace SCAN --maps MAPS --pixel PIXEL --out OUT`.
+fn trace(scan: &Path, maps: &Path, pixel: &str, out: &Path) -> (bool, String) {
+    let (scan, maps, out) = (scan.to_str().unwrap(), maps.to_str().unwrap(), out.to_str().unwrap());
+    lls(&["trace", scan, "--maps", maps, "--pixel", pixel, "--out", out])
+}
+
 /// A 40×30 capture simulated once through the CLI; tests copy it before breaking it.
 fn base() -> &'static PathBuf {
     static B: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
@@ -104,39 +119,18 @@ fn full_cli_round_trip() {
     let (ok, text) = fit(&scan, &maps, &["--force"]);
     assert!(ok, "{text}");
     let img = d.path().join("relit.png");
-    let (ok, text) = lls(&[
-        "render",
-        maps.to_str().unwrap(),
-        "--point-light",
-        "-100,150,50",
-        "--point-light",
-        "80,120,-40,2000",
-        "--out",
-        img.to_str().unwrap(),
-    ]);
+    let (ok, text) = render(
+        &maps,
+        &img,
+        &["--point-light", "-100,150,50", "--point-light", "80,120,-40,2000"],
+    );
     assert!(ok, "{text}");
     assert_eq!(image::open(&img).unwrap().width(), 40);
     let exr = d.path().join("relit.exr");
-    let (ok, text) = lls(&[
-        "render",
-        maps.to_str().unwrap(),
-        "--point-light",
-        "0,200,0",
-        "--out",
-        exr.to_str().unwrap(),
-    ]);
+    let (ok, text) = render(&maps, &exr, &["--point-light", "0,200,0"]);
     assert!(ok, "{text}");
     let svg = d.path().join("trace.svg");
-    let (ok, text) = lls(&[
-        "trace",
-        scan.to_str().unwrap(),
-        "--maps",
-        maps.to_str().unwrap(),
-        "--pixel",
-        "20,15",
-        "--out",
-        svg.to_str().unwrap(),
-    ]);
+    let (ok, text) = trace(&scan, &maps, "20,15", &svg);
     assert!(ok, "{text}");
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
     let png = d.path().join("table.png");
@@ -144,16 +138,7 @@ fn full_cli_round_trip() {
     assert!(ok, "{text}");
     assert!(image::open(&png).is_ok());
     // A pixel outside the image is a clear error.
-    let (ok, text) = lls(&[
-        "trace",
-        scan.to_str().unwrap(),
-        "--maps",
-        maps.to_str().unwrap(),
-        "--pixel",
-        "99,15",
-        "--out",
-        d.path().join("t2.svg").to_str().unwrap(),
-    ]);
+    let (ok, text) = trace(&scan, &maps, "99,15", &d.path().join("t2.svg"));
     assert!(!ok && text.contains("outside"), "{text}");
 }
 
