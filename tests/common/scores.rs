@@ -15,35 +15,23 @@ pub struct Tolerances {
     pub alpha_rel: f64,
 }
 
-/// Asserts `tol` on each material of `scores` whose entry in `materials` (the same order) is
-/// scored; a failure names the material and the value.
+/// Asserts `tol` on every scored material of `materials`, found in `scores` by name (a
+/// material no pixel shows has no score: that fails too); a failure names the material and the
+/// value.
 pub fn assert_scored_within(scores: &[MaterialScore], materials: &[NamedMaterial], tol: &Tolerances) {
-    for (m, named) in scores.iter().zip(materials) {
-        if named.scored {
-            assert!(
-                m.valid_fraction > tol.valid_fraction,
-                "{}: {:.0}% valid",
-                m.name,
-                100.0 * m.valid_fraction
-            );
-            assert!(
-                m.rho_d_abs_err <= tol.rho_d_abs,
-                "{}: |Δρ_d| = {}",
-                m.name,
-                m.rho_d_abs_err
-            );
-            assert!(
-                m.rho_s_rel_err <= tol.rho_s_rel,
-                "{}: Δρ_s/ρ_s = {}",
-                m.name,
-                m.rho_s_rel_err
-            );
-            assert!(
-                m.alpha_rel_err <= tol.alpha_rel,
-                "{}: Δα/α = {}",
-                m.name,
-                m.alpha_rel_err
-            );
-        }
+    for named in materials.iter().filter(|n| n.scored) {
+        let m = scores
+            .iter()
+            .find(|s| s.name == named.name)
+            .unwrap_or_else(|| panic!("{}: no pixel shows it", named.name));
+        let (name, valid) = (&m.name, m.valid_fraction);
+        assert!(valid > tol.valid_fraction, "{name}: {:.0}% valid", 100.0 * valid);
+        assert!(m.rho_d_abs_err <= tol.rho_d_abs, "{name}: |Δρ_d| = {}", m.rho_d_abs_err);
+        assert!(
+            m.rho_s_rel_err <= tol.rho_s_rel,
+            "{name}: Δρ_s/ρ_s = {}",
+            m.rho_s_rel_err
+        );
+        assert!(m.alpha_rel_err <= tol.alpha_rel, "{name}: Δα/α = {}", m.alpha_rel_err);
     }
 }
