@@ -12,6 +12,7 @@
 // compilations after checking the processor has them; `retain.rs` is the binary's
 // `GlobalAlloc`. `tests/architecture.rs` fails on `unsafe` anywhere else.
 #![deny(unsafe_code)]
+#![warn(missing_docs)]
 // Per-channel numeric code indexes several arrays with one channel index; iterator forms read worse.
 #![allow(clippy::needless_range_loop)]
 
