@@ -12,14 +12,21 @@
 //! α_min, α_max are the layer's `alphaLimits` (default 0.01, 0.5, OpenLIME's default); α outside
 //! is clamped. `info.json` holds the layer options to pass to `new OpenLIME.Layer(...)`
 //! (`type: "brdf"`, `layout`, `channels`, `colorspaces`, `alphaLimits`), plus the size and what
-//! each file encodes; `index.html` is a minimal page using it (it expects `js/openlime.min.js`
-//! and `skin/` from an OpenLIME release next to it).
+//! each file encodes; `index.html` is a minimal page using it (it expects OpenLIME's
+//! `js/openlime.min.js`, `css/skin.css` and `skin/skin.svg` next to it, `docs/export.md`).
 //!
 //! Maps larger than `tile_threshold` pixels on a side are written as DeepZoom pyramids
-//! (`<channel>.dzi` + `<channel>_files/<level>/<col>_<row>.png`, tile size 254, overlap 1,
-//! PNG; level L is the image halved (2×2 box filter of the code values) max_level − L times,
-//! max_level = ⌈log₂ max(W, H)⌉) with `layout: "deepzoom"`; smaller ones as single PNGs with
-//! `layout: "image"`.
+//! (`<channel>.dzi` + `<channel>_files/<level>/<col>_<row>.png`, tile size [`TILE_SIZE`] = 256,
+//! overlap 1, PNG; level L is the image halved (2×2 box filter of the code values, sizes rounded
+//! up) max_level − L times, max_level = ⌈log₂ max(W, H)⌉, so level 0 is 1 × 1 pixel) with
+//! `layout: "deepzoom1px"`, OpenLIME's name for a pyramid with a 1-pixel root; smaller maps as
+//! single PNGs with `layout: "image"`.
+//!
+//! How OpenLIME reads the pyramid (`LayoutTiles.initDeepzoom`): it counts
+//! n = ⌈log₂(max(W, H)/TileSize)⌉ + 1 levels and, for `deepzoom1px`, asks for file level
+//! ℓ + ⌈log₂ TileSize⌉ for its level ℓ ∈ 0..n. With TileSize = 256 that top level is exactly
+//! max_level for every size; with the usual 254 it is one past the full image whenever
+//! max(W, H) lies in (254·2^k, 256·2^k] (4096, for one), so the tile size is 256.
 //!
 //! The maps stay in the capture camera's pixel grid; OpenLIME views them as an image with the
 //! viewer overhead (V = +z), so oblique captures appear with their perspective.
@@ -31,9 +38,13 @@ use crate::maps::Maps;
 use crate::{LlsError, Result};
 use std::path::Path;
 
-/// DeepZoom tile size and overlap.
-pub const TILE_SIZE: usize = 254;
+/// DeepZoom tile size: a power of two, so that OpenLIME's `deepzoom1px` level arithmetic lands on
+/// the pyramid's levels for every image size (module docs).
+pub const TILE_SIZE: usize = 256;
+/// DeepZoom tile overlap, pixels on each inner side of a tile.
 pub const TILE_OVERLAP: usize = 1;
+/// `info.json`'s layout for tiled maps: OpenLIME's name for a DeepZoom pyramid with a 1-pixel root.
+pub const TILED_LAYOUT: &str = "deepzoom1px";
 
 /// Settings of the package.
 #[derive(Clone, Debug, PartialEq)]
@@ -167,7 +178,7 @@ fn write_deepzoom(dir: &Path, name: &str, plane: Plane) -> Result<()> {
 fn viewer_html(layer: &serde_json::Value) -> String {
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head><meta charset=\"UTF-8\"><title>lls BRDF</title>\n\
-         <link rel=\"stylesheet\" href=\"skin/skin.css\"></head>\n<body style=\"margin:0;background:black\">\n\
+         <link rel=\"stylesheet\" href=\"css/skin.css\"></head>\n<body style=\"margin:0;background:black\">\n\
          <div class=\"openlime\" style=\"width:100vw;height:100vh\"></div>\n<script src=\"js/openlime.min.js\"></script>\n\
          <script>\nconst lime = new OpenLIME.Viewer('.openlime');\n\
          const layer = new OpenLIME.Layer({layer});\nlime.canvas.addLayer('brdf', layer);\nnew OpenLIME.UIBasic(lime);\n</script>\n</body>\n</html>\n",
@@ -175,9 +186,8 @@ fn viewer_html(layer: &serde_json::Value) -> String {
     )
 }
 
-/// Writes the OpenLIME package into the output folder `out` (which the caller commits, so that
-/// it lands together with a command's other outputs; see the module docs).
-pub fn write_openlime(maps: &Maps, out: &OutputDir, settings: &OpenLimeSettings) -> Result<()> {
+/// Refuses alpha limits outside 0 < α_min < α_max ≤ 1 and a tiling threshold below one tile.
+fn check_settings(settings: &OpenLimeSettings) -> Result<()> {
     let [amin, amax] = settings.alpha_limits;
     if !(amin > 0.0 && amax > amin && amax <= 1.0) {
         return Err(LlsError::setting(
@@ -185,6 +195,23 @@ pub fn write_openlime(maps: &Maps, out: &OutputDir, settings: &OpenLimeSettings)
             format!("expected 0 < α_min < α_max ≤ 1, found {amin}, {amax}"),
         ));
     }
+    if settings.tile_threshold < TILE_SIZE {
+        return Err(LlsError::setting(
+            "tile-threshold",
+            format!(
+                "expected at least {TILE_SIZE} pixels (one tile: OpenLIME cannot read a pyramid smaller than its tile), found {}",
+                settings.tile_threshold
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Writes the OpenLIME package into the output folder `out` (which the caller commits, so that
+/// it lands together with a command's other outputs; see the module docs).
+pub fn write_openlime(maps: &Maps, out: &OutputDir, settings: &OpenLimeSettings) -> Result<()> {
+    check_settings(settings)?;
+    let [amin, amax] = settings.alpha_limits;
     let dir = out.final_path();
     let (w, h) = (maps.width(), maps.height());
     let m = &maps.material;
@@ -228,7 +255,7 @@ pub fn write_openlime(maps: &Maps, out: &OutputDir, settings: &OpenLimeSettings)
     }
     let layer = serde_json::json!({
         "type": "brdf",
-        "layout": if tiled { "deepzoom" } else { "image" },
+        "layout": if tiled { TILED_LAYOUT } else { "image" },
         "channels": channels,
         "colorspaces": { "kd": "srgb", "ks": "srgb" },
         "alphaLimits": [amin, amax],
@@ -256,6 +283,138 @@ pub fn write_openlime(maps: &Maps, out: &OutputDir, settings: &OpenLimeSettings)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    use crate::capture::{Camera, Intrinsics};
+    use crate::maps::MaterialMaps;
+
+    /// `w`×`h` maps with a gradient in every channel.
+    fn maps(w: usize, h: usize) -> Maps {
+        let k = Intrinsics {
+            width: w as u32,
+            height: h as u32,
+            focal_px: w as f64,
+            principal_point_px: [w as f64 / 2.0, h as f64 / 2.0],
+        };
+        let mut material = MaterialMaps::new(w, h);
+        for (k, v) in material.rho_d.iter_mut().enumerate() {
+            *v = [(k % w) as f32 / w as f32, (k / w) as f32 / h as f32, 0.5];
+        }
+        Maps {
+            material,
+            residual: vec![0.0; w * h],
+            mask: vec![0; w * h],
+            displacement_mm: None,
+            normal: None,
+            translucency: None,
+            camera: Camera::tilted(k, crate::Vec3::zeros(), 600.0, 30.0),
+            source: "t".into(),
+            tile: None,
+        }
+    }
+
+    /// One tile OpenLIME asks for: its file level, column, row, and the size in pixels OpenLIME
+    /// maps it onto (inner extent, possibly fractional, plus the overlaps it expects).
+    struct Request {
+        level: usize,
+        x: usize,
+        y: usize,
+        width: f64,
+        height: f64,
+        /// Whether the file's level has a column (row) past the last one OpenLIME counts.
+        extra_x: bool,
+        extra_y: bool,
+    }
+
+    /// Every tile OpenLIME's `deepzoom1px` layout can request for a `w`×`h` DZI of tile size `ts`
+    /// and overlap `over`, as `LayoutTiles` computes it (`initDeepzoom`: level count and skipped
+    /// levels; `initBoxes`: tiles per level, halving the size with `>>> 1`; `tileCoords`: the
+    /// extent a tile covers and the overlaps it expects).
+    fn openlime_requests(w: usize, h: usize, ts: usize, over: usize) -> Vec<Request> {
+        let nlevels = ((w.max(h) as f64 / ts as f64).log2().ceil() as i64 + 1).max(0) as usize;
+        let skip = (ts as f64).log2().ceil() as usize;
+        let mut out = Vec::new();
+        for level in 0..nlevels {
+            let il = nlevels - 1 - level;
+            let (lw, lh) = (w >> il, h >> il);
+            let (qx, qy) = (lw.div_ceil(ts), lh.div_ceil(ts));
+            let side = ts << il;
+            let full = |n: usize| (n.div_ceil(1 << il)).div_ceil(ts);
+            for y in 0..qy {
+                for x in 0..qx {
+                    let tx = side.min(w - side * x) as f64 / (1 << il) as f64;
+                    let ty = side.min(h - side * y) as f64 / (1 << il) as f64;
+                    let ov = |i: usize, last: usize| (over * (i > 0) as usize + over * (i < last) as usize) as f64;
+                    out.push(Request {
+                        level: level + skip,
+                        x,
+                        y,
+                        width: tx + ov(x, qx - 1),
+                        height: ty + ov(y, qy - 1),
+                        extra_x: full(w) > qx,
+                        extra_y: full(h) > qy,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// The package's tile tree against the layout its `info.json` declares: every tile OpenLIME
+    /// requests exists, is a PNG of the size it maps the tile onto (one more pixel only where the
+    /// level holds a last column or row OpenLIME's rounding down does not count), and the top level
+    /// it requests is the full image.
+    #[test]
+    fn deepzoom_tiles_are_those_openlime_requests() {
+        let tmp = tempfile::tempdir().unwrap();
+        // A generic size, a power of two (where a 254 tile would send OpenLIME one level past the
+        // full image) and one just over it (a level whose size OpenLIME rounds down).
+        for (w, h) in [(600, 300), (512, 256), (513, 257)] {
+            let out = OutputDir::create(&tmp.path().join(format!("ol{w}")), false).unwrap();
+            let settings = OpenLimeSettings {
+                tile_threshold: 256,
+                ..Default::default()
+            };
+            write_openlime(&maps(w, h), &out, &settings).unwrap();
+            let dir = out.commit().unwrap();
+            let info: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(dir.join("info.json")).unwrap()).unwrap();
+            assert_eq!(info["layer"]["layout"], "deepzoom1px");
+            let requests = openlime_requests(w, h, TILE_SIZE, TILE_OVERLAP);
+            let max_level = (w.max(h) as f64).log2().ceil() as usize;
+            assert_eq!(requests.iter().map(|r| r.level).max(), Some(max_level), "{w}×{h}");
+            for c in ["kd", "ks", "normals", "gloss"] {
+                let dzi = std::fs::read_to_string(dir.join(format!("{c}.dzi"))).unwrap();
+                assert!(dzi.contains(&format!("TileSize=\"{TILE_SIZE}\"")), "{dzi}");
+                for r in &requests {
+                    let p = dir.join(format!("{c}_files/{}/{}_{}.png", r.level, r.x, r.y));
+                    let (tw, th) = image::image_dimensions(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                    let ok = |got: u32, want: f64, extra: bool| {
+                        let d = got as f64 - want.ceil();
+                        d == 0.0 || (extra && d == 1.0)
+                    };
+                    assert!(
+                        ok(tw, r.width, r.extra_x) && ok(th, r.height, r.extra_y),
+                        "{}: {tw}×{th}, OpenLIME maps it onto {}×{}",
+                        p.display(),
+                        r.width,
+                        r.height
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn tile_threshold_below_a_tile_is_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = OutputDir::create(&tmp.path().join("ol"), false).unwrap();
+        let settings = OpenLimeSettings {
+            tile_threshold: 16,
+            ..Default::default()
+        };
+        let e = write_openlime(&maps(40, 30), &out, &settings).unwrap_err().to_string();
+        assert!(e.contains("tile-threshold") && e.contains("256"), "{e}");
+    }
 
     #[test]
     fn gloss_roundtrip() {
