@@ -10,12 +10,15 @@
 //! - **UV** (u, v) = ((i + ½)/W, (j + ½)/H): vertex and texel centres coincide, row 0 at v ≈ 0.
 //! - **Normals, tangents**: NORMAL = +y and TANGENT = (+x, w = +1) (bitangent −z, image up) when
 //!   a normal map is exported, so the normal texture holds the maps' world normal exactly:
-//!   texel = ((n_x, −n_z, n_y) + 1)/2, the lls `normal.png` convention; without `maps.normal`
-//!   the vertex normals are the grid's own (finite differences of the positions) and no normal
-//!   texture is written.
+//!   texel = ((n_x, −n_z, n_y) + 1)/2, the convention of the maps' `normal_tangent.png`; without
+//!   `maps.normal` (a flat capture) the vertex normals are the grid's own (finite differences of
+//!   the positions), and neither a normal texture nor a TANGENT accessor is written.
 //! - **Material** (one, [`super::mapping`]): baseColorTexture (sRGB), metallicRoughnessTexture
 //!   (linear: G = roughness, B = metallic = 0, R = 1), `KHR_materials_specular` with
-//!   specularColorTexture (sRGB, = F0) × specularColorFactor 25 and specularFactor 1.
+//!   specularColorTexture (sRGB RGB = F0) × specularColorFactor 25, and specularTexture (the same
+//!   image's A: specular strength, 0 where a pixel has no lobe) × specularFactor 1. A pixel with
+//!   ρ_s = 0 or the fit's "diffuse only" bit ([`crate::maps::mask::NO_SPECULAR`]) has no lobe:
+//!   roughness 1, F0 = 0, strength 0 (exactly Lambertian; [`super::mapping`] says why).
 //!   Textures are full-resolution 8-bit PNGs embedded in the binary buffer.
 
 use super::mapping::ward_to_gltf;
@@ -119,7 +122,7 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
     let mut root = json::Root::default();
     let accessors = push_accessors(&mut root, &mut bin, &mesh);
     let material = push_material(&mut root, &mut bin, &pngs);
-    push_scene(&mut root, &accessors, material, maps.normal.is_some());
+    push_scene(&mut root, &accessors, material);
     container(root, bin, path)
 }
 
@@ -128,6 +131,7 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
 struct GridMesh {
     positions: Vec<f32>,
     normals: Vec<f32>,
+    /// Per vertex (+x, w = +1) when a normal map is exported, else empty (no TANGENT).
     tangents: Vec<f32>,
     uvs: Vec<f32>,
     indices: Vec<u32>,
@@ -187,7 +191,9 @@ impl GridMesh {
                 grid_normal(&pos, gw, gh, r, c)
             };
             normals.extend([n.x as f32, n.y as f32, n.z as f32]);
-            tangents.extend([1.0f32, 0.0, 0.0, 1.0]);
+            if has_normal_map {
+                tangents.extend([1.0f32, 0.0, 0.0, 1.0]);
+            }
             uvs.extend([(cols[c] as f32 + 0.5) / w as f32, (rows[r] as f32 + 0.5) / h as f32]);
         }
         Ok(Self {
@@ -227,31 +233,35 @@ fn textures(maps: &Maps, path: &Path) -> Result<Vec<(&'static str, Vec<u8>)>> {
     let m = &maps.material;
     let mut base = Vec::with_capacity(n * 3);
     let mut mr = Vec::with_capacity(n * 3);
-    let mut spec = Vec::with_capacity(n * 3);
+    let mut spec = Vec::with_capacity(n * 4);
     for k in 0..n {
-        let g = ward_to_gltf(m.rho_d[k], m.rho_s[k], m.alpha[k]);
+        let diffuse_only = maps.mask[k] & crate::maps::mask::NO_SPECULAR != 0;
+        let rho_s = if diffuse_only { [0.0; 3] } else { m.rho_s[k] };
+        let g = ward_to_gltf(m.rho_d[k], rho_s, m.alpha[k]);
         base.extend(g.base_color.map(|v| to_u8(srgb_encode(v))));
         mr.extend([255, to_u8(g.roughness), 0]);
         spec.extend(g.f0.map(|v| to_u8(srgb_encode(v))));
+        spec.push(to_u8(g.specular));
     }
     let mut pngs = vec![
         ("baseColor", encode_u8(path, w, h, 3, &base)?),
         ("metallicRoughness", encode_u8(path, w, h, 3, &mr)?),
-        ("specularColor", encode_u8(path, w, h, 3, &spec)?),
+        ("specular", encode_u8(path, w, h, 4, &spec)?),
     ];
     if let Some(nm) = &maps.normal {
         let enc = |x: f32| to_u8((x + 1.0) * 0.5);
         let t: Vec<u8> = nm.iter().flat_map(|v| [enc(v[0]), enc(-v[2]), enc(v[1])]).collect();
-        pngs.push(("normal", encode_u8(path, w, h, 3, &t)?));
+        pngs.push(("normalTangent", encode_u8(path, w, h, 3, &t)?));
     }
     Ok(pngs)
 }
 
-/// The mesh's accessors: positions, normals, tangents, texture coordinates, indices.
+/// The mesh's accessors: positions, normals, tangents (with a normal map), texture coordinates,
+/// indices.
 struct Accessors {
     pos: json::Index<json::Accessor>,
     nrm: json::Index<json::Accessor>,
-    tan: json::Index<json::Accessor>,
+    tan: Option<json::Index<json::Accessor>>,
     uv: json::Index<json::Accessor>,
     idx: json::Index<json::Accessor>,
 }
@@ -263,7 +273,7 @@ fn push_accessors(root: &mut json::Root, bin: &mut Bin, mesh: &GridMesh) -> Acce
     let nv = mesh.vertices;
     let v_pos = bin.push(&f32_bytes(&mesh.positions), Some(Target::ArrayBuffer));
     let v_nrm = bin.push(&f32_bytes(&mesh.normals), Some(Target::ArrayBuffer));
-    let v_tan = bin.push(&f32_bytes(&mesh.tangents), Some(Target::ArrayBuffer));
+    let v_tan = (!mesh.tangents.is_empty()).then(|| bin.push(&f32_bytes(&mesh.tangents), Some(Target::ArrayBuffer)));
     let v_uv = bin.push(&f32_bytes(&mesh.uvs), Some(Target::ArrayBuffer));
     let idx_bytes: Vec<u8> = mesh.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
     let v_idx = bin.push(&idx_bytes, Some(Target::ElementArrayBuffer));
@@ -277,7 +287,7 @@ fn push_accessors(root: &mut json::Root, bin: &mut Bin, mesh: &GridMesh) -> Acce
             Some(json::Value::from(mesh.hi.to_vec())),
         )),
         nrm: root.push(accessor(v_nrm, nv, C::F32, T::Vec3, None, None)),
-        tan: root.push(accessor(v_tan, nv, C::F32, T::Vec4, None, None)),
+        tan: v_tan.map(|v| root.push(accessor(v, nv, C::F32, T::Vec4, None, None))),
         uv: root.push(accessor(v_uv, nv, C::F32, T::Vec2, None, None)),
         idx: root.push(accessor(v_idx, mesh.indices.len(), C::U32, T::Scalar, None, None)),
     }
@@ -329,7 +339,7 @@ fn push_material(root: &mut json::Root, bin: &mut Bin, pngs: &[(&str, Vec<u8>)])
             metallic_roughness_texture: Some(info("metallicRoughness")),
             ..Default::default()
         },
-        normal_texture: tex.get("normal").map(|&index| json::material::NormalTexture {
+        normal_texture: tex.get("normalTangent").map(|&index| json::material::NormalTexture {
             index,
             scale: 1.0,
             tex_coord: 0,
@@ -339,9 +349,9 @@ fn push_material(root: &mut json::Root, bin: &mut Bin, pngs: &[(&str, Vec<u8>)])
         extensions: Some(json::extensions::material::Material {
             specular: Some(json::extensions::material::Specular {
                 specular_factor: json::extensions::material::SpecularFactor(1.0),
-                specular_texture: None,
+                specular_texture: Some(info("specular")),
                 specular_color_factor: json::extensions::material::SpecularColorFactor([25.0; 3]),
-                specular_color_texture: Some(info("specularColor")),
+                specular_color_texture: Some(info("specular")),
                 extras: Default::default(),
             }),
         }),
@@ -350,12 +360,12 @@ fn push_material(root: &mut json::Root, bin: &mut Bin, pngs: &[(&str, Vec<u8>)])
 }
 
 /// The mesh (tangents only with a normal map), its node and the scene.
-fn push_scene(root: &mut json::Root, a: &Accessors, material: json::Index<json::Material>, has_normal_map: bool) {
+fn push_scene(root: &mut json::Root, a: &Accessors, material: json::Index<json::Material>) {
     let mut attributes = BTreeMap::new();
     attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), a.pos);
     attributes.insert(Checked::Valid(json::mesh::Semantic::Normals), a.nrm);
-    if has_normal_map {
-        attributes.insert(Checked::Valid(json::mesh::Semantic::Tangents), a.tan);
+    if let Some(tan) = a.tan {
+        attributes.insert(Checked::Valid(json::mesh::Semantic::Tangents), tan);
     }
     attributes.insert(Checked::Valid(json::mesh::Semantic::TexCoords(0)), a.uv);
     let mesh = root.push(json::Mesh {
