@@ -112,11 +112,10 @@ fn maps_and_mesh_are_written() {
     let dir = c.dir.path().join("maps");
     std::fs::create_dir_all(&dir).unwrap();
     lls::maps::io::write_maps(&dir, &c.fit.maps).unwrap();
-    lls::maps::mesh::write_ply(&dir.join("surface.ply"), &c.fit.maps).unwrap();
     for f in [
         "displacement.exr",
         "normal.exr",
-        "normal.png",
+        "normal_tangent.png",
         "translucency.exr",
         "surface.ply",
     ] {

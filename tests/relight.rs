@@ -1,7 +1,8 @@
 //! Relighting and export end to end (paper §9), on small maps built in memory and written with
 //! `maps::io` (no simulator): `lls render` with environments, directional lights and the top
 //! view; `lls export` to glTF (read back with the `gltf` crate and, when Node is present, the
-//! Khronos validator), 16-bit PNGs and an OpenLIME package.
+//! Khronos validator), 16-bit PNGs and TIFFs and an OpenLIME package (its DeepZoom tile tree
+//! against OpenLIME's layout: `src/export/openlime.rs`'s tests).
 
 mod common;
 
@@ -197,7 +198,62 @@ fn khronos_validate(glb: &Path) -> Option<String> {
         .ok()?;
     let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "gltf-validator reports errors: {text}");
+    assert!(
+        text.contains("\"numWarnings\":0") && !text.contains("UNUSED_OBJECT"),
+        "gltf-validator: warnings or unused objects in {}: {text}",
+        glb.display()
+    );
     Some(text)
+}
+
+/// The RGBA pixel (i, j) of the glTF image named `name`.
+fn gltf_texel(g: &gltf::Gltf, name: &str, i: u32, j: u32) -> [u8; 4] {
+    let blob = g.blob.as_ref().unwrap();
+    let img = g
+        .images()
+        .find(|im| im.name() == Some(name))
+        .unwrap_or_else(|| panic!("{name}"));
+    let gltf::image::Source::View { view, .. } = img.source() else {
+        panic!("image not embedded")
+    };
+    let data = &blob[view.offset()..view.offset() + view.length()];
+    image::load_from_memory(data).unwrap().into_rgba8().get_pixel(i, j).0
+}
+
+/// A flat capture's glTF: no normal texture and no TANGENT accessor at all (valid, nothing
+/// unused); pixels without a lobe (ρ_s = 0, or the fit's "diffuse only" bit) are exported as
+/// roughness 1 with specular strength 0, glossy ones keep roughness √α and strength 1.
+#[test]
+fn gltf_of_a_flat_capture_and_pixels_without_a_lobe() {
+    let d = tempfile::tempdir().unwrap();
+    let mut maps = test_maps(false);
+    // A glossy pixel the fit marked "diffuse only": no lobe, whatever ρ_s and α say.
+    let flagged = W - 1;
+    maps.mask[flagged] = lls::maps::mask::NO_SPECULAR;
+    let mdir = write(&maps, d.path());
+    let glb = d.path().join("flat.glb");
+    let (ok, t) = lls(&["export", mdir.to_str().unwrap(), "--gltf", glb.to_str().unwrap()]);
+    assert!(ok, "{t}");
+    let g = gltf::Gltf::from_slice(&std::fs::read(&glb).unwrap()).unwrap();
+    let prim = g.meshes().next().unwrap().primitives().next().unwrap();
+    assert!(prim.get(&gltf::Semantic::Tangents).is_none());
+    assert!(prim.material().normal_texture().is_none());
+    assert_eq!(g.accessors().count(), 4, "positions, normals, UVs, indices");
+    let spec = prim.material().specular().expect("KHR_materials_specular");
+    assert!(spec.specular_texture().is_some() && spec.specular_color_texture().is_some());
+    // Left half: ρ_s = 0 (α 0.2); pixel (W − 1, 0): flagged; (W − 1, 1): glossy, α = 0.08.
+    for (i, j, roughness, strength) in [
+        (0, 5, 255, 0),
+        (flagged as u32, 0, 255, 0),
+        ((W - 1) as u32, 1, (0.08f32.sqrt() * 255.0).round() as u8, 255),
+    ] {
+        assert_eq!(gltf_texel(&g, "metallicRoughness", i, j)[1], roughness, "({i}, {j})");
+        assert_eq!(gltf_texel(&g, "specular", i, j)[3], strength, "({i}, {j})");
+    }
+    match khronos_validate(&glb) {
+        Some(report) => println!("gltf-validator (flat): no errors, warnings or unused objects: {report}"),
+        None => println!("gltf-validator check skipped: node/npm or the gltf-validator package unavailable"),
+    }
 }
 
 #[test]
@@ -208,7 +264,17 @@ fn export_gltf_pngs_openlime() {
     let m = mdir.to_str().unwrap();
     let glb = d.path().join("out.glb");
     let png = d.path().join("png");
+    let tif = d.path().join("tiff");
     let ol = d.path().join("openlime");
+    let (ok, t) = lls(&[
+        "export",
+        m,
+        "--openlime",
+        ol.to_str().unwrap(),
+        "--tile-threshold",
+        "16",
+    ]);
+    assert!(!ok && t.contains("--tile-threshold") && t.contains("256"), "{t}");
     let (ok, t) = lls(&[
         "export",
         m,
@@ -216,10 +282,10 @@ fn export_gltf_pngs_openlime() {
         glb.to_str().unwrap(),
         "--maps-png",
         png.to_str().unwrap(),
+        "--maps-tiff",
+        tif.to_str().unwrap(),
         "--openlime",
         ol.to_str().unwrap(),
-        "--tile-threshold",
-        "16",
     ]);
     assert!(ok, "{t}");
     let (ok, t) = lls(&["export", m, "--gltf", glb.to_str().unwrap()]);
@@ -273,7 +339,7 @@ fn export_gltf_pngs_openlime() {
     // 16-bit PNGs.
     let index: serde_json::Value = serde_json::from_slice(&std::fs::read(png.join("maps-png.json")).unwrap()).unwrap();
     let files = index["files"].as_array().unwrap();
-    assert_eq!(files.len(), 8, "{index}");
+    assert_eq!(files.len(), 9, "{index}");
     let alpha = image::open(png.join("alpha.png")).unwrap();
     assert!(matches!(alpha, image::DynamicImage::ImageLuma16(_)));
     let a = alpha.into_luma16();
@@ -283,25 +349,66 @@ fn export_gltf_pngs_openlime() {
     assert!((got - 0.08).abs() < 2.0 / 65535.0, "{got}");
     let mask = image::open(png.join("mask.png")).unwrap().into_luma16();
     assert_eq!(mask.get_pixel(0, 0).0[0], 8);
+    // The two normal conventions, each named for its frame: world (x, y, z), tangent (x, −z, y).
+    let decode = |p: &Path, i: u32, j: u32| -> [f64; 3] {
+        let im = image::open(p).unwrap();
+        assert!(matches!(im, image::DynamicImage::ImageRgb16(_)), "{}", p.display());
+        im.into_rgb16()
+            .get_pixel(i, j)
+            .0
+            .map(|q| -1.0 + 2.0 * q as f64 / 65535.0)
+    };
+    let n = maps.normal.as_ref().unwrap()[3 * W + 7];
+    let world = decode(&png.join("normal_world.png"), 7, 3);
+    let tangent = decode(&png.join("normal_tangent.png"), 7, 3);
+    for c in 0..3 {
+        assert!((world[c] - n[c] as f64).abs() < 2e-4, "{world:?} vs {n:?}");
+    }
+    let t = [n[0], -n[2], n[1]];
+    for c in 0..3 {
+        assert!((tangent[c] - t[c] as f64).abs() < 2e-4, "{tangent:?} vs {t:?}");
+    }
+    assert!(!png.join("normal.png").exists());
 
-    // OpenLIME package: DeepZoom for maps over the threshold, info.json, gloss round trip.
+    // 16-bit TIFFs: the same codes, the same index (its own name and format).
+    let tindex: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tif.join("maps-tiff.json")).unwrap()).unwrap();
+    assert_eq!(tindex["format"], "lls-maps-tiff");
+    assert_eq!(tindex["files"].as_array().unwrap().len(), 9);
+    for (name, rgb) in [("alpha", false), ("rho_d", true), ("normal_tangent", true)] {
+        let a = image::open(png.join(format!("{name}.png"))).unwrap();
+        let b = image::open(tif.join(format!("{name}.tif"))).unwrap();
+        assert_eq!(a.color(), b.color(), "{name}");
+        assert_eq!(b.color().has_color(), rgb, "{name}");
+        assert_eq!(a.as_bytes(), b.as_bytes(), "{name}: TIFF codes differ from the PNG's");
+        let e = tindex["files"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["map"] == name)
+            .unwrap();
+        assert_eq!(e["file"], format!("{name}.tif"));
+    }
+
+    // OpenLIME package: single images below the tiling threshold, info.json, the page (OpenLIME's
+    // stylesheet at css/skin.css), gloss round trip.
     let info: serde_json::Value = serde_json::from_slice(&std::fs::read(ol.join("info.json")).unwrap()).unwrap();
     assert_eq!(info["layer"]["type"], "brdf");
-    assert_eq!(info["layer"]["layout"], "deepzoom");
+    assert_eq!(info["layer"]["layout"], "image");
     for c in ["kd", "ks", "normals", "gloss"] {
-        assert_eq!(info["layer"]["channels"][c], format!("{c}.dzi"));
-        let dzi = std::fs::read_to_string(ol.join(format!("{c}.dzi"))).unwrap();
-        assert!(
-            dzi.contains("Width=\"40\"") && dzi.contains("TileSize=\"254\""),
-            "{dzi}"
+        assert_eq!(info["layer"]["channels"][c], format!("{c}.png"));
+        assert_eq!(
+            image::image_dimensions(ol.join(format!("{c}.png"))).unwrap(),
+            (W as u32, H as u32)
         );
-        // max level = ⌈log₂ 40⌉ = 6 holds the full image; level 0 is 1×1.
-        assert!(ol.join(format!("{c}_files/6/0_0.png")).exists());
-        assert_eq!(image::open(ol.join(format!("{c}_files/0/0_0.png"))).unwrap().width(), 1);
     }
-    assert!(ol.join("index.html").exists());
+    let html = std::fs::read_to_string(ol.join("index.html")).unwrap();
+    assert!(
+        html.contains("href=\"css/skin.css\"") && html.contains("src=\"js/openlime.min.js\""),
+        "{html}"
+    );
     let lim = [0.01f32, 0.5];
-    let g = image::open(ol.join("gloss_files/6/0_0.png")).unwrap().into_luma8();
+    let g = image::open(ol.join("gloss.png")).unwrap().into_luma8();
     let step =
         lls::export::openlime::gloss_to_alpha(0.0, lim) - lls::export::openlime::gloss_to_alpha(1.0 / 255.0, lim);
     for (i, expect) in [(0u32, 0.2f32), (W as u32 - 1, 0.08)] {
@@ -312,9 +419,4 @@ fn export_gltf_pngs_openlime() {
         assert!((exact - expect).abs() < 1e-3);
         assert!((a - expect).abs() <= 0.5 * step + 1e-6, "{a} vs {expect}");
     }
-    // An untiled package for small maps.
-    let ol2 = d.path().join("openlime2");
-    let (ok, t) = lls(&["export", m, "--openlime", ol2.to_str().unwrap()]);
-    assert!(ok, "{t}");
-    assert!(ol2.join("kd.png").exists() && ol2.join("gloss.png").exists());
 }

@@ -1,4 +1,4 @@
-//! `lls export`: the maps for other tools — glTF binary, 16-bit PNGs, an OpenLIME package
+//! `lls export`: the maps for other tools — glTF binary, 16-bit PNGs or TIFFs, an OpenLIME package
 //! (`docs/export.md`). Every target is checked and prepared before any is written, and they land
 //! together or not at all.
 
@@ -7,9 +7,11 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::PathBuf;
 
-/// Export maps for other tools: glTF binary, 16-bit PNGs, an OpenLIME BRDF package.
+/// Export maps for other tools: glTF binary, 16-bit PNGs or TIFFs, an OpenLIME BRDF package.
 #[derive(Args)]
-#[command(after_help = "Example:\n  lls export maps/ --gltf surface.glb --maps-png maps-png/ --openlime web/")]
+#[command(
+    after_help = "Examples:\n  lls export maps/ --gltf surface.glb --maps-png maps-png/ --openlime web/\n  lls export maps/ --maps-tiff maps-tiff/      # 16-bit RGB that Pillow would read as 8-bit in a PNG: see docs/export.md"
+)]
 pub struct ExportArgs {
     /// Maps folder (from `lls fit` or `lls merge`).
     maps: PathBuf,
@@ -19,13 +21,16 @@ pub struct ExportArgs {
     /// Folder of 16-bit PNGs of every map (with maps-png.json).
     #[arg(long)]
     maps_png: Option<PathBuf>,
+    /// Folder of uncompressed 16-bit TIFFs of every map, the same codes as --maps-png (with maps-tiff.json).
+    #[arg(long)]
+    maps_tiff: Option<PathBuf>,
     /// Folder with an OpenLIME BRDF-layer package (info.json, index.html, images/DeepZoom).
     #[arg(long)]
     openlime: Option<PathBuf>,
     /// OpenLIME gloss range α_min,α_max.
     #[arg(long, default_value = "0.01,0.5")]
     alpha_limits: String,
-    /// Tile (DeepZoom) OpenLIME images larger than this many pixels on a side.
+    /// Tile (DeepZoom) OpenLIME images larger than this many pixels on a side (at least 256, one tile).
     #[arg(long, default_value_t = 2048)]
     tile_threshold: usize,
     /// Replace outputs that lls wrote before.
@@ -38,14 +43,15 @@ pub struct Export {
     maps: PathBuf,
     gltf: Option<Output>,
     maps_png: Option<Output>,
+    maps_tiff: Option<Output>,
     openlime: Option<(Output, lls::export::openlime::OpenLimeSettings)>,
 }
 
 impl ExportArgs {
     /// The flags checked: at least one target, the targets apart from the maps and each other.
     pub fn settings(self) -> Result<Export> {
-        if self.gltf.is_none() && self.maps_png.is_none() && self.openlime.is_none() {
-            bail!("export: give at least one of --gltf FILE.glb, --maps-png DIR, --openlime DIR");
+        if self.gltf.is_none() && self.maps_png.is_none() && self.maps_tiff.is_none() && self.openlime.is_none() {
+            bail!("export: give at least one of --gltf FILE.glb, --maps-png DIR, --maps-tiff DIR, --openlime DIR");
         }
         let limits: Vec<f32> = self
             .alpha_limits
@@ -62,17 +68,22 @@ impl ExportArgs {
         if !(amin > 0.0 && amax > amin && amax <= 1.0) {
             bail!("--alpha-limits: expected 0 < α_min < α_max ≤ 1, found {amin}, {amax}");
         }
-        if !(1..=1 << 16).contains(&self.tile_threshold) {
+        let min_tile = lls::export::openlime::TILE_SIZE;
+        if !(min_tile..=1 << 16).contains(&self.tile_threshold) {
             bail!(
-                "--tile-threshold: expected 1 to 65536 pixels, found {}",
+                "--tile-threshold: expected {min_tile} (one tile) to 65536 pixels, found {}",
                 self.tile_threshold
             );
         }
         let force = self.force;
         let gltf = self.gltf.map(|p| Output::new("gltf", p, force));
         let maps_png = self.maps_png.map(|p| Output::new("maps-png", p, force));
+        let maps_tiff = self.maps_tiff.map(|p| Output::new("maps-tiff", p, force));
         let openlime = self.openlime.map(|p| Output::new("openlime", p, force));
-        let outputs: Vec<&Output> = [&gltf, &maps_png, &openlime].into_iter().flatten().collect();
+        let outputs: Vec<&Output> = [&gltf, &maps_png, &maps_tiff, &openlime]
+            .into_iter()
+            .flatten()
+            .collect();
         super::outputs_apart(&outputs, &[&self.maps])?;
         let settings = lls::export::openlime::OpenLimeSettings {
             alpha_limits: [amin, amax],
@@ -82,6 +93,7 @@ impl ExportArgs {
             maps: self.maps,
             gltf,
             maps_png,
+            maps_tiff,
             openlime: openlime.map(|o| (o, settings)),
         })
     }
@@ -92,6 +104,7 @@ impl ExportArgs {
 pub fn run(e: Export) -> Result<()> {
     let glb = e.gltf.as_ref().map(Output::pending_file).transpose()?;
     let pngs = e.maps_png.as_ref().map(Output::dir).transpose()?;
+    let tiffs = e.maps_tiff.as_ref().map(Output::dir).transpose()?;
     let lime = e.openlime.as_ref().map(|(o, s)| o.dir().map(|d| (d, s))).transpose()?;
     let maps = lls::maps::io::read_maps(&e.maps)?;
     if let Some(f) = &glb {
@@ -99,6 +112,9 @@ pub fn run(e: Export) -> Result<()> {
     }
     if let Some(d) = &pngs {
         lls::export::pngs::write_maps_png(&maps, d)?;
+    }
+    if let Some(d) = &tiffs {
+        lls::export::pngs::write_maps_tiff(&maps, d)?;
     }
     if let Some((d, s)) = &lime {
         lls::export::openlime::write_openlime(&maps, d, s)?;
@@ -108,6 +124,9 @@ pub fn run(e: Export) -> Result<()> {
         written.push(f.commit()?);
     }
     if let Some(d) = pngs {
+        written.push(d.commit()?);
+    }
+    if let Some(d) = tiffs {
         written.push(d.commit()?);
     }
     if let Some((d, _)) = lime {

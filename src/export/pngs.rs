@@ -1,43 +1,126 @@
-//! `lls export maps/ --maps-png dir/`: every map as a 16-bit PNG for other tools (paper §5's
-//! parameter vector (ρ_d, ρ_s, α, ρ_trans, n̂, d) plus the fit's residual and mask).
+//! `lls export maps/ --maps-png dir/` and `--maps-tiff dir/`: every map as a 16-bit PNG or an
+//! uncompressed 16-bit TIFF for other tools (paper §5's parameter vector (ρ_d, ρ_s, α, ρ_trans,
+//! n̂, d) plus the fit's residual and mask). The two folders hold the same code values; TIFF is
+//! for readers that reduce 16-bit RGB PNGs to 8 bits (`docs/export.md`).
 //!
 //! Each file stores code values q ∈ 0..=65535 of a linear quantity v = offset + scale · q/65535;
-//! `maps-png.json` lists, per file, the map, its unit, channels, `offset` and `scale`:
+//! the index (`maps-png.json` or `maps-tiff.json`) lists, per file, the map, its unit, channels,
+//! `offset` and `scale`:
 //!
-//! | file | channels | v |
+//! | file (`.png` / `.tif`) | channels | v |
 //! |---|---|---|
-//! | `rho_d.png`, `rho_s.png`, `translucency.png` | RGB | linear reflectance; offset 0, scale max(1, largest value) |
-//! | `alpha.png` | gray | Ward α; offset 0, scale max(1, largest α) |
-//! | `residual.png` | gray | fit residual; offset 0, scale = largest residual (or 1) |
-//! | `mask.png` | gray | mask bits, exact (offset 0, scale 65535) |
-//! | `displacement.png` | gray | d in mm; offset = min d, scale = max d − min d (or 1) |
-//! | `normal.png` | RGB | world normal x, y, z; offset −1, scale 2 (i.e. (n + 1)/2) |
+//! | `rho_d`, `rho_s`, `translucency` | RGB | linear reflectance; offset 0, scale max(1, largest value) |
+//! | `alpha` | gray | Ward α; offset 0, scale max(1, largest α) |
+//! | `residual` | gray | fit residual; offset 0, scale = largest residual (or 1) |
+//! | `mask` | gray | mask bits, exact (offset 0, scale 65535) |
+//! | `displacement` | gray | d in mm; offset = min d, scale = max d − min d (or 1) |
+//! | `normal_world` | RGB | unit normal in the world frame, x, y, z; offset −1, scale 2 (i.e. (n + 1)/2) |
+//! | `normal_tangent` | RGB | the same normal in OpenGL tangent space (n_x, −n_z, n_y): tangent = world +x, bitangent = world −z (image up), normal = world +y; offset −1, scale 2 |
 
 use crate::atomic::OutputDir;
 use crate::image_io::png::encode_u16;
 use crate::image_io::to_u16;
 use crate::maps::Maps;
 use crate::{LlsError, Result};
+use std::path::Path;
 
-/// The index file's name.
+/// The PNG folder's index file.
 pub const INDEX: &str = "maps-png.json";
+/// The TIFF folder's index file.
+pub const TIFF_INDEX: &str = "maps-tiff.json";
 
+/// The file format of a folder of 16-bit maps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// 16-bit PNG (`.png`, index `maps-png.json`).
+    Png,
+    /// Uncompressed 16-bit TIFF (`.tif`, index `maps-tiff.json`).
+    Tiff,
+}
+
+impl Format {
+    fn extension(self) -> &'static str {
+        match self {
+            Format::Png => "png",
+            Format::Tiff => "tif",
+        }
+    }
+
+    /// The index file's name.
+    pub fn index(self) -> &'static str {
+        match self {
+            Format::Png => INDEX,
+            Format::Tiff => TIFF_INDEX,
+        }
+    }
+
+    /// The encoded file of `channels` (1 or 3) interleaved 16-bit codes; `what` names it in errors.
+    fn encode(self, what: &Path, width: usize, height: usize, channels: usize, q: &[u16]) -> Result<Vec<u8>> {
+        match self {
+            Format::Png => encode_u16(what, width, height, channels, q),
+            Format::Tiff => encode_tiff_u16(what, width, height, channels, q),
+        }
+    }
+}
+
+/// An uncompressed 16-bit TIFF (gray or RGB) of the codes `q`.
+fn encode_tiff_u16(what: &Path, width: usize, height: usize, channels: usize, q: &[u16]) -> Result<Vec<u8>> {
+    use image::ImageEncoder;
+    let err = |problem: String| LlsError::Image {
+        file: what.to_path_buf(),
+        problem,
+    };
+    let (w, h) = match (u32::try_from(width), u32::try_from(height)) {
+        (Ok(w), Ok(h)) if q.len() == width * height * channels => (w, h),
+        _ => {
+            return Err(err(format!(
+                "{width}×{height}×{channels} does not match {} samples",
+                q.len()
+            )))
+        }
+    };
+    let ty = if channels == 1 {
+        image::ExtendedColorType::L16
+    } else {
+        image::ExtendedColorType::Rgb16
+    };
+    let raw: Vec<u8> = q.iter().flat_map(|v| v.to_ne_bytes()).collect();
+    let mut out = std::io::Cursor::new(Vec::new());
+    image::codecs::tiff::TiffEncoder::new(&mut out)
+        .write_image(&raw, w, h, ty)
+        .map_err(|e| err(format!("cannot encode TIFF: {e}")))?;
+    Ok(out.into_inner())
+}
+
+/// One file of the folder, as its index lists it.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct Entry {
+    /// File name inside the folder.
     pub file: String,
+    /// The map it holds (`rho_d`, …, `normal_world`, `normal_tangent`).
     pub map: String,
+    /// What the decoded value v means, with its unit.
     pub unit: String,
+    /// 1 (gray) or 3 (RGB).
     pub channels: usize,
+    /// v = offset + scale · q/65535.
     pub offset: f32,
+    /// v = offset + scale · q/65535.
     pub scale: f32,
 }
 
+/// The index file (`maps-png.json` / `maps-tiff.json`).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct Index {
+    /// `lls-maps-png` or `lls-maps-tiff`.
     pub format: String,
+    /// 1.
     pub version: u32,
+    /// The maps' width, pixels.
     pub width: usize,
+    /// The maps' height, pixels.
     pub height: usize,
+    /// Every file, in writing order.
     pub files: Vec<Entry>,
 }
 
@@ -70,15 +153,26 @@ fn offset_and_span(d: &[f32]) -> (f32, f32) {
 /// Writes the 16-bit PNGs and `maps-png.json` into the output folder `out` (which the caller
 /// commits, so that it lands together with a command's other outputs).
 pub fn write_maps_png(maps: &Maps, out: &OutputDir) -> Result<()> {
+    write_maps_16(maps, out, Format::Png)
+}
+
+/// Writes the 16-bit TIFFs and `maps-tiff.json` into the output folder `out` (as
+/// [`write_maps_png`]).
+pub fn write_maps_tiff(maps: &Maps, out: &OutputDir) -> Result<()> {
+    write_maps_16(maps, out, Format::Tiff)
+}
+
+/// Writes every map in `format` and its index into `out` (module docs).
+pub fn write_maps_16(maps: &Maps, out: &OutputDir, format: Format) -> Result<()> {
     let dir = out.final_path();
     let (w, h) = (maps.width(), maps.height());
     let mut files = Vec::new();
-    // Each map's PNG, under its own name (`name.png`, `map = name`).
+    // Each map's file, under its own name (`name.png` / `name.tif`, `map = name`).
     let mut put = |name: &str, unit: &str, channels: usize, offset: f32, scale: f32, values: Vec<f32>| -> Result<()> {
         let q: Vec<u16> = values.iter().map(|&v| to_u16((v - offset) / scale)).collect();
-        let file = format!("{name}.png");
+        let file = format!("{name}.{}", format.extension());
         let path = out.path().join(&file);
-        let bytes = encode_u16(&dir.join(&file), w, h, channels, &q)?;
+        let bytes = format.encode(&dir.join(&file), w, h, channels, &q)?;
         crate::atomic::write_file(&path, &bytes)?;
         files.push(Entry {
             file,
@@ -112,16 +206,26 @@ pub fn write_maps_png(maps: &Maps, out: &OutputDir) -> Result<()> {
         put("displacement", "mm above the xz plane", 1, lo, span, d.clone())?;
     }
     if let Some(n) = &maps.normal {
-        put("normal", "unit world normal x, y, z", 3, -1.0, 2.0, flat(n))?;
+        put(
+            "normal_world",
+            "unit normal, world frame x, y, z",
+            3,
+            -1.0,
+            2.0,
+            flat(n),
+        )?;
+        let tangent: Vec<f32> = n.iter().flat_map(|v| [v[0], -v[2], v[1]]).collect();
+        let unit = "unit normal, OpenGL tangent space: x = world +x, y = world -z (image up), z = world +y";
+        put("normal_tangent", unit, 3, -1.0, 2.0, tangent)?;
     }
     let index = Index {
-        format: "lls-maps-png".into(),
+        format: format!("lls-maps-{}", if format == Format::Png { "png" } else { "tiff" }),
         version: 1,
         width: w,
         height: h,
         files,
     };
     let json = serde_json::to_string_pretty(&index).map_err(|e| LlsError::setting("maps-png", e.to_string()))?;
-    crate::atomic::write_file(&out.path().join(INDEX), json.as_bytes())?;
+    crate::atomic::write_file(&out.path().join(format.index()), json.as_bytes())?;
     Ok(())
 }

@@ -13,10 +13,7 @@ pub fn write_fit(dir: &Path, mut fit: FitOutput) -> Result<FitReport> {
     // The accumulators' freed blocks go back to the system before the maps take their place.
     #[cfg(feature = "retain")]
     crate::retain::give_back();
-    crate::maps::io::write_maps(dir, &fit.maps)?;
-    if fit.maps.displacement_mm.is_some() {
-        crate::maps::mesh::write_ply(&dir.join("surface.ply"), &fit.maps)?;
-    }
+    crate::maps::io::write_maps(dir, &fit.maps)?; // the mesh `surface.ply` included
     fit.report.peak_rss_mb = peak_rss_mb();
     if let Some(u) = super::trace::ProcessUsage::now() {
         fit.report.cpu_user_s = Some(u.cpu_user_s);

@@ -145,15 +145,30 @@ pub(super) fn units() -> BTreeMap<String, String> {
         ("rho_s", "linear Ward specular coefficient of eq. 1, unitless"),
         ("alpha", "Ward roughness, unitless (slope)"),
         ("residual", "RMS fit residual, unit-irradiance reflectance"),
-        (
-            "mask",
-            "validity bits: 1 clipped, 2 window outside pass, 4 no signal, 8 diffuse only (still valid), 16 no surface",
-        ),
         ("displacement", "mm above the xz plane"),
         ("normal", "unit vector, world frame (x, y, z)"),
         ("translucency", "linear translucency rho_trans, unitless"),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v.to_string()))
+    .chain([("mask".to_string(), mask_description())])
     .collect()
+}
+
+/// The meaning of the mask bits, each named by [`crate::maps::mask::describe`] (the bits' one
+/// definition), e.g. `"validity bits: 1 clipped, …, 8 diffuse only (still valid), …"`.
+pub(super) fn mask_description() -> String {
+    use crate::maps::mask;
+    let bits: Vec<String> = (0..32)
+        .map(|k| 1u32 << k)
+        .filter_map(|b| {
+            let name = *mask::describe(b).first()?;
+            let note = if mask::is_valid(b) { " (still valid)" } else { "" };
+            Some(format!("{b} {name}{note}"))
+        })
+        .collect();
+    format!(
+        "validity bits: {}; a pixel is valid when no bit but a still-valid one is set",
+        bits.join(", ")
+    )
 }

@@ -13,6 +13,7 @@
 //! | `residual.exr`     | Y (f32)       | RMS fit residual, unit-irradiance reflectance       |
 //! | `mask.exr`         | Y (f32)       | mask bits ([`super::mask`]) stored as exact floats  |
 //! | `displacement.exr` | Y (f32)       | optional: displacement d above the xz plane, mm     |
+//! | `surface.ply`      |               | with the displacement: its mesh ([`super::mesh`])   |
 //! | `normal.exr`       | R, G, B (f32) | optional: unit normal, world x, y, z                |
 //! | `translucency.exr` | R, G, B (f32) | optional: ρ_trans, linear                           |
 //! | `rho_d.png`        | sRGB 8-bit    | ρ_d × `preview.rho_d_scale` (99th percentile → 1)   |
@@ -20,15 +21,17 @@
 //! | `alpha.png`        | gray 8-bit    | α × `preview.alpha_scale` (= 1/0.5), not sRGB coded |
 //! | `residual.png`     | gray 8-bit    | residual × `preview.residual_scale` (99th pct → 1)  |
 //! | `mask.png`         | RGB 8-bit     | white = valid, else the colour of the first set bit |
-//! | `normal.png`       | RGB 8-bit     | optional: tangent-space normal, (n + 1)/2           |
+//! | `normal_tangent.png` | RGB 8-bit   | optional: tangent-space normal, (n + 1)/2           |
 //!
-//! `normal.png` uses the OpenGL tangent-space convention (green = image up) with the frame
+//! `normal_tangent.png` uses the OpenGL tangent-space convention (green = image up) with the frame
 //! tangent = world +x, bitangent = world −z, normal = world +y: pixel = ((n.x, −n.z, n.y) + 1)/2.
 //! For the capture camera (on the +z side, looking towards −z), world +x is image right and
 //! world −z is image up, so the map can be applied directly in a renderer.
 //!
 //! Mask preview colours (first set bit): clipped red, window outside pass orange, no signal blue,
-//! no specular fit magenta, no surface black, unknown bits grey.
+//! no surface black, no laser teal, unknown bits grey; valid but diffuse only pale lilac.
+//! `maps.toml`'s `units.mask` names every bit from [`super::mask::describe`], the bits' one
+//! definition.
 //!
 //! Percentile scales are taken over valid pixels (mask 0), or over all pixels when none is valid.
 //! Optional maps are present in a read-back [`Maps`] exactly when the manifest lists their EXR.
@@ -55,6 +58,10 @@ use std::path::Path;
 
 /// The manifest's file name.
 pub const MANIFEST: &str = "maps.toml";
+/// The mesh of the displaced surface, written (and listed in `files`) with a displacement map.
+pub const MESH: &str = "surface.ply";
+/// The 8-bit tangent-space normal preview (the world-frame normals are `normal.exr`).
+pub const NORMAL_PREVIEW: &str = "normal_tangent.png";
 /// The manifest's `format` value.
 pub const FORMAT: &str = "lls-maps";
 /// The manifest's `version` value written by this build (and the only one it reads).
@@ -71,7 +78,8 @@ fn maps_err(file: &Path, problem: impl Into<String>) -> LlsError {
     }
 }
 
-/// Writes `maps` into the existing folder `dir` (see the module docs for the layout).
+/// Writes `maps` into the existing folder `dir` (see the module docs for the layout), the mesh
+/// `surface.ply` included when the maps have a displacement.
 pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
     check_sizes(dir, maps)?;
     // Every file is encoded independently: in parallel (a full-resolution fit writes a dozen
@@ -80,6 +88,10 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
     let mut files = Vec::new();
     let mut jobs: Vec<Job> = Vec::new();
     exr_jobs(dir, maps, &mask_f, &mut files, &mut jobs);
+    if maps.displacement_mm.is_some() {
+        files.push(MESH.into());
+        jobs.push(Box::new(move || super::mesh::write_ply(&dir.join(MESH), maps)));
+    }
     let valid: Vec<bool> = maps.mask.iter().map(|&b| super::mask::is_valid(b)).collect();
     let preview = preview_scales(maps, &valid);
     preview_jobs(dir, maps, &preview, &mut files, &mut jobs);
@@ -224,9 +236,9 @@ fn preview_jobs<'a>(
         write_png_u8(&path("mask.png"), w, h, &mask_rgb)
     }));
     if let Some(v) = &maps.normal {
-        files.push("normal.png".into());
+        files.push(NORMAL_PREVIEW.into());
         jobs.push(Box::new(move || {
-            write_png_u8(&path("normal.png"), w, h, &normal_rgb(v))
+            write_png_u8(&path(NORMAL_PREVIEW), w, h, &normal_rgb(v))
         }));
     }
 }
@@ -280,6 +292,12 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
         source: man.source,
         tile,
     })
+}
+
+/// The files `dir`'s `maps.toml` lists (every file `write_maps` wrote but the manifest), in
+/// writing order.
+pub fn listed_files(dir: &Path) -> Result<Vec<String>> {
+    Ok(read_manifest(dir)?.1.files)
 }
 
 /// `maps.toml` of the folder `dir` (its path and contents), its format and version checked.

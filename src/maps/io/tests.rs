@@ -64,7 +64,8 @@ fn roundtrip_with_all_optional_maps() {
         "maps.toml",
         "rho_d.exr",
         "mask.png",
-        "normal.png",
+        "normal_tangent.png",
+        "surface.ply",
         "translucency.exr",
         "displacement.exr",
     ] {
@@ -89,7 +90,8 @@ fn roundtrip_without_optional_maps() {
     maps.normal = None;
     maps.translucency = None;
     write_maps(dir.path(), &maps).unwrap();
-    assert!(!dir.path().join("normal.png").exists());
+    assert!(!dir.path().join("normal_tangent.png").exists());
+    assert!(!dir.path().join("surface.ply").exists());
     let back = read_maps(dir.path()).unwrap();
     assert_same(&maps, &back);
 }
@@ -134,7 +136,7 @@ fn previews_encode_as_documented() {
     maps.normal.as_mut().unwrap()[0] = [0.0, 1.0, 0.0];
     maps.mask[1] = mask::NO_SIGNAL | mask::NO_SURFACE;
     write_maps(dir.path(), &maps).unwrap();
-    let n = image::open(dir.path().join("normal.png")).unwrap().into_rgb8();
+    let n = image::open(dir.path().join("normal_tangent.png")).unwrap().into_rgb8();
     assert_eq!(n.get_pixel(0, 0).0, [128, 128, 255]);
     let m = image::open(dir.path().join("mask.png")).unwrap().into_rgb8();
     assert_eq!(m.get_pixel(0, 0).0, [255, 255, 255]);
@@ -146,4 +148,36 @@ fn previews_encode_as_documented() {
     );
     assert_eq!(to_u8(srgb_encode(1.0)), 255);
     assert_eq!(to_u8(srgb_encode(0.214_041_14)), 128);
+}
+
+/// `maps.toml` lists every file of the folder (the mesh included) and names every mask bit the
+/// mask module defines, informational ones marked valid.
+#[test]
+fn manifest_lists_every_file_and_every_mask_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    write_maps(dir.path(), &sample_maps(7, 5)).unwrap();
+    let text = std::fs::read_to_string(dir.path().join(MANIFEST)).unwrap();
+    let man: Manifest = toml::from_str(&text).unwrap();
+    let mut listed = man.files.clone();
+    listed.sort();
+    let mut present: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n != MANIFEST)
+        .collect();
+    present.sort();
+    assert_eq!(listed, present);
+    let described = &man.units["mask"];
+    let mut named = 0u32;
+    for k in 0..32 {
+        let b = 1u32 << k;
+        if let Some(name) = mask::describe(b).first() {
+            let note = if mask::is_valid(b) { " (still valid)" } else { "" };
+            assert!(described.contains(&format!("{b} {name}{note}")), "{described}");
+            named |= b;
+        }
+    }
+    assert_eq!(named, mask::INVALID | mask::NO_SPECULAR, "every bit has a name");
+    assert!(described.contains("32 no laser"), "{described}");
+    assert_eq!(mask_colour(mask::NO_LASER), [0, 150, 150]);
 }
