@@ -4,21 +4,35 @@
 //! Errors: ρ_d — absolute, the mean over channels of |fit − truth| per pixel; ρ_s — relative,
 //! |Σ_c fit − Σ_c truth| / Σ_c truth per pixel; α — relative, |fit − truth| / truth. Medians are
 //! over the material's pixels that the fit marks valid (mask 0); the valid fraction is reported.
+//!
+//! `lls evaluate maps/ --truth truth/` ([`evaluate_folders`]) scores a maps folder against the
+//! ground-truth folder `lls simulate` writes (the true maps, `material_id.png`, `truth.toml`):
+//! the same tables `lls demo` reports ([`Evaluation`], [`format_evaluation`]).
 
 use crate::maps::Maps;
 use crate::metrics::median;
 use crate::render::{render_point_lights, PointLight};
+use crate::{LlsError, Result};
+use std::path::Path;
 
 /// Figures for one material.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct MaterialScore {
+    /// The material's name (the truth's legend).
     pub name: String,
+    /// Its pixels in the image.
     pub pixels: usize,
+    /// The fraction of them the fit marks valid.
     pub valid_fraction: f64,
+    /// Median |Δρ_d| (mean over channels) over its valid pixels.
     pub rho_d_abs_err: f64,
+    /// Median |Δρ_s| / ρ_s (channel sums) over its valid pixels with a lobe.
     pub rho_s_rel_err: f64,
+    /// Median |Δα| / α over its valid pixels with a lobe.
     pub alpha_rel_err: f64,
+    /// The true α (of its first pixel).
     pub true_alpha: f64,
+    /// The true ρ_s, mean over channels (of its first pixel).
     pub true_rho_s: f64,
 }
 
@@ -144,6 +158,18 @@ pub fn score_geometry(
     ids: &[u16],
     names: &[String],
 ) -> Vec<GeometryScore> {
+    score_geometry_with(truth, fit, Some(alpha_before_refit), ids, names)
+}
+
+/// [`score_geometry`] where α before the refit may be unknown (a maps folder keeps only the
+/// final α): its spread is then NaN.
+pub fn score_geometry_with(
+    truth: &Maps,
+    fit: &Maps,
+    alpha_before_refit: Option<&[f32]>,
+    ids: &[u16],
+    names: &[String],
+) -> Vec<GeometryScore> {
     let mut out = Vec::new();
     for (m, name) in names.iter().enumerate() {
         let pix: Vec<usize> = (0..ids.len())
@@ -188,7 +214,7 @@ pub fn score_geometry(
             displacement_abs_err_mm: median(&mut dd),
             normal_err_deg: median(&mut nd),
             translucency_abs_err: median(&mut td),
-            alpha_spread_before: spread(alpha_before_refit),
+            alpha_spread_before: alpha_before_refit.map_or(f64::NAN, spread),
             alpha_spread_after: spread(&fit.material.alpha),
         });
     }
@@ -201,16 +227,209 @@ pub fn format_geometry(scores: &[GeometryScore]) -> String {
         "{:<16} {:>10} {:>10} {:>10} {:>16}\n",
         "material", "|Δd| mm", "normal °", "|Δρ_trans|", "α spread b→a"
     );
+    // NaN (a figure the inputs cannot give) prints as a dash.
+    let num = |v: f64, width: usize, digits: usize| match v.is_nan() {
+        true => format!("{:>width$}", "—"),
+        false => format!("{v:>width$.digits$}"),
+    };
     for g in scores {
         s += &format!(
-            "{:<16} {:>10.4} {:>10.2} {:>10.4} {:>7.4} → {:>6.4}\n",
+            "{:<16} {} {} {} {} → {}\n",
             g.name,
-            g.displacement_abs_err_mm,
-            g.normal_err_deg,
-            g.translucency_abs_err,
-            g.alpha_spread_before,
-            g.alpha_spread_after
+            num(g.displacement_abs_err_mm, 10, 4),
+            num(g.normal_err_deg, 10, 2),
+            num(g.translucency_abs_err, 10, 4),
+            num(g.alpha_spread_before, 7, 4),
+            num(g.alpha_spread_after, 6, 4)
         );
     }
+    s
+}
+
+/// A ground-truth folder as `lls simulate` writes it ([`crate::simulate::truth`]): the true maps,
+/// each pixel's material and the materials' names.
+pub struct Truth {
+    /// The true maps (ρ_d, ρ_s, α and, where simulated, d, n̂, ρ_trans).
+    pub maps: Maps,
+    /// Material id per pixel (`u16::MAX`: no material).
+    pub material_id: Vec<u16>,
+    /// The materials' names, indexed by id.
+    pub names: Vec<String>,
+}
+
+/// `truth.toml`: the legend of the material ids.
+#[derive(serde::Deserialize)]
+struct Legend {
+    #[serde(default)]
+    material: Vec<LegendEntry>,
+}
+
+#[derive(serde::Deserialize)]
+struct LegendEntry {
+    id: usize,
+    name: String,
+}
+
+/// The file names of a truth folder beside its maps.
+pub const MATERIAL_IDS: &str = "material_id.png";
+/// The legend of the material ids.
+pub const LEGEND: &str = "truth.toml";
+
+fn truth_err(file: &Path, problem: impl Into<String>) -> LlsError {
+    LlsError::Maps {
+        file: file.to_path_buf(),
+        problem: problem.into(),
+    }
+}
+
+/// Reads the truth folder `dir`: its maps, `material_id.png` (8-bit gray, 255 = no material,
+/// the size of the maps) and `truth.toml`'s names (without it, `material <id>`).
+pub fn read_truth(dir: &Path) -> Result<Truth> {
+    let maps = crate::maps::io::read_maps(dir)?;
+    let (w, h) = (maps.width(), maps.height());
+    let ids_path = dir.join(MATERIAL_IDS);
+    if !ids_path.is_file() {
+        return Err(truth_err(
+            &ids_path,
+            "not found: the truth has no material ids (a truth folder written by `lls simulate` has them)",
+        ));
+    }
+    let size = image::image_dimensions(&ids_path).map_err(|e| truth_err(&ids_path, e.to_string()))?;
+    if size != (w as u32, h as u32) {
+        return Err(truth_err(
+            &ids_path,
+            format!("is {}×{}, but the truth's maps are {w}×{h}", size.0, size.1),
+        ));
+    }
+    let img = image::open(&ids_path).map_err(|e| truth_err(&ids_path, e.to_string()))?;
+    let image::DynamicImage::ImageLuma8(gray) = img else {
+        return Err(truth_err(&ids_path, "expected an 8-bit gray PNG of material ids"));
+    };
+    let material_id: Vec<u16> = gray
+        .into_raw()
+        .into_iter()
+        .map(|v| if v == 255 { u16::MAX } else { v as u16 })
+        .collect();
+    let largest = material_id.iter().copied().filter(|&i| i != u16::MAX).max();
+    let Some(largest) = largest else {
+        return Err(truth_err(
+            &ids_path,
+            "no pixel has a material id (all are 255, no material)",
+        ));
+    };
+    let names = read_legend(&dir.join(LEGEND), largest as usize)?;
+    Ok(Truth {
+        maps,
+        material_id,
+        names,
+    })
+}
+
+/// The names of ids 0..=`largest` from the legend `path` (`material <id>` where it has none, or
+/// when there is no legend).
+fn read_legend(path: &Path, largest: usize) -> Result<Vec<String>> {
+    let mut names: Vec<String> = (0..=largest).map(|i| format!("material {i}")).collect();
+    if !path.is_file() {
+        return Ok(names);
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| LlsError::io(path, e))?;
+    let legend: Legend = toml::from_str(&text).map_err(|e| truth_err(path, format!("cannot parse: {e}")))?;
+    for m in legend.material {
+        if m.id >= names.len() {
+            names.resize_with(m.id + 1, String::new);
+        }
+        names[m.id] = m.name;
+    }
+    for (i, n) in names.iter_mut().enumerate() {
+        if n.is_empty() {
+            *n = format!("material {i}");
+        }
+    }
+    Ok(names)
+}
+
+/// Everything `lls evaluate` reports: the per-material table, geometry and translucency figures
+/// (when the truth has a displacement or translucency), relit PSNR under [`novel_lights`].
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Evaluation {
+    /// The maps folder scored, as given.
+    pub maps: String,
+    /// The truth folder, as given.
+    pub truth: String,
+    /// The maps' size, pixels.
+    pub width: usize,
+    /// The maps' size, pixels.
+    pub height: usize,
+    /// Pixels the fit marks valid.
+    pub valid_pixels: usize,
+    /// Per material (the table `lls demo` prints).
+    pub materials: Vec<MaterialScore>,
+    /// Per material, for non-flat truths (α before the refit is not in a maps folder: NaN).
+    pub geometry: Vec<GeometryScore>,
+    /// Relit PSNR (dB) over the valid pixels, one per novel light.
+    pub psnr_db: Vec<f64>,
+}
+
+/// Scores `fit` against `truth` (the same size; see [`evaluate_folders`] for the folders).
+/// `alpha_before_refit`: the fit's α before the §7.3 refit, where known.
+pub fn evaluate(truth: &Truth, fit: &Maps, alpha_before_refit: Option<&[f32]>) -> Evaluation {
+    let t = &truth.maps;
+    let geometry = if t.displacement_mm.is_some() || t.translucency.is_some() {
+        score_geometry_with(t, fit, alpha_before_refit, &truth.material_id, &truth.names)
+    } else {
+        Vec::new()
+    };
+    Evaluation {
+        maps: String::new(),
+        truth: String::new(),
+        width: fit.width(),
+        height: fit.height(),
+        valid_pixels: fit.mask.iter().filter(|&&m| crate::maps::mask::is_valid(m)).count(),
+        materials: score_materials(t, fit, &truth.material_id, &truth.names),
+        geometry,
+        psnr_db: relit_psnr(t, fit, &novel_lights()),
+    }
+}
+
+/// Reads the maps folder `maps_dir` and the truth folder `truth_dir` and scores the one against
+/// the other; refuses maps of another size than the truth (a tile, another capture) by name.
+pub fn evaluate_folders(maps_dir: &Path, truth_dir: &Path) -> Result<Evaluation> {
+    let truth = read_truth(truth_dir)?;
+    let fit = crate::maps::io::read_maps(maps_dir)?;
+    let (tw, th) = (truth.maps.width(), truth.maps.height());
+    if (fit.width(), fit.height()) != (tw, th) {
+        let hint = match fit.tile {
+            Some(_) => " (these maps are one tile: put the tiles together with `lls merge` first)",
+            None => " (score maps against the truth of the capture they were fitted from)",
+        };
+        return Err(truth_err(
+            &maps_dir.join(crate::maps::io::MANIFEST),
+            format!(
+                "maps are {}×{}, but the truth {} is {tw}×{th}{hint}",
+                fit.width(),
+                fit.height(),
+                truth_dir.display()
+            ),
+        ));
+    }
+    let mut e = evaluate(&truth, &fit, None);
+    e.maps = maps_dir.display().to_string();
+    e.truth = truth_dir.display().to_string();
+    Ok(e)
+}
+
+/// The evaluation as text: the per-material table, the geometry table when there is one, relit
+/// PSNR and the valid pixels.
+pub fn format_evaluation(e: &Evaluation) -> String {
+    let mut s = format!("{} against {}\n\n", e.maps, e.truth);
+    s += "Median errors per material over its valid pixels (ρ_d absolute, mean over channels; ρ_s and α relative):\n";
+    s += &format_scores(&e.materials);
+    if !e.geometry.is_empty() {
+        s += "\nGeometry and translucency (median |Δd|, normal angle, max-channel |Δρ_trans|; α spread = half the 16–84 % range, before → after the §7.3 refit):\n";
+        s += &format_geometry(&e.geometry);
+    }
+    let p: Vec<String> = e.psnr_db.iter().map(|v| format!("{v:.1} dB")).collect();
+    s += &format!("\nRelit PSNR under three novel point lights: {}\n", p.join(", "));
+    s += &format!("Valid pixels {} of {}.\n", e.valid_pixels, e.width * e.height);
     s
 }

@@ -7,6 +7,7 @@ mod bench;
 mod calibrate;
 mod capture;
 mod demo;
+mod evaluate;
 mod export;
 mod fit;
 mod inspect;
@@ -60,8 +61,10 @@ enum Command {
     Merge(fit::MergeArgs),
     /// Render maps under point, directional and environment light (linear HDR; .exr, or .png in sRGB).
     Render(render::RenderArgs),
-    /// Export maps for other tools: glTF binary, 16-bit PNGs, an OpenLIME BRDF package.
+    /// Export maps for other tools: glTF binary, 16-bit PNGs or TIFFs, an OpenLIME BRDF package.
     Export(export::ExportArgs),
+    /// Score maps against a simulated truth: the per-material table `lls demo` prints, relit PSNR.
+    Evaluate(evaluate::EvaluateArgs),
     /// Benchmarks (not tests): `lls bench [fit]` (fit vs decoding, memory) and `lls bench relight`.
     Bench(bench::BenchArgs),
     /// Serve an interactive WebGL2 viewer of a maps folder on 127.0.0.1 (Ctrl-C stops it).
@@ -156,6 +159,7 @@ fn run(command: Command) -> Result<()> {
         Command::Merge(a) => fit::run_merge(a.settings()?),
         Command::Render(a) => render::run(a.settings()?),
         Command::Export(a) => export::run(a.settings()?),
+        Command::Evaluate(a) => evaluate::run(a.settings()?),
         Command::Bench(a) => bench::run(a.settings()?, &mp),
         Command::View(a) => inspect::run_view(a),
         Command::Trace(a) => inspect::run_trace(a.settings()?),
