@@ -205,6 +205,12 @@ fn serve_reads_a_maps_folder_and_reports_the_address() {
     assert!(addr.ip().is_loopback());
     let r = get(addr, "/maps/alpha.f32");
     assert_eq!(floats(&r.body), maps.material.alpha);
+    // The page's panel names the maps folder, not the capture the maps were fitted from.
+    let meta: serde_json::Value = serde_json::from_slice(&get(addr, "/maps.json").body).unwrap();
+    assert_eq!(meta["folder"].as_str(), Some(dir.path().to_str().unwrap()));
+    assert_eq!(meta["source"].as_str(), Some(maps.source.as_str()));
+    let js = String::from_utf8(get(addr, "/viewer.js").body).unwrap();
+    assert!(js.contains("meta.folder"), "the panel shows meta.folder");
     // A folder that is not a maps folder is an error naming maps.toml.
     let empty = tempfile::tempdir().unwrap();
     let e = lls::view::serve(empty.path(), None, |_| panic!("must not start")).unwrap_err();

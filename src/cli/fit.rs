@@ -101,22 +101,51 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
     pb.finish_and_clear();
     let report = lls::fit::output::write_fit(dir.path(), fit)?;
     let path = dir.commit()?;
+    print_written(&path)?;
     print_summary(&report);
-    println!("Wrote {}.", path.display());
     Ok(())
 }
 
-/// The fit's one-line summary and its mask counts.
-fn print_summary(r: &lls::fit::FitReport) {
-    println!(
-        "Fitted pass(es) {} ({:?} frames): {} of {} pixels valid; calibration scale {:.4}, {:.4}, {:.4} from {} strip pixels; normals: {}.",
-        r.passes.join(", "), r.frames, r.valid_pixels, r.total_pixels, r.scale[0], r.scale[1], r.scale[2], r.strip_pixels, r.normals
-    );
-    for (name, n) in &r.mask_counts {
-        if *n > 0 {
-            println!("  {n} pixels: {name}");
+/// What the maps folder `dir` holds, by kind, as its `maps.toml` lists it (and `fit.toml`).
+fn print_written(dir: &Path) -> Result<()> {
+    let files = lls::maps::io::listed_files(dir)?;
+    println!("Wrote {}:", dir.display());
+    let kinds = [("exr", "float maps"), ("png", "previews"), ("ply", "mesh")];
+    for (ext, kind) in kinds {
+        let of_kind: Vec<&str> = files
+            .iter()
+            .map(String::as_str)
+            .filter(|f| f.ends_with(&format!(".{ext}")))
+            .collect();
+        if !of_kind.is_empty() {
+            println!("  {kind:<11} {}", of_kind.join(" "));
         }
     }
+    println!(
+        "  {:<11} {} (manifest), {} (fit report)",
+        "about",
+        lls::maps::io::MANIFEST,
+        lls::maps::report::FILE
+    );
+    Ok(())
+}
+
+/// The fit's one-line summary, its mask counts included.
+fn print_summary(r: &lls::fit::FitReport) {
+    let counts: Vec<String> = r
+        .mask_counts
+        .iter()
+        .filter(|(_, n)| **n > 0)
+        .map(|(name, n)| format!("{n} {name}"))
+        .collect();
+    let counts = match counts.is_empty() {
+        true => String::new(),
+        false => format!(" (pixels flagged: {})", counts.join(", ")),
+    };
+    println!(
+        "Fitted pass(es) {} ({:?} frames): {} of {} pixels valid{counts}; calibration scale {:.4}, {:.4}, {:.4} from {} strip pixels; normals: {}.",
+        r.passes.join(", "), r.frames, r.valid_pixels, r.total_pixels, r.scale[0], r.scale[1], r.scale[2], r.strip_pixels, r.normals
+    );
 }
 
 /// Put maps fitted in tiles (`lls fit --tile`) back together into one maps folder.
@@ -170,9 +199,6 @@ pub fn run_merge(m: Merge) -> Result<()> {
         false => Vec::new(),
     };
     lls::maps::io::write_maps(dir.path(), &merged)?;
-    if merged.displacement_mm.is_some() {
-        lls::maps::mesh::write_ply(&dir.path().join("surface.ply"), &merged)?;
-    }
     if with_report {
         lls::maps::report::write(dir.path(), &lls::maps::report::FitReport::merged(&reports)?)?;
     } else {

@@ -21,7 +21,7 @@
 //! Other modes: `diffuse` and `specular` keep one term of eq. 1; `raking` places the light at
 //! 10° elevation (same azimuth and distance) and multiplies the exposure by 1/sin 10° so a flat
 //! diffuse surface keeps its brightness while relief and gloss stand out; `normals` shows
-//! (n̂ in tangent space + 1)/2 (tangent +x, bitangent −z, normal +y: the purple of `normal.png`);
+//! (n̂ in tangent space + 1)/2 (tangent +x, bitangent −z, normal +y: the purple of `normal_tangent.png`);
 //! `env` lights the maps with a built-in sky (constant sky radiance above the horizon, constant
 //! ground radiance below): the diffuse term is exact for that sky, ρ_d · (L_sky (1 + n_y) +
 //! L_ground (1 − n_y)) / 2; the specular term is ρ_s times the sky radiance in the mirror
@@ -86,7 +86,18 @@ pub const MAP_ROUTES: [(&str, usize); 8] = [
 impl Assets {
     /// Prepares the routes for `maps`: `/` (and `/index.html`), `/viewer.js`, `/ward.frag`,
     /// `/maps.json` and `/maps/<name>.f32` for each map present. Non-finite map values are sent as 0.
+    /// `/maps.json` names no folder (see [`Assets::for_folder`]).
     pub fn new(maps: &Maps) -> Self {
+        Self::build(maps, None)
+    }
+
+    /// [`Assets::new`] for maps read from `folder`, which `/maps.json` names (`folder`) and the
+    /// page's panel shows.
+    pub fn for_folder(maps: &Maps, folder: &std::path::Path) -> Self {
+        Self::build(maps, Some(folder))
+    }
+
+    fn build(maps: &Maps, folder: Option<&std::path::Path>) -> Self {
         let text = |content_type, s: &str| Asset {
             content_type,
             body: s.as_bytes().into(),
@@ -96,7 +107,7 @@ impl Assets {
             ("/index.html", text(HTML, INDEX_HTML)),
             ("/viewer.js", text(JAVASCRIPT, VIEWER_JS)),
             ("/ward.frag", text(GLSL, WARD_FRAG)),
-            ("/maps.json", text(JSON, &meta_json(maps).to_string())),
+            ("/maps.json", text(JSON, &meta_json(maps, folder).to_string())),
         ];
         let m = &maps.material;
         let rgb = |v: &[[f32; 3]]| f32_bytes(v.iter().flatten().copied());
@@ -151,8 +162,9 @@ fn f32_bytes(values: impl Iterator<Item = f32>) -> Vec<u8> {
         .collect()
 }
 
-/// `/maps.json`: size, camera, the maps present and display scales.
-fn meta_json(maps: &Maps) -> serde_json::Value {
+/// `/maps.json`: the maps folder (as given, `null` when unknown), the capture it was fitted from,
+/// size, camera, the maps present and display scales.
+fn meta_json(maps: &Maps, folder: Option<&std::path::Path>) -> serde_json::Value {
     let c = &maps.camera;
     let r = c.world_from_camera;
     let present: Vec<&str> = MAP_ROUTES
@@ -183,6 +195,7 @@ fn meta_json(maps: &Maps) -> serde_json::Value {
         "version": 1,
         "width": maps.width(),
         "height": maps.height(),
+        "folder": folder.map(|f| f.display().to_string()),
         "source": maps.source,
         "maps": present,
         "camera": {
@@ -257,5 +270,12 @@ mod tests {
         let meta: serde_json::Value = serde_json::from_slice(&a.route("/maps.json").unwrap().body).unwrap();
         assert_eq!(meta["width"], 4);
         assert_eq!(meta["maps"].as_array().unwrap().len(), 5);
+        assert!(meta["folder"].is_null());
+        let named = Assets::for_folder(&maps(), std::path::Path::new("scans/ms-maps"));
+        let meta: serde_json::Value = serde_json::from_slice(&named.route("/maps.json").unwrap().body).unwrap();
+        assert_eq!(
+            (meta["folder"].as_str(), meta["source"].as_str()),
+            (Some("scans/ms-maps"), Some("t"))
+        );
     }
 }

@@ -48,6 +48,15 @@ pub struct ViewServer {
 impl ViewServer {
     /// Binds 127.0.0.1:`port` (`None` or 0: a free port chosen by the OS) for `maps`.
     pub fn bind(maps: &Maps, port: Option<u16>) -> Result<Self> {
+        Self::bind_assets(Assets::new(maps), port)
+    }
+
+    /// [`ViewServer::bind`] for maps read from `folder`, which the page's panel names.
+    pub fn bind_folder(maps: &Maps, folder: &Path, port: Option<u16>) -> Result<Self> {
+        Self::bind_assets(Assets::for_folder(maps, folder), port)
+    }
+
+    fn bind_assets(assets: Assets, port: Option<u16>) -> Result<Self> {
         let want = SocketAddr::from((Ipv4Addr::LOCALHOST, port.unwrap_or(0)));
         let cannot = |e: std::io::Error| LlsError::setting("port", format!("cannot listen on {want}: {e}"));
         let listener = TcpListener::bind(want).map_err(cannot)?;
@@ -56,7 +65,7 @@ impl ViewServer {
         Ok(Self {
             listener,
             addr,
-            assets: Arc::new(Assets::new(maps)),
+            assets: Arc::new(assets),
         })
     }
 
@@ -272,7 +281,7 @@ fn reply(status: u16, content_type: &str, body: &[u8], keep_alive: bool, head_on
 /// `on_ready` with the address, and serves until Ctrl-C ([`crate::interrupted`]).
 pub fn serve(maps_dir: &Path, port: Option<u16>, on_ready: impl FnOnce(SocketAddr)) -> Result<()> {
     let maps = crate::maps::io::read_maps(maps_dir)?;
-    let server = ViewServer::bind(&maps, port)?;
+    let server = ViewServer::bind_folder(&maps, maps_dir, port)?;
     drop(maps);
     on_ready(server.addr());
     server.run(crate::interrupted)

@@ -234,7 +234,8 @@ function redraw() {
 function updatePanel() {
   const fmt = (v) => (Math.abs(v) >= 1e4 ? v.toExponential(3) : +v.toFixed(2));
   $("mode").value = state.mode;
-  ["lx", "ly", "lz"].forEach((id, k) => { if (document.activeElement !== $(id)) $(id).value = fmt(state.light[k]); });
+  // Light position in whole millimetres (the fields step by 10 mm).
+  ["lx", "ly", "lz"].forEach((id, k) => { if (document.activeElement !== $(id)) $(id).value = Math.round(state.light[k]); });
   if (document.activeElement !== $("intensity")) $("intensity").value = fmt(state.intensity);
   $("exposure").value = Math.log2(state.exposure);
   $("exposureValue").textContent = "× " + state.exposure.toPrecision(3);
@@ -272,7 +273,9 @@ function readout(ev) {
 }
 
 function setupUi() {
-  $("source").textContent = `${meta.source} · ${meta.width}×${meta.height}`;
+  // The maps folder viewed (the capture it was fitted from on hover).
+  $("source").textContent = `${meta.folder ?? "maps"} · ${meta.width}×${meta.height}`;
+  $("source").title = `fitted from ${meta.source}`;
   fit();
   window.addEventListener("resize", () => { resize(); fit(); redraw(); });
   $("mode").addEventListener("change", (e) => { state.mode = e.target.value; redraw(); });
