@@ -114,7 +114,7 @@ pub fn relit_psnr(truth: &Maps, fit: &Maps, lights: &[PointLight]) -> Vec<f64> {
         .collect()
 }
 
-/// A plain-text table of the scores.
+/// A plain-text table of the scores (NaN medians as —).
 pub fn format_scores(scores: &[MaterialScore]) -> String {
     let mut s = format!(
         "{:<16} {:>6} {:>6} {:>7} {:>10} {:>9} {:>9}\n",
@@ -122,17 +122,26 @@ pub fn format_scores(scores: &[MaterialScore]) -> String {
     );
     for m in scores {
         s += &format!(
-            "{:<16} {:>6} {:>5.0}% {:>7.3} {:>10.4} {:>8.1}% {:>8.1}%\n",
+            "{:<16} {:>6} {:>5.0}% {:>7.3} {} {} {}\n",
             m.name,
             m.pixels,
             100.0 * m.valid_fraction,
             m.true_alpha,
-            m.rho_d_abs_err,
-            100.0 * m.rho_s_rel_err,
-            100.0 * m.alpha_rel_err
+            number(m.rho_d_abs_err, 10, 4, ""),
+            number(100.0 * m.rho_s_rel_err, 8, 1, "%"),
+            number(100.0 * m.alpha_rel_err, 8, 1, "%")
         );
     }
     s
+}
+
+/// `v` right-aligned in `width` with `digits` decimals and `unit`; NaN (a median over no pixel,
+/// a figure the inputs cannot give) as a dash in the same width.
+fn number(v: f64, width: usize, digits: usize, unit: &str) -> String {
+    match v.is_nan() {
+        true => format!("{:>w$}", "—", w = width + unit.chars().count()),
+        false => format!("{v:>width$.digits$}{unit}"),
+    }
 }
 
 /// Geometry and translucency figures for one material (non-flat captures, §7–§8).
@@ -227,20 +236,15 @@ pub fn format_geometry(scores: &[GeometryScore]) -> String {
         "{:<16} {:>10} {:>10} {:>10} {:>16}\n",
         "material", "|Δd| mm", "normal °", "|Δρ_trans|", "α spread b→a"
     );
-    // NaN (a figure the inputs cannot give) prints as a dash.
-    let num = |v: f64, width: usize, digits: usize| match v.is_nan() {
-        true => format!("{:>width$}", "—"),
-        false => format!("{v:>width$.digits$}"),
-    };
     for g in scores {
         s += &format!(
             "{:<16} {} {} {} {} → {}\n",
             g.name,
-            num(g.displacement_abs_err_mm, 10, 4),
-            num(g.normal_err_deg, 10, 2),
-            num(g.translucency_abs_err, 10, 4),
-            num(g.alpha_spread_before, 7, 4),
-            num(g.alpha_spread_after, 6, 4)
+            number(g.displacement_abs_err_mm, 10, 4, ""),
+            number(g.normal_err_deg, 10, 2, ""),
+            number(g.translucency_abs_err, 10, 4, ""),
+            number(g.alpha_spread_before, 7, 4, ""),
+            number(g.alpha_spread_after, 6, 4, "")
         );
     }
     s
@@ -432,4 +436,33 @@ pub fn format_evaluation(e: &Evaluation) -> String {
     s += &format!("\nRelit PSNR under three novel point lights: {}\n", p.join(", "));
     s += &format!("Valid pixels {} of {}.\n", e.valid_pixels, e.width * e.height);
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A median over no pixel prints as a dash, and every row keeps the header's columns.
+    #[test]
+    fn tables_show_missing_figures_as_dashes() {
+        let m = |name: &str, e: f64| MaterialScore {
+            name: name.into(),
+            pixels: 10,
+            valid_fraction: 0.5,
+            rho_d_abs_err: e,
+            rho_s_rel_err: e,
+            alpha_rel_err: f64::NAN,
+            true_alpha: 0.1,
+            true_rho_s: 0.2,
+        };
+        let t = format_scores(&[m("ink", 0.01), m("strip", f64::NAN)]);
+        let lines: Vec<&str> = t.lines().collect();
+        assert!(
+            lines[1].contains("0.0100") && lines[1].contains("1.0%") && !lines[1].contains("NaN"),
+            "{t}"
+        );
+        assert!(lines[2].matches('—').count() == 3 && !t.contains("NaN"), "{t}");
+        let width = |l: &str| l.chars().count();
+        assert!(lines.iter().all(|l| width(l) == width(lines[0])), "{t}");
+    }
 }
