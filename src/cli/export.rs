@@ -10,7 +10,7 @@ use std::path::PathBuf;
 /// Export maps for other tools: glTF binary, 16-bit PNGs or TIFFs, an OpenLIME BRDF package.
 #[derive(Args)]
 #[command(
-    after_help = "Examples:\n  lls export maps/ --gltf surface.glb --maps-png maps-png/ --openlime web/\n  lls export maps/ --maps-tiff maps-tiff/      # 16-bit RGB that Pillow would read as 8-bit in a PNG: see docs/export.md"
+    after_help = "Examples:\n  lls export maps/ --gltf surface.glb --maps-png maps-png/ --openlime web/\n  lls export maps/ --maps-tiff maps-tiff/      # the same 16-bit codes as TIFFs (tifffile); Python readers: docs/export.md"
 )]
 pub struct ExportArgs {
     /// Maps folder (from `lls fit` or `lls merge`).

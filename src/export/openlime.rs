@@ -253,12 +253,14 @@ pub fn write_openlime(maps: &Maps, out: &OutputDir, settings: &OpenLimeSettings)
             channels.insert(name.into(), file.into());
         }
     }
+    // As written (0.01, not the f32's 0.009999999776…).
+    let limits = [amin, amax].map(|v| v.to_string().parse::<f64>().unwrap_or(v as f64));
     let layer = serde_json::json!({
         "type": "brdf",
         "layout": if tiled { TILED_LAYOUT } else { "image" },
         "channels": channels,
         "colorspaces": { "kd": "srgb", "ks": "srgb" },
-        "alphaLimits": [amin, amax],
+        "alphaLimits": limits,
     });
     let info = serde_json::json!({
         "format": "lls-openlime",
@@ -379,6 +381,7 @@ mod tests {
             let info: serde_json::Value =
                 serde_json::from_slice(&std::fs::read(dir.join("info.json")).unwrap()).unwrap();
             assert_eq!(info["layer"]["layout"], "deepzoom1px");
+            assert_eq!(info["layer"]["alphaLimits"], serde_json::json!([0.01, 0.5]));
             let requests = openlime_requests(w, h, TILE_SIZE, TILE_OVERLAP);
             let max_level = (w.max(h) as f64).log2().ceil() as usize;
             assert_eq!(requests.iter().map(|r| r.level).max(), Some(max_level), "{w}×{h}");
