@@ -396,15 +396,25 @@ pub fn evaluate(truth: &Truth, fit: &Maps, alpha_before_refit: Option<&[f32]>) -
 }
 
 /// Reads the maps folder `maps_dir` and the truth folder `truth_dir` and scores the one against
-/// the other; refuses maps of another size than the truth (a tile, another capture) by name.
+/// the other. Maps of one tile (`lls fit --tile`) of the truth's image are scored against that
+/// rectangle of the truth; maps of another size (another capture) are refused by name.
 pub fn evaluate_folders(maps_dir: &Path, truth_dir: &Path) -> Result<Evaluation> {
-    let truth = read_truth(truth_dir)?;
+    let mut truth = read_truth(truth_dir)?;
     let fit = crate::maps::io::read_maps(maps_dir)?;
     let (tw, th) = (truth.maps.width(), truth.maps.height());
-    if (fit.width(), fit.height()) != (tw, th) {
+    if let Some(t) = fit
+        .tile
+        .filter(|t| (t.full_width as usize, t.full_height as usize) == (tw, th))
+    {
+        truth = crop_truth(&truth, t.rect, &fit.camera);
+    }
+    if (fit.width(), fit.height()) != (truth.maps.width(), truth.maps.height()) {
         let hint = match fit.tile {
-            Some(_) => " (these maps are one tile: put the tiles together with `lls merge` first)",
-            None => " (score maps against the truth of the capture they were fitted from)",
+            Some(t) => format!(
+                " (these maps are one tile of a {}×{} image)",
+                t.full_width, t.full_height
+            ),
+            None => " (score maps against the truth of the capture they were fitted from)".into(),
         };
         return Err(truth_err(
             &maps_dir.join(crate::maps::io::MANIFEST),
@@ -420,6 +430,46 @@ pub fn evaluate_folders(maps_dir: &Path, truth_dir: &Path) -> Result<Evaluation>
     e.maps = maps_dir.display().to_string();
     e.truth = truth_dir.display().to_string();
     Ok(e)
+}
+
+/// The rectangle `rect` (inside the truth's image) of `truth`, seen by the tile's `camera`.
+fn crop_truth(truth: &Truth, rect: crate::capture::PixelRect, camera: &crate::capture::Camera) -> Truth {
+    let w = truth.maps.width();
+    let (x0, y0, rw, rh) = (
+        rect.x0 as usize,
+        rect.y0 as usize,
+        rect.width as usize,
+        rect.height as usize,
+    );
+    fn crop<T: Copy>(v: &[T], w: usize, (x0, y0, rw, rh): (usize, usize, usize, usize)) -> Vec<T> {
+        (y0..y0 + rh)
+            .flat_map(|j| v[j * w + x0..j * w + x0 + rw].iter().copied())
+            .collect()
+    }
+    let r = (x0, y0, rw, rh);
+    let (t, m) = (&truth.maps, &truth.maps.material);
+    let maps = Maps {
+        material: crate::maps::MaterialMaps {
+            width: rw,
+            height: rh,
+            rho_d: crop(&m.rho_d, w, r),
+            rho_s: crop(&m.rho_s, w, r),
+            alpha: crop(&m.alpha, w, r),
+        },
+        residual: crop(&t.residual, w, r),
+        mask: crop(&t.mask, w, r),
+        displacement_mm: t.displacement_mm.as_deref().map(|v| crop(v, w, r)),
+        normal: t.normal.as_deref().map(|v| crop(v, w, r)),
+        translucency: t.translucency.as_deref().map(|v| crop(v, w, r)),
+        camera: camera.clone(),
+        source: t.source.clone(),
+        tile: None,
+    };
+    Truth {
+        maps,
+        material_id: crop(&truth.material_id, w, r),
+        names: truth.names.clone(),
+    }
 }
 
 /// The evaluation as text: the per-material table, the geometry table when there is one, relit

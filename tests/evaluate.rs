@@ -149,6 +149,42 @@ fn evaluate_scores_known_errors() {
     assert!(glossy > 0);
 }
 
+/// Maps of one tile (`lls fit --tile`) are scored against that rectangle of the truth: exactly
+/// the whole fit's scores over the same rectangle's pixels.
+#[test]
+fn evaluate_scores_a_tile_against_its_rectangle() {
+    let (d, truth, maps, _) = fitted();
+    let scan = d.path().join("scan");
+    let tile = d.path().join("tile");
+    let (ok, o, e) = lls(&["fit", s(&scan), "-o", s(&tile), "--tile", "8,6,20,15", "-q"]);
+    assert!(ok, "{o}{e}");
+    let (ok, out, err) = lls(&["evaluate", s(&tile), "--truth", s(truth), "--json"]);
+    assert!(ok, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!((j["width"].as_u64(), j["height"].as_u64()), (Some(20), Some(15)));
+    // The tile's fit is the whole fit's on its rectangle, bit for bit (tests/tiles.rs), so its
+    // scores are the whole fit's over the rectangle's pixels.
+    let t = lls::evaluate::read_truth(truth).unwrap();
+    let whole = lls::maps::io::read_maps(maps).unwrap();
+    let inside = |k: usize| (8..28).contains(&(k % 40)) && (6..21).contains(&(k / 40));
+    let ids: Vec<u16> = (0..40 * 30)
+        .map(|k| if inside(k) { t.material_id[k] } else { u16::MAX })
+        .collect();
+    let expect = lls::evaluate::score_materials(&t.maps, &whole, &ids, &t.names);
+    let got = j["materials"].as_array().unwrap();
+    assert_eq!(got.len(), expect.len());
+    for (g, e) in got.iter().zip(&expect) {
+        assert_eq!(g["name"], e.name.as_str());
+        assert_eq!(g["pixels"].as_u64(), Some(e.pixels as u64), "{g}");
+        assert_eq!(g["valid_fraction"].as_f64(), Some(e.valid_fraction), "{g}");
+        assert_eq!(
+            g["rho_d_abs_err"].as_f64(),
+            Some(e.rho_d_abs_err).filter(|v| !v.is_nan()),
+            "{g}"
+        );
+    }
+}
+
 /// A truth of another size and a truth without material ids are refused, naming what is wrong.
 #[test]
 fn evaluate_refuses_mismatched_truths() {
