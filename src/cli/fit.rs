@@ -122,8 +122,8 @@ fn print_written(dir: &Path) -> Result<()> {
         }
     }
     println!(
-        "  {:<11} {} (manifest), {} (fit report)",
-        "about",
+        "  {:<11} {} (what each file holds), {} (the fit's report)",
+        "manifests",
         lls::maps::io::MANIFEST,
         lls::maps::report::FILE
     );
