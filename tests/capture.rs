@@ -230,3 +230,76 @@ fn grbl_capture_calibrates_and_fits_the_test_card() {
         }
     }
 }
+
+/// Ctrl-C (SIGINT) while the simulated GRBL stage moves: the stage is halted — the simulator saw
+/// the feed hold `!` while running, then the soft reset Ctrl-X — the folder is a valid partial
+/// capture, and `--resume` completes it into the uninterrupted capture.
+#[test]
+fn ctrl_c_during_a_grbl_move_halts_the_stage_and_resume_completes() {
+    let t0 = std::time::Instant::now();
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    let mut args = vec!["capture", "init", whole.to_str().unwrap(), "--stage", "virtual"];
+    args.extend(SMALL);
+    ok(&args);
+    ok(&["capture", "run", whole.to_str().unwrap()]);
+    let whole = contents(&whole);
+
+    let scan = dir.path().join("scan");
+    let s = scan.to_str().unwrap();
+    // 5 mm/min: a 1 mm step takes 0.24 s of the simulator's (50× scaled) time.
+    let mut args = vec!["capture", "init", s, "--stage", "grbl-sim", "--feed", "5"];
+    args.extend(SMALL);
+    ok(&args);
+    let journal = dir.path().join("journal.txt");
+    let child = Command::new(env!("CARGO_BIN_EXE_lls"))
+        .args(["capture", "run", s])
+        .env("LLS_GRBL_SIM_JOURNAL", &journal)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once the third frame is recorded the stage sets off for the fourth: interrupt that move.
+    let frames = || {
+        Record::load(&scan)
+            .ok()
+            .and_then(|r| r.passes.first()?.frames.as_ref().map(Vec::len))
+    };
+    while frames().unwrap_or(0) < 3 {
+        assert!(
+            t0.elapsed().as_secs() < 120,
+            "the capture did not reach its third frame"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(60));
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+    let out = child.wait_with_output().unwrap();
+    let e = String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    assert!(
+        !out.status.success() && e.contains("stopped by Ctrl-C during a move") && e.contains("--resume"),
+        "{e}"
+    );
+    let seen = std::fs::read_to_string(&journal).unwrap();
+    let lines: Vec<&str> = seen.lines().collect();
+    assert!(
+        lines.len() == 2 && lines[0].starts_with("! Run") && lines[1].starts_with("ctrl-x Hold"),
+        "the simulator saw: {seen}"
+    );
+    // A valid partial capture: what it lists exists, and nothing past the interrupted move.
+    let partial = Record::load(&scan).unwrap();
+    assert_eq!(frames(), Some(3));
+    for f in partial.files() {
+        assert!(scan.join(&f).is_file(), "{f}");
+    }
+    assert!(!scan.join("pass0/frame_0003.png").exists());
+    ok(&["capture", "run", s, "--resume", "--stage", "grbl-sim"]);
+    let got = contents(&scan);
+    assert_eq!(got.len(), whole.len());
+    for (a, b) in got.iter().zip(&whole) {
+        assert!(a == b, "{} differs from the uninterrupted capture's", a.0);
+    }
+    eprintln!("Ctrl-C during a move and resume in {:.1} s", t0.elapsed().as_secs_f64());
+}

@@ -214,7 +214,7 @@ pub fn write_light_into_manifest(
             p.remove(f);
         }
         let pair = |v: [f64; 2]| Value::Array(v.iter().map(|&x| Value::Float(round(x))).collect());
-        if motion.outliers.is_empty() {
+        if motion.outliers.is_empty() && crate::calibrate::light::prior::is_uniform(motion) {
             p.insert("light_start_mm".into(), pair(motion.start_mm));
             p.insert("light_step_mm".into(), pair(motion.step_mm));
         } else {

@@ -198,7 +198,7 @@ impl InitArgs {
 /// Take a capture's photographs.
 #[derive(Args)]
 #[command(
-    after_help = "Examples:\n  lls capture run scan/            # checkerboard, bracket, then each pass: move, settle, shoot, log\n  lls capture run scan/ --resume   # after a fault, a power cut or Ctrl-C: continues at the first missing photograph\n  lls capture run scan/ --yes      # answer every prompt by its default (also when stdin is not a terminal)"
+    after_help = "Examples:\n  lls capture run scan/            # checkerboard, bracket, then each pass: move, settle, shoot, log\n  lls capture run scan/ --resume   # after a fault, a power cut or Ctrl-C: continues at the first missing photograph\n  lls capture run scan/ --yes      # answer every prompt by its default (also when stdin is not a terminal)\n  lls capture run scan/ --fit maps/  # fit while scanning: the maps seconds after the last photograph"
 )]
 pub struct RunArgs {
     /// Capture folder (made by `lls capture init`).
@@ -212,6 +212,13 @@ pub struct RunArgs {
     /// Use this stage from now on (e.g. the controller's port after it was plugged in again).
     #[arg(long)]
     stage: Option<String>,
+    /// Fit while scanning: write the maps folder here seconds after the last photograph (then
+    /// the folder is also calibrated, as by `lls calibrate all`).
+    #[arg(long, value_name = "DIR")]
+    fit: Option<PathBuf>,
+    /// With --fit: replace a maps folder that lls wrote before.
+    #[arg(long, short = 'f')]
+    force: bool,
 }
 
 /// Writes the plan and the empty capture.
@@ -245,10 +252,33 @@ pub fn run_run(a: RunArgs, mp: &MultiProgress) -> Result<()> {
         assume_yes: a.yes,
     };
     let t0 = std::time::Instant::now();
-    let report = lls::rig::run_capture(&a.dir, opts, &|d, n| {
+    let progress = |d: usize, n: usize| {
         pb.set_length(n as u64);
         pb.set_position(d as u64);
-    });
+    };
+    if let Some(maps) = &a.fit {
+        let out = super::Output::new("fit", maps.clone(), a.force);
+        out.apart_from(&[&a.dir])?;
+        let dir = out.dir()?;
+        let settings = lls::fit::FitSettings::default();
+        let live = lls::rig::live_fit::run_capture_with_fit(&a.dir, opts, dir, &settings, &progress);
+        pb.finish_and_clear();
+        let live = live?;
+        println!("{}", live.calibration);
+        if let Some(why) = &live.refit {
+            println!("Fitted again after the capture: {why}.");
+        }
+        println!(
+            "Took {} photographs in {:.1} s ({} were already there); wrote {} {:.1} s after the last photograph.",
+            live.run.taken,
+            t0.elapsed().as_secs_f64() - live.after_last_frame_s,
+            live.run.already,
+            live.maps.display(),
+            live.after_last_frame_s
+        );
+        return Ok(());
+    }
+    let report = lls::rig::run_capture(&a.dir, opts, &progress);
     pb.finish_and_clear();
     let report = report?;
     println!(

@@ -95,9 +95,15 @@ pub fn peak_rss_mb() -> Option<f64> {
 /// ([`translucency_map`]).
 pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<FitOutput> {
     let pass_ids = pass_ids(capture, s)?;
-    // Every frame's header (and every file the fit reads) before any work or allocation.
-    crate::capture::check_frames(capture, &pass_ids)?;
-    check_translucency_files(capture)?;
+    // Every frame's header (and every file the fit reads) before any work or allocation; a
+    // live fit's frames do not exist yet (`stream::with_frame_gate`): its decoders check each.
+    let live = pass_ids
+        .iter()
+        .any(|&p| capture.passes[p].frames.iter().any(|f| super::stream::gated(f)));
+    if !live {
+        crate::capture::check_frames(capture, &pass_ids)?;
+        check_translucency_files(capture)?;
+    }
     let cam = &capture.camera;
     let w = cam.width();
     let tile = tile_of(s, w, cam.height())?;
@@ -483,6 +489,8 @@ fn translucency_map(
         }
         Ok(f)
     };
+    super::stream::wait_for_frame(backlit)?;
+    super::stream::wait_for_frame(lightbox)?;
     let (b, l) = (
         read(backlit, "translucency.backlit")?,
         read(lightbox, "translucency.lightbox")?,

@@ -15,9 +15,52 @@
 use crate::capture::raw::{read_raw, RawFrame};
 use crate::capture::{Pass, Response};
 use crate::{LlsError, Result};
+use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Condvar, Mutex};
+use std::sync::{Arc, Condvar, Mutex, RwLock};
 use std::time::{Duration, Instant};
+
+/// A wait for frames that do not exist yet (`lls capture run --fit`: the fit consumes the frames
+/// as the rig takes them). `waits_for(path)` says whether the gate holds `path` back;
+/// `wait(path)` returns once the photograph is recorded (Ok) or will never be (the capture
+/// stopped: Err). A path the gate does not hold back is read at once, so any other fit in the
+/// process goes on as without a gate.
+pub trait FrameGate: Send + Sync {
+    /// Whether `path` is one of the photographs the gate waits for.
+    fn waits_for(&self, path: &Path) -> bool;
+    /// Blocks until `path` has been recorded; an error when the capture stopped first.
+    fn wait(&self, path: &Path) -> Result<()>;
+}
+
+/// The gate of the process's live fit (one at a time, see [`with_frame_gate`]).
+static GATE: RwLock<Option<Arc<dyn FrameGate>>> = RwLock::new(None);
+
+/// Runs `f` (a fit) with `gate` installed: the fit's decoders wait at each frame the gate holds
+/// back instead of failing on a missing file, and the fit's up-front checks of every frame
+/// (`capture::check_frames`, the §8 photographs) are left to the decoders, which check each
+/// frame's size as it is read. The frames read and so the maps are those of the fit without a
+/// gate, bit for bit. One gate per process: the rig's `capture run --fit` is its only user.
+pub fn with_frame_gate<T>(gate: Arc<dyn FrameGate>, f: impl FnOnce() -> T) -> T {
+    *GATE.write().unwrap_or_else(|e| e.into_inner()) = Some(gate);
+    let out = f();
+    *GATE.write().unwrap_or_else(|e| e.into_inner()) = None;
+    out
+}
+
+/// Whether the installed gate (if any) holds `path` back.
+pub fn gated(path: &Path) -> bool {
+    let g = GATE.read().unwrap_or_else(|e| e.into_inner());
+    g.as_ref().is_some_and(|g| g.waits_for(path))
+}
+
+/// Waits for `path` where the installed gate holds it back; at once otherwise.
+pub fn wait_for_frame(path: &Path) -> Result<()> {
+    let g = GATE.read().unwrap_or_else(|e| e.into_inner()).clone();
+    match g {
+        Some(g) if g.waits_for(path) => g.wait(path),
+        _ => Ok(()),
+    }
+}
 
 /// Seconds spent per part of streaming, and frames decoded.
 #[derive(Default)]
@@ -99,7 +142,10 @@ impl Shared {
                 r.slots[slot].buf.take().unwrap_or_default()
             };
             let want = (src.rows)(f);
-            let (outcome, buf) = if crate::interrupted() {
+            let waited = wait_for_frame(&pass.frames[f]);
+            let (outcome, buf) = if let Err(e) = waited {
+                (Err(e), buf)
+            } else if crate::interrupted() {
                 (Err(LlsError::Interrupted), buf)
             } else if want > 0 {
                 let mut buf = buf;

@@ -276,7 +276,11 @@ impl Stage for GrblStage {
         if self.link.is_some() {
             let _ = self.write(b"!");
             std::thread::sleep(Duration::from_millis(100));
-            let _ = self.write(&[0x18]);
+            // The reset's banner says the controller took it (a vanished port answers nothing).
+            if self.write(&[0x18]).is_ok() {
+                let banner = |l: &str| l.starts_with("Grbl").then_some(());
+                let _ = self.wait_for("a soft reset (Ctrl-X)", Duration::from_millis(1000), banner);
+            }
         }
     }
 }

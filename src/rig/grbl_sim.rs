@@ -5,7 +5,10 @@
 //! homing, `$X` unlock, G90/G91/G21, G0/G1 with F (error:22 without a feed rate), M3/M5/M7/M8/M9;
 //! in alarm every G-code line is refused with `error:9`. Moves run in simulated time at the feed
 //! rate (scaled by `time_scale`). Faults are injected at the n-th move (counting from 1): its
-//! `ok` lost, `ALARM:1` half-way through it, or the port closed.
+//! `ok` lost, `ALARM:1` half-way through it, or the port closed. With a journal
+//! (`GrblSimSettings::journal`; `--stage grbl-sim` takes it from `LLS_GRBL_SIM_JOURNAL`) each
+//! real-time command it obeys (`!`, `~`, Ctrl-X) is appended there with the state it met, so a
+//! test can see the stage halted while it moved.
 
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
@@ -41,6 +44,8 @@ pub struct GrblSimSettings {
     /// Simulated time runs this many times faster than real time.
     pub time_scale: f64,
     pub fault: Option<Fault>,
+    /// A file to append each real-time command to, with the state it met (`! Run Z=3.250`).
+    pub journal: Option<std::path::PathBuf>,
 }
 
 impl Default for GrblSimSettings {
@@ -48,7 +53,17 @@ impl Default for GrblSimSettings {
         Self {
             time_scale: 50.0,
             fault: None,
+            journal: None,
         }
+    }
+}
+
+/// Appends `what` and the controller's state to the journal, if any.
+fn journal(g: &Grbl, what: &str) {
+    if let Some(path) = &g.s.journal {
+        let line = format!("{what} {} Z={:.3}\n", g.state(), g.pos[2]);
+        let file = std::fs::OpenOptions::new().create(true).append(true).open(path);
+        let _ = file.and_then(|mut f| f.write_all(line.as_bytes()));
     }
 }
 
@@ -100,9 +115,16 @@ pub fn serve(mut link: impl Read + Write, s: GrblSimSettings) {
         for &b in &chunk[..n] {
             match b {
                 b'?' => out.push_str(&g.report()),
-                b'!' => g.feed_hold(),
-                b'~' => g.resume(),
+                b'!' => {
+                    journal(&g, "!");
+                    g.feed_hold();
+                }
+                b'~' => {
+                    journal(&g, "~");
+                    g.resume();
+                }
                 0x18 => {
+                    journal(&g, "ctrl-x");
                     g.reset();
                     line.clear();
                     out.push_str(std::str::from_utf8(BANNER).unwrap());

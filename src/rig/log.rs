@@ -1,5 +1,6 @@
 //! The step log `capture.log.csv`: one line per photograph with the time, the step, the stage's
-//! commanded and reported position (mm from its zero), the exposure the camera reported and the
+//! commanded and reported position (mm from its zero), the tube centre's world z there (the
+//! plan's origin plus the reported mm, to full precision: `lls calibrate light`'s prior), the exposure the camera reported and the
 //! file. Appended and flushed to disk line by line, so it survives a power cut; a resumed run
 //! appends to it. (`capture.toml` is the record of what is done; the log is the history,
 //! retakes included.)
@@ -11,7 +12,7 @@ use std::path::{Path, PathBuf};
 /// The log's file name inside the capture folder.
 pub const LOG_NAME: &str = "capture.log.csv";
 
-const HEADER: &str = "time_unix_s,step,pass,frame,commanded_mm,reported_mm,exposure,file\n";
+const HEADER: &str = "time_unix_s,step,pass,frame,commanded_mm,reported_mm,light_z_mm,exposure,file\n";
 
 /// One line of the log.
 #[derive(Clone, Debug, PartialEq)]
@@ -22,6 +23,8 @@ pub struct LogLine {
     pub frame: Option<usize>,
     pub commanded_mm: Option<f64>,
     pub reported_mm: Option<f64>,
+    /// World z of the tube's centre at the reported position (pass frames), mm.
+    pub light_z_mm: Option<f64>,
     pub exposure: String,
     pub file: String,
 }
@@ -61,13 +64,14 @@ impl StepLog {
         let opt = |v: Option<usize>| v.map(|v| v.to_string()).unwrap_or_default();
         let mm = |v: Option<f64>| v.map(|v| format!("{v:.3}")).unwrap_or_default();
         let line = format!(
-            "{:.3},{},{},{},{},{},{},{}\n",
+            "{:.3},{},{},{},{},{},{},{},{}\n",
             l.time_unix_s,
             l.step,
             opt(l.pass),
             opt(l.frame),
             mm(l.commanded_mm),
             mm(l.reported_mm),
+            l.light_z_mm.map(|z| z.to_string()).unwrap_or_default(),
             csv_field(&l.exposure),
             csv_field(&l.file)
         );
@@ -97,10 +101,10 @@ pub fn read_log(dir: &Path) -> Result<Vec<LogLine>> {
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate().skip(1) {
         let f = split_csv(line);
-        if f.len() != 8 {
+        if f.len() != 9 {
             return Err(LlsError::rig(
                 path.display().to_string(),
-                format!("line {}: expected 8 fields", n + 1),
+                format!("line {}: expected 9 fields", n + 1),
             ));
         }
         let num = |s: &str| s.parse::<f64>().ok();
@@ -111,8 +115,9 @@ pub fn read_log(dir: &Path) -> Result<Vec<LogLine>> {
             frame: f[3].parse().ok(),
             commanded_mm: num(&f[4]),
             reported_mm: num(&f[5]),
-            exposure: f[6].clone(),
-            file: f[7].clone(),
+            light_z_mm: num(&f[6]),
+            exposure: f[7].clone(),
+            file: f[8].clone(),
         });
     }
     Ok(out)
@@ -149,6 +154,7 @@ mod tests {
             frame: Some(7),
             commanded_mm: Some(7.0),
             reported_mm: Some(7.001),
+            light_z_mm: Some(-92.999_000_000_000_1),
             exposure: "1/8 s, f/16".into(),
             file: "pass1/frame_0007.jpg".into(),
         };

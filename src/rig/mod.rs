@@ -12,10 +12,10 @@
 //! - [`stage`]: virtual / manual / [`grbl`] (GRBL over a serial port; [`grbl_codes`] its
 //!   error and alarm codes); [`grbl_sim`]: the faithful GRBL simulator the tests use.
 //! - [`camera`]: virtual (the virtual apparatus, `simulate::frame`) / [`gphoto2`] / [`folder`].
-//! - [`prompt`]: the person's steps; [`session`]: init, the run loop and `--resume`.
+//! - [`prompt`]: the person's steps; [`session`]: init, the run loop and `--resume`;
+//!   [`live_fit`]: `--fit`, the streaming fit of the frames as they are recorded.
 //!
-//! Limitations: the stage's reported positions are logged, not yet used as `lls calibrate
-//! light`'s prior (the laser alone places the light); no fit while scanning (`--fit`).
+//! The log's positions are `lls calibrate light`'s prior (`calibrate::light::prior`).
 
 pub mod camera;
 pub mod folder;
@@ -23,6 +23,7 @@ pub mod gphoto2;
 pub mod grbl;
 pub mod grbl_codes;
 pub mod grbl_sim;
+pub mod live_fit;
 pub mod log;
 pub mod plan;
 pub mod prompt;

@@ -71,7 +71,12 @@ impl Record {
 
     /// Reads `dir/capture.toml`.
     pub fn load(dir: &Path) -> Result<Self> {
-        let file = dir.join(MANIFEST_NAME);
+        Self::load_from(&dir.join(MANIFEST_NAME))
+    }
+
+    /// Reads the record from the manifest file `file`.
+    pub fn load_from(file: &Path) -> Result<Self> {
+        let file = file.to_path_buf();
         let text = std::fs::read_to_string(&file).map_err(|e| LlsError::io(&file, e))?;
         toml::from_str(&text).map_err(|e| LlsError::ManifestSyntax {
             file,
@@ -81,10 +86,15 @@ impl Record {
 
     /// Writes `dir/capture.toml` atomically.
     pub fn save(&self, dir: &Path) -> Result<()> {
+        self.save_as(&dir.join(MANIFEST_NAME))
+    }
+
+    /// Writes the record to the manifest file `file` atomically.
+    pub fn save_as(&self, file: &Path) -> Result<()> {
         let text = toml::to_string(self).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
         let header = "# lls capture written by `lls capture run` after every photograph\n\
                       # (run `lls calibrate all` on this folder, then `lls fit`)\n";
-        crate::atomic::write_file(&dir.join(MANIFEST_NAME), (header.to_string() + &text).as_bytes())
+        crate::atomic::write_file(file, (header.to_string() + &text).as_bytes())
     }
 
     /// Whether `step` is recorded as taken.
@@ -136,6 +146,19 @@ impl Record {
         }
     }
 
+    /// The files recorded, of every kind (relative to the folder).
+    pub fn files(&self) -> Vec<String> {
+        let mut out = self.photographs.checkerboard.clone();
+        out.extend(self.photographs.bracket.clone().unwrap_or_default());
+        for p in &self.passes {
+            out.extend(p.frames.clone().unwrap_or_default());
+        }
+        if let Some(t) = &self.translucency {
+            out.extend([t.backlit.clone(), t.lightbox.clone()]);
+        }
+        out
+    }
+
     /// Photographs recorded, of every kind.
     pub fn count(&self) -> usize {
         self.photographs.checkerboard.len()
@@ -149,7 +172,8 @@ impl Record {
     }
 }
 
-fn empty_pass(name: String, beta_deg: f64) -> RawPass {
+/// A pass with no frames yet.
+pub fn empty_pass(name: String, beta_deg: f64) -> RawPass {
     RawPass {
         name,
         beta_deg,

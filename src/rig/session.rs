@@ -60,6 +60,17 @@ pub fn stem(step: Step) -> String {
 /// Takes every photograph of the plan in `dir` that is not yet recorded; `progress(done,
 /// total)` after each.
 pub fn run_capture(dir: &Path, opts: RunOptions, progress: &dyn Fn(usize, usize)) -> Result<RunReport> {
+    run_capture_observed(dir, opts, progress, &|_| {})
+}
+
+/// [`run_capture`], calling `recorded(file)` (relative to `dir`) once each photograph is in
+/// `capture.toml` (the live fit, `super::live_fit`, waits on it).
+pub fn run_capture_observed(
+    dir: &Path,
+    opts: RunOptions,
+    progress: &dyn Fn(usize, usize),
+    recorded: &dyn Fn(&str),
+) -> Result<RunReport> {
     let plan = RigPlan::load(dir)?;
     let mut record = Record::load(dir)?;
     let steps = plan.steps();
@@ -92,6 +103,7 @@ pub fn run_capture(dir: &Path, opts: RunOptions, progress: &dyn Fn(usize, usize)
         pending_backlit: None,
         first: true,
         lights: None,
+        recorded,
     };
     let result = (|| {
         stage.prepare()?;
@@ -159,6 +171,7 @@ struct Run<'a> {
     /// No photograph taken yet by this run (a resumed pass prompts to check the scene).
     first: bool,
     lights: Option<bool>,
+    recorded: &'a dyn Fn(&str),
 }
 
 impl Run<'_> {
@@ -220,13 +233,16 @@ impl Run<'_> {
             },
             commanded_mm: commanded,
             reported_mm: reported,
+            light_z_mm: light_z,
             exposure: taken.exposure.clone(),
             file: taken.file.clone(),
         })?;
         // Logged (the history holds the rejected shot too), recorded only if its exposure holds.
         self.check_exposure(step, &taken.exposure)?;
-        record.add(self.plan, step, taken.file, &mut self.pending_backlit);
-        record.save(self.dir)
+        record.add(self.plan, step, taken.file.clone(), &mut self.pending_backlit);
+        record.save(self.dir)?;
+        (self.recorded)(&taken.file);
+        Ok(())
     }
 
     /// Pass frames and the §8 photographs must share one exposure (locked at the first frame).

@@ -42,6 +42,7 @@ pub fn open_stage(plan: &RigPlan, prompter: Prompter) -> Result<Box<dyn Stage>> 
             };
             let (host, sim) = grbl_sim::spawn(GrblSimSettings {
                 fault,
+                journal: std::env::var_os("LLS_GRBL_SIM_JOURNAL").map(Into::into),
                 ..Default::default()
             })?;
             Ok(Box::new(

@@ -52,13 +52,19 @@
 //! temporal median would otherwise take it for background).
 
 //!
-//! Files: [`detect`] (step 1), [`offsets`] (steps 2–3), [`motion`] (step 4), [`log`] (a gantry
-//! log checked against the result); the steps are put together here.
+//! 6. **The rig's log as prior.** Where the capture folder holds `lls capture`'s step log
+//!    (`capture.log.csv`) covering every frame of the pass, the positions are the log's, checked
+//!    against the laser's: slips reported as above and placed by the laser, an origin the laser
+//!    contradicts corrected ([`prior`]).
+//!
+//! Files: [`detect`] (step 1), [`offsets`] (steps 2–3), [`motion`] (step 4), [`prior`] (step
+//! 6), [`log`] (a gantry log checked against the result); the steps are put together here.
 
 mod detect;
 mod log;
 mod motion;
 mod offsets;
+pub mod prior;
 
 pub use detect::{laser_difference, laser_points, moving_part};
 pub use log::{check_log, read_log, LogCheck};
@@ -143,6 +149,9 @@ pub struct LightMotion {
     /// The fitted line's first centre and step (x, z).
     pub start_mm: [f64; 2],
     pub step_mm: [f64; 2],
+    /// How the rig's logged positions (the prior, [`prior`]) agreed with the laser; None where
+    /// the positions are the laser's alone.
+    pub prior: Option<prior::PriorCheck>,
 }
 
 impl LightMotion {
@@ -183,6 +192,19 @@ impl LightMotion {
                 self.off_plane[0]
             );
         }
+        if let Some(p) = &self.prior {
+            s += &format!(
+                "\nPositions from the rig's log, checked against the laser in {} frames: log − laser median {:+.3} mm, RMS {:.3} mm; {}.",
+                p.frames,
+                p.median_mm,
+                p.rms_mm,
+                if p.shift_mm == 0.0 {
+                    "the log's origin stands".to_string()
+                } else {
+                    format!("the log's origin corrected by {:+.3} mm (give `lls capture init` the rig's --origin-mm)", -p.shift_mm)
+                }
+            );
+        }
         for &(k, r) in &self.outliers {
             s += &format!("\ngantry slip at frame {k}: {r:+.1} mm");
         }
@@ -191,8 +213,19 @@ impl LightMotion {
 }
 
 /// Finds the laser in every frame of the pass and fits the light's motion (steps 1–5 of the
-/// module doc, one function each).
+/// module doc, one function each), then takes the rig's logged positions as the prior where
+/// the capture has them (step 6).
 pub fn calibrate_light(capture: &Capture, s: &LightSettings, progress: &(dyn Fn(u64) + Sync)) -> Result<LightMotion> {
+    let motion = laser_motion(capture, s, progress)?;
+    let pass = light_pass(capture, s)?;
+    Ok(match prior::logged_z(capture, pass)? {
+        Some(z) if z.len() == motion.frames.len() => prior::apply_prior(motion, &z, capture.rig.laser_offset_mm, s),
+        _ => motion,
+    })
+}
+
+/// Steps 1–5: the light's motion from the laser alone.
+fn laser_motion(capture: &Capture, s: &LightSettings, progress: &(dyn Fn(u64) + Sync)) -> Result<LightMotion> {
     let pass = light_pass(capture, s)?;
     let samples = stream_samples(capture, pass, s, progress)?;
     let n = samples.len();
@@ -267,6 +300,7 @@ pub fn calibrate_light(capture: &Capture, s: &LightSettings, progress: &(dyn Fn(
         light_xz_mm,
         start_mm: [x, z_of(s0)],
         step_mm: [0.0, v / beta.cos()],
+        prior: None,
     })
 }
 

@@ -1,0 +1,263 @@
+//! `lls capture run --fit` (issue 23): the fit while scanning gives the maps of `capture run`
+//! followed by `calibrate all` and `fit`, bit for bit, with the virtual stage and with the GRBL
+//! simulator; its output folder's rules; and `lls calibrate light` with the rig's logged
+//! positions as its prior (an injected slip reported and placed by the laser, a wrong origin
+//! corrected).
+
+use lls::rig::RigPlan;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+fn lls(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_lls"))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    (out.status.success(), text)
+}
+
+fn ok(args: &[&str]) -> String {
+    let (success, text) = lls(args);
+    assert!(success, "lls {}: {text}", args.join(" "));
+    text
+}
+
+/// A capture plan of the virtual camera small enough for the suite (the board still found).
+fn init(scan: &Path, stage: &str) {
+    let s = scan.to_str().unwrap();
+    ok(&[
+        "capture",
+        "init",
+        s,
+        "--camera",
+        "virtual",
+        "--stage",
+        stage,
+        "--feed",
+        "60000",
+        "--size",
+        "128x96",
+        "--step-mm",
+        "4",
+        "--settle-ms",
+        "0",
+        "--bracket",
+        "1/8,1/2,2",
+    ]);
+}
+
+/// The maps' files (fit.toml's times and maps.toml's source folder aside), as bytes.
+fn maps(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| !matches!(p.file_name().unwrap().to_str().unwrap(), "fit.toml" | "maps.toml"))
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    out.sort();
+    assert!(out.iter().any(|(n, _)| n == "rho_d.exr"), "{}", dir.display());
+    out
+}
+
+fn assert_same_maps(a: &Path, b: &Path) {
+    let (ma, mb) = (maps(a), maps(b));
+    assert_eq!(
+        ma.iter().map(|m| &m.0).collect::<Vec<_>>(),
+        mb.iter().map(|m| &m.0).collect::<Vec<_>>()
+    );
+    for (x, y) in ma.iter().zip(&mb) {
+        assert!(
+            x.1 == y.1,
+            "{} differs between {} and {}",
+            x.0,
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let t = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_dir(&p, &t);
+        } else {
+            std::fs::copy(&p, &t).unwrap();
+        }
+    }
+}
+
+#[test]
+fn fit_while_scanning_is_calibrate_all_then_fit_bit_for_bit() {
+    let t0 = std::time::Instant::now();
+    let dir = tempfile::tempdir().unwrap();
+    let (plain, live, sim) = (
+        dir.path().join("plain"),
+        dir.path().join("live"),
+        dir.path().join("sim"),
+    );
+    init(&plain, "virtual");
+    init(&live, "virtual");
+    init(&sim, "grbl-sim");
+    let l = live.to_str().unwrap();
+
+    // The output folder's rules hold before the rig moves: not inside the scan, nothing lls
+    // did not write replaced (even with --force), an lls folder replaced only with --force.
+    let inside = live.join("maps");
+    let e = lls(&["capture", "run", l, "--fit", inside.to_str().unwrap()]).1;
+    assert!(e.contains("--fit") && e.contains("inside"), "{e}");
+    let theirs = dir.path().join("theirs");
+    std::fs::create_dir_all(&theirs).unwrap();
+    std::fs::write(theirs.join("notes.txt"), "mine").unwrap();
+    let e = lls(&["capture", "run", l, "--fit", theirs.to_str().unwrap(), "--force"]).1;
+    assert!(
+        e.contains("--fit") && std::fs::read(theirs.join("notes.txt")).unwrap() == b"mine",
+        "{e}"
+    );
+    let ours = dir.path().join("ours");
+    std::fs::create_dir_all(&ours).unwrap();
+    std::fs::write(ours.join(lls::atomic::MARKER), "").unwrap();
+    std::fs::write(ours.join("stale.txt"), "old").unwrap();
+    let e = lls(&["capture", "run", l, "--fit", ours.to_str().unwrap()]).1;
+    assert!(e.contains("--force"), "{e}");
+    assert_eq!(
+        lls::rig::record::Record::load(&live).unwrap().count(),
+        0,
+        "refused runs took photographs"
+    );
+
+    // The fit while scanning, with the virtual stage and with the GRBL simulator.
+    let live_maps = dir.path().join("live-maps");
+    let out = ok(&["capture", "run", l, "--fit", live_maps.to_str().unwrap()]);
+    assert!(
+        out.contains("after the last photograph") && !out.contains("Fitted again"),
+        "{out}"
+    );
+    eprintln!("{}", out.lines().last().unwrap());
+    let out = ok(&[
+        "capture",
+        "run",
+        sim.to_str().unwrap(),
+        "--fit",
+        ours.to_str().unwrap(),
+        "--force",
+    ]);
+    assert!(
+        !out.contains("Fitted again") && !ours.join("stale.txt").exists(),
+        "{out}"
+    );
+    for d in [&live, &sim] {
+        let left: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert!(
+            !left.iter().any(|n| n.to_string_lossy().starts_with(".lls-fit")),
+            "{left:?}"
+        );
+    }
+    eprintln!(
+        "two captures fitted while scanning in {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+
+    // The same capture taken, then calibrated and fitted.
+    ok(&["capture", "run", plain.to_str().unwrap()]);
+    let before = dir.path().join("slips");
+    copy_dir(&plain, &before);
+    ok(&["calibrate", "all", plain.to_str().unwrap()]);
+    let plain_maps = dir.path().join("plain-maps");
+    ok(&["fit", plain.to_str().unwrap(), "--out", plain_maps.to_str().unwrap()]);
+    assert_same_maps(&plain_maps, &live_maps);
+    assert_same_maps(&plain_maps, &ours);
+    // The folder itself ends calibrated as by `calibrate all`.
+    let manifest = |d: &Path| std::fs::read_to_string(d.join("capture.toml")).unwrap();
+    assert_eq!(manifest(&plain), manifest(&live));
+
+    logged_positions_are_the_lights_prior(&before);
+    eprintln!(
+        "fit while scanning and the prior in {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+}
+
+/// Rewrites the log's `light_z_mm` of the pass frames `frames` by `change`.
+fn edit_log(scan: &Path, frames: &[usize], change: f64) {
+    let path = scan.join("capture.log.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    for line in lines.iter_mut().skip(1) {
+        let mut f: Vec<String> = line.split(',').map(String::from).collect();
+        let frame: Option<usize> = f[3].parse().ok();
+        if frame.is_some_and(|k| frames.contains(&k)) {
+            f[6] = (f[6].parse::<f64>().unwrap() + change).to_string();
+            *line = f.join(",");
+        }
+    }
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+}
+
+/// `calibrate all` on an uncalibrated copy of the capture: the log's positions (the truth of
+/// the virtual rig: its origin plus k × step) stand, checked by the laser; a slip injected into
+/// the log is reported and those frames placed by the laser; a wrong origin is corrected.
+fn logged_positions_are_the_lights_prior(scan: &Path) {
+    let plan = RigPlan::load(scan).unwrap();
+    let truth = |k: usize| plan.origin_mm + plan.position_mm(k);
+    let calibrate = |force: bool| {
+        let r = lls::calibrate::session::calibrate_all(scan, force, &|_| {}).unwrap();
+        let capture = lls::capture::Capture::load(scan).unwrap();
+        (
+            r.light.into_iter().next().unwrap(),
+            capture.passes[0].light_xz_mm.clone(),
+        )
+    };
+    let (m, xz) = calibrate(false);
+    let p = m.prior.clone().expect("the log was used");
+    assert!(p.shift_mm == 0.0 && m.outliers.is_empty(), "{}", m.summary());
+    for (k, c) in xz.iter().enumerate() {
+        // The manifest holds 9 significant digits.
+        assert!((c[1] - truth(k)).abs() < 1e-5, "frame {k}: {} vs {}", c[1], truth(k));
+    }
+    // Three frames the laser placed, in the middle of those: the stage reported 2 mm it did not go.
+    let found: Vec<usize> = (m.frames.iter().enumerate())
+        .filter(|(k, f)| f.offset_mm.is_some() && !m.off_plane.contains(k))
+        .map(|(k, _)| k)
+        .collect();
+    assert!(found.len() >= 12, "{}", m.summary());
+    let slipped = &found[found.len() / 2..found.len() / 2 + 3];
+    edit_log(scan, slipped, 2.0);
+    let (m, xz) = calibrate(true);
+    let s = m.summary();
+    let flagged: Vec<usize> = m.outliers.iter().map(|o| o.0).collect();
+    assert_eq!(flagged, slipped, "{s}");
+    for &k in slipped {
+        assert!(s.contains(&format!("gantry slip at frame {k}: -")), "{s}");
+    }
+    let rms = m.prior.as_ref().unwrap().rms_mm;
+    for (k, c) in xz.iter().enumerate() {
+        let err = (c[1] - truth(k)).abs();
+        // Slipped frames are the laser's own (within 4× its RMS against the log), the rest the log's.
+        let bound = if slipped.contains(&k) { 4.0 * rms } else { 1e-5 };
+        assert!(err <= bound, "frame {k}: {err} mm off (bound {bound})");
+    }
+    // The whole log 3 mm off (an origin the plan got wrong): corrected from the laser.
+    edit_log(scan, slipped, -2.0);
+    edit_log(scan, &(0..plan.frames_per_pass()).collect::<Vec<_>>(), 3.0);
+    let (m, xz) = calibrate(true);
+    let p = m.prior.clone().unwrap();
+    assert!(m.summary().contains("origin corrected"), "{}", m.summary());
+    assert!(
+        (p.shift_mm - 3.0).abs() < 4.0 * p.rms_mm && m.outliers.is_empty(),
+        "{}",
+        m.summary()
+    );
+    for (k, c) in xz.iter().enumerate() {
+        assert!((c[1] - truth(k) - (3.0 - p.shift_mm)).abs() < 1e-5, "frame {k}");
+    }
+}
