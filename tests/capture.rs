@@ -303,3 +303,50 @@ fn ctrl_c_during_a_grbl_move_halts_the_stage_and_resume_completes() {
     }
     eprintln!("Ctrl-C during a move and resume in {:.1} s", t0.elapsed().as_secs_f64());
 }
+
+/// `capture init --target manuscript`: the virtual camera photographs the manuscript page, its
+/// frames those `lls simulate --target manuscript --photographs-only` renders; a real camera
+/// takes no target.
+#[test]
+fn the_virtual_camera_photographs_the_chosen_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = dir.path().join("ms");
+    let s = scan.to_str().unwrap();
+    let mut args = vec!["capture", "init", s, "--stage", "virtual", "--target", "manuscript"];
+    args.extend(SMALL);
+    ok(&args);
+    ok(&["capture", "run", s]);
+    let plan = RigPlan::load(&scan).unwrap();
+    assert_eq!(plan.virtual_target, "manuscript");
+    let sim_dir = dir.path().join("sim");
+    std::fs::create_dir_all(&sim_dir).unwrap();
+    let settings = lls::simulate::SimSettings {
+        frames: Some(plan.frames_per_pass()),
+        ..lls::rig::camera::virtual_settings(&plan)
+    };
+    let ms = lls::simulate::Manuscript::default();
+    lls::simulate::simulate(&ms, &settings, &sim_dir, &|_| {}).unwrap();
+    for k in 0..plan.frames_per_pass() {
+        let f = format!("pass0/frame_{k:04}.png");
+        assert!(
+            std::fs::read(scan.join(&f)).unwrap() == std::fs::read(sim_dir.join(&f)).unwrap(),
+            "{f}"
+        );
+    }
+    let other = dir.path().join("real");
+    let e = lls(&[
+        "capture",
+        "init",
+        other.to_str().unwrap(),
+        "--camera",
+        "gphoto2",
+        "--length-mm",
+        "10",
+        "--strip",
+        "0,0,4,4",
+        "--target",
+        "manuscript",
+    ])
+    .1;
+    assert!(e.contains("--target") && !other.exists(), "{e}");
+}

@@ -40,7 +40,7 @@ fn init(scan: &Path, stage: &str) {
         "--size",
         "128x96",
         "--step-mm",
-        "4",
+        "6",
         "--settle-ms",
         "0",
         "--bracket",

@@ -20,7 +20,7 @@ pub enum CaptureCommand {
 #[derive(Args)]
 #[command(
     allow_negative_numbers = true,
-    after_help = "Examples:\n  lls capture init scan/ --camera gphoto2 --stage grbl:/dev/ttyUSB0 --length-mm 400 --step-mm 1 --passes 0,+15,-15 --strip 3,1,8,118 --strip-rho 0.8,0.8,0.8\n  lls capture init demo/ --camera virtual --stage virtual     # the virtual apparatus: no hardware\n  lls capture run scan/"
+    after_help = "Examples:\n  lls capture init scan/ --camera gphoto2 --stage grbl:/dev/ttyUSB0 --length-mm 400 --step-mm 1 --passes 0,+15,-15 --strip 3,1,8,118 --strip-rho 0.8,0.8,0.8\n  lls capture init demo/ --camera virtual --stage virtual     # the virtual apparatus: no hardware\n  lls capture init ms/ --camera virtual --target manuscript --translucency\n  lls capture run scan/"
 )]
 pub struct InitArgs {
     /// Capture folder to create.
@@ -100,6 +100,9 @@ pub struct InitArgs {
     size: String,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Virtual camera: what it photographs.
+    #[arg(long, value_enum, default_value = "test-card")]
+    target: super::values::TargetArg,
     /// Replace a capture folder that lls wrote before.
     #[arg(long, short = 'f')]
     force: bool,
@@ -186,7 +189,14 @@ impl InitArgs {
             },
             virtual_size: [vw, vh],
             virtual_seed: self.seed,
+            virtual_target: self.target.name().into(),
         };
+        if !virtual_camera && self.target != super::values::TargetArg::TestCard {
+            bail!(
+                "--target: only the virtual camera renders a target (the camera here is `{}`)",
+                plan.camera
+            );
+        }
         if virtual_camera {
             lls::rig::camera::fill_virtual(&mut plan, self.length_mm, self.origin_mm)?;
         }

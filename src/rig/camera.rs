@@ -11,7 +11,7 @@ use crate::simulate::bracket::{write_rgb8_png, FilmicCurve};
 use crate::simulate::checkerboard::write_gray_png;
 use crate::simulate::frame::FrameRenderer;
 use crate::simulate::photographs::{frame_settings, PhotographSettings};
-use crate::simulate::{SimSettings, TestCard};
+use crate::simulate::{Manuscript, SimSettings, Target, TestCard};
 use crate::Result;
 use std::path::Path;
 
@@ -59,7 +59,15 @@ pub fn open_camera(plan: &RigPlan) -> Result<Box<dyn Camera>> {
     }
 }
 
-/// The virtual apparatus's settings for a plan: the test card, 8-bit frames through the filmic
+/// The target the virtual camera photographs (the plan's `virtual_target`).
+pub fn virtual_target(plan: &RigPlan) -> Box<dyn Target> {
+    match plan.virtual_target.as_str() {
+        "manuscript" => Box::new(Manuscript::default()),
+        _ => Box::new(TestCard::default()),
+    }
+}
+
+/// The virtual apparatus's settings for a plan: 8-bit frames through the filmic
 /// response, the laser on (as `lls simulate --photographs-only` renders them).
 pub fn virtual_settings(plan: &RigPlan) -> SimSettings {
     let l = plan.light;
@@ -81,7 +89,8 @@ pub fn virtual_settings(plan: &RigPlan) -> SimSettings {
     frame_settings(&s, &PhotographSettings::default())
 }
 
-/// Renders each photograph with the virtual apparatus (the built-in test card).
+/// Renders each photograph with the virtual apparatus (the plan's target: the test card or the
+/// manuscript).
 pub struct VirtualCamera {
     renderer: FrameRenderer,
     board: BoardSpec,
@@ -94,7 +103,7 @@ impl VirtualCamera {
     /// Sets up the virtual apparatus for `plan`.
     pub fn new(plan: &RigPlan) -> Result<Self> {
         Ok(Self {
-            renderer: FrameRenderer::new(&TestCard::default(), &virtual_settings(plan))?,
+            renderer: FrameRenderer::new(virtual_target(plan).as_ref(), &virtual_settings(plan))?,
             board: BoardSpec {
                 inner_cols: plan.inner_corners[0],
                 inner_rows: plan.inner_corners[1],
@@ -145,7 +154,7 @@ impl Camera for VirtualCamera {
 /// pass's sweep (as `lls simulate` chooses it) and where it starts, and the diffuse strip in
 /// view. Fills `plan.origin_mm`, `plan.length_mm` (unless given) and the strip.
 pub fn fill_virtual(plan: &mut RigPlan, length_mm: Option<f64>, origin_mm: Option<f64>) -> Result<()> {
-    let r = FrameRenderer::new(&TestCard::default(), &virtual_settings(plan))?;
+    let r = FrameRenderer::new(virtual_target(plan).as_ref(), &virtual_settings(plan))?;
     let (mut start, mut end) = (f64::INFINITY, f64::NEG_INFINITY);
     for &b in &plan.passes_deg {
         let (s, n) = r.sweep(b);

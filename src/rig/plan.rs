@@ -49,6 +49,13 @@ pub struct RigPlan {
     /// The virtual camera's image size and noise seed.
     pub virtual_size: [u32; 2],
     pub virtual_seed: u64,
+    /// What the virtual camera photographs: `test-card` or `manuscript` (`lls simulate --target`).
+    #[serde(default = "test_card")]
+    pub virtual_target: String,
+}
+
+fn test_card() -> String {
+    "test-card".into()
 }
 
 /// The tube and laser (`[light]` of the manifest).
@@ -168,6 +175,12 @@ impl RigPlan {
     /// Checks the plan's ranges (naming the flag that sets each).
     pub fn validate(&self) -> Result<()> {
         let bad = |s: &str, p: String| Err(LlsError::setting(s, p));
+        if !matches!(self.virtual_target.as_str(), "test-card" | "manuscript") {
+            return bad(
+                "target",
+                format!("expected test-card or manuscript, found `{}`", self.virtual_target),
+            );
+        }
         if !(self.step_mm > 0.001 && self.step_mm <= 100.0) {
             return bad("step-mm", format!("expected 0.001 to 100 mm, found {}", self.step_mm));
         }
