@@ -8,8 +8,9 @@
 //!   photographs, which the plan takes first — calibrated as `lls calibrate all` does, once the
 //!   first pass frame is recorded (its file names the camera's format);
 //! - **light positions** (§4.2): the laser calibration needs a pass's frames, so while they
-//!   arrive the light is placed where the rig puts it: the plan's origin plus the commanded
-//!   position (`calibrate::light::prior::from_positions`).
+//!   arrive the light is placed where the rig puts it: the plan's origin plus the position the
+//!   stage will report there (`RigPlan::expected_report_mm`;
+//!   `calibrate::light::prior::from_positions`).
 //!
 //! The fit works on a manifest of its own beside `capture.toml` (`.lls-fit.capture.toml`, with
 //! its curve `.lls-fit.response.txt`; both removed at the end), since the run rewrites
@@ -238,7 +239,7 @@ fn streamed_fit(dir: &Path, plan: &RigPlan, gate: &Gate, settings: &FitSettings)
     calibrate_camera_and_response(dir, &work)?;
     for (pass, beta) in plan.passes_deg.iter().enumerate() {
         let z: Vec<f64> = (0..plan.frames_per_pass())
-            .map(|k| plan.origin_mm + plan.position_mm(k))
+            .map(|k| plan.origin_mm + plan.expected_report_mm(k))
             .collect();
         let motion = from_positions(&plan.pass_name(pass), beta.to_radians(), &z);
         crate::calibrate::manifest::write_light_into_manifest(&work, pass, &motion, true)?;

@@ -138,6 +138,17 @@ impl RigPlan {
         k as f64 * self.step_mm
     }
 
+    /// Where the stage reports itself once at frame `k`'s position, mm: a GRBL controller is
+    /// sent the position in µm (`G1 Z12.300`) and reports it so (`MPos:…,12.300`); the other
+    /// stages report the commanded position.
+    pub fn expected_report_mm(&self, k: usize) -> f64 {
+        let mm = self.position_mm(k);
+        match self.stage.starts_with("grbl") {
+            true => format!("{mm:.3}").parse().unwrap_or(mm),
+            false => mm,
+        }
+    }
+
     /// Every photograph, in the order they are taken.
     pub fn steps(&self) -> Vec<Step> {
         let mut steps: Vec<Step> = (0..self.board_views).map(Step::Checkerboard).collect();
