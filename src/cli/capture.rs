@@ -279,12 +279,13 @@ pub fn run_run(a: RunArgs, mp: &MultiProgress) -> Result<()> {
             println!("Fitted again after the capture: {why}.");
         }
         println!(
-            "Took {} photographs in {:.1} s ({} were already there); wrote {} {:.1} s after the last photograph.",
+            "Took {} photographs in {:.1} s ({} were already there); wrote {} {:.1} s after the last photograph (the streamed fit done {:.1} s after it).",
             live.run.taken,
             t0.elapsed().as_secs_f64() - live.after_last_frame_s,
             live.run.already,
             live.maps.display(),
-            live.after_last_frame_s
+            live.after_last_frame_s,
+            live.streamed_fit_s
         );
         return Ok(());
     }

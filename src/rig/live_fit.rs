@@ -28,6 +28,7 @@ use super::record::{empty_pass, Record};
 use super::session::{run_capture_observed, stem, RunOptions, RunReport};
 use crate::atomic::OutputDir;
 use crate::calibrate::light::prior::from_positions;
+use crate::calibrate::session::calibrate_all;
 use crate::capture::manifest::RawTranslucency;
 use crate::capture::Capture;
 use crate::fit::stream::{with_frame_gate, FrameGate};
@@ -55,6 +56,8 @@ pub struct LiveFitReport {
     pub refit: Option<String>,
     /// `lls calibrate all`'s summary.
     pub calibration: String,
+    /// Seconds from the last photograph to the streamed fit's end (0 if it ended before).
+    pub streamed_fit_s: f64,
 }
 
 /// The photographs recorded so far, and whether the capture has ended (Some(true): complete).
@@ -149,15 +152,22 @@ pub fn run_capture_with_fit(
         gate.record(&file);
     }
     let result = std::thread::scope(|scope| {
-        let fitter = scope.spawn(|| with_frame_gate(gate.clone(), || streamed_fit(dir, &plan, &gate, settings)));
+        let fitter = scope.spawn(|| {
+            let fitted = with_frame_gate(gate.clone(), || streamed_fit(dir, &plan, &gate, settings));
+            (fitted, Instant::now())
+        });
         let run = run_capture_observed(dir, opts, progress, &|f| gate.record(f));
         let last = Instant::now();
         gate.end(run.is_ok());
-        let fitted = fitter
-            .join()
-            .unwrap_or_else(|_| Err(LlsError::rig("fit", "the fit panicked")));
-        let run = run?;
-        finish(dir, out, settings, fitted, run, last)
+        // The light's check runs while the streamed fit finishes its last pixels.
+        let calibrated = run.and_then(|run| Ok((run, calibrate_all(dir, false, &|_| {})?.summary())));
+        let (fitted, fit_done) =
+            (fitter.join()).unwrap_or_else(|_| (Err(LlsError::rig("fit", "the fit panicked")), Instant::now()));
+        let (run, calibration) = calibrated?;
+        let mut report = finish(dir, out, settings, fitted, run, last)?;
+        report.calibration = calibration;
+        report.streamed_fit_s = fit_done.saturating_duration_since(last).as_secs_f64();
+        Ok(report)
     });
     for f in [WORK_MANIFEST, WORK_CURVE] {
         let _ = std::fs::remove_file(dir.join(f));
@@ -165,7 +175,7 @@ pub fn run_capture_with_fit(
     result
 }
 
-/// After the capture: `calibrate all`, the streamed fit kept or done again, the maps written.
+/// After the capture and `calibrate all`: the streamed fit kept or done again, the maps written.
 fn finish(
     dir: &Path,
     out: OutputDir,
@@ -174,7 +184,6 @@ fn finish(
     run: RunReport,
     last: Instant,
 ) -> Result<LiveFitReport> {
-    let calibration = crate::calibrate::session::calibrate_all(dir, false, &|_| {})?.summary();
     let calibrated = Capture::load(dir)?;
     let (fit, refit) = match fitted {
         Ok((fit, used)) => match differs(&used, &calibrated) {
@@ -193,7 +202,8 @@ fn finish(
         maps,
         after_last_frame_s: last.elapsed().as_secs_f64(),
         refit,
-        calibration,
+        calibration: String::new(),
+        streamed_fit_s: 0.0,
     })
 }
 
