@@ -1,6 +1,6 @@
 //! `lls capture run --fit` (issue 23): the fit while scanning gives the maps of `capture run`
 //! followed by `calibrate all` and `fit`, bit for bit, with the virtual stage and with the GRBL
-//! simulator; its output folder's rules; and `lls calibrate light` with the rig's logged
+//! simulator (stopped by an alarm, then `--resume --fit`); its output folder's rules; and `lls calibrate light` with the rig's logged
 //! positions as its prior (an injected slip reported and placed by the laser, a wrong origin
 //! corrected).
 
@@ -107,7 +107,7 @@ fn fit_while_scanning_is_calibrate_all_then_fit_bit_for_bit() {
     );
     init(&plain, "virtual");
     init(&live, "virtual");
-    init(&sim, "grbl-sim");
+    init(&sim, "grbl-sim:alarm@30");
     let l = live.to_str().unwrap();
 
     // The output folder's rules hold before the rig moves: not inside the scan, nothing lls
@@ -143,18 +143,20 @@ fn fit_while_scanning_is_calibrate_all_then_fit_bit_for_bit() {
         "{out}"
     );
     eprintln!("{}", out.lines().last().unwrap());
+    // On the GRBL simulator, stopped by an alarm half-way: no maps, the old folder kept; then
+    // `--resume --fit` fits the frames already taken at once and the rest as they come.
+    let (sim_s, ours_s) = (sim.to_str().unwrap(), ours.to_str().unwrap());
+    let (stopped, e) = lls(&["capture", "run", sim_s, "--fit", ours_s, "--force"]);
+    assert!(!stopped && e.contains("ALARM:1") && e.contains("--resume --fit"), "{e}");
+    assert!(ours.join("stale.txt").exists() && !ours.join("rho_d.exr").exists());
     let out = ok(&[
-        "capture",
-        "run",
-        sim.to_str().unwrap(),
-        "--fit",
-        ours.to_str().unwrap(),
-        "--force",
+        "capture", "run", sim_s, "--resume", "--stage", "grbl-sim", "--fit", ours_s, "--force",
     ]);
     assert!(
-        !out.contains("Fitted again") && !ours.join("stale.txt").exists(),
+        out.contains("were already there") && !out.contains("Fitted again"),
         "{out}"
     );
+    assert!(!ours.join("stale.txt").exists(), "{out}");
     for d in [&live, &sim] {
         let left: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert!(
@@ -163,7 +165,7 @@ fn fit_while_scanning_is_calibrate_all_then_fit_bit_for_bit() {
         );
     }
     eprintln!(
-        "two captures fitted while scanning in {:.1} s",
+        "two captures (one resumed) fitted while scanning in {:.1} s",
         t0.elapsed().as_secs_f64()
     );
 

@@ -142,6 +142,7 @@ pub fn run_capture_with_fit(
 ) -> Result<LiveFitReport> {
     // `scan/` and `scan` name one folder, and the fit's paths must read alike.
     let dir: &Path = &dir.components().collect::<PathBuf>();
+    let maps = out.final_path().to_path_buf();
     let plan = RigPlan::load(dir)?;
     let gate = Arc::new(Gate {
         planned: Mutex::new(HashMap::new()),
@@ -172,7 +173,17 @@ pub fn run_capture_with_fit(
     for f in [WORK_MANIFEST, WORK_CURVE] {
         let _ = std::fs::remove_file(dir.join(f));
     }
-    result
+    result.map_err(|e| match e {
+        LlsError::Rig { device, problem } if problem.contains("--resume") => LlsError::Rig {
+            device,
+            problem: format!(
+                "{problem}\n  No maps were written; `lls capture run {} --resume --fit {}` fits the frames taken and the rest as they come.",
+                dir.display(),
+                maps.display()
+            ),
+        },
+        e => e,
+    })
 }
 
 /// After the capture and `calibrate all`: the streamed fit kept or done again, the maps written.
