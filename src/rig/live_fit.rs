@@ -161,7 +161,16 @@ pub fn run_capture_with_fit(
         let last = Instant::now();
         gate.end(run.is_ok());
         // The light's check runs while the streamed fit finishes its last pixels.
-        let calibrated = run.and_then(|run| Ok((run, calibrate_all(dir, false, &|_| {})?.summary())));
+        let calibrated = run.and_then(|run| match calibrate_all(dir, false, &|_| {}) {
+            Ok(c) => Ok((run, c.summary())),
+            Err(e) => Err(LlsError::rig(
+                "fit",
+                format!(
+                    "the capture is complete ({} photographs) but calibrating it failed, so no maps were written: {e}",
+                    run.total
+                ),
+            )),
+        });
         let (fitted, fit_done) =
             (fitter.join()).unwrap_or_else(|_| (Err(LlsError::rig("fit", "the fit panicked")), Instant::now()));
         let (run, calibration) = calibrated?;
