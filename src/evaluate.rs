@@ -147,6 +147,7 @@ fn number(v: f64, width: usize, digits: usize, unit: &str) -> String {
 /// Geometry and translucency figures for one material (non-flat captures, §7–§8).
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct GeometryScore {
+    /// The material's name.
     pub name: String,
     /// Median |d_fit − d_true|, mm.
     pub displacement_abs_err_mm: f64,
@@ -154,8 +155,9 @@ pub struct GeometryScore {
     pub normal_err_deg: f64,
     /// Median over pixels of the largest channel error |ρ_trans,fit − ρ_trans,true|.
     pub translucency_abs_err: f64,
-    /// Spread of α inside the material: (84th − 16th percentile) / 2, before and after the refit.
+    /// Spread of α inside the material: (84th − 16th percentile) / 2, before the §7.3 refit.
     pub alpha_spread_before: f64,
+    /// The same spread after the refit.
     pub alpha_spread_after: f64,
 }
 

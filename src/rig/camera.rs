@@ -18,6 +18,7 @@ use std::path::Path;
 /// One photograph to take.
 #[derive(Clone, Debug)]
 pub struct Shot {
+    /// Which photograph of the plan this is.
     pub step: Step,
     /// Path relative to the capture folder, without the extension (the camera adds its own).
     pub stem: String,

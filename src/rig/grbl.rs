@@ -40,7 +40,9 @@ pub struct GrblStage {
 /// A status report `<State|MPos:x,y,z|…>`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Status {
+    /// The machine state: `Idle`, `Run`, `Hold:0`, `Alarm`, …
     pub state: String,
+    /// Machine position (MPos) of the X, Y and Z axes, mm.
     pub position_mm: [f64; 3],
 }
 

@@ -17,11 +17,20 @@ use std::time::{Duration, Instant};
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Fault {
     /// The move is made but its `ok` never sent.
-    LostOk { at_move: usize },
+    LostOk {
+        /// The move (counted from 1) whose `ok` is lost.
+        at_move: usize,
+    },
     /// A hard limit (`ALARM:1`) half-way through the move.
-    Alarm { at_move: usize },
+    Alarm {
+        /// The move (counted from 1) that triggers the alarm.
+        at_move: usize,
+    },
     /// The controller's end of the port closes when the move arrives.
-    Vanish { at_move: usize },
+    Vanish {
+        /// The move (counted from 1) at which the port closes.
+        at_move: usize,
+    },
 }
 
 impl Fault {
@@ -43,6 +52,7 @@ impl Fault {
 pub struct GrblSimSettings {
     /// Simulated time runs this many times faster than real time.
     pub time_scale: f64,
+    /// The fault to inject, if any.
     pub fault: Option<Fault>,
     /// A file to append each real-time command to, with the state it met (`! Run Z=3.250`).
     pub journal: Option<std::path::PathBuf>,

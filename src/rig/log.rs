@@ -17,15 +17,23 @@ const HEADER: &str = "time_unix_s,step,pass,frame,commanded_mm,reported_mm,light
 /// One line of the log.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LogLine {
+    /// When the photograph was recorded, seconds since the Unix epoch.
     pub time_unix_s: f64,
+    /// The plan's step: `Step::kind`: `checkerboard`, `bracket`, `frame`, `backlit` or `lightbox`.
     pub step: String,
+    /// The pass of a frame (counted from 0); none for the other steps.
     pub pass: Option<usize>,
+    /// The frame's index in its pass; none for the other steps.
     pub frame: Option<usize>,
+    /// The stage position commanded for the shot, mm; none without a move.
     pub commanded_mm: Option<f64>,
+    /// The stage position the controller reported before the shot, mm.
     pub reported_mm: Option<f64>,
     /// World z of the tube's centre at the reported position (pass frames), mm.
     pub light_z_mm: Option<f64>,
+    /// The exposure the camera reported (its own words, e.g. `1/8 s, f/16`).
     pub exposure: String,
+    /// The photograph's path relative to the capture folder.
     pub file: String,
 }
 

@@ -30,7 +30,9 @@ pub struct RigPlan {
     pub origin_mm: f64,
     /// Board photographs: the first flat on the light box, the rest propped up.
     pub board_views: usize,
+    /// The board's inner corners, columns × rows.
     pub inner_corners: [usize; 2],
+    /// The board's square size, mm.
     pub square_mm: f64,
     /// Exposure times of the bracket, seconds (empty: no bracket).
     pub bracket_s: Vec<f64>,
@@ -38,16 +40,21 @@ pub struct RigPlan {
     pub translucency: bool,
     /// Pause after each move before the shot, ms.
     pub settle_ms: u64,
+    /// The tube's and laser's dimensions (`[light]` of the manifest).
     pub light: LightConstants,
     /// §6.2's diffuse strip: x0, y0, width, height in pixels, and ρ per channel.
     pub strip_px: [u32; 4],
+    /// The strip's diffuse reflectance ρ per channel (R, G, B).
     pub strip_rho: [f64; 3],
     /// The laser line's colour channel (the passes' frames show it).
     pub laser_channel: String,
+    /// The object's greatest height above the light box, mm (the laser's search range, §7.1).
     pub max_relief_mm: f64,
+    /// How the GRBL controller is driven (a `grbl:` stage).
     pub grbl: GrblPlan,
-    /// The virtual camera's image size and noise seed.
+    /// The virtual camera's image size, width × height in pixels.
     pub virtual_size: [u32; 2],
+    /// The virtual camera's noise seed.
     pub virtual_seed: u64,
     /// What the virtual camera photographs: `test-card` or `manuscript` (`lls simulate --target`).
     #[serde(default = "test_card")]
@@ -62,9 +69,13 @@ fn test_card() -> String {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LightConstants {
+    /// The tube's diameter, mm.
     pub tube_diameter_mm: f64,
+    /// The tube's length, mm.
     pub tube_length_mm: f64,
+    /// Height h of the tube's axis above the light box (the xz plane), mm.
     pub height_mm: f64,
+    /// The distance d from the tube's axis back to the laser plane, mm (§3).
     pub laser_offset_mm: f64,
 }
 
@@ -81,6 +92,7 @@ pub struct GrblPlan {
     /// Which output switches the laser and the tube: `spindle` (M3/M5), `coolant` (M8/M9),
     /// `mist` (M7/M9) or `none`.
     pub laser_output: String,
+    /// Which output switches the tube (the same choices).
     pub tube_output: String,
     /// How long to wait for a reply (`ok`, a status report) before stopping, ms.
     pub reply_timeout_ms: u64,
@@ -107,7 +119,12 @@ pub enum Step {
     /// Bracket photograph `k`.
     Bracket(usize),
     /// Frame `frame` of pass `pass`.
-    Frame { pass: usize, frame: usize },
+    Frame {
+        /// The pass, counted from 0.
+        pass: usize,
+        /// The frame's index in the pass.
+        frame: usize,
+    },
     /// §8: the object backlit by the light box, tube and laser off.
     Backlit,
     /// §8: the empty light box.

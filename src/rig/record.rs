@@ -18,18 +18,27 @@ use std::path::Path;
 /// `capture.toml` before calibration (no `[camera]`; kept if `lls calibrate all` added it).
 #[derive(Debug, Serialize, Deserialize)]
 pub struct Record {
+    /// The manifest's `format` (`lls-capture`).
     pub format: String,
+    /// The manifest's format version.
     pub version: u32,
+    /// `[camera]`, as `lls calibrate all` wrote it (kept as it is).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub camera: Option<toml::Value>,
+    /// `[light]`: the tube and laser.
     pub light: RawLight,
+    /// The passes recorded so far, with their frame lists.
     #[serde(rename = "pass", default)]
     pub passes: Vec<RawPass>,
+    /// `[calibration]`: the diffuse strip of §6.2.
     pub calibration: RawCalibration,
+    /// `[laser]` (§7.1), when the plan has a laser.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub laser: Option<RawLaser>,
+    /// `[translucency]`: the §8 photographs, once taken.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub translucency: Option<RawTranslucency>,
+    /// `[photographs]`: the board views and the bracket taken so far.
     pub photographs: RawPhotographs,
 }
 

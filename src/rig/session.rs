@@ -30,9 +30,11 @@ pub struct RunOptions {
 /// What a run did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunReport {
-    /// Photographs taken by this run, and those already there before it.
+    /// Photographs taken by this run.
     pub taken: usize,
+    /// Photographs already in the folder before this run (`--resume`).
     pub already: usize,
+    /// Photographs in the plan.
     pub total: usize,
 }
 

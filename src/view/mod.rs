@@ -50,17 +50,23 @@ const INDEX_HTML: &str = include_str!("web/index.html");
 const VIEWER_JS: &str = include_str!("web/viewer.js");
 const WARD_FRAG: &str = include_str!("web/ward.frag");
 
-/// Content types of the routes.
+/// Content type of the HTML page.
 pub const HTML: &str = "text/html; charset=utf-8";
+/// Content type of the viewer's script.
 pub const JAVASCRIPT: &str = "text/javascript; charset=utf-8";
+/// Content type of the GLSL shader sources (served as text).
 pub const GLSL: &str = "text/plain; charset=utf-8";
+/// Content type of `maps.json`.
 pub const JSON: &str = "application/json";
+/// Content type of the maps' raw float arrays.
 pub const BINARY: &str = "application/octet-stream";
 
 /// One servable body.
 #[derive(Clone, Debug)]
 pub struct Asset {
+    /// The `Content-Type` header it is served with.
     pub content_type: &'static str,
+    /// The bytes served, shared between requests.
     pub body: std::sync::Arc<[u8]>,
 }
 
