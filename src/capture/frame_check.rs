@@ -26,12 +26,16 @@ pub struct FrameHeader {
     pub colour_channels: u8,
     /// Bits per sample (8, 16, 32).
     pub bits: u8,
+    /// Float samples (OpenEXR, float TIFF), which are not clipped by default
+    /// ([`super::Capture::clip_level`]).
+    pub float: bool,
 }
 
 impl FrameHeader {
     fn describe(&self) -> String {
         let kind = if self.colour_channels == 1 { "grey" } else { "RGB" };
-        format!("{kind} {}-bit", self.bits)
+        let float = if self.float { " float" } else { "" };
+        format!("{kind} {}-bit{float}", self.bits)
     }
 }
 
@@ -106,6 +110,7 @@ pub fn read_header(path: &Path) -> std::result::Result<FrameHeader, String> {
         height,
         colour_channels: if ct.has_color() { 3 } else { 1 },
         bits: (ct.bytes_per_pixel() / channels * 8),
+        float: matches!(ct, image::ColorType::Rgb32F | image::ColorType::Rgba32F),
     })
 }
 
@@ -339,6 +344,7 @@ fn jpeg_header(file: &mut std::fs::File, len: u64) -> std::result::Result<FrameH
                 height: u16::from_be_bytes([h[1], h[2]]) as u32,
                 colour_channels: if components == 1 { 1 } else { 3 },
                 bits: h[0],
+                float: false,
             });
         }
         r.seek_relative(seg - 2).map_err(io)?;
@@ -357,8 +363,9 @@ fn frame_error(pass: &Pass, f: usize, problem: String) -> LlsError {
 
 /// Checks every frame of the passes `pass_ids` of `capture` (their headers, in parallel) before
 /// any work: size against the camera, colour and depth against the first frame's. The first
-/// bad frame (in pass and frame order) is the error.
-pub fn check_frames(capture: &Capture, pass_ids: &[usize]) -> Result<()> {
+/// bad frame (in pass and frame order) is the error. Returns the first frame's header (all
+/// frames share its colour, depth and sample type), `None` when the passes hold no frame.
+pub fn check_frames(capture: &Capture, pass_ids: &[usize]) -> Result<Option<FrameHeader>> {
     let (w, h) = (capture.camera.intrinsics.width, capture.camera.intrinsics.height);
     let mut first: Option<(FrameHeader, &Path)> = None;
     for &p in pass_ids {
@@ -379,7 +386,9 @@ pub fn check_frames(capture: &Capture, pass_ids: &[usize]) -> Result<()> {
             }
             match first {
                 None => first = Some((hd, &pass.frames[f])),
-                Some((h0, p0)) if (h0.colour_channels, h0.bits) != (hd.colour_channels, hd.bits) => {
+                Some((h0, p0))
+                    if (h0.colour_channels, h0.bits, h0.float) != (hd.colour_channels, hd.bits, hd.float) =>
+                {
                     return Err(frame_error(
                         pass,
                         f,
@@ -395,7 +404,7 @@ pub fn check_frames(capture: &Capture, pass_ids: &[usize]) -> Result<()> {
             }
         }
     }
-    Ok(())
+    Ok(first.map(|(h, _)| h))
 }
 
 /// Checks a file the manifest names besides the frames (a response curve, a §8 photograph):

@@ -42,9 +42,9 @@ pub struct Capture {
     pub passes: Vec<Pass>,
     /// The diffuse calibration strip of §6.2.
     pub diffuse_strip: DiffuseStrip,
-    /// Linear value at or above which a sample counts as clipped (default: 0.995 × the response's
-    /// largest value).
-    pub clip_linear: f64,
+    /// `camera.response.clip_linear` as the manifest states it: the linear value at or above
+    /// which a sample counts as clipped. [`Capture::clip_level`] gives the level the fit uses.
+    pub clip_linear: Option<f64>,
     /// The laser line, when the frames show it (§7.1).
     pub laser: Option<LaserSpec>,
     /// Backlit and light-box frames (§8).
@@ -167,6 +167,21 @@ impl Capture {
             diffuse_strip,
             clip_linear,
         })
+    }
+
+    /// The linear level at or above which a sample counts as clipped, for frames whose samples
+    /// are floats (`float_frames`: OpenEXR, float TIFF) or integers (8/16-bit PNG, TIFF, JPEG).
+    /// `camera.response.clip_linear` where the manifest states it; otherwise 0.995 × the
+    /// response's largest value for integer frames and for float frames through a curve
+    /// (`srgb`, `table`: encoded values in [0, 1]), and no level at all (+∞) for float frames
+    /// with a `linear` response: an HDR frame is in its renderer's or merger's own units, and
+    /// values above 1 are data (`docs/capture-format.md`).
+    pub fn clip_level(&self, float_frames: bool) -> f64 {
+        match self.clip_linear {
+            Some(c) => c,
+            None if float_frames && self.response == Response::Linear => f64::INFINITY,
+            None => 0.995 * self.response.to_linear(1.0),
+        }
     }
 }
 

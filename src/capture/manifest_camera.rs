@@ -133,8 +133,9 @@ fn validate_orientation(
 }
 
 /// The `[camera.response]` table: the response curve, and the linear value at or above which a
-/// sample counts as clipped (default 0.995 × the curve's largest value).
-pub(super) fn validate_response(r: &RawResponse, root: &Path, file: &Path) -> Result<(Response, f64)> {
+/// sample counts as clipped where the manifest states one (`clip_linear`; the default depends on
+/// the frames' sample type: [`super::Capture::clip_level`]).
+pub(super) fn validate_response(r: &RawResponse, root: &Path, file: &Path) -> Result<(Response, Option<f64>)> {
     let err = |field: &str, problem: String| LlsError::manifest(file, field, problem);
     let resp = match r.kind.as_str() {
         "linear" => Response::Linear,
@@ -201,13 +202,13 @@ pub(super) fn validate_response(r: &RawResponse, root: &Path, file: &Path) -> Re
             ))
         }
     };
-    let top = resp.to_linear(1.0);
-    let clip = r.clip_linear.unwrap_or(0.995 * top);
-    if !clip.is_finite() || clip <= 0.0 {
-        return Err(err(
-            "camera.response.clip_linear",
-            format!("expected a finite value > 0, found {clip}"),
-        ));
+    if let Some(clip) = r.clip_linear {
+        if !clip.is_finite() || clip <= 0.0 {
+            return Err(err(
+                "camera.response.clip_linear",
+                format!("expected a finite value > 0, found {clip}"),
+            ));
+        }
     }
-    Ok((resp, clip))
+    Ok((resp, r.clip_linear))
 }

@@ -33,18 +33,32 @@ pub struct RawFrame {
     pub file_bytes: Vec<u8>,
 }
 
-/// The response as lookup tables for 8- and 16-bit samples.
+/// The response as lookup tables for 8- and 16-bit samples, and the linear level at or above
+/// which a sample counts as clipped.
 #[derive(Clone, Debug)]
 pub struct Linearizer {
     lut8: Vec<f32>,
     lut16: Vec<f32>,
+    /// The clip level of the linear samples (+∞ unless [`Linearizer::clipping_at`] sets one).
+    pub clip_linear: f32,
 }
 
 impl Linearizer {
+    /// The lookup tables of `response`, with no clip level.
     pub fn new(response: &Response) -> Self {
         Self {
             lut8: response.lut(8),
             lut16: response.lut(16),
+            clip_linear: f32::INFINITY,
+        }
+    }
+
+    /// The same tables, with samples at or above `clip_linear` counting as clipped
+    /// (the capture's [`super::Capture::clip_level`]).
+    pub fn clipping_at(self, clip_linear: f64) -> Self {
+        Self {
+            clip_linear: clip_linear as f32,
+            ..self
         }
     }
 }

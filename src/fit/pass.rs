@@ -108,7 +108,7 @@ fn accumulate_pass(
             g.map(|g| Timing::of(&g))
         })
     };
-    let clip = capture.clip_linear as f32;
+    let clip = lin.clip_linear;
     let n = pass.frame_count();
     let t1 = Instant::now();
     let mut acc = PassAccumulator::new(

@@ -96,14 +96,14 @@ pub fn peak_rss_mb() -> Option<f64> {
 pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<FitOutput> {
     let pass_ids = pass_ids(capture, s)?;
     // Every frame's header (and every file the fit reads) before any work or allocation.
-    crate::capture::check_frames(capture, &pass_ids)?;
+    let first_frame = crate::capture::check_frames(capture, &pass_ids)?;
     check_translucency_files(capture)?;
     let cam = &capture.camera;
     let w = cam.width();
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
     let mut run = Run {
-        lin: Linearizer::new(&capture.response),
+        lin: Linearizer::new(&capture.response).clipping_at(capture.clip_level(first_frame.is_some_and(|h| h.float))),
         tick: &tick,
         times: StreamTimes::default(),
         seconds: Seconds::default(),
