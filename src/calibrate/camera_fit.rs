@@ -421,6 +421,9 @@ impl CameraCalibration {
                 v.rms_px,
                 v.detected.edge_sigma_px
             );
+            for line in &v.detected.dropped_lines {
+                let _ = writeln!(s, "    dropped {line}");
+            }
         }
         let _ = writeln!(
             s,

@@ -4,7 +4,8 @@
 //! Detection and grid labelling are done by the `calib-targets` crate: ChESS corners (Bennett &
 //! Lasenby 2014, a saddle-point response on a ring of 16 samples) refined to sub-pixel, grouped
 //! into a labelled grid (three parameter sets, the richest kept). Its result is then **verified**
-//! here: the labelled grid must match the board's size, and a homography from the board to the
+//! here: the requested pattern is taken from the labelled grid (a larger detection loses its
+//! partial or inconsistent border lines, `subgrid.rs`), and a homography from the board to the
 //! image is fitted robustly — corners whose residual exceeds max(2 px, 5 × the robust σ of the
 //! residuals, σ = 1.4826 × median) are rejected as mislabelled (crates.md: the detector can label a
 //! spurious border corner) and the fit repeated.
@@ -17,6 +18,7 @@
 //! (edge width from the steepest gradients), too few corners, or a grid of the wrong size.
 
 use super::homography::{apply, fit_homography};
+use super::subgrid::select_pattern;
 use super::BoardSpec;
 use crate::metrics::upper_median;
 use crate::{LlsError, Result};
@@ -28,6 +30,9 @@ pub struct DetectedBoard {
     /// Continuous pixel position of corner (i, j) at index j · cols + i; None where not found or
     /// rejected by the homography check.
     pub corners_px: Vec<Option<[f64; 2]>>,
+    /// Lines of the detection outside the requested pattern that were dropped, in words
+    /// ([`super::subgrid`]: partial or inconsistent rows and columns).
+    pub dropped_lines: Vec<String>,
     /// Corners the homography check rejected as outliers (indices).
     pub rejected: Vec<usize>,
     /// RMS residual of the robust homography fit, pixels (includes lens distortion).
@@ -133,10 +138,11 @@ pub fn detect_board(img: &image::GrayImage, spec: &BoardSpec, file: &Path) -> Re
             )
         })
         .collect();
-    let mut corners_px = grid_corners(&labels, spec, file, &blurred_note)?;
+    let (mut corners_px, dropped_lines) = grid_corners(&labels, spec, file, &blurred_note)?;
     let (rejected, rms) = verify_corners(&mut corners_px, spec, file, &blurred_note)?;
     Ok(DetectedBoard {
         corners_px,
+        dropped_lines,
         rejected,
         homography_rms_px: rms,
         edge_sigma_px,
@@ -144,50 +150,46 @@ pub fn detect_board(img: &image::GrayImage, spec: &BoardSpec, file: &Path) -> Re
 }
 
 /// The detector's labelled corners (grid u, v, pixel) put in the board's order (row-major inner
-/// corners, a board seen turned by 90° rotated back); refused when the grid is not the board's.
+/// corners, a board seen turned by 90° rotated back), the requested pattern chosen inside a
+/// larger detection ([`super::subgrid`]); refused when the grid holds no such pattern.
 fn grid_corners(
     labels: &[(i32, i32, [f64; 2])],
     spec: &BoardSpec,
     file: &Path,
     blurred_note: &str,
-) -> Result<Vec<Option<[f64; 2]>>> {
+) -> Result<super::subgrid::Pattern> {
     let want = spec.corner_count();
-    let (u0, v0) = labels
-        .iter()
-        .fold((i32::MAX, i32::MAX), |(a, b), l| (a.min(l.0), b.min(l.1)));
-    let (u1, v1) = labels
-        .iter()
-        .fold((i32::MIN, i32::MIN), |(a, b), l| (a.max(l.0), b.max(l.1)));
-    let (nu, nv) = ((u1 - u0 + 1) as usize, (v1 - v0 + 1) as usize);
     let (cols, rows) = (spec.inner_cols, spec.inner_rows);
-    let transposed = if (nu, nv) == (cols, rows) {
-        false
-    } else if (nu, nv) == (rows, cols) && rows != cols {
-        true
-    } else if nu * nv > want || nu > cols.max(rows) || nv > cols.max(rows) {
-        return Err(board_error(
+    select_pattern(labels, cols, rows).map_err(|problem| match problem {
+        Some(p) => board_error(
             file,
             format!(
-                "wrong board size: found a grid of {nu}×{nv} inner corners, but --inner-corners says {cols}×{rows} (count inner corners: squares − 1 along each side)"
+                "wrong board size: {p}; --inner-corners says {cols}×{rows} (give the board's full inner-corner grid: squares − 1 along each side)"
             ),
-        ));
+        ),
+        None => {
+            let (nu, nv) = bounding_grid(labels);
+            board_error(
+                file,
+                format!(
+                    "too few corners: found a {nu}×{nv} grid ({} corners) of the {cols}×{rows} board's {want}; the whole board must be in view{blurred_note}",
+                    labels.len()
+                ),
+            )
+        }
+    })
+}
+
+/// The size of the detection's bounding grid (columns × rows of labels).
+fn bounding_grid(labels: &[(i32, i32, [f64; 2])]) -> (usize, usize) {
+    let (u0, v0, u1, v1) = labels.iter().fold((i32::MAX, i32::MAX, i32::MIN, i32::MIN), |a, l| {
+        (a.0.min(l.0), a.1.min(l.1), a.2.max(l.0), a.3.max(l.1))
+    });
+    if labels.is_empty() {
+        (0, 0)
     } else {
-        return Err(board_error(
-            file,
-            format!(
-                "too few corners: found a {nu}×{nv} grid ({} corners) of the {cols}×{rows} board's {want}; the whole board must be in view{blurred_note}",
-                labels.len()
-            ),
-        ));
-    };
-    let mut corners_px: Vec<Option<[f64; 2]>> = vec![None; want];
-    for &(u, v, p) in labels {
-        let (a, b) = ((u - u0) as usize, (v - v0) as usize);
-        // A board seen turned by 90°: a proper rotation of the labels keeps the frame right-handed.
-        let (i, j) = if transposed { (b, nu - 1 - a) } else { (a, b) };
-        corners_px[j * cols + i] = Some(p);
+        ((u1 - u0 + 1) as usize, (v1 - v0 + 1) as usize)
     }
-    Ok(corners_px)
 }
 
 /// Drops the corners off a robust homography of the board (three rounds, 5 σ or 2 px); returns

@@ -31,6 +31,7 @@ pub mod manifest;
 pub mod overlay;
 pub mod response;
 pub mod session;
+pub mod subgrid;
 
 pub use camera_fit::{calibrate_camera, CalibrationSettings, CameraCalibration};
 pub use corners::{detect_board, DetectedBoard};
