@@ -3,7 +3,8 @@
 //!
 //! Detection and grid labelling are done by the `calib-targets` crate: ChESS corners (Bennett &
 //! Lasenby 2014, a saddle-point response on a ring of 16 samples) refined to sub-pixel, grouped
-//! into a labelled grid (three parameter sets, the richest kept). Its result is then **verified**
+//! into a labelled grid (three parameter sets, the richest kept); each corner is then refined by
+//! gradient orthogonality (`refine.rs`, the toolboxes' method). Its result is then **verified**
 //! here: the requested pattern is taken from the labelled grid (a larger detection loses its
 //! partial or inconsistent border lines, `subgrid.rs`), and a homography from the board to the
 //! image is fitted robustly — corners whose residual exceeds max(2 px, 5 × the robust σ of the
@@ -139,6 +140,7 @@ pub fn detect_board(img: &image::GrayImage, spec: &BoardSpec, file: &Path) -> Re
         })
         .collect();
     let (mut corners_px, dropped_lines) = grid_corners(&labels, spec, file, &blurred_note)?;
+    super::refine::refine_corners(img, &mut corners_px, spec.inner_cols);
     let (rejected, rms) = verify_corners(&mut corners_px, spec, file, &blurred_note)?;
     Ok(DetectedBoard {
         corners_px,

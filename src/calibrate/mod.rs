@@ -29,6 +29,7 @@ pub mod homography;
 pub mod light;
 pub mod manifest;
 pub mod overlay;
+pub mod refine;
 pub mod response;
 pub mod session;
 pub mod subgrid;

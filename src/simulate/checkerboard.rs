@@ -7,7 +7,9 @@
 //! intrinsics (Zhang 2000) — propped up at a tilt. It is lit uniformly (linear value
 //! `exposure × albedo / white`), antialiased by `supersample²` rays per pixel through the camera
 //! (distortion included), defocused by a Gaussian of `blur_px`, given photon-like and read noise,
-//! and encoded through the response to 8-bit grey.
+//! and encoded through the response to 8-bit grey. The printed board may be larger than the
+//! pattern asked of the calibration (`extra_corners`), and the camera may have strong radial
+//! distortion (its `distortion`, applied to every ray).
 //!
 //! The default calibration rig is the scan camera of [`SimSettings`] with a wider view: a 9×7
 //! board of 20 mm squares (200 × 160 mm with its border) does not fit the scan's 10° lens at
@@ -76,6 +78,10 @@ pub struct CheckerboardSettings {
     pub exposure: f64,
     pub response: Response,
     pub seed: u64,
+    /// How many more inner corners the printed board has than `board` along its x and z sides,
+    /// half on each side: `board` is then the centred part of a larger board (0, 0: the whole
+    /// board).
+    pub extra_corners: [usize; 2],
 }
 
 /// The default calibration rig: the scan rig of [`SimSettings`] (600 mm, 55°) with a lens wide
@@ -102,6 +108,7 @@ impl Default for CheckerboardSettings {
             exposure: 0.8,
             response: Response::Srgb,
             seed: 1,
+            extra_corners: [0, 0],
         }
     }
 }
@@ -111,7 +118,11 @@ impl CheckerboardSettings {
     fn albedo(&self, x_mm: f64, z_mm: f64) -> f64 {
         let b = &self.board;
         let s = b.square_mm;
-        let (half_w, half_d) = (0.5 * (b.inner_cols + 1) as f64 * s, 0.5 * (b.inner_rows + 1) as f64 * s);
+        let (cols, rows) = (
+            b.inner_cols + self.extra_corners[0],
+            b.inner_rows + self.extra_corners[1],
+        );
+        let (half_w, half_d) = (0.5 * (cols + 1) as f64 * s, 0.5 * (rows + 1) as f64 * s);
         let (bx, bz) = (half_w + BORDER_SQUARES * s, half_d + BORDER_SQUARES * s);
         if x_mm.abs() > bx || z_mm.abs() > bz {
             return GEL_ALBEDO;
