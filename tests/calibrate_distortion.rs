@@ -4,7 +4,7 @@
 //! printed board larger than the pattern asked for (11 × 9 inner corners, the 9 × 7 pattern
 //! centred on it). The calibration must recover f, the principal point and k1, k2 within 3× the
 //! standard errors it reports (σ from (JᵀJ)⁻¹ σ² at the solution), with its corners close to the
-//! true ones.
+//! true ones; with `--tangential` it finds this lens's p1, p2 at 0 within 3σ.
 
 use lls::calibrate::{calibrate_camera, detect_board, BoardSpec, CalibrationSettings, DetectedBoard};
 use lls::capture::{Camera, Intrinsics, RadialDistortion};
@@ -166,4 +166,22 @@ fn strong_distortion_steep_views_and_a_larger_board_recover_the_camera_within_it
         pp[0] < 1.0 && pp[1] < 1.0 && sk[0] < 0.01 && sk[1] < 0.02,
         "{pp:?} {sk:?}"
     );
+    assert!(cal.tangential.is_none());
+
+    // With p1, p2 estimated too (`--tangential`): this lens has none, and the fit says so.
+    let settings = CalibrationSettings {
+        board,
+        tangential: true,
+        ..Default::default()
+    };
+    let tan = calibrate_camera(&views, 640, 480, &settings).unwrap();
+    eprintln!("{}", tan.summary());
+    let (p, sp) = tan.tangential.expect("p1, p2 estimated");
+    for c in 0..2 {
+        assert!(sp[c] > 0.0 && sp[c] < 1e-3, "σ p{}: {}", c + 1, sp[c]);
+        assert!(p[c].abs() <= 3.0 * sp[c], "p{} = {} ± {}", c + 1, p[c], sp[c]);
+    }
+    let f = &tan.camera.intrinsics;
+    assert!((f.focal_px - truth.intrinsics.focal_px).abs() <= 3.0 * tan.sigma_focal_px);
+    assert!(tan.summary().contains("tangential"));
 }

@@ -6,7 +6,10 @@
 //! k1, k2 (see `capture::camera`), and per view a pose (camera = R (x, 0, z) + t, R updated as
 //! exp([δ]×) R₀). Which intrinsics are estimated: f always; the principal point with ≥ 3 views
 //! unless fixed (one view cannot separate it from the pose, so it is held at the image centre);
-//! k1, k2 with ≥ 2 views. The first view defines the world frame (§4.1).
+//! k1, k2 with ≥ 2 views; the tangential p1, p2 (Brown–Conrady) only when asked
+//! (`--tangential`: reported with their σ, not carried into the manifest, whose camera model is
+//! radial). The first view defines the world frame (§4.1). Every view's RMS reprojection error
+//! is reported beside the overall one.
 //!
 //! Uncertainties: σ² = (sum of squared residuals) / (residuals − parameters), covariance
 //! σ² (JᵀJ)⁻¹ at the solution (J by central differences); the camera's distance from the board
@@ -30,6 +33,10 @@ pub struct CalibrationSettings {
     pub fix_principal_point: Option<bool>,
     /// Estimate k1, k2. None: with 2 or more views.
     pub estimate_distortion: Option<bool>,
+    /// Also estimate the tangential distortion p1, p2 (Brown–Conrady, as Bouguet's toolbox and
+    /// OpenCV), reported with their σ; the capture's camera model is radial, so they are not
+    /// carried into the manifest.
+    pub tangential: bool,
 }
 
 /// One photograph's part of the result.
@@ -66,13 +73,31 @@ pub struct CameraCalibration {
     /// None where held fixed.
     pub sigma_principal_point_px: Option<[f64; 2]>,
     pub sigma_k: Option<[f64; 2]>,
+    /// Tangential distortion (p1, p2) and their σ, where estimated ([`CalibrationSettings::tangential`]).
+    pub tangential: Option<([f64; 2], [f64; 2])>,
     /// Names of the estimated intrinsics (`focal_px`, `principal_point_px`, `k1`, `k2`).
     pub estimated: Vec<&'static str>,
     pub corners_used: usize,
 }
 
-/// Index of each intrinsic in the full intrinsic vector [f, cx, cy, k1, k2].
+/// Index of each intrinsic in the full intrinsic vector [f, cx, cy, k1, k2, p1, p2].
 const F: usize = 0;
+/// Length of the full intrinsic vector.
+const NK: usize = 7;
+
+/// Board point (x, z) mm → pixel, through pose (R, t) and intrinsics `k` = [f, cx, cy, k1, k2,
+/// p1, p2]: radial and tangential distortion on normalised coordinates
+/// (x_d = x s + 2 p1 x y + p2 (r² + 2x²), y_d = y s + p1 (r² + 2y²) + 2 p2 x y, s = 1 + k1 r² +
+/// k2 r⁴; with p1 = p2 = 0 this is `capture::camera`'s model).
+fn project(k: &[f64; NK], rot: &Matrix3<f64>, t: &Vector3<f64>, b: [f64; 2]) -> [f64; 2] {
+    let c = rot * Vector3::new(b[0], 0.0, b[1]) + t;
+    let (x, y) = (c.x / c.z, c.y / c.z);
+    let r2 = x * x + y * y;
+    let s = 1.0 + k[3] * r2 + k[4] * r2 * r2;
+    let xd = x * s + 2.0 * k[5] * x * y + k[6] * (r2 + 2.0 * x * x);
+    let yd = y * s + k[5] * (r2 + 2.0 * y * y) + 2.0 * k[6] * x * y;
+    [k[F] * xd + k[1], k[F] * yd + k[2]]
+}
 
 struct Obs {
     board_mm: Vec<[f64; 2]>,
@@ -81,8 +106,8 @@ struct Obs {
 
 struct Problem<'a> {
     obs: &'a [Obs],
-    /// Full intrinsics [f, cx, cy, k1, k2] at their fixed values.
-    base: [f64; 5],
+    /// Full intrinsics [f, cx, cy, k1, k2, p1, p2] at their fixed values.
+    base: [f64; NK],
     /// Which of them are parameters.
     free: Vec<usize>,
     r0: Vec<Matrix3<f64>>,
@@ -90,7 +115,7 @@ struct Problem<'a> {
 }
 
 impl Problem<'_> {
-    fn intrinsics(&self, p: &DVector<f64>) -> [f64; 5] {
+    fn intrinsics(&self, p: &DVector<f64>) -> [f64; NK] {
         let mut k = self.base;
         for (n, &i) in self.free.iter().enumerate() {
             k[i] = p[n];
@@ -107,17 +132,15 @@ impl Problem<'_> {
 
     fn residuals_at(&self, p: &DVector<f64>) -> DVector<f64> {
         let k = self.intrinsics(p);
-        let dist = RadialDistortion { k1: k[3], k2: k[4] };
         let m: usize = self.obs.iter().map(|o| o.px.len()).sum();
         let mut r = DVector::zeros(2 * m);
         let mut row = 0;
         for (v, o) in self.obs.iter().enumerate() {
             let (rot, t) = self.pose(p, v);
             for (b, q) in o.board_mm.iter().zip(&o.px) {
-                let c = rot * Vector3::new(b[0], 0.0, b[1]) + t;
-                let (x, y) = dist.distort(c.x / c.z, c.y / c.z);
-                r[row] = k[F] * x + k[1] - q[0];
-                r[row + 1] = k[F] * y + k[2] - q[1];
+                let e = project(&k, &rot, &t, *b);
+                r[row] = e[0] - q[0];
+                r[row + 1] = e[1] - q[1];
                 row += 2;
             }
         }
@@ -175,7 +198,7 @@ pub fn calibrate_camera(
     let centre = [0.5 * width as f64, 0.5 * height as f64];
     let (hs, f0) = homographies(views, &obs, centre)?;
     let (free, estimated) = free_intrinsics(s, views.len());
-    let base = [f0, centre[0], centre[1], 0.0, 0.0];
+    let base = [f0, centre[0], centre[1], 0.0, 0.0, 0.0, 0.0];
     let mut r0 = Vec::new();
     let mut p0: Vec<f64> = free.iter().map(|&i| base[i]).collect();
     for h in &hs {
@@ -233,6 +256,7 @@ pub fn calibrate_camera(
         sigma_position_mm: u.sigma_position_mm,
         sigma_principal_point_px: u.sigma_principal_point_px,
         sigma_k: u.sigma_k,
+        tangential: u.sigma_p.map(|sp| ([k[5], k[6]], sp)),
         estimated,
         corners_used: u.corners_used,
     })
@@ -252,6 +276,10 @@ fn free_intrinsics(s: &CalibrationSettings, views: usize) -> (Vec<usize>, Vec<&'
     if distortion {
         free.extend([3, 4]);
         estimated.extend(["k1", "k2"]);
+    }
+    if s.tangential {
+        free.extend([5, 6]);
+        estimated.extend(["p1", "p2"]);
     }
     (free, estimated)
 }
@@ -306,6 +334,7 @@ struct Uncertainties {
     sigma_position_mm: [f64; 3],
     sigma_principal_point_px: Option<[f64; 2]>,
     sigma_k: Option<[f64; 2]>,
+    sigma_p: Option<[f64; 2]>,
 }
 
 fn uncertainties(problem: &Problem, p: &DVector<f64>) -> Uncertainties {
@@ -355,6 +384,7 @@ fn uncertainties(problem: &Problem, p: &DVector<f64>) -> Uncertainties {
         sigma_position_mm,
         sigma_principal_point_px: sd(1).zip(sd(2)).map(|(a, b)| [a, b]),
         sigma_k: sd(3).zip(sd(4)).map(|(a, b)| [a, b]),
+        sigma_p: sd(5).zip(sd(6)).map(|(a, b)| [a, b]),
     }
 }
 
@@ -366,18 +396,10 @@ fn view_results(
     board: &[[f64; 2]],
 ) -> Vec<ViewResult> {
     let k = problem.intrinsics(p);
-    let dist = RadialDistortion { k1: k[3], k2: k[4] };
     let mut out_views = Vec::new();
     for (v, (file, det)) in views.iter().enumerate() {
         let (r, t) = problem.pose(p, v);
-        let reprojected_px: Vec<[f64; 2]> = board
-            .iter()
-            .map(|b| {
-                let c = r * Vector3::new(b[0], 0.0, b[1]) + t;
-                let (x, y) = dist.distort(c.x / c.z, c.y / c.z);
-                [k[F] * x + k[1], k[F] * y + k[2]]
-            })
-            .collect();
+        let reprojected_px: Vec<[f64; 2]> = board.iter().map(|b| project(&k, &r, &t, *b)).collect();
         let (mut s2, mut cnt) = (0.0, 0usize);
         for (d, q) in det.corners_px.iter().zip(&reprojected_px) {
             if let Some(d) = d {
@@ -490,6 +512,13 @@ impl CameraCalibration {
             None => {
                 let _ = writeln!(s, "distortion     not estimated (one view; give more photographs)");
             }
+        }
+        if let Some((p, sg)) = self.tangential {
+            let _ = writeln!(
+                s,
+                "tangential     p1 {:.5} ± {:.5}, p2 {:.5} ± {:.5} (reported only: the manifest's camera is radial)",
+                p[0], sg[0], p[1], sg[1]
+            );
         }
     }
 }

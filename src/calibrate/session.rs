@@ -74,6 +74,7 @@ pub fn calibrate_photos(photos: &[PathBuf], board: &BoardSpec) -> Result<CameraC
         board: *board,
         fix_principal_point: None,
         estimate_distortion: None,
+        tangential: false,
     };
     calibrate_camera(&views, w, h, &settings)
 }

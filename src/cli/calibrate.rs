@@ -45,6 +45,10 @@ pub enum CalibrateCommand {
         /// Do not estimate k1, k2 (estimated by default with 2 or more photos).
         #[arg(long)]
         no_distortion: bool,
+        /// Also estimate the tangential distortion p1, p2 (reported with their σ; the manifest's
+        /// camera model is radial, so they are not written into it).
+        #[arg(long)]
+        tangential: bool,
         /// Overlay PNG for the first photo (default: <photo>-corners.png beside each photo).
         #[arg(long)]
         overlay: Option<PathBuf>,
@@ -109,6 +113,7 @@ pub fn run(what: CalibrateCommand) -> Result<()> {
             manifest,
             fix_principal_point,
             no_distortion,
+            tangential,
             overlay,
             force,
         } => {
@@ -117,7 +122,7 @@ pub fn run(what: CalibrateCommand) -> Result<()> {
                 &inner_corners,
                 square_mm,
                 manifest,
-                (fix_principal_point, no_distortion),
+                (fix_principal_point, no_distortion, tangential),
                 overlay,
                 force,
             )?;
@@ -184,7 +189,7 @@ impl CameraCalibration {
         inner_corners: &str,
         square_mm: f64,
         manifest: Option<PathBuf>,
-        (fix_principal_point, no_distortion): (bool, bool),
+        (fix_principal_point, no_distortion, tangential): (bool, bool, bool),
         overlay: Option<PathBuf>,
         force: bool,
     ) -> Result<Self> {
@@ -224,6 +229,7 @@ impl CameraCalibration {
             board,
             fix_principal_point: fix_principal_point.then_some(true),
             estimate_distortion: no_distortion.then_some(false),
+            tangential,
         };
         Ok(Self {
             photos,
