@@ -31,8 +31,10 @@ pub mod light;
 pub mod manifest;
 pub mod overlay;
 pub mod photos;
+pub mod refine;
 pub mod response;
 pub mod session;
+pub mod subgrid;
 
 pub use camera_fit::{calibrate_camera, CalibrationSettings, CameraCalibration};
 pub use corners::{detect_board, DetectedBoard};

@@ -100,20 +100,25 @@ pub fn peak_rss_mb() -> Option<f64> {
 pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<FitOutput> {
     let pass_ids = pass_ids(capture, s)?;
     // Every frame's header (and every file the fit reads) before any work or allocation; a
-    // live fit's frames do not exist yet (`stream::with_frame_gate`): its decoders check each.
+    // live fit's frames do not exist yet (`stream::with_frame_gate`): its decoders check each,
+    // and its frames' sample type is the first frame's extension (OpenEXR: float).
     let live = pass_ids
         .iter()
         .any(|&p| capture.passes[p].frames.iter().any(|f| super::stream::gated(f)));
-    if !live {
-        crate::capture::check_frames(capture, &pass_ids)?;
+    let float_frames = if live {
+        let first = pass_ids.first().and_then(|&p| capture.passes[p].frames.first());
+        first.is_some_and(|f| f.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")))
+    } else {
+        let first_frame = crate::capture::check_frames(capture, &pass_ids)?;
         check_translucency_files(capture)?;
-    }
+        first_frame.is_some_and(|h| h.float)
+    };
     let cam = &capture.camera;
     let w = cam.width();
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
     let mut run = Run {
-        lin: Linearizer::new(&capture.response),
+        lin: Linearizer::new(&capture.response).clipping_at(capture.clip_level(float_frames)),
         tick: &tick,
         times: StreamTimes::default(),
         seconds: Seconds::default(),
