@@ -243,7 +243,7 @@ fn differs(used: &Capture, calibrated: &Capture) -> Option<String> {
     }
     let rest = |c: &Capture| {
         format!(
-            "{:?} {:?} {:?} {:?} {}",
+            "{:?} {:?} {:?} {:?} {:?}",
             c.rig, c.diffuse_strip, c.laser, c.translucency, c.clip_linear
         )
     };
