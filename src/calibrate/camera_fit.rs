@@ -28,6 +28,7 @@ use std::path::PathBuf;
 /// What to estimate.
 #[derive(Clone, Debug, Default)]
 pub struct CalibrationSettings {
+    /// The board: its inner corners and square size.
     pub board: BoardSpec,
     /// Hold the principal point at the image centre. None: hold it with fewer than 3 views.
     pub fix_principal_point: Option<bool>,
@@ -42,10 +43,13 @@ pub struct CalibrationSettings {
 /// One photograph's part of the result.
 #[derive(Clone, Debug)]
 pub struct ViewResult {
+    /// The photograph.
     pub file: PathBuf,
+    /// The board's corners found in it.
     pub detected: DetectedBoard,
     /// camera = R (x, 0, z) + t for a board point (x, z), mm.
     pub camera_from_board: Matrix3<f64>,
+    /// The t of `camera_from_board`, mm.
     pub translation_mm: Vector3<f64>,
     /// The board's corners reprojected through the fitted camera (index j · cols + i).
     pub reprojected_px: Vec<[f64; 2]>,
@@ -58,25 +62,31 @@ pub struct ViewResult {
 pub struct CameraCalibration {
     /// The camera in the world frame of the first view (§4.1).
     pub camera: Camera,
+    /// Each photograph's pose and reprojection error, in the order given.
     pub views: Vec<ViewResult>,
     /// RMS reprojection error over all corners, pixels.
     pub rms_px: f64,
     /// The focal length from the homographies alone (before LM).
     pub initial_focal_px: f64,
+    /// Standard error σ of the focal length (from the Jacobian at the solution), pixels.
     pub sigma_focal_px: f64,
     /// Distance from the camera centre to the world origin (the first board's centre), and σ.
     pub distance_mm: f64,
+    /// σ of `distance_mm`, mm.
     pub sigma_distance_mm: f64,
     /// Correlation of f and the distance (close to 1 in one view with a long lens).
     pub focal_distance_correlation: f64,
+    /// σ of the camera centre's world x, y, z, mm.
     pub sigma_position_mm: [f64; 3],
-    /// None where held fixed.
+    /// σ of the principal point (cx, cy), pixels; None where held fixed.
     pub sigma_principal_point_px: Option<[f64; 2]>,
+    /// σ of the radial distortion (k1, k2); None where not estimated.
     pub sigma_k: Option<[f64; 2]>,
     /// Tangential distortion (p1, p2) and their σ, where estimated ([`CalibrationSettings::tangential`]).
     pub tangential: Option<([f64; 2], [f64; 2])>,
     /// Names of the estimated intrinsics (`focal_px`, `principal_point_px`, `k1`, `k2`).
     pub estimated: Vec<&'static str>,
+    /// Corners of all views in the fit.
     pub corners_used: usize,
 }
 
