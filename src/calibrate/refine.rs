@@ -12,7 +12,9 @@
 //! the next corner), weighted by a Gaussian of σ = r / 2, leaving out the junction's own blurred centre (within
 //! 0.4 r, where gradients are not orthogonal to q − c: OpenCV's zero zone). It stops when c moves less than
 //! 0.005 px (at most 20 rounds); a corner whose refinement walks off more than r / 2 from the
-//! detector's position, or whose normal matrix is singular, keeps the detector's position.
+//! detector's position, or whose normal matrix is singular, keeps the detector's position, and so
+//! does every corner of a board whose squares are too small for the window to hold the edges'
+//! gradients outside the zero zone (squares under ~12.5 px: a ring under 3 px).
 //!
 //! Pixel convention: lls's continuous coordinates (pixel (i, j) has centre (i + 0.5, j + 0.5)).
 
@@ -22,6 +24,10 @@ const PRESMOOTH_PX: f64 = 1.0;
 
 /// Radius of the zero zone, as a fraction of the window's half-width.
 const ZERO_ZONE: f64 = 0.4;
+
+/// The least width of the window's ring outside the zero zone (px): three σ of the smoothed
+/// edge, so the ring holds each edge's whole gradient. Smaller squares keep the detector's position.
+const MIN_ANNULUS_PX: f64 = 3.0 * PRESMOOTH_PX;
 
 /// A grey image smoothed by [`PRESMOOTH_PX`], for sub-pixel sampling.
 struct Plane {
@@ -151,6 +157,9 @@ pub fn refine_corners(img: &image::GrayImage, corners: &mut [Option<[f64; 2]>], 
                 .map(|q| (q[0] - c[0]).hypot(q[1] - c[1]))
                 .fold(f64::INFINITY, f64::min);
             let r = (0.4 * near).clamp(2.0, 8.0);
+            if r * (1.0 - ZERO_ZONE) < MIN_ANNULUS_PX {
+                continue;
+            }
             if let Some(q) = refine_one(&p, c, r) {
                 corners[j * cols + i] = Some(q);
                 refined += 1;
