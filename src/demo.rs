@@ -9,7 +9,7 @@ use crate::fit::{fit_capture, FitReport, FitSettings};
 use crate::maps::io::{write_maps, write_png_srgb};
 use crate::render::render_point_lights;
 use crate::simulate::truth::write_truth;
-use crate::simulate::{simulate, SimSettings, TestCard};
+use crate::simulate::{simulate_with, SimSettings, TestCard, TubeShading};
 use crate::Result;
 use std::path::{Path, PathBuf};
 
@@ -134,7 +134,9 @@ pub fn run_demo(
         let t = std::time::Instant::now();
         let stage = format!("{}: simulate", case.name);
         let tgt = target(case.target).expect("demo targets are built in");
-        let sim = simulate(tgt.as_ref(), &case.sim, &scan, &|d| progress(&stage, d, 0))?;
+        let sim = simulate_with(tgt.as_ref(), &case.sim, &TubeShading, &scan, &|d, n| {
+            progress(&stage, d, n)
+        })?;
         let simulate_s = t.elapsed().as_secs_f64();
         write_truth(&truth_dir, &sim)?;
         log(&format!("{}: fitting", case.name));

@@ -114,9 +114,8 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
         laser: spec.laser,
         ..Default::default()
     };
-    let total = (spec.frames * spec.passes) as u64;
     let shading = fast::FastShading { texture: BENCH_TEXTURE };
-    simulate_with(&TestCard::default(), &settings, &shading, dir, &|d| progress(d, total))?;
+    simulate_with(&TestCard::default(), &settings, &shading, dir, progress)?;
     let text = toml::to_string(spec).map_err(|e| LlsError::setting("bench", e.to_string()))?;
     crate::atomic::write_file(&marker, text.as_bytes())?;
     Ok(true)

@@ -151,9 +151,9 @@ pub fn run(s: Simulate, mp: &MultiProgress) -> Result<()> {
     let scan_dir = s.out.dir()?;
     let truth_dir = s.truth.dir()?;
     let pb = progress::bar(mp, 0, "simulate");
-    let sim = lls::simulate::simulate(target.as_ref(), &s.settings, scan_dir.path(), &|d| {
-        pb.set_length(pb.length().unwrap_or(0).max(d));
-        pb.set_position(d);
+    let shading = lls::simulate::TubeShading;
+    let sim = lls::simulate::simulate_with(target.as_ref(), &s.settings, &shading, scan_dir.path(), &|d, n| {
+        progress::update(&pb, d, n)
     })?;
     pb.finish_and_clear();
     if s.photographs_only {

@@ -243,10 +243,15 @@ struct Seconds {
     fit: f64,
 }
 
-/// `tick()` counts a frame decoded and calls `progress(done, total)`.
+/// `tick()` counts a frame decoded and calls `progress(done, total)`; the count and the call are
+/// made under one lock, so the counts reported rise by one a call whichever thread decoded.
 fn ticker(progress: &(dyn Fn(u64, u64) + Sync), total: u64) -> impl Fn() + Sync + '_ {
-    let done = std::sync::atomic::AtomicU64::new(0);
-    move || progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total)
+    let done = std::sync::Mutex::new(0u64);
+    move || {
+        let mut done = done.lock().unwrap_or_else(|e| e.into_inner());
+        *done += 1;
+        progress(*done, total);
+    }
 }
 
 /// How the fit's normals were found: from §7.2's two passes, from the laser, both, or none.

@@ -246,32 +246,37 @@ fn surface_point(cam: &Camera, target: &dyn Target, u: f64, v: f64) -> Option<Ve
 /// Renders the capture of `target` into `scan_dir` (frames + `capture.toml`), which must exist,
 /// calling `progress(frames_done)` as frames finish. Returns the truth (for the caller to store
 /// elsewhere). The lobes come from the simulator's own integration of eq. 1 over the tube
-/// ([`TubeShading`]); [`simulate_with`] takes another [`Shading`].
+/// ([`TubeShading`]); [`simulate_with`] takes another [`Shading`] and reports the total too.
 pub fn simulate(
     target: &dyn Target,
     s: &SimSettings,
     scan_dir: &Path,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Simulated> {
-    simulate_with(target, s, &TubeShading, scan_dir, progress)
+    simulate_with(target, s, &TubeShading, scan_dir, &|done, _| progress(done))
 }
 
-/// [`simulate`] with the frames' values made by `shading`.
+/// [`simulate`] with the frames' values made by `shading`, calling `progress(done, total)`: the
+/// total is every pass's frames (fixed before the first frame), the count rises by one a frame.
 pub fn simulate_with<S: Shading>(
     target: &dyn Target,
     s: &SimSettings,
     shading: &S,
     scan_dir: &Path,
-    progress: &(dyn Fn(u64) + Sync),
+    progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Simulated> {
     s.validate()?;
     let cam = s.camera();
     let (setup, material_id) = view_pixels(&cam, target)?;
     let scale = light_scale(s, &cam);
+    let sweeps: Vec<Sweep> = (s.betas_deg.iter().enumerate())
+        .map(|(pi, &beta_deg)| Sweep::of(s, &setup, pi, beta_deg))
+        .collect();
+    let total = sweeps.iter().map(|sw| sw.count as u64).sum();
+    let counter = Counter::new(progress, total);
     let mut passes = Vec::new();
-    for (pi, &beta_deg) in s.betas_deg.iter().enumerate() {
-        let sweep = Sweep::of(s, &setup, pi, beta_deg);
-        render_pass(s, shading, &cam, &setup, &sweep, scale, scan_dir, progress)?;
+    for sweep in &sweeps {
+        render_pass(s, shading, &cam, &setup, sweep, scale, scan_dir, &counter)?;
         passes.push(sweep.raw_pass(s));
     }
     let translucency = if s.backlight {
@@ -289,6 +294,32 @@ pub fn simulate_with<S: Shading>(
         material_names: mats.iter().map(|m| m.name.to_string()).collect(),
         materials: mats.to_vec(),
     })
+}
+
+/// Counts frames done and reports `(done, total)` in order: the count and the call are made under
+/// one lock, so the reported counts rise by one each call whatever thread finishes a frame.
+pub(crate) struct Counter<'a> {
+    done: std::sync::Mutex<u64>,
+    total: u64,
+    progress: &'a (dyn Fn(u64, u64) + Sync),
+}
+
+impl<'a> Counter<'a> {
+    /// Nothing done of `total`.
+    pub(crate) fn new(progress: &'a (dyn Fn(u64, u64) + Sync), total: u64) -> Self {
+        Self {
+            done: std::sync::Mutex::new(0),
+            total,
+            progress,
+        }
+    }
+
+    /// One more done.
+    pub(crate) fn tick(&self) {
+        let mut done = self.done.lock().unwrap_or_else(|e| e.into_inner());
+        *done += 1;
+        (self.progress)(*done, self.total);
+    }
 }
 
 /// Every pixel's surface point, normal, view direction and material, row-major, and its
@@ -341,13 +372,12 @@ fn render_pass<S: Shading>(
     sweep: &Sweep,
     scale: f64,
     scan_dir: &Path,
-    progress: &(dyn Fn(u64) + Sync),
+    counter: &Counter,
 ) -> Result<()> {
     let (w, h) = (cam.width(), cam.height());
     let nrm = across_dir(sweep.beta_rad);
     let folder = scan_dir.join(sweep.dir_name());
     std::fs::create_dir_all(&folder).map_err(|e| LlsError::io(&folder, e))?;
-    let done = std::sync::atomic::AtomicU64::new(0);
     let prepared = shading.prepare(cam, &s.rig, &sweep.pass(), setup, &s.response)?;
     (0..sweep.count).into_par_iter().try_for_each(|k| -> Result<()> {
         if crate::interrupted() {
@@ -390,7 +420,7 @@ fn render_pass<S: Shading>(
         }
         let path = folder.join(format!("frame_{k:04}.{}", s.format.extension()));
         write_encoded(&path, w, h, &values, s.format)?;
-        progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+        counter.tick();
         Ok(())
     })
 }

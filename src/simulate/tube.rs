@@ -5,19 +5,28 @@
 //! from the direction towards the axis, the solid-angle element is exactly dω = cos ψ dψ dγ. The
 //! tube covers |γ| < asin(r/ρ) (ρ: distance from P to the axis) and, for each γ, the ψ between the
 //! tube's two ends as seen along that γ (the ray meets the cylinder at in-plane distance
-//! ρ cos γ − √(r² − ρ² sin² γ)). Both are sampled with stratified midpoints. The radiance is
-//! L = L_e ∫ f_r(ω, ω_o) (n̂·ω)⁺ dω. The specular part is only integrated over the ψ range where
-//! the lobe is not negligible (found by a scan of the centre line with a provable margin), with
-//! more strata; the diffuse part always over the whole tube.
+//! ρ cos γ − √(r² − ρ² sin² γ)). The radiance is L = L_e ∫ f_r(ω, ω_o) (n̂·ω)⁺ dω. The diffuse
+//! part is exact along ψ (its antiderivative, clipped at n̂'s horizon) and 4-point Gauss–Legendre
+//! in sin γ across the tube, over the whole tube. The specular part is sampled with stratified midpoints in both,
+//! only over the ψ range where the lobe is not negligible (found by a scan of the centre line with
+//! a provable margin).
 
-use crate::brdf::ward_specular;
+use crate::brdf::ALPHA_MIN;
 use crate::Vec3;
 
-/// Stratification of the simulator's integration.
+/// The diffuse integral's 4-point Gauss–Legendre nodes and weights on [−1, 1], across the tube
+/// (sin γ = x · sin γ_max).
+const GAMMA_NODES: [(f64, f64); 4] = [
+    (-0.861_136_311_594_052_6, 0.347_854_845_137_453_8),
+    (-0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.861_136_311_594_052_6, 0.347_854_845_137_453_8),
+];
+
+/// Stratification of the simulator's specular integration (the diffuse part is closed form
+/// along the tube and Gauss–Legendre across it).
 #[derive(Clone, Copy, Debug)]
 pub struct Strata {
-    pub diffuse_psi: usize,
-    pub diffuse_gamma: usize,
     /// Specular strata are spaced at most `specular_spacing · α` radians apart (in ψ and γ),
     /// with at least `specular_min` along ψ and 2 across.
     pub specular_spacing: f64,
@@ -29,8 +38,6 @@ pub struct Strata {
 impl Default for Strata {
     fn default() -> Self {
         Self {
-            diffuse_psi: 24,
-            diffuse_gamma: 2,
             specular_spacing: 0.35,
             specular_min: 16,
             scan: 64,
@@ -53,20 +60,13 @@ pub fn radiance(p: &Vec3, n: &Vec3, wo: &Vec3, alpha: f64, tube: &TubePose, st: 
     let Some(v) = TubeView::of(p, tube) else {
         return (0.0, 0.0);
     };
-    let diffuse = v.integrate(st.diffuse_gamma, st.diffuse_psi, None, &|wi| wi.dot(n).max(0.0)) / std::f64::consts::PI;
+    let diffuse = v.diffuse(n) / std::f64::consts::PI;
     let specular = match v.specular_clip(n, wo, alpha, st) {
         Some(clip) => {
             let spacing = st.specular_spacing * alpha.max(1e-3);
             let n_psi = (((clip.1 - clip.0) / spacing).ceil() as usize).clamp(st.specular_min, 160);
             let n_gamma = ((2.0 * v.g_max / spacing).ceil() as usize).clamp(2, 12);
-            v.integrate(n_gamma, n_psi, Some(clip), &|wi| {
-                let c = wi.dot(n);
-                if c <= 0.0 {
-                    0.0
-                } else {
-                    ward_specular(n, wi, wo, alpha) * c
-                }
-            })
+            v.specular(n, wo, alpha, n_gamma, n_psi, clip)
         }
         None => 0.0,
     };
@@ -120,8 +120,91 @@ impl TubeView {
         rho * g.cos() - (r * r - rho * rho * g.sin() * g.sin()).max(0.0).sqrt()
     }
 
-    /// ∫ f(ω) dω over the tube with stratified midpoints, `n_gamma` × `n_psi`, ψ clipped to
+    /// ∫ (n̂·ω)⁺ dω over the tube: Gauss–Legendre across it in σ = sin γ ([`GAMMA_NODES`],
+    /// dγ = dσ / cos γ), and along ψ in closed form. With A = n̂·u(γ), B = n̂·â and t = tan ψ, the
+    /// integrand (A cos ψ + B sin ψ)⁺ cos ψ has the antiderivative
+    /// F = A (ψ + sin ψ cos ψ) / 2 + B sin²ψ / 2 = A (atan t + t / (1 + t²)) / 2 + B t² / (1 + t²) / 2
+    /// on the t where A + B t > 0; the difference of the atans is one atan2.
+    fn diffuse(&self, n: &Vec3) -> f64 {
+        let b = n.dot(&self.a);
+        let (n1, n2) = (n.dot(&self.e1), n.dot(&self.e2));
+        let sin_max = self.r / self.rho;
+        let mut acc = 0.0;
+        for &(x, w) in &GAMMA_NODES {
+            let sg = x * sin_max;
+            let cg = (1.0 - sg * sg).sqrt();
+            let d = self.rho * cg - (self.r * self.r - self.rho * self.rho * sg * sg).max(0.0).sqrt();
+            let (mut t0, mut t1) = (self.x_lo / d, self.x_hi / d);
+            let a = n1 * cg + n2 * sg;
+            // The horizon of n̂ along this γ: A + B t = 0.
+            if b > 0.0 {
+                t0 = t0.max(-a / b);
+            } else if b < 0.0 {
+                t1 = t1.min(-a / b);
+            } else if a <= 0.0 {
+                continue;
+            }
+            if t1 > t0 {
+                let (q0, q1) = (1.0 / (1.0 + t0 * t0), 1.0 / (1.0 + t1 * t1));
+                let dpsi = (t1 - t0).atan2(1.0 + t0 * t1);
+                let f = 0.5 * a * (dpsi + t1 * q1 - t0 * q0) + 0.5 * b * (t1 * t1 * q1 - t0 * t0 * q0);
+                acc += f * w * sin_max / cg;
+            }
+        }
+        acc
+    }
+
+    /// ∫ f_spec,ρs=1(ω, ω_o) (n̂·ω)⁺ dω over the tube, ψ clipped to `clip`, with `n_gamma` ×
+    /// `n_psi` stratified midpoints. Eq. 1's lobe in scalars: along one γ, ω = u cos ψ + â sin ψ,
+    /// so n̂·ω, and |ĥ|² = 2 + 2 ω·ω_o with ĥ = ω + ω_o, are linear in (cos ψ, sin ψ), which step
+    /// by a fixed rotation.
+    fn specular(&self, n: &Vec3, wo: &Vec3, alpha: f64, n_gamma: usize, n_psi: usize, clip: (f64, f64)) -> f64 {
+        let cos_o = n.dot(wo);
+        if cos_o <= 0.0 {
+            return 0.0;
+        }
+        let a2 = alpha.max(ALPHA_MIN).powi(2);
+        let (norm, inv_a2) = (1.0 / (4.0 * std::f64::consts::PI * a2), 1.0 / a2);
+        let (na, awo) = (n.dot(&self.a), self.a.dot(wo));
+        let dg = 2.0 * self.g_max / n_gamma as f64;
+        let mut acc = 0.0;
+        for ig in 0..n_gamma {
+            let g = -self.g_max + (ig as f64 + 0.5) * dg;
+            let d = self.dist_in_plane(g);
+            let p0 = (self.x_lo / d).atan().max(clip.0);
+            let p1 = (self.x_hi / d).atan().min(clip.1);
+            if p1 <= p0 {
+                continue;
+            }
+            let (sg, cg) = g.sin_cos();
+            let u = self.e1 * cg + self.e2 * sg;
+            let (nu, uwo) = (n.dot(&u), u.dot(wo));
+            let dp = (p1 - p0) / n_psi as f64;
+            let (step_s, step_c) = dp.sin_cos();
+            let (mut sp, mut cp) = (p0 + 0.5 * dp).sin_cos();
+            let mut sum = 0.0;
+            for _ in 0..n_psi {
+                let cos_i = nu * cp + na * sp;
+                let hn = cos_i + cos_o;
+                if cos_i > 0.0 {
+                    // tan²δ / α² = (|ĥ|² − (ĥ·n̂)²) / (ĥ·n̂)² / α²; the lobe times cos θ_i is
+                    // e^(−that) √(cos θ_i / cos θ_o).
+                    let h2 = 2.0 + 2.0 * (uwo * cp + awo * sp);
+                    let e = ((h2 / (hn * hn)) - 1.0).max(0.0) * inv_a2;
+                    if e < 700.0 {
+                        sum += (-e).exp() * cos_i.sqrt() * cp;
+                    }
+                }
+                (sp, cp) = (sp * step_c + cp * step_s, cp * step_c - sp * step_s);
+            }
+            acc += sum * norm / cos_o.sqrt() * dp * dg;
+        }
+        acc
+    }
+
+    /// ∫ f(ω) dω over the tube with stratified midpoints (the tests' brute-force reference), `n_gamma` × `n_psi`, ψ clipped to
     /// `psi_clip` where given.
+    #[cfg(test)]
     fn integrate(&self, n_gamma: usize, n_psi: usize, psi_clip: Option<(f64, f64)>, f: &dyn Fn(&Vec3) -> f64) -> f64 {
         let (a, e1, e2, g_max) = (self.a, self.e1, self.e2, self.g_max);
         let dg = 2.0 * g_max / n_gamma as f64;
@@ -167,38 +250,42 @@ impl TubeView {
         } else {
             -1.0
         };
-        let edges = [
-            e1,
-            e1 * g_max.cos() + e2 * g_max.sin(),
-            e1 * g_max.cos() - e2 * g_max.sin(),
-        ];
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        // The three lines' n̂·u and u·ω_o: along each, ĥ·n̂ and |ĥ|² are linear in (cos ψ, sin ψ).
+        let (cg, sg) = (g_max.cos(), g_max.sin());
+        let edges = [e1, e1 * cg + e2 * sg, e1 * cg - e2 * sg].map(|u| (n.dot(&u), u.dot(wo)));
+        let (na, awo, cos_o) = (n.dot(&a), a.dot(wo), n.dot(wo));
+        let ct2 = cos_thresh * cos_thresh;
         // Quick rejection: every direction to the tube lies within γ_max of the plane through P and
         // the axis; the half vector then turns by at least half the angle between the mirror
         // direction of ω_o and that plane (|∂ĥ/∂ω_i| ≥ 1/2), so far from it there is no lobe.
-        let mirror = n * (2.0 * n.dot(wo)) - wo;
+        let mirror = n * (2.0 * cos_o) - wo;
         let off_plane = mirror.dot(&a.cross(&e1)).abs().min(1.0).asin();
-        let scan = if 0.5 * (off_plane - g_max) > limit.atan() + 0.02 {
-            0
-        } else {
-            st.scan
-        };
-        for k in 0..=scan {
-            if scan == 0 {
-                break;
-            }
-            let psi = p0 + k as f64 * step;
-            let (sp, cp) = psi.sin_cos();
-            let near = edges.iter().any(|u| {
-                let h = u * cp + a * sp + wo;
-                h.dot(n) > cos_thresh * h.norm()
-            });
-            if near {
-                lo = lo.min(psi);
-                hi = hi.max(psi);
-            }
+        if 0.5 * (off_plane - g_max) > limit.atan() + 0.02 {
+            return None;
         }
-        (lo <= hi).then_some((lo - margin, hi + margin))
+        let near = |sp: f64, cp: f64| {
+            cos_thresh < 0.0
+                || edges.iter().any(|&(nu, uwo)| {
+                    let hn = nu * cp + na * sp + cos_o;
+                    hn > 0.0 && hn * hn > ct2 * (2.0 + 2.0 * (uwo * cp + awo * sp))
+                })
+        };
+        // The first scan point that is near from each end (the points between need no test).
+        let (step_s, step_c) = step.sin_cos();
+        let (mut sp, mut cp) = p0.sin_cos();
+        let first = (0..=st.scan).find(|_| {
+            let hit = near(sp, cp);
+            (sp, cp) = (sp * step_c + cp * step_s, cp * step_c - sp * step_s);
+            hit
+        })?;
+        let (mut sp, mut cp) = (p0 + st.scan as f64 * step).sin_cos();
+        let last = (first..=st.scan).rev().find(|_| {
+            let hit = near(sp, cp);
+            (sp, cp) = (sp * step_c - cp * step_s, cp * step_c + sp * step_s);
+            hit
+        })?;
+        let (lo, hi) = (p0 + first as f64 * step, p0 + last as f64 * step);
+        Some((lo - margin, hi + margin))
     }
 }
 
@@ -206,6 +293,70 @@ impl TubeView {
 mod tests {
     use super::*;
     use crate::tables::cylinder::{diffuse_radiance, specular_radiance, tube_samples, Quadrature, Tube};
+
+    /// Poses and surface points of the accuracy tests: the tube near, far and beside the point,
+    /// normals flat and tilted (so that the horizon cuts the tube), β = 0 and 15°.
+    fn cases() -> Vec<(Vec3, Vec3, TubePose)> {
+        let mut out = Vec::new();
+        for &(x, z) in &[(3.0, 2.0), (-40.0, 50.0)] {
+            for &n in &[
+                Vec3::y(),
+                Vec3::new(0.3, 1.0, -0.4).normalize(),
+                Vec3::new(-0.9, 1.0, 0.2).normalize(),
+            ] {
+                for &zt in &[-130.0, -86.0, -20.0, 0.0, 60.0, 200.0] {
+                    for &beta in &[0.0f64, 15f64.to_radians()] {
+                        let pose = TubePose {
+                            centre_mm: Vec3::new(0.0, 60.0, zt),
+                            axis: Vec3::new(beta.cos(), 0.0, -beta.sin()),
+                            radius_mm: 5.0,
+                            length_mm: 500.0,
+                        };
+                        out.push((Vec3::new(x, 1.0, z), n, pose));
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The diffuse integral, closed form along ψ, against brute-force stratified midpoints
+    /// (256 × 20 000): within 2e−5 of the largest diffuse value (the 24 × 2 midpoints it replaced
+    /// were 8e−4 off).
+    #[test]
+    fn diffuse_matches_brute_force() {
+        let mut worst: f64 = 0.0;
+        let mut peak: f64 = 0.0;
+        for (p, n, pose) in cases() {
+            let v = TubeView::of(&p, &pose).unwrap();
+            let reference = v.integrate(256, 20_000, None, &|wi| wi.dot(&n).max(0.0));
+            let fast = v.diffuse(&n);
+            worst = worst.max((fast - reference).abs());
+            peak = peak.max(reference);
+        }
+        assert!(worst < 2e-5 * peak, "worst {worst:e} of peak {peak:e}");
+    }
+
+    /// The specular integral against brute force over the whole tube (64 × 4000 midpoints of
+    /// eq. 1's lobe), for α from the specular strip's 0.01 to the vellum's 0.25: within 3e−3 of
+    /// the largest value (7e−3 at α = 0.01, where the 12 strata across the tube are the cap).
+    #[test]
+    fn specular_matches_brute_force() {
+        let st = Strata::default();
+        for (alpha, tol) in [(0.01, 7e-3), (0.05, 3e-3), (0.07, 3e-3), (0.18, 3e-3), (0.25, 3e-3)] {
+            let (mut worst, mut peak) = (0.0f64, 0.0f64);
+            for (p, n, pose) in cases() {
+                let wo = (Vec3::new(0.0, 344.0, -491.0) - p).normalize();
+                let v = TubeView::of(&p, &pose).unwrap();
+                let f = |wi: &Vec3| crate::brdf::ward_specular(&n, wi, &wo, alpha) * wi.dot(&n).max(0.0);
+                let reference = v.integrate(64, 4000, None, &f);
+                let (_, s) = radiance(&p, &n, &wo, alpha, &pose, &st);
+                worst = worst.max((s - reference).abs());
+                peak = peak.max(reference);
+            }
+            assert!(worst < tol * peak, "α = {alpha}: worst {worst:e} of peak {peak:e}");
+        }
+    }
 
     /// The simulator's integration and the table's integration agree (two independent paths).
     #[test]
