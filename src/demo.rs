@@ -5,11 +5,13 @@ use crate::atomic::OutputDir;
 use crate::capture::frames::FrameFormat;
 use crate::capture::{Capture, Response};
 use crate::evaluate::{format_scores, novel_lights, relit_psnr, score_materials, MaterialScore};
-use crate::fit::{fit_capture, FitReport, FitSettings};
+use crate::fit::{fit_capture, FitOutput, FitReport, FitSettings};
 use crate::maps::io::{write_maps, write_png_srgb};
+use crate::maps::Maps;
+use crate::render::point::PointLight;
 use crate::render::render_point_lights;
 use crate::simulate::truth::write_truth;
-use crate::simulate::{simulate_with, SimSettings, TestCard, TubeShading};
+use crate::simulate::{simulate_with, SimSettings, Simulated, TestCard, TubeShading};
 use crate::Result;
 use std::path::{Path, PathBuf};
 
@@ -111,7 +113,6 @@ pub fn run_demo(
     progress: &(dyn Fn(&str, u64, u64) + Sync),
 ) -> Result<(PathBuf, Vec<CaseReport>)> {
     let dir = OutputDir::create(out, force)?;
-    let mut reports = Vec::new();
     let selected: Vec<DemoCase> = cases()
         .into_iter()
         .filter(|c| only.is_none_or(|o| c.target == o))
@@ -119,77 +120,128 @@ pub fn run_demo(
     if selected.is_empty() {
         return Err(crate::LlsError::setting("only", "expected test-card or manuscript"));
     }
+    let mut reports = Vec::new();
     for case in selected {
-        let base = dir.path().join(case.name);
-        let (scan, truth_dir, maps_dir, renders) = (
-            base.join("scan"),
-            base.join("truth"),
-            base.join("maps"),
-            base.join("renders"),
-        );
-        for d in [&scan, &truth_dir, &maps_dir, &renders] {
-            std::fs::create_dir_all(d).map_err(|e| crate::LlsError::io(d, e))?;
-        }
-        log(&format!("{}: simulating ({})", case.name, case.description));
-        let t = std::time::Instant::now();
-        let stage = format!("{}: simulate", case.name);
-        let tgt = target(case.target).expect("demo targets are built in");
-        let sim = simulate_with(tgt.as_ref(), &case.sim, &TubeShading, &scan, &|d, n| {
-            progress(&stage, d, n)
-        })?;
-        let simulate_s = t.elapsed().as_secs_f64();
-        write_truth(&truth_dir, &sim)?;
-        log(&format!("{}: fitting", case.name));
-        let capture = Capture::load(&scan)?;
-        let stage = format!("{}: fit", case.name);
-        let mut fit = fit_capture(&capture, &FitSettings::default(), &|d, n| progress(&stage, d, n))?;
-        // Record where the capture will live once the demo folder is moved into place.
-        fit.maps.source = out.join(case.name).join("scan").display().to_string();
-        write_maps(&maps_dir, &fit.maps)?;
-        if fit.maps.displacement_mm.is_some() {
-            crate::maps::mesh::write_ply(&maps_dir.join("surface.ply"), &fit.maps)?;
-        }
-        crate::maps::report::write(&maps_dir, &fit.report)?;
-        let lights = novel_lights();
-        for (i, l) in lights.iter().enumerate() {
-            let a = render_point_lights(&sim.truth, std::slice::from_ref(l));
-            let b = render_point_lights(&fit.maps, std::slice::from_ref(l));
-            let mut lum: Vec<f64> = a.iter().map(|p| p[1] as f64).collect();
-            let scale = (0.8 / crate::metrics::percentile(&mut lum, 99.0).max(1e-9)) as f32;
-            let (w, h) = (fit.maps.width(), fit.maps.height());
-            write_png_srgb(&renders.join(format!("light{}_true.png", i + 1)), w, h, &a, scale)?;
-            write_png_srgb(&renders.join(format!("light{}_fit.png", i + 1)), w, h, &b, scale)?;
-        }
-        let scores = score_materials(&sim.truth, &fit.maps, &sim.material_id, &sim.material_names);
-        let psnr_db = relit_psnr(&sim.truth, &fit.maps, &lights);
-        let geometry = if sim.truth.displacement_mm.is_some() || sim.truth.translucency.is_some() {
-            crate::evaluate::score_geometry(
-                &sim.truth,
-                &fit.maps,
-                &fit.alpha_before_refit,
-                &sim.material_id,
-                &sim.material_names,
-            )
-        } else {
-            Vec::new()
-        };
-        reports.push(CaseReport {
-            name: case.name.to_string(),
-            description: case.description.to_string(),
-            frames: fit.report.frames.iter().sum(),
-            scores,
-            psnr_db,
-            geometry,
-            fit: fit.report,
-            simulate_s,
-        });
+        let folders = CaseFolders::create(&dir.path().join(case.name))?;
+        reports.push(run_case(
+            &case,
+            &folders,
+            &out.join(case.name).join("scan"),
+            log,
+            progress,
+        )?);
     }
-    let text = format_report(&reports);
-    crate::atomic::write_file(&dir.path().join("report.md"), text.as_bytes())?;
-    let json = serde_json::to_string_pretty(&reports).map_err(|e| crate::LlsError::setting("report", e.to_string()))?;
-    crate::atomic::write_file(&dir.path().join("report.json"), json.as_bytes())?;
+    write_reports(dir.path(), &reports)?;
     let path = dir.commit()?;
     Ok((path, reports))
+}
+
+/// A case's folders inside the demo's output.
+struct CaseFolders {
+    scan: PathBuf,
+    truth: PathBuf,
+    maps: PathBuf,
+    renders: PathBuf,
+}
+
+impl CaseFolders {
+    /// `base/{scan,truth,maps,renders}`, made.
+    fn create(base: &Path) -> Result<Self> {
+        let f = Self {
+            scan: base.join("scan"),
+            truth: base.join("truth"),
+            maps: base.join("maps"),
+            renders: base.join("renders"),
+        };
+        for d in [&f.scan, &f.truth, &f.maps, &f.renders] {
+            std::fs::create_dir_all(d).map_err(|e| crate::LlsError::io(d, e))?;
+        }
+        Ok(f)
+    }
+}
+
+/// One case: simulate, fit, write maps and renders, score. `final_scan` is where the capture
+/// will live once the demo folder is moved into place (the maps record it as their source).
+fn run_case(
+    case: &DemoCase,
+    f: &CaseFolders,
+    final_scan: &Path,
+    log: &dyn Fn(&str),
+    progress: &(dyn Fn(&str, u64, u64) + Sync),
+) -> Result<CaseReport> {
+    log(&format!("{}: simulating ({})", case.name, case.description));
+    let t = std::time::Instant::now();
+    let stage = format!("{}: simulate", case.name);
+    let tgt = target(case.target).expect("demo targets are built in");
+    let sim = simulate_with(tgt.as_ref(), &case.sim, &TubeShading, &f.scan, &|d, n| {
+        progress(&stage, d, n)
+    })?;
+    let simulate_s = t.elapsed().as_secs_f64();
+    write_truth(&f.truth, &sim)?;
+    log(&format!("{}: fitting", case.name));
+    let capture = Capture::load(&f.scan)?;
+    let stage = format!("{}: fit", case.name);
+    let mut fit = fit_capture(&capture, &FitSettings::default(), &|d, n| progress(&stage, d, n))?;
+    fit.maps.source = final_scan.display().to_string();
+    write_fit_maps(&f.maps, &fit)?;
+    let lights = novel_lights();
+    write_renders(&f.renders, &sim.truth, &fit.maps, &lights)?;
+    Ok(CaseReport {
+        name: case.name.to_string(),
+        description: case.description.to_string(),
+        frames: fit.report.frames.iter().sum(),
+        scores: score_materials(&sim.truth, &fit.maps, &sim.material_id, &sim.material_names),
+        psnr_db: relit_psnr(&sim.truth, &fit.maps, &lights),
+        geometry: geometry_scores(&sim, &fit),
+        fit: fit.report,
+        simulate_s,
+    })
+}
+
+/// The fit's maps folder: maps, the mesh where there is relief, `fit.toml`.
+fn write_fit_maps(dir: &Path, fit: &FitOutput) -> Result<()> {
+    write_maps(dir, &fit.maps)?;
+    if fit.maps.displacement_mm.is_some() {
+        crate::maps::mesh::write_ply(&dir.join("surface.ply"), &fit.maps)?;
+    }
+    crate::maps::report::write(dir, &fit.report)
+}
+
+/// The true and the fitted maps relit by each of `lights` (§9), as `light{i}_{true,fit}.png` on
+/// one exposure per light (the truth's 99th percentile at 0.8).
+fn write_renders(dir: &Path, truth: &Maps, fitted: &Maps, lights: &[PointLight]) -> Result<()> {
+    let (w, h) = (fitted.width(), fitted.height());
+    for (i, l) in lights.iter().enumerate() {
+        let a = render_point_lights(truth, std::slice::from_ref(l));
+        let b = render_point_lights(fitted, std::slice::from_ref(l));
+        let mut lum: Vec<f64> = a.iter().map(|p| p[1] as f64).collect();
+        let scale = (0.8 / crate::metrics::percentile(&mut lum, 99.0).max(1e-9)) as f32;
+        write_png_srgb(&dir.join(format!("light{}_true.png", i + 1)), w, h, &a, scale)?;
+        write_png_srgb(&dir.join(format!("light{}_fit.png", i + 1)), w, h, &b, scale)?;
+    }
+    Ok(())
+}
+
+/// Displacement, normal, translucency and α-spread scores where the truth has relief or
+/// translucency (none for a flat, opaque target).
+fn geometry_scores(sim: &Simulated, fit: &FitOutput) -> Vec<crate::evaluate::GeometryScore> {
+    if sim.truth.displacement_mm.is_none() && sim.truth.translucency.is_none() {
+        return Vec::new();
+    }
+    crate::evaluate::score_geometry(
+        &sim.truth,
+        &fit.maps,
+        &fit.alpha_before_refit,
+        &sim.material_id,
+        &sim.material_names,
+    )
+}
+
+/// `report.md` and `report.json` into `dir`.
+fn write_reports(dir: &Path, reports: &[CaseReport]) -> Result<()> {
+    crate::atomic::write_file(&dir.join("report.md"), format_report(reports).as_bytes())?;
+    let json = serde_json::to_string_pretty(reports).map_err(|e| crate::LlsError::setting("report", e.to_string()))?;
+    crate::atomic::write_file(&dir.join("report.json"), json.as_bytes())
 }
 
 /// The recovered-vs-true report as Markdown.

@@ -75,10 +75,7 @@ const MAX_FN_LINES: usize = 80;
 const LONG_FILES: &[(&str, &str)] = &[];
 
 /// Functions allowed over [`MAX_FN_LINES`] (`path::name`), and why.
-const LONG_FNS: &[(&str, &str)] = &[(
-    "demo.rs::run_demo",
-    "holds the fit.toml writer, which moves to `maps/fit_report.rs`",
-)];
+const LONG_FNS: &[(&str, &str)] = &[];
 
 /// The checkout checked: this one, or the one `LLS_ARCH_ROOT` names (to check another branch's
 /// sources with this test: `LLS_ARCH_ROOT=../other cargo test --test architecture`).

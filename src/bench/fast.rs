@@ -10,7 +10,7 @@
 use crate::capture::{Camera, LightRig, Pass, Response};
 use crate::fit::accumulate::Timing;
 use crate::registration::register_point;
-use crate::simulate::shading::{Shading, SurfacePixel};
+use crate::simulate::shading::{PassView, Shading, SurfacePixel};
 use crate::simulate::tube::{Strata, TubePose};
 use crate::tables::{TableSet, TableSettings};
 use crate::{LlsError, Result, Vec3};
@@ -136,16 +136,9 @@ impl Shading for FastShading {
     type Pass = (FastLobes, EncodeTable);
     type Noise = XorShift;
 
-    fn prepare(
-        &self,
-        camera: &Camera,
-        rig: &LightRig,
-        pass: &Pass,
-        pixels: &[SurfacePixel],
-        response: &Response,
-    ) -> Result<Self::Pass> {
-        let lobes = FastLobes::new(camera, rig, pass, pixels.iter().map(|px| (px.p, px.mat.alpha)))?;
-        Ok((lobes, EncodeTable::new(response)))
+    fn prepare(&self, v: &PassView) -> Result<Self::Pass> {
+        let lobes = FastLobes::new(v.camera, v.rig, v.pass, v.pixels.iter().map(|px| (px.p, px.mat.alpha)))?;
+        Ok((lobes, EncodeTable::new(v.response)))
     }
 
     fn noise(&self, seed: u64, pass_index: usize, frame: usize) -> XorShift {

@@ -1,19 +1,17 @@
 //! Rendering a capture: camera, tube motion, exposure, noise, response and quantisation.
 
-use super::shading::{Shading, SurfacePixel, TubeShading};
+use super::shading::{PassView, Shading, SurfacePixel, TubeShading};
 use super::sweep::{tube_pose, Sweep};
-use super::target::{Target, GEL};
-use super::tube::{radiance, Strata};
+use super::target::Target;
+use super::tube::Strata;
+use super::view::{backlit_and_lightbox, light_scale, strip_region, view_pixels, Frame};
 use crate::capture::frames::{write_encoded, FrameFormat};
-use crate::capture::light::across_dir;
 use crate::capture::manifest::{
     raw_camera, RawCalibration, RawLaser, RawLight, RawManifest, RawPass, RawStrip, RawTranslucency, FORMAT_VERSION,
 };
-use crate::capture::{Camera, Intrinsics, LightRig, PixelRect, Response};
+use crate::capture::{Camera, Intrinsics, LightRig, Response};
 use crate::maps::{Maps, MaterialMaps};
 use crate::{LlsError, Result, Vec3};
-use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -207,42 +205,6 @@ pub struct Simulated {
     pub materials: Vec<super::NamedMaterial>,
 }
 
-/// Where the ray through (u, v) meets the target's height field: march down from above the
-/// highest point in small height steps, then bisect the crossing.
-fn surface_point(cam: &Camera, target: &dyn Target, u: f64, v: f64) -> Option<Vec3> {
-    let top = target.max_height_mm();
-    if top <= 0.0 {
-        return cam.point_on_plane(u, v, 0.0);
-    }
-    let d = cam.ray_dir(u, v);
-    let o = cam.position_mm;
-    let at = |y: f64| o + d * ((y - o.y) / d.y);
-    let above = |y: f64| {
-        let p = at(y);
-        p.y - target.height_mm(p.x, p.z)
-    };
-    let step = 0.02;
-    let mut y_hi = top + 0.1;
-    while y_hi > -1.0 {
-        let y_lo = y_hi - step;
-        if above(y_lo) <= 0.0 {
-            let (mut a, mut b) = (y_lo, y_hi); // above(a) ≤ 0 < above(b)
-            for _ in 0..40 {
-                let m = 0.5 * (a + b);
-                if above(m) <= 0.0 {
-                    a = m;
-                } else {
-                    b = m;
-                }
-            }
-            let p = at(0.5 * (a + b));
-            return Some(Vec3::new(p.x, target.height_mm(p.x, p.z), p.z));
-        }
-        y_hi = y_lo;
-    }
-    None
-}
-
 /// Renders the capture of `target` into `scan_dir` (frames + `capture.toml`), which must exist,
 /// calling `progress(frames_done)` as frames finish. Returns the truth (for the caller to store
 /// elsewhere). The lobes come from the simulator's own integration of eq. 1 over the tube
@@ -298,7 +260,7 @@ pub fn simulate_with<S: Shading>(
 
 /// Counts frames done and reports `(done, total)` in order: the count and the call are made under
 /// one lock, so the reported counts rise by one each call whatever thread finishes a frame.
-pub(crate) struct Counter<'a> {
+pub(super) struct Counter<'a> {
     done: std::sync::Mutex<u64>,
     total: u64,
     progress: &'a (dyn Fn(u64, u64) + Sync),
@@ -306,7 +268,7 @@ pub(crate) struct Counter<'a> {
 
 impl<'a> Counter<'a> {
     /// Nothing done of `total`.
-    pub(crate) fn new(progress: &'a (dyn Fn(u64, u64) + Sync), total: u64) -> Self {
+    pub(super) fn new(progress: &'a (dyn Fn(u64, u64) + Sync), total: u64) -> Self {
         Self {
             done: std::sync::Mutex::new(0),
             total,
@@ -315,51 +277,11 @@ impl<'a> Counter<'a> {
     }
 
     /// One more done.
-    pub(crate) fn tick(&self) {
+    pub(super) fn tick(&self) {
         let mut done = self.done.lock().unwrap_or_else(|e| e.into_inner());
         *done += 1;
         (self.progress)(*done, self.total);
     }
-}
-
-/// Every pixel's surface point, normal, view direction and material, row-major, and its
-/// material id (u16::MAX: outside the object).
-fn view_pixels(cam: &Camera, target: &dyn Target) -> Result<(Vec<SurfacePixel>, Vec<u16>)> {
-    let (w, h) = (cam.width(), cam.height());
-    let mut setup = Vec::with_capacity(w * h);
-    let mut material_id = Vec::with_capacity(w * h);
-    for j in 0..h {
-        for i in 0..w {
-            let p = surface_point(cam, target, i as f64 + 0.5, j as f64 + 0.5).ok_or_else(|| {
-                LlsError::setting("tilt", "the camera's view does not meet the light box".to_string())
-            })?;
-            let id = target.material_id(p.x, p.z);
-            material_id.push(id.map_or(u16::MAX, |i| i as u16));
-            setup.push(SurfacePixel {
-                p,
-                n: super::target::height_normal(target, p.x, p.z),
-                wo: cam.dir_to_camera(&p),
-                mat: target.material_at(p.x, p.z).unwrap_or(GEL),
-                trans: target.translucency(p.x, p.z),
-            });
-        }
-    }
-    Ok((setup, material_id))
-}
-
-/// Light scale: a ρ_d = 1 point in the image centre reads `exposure` at t_d.
-fn light_scale(s: &SimSettings, cam: &Camera) -> f64 {
-    let (w, h) = (cam.width(), cam.height());
-    let centre = cam.point_on_plane(0.5 * w as f64, 0.5 * h as f64, 0.0).unwrap();
-    let (d0, _) = radiance(
-        &centre,
-        &Vec3::y(),
-        &cam.dir_to_camera(&centre),
-        0.1,
-        &tube_pose(&s.rig, 0.0, centre.z),
-        &s.strata,
-    );
-    s.exposure / d0
 }
 
 /// Renders and writes every frame of one pass (frames in parallel).
@@ -375,49 +297,30 @@ fn render_pass<S: Shading>(
     counter: &Counter,
 ) -> Result<()> {
     let (w, h) = (cam.width(), cam.height());
-    let nrm = across_dir(sweep.beta_rad);
     let folder = scan_dir.join(sweep.dir_name());
     std::fs::create_dir_all(&folder).map_err(|e| LlsError::io(&folder, e))?;
-    let prepared = shading.prepare(cam, &s.rig, &sweep.pass(), setup, &s.response)?;
+    let prepared = shading.prepare(&PassView {
+        camera: cam,
+        rig: &s.rig,
+        pass: &sweep.pass(),
+        pixels: setup,
+        response: &s.response,
+    })?;
     (0..sweep.count).into_par_iter().try_for_each(|k| -> Result<()> {
         if crate::interrupted() {
             return Err(LlsError::Interrupted);
         }
         let pose = tube_pose(&s.rig, sweep.beta_rad, sweep.z_at(k));
-        let mut noise = shading.noise(s.seed, sweep.index, k);
-        let mut values = vec![0f32; w * h * 3];
-        let laser_s = pose.centre_mm.dot(&nrm) - s.rig.laser_offset_mm;
-        for (idx, px) in setup.iter().enumerate() {
-            let (dg, sg) = shading.lobes(&prepared, px, idx, k, &pose, &s.strata);
-            let laser = if s.laser {
-                let off = (px.p.dot(&nrm) - laser_s) / s.laser_sigma_mm;
-                // Beyond 8σ the line adds < 1e−14: skip the exponential.
-                if off.abs() < 8.0 {
-                    s.laser_gain * px.mat.rho_d[0] * (-0.5 * off * off).exp()
-                } else {
-                    0.0
-                }
-            } else {
-                0.0
-            };
-            for c in 0..3 {
-                let tex = shading.texture(idx, c);
-                let mut v = scale * (px.mat.rho_d[c] * tex * dg + px.mat.rho_s[c] * sg);
-                if c == 0 {
-                    v += laser;
-                }
-                if s.noise_rel > 0.0 || s.read_noise > 0.0 {
-                    let sd = ((s.noise_rel * v).powi(2) + s.read_noise.powi(2)).sqrt();
-                    v += sd * shading.deviate(&mut noise);
-                }
-                let v = v.max(0.0);
-                values[3 * idx + c] = if s.format == FrameFormat::Exr {
-                    v as f32
-                } else {
-                    shading.encode(&prepared, &s.response, v)
-                };
-            }
-        }
+        let frame = Frame {
+            pass: sweep.index,
+            k,
+            beta_rad: sweep.beta_rad,
+            pose,
+            scale,
+        };
+        let values = frame.values(s, shading, &prepared, setup, |idx, px| {
+            shading.lobes(&prepared, px, idx, k, &pose, &s.strata)
+        });
         let path = folder.join(format!("frame_{k:04}.{}", s.format.extension()));
         write_encoded(&path, w, h, &values, s.format)?;
         counter.tick();
@@ -429,28 +332,7 @@ fn render_pass<S: Shading>(
 /// towards its edges, which the division removes. Writes both photographs.
 fn render_backlight(s: &SimSettings, cam: &Camera, setup: &[SurfacePixel], scan_dir: &Path) -> Result<RawTranslucency> {
     let (w, h) = (cam.width(), cam.height());
-    let mut rng = rand::rngs::StdRng::seed_from_u64(s.seed ^ 0xB0C5);
-    let unit = Normal::new(0.0, 1.0).unwrap();
-    let mut back = vec![0f32; w * h * 3];
-    let mut empty = vec![0f32; w * h * 3];
-    for (idx, px) in setup.iter().enumerate() {
-        let level = s.lightbox_level * (1.0 - 0.15 * ((px.p.x / 120.0).powi(2) + (px.p.z / 100.0).powi(2)));
-        for c in 0..3 {
-            let mut pair = [level * px.trans[c], level];
-            for v in pair.iter_mut() {
-                if s.noise_rel > 0.0 || s.read_noise > 0.0 {
-                    let sd = ((s.noise_rel * *v).powi(2) + s.read_noise.powi(2)).sqrt();
-                    *v += sd * unit.sample(&mut rng);
-                }
-                *v = v.max(0.0);
-                if s.format != FrameFormat::Exr {
-                    *v = s.response.to_encoded(*v);
-                }
-            }
-            back[3 * idx + c] = pair[0] as f32;
-            empty[3 * idx + c] = pair[1] as f32;
-        }
-    }
+    let (back, empty) = backlit_and_lightbox(s, setup);
     let (b, e) = (
         format!("backlit.{}", s.format.extension()),
         format!("lightbox.{}", s.format.extension()),
@@ -545,33 +427,4 @@ fn truth_maps(target: &dyn Target, s: &SimSettings, cam: &Camera, setup: &[Surfa
         source: format!("ground truth of simulated `{}`", target.name()),
         tile: None,
     }
-}
-
-/// The largest rectangle of columns (inset by one pixel) lying wholly on material `id`.
-fn strip_region(ids: &[u16], w: usize, h: usize, id: u16) -> Option<PixelRect> {
-    let on = |i: usize, j: usize| ids[j * w + i] == id;
-    let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
-    for j in 0..h {
-        for i in 0..w {
-            if on(i, j) {
-                x0 = x0.min(i);
-                x1 = x1.max(i);
-                y0 = y0.min(j);
-                y1 = y1.max(j);
-            }
-        }
-    }
-    if x0 > x1 {
-        return None;
-    }
-    let (x0, x1, y0, y1) = (x0 + 1, x1.saturating_sub(1), y0 + 1, y1.saturating_sub(1));
-    // Keep only columns that are on the material over all rows y0..=y1.
-    let cols: Vec<usize> = (x0..=x1).filter(|&i| (y0..=y1).all(|j| on(i, j))).collect();
-    let (c0, c1) = (*cols.first()?, *cols.last()?);
-    Some(PixelRect {
-        x0: c0 as u32,
-        y0: y0 as u32,
-        width: (c1 - c0 + 1) as u32,
-        height: (y1 - y0 + 1) as u32,
-    })
 }

@@ -6,7 +6,7 @@
 //! Gold: coloured specular with low α, raised 0.3 mm above the page with 1 mm sloped edges, in the
 //! shape of a "D" and an "O". Heights are smooth (C¹), so normals are well defined.
 
-use super::target::{Material, NamedMaterial, Target};
+use super::target::{calibration_strips, named, Sheet, Target};
 
 /// Material ids of the manuscript.
 pub mod ms {
@@ -17,56 +17,31 @@ pub mod ms {
     pub const GOLD: usize = 4;
 }
 
-/// The manuscript page, `width_mm` × `depth_mm`, centred at the origin.
+/// The manuscript page, 100 × 128 mm, centred at the origin.
 pub struct Manuscript {
-    width_mm: f64,
-    depth_mm: f64,
-    materials: Vec<NamedMaterial>,
+    sheet: Sheet,
 }
 
 impl Default for Manuscript {
     fn default() -> Self {
-        let m = |rho_d: [f64; 3], rho_s: [f64; 3], alpha: f64| Material { rho_d, rho_s, alpha };
+        let mut materials = calibration_strips().to_vec();
+        materials.extend([
+            named("vellum", [0.78, 0.7, 0.55], [0.035; 3], 0.25, true),
+            named("ink", [0.06, 0.05, 0.05], [0.03; 3], 0.2, true),
+            named("gold", [0.22, 0.15, 0.05], [0.45, 0.33, 0.14], 0.07, true),
+        ]);
         Self {
-            width_mm: 100.0,
-            depth_mm: 128.0,
-            materials: vec![
-                NamedMaterial {
-                    name: "diffuse strip",
-                    material: m([0.8, 0.8, 0.8], [0.0; 3], 0.3),
-                    scored: false,
-                },
-                NamedMaterial {
-                    name: "specular strip",
-                    material: m([0.02; 3], [0.6; 3], 0.01),
-                    scored: false,
-                },
-                NamedMaterial {
-                    name: "vellum",
-                    material: m([0.78, 0.7, 0.55], [0.035, 0.035, 0.035], 0.25),
-                    scored: true,
-                },
-                NamedMaterial {
-                    name: "ink",
-                    material: m([0.06, 0.05, 0.05], [0.03, 0.03, 0.03], 0.2),
-                    scored: true,
-                },
-                NamedMaterial {
-                    name: "gold",
-                    material: m([0.22, 0.15, 0.05], [0.45, 0.33, 0.14], 0.07),
-                    scored: true,
-                },
-            ],
+            sheet: Sheet {
+                name: "manuscript",
+                width_mm: 100.0,
+                depth_mm: 128.0,
+                materials,
+            },
         }
     }
 }
 
 impl Manuscript {
-    /// Unit coordinates: u across (−1 left … 1 right), w in depth.
-    fn unit(&self, x: f64, z: f64) -> (f64, f64) {
-        (x / (0.5 * self.width_mm), z / (0.5 * self.depth_mm))
-    }
-
     /// Signed distance (mm, negative inside) to the gold letters' strokes.
     fn gold_distance_mm(&self, x: f64, z: f64) -> f64 {
         let stroke = 2.5; // half width of a stroke, mm
@@ -113,7 +88,7 @@ impl Manuscript {
     /// Height of the curled page (mm): it bulges up by 2.5 mm between the calibration strips,
     /// on which it rests at both edges (so the surface is continuous).
     fn page_height(&self, x: f64, z: f64) -> f64 {
-        let (u, w) = self.unit(x, z);
+        let (u, w) = self.sheet.unit(x, z);
         let s = ((u + 0.8) / 1.6).clamp(0.0, 1.0);
         (std::f64::consts::PI * s).sin() * (2.5 + 0.4 * w.clamp(-1.0, 1.0).powi(2))
     }
@@ -126,25 +101,11 @@ fn smoothstep(t: f64) -> f64 {
 }
 
 impl Target for Manuscript {
-    fn name(&self) -> &str {
-        "manuscript"
-    }
-    fn extent_mm(&self) -> [f64; 4] {
-        [
-            -0.5 * self.width_mm,
-            0.5 * self.width_mm,
-            -0.5 * self.depth_mm,
-            0.5 * self.depth_mm,
-        ]
-    }
-    fn materials(&self) -> &[NamedMaterial] {
-        &self.materials
-    }
-    fn calibration_material(&self) -> usize {
-        ms::DIFFUSE_STRIP
+    fn sheet(&self) -> &Sheet {
+        &self.sheet
     }
     fn material_id(&self, x: f64, z: f64) -> Option<usize> {
-        let (u, w) = self.unit(x, z);
+        let (u, w) = self.sheet.unit(x, z);
         if !(-1.0..=1.0).contains(&u) || !(-1.0..=1.0).contains(&w) {
             return None;
         }
@@ -160,7 +121,7 @@ impl Target for Manuscript {
         Some(ms::VELLUM)
     }
     fn height_mm(&self, x: f64, z: f64) -> f64 {
-        let (u, _) = self.unit(x, z);
+        let (u, _) = self.sheet.unit(x, z);
         if self.in_strip(u).is_some() {
             return 0.0; // the calibration strips lie flat on the light box
         }

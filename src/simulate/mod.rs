@@ -18,8 +18,9 @@ mod sweep;
 pub mod target;
 pub mod truth;
 pub mod tube;
+mod view;
 
 pub use apparatus::{simulate, simulate_with, SimSettings, Simulated};
 pub use manuscript::Manuscript;
-pub use shading::{Shading, SurfacePixel, TubeShading};
+pub use shading::{PassView, Shading, SurfacePixel, TubeShading};
 pub use target::{Material, NamedMaterial, Target, TestCard};

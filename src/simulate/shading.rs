@@ -25,21 +25,28 @@ pub struct SurfacePixel {
     pub trans: [f64; 3],
 }
 
+/// What a [`Shading`] prepares a pass for.
+pub struct PassView<'a> {
+    /// The simulated camera.
+    pub camera: &'a Camera,
+    /// The tube and laser.
+    pub rig: &'a LightRig,
+    /// The pass: its β and light positions (no frames yet).
+    pub pass: &'a Pass,
+    /// Every pixel of the view, row-major.
+    pub pixels: &'a [SurfacePixel],
+    /// The camera's response the frames are encoded through.
+    pub response: &'a Response,
+}
+
 /// The frames' values of a simulated capture (see the module doc).
 pub trait Shading: Sync {
     /// What a pass prepares once before its frames.
     type Pass: Sync;
     /// A frame's source of noise.
     type Noise;
-    /// Prepares `pass` (its light positions set, no frames) for the view's `pixels`.
-    fn prepare(
-        &self,
-        camera: &Camera,
-        rig: &LightRig,
-        pass: &Pass,
-        pixels: &[SurfacePixel],
-        response: &Response,
-    ) -> Result<Self::Pass>;
+    /// Prepares a pass (its light positions set, no frames) for the view's pixels.
+    fn prepare(&self, view: &PassView) -> Result<Self::Pass>;
     /// The noise of frame `frame` of pass `pass_index`, from the capture's `seed`.
     fn noise(&self, seed: u64, pass_index: usize, frame: usize) -> Self::Noise;
     /// (D, S_α) of pixel `idx` at frame `frame` under the tube at `pose`, for ρ = 1 (linear,
@@ -68,7 +75,7 @@ impl Shading for TubeShading {
     type Pass = ();
     type Noise = (rand::rngs::StdRng, Normal<f64>);
 
-    fn prepare(&self, _: &Camera, _: &LightRig, _: &Pass, _: &[SurfacePixel], _: &Response) -> Result<()> {
+    fn prepare(&self, _: &PassView) -> Result<()> {
         Ok(())
     }
 

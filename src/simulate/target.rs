@@ -22,18 +22,65 @@ pub struct NamedMaterial {
     pub scored: bool,
 }
 
+/// A rectangular sheet centred at the origin: a target's name, size and materials.
+pub struct Sheet {
+    /// Short name (`test-card`).
+    pub name: &'static str,
+    /// Size across (x) and in depth (z), mm.
+    pub width_mm: f64,
+    pub depth_mm: f64,
+    /// The materials, indexed by id; the first is the diffuse calibration strip.
+    pub materials: Vec<NamedMaterial>,
+}
+
+impl Sheet {
+    /// Unit coordinates of (x, z): u across (−1 left … 1 right), w in depth.
+    pub fn unit(&self, x_mm: f64, z_mm: f64) -> (f64, f64) {
+        (x_mm / (0.5 * self.width_mm), z_mm / (0.5 * self.depth_mm))
+    }
+}
+
+/// Material `name` with Ward parameters ρ_d, ρ_s, α (eq. 1), scored or not.
+pub fn named(name: &'static str, rho_d: [f64; 3], rho_s: [f64; 3], alpha: f64, scored: bool) -> NamedMaterial {
+    NamedMaterial {
+        name,
+        material: Material { rho_d, rho_s, alpha },
+        scored,
+    }
+}
+
+/// The two calibration strips every built-in target carries (ids 0 and 1): the diffuse strip of
+/// known ρ (§6.2) and a sharp specular strip, neither scored.
+pub fn calibration_strips() -> [NamedMaterial; 2] {
+    [
+        named("diffuse strip", [0.8; 3], [0.0; 3], 0.3, false),
+        named("specular strip", [0.02; 3], [0.6; 3], 0.01, false),
+    ]
+}
+
 /// A flat object whose material varies over the xz plane.
 pub trait Target: Sync {
+    /// The sheet: name, size and materials.
+    fn sheet(&self) -> &Sheet;
     /// Short name (`test-card`).
-    fn name(&self) -> &str;
+    fn name(&self) -> &str {
+        self.sheet().name
+    }
     /// Physical extent: (x_min, x_max, z_min, z_max) in mm.
-    fn extent_mm(&self) -> [f64; 4];
+    fn extent_mm(&self) -> [f64; 4] {
+        let s = self.sheet();
+        [-0.5 * s.width_mm, 0.5 * s.width_mm, -0.5 * s.depth_mm, 0.5 * s.depth_mm]
+    }
     /// The materials, indexed by id.
-    fn materials(&self) -> &[NamedMaterial];
+    fn materials(&self) -> &[NamedMaterial] {
+        &self.sheet().materials
+    }
     /// Material id at a surface point (None: outside the object, the dark light-box gel).
     fn material_id(&self, x_mm: f64, z_mm: f64) -> Option<usize>;
     /// Index of the material used as the diffuse calibration strip, and its ρ_standard.
-    fn calibration_material(&self) -> usize;
+    fn calibration_material(&self) -> usize {
+        0
+    }
     /// Height of the surface above the light box at (x, z), mm (flat objects: 0).
     fn height_mm(&self, _x_mm: f64, _z_mm: f64) -> f64 {
         0.0
@@ -70,9 +117,7 @@ pub const GEL: Material = Material {
 
 /// The paper's test object (Fig. 11), scaled to `width_mm` × `depth_mm`.
 pub struct TestCard {
-    width_mm: f64,
-    depth_mm: f64,
-    materials: Vec<NamedMaterial>,
+    sheet: Sheet,
 }
 
 /// Material ids of the test card.
@@ -88,54 +133,24 @@ pub mod card {
 }
 
 impl TestCard {
+    /// The card at `width_mm` × `depth_mm`.
     pub fn new(width_mm: f64, depth_mm: f64) -> Self {
-        let m = |rho_d: [f64; 3], rho_s: [f64; 3], alpha: f64| Material { rho_d, rho_s, alpha };
-        let materials = vec![
-            NamedMaterial {
-                name: "diffuse strip",
-                material: m([0.8, 0.8, 0.8], [0.0; 3], 0.3),
-                scored: false,
-            },
-            NamedMaterial {
-                name: "specular strip",
-                material: m([0.02, 0.02, 0.02], [0.6, 0.6, 0.6], 0.01),
-                scored: false,
-            },
-            NamedMaterial {
-                name: "black toner",
-                material: m([0.03, 0.03, 0.035], [0.045, 0.045, 0.045], 0.18),
-                scored: true,
-            },
-            NamedMaterial {
-                name: "red decal",
-                material: m([0.55, 0.07, 0.06], [0.06, 0.06, 0.06], 0.05),
-                scored: true,
-            },
-            NamedMaterial {
-                name: "yellow decal",
-                material: m([0.62, 0.5, 0.08], [0.05, 0.05, 0.05], 0.1),
-                scored: true,
-            },
-            NamedMaterial {
-                name: "green decal",
-                material: m([0.1, 0.42, 0.15], [0.055, 0.055, 0.055], 0.2),
-                scored: true,
-            },
-            NamedMaterial {
-                name: "blue decal",
-                material: m([0.08, 0.14, 0.5], [0.07, 0.07, 0.07], 0.3),
-                scored: true,
-            },
-            NamedMaterial {
-                name: "thumbprint",
-                material: m([0.03, 0.03, 0.035], [0.075, 0.07, 0.065], 0.27),
-                scored: true,
-            },
-        ];
+        let mut materials = calibration_strips().to_vec();
+        materials.extend([
+            named("black toner", [0.03, 0.03, 0.035], [0.045; 3], 0.18, true),
+            named("red decal", [0.55, 0.07, 0.06], [0.06; 3], 0.05, true),
+            named("yellow decal", [0.62, 0.5, 0.08], [0.05; 3], 0.1, true),
+            named("green decal", [0.1, 0.42, 0.15], [0.055; 3], 0.2, true),
+            named("blue decal", [0.08, 0.14, 0.5], [0.07; 3], 0.3, true),
+            named("thumbprint", [0.03, 0.03, 0.035], [0.075, 0.07, 0.065], 0.27, true),
+        ]);
         Self {
-            width_mm,
-            depth_mm,
-            materials,
+            sheet: Sheet {
+                name: "test-card",
+                width_mm,
+                depth_mm,
+                materials,
+            },
         }
     }
 }
@@ -148,27 +163,12 @@ impl Default for TestCard {
 }
 
 impl Target for TestCard {
-    fn name(&self) -> &str {
-        "test-card"
-    }
-    fn extent_mm(&self) -> [f64; 4] {
-        [
-            -0.5 * self.width_mm,
-            0.5 * self.width_mm,
-            -0.5 * self.depth_mm,
-            0.5 * self.depth_mm,
-        ]
-    }
-    fn materials(&self) -> &[NamedMaterial] {
-        &self.materials
-    }
-    fn calibration_material(&self) -> usize {
-        card::DIFFUSE_STRIP
+    fn sheet(&self) -> &Sheet {
+        &self.sheet
     }
     fn material_id(&self, x: f64, z: f64) -> Option<usize> {
         // Work in unit coordinates: u ∈ [−1, 1] across, w ∈ [−1, 1] in depth.
-        let u = x / (0.5 * self.width_mm);
-        let w = z / (0.5 * self.depth_mm);
+        let (u, w) = self.sheet.unit(x, z);
         if !(-1.0..=1.0).contains(&u) || !(-1.0..=1.0).contains(&w) {
             return None;
         }
