@@ -274,3 +274,63 @@ pub fn format_report(reports: &[CaseReport]) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// The counts a progress callback receives: each call's (done, total).
+    fn recorder() -> (Mutex<Vec<(u64, u64)>>, impl Fn(&Mutex<Vec<(u64, u64)>>, u64, u64)) {
+        (Mutex::new(Vec::new()), |calls: &Mutex<Vec<(u64, u64)>>, d, n| {
+            calls.lock().unwrap().push((d, n))
+        })
+    }
+
+    /// Checks that `calls` count 1, 2, … up to a total fixed from the first call.
+    fn assert_counts_up(calls: &[(u64, u64)], what: &str) -> u64 {
+        let total = calls.first().map_or(0, |c| c.1);
+        assert!(total > 0, "{what}: no total");
+        for (k, &(d, n)) in calls.iter().enumerate() {
+            assert_eq!((d, n), (k as u64 + 1, total), "{what}: call {k}");
+        }
+        assert_eq!(calls.len() as u64, total, "{what}: ends at its total");
+        total
+    }
+
+    /// Simulating and fitting a small two-pass capture report counts that rise by one a call to
+    /// a total fixed before the first frame (frames of both passes; the fit's laser pass too).
+    #[test]
+    fn progress_counts_rise_to_fixed_totals() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = SimSettings {
+            width: 64,
+            height: 48,
+            betas_deg: vec![15.0, -15.0],
+            step_mm: 4.0,
+            laser: true,
+            ..SimSettings::default()
+        };
+        let (calls, record) = recorder();
+        let card = TestCard::default();
+        let sim = simulate_with(&card, &s, &TubeShading, dir.path(), &|d, n| record(&calls, d, n)).unwrap();
+        let counts: Vec<u64> = sim
+            .manifest
+            .passes
+            .iter()
+            .map(|p| p.frame_count.unwrap() as u64)
+            .collect();
+        assert_eq!(
+            assert_counts_up(&calls.lock().unwrap(), "simulate"),
+            counts[0] + counts[1]
+        );
+        let capture = Capture::load(dir.path()).unwrap();
+        let (calls, record) = recorder();
+        fit_capture(&capture, &FitSettings::default(), &|d, n| record(&calls, d, n)).unwrap();
+        // Both passes, and the first again for the laser (§7.1).
+        assert_eq!(
+            assert_counts_up(&calls.lock().unwrap(), "fit"),
+            2 * counts[0] + counts[1]
+        );
+    }
+}
