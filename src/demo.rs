@@ -280,12 +280,8 @@ mod tests {
     use super::*;
     use std::sync::Mutex;
 
-    /// The counts a progress callback receives: each call's (done, total).
-    fn recorder() -> (Mutex<Vec<(u64, u64)>>, impl Fn(&Mutex<Vec<(u64, u64)>>, u64, u64)) {
-        (Mutex::new(Vec::new()), |calls: &Mutex<Vec<(u64, u64)>>, d, n| {
-            calls.lock().unwrap().push((d, n))
-        })
-    }
+    /// The (done, total) of every progress call, in order.
+    type Calls = Mutex<Vec<(u64, u64)>>;
 
     /// Checks that `calls` count 1, 2, … up to a total fixed from the first call.
     fn assert_counts_up(calls: &[(u64, u64)], what: &str) -> u64 {
@@ -311,9 +307,12 @@ mod tests {
             laser: true,
             ..SimSettings::default()
         };
-        let (calls, record) = recorder();
+        let calls = Calls::default();
         let card = TestCard::default();
-        let sim = simulate_with(&card, &s, &TubeShading, dir.path(), &|d, n| record(&calls, d, n)).unwrap();
+        let sim = simulate_with(&card, &s, &TubeShading, dir.path(), &|d, n| {
+            calls.lock().unwrap().push((d, n))
+        })
+        .unwrap();
         let counts: Vec<u64> = sim
             .manifest
             .passes
@@ -325,8 +324,11 @@ mod tests {
             counts[0] + counts[1]
         );
         let capture = Capture::load(dir.path()).unwrap();
-        let (calls, record) = recorder();
-        fit_capture(&capture, &FitSettings::default(), &|d, n| record(&calls, d, n)).unwrap();
+        let calls = Calls::default();
+        fit_capture(&capture, &FitSettings::default(), &|d, n| {
+            calls.lock().unwrap().push((d, n))
+        })
+        .unwrap();
         // Both passes, and the first again for the laser (§7.1).
         assert_eq!(
             assert_counts_up(&calls.lock().unwrap(), "fit"),
