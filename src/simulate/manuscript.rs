@@ -60,16 +60,6 @@ impl Manuscript {
         d_letter.min(o)
     }
 
-    fn in_strip(&self, u: f64) -> Option<usize> {
-        if u < -0.8 {
-            Some(ms::DIFFUSE_STRIP)
-        } else if u > 0.8 {
-            Some(ms::SPECULAR_STRIP)
-        } else {
-            None
-        }
-    }
-
     fn is_ink(&self, x: f64, z: f64) -> bool {
         // Lines of "text" below the initials: strokes 1.6 mm wide on 7 mm line spacing.
         if !(2.0..=58.0).contains(&z) || x.abs() > 34.0 {
@@ -105,11 +95,8 @@ impl Target for Manuscript {
         &self.sheet
     }
     fn material_id(&self, x: f64, z: f64) -> Option<usize> {
-        let (u, w) = self.sheet.unit(x, z);
-        if !(-1.0..=1.0).contains(&u) || !(-1.0..=1.0).contains(&w) {
-            return None;
-        }
-        if let Some(s) = self.in_strip(u) {
+        let (u, _) = self.sheet.inside(x, z)?;
+        if let Some(s) = Sheet::strip(u) {
             return Some(s);
         }
         if self.gold_distance_mm(x, z) < 0.0 {
@@ -122,7 +109,7 @@ impl Target for Manuscript {
     }
     fn height_mm(&self, x: f64, z: f64) -> f64 {
         let (u, _) = self.sheet.unit(x, z);
-        if self.in_strip(u).is_some() {
+        if Sheet::strip(u).is_some() {
             return 0.0; // the calibration strips lie flat on the light box
         }
         // Gold is raised 0.3 mm, with edges sloping over 1 mm outside the letter.

@@ -38,6 +38,24 @@ impl Sheet {
     pub fn unit(&self, x_mm: f64, z_mm: f64) -> (f64, f64) {
         (x_mm / (0.5 * self.width_mm), z_mm / (0.5 * self.depth_mm))
     }
+
+    /// The unit coordinates of (x, z) where it lies on the sheet (None: off it).
+    pub fn inside(&self, x_mm: f64, z_mm: f64) -> Option<(f64, f64)> {
+        let (u, w) = self.unit(x_mm, z_mm);
+        ((-1.0..=1.0).contains(&u) && (-1.0..=1.0).contains(&w)).then_some((u, w))
+    }
+
+    /// The calibration strip at unit coordinate `u` across, if any: the diffuse strip (id 0) on
+    /// the left 10 %, the specular strip (id 1) on the right 10 %.
+    pub fn strip(u: f64) -> Option<usize> {
+        if u < -0.8 {
+            Some(0)
+        } else if u > 0.8 {
+            Some(1)
+        } else {
+            None
+        }
+    }
 }
 
 /// Material `name` with Ward parameters ρ_d, ρ_s, α (eq. 1), scored or not.
@@ -168,15 +186,9 @@ impl Target for TestCard {
     }
     fn material_id(&self, x: f64, z: f64) -> Option<usize> {
         // Work in unit coordinates: u ∈ [−1, 1] across, w ∈ [−1, 1] in depth.
-        let (u, w) = self.sheet.unit(x, z);
-        if !(-1.0..=1.0).contains(&u) || !(-1.0..=1.0).contains(&w) {
-            return None;
-        }
-        if u < -0.8 {
-            return Some(card::DIFFUSE_STRIP);
-        }
-        if u > 0.8 {
-            return Some(card::SPECULAR_STRIP);
+        let (u, w) = self.sheet.inside(x, z)?;
+        if let Some(strip) = Sheet::strip(u) {
+            return Some(strip);
         }
         // Thumbprint: an ellipse in the middle of the toner.
         let (tu, tw) = (u / 0.2, w / 0.17);
