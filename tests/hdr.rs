@@ -9,13 +9,13 @@ use lls::capture::{Capture, Response};
 use lls::evaluate::{format_scores, score_materials};
 use lls::fit::{fit_capture, FitSettings};
 use lls::maps::mask;
-use lls::simulate::{simulate, Material, NamedMaterial, SimSettings, Target};
+use lls::simulate::{simulate, Material, NamedMaterial, Sheet, SimSettings, Target};
 use std::time::Instant;
 
 /// A card with a mid-grey calibration strip (ρ = 0.5, like a 50 % reflectance standard) and two
 /// glossy materials: gilt (a sharp, strong lobe) and varnish (a broader one).
 struct HdrCard {
-    materials: Vec<NamedMaterial>,
+    sheet: Sheet,
 }
 
 impl HdrCard {
@@ -25,28 +25,23 @@ impl HdrCard {
             material: Material { rho_d, rho_s, alpha },
             scored,
         };
-        Self {
+        let sheet = Sheet {
+            name: "hdr-card",
+            width_mm: 100.0,
+            depth_mm: 128.0,
             materials: vec![
                 m("grey strip", [0.5; 3], [0.0; 3], 0.3, false),
                 m("gilt", [0.08, 0.06, 0.02], [0.9, 0.75, 0.4], 0.03, true),
                 m("varnish", [0.3, 0.2, 0.1], [0.5; 3], 0.06, true),
             ],
-        }
+        };
+        Self { sheet }
     }
 }
 
 impl Target for HdrCard {
-    fn name(&self) -> &str {
-        "hdr-card"
-    }
-    fn extent_mm(&self) -> [f64; 4] {
-        [-50.0, 50.0, -64.0, 64.0]
-    }
-    fn materials(&self) -> &[NamedMaterial] {
-        &self.materials
-    }
-    fn calibration_material(&self) -> usize {
-        0
+    fn sheet(&self) -> &Sheet {
+        &self.sheet
     }
     fn material_id(&self, x: f64, z: f64) -> Option<usize> {
         if !(-50.0..=50.0).contains(&x) || !(-64.0..=64.0).contains(&z) {

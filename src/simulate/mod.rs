@@ -23,4 +23,4 @@ mod view;
 pub use apparatus::{simulate, simulate_with, SimSettings, Simulated};
 pub use manuscript::Manuscript;
 pub use shading::{PassView, Shading, SurfacePixel, TubeShading};
-pub use target::{Material, NamedMaterial, Target, TestCard};
+pub use target::{Material, NamedMaterial, Sheet, Target, TestCard};
