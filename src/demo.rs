@@ -18,10 +18,13 @@ use std::path::{Path, PathBuf};
 /// One simulated case of the demo.
 #[derive(Clone, Debug)]
 pub struct DemoCase {
+    /// The case's folder name under the demo's output (`test-card`, `test-card-noisy`, …).
     pub name: &'static str,
     /// Built-in target: "test-card" or "manuscript".
     pub target: &'static str,
+    /// One line saying what the case shows (printed and in the report).
     pub description: &'static str,
+    /// How the virtual apparatus renders the case's capture.
     pub sim: SimSettings,
 }
 
@@ -92,14 +95,21 @@ pub fn target(name: &str) -> Option<Box<dyn crate::simulate::Target>> {
 /// What one case produced.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct CaseReport {
+    /// The case's name ([`DemoCase::name`]).
     pub name: String,
+    /// What the case shows ([`DemoCase::description`]).
     pub description: String,
+    /// Frames simulated, all passes together.
     pub frames: usize,
+    /// Recovered-vs-true figures per material.
     pub scores: Vec<MaterialScore>,
+    /// PSNR of the fitted maps relit against the truth relit, dB, one per test light.
     pub psnr_db: Vec<f64>,
     /// Displacement, normal, translucency and α-spread figures (non-flat cases).
     pub geometry: Vec<crate::evaluate::GeometryScore>,
+    /// The fit's own report (`fit.toml`): timings, mask counts, settings.
     pub fit: FitReport,
+    /// Wall time of simulating the capture, seconds.
     pub simulate_s: f64,
 }
 

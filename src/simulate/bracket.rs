@@ -16,7 +16,9 @@ use rand_distr::{Distribution, Normal};
 /// The simulated camera's true response: e = ((1 + a) x / (x + a))^γ, x linear in [0, 1].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FilmicCurve {
+    /// The knee a of the rational part (smaller: a stronger shoulder).
     pub a: f64,
+    /// The exponent γ.
     pub gamma: f64,
 }
 
@@ -46,16 +48,23 @@ impl FilmicCurve {
 /// An exposure bracket of the gradient target.
 #[derive(Clone, Debug)]
 pub struct BracketSettings {
+    /// Image width, pixels.
     pub width: usize,
+    /// Image height, pixels.
     pub height: usize,
     /// Exposure times, seconds.
     pub times_s: Vec<f64>,
-    /// Linear value (at 1 s) of the brightest point, and the decades the gradient spans.
+    /// Linear value (at 1 s) of the brightest point.
     pub peak: f64,
+    /// Decades of linear value the gradient spans below the peak.
     pub decades: f64,
+    /// The camera's true response the photographs are encoded through.
     pub curve: FilmicCurve,
+    /// Photon-like noise, a fraction of the linear value.
     pub noise_rel: f64,
+    /// Read noise, a fraction of full scale.
     pub read_noise: f64,
+    /// Seed of the noise.
     pub seed: u64,
 }
 

@@ -24,9 +24,11 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 
-/// Albedo of the white and black squares and of the light box's dark gel around the board.
+/// Albedo of the white squares.
 pub const WHITE_ALBEDO: f64 = 0.85;
+/// Albedo of the black squares.
 pub const BLACK_ALBEDO: f64 = 0.04;
+/// Albedo of the light box's dark gel around the board.
 pub const GEL_ALBEDO: f64 = 0.05;
 /// White border around the outer squares, in squares.
 pub const BORDER_SQUARES: f64 = 0.75;
@@ -34,7 +36,9 @@ pub const BORDER_SQUARES: f64 = 0.75;
 /// Where the board lies: board frame (x, z in its plane, y its normal) → world.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BoardPose {
+    /// Rotation taking board directions to world directions.
     pub world_from_board: Matrix3<f64>,
+    /// World position of the board's centre, mm.
     pub centre_mm: Vec3,
 }
 
@@ -64,8 +68,11 @@ impl BoardPose {
 /// Everything about one simulated checkerboard photograph.
 #[derive(Clone, Debug)]
 pub struct CheckerboardSettings {
+    /// The camera that takes the photograph (intrinsics, distortion, pose).
     pub camera: Camera,
+    /// The pattern: inner corners and square size.
     pub board: BoardSpec,
+    /// Where the board lies.
     pub pose: BoardPose,
     /// Rays per pixel per side (antialiasing).
     pub supersample: usize,
@@ -73,10 +80,13 @@ pub struct CheckerboardSettings {
     pub blur_px: f64,
     /// Photon-like noise (fraction of the linear value) and read noise (fraction of full scale).
     pub noise_rel: f64,
+    /// Read noise, a fraction of full scale.
     pub read_noise: f64,
     /// Linear value of a white square.
     pub exposure: f64,
+    /// The response the photograph is encoded through.
     pub response: Response,
+    /// Seed of the noise.
     pub seed: u64,
     /// How many more inner corners the printed board has than `board` along its x and z sides,
     /// half on each side: `board` is then the centred part of a larger board (0, 0: the whole

@@ -10,10 +10,15 @@ use super::target::{calibration_strips, named, Sheet, Target};
 
 /// Material ids of the manuscript.
 pub mod ms {
+    /// The diffuse calibration strip (§6.2).
     pub const DIFFUSE_STRIP: usize = 0;
+    /// The sharp specular strip.
     pub const SPECULAR_STRIP: usize = 1;
+    /// The page's vellum.
     pub const VELLUM: usize = 2;
+    /// The ink of the letters.
     pub const INK: usize = 3;
+    /// The gold leaf of the embossed initials.
     pub const GOLD: usize = 4;
 }
 

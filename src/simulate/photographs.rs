@@ -22,8 +22,9 @@ pub struct PhotographSettings {
     pub board: BoardSpec,
     /// The camera's response: frames, board and bracket are encoded through it to 8 bits.
     pub curve: FilmicCurve,
-    /// Focus blur of the board photograph (σ, pixels) and its noise.
+    /// Focus blur of the board photograph (σ, pixels).
     pub blur_px: f64,
+    /// The board photograph's photon-like noise, a fraction of the linear value.
     pub noise_rel: f64,
 }
 

@@ -8,15 +8,20 @@
 /// One material: Ward parameters (eq. 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Material {
+    /// Diffuse albedo ρ_d per channel (linear RGB).
     pub rho_d: [f64; 3],
+    /// Specular albedo ρ_s per channel (linear RGB).
     pub rho_s: [f64; 3],
+    /// Ward roughness α.
     pub alpha: f64,
 }
 
 /// A named material of a target.
 #[derive(Clone, Debug)]
 pub struct NamedMaterial {
+    /// The material's name in reports (`toner`, `gold`, …).
     pub name: &'static str,
+    /// Its Ward parameters.
     pub material: Material,
     /// Whether the fit is expected to meet the tolerances on it (not clipped, α in range).
     pub scored: bool,
@@ -26,8 +31,9 @@ pub struct NamedMaterial {
 pub struct Sheet {
     /// Short name (`test-card`).
     pub name: &'static str,
-    /// Size across (x) and in depth (z), mm.
+    /// Size across (x), mm.
     pub width_mm: f64,
+    /// Size in depth (z), mm.
     pub depth_mm: f64,
     /// The materials, indexed by id; the first is the diffuse calibration strip.
     pub materials: Vec<NamedMaterial>,
@@ -140,13 +146,21 @@ pub struct TestCard {
 
 /// Material ids of the test card.
 pub mod card {
+    /// The diffuse calibration strip (§6.2).
     pub const DIFFUSE_STRIP: usize = 0;
+    /// The sharp specular strip.
     pub const SPECULAR_STRIP: usize = 1;
+    /// The card's shiny black toner.
     pub const TONER: usize = 2;
+    /// The red decal.
     pub const RED: usize = 3;
+    /// The yellow decal.
     pub const YELLOW: usize = 4;
+    /// The green decal.
     pub const GREEN: usize = 5;
+    /// The blue decal.
     pub const BLUE: usize = 6;
+    /// The oily thumbprint (raised ρ_s and α).
     pub const THUMBPRINT: usize = 7;
 }
 

@@ -30,6 +30,7 @@ pub struct Strata {
     /// Specular strata are spaced at most `specular_spacing · α` radians apart (in ψ and γ),
     /// with at least `specular_min` along ψ and 2 across.
     pub specular_spacing: f64,
+    /// The least number of specular strata along ψ.
     pub specular_min: usize,
     /// Centre-line scan resolution used to bound the specular lobe.
     pub scan: usize,
@@ -48,9 +49,13 @@ impl Default for Strata {
 /// Geometry of the tube at one frame.
 #[derive(Clone, Copy, Debug)]
 pub struct TubePose {
+    /// World position of the tube's centre, mm.
     pub centre_mm: Vec3,
+    /// Unit vector along the tube's axis.
     pub axis: Vec3,
+    /// The tube's radius, mm.
     pub radius_mm: f64,
+    /// The tube's length, mm.
     pub length_mm: f64,
 }
 
