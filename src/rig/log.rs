@@ -108,11 +108,15 @@ pub fn read_log(dir: &Path) -> Result<Vec<LogLine>> {
     let text = std::fs::read_to_string(&path).map_err(|e| LlsError::io(&path, e))?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate().skip(1) {
-        let f = split_csv(line);
+        let mut f = split_csv(line);
+        // A line of an earlier build has no `light_z_mm` (8 fields): read it as unknown.
+        if f.len() == 8 {
+            f.insert(6, String::new());
+        }
         if f.len() != 9 {
             return Err(LlsError::rig(
                 path.display().to_string(),
-                format!("line {}: expected 9 fields", n + 1),
+                format!("line {}: expected 9 fields ({})", n + 1, HEADER.trim_end()),
             ));
         }
         let num = |s: &str| s.parse::<f64>().ok();
@@ -170,6 +174,18 @@ mod tests {
         log.append(&line).unwrap();
         drop(log);
         StepLog::open(dir.path()).unwrap().append(&line).unwrap();
-        assert_eq!(read_log(dir.path()).unwrap(), vec![line.clone(), line]);
+        assert_eq!(read_log(dir.path()).unwrap(), vec![line.clone(), line.clone()]);
+        // A line an earlier build wrote, without light_z_mm, reads with it unknown.
+        let old = "1.5,frame,0,3,3,3.000,\"1/8 s, f/16\",pass0/frame_0003.jpg\n";
+        let mut text = std::fs::read_to_string(dir.path().join(LOG_NAME)).unwrap();
+        text.push_str(old);
+        std::fs::write(dir.path().join(LOG_NAME), text).unwrap();
+        let back = read_log(dir.path()).unwrap();
+        assert_eq!(back[2].light_z_mm, None);
+        assert_eq!((back[2].frame, back[2].reported_mm), (Some(3), Some(3.0)));
+        assert_eq!(
+            (back[2].exposure.as_str(), back[2].file.as_str()),
+            ("1/8 s, f/16", "pass0/frame_0003.jpg")
+        );
     }
 }
