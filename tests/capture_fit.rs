@@ -26,11 +26,18 @@ fn ok(args: &[&str]) -> String {
 
 /// A capture plan of the virtual camera small enough for the suite (the board still found).
 fn init(scan: &Path, stage: &str) {
+    init_passes(scan, stage, "0", "6");
+}
+
+/// [`init`] with the passes' β (`--passes`) and the gantry's step (`--step-mm`).
+fn init_passes(scan: &Path, stage: &str, passes: &str, step_mm: &str) {
     let s = scan.to_str().unwrap();
     ok(&[
         "capture",
         "init",
         s,
+        "--passes",
+        passes,
         "--camera",
         "virtual",
         "--stage",
@@ -40,7 +47,7 @@ fn init(scan: &Path, stage: &str) {
         "--size",
         "128x96",
         "--step-mm",
-        "6",
+        step_mm,
         "--settle-ms",
         "0",
         "--bracket",
@@ -129,6 +136,12 @@ fn fit_while_scanning_is_calibrate_all_then_fit_bit_for_bit() {
     std::fs::write(ours.join("stale.txt"), "old").unwrap();
     let e = lls(&["capture", "run", l, "--fit", ours.to_str().unwrap()]).1;
     assert!(e.contains("--force"), "{e}");
+    // The preview beside the maps folder replaces no file lls did not write.
+    let mine = dir.path().join("mine.preview.png");
+    std::fs::write(&mine, "mine").unwrap();
+    let e = lls(&["capture", "run", l, "--fit", dir.path().join("mine").to_str().unwrap()]).1;
+    assert!(e.contains("not a preview lls wrote"), "{e}");
+    assert_eq!(std::fs::read(&mine).unwrap(), b"mine");
     assert_eq!(
         lls::rig::record::Record::load(&live).unwrap().count(),
         0,
@@ -178,6 +191,8 @@ fn fit_while_scanning_is_calibrate_all_then_fit_bit_for_bit() {
     ok(&["fit", plain.to_str().unwrap(), "--out", plain_maps.to_str().unwrap()]);
     assert_same_maps(&plain_maps, &live_maps);
     assert_same_maps(&plain_maps, &ours);
+    // One pass: the only preview is the maps'.
+    assert_eq!(read_rgb(&dir.path().join("live-maps.preview.png")), panels(&live_maps));
     // The folder itself ends calibrated as by `calibrate all`.
     let manifest = |d: &Path| std::fs::read_to_string(d.join("capture.toml")).unwrap();
     assert_eq!(manifest(&plain), manifest(&live));
@@ -187,6 +202,77 @@ fn fit_while_scanning_is_calibrate_all_then_fit_bit_for_bit() {
         "fit while scanning and the prior in {:.1} s",
         t0.elapsed().as_secs_f64()
     );
+}
+
+/// A PNG's pixels as 8-bit RGB (width, height, samples).
+fn read_rgb(path: &Path) -> (u32, u32, Vec<u8>) {
+    let img = image::open(path).unwrap().to_rgb8();
+    (img.width(), img.height(), img.into_raw())
+}
+
+/// The maps folder's `rho_d.png`, `rho_s.png` and `alpha.png` side by side (what a preview shows).
+fn panels(maps: &Path) -> (u32, u32, Vec<u8>) {
+    let p: Vec<_> = ["rho_d.png", "rho_s.png", "alpha.png"]
+        .iter()
+        .map(|n| read_rgb(&maps.join(n)))
+        .collect();
+    let (w, h) = (p[0].0 as usize, p[0].1 as usize);
+    let mut out = Vec::with_capacity(9 * w * h);
+    for j in 0..h {
+        for q in &p {
+            out.extend_from_slice(&q.2[3 * w * j..3 * w * (j + 1)]);
+        }
+    }
+    (3 * w as u32, h as u32, out)
+}
+
+/// `--fit` on two passes: the preview written while the second is photographed is the fit of
+/// the first (`lls fit --pass 0`'s maps, rendered as a preview), and the last one the maps'.
+#[test]
+fn the_preview_while_scanning_is_the_fit_of_the_passes_so_far() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = dir.path().join("two");
+    init_passes(&scan, "virtual", "0,3", "12");
+    let (maps, preview) = (dir.path().join("maps"), dir.path().join("maps.preview.png"));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lls"))
+        .args([
+            "capture",
+            "run",
+            scan.to_str().unwrap(),
+            "--fit",
+            maps.to_str().unwrap(),
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read while the maps are not yet in place: a preview of the scan, not of the maps.
+    let mut during = None;
+    while child.try_wait().unwrap().is_none() && during.is_none() {
+        if let Ok(bytes) = std::fs::read(&preview) {
+            during = (!maps.exists()).then_some(bytes);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && !text.contains("Fitted again"), "{text}");
+    let during = during.expect("a preview while the second pass was photographed");
+    let pass0 = dir.path().join("pass0");
+    ok(&[
+        "fit",
+        scan.to_str().unwrap(),
+        "--pass",
+        "0",
+        "--out",
+        pass0.to_str().unwrap(),
+    ]);
+    let img = image::load_from_memory(&during).unwrap().to_rgb8();
+    let during = (img.width(), img.height(), img.into_raw());
+    assert_eq!(during, panels(&pass0));
+    let last = read_rgb(&preview);
+    assert_eq!(last, panels(&maps));
+    assert!(during != last, "the second pass changed nothing of the preview");
 }
 
 /// Rewrites the log's `light_z_mm` of the pass frames `frames` by `change`.

@@ -133,7 +133,8 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
 
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
-    let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run)?;
+    let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser.as_ref(), s, &tile, &height_at);
+    let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview)?;
 
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
@@ -210,6 +211,7 @@ fn fit_passes(
     (height_at, table_heights): (&(dyn Fn(usize, usize) -> f64 + Sync), &[f64]),
     s: &FitSettings,
     run: &mut Run,
+    after_pass: &dyn Fn(&[PassFit]),
 ) -> Result<Vec<PassFit>> {
     let mut passes = Vec::new();
     // The accumulators' running fields: one buffer, reused by each pass.
@@ -231,10 +233,47 @@ fn fit_passes(
         run.seconds.tables += fitted.1;
         run.seconds.fit += fitted.2;
         passes.push(fitted.0);
+        if passes.len() < pass_ids.len() {
+            after_pass(&passes);
+        }
     }
     // Freed before the maps are allocated, which then reuse its pages.
     drop(spare);
     Ok(passes)
+}
+
+/// The live fit's preview (`stream::with_fit_preview`; nothing without one): every pixel of
+/// `tile` estimated from the passes `done` (the first of `pass_ids`), as [`fit_capture`] fits a
+/// capture of only those passes (§7.2's normals where two of them are at distinct β, the
+/// laser's, the §7.3 refit).
+fn preview_passes(
+    capture: &Capture,
+    pass_ids: &[usize],
+    done: &[PassFit],
+    laser: Option<&super::laser::LaserHeights>,
+    s: &FitSettings,
+    tile: &PixelRect,
+    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
+) {
+    let Some(preview) = super::stream::fit_preview() else {
+        return;
+    };
+    let t = Instant::now();
+    let (cam, w) = (&capture.camera, capture.camera.width());
+    let displacement = laser.map(|l| &l.displacement_mm[..]);
+    let laser_normals = displacement.map(|d| crop(&normals_from_displacement(cam, d, 1.2), tile, w));
+    let ids = &pass_ids[..done.len()];
+    let table_heights = table_heights(cam, displacement);
+    let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
+    let normal_tables = (done.len() >= 2 && distinct_betas(capture, ids))
+        .then(|| normal_tables(capture, ids, table_height, s.normal_delta_deg).0)
+        .flatten();
+    let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
+    let normals = (normal_tables.as_deref(), laser_normals.as_deref());
+    let out = estimate_pixels(done, normals, s, tile, height_at, &no_laser);
+    trace_time("preview: the passes so far estimated", &t);
+    preview.passes_fitted(done.len(), pass_ids.len(), &out.material, &out.flags);
+    trace_time("preview: written", &t);
 }
 
 /// The running state of a fit: the frames' linearisation, the progress tick, the stages' times.

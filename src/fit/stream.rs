@@ -62,6 +62,33 @@ pub fn wait_for_frame(path: &Path) -> Result<()> {
     }
 }
 
+/// Receives the fit of the passes streamed so far, after each pass but the last (`lls capture
+/// run --fit`'s preview, `rig::preview`): the per-pixel estimates run on the finished passes'
+/// accumulators, as a fit of only those passes computes them. Reading them changes nothing of
+/// the fit's own maps.
+pub trait FitPreview: Send + Sync {
+    /// `passes` of the fit's `of` passes are in: their maps' ρ_d, ρ_s, α and mask bits (the
+    /// fit's tile, row-major).
+    fn passes_fitted(&self, passes: usize, of: usize, material: &crate::maps::MaterialMaps, flags: &[u32]);
+}
+
+/// The preview of the process's live fit (one at a time, see [`with_fit_preview`]).
+static PREVIEW: RwLock<Option<Arc<dyn FitPreview>>> = RwLock::new(None);
+
+/// Runs `f` (a fit) with `preview` installed: after each of its passes but the last, the fit
+/// also estimates every pixel from the passes so far and hands the result to `preview`.
+pub fn with_fit_preview<T>(preview: Arc<dyn FitPreview>, f: impl FnOnce() -> T) -> T {
+    *PREVIEW.write().unwrap_or_else(|e| e.into_inner()) = Some(preview);
+    let out = f();
+    *PREVIEW.write().unwrap_or_else(|e| e.into_inner()) = None;
+    out
+}
+
+/// The installed preview, if any.
+pub fn fit_preview() -> Option<Arc<dyn FitPreview>> {
+    PREVIEW.read().unwrap_or_else(|e| e.into_inner()).clone()
+}
+
 /// Seconds spent per part of streaming, and frames decoded.
 #[derive(Default)]
 pub struct StreamTimes {

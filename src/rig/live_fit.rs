@@ -31,7 +31,7 @@ use crate::calibrate::light::prior::from_positions;
 use crate::calibrate::session::calibrate_all;
 use crate::capture::manifest::RawTranslucency;
 use crate::capture::Capture;
-use crate::fit::stream::{with_frame_gate, FrameGate};
+use crate::fit::stream::{with_fit_preview, with_frame_gate, FitPreview, FrameGate};
 use crate::fit::{fit_capture, FitOutput, FitSettings};
 use crate::{LlsError, Result};
 use std::collections::{HashMap, HashSet};
@@ -58,6 +58,14 @@ pub struct LiveFitReport {
     pub calibration: String,
     /// Seconds from the last photograph to the streamed fit's end (0 if it ended before).
     pub streamed_fit_s: f64,
+    /// The preview PNG (`rig::preview`), written last from the maps.
+    pub preview: PathBuf,
+    /// Previews written while scanning (one after each pass but the last).
+    pub previews_while_scanning: usize,
+    /// Seconds the previews took, all together (the last one's after the maps were in place).
+    pub preview_s: f64,
+    /// Why a preview could not be written (the maps are unaffected), if one could not.
+    pub preview_error: Option<String>,
 }
 
 /// The photographs recorded so far, and whether the capture has ended (Some(true): complete).
@@ -72,6 +80,35 @@ struct Gate {
     planned: Mutex<HashMap<PathBuf, String>>,
     state: Mutex<Progress>,
     changed: Condvar,
+    preview: Previews,
+}
+
+/// The preview file and what writing it has done so far.
+struct Previews {
+    path: PathBuf,
+    /// (previews written, seconds, first error).
+    done: Mutex<(usize, f64, Option<String>)>,
+}
+
+impl Previews {
+    fn write(&self, material: &crate::maps::MaterialMaps, flags: &[u32]) {
+        let t = Instant::now();
+        let r = super::preview::write_preview(&self.path, material, flags);
+        let mut d = self.done.lock().unwrap_or_else(|e| e.into_inner());
+        d.1 += t.elapsed().as_secs_f64();
+        match r {
+            Ok(()) => d.0 += 1,
+            Err(e) => {
+                d.2.get_or_insert(e.to_string());
+            }
+        }
+    }
+}
+
+impl FitPreview for Gate {
+    fn passes_fitted(&self, _passes: usize, _of: usize, material: &crate::maps::MaterialMaps, flags: &[u32]) {
+        self.preview.write(material, flags);
+    }
 }
 
 impl Gate {
@@ -144,17 +181,25 @@ pub fn run_capture_with_fit(
     let dir: &Path = &dir.components().collect::<PathBuf>();
     let maps = out.final_path().to_path_buf();
     let plan = RigPlan::load(dir)?;
+    let preview = super::preview::preview_path(&maps);
+    super::preview::check_preview_path(&preview, dir)?;
     let gate = Arc::new(Gate {
         planned: Mutex::new(HashMap::new()),
         state: Mutex::new(Progress::default()),
         changed: Condvar::new(),
+        preview: Previews {
+            path: preview,
+            done: Mutex::new((0, 0.0, None)),
+        },
     });
     for file in Record::load(dir)?.files() {
         gate.record(&file);
     }
     let result = std::thread::scope(|scope| {
         let fitter = scope.spawn(|| {
-            let fitted = with_frame_gate(gate.clone(), || streamed_fit(dir, &plan, &gate, settings));
+            let fitted = with_fit_preview(gate.clone(), || {
+                with_frame_gate(gate.clone(), || streamed_fit(dir, &plan, &gate, settings))
+            });
             (fitted, Instant::now())
         });
         let run = run_capture_observed(dir, opts, progress, &|f| gate.record(f));
@@ -174,7 +219,7 @@ pub fn run_capture_with_fit(
         let (fitted, fit_done) =
             (fitter.join()).unwrap_or_else(|_| (Err(LlsError::rig("fit", "the fit panicked")), Instant::now()));
         let (run, calibration) = calibrated?;
-        let mut report = finish(dir, out, settings, fitted, run, last)?;
+        let mut report = finish(dir, out, settings, fitted, run, last, &gate.preview)?;
         report.calibration = calibration;
         report.streamed_fit_s = fit_done.saturating_duration_since(last).as_secs_f64();
         Ok(report)
@@ -203,6 +248,7 @@ fn finish(
     fitted: Result<(FitOutput, Capture)>,
     run: RunReport,
     last: Instant,
+    preview: &Previews,
 ) -> Result<LiveFitReport> {
     let calibrated = Capture::load(dir)?;
     let (fit, refit) = match fitted {
@@ -215,15 +261,28 @@ fn finish(
             Some(format!("the streamed fit failed: {e}")),
         ),
     };
+    let material = fit.maps.material.clone();
+    let flags = fit.maps.mask.clone();
     crate::fit::output::write_fit(out.path(), fit)?;
     let maps = out.commit()?;
+    let after_last_frame_s = last.elapsed().as_secs_f64();
+    // The preview last: the maps do not wait for it.
+    let written = preview.done.lock().unwrap_or_else(|e| e.into_inner()).0;
+    let t = Instant::now();
+    preview.write(&material, &flags);
+    crate::fit::trace::trace_time("preview of the maps written", &t);
+    let (_, preview_s, preview_error) = preview.done.lock().unwrap_or_else(|e| e.into_inner()).clone();
     Ok(LiveFitReport {
         run,
         maps,
-        after_last_frame_s: last.elapsed().as_secs_f64(),
+        after_last_frame_s,
         refit,
         calibration: String::new(),
         streamed_fit_s: 0.0,
+        preview: preview.path.clone(),
+        previews_while_scanning: written,
+        preview_s,
+        preview_error,
     })
 }
 

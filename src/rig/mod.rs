@@ -26,6 +26,7 @@ pub mod grbl_sim;
 pub mod live_fit;
 pub mod log;
 pub mod plan;
+pub mod preview;
 pub mod prompt;
 pub mod record;
 pub mod session;
