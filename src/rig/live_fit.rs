@@ -22,6 +22,11 @@
 //! the log), the streamed maps are the maps `lls calibrate all` + `lls fit` give, bit for bit;
 //! otherwise (a slip, an origin the plan did not know, a stage that stopped off its target) the
 //! frames are fitted again from disk with the calibrated capture, and the report says why.
+//!
+//! The preview (`rig::preview`, `maps.preview.png` beside the maps folder): after each pass but
+//! the last the fit hands over the estimates of the passes so far (`fit::stream::FitPreview`),
+//! written while the next pass is photographed; the maps' own ρ_d, ρ_s, α last, after the maps
+//! folder is in place.
 
 use super::plan::{RigPlan, Step};
 use super::record::{empty_pass, Record};
