@@ -243,7 +243,7 @@ fn fit_passes(
 }
 
 /// The live fit's preview (`stream::with_fit_preview`; nothing without one): every pixel of
-/// `tile` estimated from the passes `done` (the first of `pass_ids`), as [`fit_capture`] fits a
+/// `tile` estimated from the passes `done` (the first `done.len()` of `pass_ids`), as [`fit_capture`] fits a
 /// capture of only those passes (§7.2's normals where two of them are at distinct β, the
 /// laser's, the §7.3 refit).
 fn preview_passes(
