@@ -273,6 +273,8 @@ fn the_preview_while_scanning_is_the_fit_of_the_passes_so_far() {
     let last = read_rgb(&preview);
     assert_eq!(last, panels(&maps));
     assert!(during != last, "the second pass changed nothing of the preview");
+    let said = format!("Preview: {} (1 written while scanning", preview.display());
+    assert!(text.contains(&said), "{text}");
 }
 
 /// Rewrites the log's `light_z_mm` of the pass frames `frames` by `change`.

@@ -287,6 +287,15 @@ pub fn run_run(a: RunArgs, mp: &MultiProgress) -> Result<()> {
             live.after_last_frame_s,
             live.streamed_fit_s
         );
+        match &live.preview_error {
+            None => println!(
+                "Preview: {} ({} written while scanning, {:.2} s in all).",
+                live.preview.display(),
+                live.previews_while_scanning,
+                live.preview_s
+            ),
+            Some(e) => println!("No preview ({e}); the maps are unaffected."),
+        }
         return Ok(());
     }
     let report = lls::rig::run_capture(&a.dir, opts, &progress);
