@@ -8,21 +8,9 @@ use lls::rig::RigPlan;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-fn lls(args: &[&str]) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_lls"))
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
-    (out.status.success(), text)
-}
+mod common;
 
-fn ok(args: &[&str]) -> String {
-    let (success, text) = lls(args);
-    assert!(success, "lls {}: {text}", args.join(" "));
-    text
-}
+use common::run::{lls, ok};
 
 /// A capture plan of the virtual camera small enough for the suite (the board still found).
 fn init(scan: &Path, stage: &str) {

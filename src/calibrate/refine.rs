@@ -29,6 +29,32 @@ const ZERO_ZONE: f64 = 0.4;
 /// edge, so the ring holds each edge's whole gradient. Smaller squares keep the detector's position.
 const MIN_ANNULUS_PX: f64 = 3.0 * PRESMOOTH_PX;
 
+/// A separable Gaussian blur of standard deviation `sigma` px (kernel to ±3σ), edges clamped.
+fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
+    let r = (3.0 * sigma).ceil() as i64;
+    let k: Vec<f64> = (-r..=r).map(|x| (-0.5 * (x as f64 / sigma).powi(2)).exp()).collect();
+    let sum: f64 = k.iter().sum();
+    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
+        (0..w * h)
+            .map(|n| {
+                let (i, j) = ((n % w) as i64, (n / w) as i64);
+                (-r..=r)
+                    .map(|o| {
+                        let (a, b) = if horizontal {
+                            ((i + o).clamp(0, w as i64 - 1), j)
+                        } else {
+                            (i, (j + o).clamp(0, h as i64 - 1))
+                        };
+                        k[(o + r) as usize] * src[b as usize * w + a as usize]
+                    })
+                    .sum::<f64>()
+                    / sum
+            })
+            .collect()
+    };
+    pass(&pass(img, true), false)
+}
+
 /// A grey image smoothed by [`PRESMOOTH_PX`], for sub-pixel sampling.
 struct Plane {
     w: usize,
@@ -39,31 +65,11 @@ struct Plane {
 impl Plane {
     fn new(img: &image::GrayImage) -> Self {
         let (w, h) = (img.width() as usize, img.height() as usize);
-        let r = (3.0 * PRESMOOTH_PX).ceil() as i64;
-        let k: Vec<f32> = (-r..=r)
-            .map(|x| (-0.5 * (x as f64 / PRESMOOTH_PX).powi(2)).exp() as f32)
+        let raw: Vec<f64> = img.as_raw().iter().map(|&c| c as f64).collect();
+        let v = gaussian_blur(&raw, w, h, PRESMOOTH_PX)
+            .iter()
+            .map(|&x| x as f32)
             .collect();
-        let sum: f32 = k.iter().sum();
-        let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
-            (0..w * h)
-                .map(|n| {
-                    let (i, j) = ((n % w) as i64, (n / w) as i64);
-                    (-r..=r)
-                        .map(|o| {
-                            let (a, b) = if horizontal {
-                                ((i + o).clamp(0, w as i64 - 1), j)
-                            } else {
-                                (i, (j + o).clamp(0, h as i64 - 1))
-                            };
-                            k[(o + r) as usize] * src[b as usize * w + a as usize]
-                        })
-                        .sum::<f32>()
-                        / sum
-                })
-                .collect()
-        };
-        let raw: Vec<f32> = img.as_raw().iter().map(|&c| c as f32).collect();
-        let v = pass(&pass(&raw, true), false);
         Self { w, h, v }
     }
 
@@ -201,39 +207,13 @@ mod tests {
                 lin[j * w + i] = s / 64.0;
             }
         }
-        let lin = blurred(&lin, w, h, blur);
+        let lin = gaussian_blur(&lin, w, h, blur);
         image::GrayImage::from_raw(
             w as u32,
             h as u32,
             lin.iter().map(|v| (v * 255.0).round() as u8).collect(),
         )
         .unwrap()
-    }
-
-    /// Separable Gaussian blur, edges clamped.
-    fn blurred(img: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
-        let r = (3.0 * sigma).ceil() as i64;
-        let k: Vec<f64> = (-r..=r).map(|x| (-0.5 * (x as f64 / sigma).powi(2)).exp()).collect();
-        let sum: f64 = k.iter().sum();
-        let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
-            (0..w * h)
-                .map(|n| {
-                    let (i, j) = ((n % w) as i64, (n / w) as i64);
-                    (-r..=r)
-                        .map(|o| {
-                            let (a, b) = if horizontal {
-                                ((i + o).clamp(0, w as i64 - 1), j)
-                            } else {
-                                (i, (j + o).clamp(0, h as i64 - 1))
-                            };
-                            k[(o + r) as usize] * src[b as usize * w + a as usize]
-                        })
-                        .sum::<f64>()
-                        / sum
-                })
-                .collect()
-        };
-        pass(&pass(img, true), false)
     }
 
     #[test]

@@ -18,6 +18,7 @@ pub mod raw;
 pub mod rect;
 pub mod response;
 pub mod schema;
+pub mod step_log;
 
 pub use camera::{Camera, Intrinsics, RadialDistortion};
 pub use frame_check::check_frames;

@@ -9,8 +9,9 @@ use crate::{LlsError, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use crate::capture::step_log::split_csv;
 /// The log's file name inside the capture folder.
-pub const LOG_NAME: &str = "capture.log.csv";
+pub use crate::capture::step_log::STEP_LOG as LOG_NAME;
 
 const HEADER: &str = "time_unix_s,step,pass,frame,commanded_mm,reported_mm,light_z_mm,exposure,file\n";
 
@@ -133,23 +134,6 @@ pub fn read_log(dir: &Path) -> Result<Vec<LogLine>> {
         });
     }
     Ok(out)
-}
-
-fn split_csv(line: &str) -> Vec<String> {
-    let (mut out, mut cur, mut quoted, mut chars) = (Vec::new(), String::new(), false, line.chars().peekable());
-    while let Some(c) = chars.next() {
-        match (c, quoted) {
-            ('"', true) if chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            ('"', _) => quoted = !quoted,
-            (',', false) => out.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
 }
 
 #[cfg(test)]

@@ -4,6 +4,7 @@
 
 pub mod files;
 pub mod fixtures;
+pub mod run;
 pub mod scores;
 pub mod viewer;
 

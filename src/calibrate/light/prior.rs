@@ -23,8 +23,8 @@ use crate::metrics::upper_median;
 use crate::{LlsError, Result};
 use std::collections::HashMap;
 
-/// The step log's file name in the capture folder (written by `lls capture run`).
-pub const STEP_LOG: &str = "capture.log.csv";
+use crate::capture::step_log::split_csv;
+pub use crate::capture::step_log::STEP_LOG;
 
 /// How the log's positions agreed with the laser.
 #[derive(Clone, Debug, PartialEq)]
@@ -167,24 +167,6 @@ pub fn from_positions(pass_name: &str, beta_rad: f64, z: &[f64]) -> LightMotion 
         prior: None,
     };
     with_positions(none, 0.0, z)
-}
-
-/// The fields of one CSV line (RFC 4180 quoting).
-fn split_csv(line: &str) -> Vec<String> {
-    let (mut out, mut cur, mut quoted, mut chars) = (Vec::new(), String::new(), false, line.chars().peekable());
-    while let Some(c) = chars.next() {
-        match (c, quoted) {
-            ('"', true) if chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            ('"', _) => quoted = !quoted,
-            (',', false) => out.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
 }
 
 /// Whether `motion`'s positions lie on its start and step (within a micrometre): written as
