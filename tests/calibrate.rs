@@ -1,6 +1,9 @@
 //! End-to-end tests of `lls calibrate` on the virtual apparatus's checkerboard photographs and
 //! exposure brackets (issue 4). Every figure asserted here is measured in `docs/figures.md`.
 
+mod common;
+
+use common::board::photo;
 use lls::calibrate::response::{recover_response, BracketImage, ResponseSettings};
 use lls::calibrate::{calibrate_camera, detect_board, BoardSpec, CalibrationSettings, CameraCalibration};
 use lls::capture::Camera;
@@ -8,18 +11,6 @@ use lls::simulate::bracket::BracketSettings;
 use lls::simulate::checkerboard::{BoardPose, CheckerboardSettings};
 use lls::{LlsError, Vec3};
 use std::path::PathBuf;
-
-/// Renders a board photograph to grey 8-bit, as a file would hold it.
-fn photo(s: &CheckerboardSettings) -> image::GrayImage {
-    let enc = s.render().unwrap();
-    let (w, h) = (s.camera.width() as u32, s.camera.height() as u32);
-    image::GrayImage::from_raw(
-        w,
-        h,
-        enc.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect(),
-    )
-    .unwrap()
-}
 
 fn calibrate(shots: &[CheckerboardSettings]) -> CameraCalibration {
     let views: Vec<(PathBuf, lls::calibrate::DetectedBoard)> = shots

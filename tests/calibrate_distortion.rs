@@ -6,22 +6,14 @@
 //! standard errors it reports (σ from (JᵀJ)⁻¹ σ² at the solution), with its corners close to the
 //! true ones; with `--tangential` it finds this lens's p1, p2 at 0 within 3σ.
 
+mod common;
+
+use common::board::photo;
 use lls::calibrate::{calibrate_camera, detect_board, BoardSpec, CalibrationSettings, DetectedBoard};
 use lls::capture::{Camera, Intrinsics, RadialDistortion};
 use lls::simulate::checkerboard::{BoardPose, CheckerboardSettings};
 use lls::Vec3;
 use std::path::PathBuf;
-
-fn photo(s: &CheckerboardSettings) -> image::GrayImage {
-    let enc = s.render().unwrap();
-    let (w, h) = (s.camera.width() as u32, s.camera.height() as u32);
-    image::GrayImage::from_raw(
-        w,
-        h,
-        enc.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect(),
-    )
-    .unwrap()
-}
 
 fn true_camera() -> Camera {
     let intrinsics = Intrinsics {

@@ -11,6 +11,7 @@ use std::process::{Command, Stdio};
 mod common;
 
 use common::run::{lls, ok};
+use common::scores::{assert_scored_within, Tolerances};
 
 /// Every file of the capture's passes and photographs, as bytes, with `capture.toml`'s lists.
 fn contents(dir: &Path) -> Vec<(String, Vec<u8>)> {
@@ -204,19 +205,13 @@ fn grbl_capture_calibrates_and_fits_the_test_card() {
         .maps;
     let scores = lls::evaluate::score_materials(&sim.truth, &fitted, &sim.material_id, &sim.material_names);
     eprintln!("{}", lls::evaluate::format_scores(&scores));
-    for (m, named) in scores.iter().zip(&sim.materials) {
-        if named.scored {
-            assert!(
-                m.valid_fraction > 0.5,
-                "{}: {:.0}% valid",
-                m.name,
-                100.0 * m.valid_fraction
-            );
-            assert!(m.rho_d_abs_err <= 0.1, "{}: |Δρ_d| = {}", m.name, m.rho_d_abs_err);
-            assert!(m.rho_s_rel_err <= 0.3, "{}: Δρ_s/ρ_s = {}", m.name, m.rho_s_rel_err);
-            assert!(m.alpha_rel_err <= 0.3, "{}: Δα/α = {}", m.name, m.alpha_rel_err);
-        }
-    }
+    let tol = Tolerances {
+        valid_fraction: 0.5,
+        rho_d_abs: 0.1,
+        rho_s_rel: 0.3,
+        alpha_rel: 0.3,
+    };
+    assert_scored_within(&scores, &sim.materials, &tol);
 }
 
 /// Ctrl-C (SIGINT) while the simulated GRBL stage moves: the stage is halted — the simulator saw

@@ -3,6 +3,9 @@
 //! A capture rendered to OpenEXR with its glossy peaks at ≥ 10× the calibration strip's level
 //! meets the clean tolerances with those pixels valid (`docs/capture-format.md`, *HDR frames*).
 
+mod common;
+
+use common::scores::{assert_scored_within, Tolerances};
 use lls::capture::frames::read_linear;
 use lls::capture::frames::FrameFormat;
 use lls::capture::{Capture, Response};
@@ -140,19 +143,13 @@ fn float_frames_with_peaks_at_ten_times_the_strip_fit_with_those_pixels_valid() 
     );
     let scores = score_materials(&sim.truth, m, ids, &sim.material_names);
     eprintln!("{}", format_scores(&scores));
-    for (s, named) in scores.iter().zip(&sim.materials) {
-        if named.scored {
-            assert!(
-                s.valid_fraction > 0.95,
-                "{}: {:.0}% valid",
-                s.name,
-                100.0 * s.valid_fraction
-            );
-            assert!(s.rho_d_abs_err <= 0.01, "{}: |Δρ_d| = {}", s.name, s.rho_d_abs_err);
-            assert!(s.rho_s_rel_err <= 0.05, "{}: Δρ_s/ρ_s = {}", s.name, s.rho_s_rel_err);
-            assert!(s.alpha_rel_err <= 0.05, "{}: Δα/α = {}", s.name, s.alpha_rel_err);
-        }
-    }
+    let tol = Tolerances {
+        valid_fraction: 0.95,
+        rho_d_abs: 0.01,
+        rho_s_rel: 0.05,
+        alpha_rel: 0.05,
+    };
+    assert_scored_within(&scores, &sim.materials, &tol);
 
     // A level the manifest states holds for float frames too: at 1.0 the bright pixels clip.
     let manifest = scan.join("capture.toml");

@@ -1,6 +1,9 @@
 //! Light motion from the laser (paper §4.2): `lls calibrate light` on simulated test-card captures
 //! recovers the tube's positions, reports a slipping gantry, and the capture then fits.
 
+mod common;
+
+use common::scores::{assert_scored_within, Tolerances};
 use lls::calibrate::light::{calibrate_light, LightMotion, LightSettings};
 use lls::calibrate::manifest::{load_capture_for_light, write_light_into_manifest};
 use lls::capture::Capture;
@@ -91,13 +94,13 @@ fn light_positions_within_0_2_mm_and_capture_fits() {
     let fit = fit_capture(&flat, &FitSettings::default(), &|_, _| {}).unwrap();
     let scores = score_materials(&sim.truth, &fit.maps, &sim.material_id, &sim.material_names);
     eprintln!("{}", format_scores(&scores));
-    for (s, named) in scores.iter().zip(&sim.materials) {
-        if named.scored {
-            assert!(s.rho_d_abs_err <= 0.01, "{}: |Δρ_d| = {}", s.name, s.rho_d_abs_err);
-            assert!(s.rho_s_rel_err <= 0.05, "{}: Δρ_s/ρ_s = {}", s.name, s.rho_s_rel_err);
-            assert!(s.alpha_rel_err <= 0.05, "{}: Δα/α = {}", s.name, s.alpha_rel_err);
-        }
-    }
+    let tol = Tolerances {
+        valid_fraction: 0.0,
+        rho_d_abs: 0.01,
+        rho_s_rel: 0.05,
+        alpha_rel: 0.05,
+    };
+    assert_scored_within(&scores, &sim.materials, &tol);
 }
 
 /// A gantry that slips by 2 mm for four frames (while the laser is in view) is reported, and

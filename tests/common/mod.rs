@@ -2,6 +2,7 @@
 
 #![allow(dead_code)]
 
+pub mod board;
 pub mod files;
 pub mod fixtures;
 pub mod run;
