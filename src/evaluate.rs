@@ -466,6 +466,7 @@ fn crop_truth(truth: &Truth, rect: crate::capture::PixelRect, camera: &crate::ca
         camera: camera.clone(),
         source: t.source.clone(),
         tile: None,
+        rectified: None,
     };
     Truth {
         maps,

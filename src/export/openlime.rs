@@ -311,6 +311,7 @@ mod tests {
             camera: Camera::tilted(k, crate::Vec3::zeros(), 600.0, 30.0),
             source: "t".into(),
             tile: None,
+            rectified: None,
         }
     }
 

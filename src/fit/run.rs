@@ -204,6 +204,7 @@ fn tile_maps(
             full_width: cam.width() as u32,
             full_height: cam.height() as u32,
         }),
+        rectified: None,
     }
 }
 

@@ -153,6 +153,7 @@ fn copy_tiles(
         camera,
         source: first.source.clone(),
         tile: None,
+        rectified: None,
     };
     for (_, m) in tiles {
         let r = m.tile.expect("checked above").rect;

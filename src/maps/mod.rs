@@ -9,7 +9,10 @@
 pub mod io;
 pub mod merge;
 pub mod mesh;
+pub mod rectified;
 pub mod report;
+
+pub use rectified::Rectified;
 
 use crate::capture::Camera;
 use crate::filled::filled;
@@ -129,6 +132,9 @@ pub struct Maps {
     /// Set when these maps are one tile of a larger image (`lls fit --tile`, put together by
     /// `lls merge`); `camera` is then the tile's own (cropped) camera.
     pub tile: Option<Tile>,
+    /// Set when the maps are rectified (`lls rectify`): pixel (i, j) is then the texel of this
+    /// top-view grid, not a camera pixel, and `camera` is the capture camera they were seen by.
+    pub rectified: Option<Rectified>,
 }
 
 /// Where a tile's maps lie in the full image.
@@ -166,17 +172,21 @@ impl Maps {
             camera,
             source: source.into(),
             tile: None,
+            rectified: None,
         }
     }
 
     /// The world point seen by pixel (i, j): the camera ray through its centre meeting the
-    /// surface y = d (flat: y = 0).
+    /// surface y = d (flat: y = 0); for rectified maps, the texel's centre at height d.
     pub fn surface_point(&self, i: usize, j: usize) -> Option<crate::Vec3> {
         let d = self
             .displacement_mm
             .as_ref()
             .map_or(0.0, |d| d[j * self.width() + i] as f64);
-        self.camera.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, d)
+        match &self.rectified {
+            Some(r) => Some(r.texel_point(i, j, d)),
+            None => self.camera.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, d),
+        }
     }
 
     /// The surface normal at pixel index `k` (world frame).

@@ -426,5 +426,6 @@ fn truth_maps(target: &dyn Target, s: &SimSettings, cam: &Camera, setup: &[Surfa
         camera: cam.clone(),
         source: format!("ground truth of simulated `{}`", target.name()),
         tile: None,
+        rectified: None,
     }
 }

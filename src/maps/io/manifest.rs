@@ -27,6 +27,48 @@ pub(super) struct Manifest {
     /// Present when the maps are one tile of a larger image (`lls fit --tile`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tile: Option<ManifestTile>,
+    /// Present when the maps are rectified (`lls rectify`): a top-view texel grid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rectified: Option<ManifestRectified>,
+}
+
+/// A rectified folder's texel grid (see [`crate::maps::Rectified`]).
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ManifestRectified {
+    /// Texel size, mm.
+    pub mm_per_px: f64,
+    /// [x0, z0, x1, z1] world mm covered by the grid (+x right, −z up).
+    pub region_mm: [f64; 4],
+    /// Rows of the affine map from texel coordinates (u, v, 1) to world (x, z, 1), mm; texel
+    /// (i, j) spans [i, i+1]×[j, j+1].
+    pub world_from_texel_mm: [[f64; 3]; 3],
+    /// The normal maps' tangent frame.
+    pub tangent_frame: String,
+}
+
+impl ManifestRectified {
+    pub(super) fn from_rectified(r: &crate::maps::Rectified, w: usize, h: usize) -> Self {
+        Self {
+            mm_per_px: r.mm_per_px,
+            region_mm: r.region_mm(w, h),
+            world_from_texel_mm: r.world_from_texel(),
+            tangent_frame: "tangent +x (right), bitangent -z (up, OpenGL), normal +y".into(),
+        }
+    }
+
+    pub(super) fn to_rectified(&self, file: &Path) -> Result<crate::maps::Rectified> {
+        let [x0, z0, ..] = self.region_mm;
+        let ok = self.mm_per_px.is_finite() && self.mm_per_px > 0.0 && x0.is_finite() && z0.is_finite();
+        if !ok {
+            return Err(maps_err(file, "rectified.mm_per_px must be > 0 and region_mm finite"));
+        }
+        Ok(crate::maps::Rectified {
+            mm_per_px: self.mm_per_px,
+            x0_mm: x0,
+            z0_mm: z0,
+        })
+    }
 }
 
 /// A tile's place in the full image; `camera` is the tile's own.

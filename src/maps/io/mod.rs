@@ -51,7 +51,7 @@ pub use previews::{percentile_scale, write_png_srgb};
 use super::{Maps, MaterialMaps};
 use crate::{LlsError, Result};
 use exr::{read_exr_channels, write_gray_exr};
-use manifest::{units, Manifest, ManifestCamera, ManifestTile, PreviewScales};
+use manifest::{units, Manifest, ManifestCamera, ManifestRectified, ManifestTile, PreviewScales};
 use previews::{gray, mask_colour, normal_rgb, write_png_u8};
 use rayon::prelude::*;
 use std::path::Path;
@@ -113,6 +113,9 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
             full_width: t.full_width,
             full_height: t.full_height,
         }),
+        rectified: maps
+            .rectified
+            .map(|r| ManifestRectified::from_rectified(&r, maps.width(), maps.height())),
     };
     let path = dir.join(MANIFEST);
     let text = toml::to_string(&manifest).map_err(|e| maps_err(&path, format!("cannot serialise manifest: {e}")))?;
@@ -291,6 +294,7 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
         camera,
         source: man.source,
         tile,
+        rectified: man.rectified.as_ref().map(|r| r.to_rectified(&mpath)).transpose()?,
     })
 }
 

@@ -41,6 +41,7 @@ fn sample_maps(w: usize, h: usize) -> Maps {
         camera,
         source: "captures/test \"quoted\"".into(),
         tile: None,
+        rectified: None,
     }
 }
 
@@ -53,6 +54,35 @@ fn assert_same(a: &Maps, b: &Maps) {
     assert_eq!(a.translucency, b.translucency);
     assert_eq!(a.camera, b.camera);
     assert_eq!(a.source, b.source);
+    assert_eq!(a.rectified, b.rectified);
+}
+
+#[test]
+fn roundtrip_keeps_the_rectified_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut maps = sample_maps(6, 4);
+    maps.rectified = Some(crate::maps::Rectified {
+        mm_per_px: 0.125,
+        x0_mm: -3.0,
+        z0_mm: 2.5,
+    });
+    write_maps(dir.path(), &maps).unwrap();
+    let back = read_maps(dir.path()).unwrap();
+    assert_same(&maps, &back);
+    let text = std::fs::read_to_string(dir.path().join("maps.toml")).unwrap();
+    assert!(
+        text.contains("[rectified]") && text.contains("region_mm = [-3.0, 2.5, -2.25, 3.0]"),
+        "{text}"
+    );
+    assert_eq!(
+        back.surface_point(1, 0).unwrap(),
+        crate::maps::Rectified::texel_point(
+            &maps.rectified.unwrap(),
+            1,
+            0,
+            back.displacement_mm.as_ref().unwrap()[1] as f64
+        )
+    );
 }
 
 #[test]
