@@ -249,7 +249,8 @@ fn verify_corners(
     Ok((rejected, rms))
 }
 
-/// Reads a photograph as 8-bit grey (any format the `image` crate reads).
+/// Reads a photograph as 8-bit grey (any format the `image` crate reads, or a camera raw file:
+/// its linear luminance sRGB-encoded, as a camera's own JPEG would show it).
 pub fn read_gray(path: &Path) -> Result<image::GrayImage> {
     let err = |problem: String| LlsError::Image {
         file: path.to_path_buf(),
@@ -257,6 +258,19 @@ pub fn read_gray(path: &Path) -> Result<image::GrayImage> {
     };
     if !path.exists() {
         return Err(err("file not found".into()));
+    }
+    if crate::capture::camera_raw::is_raw_path(path) {
+        let raw = crate::capture::camera_raw::read_raw_rgb16(path).map_err(err)?;
+        let grey: Vec<u8> = raw
+            .rgb
+            .chunks_exact(3)
+            .map(|p| {
+                let y = (0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64) / 65535.0;
+                (crate::image_io::srgb::linear_to_srgb(y.clamp(0.0, 1.0)) * 255.0).round() as u8
+            })
+            .collect();
+        return image::GrayImage::from_raw(raw.width as u32, raw.height as u32, grey)
+            .ok_or_else(|| err("the raw frame's size does not match its samples".into()));
     }
     let img = image::ImageReader::open(path)
         .map_err(|e| err(format!("cannot open: {e}")))?

@@ -31,12 +31,17 @@ pub struct FrameHeader {
     /// Float samples (OpenEXR, float TIFF), which are not clipped by default
     /// ([`super::Capture::clip_level`]).
     pub float: bool,
+    /// A camera raw file ([`super::camera_raw`]): linear, 16-bit after decoding.
+    pub camera_raw: bool,
 }
 
 impl FrameHeader {
     fn describe(&self) -> String {
         let kind = if self.colour_channels == 1 { "grey" } else { "RGB" };
         let float = if self.float { " float" } else { "" };
+        if self.camera_raw {
+            return "camera raw".into();
+        }
         format!("{kind} {}-bit{float}", self.bits)
     }
 }
@@ -80,6 +85,17 @@ pub fn read_header(path: &Path) -> std::result::Result<FrameHeader, String> {
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
+    if super::camera_raw::is_raw_path(path) {
+        let (width, height) = super::camera_raw::raw_header(path)?;
+        return Ok(FrameHeader {
+            width,
+            height,
+            colour_channels: 3,
+            bits: 16,
+            float: false,
+            camera_raw: true,
+        });
+    }
     let is_jpeg = magic.starts_with(&[0xFF, 0xD8]);
     if (ext == "jpg" || ext == "jpeg") && !is_jpeg {
         return Err("not a JPEG file (no SOI marker at its start)".into());
@@ -113,6 +129,7 @@ pub fn read_header(path: &Path) -> std::result::Result<FrameHeader, String> {
         colour_channels: if ct.has_color() { 3 } else { 1 },
         bits: (ct.bytes_per_pixel() / channels * 8),
         float: matches!(ct, image::ColorType::Rgb32F | image::ColorType::Rgba32F),
+        camera_raw: false,
     })
 }
 
@@ -347,6 +364,7 @@ fn jpeg_header(file: &mut std::fs::File, len: u64) -> std::result::Result<FrameH
                 colour_channels: if components == 1 { 1 } else { 3 },
                 bits: h[0],
                 float: false,
+                camera_raw: false,
             });
         }
         r.seek_relative(seg - 2).map_err(io)?;
@@ -376,6 +394,13 @@ pub fn check_frames(capture: &Capture, pass_ids: &[usize]) -> Result<Option<Fram
             pass.frames.par_iter().map(|path| read_header(path)).collect();
         for (f, hd) in headers.into_iter().enumerate() {
             let hd = hd.map_err(|problem| frame_error(pass, f, problem))?;
+            if hd.camera_raw && capture.response != super::Response::Linear {
+                return Err(frame_error(
+                    pass,
+                    f,
+                    "a camera raw frame is linear: the manifest's camera.response.kind must be \"linear\"".into(),
+                ));
+            }
             if (hd.width, hd.height) != (w, h) {
                 return Err(frame_error(
                     pass,
@@ -389,7 +414,8 @@ pub fn check_frames(capture: &Capture, pass_ids: &[usize]) -> Result<Option<Fram
             match first {
                 None => first = Some((hd, &pass.frames[f])),
                 Some((h0, p0))
-                    if (h0.colour_channels, h0.bits, h0.float) != (hd.colour_channels, hd.bits, hd.float) =>
+                    if (h0.colour_channels, h0.bits, h0.float, h0.camera_raw)
+                        != (hd.colour_channels, hd.bits, hd.float, hd.camera_raw) =>
                 {
                     return Err(frame_error(
                         pass,

@@ -5,6 +5,7 @@
 //! are decoded lazily by [`frames`] while fitting streams over them.
 
 pub mod camera;
+pub mod camera_raw;
 pub mod frame_check;
 pub mod frames;
 pub mod jpeg_rows;

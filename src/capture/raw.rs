@@ -141,6 +141,16 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
+    if super::camera_raw::is_raw_path(path) {
+        let raw = super::camera_raw::read_raw_rgb16(path).map_err(img_err)?;
+        return Ok(RawFrame {
+            width: raw.width,
+            height: raw.height,
+            rows: raw.height,
+            samples: Samples::U16(raw.rgb),
+            file_bytes: Vec::new(),
+        });
+    }
     if ext == "jpg" || ext == "jpeg" {
         use std::io::Read;
         let mut reuse = reuse;
