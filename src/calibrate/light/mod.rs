@@ -211,6 +211,11 @@ impl LightMotion {
                     format!("the log's origin corrected by {:+.3} mm (give `lls capture init` the rig's --origin-mm)", -p.shift_mm)
                 }
             );
+            for &(k, r) in &p.misdetections {
+                s += &format!(
+                    "\nlaser misdetected at frame {k}: {r:+.1} mm off the log in that frame alone (the frames beside it agree); the log's position kept"
+                );
+            }
         }
         for &(k, r) in &self.outliers {
             s += &format!("\ngantry slip at frame {k}: {r:+.1} mm");

@@ -9,8 +9,12 @@
 //! - the log's origin stands while |m| ≤ `slip_mm` (the laser does not contradict it: within the
 //!   disagreement the laser itself calls no slip); beyond, the log is taken as shifted by m (an
 //!   origin the plan did not know: `--origin-mm` missing or wrong) and corrected by it;
-//! - a frame whose δ_k − m exceeds `slip_mm` and 6 robust σ of the others is a gantry slip (the
-//!   stage reports steps it did not make): reported as today, and placed by its own laser.
+//! - a frame whose δ_k − m exceeds `slip_mm` and 6 robust σ of the others is off the log. Steps
+//!   the stage reports but did not make stay lost until it is homed, so a slip shows in every
+//!   frame the laser places from then on: two or more consecutive compared frames off the log
+//!   the same way are a gantry slip, reported and placed by their own laser. A single frame off
+//!   the log alone (the compared frames before and after it agreeing, or none after it) is the
+//!   laser misdetected in that frame: reported as such, and the log's position kept.
 //!
 //! The stage's own positions are finer than the laser's (a stepper's steps against a line a few
 //! pixels wide: at 128 × 96 pixels the laser alone lands 0.06 mm off the virtual rig's origin
@@ -37,6 +41,9 @@ pub struct PriorCheck {
     pub shift_mm: f64,
     /// RMS of log − laser − median over the frames that did not slip, mm.
     pub rms_mm: f64,
+    /// Frames the laser alone placed off the log, their neighbours agreeing: misdetections
+    /// (frame, laser − log − median, mm); the log's position is kept.
+    pub misdetections: Vec<(usize, f64)>,
 }
 
 /// The tube centre's z the rig logged for each frame of `pass` (the last line of each frame's
@@ -110,15 +117,19 @@ pub fn apply_prior(laser: LightMotion, logged: &[f64], d_mm: f64, s: &LightSetti
     let sigma = 1.4826 * upper_median(&mut spread).unwrap_or(0.0);
     let limit = s.slip_mm.max(6.0 * sigma);
     let mut z: Vec<f64> = logged.iter().map(|&zg| zg - shift_mm).collect();
-    let (mut outliers, mut sq, mut kept) = (Vec::new(), 0.0, 0usize);
-    for &(k, zl, zg) in &compared {
-        let r = zg - zl - median_mm;
-        if r.abs() > limit {
+    let residual: Vec<f64> = compared.iter().map(|&(_, zl, zg)| zg - zl - median_mm).collect();
+    let off = |i: usize, sign: f64| residual.get(i).is_some_and(|&r| r.abs() > limit && r.signum() == sign);
+    let (mut outliers, mut misdetections, mut sq, mut kept) = (Vec::new(), Vec::new(), 0.0, 0usize);
+    for (i, &(k, zl, _)) in compared.iter().enumerate() {
+        let r = residual[i];
+        if r.abs() <= limit {
+            sq += r * r;
+            kept += 1;
+        } else if off(i + 1, r.signum()) || (i > 0 && off(i - 1, r.signum())) {
             outliers.push((k, -r));
             z[k] = zl;
         } else {
-            sq += r * r;
-            kept += 1;
+            misdetections.push((k, -r));
         }
     }
     LightMotion {
@@ -128,6 +139,7 @@ pub fn apply_prior(laser: LightMotion, logged: &[f64], d_mm: f64, s: &LightSetti
             median_mm,
             shift_mm,
             rms_mm: if kept > 0 { (sq / kept as f64).sqrt() } else { 0.0 },
+            misdetections,
         }),
         ..with_positions(laser, x, &z)
     }
@@ -177,4 +189,56 @@ pub fn is_uniform(motion: &LightMotion) -> bool {
         .iter()
         .enumerate()
         .all(|(k, c)| (0..2).all(|i| (c[i] - (motion.start_mm[i] + k as f64 * motion.step_mm[i])).abs() <= 1e-6))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pass at β = 0 whose laser placed every frame on the log's positions (z = s + d), but
+    /// for `off`: (frame, laser − log, mm).
+    fn motion(n: usize, d_mm: f64, off: &[(usize, f64)]) -> (LightMotion, Vec<f64>) {
+        let logged: Vec<f64> = (0..n).map(|k| -100.0 + 6.0 * k as f64).collect();
+        let mut m = from_positions("p", 0.0, &logged);
+        m.frames = (0..n)
+            .map(|k| {
+                let err = off.iter().find(|o| o.0 == k).map_or(0.0, |o| o.1);
+                FrameLaser {
+                    offset_mm: Some(logged[k] - d_mm + err + 0.01 * ((k * 7) % 5) as f64),
+                    columns: 50,
+                    inliers: 50,
+                }
+            })
+            .collect();
+        (m, logged)
+    }
+
+    #[test]
+    fn one_frame_off_the_log_is_a_misdetection_and_keeps_the_logs_position() {
+        let s = LightSettings::default();
+        let (m, logged) = motion(30, 20.0, &[(12, -9.5), (29, 3.0)]);
+        let r = apply_prior(m, &logged, 20.0, &s);
+        let p = r.prior.as_ref().unwrap();
+        assert!(r.outliers.is_empty(), "{:?}", r.outliers);
+        let frames: Vec<usize> = p.misdetections.iter().map(|d| d.0).collect();
+        assert_eq!(frames, vec![12, 29]);
+        assert!((p.misdetections[0].1 + 9.5).abs() < 0.1, "{:?}", p.misdetections);
+        assert!((r.light_xz_mm[12][1] - logged[12]).abs() < 1e-9);
+        assert!(r.summary().contains("laser misdetected at frame 12"), "{}", r.summary());
+    }
+
+    #[test]
+    fn consecutive_frames_off_the_log_the_same_way_are_a_slip_placed_by_the_laser() {
+        let s = LightSettings::default();
+        let (m, logged) = motion(30, 20.0, &[(12, 2.0), (13, 2.0), (20, 2.0), (21, -2.0)]);
+        let laser_z: Vec<f64> = m.frames.iter().map(|f| f.offset_mm.unwrap() + 20.0).collect();
+        let r = apply_prior(m, &logged, 20.0, &s);
+        let slips: Vec<usize> = r.outliers.iter().map(|o| o.0).collect();
+        assert_eq!(slips, vec![12, 13]);
+        // 20 and 21 disagree in opposite directions: neither is a lasting slip.
+        let mis: Vec<usize> = r.prior.as_ref().unwrap().misdetections.iter().map(|d| d.0).collect();
+        assert_eq!(mis, vec![20, 21]);
+        assert!((r.light_xz_mm[12][1] - laser_z[12]).abs() < 1e-9);
+        assert!((r.light_xz_mm[20][1] - logged[20]).abs() < 1e-9);
+    }
 }
