@@ -208,12 +208,9 @@ fn run_case(
     })
 }
 
-/// The fit's maps folder: maps, the mesh where there is relief, `fit.toml`.
+/// The fit's maps folder: maps (with the mesh where there is relief), `fit.toml`.
 fn write_fit_maps(dir: &Path, fit: &FitOutput) -> Result<()> {
     write_maps(dir, &fit.maps)?;
-    if fit.maps.displacement_mm.is_some() {
-        crate::maps::mesh::write_ply(&dir.join("surface.ply"), &fit.maps)?;
-    }
     crate::maps::report::write(dir, &fit.report)
 }
 
