@@ -20,6 +20,16 @@
 //!   ρ_s = 0 or the fit's "diffuse only" bit ([`crate::maps::mask::NO_SPECULAR`]) has no lobe:
 //!   roughness 1, F0 = 0, strength 0 (exactly Lambertian; [`super::mapping`] says why).
 //!   Textures are full-resolution 8-bit PNGs embedded in the binary buffer.
+//! - **Rectified maps** ([`Maps::rectified`], issue 21 §1): the texels are a top view of the
+//!   object's plane, so the mesh is the object in world coordinates. Flat (no displacement
+//!   map): one quad, the region's four corners [x0, x1] × [z0, z1] at y = 0 with UVs 0 and 1
+//!   (texel centre (i + ½, j + ½) lands on UV ((i + ½)/W, (j + ½)/H), the texture maps 1:1).
+//!   Displaced: the grid above, its vertices at the texel centres (x, d, z). The texture's
+//!   tangent frame is world-aligned (tangent +x, bitangent −z, normal +y, OpenGL green up), which
+//!   is exactly the frame the glTF spec's default (MikkTSpace from the UVs: u grows with +x, v
+//!   with +z, so image up is −z) gives a +y vertex normal, so **no TANGENT accessor** is written.
+//! - The asset's `extras.lls` states the units, frame and normal-texture convention (and, for
+//!   rectified maps, the grid: `mm_per_px`, `region_mm`).
 
 use super::mapping::ward_to_gltf;
 use crate::image_io::png::encode_u8;
@@ -113,7 +123,10 @@ pub fn write_glb(maps: &Maps, path: &Path) -> Result<()> {
 
 /// The glTF binary of `maps`; `path` names it in errors.
 pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
-    let mesh = GridMesh::of(maps, path)?;
+    let mesh = match maps.rectified {
+        Some(r) if maps.displacement_mm.is_none() => GridMesh::plane(maps, &r, path)?,
+        _ => GridMesh::of(maps, path)?,
+    };
     let pngs = textures(maps, path)?;
     let mut bin = Bin {
         data: Vec::new(),
@@ -123,6 +136,7 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
     let accessors = push_accessors(&mut root, &mut bin, &mesh);
     let material = push_material(&mut root, &mut bin, &pngs);
     push_scene(&mut root, &accessors, material);
+    root.asset.extras = serde_json::value::RawValue::from_string(asset_extras(maps).to_string()).ok();
     container(root, bin, path)
 }
 
@@ -172,6 +186,8 @@ impl GridMesh {
             return Err(err(path, "no pixel of the maps sees the surface: nothing to mesh"));
         }
         let has_normal_map = maps.normal.is_some();
+        // Rectified maps' default tangent frame (from the UVs) is the texture's (module docs).
+        let explicit_tangents = has_normal_map && maps.rectified.is_none();
         let (mut positions, mut normals, mut tangents, mut uvs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
         for (k, p) in pos.iter().enumerate() {
@@ -191,7 +207,7 @@ impl GridMesh {
                 grid_normal(&pos, gw, gh, r, c)
             };
             normals.extend([n.x as f32, n.y as f32, n.z as f32]);
-            if has_normal_map {
+            if explicit_tangents {
                 tangents.extend([1.0f32, 0.0, 0.0, 1.0]);
             }
             uvs.extend([(cols[c] as f32 + 0.5) / w as f32, (rows[r] as f32 + 0.5) / h as f32]);
@@ -207,6 +223,53 @@ impl GridMesh {
             vertices: gw * gh,
         })
     }
+}
+
+impl GridMesh {
+    /// The flat rectified maps' quad: the region's corners at y = 0 (metres), UVs 0 and 1,
+    /// normal +y, no tangents (module docs).
+    fn plane(maps: &Maps, r: &crate::maps::Rectified, path: &Path) -> Result<Self> {
+        let (w, h) = (maps.width(), maps.height());
+        if w == 0 || h == 0 {
+            return Err(err(path, "the rectified maps hold no texel: nothing to mesh"));
+        }
+        let [x0, z0, x1, z1] = r.region_mm(w, h).map(|v| (v / 1000.0) as f32);
+        let corners = [
+            (x0, z0, 0.0, 0.0),
+            (x1, z0, 1.0, 0.0),
+            (x0, z1, 0.0, 1.0),
+            (x1, z1, 1.0, 1.0),
+        ];
+        Ok(Self {
+            positions: corners.iter().flat_map(|&(x, z, _, _)| [x, 0.0, z]).collect(),
+            normals: [0.0, 1.0, 0.0].repeat(4),
+            tangents: Vec::new(),
+            uvs: corners.iter().flat_map(|&(_, _, u, v)| [u, v]).collect(),
+            // Counter-clockwise seen from +y, as the grid's: (0, 2, 1) and (1, 2, 3).
+            indices: vec![0, 2, 1, 1, 2, 3],
+            lo: [x0, 0.0, z0],
+            hi: [x1, 0.0, z1],
+            vertices: 4,
+        })
+    }
+}
+
+/// `asset.extras`: `{"lls": {...}}`, the units, frame and normal-texture convention, and the
+/// rectified grid where there is one.
+fn asset_extras(maps: &Maps) -> serde_json::Value {
+    let mut lls = serde_json::json!({
+        "units": "m",
+        "frame": "lls world frame: origin at the light-box centre, y up (the object's plane is y = 0)",
+        "normal_texture": "OpenGL tangent space (green up): tangent = world +x, bitangent = world -z, normal = world +y",
+    });
+    if let Some(r) = &maps.rectified {
+        lls["rectified"] = serde_json::json!({
+            "mm_per_px": r.mm_per_px,
+            "region_mm": r.region_mm(maps.width(), maps.height()),
+            "texel": "texel (i, j) covers x in x0 + [i, i+1]*mm_per_px, z in z0 + [j, j+1]*mm_per_px; image right = +x, image up = -z",
+        });
+    }
+    serde_json::json!({ "lls": lls })
 }
 
 /// The normal of grid node (r, c) from its neighbours' central differences (+y where they
@@ -418,6 +481,7 @@ fn container(mut root: json::Root, mut bin: Bin, path: &Path) -> Result<Vec<u8>>
             env!("CARGO_PKG_VERSION")
         )),
         version: "2.0".into(),
+        extras: root.asset.extras.take(),
         ..Default::default()
     };
     let mut js = root
@@ -439,4 +503,97 @@ fn container(mut root: json::Root, mut bin: Bin, path: &Path) -> Result<Vec<u8>>
     out.extend(b"BIN\0");
     out.extend(&bin.data);
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::{Camera, Intrinsics};
+    use crate::maps::{MaterialMaps, Rectified};
+
+    /// 6×4 rectified texels of 0.5 mm from (−1, 2) mm with a tilted normal map.
+    fn rectified(displacement: bool) -> Maps {
+        let cam = Camera::tilted(Intrinsics::centred(30, 20, 300.0), Vec3::zeros(), 600.0, 55.0);
+        let n = 24;
+        Maps {
+            normal: Some(vec![[0.6, 0.8, 0.0]; n]),
+            displacement_mm: displacement.then(|| (0..n).map(|k| k as f32 * 0.1).collect()),
+            rectified: Some(Rectified {
+                mm_per_px: 0.5,
+                x0_mm: -1.0,
+                z0_mm: 2.0,
+            }),
+            ..Maps::new(MaterialMaps::new(6, 4), cam, "t")
+        }
+    }
+
+    fn read(maps: &Maps) -> (Vec<[f32; 3]>, Vec<[f32; 2]>, Vec<u32>, bool, serde_json::Value) {
+        let bytes = glb_bytes(maps, Path::new("t.glb")).unwrap();
+        let doc = gltf::Gltf::from_slice(&bytes).unwrap();
+        let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+        let r = prim.reader(|_| doc.blob.as_deref());
+        let pos = r.read_positions().unwrap().collect();
+        let uv = r.read_tex_coords(0).unwrap().into_f32().collect();
+        let idx = r.read_indices().unwrap().into_u32().collect();
+        let extras = doc.as_json().asset.extras.as_ref().unwrap().get().to_string();
+        (
+            pos,
+            uv,
+            idx,
+            r.read_tangents().is_some(),
+            serde_json::from_str(&extras).unwrap(),
+        )
+    }
+
+    #[test]
+    fn flat_rectified_maps_are_one_quad_over_the_region_with_uvs_0_to_1() {
+        let (pos, uv, idx, tangents, extras) = read(&rectified(false));
+        assert_eq!(
+            pos,
+            vec![
+                [-0.001, 0.0, 0.002],
+                [0.002, 0.0, 0.002],
+                [-0.001, 0.0, 0.004],
+                [0.002, 0.0, 0.004]
+            ]
+        );
+        assert_eq!(uv, vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]);
+        assert_eq!(idx, vec![0, 2, 1, 1, 2, 3]);
+        assert!(!tangents, "the default tangent frame is the texture's: no TANGENT");
+        assert_eq!(extras["lls"]["rectified"]["mm_per_px"], 0.5);
+        assert_eq!(
+            extras["lls"]["rectified"]["region_mm"],
+            serde_json::json!([-1.0, 2.0, 2.0, 4.0])
+        );
+        // The glTF default frame from the UVs (tangent along +u, bitangent along −v as glTF's v
+        // grows downwards in the image) against the stated +x / −z.
+        let d = |a: usize, b: usize, c: usize| pos[b][c] - pos[a][c];
+        let du = [d(0, 1, 0), d(0, 1, 1), d(0, 1, 2)].map(|v| v / (uv[1][0] - uv[0][0]));
+        let dv = [d(0, 2, 0), d(0, 2, 1), d(0, 2, 2)].map(|v| v / (uv[2][1] - uv[0][1]));
+        assert!(du[0] > 0.0 && du[1] == 0.0 && du[2] == 0.0, "{du:?}");
+        assert!(dv[0] == 0.0 && dv[1] == 0.0 && -dv[2] < 0.0, "{dv:?}");
+    }
+
+    #[test]
+    fn displaced_rectified_maps_mesh_the_texel_centres_without_tangents() {
+        let maps = rectified(true);
+        let (pos, uv, _, tangents, _) = read(&maps);
+        assert_eq!(pos.len(), 24);
+        for (k, (p, t)) in pos.iter().zip(&uv).enumerate() {
+            let q = maps.surface_point(k % 6, k / 6).unwrap() / 1000.0;
+            assert!(
+                (p[0] as f64 - q.x).abs() < 1e-9
+                    && (p[1] as f64 - q.y).abs() < 1e-9
+                    && (p[2] as f64 - q.z).abs() < 1e-9
+            );
+            assert_eq!(*t, [((k % 6) as f32 + 0.5) / 6.0, ((k / 6) as f32 + 0.5) / 4.0]);
+        }
+        assert!(!tangents);
+        // Camera maps with a normal map keep their explicit TANGENT.
+        let camera_maps = Maps {
+            rectified: None,
+            ..maps
+        };
+        assert!(read(&camera_maps).3);
+    }
 }

@@ -28,8 +28,14 @@
 //! max_level for every size; with the usual 254 it is one past the full image whenever
 //! max(W, H) lies in (254·2^k, 256·2^k] (4096, for one), so the tile size is 256.
 //!
-//! The maps stay in the capture camera's pixel grid; OpenLIME views them as an image with the
-//! viewer overhead (V = +z), so oblique captures appear with their perspective.
+//! Maps in the capture camera's pixel grid stay there; OpenLIME views them as an image with the
+//! viewer overhead (V = +z), so oblique captures appear with their perspective. Rectified maps
+//! ([`Maps::rectified`], `lls rectify`) are what OpenLIME assumes: a top view, image right =
+//! world +x, image up = world −z, so its viewer overhead is the world's +y and the `normals`
+//! frame above is OpenLIME's own (x right, y up, z towards the viewer; `ShaderBRDF.js` decodes
+//! n = 2·texel − 1). Their `info.json` holds the grid (`rectified`: `mm_per_px`, `region_mm`),
+//! and `index.html` passes `pixelSize` (mm per pixel) to `UIBasic`, which then shows OpenLIME's
+//! scale bar.
 
 use crate::atomic::OutputDir;
 use crate::image_io::png::encode_u8;
@@ -174,14 +180,19 @@ fn write_deepzoom(dir: &Path, name: &str, plane: Plane) -> Result<()> {
     Ok(())
 }
 
-/// The `index.html` that shows `layer` in OpenLIME's viewer.
-fn viewer_html(layer: &serde_json::Value) -> String {
+/// The `index.html` that shows `layer` in OpenLIME's viewer; `mm_per_px` (rectified maps) gives
+/// `UIBasic` the pixel size its scale bar needs.
+fn viewer_html(layer: &serde_json::Value, mm_per_px: Option<f64>) -> String {
+    let ui = match mm_per_px {
+        Some(s) => format!("{{ pixelSize: {s}, showScale: true }}"),
+        None => "{}".into(),
+    };
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head><meta charset=\"UTF-8\"><title>lls BRDF</title>\n\
          <link rel=\"stylesheet\" href=\"css/skin.css\"></head>\n<body style=\"margin:0;background:black\">\n\
          <div class=\"openlime\" style=\"width:100vw;height:100vh\"></div>\n<script src=\"js/openlime.min.js\"></script>\n\
          <script>\nconst lime = new OpenLIME.Viewer('.openlime');\n\
-         const layer = new OpenLIME.Layer({layer});\nlime.canvas.addLayer('brdf', layer);\nnew OpenLIME.UIBasic(lime);\n</script>\n</body>\n</html>\n",
+         const layer = new OpenLIME.Layer({layer});\nlime.canvas.addLayer('brdf', layer);\nnew OpenLIME.UIBasic(lime, {ui});\n</script>\n</body>\n</html>\n",
         layer = serde_json::to_string(&layer).unwrap_or_default()
     )
 }
@@ -262,7 +273,7 @@ pub fn write_openlime(maps: &Maps, out: &OutputDir, settings: &OpenLimeSettings)
         "colorspaces": { "kd": "srgb", "ks": "srgb" },
         "alphaLimits": limits,
     });
-    let info = serde_json::json!({
+    let mut info = serde_json::json!({
         "format": "lls-openlime",
         "version": 1,
         "width": w,
@@ -276,9 +287,16 @@ pub fn write_openlime(maps: &Maps, out: &OutputDir, settings: &OpenLimeSettings)
             "gloss": "alpha = (1 - gloss*(gmax - gmin) - gmin)^4, gmin = 1 - alphaLimits[1]^(1/4), gmax = 1 - alphaLimits[0]^(1/4)",
         },
     });
+    if let Some(r) = &maps.rectified {
+        info["rectified"] = serde_json::json!({
+            "mm_per_px": r.mm_per_px,
+            "region_mm": r.region_mm(w, h),
+            "view": "top view of the object's plane: image right = world +x, image up = world -z",
+        });
+    }
     let text = serde_json::to_string_pretty(&info).map_err(|e| LlsError::setting("openlime", e.to_string()))?;
     crate::atomic::write_file(&out.path().join("info.json"), text.as_bytes())?;
-    let html = viewer_html(&layer);
+    let html = viewer_html(&layer, maps.rectified.map(|r| r.mm_per_px));
     crate::atomic::write_file(&out.path().join("index.html"), html.as_bytes())
 }
 
@@ -406,6 +424,41 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn rectified_maps_carry_their_scale_to_info_and_the_page() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut m = maps(40, 30);
+        m.normal = Some(vec![[0.6, 0.8, 0.0]; 40 * 30]);
+        m.rectified = Some(crate::maps::Rectified {
+            mm_per_px: 0.1,
+            x0_mm: -2.0,
+            z0_mm: -1.5,
+        });
+        let out = OutputDir::create(&tmp.path().join("ol"), false).unwrap();
+        write_openlime(&m, &out, &OpenLimeSettings::default()).unwrap();
+        let dir = out.commit().unwrap();
+        let info: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("info.json")).unwrap()).unwrap();
+        assert_eq!(info["rectified"]["mm_per_px"], 0.1);
+        assert_eq!(
+            info["rectified"]["region_mm"],
+            serde_json::json!([-2.0, -1.5, 2.0, 1.5])
+        );
+        let html = std::fs::read_to_string(dir.join("index.html")).unwrap();
+        assert!(
+            html.contains("new OpenLIME.UIBasic(lime, { pixelSize: 0.1, showScale: true })"),
+            "{html}"
+        );
+        // A normal tilted to world +x leans right in OpenLIME's frame (red above ½, green ½).
+        let n = image::open(dir.join("normals.png")).unwrap().into_rgb8();
+        assert_eq!(n.get_pixel(0, 0).0, [204, 128, 230]);
+        let out = OutputDir::create(&tmp.path().join("ol2"), false).unwrap();
+        write_openlime(&maps(40, 30), &out, &OpenLimeSettings::default()).unwrap();
+        let dir = out.commit().unwrap();
+        assert!(std::fs::read_to_string(dir.join("index.html"))
+            .unwrap()
+            .contains("UIBasic(lime, {})"));
     }
 
     #[test]

@@ -16,6 +16,11 @@
 //! | `displacement` | gray | d in mm; offset = min d, scale = max d − min d (or 1) |
 //! | `normal_world` | RGB | unit normal in the world frame, x, y, z; offset −1, scale 2 (i.e. (n + 1)/2) |
 //! | `normal_tangent` | RGB | the same normal in OpenGL tangent space (n_x, −n_z, n_y): tangent = world +x, bitangent = world −z (image up), normal = world +y; offset −1, scale 2 |
+//!
+//! For rectified maps ([`Maps::rectified`]) that frame is the texture's own tangent frame (image
+//! right = world +x, image up = world −z, out of the image = +y), so `normal_tangent` is the
+//! normal map a renderer applies to the texture as it is; the index then also holds the grid
+//! (`rectified`: `mm_per_px`, `region_mm` [x0, z0, x1, z1]).
 
 use crate::atomic::OutputDir;
 use crate::image_io::png::encode_u16;
@@ -122,6 +127,18 @@ pub struct Index {
     pub height: usize,
     /// Every file, in writing order.
     pub files: Vec<Entry>,
+    /// The texel grid of rectified maps (absent for maps in the camera's image).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rectified: Option<Grid>,
+}
+
+/// A rectified folder's texel grid, as the index records it.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
+pub struct Grid {
+    /// Texel size, mm.
+    pub mm_per_px: f64,
+    /// The region the texels cover, [x0, z0, x1, z1] in world mm (image right = +x, up = −z).
+    pub region_mm: [f64; 4],
 }
 
 fn max_of(v: impl Iterator<Item = f32>) -> f32 {
@@ -215,7 +232,10 @@ pub fn write_maps_16(maps: &Maps, out: &OutputDir, format: Format) -> Result<()>
             flat(n),
         )?;
         let tangent: Vec<f32> = n.iter().flat_map(|v| [v[0], -v[2], v[1]]).collect();
-        let unit = "unit normal, OpenGL tangent space: x = world +x, y = world -z (image up), z = world +y";
+        let unit = match maps.rectified {
+            None => "unit normal, OpenGL tangent space: x = world +x, y = world -z (image up), z = world +y",
+            Some(_) => "unit normal, the texture's tangent frame (OpenGL, green up): x = image right = world +x, y = image up = world -z, z = world +y",
+        };
         put("normal_tangent", unit, 3, -1.0, 2.0, tangent)?;
     }
     let index = Index {
@@ -224,8 +244,59 @@ pub fn write_maps_16(maps: &Maps, out: &OutputDir, format: Format) -> Result<()>
         width: w,
         height: h,
         files,
+        rectified: maps.rectified.map(|r| Grid {
+            mm_per_px: r.mm_per_px,
+            region_mm: r.region_mm(w, h),
+        }),
     };
     let json = serde_json::to_string_pretty(&index).map_err(|e| LlsError::setting("maps-png", e.to_string()))?;
     crate::atomic::write_file(&out.path().join(format.index()), json.as_bytes())?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::{Camera, Intrinsics};
+    use crate::maps::{MaterialMaps, Rectified};
+
+    #[test]
+    fn rectified_maps_index_their_grid_and_the_texture_tangent_frame() {
+        let cam = Camera::tilted(Intrinsics::centred(30, 20, 300.0), crate::Vec3::zeros(), 600.0, 55.0);
+        let (s, c) = (0.6f32, 0.8f32);
+        let mut maps = Maps {
+            normal: Some(vec![[s, c, 0.0], [0.0, c, -s]]),
+            rectified: Some(Rectified {
+                mm_per_px: 0.25,
+                x0_mm: 1.0,
+                z0_mm: -2.0,
+            }),
+            ..Maps::new(MaterialMaps::new(2, 1), cam, "t")
+        };
+        let tmp = tempfile::tempdir().unwrap();
+        let out = OutputDir::create(&tmp.path().join("png"), false).unwrap();
+        write_maps_png(&maps, &out).unwrap();
+        let dir = out.commit().unwrap();
+        let index: Index = serde_json::from_slice(&std::fs::read(dir.join(INDEX)).unwrap()).unwrap();
+        assert_eq!(index.rectified.as_ref().unwrap().region_mm, [1.0, -2.0, 1.5, -1.75]);
+        let e = index.files.iter().find(|e| e.map == "normal_tangent").unwrap();
+        assert!(e.unit.contains("texture's tangent frame"), "{}", e.unit);
+        // A normal tilted to +x reads right (red high); one tilted to −z (image up) reads up.
+        let im = image::open(dir.join("normal_tangent.png")).unwrap().into_rgb16();
+        let dec = |i: u32| im.get_pixel(i, 0).0.map(|q| -1.0 + 2.0 * q as f32 / 65535.0);
+        let (a, b) = (dec(0), dec(1));
+        assert!(
+            (a[0] - s).abs() < 1e-4 && a[1].abs() < 1e-4 && (a[2] - c).abs() < 1e-4,
+            "{a:?}"
+        );
+        assert!(
+            b[0].abs() < 1e-4 && (b[1] - s).abs() < 1e-4 && (b[2] - c).abs() < 1e-4,
+            "{b:?}"
+        );
+        maps.rectified = None;
+        let out = OutputDir::create(&tmp.path().join("png2"), false).unwrap();
+        write_maps_png(&maps, &out).unwrap();
+        let text = std::fs::read_to_string(out.commit().unwrap().join(INDEX)).unwrap();
+        assert!(!text.contains("rectified"), "{text}");
+    }
 }
