@@ -5,13 +5,22 @@
 //! (same full size, same camera once uncropped, same source and the same set of maps) and cover
 //! it exactly once, then copies every pixel: the result equals the untiled fit bit for bit
 //! (see `fit::run` for why each tile's pixels are).
+//!
+//! Rectified maps folders (`lls rectify`) are merged by [`mosaic`]: their texel grids put
+//! together on the object's plane.
+
+pub mod mosaic;
 
 use super::{Maps, MaterialMaps, Tile};
 use crate::capture::PixelRect;
 use crate::{LlsError, Result};
 
-/// Merges `tiles` (with the folders they came from, for messages).
+/// Merges `tiles` (with the folders they came from, for messages); rectified folders (any of
+/// them rectified) go to [`mosaic::merge_rectified`].
 pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
+    if tiles.iter().any(|(_, m)| m.rectified.is_some()) {
+        return mosaic::merge_rectified(tiles);
+    }
     let Some((first_path, first)) = tiles.first() else {
         return Err(LlsError::setting("tiles", "no tile folders given".to_string()));
     };

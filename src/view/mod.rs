@@ -31,6 +31,12 @@
 //! PNG previews), α × 2, residual × its 99th-percentile scale, displacement from its minimum
 //! (black) to maximum (white), the mask in the colours of `mask.png`.
 //!
+//! Rectified maps ([`Maps::rectified`], issue 21 §1): pixel (i, j) is a texel of the object's
+//! plane, so P is the texel's centre (x0 + (i + ½)s, d, z0 + (j + ½)s) from the grid `/maps.json`
+//! sends (`rectified`: `mm_per_px`, `x0_mm`, `z0_mm`, `region_mm`), and the view is from straight
+//! above (ω_o = +y), as `lls render --view top` renders them; dragging the light moves it along
+//! +x (right) and −z (up). For maps in the camera's image `rectified` is `null`.
+//!
 //! The light is a point light at world millimetres; its intensity I defaults to |P_light − P_c|²
 //! (P_c the surface point at the image centre): unit irradiance at normal incidence there.
 //!
@@ -211,6 +217,13 @@ fn meta_json(maps: &Maps, folder: Option<&std::path::Path>) -> serde_json::Value
             "principal_point_px": c.intrinsics.principal_point_px,
         },
         "centre_mm": [centre.x, centre.y, centre.z],
+        "rectified": maps.rectified.map(|g| serde_json::json!({
+            "mm_per_px": g.mm_per_px,
+            "x0_mm": g.x0_mm,
+            "z0_mm": g.z0_mm,
+            "region_mm": g.region_mm(maps.width(), maps.height()),
+            "view": "top",
+        })),
         "scales": {
             "rho_d": percentile_scale(m.rho_d.as_flattened(), &valid, 3),
             "rho_s": percentile_scale(m.rho_s.as_flattened(), &valid, 3),
@@ -262,11 +275,36 @@ mod tests {
         assert_eq!(meta["width"], 4);
         assert_eq!(meta["maps"].as_array().unwrap().len(), 5);
         assert!(meta["folder"].is_null());
+        assert!(meta["rectified"].is_null());
         let named = Assets::for_folder(&maps(), std::path::Path::new("scans/ms-maps"));
         let meta: serde_json::Value = serde_json::from_slice(&named.route("/maps.json").unwrap().body).unwrap();
         assert_eq!(
             (meta["folder"].as_str(), meta["source"].as_str()),
             (Some("scans/ms-maps"), Some("t"))
         );
+    }
+
+    #[test]
+    fn rectified_maps_send_their_grid() {
+        let mut m = maps();
+        m.rectified = Some(crate::maps::Rectified {
+            mm_per_px: 0.5,
+            x0_mm: -1.0,
+            z0_mm: 2.0,
+        });
+        let a = Assets::new(&m);
+        let meta: serde_json::Value = serde_json::from_slice(&a.route("/maps.json").unwrap().body).unwrap();
+        let g = &meta["rectified"];
+        assert_eq!(
+            (g["mm_per_px"].as_f64(), g["x0_mm"].as_f64(), g["z0_mm"].as_f64()),
+            (Some(0.5), Some(-1.0), Some(2.0))
+        );
+        assert_eq!(g["region_mm"], serde_json::json!([-1.0, 2.0, 1.0, 3.5]));
+        // The centre the light orbits is the middle texel's centre, (2, 1) → (0.25, 0, 2.75).
+        assert_eq!(meta["centre_mm"], serde_json::json!([0.25, 0.0, 2.75]));
+        let frag = std::str::from_utf8(&a.route("/ward.frag").unwrap().body)
+            .unwrap()
+            .to_string();
+        assert!(frag.contains("uniform bool uRectified") && frag.contains("uniform vec3 uGrid"));
     }
 }

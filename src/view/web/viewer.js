@@ -46,6 +46,7 @@ const norm = (a) => scale(a, 1 / (len(a) || 1));
 
 // Image right and image up as horizontal world directions (for dragging the light).
 function imageAxes() {
+  if (meta.rectified) return [[1, 0, 0], [0, 0, -1]]; // the texel grid: right = +x, up = −z
   const r = meta.camera.world_from_camera; // rows
   let right = [r[0][0], 0, r[2][0]], up = [-r[0][1], 0, -r[2][1]];
   if (len(right) < 1e-6) right = [1, 0, 0];
@@ -170,6 +171,10 @@ async function init() {
   set1("uWorldFromCamera", "uniformMatrix3fv", false, [r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1], r[0][2], r[1][2], r[2][2]]);
   set1("uFocal", "uniform1f", c.focal_px);
   set1("uPrincipal", "uniform2f", ...c.principal_point_px);
+  // Rectified maps: texel (i, j)'s centre is (x0 + (i + ½)s, d, z0 + (j + ½)s), seen from above.
+  const g = meta.rectified;
+  set1("uRectified", "uniform1i", g ? 1 : 0);
+  set1("uGrid", "uniform3f", g ? g.mm_per_px : 1, g ? g.x0_mm : 0, g ? g.z0_mm : 0);
   const s = meta.scales;
   set1("uScaleRhoD", "uniform1f", s.rho_d);
   set1("uScaleRhoS", "uniform1f", s.rho_s);
@@ -274,7 +279,8 @@ function readout(ev) {
 
 function setupUi() {
   // The maps folder viewed (the capture it was fitted from on hover).
-  $("source").textContent = `${meta.folder ?? "maps"} · ${meta.width}×${meta.height}`;
+  const grid = meta.rectified ? ` · rectified, ${meta.rectified.mm_per_px} mm/px` : "";
+  $("source").textContent = `${meta.folder ?? "maps"} · ${meta.width}×${meta.height}${grid}`;
   $("source").title = `fitted from ${meta.source}`;
   fit();
   window.addEventListener("resize", () => { resize(); fit(); redraw(); });

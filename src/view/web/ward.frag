@@ -16,6 +16,10 @@ uniform mat3 uWorldFromCamera;
 uniform float uFocal;
 uniform vec2 uPrincipal;
 
+// Rectified maps (Maps::rectified): texel size (mm) and the grid's world x0, z0 (mm).
+uniform bool uRectified;
+uniform vec3 uGrid;             // mm_per_px, x0_mm, z0_mm
+
 // View: map coordinates of the canvas's top-left corner, canvas pixels per map pixel.
 uniform vec2 uOrigin;
 uniform float uZoom;
@@ -102,14 +106,21 @@ void main() {
         return;
     }
 
-    // The surface point seen by the pixel centre: camera ray meeting y = d (Maps::surface_point).
+    // The surface point seen by the pixel centre (Maps::surface_point): the camera ray meeting
+    // y = d, or for rectified maps the texel's centre at height d, seen from straight above.
     vec2 px = vec2(ij) + 0.5;
-    vec3 dir = normalize(uWorldFromCamera * vec3((px - uPrincipal) / uFocal, 1.0));
-    if (abs(dir.y) < 1e-12) { fragColor = vec4(0.0, 0.0, 0.0, 1.0); return; }
-    float s = (d - uCamPos.y) / dir.y;
-    if (s <= 0.0) { fragColor = vec4(0.0, 0.0, 0.0, 1.0); return; }
-    vec3 P = uCamPos + dir * s;
-    vec3 wo = normalize(uCamPos - P);
+    vec3 P, wo;
+    if (uRectified) {
+        P = vec3(uGrid.y + px.x * uGrid.x, d, uGrid.z + px.y * uGrid.x);
+        wo = vec3(0.0, 1.0, 0.0);
+    } else {
+        vec3 dir = normalize(uWorldFromCamera * vec3((px - uPrincipal) / uFocal, 1.0));
+        if (abs(dir.y) < 1e-12) { fragColor = vec4(0.0, 0.0, 0.0, 1.0); return; }
+        float s = (d - uCamPos.y) / dir.y;
+        if (s <= 0.0) { fragColor = vec4(0.0, 0.0, 0.0, 1.0); return; }
+        P = uCamPos + dir * s;
+        wo = normalize(uCamPos - P);
+    }
 
     vec3 L = vec3(0.0);
     if (uMode == 4) { // built-in sky: constant sky above the horizon, constant ground below
