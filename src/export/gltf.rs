@@ -527,7 +527,10 @@ mod tests {
         }
     }
 
-    fn read(maps: &Maps) -> (Vec<[f32; 3]>, Vec<[f32; 2]>, Vec<u32>, bool, serde_json::Value) {
+    /// Positions, UVs, indices, whether a TANGENT is present, and the asset's extras.
+    type ReadBack = (Vec<[f32; 3]>, Vec<[f32; 2]>, Vec<u32>, bool, serde_json::Value);
+
+    fn read(maps: &Maps) -> ReadBack {
         let bytes = glb_bytes(maps, Path::new("t.glb")).unwrap();
         let doc = gltf::Gltf::from_slice(&bytes).unwrap();
         let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
