@@ -1,0 +1,93 @@
+//! The glTF export of rectified maps: one quad or the texel-centre grid, no TANGENT (the default
+//! frame from the UVs is the texture's), the grid in the asset's extras.
+
+use super::*;
+use crate::capture::{Camera, Intrinsics};
+use crate::maps::{MaterialMaps, Rectified};
+
+/// 6×4 rectified texels of 0.5 mm from (−1, 2) mm with a tilted normal map.
+fn rectified(displacement: bool) -> Maps {
+    let cam = Camera::tilted(Intrinsics::centred(30, 20, 300.0), Vec3::zeros(), 600.0, 55.0);
+    let n = 24;
+    Maps {
+        normal: Some(vec![[0.6, 0.8, 0.0]; n]),
+        displacement_mm: displacement.then(|| (0..n).map(|k| k as f32 * 0.1).collect()),
+        rectified: Some(Rectified {
+            mm_per_px: 0.5,
+            x0_mm: -1.0,
+            z0_mm: 2.0,
+        }),
+        ..Maps::new(MaterialMaps::new(6, 4), cam, "t")
+    }
+}
+
+/// Positions, UVs, indices, whether a TANGENT is present, and the asset's extras.
+type ReadBack = (Vec<[f32; 3]>, Vec<[f32; 2]>, Vec<u32>, bool, serde_json::Value);
+
+fn read(maps: &Maps) -> ReadBack {
+    let bytes = glb_bytes(maps, Path::new("t.glb")).unwrap();
+    let doc = gltf::Gltf::from_slice(&bytes).unwrap();
+    let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+    let r = prim.reader(|_| doc.blob.as_deref());
+    let pos = r.read_positions().unwrap().collect();
+    let uv = r.read_tex_coords(0).unwrap().into_f32().collect();
+    let idx = r.read_indices().unwrap().into_u32().collect();
+    let extras = doc.as_json().asset.extras.as_ref().unwrap().get().to_string();
+    (
+        pos,
+        uv,
+        idx,
+        r.read_tangents().is_some(),
+        serde_json::from_str(&extras).unwrap(),
+    )
+}
+
+#[test]
+fn flat_rectified_maps_are_one_quad_over_the_region_with_uvs_0_to_1() {
+    let (pos, uv, idx, tangents, extras) = read(&rectified(false));
+    assert_eq!(
+        pos,
+        vec![
+            [-0.001, 0.0, 0.002],
+            [0.002, 0.0, 0.002],
+            [-0.001, 0.0, 0.004],
+            [0.002, 0.0, 0.004]
+        ]
+    );
+    assert_eq!(uv, vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]);
+    assert_eq!(idx, vec![0, 2, 1, 1, 2, 3]);
+    assert!(!tangents, "the default tangent frame is the texture's: no TANGENT");
+    assert_eq!(extras["lls"]["rectified"]["mm_per_px"], 0.5);
+    assert_eq!(
+        extras["lls"]["rectified"]["region_mm"],
+        serde_json::json!([-1.0, 2.0, 2.0, 4.0])
+    );
+    // The glTF default frame from the UVs (tangent along +u, bitangent along −v as glTF's v
+    // grows downwards in the image) against the stated +x / −z.
+    let d = |a: usize, b: usize, c: usize| pos[b][c] - pos[a][c];
+    let du = [d(0, 1, 0), d(0, 1, 1), d(0, 1, 2)].map(|v| v / (uv[1][0] - uv[0][0]));
+    let dv = [d(0, 2, 0), d(0, 2, 1), d(0, 2, 2)].map(|v| v / (uv[2][1] - uv[0][1]));
+    assert!(du[0] > 0.0 && du[1] == 0.0 && du[2] == 0.0, "{du:?}");
+    assert!(dv[0] == 0.0 && dv[1] == 0.0 && -dv[2] < 0.0, "{dv:?}");
+}
+
+#[test]
+fn displaced_rectified_maps_mesh_the_texel_centres_without_tangents() {
+    let maps = rectified(true);
+    let (pos, uv, _, tangents, _) = read(&maps);
+    assert_eq!(pos.len(), 24);
+    for (k, (p, t)) in pos.iter().zip(&uv).enumerate() {
+        let q = maps.surface_point(k % 6, k / 6).unwrap() / 1000.0;
+        assert!(
+            (p[0] as f64 - q.x).abs() < 1e-9 && (p[1] as f64 - q.y).abs() < 1e-9 && (p[2] as f64 - q.z).abs() < 1e-9
+        );
+        assert_eq!(*t, [((k % 6) as f32 + 0.5) / 6.0, ((k / 6) as f32 + 0.5) / 4.0]);
+    }
+    assert!(!tangents);
+    // Camera maps with a normal map keep their explicit TANGENT.
+    let camera_maps = Maps {
+        rectified: None,
+        ..maps
+    };
+    assert!(read(&camera_maps).3);
+}
