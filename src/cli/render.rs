@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 /// Where the rendering is seen from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum ViewArg {
-    /// The capture camera the maps are aligned with.
+    /// The capture camera the maps are aligned with (rectified maps: as that camera saw them).
     Camera,
-    /// Orthographic, from above.
+    /// Orthographic, from above (rectified maps: one pixel per texel).
     Top,
 }
 
