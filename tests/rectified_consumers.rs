@@ -1,8 +1,8 @@
 //! Every consumer reads a rectified maps folder (issue 21 §1: "a rectified maps folder is a maps
 //! folder: render, export, view and merge all read it"): a synthetic rectified folder (a flat
 //! plane of known ρ_d on a 0.25 mm texel grid, written by `lls::maps::io::write_maps`) rendered
-//! from the top against the closed form, exported (glTF read back with the `gltf` crate, PNGs,
-//! OpenLIME), served by the viewer and merged from two halves.
+//! from the top against the closed form, exported (glTF read back with the `gltf` crate and, where
+//! Node is present, the Khronos validator; PNGs, OpenLIME), served by the viewer and merged from two halves.
 
 mod common;
 
@@ -139,9 +139,14 @@ fn a_rectified_folder_exports_as_a_plane_over_its_region() {
 
     let g = gltf::Gltf::from_slice(&std::fs::read(&glb).unwrap()).unwrap();
     let prim = g.meshes().next().unwrap().primitives().next().unwrap();
+    let reader = prim.reader(|_| g.blob.as_deref());
+    let tangents: Vec<[f32; 4]> = reader
+        .read_tangents()
+        .expect("TANGENT with the normal texture")
+        .collect();
     assert!(
-        prim.get(&gltf::Semantic::Tangents).is_none(),
-        "default tangent frame: +x, −z"
+        tangents.iter().all(|t| *t == [1.0, 0.0, 0.0, 1.0]),
+        "tangent +x, bitangent −z: {tangents:?}"
     );
     let pos = prim.get(&gltf::Semantic::Positions).unwrap();
     let (lo, hi) = (pos.min().unwrap(), pos.max().unwrap());
@@ -159,7 +164,6 @@ fn a_rectified_folder_exports_as_a_plane_over_its_region() {
         );
     }
     assert_eq!((f(&lo, 1), f(&hi, 1)), (0.0, 0.0));
-    let reader = prim.reader(|_| g.blob.as_deref());
     let uv: Vec<[f32; 2]> = reader.read_tex_coords(0).unwrap().into_f32().collect();
     let (umin, umax) = uv.iter().fold((f32::MAX, f32::MIN), |(a, b), t| {
         (a.min(t[0].min(t[1])), b.max(t[0].max(t[1])))
@@ -179,6 +183,28 @@ fn a_rectified_folder_exports_as_a_plane_over_its_region() {
             (W, H),
             "one texel per map texel"
         );
+    }
+    match common::gltf_validator::khronos_validate(&glb) {
+        Some(report) => println!("gltf-validator (rectified): no errors, warnings or unused objects: {report}"),
+        None => println!("gltf-validator check skipped: node/npm or the gltf-validator package unavailable"),
+    }
+    // The displaced grid too: vertices at the texel centres, lifted by d.
+    let bumpy = tmp.path().join("bumpy");
+    let d: Vec<f32> = (0..W * H).map(|k| 0.1 * ((k % W) as f32 * 0.3).sin()).collect();
+    write(
+        &bumpy,
+        &Maps {
+            displacement_mm: Some(d),
+            ..plane()
+        },
+    );
+    let glb2 = tmp.path().join("bumpy.glb");
+    ok(&["export", bumpy.to_str().unwrap(), "--gltf", glb2.to_str().unwrap()]);
+    let g2 = gltf::Gltf::from_slice(&std::fs::read(&glb2).unwrap()).unwrap();
+    let p2 = g2.meshes().next().unwrap().primitives().next().unwrap();
+    assert_eq!(p2.get(&gltf::Semantic::Positions).unwrap().count(), W * H);
+    if let Some(report) = common::gltf_validator::khronos_validate(&glb2) {
+        println!("gltf-validator (rectified, displaced): {report}");
     }
     let extras: serde_json::Value = serde_json::from_str(g.as_json().asset.extras.as_ref().unwrap().get()).unwrap();
     assert_eq!(extras["lls"]["rectified"]["mm_per_px"], 0.25);

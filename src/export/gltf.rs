@@ -27,7 +27,10 @@
 //!   Displaced: the grid above, its vertices at the texel centres (x, d, z). The texture's
 //!   tangent frame is world-aligned (tangent +x, bitangent −z, normal +y, OpenGL green up), which
 //!   is exactly the frame the glTF spec's default (MikkTSpace from the UVs: u grows with +x, v
-//!   with +z, so image up is −z) gives a +y vertex normal, so **no TANGENT accessor** is written.
+//!   with +z, so image up is −z) gives a +y vertex normal. The TANGENT accessor (+x, w = +1) is
+//!   still written with a normal texture: without it the Khronos validator warns
+//!   (`MESH_PRIMITIVE_GENERATED_TANGENT_SPACE`: generated tangents are not portable), and it is
+//!   the same frame, so a viewer that regenerates tangents agrees; without a normal map none.
 //! - The asset's `extras.lls` states the units, frame and normal-texture convention (and, for
 //!   rectified maps, the grid: `mm_per_px`, `region_mm`).
 
@@ -186,8 +189,6 @@ impl GridMesh {
             return Err(err(path, "no pixel of the maps sees the surface: nothing to mesh"));
         }
         let has_normal_map = maps.normal.is_some();
-        // Rectified maps' default tangent frame (from the UVs) is the texture's (module docs).
-        let explicit_tangents = has_normal_map && maps.rectified.is_none();
         let (mut positions, mut normals, mut tangents, mut uvs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
         for (k, p) in pos.iter().enumerate() {
@@ -207,7 +208,7 @@ impl GridMesh {
                 grid_normal(&pos, gw, gh, r, c)
             };
             normals.extend([n.x as f32, n.y as f32, n.z as f32]);
-            if explicit_tangents {
+            if has_normal_map {
                 tangents.extend([1.0f32, 0.0, 0.0, 1.0]);
             }
             uvs.extend([(cols[c] as f32 + 0.5) / w as f32, (rows[r] as f32 + 0.5) / h as f32]);
@@ -227,7 +228,7 @@ impl GridMesh {
 
 impl GridMesh {
     /// The flat rectified maps' quad: the region's corners at y = 0 (metres), UVs 0 and 1,
-    /// normal +y, no tangents (module docs).
+    /// normal +y, tangent (+x, w = +1) with a normal map (module docs).
     fn plane(maps: &Maps, r: &crate::maps::Rectified, path: &Path) -> Result<Self> {
         let (w, h) = (maps.width(), maps.height());
         if w == 0 || h == 0 {
@@ -243,7 +244,10 @@ impl GridMesh {
         Ok(Self {
             positions: corners.iter().flat_map(|&(x, z, _, _)| [x, 0.0, z]).collect(),
             normals: [0.0, 1.0, 0.0].repeat(4),
-            tangents: Vec::new(),
+            tangents: match maps.normal {
+                Some(_) => [1.0, 0.0, 0.0, 1.0].repeat(4),
+                None => Vec::new(),
+            },
             uvs: corners.iter().flat_map(|&(_, _, u, v)| [u, v]).collect(),
             // Counter-clockwise seen from +y, as the grid's: (0, 2, 1) and (1, 2, 3).
             indices: vec![0, 2, 1, 1, 2, 3],

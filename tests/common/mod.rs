@@ -5,6 +5,7 @@
 pub mod board;
 pub mod files;
 pub mod fixtures;
+pub mod gltf_validator;
 pub mod run;
 pub mod scores;
 pub mod viewer;

@@ -1,5 +1,5 @@
-//! The glTF export of rectified maps: one quad or the texel-centre grid, no TANGENT (the default
-//! frame from the UVs is the texture's), the grid in the asset's extras.
+//! The glTF export of rectified maps: one quad or the texel-centre grid, TANGENT (+x, w = +1) with
+//! a normal map and equal to the default frame from the UVs, the grid in the asset's extras.
 
 use super::*;
 use crate::capture::{Camera, Intrinsics};
@@ -21,8 +21,14 @@ fn rectified(displacement: bool) -> Maps {
     }
 }
 
-/// Positions, UVs, indices, whether a TANGENT is present, and the asset's extras.
-type ReadBack = (Vec<[f32; 3]>, Vec<[f32; 2]>, Vec<u32>, bool, serde_json::Value);
+/// Positions, UVs, indices, the TANGENTs (if any) and the asset's extras.
+type ReadBack = (
+    Vec<[f32; 3]>,
+    Vec<[f32; 2]>,
+    Vec<u32>,
+    Option<Vec<[f32; 4]>>,
+    serde_json::Value,
+);
 
 fn read(maps: &Maps) -> ReadBack {
     let bytes = glb_bytes(maps, Path::new("t.glb")).unwrap();
@@ -37,7 +43,7 @@ fn read(maps: &Maps) -> ReadBack {
         pos,
         uv,
         idx,
-        r.read_tangents().is_some(),
+        r.read_tangents().map(|t| t.collect()),
         serde_json::from_str(&extras).unwrap(),
     )
 }
@@ -56,7 +62,7 @@ fn flat_rectified_maps_are_one_quad_over_the_region_with_uvs_0_to_1() {
     );
     assert_eq!(uv, vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]);
     assert_eq!(idx, vec![0, 2, 1, 1, 2, 3]);
-    assert!(!tangents, "the default tangent frame is the texture's: no TANGENT");
+    assert_eq!(tangents, Some(vec![[1.0, 0.0, 0.0, 1.0]; 4]), "with the normal texture");
     assert_eq!(extras["lls"]["rectified"]["mm_per_px"], 0.5);
     assert_eq!(
         extras["lls"]["rectified"]["region_mm"],
@@ -72,9 +78,10 @@ fn flat_rectified_maps_are_one_quad_over_the_region_with_uvs_0_to_1() {
 }
 
 #[test]
-fn displaced_rectified_maps_mesh_the_texel_centres_without_tangents() {
+fn displaced_rectified_maps_mesh_the_texel_centres_with_tangents_only_for_a_normal_map() {
     let maps = rectified(true);
     let (pos, uv, _, tangents, _) = read(&maps);
+    assert_eq!(tangents, Some(vec![[1.0, 0.0, 0.0, 1.0]; 24]));
     assert_eq!(pos.len(), 24);
     for (k, (p, t)) in pos.iter().zip(&uv).enumerate() {
         let q = maps.surface_point(k % 6, k / 6).unwrap() / 1000.0;
@@ -83,11 +90,12 @@ fn displaced_rectified_maps_mesh_the_texel_centres_without_tangents() {
         );
         assert_eq!(*t, [((k % 6) as f32 + 0.5) / 6.0, ((k / 6) as f32 + 0.5) / 4.0]);
     }
-    assert!(!tangents);
-    // Camera maps with a normal map keep their explicit TANGENT.
-    let camera_maps = Maps {
-        rectified: None,
-        ..maps
-    };
-    assert!(read(&camera_maps).3);
+    // Without a normal texture, no TANGENT (nothing unused), displaced or flat.
+    assert!(read(&Maps { normal: None, ..maps }).3.is_none());
+    assert!(read(&Maps {
+        normal: None,
+        ..rectified(false)
+    })
+    .3
+    .is_none());
 }
