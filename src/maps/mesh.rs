@@ -1,8 +1,8 @@
 //! The displaced surface as a triangle mesh (PLY), to inspect in any 3D viewer (paper §7.1: the
 //! displacement map "provides a geometric model of the object").
 //!
-//! One vertex per pixel at its surface point (world millimetres, y up), coloured with ρ_d in
-//! sRGB; two triangles per 2×2 block of pixels that all see the surface. Binary little-endian
+//! One vertex per pixel at its surface point (world millimetres, y up; for rectified maps the
+//! texel's centre at its height, [`Maps::surface_point`]), coloured with ρ_d in sRGB; two triangles per 2×2 block of pixels that all see the surface. Binary little-endian
 //! PLY, written by hand (the format is a short header and packed records).
 
 use super::Maps;
@@ -90,5 +90,34 @@ mod tests {
         );
         let header_len = text.find("end_header\n").unwrap() + 11;
         assert_eq!(bytes.len(), header_len + 12 * 15 + 12 * 13);
+    }
+
+    #[test]
+    fn rectified_maps_mesh_their_texel_centres() {
+        let k = Intrinsics::centred(4, 3, 30.0);
+        let maps = Maps {
+            displacement_mm: Some((0..12).map(|k| k as f32 * 0.25).collect()),
+            rectified: Some(crate::maps::Rectified {
+                mm_per_px: 0.5,
+                x0_mm: -1.0,
+                z0_mm: 2.0,
+            }),
+            ..Maps::new(
+                MaterialMaps::new(4, 3),
+                Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0),
+                "",
+            )
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("s.ply");
+        write_ply(&p, &maps).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        let start = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+        let f = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
+        for k in 0..12 {
+            let o = start + k * 15;
+            let (x, z) = (-1.0 + ((k % 4) as f32 + 0.5) * 0.5, 2.0 + ((k / 4) as f32 + 0.5) * 0.5);
+            assert_eq!([f(o), f(o + 4), f(o + 8)], [x, k as f32 * 0.25, z], "vertex {k}");
+        }
     }
 }
