@@ -270,6 +270,8 @@ function readout(ev) {
   const k = j * meta.width + i, f = (x) => x.toFixed(3);
   const rgb = (a) => a ? `${f(a[3 * k])} ${f(a[3 * k + 1])} ${f(a[3 * k + 2])}` : "-";
   let t = `pixel ${i},${j}\nρ_d ${rgb(data.rho_d)}\nρ_s ${rgb(data.rho_s)}\nα   ${f(data.alpha[k])}\n`;
+  const g = meta.rectified; // the texel's centre on the object's plane
+  if (g) t += `x,z ${((i + 0.5) * g.mm_per_px + g.x0_mm).toFixed(2)}, ${((j + 0.5) * g.mm_per_px + g.z0_mm).toFixed(2)} mm\n`;
   if (data.normal) t += `n   ${rgb(data.normal)}\n`;
   if (data.displacement) t += `d   ${f(data.displacement[k])} mm\n`;
   if (data.translucency) t += `ρ_t ${rgb(data.translucency)}\n`;
