@@ -81,7 +81,44 @@ fn top_view_of_a_rectified_plane_is_the_closed_form_per_texel() {
     println!("top view against the closed form: worst relative error {worst:.2e}");
     assert!(worst < 1e-5, "f32 shading: {worst}");
 
-    // The camera view: the capture camera's image, each hit pixel the texel its ray meets.
+    // With a Ward lobe (ρ_s = 0.2, α = 0.15 on every texel): eq. 1 seen from straight above.
+    let glossy_dir = tmp.path().join("glossy");
+    let mut glossy = plane();
+    glossy.material.rho_s = vec![[0.2; 3]; W * H];
+    glossy.material.alpha = vec![0.15; W * H];
+    write(&glossy_dir, &glossy);
+    let exr = tmp.path().join("glossy.exr");
+    ok(&[
+        "render",
+        glossy_dir.to_str().unwrap(),
+        "--view",
+        "top",
+        "--dir-light",
+        "0.3,1,0.2,2",
+        "-o",
+        exr.to_str().unwrap(),
+    ]);
+    let img = image::open(&exr).unwrap().into_rgb32f();
+    let (n, wi) = (lls::Vec3::y(), lls::Vec3::new(0.3, 1.0, 0.2).normalize());
+    let mut worst = 0.0f64;
+    for (i, j, p) in img.enumerate_pixels() {
+        let rd = rho_d(i as usize, j as usize);
+        for c in 0..3 {
+            let want = lls::brdf::ward(&n, &wi, &n, rd[c] as f64, 0.2, 0.15) * 2.0 * cos;
+            worst = worst.max((p.0[c] as f64 - want).abs() / want);
+        }
+    }
+    println!("glossy top view against eq. 1: worst relative error {worst:.2e}");
+    assert!(worst < 1e-5, "f32 shading: {worst}");
+}
+
+/// The camera view: the capture camera's image, each hit pixel the texel its ray meets.
+#[test]
+fn camera_view_of_a_rectified_plane_shades_the_texel_each_ray_meets() {
+    let tmp = tempfile::tempdir().unwrap();
+    let maps_dir = tmp.path().join("obj");
+    write(&maps_dir, &plane());
+    let cos = 1.0 / (0.3f64 * 0.3 + 1.0 + 0.2 * 0.2).sqrt();
     let cam_exr = tmp.path().join("cam.exr");
     ok(&[
         "render",
@@ -120,23 +157,8 @@ fn a_rectified_folder_exports_as_a_plane_over_its_region() {
     let tmp = tempfile::tempdir().unwrap();
     let maps_dir = tmp.path().join("obj");
     write(&maps_dir, &plane());
-    let (glb, png, ol) = (
-        tmp.path().join("obj.glb"),
-        tmp.path().join("png"),
-        tmp.path().join("ol"),
-    );
-    let m = maps_dir.to_str().unwrap();
-    ok(&[
-        "export",
-        m,
-        "--gltf",
-        glb.to_str().unwrap(),
-        "--maps-png",
-        png.to_str().unwrap(),
-        "--openlime",
-        ol.to_str().unwrap(),
-    ]);
-
+    let glb = tmp.path().join("obj.glb");
+    ok(&["export", maps_dir.to_str().unwrap(), "--gltf", glb.to_str().unwrap()]);
     let g = gltf::Gltf::from_slice(&std::fs::read(&glb).unwrap()).unwrap();
     let prim = g.meshes().next().unwrap().primitives().next().unwrap();
     let reader = prim.reader(|_| g.blob.as_deref());
@@ -208,7 +230,22 @@ fn a_rectified_folder_exports_as_a_plane_over_its_region() {
     }
     let extras: serde_json::Value = serde_json::from_str(g.as_json().asset.extras.as_ref().unwrap().get()).unwrap();
     assert_eq!(extras["lls"]["rectified"]["mm_per_px"], 0.25);
+}
 
+#[test]
+fn a_rectified_folder_exports_pngs_and_an_openlime_package_with_its_scale() {
+    let tmp = tempfile::tempdir().unwrap();
+    let maps_dir = tmp.path().join("obj");
+    write(&maps_dir, &plane());
+    let (png, ol) = (tmp.path().join("png"), tmp.path().join("ol"));
+    ok(&[
+        "export",
+        maps_dir.to_str().unwrap(),
+        "--maps-png",
+        png.to_str().unwrap(),
+        "--openlime",
+        ol.to_str().unwrap(),
+    ]);
     let index: serde_json::Value = serde_json::from_slice(&std::fs::read(png.join("maps-png.json")).unwrap()).unwrap();
     assert_eq!(
         index["rectified"]["region_mm"],
