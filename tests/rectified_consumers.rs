@@ -102,10 +102,9 @@ fn top_view_of_a_rectified_plane_is_the_closed_form_per_texel() {
     let (n, wi) = (lls::Vec3::y(), lls::Vec3::new(0.3, 1.0, 0.2).normalize());
     let mut worst = 0.0f64;
     for (i, j, p) in img.enumerate_pixels() {
-        let rd = rho_d(i as usize, j as usize);
-        for c in 0..3 {
-            let want = lls::brdf::ward(&n, &wi, &n, rd[c] as f64, 0.2, 0.15) * 2.0 * cos;
-            worst = worst.max((p.0[c] as f64 - want).abs() / want);
+        for (got, rd) in p.0.iter().zip(rho_d(i as usize, j as usize)) {
+            let want = lls::brdf::ward(&n, &wi, &n, rd as f64, 0.2, 0.15) * 2.0 * cos;
+            worst = worst.max((*got as f64 - want).abs() / want);
         }
     }
     println!("glossy top view against eq. 1: worst relative error {worst:.2e}");
