@@ -20,6 +20,19 @@
 //!   ρ_s = 0 or the fit's "diffuse only" bit ([`crate::maps::mask::NO_SPECULAR`]) has no lobe:
 //!   roughness 1, F0 = 0, strength 0 (exactly Lambertian; [`super::mapping`] says why).
 //!   Textures are full-resolution 8-bit PNGs embedded in the binary buffer.
+//! - **Rectified maps** ([`Maps::rectified`], issue 21 §1): the texels are a top view of the
+//!   object's plane, so the mesh is the object in world coordinates. Flat (no displacement
+//!   map): one quad, the region's four corners [x0, x1] × [z0, z1] at y = 0 with UVs 0 and 1
+//!   (texel centre (i + ½, j + ½) lands on UV ((i + ½)/W, (j + ½)/H), the texture maps 1:1).
+//!   Displaced: the grid above, its vertices at the texel centres (x, d, z). The texture's
+//!   tangent frame is world-aligned (tangent +x, bitangent −z, normal +y, OpenGL green up), which
+//!   is exactly the frame the glTF spec's default (MikkTSpace from the UVs: u grows with +x, v
+//!   with +z, so image up is −z) gives a +y vertex normal. The TANGENT accessor (+x, w = +1) is
+//!   still written with a normal texture: without it the Khronos validator warns
+//!   (`MESH_PRIMITIVE_GENERATED_TANGENT_SPACE`: generated tangents are not portable), and it is
+//!   the same frame, so a viewer that regenerates tangents agrees; without a normal map none.
+//! - The asset's `extras.lls` states the units, frame and normal-texture convention (and, for
+//!   rectified maps, the grid: `mm_per_px`, `region_mm`).
 
 use super::mapping::ward_to_gltf;
 use crate::image_io::png::encode_u8;
@@ -113,7 +126,10 @@ pub fn write_glb(maps: &Maps, path: &Path) -> Result<()> {
 
 /// The glTF binary of `maps`; `path` names it in errors.
 pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
-    let mesh = GridMesh::of(maps, path)?;
+    let mesh = match maps.rectified {
+        Some(r) if maps.displacement_mm.is_none() => GridMesh::plane(maps, &r, path)?,
+        _ => GridMesh::of(maps, path)?,
+    };
     let pngs = textures(maps, path)?;
     let mut bin = Bin {
         data: Vec::new(),
@@ -123,6 +139,7 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
     let accessors = push_accessors(&mut root, &mut bin, &mesh);
     let material = push_material(&mut root, &mut bin, &pngs);
     push_scene(&mut root, &accessors, material);
+    root.asset.extras = serde_json::value::RawValue::from_string(asset_extras(maps).to_string()).ok();
     container(root, bin, path)
 }
 
@@ -207,6 +224,56 @@ impl GridMesh {
             vertices: gw * gh,
         })
     }
+}
+
+impl GridMesh {
+    /// The flat rectified maps' quad: the region's corners at y = 0 (metres), UVs 0 and 1,
+    /// normal +y, tangent (+x, w = +1) with a normal map (module docs).
+    fn plane(maps: &Maps, r: &crate::maps::Rectified, path: &Path) -> Result<Self> {
+        let (w, h) = (maps.width(), maps.height());
+        if w == 0 || h == 0 {
+            return Err(err(path, "the rectified maps hold no texel: nothing to mesh"));
+        }
+        let [x0, z0, x1, z1] = r.region_mm(w, h).map(|v| (v / 1000.0) as f32);
+        let corners = [
+            (x0, z0, 0.0, 0.0),
+            (x1, z0, 1.0, 0.0),
+            (x0, z1, 0.0, 1.0),
+            (x1, z1, 1.0, 1.0),
+        ];
+        Ok(Self {
+            positions: corners.iter().flat_map(|&(x, z, _, _)| [x, 0.0, z]).collect(),
+            normals: [0.0, 1.0, 0.0].repeat(4),
+            tangents: match maps.normal {
+                Some(_) => [1.0, 0.0, 0.0, 1.0].repeat(4),
+                None => Vec::new(),
+            },
+            uvs: corners.iter().flat_map(|&(_, _, u, v)| [u, v]).collect(),
+            // Counter-clockwise seen from +y, as the grid's: (0, 2, 1) and (1, 2, 3).
+            indices: vec![0, 2, 1, 1, 2, 3],
+            lo: [x0, 0.0, z0],
+            hi: [x1, 0.0, z1],
+            vertices: 4,
+        })
+    }
+}
+
+/// `asset.extras`: `{"lls": {...}}`, the units, frame and normal-texture convention, and the
+/// rectified grid where there is one.
+fn asset_extras(maps: &Maps) -> serde_json::Value {
+    let mut lls = serde_json::json!({
+        "units": "m",
+        "frame": "lls world frame: origin at the light-box centre, y up (the object's plane is y = 0)",
+        "normal_texture": "OpenGL tangent space (green up): tangent = world +x, bitangent = world -z, normal = world +y",
+    });
+    if let Some(r) = &maps.rectified {
+        lls["rectified"] = serde_json::json!({
+            "mm_per_px": r.mm_per_px,
+            "region_mm": r.region_mm(maps.width(), maps.height()),
+            "texel": "texel (i, j) covers x in x0 + [i, i+1]*mm_per_px, z in z0 + [j, j+1]*mm_per_px; image right = +x, image up = -z",
+        });
+    }
+    serde_json::json!({ "lls": lls })
 }
 
 /// The normal of grid node (r, c) from its neighbours' central differences (+y where they
@@ -418,6 +485,7 @@ fn container(mut root: json::Root, mut bin: Bin, path: &Path) -> Result<Vec<u8>>
             env!("CARGO_PKG_VERSION")
         )),
         version: "2.0".into(),
+        extras: root.asset.extras.take(),
         ..Default::default()
     };
     let mut js = root
@@ -440,3 +508,6 @@ fn container(mut root: json::Root, mut bin: Bin, path: &Path) -> Result<Vec<u8>>
     out.extend(&bin.data);
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests;

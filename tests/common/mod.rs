@@ -6,6 +6,7 @@ pub mod board;
 pub mod dng;
 pub mod files;
 pub mod fixtures;
+pub mod gltf_validator;
 pub mod run;
 pub mod scores;
 pub mod viewer;
