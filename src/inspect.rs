@@ -1,7 +1,7 @@
 //! Inspecting a capture: one pixel's reflectance trace against its fitted lobes (paper Fig. 4, 7)
 //! and the reflectance table at a pixel (Fig. 6), as plain data for [`crate::plot`].
 
-use crate::capture::frames::read_linear;
+use crate::capture::bracket::read_merged;
 use crate::capture::{check_frames, Capture};
 use crate::maps::Maps;
 use crate::plot::{TableData, TraceData};
@@ -83,7 +83,7 @@ pub fn trace_data(
     let f1 = (hi.ceil() as usize).min(n - 1);
     let observed: Vec<[f32; 3]> = (f0..=f1)
         .into_par_iter()
-        .map(|f| read_linear(&p.frames[f], &capture.response).map(|fr| fr.pixel(pixel.0, pixel.1)))
+        .map(|f| read_merged(p, f, &capture.response).map(|fr| fr.pixel(pixel.0, pixel.1)))
         .collect::<Result<_>>()?;
     let k = lj * maps.width() + li;
     let m = &maps.material;

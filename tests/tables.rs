@@ -19,6 +19,7 @@ fn setup(length_mm: f64) -> (Camera, LightRig, Pass) {
         beta_rad: 0.0,
         frames: vec![],
         light_xz_mm: (0..500).map(|i| [0.0, -300.0 + i as f64]).collect(),
+        bracket: None,
     };
     (cam, rig, pass)
 }

@@ -353,60 +353,81 @@ fn jpeg_header(file: &mut std::fs::File, len: u64) -> std::result::Result<FrameH
     }
 }
 
-/// The frame error for frame `f` of `pass`.
-fn frame_error(pass: &Pass, f: usize, problem: String) -> LlsError {
+/// The frame error for frame `f` of `pass` (its exposure `e`'s file where it is bracketed).
+fn frame_error(pass: &Pass, f: usize, e: usize, problem: String) -> LlsError {
+    let problem = match &pass.bracket {
+        Some(b) => format!("exposure {e} (time {}): {problem}", b.times[e]),
+        None => problem,
+    };
     LlsError::Frame {
-        file: pass.frames[f].clone(),
+        file: pass.exposure_files(f)[e].to_path_buf(),
         pass: pass.name.clone(),
         frame: f,
         problem,
     }
 }
 
-/// Checks every frame of the passes `pass_ids` of `capture` (their headers, in parallel) before
-/// any work: size against the camera, colour and depth against the first frame's. The first
-/// bad frame (in pass and frame order) is the error. Returns the first frame's header (all
-/// frames share its colour, depth and sample type), `None` when the passes hold no frame.
+/// Checks every frame of the passes `pass_ids` of `capture` (their headers, in parallel; every
+/// exposure of a bracket) before any work: size against the camera, colour and depth against
+/// the first frame's; a bracket's frames are integer (8/16-bit). The first bad frame (in pass,
+/// exposure and frame order) is the error. Returns the first frame's header (all frames share
+/// its colour, depth and sample type), `None` when the passes hold no frame.
 pub fn check_frames(capture: &Capture, pass_ids: &[usize]) -> Result<Option<FrameHeader>> {
     let (w, h) = (capture.camera.intrinsics.width, capture.camera.intrinsics.height);
     let mut first: Option<(FrameHeader, &Path)> = None;
     for &p in pass_ids {
         let pass = &capture.passes[p];
-        let headers: Vec<std::result::Result<FrameHeader, String>> =
-            pass.frames.par_iter().map(|path| read_header(path)).collect();
-        for (f, hd) in headers.into_iter().enumerate() {
-            let hd = hd.map_err(|problem| frame_error(pass, f, problem))?;
-            if (hd.width, hd.height) != (w, h) {
-                return Err(frame_error(
-                    pass,
-                    f,
-                    format!(
-                        "expected {w}×{h} pixels (the manifest's camera), found {}×{}",
-                        hd.width, hd.height
-                    ),
-                ));
-            }
-            match first {
-                None => first = Some((hd, &pass.frames[f])),
-                Some((h0, p0))
-                    if (h0.colour_channels, h0.bits, h0.float) != (hd.colour_channels, hd.bits, hd.float) =>
-                {
-                    return Err(frame_error(
-                        pass,
-                        f,
-                        format!(
-                            "a {} frame, but {} is {}: every frame of a capture has the same channels and depth",
-                            hd.describe(),
-                            p0.display(),
-                            h0.describe()
-                        ),
-                    ))
-                }
-                Some(_) => {}
+        let exposures = match &pass.bracket {
+            Some(b) => &b.frames[..],
+            None => std::slice::from_ref(&pass.frames),
+        };
+        for (e, files) in exposures.iter().enumerate() {
+            let headers: Vec<std::result::Result<FrameHeader, String>> =
+                files.par_iter().map(|path| read_header(path)).collect();
+            for (f, hd) in headers.into_iter().enumerate() {
+                let hd = hd.map_err(|problem| frame_error(pass, f, e, problem))?;
+                check_header(&hd, (w, h), pass.bracket.is_some(), &files[f], &mut first)
+                    .map_err(|problem| frame_error(pass, f, e, problem))?;
             }
         }
     }
     Ok(first.map(|(h, _)| h))
+}
+
+/// One frame's header against the camera's size, a bracket's integer samples and the first
+/// frame's colour and depth (`first`, set by the first frame checked).
+fn check_header<'a>(
+    hd: &FrameHeader,
+    (w, h): (u32, u32),
+    bracketed: bool,
+    path: &'a Path,
+    first: &mut Option<(FrameHeader, &'a Path)>,
+) -> std::result::Result<(), String> {
+    if (hd.width, hd.height) != (w, h) {
+        return Err(format!(
+            "expected {w}×{h} pixels (the manifest's camera), found {}×{}",
+            hd.width, hd.height
+        ));
+    }
+    if bracketed && hd.float {
+        return Err(format!(
+            "a {} frame in an exposure bracket: brackets merge 8- or 16-bit frames (a float frame is HDR already)",
+            hd.describe()
+        ));
+    }
+    match first {
+        None => *first = Some((*hd, path)),
+        Some((h0, p0)) if (h0.colour_channels, h0.bits, h0.float) != (hd.colour_channels, hd.bits, hd.float) => {
+            return Err(format!(
+                "a {} frame, but {} is {}: every frame of a capture has the same channels and depth",
+                hd.describe(),
+                p0.display(),
+                h0.describe()
+            ))
+        }
+        Some(_) => {}
+    }
+    Ok(())
 }
 
 /// Checks a file the manifest names besides the frames (a response curve, a §8 photograph):

@@ -52,6 +52,9 @@ pub struct Pass {
     pub frames: Vec<std::path::PathBuf>,
     /// Axis centre of the tube (x, z) in mm, one per frame.
     pub light_xz_mm: Vec<[f64; 2]>,
+    /// The exposures of a bracketed pass (issue 20 §2; `frames` is then its first exposure's):
+    /// the fit reads every exposure of a frame position and merges them into one frame.
+    pub bracket: Option<super::Bracket>,
 }
 
 impl Pass {
@@ -65,9 +68,24 @@ impl Pass {
         across_dir(self.beta_rad)
     }
 
-    /// Number of frames of the pass.
+    /// Number of frames of the pass (frame positions: a bracket's exposures of one position
+    /// are one frame).
     pub fn frame_count(&self) -> usize {
         self.frames.len()
+    }
+
+    /// Number of files of the pass: its frames × its exposures.
+    pub fn files(&self) -> u64 {
+        let exposures = self.bracket.as_ref().map_or(1, |b| b.frames.len());
+        (self.frames.len() * exposures) as u64
+    }
+
+    /// The files of frame position `f`, one per exposure (just `frames[f]` without a bracket).
+    pub fn exposure_files(&self, f: usize) -> Vec<&std::path::Path> {
+        match &self.bracket {
+            Some(b) => b.frames.iter().map(|e| e[f].as_path()).collect(),
+            None => vec![self.frames[f].as_path()],
+        }
     }
 
     /// The tube axis centre at fractional frame `t_frame`, by linear inter/extrapolation of the
@@ -276,6 +294,7 @@ mod tests {
             beta_rad: beta_deg.to_radians(),
             frames: vec![],
             light_xz_mm,
+            bracket: None,
         }
     }
 

@@ -133,9 +133,10 @@ impl Capture {
         let camera = validate_camera(&raw.camera, file)?;
         let (response, clip_linear) = validate_response(&raw.camera.response, root, file)?;
         let rig = validate_light(&raw.light, file)?;
-        let passes = validate_passes(&raw.passes, root, file)?;
+        let mut passes = validate_passes(&raw.passes, root, file)?;
+        super::bracket::set_clip_levels(&mut passes, integer_clip_level(&response, clip_linear));
         let pixels = camera.intrinsics.width as u64 * camera.intrinsics.height as u64;
-        let frames: u64 = passes.iter().map(|p| p.frames.len() as u64).sum();
+        let frames: u64 = passes.iter().map(|p| p.files()).sum();
         if pixels.saturating_mul(frames) > MAX_PIXEL_FRAMES {
             return Err(err(
                 "pass",
@@ -176,13 +177,26 @@ impl Capture {
     /// (`srgb`, `table`: encoded values in [0, 1]), and no level at all (+∞) for float frames
     /// with a `linear` response: an HDR frame is in its renderer's or merger's own units, and
     /// values above 1 are data (`docs/capture-format.md`).
+    ///
+    /// A bracketed capture's frames are merged (`capture::bracket`) into frames in the units of
+    /// exposure time 1, whose level is the integer frames' level / the shortest exposure time:
+    /// a merged sample reaches it only where every exposure of it is clipped.
     pub fn clip_level(&self, float_frames: bool) -> f64 {
+        if let Some(b) = self.passes.iter().find_map(|p| p.bracket.as_ref()) {
+            return b.merged_clip_linear;
+        }
         match self.clip_linear {
             Some(c) => c,
             None if float_frames && self.response == Response::Linear => f64::INFINITY,
-            None => 0.995 * self.response.to_linear(1.0),
+            None => integer_clip_level(&self.response, None),
         }
     }
+}
+
+/// The clip level of integer frames: `clip_linear` where the manifest states it, else 0.995 ×
+/// the response's largest value.
+fn integer_clip_level(response: &Response, clip_linear: Option<f64>) -> f64 {
+    clip_linear.unwrap_or_else(|| 0.995 * response.to_linear(1.0))
 }
 
 /// The `[light]` table: the tube's diameter and length, its height over the sample and the
@@ -222,6 +236,19 @@ fn validate_passes(raw: &[RawPass], root: &Path, file: &Path) -> Result<Vec<Pass
     let mut passes: Vec<Pass> = Vec::new();
     for (k, p) in raw.iter().enumerate() {
         let pass = validate_pass(p, k, root, file)?;
+        if let Some(q) = passes
+            .iter()
+            .position(|q| q.bracket.is_some() != pass.bracket.is_some())
+        {
+            return Err(err(
+                &format!("pass[{k}].exposure_times"),
+                format!(
+                    "pass[{q}] is {}bracketed and this pass is {}: every pass or none holds an exposure bracket",
+                    if passes[q].bracket.is_some() { "" } else { "not " },
+                    if pass.bracket.is_some() { "" } else { "not" }
+                ),
+            ));
+        }
         if let Some(q) = passes.iter().position(|q| q.frames == pass.frames) {
             return Err(err(
                 &format!("pass[{k}]"),
@@ -337,7 +364,8 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
             format!("expected an angle in degrees within ±45, found {}", p.beta_deg),
         ));
     }
-    let names = pass_frame_names(p, k, file)?;
+    let exposures = super::bracket::exposure_names(p, k, file)?;
+    let names = &exposures[0];
     if names.len() < MIN_FRAMES_PER_PASS {
         return Err(err(
             "frames",
@@ -347,11 +375,24 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
             ),
         ));
     }
-    let field_of_frames = if p.frames.is_some() { "frames" } else { "frame_pattern" };
-    let frames = names
-        .iter()
-        .map(|s| inside(root, file, &field(field_of_frames), s))
-        .collect::<Result<Vec<_>>>()?;
+    let field_of_frames = |e: usize| {
+        let f = if p.frames.is_some() || p.bracket_frames.is_some() {
+            "frames"
+        } else {
+            "frame_pattern"
+        };
+        match exposures.len() {
+            1 => field(f),
+            _ => field(&format!("{f}[{e}]")),
+        }
+    };
+    let exposure_frames = (exposures.iter().enumerate())
+        .map(|(e, list)| {
+            list.iter()
+                .map(|s| inside(root, file, &field_of_frames(e), s))
+                .collect()
+        })
+        .collect::<Result<Vec<Vec<_>>>>()?;
     let light_xz_mm = pass_light_positions(p, k, names.len(), file)?;
     if light_xz_mm.iter().flatten().any(|v| !v.is_finite()) {
         return Err(err(
@@ -359,17 +400,24 @@ fn validate_pass(p: &RawPass, k: usize, root: &Path, file: &Path) -> Result<Pass
             "positions must be finite numbers (mm)".into(),
         ));
     }
+    let bracket = super::bracket::validate_times(p, k, exposure_frames.len(), file)?.map(|times| super::Bracket {
+        times,
+        frames: exposure_frames.clone(),
+        clip_linear: f64::INFINITY,
+        merged_clip_linear: f64::INFINITY,
+    });
     Ok(Pass {
         name: p.name.clone(),
         beta_rad: p.beta_deg.to_radians(),
-        frames,
+        frames: exposure_frames.into_iter().next().unwrap_or_default(),
         light_xz_mm,
+        bracket,
     })
 }
 
 /// The pass's frame names (relative to the capture folder): its `frames` list, or its
 /// `frame_pattern` expanded over `frame_count` indices from `first_index`.
-fn pass_frame_names(p: &RawPass, k: usize, file: &Path) -> Result<Vec<String>> {
+pub(super) fn pass_frame_names(p: &RawPass, k: usize, file: &Path) -> Result<Vec<String>> {
     let err = |f: &str, problem: String| LlsError::manifest(file, format!("pass[{k}].{f}"), problem);
     Ok(match (&p.frames, &p.frame_pattern) {
         (Some(list), None) => {

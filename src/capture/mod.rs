@@ -4,6 +4,7 @@
 //! frame images. [`Capture::load`] parses and validates the manifest into typed values; the frames
 //! are decoded lazily by [`frames`] while fitting streams over them.
 
+pub mod bracket;
 pub mod camera;
 pub mod frame_check;
 pub mod frames;
@@ -20,6 +21,7 @@ pub mod response;
 pub mod schema;
 pub mod step_log;
 
+pub use bracket::Bracket;
 pub use camera::{Camera, Intrinsics, RadialDistortion};
 pub use frame_check::check_frames;
 pub use light::{LightRig, Pass, Sweep};
@@ -37,6 +39,7 @@ pub(crate) fn test_rig(z0_mm: f64, n: usize) -> (Camera, Pass) {
         beta_rad: 0.0,
         frames: vec![],
         light_xz_mm: (0..n).map(|i| [0.0, z0_mm + i as f64]).collect(),
+        bracket: None,
     };
     (Camera::tilted(k, crate::Vec3::zeros(), 600.0, 55.0), pass)
 }

@@ -146,35 +146,128 @@ pub struct RawLight {
     pub laser_offset_mm: f64,
 }
 
-/// One `[[pass]]`: a sweep of the tube at one mounting angle β.
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// One `[[pass]]`: a sweep of the tube at one mounting angle β. (Read and written through
+/// [`PassToml`], where `frames` and `frame_pattern` each take one exposure's form or a
+/// bracket's.)
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(from = "PassToml", into = "PassToml")]
 pub struct RawPass {
     /// The pass's name (unique in the manifest; names its outputs and messages).
     pub name: String,
     /// The tube's mounting angle β about the y axis, degrees (within ±45; 0: axis along x).
     pub beta_deg: f64,
     /// Explicit ordered list of frame files, relative to the capture folder …
-    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub frames: Option<Vec<String>>,
     /// … or a pattern with `{index}` or `{index:04}` and a count.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub frame_pattern: Option<String>,
+    /// A bracket's frames (`frames = [[…], …]`): one list per exposure, in `exposure_times`'
+    /// order (issue 20 §2) …
+    pub bracket_frames: Option<Vec<Vec<String>>>,
+    /// … or one pattern per exposure (`frame_pattern = ["…", …]`) with `frame_count`.
+    pub bracket_patterns: Option<Vec<String>>,
+    /// A bracket's exposure times, one per exposure (any unit; the merged frames are in the
+    /// units of time 1).
+    pub exposure_times: Option<Vec<f64>>,
     /// With `frame_pattern`: the number of frames.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub frame_count: Option<usize>,
     /// With `frame_pattern`: the first frame's index (default 0).
-    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub first_index: Option<usize>,
     /// Tube axis centre (x, z) per frame, mm …
-    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_list")]
     pub light_positions_mm: Option<Vec<[f64; 2]>>,
     /// … or the first frame's centre and the step between frames, mm.
-    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
     pub light_start_mm: Option<[f64; 2]>,
     /// With `light_start_mm`: the (x, z) step of the tube's centre from one frame to the next, mm.
-    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
     pub light_step_mm: Option<[f64; 2]>,
+}
+
+/// `frames` as written: one exposure's list, or one list per exposure of a bracket.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum FramesToml {
+    /// `frames = ["a.png", …]`.
+    One(Vec<String>),
+    /// `frames = [["a_e0.png", …], ["a_e1.png", …]]`.
+    Bracket(Vec<Vec<String>>),
+}
+
+/// `frame_pattern` as written: one pattern, or one per exposure of a bracket.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum PatternToml {
+    /// `frame_pattern = "f_{index:04}.png"`.
+    One(String),
+    /// `frame_pattern = ["f_{index:04}_e0.png", "f_{index:04}_e1.png"]`.
+    Bracket(Vec<String>),
+}
+
+/// A `[[pass]]` table exactly as written (see [`RawPass`] for the fields).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PassToml {
+    name: String,
+    beta_deg: f64,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    frames: Option<FramesToml>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    frame_pattern: Option<PatternToml>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    exposure_times: Option<Vec<f64>>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    frame_count: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    first_index: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_list")]
+    light_positions_mm: Option<Vec<[f64; 2]>>,
+    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
+    light_start_mm: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
+    light_step_mm: Option<[f64; 2]>,
+}
+
+impl From<PassToml> for RawPass {
+    fn from(t: PassToml) -> Self {
+        let (frames, bracket_frames) = match t.frames {
+            None => (None, None),
+            Some(FramesToml::One(v)) => (Some(v), None),
+            Some(FramesToml::Bracket(v)) => (None, Some(v)),
+        };
+        let (frame_pattern, bracket_patterns) = match t.frame_pattern {
+            None => (None, None),
+            Some(PatternToml::One(v)) => (Some(v), None),
+            Some(PatternToml::Bracket(v)) => (None, Some(v)),
+        };
+        RawPass {
+            name: t.name,
+            beta_deg: t.beta_deg,
+            frames,
+            frame_pattern,
+            bracket_frames,
+            bracket_patterns,
+            exposure_times: t.exposure_times,
+            frame_count: t.frame_count,
+            first_index: t.first_index,
+            light_positions_mm: t.light_positions_mm,
+            light_start_mm: t.light_start_mm,
+            light_step_mm: t.light_step_mm,
+        }
+    }
+}
+
+impl From<RawPass> for PassToml {
+    fn from(p: RawPass) -> Self {
+        PassToml {
+            name: p.name,
+            beta_deg: p.beta_deg,
+            frames: (p.frames.map(FramesToml::One)).or(p.bracket_frames.map(FramesToml::Bracket)),
+            frame_pattern: (p.frame_pattern.map(PatternToml::One)).or(p.bracket_patterns.map(PatternToml::Bracket)),
+            exposure_times: p.exposure_times,
+            frame_count: p.frame_count,
+            first_index: p.first_index,
+            light_positions_mm: p.light_positions_mm,
+            light_start_mm: p.light_start_mm,
+            light_step_mm: p.light_step_mm,
+        }
+    }
 }
 
 /// `[calibration]`: the reference of known reflectance.

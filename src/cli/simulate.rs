@@ -70,6 +70,10 @@ pub struct SimulateArgs {
     /// Linear value of a white diffuse surface at t_d.
     #[arg(long, default_value_t = 0.7)]
     exposure: f64,
+    /// An exposure bracket: 2 or 3 exposure times relative to --exposure (comma separated,
+    /// `1/8` or decimals), each frame written once per time and merged by the fit.
+    #[arg(long)]
+    exposures: Option<String>,
     /// Seed of the noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -100,6 +104,10 @@ impl SimulateArgs {
         in_range("noise", self.noise, 0.0, 1.0, "")?;
         in_range("read-noise", self.read_noise, 0.0, 1.0, "")?;
         positive("exposure", self.exposure, 1e6, "")?;
+        let exposures = match &self.exposures {
+            None => Vec::new(),
+            Some(list) => parse_exposures(list)?,
+        };
         let relief = self.target == TargetArg::Manuscript;
         let settings = SimSettings {
             width,
@@ -114,6 +122,7 @@ impl SimulateArgs {
             format: self.format.into(),
             response: self.response.into(),
             exposure: self.exposure,
+            exposures,
             seed: self.seed,
             laser: self.laser.unwrap_or(relief || self.photographs_only),
             backlight: self.backlight.unwrap_or(relief),
@@ -140,6 +149,26 @@ impl SimulateArgs {
             truth,
         })
     }
+}
+
+/// `--exposures`: comma-separated times, each `a/b` or a decimal, positive and finite.
+fn parse_exposures(list: &str) -> Result<Vec<f64>> {
+    let times: Vec<f64> = (list.split(','))
+        .map(|t| match lls::calibrate::response::parse_time(t) {
+            Some(v) => Ok(v),
+            None => bail!(
+                "--exposures: expected exposure times like 1,1/8 or 1,0.25, found `{}`",
+                t.trim()
+            ),
+        })
+        .collect::<Result<_>>()?;
+    if !(2..=3).contains(&times.len()) {
+        bail!(
+            "--exposures: a bracket holds 2 or 3 exposure times, found {} (`{list}`)",
+            times.len()
+        );
+    }
+    Ok(times)
 }
 
 /// Renders the capture and its truth, each folder landing whole or not at all.

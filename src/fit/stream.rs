@@ -12,6 +12,7 @@
 //! two cores busy without slack, 98 % with two frames per decoder (and with a ring of twice the
 //! batch). The batches, their order and so the sums are the same either way: maps bit-identical.
 
+use crate::capture::bracket::Merger;
 use crate::capture::raw::{read_raw, RawFrame};
 use crate::capture::{Pass, Response};
 use crate::{LlsError, Result};
@@ -140,6 +141,15 @@ struct Source<'a> {
     response: &'a Response,
     rows: &'a (dyn Fn(usize) -> usize + Sync),
     tick: &'a (dyn Fn() + Sync),
+    /// A bracketed pass's merger (its exposures of a position read and merged into one frame).
+    merger: Option<Merger>,
+}
+
+/// A decoder's own buffers: the file's bytes, and a bracket's exposures as decoded.
+#[derive(Default)]
+struct Scratch {
+    file_bytes: Vec<u8>,
+    exposures: Vec<RawFrame>,
 }
 
 impl Shared {
@@ -150,8 +160,8 @@ impl Shared {
     /// One decoder: takes the next frame until none is left (or the ring stops), decodes it
     /// into its slot once the slot is free. It reads its files into one buffer of its own
     /// (`file_bytes`), not one per slot of the ring: the ring need not hold a file's bytes once
-    /// it is decoded.
-    fn decode_loop(&self, src: &Source, file_bytes: &mut Vec<u8>) {
+    /// it is decoded. A bracket's exposures are decoded into `scratch` and merged into the slot.
+    fn decode_loop(&self, src: &Source, scratch: &mut Scratch) {
         let (pass, ring_len) = (src.pass, self.ring_len);
         loop {
             let f = self.next.fetch_add(1, Ordering::Relaxed);
@@ -171,28 +181,24 @@ impl Shared {
                 r.slots[slot].buf.take().unwrap_or_default()
             };
             let want = (src.rows)(f);
-            let waited = wait_for_frame(&pass.frames[f]);
+            let files = pass.exposure_files(f);
+            let waited = files.iter().try_for_each(|p| wait_for_frame(p));
             let (outcome, buf) = if let Err(e) = waited {
                 (Err(e), buf)
             } else if crate::interrupted() {
                 (Err(LlsError::Interrupted), buf)
             } else if want > 0 {
-                let mut buf = buf;
-                buf.file_bytes = std::mem::take(file_bytes);
-                match decode_frame(pass, src.size, src.response, f, buf, want) {
-                    Ok(mut b) => {
-                        *file_bytes = std::mem::take(&mut b.file_bytes);
-                        (Ok(()), b)
-                    }
+                match decode_position(src, f, buf, want, scratch) {
+                    Ok(b) => (Ok(()), b),
                     Err(e) => (Err(e), RawFrame::default()),
                 }
-            } else if !pass.frames[f].is_file() {
+            } else if let Some(e) = files.iter().position(|p| !p.is_file()) {
                 // Not needed, but a capture with a frame missing is still a broken capture.
-                let e = LlsError::Image {
-                    file: pass.frames[f].clone(),
+                let err = LlsError::Image {
+                    file: files[e].to_path_buf(),
                     problem: "file not found".into(),
                 };
-                (Err(frame_error(pass, f, e)), buf)
+                (Err(exposure_error(pass, f, e, err)), buf)
             } else {
                 (Ok(()), buf)
             };
@@ -303,9 +309,10 @@ pub fn stream_frames(
         response,
         rows,
         tick,
+        merger: pass.bracket.as_ref().map(|b| Merger::new(b, response)),
     };
     let decoders = threads.min(ring_len);
-    let decoder = || shared.decode_loop(&src, &mut Vec::new());
+    let decoder = || shared.decode_loop(&src, &mut Scratch::default());
     std::thread::scope(|scope| {
         for _ in 0..decoders {
             scope.spawn(decoder);
@@ -337,40 +344,75 @@ pub fn stream_frames(
     })
 }
 
-/// Decodes frame `f` of `pass` into `buf`, its top `rows` rows at least, checking its size
-/// against the camera's (w, h).
-fn decode_frame(
+/// Decodes frame position `f` of the source's pass into `buf`, its top `rows` rows at least: the
+/// frame, or a bracket's exposures (each file read once, into `scratch`) merged into one frame.
+fn decode_position(src: &Source, f: usize, buf: RawFrame, rows: usize, scratch: &mut Scratch) -> Result<RawFrame> {
+    let (pass, size, response) = (src.pass, src.size, src.response);
+    let (Some(merger), Some(bracket)) = (&src.merger, &pass.bracket) else {
+        let mut buf = buf;
+        buf.file_bytes = std::mem::take(&mut scratch.file_bytes);
+        let mut b = decode_file(pass, f, 0, &pass.frames[f], size, response, buf, rows)?;
+        scratch.file_bytes = std::mem::take(&mut b.file_bytes);
+        return Ok(b);
+    };
+    scratch.exposures.resize_with(bracket.frames.len(), RawFrame::default);
+    for (e, files) in bracket.frames.iter().enumerate() {
+        let mut into = std::mem::take(&mut scratch.exposures[e]);
+        into.file_bytes = std::mem::take(&mut scratch.file_bytes);
+        let mut b = decode_file(pass, f, e, &files[f], size, response, into, rows)?;
+        scratch.file_bytes = std::mem::take(&mut b.file_bytes);
+        if matches!(b.samples, crate::capture::raw::Samples::F32(_)) {
+            let err = LlsError::Image {
+                file: files[f].clone(),
+                problem: "a float frame in an exposure bracket: brackets merge 8- or 16-bit frames (a float frame is HDR already)".into(),
+            };
+            return Err(exposure_error(pass, f, e, err));
+        }
+        scratch.exposures[e] = b;
+    }
+    Ok(merger.merge(&scratch.exposures, buf))
+}
+
+/// Decodes `path`, exposure `e` of frame `f` of `pass`, into `buf`, its top `rows` rows at
+/// least, checking its size against the camera's (w, h).
+#[allow(clippy::too_many_arguments)]
+fn decode_file(
     pass: &Pass,
+    f: usize,
+    e: usize,
+    path: &Path,
     (w, h): (usize, usize),
     response: &Response,
-    f: usize,
     buf: RawFrame,
     rows: usize,
 ) -> Result<RawFrame> {
-    let path = &pass.frames[f];
-    let frame = read_raw(path, response, buf, rows).map_err(|e| frame_error(pass, f, e))?;
+    let frame = read_raw(path, response, buf, rows).map_err(|err| exposure_error(pass, f, e, err))?;
     if frame.width != w || frame.height != h {
-        return Err(LlsError::Frame {
-            file: path.clone(),
-            pass: pass.name.clone(),
-            frame: f,
+        let err = LlsError::Image {
+            file: path.to_path_buf(),
             problem: format!(
                 "expected {w}×{h} pixels (the manifest's camera), found {}×{}",
                 frame.width, frame.height
             ),
-        });
+        };
+        return Err(exposure_error(pass, f, e, err));
     }
     Ok(frame)
 }
 
-/// An error reading frame `f`, naming the file, the pass and the frame.
-fn frame_error(pass: &Pass, f: usize, e: LlsError) -> LlsError {
-    let problem = match e {
-        LlsError::Image { problem, .. } => problem,
-        other => other.to_string(),
+/// An error reading frame `f` of `pass` (its exposure `e`'s file where the pass is bracketed),
+/// naming the file, the pass, the frame and the exposure.
+fn exposure_error(pass: &Pass, f: usize, e: usize, err: LlsError) -> LlsError {
+    let (file, problem) = match err {
+        LlsError::Image { file, problem } => (file, problem),
+        other => (pass.exposure_files(f)[e].to_path_buf(), other.to_string()),
+    };
+    let problem = match &pass.bracket {
+        Some(b) => format!("exposure {e} (time {}): {problem}", b.times[e]),
+        None => problem,
     };
     LlsError::Frame {
-        file: pass.frames[f].clone(),
+        file,
         pass: pass.name.clone(),
         frame: f,
         problem,

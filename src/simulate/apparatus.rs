@@ -38,6 +38,9 @@ pub struct SimSettings {
     pub frames: Option<usize>,
     /// Linear value of a ρ_d = 1 surface at t_d in the image centre.
     pub exposure: f64,
+    /// An exposure bracket (issue 20 §2): 2 or 3 exposure times relative to `exposure`, each
+    /// frame position photographed once per time (empty: one exposure).
+    pub exposures: Vec<f64>,
     /// Photon-like noise: standard deviation as a fraction of the linear value.
     pub noise_rel: f64,
     /// Read noise: standard deviation in linear units of full scale.
@@ -81,6 +84,7 @@ impl Default for SimSettings {
             betas_deg: vec![0.0],
             frames: None,
             exposure: 0.7,
+            exposures: Vec::new(),
             noise_rel: 0.0,
             read_noise: 0.0,
             format: FrameFormat::Png16,
@@ -170,6 +174,29 @@ impl SimSettings {
         }
         if !(self.exposure > 0.0 && self.exposure <= 10.0) {
             return bad("exposure", format!("expected (0, 10], found {}", self.exposure));
+        }
+        self.validate_exposures()
+    }
+
+    /// The bracket's times: none, or 2 or 3 in (0, 1000], of an integer frame format.
+    fn validate_exposures(&self) -> Result<()> {
+        let bad = |p: String| Err(LlsError::setting("exposures", p));
+        let n = self.exposures.len();
+        if n == 0 {
+            return Ok(());
+        }
+        if !crate::capture::bracket::EXPOSURES.contains(&n) {
+            return bad(format!("a bracket holds 2 or 3 exposure times, found {n}"));
+        }
+        if let Some(t) = self
+            .exposures
+            .iter()
+            .find(|&&t| !(t.is_finite() && t > 0.0 && t <= 1000.0))
+        {
+            return bad(format!("expected exposure times in (0, 1000], found {t}"));
+        }
+        if self.format == FrameFormat::Exr {
+            return bad("a bracket is of 8- or 16-bit frames (an EXR frame is HDR already)".into());
         }
         Ok(())
     }
@@ -318,11 +345,13 @@ fn render_pass<S: Shading>(
             pose,
             scale,
         };
-        let values = frame.values(s, shading, &prepared, setup, |idx, px| {
+        let times: &[f64] = if s.exposures.is_empty() { &[1.0] } else { &s.exposures };
+        let values = frame.bracket_values(s, shading, &prepared, setup, times, |idx, px| {
             shading.lobes(&prepared, px, idx, k, &pose, &s.strata)
         });
-        let path = folder.join(format!("frame_{k:04}.{}", s.format.extension()));
-        write_encoded(&path, w, h, &values, s.format)?;
+        for (e, values) in values.iter().enumerate() {
+            write_encoded(&scan_dir.join(sweep.frame_name(s, k, e)), w, h, values, s.format)?;
+        }
         counter.tick();
         Ok(())
     })

@@ -86,21 +86,37 @@ impl<'a> Sweep<'a> {
             beta_rad: self.beta_rad,
             frames: Vec::new(),
             light_xz_mm: (0..self.count).map(|k| [0.0, self.z_at(k)]).collect(),
+            bracket: None,
         }
     }
 
-    /// The manifest's entry for the pass.
+    /// The frame file of exposure `e` at frame `k`, relative to the capture folder (a bracket's
+    /// exposures as `frame_0007_e1.png`).
+    pub(super) fn frame_name(&self, s: &SimSettings, k: usize, e: usize) -> String {
+        let ext = s.format.extension();
+        match s.exposures.len() {
+            0 | 1 => format!("{}/frame_{k:04}.{ext}", self.dir_name()),
+            _ => format!("{}/frame_{k:04}_e{e}.{ext}", self.dir_name()),
+        }
+    }
+
+    /// The manifest's entry for the pass (a bracket's: one pattern per exposure and the times).
     pub(super) fn raw_pass(&self, s: &SimSettings) -> RawPass {
         let exact = self.offsets_mm.is_some();
+        let ext = s.format.extension();
+        let bracketed = s.exposures.len() > 1;
+        let pattern = |e: usize| match bracketed {
+            false => format!("{}/frame_{{index:04}}.{ext}", self.dir_name()),
+            true => format!("{}/frame_{{index:04}}_e{e}.{ext}", self.dir_name()),
+        };
         RawPass {
             name: format!("beta{:+.0}", self.beta_deg),
             beta_deg: self.beta_deg,
             frames: None,
-            frame_pattern: Some(format!(
-                "{}/frame_{{index:04}}.{}",
-                self.dir_name(),
-                s.format.extension()
-            )),
+            frame_pattern: (!bracketed).then(|| pattern(0)),
+            bracket_frames: None,
+            bracket_patterns: bracketed.then(|| (0..s.exposures.len()).map(pattern).collect()),
+            exposure_times: bracketed.then(|| s.exposures.clone()),
             frame_count: Some(self.count),
             first_index: None,
             light_positions_mm: exact.then(|| (0..self.count).map(|k| [0.0, self.z_at(k)]).collect()),

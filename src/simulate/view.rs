@@ -114,9 +114,27 @@ impl Frame {
         setup: &[SurfacePixel],
         lobes: impl Fn(usize, &SurfacePixel) -> (f64, f64),
     ) -> Vec<f32> {
+        let mut v = self.bracket_values(s, shading, prepared, setup, &[1.0], lobes);
+        v.pop().unwrap_or_default()
+    }
+
+    /// [`Frame::values`] at each of the exposure `times` (relative to `s.exposure`): the same
+    /// radiance times each, each exposure with noise of its own (exposure 0's that of
+    /// [`Frame::values`]), clipped at 1 by the encoding.
+    pub(super) fn bracket_values<S: Shading>(
+        &self,
+        s: &SimSettings,
+        shading: &S,
+        prepared: &S::Pass,
+        setup: &[SurfacePixel],
+        times: &[f64],
+        lobes: impl Fn(usize, &SurfacePixel) -> (f64, f64),
+    ) -> Vec<Vec<f32>> {
         let nrm = across_dir(self.beta_rad);
-        let mut noise = shading.noise(s.seed, self.pass, self.k);
-        let mut values = vec![0f32; setup.len() * 3];
+        let mut noise: Vec<S::Noise> = (0..times.len() as u64)
+            .map(|e| shading.noise(s.seed ^ e.wrapping_mul(0xD1B5_4A32_D192_ED03), self.pass, self.k))
+            .collect();
+        let mut values = vec![vec![0f32; setup.len() * 3]; times.len()];
         let laser_s = self.pose.centre_mm.dot(&nrm) - s.rig.laser_offset_mm;
         for (idx, px) in setup.iter().enumerate() {
             let (dg, sg) = lobes(idx, px);
@@ -133,20 +151,23 @@ impl Frame {
             };
             for c in 0..3 {
                 let tex = shading.texture(idx, c);
-                let mut v = self.scale * (px.mat.rho_d[c] * tex * dg + px.mat.rho_s[c] * sg);
+                let mut radiance = self.scale * (px.mat.rho_d[c] * tex * dg + px.mat.rho_s[c] * sg);
                 if c == 0 {
-                    v += laser;
+                    radiance += laser;
                 }
-                if s.noise_rel > 0.0 || s.read_noise > 0.0 {
-                    let sd = ((s.noise_rel * v).powi(2) + s.read_noise.powi(2)).sqrt();
-                    v += sd * shading.deviate(&mut noise);
+                for (e, &t) in times.iter().enumerate() {
+                    let mut v = radiance * t;
+                    if s.noise_rel > 0.0 || s.read_noise > 0.0 {
+                        let sd = ((s.noise_rel * v).powi(2) + s.read_noise.powi(2)).sqrt();
+                        v += sd * shading.deviate(&mut noise[e]);
+                    }
+                    let v = v.max(0.0);
+                    values[e][3 * idx + c] = if s.format == FrameFormat::Exr {
+                        v as f32
+                    } else {
+                        shading.encode(prepared, &s.response, v)
+                    };
                 }
-                let v = v.max(0.0);
-                values[3 * idx + c] = if s.format == FrameFormat::Exr {
-                    v as f32
-                } else {
-                    shading.encode(prepared, &s.response, v)
-                };
             }
         }
         values

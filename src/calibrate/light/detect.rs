@@ -3,7 +3,8 @@
 
 use super::offsets::{plane_samples, Sample};
 use super::LightSettings;
-use crate::capture::frames::{read_linear, LinearFrame};
+use crate::capture::bracket::read_merged;
+use crate::capture::frames::LinearFrame;
 use crate::capture::laser_line::peak_offset;
 use crate::capture::{Capture, Pass};
 use crate::metrics::upper_median;
@@ -115,7 +116,7 @@ pub(super) fn stream_samples(
             frame: k,
             problem,
         };
-        let frame = read_linear(path, &capture.response).map_err(|e| frame_err(e.to_string()))?;
+        let frame = read_merged(pass, k, &capture.response).map_err(|e| frame_err(e.to_string()))?;
         if frame.width != w || frame.height != h {
             return Err(frame_err(format!(
                 "{}×{} pixels, the camera has {w}×{h}",
