@@ -1,11 +1,12 @@
 //! Exposure brackets (issue 20 §2): a pass may photograph each frame position at two or three
 //! exposure times, and the exposures are merged into one linear HDR frame before the fit sees
-//! it, in the way of Debevec & Malik (1997, §2.2 eq. 6; the paper's §3 calibrates its camera's
-//! response "similar to" theirs): every exposure's sample is taken through the response curve to
+//! it, in the way of Debevec & Malik (1997, §2.2; the paper's §3 calibrates its camera's response
+//! "similar to" theirs): every exposure's sample is taken through the response curve to
 //! a linear value and divided by its exposure time, and the merged value is their average
 //! weighted by the hat function of the *encoded* value, w(z) = min(z, 1 − z) for z in [0, 1]
 //! (8-bit code / 255, 16-bit / 65 535), so that the toe's quantisation and the shoulder count
-//! least. A sample at or above the capture's clip level has weight 0.
+//! least. A sample at or above the capture's clip level has weight 0. Deviation: D&M average
+//! ln(value / time); the mean here is of the linear values (the fit's model is linear in them).
 //!
 //! Units: the merged frame is in the units of exposure time 1 (value / time): with times
 //! `[1, 0.125]` it is in the first exposure's units. Deviation from D&M: where every weight is
