@@ -399,7 +399,8 @@ pub fn evaluate(truth: &Truth, fit: &Maps, alpha_before_refit: Option<&[f32]>) -
 
 /// Reads the maps folder `maps_dir` and the truth folder `truth_dir` and scores the one against
 /// the other. Maps of one tile (`lls fit --tile`) of the truth's image are scored against that
-/// rectangle of the truth; maps of another size (another capture) are refused by name.
+/// rectangle of the truth; rectified maps (`lls rectify`) against a camera-frame truth carried onto
+/// their grid; maps of another size (another capture) are refused by name.
 pub fn evaluate_folders(maps_dir: &Path, truth_dir: &Path) -> Result<Evaluation> {
     let mut truth = read_truth(truth_dir)?;
     let fit = crate::maps::io::read_maps(maps_dir)?;
@@ -409,6 +410,18 @@ pub fn evaluate_folders(maps_dir: &Path, truth_dir: &Path) -> Result<Evaluation>
         .filter(|t| (t.full_width as usize, t.full_height as usize) == (tw, th))
     {
         truth = crop_truth(&truth, t.rect, &fit.camera);
+    }
+    if let (Some(grid), None) = (crate::rectify::Grid::of(&fit), truth.maps.rectified) {
+        truth = rectify_truth(&truth, &grid)?;
+    }
+    if truth.maps.rectified.is_some() && truth.maps.rectified != fit.rectified {
+        return Err(truth_err(
+            &truth_dir.join(crate::maps::io::MANIFEST),
+            format!(
+                "the truth is rectified on another grid than the maps {} (score against a camera-frame truth)",
+                maps_dir.display()
+            ),
+        ));
     }
     if (fit.width(), fit.height()) != (truth.maps.width(), truth.maps.height()) {
         let hint = match fit.tile {
@@ -432,6 +445,17 @@ pub fn evaluate_folders(maps_dir: &Path, truth_dir: &Path) -> Result<Evaluation>
     e.maps = maps_dir.display().to_string();
     e.truth = truth_dir.display().to_string();
     Ok(e)
+}
+
+/// A camera-frame `truth` carried onto the rectified `grid` of the maps it scores: its maps by
+/// the rectifier's own filters (`crate::rectify`, so an edge texel's truth is the same blend as
+/// the fit's), its material ids by the pixel that sees each texel's centre (ids are not averaged).
+fn rectify_truth(truth: &Truth, grid: &crate::rectify::Grid) -> Result<Truth> {
+    Ok(Truth {
+        maps: crate::rectify::resample(&truth.maps, grid, &|_, _| {})?,
+        material_id: crate::rectify::nearest_ids(&truth.maps, &truth.material_id, grid),
+        names: truth.names.clone(),
+    })
 }
 
 /// The rectangle `rect` (inside the truth's image) of `truth`, seen by the tile's `camera`.

@@ -32,6 +32,7 @@ pub mod inspect;
 pub mod maps;
 pub mod metrics;
 pub mod plot;
+pub mod rectify;
 pub mod registration;
 pub mod render;
 #[cfg(feature = "retain")]

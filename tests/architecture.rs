@@ -28,8 +28,8 @@ const LAYERS: &[&[&str]] = &[
     // From the capture: per-pixel geometry, the calibration of the rig, the result type.
     &["registration", "calibrate", "maps"],
     // The fitter's reflectance tables, and beside them the virtual apparatus (which must not
-    // use them: see FORBIDDEN).
-    &["tables", "simulate"],
+    // use them: see FORBIDDEN) and the resampling of maps onto the object's plane.
+    &["tables", "simulate", "rectify"],
     &["fit"],
     // Consumers of the maps and of the fit.
     &["render", "export", "view", "plot", "evaluate", "inspect"],

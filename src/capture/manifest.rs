@@ -49,6 +49,9 @@ pub struct Capture {
     pub laser: Option<LaserSpec>,
     /// Backlit and light-box frames (§8).
     pub translucency: Option<TranslucencyFrames>,
+    /// `[object] region_mm`: the object's rectangle [x0, z0, x1, z1] on the xz plane, world mm,
+    /// when the capture declares it.
+    pub object_region_mm: Option<[f64; 4]>,
 }
 
 /// The laser line seen in the frames.
@@ -156,7 +159,9 @@ impl Capture {
         if let Some(ph) = &raw.photographs {
             ph.check_paths(file)?;
         }
+        let object_region_mm = raw.object.as_ref().map(|o| validate_object(o, file)).transpose()?;
         Ok(Capture {
+            object_region_mm,
             root: root.to_path_buf(),
             laser,
             translucency,
@@ -183,6 +188,23 @@ impl Capture {
             None => 0.995 * self.response.to_linear(1.0),
         }
     }
+}
+
+/// The `[object]` table: a finite rectangle with x0 < x1 and z0 < z1 (mm).
+fn validate_object(o: &RawObject, file: &Path) -> Result<[f64; 4]> {
+    let [x0, z0, x1, z1] = o.region_mm;
+    finite(file, "object.region_mm", o.region_mm)?;
+    if !(x0 < x1 && z0 < z1) {
+        return Err(LlsError::manifest(
+            file,
+            "object.region_mm",
+            format!(
+                "expected [x0, z0, x1, z1] with x0 < x1 and z0 < z1 (mm), found {:?}",
+                o.region_mm
+            ),
+        ));
+    }
+    Ok(o.region_mm)
 }
 
 /// The `[light]` table: the tube's diameter and length, its height over the sample and the

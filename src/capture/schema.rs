@@ -34,6 +34,18 @@ pub struct RawManifest {
     /// positions from (kept after calibration, as the record of where they came from).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub photographs: Option<RawPhotographs>,
+    /// `[object]`: where the object lies on the light box (what `lls rectify` keeps by default).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub object: Option<RawObject>,
+}
+
+/// `[object]`: the object's area on the light box, without the calibration strips.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawObject {
+    /// [x0, z0, x1, z1]: the object's rectangle on the xz plane, world mm (x0 < x1, z0 < z1).
+    #[serde(deserialize_with = "exact")]
+    pub region_mm: [f64; 4],
 }
 
 /// `[photographs]`: the checkerboard (first flat on the light box, then any tilted views) and an

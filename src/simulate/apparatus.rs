@@ -386,6 +386,9 @@ fn write_manifest(
         }),
         translucency,
         photographs: None,
+        object: Some(crate::capture::manifest::RawObject {
+            region_mm: target.sheet().object_region_mm(),
+        }),
     };
     let text = toml::to_string(&manifest).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
     let header = format!(

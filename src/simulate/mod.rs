@@ -13,6 +13,7 @@ pub mod checkerboard;
 pub mod frame;
 pub mod manuscript;
 pub mod photographs;
+pub mod rectified_truth;
 pub mod shading;
 mod sweep;
 pub mod target;

@@ -27,6 +27,9 @@ pub struct NamedMaterial {
     pub scored: bool,
 }
 
+/// Where the calibration strips begin, in unit coordinates across (|u| beyond it).
+const STRIP_EDGE_U: f64 = 0.8;
+
 /// A rectangular sheet centred at the origin: a target's name, size and materials.
 pub struct Sheet {
     /// Short name (`test-card`).
@@ -54,13 +57,20 @@ impl Sheet {
     /// The calibration strip at unit coordinate `u` across, if any: the diffuse strip (id 0) on
     /// the left 10 %, the specular strip (id 1) on the right 10 %.
     pub fn strip(u: f64) -> Option<usize> {
-        if u < -0.8 {
+        if u < -STRIP_EDGE_U {
             Some(0)
-        } else if u > 0.8 {
+        } else if u > STRIP_EDGE_U {
             Some(1)
         } else {
             None
         }
+    }
+
+    /// The object's area between the strips, [x0, z0, x1, z1] in mm (the capture's
+    /// `[object] region_mm`).
+    pub fn object_region_mm(&self) -> [f64; 4] {
+        let (hx, hz) = (0.5 * self.width_mm * STRIP_EDGE_U, 0.5 * self.depth_mm);
+        [-hx, -hz, hx, hz]
     }
 }
 
