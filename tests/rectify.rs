@@ -14,6 +14,7 @@ use lls::maps::Maps;
 use lls::rectify::{rectify, Grid, ObjectHints, RectifySettings};
 use lls::simulate::rectified_truth::rectified_truth;
 use lls::simulate::{Manuscript, Target, TestCard};
+use std::path::Path;
 
 /// A fit rectified at the default scale and region, with its truth in the same frame.
 struct Rectified {
@@ -301,4 +302,82 @@ fn check_scale(r: &Rectified) {
     // Not held to 0.2 %: edges of constant z fall along whole camera rows (1.2 mm deep here,
     // the camera is not rolled), so each is quantised to ±0.5 row with nothing to average it.
     assert!((depth / 112.64 - 1.0).abs() <= 1.2 / 112.64, "depth {depth} mm");
+}
+
+/// Every file under `dir` with its bytes, sorted by path.
+fn snapshot(dir: &Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(snapshot(&p));
+        } else {
+            out.push((p.clone(), std::fs::read(&p).unwrap()));
+        }
+    }
+    out.sort();
+    out
+}
+
+/// `lls rectify` and `lls fit --rectify` on a 40×30 card: bad flags are named, the input maps
+/// folder is left byte for byte, the output is a rectified maps folder that `lls evaluate`
+/// scores against the camera-frame truth.
+#[test]
+fn command_line_rectifies_without_touching_its_input() {
+    use common::run::{lls, ok};
+    let d = tempfile::tempdir().unwrap();
+    let p = |name: &str| d.path().join(name).to_str().unwrap().to_string();
+    ok(&[
+        "simulate",
+        "--out",
+        &p("scan"),
+        "--truth",
+        &p("truth"),
+        "--size",
+        "40x30",
+        "--step",
+        "2",
+    ]);
+    let fit = ok(&["fit", &p("scan"), "-o", &p("maps"), "-q", "--rectify", "1.0"]);
+    assert!(fit.contains("rectified: 80×"), "{fit}");
+    let rect = lls::maps::io::read_maps(&d.path().join("maps/rectified")).unwrap();
+    assert_eq!(rect.rectified.map(|r| r.mm_per_px), Some(1.0));
+    let before = snapshot(&d.path().join("maps"));
+    for (args, flag) in [
+        (vec!["--mm-per-px", "0"], "--mm-per-px"),
+        (vec!["--mm-per-px", "nan"], "--mm-per-px"),
+        (vec!["--region", "1,2,3"], "--region"),
+        (vec!["--region", "5,0,1,1"], "--region"),
+    ] {
+        let (maps, obj) = (p("maps"), p("obj"));
+        let mut a = vec!["rectify", &maps, "-o", &obj];
+        a.extend(args.iter());
+        let (success, text) = lls(&a);
+        assert!(!success && text.contains(flag), "{a:?}: {text}");
+        assert!(!d.path().join("obj").exists(), "{a:?} wrote its output");
+    }
+    let (success, text) = lls(&["rectify", &p("maps"), "-o", &p("maps/obj")]);
+    assert!(!success && text.contains("--out"), "{text}");
+    let (success, text) = lls(&["fit", &p("scan"), "-o", &p("m2"), "--rectify", "-1"]);
+    assert!(!success && text.contains("--rectify"), "{text}");
+    let out = ok(&[
+        "rectify",
+        &p("maps"),
+        "-o",
+        &p("obj"),
+        "--region",
+        "-30,-40,30,40",
+        "--mm-per-px",
+        "2",
+    ]);
+    assert!(out.contains("30×40 texels of 2.0000 mm"), "{out}");
+    assert_eq!(
+        snapshot(&d.path().join("maps")),
+        before,
+        "the input maps folder changed"
+    );
+    let (success, text) = lls(&["rectify", &p("obj"), "-o", &p("obj2")]);
+    assert!(!success && text.contains("rectified already"), "{text}");
+    let ev = ok(&["evaluate", &p("obj"), "--truth", &p("truth")]);
+    assert!(ev.contains("red decal") && ev.contains("Valid pixels"), "{ev}");
 }

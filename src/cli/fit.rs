@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 #[derive(Args)]
 #[command(
     allow_negative_numbers = true,
-    after_help = "Examples:\n  lls fit scan/ --out maps/\n  lls fit ms/ --out ms-flat/ --refit 0          # without the §7.3 refit\n  lls fit scan/ --out tiles/top --tile 0,0,3072,1024"
+    after_help = "Examples:\n  lls fit scan/ --out maps/\n  lls fit scan/ --out maps/ --rectify 0.1         # also maps/rectified/: the object, top view, 0.1 mm texels\n  lls fit ms/ --out ms-flat/ --refit 0          # without the §7.3 refit\n  lls fit scan/ --out tiles/top --tile 0,0,3072,1024"
 )]
 pub struct FitArgs {
     /// Capture folder (with capture.toml).
@@ -35,6 +35,10 @@ pub struct FitArgs {
     /// Frames accumulated together (memory: a decoded frame each, and two per core that decoding runs ahead into).
     #[arg(long, default_value_t = 16)]
     batch: usize,
+    /// Also write the maps rectified onto the object's plane at this texel size (mm) into
+    /// <OUT>/rectified/ (as `lls rectify`, default region).
+    #[arg(long, value_name = "MM")]
+    rectify: Option<f64>,
     /// No progress bar.
     #[arg(long, short = 'q')]
     quiet: bool,
@@ -47,6 +51,7 @@ pub struct FitArgs {
 pub struct Fit {
     scan: PathBuf,
     settings: lls::fit::FitSettings,
+    rectify: Option<lls::rectify::RectifySettings>,
     quiet: bool,
     out: Output,
 }
@@ -77,9 +82,17 @@ impl FitArgs {
             ..Default::default()
         };
         settings.tables.grid = (gw, gh);
+        let rectify = match self.rectify {
+            Some(v) => Some(lls::rectify::RectifySettings {
+                mm_per_px: Some(super::rectify::texel_mm("rectify", v)?),
+                region_mm: None,
+            }),
+            None => None,
+        };
         Ok(Fit {
             scan: self.scan,
             settings,
+            rectify,
             quiet: self.quiet,
             out,
         })
@@ -99,12 +112,30 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
         pb.set_position(d);
     })?;
     pb.finish_and_clear();
+    let t0 = std::time::Instant::now();
+    let hints = lls::rectify::ObjectHints::from_capture(&capture);
+    let late = super::rectify::late_bar(mp, "rectify", f.quiet);
+    let rectified = f
+        .rectify
+        .map(|s| lls::rectify::rectify(&fit.maps, &s, &hints, &late))
+        .transpose()?;
     let report = lls::fit::output::write_fit(dir.path(), fit)?;
+    if let Some(r) = &rectified {
+        let sub = dir.path().join(RECTIFIED);
+        std::fs::create_dir(&sub).with_context(|| format!("cannot create {}", sub.display()))?;
+        lls::maps::io::write_maps(&sub, r)?;
+    }
     let path = dir.commit()?;
     print_written(&path)?;
+    if let Some(r) = &rectified {
+        super::rectify::print_rectified(&path.join(RECTIFIED), r, &hints, t0.elapsed().as_secs_f64());
+    }
     print_summary(&report);
     Ok(())
 }
+
+/// The folder inside a fit's maps folder that `--rectify` writes the rectified maps into.
+pub const RECTIFIED: &str = "rectified";
 
 /// What the maps folder `dir` holds, by kind, as its `maps.toml` lists it (and `fit.toml`).
 fn print_written(dir: &Path) -> Result<()> {

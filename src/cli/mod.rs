@@ -12,6 +12,7 @@ mod export;
 mod fit;
 mod inspect;
 mod progress;
+mod rectify;
 mod render;
 mod simulate;
 mod values;
@@ -57,6 +58,8 @@ enum Command {
     SimulateCalibration(simulate::SimulateCalibrationArgs),
     /// Fit a capture folder and write the maps.
     Fit(fit::FitArgs),
+    /// Resample maps onto the object's plane: a top view at a known scale, cropped to the object.
+    Rectify(rectify::RectifyArgs),
     /// Put maps fitted in tiles (`lls fit --tile`) back together into one maps folder.
     Merge(fit::MergeArgs),
     /// Render maps under point, directional and environment light (linear HDR; .exr, or .png in sRGB).
@@ -156,6 +159,7 @@ fn run(command: Command) -> Result<()> {
         },
         Command::SimulateCalibration(a) => simulate::run_calibration(a.settings()?),
         Command::Fit(a) => fit::run(a.settings()?, &mp),
+        Command::Rectify(a) => rectify::run(a.settings()?, &mp),
         Command::Merge(a) => fit::run_merge(a.settings()?),
         Command::Render(a) => render::run(a.settings()?),
         Command::Export(a) => export::run(a.settings()?),
