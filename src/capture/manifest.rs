@@ -496,4 +496,19 @@ mod tests {
         assert_eq!(expand_pattern("{index}.exr", 12).unwrap(), "12.exr");
         assert!(expand_pattern("nope.png", 1).is_none());
     }
+
+    #[test]
+    fn object_regions_are_checked() {
+        let f = Path::new("capture.toml");
+        let ok = RawObject {
+            region_mm: [-40.0, -64.0, 40.0, 64.0],
+        };
+        assert_eq!(validate_object(&ok, f).unwrap(), ok.region_mm);
+        for bad in [[1.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, f64::NAN], [0.0, 2.0, 1.0, 2.0]] {
+            let e = validate_object(&RawObject { region_mm: bad }, f)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("object.region_mm"), "{e}");
+        }
+    }
 }

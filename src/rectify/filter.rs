@@ -251,6 +251,53 @@ pub fn nearest_ids(maps: &Maps, ids: &[u16], grid: &Grid) -> Vec<u16> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::capture::{Camera, Intrinsics};
+
+    /// Flat camera-frame maps: ρ_d 0.2 left of camera column 40, 0.6 from it; pixel (50, 30)
+    /// clipped.
+    fn halves() -> Maps {
+        let cam = Camera::tilted(Intrinsics::centred(80, 60, 900.0), Vec3::zeros(), 600.0, 55.0);
+        let mut m = Maps::new(MaterialMaps::new(80, 60), cam, "test");
+        for k in 0..80 * 60 {
+            m.material.rho_d[k] = [if k % 80 < 40 { 0.2 } else { 0.6 }; 3];
+        }
+        m.mask[30 * 80 + 50] = mask::CLIPPED;
+        m
+    }
+
+    /// ρ_d is the footprint's area average (pure inside a half, between the two across the
+    /// boundary), the clipped pixel spoils every texel drawing from it and only those, texels
+    /// off the image are "no surface".
+    #[test]
+    fn texels_average_their_footprint_and_masks_are_conservative() {
+        let maps = halves();
+        let grid = super::super::region::grid([-40.2, -40.0, 40.0, 40.0], 0.5).unwrap();
+        let r = resample(&maps, &grid, &|_, _| {}).unwrap();
+        let look = SurfaceLookup::new(&maps);
+        let (mut between, mut clipped) = (0, 0);
+        for k in 0..grid.width * grid.height {
+            let (x, z) = grid.rectified.texel_centre_xz_mm(k % grid.width, k / grid.width);
+            let fp = footprint(&look, &maps, &grid, k % grid.width, k / grid.width);
+            let Some(fp) = fp.filter(|f| f.pixels.iter().all(Option::is_some)) else {
+                assert!(r.mask[k] & mask::NO_SURFACE != 0, "texel at ({x}, {z})");
+                continue;
+            };
+            let px: Vec<usize> = fp.pixels.iter().flatten().copied().collect();
+            let v = r.material.rho_d[k][0];
+            match (px.iter().all(|&p| p % 80 < 40), px.iter().all(|&p| p % 80 >= 40)) {
+                (true, _) => assert!((v - 0.2).abs() < 1e-6, "{v}"),
+                (_, true) => assert!((v - 0.6).abs() < 1e-6, "{v}"),
+                _ => {
+                    assert!(v > 0.2 && v < 0.6, "{v}");
+                    between += 1;
+                }
+            }
+            let draws_clipped = px.contains(&(30 * 80 + 50));
+            assert_eq!(r.mask[k] & mask::CLIPPED != 0, draws_clipped, "texel at ({x}, {z})");
+            clipped += draws_clipped as usize;
+        }
+        assert!(between > 0 && clipped > 0, "{between} {clipped}");
+    }
 
     #[test]
     fn alpha_and_normal_rules_keep_smooth_regions_and_edges() {
