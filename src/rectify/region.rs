@@ -172,8 +172,9 @@ pub const MAX_TEXELS_PER_SIDE: usize = 32_768;
 /// Largest number of texels accepted.
 pub const MAX_TEXELS: usize = 400_000_000;
 
-/// The grid of `mm_per_px` texels from the region's top-left corner (x0, z0), enough texels to
-/// cover the region (the last column and row may reach past x1, z1 by less than a texel).
+/// The grid of `mm_per_px` texels from the region's top-left corner (x0, z0): the whole texels
+/// inside the region (its right and bottom edges may fall short of x1, z1 by less than a texel,
+/// so that nothing beyond the region, such as a calibration strip, is drawn in), at least one.
 pub fn grid(region: [f64; 4], mm_per_px: f64) -> Result<Grid> {
     let region = check_region(region)?;
     if !(mm_per_px.is_finite() && mm_per_px > 0.0) {
@@ -182,7 +183,7 @@ pub fn grid(region: [f64; 4], mm_per_px: f64) -> Result<Grid> {
             format!("expected a texel size above 0 mm, found {mm_per_px}"),
         ));
     }
-    let count = |len: f64| (len / mm_per_px - 1e-9).ceil().max(1.0);
+    let count = |len: f64| (len / mm_per_px + 1e-9).floor().max(1.0);
     let (w, h) = (count(region[2] - region[0]), count(region[3] - region[1]));
     if w > MAX_TEXELS_PER_SIDE as f64 || h > MAX_TEXELS_PER_SIDE as f64 || w * h > MAX_TEXELS as f64 {
         return Err(LlsError::setting(
@@ -225,7 +226,7 @@ mod tests {
         let g = grid([-10.0, -5.0, 10.0, 5.0], 0.25).unwrap();
         assert_eq!((g.width, g.height), (80, 40));
         let g = grid([0.0, 0.0, 1.0, 1.0], 0.3).unwrap();
-        assert_eq!((g.width, g.height), (4, 4));
+        assert_eq!((g.width, g.height), (3, 3));
         for bad in [grid([0.0, 0.0, 1.0, 1.0], 0.0), grid([1.0, 0.0, 0.0, 1.0], 0.1)] {
             assert!(bad.is_err());
         }
