@@ -13,7 +13,7 @@ use std::path::PathBuf;
     after_help = "Examples:\n  lls simulate --out scan/ --truth truth/ && lls fit scan/ -o maps/\n  lls evaluate maps/ --truth truth/\n  lls evaluate maps/ --truth truth/ -o report.toml     # the figures as TOML too\n  lls evaluate maps/ --truth truth/ --json > report.json"
 )]
 pub struct EvaluateArgs {
-    /// Maps folder (from `lls fit` or `lls merge`) to score.
+    /// Maps folder (from `lls fit`, `lls merge` or `lls rectify`: rectified maps are scored against the camera-frame truth carried onto their grid) to score.
     maps: PathBuf,
     /// Ground-truth folder of the same capture, as `lls simulate` writes it (true maps, material_id.png, truth.toml).
     #[arg(long)]
