@@ -381,3 +381,30 @@ fn command_line_rectifies_without_touching_its_input() {
     let ev = ok(&["evaluate", &p("obj"), "--truth", &p("truth")]);
     assert!(ev.contains("red decal") && ev.contains("Valid pixels"), "{ev}");
 }
+
+/// Without `[object]`, the default region is the surface seen minus the declared diffuse strip
+/// (cut at its inner edge, x = −40 mm, to within a camera pixel); without the capture at all, the
+/// valid pixels' bounding box (the diffuse strip, valid, included).
+#[test]
+fn default_region_without_object_table_or_capture() {
+    let case = common::clean();
+    let capture = Capture::load(&case.scan).unwrap();
+    let strip_only = ObjectHints {
+        region_mm: None,
+        ..ObjectHints::from_capture(&capture)
+    };
+    let g = lls::rectify::choose_grid(&case.fit.maps, &RectifySettings::default(), &strip_only).unwrap();
+    let pixel_mm = largest_pixel_across_mm(&case.fit.maps);
+    assert!(
+        (g.rectified.x0_mm + 40.0).abs() <= pixel_mm,
+        "cut at {}",
+        g.rectified.x0_mm
+    );
+    let g = lls::rectify::choose_grid(&case.fit.maps, &RectifySettings::default(), &ObjectHints::default()).unwrap();
+    assert!(g.rectified.x0_mm < -45.0, "{}", g.rectified.x0_mm);
+    // A maps folder whose source is gone: no hints, no error.
+    assert_eq!(
+        ObjectHints::from_source(Path::new("/nonexistent/capture")).unwrap(),
+        ObjectHints::default()
+    );
+}
