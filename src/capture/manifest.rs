@@ -49,6 +49,9 @@ pub struct Capture {
     pub laser: Option<LaserSpec>,
     /// Backlit and light-box frames (§8).
     pub translucency: Option<TranslucencyFrames>,
+    /// `[object] region_mm`: the object's rectangle [x0, z0, x1, z1] on the xz plane, world mm,
+    /// when the capture declares it.
+    pub object_region_mm: Option<[f64; 4]>,
 }
 
 /// The laser line seen in the frames.
@@ -157,7 +160,9 @@ impl Capture {
         if let Some(ph) = &raw.photographs {
             ph.check_paths(file)?;
         }
+        let object_region_mm = raw.object.as_ref().map(|o| validate_object(o, file)).transpose()?;
         Ok(Capture {
+            object_region_mm,
             root: root.to_path_buf(),
             laser,
             translucency,
@@ -197,6 +202,23 @@ impl Capture {
 /// the response's largest value.
 fn integer_clip_level(response: &Response, clip_linear: Option<f64>) -> f64 {
     clip_linear.unwrap_or_else(|| 0.995 * response.to_linear(1.0))
+}
+
+/// The `[object]` table: a finite rectangle with x0 < x1 and z0 < z1 (mm).
+fn validate_object(o: &RawObject, file: &Path) -> Result<[f64; 4]> {
+    let [x0, z0, x1, z1] = o.region_mm;
+    finite(file, "object.region_mm", o.region_mm)?;
+    if !(x0 < x1 && z0 < z1) {
+        return Err(LlsError::manifest(
+            file,
+            "object.region_mm",
+            format!(
+                "expected [x0, z0, x1, z1] with x0 < x1 and z0 < z1 (mm), found {:?}",
+                o.region_mm
+            ),
+        ));
+    }
+    Ok(o.region_mm)
 }
 
 /// The `[light]` table: the tube's diameter and length, its height over the sample and the
@@ -521,5 +543,20 @@ mod tests {
         assert_eq!(expand_pattern("f_{index:04}.png", 7).unwrap(), "f_0007.png");
         assert_eq!(expand_pattern("{index}.exr", 12).unwrap(), "12.exr");
         assert!(expand_pattern("nope.png", 1).is_none());
+    }
+
+    #[test]
+    fn object_regions_are_checked() {
+        let f = Path::new("capture.toml");
+        let ok = RawObject {
+            region_mm: [-40.0, -64.0, 40.0, 64.0],
+        };
+        assert_eq!(validate_object(&ok, f).unwrap(), ok.region_mm);
+        for bad in [[1.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, f64::NAN], [0.0, 2.0, 1.0, 2.0]] {
+            let e = validate_object(&RawObject { region_mm: bad }, f)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("object.region_mm"), "{e}");
+        }
     }
 }
