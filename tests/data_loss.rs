@@ -122,6 +122,7 @@ fn force_replaces_only_folders_lls_wrote() {
     );
     refused(&["simulate", "--out", "y", "--truth", "y", "--force"], "overlap");
     refused(&["merge", "maps", "--out", "keep", "--force"], "was not written by lls");
+    refused(&["rectify", "maps", "--out", "keep", "--force"], "was not written by lls");
     refused(
         &["export", "maps", "--maps-png", "keep", "--force"],
         "was not written by lls",
@@ -152,6 +153,9 @@ fn force_replaces_only_folders_lls_wrote() {
 fn outputs_never_land_in_or_on_inputs() {
     refused(&["merge", "maps", "--out", "maps", "--force"], "would be the input");
     refused(&["merge", "maps", "--out", "maps/merged"], "would lie inside the input");
+    refused(&["rectify", "maps", "--out", "maps", "--force"], "would be the input");
+    refused(&["rectify", "maps", "--out", "maps/obj"], "would lie inside the input");
+    refused(&["rectify", "maps", "--out", "scan", "--force"], "would be the input");
     refused(
         &["render", "maps", "--point-light", "0,200,0", "--out", "maps/x.png"],
         "would lie inside the input",

@@ -108,7 +108,12 @@ pub fn run(r: Rectify, mp: &MultiProgress) -> Result<()> {
     if maps.rectified.is_some() {
         bail!("{}: these maps are rectified already", r.maps.display());
     }
-    let hints = ObjectHints::from_source(Path::new(&maps.source))?;
+    let source = PathBuf::from(&maps.source);
+    let hints = ObjectHints::from_source(&source)?;
+    if source.join(lls::capture::MANIFEST_NAME).is_file() {
+        // The capture the region comes from is an input too.
+        r.out.apart_from(&[source.as_path()])?;
+    }
     let dir = r.out.dir()?;
     let t0 = Instant::now();
     let rect = lls::rectify::rectify(&maps, &r.settings, &hints, &late_bar(mp, "rectify", r.quiet))?;
