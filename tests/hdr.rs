@@ -151,7 +151,8 @@ fn float_frames_with_peaks_at_ten_times_the_strip_fit_with_those_pixels_valid() 
     };
     assert_scored_within(&scores, &sim.materials, &tol);
 
-    // A level the manifest states holds for float frames too: at 1.0 the bright pixels clip.
+    // A level the manifest states holds for float frames too: at 1.0 the bright pixels clip
+    // (and are fitted by the censored fit, `fit::censored`, or masked clipped).
     let manifest = scan.join("capture.toml");
     let text = std::fs::read_to_string(&manifest).unwrap();
     let stated = text.replace("[camera.response]", "[camera.response]\nclip_linear = 1.0");
@@ -162,11 +163,11 @@ fn float_frames_with_peaks_at_ten_times_the_strip_fit_with_those_pixels_valid() 
     let fit = fit_capture(&capture, &FitSettings::default(), &|_, _| {}).unwrap();
     let clipped = bright
         .iter()
-        .filter(|&&k| fit.maps.mask[k] & mask::CLIPPED != 0)
+        .filter(|&&k| fit.maps.mask[k] & (mask::CLIPPED | mask::CENSORED) != 0)
         .count();
     assert!(
         clipped as f64 >= 0.95 * bright.len() as f64,
-        "with clip_linear = 1: {clipped} of {} clipped",
+        "with clip_linear = 1: {clipped} of {} clipped or censored",
         bright.len()
     );
     clip_level_follows_the_sample_type_and_the_manifest(capture);

@@ -1,5 +1,5 @@
 //! Everything a pixel needs once the frames have gone by (paper §6.2–6.3, §7.2, §7.3): each
-//! pass's estimate, their combination, the two-pass normal blended with the laser's, the refit
+//! pass's estimate (a clipped pass's by the censored fit, [`super::censored`]), their combination, the two-pass normal blended with the laser's, the refit
 //! with the diffuse lobe of that normal, and the residual of the final estimates.
 //!
 //! Every step reads only the pixel's own accumulators and the tables, so one function does them
@@ -10,6 +10,7 @@
 //! neighbours it is taken with: a tile's maps are the full fit's, bit for bit.
 
 use super::accumulate::{PassAccumulator, PixelStatus, PixelSums};
+use super::censored::{fit_censored, CensoredInput};
 use super::flat::{fit_many, EstimatorSettings, FitInput, Observation, PixelFit, StoredFit, LANES};
 use super::surface::blend_normal;
 use crate::capture::PixelRect;
@@ -250,6 +251,7 @@ impl<'a> PixelContext<'a> {
             })
         };
         fit_many(tables.len(), input, self.alphas, &self.estimator, results);
+        self.censor(at, tables, observations, statuses, results);
         fits.extend(results.iter().zip(statuses.iter()).map(|(f, st)| stored_fit(f, st)));
         for (q, a) in at.iter().enumerate() {
             let pf = &fits[q * np..(q + 1) * np];
@@ -298,7 +300,8 @@ impl<'a> PixelContext<'a> {
         let input = |k: usize| {
             let n = combined[k / np].1?;
             let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-            (fits[k].flags & mask::NO_SURFACE == 0).then(|| FitInput {
+            // A censored fit is not refitted: the moments it would start from are the flanks'.
+            (fits[k].flags & (mask::NO_SURFACE | mask::CENSORED) == 0).then(|| FitInput {
                 obs: &observations[k],
                 table: &tables[k],
                 diffuse: tables[k].diffuse_for_normal(&nv),
@@ -317,6 +320,43 @@ impl<'a> PixelContext<'a> {
                 let pf = &fits[q * np..(q + 1) * np];
                 *m = combine(pf);
                 *n = self.normal(a.p, a.u, a.v, pf, m).unwrap_or(*n);
+            }
+        }
+    }
+
+    /// The clipped passes of the pixels `at` fitted again by the censored fit
+    /// ([`super::censored`]); where the flanks determine the lobe, its fit replaces the moments'
+    /// and the pass no longer counts as clipped.
+    fn censor(
+        &self,
+        at: &[PixelAt],
+        tables: &[PixelTable<'a>],
+        observations: &[Observation],
+        statuses: &mut [PixelStatus],
+        results: &mut [Option<PixelFit>],
+    ) {
+        let np = self.passes.len();
+        for (k, st) in statuses.iter_mut().enumerate() {
+            if !(st.surface && st.clipped) || st.outside_pass {
+                continue;
+            }
+            let pd = &self.passes[k % np];
+            let Some(run) = pd.acc.clip_run(at[k / np].p) else {
+                continue;
+            };
+            let input = CensoredInput {
+                obs: &observations[k],
+                table: &tables[k],
+                set: pd.tables,
+                run,
+                frame_count: pd.acc.frame_count(),
+                scale: pd.scale,
+                clip: pd.acc.clip as f64,
+                near_half_width: pd.acc.near_half_width as f64,
+            };
+            if let Ok(fit) = fit_censored(&input, self.alphas, &self.estimator) {
+                results[k] = Some(fit);
+                st.clipped = false;
             }
         }
     }

@@ -33,6 +33,11 @@ pub mod mask {
     /// The laser line was never seen clearly at this pixel (§7.1): its displacement was filled
     /// in from its neighbours, so its geometry (and everything fitted with it) is uncertain.
     pub const NO_LASER: u32 = 32;
+    /// The pixel's highlight clipped, and its lobe was fitted to the unclipped flanks with the
+    /// clipped samples as lower bounds (`fit::censored`, which states the rule). Informational:
+    /// such a pixel is still valid (a clipped pixel whose flanks do not determine the lobe keeps
+    /// [`CLIPPED`] instead).
+    pub const CENSORED: u32 = 64;
     /// The bits that make a pixel's estimate untrustworthy.
     pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER;
 
@@ -43,15 +48,23 @@ pub mod mask {
 
     /// Pixels with each bit set, by the bit's name.
     pub fn counts(flags: &[u32]) -> std::collections::BTreeMap<String, usize> {
-        [CLIPPED, OUTSIDE_PASS, NO_SIGNAL, NO_SPECULAR, NO_SURFACE, NO_LASER]
-            .iter()
-            .map(|&b| {
-                (
-                    describe(b)[0].to_string(),
-                    flags.iter().filter(|&&m| m & b != 0).count(),
-                )
-            })
-            .collect()
+        [
+            CLIPPED,
+            OUTSIDE_PASS,
+            NO_SIGNAL,
+            NO_SPECULAR,
+            NO_SURFACE,
+            NO_LASER,
+            CENSORED,
+        ]
+        .iter()
+        .map(|&b| {
+            (
+                describe(b)[0].to_string(),
+                flags.iter().filter(|&&m| m & b != 0).count(),
+            )
+        })
+        .collect()
     }
 
     /// Human-readable names of the bits set in `m`, lowest bit first.
@@ -64,6 +77,7 @@ pub mod mask {
             (NO_SPECULAR, "diffuse only"),
             (NO_SURFACE, "no surface"),
             (NO_LASER, "no laser"),
+            (CENSORED, "censored"),
         ] {
             if m & bit != 0 {
                 v.push(name);

@@ -4,7 +4,7 @@
 //! called (`unsafe` only there, after the check).
 
 use super::half_bits::f16_bits;
-use super::{F_BIN, F_CUR, F_MAX, F_NXT, G, KEEP, L, RUN, V};
+use super::{F_BIN, F_CHI, F_CLO, F_CNT, F_CUR, F_MAX, F_NXT, G, KEEP, L, RUN, V};
 use crate::capture::raw::{Linearizer, RawFrame};
 use half::f16;
 
@@ -49,6 +49,9 @@ pub(super) struct Consts {
     pub iks: f32,
     /// K.
     pub kk: f32,
+    /// The clip level: a frame with a sample at or above it is left out of the window
+    /// integrals (`fit::censored`).
+    pub clip: f32,
 }
 
 /// Lanes `v + i` for the set bits i of `m` leave their current bin: its mean is stored and the
@@ -258,9 +261,16 @@ fn update(xs: &[f32], rgbs: &[[f32; 3 * L]], blk: &mut Block, k: &Consts) {
         top_seen.copy_from_slice(&rb[F_MAX * L + v..F_MAX * L + v + V]);
         let at = |f: usize| -> [f32; V] { rb[f * L + v..f * L + v + V].try_into().unwrap() };
         let (t_d, inv, delta) = (at(0), at(1), at(2));
+        let (mut c_lo, mut c_hi, mut c_n) = (at(F_CLO), at(F_CHI), at(F_CNT));
         for (&x, rgb) in xs.iter().zip(rgbs) {
             for i in 0..V {
                 let (r, g, b) = (rgb[v + i], rgb[L + v + i], rgb[2 * L + v + i]);
+                let top = if r > g { r } else { g };
+                let top = if b > top { b } else { top };
+                // A clipped frame is left out of the integrals (a lower bound, not a sample:
+                // `fit::censored`); only its frame is recorded.
+                let clipped = top >= k.clip;
+                let (r, g, b) = if clipped { (0.0, 0.0, 0.0) } else { (r, g, b) };
                 let z = t_d[i] - x;
                 let tau = z * inv[i];
                 let ad = k.a * delta[i];
@@ -274,11 +284,17 @@ fn update(xs: &[f32], rgbs: &[[f32; 3 * L]], blk: &mut Block, k: &Consts) {
                         acc[3 * q + c][i] += w * x;
                     }
                 }
-                let top = if r > g { r } else { g };
-                let top = if b > top { b } else { top };
-                let seen = if wn + ws > 0.0 { top } else { 0.0 };
+                let inside = wn + ws > 0.0;
+                let seen = if inside { top } else { 0.0 };
                 top_seen[i] = if seen > top_seen[i] { seen } else { top_seen[i] };
+                let cut = inside && clipped;
+                c_lo[i] = if cut && x < c_lo[i] { x } else { c_lo[i] };
+                c_hi[i] = if cut && x > c_hi[i] { x } else { c_hi[i] };
+                c_n[i] += if cut { 1.0 } else { 0.0 };
             }
+        }
+        for (f, a) in [(F_CLO, c_lo), (F_CHI, c_hi), (F_CNT, c_n)] {
+            rb[f * L + v..f * L + v + V].copy_from_slice(&a);
         }
         for (f, a) in acc.iter().enumerate() {
             kb[f * L + v..f * L + v + V].copy_from_slice(a);

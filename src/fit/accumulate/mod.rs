@@ -11,7 +11,10 @@
 //!   the tables alone (see [`crate::tables::BinLobes`]).
 //!
 //! Integrals are in τ units (dτ = dt_frame / |Δ|). J is in camera linear units here; the fit
-//! divides by the calibration scale.
+//! divides by the calibration scale. A frame with a sample at or above the clip level (any
+//! channel) is left out of the window integrals — its value is only a lower bound — and the
+//! first and last such frame in the windows and their count are kept ([`ClipRun`]) for the
+//! censored fit (`fit::censored`); the residual bins keep every sample.
 //!
 //! Weights. Frame f stands for the hat function hat(x − f) (support [f − 1, f + 1]) of the
 //! piecewise-linear trace, so its weight in a window [lo, hi] (frame units) is
@@ -33,9 +36,10 @@
 //! summed in registers, 16 lanes at a time, before the block's fields are written once; the bins
 //! go frame by frame, and lanes that leave the same bin in the same frame store it as one vector
 //! row. Blocks whose windows do not reach a frame are skipped. The running fields (timing,
-//! the two bins' sums, the largest sample) serve only while streaming: after
-//! [`PassAccumulator::finish`] a pixel keeps three status bits, and the buffer goes back to the
-//! caller so that the next pass reuses it instead of faulting in fresh pages.
+//! the two bins' sums, the largest sample, the clipped frames) serve only while streaming:
+//! after [`PassAccumulator::finish`] a pixel keeps three status bits (a clipped one its
+//! [`ClipRun`] too), and the buffer goes back to the caller so that the next pass reuses it
+//! instead of faulting in fresh pages.
 //!
 //! Files: this one holds the API (the accumulators, a pixel's timing, status and sums);
 //! [`kernel`] the per-frame update of a block (the one place with `unsafe`: calling its AVX-512 /
@@ -66,12 +70,16 @@ const V: usize = 16;
 /// Kept fields: near r g b, m0 r g b, m1 r g b, m2 r g b.
 const KEEP: usize = 12;
 /// Running fields: t_d, 1/Δ (0: no surface), Δ, the current bin's r g b, the next bin's r g b,
-/// the current bin, the largest sample in any window.
-const RUN: usize = 11;
+/// the current bin, the largest sample in any window, the first and last clipped frame in a
+/// window and how many there were.
+const RUN: usize = 14;
 const F_CUR: usize = 3;
 const F_NXT: usize = 6;
 const F_BIN: usize = 9;
 const F_MAX: usize = 10;
+const F_CLO: usize = 11;
+const F_CHI: usize = 12;
+const F_CNT: usize = 13;
 /// Most residual bins a pixel can have.
 const MAX_BINS: usize = 64;
 
@@ -148,6 +156,23 @@ pub struct PassAccumulator {
     bins: Vec<f16>,
     /// Per pixel after `finish`: [`PixelStatus`] bits.
     status: Vec<u8>,
+    /// After `finish`: the clipped pixels' runs of clipped frames, by ascending pixel.
+    clip_runs: Vec<ClipRun>,
+}
+
+/// The frames a pass left out of a clipped pixel's window integrals (those with a sample at or
+/// above the clip level, `fit::censored`), and the pixel's timing to weigh the others again.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClipRun {
+    /// Rectangle pixel index.
+    pub p: u32,
+    /// The pixel's timing in the pass.
+    pub timing: Timing,
+    /// First and last clipped frame inside the windows.
+    pub frames: (u32, u32),
+    /// How many frames inside the windows were clipped (the run is contiguous when this is
+    /// `frames.1 − frames.0 + 1`).
+    pub count: u32,
 }
 
 /// What a pass saw of one pixel (known once its frames have gone by).
@@ -205,6 +230,8 @@ impl PassAccumulator {
             .for_each(|(j, ((row, bspan), rspan))| {
                 for (c, blk) in row.chunks_exact_mut(RUN * L).enumerate() {
                     blk[F_BIN * L..(F_BIN + 1) * L].fill(f32::INFINITY);
+                    blk[F_CLO * L..(F_CLO + 1) * L].fill(f32::INFINITY);
+                    blk[F_CHI * L..(F_CHI + 1) * L].fill(f32::NEG_INFINITY);
                     for l in 0..L.min(w - c * L) {
                         let Some(Timing { t_d, delta }) = timing_of(j * w + c * L + l) else {
                             continue;
@@ -241,6 +268,7 @@ impl PassAccumulator {
             row_span,
             bins,
             status: Vec::new(),
+            clip_runs: Vec::new(),
         }
     }
 
@@ -275,6 +303,7 @@ impl PassAccumulator {
             ks: k / (2.0 + a),
             iks: (2.0 + a) / k,
             kk: k,
+            clip: self.clip,
         }
     }
 
@@ -331,13 +360,16 @@ impl PassAccumulator {
         );
         let (consts, a, clip, last) = (self.consts(), self.near_half_width as f64, self.clip, (n as f64) - 1.0);
         let mut status = vec![0u8; w * h];
+        let mut runs: Vec<Vec<ClipRun>> = vec![Vec::new(); h];
         // One walk over the pixels, row by row: the bins still being filled, the bins the pass
         // does not cover, the status.
         self.bins
             .par_chunks_mut(3 * k * L * blocks)
             .zip(self.run.par_chunks(RUN * L * blocks))
             .zip(status.par_chunks_mut(w))
-            .for_each(|((bins, run), status)| {
+            .zip(runs.par_iter_mut())
+            .enumerate()
+            .for_each(|(j, (((bins, run), status), clip_runs))| {
                 for (i, st) in status.iter_mut().enumerate() {
                     let rb = &run[(i / L) * RUN * L..(i / L + 1) * RUN * L];
                     let l = i % L;
@@ -352,6 +384,14 @@ impl PassAccumulator {
                     *st = ST_SURFACE
                         | if lo < 0.0 || hi > last { ST_OUTSIDE } else { 0 }
                         | if rb[F_MAX * L + l] >= clip { ST_CLIPPED } else { 0 };
+                    if rb[F_CNT * L + l] > 0.0 {
+                        clip_runs.push(ClipRun {
+                            p: (j * w + i) as u32,
+                            timing: t,
+                            frames: (rb[F_CLO * L + l] as u32, rb[F_CHI * L + l] as u32),
+                            count: rb[F_CNT * L + l] as u32,
+                        });
+                    }
                     let cb = rb[F_BIN * L + l];
                     if !cb.is_finite() {
                         continue; // bins narrower than 2 frames: none
@@ -376,6 +416,7 @@ impl PassAccumulator {
                 }
             });
         self.status = status;
+        self.clip_runs = runs.concat();
         self.block_span = Vec::new();
         self.row_span = Vec::new();
         std::mem::take(&mut self.run)
@@ -389,6 +430,18 @@ impl PassAccumulator {
             outside_pass: s & ST_OUTSIDE != 0,
             clipped: s & ST_CLIPPED != 0,
         }
+    }
+
+    /// The clipped frames of rectangle pixel `p` (after [`PassAccumulator::finish`]; None: no
+    /// frame of its windows clipped).
+    pub fn clip_run(&self, p: usize) -> Option<ClipRun> {
+        let k = self.clip_runs.binary_search_by_key(&(p as u32), |r| r.p).ok()?;
+        Some(self.clip_runs[k])
+    }
+
+    /// Number of frames of the pass.
+    pub fn frame_count(&self) -> usize {
+        self.frame_count
     }
 
     /// The integrals of rectangle pixel `p` (after [`PassAccumulator::finish`]).

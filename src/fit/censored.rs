@@ -1,0 +1,375 @@
+//! The censored fit of a clipped highlight (issue 20 §2: clipped highlights are data).
+//!
+//! The paper's estimator (§6.2–6.3, eq. 2–4, [`super::flat`]) takes the moments of the whole
+//! specular lobe, so one clipped sample in the analysis window spoils them, and the pixel used
+//! to be masked `clipped`. But the lobe's shape is known from the tables (eq. 1 integrated over
+//! the tube, §6.1): its unclipped flanks fix ρ_s and α, and the clipped samples say only that the
+//! trace reached the clip level there. So:
+//!
+//! * the accumulator leaves every frame with a sample at or above the clip level out of a pixel's
+//!   window integrals (near window and the moments of τ ∈ [0, 2]) and records which frames those
+//!   were (`accumulate::ClipRun`): the integrals are then those of the unclipped samples;
+//! * the model of those integrals is the tables' D(τ) and S_α(τ) evaluated at the pixel's
+//!   unclipped frames, weighted exactly as the accumulator weighted the samples (the hat weights
+//!   of the piecewise-linear trace);
+//! * per channel, ρ_d and ρ_s are the least-squares solution of the four integrals (a 2 × 2 system
+//!   for each α, both kept ≥ 0); α, shared by the channels, minimises the squared misfit plus a
+//!   hinge penalty for every clipped frame the model leaves below the clip level (a Tobit-like
+//!   lower bound: the missing part, weighted like a sample, counts as misfit);
+//! * the fit is kept, with the informational mask bit `censored`, only when the flanks determine
+//!   the lobe ([`Undetermined`] says why not; the pixel then keeps `clipped`):
+//!   1. the clipped frames form one contiguous run (one clipped peak);
+//!   2. a lobe is found (Σ ρ_s at least the estimator's `min_rho_s`);
+//!   3. α does not lie in the table's first or last interval (between its two sharpest or its
+//!      two roughest entries): a lobe as sharp as the first entry (the default table's 0.01, the
+//!      specular strip's) is the tube's image, whose flanks are the tube's edges, and between
+//!      entries 50 % apart the tables' lobes, mixed linearly, are not a lobe of the α between;
+//!      a lobe beyond the last entry is outside the table;
+//!   4. on each side of the run at least [`MIN_FLANK_FRAMES`] unclipped frames of the analysis
+//!      window carry a fitted specular part of at least [`FLANK_LEVEL`] × the clip level (above
+//!      the noise and quantisation of any usable exposure);
+//!   5. the fitted model reaches the clip level at every clipped frame, within [`CLIP_SLACK`];
+//!   6. α's uncertainty from the fit, σ_α = s √(2 / c) with c the curvature of the objective in
+//!      α at its minimum and s² its minimum per degree of freedom (12 integrals, 7 parameters: the
+//!      misfit standing in for the unknown noise), is at most [`MAX_ALPHA_SPREAD`] × α.
+//!
+//! Deviations from the paper: the paper has no clipped samples (its exposures keep the lobe in
+//! range); this estimator fits the tables' lobe shape to the flanks instead of taking moments,
+//! and its §7.2 lobe mean is not taken from the trace (`mu` is NaN, so a censored pixel's normal
+//! is the laser's or the flat one). The §7.3 refit leaves a censored fit as it is, and the residual
+//! map still compares the model with the stored (clipped) trace bins, so it is large there.
+
+use super::accumulate::ClipRun;
+use super::flat::{EstimatorSettings, Observation, PixelFit};
+use crate::maps::mask;
+use crate::tables::{alpha_at, PixelTable, TableSet};
+
+/// Unclipped frames each flank of a clipped run must hold with a fitted specular part of at least
+/// [`FLANK_LEVEL`] × the clip level (rule 4).
+pub const MIN_FLANK_FRAMES: usize = 2;
+/// The fraction of the clip level a flank frame's fitted specular part must reach to count
+/// (rule 4): 5 % is about 13 codes of an 8-bit frame.
+pub const FLANK_LEVEL: f64 = 0.05;
+/// How far below the clip level the fitted model may stay at a clipped frame (rule 5), as a
+/// fraction of the clip level.
+pub const CLIP_SLACK: f64 = 0.05;
+
+/// The largest relative uncertainty σ_α / α a censored fit may have (rule 6): the issue's 10 %.
+pub const MAX_ALPHA_SPREAD: f64 = 0.10;
+
+/// Why the flanks of a clipped pixel do not determine its lobe (the pixel keeps `clipped`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Undetermined {
+    /// The clipped frames are not one contiguous run (rule 1).
+    Scattered,
+    /// The window reaches beyond the pass's frames.
+    OutsidePass,
+    /// No specular lobe fits the flanks (rule 2).
+    NoLobe,
+    /// α lies in the table's first or last interval (rule 3).
+    AlphaAtTableEnd,
+    /// Too few unclipped frames with lobe signal on one flank (rule 4).
+    FewFlankFrames,
+    /// The fitted lobe stays below the clip level at a clipped frame (rule 5).
+    BelowClip,
+    /// α is uncertain by more than [`MAX_ALPHA_SPREAD`] (rule 6).
+    Uncertain,
+}
+
+/// What the censored fit of one pixel in one pass needs.
+pub struct CensoredInput<'t, 'a> {
+    /// The pixel's calibrated integrals of its unclipped samples.
+    pub obs: &'t Observation,
+    /// The pixel's tables.
+    pub table: &'t PixelTable<'a>,
+    /// The pass's anchor tables (the lobes' curves D(τ), S_α(τ)).
+    pub set: &'a TableSet,
+    /// The frames left out of the integrals.
+    pub run: ClipRun,
+    /// Frames in the pass.
+    pub frame_count: usize,
+    /// Calibration scale k per channel (camera linear units per unit of reflectance).
+    pub scale: [f64; 3],
+    /// The clip level, camera linear units.
+    pub clip: f64,
+    /// Half width a of the near window.
+    pub near_half_width: f64,
+}
+
+/// One frame of the window: its weights in the four integrals (near, τ⁰, τ¹, τ² over [0, 2]),
+/// D there, and whether it was clipped.
+struct FrameTerm {
+    w: [f64; 4],
+    d: f64,
+    clipped: bool,
+    /// Left (−1), inside (0) or right (+1) of the clipped run.
+    side: i8,
+}
+
+/// The lobes at the window's frames: per frame its terms, and S_{α_k}(τ_f) for every α entry k
+/// (frame-major).
+struct Frames {
+    terms: Vec<FrameTerm>,
+    s: Vec<f64>,
+    na: usize,
+}
+
+/// ∫_{−∞}^{z} of the unit hat (the accumulator's weights, in double precision).
+fn hat_cdf(z: f64) -> f64 {
+    let z = z.clamp(-1.0, 1.0);
+    0.5 + z - 0.5 * z * z.abs()
+}
+
+impl Frames {
+    fn new(input: &CensoredInput) -> Self {
+        let (t, set) = (input.run.timing, input.set);
+        let (t_d, delta) = (t.t_d as f64, t.delta as f64);
+        let (lo, hi) = t.frames_of(-input.near_half_width, 2.0);
+        let last = input.frame_count.saturating_sub(1) as f64;
+        let (f0, f1) = (
+            (lo.floor() - 1.0).max(0.0) as usize,
+            (hi.ceil() + 1.0).min(last) as usize,
+        );
+        let na = set.settings.alphas.len();
+        let (c0, c1) = input.run.frames;
+        let mut frames = Frames {
+            terms: Vec::new(),
+            s: Vec::new(),
+            na,
+        };
+        let ad = input.near_half_width * delta;
+        for f in f0..=f1 {
+            let z = t_d - f as f64;
+            let tau = z / delta;
+            let wn = (hat_cdf(z + ad) - hat_cdf(z - ad)) / delta;
+            let ws = (hat_cdf(z) - hat_cdf(z - 2.0 * delta)) / delta;
+            if wn == 0.0 && ws == 0.0 {
+                continue;
+            }
+            let fu = f as u32;
+            let side = if fu < c0 {
+                -1
+            } else if fu > c1 {
+                1
+            } else {
+                0
+            };
+            let mut d = 0.0;
+            let base = frames.s.len();
+            frames.s.resize(base + na, 0.0);
+            for &(a, wgt) in &input.table.corners[..input.table.corner_count] {
+                let at = &set.anchors[a];
+                d += wgt * at.diffuse_at(&set.settings, tau);
+                for (k, s) in frames.s[base..].iter_mut().enumerate() {
+                    *s += wgt * at.specular_at(&set.settings, k, tau);
+                }
+            }
+            frames.terms.push(FrameTerm {
+                w: [wn, ws, ws * tau, ws * tau * tau],
+                d,
+                clipped: side == 0,
+                side,
+            });
+        }
+        frames
+    }
+
+    /// S at frame `i` for fractional α index `x` (linear between entries, as the tables).
+    fn s_at(&self, i: usize, x: f64) -> f64 {
+        let k = (x as usize).min(self.na - 2);
+        let f = x - k as f64;
+        let s = &self.s[i * self.na..(i + 1) * self.na];
+        (1.0 - f) * s[k] + f * s[k + 1]
+    }
+}
+
+/// The model's integrals over the unclipped frames: D's, and each α entry's S's.
+struct Sums {
+    d: [f64; 4],
+    s: Vec<[f64; 4]>,
+}
+
+impl Sums {
+    fn new(fr: &Frames) -> Self {
+        let mut d = [0.0; 4];
+        let mut s = vec![[0.0; 4]; fr.na];
+        for (i, t) in fr.terms.iter().enumerate().filter(|(_, t)| !t.clipped) {
+            for q in 0..4 {
+                d[q] += t.w[q] * t.d;
+            }
+            for (k, sk) in s.iter_mut().enumerate() {
+                for q in 0..4 {
+                    sk[q] += t.w[q] * fr.s[i * fr.na + k];
+                }
+            }
+        }
+        Sums { d, s }
+    }
+
+    fn s_at(&self, x: f64) -> [f64; 4] {
+        let k = (x as usize).min(self.s.len() - 2);
+        let f = x - k as f64;
+        [0, 1, 2, 3].map(|q| (1.0 - f) * self.s[k][q] + f * self.s[k + 1][q])
+    }
+}
+
+/// A trial α: ρ_d, ρ_s per channel and the objective.
+#[derive(Clone, Copy)]
+struct Trial {
+    x: f64,
+    rho_d: [f64; 3],
+    rho_s: [f64; 3],
+    cost: f64,
+}
+
+/// ρ_d, ρ_s ≥ 0 minimising Σ_q (y_q − ρ_d a_q − ρ_s b_q)², and that minimum.
+fn least_squares(y: &[f64; 4], a: &[f64; 4], b: &[f64; 4]) -> (f64, f64, f64) {
+    let dot = |u: &[f64; 4], v: &[f64; 4]| (0..4).map(|q| u[q] * v[q]).sum::<f64>();
+    let (aa, ab, bb, ay, by) = (dot(a, a), dot(a, b), dot(b, b), dot(a, y), dot(b, y));
+    let det = aa * bb - ab * ab;
+    let one = |u: f64, uu: f64| if uu > 0.0 { (u / uu).max(0.0) } else { 0.0 };
+    let (mut rd, mut rs) = if det > 1e-12 * aa * bb {
+        ((bb * ay - ab * by) / det, (aa * by - ab * ay) / det)
+    } else {
+        (one(ay, aa), 0.0)
+    };
+    if rs < 0.0 {
+        (rd, rs) = (one(ay, aa), 0.0);
+    } else if rd < 0.0 {
+        (rd, rs) = (0.0, one(by, bb));
+    }
+    let cost = (0..4).map(|q| (y[q] - rd * a[q] - rs * b[q]).powi(2)).sum();
+    (rd, rs, cost)
+}
+
+/// The fitted trace at frame `i` in camera units, its largest channel.
+fn peak_at(fr: &Frames, i: usize, t: &Trial, scale: &[f64; 3]) -> f64 {
+    let s = fr.s_at(i, t.x);
+    (0..3)
+        .map(|c| scale[c] * (t.rho_d[c] * fr.terms[i].d + t.rho_s[c] * s))
+        .fold(0.0, f64::max)
+}
+
+fn trial(input: &CensoredInput, fr: &Frames, sums: &Sums, x: f64) -> Trial {
+    let s = sums.s_at(x);
+    let mut t = Trial {
+        x,
+        rho_d: [0.0; 3],
+        rho_s: [0.0; 3],
+        cost: 0.0,
+    };
+    for c in 0..3 {
+        let o = input.obs;
+        let y = [o.near[c], o.m[0][c], o.m[1][c], o.m[2][c]];
+        let (rd, rs, cost) = least_squares(&y, &sums.d, &s);
+        (t.rho_d[c], t.rho_s[c]) = (rd, rs);
+        t.cost += cost;
+    }
+    // The hinge: the part of the clip level a clipped frame's model misses, weighted like a
+    // sample of the analysis window and in its channel's units.
+    let k_max = input.scale.iter().copied().fold(0.0, f64::max);
+    for (i, term) in fr.terms.iter().enumerate().filter(|(_, f)| f.clipped) {
+        let short = (input.clip - peak_at(fr, i, &t, &input.scale)).max(0.0) / k_max;
+        t.cost += (term.w[1].max(term.w[0]) * short).powi(2);
+    }
+    t
+}
+
+/// The α (fractional table index) minimising the objective: every entry, then a golden-section
+/// search between the best entry's neighbours.
+fn best_trial(input: &CensoredInput, fr: &Frames, sums: &Sums) -> Trial {
+    let last = (fr.na - 1) as f64;
+    let mut best = trial(input, fr, sums, 0.0);
+    for k in 1..fr.na {
+        let t = trial(input, fr, sums, k as f64);
+        if t.cost < best.cost {
+            best = t;
+        }
+    }
+    let (mut a, mut b) = ((best.x - 1.0).max(0.0), (best.x + 1.0).min(last));
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
+    let (mut t1, mut t2) = (trial(input, fr, sums, x1), trial(input, fr, sums, x2));
+    for _ in 0..40 {
+        if t1.cost <= t2.cost {
+            (b, x2, t2) = (x2, x1, t1);
+            x1 = b - g * (b - a);
+            t1 = trial(input, fr, sums, x1);
+        } else {
+            (a, x1, t1) = (x1, x2, t2);
+            x2 = a + g * (b - a);
+            t2 = trial(input, fr, sums, x2);
+        }
+    }
+    [t1, t2]
+        .into_iter()
+        .fold(best, |m, t| if t.cost < m.cost { t } else { m })
+}
+
+/// σ_α / α of the fit `t` (rule 6): the objective's curvature in the α index from its values a
+/// quarter entry either side, its minimum per degree of freedom as the variance.
+fn alpha_spread(input: &CensoredInput, fr: &Frames, sums: &Sums, t: &Trial, alphas: &[f64]) -> f64 {
+    const DOF: f64 = 12.0 - 7.0;
+    let last = (fr.na - 1) as f64;
+    let (xa, xb) = ((t.x - 0.25).max(0.0), (t.x + 0.25).min(last));
+    let (ca, cb) = (trial(input, fr, sums, xa).cost, trial(input, fr, sums, xb).cost);
+    let c = 2.0 * ((ca - t.cost) / (t.x - xa) + (cb - t.cost) / (xb - t.x)) / (xb - xa);
+    if c <= 0.0 || !c.is_finite() {
+        return f64::INFINITY;
+    }
+    let sigma_x = (2.0 * t.cost.max(0.0) / DOF / c).sqrt();
+    let k = (t.x as usize).min(alphas.len() - 2);
+    sigma_x * (alphas[k + 1] - alphas[k]) / alpha_at(alphas, t.x)
+}
+
+/// The censored fit of one clipped pixel in one pass, or why its flanks do not determine it.
+pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings) -> Result<PixelFit, Undetermined> {
+    let run = &input.run;
+    if run.count != run.frames.1 - run.frames.0 + 1 {
+        return Err(Undetermined::Scattered);
+    }
+    let (lo, hi) = run.timing.frames_of(-input.near_half_width, 2.0);
+    if lo < 0.0 || hi > input.frame_count as f64 - 1.0 {
+        return Err(Undetermined::OutsidePass);
+    }
+    let fr = Frames::new(input);
+    let sums = Sums::new(&fr);
+    let t = best_trial(input, &fr, &sums);
+    if t.rho_s.iter().sum::<f64>() < s.min_rho_s {
+        return Err(Undetermined::NoLobe);
+    }
+    let last = (fr.na - 1) as f64;
+    if t.x < 1.0 || t.x > last - 1.0 {
+        return Err(Undetermined::AlphaAtTableEnd);
+    }
+    let k_s = |i: usize| {
+        let sv = fr.s_at(i, t.x);
+        (0..3).map(|c| input.scale[c] * t.rho_s[c] * sv).fold(0.0, f64::max)
+    };
+    let flank = |side: i8| {
+        (0..fr.terms.len())
+            .filter(|&i| fr.terms[i].side == side && fr.terms[i].w[1] > 0.0)
+            .filter(|&i| k_s(i) >= FLANK_LEVEL * input.clip)
+            .count()
+    };
+    if flank(-1) < MIN_FLANK_FRAMES || flank(1) < MIN_FLANK_FRAMES {
+        return Err(Undetermined::FewFlankFrames);
+    }
+    let reaches = (0..fr.terms.len())
+        .filter(|&i| fr.terms[i].clipped)
+        .all(|i| peak_at(&fr, i, &t, &input.scale) >= (1.0 - CLIP_SLACK) * input.clip);
+    if !reaches {
+        return Err(Undetermined::BelowClip);
+    }
+    if alpha_spread(input, &fr, &sums, &t, alphas) > MAX_ALPHA_SPREAD {
+        return Err(Undetermined::Uncertain);
+    }
+    Ok(PixelFit {
+        rho_d: t.rho_d,
+        rho_s: t.rho_s,
+        alpha: alpha_at(alphas, t.x),
+        alpha_index: t.x,
+        mu: f64::NAN,
+        flags: mask::CENSORED,
+    })
+}
