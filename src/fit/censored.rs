@@ -373,3 +373,20 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
         flags: mask::CENSORED,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::least_squares;
+
+    #[test]
+    fn least_squares_solves_exactly_and_keeps_both_albedos_non_negative() {
+        let (a, b) = ([1.0, 0.5, 0.2, 0.1], [0.0, 1.0, 1.0, 1.2]);
+        let y = [0, 1, 2, 3].map(|q| 0.3 * a[q] + 0.7 * b[q]);
+        let (rd, rs, cost) = least_squares(&y, &a, &b);
+        assert!((rd - 0.3).abs() < 1e-12 && (rs - 0.7).abs() < 1e-12 && cost < 1e-20);
+        // A trace that only a negative ρ_s would explain: ρ_s = 0 and ρ_d alone.
+        let y = [0, 1, 2, 3].map(|q| 0.3 * a[q] - 0.2 * b[q]);
+        let (rd, rs, _) = least_squares(&y, &a, &b);
+        assert!(rs == 0.0 && rd > 0.0);
+    }
+}

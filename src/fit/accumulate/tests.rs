@@ -1,4 +1,5 @@
-//! Tests of the accumulators: exact integrals in any batching, the bins, the clip level.
+//! Tests of the accumulators: exact integrals in any batching, the bins, the clip level and the
+//! clipped frames left out.
 
 use super::*;
 use crate::capture::raw::Samples;
@@ -262,4 +263,25 @@ fn a_sample_at_the_clip_level_inside_a_window_flags_the_pixel() {
     run_all(&mut acc, &frames, 100);
     assert!(acc.status(0).clipped);
     assert!(!acc.status(1).clipped);
+}
+
+#[test]
+fn clipped_frames_are_left_out_of_the_integrals_and_recorded() {
+    let t = Timing { t_d: 50.0, delta: 20.0 };
+    // Pixel 0's frames 28–31 (τ ≈ 1, the mirror peak) clip; pixel 1 never does.
+    let peak = |f: usize, p: usize| p == 0 && (28..=31).contains(&f);
+    let clipped = frames_from(2, 1, 100, |f, p| if peak(f, p) { [2.0, 0.3, 0.3] } else { [0.5; 3] });
+    let zeroed = frames_from(2, 1, 100, |f, p| if peak(f, p) { [0.0; 3] } else { [0.5; 3] });
+    let mut a = PassAccumulator::new(rect(2, 1), &|_| Some(t), 0.15, 8, 1.0, 100, Vec::new());
+    let mut b = PassAccumulator::new(rect(2, 1), &|_| Some(t), 0.15, 8, 1.0, 100, Vec::new());
+    run_all(&mut a, &clipped, 16);
+    run_all(&mut b, &zeroed, 16);
+    // The clipped frames' samples count for nothing (every channel): the integrals are those of
+    // the same frames at zero, bit for bit.
+    assert_eq!(format!("{:?}", a.sums(0)), format!("{:?}", b.sums(0)));
+    assert!(a.status(0).clipped && !b.status(0).clipped);
+    let run = a.clip_run(0).unwrap();
+    assert_eq!((run.frames, run.count, run.timing), ((28, 31), 4, t));
+    assert_eq!(a.clip_run(1), None);
+    assert_eq!(b.clip_run(0), None);
 }

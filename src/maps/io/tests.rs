@@ -207,7 +207,12 @@ fn manifest_lists_every_file_and_every_mask_bit() {
             named |= b;
         }
     }
-    assert_eq!(named, mask::INVALID | mask::NO_SPECULAR, "every bit has a name");
+    assert_eq!(
+        named,
+        mask::INVALID | mask::NO_SPECULAR | mask::CENSORED,
+        "every bit has a name"
+    );
+    assert!(described.contains("64 censored (still valid)"), "{described}");
     assert!(described.contains("32 no laser"), "{described}");
     assert_eq!(mask_colour(mask::NO_LASER), [0, 150, 150]);
 }
