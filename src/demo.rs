@@ -281,6 +281,9 @@ pub fn format_report(reports: &[CaseReport]) -> String {
             r.fit.accumulate_s,
             r.fit.fit_s
         );
+        if let Some(n) = r.fit.mask_counts.get("normal filled").filter(|&&n| n > 0) {
+            s += &format!("Normals the two passes do not determine (§7.2), flagged `normal filled` and filled from the displacement: {n}.\n\n");
+        }
     }
     s
 }

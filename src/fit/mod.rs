@@ -9,6 +9,7 @@ pub mod accumulate;
 pub mod coverage;
 pub mod flat;
 pub mod laser;
+pub mod normal_check;
 pub mod output;
 mod pass;
 pub mod pixel;

@@ -11,7 +11,8 @@
 
 use super::accumulate::{PassAccumulator, PixelStatus, PixelSums};
 use super::flat::{fit_many, EstimatorSettings, FitInput, Observation, PixelFit, StoredFit, LANES};
-use super::surface::blend_normal;
+use super::normal_check;
+use super::surface::{blend_normal, specular_weight};
 use crate::capture::PixelRect;
 use crate::filled::filled;
 use crate::maps::{mask, MaterialMaps};
@@ -258,7 +259,12 @@ impl<'a> PixelContext<'a> {
                 alpha_before_refit: m.alpha,
                 ..Default::default()
             });
-            combined.push((m, self.normal(a.p, a.u, a.v, pf, &m)));
+            let (normal, filled) = self.normal(a.p, a.u, a.v, pf, &m).unzip();
+            let m = Combined {
+                flags: m.flags | filled.unwrap_or(0),
+                ..m
+            };
+            combined.push((m, normal));
         }
         // §7.3: refit with the diffuse lobe of the pixel's normal, starting from the first fit.
         let refits = if self.has_normals() { self.refit_iterations } else { 0 };
@@ -267,22 +273,26 @@ impl<'a> PixelContext<'a> {
         }
         for ((q, a), o) in at.iter().enumerate().zip(out.iter_mut()) {
             let range = q * np..(q + 1) * np;
-            let (sum, count) = self.residual_sum(a, &fits[range.clone()], &tables[range], bins);
+            let (sum, count, beyond) = self.residual_sum(a, &fits[range.clone()], &tables[range], bins);
             let (m, normal) = &combined[q];
+            let residual = if count == 0 { 0.0 } else { (sum / count as f64) as f32 };
+            // §7.2: a pass's residual beyond the noise leaves the two passes' normal undetermined.
+            let beyond = beyond && self.normal_tables.is_some();
             *o = PixelResult {
                 rho_d: m.rho_d,
                 rho_s: m.rho_s,
                 alpha: m.alpha,
                 alpha_before_refit: o.alpha_before_refit,
-                normal: *normal,
-                residual: if count == 0 { 0.0 } else { (sum / count as f64) as f32 },
-                flags: m.flags,
+                normal: match beyond {
+                    true => normal.map(|_| normal_check::fill(self.laser_normals.map(|l| l[a.p]))),
+                    false => *normal,
+                },
+                residual,
+                flags: m.flags | if beyond { mask::NORMAL_FILLED } else { 0 },
             };
         }
     }
 
-    /// §7.2: the normal from the two passes' lobe means (when both have one), blended with the
-    /// laser's (§7.1); None when the fit has no normals.
     /// §7.3, one iteration: every fit again with the diffuse lobe of its pixel's normal,
     /// starting from its last α; then each pixel's combination and normal again.
     fn refit(
@@ -316,35 +326,57 @@ impl<'a> PixelContext<'a> {
             if let Some(n) = normal {
                 let pf = &fits[q * np..(q + 1) * np];
                 *m = combine(pf);
-                *n = self.normal(a.p, a.u, a.v, pf, m).unwrap_or(*n);
+                if let Some((new, filled)) = self.normal(a.p, a.u, a.v, pf, m) {
+                    (*n, m.flags) = (new, m.flags | filled);
+                }
             }
         }
     }
 
     /// The residual of a pixel's final estimates summed over the passes that see the surface
-    /// (`fits`, `tables`: the pixel's, one per pass), and how many those are.
+    /// (`fits`, `tables`: the pixel's, one per pass), how many those are, and whether one's
+    /// residual is beyond the noise (`normal_check::residual_beyond_noise`).
     fn residual_sum(
         &self,
         a: &PixelAt,
         fits: &[StoredFit],
         tables: &[PixelTable],
         bins: &mut ResidualBins,
-    ) -> (f64, usize) {
-        let (mut sum, mut count) = (0.0, 0);
+    ) -> (f64, usize, bool) {
+        let (mut sum, mut count, mut beyond) = (0.0, 0, false);
         for ((fit, table), pd) in fits.iter().zip(tables).zip(&self.passes) {
             if fit.flags & mask::NO_SURFACE == 0 {
-                sum += residual(pd, a.p, &table.corners, fit, bins);
+                let r = residual(pd, a.p, &table.corners, fit, bins);
+                beyond |= normal_check::residual_beyond_noise(r as f32, fit.rho_d, fit.rho_s, fit.alpha);
+                sum += r;
                 count += 1;
             }
         }
-        (sum, count)
+        (sum, count, beyond)
     }
 
-    fn normal(&self, p: usize, u: f64, v: f64, fits: &[StoredFit], m: &Combined) -> Option<[f32; 3]> {
+    /// §7.2: the normal from the two passes' lobe means (when both have one), blended with the
+    /// laser's (§7.1), and `mask::NORMAL_FILLED` where the passes do not determine it (filled
+    /// from the laser's: `normal_check`); None when the fit has no normals.
+    fn normal(&self, p: usize, u: f64, v: f64, fits: &[StoredFit], m: &Combined) -> Option<([f32; 3], u32)> {
         if !self.has_normals() {
             return None;
         }
-        let spec = self.normal_tables.and_then(|nt| {
+        let laser = self.laser_normals.map(|l| l[p]);
+        let spec = self.spec_normal(u, v, fits, m);
+        let weight = specular_weight(m.rho_s.iter().map(|&v| v as f64).sum::<f64>() / 3.0, m.alpha as f64);
+        let undetermined = self.normal_tables.is_some()
+            && (normal_check::unsolved(spec.is_some(), weight) || normal_check::passes_disagree(fits, self.alphas));
+        Some(match undetermined {
+            true => (normal_check::fill(laser), mask::NORMAL_FILLED),
+            false => (blend_normal(m.rho_s, m.alpha, spec, laser), 0),
+        })
+    }
+
+    /// §7.2's two-pass specular normal, None where the tables or a pass's lobe mean are missing
+    /// or the system is ill-conditioned or unsolvable.
+    fn spec_normal(&self, u: f64, v: f64, fits: &[StoredFit], m: &Combined) -> Option<[f32; 3]> {
+        self.normal_tables.and_then(|nt| {
             let (a, b) = (&fits[0], &fits[1]);
             if !(a.mu.is_finite() && b.mu.is_finite()) || m.alpha <= 0.0 {
                 return None;
@@ -358,9 +390,11 @@ impl<'a> PixelContext<'a> {
                 nt[1].model(u, v, alpha)
             };
             let models = [nt[0].model_with(&wts), second];
+            if !normal_check::well_conditioned(&models) {
+                return None;
+            }
             solve_normal([a.mu as f64, b.mu as f64], models).map(|n| [n.x as f32, n.y as f32, n.z as f32])
-        });
-        Some(blend_normal(m.rho_s, m.alpha, spec, self.laser_normals.map(|l| l[p])))
+        })
     }
 }
 

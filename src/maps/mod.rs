@@ -33,8 +33,12 @@ pub mod mask {
     /// The laser line was never seen clearly at this pixel (§7.1): its displacement was filled
     /// in from its neighbours, so its geometry (and everything fitted with it) is uncertain.
     pub const NO_LASER: u32 = 32;
+    /// The two passes do not determine the normal (§7.2: the solve ill-conditioned, the passes'
+    /// lobes disagreeing, or a residual beyond the noise; `fit::normal_check`): the normal was
+    /// filled from the displacement's, so it and the reflectance fitted with it are not measured.
+    pub const NORMAL_FILLED: u32 = 128;
     /// The bits that make a pixel's estimate untrustworthy.
-    pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER;
+    pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER | NORMAL_FILLED;
 
     /// Whether a pixel with mask `m` holds a trustworthy estimate.
     pub fn is_valid(m: u32) -> bool {
@@ -43,15 +47,23 @@ pub mod mask {
 
     /// Pixels with each bit set, by the bit's name.
     pub fn counts(flags: &[u32]) -> std::collections::BTreeMap<String, usize> {
-        [CLIPPED, OUTSIDE_PASS, NO_SIGNAL, NO_SPECULAR, NO_SURFACE, NO_LASER]
-            .iter()
-            .map(|&b| {
-                (
-                    describe(b)[0].to_string(),
-                    flags.iter().filter(|&&m| m & b != 0).count(),
-                )
-            })
-            .collect()
+        [
+            CLIPPED,
+            OUTSIDE_PASS,
+            NO_SIGNAL,
+            NO_SPECULAR,
+            NO_SURFACE,
+            NO_LASER,
+            NORMAL_FILLED,
+        ]
+        .iter()
+        .map(|&b| {
+            (
+                describe(b)[0].to_string(),
+                flags.iter().filter(|&&m| m & b != 0).count(),
+            )
+        })
+        .collect()
     }
 
     /// Human-readable names of the bits set in `m`, lowest bit first.
@@ -64,6 +76,7 @@ pub mod mask {
             (NO_SPECULAR, "diffuse only"),
             (NO_SURFACE, "no surface"),
             (NO_LASER, "no laser"),
+            (NORMAL_FILLED, "normal filled"),
         ] {
             if m & bit != 0 {
                 v.push(name);

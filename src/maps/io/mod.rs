@@ -29,7 +29,7 @@
 //! world −z is image up, so the map can be applied directly in a renderer.
 //!
 //! Mask preview colours (first set bit): clipped red, window outside pass orange, no signal blue,
-//! no surface black, no laser teal, unknown bits grey; valid but diffuse only pale lilac.
+//! no surface black, no laser teal, normal filled green, unknown bits grey; valid but diffuse only pale lilac.
 //! `maps.toml`'s `units.mask` names every bit from [`super::mask::describe`], the bits' one
 //! definition.
 //!

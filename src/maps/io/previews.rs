@@ -39,6 +39,7 @@ pub(super) fn mask_colour(m: u32) -> [u8; 3] {
         mask::NO_SPECULAR => [200, 40, 200],
         mask::NO_SURFACE => [0, 0, 0],
         mask::NO_LASER => [0, 150, 150],
+        mask::NORMAL_FILLED => [120, 200, 60],
         _ => [128, 128, 128],
     }
 }

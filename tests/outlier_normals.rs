@@ -1,0 +1,93 @@
+//! Issue 20 §4: on the manuscript (as the demo simulates it, 160×120, noise-free) no normal the
+//! fit calls valid is more than 10° from the truth, the relit PSNR is at least 35 dB under each
+//! of the three novel lights, and the normals the two passes do not determine (§7.2) are flagged
+//! `NORMAL_FILLED`, counted in the fit's report and filled from the displacement's.
+
+mod common;
+
+use lls::evaluate::{novel_lights, relit_psnr};
+use lls::maps::mask;
+use lls::Vec3;
+
+fn v(n: [f32; 3]) -> Vec3 {
+    Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64).normalize()
+}
+
+/// Angles (degrees) between the fitted and the true normals at the pixels `keep` selects.
+fn normal_errors(c: &common::Case, keep: impl Fn(u32) -> bool) -> Vec<f64> {
+    let (t, f) = (
+        c.sim.truth.normal.as_ref().unwrap(),
+        c.fit.maps.normal.as_ref().unwrap(),
+    );
+    (0..f.len())
+        .filter(|&k| keep(c.fit.maps.mask[k]))
+        .map(|k| v(t[k]).dot(&v(f[k])).clamp(-1.0, 1.0).acos().to_degrees())
+        .collect()
+}
+
+#[test]
+fn no_valid_normal_is_more_than_10_degrees_off() {
+    let c = common::manuscript_clean();
+    let mut e = normal_errors(c, mask::is_valid);
+    let over = e.iter().filter(|&&x| x > 10.0).count();
+    let worst = e.iter().cloned().fold(0.0, f64::max);
+    let p99 = lls::metrics::percentile(&mut e, 99.0);
+    eprintln!("valid normals: {over} more than 10° off, p99 {p99:.2}°, worst {worst:.2}°");
+    assert_eq!(over, 0, "{over} valid normals more than 10° off (worst {worst:.1}°)");
+}
+
+#[test]
+fn relit_psnr_is_at_least_35_db_under_every_novel_light() {
+    let c = common::manuscript_clean();
+    let psnr = relit_psnr(&c.sim.truth, &c.fit.maps, &novel_lights());
+    // The same over every pixel with a surface, the flagged ones (filled) included.
+    let mut all = c.fit.maps.clone();
+    all.mask.iter_mut().for_each(|m| *m &= !mask::NORMAL_FILLED);
+    let with_filled = relit_psnr(&c.sim.truth, &all, &novel_lights());
+    eprintln!("relit PSNR {psnr:.2?} dB over the valid pixels; {with_filled:.2?} dB with the filled ones");
+    assert_eq!(psnr.len(), 3);
+    for (i, p) in psnr.iter().enumerate() {
+        assert!(*p >= 35.0, "light {}: {p:.2} dB", i + 1);
+    }
+}
+
+#[test]
+fn undetermined_normals_are_flagged_counted_and_filled_from_the_displacement() {
+    let c = common::manuscript_clean();
+    let m = &c.fit.maps;
+    let flagged: Vec<usize> = (0..m.mask.len())
+        .filter(|&k| m.mask[k] & mask::NORMAL_FILLED != 0)
+        .collect();
+    eprintln!("{} normals flagged (filled from the displacement)", flagged.len());
+    assert!(!flagged.is_empty(), "no normal flagged");
+    assert_eq!(c.fit.report.mask_counts["normal filled"], flagged.len());
+    assert!(flagged.iter().all(|&k| !mask::is_valid(m.mask[k])));
+    // Filled: each flagged normal is the displacement's (σ 1.2 px, as the fit derives it).
+    let laser = lls::fit::surface::normals_from_displacement(&m.camera, m.displacement_mm.as_ref().unwrap(), 1.2);
+    let n = m.normal.as_ref().unwrap();
+    for &k in &flagged {
+        assert_eq!(n[k], laser[k], "pixel {k}");
+    }
+    // No more than the manuscript's vellum can spare: the reflectance tests ask > 95 % valid.
+    assert!(flagged.len() * 20 < m.mask.len(), "{} flagged", flagged.len());
+}
+
+/// The demo's report (`lls demo`, `report.md`) says how many normals were flagged.
+#[test]
+fn the_demo_reports_the_flagged_count() {
+    let c = common::manuscript_clean();
+    let n = c.fit.report.mask_counts["normal filled"];
+    let case = lls::demo::CaseReport {
+        name: "manuscript".into(),
+        description: "noise-free".into(),
+        frames: c.fit.report.frames.iter().sum(),
+        scores: Vec::new(),
+        psnr_db: Vec::new(),
+        geometry: Vec::new(),
+        fit: c.fit.report.clone(),
+        simulate_s: 0.0,
+    };
+    let report = lls::demo::format_report(&[case]);
+    let line = format!("flagged `normal filled` and filled from the displacement: {n}.");
+    assert!(n > 0 && report.contains(&line), "{report}");
+}
