@@ -8,9 +8,10 @@
 //! model explains the trace. A pixel is flagged when any of these fails:
 //!
 //! * **the solve**: the 2×2 system is ill-conditioned (|det| below [`MIN_RELATIVE_DET`] of the
-//!   product of its rows' absolute sums: the rows within about 3° of parallel, so that the μ's
-//!   errors are amplified some twentyfold or more), or it has no solution (singular, or a tilt beyond 45°: outside the
-//!   linear model) while the pixel's lobe would carry the blend (ρ_s/α > 0.2, §7.2's own rule);
+//!   product of its rows' absolute sums: the rows within a few degrees of parallel, the μ's
+//!   errors amplified some twentyfold), or it has no solution (a pass without a lobe mean, a
+//!   singular system, or a tilt beyond 45°: outside the linear model) while the pixel's lobe
+//!   would carry the blend (ρ_s/α > 0.2, §7.2's own rule);
 //! * **the passes disagree** (where a pass's lobe is high enough to weigh in §7.2's blend,
 //!   ρ_s/α > [`MIN_LOBE_HEIGHT`]): one pass found a lobe and the other did not (a lobe whose mean one
 //!   pass cannot place: the surface tilts it out of that pass's window), a pass's α lies on the
@@ -23,11 +24,14 @@
 //!   sees and the other misses leaves the other's residual high.
 //!
 //! The thresholds are not tuned to the tests. [`MAX_RELATIVE_RESIDUAL`] (0.2 %) is four times the
-//! model's own floor: the median relative residual of well-fitted pixels is about 0.05 % on every
-//! material of both built-in targets (the bins are stored as f16, 2⁻¹¹ ≈ 0.05 % relative, and the
-//! tables are interpolated), and a per-frame noise of 1 % adds only about 0.02 % after the bins
-//! average their frames. A factor 2 between the passes' ρ_s/α and a twentyfold amplification are
-//! round bounds, well outside what a lobe that both passes see shows.
+//! model's own floor, not a point of the flagged pixels' distribution: the median relative
+//! residual of the fit is 0.04–0.05 % on each of the manuscript's materials with a lobe (vellum,
+//! ink, gold; the bins are stored as f16, 2⁻¹¹ ≈ 0.05 % relative, and the tables are
+//! interpolated), and a per-frame noise of 1 % with 8-bit frames moves those medians by under
+//! 0.01 % once the bins have averaged their frames. A factor 2 between the passes' ρ_s/α and a
+//! twentyfold amplification are round bounds, well outside what a lobe both passes see shows;
+//! [`MIN_LOBE_HEIGHT`] is §7.2's own 0.2 (below it the blend ignores the specular normal, and
+//! the fit's spurious lobes on a diffuse surface, ρ_s/α ≈ 0.005–0.1, must not count).
 //!
 //! The bit is **invalid** (in `mask::INVALID`), by this rule: a flagged pixel's normal is not
 //! measured. The fill is the displacement's gradient, smoothed over a few pixels (σ 1.2 px) and
