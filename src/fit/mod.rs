@@ -10,6 +10,7 @@ pub mod censored;
 pub mod coverage;
 pub mod flat;
 pub mod laser;
+pub mod normal_check;
 pub mod output;
 mod pass;
 pub mod pixel;

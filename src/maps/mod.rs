@@ -38,8 +38,12 @@ pub mod mask {
     /// such a pixel is still valid (a clipped pixel whose flanks do not determine the lobe keeps
     /// [`CLIPPED`] instead).
     pub const CENSORED: u32 = 64;
+    /// The two passes do not determine the normal (§7.2: the solve ill-conditioned, the passes'
+    /// lobes disagreeing, or a residual beyond the noise; `fit::normal_check`): the normal was
+    /// filled from the displacement's, so it and the reflectance fitted with it are not measured.
+    pub const NORMAL_FILLED: u32 = 128;
     /// The bits that make a pixel's estimate untrustworthy.
-    pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER;
+    pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER | NORMAL_FILLED;
 
     /// Whether a pixel with mask `m` holds a trustworthy estimate.
     pub fn is_valid(m: u32) -> bool {
@@ -56,6 +60,7 @@ pub mod mask {
             NO_SURFACE,
             NO_LASER,
             CENSORED,
+            NORMAL_FILLED,
         ]
         .iter()
         .map(|&b| {
@@ -78,6 +83,7 @@ pub mod mask {
             (NO_SURFACE, "no surface"),
             (NO_LASER, "no laser"),
             (CENSORED, "censored"),
+            (NORMAL_FILLED, "normal filled"),
         ] {
             if m & bit != 0 {
                 v.push(name);
