@@ -290,7 +290,7 @@ impl<'a> PixelContext<'a> {
                     false => *normal,
                 },
                 residual,
-                flags: m.flags | if beyond { mask::NORMAL_FILLED } else { 0 },
+                flags: normal_filled_only_if_measured(m.flags | if beyond { mask::NORMAL_FILLED } else { 0 }),
             };
         }
     }
@@ -560,35 +560,16 @@ pub fn pixel_maps(
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn fit(rho_d: f32, rho_s: f32, alpha: f32, flags: u32) -> StoredFit {
-        StoredFit {
-            rho_d: [rho_d; 3],
-            rho_s: [rho_s; 3],
-            alpha,
-            alpha_index: 0.0,
-            mu: 1.0,
-            flags,
-        }
-    }
-
-    #[test]
-    fn passes_combine_with_the_lobe_only_where_one_was_found() {
-        // ρ_d over both passes; ρ_s and α over the pass with a lobe; flags ORed, but diffuse-only
-        // only if every pass says so.
-        let m = combine(&[fit(0.4, 0.2, 0.1, mask::CLIPPED), fit(0.6, 0.0, 0.0, mask::NO_SPECULAR)]);
-        assert_eq!((m.rho_d[0], m.rho_s[1], m.alpha), (0.5, 0.2, 0.1));
-        assert_eq!(m.flags, mask::CLIPPED);
-        let m = combine(&[
-            fit(0.4, 0.0, 0.0, mask::NO_SPECULAR),
-            fit(0.2, 0.0, 0.0, mask::NO_SPECULAR),
-        ]);
-        assert!((m.rho_d[2] - 0.3).abs() < 1e-7 && m.rho_s == [0.0; 3] && m.alpha == 0.0);
-        assert_eq!(m.flags, mask::NO_SPECULAR);
-        let m = combine(&[fit(0.4, 0.2, 0.1, 0), fit(0.2, 0.4, 0.3, 0)]);
-        assert!((m.rho_s[0] - 0.3).abs() < 1e-7 && (m.alpha - 0.2).abs() < 1e-7);
+/// `flags` without [`mask::NORMAL_FILLED`] where another bit already makes the pixel invalid
+/// (clipped, outside the pass, …): the bit counts the normals the two passes leave undetermined
+/// among pixels that are otherwise measured.
+fn normal_filled_only_if_measured(flags: u32) -> u32 {
+    if flags & mask::INVALID & !mask::NORMAL_FILLED != 0 {
+        flags & !mask::NORMAL_FILLED
+    } else {
+        flags
     }
 }
+
+#[cfg(test)]
+mod tests;
