@@ -43,6 +43,7 @@ use super::accumulate::ClipRun;
 use super::flat::{EstimatorSettings, Observation, PixelFit};
 use crate::maps::mask;
 use crate::tables::{alpha_at, PixelTable, TableSet};
+use std::cell::RefCell;
 
 /// Unclipped frames each flank of a clipped run must hold with a fitted specular part of at least
 /// [`FLANK_LEVEL`] × the clip level (rule 4).
@@ -101,17 +102,26 @@ pub struct CensoredInput<'t, 'a> {
 struct FrameTerm {
     w: [f64; 4],
     d: f64,
+    tau: f64,
     clipped: bool,
     /// Left (−1), inside (0) or right (+1) of the clipped run.
     side: i8,
 }
 
-/// The lobes at the window's frames: per frame its terms, and S_{α_k}(τ_f) for every α entry k
-/// (frame-major).
-struct Frames {
+/// The lobes at the window's frames: per frame its terms, and S_{α_k}(τ_f) for the α entries k
+/// the search asks for, each entry's column (every frame) computed once when first asked
+/// (a column reads one table curve in τ order; the search asks for about a quarter of them).
+struct Frames<'t, 'a> {
     terms: Vec<FrameTerm>,
-    s: Vec<f64>,
     na: usize,
+    table: &'t PixelTable<'a>,
+    set: &'a TableSet,
+    /// Column k: S_{α_k} at every frame (empty until asked for).
+    columns: RefCell<Vec<Vec<f64>>>,
+    /// Column k's integrals over the unclipped frames (None until asked for).
+    sums: RefCell<Vec<Option<[f64; 4]>>>,
+    /// D's integrals over the unclipped frames.
+    d_sums: [f64; 4],
 }
 
 /// ∫_{−∞}^{z} of the unit hat (the accumulator's weights, in double precision).
@@ -120,8 +130,8 @@ fn hat_cdf(z: f64) -> f64 {
     0.5 + z - 0.5 * z * z.abs()
 }
 
-impl Frames {
-    fn new(input: &CensoredInput) -> Self {
+impl<'t, 'a> Frames<'t, 'a> {
+    fn new(input: &CensoredInput<'t, 'a>) -> Self {
         let (t, set) = (input.run.timing, input.set);
         let (t_d, delta) = (t.t_d as f64, t.delta as f64);
         let (lo, hi) = t.frames_of(-input.near_half_width, 2.0);
@@ -132,12 +142,8 @@ impl Frames {
         );
         let na = set.settings.alphas.len();
         let (c0, c1) = input.run.frames;
-        let mut frames = Frames {
-            terms: Vec::new(),
-            s: Vec::new(),
-            na,
-        };
         let ad = input.near_half_width * delta;
+        let mut terms = Vec::new();
         for f in f0..=f1 {
             let z = t_d - f as f64;
             let tau = z / delta;
@@ -154,62 +160,88 @@ impl Frames {
             } else {
                 0
             };
-            let mut d = 0.0;
-            let base = frames.s.len();
-            frames.s.resize(base + na, 0.0);
-            for &(a, wgt) in &input.table.corners[..input.table.corner_count] {
-                let at = &set.anchors[a];
-                d += wgt * at.diffuse_at(&set.settings, tau);
-                for (k, s) in frames.s[base..].iter_mut().enumerate() {
-                    *s += wgt * at.specular_at(&set.settings, k, tau);
-                }
-            }
-            frames.terms.push(FrameTerm {
+            let d = (input.table.corners[..input.table.corner_count].iter())
+                .map(|&(a, wgt)| wgt * set.anchors[a].diffuse_at(&set.settings, tau))
+                .sum();
+            terms.push(FrameTerm {
                 w: [wn, ws, ws * tau, ws * tau * tau],
                 d,
+                tau,
                 clipped: side == 0,
                 side,
             });
         }
-        frames
+        let mut d_sums = [0.0; 4];
+        for t in terms.iter().filter(|t| !t.clipped) {
+            for q in 0..4 {
+                d_sums[q] += t.w[q] * t.d;
+            }
+        }
+        Frames {
+            terms,
+            na,
+            table: input.table,
+            set,
+            columns: RefCell::new(vec![Vec::new(); na]),
+            sums: RefCell::new(vec![None; na]),
+            d_sums,
+        }
+    }
+
+    /// S_{α_k} at frame `i`, computing entry k's column on first use.
+    fn s(&self, i: usize, k: usize) -> f64 {
+        if self.columns.borrow()[k].is_empty() {
+            let set = self.set;
+            let corners = &self.table.corners[..self.table.corner_count];
+            let column: Vec<f64> = (self.terms.iter())
+                .map(|t| {
+                    (corners.iter())
+                        .map(|&(a, wgt)| wgt * set.anchors[a].specular_at(&set.settings, k, t.tau))
+                        .fold(0.0, |acc, v| acc + v)
+                })
+                .collect();
+            self.columns.borrow_mut()[k] = column;
+        }
+        self.columns.borrow()[k][i]
     }
 
     /// S at frame `i` for fractional α index `x` (linear between entries, as the tables).
     fn s_at(&self, i: usize, x: f64) -> f64 {
         let k = (x as usize).min(self.na - 2);
-        let f = x - k as f64;
-        let s = &self.s[i * self.na..(i + 1) * self.na];
-        (1.0 - f) * s[k] + f * s[k + 1]
+        match x - k as f64 {
+            0.0 => self.s(i, k),
+            1.0 => self.s(i, k + 1),
+            f => (1.0 - f) * self.s(i, k) + f * self.s(i, k + 1),
+        }
     }
-}
 
-/// The model's integrals over the unclipped frames: D's, and each α entry's S's.
-struct Sums {
-    d: [f64; 4],
-    s: Vec<[f64; 4]>,
-}
-
-impl Sums {
-    fn new(fr: &Frames) -> Self {
-        let mut d = [0.0; 4];
-        let mut s = vec![[0.0; 4]; fr.na];
-        for (i, t) in fr.terms.iter().enumerate().filter(|(_, t)| !t.clipped) {
+    /// Entry k's integrals over the unclipped frames.
+    fn sum_s(&self, k: usize) -> [f64; 4] {
+        if let Some(v) = self.sums.borrow()[k] {
+            return v;
+        }
+        let mut v = [0.0; 4];
+        for (i, t) in self.terms.iter().enumerate().filter(|(_, t)| !t.clipped) {
+            let sv = self.s(i, k);
             for q in 0..4 {
-                d[q] += t.w[q] * t.d;
-            }
-            for (k, sk) in s.iter_mut().enumerate() {
-                for q in 0..4 {
-                    sk[q] += t.w[q] * fr.s[i * fr.na + k];
-                }
+                v[q] += t.w[q] * sv;
             }
         }
-        Sums { d, s }
+        self.sums.borrow_mut()[k] = Some(v);
+        v
     }
 
-    fn s_at(&self, x: f64) -> [f64; 4] {
-        let k = (x as usize).min(self.s.len() - 2);
-        let f = x - k as f64;
-        [0, 1, 2, 3].map(|q| (1.0 - f) * self.s[k][q] + f * self.s[k + 1][q])
+    /// The model's integrals of S at fractional α index `x`.
+    fn sums_at(&self, x: f64) -> [f64; 4] {
+        let k = (x as usize).min(self.na - 2);
+        match x - k as f64 {
+            0.0 => self.sum_s(k),
+            1.0 => self.sum_s(k + 1),
+            f => {
+                let (a, b) = (self.sum_s(k), self.sum_s(k + 1));
+                [0, 1, 2, 3].map(|q| (1.0 - f) * a[q] + f * b[q])
+            }
+        }
     }
 }
 
@@ -243,15 +275,15 @@ fn least_squares(y: &[f64; 4], a: &[f64; 4], b: &[f64; 4]) -> (f64, f64, f64) {
 }
 
 /// The fitted trace at frame `i` in camera units, its largest channel.
-fn peak_at(fr: &Frames, i: usize, t: &Trial, scale: &[f64; 3]) -> f64 {
+fn peak_at(fr: &Frames<'_, '_>, i: usize, t: &Trial, scale: &[f64; 3]) -> f64 {
     let s = fr.s_at(i, t.x);
     (0..3)
         .map(|c| scale[c] * (t.rho_d[c] * fr.terms[i].d + t.rho_s[c] * s))
         .fold(0.0, f64::max)
 }
 
-fn trial(input: &CensoredInput, fr: &Frames, sums: &Sums, x: f64) -> Trial {
-    let s = sums.s_at(x);
+fn trial(input: &CensoredInput, fr: &Frames<'_, '_>, x: f64) -> Trial {
+    let s = fr.sums_at(x);
     let mut t = Trial {
         x,
         rho_d: [0.0; 3],
@@ -261,7 +293,7 @@ fn trial(input: &CensoredInput, fr: &Frames, sums: &Sums, x: f64) -> Trial {
     for c in 0..3 {
         let o = input.obs;
         let y = [o.near[c], o.m[0][c], o.m[1][c], o.m[2][c]];
-        let (rd, rs, cost) = least_squares(&y, &sums.d, &s);
+        let (rd, rs, cost) = least_squares(&y, &fr.d_sums, &s);
         (t.rho_d[c], t.rho_s[c]) = (rd, rs);
         t.cost += cost;
     }
@@ -275,30 +307,40 @@ fn trial(input: &CensoredInput, fr: &Frames, sums: &Sums, x: f64) -> Trial {
     t
 }
 
-/// The α (fractional table index) minimising the objective: every entry, then a golden-section
-/// search between the best entry's neighbours.
-fn best_trial(input: &CensoredInput, fr: &Frames, sums: &Sums) -> Trial {
-    let last = (fr.na - 1) as f64;
-    let mut best = trial(input, fr, sums, 0.0);
-    for k in 1..fr.na {
-        let t = trial(input, fr, sums, k as f64);
-        if t.cost < best.cost {
-            best = t;
-        }
-    }
+/// Entries apart in the first scan of [`best_trial`].
+const COARSE_STEP: usize = 8;
+
+/// The α (fractional table index) minimising the objective: every [`COARSE_STEP`]-th entry (and
+/// the last), then every entry within a step of the best, then a golden-section search between
+/// the best entry's neighbours. Scanning every entry would read all the tables' curves for
+/// each clipped pixel (eight times the whole estimate stage of `lls bench fit`'s capture, 9 %
+/// of whose pixels clip); the coarse scan assumes the objective has one minimum at the scale of
+/// a step (0.04 in α with the default table).
+fn best_trial(input: &CensoredInput, fr: &Frames<'_, '_>) -> Trial {
+    let n = fr.na;
+    let last = (n - 1) as f64;
+    let better = |m: Trial, t: Trial| if t.cost < m.cost { t } else { m };
+    let coarse = (0..n).step_by(COARSE_STEP).chain([n - 1]);
+    let best = coarse
+        .map(|k| trial(input, fr, k as f64))
+        .reduce(better)
+        .expect("the tables hold α entries");
+    let k0 = best.x as usize;
+    let near = k0.saturating_sub(COARSE_STEP - 1)..(k0 + COARSE_STEP).min(n);
+    let best = near.map(|k| trial(input, fr, k as f64)).fold(best, better);
     let (mut a, mut b) = ((best.x - 1.0).max(0.0), (best.x + 1.0).min(last));
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
-    let (mut t1, mut t2) = (trial(input, fr, sums, x1), trial(input, fr, sums, x2));
+    let (mut t1, mut t2) = (trial(input, fr, x1), trial(input, fr, x2));
     for _ in 0..40 {
         if t1.cost <= t2.cost {
             (b, x2, t2) = (x2, x1, t1);
             x1 = b - g * (b - a);
-            t1 = trial(input, fr, sums, x1);
+            t1 = trial(input, fr, x1);
         } else {
             (a, x1, t1) = (x1, x2, t2);
             x2 = a + g * (b - a);
-            t2 = trial(input, fr, sums, x2);
+            t2 = trial(input, fr, x2);
         }
     }
     [t1, t2]
@@ -308,11 +350,11 @@ fn best_trial(input: &CensoredInput, fr: &Frames, sums: &Sums) -> Trial {
 
 /// σ_α / α of the fit `t` (rule 6): the objective's curvature in the α index from its values a
 /// quarter entry either side, its minimum per degree of freedom as the variance.
-fn alpha_spread(input: &CensoredInput, fr: &Frames, sums: &Sums, t: &Trial, alphas: &[f64]) -> f64 {
+fn alpha_spread(input: &CensoredInput, fr: &Frames<'_, '_>, t: &Trial, alphas: &[f64]) -> f64 {
     const DOF: f64 = 12.0 - 7.0;
     let last = (fr.na - 1) as f64;
     let (xa, xb) = ((t.x - 0.25).max(0.0), (t.x + 0.25).min(last));
-    let (ca, cb) = (trial(input, fr, sums, xa).cost, trial(input, fr, sums, xb).cost);
+    let (ca, cb) = (trial(input, fr, xa).cost, trial(input, fr, xb).cost);
     let c = 2.0 * ((ca - t.cost) / (t.x - xa) + (cb - t.cost) / (xb - t.x)) / (xb - xa);
     if c <= 0.0 || !c.is_finite() {
         return f64::INFINITY;
@@ -333,8 +375,7 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
         return Err(Undetermined::OutsidePass);
     }
     let fr = Frames::new(input);
-    let sums = Sums::new(&fr);
-    let t = best_trial(input, &fr, &sums);
+    let t = best_trial(input, &fr);
     if t.rho_s.iter().sum::<f64>() < s.min_rho_s {
         return Err(Undetermined::NoLobe);
     }
@@ -361,7 +402,7 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
     if !reaches {
         return Err(Undetermined::BelowClip);
     }
-    if alpha_spread(input, &fr, &sums, &t, alphas) > MAX_ALPHA_SPREAD {
+    if alpha_spread(input, &fr, &t, alphas) > MAX_ALPHA_SPREAD {
         return Err(Undetermined::Uncertain);
     }
     Ok(PixelFit {

@@ -232,6 +232,23 @@ impl ReflectanceTable {
     pub fn specular_at(&self, s: &TableSettings, k: usize, tau: f64) -> f64 {
         lerp_grid(&self.specular[k], s, tau)
     }
+
+    /// `out[k] += weight · S_{α_k}(τ)` for every α entry k: [`Self::specular_at`]'s values, the
+    /// grid position found once for all entries.
+    pub fn add_specular_all(&self, s: &TableSettings, tau: f64, weight: f64, out: &mut [f64]) {
+        let Some(len) = self.specular.first().map(|f| f.len()) else {
+            return;
+        };
+        let x = (tau - s.tau_min) / s.tau_step;
+        if x < 0.0 || x > (len - 1) as f64 {
+            return; // 0 outside the grid
+        }
+        let i = (x as usize).min(len - 2);
+        let t = x - i as f64;
+        for (o, f) in out.iter_mut().zip(&self.specular) {
+            *o += weight * (f[i] * (1.0 - t) + f[i + 1] * t);
+        }
+    }
 }
 
 pub(super) fn lerp_grid(f: &[f64], s: &TableSettings, tau: f64) -> f64 {
