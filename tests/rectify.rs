@@ -2,7 +2,8 @@
 //! object's plane and compared with their truth rendered directly in the rectified frame
 //! (`simulate::rectified_truth`): ρ_d within 0.01, ρ_s and α within 5 % on interior texels,
 //! normals within 2°; a straight edge of the card stays straight within 0.5 texel; a known
-//! distance on the card measured in the rectified image within 0.2 %. And the command line:
+//! distance on the card measured in the rectified image within 0.2 % (across and in depth on a
+//! card whose camera pixels integrate their footprint). And the command line:
 //! bad flags named, the input folder untouched, `lls fit --rectify`, `lls evaluate` of
 //! rectified maps.
 
@@ -143,7 +144,8 @@ fn test_card_rectified_matches_its_truth() {
     assert_eq!(r.grid.rectified.x0_mm, -40.0);
     check_against_truth(&r, &target);
     check_scale(&r);
-    // The simulator samples each camera pixel at its centre, so an edge reaches the maps
+    // The demo's card samples each camera pixel at its centre (`pixel_samples` 1; with the
+    // footprint integrated, `edges_and_scale_with_pixel_footprint`), so an edge reaches the maps
     // quantised to whole camera pixels: a keystoned edge (constant x, moving across columns from
     // row to row) is a sawtooth ±0.5 camera pixel about its line, whatever resamples it; at the
     // default texel (the finest ground resolution, 0.60 mm) that is up to ±0.6 texel (camera
@@ -255,6 +257,43 @@ fn edge(r: &Rectified, across_x: bool, at_mm: f64, along: (f64, f64), channel: u
     out
 }
 
+/// An edge of constant z (along texel rows) found per texel column of `along` (x range, mm) by
+/// its area: across the ±4 mm window the normalised ρ_d (0 toner, 1 decal) summed over the
+/// texels is the length of the window the decal covers, so the edge lies that far from the
+/// window's decal end (exact for an image of area averages, whatever the texel and pixel sizes).
+fn edge_by_area(r: &Rectified, at_mm: f64, along: (f64, f64), channel: usize) -> Vec<(f64, f64)> {
+    let (g, m) = (&r.grid, &r.maps.material);
+    let s = g.rectified.mm_per_px;
+    let (_, centre) = g.rectified.xz_mm_to_texel(at_mm, at_mm);
+    let lo = (centre - 4.0 / s).floor().max(0.0) as usize;
+    let hi = ((centre + 4.0 / s).ceil() as usize).min(g.height - 1);
+    let (t0, _) = g.rectified.xz_mm_to_texel(along.0, along.0);
+    let (t1, _) = g.rectified.xz_mm_to_texel(along.1, along.1);
+    let toner = 0.03;
+    let mut out = Vec::new();
+    for a in t0.ceil() as usize..t1.floor() as usize {
+        let k = |t: usize| t * g.width + a;
+        let decal = (lo..=hi)
+            .map(|t| r.truth.material.rho_d[k(t)][channel] as f64)
+            .fold(0.0, f64::max);
+        let q: Option<Vec<f64>> = (lo..=hi)
+            .map(|t| {
+                lls::maps::mask::is_valid(r.maps.mask[k(t)])
+                    .then(|| (m.rho_d[k(t)][channel] as f64 - toner) / (decal - toner))
+            })
+            .collect();
+        let Some(q) = q else { continue };
+        let covered: f64 = q.iter().sum();
+        let p = if q[0] > q[q.len() - 1] {
+            lo as f64 + covered
+        } else {
+            (hi + 1) as f64 - covered
+        };
+        out.push((a as f64, p));
+    }
+    out
+}
+
 /// The red decal's left side (x = −34 mm) and right side (x = −6 mm), whose positions vary
 /// with the keystone from row to row, and its top (z = −56.32 mm): the largest deviation of
 /// any from its fitted line, texels, and which. (A decal is a rectangle of half-sides 0.22 ×
@@ -288,20 +327,81 @@ fn straightness(r: &Rectified) -> (f64, &'static str) {
 /// averages out along them) measured within 0.2 %; from the red's top to the green's bottom
 /// (112.64 mm) within one camera row.
 fn check_scale(r: &Rectified) {
+    let (width, depth) = scale_errors(r);
+    assert!(width.abs() <= 0.002, "width {:+.3} %", 100.0 * width);
+    // Not held to 0.2 %: edges of constant z fall along whole camera rows (1.2 mm deep here,
+    // the camera is not rolled), so each is quantised to ±0.5 row with nothing to average it
+    // when the simulator samples each pixel at its centre.
+    assert!(depth.abs() <= 1.2 / 112.64, "depth {:+.3} %", 100.0 * depth);
+}
+
+/// The relative errors of the red-left to yellow-right span (x, 68 mm) and the red-top to
+/// green-bottom span (z, 112.64 mm) measured in the rectified image.
+fn scale_errors(r: &Rectified) -> (f64, f64) {
     let s = r.grid.rectified.mm_per_px;
     let (sides, tops) = ((-50.0, -16.0), (-28.0, -12.0));
     let mean = |e: Vec<(f64, f64)>| line_fit(&e).1;
     let width = (mean(edge(r, true, 34.0, sides, 1)) - mean(edge(r, true, -34.0, sides, 0))) * s;
     let depth = (mean(edge(r, false, 56.32, tops, 1)) - mean(edge(r, false, -56.32, tops, 0))) * s;
+    let (ex, ez) = (width / 68.0 - 1.0, depth / 112.64 - 1.0);
     eprintln!(
         "at {s:.4} mm: red-left to yellow-right {width:.4} mm (68, {:+.3} %), red-top to green-bottom {depth:.4} mm (112.64, {:+.3} %)",
-        100.0 * (width / 68.0 - 1.0),
-        100.0 * (depth / 112.64 - 1.0)
+        100.0 * ex,
+        100.0 * ez
     );
-    assert!((width / 68.0 - 1.0).abs() <= 0.002, "width {width} mm");
-    // Not held to 0.2 %: edges of constant z fall along whole camera rows (1.2 mm deep here,
-    // the camera is not rolled), so each is quantised to ±0.5 row with nothing to average it.
-    assert!((depth / 112.64 - 1.0).abs() <= 1.2 / 112.64, "depth {depth} mm");
+    (ex, ez)
+}
+
+/// The pixel footprint the card is simulated with in [`edges_and_scale_with_pixel_footprint`]:
+/// each camera pixel the mean of 3 × 3 samples over its area.
+const PIXEL_SAMPLES: usize = 3;
+
+/// The demo's noise-free card at 120×90 (camera pixels 0.80 × 1.6 mm on the card), each camera
+/// pixel integrating `n` × `n` samples over its area.
+fn card_with_footprint(n: usize) -> common::Case {
+    common::run_case(lls::simulate::SimSettings {
+        pixel_samples: n,
+        width: 120,
+        height: 90,
+        ..lls::demo::cases()[0].sim.clone()
+    })
+}
+
+/// Issue 21 §1 at the default texel, on a card whose camera pixels integrate their footprint as
+/// a real sensor does: a straight edge stays straight within 0.5 texel, and the card's spans
+/// measure within 0.2 % across (x) and in depth (z); the materials still match their truth.
+/// Edges of constant z lie along camera rows, so their position is only in how much of the
+/// edge's row each side covers: it is measured by area ([`edge_by_area`]), to which the 3 × 3
+/// footprint resolves 1/9 of a row (±0.09 mm an edge here, ±0.16 % of the span at worst).
+#[test]
+fn edges_and_scale_with_pixel_footprint() {
+    let target = TestCard::default();
+    let t0 = std::time::Instant::now();
+    let case = card_with_footprint(PIXEL_SAMPLES);
+    eprintln!(
+        "{PIXEL_SAMPLES}×{PIXEL_SAMPLES} samples per pixel: simulated and fitted in {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+    let r = rectified(&case, &target, false);
+    let (worst, name) = straightness(&r);
+    eprintln!(
+        "at the default {:.4} mm texel: edges within {worst:.3} texel of a line",
+        r.grid.rectified.mm_per_px
+    );
+    assert!(worst <= 0.5, "{name}: {worst} texel off a straight line");
+    let (width, _) = scale_errors(&r);
+    assert!(width.abs() <= 0.002, "width {:+.3} %", 100.0 * width);
+    let s = r.grid.rectified.mm_per_px;
+    let tops = (-28.0, -12.0);
+    let mean = |e: Vec<(f64, f64)>| line_fit(&e).1;
+    let depth_mm = (mean(edge_by_area(&r, 56.32, tops, 1)) - mean(edge_by_area(&r, -56.32, tops, 0))) * s;
+    let depth = depth_mm / 112.64 - 1.0;
+    eprintln!(
+        "by area: red-top to green-bottom {depth_mm:.4} mm (112.64, {:+.3} %)",
+        100.0 * depth
+    );
+    assert!(depth.abs() <= 0.002, "depth {:+.3} %", 100.0 * depth);
+    check_against_truth(&r, &target);
 }
 
 /// Every file under `dir` with its bytes, sorted by path.

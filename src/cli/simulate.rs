@@ -13,7 +13,7 @@ use std::path::PathBuf;
 #[derive(Args)]
 #[command(
     allow_negative_numbers = true,
-    after_help = "Examples:\n  lls simulate --out scan/                       # the test card; truth in scan-truth/\n  lls simulate --target manuscript --out ms/ --beta 15 --beta -15\n  lls simulate --out noisy/ --noise 0.01 --format png8 --response srgb"
+    after_help = "Examples:\n  lls simulate --out scan/                       # the test card; truth in scan-truth/\n  lls simulate --target manuscript --out ms/ --beta 15 --beta -15\n  lls simulate --out noisy/ --noise 0.01 --format png8 --response srgb\n  lls simulate --out area/ --pixel-samples 3        # pixels integrate 3×3 samples (9× the time)"
 )]
 pub struct SimulateArgs {
     /// Built-in target.
@@ -77,6 +77,11 @@ pub struct SimulateArgs {
     /// Seed of the noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Pixel footprint: each camera pixel integrates N×N sub-pixel samples (1 to 8), as a real
+    /// sensor integrates over its area, so edges reach the frames blended, not stepped; 1 samples
+    /// each pixel's centre. A frame takes N² times as long. The truth stays the pixels' centres.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pixel_samples: usize,
     /// Replace capture and truth folders that lls wrote before.
     #[arg(long, short = 'f')]
     force: bool,
@@ -104,6 +109,7 @@ impl SimulateArgs {
         in_range("noise", self.noise, 0.0, 1.0, "")?;
         in_range("read-noise", self.read_noise, 0.0, 1.0, "")?;
         positive("exposure", self.exposure, 1e6, "")?;
+        count_in("pixel-samples", self.pixel_samples, 1, 8, "samples per pixel side")?;
         let exposures = match &self.exposures {
             None => Vec::new(),
             Some(list) => parse_exposures(list)?,
@@ -126,6 +132,7 @@ impl SimulateArgs {
             seed: self.seed,
             laser: self.laser.unwrap_or(relief || self.photographs_only),
             backlight: self.backlight.unwrap_or(relief),
+            pixel_samples: self.pixel_samples,
             ..Default::default()
         };
         let settings = match self.photographs_only {

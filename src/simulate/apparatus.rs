@@ -1,5 +1,6 @@
 //! Rendering a capture: camera, tube motion, exposure, noise, response and quantisation.
 
+use super::footprint::{Footprint, Samples, MAX_PIXEL_SAMPLES};
 use super::shading::{PassView, Shading, SurfacePixel, TubeShading};
 use super::sweep::{tube_pose, Sweep};
 use super::target::Target;
@@ -69,6 +70,11 @@ pub struct SimSettings {
     /// Spread `frames` evenly over the sweep the windows need (the step then follows from the
     /// frame count instead of `step_mm`); used by `lls bench --frames N`.
     pub spread_frames: bool,
+    /// The pixel footprint: each camera pixel integrates n × n stratified sub-pixel samples
+    /// (each its own surface point and material; radiance averaged), 1 to
+    /// [`MAX_PIXEL_SAMPLES`]; 1 samples each pixel's centre only. A frame costs n² times as much
+    /// (`simulate::footprint`).
+    pub pixel_samples: usize,
 }
 
 impl Default for SimSettings {
@@ -98,6 +104,7 @@ impl Default for SimSettings {
             lightbox_level: 0.8,
             light_offsets_mm: None,
             spread_frames: false,
+            pixel_samples: 1,
         }
     }
 }
@@ -137,15 +144,23 @@ impl SimSettings {
                     format!("expected {MIN_FRAMES_PER_PASS} to {MAX_FRAMES_PER_PASS} frames, found {n}"),
                 );
             }
-            let work = self.width as u64 * self.height as u64 * n as u64 * self.betas_deg.len() as u64;
+            let work = self.width as u64
+                * self.height as u64
+                * n as u64
+                * self.betas_deg.len() as u64
+                * (self.pixel_samples.max(1) as u64).pow(2);
             if work > MAX_SIMULATED_PIXEL_FRAMES {
                 return bad(
                     "frames",
                     format!(
-                        "{}×{} pixels × {n} frames × {} passes is more than the {MAX_SIMULATED_PIXEL_FRAMES} pixel-frames a simulation may render",
+                        "{}×{} pixels × {n} frames × {} passes{} is more than the {MAX_SIMULATED_PIXEL_FRAMES} pixel-frames a simulation may render",
                         self.width,
                         self.height,
-                        self.betas_deg.len()
+                        self.betas_deg.len(),
+                        match self.pixel_samples {
+                            0 | 1 => String::new(),
+                            p => format!(" × {p}×{p} samples"),
+                        }
                     ),
                 );
             }
@@ -175,7 +190,30 @@ impl SimSettings {
         if !(self.exposure > 0.0 && self.exposure <= 10.0) {
             return bad("exposure", format!("expected (0, 10], found {}", self.exposure));
         }
-        self.validate_exposures()
+        self.validate_exposures()?;
+        self.validate_pixel_samples()
+    }
+
+    /// n × n samples per pixel: n in 1..=[`MAX_PIXEL_SAMPLES`], every sample held in memory.
+    fn validate_pixel_samples(&self) -> Result<()> {
+        let n = self.pixel_samples;
+        if !(1..=MAX_PIXEL_SAMPLES).contains(&n) {
+            return Err(LlsError::setting(
+                "pixel-samples",
+                format!("expected 1 to {MAX_PIXEL_SAMPLES} (n × n samples per pixel), found {n}"),
+            ));
+        }
+        let samples = self.width as u64 * self.height as u64 * (n * n) as u64;
+        if n > 1 && samples > MAX_FOOTPRINT_SAMPLES {
+            return Err(LlsError::setting(
+                "pixel-samples",
+                format!(
+                    "{}×{} pixels × {n}×{n} samples is more than the {MAX_FOOTPRINT_SAMPLES} sub-pixel samples a simulation holds (~150 bytes each)",
+                    self.width, self.height
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// The bracket's times: none, or 2 or 3 in (0, 1000], of an integer frame format.
@@ -215,6 +253,9 @@ impl SimSettings {
     }
 }
 
+/// The most sub-pixel samples (pixels × n²) a simulation with a footprint holds in memory.
+pub const MAX_FOOTPRINT_SAMPLES: u64 = 1 << 25;
+
 /// A simulated capture before it is written: what the fitter gets and what it must not see.
 pub struct Simulated {
     /// The manifest written as `capture.toml`.
@@ -230,6 +271,9 @@ pub struct Simulated {
     pub material_names: Vec<String>,
     /// The materials themselves (name, true BRDF parameters, whether scored), indexed by id.
     pub materials: Vec<super::NamedMaterial>,
+    /// [`SimSettings::pixel_samples`] the frames were rendered with (the truth maps are the
+    /// pixels' centres whatever it is).
+    pub pixel_samples: usize,
 }
 
 /// Renders the capture of `target` into `scan_dir` (frames + `capture.toml`), which must exist,
@@ -257,19 +301,21 @@ pub fn simulate_with<S: Shading>(
     s.validate()?;
     let cam = s.camera();
     let (setup, material_id) = view_pixels(&cam, target)?;
+    let footprint = Footprint::of(&cam, target, s.pixel_samples)?;
+    let samples = footprint.samples(&setup);
     let scale = light_scale(s, &cam);
     let sweeps: Vec<Sweep> = (s.betas_deg.iter().enumerate())
-        .map(|(pi, &beta_deg)| Sweep::of(s, &setup, pi, beta_deg))
+        .map(|(pi, &beta_deg)| Sweep::of(s, samples.all, pi, beta_deg))
         .collect();
     let total = sweeps.iter().map(|sw| sw.count as u64).sum();
     let counter = Counter::new(progress, total);
     let mut passes = Vec::new();
     for sweep in &sweeps {
-        render_pass(s, shading, &cam, &setup, sweep, scale, scan_dir, &counter)?;
+        render_pass(s, shading, &cam, (&setup, samples), sweep, scale, scan_dir, &counter)?;
         passes.push(sweep.raw_pass(s));
     }
     let translucency = if s.backlight {
-        Some(render_backlight(s, &cam, &setup, scan_dir)?)
+        Some(render_backlight(s, &cam, samples, scan_dir)?)
     } else {
         None
     };
@@ -282,6 +328,7 @@ pub fn simulate_with<S: Shading>(
         material_id,
         material_names: mats.iter().map(|m| m.name.to_string()).collect(),
         materials: mats.to_vec(),
+        pixel_samples: s.pixel_samples,
     })
 }
 
@@ -311,13 +358,14 @@ impl<'a> Counter<'a> {
     }
 }
 
-/// Renders and writes every frame of one pass (frames in parallel).
+/// Renders and writes every frame of one pass (frames in parallel): the pixels' centres (what
+/// a [`Shading`] prepares) and their samples (what the frames integrate).
 #[allow(clippy::too_many_arguments)]
 fn render_pass<S: Shading>(
     s: &SimSettings,
     shading: &S,
     cam: &Camera,
-    setup: &[SurfacePixel],
+    (setup, samples): (&[SurfacePixel], Samples),
     sweep: &Sweep,
     scale: f64,
     scan_dir: &Path,
@@ -346,7 +394,7 @@ fn render_pass<S: Shading>(
             scale,
         };
         let times: &[f64] = if s.exposures.is_empty() { &[1.0] } else { &s.exposures };
-        let values = frame.bracket_values(s, shading, &prepared, setup, times, |idx, px| {
+        let values = frame.bracket_values(s, shading, &prepared, samples, times, |idx, _, px| {
             shading.lobes(&prepared, px, idx, k, &pose, &s.strata)
         });
         for (e, values) in values.iter().enumerate() {
@@ -359,9 +407,9 @@ fn render_pass<S: Shading>(
 
 /// §8: the light box lit behind the object, then alone; its brightness falls off a little
 /// towards its edges, which the division removes. Writes both photographs.
-fn render_backlight(s: &SimSettings, cam: &Camera, setup: &[SurfacePixel], scan_dir: &Path) -> Result<RawTranslucency> {
+fn render_backlight(s: &SimSettings, cam: &Camera, samples: Samples, scan_dir: &Path) -> Result<RawTranslucency> {
     let (w, h) = (cam.width(), cam.height());
-    let (back, empty) = backlit_and_lightbox(s, setup);
+    let (back, empty) = backlit_and_lightbox(s, samples);
     let (b, e) = (
         format!("backlit.{}", s.format.extension()),
         format!("lightbox.{}", s.format.extension()),
@@ -420,8 +468,12 @@ fn write_manifest(
         }),
     };
     let text = toml::to_string(&manifest).map_err(|e| LlsError::setting("manifest", e.to_string()))?;
+    let footprint = match s.pixel_samples {
+        0 | 1 => String::new(),
+        n => format!(", each pixel the mean of {n}×{n} samples over its area"),
+    };
     let header = format!(
-        "# lls capture, simulated from the built-in target `{}`\n",
+        "# lls capture, simulated from the built-in target `{}`{footprint}\n",
         target.name()
     );
     crate::atomic::write_file(

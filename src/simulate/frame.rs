@@ -12,6 +12,7 @@
 use super::bracket::{BracketSettings, FilmicCurve};
 use super::calibration::view_pose;
 use super::checkerboard::CheckerboardSettings;
+use super::footprint::Footprint;
 use super::shading::{SurfacePixel, TubeShading};
 use super::sweep::{tube_pose, Sweep};
 use super::target::Target;
@@ -29,6 +30,7 @@ pub struct FrameRenderer {
     s: SimSettings,
     cam: Camera,
     setup: Vec<SurfacePixel>,
+    footprint: Footprint,
     material_id: Vec<u16>,
     calibration_material: usize,
     calibration_rho: [f64; 3],
@@ -48,11 +50,13 @@ impl FrameRenderer {
         }
         let cam = s.camera();
         let (setup, material_id) = view_pixels(&cam, target)?;
+        let footprint = Footprint::of(&cam, target, s.pixel_samples)?;
         Ok(Self {
             s: s.clone(),
             scale: light_scale(s, &cam),
             cam,
             setup,
+            footprint,
             material_id,
             calibration_material: target.calibration_material(),
             calibration_rho: target.materials()[target.calibration_material()].material.rho_d,
@@ -78,7 +82,7 @@ impl FrameRenderer {
     /// The sweep `simulate` would choose for a pass at `beta_deg`: the tube centre's z at the
     /// first frame and the frame count at `s.step_mm` (every pixel's window, the laser, margins).
     pub fn sweep(&self, beta_deg: f64) -> (f64, usize) {
-        let sweep = Sweep::of(&self.s, &self.setup, 0, beta_deg);
+        let sweep = Sweep::of(&self.s, self.footprint.samples(&self.setup).all, 0, beta_deg);
         (sweep.start_mm, sweep.count)
     }
 
@@ -88,8 +92,10 @@ impl FrameRenderer {
         let s = &self.s;
         let beta_rad = beta_deg.to_radians();
         let pose = tube_pose(&s.rig, beta_rad, z_centre_mm);
-        // The lobes on every core, then noise in pixel order (the noise stream is `simulate`'s).
-        let lobes: Vec<(f64, f64)> = (self.setup.par_iter())
+        // The lobes of every sample on every core, then noise in pixel order (the noise stream
+        // is `simulate`'s).
+        let samples = self.footprint.samples(&self.setup);
+        let lobes: Vec<(f64, f64)> = (samples.all.par_iter())
             .map(|px| radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &s.strata))
             .collect();
         let frame = Frame {
@@ -99,13 +105,13 @@ impl FrameRenderer {
             pose,
             scale: self.scale,
         };
-        frame.values(s, &TubeShading, &(), &self.setup, |idx, _| lobes[idx])
+        frame.values(s, &TubeShading, &(), samples, |_, si, _| lobes[si])
     }
 
     /// The §8 pair: the object backlit by the light box (tube and laser off), then the empty
     /// light box; encoded as the frames are, with `simulate`'s noise.
     pub fn backlit_and_lightbox(&self) -> (Vec<f32>, Vec<f32>) {
-        backlit_and_lightbox(&self.s, &self.setup)
+        backlit_and_lightbox(&self.s, self.footprint.samples(&self.setup))
     }
 
     /// Board photograph `view` (0: flat on the light box, then the propped-up poses of

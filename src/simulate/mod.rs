@@ -3,13 +3,16 @@
 //! folder the fitter never reads. It is the test oracle and the demo.
 //!
 //! It integrates eq. 1 over the tube with its own code ([`tube`]), independent of the fitter's
-//! reflectance tables. Limitations: each pixel sees the single surface point at its centre (no
-//! footprint integration), shadows and inter-reflections of the relief are ignored.
+//! reflectance tables. Each pixel integrates its footprint
+//! n × n sub-pixel samples ([`footprint`], `SimSettings::pixel_samples`; 1, the default, sees
+//! the single surface point at its centre). Limitations: shadows and inter-reflections of the
+//! relief are ignored.
 
 pub mod apparatus;
 pub mod bracket;
 pub mod calibration;
 pub mod checkerboard;
+pub mod footprint;
 pub mod frame;
 pub mod manuscript;
 pub mod photographs;

@@ -1,6 +1,7 @@
 //! The ground-truth folder of a simulated capture (never read by the fitter): the true maps in
 //! the maps format, the material of each pixel (`material_id.png`, 8-bit, 255 = no object) and a
-//! legend (`truth.toml`).
+//! legend (`truth.toml`, with the frames' `pixel_samples`: the true maps are each pixel's
+//! centre whatever the footprint the frames integrate).
 
 use super::Simulated;
 use crate::maps::io::write_maps;
@@ -25,7 +26,10 @@ pub fn write_truth(dir: &Path, sim: &Simulated) -> Result<()> {
             problem: e.to_string(),
         })?;
     std::fs::rename(&tmp, &path).map_err(|e| LlsError::io(&path, e))?;
-    let mut legend = String::from("# Materials of the simulated target: id = index in this list\n");
+    let n = sim.pixel_samples;
+    let mut legend = format!(
+        "# The true maps hold what each pixel's centre sees; the frames integrate {n}×{n} samples per pixel\npixel_samples = {n}\n\n# Materials of the simulated target: id = index in this list\n"
+    );
     for (i, m) in sim.materials.iter().enumerate() {
         let mm = &m.material;
         legend += &format!(

@@ -4,6 +4,7 @@
 //! light-box photographs, and the calibration strip's region.
 
 use super::apparatus::SimSettings;
+use super::footprint::Samples;
 use super::shading::{Shading, SurfacePixel};
 use super::sweep::tube_pose;
 use super::target::{Target, GEL};
@@ -51,26 +52,37 @@ pub(super) fn surface_point(cam: &Camera, target: &dyn Target, u: f64, v: f64) -
     None
 }
 
-/// Every pixel's surface point, normal, view direction and material, row-major, and its
-/// material id (u16::MAX: outside the object).
+/// What the ray through (u, v) sees: its surface point, normal, view direction and material,
+/// and the material's id (None: outside the object).
+pub(super) fn surface_pixel(
+    cam: &Camera,
+    target: &dyn Target,
+    u: f64,
+    v: f64,
+) -> Result<(SurfacePixel, Option<usize>)> {
+    let p = surface_point(cam, target, u, v)
+        .ok_or_else(|| LlsError::setting("tilt", "the camera's view does not meet the light box".to_string()))?;
+    let px = SurfacePixel {
+        p,
+        n: super::target::height_normal(target, p.x, p.z),
+        wo: cam.dir_to_camera(&p),
+        mat: target.material_at(p.x, p.z).unwrap_or(GEL),
+        trans: target.translucency(p.x, p.z),
+    };
+    Ok((px, target.material_id(p.x, p.z)))
+}
+
+/// Every pixel's surface point, normal, view direction and material, seen through its centre,
+/// row-major, and its material id (u16::MAX: outside the object).
 pub(super) fn view_pixels(cam: &Camera, target: &dyn Target) -> Result<(Vec<SurfacePixel>, Vec<u16>)> {
     let (w, h) = (cam.width(), cam.height());
     let mut setup = Vec::with_capacity(w * h);
     let mut material_id = Vec::with_capacity(w * h);
     for j in 0..h {
         for i in 0..w {
-            let p = surface_point(cam, target, i as f64 + 0.5, j as f64 + 0.5).ok_or_else(|| {
-                LlsError::setting("tilt", "the camera's view does not meet the light box".to_string())
-            })?;
-            let id = target.material_id(p.x, p.z);
+            let (px, id) = surface_pixel(cam, target, i as f64 + 0.5, j as f64 + 0.5)?;
             material_id.push(id.map_or(u16::MAX, |i| i as u16));
-            setup.push(SurfacePixel {
-                p,
-                n: super::target::height_normal(target, p.x, p.z),
-                wo: cam.dir_to_camera(&p),
-                mat: target.material_at(p.x, p.z).unwrap_or(GEL),
-                trans: target.translucency(p.x, p.z),
-            });
+            setup.push(px);
         }
     }
     Ok((setup, material_id))
@@ -103,18 +115,19 @@ pub(super) struct Frame {
 }
 
 impl Frame {
-    /// The frame's values, RGB interleaved, row-major: `lobes(idx, px)` gives pixel `idx`'s
-    /// (D, S_α), to which the laser line, the exposure, the noise (drawn in pixel order) and the
-    /// encoding are applied (linear for EXR).
+    /// The frame's values, RGB interleaved, row-major: `lobes(idx, si, px)` gives the (D, S_α)
+    /// of sample `si` (`px`, of pixel `idx`), to which the material, the laser line and the
+    /// exposure are applied, the radiance averaged over the pixel's samples, then the noise
+    /// (drawn in pixel order) and the encoding (linear for EXR).
     pub(super) fn values<S: Shading>(
         &self,
         s: &SimSettings,
         shading: &S,
         prepared: &S::Pass,
-        setup: &[SurfacePixel],
-        lobes: impl Fn(usize, &SurfacePixel) -> (f64, f64),
+        samples: Samples,
+        lobes: impl Fn(usize, usize, &SurfacePixel) -> (f64, f64),
     ) -> Vec<f32> {
-        let mut v = self.bracket_values(s, shading, prepared, setup, &[1.0], lobes);
+        let mut v = self.bracket_values(s, shading, prepared, samples, &[1.0], lobes);
         v.pop().unwrap_or_default()
     }
 
@@ -126,35 +139,34 @@ impl Frame {
         s: &SimSettings,
         shading: &S,
         prepared: &S::Pass,
-        setup: &[SurfacePixel],
+        samples: Samples,
         times: &[f64],
-        lobes: impl Fn(usize, &SurfacePixel) -> (f64, f64),
+        lobes: impl Fn(usize, usize, &SurfacePixel) -> (f64, f64),
     ) -> Vec<Vec<f32>> {
         let nrm = across_dir(self.beta_rad);
         let mut noise: Vec<S::Noise> = (0..times.len() as u64)
             .map(|e| shading.noise(s.seed ^ e.wrapping_mul(0xD1B5_4A32_D192_ED03), self.pass, self.k))
             .collect();
-        let mut values = vec![vec![0f32; setup.len() * 3]; times.len()];
+        let mut values = vec![vec![0f32; samples.pixels() * 3]; times.len()];
         let laser_s = self.pose.centre_mm.dot(&nrm) - s.rig.laser_offset_mm;
-        for (idx, px) in setup.iter().enumerate() {
-            let (dg, sg) = lobes(idx, px);
-            let laser = if s.laser {
-                let off = (px.p.dot(&nrm) - laser_s) / s.laser_sigma_mm;
-                // Beyond 8σ the line adds < 1e−14: skip the exponential.
-                if off.abs() < 8.0 {
-                    s.laser_gain * px.mat.rho_d[0] * (-0.5 * off * off).exp()
-                } else {
-                    0.0
+        for idx in 0..samples.pixels() {
+            let radiance = samples.mean(idx, |si, px| {
+                let (dg, sg) = lobes(idx, si, px);
+                let mut rgb = [0.0; 3];
+                for (c, r) in rgb.iter_mut().enumerate() {
+                    let tex = shading.texture(idx, c);
+                    *r = self.scale * (px.mat.rho_d[c] * tex * dg + px.mat.rho_s[c] * sg);
                 }
-            } else {
-                0.0
-            };
-            for c in 0..3 {
-                let tex = shading.texture(idx, c);
-                let mut radiance = self.scale * (px.mat.rho_d[c] * tex * dg + px.mat.rho_s[c] * sg);
-                if c == 0 {
-                    radiance += laser;
+                if s.laser {
+                    let off = (px.p.dot(&nrm) - laser_s) / s.laser_sigma_mm;
+                    // Beyond 8σ the line adds < 1e−14: skip the exponential.
+                    if off.abs() < 8.0 {
+                        rgb[0] += s.laser_gain * px.mat.rho_d[0] * (-0.5 * off * off).exp();
+                    }
                 }
+                rgb
+            });
+            for (c, &radiance) in radiance.iter().enumerate() {
                 for (e, &t) in times.iter().enumerate() {
                     let mut v = radiance * t;
                     if s.noise_rel > 0.0 || s.read_noise > 0.0 {
@@ -175,16 +187,21 @@ impl Frame {
 }
 
 /// §8: the light box lit behind the object, then alone, encoded as the frames are (linear for
-/// EXR); its brightness falls off a little towards its edges, which the division removes.
-pub(super) fn backlit_and_lightbox(s: &SimSettings, setup: &[SurfacePixel]) -> (Vec<f32>, Vec<f32>) {
+/// EXR); its brightness falls off a little towards its edges, which the division removes. Both
+/// are averaged over each pixel's samples before the noise.
+pub(super) fn backlit_and_lightbox(s: &SimSettings, samples: Samples) -> (Vec<f32>, Vec<f32>) {
     let mut rng = rand::rngs::StdRng::seed_from_u64(s.seed ^ 0xB0C5);
     let unit = Normal::new(0.0, 1.0).unwrap();
-    let n = setup.len() * 3;
+    let n = samples.pixels() * 3;
     let (mut back, mut empty) = (vec![0f32; n], vec![0f32; n]);
-    for (idx, px) in setup.iter().enumerate() {
-        let level = s.lightbox_level * (1.0 - 0.15 * ((px.p.x / 120.0).powi(2) + (px.p.z / 100.0).powi(2)));
+    for idx in 0..samples.pixels() {
+        // Per sample: the backlit value of each channel, then the empty box's level.
+        let seen = samples.mean(idx, |_, px| {
+            let level = s.lightbox_level * (1.0 - 0.15 * ((px.p.x / 120.0).powi(2) + (px.p.z / 100.0).powi(2)));
+            [level * px.trans[0], level * px.trans[1], level * px.trans[2], level]
+        });
         for c in 0..3 {
-            let mut pair = [level * px.trans[c], level];
+            let mut pair = [seen[c], seen[3]];
             for v in pair.iter_mut() {
                 if s.noise_rel > 0.0 || s.read_noise > 0.0 {
                     let sd = ((s.noise_rel * *v).powi(2) + s.read_noise.powi(2)).sqrt();
