@@ -222,6 +222,10 @@ fn bad_flags_are_rejected() {
     assert!(!ok && text.contains("--format"), "{text}");
     let (ok, text) = lls(&["simulate", "--out", out.to_str().unwrap(), "--noise=-1"]);
     assert!(!ok && text.contains("noise"), "{text}");
+    for n in ["0", "9"] {
+        let (ok, text) = lls(&["simulate", "--out", out.to_str().unwrap(), "--pixel-samples", n]);
+        assert!(!ok && text.contains("--pixel-samples"), "{text}");
+    }
     assert!(!out.exists());
     let (ok, text) = lls(&[
         "render",
@@ -232,6 +236,18 @@ fn bad_flags_are_rejected() {
         d.path().join("x.png").to_str().unwrap(),
     ]);
     assert!(!ok && !text.contains("panicked"), "{text}");
+}
+
+/// `--pixel-samples 2`: the capture's header and the truth's `truth.toml` say so.
+#[test]
+fn pixel_footprint_is_recorded() {
+    let d = tempfile::tempdir().unwrap();
+    let scan = d.path().join("scan");
+    simulate_small(&scan, &["--pixel-samples", "2"]);
+    let manifest = std::fs::read_to_string(scan.join("capture.toml")).unwrap();
+    assert!(manifest.contains("each pixel the mean of 2×2 samples"), "{manifest}");
+    let legend = std::fs::read_to_string(d.path().join("scan-truth/truth.toml")).unwrap();
+    assert!(legend.contains("pixel_samples = 2"), "{legend}");
 }
 
 /// A sweep too short for some pixels: those are masked "window outside pass", never silently

@@ -144,23 +144,19 @@ impl SimSettings {
                     format!("expected {MIN_FRAMES_PER_PASS} to {MAX_FRAMES_PER_PASS} frames, found {n}"),
                 );
             }
-            let work = self.width as u64
-                * self.height as u64
-                * n as u64
-                * self.betas_deg.len() as u64
-                * (self.pixel_samples.max(1) as u64).pow(2);
+            let (p, passes) = (self.pixel_samples.max(1), self.betas_deg.len());
+            let work = self.width as u64 * self.height as u64 * n as u64 * passes as u64 * (p * p) as u64;
             if work > MAX_SIMULATED_PIXEL_FRAMES {
+                let samples = if p > 1 {
+                    format!(" × {p}×{p} samples")
+                } else {
+                    String::new()
+                };
                 return bad(
                     "frames",
                     format!(
-                        "{}×{} pixels × {n} frames × {} passes{} is more than the {MAX_SIMULATED_PIXEL_FRAMES} pixel-frames a simulation may render",
-                        self.width,
-                        self.height,
-                        self.betas_deg.len(),
-                        match self.pixel_samples {
-                            0 | 1 => String::new(),
-                            p => format!(" × {p}×{p} samples"),
-                        }
+                        "{}×{} pixels × {n} frames × {passes} passes{samples} is more than the {MAX_SIMULATED_PIXEL_FRAMES} pixel-frames a simulation may render",
+                        self.width, self.height,
                     ),
                 );
             }

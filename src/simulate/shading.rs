@@ -49,8 +49,9 @@ pub trait Shading: Sync {
     fn prepare(&self, view: &PassView) -> Result<Self::Pass>;
     /// The noise of frame `frame` of pass `pass_index`, from the capture's `seed`.
     fn noise(&self, seed: u64, pass_index: usize, frame: usize) -> Self::Noise;
-    /// (D, S_α) of pixel `idx` at frame `frame` under the tube at `pose`, for ρ = 1 (linear,
-    /// before the exposure's scale).
+    /// (D, S_α) of `px`, one of pixel `idx`'s footprint samples (its centre with one sample a
+    /// pixel, `SimSettings::pixel_samples`), at frame `frame` under the tube at `pose`, for
+    /// ρ = 1 (linear, before the exposure's scale).
     fn lobes(
         &self,
         pass: &Self::Pass,
