@@ -122,10 +122,7 @@ fn force_replaces_only_folders_lls_wrote() {
     );
     refused(&["simulate", "--out", "y", "--truth", "y", "--force"], "overlap");
     refused(&["merge", "maps", "--out", "keep", "--force"], "was not written by lls");
-    refused(
-        &["rectify", "maps", "--out", "keep", "--force"],
-        "was not written by lls",
-    );
+    refused(&["rectify", "maps", "--out", "keep", "--force"], "was not written by lls");
     refused(
         &["export", "maps", "--maps-png", "keep", "--force"],
         "was not written by lls",
