@@ -326,6 +326,18 @@ fn best_trial(input: &CensoredInput, fr: &Frames<'_, '_>) -> Trial {
         .reduce(better)
         .expect("the tables hold α entries");
     let k0 = best.x as usize;
+    // A minimum at a table end that its neighbour confirms lies in the end interval (rule 3
+    // rejects it): no need to refine it.
+    let end_neighbour = match k0 {
+        0 => Some(1),
+        k if k == n - 1 => Some(n - 2),
+        _ => None,
+    };
+    if let Some(k) = end_neighbour {
+        if trial(input, fr, k as f64).cost >= best.cost {
+            return best;
+        }
+    }
     let near = k0.saturating_sub(COARSE_STEP - 1)..(k0 + COARSE_STEP).min(n);
     let best = near.map(|k| trial(input, fr, k as f64)).fold(best, better);
     let (mut a, mut b) = ((best.x - 1.0).max(0.0), (best.x + 1.0).min(last));
