@@ -5,6 +5,7 @@
 
 mod common;
 
+use common::cards::{material, StripedCard};
 use common::scores::{assert_scored_within, Tolerances};
 use lls::capture::frames::read_linear;
 use lls::capture::frames::FrameFormat;
@@ -12,51 +13,20 @@ use lls::capture::{Capture, Response};
 use lls::evaluate::{format_scores, score_materials};
 use lls::fit::{fit_capture, FitSettings};
 use lls::maps::mask;
-use lls::simulate::{simulate, Material, NamedMaterial, Sheet, SimSettings, Target};
+use lls::simulate::{simulate, SimSettings};
 use std::time::Instant;
 
 /// A card with a mid-grey calibration strip (ρ = 0.5, like a 50 % reflectance standard) and two
 /// glossy materials: gilt (a sharp, strong lobe) and varnish (a broader one).
-struct HdrCard {
-    sheet: Sheet,
-}
-
-impl HdrCard {
-    fn new() -> Self {
-        let m = |name, rho_d, rho_s, alpha, scored| NamedMaterial {
-            name,
-            material: Material { rho_d, rho_s, alpha },
-            scored,
-        };
-        let sheet = Sheet {
-            name: "hdr-card",
-            width_mm: 100.0,
-            depth_mm: 128.0,
-            materials: vec![
-                m("grey strip", [0.5; 3], [0.0; 3], 0.3, false),
-                m("gilt", [0.08, 0.06, 0.02], [0.9, 0.75, 0.4], 0.03, true),
-                m("varnish", [0.3, 0.2, 0.1], [0.5; 3], 0.06, true),
-            ],
-        };
-        Self { sheet }
-    }
-}
-
-impl Target for HdrCard {
-    fn sheet(&self) -> &Sheet {
-        &self.sheet
-    }
-    fn material_id(&self, x: f64, z: f64) -> Option<usize> {
-        if !(-50.0..=50.0).contains(&x) || !(-64.0..=64.0).contains(&z) {
-            None
-        } else if x < -35.0 {
-            Some(0)
-        } else if x < 10.0 {
-            Some(1)
-        } else {
-            Some(2)
-        }
-    }
+fn hdr_card() -> StripedCard {
+    StripedCard::new(
+        "hdr-card",
+        [
+            material("grey strip", [0.5; 3], [0.0; 3], 0.3, false),
+            material("gilt", [0.08, 0.06, 0.02], [0.9, 0.75, 0.4], 0.03, true),
+            material("varnish", [0.3, 0.2, 0.1], [0.5; 3], 0.06, true),
+        ],
+    )
 }
 
 /// The brightest linear sample every pixel reaches over the first pass's frames.
@@ -87,7 +57,7 @@ fn float_frames_with_peaks_at_ten_times_the_strip_fit_with_those_pixels_valid() 
         ..SimSettings::default()
     };
     let t0 = Instant::now();
-    let sim = simulate(&HdrCard::new(), &settings, &scan, &|_| {}).unwrap();
+    let sim = simulate(&hdr_card(), &settings, &scan, &|_| {}).unwrap();
     eprintln!("simulated in {:.1} s", t0.elapsed().as_secs_f64());
     let capture = Capture::load(&scan).unwrap();
     assert_eq!(capture.clip_linear, None);

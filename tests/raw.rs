@@ -7,6 +7,7 @@
 
 mod common;
 
+use common::cards::{material, StripedCard};
 use common::dng::{write_bayer_dng, BLACK, WHITE};
 use common::scores::{assert_scored_within, Tolerances};
 use lls::capture::frame_check::read_header;
@@ -14,7 +15,7 @@ use lls::capture::frames::{read_linear, FrameFormat};
 use lls::capture::{Capture, Response};
 use lls::evaluate::{format_scores, score_materials};
 use lls::fit::{fit_capture, FitSettings};
-use lls::simulate::{simulate, Material, NamedMaterial, Sheet, SimSettings, Target};
+use lls::simulate::{simulate, SimSettings};
 
 /// A smooth colour field: every channel linear in x and y (a demosaic reproduces it inside).
 fn gradient(w: usize, h: usize) -> Vec<f32> {
@@ -85,47 +86,15 @@ fn raw_frames_need_a_linear_response_and_damaged_ones_are_errors_naming_the_file
 
 /// A card whose materials stay under the white level at the exposure used: a grey strip and
 /// two glossy materials.
-struct RawCard {
-    sheet: Sheet,
-}
-
-impl RawCard {
-    fn new() -> Self {
-        let m = |name, rho_d, rho_s, alpha, scored| NamedMaterial {
-            name,
-            material: Material { rho_d, rho_s, alpha },
-            scored,
-        };
-        Self {
-            sheet: Sheet {
-                name: "raw-card",
-                width_mm: 100.0,
-                depth_mm: 128.0,
-                materials: vec![
-                    m("grey strip", [0.5; 3], [0.0; 3], 0.3, false),
-                    m("satin", [0.35, 0.25, 0.15], [0.12, 0.12, 0.1], 0.12, true),
-                    m("paper", [0.7, 0.65, 0.55], [0.04; 3], 0.2, true),
-                ],
-            },
-        }
-    }
-}
-
-impl Target for RawCard {
-    fn sheet(&self) -> &Sheet {
-        &self.sheet
-    }
-    fn material_id(&self, x: f64, z: f64) -> Option<usize> {
-        if !(-50.0..=50.0).contains(&x) || !(-64.0..=64.0).contains(&z) {
-            None
-        } else if x < -35.0 {
-            Some(0)
-        } else if x < 10.0 {
-            Some(1)
-        } else {
-            Some(2)
-        }
-    }
+fn raw_card() -> StripedCard {
+    StripedCard::new(
+        "raw-card",
+        [
+            material("grey strip", [0.5; 3], [0.0; 3], 0.3, false),
+            material("satin", [0.35, 0.25, 0.15], [0.12, 0.12, 0.1], 0.12, true),
+            material("paper", [0.7, 0.65, 0.55], [0.04; 3], 0.2, true),
+        ],
+    )
 }
 
 #[test]
@@ -140,7 +109,7 @@ fn a_capture_of_dng_frames_fits_within_the_clean_tolerances() {
         response: Response::Linear,
         ..SimSettings::default()
     };
-    let sim = simulate(&RawCard::new(), &settings, &scan, &|_| {}).unwrap();
+    let sim = simulate(&raw_card(), &settings, &scan, &|_| {}).unwrap();
     let exr = Capture::load(&scan).unwrap();
     // One exposure for the whole capture, its brightest sample at 0.9 of the white level.
     let frames: Vec<_> = exr.passes.iter().flat_map(|p| p.frames.iter()).collect();
