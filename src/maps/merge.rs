@@ -59,12 +59,31 @@ pub fn merge_tiles(tiles: &[(std::path::PathBuf, Maps)]) -> Result<Maps> {
     Ok(copy_tiles(tiles, first, camera, fw, fh))
 }
 
-/// A problem with the tile in folder `path`, named against its `maps.toml`.
+/// A problem with the tile or rectified folder `path`, named against its `maps.toml`.
 fn bad(path: &std::path::Path, problem: String) -> LlsError {
     LlsError::Maps {
         file: path.join("maps.toml"),
         problem,
     }
+}
+
+/// Fails unless the maps in `p` hold the same optional maps (displacement, normals,
+/// translucency) as `first`'s, in `first_path`.
+fn check_same_maps(p: &std::path::Path, m: &Maps, first_path: &std::path::Path, first: &Maps) -> Result<()> {
+    let kinds = |m: &Maps| {
+        (
+            m.displacement_mm.is_some(),
+            m.normal.is_some(),
+            m.translucency.is_some(),
+        )
+    };
+    if kinds(m) != kinds(first) {
+        return Err(bad(
+            p,
+            format!("holds a different set of maps than {}", first_path.display()),
+        ));
+    }
+    Ok(())
 }
 
 /// The tile the maps in `p` were fitted on, or an error if they were fitted whole.
@@ -116,19 +135,7 @@ fn check_tile(
             ),
         ));
     }
-    let kinds = |m: &Maps| {
-        (
-            m.displacement_mm.is_some(),
-            m.normal.is_some(),
-            m.translucency.is_some(),
-        )
-    };
-    if kinds(m) != kinds(first) {
-        return Err(bad(
-            p,
-            format!("holds a different set of maps than {}", first_path.display()),
-        ));
-    }
+    check_same_maps(p, m, first_path, first)?;
     if !PixelRect::full(fw, fh).contains_rect(&t.rect)
         || (t.rect.width as usize, t.rect.height as usize) != (m.width(), m.height())
     {

@@ -12,18 +12,10 @@
 //! rectification masks the texels at its seam that draw on pixels it does not hold, so the
 //! neighbour's valid texel wins there). Rectified and camera-image maps are never mixed.
 
-use super::same_camera;
+use super::{bad, check_same_maps, same_camera};
 use crate::maps::{mask, Maps, MaterialMaps, Rectified};
 use crate::{LlsError, Result};
 use std::path::{Path, PathBuf};
-
-/// A problem with the rectified folder `path`, named against its `maps.toml`.
-fn bad(path: &Path, problem: String) -> LlsError {
-    LlsError::Maps {
-        file: path.join("maps.toml"),
-        problem,
-    }
-}
 
 /// The grid of the folder `p`, or the error of mixing it with rectified `first_path`.
 fn grid_of(p: &Path, m: &Maps, first_path: &Path) -> Result<Rectified> {
@@ -86,20 +78,7 @@ fn check_same_capture(p: &Path, m: &Maps, first_path: &Path, first: &Maps) -> Re
             ),
         ));
     }
-    let kinds = |m: &Maps| {
-        (
-            m.displacement_mm.is_some(),
-            m.normal.is_some(),
-            m.translucency.is_some(),
-        )
-    };
-    if kinds(m) != kinds(first) {
-        return Err(bad(
-            p,
-            format!("holds a different set of maps than {}", first_path.display()),
-        ));
-    }
-    Ok(())
+    check_same_maps(p, m, first_path, first)
 }
 
 /// Merges rectified maps folders (module docs).
