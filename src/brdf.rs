@@ -8,6 +8,32 @@
 
 use crate::Vec3;
 
+/// The reflectance model a fit's maps hold (`maps.toml`'s `model`): the family of specular lobes
+/// f_s(ω_i, ω_o; α) × ρ_s the tables integrate and every consumer evaluates.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Model {
+    /// The isotropic Ward model of eq. 1 (the paper's).
+    #[default]
+    Ward,
+}
+
+impl Model {
+    /// The name written in `maps.toml` and taken by `--model`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::Ward => "ward",
+        }
+    }
+
+    /// The model called `name` (as [`Model::name`] writes it), or None.
+    pub fn from_name(name: &str) -> Option<Model> {
+        match name {
+            "ward" => Some(Model::Ward),
+            _ => None,
+        }
+    }
+}
+
 /// Smallest roughness the model is evaluated at; below it the lobe is a numerical delta.
 pub const ALPHA_MIN: f64 = 1e-3;
 

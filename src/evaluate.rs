@@ -491,6 +491,9 @@ fn crop_truth(truth: &Truth, rect: crate::capture::PixelRect, camera: &crate::ca
         source: t.source.clone(),
         tile: None,
         rectified: None,
+        model: crate::brdf::Model::Ward,
+        uncertainty: None,
+        second_lobe: None,
     };
     Truth {
         maps,

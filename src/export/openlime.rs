@@ -330,6 +330,9 @@ mod tests {
             source: "t".into(),
             tile: None,
             rectified: None,
+            model: crate::brdf::Model::Ward,
+            uncertainty: None,
+            second_lobe: None,
         }
     }
 

@@ -204,6 +204,9 @@ fn tile_maps(
             full_width: cam.width() as u32,
             full_height: cam.height() as u32,
         }),
+        model: crate::brdf::Model::Ward,
+        uncertainty: None,
+        second_lobe: None,
         rectified: None,
     }
 }

@@ -170,6 +170,9 @@ fn copy_tiles(
         source: first.source.clone(),
         tile: None,
         rectified: None,
+        model: first.model,
+        uncertainty: None,
+        second_lobe: None,
     };
     for (_, m) in tiles {
         let r = m.tile.expect("checked above").rect;

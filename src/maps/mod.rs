@@ -11,8 +11,10 @@ pub mod merge;
 pub mod mesh;
 pub mod rectified;
 pub mod report;
+pub mod uncertainty;
 
 pub use rectified::Rectified;
+pub use uncertainty::{SecondLobe, Uncertainty};
 
 use crate::capture::Camera;
 use crate::filled::filled;
@@ -155,6 +157,12 @@ pub struct Maps {
     /// Set when the maps are rectified (`lls rectify`): pixel (i, j) is then the texel of this
     /// top-view grid, not a camera pixel, and `camera` is the capture camera they were seen by.
     pub rectified: Option<Rectified>,
+    /// The reflectance model the material maps are parameters of (`maps.toml`'s `model`).
+    pub model: crate::brdf::Model,
+    /// Per-pixel 1σ uncertainties of the estimates (None: not estimated).
+    pub uncertainty: Option<Uncertainty>,
+    /// A second specular lobe where one lobe does not explain the trace (None: one lobe).
+    pub second_lobe: Option<SecondLobe>,
 }
 
 /// Where a tile's maps lie in the full image.
@@ -193,6 +201,9 @@ impl Maps {
             source: source.into(),
             tile: None,
             rectified: None,
+            model: crate::brdf::Model::Ward,
+            uncertainty: None,
+            second_lobe: None,
         }
     }
 

@@ -229,6 +229,9 @@ fn assemble(maps: &Maps, grid: &Grid, t: Vec<Texel>) -> Maps {
         source: maps.source.clone(),
         tile: None,
         rectified: Some(grid.rectified),
+        model: maps.model,
+        uncertainty: None,
+        second_lobe: None,
     }
 }
 

@@ -507,5 +507,8 @@ fn truth_maps(target: &dyn Target, s: &SimSettings, cam: &Camera, setup: &[Surfa
         source: format!("ground truth of simulated `{}`", target.name()),
         tile: None,
         rectified: None,
+        model: crate::brdf::Model::Ward,
+        uncertainty: None,
+        second_lobe: None,
     }
 }

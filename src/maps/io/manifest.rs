@@ -30,6 +30,25 @@ pub(super) struct Manifest {
     /// Present when the maps are rectified (`lls rectify`): a top-view texel grid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rectified: Option<ManifestRectified>,
+    /// The reflectance model the material maps are parameters of (absent: `ward`, eq. 1).
+    #[serde(default = "ward_name")]
+    pub model: String,
+}
+
+fn ward_name() -> String {
+    crate::brdf::Model::Ward.name().to_string()
+}
+
+impl Manifest {
+    /// The model named by `model`, or an error naming the field and the models known.
+    pub(super) fn model(&self, file: &Path) -> Result<crate::brdf::Model> {
+        crate::brdf::Model::from_name(&self.model).ok_or_else(|| {
+            maps_err(
+                file,
+                format!("model = {:?} is not a known reflectance model (ward)", self.model),
+            )
+        })
+    }
 }
 
 /// A rectified folder's texel grid (see [`crate::maps::Rectified`]).

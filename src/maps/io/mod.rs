@@ -116,6 +116,7 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
         rectified: maps
             .rectified
             .map(|r| ManifestRectified::from_rectified(&r, maps.width(), maps.height())),
+        model: maps.model.name().to_string(),
     };
     let path = dir.join(MANIFEST);
     let text = toml::to_string(&manifest).map_err(|e| maps_err(&path, format!("cannot serialise manifest: {e}")))?;
@@ -276,6 +277,7 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
             }
         })
         .collect::<Result<Vec<u32>>>()?;
+    let model = man.model(&mpath)?;
     Ok(Maps {
         material: MaterialMaps {
             width: w,
@@ -295,6 +297,9 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
         source: man.source,
         tile,
         rectified: man.rectified.as_ref().map(|r| r.to_rectified(&mpath)).transpose()?,
+        model,
+        uncertainty: None,
+        second_lobe: None,
     })
 }
 

@@ -42,6 +42,9 @@ fn sample_maps(w: usize, h: usize) -> Maps {
         source: "captures/test \"quoted\"".into(),
         tile: None,
         rectified: None,
+        model: crate::brdf::Model::Ward,
+        uncertainty: None,
+        second_lobe: None,
     }
 }
 

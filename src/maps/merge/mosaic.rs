@@ -145,6 +145,9 @@ fn empty(first: &Maps, camera: crate::capture::Camera, grid: Rectified, w: usize
         source: first.source.clone(),
         tile: None,
         rectified: Some(grid),
+        model: first.model,
+        uncertainty: None,
+        second_lobe: None,
     }
 }
 
