@@ -9,9 +9,11 @@
 //! * the accumulator leaves every frame with a sample at or above the clip level out of a pixel's
 //!   window integrals (near window and the moments of τ ∈ [0, 2]) and records which frames those
 //!   were (`accumulate::ClipRun`): the integrals are then those of the unclipped samples;
-//! * the model of those integrals is the tables' D(τ) and S_α(τ) evaluated at the pixel's
-//!   unclipped frames, weighted exactly as the accumulator weighted the samples (the hat weights
-//!   of the piecewise-linear trace);
+//! * the model of those integrals is the tables' integrals of D(τ) and S_α(τ) over the whole
+//!   window (the statistics every pixel's estimate of §6.2–6.3 is fitted with) less the tables'
+//!   D and S_α at the clipped frames, weighted exactly as the accumulator weighted the samples
+//!   (the hat weights of the piecewise-linear trace): the search reads the curves only at the
+//!   few clipped frames, not at every frame of the window;
 //! * per channel, ρ_d and ρ_s are the least-squares solution of the four integrals (a 2 × 2 system
 //!   for each α, both kept ≥ 0); α, shared by the channels, minimises the squared misfit plus a
 //!   hinge penalty for every clipped frame the model leaves below the clip level (a Tobit-like
@@ -42,6 +44,7 @@
 use super::accumulate::ClipRun;
 use super::flat::{EstimatorSettings, Observation, PixelFit};
 use crate::maps::mask;
+use crate::tables::table::{grid_point, lerp_at};
 use crate::tables::{alpha_at, PixelTable, TableSet};
 use std::cell::RefCell;
 
@@ -102,23 +105,30 @@ pub struct CensoredInput<'t, 'a> {
 struct FrameTerm {
     w: [f64; 4],
     d: f64,
-    tau: f64,
+    /// Where τ lies on the tables' grid (None: outside it, where every lobe is 0).
+    point: Option<(usize, f64)>,
     clipped: bool,
     /// Left (−1), inside (0) or right (+1) of the clipped run.
     side: i8,
 }
 
-/// The lobes at the window's frames: per frame its terms, and S_{α_k}(τ_f) for the α entries k
-/// the search asks for, each entry's column (every frame) computed once when first asked
-/// (a column reads one table curve in τ order; the search asks for about a quarter of them).
+/// The lobes at the window's frames. The model of the unclipped frames' integrals is the
+/// tables' integrals of the whole window (`LobeStats`, `DiffuseStats`: what the estimator of
+/// §6.2–6.3 fits every pixel with) less the clipped frames' part, so the search reads the lobes'
+/// curves only at the clipped frames (a few of the window's); S_{α_k} there is computed for every
+/// clipped frame when entry k is first asked for.
 struct Frames<'t, 'a> {
     terms: Vec<FrameTerm>,
+    /// The clipped frames' indices in `terms`.
+    clipped: Vec<usize>,
     na: usize,
     table: &'t PixelTable<'a>,
     set: &'a TableSet,
-    /// Column k: S_{α_k} at every frame (empty until asked for).
-    columns: RefCell<Vec<Vec<f64>>>,
-    /// Column k's integrals over the unclipped frames (None until asked for).
+    /// Entry k's S at the clipped frames, `k * clipped.len()..` (valid once `filled[k]`).
+    columns: RefCell<Vec<f64>>,
+    /// Which entries' values at the clipped frames have been computed.
+    filled: RefCell<Vec<bool>>,
+    /// Entry k's integrals over the unclipped frames (None until asked for).
     sums: RefCell<Vec<Option<[f64; 4]>>>,
     /// D's integrals over the unclipped frames.
     d_sums: [f64; 4],
@@ -132,77 +142,39 @@ fn hat_cdf(z: f64) -> f64 {
 
 impl<'t, 'a> Frames<'t, 'a> {
     fn new(input: &CensoredInput<'t, 'a>) -> Self {
-        let (t, set) = (input.run.timing, input.set);
-        let (t_d, delta) = (t.t_d as f64, t.delta as f64);
-        let (lo, hi) = t.frames_of(-input.near_half_width, 2.0);
-        let last = input.frame_count.saturating_sub(1) as f64;
-        let (f0, f1) = (
-            (lo.floor() - 1.0).max(0.0) as usize,
-            (hi.ceil() + 1.0).min(last) as usize,
-        );
+        let set = input.set;
+        let terms = window_terms(input);
+        let clipped: Vec<usize> = (0..terms.len()).filter(|&i| terms[i].clipped).collect();
+        let ds = &input.table.diffuse;
+        let mut d_sums = [ds.near, ds.m[0], ds.m[1], ds.m[2]];
+        for &i in &clipped {
+            for (q, v) in d_sums.iter_mut().enumerate() {
+                *v -= terms[i].w[q] * terms[i].d;
+            }
+        }
         let na = set.settings.alphas.len();
-        let (c0, c1) = input.run.frames;
-        let ad = input.near_half_width * delta;
-        let mut terms = Vec::new();
-        for f in f0..=f1 {
-            let z = t_d - f as f64;
-            let tau = z / delta;
-            let wn = (hat_cdf(z + ad) - hat_cdf(z - ad)) / delta;
-            let ws = (hat_cdf(z) - hat_cdf(z - 2.0 * delta)) / delta;
-            if wn == 0.0 && ws == 0.0 {
-                continue;
-            }
-            let fu = f as u32;
-            let side = if fu < c0 {
-                -1
-            } else if fu > c1 {
-                1
-            } else {
-                0
-            };
-            let d = (input.table.corners[..input.table.corner_count].iter())
-                .map(|&(a, wgt)| wgt * set.anchors[a].diffuse_at(&set.settings, tau))
-                .sum();
-            terms.push(FrameTerm {
-                w: [wn, ws, ws * tau, ws * tau * tau],
-                d,
-                tau,
-                clipped: side == 0,
-                side,
-            });
-        }
-        let mut d_sums = [0.0; 4];
-        for t in terms.iter().filter(|t| !t.clipped) {
-            for q in 0..4 {
-                d_sums[q] += t.w[q] * t.d;
-            }
-        }
+        let n_clipped = clipped.len();
         Frames {
             terms,
+            clipped,
             na,
             table: input.table,
             set,
-            columns: RefCell::new(vec![Vec::new(); na]),
+            columns: RefCell::new(vec![0.0; na * n_clipped]),
+            filled: RefCell::new(vec![false; na]),
             sums: RefCell::new(vec![None; na]),
             d_sums,
         }
     }
 
-    /// S_{α_k} at frame `i`, computing entry k's column on first use.
+    /// S_{α_k} at frame `i`, from the pixel's anchors.
     fn s(&self, i: usize, k: usize) -> f64 {
-        if self.columns.borrow()[k].is_empty() {
-            let set = self.set;
-            let corners = &self.table.corners[..self.table.corner_count];
-            let column: Vec<f64> = (self.terms.iter())
-                .map(|t| {
-                    (corners.iter())
-                        .map(|&(a, wgt)| wgt * set.anchors[a].specular_at(&set.settings, k, t.tau))
-                        .fold(0.0, |acc, v| acc + v)
-                })
-                .collect();
-            self.columns.borrow_mut()[k] = column;
-        }
-        self.columns.borrow()[k][i]
+        let corners = &self.table.corners[..self.table.corner_count];
+        self.terms[i].point.map_or(0.0, |p| {
+            (corners.iter())
+                .map(|&(a, wgt)| wgt * lerp_at(&self.set.anchors[a].specular[k], p))
+                .fold(0.0, |acc, v| acc + v)
+        })
     }
 
     /// S at frame `i` for fractional α index `x` (linear between entries, as the tables).
@@ -215,16 +187,52 @@ impl<'t, 'a> Frames<'t, 'a> {
         }
     }
 
-    /// Entry k's integrals over the unclipped frames.
+    /// S_{α_k} at the `j`-th clipped frame.
+    fn s_clipped(&self, j: usize, k: usize) -> f64 {
+        let n = self.clipped.len();
+        if !self.filled.borrow()[k] {
+            let mut columns = self.columns.borrow_mut();
+            for (out, &i) in columns[k * n..(k + 1) * n].iter_mut().zip(&self.clipped) {
+                *out = self.s(i, k);
+            }
+            self.filled.borrow_mut()[k] = true;
+        }
+        self.columns.borrow()[k * n + j]
+    }
+
+    /// S at the `j`-th clipped frame for fractional α index `x`.
+    fn s_clipped_at(&self, j: usize, x: f64) -> f64 {
+        let k = (x as usize).min(self.na - 2);
+        match x - k as f64 {
+            0.0 => self.s_clipped(j, k),
+            1.0 => self.s_clipped(j, k + 1),
+            f => (1.0 - f) * self.s_clipped(j, k) + f * self.s_clipped(j, k + 1),
+        }
+    }
+
+    /// Entry k's integrals over the unclipped frames: the whole window's from the anchors'
+    /// statistics (their moments mixed linearly, as the curves are), less the clipped frames'.
     fn sum_s(&self, k: usize) -> [f64; 4] {
         if let Some(v) = self.sums.borrow()[k] {
             return v;
         }
         let mut v = [0.0; 4];
-        for (i, t) in self.terms.iter().enumerate().filter(|(_, t)| !t.clipped) {
-            let sv = self.s(i, k);
-            for q in 0..4 {
-                v[q] += t.w[q] * sv;
+        for &(a, wgt) in &self.table.corners[..self.table.corner_count] {
+            let st = &self.set.anchors[a].stats[k];
+            if st.sum != 0.0 {
+                let m2 = st.sum * (st.sigma * st.sigma + st.mu * st.mu);
+                let m = [st.near, st.sum, st.sum * st.mu, m2];
+                for q in 0..4 {
+                    v[q] += wgt * m[q];
+                }
+            } else {
+                v[0] += wgt * st.near;
+            }
+        }
+        for (j, &i) in self.clipped.iter().enumerate() {
+            let sv = self.s_clipped(j, k);
+            for (q, x) in v.iter_mut().enumerate() {
+                *x -= self.terms[i].w[q] * sv;
             }
         }
         self.sums.borrow_mut()[k] = Some(v);
@@ -243,6 +251,55 @@ impl<'t, 'a> Frames<'t, 'a> {
             }
         }
     }
+}
+
+/// The frames of the pixel's windows (near and [0, 2], a frame more either side) with their
+/// weights in the four integrals, where they lie on the tables' τ grid, and D at the clipped ones.
+fn window_terms(input: &CensoredInput) -> Vec<FrameTerm> {
+    let (t, set) = (input.run.timing, input.set);
+    let (t_d, delta) = (t.t_d as f64, t.delta as f64);
+    let (lo, hi) = t.frames_of(-input.near_half_width, 2.0);
+    let last = input.frame_count.saturating_sub(1) as f64;
+    let (f0, f1) = (
+        (lo.floor() - 1.0).max(0.0) as usize,
+        (hi.ceil() + 1.0).min(last) as usize,
+    );
+    let grid_len = set.anchors[input.table.corners[0].0].specular[0].len();
+    let (c0, c1) = input.run.frames;
+    let ad = input.near_half_width * delta;
+    let mut terms = Vec::new();
+    for f in f0..=f1 {
+        let z = t_d - f as f64;
+        let tau = z / delta;
+        let wn = (hat_cdf(z + ad) - hat_cdf(z - ad)) / delta;
+        let ws = (hat_cdf(z) - hat_cdf(z - 2.0 * delta)) / delta;
+        if wn == 0.0 && ws == 0.0 {
+            continue;
+        }
+        let fu = f as u32;
+        let side = if fu < c0 {
+            -1
+        } else if fu > c1 {
+            1
+        } else {
+            0
+        };
+        let d = if side == 0 {
+            (input.table.corners[..input.table.corner_count].iter())
+                .map(|&(a, wgt)| wgt * set.anchors[a].diffuse_at(&set.settings, tau))
+                .sum()
+        } else {
+            f64::NAN // not needed: the unclipped frames' part comes from the tables' integrals
+        };
+        terms.push(FrameTerm {
+            w: [wn, ws, ws * tau, ws * tau * tau],
+            d,
+            point: grid_point(&set.settings, grid_len, tau),
+            clipped: side == 0,
+            side,
+        });
+    }
+    terms
 }
 
 /// A trial α: ρ_d, ρ_s per channel and the objective.
@@ -274,11 +331,12 @@ fn least_squares(y: &[f64; 4], a: &[f64; 4], b: &[f64; 4]) -> (f64, f64, f64) {
     (rd, rs, cost)
 }
 
-/// The fitted trace at frame `i` in camera units, its largest channel.
-fn peak_at(fr: &Frames<'_, '_>, i: usize, t: &Trial, scale: &[f64; 3]) -> f64 {
-    let s = fr.s_at(i, t.x);
+/// The fitted trace at the `j`-th clipped frame in camera units, its largest channel.
+fn peak_at(fr: &Frames<'_, '_>, j: usize, t: &Trial, scale: &[f64; 3]) -> f64 {
+    let s = fr.s_clipped_at(j, t.x);
+    let d = fr.terms[fr.clipped[j]].d;
     (0..3)
-        .map(|c| scale[c] * (t.rho_d[c] * fr.terms[i].d + t.rho_s[c] * s))
+        .map(|c| scale[c] * (t.rho_d[c] * d + t.rho_s[c] * s))
         .fold(0.0, f64::max)
 }
 
@@ -300,19 +358,24 @@ fn trial(input: &CensoredInput, fr: &Frames<'_, '_>, x: f64) -> Trial {
     // The hinge: the part of the clip level a clipped frame's model misses, weighted like a
     // sample of the analysis window and in its channel's units.
     let k_max = input.scale.iter().copied().fold(0.0, f64::max);
-    for (i, term) in fr.terms.iter().enumerate().filter(|(_, f)| f.clipped) {
-        let short = (input.clip - peak_at(fr, i, &t, &input.scale)).max(0.0) / k_max;
-        t.cost += (term.w[1].max(term.w[0]) * short).powi(2);
+    for (j, &i) in fr.clipped.iter().enumerate() {
+        let short = (input.clip - peak_at(fr, j, &t, &input.scale)).max(0.0) / k_max;
+        let w = &fr.terms[i].w;
+        t.cost += (w[1].max(w[0]) * short).powi(2);
     }
     t
 }
+
+/// Golden-section steps of [`best_trial`]: they narrow the two entries around the best to
+/// 2 · 0.618²⁴ ≈ 2 · 10⁻⁵ of an entry (10⁻⁷ in α with the default table).
+const GOLDEN_STEPS: usize = 24;
 
 /// Entries apart in the first scan of [`best_trial`].
 const COARSE_STEP: usize = 8;
 
 /// The α (fractional table index) minimising the objective: every [`COARSE_STEP`]-th entry (and
-/// the last), then every entry within a step of the best, then a golden-section search between
-/// the best entry's neighbours. Scanning every entry would read all the tables' curves for
+/// the last), then a pattern search around the best (its neighbours half a step away, a quarter,
+/// down to one entry), then a golden-section search between the best entry's neighbours. Scanning every entry would read all the tables' curves for
 /// each clipped pixel (eight times the whole estimate stage of `lls bench fit`'s capture, 9 %
 /// of whose pixels clip); the coarse scan assumes the objective has one minimum at the scale of
 /// a step (0.04 in α with the default table).
@@ -338,13 +401,25 @@ fn best_trial(input: &CensoredInput, fr: &Frames<'_, '_>) -> Trial {
             return best;
         }
     }
-    let near = k0.saturating_sub(COARSE_STEP - 1)..(k0 + COARSE_STEP).min(n);
-    let best = near.map(|k| trial(input, fr, k as f64)).fold(best, better);
+    // A pattern search down to single entries: the best entry's neighbours at half the step,
+    // then at a quarter, ... (two columns a level, not every entry within a step).
+    let mut best = best;
+    let mut h = COARSE_STEP / 2;
+    while h >= 1 {
+        let k = best.x as usize;
+        let around = [k.checked_sub(h), Some(k + h).filter(|&j| j < n)];
+        best = around
+            .into_iter()
+            .flatten()
+            .map(|j| trial(input, fr, j as f64))
+            .fold(best, better);
+        h /= 2;
+    }
     let (mut a, mut b) = ((best.x - 1.0).max(0.0), (best.x + 1.0).min(last));
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
     let (mut t1, mut t2) = (trial(input, fr, x1), trial(input, fr, x2));
-    for _ in 0..40 {
+    for _ in 0..GOLDEN_STEPS {
         if t1.cost <= t2.cost {
             (b, x2, t2) = (x2, x1, t1);
             x1 = b - g * (b - a);
@@ -387,6 +462,12 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
         return Err(Undetermined::OutsidePass);
     }
     let fr = Frames::new(input);
+    // Rule 4 needs two frames of the window on each flank before it needs any signal there:
+    // checked before the search, which costs the most.
+    let sided = |side: i8| (fr.terms.iter()).filter(|t| t.side == side && t.w[1] > 0.0).count();
+    if sided(-1) < MIN_FLANK_FRAMES || sided(1) < MIN_FLANK_FRAMES {
+        return Err(Undetermined::FewFlankFrames);
+    }
     let t = best_trial(input, &fr);
     if t.rho_s.iter().sum::<f64>() < s.min_rho_s {
         return Err(Undetermined::NoLobe);
@@ -408,9 +489,7 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
     if flank(-1) < MIN_FLANK_FRAMES || flank(1) < MIN_FLANK_FRAMES {
         return Err(Undetermined::FewFlankFrames);
     }
-    let reaches = (0..fr.terms.len())
-        .filter(|&i| fr.terms[i].clipped)
-        .all(|i| peak_at(&fr, i, &t, &input.scale) >= (1.0 - CLIP_SLACK) * input.clip);
+    let reaches = (0..fr.clipped.len()).all(|j| peak_at(&fr, j, &t, &input.scale) >= (1.0 - CLIP_SLACK) * input.clip);
     if !reaches {
         return Err(Undetermined::BelowClip);
     }

@@ -251,6 +251,24 @@ impl ReflectanceTable {
     }
 }
 
+/// Where τ lies on the tables' τ grid of `len` samples: the sample below it and the fraction
+/// towards the next, or None outside the grid (where every curve is 0). `lerp_at` with the same
+/// point gives [`lerp_grid`]'s value bit for bit.
+pub fn grid_point(s: &TableSettings, len: usize, tau: f64) -> Option<(usize, f64)> {
+    let x = (tau - s.tau_min) / s.tau_step;
+    if x < 0.0 || x > (len - 1) as f64 {
+        return None;
+    }
+    let i = (x as usize).min(len - 2);
+    Some((i, x - i as f64))
+}
+
+/// A curve's value at a point found by [`grid_point`].
+#[inline]
+pub fn lerp_at(f: &[f64], (i, t): (usize, f64)) -> f64 {
+    f[i] * (1.0 - t) + f[i + 1] * t
+}
+
 pub(super) fn lerp_grid(f: &[f64], s: &TableSettings, tau: f64) -> f64 {
     let x = (tau - s.tau_min) / s.tau_step;
     if x < 0.0 || x > (f.len() - 1) as f64 {
