@@ -31,6 +31,7 @@ pub mod image_io;
 pub mod inspect;
 pub mod maps;
 pub mod metrics;
+pub mod plan;
 pub mod plot;
 pub mod rectify;
 pub mod registration;

@@ -34,8 +34,9 @@ const LAYERS: &[&[&str]] = &[
     // Consumers of the maps and of the fit.
     &["render", "export", "view", "plot", "evaluate", "inspect"],
     // Whole runs: the demo and the benchmark (which use the simulator and the fitter together),
-    // and the rig's own program (`lls capture`: the stage, the camera, the virtual apparatus).
-    &["bench", "demo", "rig"],
+    // and the rig's own program (`lls capture`: the stage, the camera, the virtual apparatus),
+    // and the Slurm plans of many captures (`lls plan`).
+    &["bench", "demo", "rig", "plan"],
 ];
 
 /// Same-layer imports that are allowed (user → used).

@@ -11,6 +11,7 @@ mod evaluate;
 mod export;
 mod fit;
 mod inspect;
+mod plan;
 mod progress;
 mod rectify;
 mod render;
@@ -62,6 +63,9 @@ enum Command {
     Rectify(rectify::RectifyArgs),
     /// Put maps fitted in tiles (`lls fit --tile`) back together into one maps folder.
     Merge(fit::MergeArgs),
+    /// Plan a capture, or a folder of captures, as a Slurm job: a job array of tiles and a merge
+    /// per capture (`--slurm job/`); `--status job/` reports it.
+    Plan(plan::PlanArgs),
     /// Render maps under point, directional and environment light (linear HDR; .exr, or .png in sRGB).
     Render(render::RenderArgs),
     /// Export maps for other tools: glTF binary, 16-bit PNGs or TIFFs, an OpenLIME BRDF package.
@@ -161,6 +165,7 @@ fn run(command: Command) -> Result<()> {
         Command::Fit(a) => fit::run(a.settings()?, &mp),
         Command::Rectify(a) => rectify::run(a.settings()?, &mp),
         Command::Merge(a) => fit::run_merge(a.settings()?),
+        Command::Plan(a) => plan::run(a),
         Command::Render(a) => render::run(a.settings()?),
         Command::Export(a) => export::run(a.settings()?),
         Command::Evaluate(a) => evaluate::run(a.settings()?),
