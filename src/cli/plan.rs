@@ -47,7 +47,8 @@ pub struct PlanArgs {
     /// Time limit per task in minutes, instead of the estimate.
     #[arg(long, value_name = "MINUTES")]
     time: Option<u64>,
-    /// The merges replace maps folders lls wrote before.
+    /// The merges replace maps folders lls wrote before, and tiles already in OUT.tiles are
+    /// taken as fitted.
     #[arg(long, short = 'f')]
     force: bool,
 }
@@ -95,13 +96,19 @@ fn settings(a: PlanArgs) -> Result<lls::plan::PlanSettings> {
     let outputs = [
         Output::new("slurm", job.clone(), false),
         Output::new("out", out.clone(), a.force),
-        Output::new("out (its tiles)", tiles_root, false),
+        Output::new("out (its tiles)", tiles_root.clone(), false),
     ];
     outputs_apart(&outputs.iter().collect::<Vec<_>>(), &[&scan])?;
     if out.exists() && !a.force {
         bail!(
             "--out: {} already exists (use --force to let the merges replace what lls wrote there)",
             out.display()
+        );
+    }
+    if tiles_root.exists() && !a.force {
+        bail!(
+            "--out: {} already exists: its tiles would be taken as fitted (use --force to reuse them)",
+            tiles_root.display()
         );
     }
     Ok(lls::plan::PlanSettings {

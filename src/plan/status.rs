@@ -212,3 +212,66 @@ fn slurm_states(job_dir: &Path) -> SlurmStates {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::job::{JobCapture, JobManifest, JobTask};
+
+    fn task(index: usize) -> JobTask {
+        JobTask {
+            index,
+            tile: [0, 0, 8, 8],
+            out: format!("tiles/{index}").into(),
+            log: job::task_log("job", index),
+        }
+    }
+
+    #[test]
+    fn states_come_from_exit_lines_folders_and_slurm() {
+        let d = tempfile::tempdir().unwrap();
+        let base = d.path();
+        let m = JobManifest {
+            job: "job".into(),
+            capture: vec![JobCapture {
+                name: "a".into(),
+                scan: "scan".into(),
+                out: "maps".into(),
+                merge_log: job::merge_log("job", 0),
+                task: (0..4).map(task).collect(),
+            }],
+        };
+        std::fs::create_dir_all(base.join("job/logs")).unwrap();
+        job::write(&base.join("job"), &m).unwrap();
+        let log = |i: usize, text: &str| std::fs::write(base.join(job::task_log("job", i)), text).unwrap();
+        // 0 done (its maps written), 1 failed, 2 running, 3 not started.
+        std::fs::create_dir_all(base.join("tiles/0")).unwrap();
+        std::fs::write(base.join("tiles/0").join(crate::maps::io::MANIFEST), "").unwrap();
+        log(0, "lls-plan: exit 0\n");
+        log(1, "error: frame 3: truncated\nlls-plan: exit 1\n");
+        log(2, "started\n");
+        let s = job_status(&base.join("job")).unwrap();
+        let states: Vec<&State> = s[0].tasks.iter().map(|t| &t.state).collect();
+        assert_eq!(states[0], &State::Done);
+        assert_eq!(states[1], &State::Failed("exit 1".into()));
+        assert_eq!(states[2], &State::Pending("running".into()));
+        assert_eq!(states[3], &State::Pending("pending".into()));
+        assert_eq!(
+            s[0].tasks[1].log_tail,
+            ["error: frame 3: truncated", "lls-plan: exit 1"]
+        );
+        assert_eq!(s[0].counts(), (1, 1, 2));
+        assert_eq!(s[0].merge, State::Failed("not run: a tile failed".into()));
+        assert!(s[0].failed());
+        // What Slurm says of a task that left no exit line.
+        let none = Path::new("none");
+        assert_eq!(
+            state_of(base, none, none, Some(&"CANCELLED by 0".to_string())),
+            State::Failed("Slurm: CANCELLED by 0".into())
+        );
+        assert_eq!(
+            state_of(base, none, none, Some(&"PENDING".to_string())),
+            State::Pending("PENDING".into())
+        );
+    }
+}
