@@ -363,4 +363,17 @@ fn a_plan_runs_on_a_one_node_cluster_and_a_corrupt_capture_fails_alone() {
     let read = |p: &str| lls::maps::io::read_maps(&w.join(p)).unwrap();
     assert_identical(&read("maps/a"), &read("whole-a"));
     assert!(!w.join("maps/b").exists());
+    // Every tile's peak memory within what its task asked for.
+    let array = std::fs::read_to_string(w.join("job/array.sh")).unwrap();
+    let mem_mb: f64 = array
+        .lines()
+        .find_map(|l| l.strip_prefix("#SBATCH --mem=")?.strip_suffix('M')?.parse().ok())
+        .unwrap();
+    for e in std::fs::read_dir(w.join("maps.tiles/a")).unwrap() {
+        let peak = lls::maps::report::read(&e.unwrap().path())
+            .unwrap()
+            .peak_rss_mb
+            .unwrap();
+        assert!(peak > 0.0 && peak <= mem_mb, "peak {peak} MB against --mem={mem_mb}M");
+    }
 }
