@@ -102,9 +102,13 @@ fn float_capture() -> &'static Rendered {
 }
 
 fn fit(capture: &Capture, clip: Option<f64>) -> FitOutput {
+    fit_with(capture, clip, &FitSettings::default())
+}
+
+fn fit_with(capture: &Capture, clip: Option<f64>, settings: &FitSettings) -> FitOutput {
     let mut c = capture.clone();
     c.clip_linear = clip;
-    fit_capture(&c, &FitSettings::default(), &|_, _| {}).unwrap()
+    fit_capture(&c, settings, &|_, _| {}).unwrap()
 }
 
 /// The median over a material's pixels of each pixel's brightest sample (largest channel) in
@@ -182,7 +186,7 @@ fn gold_clipped_2x_4x_8x_is_recovered() {
 /// The specular strip (α = 0.01, the table's sharpest entry) is masked `clipped` at 2×, 4× and
 /// 8×, by the censored fit's rule 3 (`fit::censored`): a lobe that sharp is the tube's image,
 /// whose flanks are the tube's edges, and they do not determine α (fitted, they gave ρ_s and α
-/// 15 % off at 2×).
+/// 15 % off at 2×; see `strip_alpha_is_at_the_tubes_resolution` for why).
 #[test]
 fn specular_strip_clipped_2x_4x_8x_is_masked() {
     for factor in [2.0, 4.0, 8.0] {
@@ -251,4 +255,27 @@ fn unclipped_pixels_are_unchanged() {
         .filter(|&k| r.sim.material_id[k] as usize == PAPER)
         .count();
     assert!(same >= paper, "{same} unclipped pixels, {paper} of paper");
+}
+
+/// Why the clipped strip is masked rather than fitted: the tube does not resolve a lobe as sharp
+/// as the strip's even when nothing clips. With α entries below the strip's (0.004 to 0.03 a
+/// thousandth apart), so that its α is not held at the table's bound, the unclipped strip's α
+/// comes out 9.3 % off (ρ_s 2.4 %; gold leaf 0.7 % and 0.1 % in the same fit): the trace of a lobe
+/// narrower than the tube's image changes too little with α. A fit to a clipped strip's flanks,
+/// which carry less of the lobe, cannot do better than the whole trace.
+#[test]
+fn strip_alpha_is_at_the_tubes_resolution() {
+    let mut settings = FitSettings::default();
+    let mut alphas: Vec<f64> = (0..=26).map(|k| 0.004 + 0.001 * k as f64).collect();
+    alphas.extend((1..=94).map(|k| 0.03 + 0.005 * k as f64));
+    settings.tables.alphas = alphas;
+    let r = float_capture();
+    let out = fit_with(&r.capture, None, &settings);
+    let (strip, gold) = (score(&r.sim, &out, SPECULAR_STRIP), score(&r.sim, &out, GOLD));
+    eprintln!("unclipped, α from 0.004: strip {strip:?}, gold {gold:?}");
+    assert!(recovered(&gold), "the finer table fits gold leaf: {gold:?}");
+    assert!(
+        strip.valid_fraction > 0.95 && strip.alpha_rel_err > 0.05,
+        "the strip's α is at the tube's resolution (over 5 % off unclipped): {strip:?}"
+    );
 }
