@@ -1,6 +1,6 @@
 //! `lls fit` (a capture into maps, §6–§8) and `lls merge` (tiles back into one maps folder).
 
-use super::values::{count_in, pair};
+use super::values::{count_in, pair, ModelArg};
 use super::{progress, Output};
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 #[derive(Args)]
 #[command(
     allow_negative_numbers = true,
-    after_help = "Examples:\n  lls fit scan/ --out maps/\n  lls fit scan/ --out maps/ --rectify 0.1         # also maps/rectified/: the object, top view, 0.1 mm texels\n  lls fit ms/ --out ms-flat/ --refit 0          # without the §7.3 refit\n  lls fit scan/ --out tiles/top --tile 0,0,3072,1024"
+    after_help = "Examples:\n  lls fit scan/ --out maps/\n  lls fit scan/ --out maps-ggx/ --model ggx        # fit GGX lobes (glTF's) instead of eq. 1\n  lls fit scan/ --out maps/ --rectify 0.1         # also maps/rectified/: the object, top view, 0.1 mm texels\n  lls fit ms/ --out ms-flat/ --refit 0          # without the §7.3 refit\n  lls fit scan/ --out tiles/top --tile 0,0,3072,1024"
 )]
 pub struct FitArgs {
     /// Capture folder (with capture.toml).
@@ -39,6 +39,9 @@ pub struct FitArgs {
     /// <OUT>/rectified/ (as `lls rectify`, default region).
     #[arg(long, value_name = "MM")]
     rectify: Option<f64>,
+    /// The reflectance model fitted: the lobe the tables integrate and the maps hold.
+    #[arg(long, value_enum, default_value = "ward")]
+    model: ModelArg,
     /// No progress bar.
     #[arg(long, short = 'q')]
     quiet: bool,
@@ -79,6 +82,7 @@ impl FitArgs {
             refit_iterations: self.refit,
             tile,
             batch: self.batch,
+            model: self.model.into(),
             ..Default::default()
         };
         settings.tables.grid = (gw, gh);

@@ -1,7 +1,7 @@
 //! `lls simulate` and `lls simulate-calibration`: captures and calibration photographs from the
 //! virtual apparatus.
 
-use super::values::{count_in, in_range, positive, size, FormatArg, ResponseArg, TargetArg};
+use super::values::{count_in, in_range, positive, size, FormatArg, ModelArg, ResponseArg, TargetArg};
 use super::{progress, Output};
 use anyhow::{bail, Result};
 use clap::Args;
@@ -82,6 +82,10 @@ pub struct SimulateArgs {
     /// each pixel's centre. A frame takes N² times as long. The truth stays the pixels' centres.
     #[arg(long, default_value_t = 1, value_name = "N")]
     pixel_samples: usize,
+    /// The reflectance model every material's lobe is rendered with (the materials' ρ_d, ρ_s, α
+    /// as that model's parameters).
+    #[arg(long, value_enum, default_value = "ward")]
+    model: ModelArg,
     /// Replace capture and truth folders that lls wrote before.
     #[arg(long, short = 'f')]
     force: bool,
@@ -133,6 +137,10 @@ impl SimulateArgs {
             laser: self.laser.unwrap_or(relief || self.photographs_only),
             backlight: self.backlight.unwrap_or(relief),
             pixel_samples: self.pixel_samples,
+            strata: lls::simulate::tube::Strata {
+                model: self.model.into(),
+                ..Default::default()
+            },
             ..Default::default()
         };
         let settings = match self.photographs_only {

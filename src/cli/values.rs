@@ -23,6 +23,27 @@ impl TargetArg {
     }
 }
 
+/// A reflectance model (`lls::brdf::Model`), for `lls fit --model` and `lls simulate --model`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ModelArg {
+    /// The isotropic Ward model of eq. 1 (the paper's).
+    Ward,
+    /// Isotropic GGX / Trowbridge–Reitz, height-correlated Smith, F = F0 = ρ_s (glTF's lobe).
+    Ggx,
+    /// Beckmann with Smith masking.
+    Beckmann,
+}
+
+impl From<ModelArg> for lls::brdf::Model {
+    fn from(m: ModelArg) -> Self {
+        match m {
+            ModelArg::Ward => lls::brdf::Model::Ward,
+            ModelArg::Ggx => lls::brdf::Model::Ggx,
+            ModelArg::Beckmann => lls::brdf::Model::Beckmann,
+        }
+    }
+}
+
 /// The file format of simulated frames.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum FormatArg {

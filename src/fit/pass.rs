@@ -40,7 +40,7 @@ pub(super) fn fit_pass(
 ) -> Result<(PassFit, f64, f64)> {
     let cam = &capture.camera;
     let t0 = Instant::now();
-    let tables = TableSet::render(cam, &capture.rig, pass, table_heights, &s.tables).ok_or_else(|| {
+    let tables = TableSet::render(cam, &capture.rig, pass, table_heights, &s.table_settings()).ok_or_else(|| {
         LlsError::manifest(
             manifest_path(capture),
             "camera",

@@ -53,6 +53,19 @@ pub struct FitSettings {
     pub normal_delta_deg: f64,
     /// Fit only this rectangle of the image (`lls fit --tile`); None: the whole image.
     pub tile: Option<PixelRect>,
+    /// The reflectance model fitted (`lls fit --model`): the lobe the tables integrate, and the
+    /// maps' `model`. It overrides `tables.model` (see [`FitSettings::table_settings`]).
+    pub model: crate::brdf::Model,
+}
+
+impl FitSettings {
+    /// The table settings with [`FitSettings::model`]'s lobe.
+    pub fn table_settings(&self) -> TableSettings {
+        TableSettings {
+            model: self.model,
+            ..self.tables.clone()
+        }
+    }
 }
 
 impl Default for FitSettings {
@@ -66,6 +79,7 @@ impl Default for FitSettings {
             refit_iterations: 1,
             normal_delta_deg: 5.0,
             tile: None,
+            model: crate::brdf::Model::Ward,
         }
     }
 }
@@ -146,7 +160,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let laser_normals = displacement_full.map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
     let displacement: Option<Vec<f32>> = displacement_full.map(|d| crop(d, &tile, w));
     let (normal_tables, seconds_normal_tables) = if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
-        normal_tables(capture, &pass_ids, table_height, s.normal_delta_deg)
+        normal_tables(capture, &pass_ids, table_height, s.normal_delta_deg, s.model)
     } else {
         (None, 0.0)
     };
@@ -204,7 +218,7 @@ fn tile_maps(
             full_width: cam.width() as u32,
             full_height: cam.height() as u32,
         }),
-        model: crate::brdf::Model::Ward,
+        model: s.model,
         uncertainty: None,
         second_lobe: None,
         rectified: None,
@@ -275,7 +289,7 @@ fn preview_passes(
     let table_heights = table_heights(cam, displacement);
     let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
     let normal_tables = (done.len() >= 2 && distinct_betas(capture, ids))
-        .then(|| normal_tables(capture, ids, table_height, s.normal_delta_deg).0)
+        .then(|| normal_tables(capture, ids, table_height, s.normal_delta_deg, s.model).0)
         .flatten();
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
@@ -485,6 +499,7 @@ fn normal_tables(
     pass_ids: &[usize],
     table_height: f64,
     delta_deg: f64,
+    model: crate::brdf::Model,
 ) -> (Option<Vec<NormalTables>>, f64) {
     let t = Instant::now();
     let nt = pass_ids
@@ -496,6 +511,7 @@ fn normal_tables(
                 &capture.passes[pi],
                 table_height,
                 delta_deg,
+                model,
             )
         })
         .collect();

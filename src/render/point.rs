@@ -7,7 +7,8 @@
 //!
 //! L_c += f_r,c(ω_i, ω_o) · I_c · max(0, n̂·ω_i) / r²
 //!
-//! with f_r the Ward BRDF of eq. 1 ([`crate::brdf::ward`], in sr⁻¹), I_c the light's radiant
+//! with f_r the BRDF of the maps' model ([`Maps::model`], [`crate::brdf::brdf`], in sr⁻¹: eq. 1
+//! for Ward, GGX's or Beckmann's lobe otherwise), I_c the light's radiant
 //! intensity (arbitrary units per channel) and r the distance from P to the light: I·cosθ_i/r² is
 //! the irradiance. The output is linear HDR radiance in those units, row-major like the maps.
 //!
@@ -53,6 +54,7 @@ fn shade_pixel(maps: &Maps, i: usize, j: usize, lights: &[PointLight]) -> [f32; 
     let wo = maps.camera.dir_to_camera(&p);
     let m = &maps.material;
     let (rho_d, rho_s, alpha) = (m.rho_d[k], m.rho_s[k], m.alpha[k] as f64);
+    let model = maps.model;
     let mut l = [0.0f64; 3];
     for light in lights {
         let to_light = light.position_mm - p;
@@ -65,8 +67,9 @@ fn shade_pixel(maps: &Maps, i: usize, j: usize, lights: &[PointLight]) -> [f32; 
         if cos_i <= 0.0 {
             continue;
         }
+        let lobe = brdf::specular(model, &n, &wi, &wo, alpha);
         for c in 0..3 {
-            let f = brdf::ward(&n, &wi, &wo, rho_d[c] as f64, rho_s[c] as f64, alpha);
+            let f = rho_d[c] as f64 * std::f64::consts::FRAC_1_PI + rho_s[c] as f64 * lobe;
             l[c] += f * light.intensity[c] * cos_i / r2;
         }
     }
@@ -184,6 +187,33 @@ mod tests {
         assert!(expect > 1.5 * diffuse_only, "test light should see the specular lobe");
         let got = img[j * W + i][1] as f64;
         assert!(rel(got, expect) < 1e-5, "{got} vs {expect}");
+    }
+
+    /// Maps holding `ggx` are rendered with GGX's lobe, D·V from the angles (glTF's form).
+    #[test]
+    fn ggx_patch_matches_its_formula() {
+        let (rho_d, rho_s, alpha) = (0.2f64, 0.6f64, 0.15f64);
+        let mut maps = uniform_maps(rho_d as f32, rho_s as f32, alpha as f32);
+        maps.model = crate::brdf::Model::Ggx;
+        let (i, j) = (6, 2);
+        let p = maps.surface_point(i, j).unwrap();
+        let light_pos = Vec3::new(30.0, 400.0, -250.0);
+        let light = PointLight {
+            position_mm: light_pos,
+            intensity: [5e4; 3],
+        };
+        let img = render_point_lights(&maps, &[light]);
+        let (wi, wo) = ((light_pos - p).normalize(), (maps.camera.position_mm - p).normalize());
+        let (nl, nv, nh) = (wi.y, wo.y, (wi + wo).normalize().y);
+        let a2 = alpha * alpha;
+        let d = a2 / (PI * (nh * nh * (a2 - 1.0) + 1.0).powi(2));
+        let v = 0.5 / (nl * (nv * nv * (1.0 - a2) + a2).sqrt() + nv * (nl * nl * (1.0 - a2) + a2).sqrt());
+        let expect = (rho_d / PI + rho_s * d * v) * 5e4 * nl / (light_pos - p).norm_squared();
+        let got = img[j * W + i][1] as f64;
+        assert!(rel(got, expect) < 1e-5, "{got} vs {expect}");
+        maps.model = crate::brdf::Model::Ward;
+        let ward = render_point_lights(&maps, &[PointLight { position_mm: light_pos, intensity: [5e4; 3] }]);
+        assert!(rel(ward[j * W + i][1] as f64, expect) > 0.01, "the model changes the render");
     }
 
     #[test]

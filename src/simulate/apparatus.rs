@@ -507,7 +507,7 @@ fn truth_maps(target: &dyn Target, s: &SimSettings, cam: &Camera, setup: &[Surfa
         source: format!("ground truth of simulated `{}`", target.name()),
         tile: None,
         rectified: None,
-        model: crate::brdf::Model::Ward,
+        model: s.strata.model,
         uncertainty: None,
         second_lobe: None,
     }

@@ -28,7 +28,8 @@ pub fn write_truth(dir: &Path, sim: &Simulated) -> Result<()> {
     std::fs::rename(&tmp, &path).map_err(|e| LlsError::io(&path, e))?;
     let n = sim.pixel_samples;
     let mut legend = format!(
-        "# The true maps hold what each pixel's centre sees; the frames integrate {n}×{n} samples per pixel\npixel_samples = {n}\n\n# Materials of the simulated target: id = index in this list\n"
+        "# The true maps hold what each pixel's centre sees; the frames integrate {n}×{n} samples per pixel\npixel_samples = {n}\n# The reflectance model every material's lobe is rendered with (brdf::Model)\nmodel = \"{}\"\n\n# Materials of the simulated target: id = index in this list\n",
+        sim.truth.model.name()
     );
     for (i, m) in sim.materials.iter().enumerate() {
         let mm = &m.material;

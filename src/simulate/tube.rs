@@ -1,4 +1,5 @@
-//! The virtual apparatus' own integration of eq. 1 over the tube (independent of `tables`).
+//! The virtual apparatus' own integration of eq. 1 — or of GGX's or Beckmann's lobe
+//! ([`Strata::model`], `brdf::Model`) — over the tube (independent of `tables`).
 //!
 //! A point P sees the tube in a set of directions. Writing a direction with the tube's axis â as
 //! the pole, ω = cos ψ · u(γ) + sin ψ · â, where u(γ) turns by γ in the cross-section plane away
@@ -9,10 +10,20 @@
 //! part is exact along ψ (its antiderivative, clipped at n̂'s horizon) and 4-point Gauss–Legendre
 //! in sin γ across the tube, over the whole tube. The specular part is sampled with stratified midpoints in both,
 //! only over the ψ range where the lobe is not negligible (found by a scan of the centre line with
-//! a provable margin).
+//! a provable margin). Eq. 1's lobe is evaluated in scalars along each γ; GGX's and Beckmann's
+//! through `brdf::specular` at the same midpoints. GGX's tails (falling as tan⁻⁴θ_h, not as a
+//! Gaussian) reach the whole tube: outside the clipped range they are integrated with
+//! [`TAIL_STRATA`] coarser midpoints on each side.
 
-use crate::brdf::ALPHA_MIN;
+use crate::brdf::{Model, ALPHA_MIN};
 use crate::Vec3;
+
+/// Midpoints along ψ on each side of the clipped range for GGX's tails (per γ, over
+/// [`TAIL_GAMMA`] strata across the tube): the tails are smooth on the scale of their distance
+/// from the peak, ≥ 4.5 α.
+pub const TAIL_STRATA: usize = 24;
+/// Strata across the tube for GGX's tails.
+pub const TAIL_GAMMA: usize = 4;
 
 /// The diffuse integral's 4-point Gauss–Legendre nodes and weights on [−1, 1], across the tube
 /// (sin γ = x · sin γ_max).
@@ -34,6 +45,8 @@ pub struct Strata {
     pub specular_min: usize,
     /// Centre-line scan resolution used to bound the specular lobe.
     pub scan: usize,
+    /// The reflectance model whose specular lobe is integrated (`lls simulate --model`).
+    pub model: Model,
 }
 
 impl Default for Strata {
@@ -42,6 +55,7 @@ impl Default for Strata {
             specular_spacing: 0.35,
             specular_min: 16,
             scan: 64,
+            model: Model::Ward,
         }
     }
 }
@@ -66,16 +80,24 @@ pub fn radiance(p: &Vec3, n: &Vec3, wo: &Vec3, alpha: f64, tube: &TubePose, st: 
         return (0.0, 0.0);
     };
     let diffuse = v.diffuse(n) / std::f64::consts::PI;
-    let specular = match v.specular_clip(n, wo, alpha, st) {
+    let clip = v.specular_clip(n, wo, alpha, st);
+    let specular = match clip {
         Some(clip) => {
             let spacing = st.specular_spacing * alpha.max(1e-3);
             let n_psi = (((clip.1 - clip.0) / spacing).ceil() as usize).clamp(st.specular_min, 160);
             let n_gamma = ((2.0 * v.g_max / spacing).ceil() as usize).clamp(2, 12);
-            v.specular(n, wo, alpha, n_gamma, n_psi, clip)
+            match st.model {
+                Model::Ward => v.specular(n, wo, alpha, n_gamma, n_psi, clip),
+                m => v.midpoints(m, n, wo, alpha, n_gamma, n_psi, clip),
+            }
         }
         None => 0.0,
     };
-    (diffuse, specular)
+    let tails = match st.model {
+        Model::Ggx => v.ggx_tails(n, wo, alpha, clip),
+        _ => 0.0,
+    };
+    (diffuse, specular + tails)
 }
 
 /// The tube as a point P sees it: the axis â, e1 from P's foot towards the axis, e2 = â × e1,
@@ -205,6 +227,70 @@ impl TubeView {
             acc += sum * norm / cos_o.sqrt() * dp * dg;
         }
         acc
+    }
+
+    /// ∫ f_spec,ρs=1(ω, ω_o) (n̂·ω)⁺ dω of `model`'s lobe (`brdf::specular`) over the tube, ψ
+    /// clipped to `clip`, with `n_gamma` × `n_psi` stratified midpoints.
+    #[allow(clippy::too_many_arguments)]
+    fn midpoints(
+        &self,
+        model: Model,
+        n: &Vec3,
+        wo: &Vec3,
+        alpha: f64,
+        n_gamma: usize,
+        n_psi: usize,
+        clip: (f64, f64),
+    ) -> f64 {
+        let dg = 2.0 * self.g_max / n_gamma as f64;
+        (0..n_gamma)
+            .map(|ig| {
+                let g = -self.g_max + (ig as f64 + 0.5) * dg;
+                let (p0, p1) = self.psi_range(g);
+                self.line(model, n, wo, alpha, g, (p0.max(clip.0), p1.min(clip.1)), n_psi) * dg
+            })
+            .sum()
+    }
+
+    /// GGX's tails: the lobe over the parts of the tube outside `clip` (all of it when None),
+    /// [`TAIL_GAMMA`] × [`TAIL_STRATA`] midpoints on each side.
+    fn ggx_tails(&self, n: &Vec3, wo: &Vec3, alpha: f64, clip: Option<(f64, f64)>) -> f64 {
+        let dg = 2.0 * self.g_max / TAIL_GAMMA as f64;
+        (0..TAIL_GAMMA)
+            .map(|ig| {
+                let g = -self.g_max + (ig as f64 + 0.5) * dg;
+                let (p0, p1) = self.psi_range(g);
+                let (c0, c1) = clip.map_or((p1, p1), |(c0, c1)| (c0.clamp(p0, p1), c1.clamp(p0, p1)));
+                let (c0, c1) = if c1 > c0 { (c0, c1) } else { (p1, p1) };
+                let lo = self.line(Model::Ggx, n, wo, alpha, g, (p0, c0), TAIL_STRATA);
+                let hi = self.line(Model::Ggx, n, wo, alpha, g, (c1, p1), TAIL_STRATA);
+                (lo + hi) * dg
+            })
+            .sum()
+    }
+
+    /// The ψ range of the tube along γ.
+    fn psi_range(&self, g: f64) -> (f64, f64) {
+        let d = self.dist_in_plane(g);
+        ((self.x_lo / d).atan(), (self.x_hi / d).atan())
+    }
+
+    /// ∫ f_spec (n̂·ω)⁺ cos ψ dψ along γ over `psi`, `k` midpoints (0 when the range is empty).
+    #[allow(clippy::too_many_arguments)]
+    fn line(&self, model: Model, n: &Vec3, wo: &Vec3, alpha: f64, g: f64, psi: (f64, f64), k: usize) -> f64 {
+        if psi.1 <= psi.0 {
+            return 0.0;
+        }
+        let u = self.e1 * g.cos() + self.e2 * g.sin();
+        let dp = (psi.1 - psi.0) / k as f64;
+        (0..k)
+            .map(|i| {
+                let (sp, cp) = (psi.0 + (i as f64 + 0.5) * dp).sin_cos();
+                let wi = u * cp + self.a * sp;
+                crate::brdf::specular(model, n, &wi, wo, alpha) * wi.dot(n).max(0.0) * cp
+            })
+            .sum::<f64>()
+            * dp
     }
 
     /// ∫ f(ω) dω over the tube with stratified midpoints (the tests' brute-force reference), `n_gamma` × `n_psi`, ψ clipped to
@@ -363,6 +449,28 @@ mod tests {
         }
     }
 
+    /// GGX's lobe (its clipped core and its coarse tails) and Beckmann's against brute force over
+    /// the whole tube (64 × 4000 midpoints of `brdf::specular`): within 3e−3 of the largest value.
+    #[test]
+    fn other_models_match_brute_force() {
+        for model in [Model::Ggx, Model::Beckmann] {
+            let st = Strata { model, ..Strata::default() };
+            for alpha in [0.05, 0.18, 0.3] {
+                let (mut worst, mut peak) = (0.0f64, 0.0f64);
+                for (p, n, pose) in cases() {
+                    let wo = (Vec3::new(0.0, 344.0, -491.0) - p).normalize();
+                    let v = TubeView::of(&p, &pose).unwrap();
+                    let f = |wi: &Vec3| crate::brdf::specular(model, &n, wi, &wo, alpha) * wi.dot(&n).max(0.0);
+                    let reference = v.integrate(64, 4000, None, &f);
+                    let (_, s) = radiance(&p, &n, &wo, alpha, &pose, &st);
+                    worst = worst.max((s - reference).abs());
+                    peak = peak.max(reference);
+                }
+                assert!(worst < 3e-3 * peak, "{model:?} α = {alpha}: worst {worst:e} of peak {peak:e}");
+            }
+        }
+    }
+
     /// The simulator's integration and the table's integration agree (two independent paths).
     #[test]
     fn agrees_with_table_path() {
@@ -399,14 +507,18 @@ mod tests {
                 },
             );
             let d2 = diffuse_radiance(&samples, &n);
-            let mut s2 = [0.0];
-            specular_radiance(&samples, &n, &wo, &[alpha], &mut s2);
             assert!((d - d2).abs() / d2 < 1e-3, "z={z}: diffuse {d} vs {d2}");
-            assert!(
-                (s - s2[0]).abs() <= 2e-3 * s2[0] + 1e-9,
-                "z={z} α={alpha}: specular {s} vs {}",
-                s2[0]
-            );
+            for model in Model::ALL {
+                let st = Strata { model, ..Strata::default() };
+                let s = if model == Model::Ward { s } else { radiance(&p, &n, &wo, alpha, &pose, &st).1 };
+                let mut s2 = [0.0];
+                specular_radiance(model, &samples, &n, &wo, &[alpha], &mut s2);
+                assert!(
+                    (s - s2[0]).abs() <= 2e-3 * s2[0] + 1e-9,
+                    "{model:?} z={z} α={alpha}: specular {s} vs {}",
+                    s2[0]
+                );
+            }
         }
     }
 }

@@ -1,5 +1,6 @@
-//! Numerical integration of eq. 1 over the visible surface of the cylindrical tube, the fitter's
-//! path (paper §6.1: "we uniformly sample the light transversely and radially").
+//! Numerical integration of eq. 1 (or another `brdf::Model`'s lobe) over the visible surface of
+//! the cylindrical tube, the fitter's path (paper §6.1: "we uniformly sample the light
+//! transversely and radially").
 //!
 //! Radiance towards ω_o of a surface point under a tube of unit radiance:
 //! L = ∫_A f_r(ω_i, ω_o) cos θ_i cos θ_l / r² dA, over the tube's area A facing the point.
@@ -151,9 +152,22 @@ pub fn diffuse_vector(samples: &[DirSample]) -> Vec3 {
     samples.iter().fold(Vec3::zeros(), |acc, s| acc + s.wi * s.d_omega) * std::f64::consts::FRAC_1_PI
 }
 
-/// S_α for one tube position and each α in `alphas`: ∫ f_spec(ρ_s = 1) cos θ_i dω.
-pub fn specular_radiance(samples: &[DirSample], n: &Vec3, wo: &Vec3, alphas: &[f64], out: &mut [f64]) {
+/// S_α for one tube position and each α in `alphas`: ∫ f_spec(ρ_s = 1) cos θ_i dω, with the
+/// specular lobe of `model` (eq. 1's through the vectorised exponential below; GGX's and
+/// Beckmann's by `brdf::specular`, a plain loop).
+pub fn specular_radiance(
+    model: crate::brdf::Model,
+    samples: &[DirSample],
+    n: &Vec3,
+    wo: &Vec3,
+    alphas: &[f64],
+    out: &mut [f64],
+) {
     out.iter_mut().for_each(|v| *v = 0.0);
+    if model != crate::brdf::Model::Ward {
+        other_lobes(model, samples, n, wo, alphas, out);
+        return;
+    }
     let cos_o = wo.dot(n);
     if cos_o <= 0.0 {
         return;
@@ -180,6 +194,29 @@ pub fn specular_radiance(samples: &[DirSample], n: &Vec3, wo: &Vec3, alphas: &[f
         let base = cos_i * s.d_omega / (4.0 * std::f64::consts::PI * (cos_i * cos_o).sqrt());
         let first = inv_a2.partition_point(|&v| tan2 * v > 60.0);
         add_lobes(&mut out[first..], &inv_a2[first..], tan2, base);
+    }
+}
+
+/// [`specular_radiance`] for GGX and Beckmann: the half vector once per sample, the lobe per α
+/// (`brdf::ggx::ggx_lobe`, `brdf::beckmann::beckmann_lobe`).
+fn other_lobes(model: crate::brdf::Model, samples: &[DirSample], n: &Vec3, wo: &Vec3, alphas: &[f64], out: &mut [f64]) {
+    use crate::brdf::{beckmann::beckmann_lobe, ggx::ggx_lobe, half_angle, Model};
+    let cos_o = wo.dot(n);
+    if cos_o <= 0.0 {
+        return;
+    }
+    for s in samples {
+        let cos_i = s.wi.dot(n);
+        let Some((tan2, cos_h)) = half_angle(n, &s.wi, wo).filter(|_| cos_i > 0.0) else {
+            continue;
+        };
+        let w = cos_i * s.d_omega;
+        for (o, &a) in out.iter_mut().zip(alphas) {
+            *o += w * match model {
+                Model::Ggx => ggx_lobe(cos_h, cos_i, cos_o, a),
+                _ => beckmann_lobe(tan2, cos_h, cos_i, cos_o, a),
+            };
+        }
     }
 }
 

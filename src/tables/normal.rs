@@ -29,12 +29,21 @@ pub struct NormalTables {
 
 impl NormalTables {
     /// Renders the perturbed tables on the plane y = `height_mm` (δ = 5° as in the paper).
-    pub fn render(camera: &Camera, rig: &LightRig, pass: &Pass, height_mm: f64, delta_deg: f64) -> Option<Self> {
+    /// `model`: the reflectance model whose lobe the tables integrate.
+    pub fn render(
+        camera: &Camera,
+        rig: &LightRig,
+        pass: &Pass,
+        height_mm: f64,
+        delta_deg: f64,
+        model: crate::brdf::Model,
+    ) -> Option<Self> {
         let settings = TableSettings {
             alphas: (0..=24).map(|k| 0.02 + 0.02 * k as f64).collect(),
             tau_step: 0.01,
             tau_count: 271,
             grid: (3, 3),
+            model,
             ..TableSettings::default()
         };
         let (gw, gh) = settings.grid;
@@ -197,7 +206,7 @@ mod tests {
         };
         let rig = LightRig::default();
         let nt: Vec<NormalTables> = [15.0, -15.0]
-            .map(|b| NormalTables::render(&cam, &rig, &pass(b), 0.0, 5.0).unwrap())
+            .map(|b| NormalTables::render(&cam, &rig, &pass(b), 0.0, 5.0, crate::brdf::Model::Ward).unwrap())
             .into();
         assert!(nt[0].reads_like(&nt[1]) && nt[1].reads_like(&nt[0]));
         for (u, v) in [(0.0, 0.0), (10.5, 40.2), (63.9, 47.9), (32.0, 24.0)] {

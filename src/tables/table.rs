@@ -29,6 +29,8 @@ pub struct TableSettings {
     pub grid: (usize, usize),
     /// Resolution of the numerical integration over the tube.
     pub quadrature: Quadrature,
+    /// The reflectance model whose specular lobe S_α integrates (`brdf::Model`; eq. 1 by default).
+    pub model: crate::brdf::Model,
 }
 
 impl Default for TableSettings {
@@ -41,6 +43,7 @@ impl Default for TableSettings {
             near_half_width: 0.15,
             grid: (3, 3),
             quadrature: Quadrature::default(),
+            model: crate::brdf::Model::Ward,
         }
     }
 }
@@ -153,7 +156,7 @@ impl ReflectanceTable {
             for c in 0..3 {
                 dvec[c][i] = v[c];
             }
-            specular_radiance(&samples, &g.normal, &g.wo, &s.alphas, &mut buf);
+            specular_radiance(s.model, &samples, &g.normal, &g.wo, &s.alphas, &mut buf);
             for k in 0..na {
                 specular[k][i] = buf[k];
             }
@@ -211,7 +214,7 @@ impl ReflectanceTable {
         for i in 0..s.tau_count {
             let samples = tube_samples(&g.p_mm, &tube_at(g, rig, pass, s.tau(i)), &s.quadrature);
             for (sp, n) in specular.iter_mut().zip(normals) {
-                specular_radiance(&samples, n, &g.wo, &s.alphas, &mut buf);
+                specular_radiance(s.model, &samples, n, &g.wo, &s.alphas, &mut buf);
                 for k in 0..na {
                     sp[k][i] = buf[k];
                 }

@@ -13,9 +13,11 @@
 //!   centre, `world_from_camera`, focal length, principal point), meeting the plane
 //!   y = d(i, j) (the displacement map, 0 when absent) at P; no hit → black;
 //! - n̂ from the normal map (or +y), ω_o = (camera − P)/|camera − P|, ω_i = (light − P)/r;
-//! - L_c = f_r,c(ω_i, ω_o) · I_c · max(0, n̂·ω_i) / r², with f_r the Ward BRDF of eq. 1
-//!   ([`crate::brdf::ward`]: ρ_d/π + ρ_s · exp(−tan²δ/α²) / (4πα² √(cosθ_i cosθ_r)), α clamped
-//!   to [`crate::brdf::ALPHA_MIN`], zero when ω_i or ω_o is below the surface);
+//! - L_c = f_r,c(ω_i, ω_o) · I_c · max(0, n̂·ω_i) / r², with f_r the BRDF of the maps' model
+//!   (`/maps.json`'s `model`, the shader's `uModel`; [`crate::brdf::brdf`]: for Ward eq. 1,
+//!   ρ_d/π + ρ_s · exp(−tan²δ/α²) / (4πα² √(cosθ_i cosθ_r)), for GGX and Beckmann their
+//!   microfacet lobes in `brdf::ggx`, `brdf::beckmann`), α clamped to
+//!   [`crate::brdf::ALPHA_MIN`], zero when ω_i or ω_o is below the surface;
 //! - the display value is sRGB(clamp(exposure · L_c)), like `lls render --exposure` writes PNGs.
 //!
 //! Other modes: `diffuse` and `specular` keep one term of eq. 1; `raking` places the light at
@@ -209,6 +211,7 @@ fn meta_json(maps: &Maps, folder: Option<&std::path::Path>) -> serde_json::Value
         "height": maps.height(),
         "folder": folder.map(|f| f.display().to_string()),
         "source": maps.source,
+        "model": maps.model.name(),
         "maps": present,
         "camera": {
             "position_mm": [c.position_mm.x, c.position_mm.y, c.position_mm.z],

@@ -165,6 +165,7 @@ async function init() {
   set1("uHasDisp", "uniform1i", data.displacement ? 1 : 0);
   set1("uHasTrans", "uniform1i", data.translucency ? 1 : 0);
   set1("uSize", "uniform2i", W, H);
+  set1("uModel", "uniform1i", { ward: 0, ggx: 1, beckmann: 2 }[meta.model] ?? 0);
   const c = meta.camera, r = c.world_from_camera;
   set1("uCamPos", "uniform3f", ...c.position_mm);
   // Column-major: the columns of world_from_camera are its rows' k-th entries.

@@ -1,6 +1,7 @@
 #version 300 es
-// lls view: the Ward model of eq. 1 per pixel (paper §9), the same computation as the CPU
-// renderer (src/render.rs, render_point_lights), in f32. See src/view/mod.rs for the modes.
+// lls view: the maps' reflectance model per pixel (paper §9; eq. 1 for Ward, or GGX's or
+// Beckmann's lobe: maps.json's "model", src/brdf/), the same computation as the CPU renderer
+// (src/render/point.rs, render_point_lights), in f32. See src/view/mod.rs for the modes.
 precision highp float;
 precision highp int;
 precision highp sampler2D;
@@ -8,6 +9,7 @@ precision highp sampler2D;
 // Maps (NEAREST, read with texelFetch): RGB32F or R32F.
 uniform sampler2D uRhoD, uRhoS, uAlpha, uNormal, uDisp, uTrans, uResidual, uMask;
 uniform bool uHasNormal, uHasDisp, uHasTrans;
+uniform int uModel;             // brdf::Model: 0 ward, 1 ggx, 2 beckmann
 uniform ivec2 uSize;            // map width, height (pixels)
 
 // The capture camera: centre (mm), rotation camera → world (columns: camera x, y, z), pinhole.
@@ -61,6 +63,52 @@ float wardSpecular(vec3 n, vec3 wi, vec3 wo, float alpha) {
     float e = tan2 / (a * a);
     if (e > 700.0) return 0.0;
     return exp(-e) / (4.0 * PI * a * a * sqrt(ci * co));
+}
+
+// GGX with the height-correlated Smith visibility (brdf::ggx::ggx_specular), F = 1.
+float ggxSpecular(vec3 n, vec3 wi, vec3 wo, float alpha) {
+    float ci = dot(n, wi), co = dot(n, wo);
+    if (ci <= 0.0 || co <= 0.0) return 0.0;
+    vec3 h = wi + wo;
+    float hn = dot(h, n);
+    if (hn <= 0.0) return 0.0;
+    float ch = hn / length(h);
+    float a2 = max(alpha, ALPHA_MIN) * max(alpha, ALPHA_MIN);
+    float t = ch * ch * (a2 - 1.0) + 1.0;
+    float d = a2 / (PI * t * t);
+    float v = 0.5 / (co * sqrt(ci * ci * (1.0 - a2) + a2) + ci * sqrt(co * co * (1.0 - a2) + a2));
+    return d * v;
+}
+
+// Smith's G1 for Beckmann, Walter et al.'s rational fit (brdf::beckmann::beckmann_g1).
+float beckmannG1(float c, float a) {
+    if (c >= 1.0) return 1.0;
+    float b = 1.0 / (a * sqrt(max(1.0 - c * c, 0.0)) / c);
+    return b >= 1.6 ? 1.0 : (3.535 * b + 2.181 * b * b) / (1.0 + 2.276 * b + 2.577 * b * b);
+}
+
+// Beckmann with Smith masking (brdf::beckmann::beckmann_specular).
+float beckmannSpecular(vec3 n, vec3 wi, vec3 wo, float alpha) {
+    float ci = dot(n, wi), co = dot(n, wo);
+    if (ci <= 0.0 || co <= 0.0) return 0.0;
+    vec3 h = wi + wo;
+    float hn = dot(h, n);
+    if (hn <= 0.0) return 0.0;
+    vec3 c = cross(h, n);
+    float tan2 = max(dot(c, c) / (hn * hn), 0.0);
+    float a = max(alpha, ALPHA_MIN);
+    float e = tan2 / (a * a);
+    if (e > 700.0) return 0.0;
+    float ch2 = hn * hn / dot(h, h);
+    float d = exp(-e) / (PI * a * a * ch2 * ch2);
+    return d * beckmannG1(ci, a) * beckmannG1(co, a) / (4.0 * ci * co);
+}
+
+// The maps' model's lobe for rho_s = 1 (brdf::specular).
+float lobe(vec3 n, vec3 wi, vec3 wo, float alpha) {
+    if (uModel == 1) return ggxSpecular(n, wi, wo, alpha);
+    if (uModel == 2) return beckmannSpecular(n, wi, wo, alpha);
+    return wardSpecular(n, wi, wo, alpha);
 }
 
 vec3 maskColour(uint m) {
@@ -141,7 +189,7 @@ void main() {
             if (ci > 0.0 && dot(n, wo) > 0.0) {
                 vec3 f = vec3(0.0);
                 if (uMode != 2) f += rhoD / PI;
-                if (uMode != 1) f += rhoS * wardSpecular(n, wi, wo, alpha);
+                if (uMode != 1) f += rhoS * lobe(n, wi, wo, alpha);
                 L = f * uIntensity * ci / r2;
             }
         }

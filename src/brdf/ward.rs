@@ -1,4 +1,5 @@
-//! The isotropic Ward reflectance model (paper §5, eq. 1).
+//! The isotropic Ward reflectance model (paper §5, eq. 1; Ward 1992, "Measuring and modeling
+//! anisotropic reflection", SIGGRAPH).
 //!
 //! f_r(ω_i, ω_o) = ρ_d/π + ρ_s · 1/√(cos θ_i cos θ_r) · exp(−tan²δ/α²) / (4π α²)
 //!
@@ -6,36 +7,8 @@
 //! per colour channel; α is shared by the channels. The returned BRDF is in sr⁻¹ and is *not*
 //! multiplied by cos θ_i: callers multiply by the incident cosine and the radiance/irradiance.
 
+use super::ALPHA_MIN;
 use crate::Vec3;
-
-/// The reflectance model a fit's maps hold (`maps.toml`'s `model`): the family of specular lobes
-/// f_s(ω_i, ω_o; α) × ρ_s the tables integrate and every consumer evaluates.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-pub enum Model {
-    /// The isotropic Ward model of eq. 1 (the paper's).
-    #[default]
-    Ward,
-}
-
-impl Model {
-    /// The name written in `maps.toml` and taken by `--model`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Model::Ward => "ward",
-        }
-    }
-
-    /// The model called `name` (as [`Model::name`] writes it), or None.
-    pub fn from_name(name: &str) -> Option<Model> {
-        match name {
-            "ward" => Some(Model::Ward),
-            _ => None,
-        }
-    }
-}
-
-/// Smallest roughness the model is evaluated at; below it the lobe is a numerical delta.
-pub const ALPHA_MIN: f64 = 1e-3;
 
 /// The specular lobe of eq. 1 for ρ_s = 1: `exp(-tan²δ/α²) / (4π α² √(cos θ_i cos θ_r))`.
 ///
@@ -76,11 +49,8 @@ pub fn ward(n: &Vec3, wi: &Vec3, wo: &Vec3, rho_d: f64, rho_s: f64, alpha: f64) 
 
 #[cfg(test)]
 mod tests {
+    use super::super::test_support::dir;
     use super::*;
-
-    fn dir(theta: f64, phi: f64) -> Vec3 {
-        Vec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin())
-    }
 
     /// The specular lobe at the mirror direction equals 1/(4πα² cos θ).
     #[test]
