@@ -40,7 +40,15 @@ fn run(model: Model, noisy: bool) -> Case {
     let sim = simulate(&TestCard::default(), &s, &scan, &|_| {}).unwrap();
     assert_eq!(sim.truth.model, model);
     let capture = Capture::load(&scan).unwrap();
-    let fit = fit_capture(&capture, &FitSettings { model, ..Default::default() }, &|_, _| {}).unwrap();
+    let fit = fit_capture(
+        &capture,
+        &FitSettings {
+            model,
+            ..Default::default()
+        },
+        &|_, _| {},
+    )
+    .unwrap();
     assert_eq!(fit.maps.model, model, "the maps record the fitted model");
     Case {
         _dir: dir,
@@ -121,5 +129,10 @@ fn relit_psnr_and_ward_fit_of_ggx_is_worse() {
         relit_psnr(&c.sim.truth, &c.fit.maps, &lights(c)),
     );
     eprintln!("Ward fit of the GGX capture: relit PSNR {pw:.1?} dB (GGX fit {pg:.1?} dB)");
-    assert!(pw[2] < 40.0 && pw[2] < pg[2], "near specular: Ward {} vs GGX {} dB", pw[2], pg[2]);
+    assert!(
+        pw[2] < 40.0 && pw[2] < pg[2],
+        "near specular: Ward {} vs GGX {} dB",
+        pw[2],
+        pg[2]
+    );
 }

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 #[derive(Args)]
 #[command(
     allow_negative_numbers = true,
-    after_help = "Examples:\n  lls simulate --out scan/                       # the test card; truth in scan-truth/\n  lls simulate --target manuscript --out ms/ --beta 15 --beta -15\n  lls simulate --out noisy/ --noise 0.01 --format png8 --response srgb\n  lls simulate --out area/ --pixel-samples 3        # pixels integrate 3×3 samples (9× the time)"
+    after_help = "Examples:\n  lls simulate --out scan/                       # the test card; truth in scan-truth/\n  lls simulate --target manuscript --out ms/ --beta 15 --beta -15\n  lls simulate --out noisy/ --noise 0.01 --format png8 --response srgb\n  lls simulate --out area/ --pixel-samples 3        # pixels integrate 3×3 samples (9× the time)\n  lls simulate --out scan-ggx/ --model ggx        # every material a GGX lobe"
 )]
 pub struct SimulateArgs {
     /// Built-in target.

@@ -13,10 +13,13 @@
 //!   texel = ((n_x, −n_z, n_y) + 1)/2, the convention of the maps' `normal_tangent.png`; without
 //!   `maps.normal` (a flat capture) the vertex normals are the grid's own (finite differences of
 //!   the positions), and neither a normal texture nor a TANGENT accessor is written.
-//! - **Material** (one, [`super::mapping`]): baseColorTexture (sRGB), metallicRoughnessTexture
+//! - **Material** (one, [`super::mapping`], by the maps' model: exact for `ggx`, Ward's
+//!   approximation otherwise): baseColorTexture (sRGB), metallicRoughnessTexture
 //!   (linear: G = roughness, B = metallic = 0, R = 1), `KHR_materials_specular` with
-//!   specularColorTexture (sRGB RGB = F0) × specularColorFactor 25, and specularTexture (the same
-//!   image's A: specular strength, 0 where a pixel has no lobe) × specularFactor 1. A pixel with
+//!   specularColorTexture (sRGB RGB = F0, for GGX the ratio ρ_s,c / max ρ_s) ×
+//!   specularColorFactor 25, and specularTexture (the same image's A: specular strength as a
+//!   fraction of specularFactor, 0 where a pixel has no lobe) × specularFactor (1 for Ward's
+//!   mapping, the map's largest max_c ρ_s for GGX's). A pixel with
 //!   ρ_s = 0 or the fit's "diffuse only" bit ([`crate::maps::mask::NO_SPECULAR`]) has no lobe:
 //!   roughness 1, F0 = 0, strength 0 (exactly Lambertian; [`super::mapping`] says why).
 //!   Textures are full-resolution 8-bit PNGs embedded in the binary buffer.
@@ -34,7 +37,7 @@
 //! - The asset's `extras.lls` states the units, frame and normal-texture convention (and, for
 //!   rectified maps, the grid: `mm_per_px`, `region_mm`).
 
-use super::mapping::ward_to_gltf;
+use super::mapping::to_gltf;
 use crate::image_io::png::encode_u8;
 use crate::image_io::{srgb_encode, to_u8};
 use crate::maps::Maps;
@@ -130,14 +133,14 @@ pub fn glb_bytes(maps: &Maps, path: &Path) -> Result<Vec<u8>> {
         Some(r) if maps.displacement_mm.is_none() => GridMesh::plane(maps, &r, path)?,
         _ => GridMesh::of(maps, path)?,
     };
-    let pngs = textures(maps, path)?;
+    let (pngs, specular_factor) = textures(maps, path)?;
     let mut bin = Bin {
         data: Vec::new(),
         views: Vec::new(),
     };
     let mut root = json::Root::default();
     let accessors = push_accessors(&mut root, &mut bin, &mesh);
-    let material = push_material(&mut root, &mut bin, &pngs);
+    let material = push_material(&mut root, &mut bin, &pngs, (maps.model, specular_factor));
     push_scene(&mut root, &accessors, material);
     root.asset.extras = serde_json::value::RawValue::from_string(asset_extras(maps).to_string()).ok();
     container(root, bin, path)
@@ -293,22 +296,29 @@ fn grid_normal(pos: &[Option<Vec3>], gw: usize, gh: usize, r: usize, c: usize) -
 }
 
 /// The PNG textures: base colour, metallic-roughness, specular colour, and the normal map
-/// where the maps have normals.
-fn textures(maps: &Maps, path: &Path) -> Result<Vec<(&'static str, Vec<u8>)>> {
+/// where the maps have normals; and the `specularFactor` the specular texture's A is a fraction
+/// of (the largest strength: 1 for Ward's mapping, the largest ρ_s for GGX's).
+fn textures(maps: &Maps, path: &Path) -> Result<(Vec<(&'static str, Vec<u8>)>, f32)> {
     let (w, h) = (maps.width(), maps.height());
     let n = w * h;
     let m = &maps.material;
     let mut base = Vec::with_capacity(n * 3);
     let mut mr = Vec::with_capacity(n * 3);
     let mut spec = Vec::with_capacity(n * 4);
-    for k in 0..n {
-        let diffuse_only = maps.mask[k] & crate::maps::mask::NO_SPECULAR != 0;
-        let rho_s = if diffuse_only { [0.0; 3] } else { m.rho_s[k] };
-        let g = ward_to_gltf(m.rho_d[k], rho_s, m.alpha[k]);
+    let materials: Vec<_> = (0..n)
+        .map(|k| {
+            let diffuse_only = maps.mask[k] & crate::maps::mask::NO_SPECULAR != 0;
+            let rho_s = if diffuse_only { [0.0; 3] } else { m.rho_s[k] };
+            to_gltf(maps.model, m.rho_d[k], rho_s, m.alpha[k])
+        })
+        .collect();
+    let factor = materials.iter().map(|g| g.specular).fold(0.0, f32::max);
+    let factor = if factor > 0.0 { factor } else { 1.0 };
+    for g in materials {
         base.extend(g.base_color.map(|v| to_u8(srgb_encode(v))));
         mr.extend([255, to_u8(g.roughness), 0]);
         spec.extend(g.f0.map(|v| to_u8(srgb_encode(v))));
-        spec.push(to_u8(g.specular));
+        spec.push(to_u8(g.specular / factor));
     }
     let mut pngs = vec![
         ("baseColor", encode_u8(path, w, h, 3, &base)?),
@@ -320,7 +330,7 @@ fn textures(maps: &Maps, path: &Path) -> Result<Vec<(&'static str, Vec<u8>)>> {
         let t: Vec<u8> = nm.iter().flat_map(|v| [enc(v[0]), enc(-v[2]), enc(v[1])]).collect();
         pngs.push(("normalTangent", encode_u8(path, w, h, 3, &t)?));
     }
-    Ok(pngs)
+    Ok((pngs, factor))
 }
 
 /// The mesh's accessors: positions, normals, tangents (with a normal map), texture coordinates,
@@ -361,7 +371,12 @@ fn push_accessors(root: &mut json::Root, bin: &mut Bin, mesh: &GridMesh) -> Acce
 }
 
 /// The textures (into `bin`, as images and textures of `root`) and the material that uses them.
-fn push_material(root: &mut json::Root, bin: &mut Bin, pngs: &[(&str, Vec<u8>)]) -> json::Index<json::Material> {
+fn push_material(
+    root: &mut json::Root,
+    bin: &mut Bin,
+    pngs: &[(&str, Vec<u8>)],
+    (model, specular_factor): (crate::brdf::Model, f32),
+) -> json::Index<json::Material> {
     let sampler = root.push(json::texture::Sampler {
         mag_filter: Some(Checked::Valid(json::texture::MagFilter::Linear)),
         min_filter: Some(Checked::Valid(json::texture::MinFilter::LinearMipmapLinear)),
@@ -398,7 +413,7 @@ fn push_material(root: &mut json::Root, bin: &mut Bin, pngs: &[(&str, Vec<u8>)])
         extras: Default::default(),
     };
     root.push(json::Material {
-        name: Some("lls Ward maps".into()),
+        name: Some(format!("lls {} maps", model.name())),
         pbr_metallic_roughness: json::material::PbrMetallicRoughness {
             base_color_texture: Some(info("baseColor")),
             metallic_factor: json::material::StrengthFactor(1.0),
@@ -415,7 +430,7 @@ fn push_material(root: &mut json::Root, bin: &mut Bin, pngs: &[(&str, Vec<u8>)])
         }),
         extensions: Some(json::extensions::material::Material {
             specular: Some(json::extensions::material::Specular {
-                specular_factor: json::extensions::material::SpecularFactor(1.0),
+                specular_factor: json::extensions::material::SpecularFactor(specular_factor),
                 specular_texture: Some(info("specular")),
                 specular_color_factor: json::extensions::material::SpecularColorFactor([25.0; 3]),
                 specular_color_texture: Some(info("specular")),

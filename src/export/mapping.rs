@@ -1,4 +1,29 @@
-//! Ward (paper §5, eq. 1) → glTF 2.0 metallic-roughness + `KHR_materials_specular`.
+//! The maps' model → glTF 2.0 metallic-roughness + `KHR_materials_specular`: exact for a `ggx`
+//! fit ([`ggx_to_gltf`]), approximate for Ward (eq. 1) and Beckmann ([`ward_to_gltf`]).
+//!
+//! **GGX** (`brdf::ggx`: ρ_d/π + ρ_s D V, F held at F0 = ρ_s). glTF's dielectric BRDF with
+//! specular strength s (`specularFactor` × `specularTexture` A) and specular colour c
+//! (`specularColorFactor` × `specularColorTexture`, ior 1.5: F0 = min(0.04 c, 1) · s, F90 = s) is
+//! (1 − s · max_c Fr_c) · baseColor/π + s · Fr_c · D V with Fr_c = f_c + (1 − f_c)(1 − ω_o·ĥ)⁵,
+//! f_c = min(0.04 c_c, 1). Per pixel:
+//!
+//! | glTF | from the GGX maps |
+//! |---|---|
+//! | roughness | √α (α = roughness², the same D and height-correlated V) |
+//! | specular strength s | max_c ρ_s,c (`specularFactor` = the map's largest s, the texture's A = s / that) |
+//! | specular colour | c = 25 ρ_s,c / s (texture ρ_s,c / s in sRGB, `specularColorFactor` 25): f_c = ρ_s,c / s ≤ 1 |
+//! | baseColor | ρ_d / (1 − s) |
+//! | metallic | 0 |
+//!
+//! The channel with the largest ρ_s has f_c = 1, so Fr_c = 1 there at every angle: glTF's
+//! Fresnel mix scales the diffuse by exactly 1 − s, and a grey ρ_s reflects s · D V = ρ_s D V in
+//! every channel, the maps' model exactly (up to the 8-bit textures and baseColor's clamp to 1).
+//! A coloured ρ_s adds (s − ρ_s,c)(1 − ω_o·ĥ)⁵ D V in its other channels (Schlick's growth with
+//! F90 = s there). The error, measured (tests below) as the relative RMS radiance of the
+//! exported material against `brdf::brdf(Ggx)` under directional lights over the hemisphere, is
+//! below 1 % at every view up to 60° (with the 8-bit quantisation of the textures).
+//!
+//! **Ward, Beckmann** (the paper's eq. 1 and Beckmann's lobe, mapped as Ward's):
 //!
 //! Ward's lobe exp(−tan²δ/α²)/(4πα²√(cos θ_i cos θ_o)) has the Beckmann distribution's shape
 //! with slope m = α, and a Beckmann lobe is matched near its peak by GGX with the same width, so
@@ -42,7 +67,40 @@ pub struct GltfMaterial {
     pub specular: f32,
 }
 
-/// The mapping of the module docs.
+/// The exact mapping of a GGX pixel (module docs): `f0` holds the specular colour's ratio
+/// f_c = ρ_s,c / s, `specular` the strength s = max_c ρ_s,c.
+pub fn ggx_to_gltf(rho_d: [f32; 3], rho_s: [f32; 3], alpha: f32) -> GltfMaterial {
+    let rho_s = rho_s.map(|v| if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 });
+    let s = rho_s.iter().copied().fold(0.0, f32::max);
+    let keep = (1.0 - s).max(1e-3);
+    let base_color = rho_d.map(|v| if v.is_finite() { (v / keep).clamp(0.0, 1.0) } else { 0.0 });
+    if s == 0.0 {
+        return GltfMaterial {
+            base_color,
+            roughness: 1.0,
+            f0: [0.0; 3],
+            specular: 0.0,
+        };
+    }
+    let a = if alpha.is_finite() { alpha.clamp(0.0, 1.0) } else { 1.0 };
+    GltfMaterial {
+        base_color,
+        roughness: a.sqrt(),
+        f0: rho_s.map(|v| v / s),
+        specular: s,
+    }
+}
+
+/// The mapping of the module docs for `model`'s maps: [`ggx_to_gltf`] for GGX, else
+/// [`ward_to_gltf`].
+pub fn to_gltf(model: crate::brdf::Model, rho_d: [f32; 3], rho_s: [f32; 3], alpha: f32) -> GltfMaterial {
+    match model {
+        crate::brdf::Model::Ggx => ggx_to_gltf(rho_d, rho_s, alpha),
+        _ => ward_to_gltf(rho_d, rho_s, alpha),
+    }
+}
+
+/// The Ward mapping of the module docs.
 pub fn ward_to_gltf(rho_d: [f32; 3], rho_s: [f32; 3], alpha: f32) -> GltfMaterial {
     let f0 = rho_s.map(|v| if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 });
     if f0.iter().all(|&v| v == 0.0) {
@@ -142,6 +200,68 @@ pub(crate) mod tests {
             worst = worst.max(e[0]).max(e[1]);
         }
         assert!(worst < 0.25, "worst relative RMS error up to 30° view: {worst}");
+    }
+
+    /// A material as the textures hold it: base colour and specular colour 8-bit sRGB,
+    /// roughness 8-bit linear, strength 8-bit linear as a fraction of `factor`.
+    fn quantised(m: &GltfMaterial, factor: f32) -> GltfMaterial {
+        use crate::image_io::{srgb_encode, to_u8};
+        let srgb = |v: f32| crate::image_io::srgb_to_linear(to_u8(srgb_encode(v)) as f64 / 255.0) as f32;
+        let lin = |v: f32| to_u8(v) as f32 / 255.0;
+        GltfMaterial {
+            base_color: m.base_color.map(srgb),
+            roughness: lin(m.roughness),
+            f0: m.f0.map(srgb),
+            specular: lin(m.specular / factor) * factor,
+        }
+    }
+
+    /// Relative RMS difference, channel `c`, of the GGX maps' BRDF (`brdf::brdf(Ggx)`) and of
+    /// the exported material (quantised as the textures, strength factor `factor`) under unit
+    /// directional lights on a 24 × 48 grid over the hemisphere, seen from `theta_o_deg`.
+    fn ggx_export_error(rho_d: [f32; 3], rho_s: [f32; 3], alpha: f32, theta_o_deg: f64, factor: f32, c: usize) -> f64 {
+        let m = quantised(&ggx_to_gltf(rho_d, rho_s, alpha), factor);
+        let n = Vec3::y();
+        let wo = dir(theta_o_deg.to_radians(), 0.0);
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..24 {
+            let cos_t = (i as f64 + 0.5) / 24.0;
+            for j in 0..48 {
+                let wi = dir(cos_t.acos(), (j as f64 + 0.5) / 48.0 * 2.0 * PI);
+                let (d, s, a) = (rho_d[c] as f64, rho_s[c] as f64, alpha as f64);
+                let want = crate::brdf::brdf(crate::brdf::Model::Ggx, &n, &wi, &wo, d, s, a) * cos_t;
+                let got = gltf_brdf(&m, &n, &wi, &wo, c) * cos_t;
+                num += (want - got).powi(2);
+                den += want * want;
+            }
+        }
+        (num / den).sqrt()
+    }
+
+    /// A GGX fit exports exactly: ≤ 1 % relative RMS at every view up to 60° for the test card's
+    /// materials (grey ρ_s) and the thumbprint's coloured ρ_s, every channel, with the 8-bit
+    /// textures (strength factor 0.075, the card's largest ρ_s).
+    #[test]
+    fn ggx_export_is_exact() {
+        let mut mats: Vec<([f32; 3], [f32; 3], f32)> =
+            MATERIALS.iter().map(|&(_, d, s, a)| ([d; 3], [s; 3], a)).collect();
+        mats.push(([0.03, 0.03, 0.035], [0.075, 0.07, 0.065], 0.27));
+        let mut worst: f64 = 0.0;
+        for (d, s, a) in mats {
+            for view in [0.0, 15.0, 30.0, 45.0, 60.0] {
+                for c in 0..3 {
+                    worst = worst.max(ggx_export_error(d, s, a, view, 0.075, c));
+                }
+            }
+        }
+        eprintln!("GGX export: worst relative RMS {:.3} % up to 60°", 100.0 * worst);
+        assert!(worst <= 0.01, "worst relative RMS {worst}");
+        // Unquantised and grey: the same function.
+        let m = ggx_to_gltf([0.4; 3], [0.08; 3], 0.05);
+        let (n, wi, wo) = (Vec3::y(), dir(0.5, PI), dir(0.45, 0.1));
+        let want = crate::brdf::brdf(crate::brdf::Model::Ggx, &n, &wi, &wo, 0.4, 0.08, 0.05);
+        let got = gltf_brdf(&m, &n, &wi, &wo, 1);
+        assert!((got - want).abs() < 1e-5 * want, "{got} vs {want}");
     }
 
     #[test]

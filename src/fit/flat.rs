@@ -14,6 +14,11 @@
 //! the near window, ρ_s ∫S_α, is subtracted before ρ_d is taken, and steps 1–3 are iterated until
 //! ρ_d, ρ_s and α settle (a fixed-point solve of the joint model; for each α its linear part,
 //! ρ_d and ρ_s, is solved in closed form and α is iterated by secant: [`fit_pixel_from`]).
+//!
+//! The estimator only reads the tables, so it fits whichever `brdf::Model`'s lobe they hold
+//! (`FitSettings::model`): every model is ρ_s times a lobe (`brdf`), and the lobe's share of
+//! the near window, the part of GGX's long tails that reaches t_d, comes from the tables like
+//! eq. 1's (`tests/models.rs` checks ρ_d on GGX and Beckmann captures).
 
 use crate::maps::mask;
 use crate::tables::PixelTable;
@@ -36,7 +41,7 @@ pub struct PixelFit {
     pub rho_d: [f64; 3],
     /// Specular albedo ρ_s per channel (linear RGB).
     pub rho_s: [f64; 3],
-    /// Ward roughness α (NaN without a lobe).
+    /// Roughness α of the tables' model (NaN without a lobe).
     pub alpha: f64,
     /// Fractional index of α in the table (for evaluating the model); NaN without a lobe.
     pub alpha_index: f64,

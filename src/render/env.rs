@@ -289,8 +289,10 @@ impl Prefiltered {
         add(scale(a, 1.0 - f), scale(b, f))
     }
 
-    /// (1/N) Σ L(ω_i) w for the Ward lobe (ρ_s = 1) at normal `n`, view `wo`.
-    pub fn specular(&self, n: V3, wo: V3, alpha: f32) -> V3 {
+    /// (1/N) Σ L(ω_i) w for `model`'s lobe (ρ_s = 1) at normal `n`, view `wo`: ĥ importance
+    /// sampled from the model's distribution of normals (Ward's and Beckmann's:
+    /// tan δ = α √(−ln u); GGX's: tan δ = α √(u / (1 − u))), w = f_s cos θ_i / pdf(ω_i).
+    pub fn specular(&self, n: V3, wo: V3, alpha: f32, model: crate::brdf::Model) -> V3 {
         let cos_o = dot(n, wo);
         if cos_o <= 0.0 {
             return [0.0; 3];
@@ -302,7 +304,10 @@ impl Prefiltered {
         let n_samples = self.samples.len() as f32;
         let mut acc = [0.0f32; 3];
         for s in &self.samples {
-            let tan_d = a * s[0];
+            let tan_d = match model {
+                crate::brdf::Model::Ggx => a * (s[3] / (1.0 - s[3])).sqrt(),
+                _ => a * s[0],
+            };
             let cos_d = 1.0 / (1.0 + tan_d * tan_d).sqrt();
             let sin_d = tan_d * cos_d;
             let h = add(add(scale(t, sin_d * s[1]), scale(b, sin_d * s[2])), scale(n, cos_d));
@@ -319,15 +324,35 @@ impl Prefiltered {
             if cos_i <= 0.0 {
                 continue;
             }
-            let cos3 = cos_d * cos_d * cos_d;
-            let w = hw * cos3 * (cos_i / cos_o).sqrt();
-            // pdf(ω_i) = u1 / (π α² cos³δ · 4 (ĥ·ω_o)), the exponential being u1 exactly.
-            let pdf = s[3] / (PI * a * a * cos3 * 4.0 * hw);
+            let (w, pdf) = weight(model, s[3], a, cos_d, cos_i, cos_o, hw);
             let sin_t = (1.0 - wi[1] * wi[1]).max(0.0).sqrt().max(1.0 / base.height as f32);
             let lod = 0.5 * (1.0 / (n_samples * pdf) / (texel_om * sin_t)).log2() + 1.0;
             acc = add(acc, scale(self.radiance(wi, lod), w));
         }
         scale(acc, 1.0 / n_samples)
+    }
+}
+
+/// The sample's weight f_s cos θ_i / pdf(ω_i) and pdf(ω_i) = D(ĥ) cos δ / (4 ĥ·ω_o) for
+/// `model` (u: the sample's uniform variate, cos δ = n̂·ĥ).
+#[inline]
+fn weight(model: crate::brdf::Model, u: f32, a: f32, cos_d: f32, cos_i: f32, cos_o: f32, hw: f32) -> (f32, f32) {
+    use crate::brdf::{beckmann::beckmann_g1, ggx::ggx_distribution, ggx::ggx_visibility, Model};
+    let cos3 = cos_d * cos_d * cos_d;
+    match model {
+        // Ward: pdf = u / (π α² cos³δ · 4 ĥ·ω_o) (the exponential is u exactly).
+        Model::Ward => (hw * cos3 * (cos_i / cos_o).sqrt(), u / (PI * a * a * cos3 * 4.0 * hw)),
+        // Beckmann: the same pdf; f_s cos θ_i / pdf = G₁ G₁ ĥ·ω_o / (cos θ_o cos δ).
+        Model::Beckmann => {
+            let g = beckmann_g1(cos_i as f64, a as f64) * beckmann_g1(cos_o as f64, a as f64);
+            (g as f32 * hw / (cos_o * cos_d), u / (PI * a * a * cos3 * 4.0 * hw))
+        }
+        // GGX: f_s cos θ_i / pdf = 4 V cos θ_i ĥ·ω_o / cos δ.
+        Model::Ggx => {
+            let v = ggx_visibility(cos_i as f64, cos_o as f64, a as f64) as f32;
+            let d = ggx_distribution(cos_d as f64, a as f64) as f32;
+            (4.0 * v * cos_i * hw / cos_d, d * cos_d / (4.0 * hw))
+        }
     }
 }
 
@@ -345,7 +370,7 @@ pub(crate) fn shade_env(env: &Prefiltered, s: &Surface, o: usize) -> V3 {
         }
         let rs = s.rho_s[o];
         if rs.iter().any(|&v| v > 0.0) {
-            let spec = env.specular(n, wo, s.alpha[o]);
+            let spec = env.specular(n, wo, s.alpha[o], s.model);
             for c in 0..3 {
                 l[c] += rs[c] * spec[c];
             }

@@ -103,7 +103,8 @@ pub(crate) fn exp_neg(x: f32) -> f32 {
 
 /// Radiance at output pixel `o` of `s` from `lights`. Ward's lobe is evaluated as
 /// exp(−tan²δ/α²) · [1/(4π α² √cos θ_o)] / √cos θ_i with the bracket precomputed per pixel
-/// ([`Surface::spec_norm`]); exponents beyond 30 (a factor 1e-13) are skipped.
+/// ([`Surface::spec_norm`]); exponents beyond 30 (a factor 1e-13) are skipped. GGX's and
+/// Beckmann's lobes ([`Surface::model`]) are evaluated by `brdf::specular` in f64.
 #[inline]
 pub(crate) fn shade_direct(s: &Surface, o: usize, lights: &[LightF]) -> V3 {
     let (p, n, wo) = (s.position_mm[o], s.normal(o), s.to_viewer(o));
@@ -133,7 +134,10 @@ pub(crate) fn shade_direct(s: &Surface, o: usize, lights: &[LightF]) -> V3 {
             let h = [wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2]];
             let hn = dot(h, n);
             let mut lobe = 0.0;
-            if hn > 0.0 {
+            if s.model != crate::brdf::Model::Ward {
+                let v = |a: V3| crate::Vec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
+                lobe = crate::brdf::specular(s.model, &v(n), &v(wi), &v(wo), s.alpha[o] as f64) as f32;
+            } else if hn > 0.0 {
                 let hn2 = hn * hn;
                 let x = (dot(h, h) - hn2).max(0.0) * inv_a2;
                 if x < 30.0 * hn2 {

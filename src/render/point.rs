@@ -212,8 +212,17 @@ mod tests {
         let got = img[j * W + i][1] as f64;
         assert!(rel(got, expect) < 1e-5, "{got} vs {expect}");
         maps.model = crate::brdf::Model::Ward;
-        let ward = render_point_lights(&maps, &[PointLight { position_mm: light_pos, intensity: [5e4; 3] }]);
-        assert!(rel(ward[j * W + i][1] as f64, expect) > 0.01, "the model changes the render");
+        let ward = render_point_lights(
+            &maps,
+            &[PointLight {
+                position_mm: light_pos,
+                intensity: [5e4; 3],
+            }],
+        );
+        assert!(
+            rel(ward[j * W + i][1] as f64, expect) > 0.01,
+            "the model changes the render"
+        );
     }
 
     #[test]

@@ -32,6 +32,11 @@ fn dir(theta: f64, phi: f64) -> Vec3 {
 
 /// ∫ f_r cos θ_i dω_i over the upper hemisphere (midpoint rule in θ, φ).
 fn albedo(wo: &Vec3, rho_d: f64, rho_s: f64, alpha: f64) -> f64 {
+    albedo_of(crate::brdf::Model::Ward, wo, rho_d, rho_s, alpha)
+}
+
+/// [`albedo`] for `model`.
+fn albedo_of(model: crate::brdf::Model, wo: &Vec3, rho_d: f64, rho_s: f64, alpha: f64) -> f64 {
     let (nt, np) = (600, 240);
     let n = Vec3::y();
     let mut sum = 0.0;
@@ -40,7 +45,7 @@ fn albedo(wo: &Vec3, rho_d: f64, rho_s: f64, alpha: f64) -> f64 {
         let dw = th.sin() * (PI / 2.0 / nt as f64) * (2.0 * PI / np as f64);
         for j in 0..np {
             let wi = dir(th, (j as f64 + 0.5) / np as f64 * 2.0 * PI);
-            sum += crate::brdf::ward(&n, &wi, wo, rho_d, rho_s, alpha) * th.cos() * dw;
+            sum += crate::brdf::brdf(model, &n, &wi, wo, rho_d, rho_s, alpha) * th.cos() * dw;
         }
     }
     sum
@@ -75,19 +80,22 @@ fn ward_conserves_energy() {
 }
 
 /// The environment's specular estimator under a constant unit environment is the lobe's
-/// directional albedo: 64 fixed samples agree with quadrature.
+/// directional albedo: 64 fixed samples (of each model's distribution of normals) agree with
+/// quadrature, for every model.
 #[test]
 fn specular_sampling_matches_albedo() {
     let env = Prefiltered::new(&EnvMap::from_fn(64, 32, |_| [1.0; 3]), 1.0);
-    for &th_o in &[0.0f64, 35.0, 55.0] {
-        let wo = dir(th_o.to_radians(), 1.0);
-        for &a in &[0.02, 0.1, 0.25] {
-            let expect = albedo(&wo, 0.0, 1.0, a);
-            let got = env.specular([0.0, 1.0, 0.0], super::vec3f::from64(&wo), a as f32)[1] as f64;
-            assert!(
-                (got - expect).abs() < 0.02 * expect,
-                "θ_o {th_o}, α {a}: {got} vs {expect}"
-            );
+    for model in crate::brdf::Model::ALL {
+        for &th_o in &[0.0f64, 35.0, 55.0] {
+            let wo = dir(th_o.to_radians(), 1.0);
+            for &a in &[0.02, 0.1, 0.25] {
+                let expect = albedo_of(model, &wo, 0.0, 1.0, a);
+                let got = env.specular([0.0, 1.0, 0.0], super::vec3f::from64(&wo), a as f32, model)[1] as f64;
+                assert!(
+                    (got - expect).abs() < 0.02 * expect,
+                    "{model:?} θ_o {th_o}, α {a}: {got} vs {expect}"
+                );
+            }
         }
     }
 }
@@ -107,15 +115,21 @@ fn fast_point_light_matches_reference_and_closed_form() {
             intensity: [2e4; 3],
         },
     ];
-    let reference = render_point_lights(&maps, &lights);
     let scene = Scene {
         lights: lights.iter().cloned().map(Light::Point).collect(),
         env: None,
     };
-    let img = render(&maps, &scene, &View::Camera).unwrap();
-    for (a, b) in reference.iter().zip(&img.pixels) {
-        for c in 0..3 {
-            assert!((a[c] - b[c]).abs() <= 1e-4 * a[c].abs() + 1e-9, "{a:?} vs {b:?}");
+    for model in crate::brdf::Model::ALL {
+        let maps = Maps { model, ..maps.clone() };
+        let reference = render_point_lights(&maps, &lights);
+        let img = render(&maps, &scene, &View::Camera).unwrap();
+        for (a, b) in reference.iter().zip(&img.pixels) {
+            for c in 0..3 {
+                assert!(
+                    (a[c] - b[c]).abs() <= 1e-4 * a[c].abs() + 1e-9,
+                    "{model:?}: {a:?} vs {b:?}"
+                );
+            }
         }
     }
 
@@ -226,8 +240,13 @@ fn environment_specular_sees_the_sun() {
     let wo = s.to_viewer(o);
     let mirror = [-wo[0], wo[1], -wo[2]];
     let sun = normalize([0.45, 0.64, -0.62]);
-    let toward = sky.specular([0.0, 1.0, 0.0], [-sun[0], sun[1], -sun[2]], 0.03)[0];
-    let away = sky.specular([0.0, 1.0, 0.0], wo, 0.03)[0];
+    let toward = sky.specular(
+        [0.0, 1.0, 0.0],
+        [-sun[0], sun[1], -sun[2]],
+        0.03,
+        crate::brdf::Model::Ward,
+    )[0];
+    let away = sky.specular([0.0, 1.0, 0.0], wo, 0.03, crate::brdf::Model::Ward)[0];
     assert!(dot(mirror, sun) < 0.99);
     assert!(toward > 20.0 * away, "{toward} vs {away}");
 }

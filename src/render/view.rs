@@ -87,7 +87,7 @@ pub struct Surface {
     pub rho_d: Vec<V3>,
     /// Specular albedo ρ_s of the map pixel seen (linear RGB).
     pub rho_s: Vec<V3>,
-    /// Ward roughness α of the map pixel seen.
+    /// Roughness α of the map pixel seen (the maps' model's).
     pub alpha: Vec<f32>,
     /// Light-independent part of Ward's lobe, 1/(4π α² √cos θ_o) (0 when ω_o is below the surface).
     pub spec_norm: Vec<f32>,
@@ -95,6 +95,9 @@ pub struct Surface {
     pub inv_alpha2: Vec<f32>,
     /// ρ_trans (None: opaque).
     pub rho_trans: Option<Vec<V3>>,
+    /// The maps' reflectance model (`Maps::model`): `spec_norm` and `inv_alpha2` serve Ward's
+    /// fast path, the other models' lobes are evaluated by `brdf::specular`.
+    pub model: crate::brdf::Model,
 }
 
 impl Surface {
@@ -146,6 +149,7 @@ impl Surface {
             spec_norm: vec![0.0; n],
             inv_alpha2: vec![0.0; n],
             rho_trans: maps.translucency.as_ref().map(|_| vec![[0.0; 3]; n]),
+            model: maps.model,
         }
     }
 

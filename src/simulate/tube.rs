@@ -454,7 +454,10 @@ mod tests {
     #[test]
     fn other_models_match_brute_force() {
         for model in [Model::Ggx, Model::Beckmann] {
-            let st = Strata { model, ..Strata::default() };
+            let st = Strata {
+                model,
+                ..Strata::default()
+            };
             for alpha in [0.05, 0.18, 0.3] {
                 let (mut worst, mut peak) = (0.0f64, 0.0f64);
                 for (p, n, pose) in cases() {
@@ -466,7 +469,10 @@ mod tests {
                     worst = worst.max((s - reference).abs());
                     peak = peak.max(reference);
                 }
-                assert!(worst < 3e-3 * peak, "{model:?} α = {alpha}: worst {worst:e} of peak {peak:e}");
+                assert!(
+                    worst < 3e-3 * peak,
+                    "{model:?} α = {alpha}: worst {worst:e} of peak {peak:e}"
+                );
             }
         }
     }
@@ -509,8 +515,15 @@ mod tests {
             let d2 = diffuse_radiance(&samples, &n);
             assert!((d - d2).abs() / d2 < 1e-3, "z={z}: diffuse {d} vs {d2}");
             for model in Model::ALL {
-                let st = Strata { model, ..Strata::default() };
-                let s = if model == Model::Ward { s } else { radiance(&p, &n, &wo, alpha, &pose, &st).1 };
+                let st = Strata {
+                    model,
+                    ..Strata::default()
+                };
+                let s = if model == Model::Ward {
+                    s
+                } else {
+                    radiance(&p, &n, &wo, alpha, &pose, &st).1
+                };
                 let mut s2 = [0.0];
                 specular_radiance(model, &samples, &n, &wo, &[alpha], &mut s2);
                 assert!(
