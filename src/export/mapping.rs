@@ -240,17 +240,18 @@ pub(crate) mod tests {
 
     /// A GGX fit exports exactly: ≤ 1 % relative RMS at every view up to 60° for the test card's
     /// materials (grey ρ_s) and the thumbprint's coloured ρ_s, every channel, with the 8-bit
-    /// textures (strength factor 0.075, the card's largest ρ_s).
+    /// textures (strength factor: the materials' largest ρ_s, as the exporter sets it).
     #[test]
     fn ggx_export_is_exact() {
         let mut mats: Vec<([f32; 3], [f32; 3], f32)> =
             MATERIALS.iter().map(|&(_, d, s, a)| ([d; 3], [s; 3], a)).collect();
         mats.push(([0.03, 0.03, 0.035], [0.075, 0.07, 0.065], 0.27));
+        let factor = mats.iter().flat_map(|m| m.1).fold(0.0, f32::max);
         let mut worst: f64 = 0.0;
         for (d, s, a) in mats {
             for view in [0.0, 15.0, 30.0, 45.0, 60.0] {
                 for c in 0..3 {
-                    worst = worst.max(ggx_export_error(d, s, a, view, 0.075, c));
+                    worst = worst.max(ggx_export_error(d, s, a, view, factor, c));
                 }
             }
         }
