@@ -295,10 +295,13 @@ fn grid_normal(pos: &[Option<Vec3>], gw: usize, gh: usize, r: usize, c: usize) -
     }
 }
 
+/// Named PNG images.
+type Pngs = Vec<(&'static str, Vec<u8>)>;
+
 /// The PNG textures: base colour, metallic-roughness, specular colour, and the normal map
 /// where the maps have normals; and the `specularFactor` the specular texture's A is a fraction
 /// of (the largest strength: 1 for Ward's mapping, the largest ρ_s for GGX's).
-fn textures(maps: &Maps, path: &Path) -> Result<(Vec<(&'static str, Vec<u8>)>, f32)> {
+fn textures(maps: &Maps, path: &Path) -> Result<(Pngs, f32)> {
     let (w, h) = (maps.width(), maps.height());
     let n = w * h;
     let m = &maps.material;
