@@ -99,3 +99,37 @@ fn displaced_rectified_maps_mesh_the_texel_centres_with_tangents_only_for_a_norm
     .3
     .is_none());
 }
+
+/// A `ggx` fit's material: specularFactor is the largest ρ_s, the specular texture's A the pixel's
+/// ρ_s as a fraction of it, its RGB ρ_s,c / max ρ_s (white for a grey ρ_s); named by the model.
+#[test]
+fn ggx_maps_export_their_strength_as_specular_factor() {
+    let mut maps = rectified(false);
+    maps.model = crate::brdf::Model::Ggx;
+    for k in 0..24 {
+        maps.material.rho_d[k] = [0.3; 3];
+        maps.material.rho_s[k] = [if k < 12 { 0.04 } else { 0.08 }; 3];
+        maps.material.alpha[k] = 0.1;
+    }
+    let bytes = glb_bytes(&maps, Path::new("t.glb")).unwrap();
+    let doc = gltf::Gltf::from_slice(&bytes).unwrap();
+    let json = doc.as_json();
+    let m = &json.materials[0];
+    assert_eq!(m.name.as_deref(), Some("lls ggx maps"));
+    let spec = m.extensions.as_ref().unwrap().specular.as_ref().unwrap();
+    assert!(
+        (spec.specular_factor.0 - 0.08).abs() < 1e-7,
+        "{}",
+        spec.specular_factor.0
+    );
+    let (pngs, factor) = textures(&maps, Path::new("t.glb")).unwrap();
+    assert_eq!(factor, 0.08);
+    let png = &pngs.iter().find(|(n, _)| *n == "specular").unwrap().1;
+    let img = image::load_from_memory(png).unwrap().to_rgba8();
+    assert_eq!(
+        img.get_pixel(0, 0).0,
+        [255, 255, 255, 128],
+        "half the factor: 0.04 of 0.08"
+    );
+    assert_eq!(img.get_pixel(0, 3).0, [255, 255, 255, 255]);
+}
