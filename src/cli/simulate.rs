@@ -1,7 +1,7 @@
 //! `lls simulate` and `lls simulate-calibration`: captures and calibration photographs from the
 //! virtual apparatus.
 
-use super::values::{count_in, in_range, positive, size, FormatArg, ResponseArg, TargetArg};
+use super::values::{count_in, in_range, positive, size, FormatArg, ModelArg, ResponseArg, TargetArg};
 use super::{progress, Output};
 use anyhow::{bail, Result};
 use clap::Args;
@@ -13,7 +13,7 @@ use std::path::PathBuf;
 #[derive(Args)]
 #[command(
     allow_negative_numbers = true,
-    after_help = "Examples:\n  lls simulate --out scan/                       # the test card; truth in scan-truth/\n  lls simulate --target manuscript --out ms/ --beta 15 --beta -15\n  lls simulate --out noisy/ --noise 0.01 --format png8 --response srgb\n  lls simulate --out area/ --pixel-samples 3        # pixels integrate 3×3 samples (9× the time)"
+    after_help = "Examples:\n  lls simulate --out scan/                       # the test card; truth in scan-truth/\n  lls simulate --target manuscript --out ms/ --beta 15 --beta -15\n  lls simulate --out noisy/ --noise 0.01 --format png8 --response srgb\n  lls simulate --out area/ --pixel-samples 3        # pixels integrate 3×3 samples (9× the time)\n  lls simulate --out scan-ggx/ --model ggx        # every material a GGX lobe"
 )]
 pub struct SimulateArgs {
     /// Built-in target.
@@ -82,6 +82,10 @@ pub struct SimulateArgs {
     /// each pixel's centre. A frame takes N² times as long. The truth stays the pixels' centres.
     #[arg(long, default_value_t = 1, value_name = "N")]
     pixel_samples: usize,
+    /// The reflectance model every material's lobe is rendered with (the materials' ρ_d, ρ_s, α
+    /// as that model's parameters).
+    #[arg(long, value_enum, default_value = "ward")]
+    model: ModelArg,
     /// Replace capture and truth folders that lls wrote before.
     #[arg(long, short = 'f')]
     force: bool,
@@ -133,6 +137,10 @@ impl SimulateArgs {
             laser: self.laser.unwrap_or(relief || self.photographs_only),
             backlight: self.backlight.unwrap_or(relief),
             pixel_samples: self.pixel_samples,
+            strata: lls::simulate::tube::Strata {
+                model: self.model.into(),
+                ..Default::default()
+            },
             ..Default::default()
         };
         let settings = match self.photographs_only {
