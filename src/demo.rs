@@ -88,6 +88,7 @@ pub fn target(name: &str) -> Option<Box<dyn crate::simulate::Target>> {
     match name {
         "test-card" => Some(Box::new(TestCard::default())),
         "manuscript" => Some(Box::new(crate::simulate::Manuscript::default())),
+        "relief" => Some(Box::new(crate::simulate::Relief::default())),
         _ => None,
     }
 }

@@ -19,7 +19,7 @@ pub struct SimulateArgs {
     /// Built-in target.
     #[arg(long, value_enum, default_value = "test-card")]
     target: TargetArg,
-    /// Render the laser line into the frames (default: on for the manuscript).
+    /// Render the laser line into the frames (default: on for the manuscript and the relief).
     #[arg(long)]
     laser: Option<bool>,
     /// Also photograph the backlit object and the empty light box (default: on for the manuscript).
@@ -114,7 +114,7 @@ impl SimulateArgs {
             None => Vec::new(),
             Some(list) => parse_exposures(list)?,
         };
-        let relief = self.target == TargetArg::Manuscript;
+        let relief = matches!(self.target, TargetArg::Manuscript | TargetArg::Relief);
         let settings = SimSettings {
             width,
             height,
@@ -131,7 +131,7 @@ impl SimulateArgs {
             exposures,
             seed: self.seed,
             laser: self.laser.unwrap_or(relief || self.photographs_only),
-            backlight: self.backlight.unwrap_or(relief),
+            backlight: self.backlight.unwrap_or(self.target == TargetArg::Manuscript),
             pixel_samples: self.pixel_samples,
             ..Default::default()
         };
@@ -183,6 +183,7 @@ pub fn run(s: Simulate, mp: &MultiProgress) -> Result<()> {
     let target: Box<dyn lls::simulate::Target> = match s.target {
         TargetArg::TestCard => Box::new(lls::simulate::TestCard::default()),
         TargetArg::Manuscript => Box::new(lls::simulate::Manuscript::default()),
+        TargetArg::Relief => Box::new(lls::simulate::Relief::default()),
     };
     let scan_dir = s.out.dir()?;
     let truth_dir = s.truth.dir()?;

@@ -11,6 +11,8 @@ pub enum TargetArg {
     TestCard,
     /// The curled, embossed, translucent manuscript page of §7–§8.
     Manuscript,
+    /// Issue 26's relief: a bump, embossed plates with 16.7° edges, sharp lobes on tilts (§7).
+    Relief,
 }
 
 impl TargetArg {
@@ -19,6 +21,7 @@ impl TargetArg {
         match self {
             TargetArg::TestCard => "test-card",
             TargetArg::Manuscript => "manuscript",
+            TargetArg::Relief => "relief",
         }
     }
 }

@@ -17,14 +17,18 @@ pub mod frame;
 pub mod manuscript;
 pub mod photographs;
 pub mod rectified_truth;
+pub mod relief;
 pub mod shading;
 mod sweep;
 pub mod target;
 pub mod truth;
 pub mod tube;
+#[cfg(test)]
+mod tube_area_check;
 mod view;
 
 pub use apparatus::{simulate, simulate_with, SimSettings, Simulated};
 pub use manuscript::Manuscript;
+pub use relief::Relief;
 pub use shading::{PassView, Shading, SurfacePixel, TubeShading};
 pub use target::{Material, NamedMaterial, Sheet, Target, TestCard};
