@@ -107,6 +107,8 @@ struct ResidualBins {
     /// The model's: the diffuse lobe's and the specular lobe's, per bin.
     diffuse: Vec<f64>,
     specular: Vec<f64>,
+    /// The change of the specular bins with the pixel's normal (`NormalTables::bin_shift`).
+    shift: Vec<f64>,
 }
 
 /// The passes' estimates averaged (ρ_s and α over the passes that found a lobe), with their
@@ -275,8 +277,8 @@ impl<'a> PixelContext<'a> {
         }
         for ((q, a), o) in at.iter().enumerate().zip(out.iter_mut()) {
             let range = q * np..(q + 1) * np;
-            let (sum, count, beyond) = self.residual_sum(a, &fits[range.clone()], &tables[range], bins);
             let (m, normal) = &combined[q];
+            let (sum, count, beyond) = self.residual_sum(a, *normal, &fits[range.clone()], &tables[range], bins);
             let residual = if count == 0 { 0.0 } else { (sum / count as f64) as f32 };
             // §7.2: a pass's residual beyond the noise leaves the two passes' normal undetermined.
             let beyond = beyond && self.normal_tables.is_some();
@@ -307,13 +309,20 @@ impl<'a> PixelContext<'a> {
         results: &mut Vec<Option<PixelFit>>,
     ) {
         let np = self.passes.len();
+        let normal_at = |q: usize| combined[q].1.map(|n| Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64));
+        // The lobe's shape for the normal too, not only its diffuse lobe (`tables::tilt`).
+        let tilted: Vec<Option<PixelTable<'a>>> = (0..tables.len())
+            .map(|k| {
+                let (n, nt) = (normal_at(k / np)?, self.normal_tables?.get(k % np)?);
+                Some(tables[k].tilted(nt.tilt_shape(at[k / np].u, at[k / np].v, &n)))
+            })
+            .collect();
         let input = |k: usize| {
-            let n = combined[k / np].1?;
-            let nv = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+            let nv = normal_at(k / np)?;
             // A censored fit is not refitted: the moments it would start from are the flanks'.
             (fits[k].flags & (mask::NO_SURFACE | mask::CENSORED) == 0).then(|| FitInput {
                 obs: &observations[k],
-                table: &tables[k],
+                table: tilted[k].as_ref().unwrap_or(&tables[k]),
                 diffuse: tables[k].diffuse_for_normal(&nv),
                 start_alpha_index: Some(fits[k].alpha_index as f64),
             })
@@ -374,19 +383,29 @@ impl<'a> PixelContext<'a> {
     }
 
     /// The residual of a pixel's final estimates summed over the passes that see the surface
-    /// (`fits`, `tables`: the pixel's, one per pass), how many those are, and whether one's
-    /// residual is beyond the noise (`normal_check::residual_beyond_noise`).
+    /// (`fits`, `tables`: the pixel's, one per pass; the model's lobe that of `normal`), how
+    /// many those are, and whether one's residual is beyond the noise
+    /// (`normal_check::residual_beyond_noise`).
     fn residual_sum(
         &self,
         a: &PixelAt,
+        normal: Option<[f32; 3]>,
         fits: &[StoredFit],
         tables: &[PixelTable],
         bins: &mut ResidualBins,
     ) -> (f64, usize, bool) {
         let (mut sum, mut count, mut beyond) = (0.0, 0, false);
-        for ((fit, table), pd) in fits.iter().zip(tables).zip(&self.passes) {
+        let n = normal.map(|n| Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64));
+        for (i, ((fit, table), pd)) in fits.iter().zip(tables).zip(&self.passes).enumerate() {
             if fit.flags & mask::NO_SURFACE == 0 {
-                let r = residual(pd, a.p, &table.corners, fit, bins);
+                // The model's lobe for the pixel's normal, as the refit fitted it (`tables::tilt`).
+                let tilt = (self.normal_tables.and_then(|nt| nt.get(i)).zip(n)).filter(|_| fit.alpha_index.is_finite());
+                if let Some((nt, n)) = tilt {
+                    bins.shift.resize(pd.acc.bin_count, 0.0);
+                    let a_near = pd.acc.near_half_width as f64;
+                    nt.bin_shift(a.u, a.v, &n, fit.alpha as f64, a_near, &mut bins.shift);
+                }
+                let r = residual(pd, a.p, &table.corners, fit, tilt.is_some(), bins);
                 beyond |= normal_check::residual_beyond_noise(r as f32, fit.rho_d, fit.rho_s, fit.alpha);
                 sum += r;
                 count += 1;
@@ -440,12 +459,13 @@ impl<'a> PixelContext<'a> {
 
 /// RMS over the stored bins of (binned trace − binned model), unit-irradiance units. The bins
 /// are exact means over fixed intervals of τ (`accumulate`), the model's means over the same
-/// intervals come from the tables ([`BinLobes`]).
+/// intervals from the tables ([`BinLobes`]; `shifted`: plus `bins.shift`, the tilted lobe's).
 fn residual(
     pd: &PassData,
     p: usize,
     corners: &crate::tables::Corners,
     fit: &StoredFit,
+    shifted: bool,
     bins: &mut ResidualBins,
 ) -> f64 {
     let k = pd.acc.bin_count;
@@ -456,6 +476,11 @@ fn residual(
     let covered = pd.acc.bin_means_into(p, &mut bins.observed);
     pd.bin_lobes
         .means_into(corners, fit.alpha_index as f64, &mut bins.diffuse, &mut bins.specular);
+    if shifted {
+        for (o, d) in bins.specular.iter_mut().zip(&bins.shift) {
+            *o += d;
+        }
+    }
     let (mut sum, mut m) = (0.0, 0usize);
     let model_means = bins.diffuse.iter().zip(&bins.specular);
     for (q, (o, (&d, &sp))) in bins.observed.chunks_exact(3).zip(model_means).enumerate() {

@@ -3,6 +3,7 @@
 //! one pixel ([`PixelTable`]), which the fit's α search reads.
 
 use super::table::{DiffuseStats, LobeStats, ReflectanceTable, TableSettings};
+use super::tilt::TiltShape;
 use crate::capture::{Camera, LightRig, Pass};
 use crate::registration::register;
 use crate::Vec3;
@@ -41,6 +42,9 @@ pub struct PixelTable<'a> {
     lobes: [&'a [LobeStats]; 8],
     /// σ of the first and the last α entry (the bounds every α search checks first).
     sigma_ends: (f64, f64),
+    /// The lobe's shape for a tilted normal (§7.3 refit, [`super::tilt`]): ∫_near, ∫ and σ of
+    /// every α entry scaled by its ratios; None for the untilted surface.
+    tilt: Option<Box<TiltShape>>,
 }
 
 /// What a fit reads of two neighbouring α entries k, k + 1 of a pixel's tables
@@ -163,6 +167,7 @@ impl TableSet {
             corner_count: n,
             lobes,
             sigma_ends: (0.0, 0.0),
+            tilt: None,
         };
         t.sigma_ends = (t.sigma(0), t.sigma(self.settings.alphas.len() - 1));
         t
@@ -219,7 +224,27 @@ impl PixelTable<'_> {
             o.mu += wgt * s.mu;
             o.sigma += wgt * s.sigma;
         }
+        let r = self.tilt_ratio(k);
+        (o.near, o.sum, o.sigma) = (o.near * r[0], o.sum * r[1], o.sigma * r[2]);
         o
+    }
+
+    /// This table with the lobe's shape for a tilted normal ([`super::tilt`]).
+    pub fn tilted(&self, shape: TiltShape) -> Self {
+        let mut t = Self {
+            tilt: Some(Box::new(shape)),
+            ..self.clone()
+        };
+        t.sigma_ends = (t.sigma(0), t.sigma(self.alpha_count() - 1));
+        t
+    }
+
+    /// The ratios (∫_near, ∫, σ) of α entry `k`'s tilted lobe to its untilted one (1 untilted).
+    fn tilt_ratio(&self, k: usize) -> [f64; 3] {
+        match &self.tilt {
+            Some(t) => t.ratio(self.set.settings.alphas[k]),
+            None => [1.0; 3],
+        }
     }
 
     fn sigma(&self, k: usize) -> f64 {
@@ -227,7 +252,7 @@ impl PixelTable<'_> {
         for (&(_, wgt), l) in self.corners[..self.corner_count].iter().zip(&self.lobes) {
             s += wgt * l[k].sigma;
         }
-        s
+        s * self.tilt_ratio(k)[2]
     }
 
     /// Fractional α index whose lobe has deviation `sigma` (σ(α) rises with α). None when σ is
@@ -303,11 +328,12 @@ impl PixelTable<'_> {
             b.1 += wgt * t.sum;
             b.2 += wgt * t.sigma;
         }
+        let (ra, rb) = (self.tilt_ratio(k), self.tilt_ratio(k + 1));
         LobePair {
             k,
-            near: [a.0, b.0],
-            sum: [a.1, b.1],
-            sigma: [a.2, b.2],
+            near: [a.0 * ra[0], b.0 * rb[0]],
+            sum: [a.1 * ra[1], b.1 * rb[1]],
+            sigma: [a.2 * ra[2], b.2 * rb[2]],
         }
     }
 

@@ -18,6 +18,7 @@ pub mod cylinder;
 pub mod exp;
 pub mod normal;
 pub mod table;
+pub mod tilt;
 
 pub use anchors::{Corners, LobePair, PixelTable, TableSet};
 pub use bin_lobes::BinLobes;

@@ -8,7 +8,7 @@
 //! paper: every pass gets tables rendered for its own β instead of mirroring the +15° tables,
 //! and μ₀ is the untilted table's mean rather than the average of the four.
 
-use super::table::{ReflectanceTable, TableSettings};
+use super::table::{lobe_stats, LobeStats, ReflectanceTable, TableSettings};
 use crate::capture::{Camera, LightRig, Pass};
 use crate::registration::{register, PixelGeometry};
 use crate::Vec3;
@@ -23,6 +23,11 @@ pub struct NormalTables {
     pub delta_rad: f64,
     /// Per anchor, per α: (μ₀, ∂μ/∂n_x, ∂μ/∂n_z).
     anchors: Vec<Vec<[f64; 3]>>,
+    /// Per anchor, per α: the lobe statistics (∫_near, ∫, σ) at the five normals
+    /// (untilted, +x, −x, +z, −z), for the §7.3 refit's lobe shape ([`super::tilt`]).
+    pub(super) shapes: Vec<Vec<[[f64; 3]; 5]>>,
+    /// Per anchor, per α, per normal (as `shapes`): ∫ S_α from the first τ entry to each.
+    pub(super) cumulative: Vec<Vec<[Vec<f32>; 5]>>,
     width: f64,
     height: f64,
 }
@@ -56,21 +61,46 @@ impl NormalTables {
             Vec3::new(0.0, c, s),
             Vec3::new(0.0, c, -s),
         ];
-        let anchors = geoms
+        let lobes: Vec<Vec<Vec<Vec<f64>>>> = geoms
             .par_iter()
-            .map(|g| {
-                let mus: Vec<Vec<f64>> = ReflectanceTable::lobe_stats_for_normals(g, rig, pass, &settings, &normals)
-                    .iter()
-                    .map(|stats| stats.iter().map(|st| st.mu).collect())
-                    .collect();
+            .map(|g| ReflectanceTable::lobes_for_normals(g, rig, pass, &settings, &normals))
+            .collect();
+        let stats: Vec<Vec<Vec<LobeStats>>> = lobes
+            .iter()
+            .map(|sp| {
+                sp.iter()
+                    .map(|f| f.iter().map(|l| lobe_stats(l, &settings)).collect())
+                    .collect()
+            })
+            .collect();
+        let step = settings.tau_step;
+        let cumulative = lobes
+            .iter()
+            .map(|sp| {
+                (0..settings.alphas.len())
+                    .map(|k| std::array::from_fn(|i| super::tilt::running_integral(&sp[i][k], step)))
+                    .collect()
+            })
+            .collect();
+        let anchors = stats
+            .iter()
+            .map(|st| {
                 (0..settings.alphas.len())
                     .map(|k| {
                         [
-                            mus[0][k],
-                            (mus[1][k] - mus[2][k]) / (2.0 * s),
-                            (mus[3][k] - mus[4][k]) / (2.0 * s),
+                            st[0][k].mu,
+                            (st[1][k].mu - st[2][k].mu) / (2.0 * s),
+                            (st[3][k].mu - st[4][k].mu) / (2.0 * s),
                         ]
                     })
+                    .collect()
+            })
+            .collect();
+        let shapes = stats
+            .iter()
+            .map(|st| {
+                (0..settings.alphas.len())
+                    .map(|k| std::array::from_fn(|i| [st[i][k].near, st[i][k].sum, st[i][k].sigma]))
                     .collect()
             })
             .collect();
@@ -78,6 +108,8 @@ impl NormalTables {
             settings,
             delta_rad: d,
             anchors,
+            shapes,
+            cumulative,
             width: w,
             height: h,
         })
@@ -135,12 +167,12 @@ impl NormalTables {
 /// The interpolation weights of one image point and roughness ([`NormalTables::weights`]).
 #[derive(Clone, Copy, Debug)]
 pub struct ModelWeights {
-    ix: usize,
-    iy: usize,
-    tx: f64,
-    ty: f64,
-    k: usize,
-    fa: f64,
+    pub(super) ix: usize,
+    pub(super) iy: usize,
+    pub(super) tx: f64,
+    pub(super) ty: f64,
+    pub(super) k: usize,
+    pub(super) fa: f64,
 }
 
 /// Solves the 2×2 system of §7.2 for the normal's x and z components from the lobe means of two

@@ -109,7 +109,7 @@ fn tube_at(g: &PixelGeometry, rig: &LightRig, pass: &Pass, tau: f64) -> Tube {
 }
 
 /// The statistics of one specular lobe S_α sampled on the τ grid (§6.3, eq. 2–4).
-fn lobe_stats(sp: &[f64], s: &TableSettings) -> LobeStats {
+pub(super) fn lobe_stats(sp: &[f64], s: &TableSettings) -> LobeStats {
     let (i0, i2, ia, ib) = (
         s.index_of(0.0),
         s.index_of(2.0),
@@ -205,6 +205,21 @@ impl ReflectanceTable {
         s: &TableSettings,
         normals: &[Vec3],
     ) -> Vec<Vec<LobeStats>> {
+        Self::lobes_for_normals(g, rig, pass, s, normals)
+            .iter()
+            .map(|sp| sp.iter().map(|f| lobe_stats(f, s)).collect())
+            .collect()
+    }
+
+    /// S_α(τ) on the settings' τ grid for each of `normals` (normal-major, then α), the lobes
+    /// [`ReflectanceTable::lobe_stats_for_normals`] takes its statistics of.
+    pub fn lobes_for_normals(
+        g: &PixelGeometry,
+        rig: &LightRig,
+        pass: &Pass,
+        s: &TableSettings,
+        normals: &[Vec3],
+    ) -> Vec<Vec<Vec<f64>>> {
         let na = s.alphas.len();
         let mut specular = vec![vec![vec![0.0; s.tau_count]; na]; normals.len()];
         let mut buf = vec![0.0; na];
@@ -218,9 +233,6 @@ impl ReflectanceTable {
             }
         }
         specular
-            .iter()
-            .map(|sp| sp.iter().map(|f| lobe_stats(f, s)).collect())
-            .collect()
     }
 
     /// D(τ) by linear interpolation (0 outside the grid).
