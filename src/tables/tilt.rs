@@ -154,20 +154,31 @@ mod tests {
         let flat = nt.tilt_shape(u, v, &Vec3::y());
         assert!(flat.ratios.iter().flatten().all(|&r| r == 1.0));
         let s = nt.delta_rad.sin();
+        let mut checked = 0;
         for (i, normal) in [(1, Vec3::new(s, 1.0, 0.0)), (4, Vec3::new(0.0, 1.0, -s))] {
             let shape = nt.tilt_shape(u, v, &normal);
             for (k, r) in shape.ratios.iter().enumerate() {
                 let st = &nt.shapes[0][k];
                 for q in 0..3 {
-                    let want = st[i][q] / st[0][q];
-                    assert!(
-                        (r[q] - want).abs() < 1e-9 * want.abs().max(1.0),
-                        "α {k} stat {q}: {} vs {want}",
-                        r[q]
-                    );
+                    // The model's tilted value against the perturbed table's, to the rounding
+                    // of the five values it combines (a near window the lobe tilts into from
+                    // nothing has a ratio of ~0/0; it reads 1).
+                    let scale = st.iter().map(|p| p[q].abs()).fold(0.0, f64::max);
+                    if st[0][q] > 0.0 && r[q] != 1.0 {
+                        let err = (r[q] * st[0][q] - st[i][q]).abs();
+                        checked += 1;
+                        assert!(
+                            err <= 1e-12 * scale,
+                            "α {k} stat {q}: {} vs {}",
+                            r[q] * st[0][q],
+                            st[i][q]
+                        );
+                    }
                 }
             }
         }
+        // Every α's ∫ and σ at least, in both tilts.
+        assert!(checked >= 4 * nt.settings.alphas.len(), "{checked}");
         // The bins: nothing for the untilted normal; at a tilt of δ, the perturbed lobe's bin
         // means less the untilted one's.
         let mut bins = vec![1.0; 12];
