@@ -149,7 +149,7 @@ mod tests {
                 .collect(),
             ..base
         };
-        let nt = NormalTables::render(&cam, &LightRig::default(), &pass, 0.0, 5.0).unwrap();
+        let nt = NormalTables::render(&cam, &LightRig::default(), &pass, 0.0, 5.0, crate::brdf::Model::Ward).unwrap();
         let (u, v) = (0.0, 0.0); // an anchor: no interpolation between anchors
         let flat = nt.tilt_shape(u, v, &Vec3::y());
         assert!(flat.ratios.iter().flatten().all(|&r| r == 1.0));
