@@ -32,6 +32,59 @@ pub struct NormalTables {
     height: f64,
 }
 
+/// The registered geometry of each anchor of the normal tables' grid, row-major.
+fn anchor_geometries(
+    camera: &Camera,
+    rig: &LightRig,
+    pass: &Pass,
+    height_mm: f64,
+    settings: &TableSettings,
+) -> Option<Vec<PixelGeometry>> {
+    let (gw, gh) = settings.grid;
+    let (w, h) = (camera.width() as f64, camera.height() as f64);
+    (0..gh)
+        .flat_map(|j| (0..gw).map(move |i| (i, j)))
+        .map(|(i, j)| {
+            let (u, v) = (w * i as f64 / (gw - 1) as f64, h * j as f64 / (gh - 1) as f64);
+            register(camera, rig, pass, u, v, height_mm, Vec3::y())
+        })
+        .collect()
+}
+
+/// Per anchor and α entry: the §7.2 linear model (μ₀, ∂μ/∂n_x, ∂μ/∂n_z) from the perturbed
+/// lobes' means (central differences over ±δ, `sin_d` = sin δ), and each perturbed lobe's
+/// (near, sum, σ).
+#[allow(clippy::type_complexity)]
+fn models_and_shapes(
+    stats: &[Vec<Vec<LobeStats>>],
+    alpha_count: usize,
+    sin_d: f64,
+) -> (Vec<Vec<[f64; 3]>>, Vec<Vec<[[f64; 3]; 5]>>) {
+    let anchors = stats
+        .iter()
+        .map(|st| {
+            (0..alpha_count)
+                .map(|k| {
+                    [
+                        st[0][k].mu,
+                        (st[1][k].mu - st[2][k].mu) / (2.0 * sin_d),
+                        (st[3][k].mu - st[4][k].mu) / (2.0 * sin_d),
+                    ]
+                })
+                .collect()
+        })
+        .collect();
+    let shapes = stats
+        .iter()
+        .map(|st| {
+            (0..alpha_count)
+                .map(|k| std::array::from_fn(|i| [st[i][k].near, st[i][k].sum, st[i][k].sigma]))
+                .collect()
+        })
+        .collect();
+    (anchors, shapes)
+}
+
 impl NormalTables {
     /// Renders the perturbed tables on the plane y = `height_mm` (δ = 5° as in the paper).
     /// `model`: the reflectance model whose lobe the tables integrate.
@@ -51,16 +104,8 @@ impl NormalTables {
             model,
             ..TableSettings::default()
         };
-        let (gw, gh) = settings.grid;
         let (w, h) = (camera.width() as f64, camera.height() as f64);
-        let geoms: Option<Vec<PixelGeometry>> = (0..gh)
-            .flat_map(|j| (0..gw).map(move |i| (i, j)))
-            .map(|(i, j)| {
-                let (u, v) = (w * i as f64 / (gw - 1) as f64, h * j as f64 / (gh - 1) as f64);
-                register(camera, rig, pass, u, v, height_mm, Vec3::y())
-            })
-            .collect();
-        let geoms = geoms?;
+        let geoms = anchor_geometries(camera, rig, pass, height_mm, &settings)?;
         let d = delta_deg.to_radians();
         let (s, c) = d.sin_cos();
         let normals = [
@@ -91,28 +136,7 @@ impl NormalTables {
                     .collect()
             })
             .collect();
-        let anchors = stats
-            .iter()
-            .map(|st| {
-                (0..settings.alphas.len())
-                    .map(|k| {
-                        [
-                            st[0][k].mu,
-                            (st[1][k].mu - st[2][k].mu) / (2.0 * s),
-                            (st[3][k].mu - st[4][k].mu) / (2.0 * s),
-                        ]
-                    })
-                    .collect()
-            })
-            .collect();
-        let shapes = stats
-            .iter()
-            .map(|st| {
-                (0..settings.alphas.len())
-                    .map(|k| std::array::from_fn(|i| [st[i][k].near, st[i][k].sum, st[i][k].sigma]))
-                    .collect()
-            })
-            .collect();
+        let (anchors, shapes) = models_and_shapes(&stats, settings.alphas.len(), s);
         Some(Self {
             settings,
             delta_rad: d,
