@@ -56,6 +56,11 @@ pub struct InitArgs {
     /// Exposure times of the bracket, seconds (comma separated, `1/64` allowed), or `none`.
     #[arg(long, default_value = "1/64,1/32,1/16,1/8,1/4,1/2,1,2,4")]
     bracket: String,
+    /// The passes' exposure times, seconds (comma separated, `1/30` allowed): one sets the
+    /// passes' exposure; two or three photograph an exposure bracket at every frame position
+    /// (issue 20 §2, e.g. `1/30,1/240`); `none`: the camera's own exposure.
+    #[arg(long, default_value = "none")]
+    pass_exposures: String,
     /// Also take the backlit and empty light-box photographs of §8.
     #[arg(long)]
     translucency: bool,
@@ -137,6 +142,26 @@ fn times(s: &str) -> Result<Vec<f64>> {
         .collect()
 }
 
+/// `--pass-exposures`: `none`, or up to three comma-separated times (`1/30`, `0.5`), each > 0 s,
+/// finite and distinct (checked by `RigPlan::validate`, which names the flag too).
+fn pass_exposures(s: &str) -> Result<Vec<f64>> {
+    if s.trim() == "none" {
+        return Ok(Vec::new());
+    }
+    let times: Vec<f64> = (s.split(','))
+        .map(|t| {
+            lls::calibrate::response::parse_time(t).with_context(|| {
+                format!(
+                    "--pass-exposures: expected exposure times > 0 s like 1/30,1/240 or `none`, found `{}`",
+                    t.trim()
+                )
+            })
+        })
+        .collect::<Result<_>>()?;
+    lls::rig::plan::validate_pass_exposures(&times)?;
+    Ok(times)
+}
+
 impl InitArgs {
     /// The flags checked and turned into a plan.
     pub fn settings(self) -> Result<(PathBuf, RigPlan, bool)> {
@@ -168,6 +193,7 @@ impl InitArgs {
             inner_corners: [cols as usize, rows as usize],
             square_mm: self.square_mm,
             bracket_s: times(&self.bracket)?,
+            pass_exposures_s: pass_exposures(&self.pass_exposures)?,
             translucency: self.translucency,
             light: LightConstants {
                 tube_diameter_mm: self.tube_diameter_mm,
@@ -222,6 +248,10 @@ pub struct RunArgs {
     /// Use this stage from now on (e.g. the controller's port after it was plugged in again).
     #[arg(long)]
     stage: Option<String>,
+    /// Use this camera from now on (`virtual`, `gphoto2`, `folder:DIR`; `virtual:fail@N` fails
+    /// the run's N-th photograph, for trying `--resume`).
+    #[arg(long)]
+    camera: Option<String>,
     /// Fit while scanning: write the maps folder here seconds after the last photograph (then
     /// the folder is also calibrated, as by `lls calibrate all`).
     #[arg(long, value_name = "DIR")]
@@ -251,9 +281,10 @@ pub fn run_init((dir, plan, force): (PathBuf, RigPlan, bool)) -> Result<()> {
 
 /// Runs the capture.
 pub fn run_run(a: RunArgs, mp: &MultiProgress) -> Result<()> {
-    if let Some(stage) = &a.stage {
+    if a.stage.is_some() || a.camera.is_some() {
         let mut plan = RigPlan::load(&a.dir)?;
-        plan.stage = stage.clone();
+        plan.stage = a.stage.clone().unwrap_or(plan.stage);
+        plan.camera = a.camera.clone().unwrap_or(plan.camera);
         plan.save(&a.dir)?;
     }
     let pb = super::progress::bar(mp, 0, "capture");

@@ -3,6 +3,12 @@
 //! reported position, so the whole loop runs without hardware), `gphoto2` (the `gphoto2`
 //! command-line tool, [`super::gphoto2`]) and `folder:DIR` (waits for each new file that another
 //! program's tethering writes into DIR, [`super::folder`]).
+//!
+//! The virtual camera is metered at [`VIRTUAL_METERED_S`]: a pass frame shot at t seconds (the
+//! plan's pass exposures) is rendered at t / `VIRTUAL_METERED_S` times the apparatus's
+//! exposure, with its own noise, and clipped at full scale before the response encodes it, as a
+//! sensor clips. `virtual:fail@N` is the virtual camera failing its N-th photograph of the run
+//! (counted from 1, as a camera that stays busy), for tests of `--resume`.
 
 use super::plan::{RigPlan, Step};
 use crate::calibrate::BoardSpec;
@@ -37,6 +43,9 @@ pub struct Taken {
     pub exposure: String,
 }
 
+/// The exposure time the virtual camera renders the apparatus's own exposure at, seconds.
+pub const VIRTUAL_METERED_S: f64 = 1.0 / 30.0;
+
 /// What a camera can do.
 pub trait Camera {
     /// The camera as the user named it.
@@ -50,9 +59,19 @@ pub fn open_camera(plan: &RigPlan) -> Result<Box<dyn Camera>> {
     match plan.camera.as_str() {
         "virtual" => Ok(Box::new(VirtualCamera::new(plan)?)),
         "gphoto2" => Ok(Box::new(super::gphoto2::Gphoto2Camera::new(plan))),
-        c => match c.strip_prefix("folder:") {
-            Some(d) => Ok(Box::new(super::folder::FolderCamera::new(Path::new(d))?)),
-            None => Err(crate::LlsError::setting(
+        c => match (c.strip_prefix("folder:"), c.strip_prefix("virtual:fail@")) {
+            (Some(d), _) => Ok(Box::new(super::folder::FolderCamera::new(Path::new(d))?)),
+            (_, Some(n)) => match n.parse::<usize>() {
+                Ok(n) if n > 0 => Ok(Box::new(VirtualCamera {
+                    fail_at: Some(n),
+                    ..VirtualCamera::new(plan)?
+                })),
+                _ => Err(crate::LlsError::setting(
+                    "camera",
+                    format!("virtual:fail@N: expected a photograph number from 1, found `{n}`"),
+                )),
+            },
+            _ => Err(crate::LlsError::setting(
                 "camera",
                 format!("expected virtual, gphoto2 or folder:DIR, found `{c}`"),
             )),
@@ -98,6 +117,10 @@ pub struct VirtualCamera {
     curve: FilmicCurve,
     bracket_s: Vec<f64>,
     passes_deg: Vec<f64>,
+    /// `virtual:fail@N`: the photograph of this run that fails.
+    fail_at: Option<usize>,
+    /// Photographs asked of this camera so far.
+    shots: usize,
 }
 
 impl VirtualCamera {
@@ -113,6 +136,8 @@ impl VirtualCamera {
             curve: PhotographSettings::default().curve,
             bracket_s: plan.bracket_s.clone(),
             passes_deg: plan.passes_deg.clone(),
+            fail_at: None,
+            shots: 0,
         })
     }
 }
@@ -123,6 +148,13 @@ impl Camera for VirtualCamera {
     }
 
     fn shoot(&mut self, dir: &Path, shot: &Shot) -> Result<Taken> {
+        self.shots += 1;
+        if self.fail_at == Some(self.shots) {
+            return Err(crate::LlsError::rig(
+                "virtual:fail",
+                format!("photograph {} of this run failed (as asked)", self.shots),
+            ));
+        }
         let cam = self.renderer.camera();
         let (w, h) = (cam.width(), cam.height());
         let file = format!("{}.png", shot.stem);
@@ -137,7 +169,10 @@ impl Camera for VirtualCamera {
             }
             Step::Frame { pass, frame } => {
                 let z = shot.light_z_mm.unwrap_or(0.0);
-                let values = self.renderer.pass_frame(pass, self.passes_deg[pass], frame, z);
+                let relative = shot.exposure_s.map_or(1.0, |t| t / VIRTUAL_METERED_S);
+                let values = self
+                    .renderer
+                    .pass_frame_at(pass, self.passes_deg[pass], frame, z, relative);
                 write_encoded(&path, w, h, &values, png8)?
             }
             Step::Backlit => write_encoded(&path, w, h, &self.renderer.backlit_and_lightbox().0, png8)?,

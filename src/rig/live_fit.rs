@@ -186,6 +186,17 @@ pub fn run_capture_with_fit(
     let dir: &Path = &dir.components().collect::<PathBuf>();
     let maps = out.final_path().to_path_buf();
     let plan = RigPlan::load(dir)?;
+    if plan.bracketed() {
+        return Err(LlsError::setting(
+            "fit",
+            format!(
+                "--fit: the fit while scanning takes one exposure per frame position, and {} brackets each at {} exposures (pass_exposures_s): run `lls capture run {}` without --fit, then `lls calibrate all` and `lls fit`",
+                dir.display(),
+                plan.pass_exposures_s.len(),
+                dir.display()
+            ),
+        ));
+    }
     let preview = super::preview::preview_path(&maps);
     super::preview::check_preview_path(&preview, dir)?;
     let gate = Arc::new(Gate {

@@ -36,6 +36,11 @@ pub struct RigPlan {
     pub square_mm: f64,
     /// Exposure times of the bracket, seconds (empty: no bracket).
     pub bracket_s: Vec<f64>,
+    /// The passes' exposure times, seconds (issue 20 §2): empty, the camera's own exposure; one,
+    /// that exposure; two or three, an exposure bracket at every frame position (the pass is
+    /// recorded as a bracketed pass, `frames = [[…], …]` with `exposure_times`).
+    #[serde(default)]
+    pub pass_exposures_s: Vec<f64>,
     /// Take the backlit and empty light-box photographs of §8.
     pub translucency: bool,
     /// Pause after each move before the shot, ms.
@@ -195,6 +200,21 @@ impl RigPlan {
         }
     }
 
+    /// Photographs per frame position: one per pass exposure (at least one).
+    pub fn exposures_per_frame(&self) -> usize {
+        self.pass_exposures_s.len().max(1)
+    }
+
+    /// Whether each frame position is an exposure bracket (two or three pass exposures).
+    pub fn bracketed(&self) -> bool {
+        self.pass_exposures_s.len() > 1
+    }
+
+    /// The exposure time a pass frame (exposure `e`) is shot at, seconds; None: the camera's own.
+    pub fn pass_exposure_s(&self, e: usize) -> Option<f64> {
+        self.pass_exposures_s.get(e).copied()
+    }
+
     /// Pass `pass`'s name in the manifest (as `lls simulate` names them).
     pub fn pass_name(&self, pass: usize) -> String {
         format!("beta{:+.0}", self.passes_deg[pass])
@@ -239,6 +259,7 @@ impl RigPlan {
                 format!("exposure times must be > 0 s, found {:?}", self.bracket_s),
             );
         }
+        validate_pass_exposures(&self.pass_exposures_s)?;
         if !["X", "Y", "Z"].contains(&self.grbl.axis.as_str()) {
             return bad("axis", format!("expected X, Y or Z, found {}", self.grbl.axis));
         }
@@ -263,6 +284,33 @@ impl RigPlan {
         let header = "# lls capture plan: the rig and what `lls capture run` photographs (lls capture init wrote it)\n";
         crate::atomic::write_file(&dir.join(PLAN_NAME), (header.to_string() + &text).as_bytes())
     }
+}
+
+/// The most exposures a frame position may be photographed at (`capture::bracket::EXPOSURES`).
+pub const MAX_PASS_EXPOSURES: usize = 3;
+
+/// `pass_exposures_s` (`--pass-exposures`): at most three times, each > 0 s and finite, no two
+/// the same.
+pub fn validate_pass_exposures(times_s: &[f64]) -> Result<()> {
+    let bad = |p: String| Err(LlsError::setting("pass-exposures", p));
+    if times_s.len() > MAX_PASS_EXPOSURES {
+        return bad(format!(
+            "at most {MAX_PASS_EXPOSURES} exposure times per frame position, found {} ({times_s:?})",
+            times_s.len()
+        ));
+    }
+    if let Some(t) = times_s.iter().find(|t| !(**t > 0.0 && t.is_finite())) {
+        return bad(format!("exposure times must be > 0 s and finite, found {t}"));
+    }
+    for (i, a) in times_s.iter().enumerate() {
+        if times_s[..i].contains(a) {
+            return bad(format!(
+                "exposure time {} s is given twice ({times_s:?})",
+                format_time(*a)
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// An exposure time as photographers write it (`1/64`, `2`).

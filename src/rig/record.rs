@@ -5,6 +5,12 @@
 //! valid capture (docs/capture-format.md, "Calibration photographs") at every moment; `lls
 //! calibrate all` then adds `[camera]` and the light positions. It is also the only record of
 //! progress: `--resume` continues at the first [`Step`] it does not list.
+//!
+//! A plan with two or three pass exposures (issue 20 §2) records each pass as a bracketed pass:
+//! `frames = [[…], …]`, one list per exposure, and `exposure_times` relative to the first (so the
+//! merged frames are in the first exposure's units, as `lls simulate --exposures` writes them).
+//! A frame position enters the record only once its whole bracket is taken, so every exposure's
+//! list has one file per recorded position, as the manifest requires.
 
 use super::plan::{format_time, RigPlan, Step};
 use crate::capture::manifest::{
@@ -115,7 +121,7 @@ impl Record {
                 .passes
                 .iter()
                 .find(|p| p.name == plan.pass_name(pass))
-                .and_then(|p| p.frames.as_ref())
+                .and_then(|p| pass_files(p).into_iter().next())
                 .is_some_and(|f| frame < f.len()),
             Step::Backlit | Step::Lightbox => self.translucency.is_some(),
         }
@@ -132,17 +138,7 @@ impl Record {
                 let times: Vec<String> = plan.bracket_s[..n].iter().map(|&t| format_time(t)).collect();
                 self.photographs.bracket_times = Some(times.join(","));
             }
-            Step::Frame { pass, .. } => {
-                let name = plan.pass_name(pass);
-                let at = match self.passes.iter().position(|p| p.name == name) {
-                    Some(i) => i,
-                    None => {
-                        self.passes.push(empty_pass(name, plan.passes_deg[pass]));
-                        self.passes.len() - 1
-                    }
-                };
-                self.passes[at].frames.get_or_insert_with(Vec::new).push(file);
-            }
+            Step::Frame { pass, .. } => self.add_frame(plan, pass, vec![file]),
             Step::Backlit => *pending_backlit = Some(file),
             Step::Lightbox => {
                 if let Some(backlit) = pending_backlit.take() {
@@ -155,12 +151,30 @@ impl Record {
         }
     }
 
+    /// Records one frame position of pass `pass`: `files[e]` is exposure `e`'s photograph (one
+    /// file unless the plan brackets the passes).
+    pub fn add_frame(&mut self, plan: &RigPlan, pass: usize, files: Vec<String>) {
+        let name = plan.pass_name(pass);
+        let at = match self.passes.iter().position(|p| p.name == name) {
+            Some(i) => i,
+            None => {
+                self.passes.push(planned_pass(plan, pass));
+                self.passes.len() - 1
+            }
+        };
+        let p = &mut self.passes[at];
+        match &mut p.bracket_frames {
+            Some(lists) => lists.iter_mut().zip(files).for_each(|(l, f)| l.push(f)),
+            None => p.frames.get_or_insert_with(Vec::new).extend(files),
+        }
+    }
+
     /// The files recorded, of every kind (relative to the folder).
     pub fn files(&self) -> Vec<String> {
         let mut out = self.photographs.checkerboard.clone();
         out.extend(self.photographs.bracket.clone().unwrap_or_default());
         for p in &self.passes {
-            out.extend(p.frames.clone().unwrap_or_default());
+            out.extend(pass_files(p).into_iter().flatten());
         }
         if let Some(t) = &self.translucency {
             out.extend([t.backlit.clone(), t.lightbox.clone()]);
@@ -175,10 +189,32 @@ impl Record {
             + self
                 .passes
                 .iter()
-                .map(|p| p.frames.as_ref().map_or(0, Vec::len))
+                .map(|p| pass_files(p).iter().map(Vec::len).sum::<usize>())
                 .sum::<usize>()
             + 2 * self.translucency.is_some() as usize
     }
+}
+
+/// A pass's recorded frames per exposure (one list unless it is bracketed).
+pub fn pass_files(p: &RawPass) -> Vec<Vec<String>> {
+    match (&p.bracket_frames, &p.frames) {
+        (Some(lists), _) => lists.clone(),
+        (None, Some(f)) => vec![f.clone()],
+        (None, None) => Vec::new(),
+    }
+}
+
+/// Pass `pass` of the plan with no frames yet: bracketed (one empty list per exposure and the
+/// times relative to the first) where the plan brackets the passes.
+pub fn planned_pass(plan: &RigPlan, pass: usize) -> RawPass {
+    let mut p = empty_pass(plan.pass_name(pass), plan.passes_deg[pass]);
+    if plan.bracketed() {
+        let t = &plan.pass_exposures_s;
+        p.frames = None;
+        p.bracket_frames = Some(vec![Vec::new(); t.len()]);
+        p.exposure_times = Some(t.iter().map(|&x| (x / t[0] * 1e9).round() / 1e9).collect());
+    }
+    p
 }
 
 /// A pass with no frames yet.

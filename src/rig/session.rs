@@ -7,6 +7,11 @@
 //! reply, a vanished port, a busy camera past its retries, a changed exposure, Ctrl-C) halts the
 //! stage and stops with a message; the folder is then a valid partial capture and `--resume`
 //! continues at the first missing photograph.
+//!
+//! With two or three pass exposures (issue 20 §2) each frame position is one step of the plan
+//! taken as a bracket: one move, then a photograph per exposure (the camera's exposure set per
+//! shot, as for the calibration bracket), recorded together once the last is taken. A stop
+//! mid-bracket records nothing of that position: `--resume` retakes its bracket in full.
 
 use super::camera::{open_camera, Camera, Shot};
 use super::log::{now_unix_s, read_log, LogLine, StepLog};
@@ -47,7 +52,8 @@ pub fn init_capture(dir: &Path, plan: &RigPlan, force: bool) -> Result<PathBuf> 
     out.commit()
 }
 
-/// Where `step`'s photograph goes, relative to the folder and without its extension.
+/// Where `step`'s photograph goes, relative to the folder and without its extension (a
+/// bracketed pass's frame adds `_e0`, `_e1`, … per exposure: `pass0/frame_0012_e1`).
 pub fn stem(step: Step) -> String {
     match step {
         Step::Checkerboard(0) => "calibration/checkerboard".into(),
@@ -101,7 +107,7 @@ pub fn run_capture_observed(
         plan: &plan,
         prompter,
         log: StepLog::open(dir)?,
-        locked: locked_exposure(dir, &record),
+        locked: locked_exposures(dir, &plan, &record),
         pending_backlit: None,
         first: true,
         lights: None,
@@ -153,14 +159,25 @@ fn stopped(_dir: &Path, why: &str) -> LlsError {
     LlsError::rig("capture", format!("stopped by {why}"))
 }
 
-/// The exposure the passes' frames were locked at, from the log (a resumed run checks against it).
-fn locked_exposure(dir: &Path, record: &Record) -> Option<String> {
-    let first = record.passes.first()?.frames.as_ref()?.first()?.clone();
-    read_log(dir)
-        .ok()?
-        .into_iter()
-        .find(|l| l.file == first)
-        .map(|l| l.exposure)
+/// Per pass exposure, the exposure the passes' frames were locked at, from the log (a resumed
+/// run checks against it).
+fn locked_exposures(dir: &Path, plan: &RigPlan, record: &Record) -> Vec<Option<String>> {
+    let lists = record.passes.first().map(super::record::pass_files).unwrap_or_default();
+    let log = read_log(dir).unwrap_or_default();
+    (0..plan.exposures_per_frame())
+        .map(|e| {
+            let first = lists.get(e)?.first()?;
+            log.iter().find(|l| &l.file == first).map(|l| l.exposure.clone())
+        })
+        .collect()
+}
+
+/// Where the stage stood for a photograph (pass frames).
+#[derive(Clone, Copy, Debug, Default)]
+struct At {
+    commanded_mm: Option<f64>,
+    reported_mm: Option<f64>,
+    light_z_mm: Option<f64>,
 }
 
 struct Run<'a> {
@@ -168,7 +185,8 @@ struct Run<'a> {
     plan: &'a RigPlan,
     prompter: Prompter,
     log: StepLog,
-    locked: Option<String>,
+    /// Per pass exposure, the exposure its frames were locked at.
+    locked: Vec<Option<String>>,
     pending_backlit: Option<String>,
     /// No photograph taken yet by this run (a resumed pass prompts to check the scene).
     first: bool,
@@ -195,65 +213,91 @@ impl Run<'_> {
             _ => {}
         }
         self.first = false;
-        let (mut commanded, mut reported, mut light_z) = (None, None, None);
+        let mut at = At::default();
         match step {
             Step::Frame { frame, .. } => {
                 self.set_lights(stage, true)?;
                 let mm = self.plan.position_mm(frame);
                 check_soft_limits(mm, self.plan.length_mm)?;
-                let at = stage.move_to(mm)?;
+                let reported = stage.move_to(mm)?;
                 std::thread::sleep(std::time::Duration::from_millis(self.plan.settle_ms));
-                (commanded, reported, light_z) = (Some(mm), Some(at), Some(self.plan.origin_mm + at));
+                at = At {
+                    commanded_mm: Some(mm),
+                    reported_mm: Some(reported),
+                    light_z_mm: Some(self.plan.origin_mm + reported),
+                };
             }
             Step::Backlit | Step::Lightbox => self.set_lights(stage, false)?,
             _ => {}
         }
-        let stem = stem(step);
+        if let Step::Frame { pass, .. } = step {
+            // The whole bracket at this position, then one record of it (an interrupted
+            // bracket is not recorded: `--resume` retakes the position in full).
+            let files = (0..self.plan.exposures_per_frame())
+                .map(|e| self.shoot(step, e, at, camera))
+                .collect::<Result<Vec<_>>>()?;
+            record.add_frame(self.plan, pass, files.clone());
+            record.save(self.dir)?;
+            files.iter().for_each(|f| (self.recorded)(f));
+            return Ok(());
+        }
+        let file = self.shoot(step, 0, at, camera)?;
+        record.add(self.plan, step, file.clone(), &mut self.pending_backlit);
+        record.save(self.dir)?;
+        (self.recorded)(&file);
+        Ok(())
+    }
+
+    /// Takes `step`'s photograph at pass exposure `e` (the bracket's time for a bracket
+    /// photograph; the first pass exposure for the §8 photographs), logs it, and checks its
+    /// exposure; returns its file.
+    fn shoot(&mut self, step: Step, e: usize, at: At, camera: &mut dyn Camera) -> Result<String> {
+        let stem = match (step, self.plan.bracketed()) {
+            (Step::Frame { .. }, true) => format!("{}_e{e}", stem(step)),
+            _ => stem(step),
+        };
         if let Some(parent) = self.dir.join(&stem).parent() {
             std::fs::create_dir_all(parent).map_err(|e| LlsError::io(parent, e))?;
         }
         let shot = Shot {
             step,
             stem,
-            light_z_mm: light_z,
+            light_z_mm: at.light_z_mm,
             exposure_s: match step {
                 Step::Bracket(k) => Some(self.plan.bracket_s[k]),
-                _ => None,
+                Step::Checkerboard(_) => None,
+                _ => self.plan.pass_exposure_s(e),
             },
         };
         let taken = camera.shoot(self.dir, &shot)?;
+        let frame = match step {
+            Step::Frame { pass, frame } => Some((pass, frame)),
+            _ => None,
+        };
         self.log.append(&LogLine {
             time_unix_s: now_unix_s(),
             step: step.kind().into(),
-            pass: match step {
-                Step::Frame { pass, .. } => Some(pass),
-                _ => None,
-            },
-            frame: match step {
-                Step::Frame { frame, .. } => Some(frame),
-                _ => None,
-            },
-            commanded_mm: commanded,
-            reported_mm: reported,
-            light_z_mm: light_z,
+            pass: frame.map(|f| f.0),
+            frame: frame.map(|f| f.1),
+            commanded_mm: at.commanded_mm,
+            reported_mm: at.reported_mm,
+            light_z_mm: at.light_z_mm,
             exposure: taken.exposure.clone(),
             file: taken.file.clone(),
         })?;
         // Logged (the history holds the rejected shot too), recorded only if its exposure holds.
-        self.check_exposure(step, &taken.exposure)?;
-        record.add(self.plan, step, taken.file.clone(), &mut self.pending_backlit);
-        record.save(self.dir)?;
-        (self.recorded)(&taken.file);
-        Ok(())
+        self.check_exposure(step, e, &taken.exposure)?;
+        Ok(taken.file)
     }
 
-    /// Pass frames and the §8 photographs must share one exposure (locked at the first frame).
-    fn check_exposure(&mut self, step: Step, exposure: &str) -> Result<()> {
+    /// Pass frames of one pass exposure `e` and the §8 photographs (exposure 0) must share one
+    /// exposure (locked at the first frame).
+    fn check_exposure(&mut self, step: Step, e: usize, exposure: &str) -> Result<()> {
         if matches!(step, Step::Checkerboard(_) | Step::Bracket(_)) {
             return Ok(());
         }
-        match &self.locked {
-            None => self.locked = Some(exposure.to_string()),
+        match &self.locked[e] {
+            None => self.locked[e] = Some(exposure.to_string()),
             Some(l) if l != exposure => {
                 return Err(LlsError::rig(
                     "camera",

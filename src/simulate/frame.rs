@@ -89,6 +89,12 @@ impl FrameRenderer {
     /// Frame `k` of pass `pass` (β = `beta_deg`) with the tube's centre at z = `z_centre_mm`:
     /// encoded values, RGB interleaved, row-major (linear for EXR).
     pub fn pass_frame(&self, pass: usize, beta_deg: f64, k: usize, z_centre_mm: f64) -> Vec<f32> {
+        self.pass_frame_at(pass, beta_deg, k, z_centre_mm, 1.0)
+    }
+
+    /// [`Self::pass_frame`] at `relative` times the settings' exposure (a bracket's exposure;
+    /// 1: the frame itself): clipped at full scale by the encoding, noise of its own per time.
+    pub fn pass_frame_at(&self, pass: usize, beta_deg: f64, k: usize, z_centre_mm: f64, relative: f64) -> Vec<f32> {
         let s = &self.s;
         let beta_rad = beta_deg.to_radians();
         let pose = tube_pose(&s.rig, beta_rad, z_centre_mm);
@@ -105,7 +111,16 @@ impl FrameRenderer {
             pose,
             scale: self.scale,
         };
-        frame.values(s, &TubeShading, &(), samples, |_, si, _| lobes[si])
+        if relative == 1.0 {
+            return frame.values(s, &TubeShading, &(), samples, |_, si, _| lobes[si]);
+        }
+        // Another exposure's noise is its own (the seed mixed with the time).
+        let s = &SimSettings {
+            seed: s.seed ^ relative.to_bits().wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            ..s.clone()
+        };
+        let mut v = frame.bracket_values(s, &TubeShading, &(), samples, &[relative], |_, si, _| lobes[si]);
+        v.pop().unwrap_or_default()
     }
 
     /// The §8 pair: the object backlit by the light box (tube and laser off), then the empty
