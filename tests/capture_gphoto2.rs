@@ -142,3 +142,68 @@ fn gphoto2_capture_retries_a_busy_camera_and_stops_on_a_changed_exposure() {
     assert_eq!(frames_logged.len(), 10, "nine frames and the one retaken");
     assert_eq!(frames_logged[2], "1/60 s f/16 ISO 100");
 }
+
+/// `--pass-exposures 1/30,1/240` with gphoto2: at every frame position the shutter is set for
+/// each exposure in turn (as the calibration bracket sets it), each exposure's reported value
+/// is locked separately, and the pass is recorded as a bracketed pass of the camera's JPEGs.
+#[test]
+fn gphoto2_brackets_each_frame_position_setting_the_shutter_per_shot() {
+    let dir = tempfile::tempdir().unwrap();
+    let fake = dir.path().join("fake");
+    let bin = dir.path().join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    std::fs::create_dir_all(fake.join("shots")).unwrap();
+    let script = bin.join("gphoto2");
+    std::fs::write(&script, FAKE).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    std::fs::write(fake.join("shutter"), "1/8\n").unwrap();
+    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+    let mut plan = PLAN.to_vec();
+    plan.extend(["--pass-exposures", "1/30,1/240"]);
+
+    let virt = dir.path().join("virtual");
+    let v = virt.to_str().unwrap();
+    let mut args = vec!["capture", "init", v, "--camera", "virtual", "--size", "32x24"];
+    args.extend(&plan);
+    assert!(lls(&args, &path, &fake).0);
+    assert!(lls(&["capture", "run", v], &path, &fake).0);
+    for f in Record::load(&virt).unwrap().files() {
+        let jpg = fake.join("shots").join(f.replace(".png", ".jpg"));
+        std::fs::create_dir_all(jpg.parent().unwrap()).unwrap();
+        image::open(virt.join(&f)).unwrap().to_rgb8().save(&jpg).unwrap();
+    }
+
+    let scan = dir.path().join("scan");
+    let s = scan.to_str().unwrap();
+    let mut args = vec!["capture", "init", s, "--camera", "gphoto2", "--strip", "2,3,1,20"];
+    args.extend(&plan);
+    assert!(lls(&args, &path, &fake).0);
+    let (ok, out) = lls(&["capture", "run", s], &path, &fake);
+    assert!(ok, "{out}");
+    let done = Record::load(&scan).unwrap();
+    let lists = done.passes[0].bracket_frames.clone().unwrap();
+    assert_eq!(lists.len(), 2);
+    assert_eq!(
+        (lists[0][4].as_str(), lists[1][4].as_str()),
+        ("pass0/frame_0004_e0.jpg", "pass0/frame_0004_e1.jpg")
+    );
+    assert_eq!(done.passes[0].exposure_times, Some(vec![1.0, 0.125]));
+    let set = std::fs::read_to_string(fake.join("set.log")).unwrap();
+    let mut want = vec!["shutterspeed=1/8", "shutterspeed=1/2"];
+    want.extend(
+        std::iter::repeat(["shutterspeed=1/30", "shutterspeed=1/240"])
+            .take(lists[0].len())
+            .flatten(),
+    );
+    assert_eq!(set.lines().collect::<Vec<_>>(), want);
+    let logged: Vec<String> = (read_log(&scan).unwrap().into_iter())
+        .filter(|l| l.step == "frame")
+        .map(|l| l.exposure)
+        .collect();
+    assert_eq!(logged.len(), 2 * lists[0].len());
+    assert_eq!(
+        (logged[2].as_str(), logged[3].as_str()),
+        ("1/30 s f/16 ISO 100", "1/240 s f/16 ISO 100")
+    );
+}

@@ -292,7 +292,12 @@ pub const MAX_PASS_EXPOSURES: usize = 3;
 /// `pass_exposures_s` (`--pass-exposures`): at most three times, each > 0 s and finite, no two
 /// the same.
 pub fn validate_pass_exposures(times_s: &[f64]) -> Result<()> {
-    let bad = |p: String| Err(LlsError::setting("pass-exposures", p));
+    let bad = |p: String| {
+        Err(LlsError::setting(
+            "pass-exposures",
+            format!("{p} (`pass_exposures_s` in rig.toml)"),
+        ))
+    };
     if times_s.len() > MAX_PASS_EXPOSURES {
         return bad(format!(
             "at most {MAX_PASS_EXPOSURES} exposure times per frame position, found {} ({times_s:?})",
@@ -319,5 +324,29 @@ pub fn format_time(t_s: f64) -> String {
         format!("1/{}", (1.0 / t_s).round())
     } else {
         format!("{t_s}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::validate_pass_exposures;
+
+    #[test]
+    fn pass_exposures_are_at_most_three_positive_distinct_times() {
+        assert!(validate_pass_exposures(&[]).is_ok());
+        assert!(validate_pass_exposures(&[1.0 / 30.0, 1.0 / 240.0]).is_ok());
+        for (bad, why) in [
+            (vec![0.1, 0.05, 0.025, 0.0125], "at most 3"),
+            (vec![0.1, 0.0], "> 0 s and finite"),
+            (vec![0.1, f64::INFINITY], "> 0 s and finite"),
+            (vec![0.1, f64::NAN], "> 0 s and finite"),
+            (vec![0.1, 0.1], "1/10 s is given twice"),
+        ] {
+            let e = validate_pass_exposures(&bad).unwrap_err().to_string();
+            assert!(
+                e.contains("pass-exposures") && e.contains("pass_exposures_s") && e.contains(why),
+                "{e}"
+            );
+        }
     }
 }
