@@ -191,11 +191,7 @@ fn gphoto2_brackets_each_frame_position_setting_the_shutter_per_shot() {
     assert_eq!(done.passes[0].exposure_times, Some(vec![1.0, 0.125]));
     let set = std::fs::read_to_string(fake.join("set.log")).unwrap();
     let mut want = vec!["shutterspeed=1/8", "shutterspeed=1/2"];
-    want.extend(
-        std::iter::repeat(["shutterspeed=1/30", "shutterspeed=1/240"])
-            .take(lists[0].len())
-            .flatten(),
-    );
+    want.extend(std::iter::repeat_n(["shutterspeed=1/30", "shutterspeed=1/240"], lists[0].len()).flatten());
     assert_eq!(set.lines().collect::<Vec<_>>(), want);
     let logged: Vec<String> = (read_log(&scan).unwrap().into_iter())
         .filter(|l| l.step == "frame")
