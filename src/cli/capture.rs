@@ -265,13 +265,17 @@ pub struct RunArgs {
 pub fn run_init((dir, plan, force): (PathBuf, RigPlan, bool)) -> Result<()> {
     let path = lls::rig::init_capture(&dir, &plan, force)?;
     println!(
-        "Wrote {} ({} photographs: {} checkerboard, {} bracket, {} pass(es) of {} frames over {} mm{}); next: lls capture run {}",
+        "Wrote {} ({} photographs: {} checkerboard, {} bracket, {} pass(es) of {} frames{} over {} mm{}); next: lls capture run {}",
         path.display(),
-        plan.steps().len(),
+        plan.steps().len() + (plan.exposures_per_frame() - 1) * plan.passes_deg.len() * plan.frames_per_pass(),
         plan.board_views,
         plan.bracket_s.len(),
         plan.passes_deg.len(),
         plan.frames_per_pass(),
+        match plan.bracketed() {
+            true => format!(" × {} exposures", plan.exposures_per_frame()),
+            false => String::new(),
+        },
         plan.length_mm,
         if plan.translucency { ", backlit and light box" } else { "" },
         path.display()
