@@ -9,6 +9,8 @@
 //! ground-truth folder `lls simulate` writes (the true maps, `material_id.png`, `truth.toml`):
 //! the same tables `lls demo` reports ([`Evaluation`], [`format_evaluation`]).
 
+pub mod coverage;
+
 use crate::maps::Maps;
 use crate::metrics::median;
 use crate::render::{render_point_lights, PointLight};

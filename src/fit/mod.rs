@@ -6,14 +6,18 @@
 //! strip and the reflectance tables into ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
+pub mod bin_model;
 pub mod censored;
 pub mod coverage;
 pub mod flat;
 pub mod laser;
+pub mod noise;
 pub mod normal_check;
 pub mod output;
 mod pass;
 pub mod pixel;
+pub mod refine;
+pub mod refine_pass;
 pub mod run;
 pub mod stream;
 pub mod surface;

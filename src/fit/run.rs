@@ -53,6 +53,8 @@ pub struct FitSettings {
     pub normal_delta_deg: f64,
     /// Fit only this rectangle of the image (`lls fit --tile`); None: the whole image.
     pub tile: Option<PixelRect>,
+    /// The least-squares refinement and uncertainties after the moments (`--refine`).
+    pub refine: super::refine_pass::Refine,
 }
 
 impl Default for FitSettings {
@@ -66,6 +68,7 @@ impl Default for FitSettings {
             refit_iterations: 1,
             normal_delta_deg: 5.0,
             tile: None,
+            refine: Default::default(),
         }
     }
 }
@@ -153,6 +156,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let no_laser = |i: usize, j: usize| laser.as_ref().is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
+    let uncertainty = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s.refine, None, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     drop(passes);
@@ -169,8 +173,10 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let kind = normals_kind(normals.0.is_some(), normals.1.is_some());
     let report = fit_report(capture, s, &pass_ids, calibration, &out, kind, &run);
     let alpha_before_refit = std::mem::take(&mut out.alpha_before_refit);
+    let mut maps = tile_maps(capture, s, &tile, out, displacement, translucency);
+    maps.uncertainty = uncertainty;
     Ok(FitOutput {
-        maps: tile_maps(capture, s, &tile, out, displacement, translucency),
+        maps,
         report,
         alpha_before_refit,
     })

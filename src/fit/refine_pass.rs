@@ -1,0 +1,305 @@
+//! The least-squares refinement over a tile's maps (issue 24 §2, `lls fit --refine lsq`): every
+//! valid pixel's moment estimate refined against its passes' residual bins
+//! ([`super::refine`]), the noise model estimated from a sample of those fits
+//! ([`super::noise`]), and each pixel's 1σ uncertainties from the fit's covariance.
+//!
+//! Per pixel and pass the fit starts from the pixel's combined moment estimate (ρ_d, ρ_s, α;
+//! δ = 0); the passes' refined values are combined as the moments' are (`fit::pixel`: ρ_d over
+//! every pass, ρ_s and α over the passes with a lobe: here all, since a diffuse-only pixel is
+//! refined diffuse-only), their σ as the σ of a mean of independent estimates, √(Σσ²) / n.
+//! A pixel whose mask makes it invalid, a censored one (its bins hold the clipped samples) and
+//! a pass whose bins do not determine the fit keep the moment estimate and NaN uncertainties.
+//! §7.3's diffuse lobe for the pixel's normal scales D's bins by ∫_near D′ / ∫_near D (the
+//! shape of D′ taken as D's).
+//!
+//! The fit's weights come from `capture.toml`'s noise when it gives one, else from
+//! [`NoiseModel::NOMINAL`], so that a pixel's refined values depend on that pixel alone (a
+//! tile's maps are the whole fit's, bit for bit); the uncertainties use the noise estimated
+//! from the tile's own pixels (the sandwich covariance of [`super::refine::covariance`]).
+
+use super::noise::{estimate, NoiseModel, NoiseSample};
+use super::pass::PassFit;
+use super::pixel::PixelMaps;
+use super::refine::{covariance, solve, Params, PassProblem, MAX_K};
+use super::bin_model::BinModel;
+use crate::capture::{Capture, Pass, PixelRect};
+use crate::maps::{mask, Uncertainty};
+use crate::tables::{alpha_at, alpha_index};
+use crate::Vec3;
+use rayon::prelude::*;
+
+/// Whether the moment estimate is refined by least squares (`lls fit --refine`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Refine {
+    /// The paper's moment estimate alone (no uncertainties).
+    None,
+    /// Weighted least squares against the residual bins, with uncertainties.
+    #[default]
+    Lsq,
+}
+
+/// Pixels the noise estimate samples at most.
+const NOISE_PIXELS: usize = 4000;
+
+/// One pass of the fit as the refinement reads it.
+struct PassIn<'a> {
+    fit: &'a PassFit,
+    pass: &'a Pass,
+}
+
+/// What the refinement reads besides the pixel.
+struct Ctx<'a> {
+    capture: &'a Capture,
+    passes: Vec<PassIn<'a>>,
+    alphas: &'a [f64],
+    a: f64,
+    k: usize,
+    tile: PixelRect,
+    height_at: &'a (dyn Fn(usize, usize) -> f64 + Sync),
+}
+
+/// One pixel's refined values and uncertainties.
+#[derive(Clone, Copy, Debug, Default)]
+struct Refined {
+    rho_d: [f32; 3],
+    rho_s: [f32; 3],
+    alpha: f32,
+    residual: f32,
+    sigma_rho_d: [f32; 3],
+    sigma_rho_s: [f32; 3],
+    sigma_alpha: f32,
+}
+
+/// Refines the tile's maps `out` in place and returns their uncertainties (None with
+/// [`Refine::None`]). `noise`: the capture's given noise model, if any.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn refine_maps(
+    capture: &Capture,
+    pass_ids: &[usize],
+    passes: &[PassFit],
+    refine: Refine,
+    noise: Option<NoiseModel>,
+    tile: &PixelRect,
+    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
+    out: &mut PixelMaps,
+) -> Option<Uncertainty> {
+    if refine == Refine::None || passes.is_empty() {
+        return None;
+    }
+    let first = &passes[0];
+    let (a, k) = (first.tables.settings.near_half_width, first.acc.bin_count.min(MAX_K));
+    let ctx = Ctx {
+        capture,
+        passes: passes
+            .iter()
+            .zip(pass_ids)
+            .map(|(fit, &id)| PassIn {
+                fit,
+                pass: &capture.passes[id],
+            })
+            .collect(),
+        alphas: &first.tables.settings.alphas,
+        a,
+        k,
+        tile: *tile,
+        height_at,
+    };
+    let weights = noise.unwrap_or(NoiseModel::NOMINAL);
+    let truth = noise.unwrap_or_else(|| estimate_noise(&ctx, out, &weights).unwrap_or(weights));
+    Some(refine_all(&ctx, out, &weights, &truth))
+}
+
+/// The noise model from a sample of the tile's valid pixels' fits (None: too few).
+fn estimate_noise(ctx: &Ctx, out: &PixelMaps, weights: &NoiseModel) -> Option<NoiseModel> {
+    let valid: Vec<usize> = (0..out.flags.len()).filter(|&p| refinable(out.flags[p])).collect();
+    let stride = valid.len().div_ceil(NOISE_PIXELS).max(1);
+    let samples: Vec<NoiseSample> = valid
+        .par_iter()
+        .step_by(stride)
+        .flat_map_iter(|&p| {
+            let mut s = Vec::new();
+            refine_pixel(ctx, out, p, weights, weights, Some(&mut s));
+            s
+        })
+        .collect();
+    estimate(&samples)
+}
+
+fn refinable(flags: u32) -> bool {
+    mask::is_valid(flags) && flags & mask::CENSORED == 0
+}
+
+/// Every pixel refined, written into `out`; the uncertainties.
+fn refine_all(ctx: &Ctx, out: &mut PixelMaps, weights: &NoiseModel, truth: &NoiseModel) -> Uncertainty {
+    let n = out.flags.len();
+    let tw = ctx.tile.width as usize;
+    let results: Vec<Option<Refined>> = (0..n)
+        .into_par_iter()
+        .with_min_len(tw.max(1))
+        .map(|p| {
+            refinable(out.flags[p])
+                .then(|| refine_pixel(ctx, out, p, weights, truth, None))
+                .flatten()
+        })
+        .collect();
+    let nan3 = [f32::NAN; 3];
+    let mut u = Uncertainty {
+        rho_d: vec![nan3; n],
+        rho_s: vec![nan3; n],
+        alpha: vec![f32::NAN; n],
+        normal_deg: None,
+    };
+    for (p, r) in results.into_iter().enumerate() {
+        if let Some(r) = r {
+            out.material.rho_d[p] = r.rho_d;
+            out.material.rho_s[p] = r.rho_s;
+            out.material.alpha[p] = r.alpha;
+            out.residual[p] = r.residual;
+            (u.rho_d[p], u.rho_s[p], u.alpha[p]) = (r.sigma_rho_d, r.sigma_rho_s, r.sigma_alpha);
+        }
+    }
+    u
+}
+
+/// One pass's refined parameters, their σ and the pass's residual.
+struct PassResult {
+    theta: Params,
+    sigma: Params,
+    rms: f64,
+}
+
+/// Pixel `p` refined over its passes (None: no pass's bins determine it). With `samples`, the
+/// bins' residuals go there for the noise estimate.
+fn refine_pixel(
+    ctx: &Ctx,
+    out: &PixelMaps,
+    p: usize,
+    weights: &NoiseModel,
+    truth: &NoiseModel,
+    mut samples: Option<&mut Vec<NoiseSample>>,
+) -> Option<Refined> {
+    let m = &out.material;
+    let specular = out.flags[p] & mask::NO_SPECULAR == 0;
+    let mut start: Params = [0.0; 8];
+    start[..3].copy_from_slice(&m.rho_d[p].map(f64::from));
+    if specular {
+        start[3..6].copy_from_slice(&m.rho_s[p].map(f64::from));
+        start[6] = alpha_index(ctx.alphas, m.alpha[p] as f64);
+    }
+    let normal = out.normals.as_ref().map(|n| Vec3::new(n[p][0] as f64, n[p][1] as f64, n[p][2] as f64));
+    let results: Vec<PassResult> = ctx
+        .passes
+        .iter()
+        .filter_map(|pi| refine_pass(ctx, pi, p, normal, specular, &start, weights, truth, samples.as_deref_mut()))
+        .collect();
+    combine(ctx, &results, specular)
+}
+
+/// One pass of pixel `p` (None: not seen, clipped, outside the pass, or undetermined).
+#[allow(clippy::too_many_arguments)]
+fn refine_pass(
+    ctx: &Ctx,
+    pi: &PassIn,
+    p: usize,
+    normal: Option<Vec3>,
+    specular: bool,
+    start: &Params,
+    weights: &NoiseModel,
+    truth: &NoiseModel,
+    mut samples: Option<&mut Vec<NoiseSample>>,
+) -> Option<PassResult> {
+    let acc = &pi.fit.acc;
+    let st = acc.status(p);
+    if !st.surface || st.clipped || st.outside_pass {
+        return None;
+    }
+    let k = ctx.k;
+    let mut obs = [0f32; 3 * MAX_K];
+    let covered = acc.bin_means_into(p, &mut obs[..3 * k]);
+    if covered == 0 {
+        return None;
+    }
+    let scale = pi.fit.scale;
+    let mut y = [0.0; 3 * MAX_K];
+    for (q, v) in y[..3 * k].iter_mut().enumerate() {
+        *v = obs[q] as f64 / scale[q % 3];
+    }
+    let (i, j) = ctx.tile.pixel(p);
+    let (u, v, y_mm) = (i as f64 + 0.5, j as f64 + 0.5, (ctx.height_at)(i, j));
+    let cam = &ctx.capture.camera;
+    let g = crate::registration::register(cam, &ctx.capture.rig, pi.pass, u, v, y_mm, Vec3::y())?;
+    let tables = &pi.fit.tables;
+    let corners = tables.corners(u, v, y_mm);
+    let mut diffuse_scale = 1.0;
+    if let Some(n) = normal {
+        let t = tables.pixel(u, v, y_mm);
+        let ratio = t.diffuse_for_normal(&n).near / t.diffuse.near;
+        if ratio.is_finite() && ratio > 0.0 {
+            diffuse_scale = ratio;
+        }
+    }
+    let model = BinModel::new(tables, corners, g.t_d, g.delta(), ctx.a, k, diffuse_scale)?;
+    let pb = PassProblem {
+        k,
+        y: &y[..3 * k],
+        covered,
+        scale,
+        model: &model,
+        specular,
+    };
+    let last = (ctx.alphas.len() - 1) as f64;
+    let sol = solve(&pb, start, weights, last)?;
+    let cov = covariance(&pb, &sol.theta, start, weights, truth)?;
+    let mut sigma = [0.0; 8];
+    for q in 0..sol.p {
+        sigma[q] = cov[q][q].max(0.0).sqrt();
+    }
+    let dof = sol.n as f64 / (sol.n - sol.p) as f64;
+    let mut push = |model: f64, scaled: f64| {
+        if let Some(s) = samples.as_deref_mut() {
+            s.push(NoiseSample {
+                model,
+                scaled_square: scaled * dof,
+            });
+        }
+    };
+    let (sum, count) = pb.residuals(&sol.theta, weights, &mut push);
+    Some(PassResult {
+        theta: sol.theta,
+        sigma,
+        rms: if count == 0 { 0.0 } else { (sum / count as f64).sqrt() },
+    })
+}
+
+/// The passes' refined values combined (see the module docs); None without any.
+fn combine(ctx: &Ctx, r: &[PassResult], specular: bool) -> Option<Refined> {
+    if r.is_empty() {
+        return None;
+    }
+    let n = r.len() as f64;
+    let mean = |q: usize| r.iter().map(|x| x.theta[q]).sum::<f64>() / n;
+    let sd = |q: usize| (r.iter().map(|x| x.sigma[q] * x.sigma[q]).sum::<f64>()).sqrt() / n;
+    let ok = r.iter().all(|x| x.theta.iter().chain(&x.sigma).all(|v| v.is_finite()));
+    if !ok {
+        return None;
+    }
+    let mut out = Refined {
+        rho_d: [0, 1, 2].map(|c| mean(c) as f32),
+        sigma_rho_d: [0, 1, 2].map(|c| sd(c) as f32),
+        residual: (r.iter().map(|x| x.rms).sum::<f64>() / n) as f32,
+        ..Default::default()
+    };
+    if specular {
+        out.rho_s = [3, 4, 5].map(|c| mean(c).max(0.0) as f32);
+        out.sigma_rho_s = [3, 4, 5].map(|c| sd(c) as f32);
+        let idx = mean(6);
+        out.alpha = alpha_at(ctx.alphas, idx) as f32;
+        // dα/d(index) of the interval the index lies in.
+        let kk = (idx as usize).min(ctx.alphas.len() - 2);
+        out.sigma_alpha = (sd(6) * (ctx.alphas[kk + 1] - ctx.alphas[kk])) as f32;
+    } else {
+        out.sigma_alpha = f32::NAN;
+        out.sigma_rho_s = [f32::NAN; 3];
+    }
+    Some(out)
+}
