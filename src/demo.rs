@@ -107,6 +107,8 @@ pub struct CaseReport {
     pub psnr_db: Vec<f64>,
     /// Displacement, normal, translucency and α-spread figures (non-flat cases).
     pub geometry: Vec<crate::evaluate::GeometryScore>,
+    /// ±2σ coverage of the fit's uncertainties per material (empty: no uncertainties).
+    pub coverage: Vec<crate::evaluate::coverage::Coverage>,
     /// The fit's own report (`fit.toml`): timings, mask counts, settings.
     pub fit: FitReport,
     /// Wall time of simulating the capture, seconds.
@@ -203,6 +205,7 @@ fn run_case(
         scores: score_materials(&sim.truth, &fit.maps, &sim.material_id, &sim.material_names),
         psnr_db: relit_psnr(&sim.truth, &fit.maps, &lights),
         geometry: geometry_scores(&sim, &fit),
+        coverage: scored_coverage(&sim, &fit.maps),
         fit: fit.report,
         simulate_s,
     })
@@ -244,6 +247,33 @@ fn geometry_scores(sim: &Simulated, fit: &FitOutput) -> Vec<crate::evaluate::Geo
     )
 }
 
+/// The ±2σ coverage of the fit's uncertainties for the scored materials (issue 24 §2).
+fn scored_coverage(sim: &Simulated, maps: &Maps) -> Vec<crate::evaluate::coverage::Coverage> {
+    let all = crate::evaluate::coverage::coverage(&sim.truth, maps, &sim.material_id, &sim.material_names);
+    all.into_iter()
+        .filter(|c| sim.materials.iter().any(|m| m.scored && m.name == c.name))
+        .collect()
+}
+
+/// One line: the lowest ±2σ coverage of ρ_d, ρ_s and α over the materials, and where.
+fn coverage_line(c: &[crate::evaluate::coverage::Coverage]) -> String {
+    if c.is_empty() {
+        return "Uncertainties: none (`--refine none`, or a fit with normals: not refined yet).".into();
+    }
+    let worst = |f: &dyn Fn(&crate::evaluate::coverage::Coverage) -> Option<f64>| {
+        c.iter()
+            .filter_map(|m| f(m).map(|v| (v, m.name.as_str())))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map_or("–".to_string(), |(v, n)| format!("{:.0} % ({n})", 100.0 * v))
+    };
+    format!(
+        "Uncertainties, true value within ±2σ, lowest over the materials: ρ_d {}, ρ_s {}, α {}.",
+        worst(&|m| m.rho_d),
+        worst(&|m| m.rho_s),
+        worst(&|m| m.alpha)
+    )
+}
+
 /// `report.md` and `report.json` into `dir`.
 fn write_reports(dir: &Path, reports: &[CaseReport]) -> Result<()> {
     crate::atomic::write_file(&dir.join("report.md"), format_report(reports).as_bytes())?;
@@ -267,6 +297,7 @@ pub fn format_report(reports: &[CaseReport]) -> String {
         }
         let p: Vec<String> = r.psnr_db.iter().map(|v| format!("{v:.1} dB")).collect();
         s += &format!("Relit PSNR: {}\n\n", p.join(", "));
+        s += &format!("{}\n\n", coverage_line(&r.coverage));
         s += &format!(
             "Valid pixels {} of {}; simulate {:.1} s, laser {:.1} s, tables {:.1} s, decode {:.1} s, accumulate {:.1} s, estimate {:.1} s.\n\n",
             r.fit.valid_pixels,

@@ -84,6 +84,7 @@ fn the_demo_reports_the_flagged_count() {
         scores: Vec::new(),
         psnr_db: Vec::new(),
         geometry: Vec::new(),
+        coverage: Vec::new(),
         fit: c.fit.report.clone(),
         simulate_s: 0.0,
     };

@@ -39,12 +39,26 @@ pub struct FitArgs {
     /// <OUT>/rectified/ (as `lls rectify`, default region).
     #[arg(long, value_name = "MM")]
     rectify: Option<f64>,
+    /// After the moment estimate: `lsq` refines every pixel by weighted least squares against
+    /// its binned trace and writes 1σ uncertainty maps (sigma_*.exr); `none` keeps the paper's
+    /// moment estimate alone. Fits with normals are not refined yet.
+    #[arg(long, value_enum, default_value = "lsq")]
+    refine: RefineArg,
     /// No progress bar.
     #[arg(long, short = 'q')]
     quiet: bool,
     /// Replace a maps folder that lls wrote before.
     #[arg(long, short = 'f')]
     force: bool,
+}
+
+/// `--refine`'s values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum RefineArg {
+    /// The moment estimate alone.
+    None,
+    /// Weighted least squares, with uncertainties.
+    Lsq,
 }
 
 /// A validated `lls fit`.
@@ -79,6 +93,10 @@ impl FitArgs {
             refit_iterations: self.refit,
             tile,
             batch: self.batch,
+            refine: match self.refine {
+                RefineArg::None => lls::fit::refine_pass::Refine::None,
+                RefineArg::Lsq => lls::fit::refine_pass::Refine::Lsq,
+            },
             ..Default::default()
         };
         settings.tables.grid = (gw, gh);

@@ -54,14 +54,25 @@ impl<'a> BinModel<'a> {
     /// The bins of a pixel with timing (t_d, Δ) in frames, near half width `a`, `k` bins of
     /// τ ∈ [−a, 2], over the anchors `corners` of `set`; None for a window beyond
     /// [`MAX_FRAMES`].
-    pub fn new(set: &'a TableSet, corners: Corners, t_d: f64, delta: f64, a: f64, k: usize, diffuse_scale: f64) -> Option<Self> {
+    pub fn new(
+        set: &'a TableSet,
+        corners: Corners,
+        t_d: f64,
+        delta: f64,
+        a: f64,
+        k: usize,
+        diffuse_scale: f64,
+    ) -> Option<Self> {
         let width = (2.0 + a) / k as f64;
         let span = |b: usize| {
-            let (x0, x1) = (t_d - (-a + b as f64 * width) * delta, t_d - (-a + (b + 1) as f64 * width) * delta);
+            let (x0, x1) = (
+                t_d - (-a + b as f64 * width) * delta,
+                t_d - (-a + (b + 1) as f64 * width) * delta,
+            );
             (x0.min(x1), x0.max(x1))
         };
         let (lo, hi) = (span(0).0.min(span(k - 1).0), span(0).1.max(span(k - 1).1));
-        if !(hi - lo < MAX_FRAMES as f64) {
+        if (hi - lo).is_nan() || hi - lo >= MAX_FRAMES as f64 {
             return None;
         }
         let mut len = [0.0; MAX_K];

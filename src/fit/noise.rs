@@ -9,12 +9,13 @@
 //! the relative form is what the simulator renders and what the estimate below measures.)
 //!
 //! The estimate ([`estimate`]): every bin of a sample of pixels' least-squares fits
-//! ([`super::refine`]) gives a residual e with E[e²] = σ²(m) · g (g the bin's variance factor,
-//! Σ w² / L² of its frames' hat weights) less the fit's share (the degrees of freedom, N / (N − p)
-//! per pixel). The residuals are grouped by the model's value m in tenths of a decade; each group's
-//! median of e² N / ((N − p) g), over the median of χ²₁ (0.4549), is a robust estimate of σ²(m)
-//! there (mixed pixels at material edges do not move a median); read² and photon² are the
-//! non-negative weighted least-squares fit of those to read² + photon² m².
+//! ([`super::refine`]) gives a residual e with E[e²] ≈ var_b (1 − p / N), var_b the bin's variance
+//! (its frames' σ² summed with their hat weights, `fit::bin_model`), p the fit's parameters and N
+//! its observations. Scaled by σ²(m) / var_b under the weights' model (m the bin's model value)
+//! and by N / (N − p), e² estimates σ²(m) whatever the bin's length. The bins are grouped by m
+//! in tenths of a decade; each group's median, over the median of χ²₁ (0.4549), is a robust
+//! estimate of σ²(m) there (mixed pixels at material edges do not move a median); read² and
+//! photon² are the non-negative weighted least-squares fit of those to read² + photon² m².
 
 /// Photon-like and read noise of one linear sample (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -45,8 +46,8 @@ impl NoiseModel {
 pub struct NoiseSample {
     /// The model's value in the bin, camera linear units.
     pub model: f64,
-    /// e² N / ((N − p) g): the squared residual, corrected for the fit's degrees of freedom and
-    /// the bin's variance factor, camera linear units squared.
+    /// e² σ²(m) N / (var_b (N − p)): the squared residual scaled to one sample's variance at m
+    /// and corrected for the fit's degrees of freedom (module docs), camera linear units squared.
     pub scaled_square: f64,
 }
 
@@ -76,7 +77,10 @@ pub fn estimate(samples: &[NoiseSample]) -> Option<NoiseModel> {
     for g in groups.values_mut().filter(|g| g.len() >= MIN_GROUP) {
         let mut m: Vec<f64> = g.iter().map(|p| p.0).collect();
         let mut e: Vec<f64> = g.iter().map(|p| p.1).collect();
-        let (m, v) = (crate::metrics::median(&mut m), crate::metrics::median(&mut e) / CHI2_1_MEDIAN);
+        let (m, v) = (
+            crate::metrics::median(&mut m),
+            crate::metrics::median(&mut e) / CHI2_1_MEDIAN,
+        );
         if v > 0.0 {
             points.push((m * m, v, g.len() as f64 / (v * v)));
         }
@@ -131,7 +135,9 @@ mod tests {
         // A deterministic normal deviate stream (Box–Muller over a simple LCG).
         let mut state = 12345u64;
         let mut uniform = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
         };
         let mut samples = Vec::new();

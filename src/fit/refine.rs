@@ -45,6 +45,8 @@ pub struct PassProblem<'a> {
     pub model: &'a BinModel<'a>,
     /// Whether a specular lobe is fitted (else ρ_d alone).
     pub specular: bool,
+    /// Whether the lobe's shift δ is fitted (else δ stays at the start's).
+    pub shift: bool,
 }
 
 /// Parameters: ρ_d r g b, ρ_s r g b, α index, δ.
@@ -73,7 +75,11 @@ struct Eval {
 impl PassProblem<'_> {
     fn params(&self) -> usize {
         if self.specular {
-            P
+            if self.shift {
+                P
+            } else {
+                P - 1
+            }
         } else {
             3
         }
@@ -111,7 +117,9 @@ impl PassProblem<'_> {
     /// The tridiagonal covariance of channel `ch`'s bins under `noise` at `theta`.
     fn covariance(&self, noise: &NoiseModel, theta: &Params, lobes: &Lobes, ch: usize) -> ([f64; MAX_K], [f64; MAX_K]) {
         let rs = if self.specular { theta[3 + ch] } else { 0.0 };
-        let (diag, mut off) = self.model.covariance(lobes, (theta[ch], rs), self.scale[ch], noise, F16_ROUNDING);
+        let (diag, mut off) = self
+            .model
+            .covariance(lobes, (theta[ch], rs), self.scale[ch], noise, F16_ROUNDING);
         for b in 0..self.k {
             if !(b > 0 && self.is_covered(b - 1) && self.is_covered(b)) {
                 off[b] = 0.0;
@@ -141,7 +149,11 @@ impl PassProblem<'_> {
             let (diag, off) = self.covariance(weights, wmodel, &wlobe, ch);
             let mut r = [0.0; MAX_K];
             for b in 0..self.k {
-                r[b] = if self.is_covered(b) { self.y[3 * b + ch] - m[b] } else { 0.0 };
+                r[b] = if self.is_covered(b) {
+                    self.y[3 * b + ch] - m[b]
+                } else {
+                    0.0
+                };
             }
             let wr = self.solve_cov(&diag, &off, &r);
             let mut wj = [[0.0; MAX_K]; P];
@@ -177,14 +189,22 @@ impl PassProblem<'_> {
                 Some(q) => (off[b], diag[b] - off[b] * cp[q]),
                 None => (0.0, diag[b]),
             };
-            let next = if b + 1 < self.k && self.is_covered(b + 1) { off[b + 1] } else { 0.0 };
+            let next = if b + 1 < self.k && self.is_covered(b + 1) {
+                off[b + 1]
+            } else {
+                0.0
+            };
             cp[b] = next / den;
             dp[b] = (x[b] - lower * prev.map_or(0.0, |q| dp[q])) / den;
             prev = Some(b);
         }
         for b in (0..self.k).rev() {
             if self.is_covered(b) {
-                let after = if b + 1 < self.k && self.is_covered(b + 1) { out[b + 1] } else { 0.0 };
+                let after = if b + 1 < self.k && self.is_covered(b + 1) {
+                    out[b + 1]
+                } else {
+                    0.0
+                };
                 out[b] = dp[b] - cp[b] * after;
             }
         }
@@ -230,7 +250,11 @@ pub fn solve(pb: &PassProblem, start: &Params, weights: &NoiseModel, alpha_last:
         }
         if pb.specular {
             trial[6] = trial[6].clamp(0.0, alpha_last);
-            trial[7] = trial[7].clamp(-MAX_SHIFT, MAX_SHIFT);
+            trial[7] = if pb.shift {
+                trial[7].clamp(-MAX_SHIFT, MAX_SHIFT)
+            } else {
+                start[7]
+            };
         }
         let next = pb.evaluate(&trial, start, weights);
         if next.chi2.is_finite() && next.chi2 <= cur.chi2 {
@@ -353,7 +377,7 @@ fn solve_linear(a: &[[f64; P]; P], b: &[f64; P], p: usize) -> Option<[f64; P]> {
     let mut x = *b;
     for col in 0..p {
         let piv = (col..p).max_by(|&i, &j| m[i][col].abs().total_cmp(&m[j][col].abs()))?;
-        if !(m[piv][col].abs() > 1e-300) {
+        if m[piv][col].is_nan() || m[piv][col].abs() <= 1e-300 {
             return None;
         }
         m.swap(col, piv);

@@ -9,19 +9,25 @@
 //! refined diffuse-only), their σ as the σ of a mean of independent estimates, √(Σσ²) / n.
 //! A pixel whose mask makes it invalid, a censored one (its bins hold the clipped samples) and
 //! a pass whose bins do not determine the fit keep the moment estimate and NaN uncertainties.
-//! §7.3's diffuse lobe for the pixel's normal scales D's bins by ∫_near D′ / ∫_near D (the
-//! shape of D′ taken as D's).
+//!
+//! Not yet refined: fits with normals (two passes at distinct β, or the laser). There D′ for
+//! the pixel's normal (§7.3) has another shape than the tables' D (only its integrals are
+//! tabled) and the lobe moves with the normal; measured on the noisy manuscript (1 % noise,
+//! 16-bit), fitting D scaled by ∫_near D′ / ∫_near D and the lobe's shift δ left the scatter of
+//! ρ_s and α 3–40× above their σ and the estimates worse than the moments', so such fits keep
+//! the moment estimate and have no uncertainties. The machinery for δ ([`PassProblem::shift`])
+//! and the D′ scale stay for that work.
 //!
 //! The fit's weights come from `capture.toml`'s noise when it gives one, else from
 //! [`NoiseModel::NOMINAL`], so that a pixel's refined values depend on that pixel alone (a
 //! tile's maps are the whole fit's, bit for bit); the uncertainties use the noise estimated
 //! from the tile's own pixels (the sandwich covariance of [`super::refine::covariance`]).
 
+use super::bin_model::BinModel;
 use super::noise::{estimate, NoiseModel, NoiseSample};
 use super::pass::PassFit;
 use super::pixel::PixelMaps;
 use super::refine::{covariance, solve, Params, PassProblem, MAX_K};
-use super::bin_model::BinModel;
 use crate::capture::{Capture, Pass, PixelRect};
 use crate::maps::{mask, Uncertainty};
 use crate::tables::{alpha_at, alpha_index};
@@ -83,7 +89,8 @@ pub(super) fn refine_maps(
     height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
     out: &mut PixelMaps,
 ) -> Option<Uncertainty> {
-    if refine == Refine::None || passes.is_empty() {
+    // Not yet where the fit has normals (module docs).
+    if refine == Refine::None || passes.is_empty() || out.normals.is_some() {
         return None;
     }
     let first = &passes[0];
@@ -186,11 +193,26 @@ fn refine_pixel(
         start[3..6].copy_from_slice(&m.rho_s[p].map(f64::from));
         start[6] = alpha_index(ctx.alphas, m.alpha[p] as f64);
     }
-    let normal = out.normals.as_ref().map(|n| Vec3::new(n[p][0] as f64, n[p][1] as f64, n[p][2] as f64));
+    let normal = out
+        .normals
+        .as_ref()
+        .map(|n| Vec3::new(n[p][0] as f64, n[p][1] as f64, n[p][2] as f64));
     let results: Vec<PassResult> = ctx
         .passes
         .iter()
-        .filter_map(|pi| refine_pass(ctx, pi, p, normal, specular, &start, weights, truth, samples.as_deref_mut()))
+        .filter_map(|pi| {
+            refine_pass(
+                ctx,
+                pi,
+                p,
+                normal,
+                specular,
+                &start,
+                weights,
+                truth,
+                samples.as_deref_mut(),
+            )
+        })
         .collect();
     combine(ctx, &results, specular)
 }
@@ -246,6 +268,8 @@ fn refine_pass(
         scale,
         model: &model,
         specular,
+        // A flat fit's lobe lies where the tables put it (module docs).
+        shift: false,
     };
     let last = (ctx.alphas.len() - 1) as f64;
     let sol = solve(&pb, start, weights, last)?;

@@ -156,7 +156,8 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let no_laser = |i: usize, j: usize| laser.as_ref().is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
-    let uncertainty = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s.refine, None, &tile, &height_at, &mut out);
+    let uncertainty =
+        super::refine_pass::refine_maps(capture, &pass_ids, &passes, s.refine, None, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     drop(passes);

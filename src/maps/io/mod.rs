@@ -16,6 +16,7 @@
 //! | `surface.ply`      |               | with the displacement: its mesh ([`super::mesh`])   |
 //! | `normal.exr`       | R, G, B (f32) | optional: unit normal, world x, y, z                |
 //! | `translucency.exr` | R, G, B (f32) | optional: ρ_trans, linear                           |
+//! | `sigma_*.exr`      | f32           | optional: 1σ uncertainties ([`uncertainty`])        |
 //! | `rho_d.png`        | sRGB 8-bit    | ρ_d × `preview.rho_d_scale` (99th percentile → 1)   |
 //! | `rho_s.png`        | sRGB 8-bit    | ρ_s × `preview.rho_s_scale` (99th percentile → 1)   |
 //! | `alpha.png`        | gray 8-bit    | α × `preview.alpha_scale` (= 1/0.5), not sRGB coded |
@@ -44,6 +45,7 @@ mod manifest;
 mod previews;
 #[cfg(test)]
 mod tests;
+mod uncertainty;
 
 pub use exr::write_rgb_exr;
 pub use previews::{percentile_scale, write_png_srgb};
@@ -88,6 +90,7 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
     let mut files = Vec::new();
     let mut jobs: Vec<Job> = Vec::new();
     exr_jobs(dir, maps, &mask_f, &mut files, &mut jobs);
+    uncertainty::jobs(dir, maps, &mut files, &mut jobs);
     if maps.displacement_mm.is_some() {
         files.push(MESH.into());
         jobs.push(Box::new(move || super::mesh::write_ply(&dir.join(MESH), maps)));
@@ -104,7 +107,7 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
         height: maps.height(),
         source: maps.source.clone(),
         files,
-        units: units(),
+        units: uncertainty::units(units(), maps),
         preview,
         camera: ManifestCamera::from_camera(&maps.camera),
         tile: maps.tile.map(|t| ManifestTile {
@@ -124,7 +127,7 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
 }
 
 /// One file of the folder, encoded and written.
-type Job<'a> = Box<dyn Fn() -> Result<()> + Send + Sync + 'a>;
+pub(super) type Job<'a> = Box<dyn Fn() -> Result<()> + Send + Sync + 'a>;
 
 /// Fails unless every map has a pixel per pixel of the (non-empty) maps.
 fn check_sizes(dir: &Path, maps: &Maps) -> Result<()> {
@@ -156,6 +159,14 @@ fn check_sizes(dir: &Path, maps: &Maps) -> Result<()> {
     }
     if let Some(v) = &maps.translucency {
         check("translucency.exr", v.len())?;
+    }
+    if let Some(u) = &maps.uncertainty {
+        check("sigma_rho_d.exr", u.rho_d.len())?;
+        check("sigma_rho_s.exr", u.rho_s.len())?;
+        check("sigma_alpha.exr", u.alpha.len())?;
+        if let Some(n) = &u.normal_deg {
+            check("sigma_normal_deg.exr", n.len())?;
+        }
     }
     Ok(())
 }
@@ -298,7 +309,7 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
         tile,
         rectified: man.rectified.as_ref().map(|r| r.to_rectified(&mpath)).transpose()?,
         model,
-        uncertainty: None,
+        uncertainty: uncertainty::read(dir, w, h, &listed)?,
         second_lobe: None,
     })
 }
