@@ -193,7 +193,12 @@ fn run_case(
     log(&format!("{}: fitting", case.name));
     let capture = Capture::load(&f.scan)?;
     let stage = format!("{}: fit", case.name);
-    let mut fit = fit_capture(&capture, &FitSettings::default(), &|d, n| progress(&stage, d, n))?;
+    // The least-squares refinement and its uncertainties, whose coverage the report gives.
+    let settings = FitSettings {
+        refine: crate::fit::refine_pass::Refine::Lsq,
+        ..FitSettings::default()
+    };
+    let mut fit = fit_capture(&capture, &settings, &|d, n| progress(&stage, d, n))?;
     fit.maps.source = final_scan.display().to_string();
     write_fit_maps(&f.maps, &fit)?;
     let lights = novel_lights();

@@ -41,8 +41,9 @@ pub struct FitArgs {
     rectify: Option<f64>,
     /// After the moment estimate: `lsq` refines every pixel by weighted least squares against
     /// its binned trace and writes 1σ uncertainty maps (sigma_*.exr); `none` keeps the paper's
-    /// moment estimate alone. Fits with normals are not refined yet.
-    #[arg(long, value_enum, default_value = "lsq")]
+    /// moment estimate alone (the default: lsq costs many times the per-pixel stage). Fits
+    /// with normals are not refined yet.
+    #[arg(long, value_enum, default_value = "none")]
     refine: RefineArg,
     /// No progress bar.
     #[arg(long, short = 'q')]

@@ -28,6 +28,11 @@ pub const P: usize = 8;
 pub const MAX_K: usize = 64;
 /// Relative rounding of an f16 bin mean, as a standard deviation (half an ulp of 2⁻¹⁰, uniform).
 const F16_ROUNDING: f64 = 2.8e-4;
+/// Most Levenberg–Marquardt steps.
+const MAX_STEPS: usize = 10;
+/// A step that lowers χ² by less than this fraction ends the fit (its parameters move by far
+/// less than their σ).
+const SETTLED: f64 = 1e-6;
 /// Largest shift δ of the lobe, τ units.
 pub const MAX_SHIFT: f64 = 0.3;
 
@@ -51,6 +56,9 @@ pub struct PassProblem<'a> {
 
 /// Parameters: ρ_d r g b, ρ_s r g b, α index, δ.
 pub type Params = [f64; P];
+
+/// A bin covariance per channel: diagonal and sub-diagonal.
+type WeightCov = [([f64; MAX_K], [f64; MAX_K]); 3];
 
 /// The result of [`solve`].
 #[derive(Clone, Copy, Debug)]
@@ -132,12 +140,16 @@ impl PassProblem<'_> {
         (self.covered >> b) & 1 == 1
     }
 
-    /// χ², A and the gradient at `theta` with the bins' covariance from `wmodel` under the
-    /// nominal noise `weights`.
-    fn evaluate(&self, theta: &Params, wmodel: &Params, weights: &NoiseModel) -> Eval {
+    /// The bins' covariance per channel at `wmodel` under `weights` (the fit's weights).
+    fn weights(&self, wmodel: &Params, weights: &NoiseModel) -> WeightCov {
+        let wlobe = self.lobes(wmodel);
+        [0, 1, 2].map(|ch| self.covariance(weights, wmodel, &wlobe, ch))
+    }
+
+    /// χ², A and the gradient at `theta` with the bins' covariance `w` ([`Self::weights`]).
+    fn evaluate(&self, theta: &Params, w: &WeightCov) -> Eval {
         let p = self.params();
         let lobe = self.lobes(theta);
-        let wlobe = self.lobes(wmodel);
         let mut e = Eval {
             chi2: 0.0,
             a: [[0.0; P]; P],
@@ -146,7 +158,7 @@ impl PassProblem<'_> {
         let (mut m, mut jac) = ([0.0; MAX_K], [[0.0; MAX_K]; P]);
         for ch in 0..3 {
             self.model(theta, &lobe, ch, &mut m, &mut jac);
-            let (diag, off) = self.covariance(weights, wmodel, &wlobe, ch);
+            let (diag, off) = &w[ch];
             let mut r = [0.0; MAX_K];
             for b in 0..self.k {
                 r[b] = if self.is_covered(b) {
@@ -155,10 +167,10 @@ impl PassProblem<'_> {
                     0.0
                 };
             }
-            let wr = self.solve_cov(&diag, &off, &r);
+            let wr = self.solve_cov(diag, off, &r);
             let mut wj = [[0.0; MAX_K]; P];
             for i in 0..p {
-                wj[i] = self.solve_cov(&diag, &off, &jac[i]);
+                wj[i] = self.solve_cov(diag, off, &jac[i]);
             }
             e.chi2 += dot(&r, &wr, self.k);
             for i in 0..p {
@@ -233,9 +245,10 @@ pub fn solve(pb: &PassProblem, start: &Params, weights: &NoiseModel, alpha_last:
         return None;
     }
     let mut theta = *start;
-    let mut cur = pb.evaluate(&theta, start, weights);
+    let w = pb.weights(start, weights);
+    let mut cur = pb.evaluate(&theta, &w);
     let mut lambda = 1e-3;
-    for _ in 0..12 {
+    for _ in 0..MAX_STEPS {
         let mut a = cur.a;
         for (i, row) in a.iter_mut().enumerate().take(p) {
             row[i] *= 1.0 + lambda;
@@ -256,12 +269,12 @@ pub fn solve(pb: &PassProblem, start: &Params, weights: &NoiseModel, alpha_last:
                 start[7]
             };
         }
-        let next = pb.evaluate(&trial, start, weights);
+        let next = pb.evaluate(&trial, &w);
         if next.chi2.is_finite() && next.chi2 <= cur.chi2 {
             let gain = cur.chi2 - next.chi2;
             (theta, cur) = (trial, next);
             lambda = (lambda / 3.0).max(1e-9);
-            if gain <= 1e-9 * cur.chi2.max(1e-300) {
+            if gain <= SETTLED * cur.chi2.max(1e-300) {
                 break;
             }
         } else {
@@ -289,12 +302,13 @@ pub fn covariance(
     truth: &NoiseModel,
 ) -> Option<[[f64; P]; P]> {
     let p = pb.params();
-    let a = pb.evaluate(theta, start, weights).a;
+    let w = pb.weights(start, weights);
+    let a = pb.evaluate(theta, &w).a;
     let inv = invert(&a, p)?;
     if weights == truth {
         return Some(inv);
     }
-    let meat = pb.meat(theta, start, weights, truth);
+    let meat = pb.meat(theta, &w, truth);
     let mut out = [[0.0; P]; P];
     let mut tmp = [[0.0; P]; P];
     for i in 0..p {
@@ -311,20 +325,19 @@ pub fn covariance(
 }
 
 impl PassProblem<'_> {
-    /// JᵀW C W J: W from `start`'s model under `weights`, C from `theta`'s under `truth`.
-    fn meat(&self, theta: &Params, start: &Params, weights: &NoiseModel, truth: &NoiseModel) -> [[f64; P]; P] {
+    /// JᵀW C W J: W the fit's weights `w`, C from `theta`'s model under `truth`.
+    fn meat(&self, theta: &Params, w: &WeightCov, truth: &NoiseModel) -> [[f64; P]; P] {
         let p = self.params();
         let lobe = self.lobes(theta);
-        let wlobe = self.lobes(start);
         let mut out = [[0.0; P]; P];
         let (mut m, mut jac) = ([0.0; MAX_K], [[0.0; MAX_K]; P]);
         for ch in 0..3 {
             self.model(theta, &lobe, ch, &mut m, &mut jac);
-            let (wd, wo) = self.covariance(weights, start, &wlobe, ch);
+            let (wd, wo) = &w[ch];
             let (cd, co) = self.covariance(truth, theta, &lobe, ch);
             let mut u = [[0.0; MAX_K]; P];
             for i in 0..p {
-                u[i] = self.solve_cov(&wd, &wo, &jac[i]);
+                u[i] = self.solve_cov(wd, wo, &jac[i]);
             }
             for i in 0..p {
                 for j in 0..p {

@@ -34,13 +34,15 @@ use crate::tables::{alpha_at, alpha_index};
 use crate::Vec3;
 use rayon::prelude::*;
 
-/// Whether the moment estimate is refined by least squares (`lls fit --refine`).
+/// Whether the moment estimate is refined by least squares (`lls fit --refine`). The default
+/// is the moments: the refinement is more accurate (tests/uncertainty.rs) but costs many times
+/// the per-pixel stage (`docs/scale.md`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Refine {
     /// The paper's moment estimate alone (no uncertainties).
+    #[default]
     None,
     /// Weighted least squares against the residual bins, with uncertainties.
-    #[default]
     Lsq,
 }
 
@@ -111,9 +113,13 @@ pub(super) fn refine_maps(
         tile: *tile,
         height_at,
     };
+    let t = std::time::Instant::now();
     let weights = noise.unwrap_or(NoiseModel::NOMINAL);
     let truth = noise.unwrap_or_else(|| estimate_noise(&ctx, out, &weights).unwrap_or(weights));
-    Some(refine_all(&ctx, out, &weights, &truth))
+    super::trace::trace_time("noise estimate", &t);
+    let u = refine_all(&ctx, out, &weights, &truth);
+    super::trace::trace_time("least-squares refinement and uncertainties", &t);
+    Some(u)
 }
 
 /// The noise model from a sample of the tile's valid pixels' fits (None: too few).
@@ -136,19 +142,13 @@ fn refinable(flags: u32) -> bool {
     mask::is_valid(flags) && flags & mask::CENSORED == 0
 }
 
+/// Rows refined before their results are written into the maps (the results' memory).
+const ROWS_AT_ONCE: usize = 64;
+
 /// Every pixel refined, written into `out`; the uncertainties.
 fn refine_all(ctx: &Ctx, out: &mut PixelMaps, weights: &NoiseModel, truth: &NoiseModel) -> Uncertainty {
     let n = out.flags.len();
-    let tw = ctx.tile.width as usize;
-    let results: Vec<Option<Refined>> = (0..n)
-        .into_par_iter()
-        .with_min_len(tw.max(1))
-        .map(|p| {
-            refinable(out.flags[p])
-                .then(|| refine_pixel(ctx, out, p, weights, truth, None))
-                .flatten()
-        })
-        .collect();
+    let tw = (ctx.tile.width as usize).max(1);
     let nan3 = [f32::NAN; 3];
     let mut u = Uncertainty {
         rho_d: vec![nan3; n],
@@ -156,13 +156,25 @@ fn refine_all(ctx: &Ctx, out: &mut PixelMaps, weights: &NoiseModel, truth: &Nois
         alpha: vec![f32::NAN; n],
         normal_deg: None,
     };
-    for (p, r) in results.into_iter().enumerate() {
-        if let Some(r) = r {
-            out.material.rho_d[p] = r.rho_d;
-            out.material.rho_s[p] = r.rho_s;
-            out.material.alpha[p] = r.alpha;
-            out.residual[p] = r.residual;
-            (u.rho_d[p], u.rho_s[p], u.alpha[p]) = (r.sigma_rho_d, r.sigma_rho_s, r.sigma_alpha);
+    for p0 in (0..n).step_by(tw * ROWS_AT_ONCE) {
+        let p1 = (p0 + tw * ROWS_AT_ONCE).min(n);
+        let results: Vec<Option<Refined>> = (p0..p1)
+            .into_par_iter()
+            .with_min_len(tw)
+            .map(|p| {
+                refinable(out.flags[p])
+                    .then(|| refine_pixel(ctx, out, p, weights, truth, None))
+                    .flatten()
+            })
+            .collect();
+        for (p, r) in (p0..).zip(results) {
+            if let Some(r) = r {
+                out.material.rho_d[p] = r.rho_d;
+                out.material.rho_s[p] = r.rho_s;
+                out.material.alpha[p] = r.alpha;
+                out.residual[p] = r.residual;
+                (u.rho_d[p], u.rho_s[p], u.alpha[p]) = (r.sigma_rho_d, r.sigma_rho_s, r.sigma_alpha);
+            }
         }
     }
     u
