@@ -18,8 +18,8 @@
 //! the moment estimate and have no uncertainties. The machinery for δ ([`PassProblem::shift`])
 //! and the D′ scale stay for that work.
 //!
-//! The fit's weights come from `capture.toml`'s noise when it gives one, else from
-//! [`NoiseModel::NOMINAL`], so that a pixel's refined values depend on that pixel alone (a
+//! The fit's weights come from [`NoiseModel::NOMINAL`] (`capture.toml` cannot give a noise
+//! model yet), so that a pixel's refined values depend on that pixel alone (a
 //! tile's maps are the whole fit's, bit for bit); the uncertainties use the noise estimated
 //! from the tile's own pixels (the sandwich covariance of [`super::refine::covariance`]).
 
@@ -79,20 +79,18 @@ struct Refined {
 }
 
 /// Refines the tile's maps `out` in place and returns their uncertainties (None with
-/// [`Refine::None`]). `noise`: the capture's given noise model, if any.
-#[allow(clippy::too_many_arguments)]
+/// [`Refine::None`], or for a fit with normals).
 pub(super) fn refine_maps(
     capture: &Capture,
     pass_ids: &[usize],
     passes: &[PassFit],
-    refine: Refine,
-    noise: Option<NoiseModel>,
+    s: &super::FitSettings,
     tile: &PixelRect,
     height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
     out: &mut PixelMaps,
 ) -> Option<Uncertainty> {
     // Not yet where the fit has normals (module docs).
-    if refine == Refine::None || passes.is_empty() || out.normals.is_some() {
+    if s.refine == Refine::None || passes.is_empty() || out.normals.is_some() {
         return None;
     }
     let first = &passes[0];
@@ -114,8 +112,9 @@ pub(super) fn refine_maps(
         height_at,
     };
     let t = std::time::Instant::now();
-    let weights = noise.unwrap_or(NoiseModel::NOMINAL);
-    let truth = noise.unwrap_or_else(|| estimate_noise(&ctx, out, &weights).unwrap_or(weights));
+    // `capture.toml` gives no noise model yet: the nominal weights, the estimated noise.
+    let weights = NoiseModel::NOMINAL;
+    let truth = estimate_noise(&ctx, out, &weights).unwrap_or(weights);
     super::trace::trace_time("noise estimate", &t);
     let u = refine_all(&ctx, out, &weights, &truth);
     super::trace::trace_time("least-squares refinement and uncertainties", &t);

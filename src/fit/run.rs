@@ -156,8 +156,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let no_laser = |i: usize, j: usize| laser.as_ref().is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
-    let uncertainty =
-        super::refine_pass::refine_maps(capture, &pass_ids, &passes, s.refine, None, &tile, &height_at, &mut out);
+    let unc = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     drop(passes);
@@ -174,16 +173,14 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let kind = normals_kind(normals.0.is_some(), normals.1.is_some());
     let report = fit_report(capture, s, &pass_ids, calibration, &out, kind, &run);
     let alpha_before_refit = std::mem::take(&mut out.alpha_before_refit);
-    let mut maps = tile_maps(capture, s, &tile, out, displacement, translucency);
-    maps.uncertainty = uncertainty;
     Ok(FitOutput {
-        maps,
+        maps: tile_maps(capture, s, &tile, out, displacement, translucency, unc),
         report,
         alpha_before_refit,
     })
 }
 
-/// The maps of `tile` from its per-pixel maps and the optional ones.
+/// The maps of `tile` from its per-pixel maps and the optional ones (the uncertainties too).
 fn tile_maps(
     capture: &Capture,
     s: &FitSettings,
@@ -191,6 +188,7 @@ fn tile_maps(
     out: PixelMaps,
     displacement_mm: Option<Vec<f32>>,
     translucency: Option<Vec<[f32; 3]>>,
+    uncertainty: Option<crate::maps::Uncertainty>,
 ) -> Maps {
     let cam = &capture.camera;
     Maps {
@@ -212,7 +210,7 @@ fn tile_maps(
             full_height: cam.height() as u32,
         }),
         model: crate::brdf::Model::Ward,
-        uncertainty: None,
+        uncertainty,
         second_lobe: None,
         rectified: None,
     }
