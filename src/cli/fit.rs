@@ -42,12 +42,27 @@ pub struct FitArgs {
     /// The reflectance model fitted: the lobe the tables integrate and the maps hold.
     #[arg(long, value_enum, default_value = "ward")]
     model: ModelArg,
+    /// After the moment estimate: `lsq` refines every pixel by weighted least squares against
+    /// its binned trace and writes 1σ uncertainty maps (sigma_*.exr); `none` keeps the paper's
+    /// moment estimate alone (the default: lsq costs many times the per-pixel stage). Fits
+    /// with normals are not refined yet.
+    #[arg(long, value_enum, default_value = "none")]
+    refine: RefineArg,
     /// No progress bar.
     #[arg(long, short = 'q')]
     quiet: bool,
     /// Replace a maps folder that lls wrote before.
     #[arg(long, short = 'f')]
     force: bool,
+}
+
+/// `--refine`'s values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum RefineArg {
+    /// The moment estimate alone.
+    None,
+    /// Weighted least squares, with uncertainties.
+    Lsq,
 }
 
 /// A validated `lls fit`.
@@ -83,6 +98,10 @@ impl FitArgs {
             tile,
             batch: self.batch,
             model: self.model.into(),
+            refine: match self.refine {
+                RefineArg::None => lls::fit::refine_pass::Refine::None,
+                RefineArg::Lsq => lls::fit::refine_pass::Refine::Lsq,
+            },
             ..Default::default()
         };
         settings.tables.grid = (gw, gh);

@@ -53,6 +53,8 @@ pub struct FitSettings {
     pub normal_delta_deg: f64,
     /// Fit only this rectangle of the image (`lls fit --tile`); None: the whole image.
     pub tile: Option<PixelRect>,
+    /// The least-squares refinement and uncertainties after the moments (`--refine`).
+    pub refine: super::refine_pass::Refine,
     /// The reflectance model fitted (`lls fit --model`): the lobe the tables integrate, and the
     /// maps' `model`. It overrides `tables.model` (see [`FitSettings::table_settings`]).
     pub model: crate::brdf::Model,
@@ -80,6 +82,7 @@ impl Default for FitSettings {
             normal_delta_deg: 5.0,
             tile: None,
             model: crate::brdf::Model::Ward,
+            refine: Default::default(),
         }
     }
 }
@@ -167,6 +170,7 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let no_laser = |i: usize, j: usize| laser.as_ref().is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
+    let unc = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     drop(passes);
@@ -184,13 +188,13 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     let report = fit_report(capture, s, &pass_ids, calibration, &out, kind, &run);
     let alpha_before_refit = std::mem::take(&mut out.alpha_before_refit);
     Ok(FitOutput {
-        maps: tile_maps(capture, s, &tile, out, displacement, translucency),
+        maps: tile_maps(capture, s, &tile, out, displacement, translucency, unc),
         report,
         alpha_before_refit,
     })
 }
 
-/// The maps of `tile` from its per-pixel maps and the optional ones.
+/// The maps of `tile` from its per-pixel maps and the optional ones (the uncertainties too).
 fn tile_maps(
     capture: &Capture,
     s: &FitSettings,
@@ -198,6 +202,7 @@ fn tile_maps(
     out: PixelMaps,
     displacement_mm: Option<Vec<f32>>,
     translucency: Option<Vec<[f32; 3]>>,
+    uncertainty: Option<crate::maps::Uncertainty>,
 ) -> Maps {
     let cam = &capture.camera;
     Maps {
@@ -219,7 +224,7 @@ fn tile_maps(
             full_height: cam.height() as u32,
         }),
         model: s.model,
-        uncertainty: None,
+        uncertainty,
         second_lobe: None,
         rectified: None,
     }
