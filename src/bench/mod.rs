@@ -10,6 +10,9 @@
 //! process's own peak resident memory.
 
 pub mod fast;
+pub mod restart;
+
+pub use restart::copy_as_jpeg_with_restarts;
 
 use crate::capture::raw::{read_raw, RawFrame};
 use crate::capture::Capture;
@@ -35,7 +38,18 @@ pub struct BenchSpec {
     /// Version of the generator that wrote a capture (a capture from another is regenerated).
     #[serde(default)]
     pub generator: u32,
+    /// The frames' format: `jpeg` (baseline, no restart markers, as the `image` crate writes),
+    /// `jpeg-restart` (a restart marker every row of blocks: read by band) or `tiff16`.
+    #[serde(default = "default_format")]
+    pub format: String,
 }
+
+fn default_format() -> String {
+    "jpeg".into()
+}
+
+/// The formats `lls bench --format` generates.
+pub const FORMATS: [&str; 3] = ["jpeg", "jpeg-restart", "tiff16"];
 
 /// The current generator's version.
 pub const GENERATOR: u32 = 2;
@@ -48,16 +62,26 @@ impl BenchSpec {
     /// Default folder for this shape (under the system's temporary directory).
     pub fn default_dir(&self) -> PathBuf {
         std::env::temp_dir().join(format!(
-            "lls-bench-{}x{}-{}f-{}p{}",
+            "lls-bench-{}x{}-{}f-{}p{}{}",
             self.width,
             self.height,
             self.frames,
             self.passes,
-            if self.laser { "-laser" } else { "" }
+            if self.laser { "-laser" } else { "" },
+            match self.format.as_str() {
+                "jpeg" => String::new(),
+                f => format!("-{f}"),
+            }
         ))
     }
     /// Checks the shape: 1 to 5 passes and 8 to 100 000 frames per pass (errors name the field).
     pub fn validate(&self) -> Result<()> {
+        if !FORMATS.contains(&self.format.as_str()) {
+            return Err(LlsError::setting(
+                "format",
+                format!("expected one of {}, found {:?}", FORMATS.join(", "), self.format),
+            ));
+        }
         if !(1..=5).contains(&self.passes) {
             return Err(LlsError::setting(
                 "passes",
@@ -113,13 +137,21 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
         betas_deg: spec.betas(),
         noise_rel: BENCH_NOISE,
         read_noise: BENCH_READ_NOISE,
-        format: crate::capture::frames::FrameFormat::Jpeg,
+        format: match spec.format.as_str() {
+            "tiff16" => crate::capture::frames::FrameFormat::Tiff16,
+            "jpeg-restart" => crate::capture::frames::FrameFormat::Png8,
+            _ => crate::capture::frames::FrameFormat::Jpeg,
+        },
         response: crate::capture::Response::Srgb,
         laser: spec.laser,
         ..Default::default()
     };
     let shading = fast::FastShading { texture: BENCH_TEXTURE };
     simulate_with(&TestCard::default(), &settings, &shading, dir, progress)?;
+    if spec.format == "jpeg-restart" {
+        // Rendered as 8-bit PNG, then each frame re-encoded (the PNGs removed as it goes).
+        restart::convert_in_place(dir)?;
+    }
     let text = toml::to_string(spec).map_err(|e| LlsError::setting("bench", e.to_string()))?;
     crate::atomic::write_file(&marker, text.as_bytes())?;
     Ok(true)
@@ -153,7 +185,7 @@ pub fn decode_floor(capture: &Capture) -> Result<(f64, usize, f64)> {
 
 /// Runs `lls fit` (the executable `exe`) on `scan` into `out` as a child process; returns its
 /// wall-clock seconds and its report (`fit.toml`).
-pub fn run_fit(exe: &Path, scan: &Path, out: &Path) -> Result<(f64, crate::maps::report::FitReport)> {
+pub fn run_fit(exe: &Path, scan: &Path, out: &Path, extra: &[String]) -> Result<(f64, crate::maps::report::FitReport)> {
     let t = Instant::now();
     let status = std::process::Command::new(exe)
         .arg("fit")
@@ -162,6 +194,7 @@ pub fn run_fit(exe: &Path, scan: &Path, out: &Path) -> Result<(f64, crate::maps:
         .arg(out)
         .arg("--force")
         .arg("--quiet")
+        .args(extra)
         .status()
         .map_err(|e| LlsError::io(exe, e))?;
     let wall = t.elapsed().as_secs_f64();

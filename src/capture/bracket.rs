@@ -279,6 +279,7 @@ impl Merger {
             width: first.width,
             height: first.height,
             rows,
+            row0: 0,
             samples: Samples::F32(v),
             file_bytes: out.file_bytes,
         }
@@ -342,6 +343,7 @@ mod tests {
             width: 1,
             height: 1,
             rows: 1,
+            row0: 0,
             samples: Samples::U16(codes.to_vec()),
             file_bytes: Vec::new(),
         }
@@ -410,6 +412,7 @@ mod tests {
             width: 1,
             height: 2,
             rows,
+            row0: 0,
             samples: Samples::U8(x.iter().chain(&x).map(|&v| enc(v * t)).collect()),
             file_bytes: Vec::new(),
         };

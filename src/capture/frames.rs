@@ -118,15 +118,17 @@ pub fn write_encoded(path: &Path, width: usize, height: usize, values: &[f32], f
                 ImageBuffer::from_raw(w, h, values.iter().map(|&v| q8(v)).collect::<Vec<_>>()).unwrap();
             buf.save_with_format(&tmp, image::ImageFormat::Png).map_err(err)?;
         }
-        FrameFormat::Png16 | FrameFormat::Tiff16 => {
+        FrameFormat::Png16 => {
             let buf: ImageBuffer<Rgb<u16>, _> =
                 ImageBuffer::from_raw(w, h, values.iter().map(|&v| q16(v)).collect::<Vec<_>>()).unwrap();
-            let f = if format == FrameFormat::Png16 {
-                image::ImageFormat::Png
-            } else {
-                image::ImageFormat::Tiff
-            };
-            buf.save_with_format(&tmp, f).map_err(err)?;
+            buf.save_with_format(&tmp, image::ImageFormat::Png).map_err(err)?;
+        }
+        FrameFormat::Tiff16 => {
+            let data: Vec<u16> = values.iter().map(|&v| q16(v)).collect();
+            write_tiff16(&tmp, w, h, &data).map_err(|e| LlsError::Image {
+                file: path.to_path_buf(),
+                problem: format!("cannot encode: {e}"),
+            })?;
         }
         FrameFormat::Jpeg => {
             let buf: ImageBuffer<Rgb<u8>, _> =
@@ -141,6 +143,19 @@ pub fn write_encoded(path: &Path, width: usize, height: usize, values: &[f32], f
         }
     }
     std::fs::rename(&tmp, path).map_err(|e| LlsError::io(path, e))
+}
+
+/// Writes 16-bit RGB as an uncompressed TIFF in strips of ≈ 8 KB (libtiff's default strip
+/// size; the `image` crate writes strips of 1 MB), so that a band of rows reads only its strips
+/// (`capture::tiff_rows`).
+fn write_tiff16(path: &Path, w: u32, h: u32, data: &[u16]) -> std::result::Result<(), String> {
+    use tiff::encoder::{colortype::RGB16, TiffEncoder};
+    let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
+    let mut enc = TiffEncoder::new(std::io::BufWriter::new(file)).map_err(|e| e.to_string())?;
+    let mut image = enc.new_image::<RGB16>(w, h).map_err(|e| e.to_string())?;
+    let rows = (8192 / (6 * w.max(1))).max(1);
+    image.rows_per_strip(rows).map_err(|e| e.to_string())?;
+    image.write_data(data).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ pub mod camera;
 pub mod camera_raw;
 pub mod frame_check;
 pub mod frames;
+pub mod jpeg_restart;
 pub mod jpeg_rows;
 pub mod laser_line;
 pub mod light;
@@ -21,6 +22,7 @@ pub mod rect;
 pub mod response;
 pub mod schema;
 pub mod step_log;
+pub mod tiff_rows;
 
 pub use bracket::Bracket;
 pub use camera::{Camera, Intrinsics, RadialDistortion};

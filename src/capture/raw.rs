@@ -30,8 +30,12 @@ pub struct RawFrame {
     pub width: usize,
     /// Height in pixels (of the whole frame, decoded or not).
     pub height: usize,
-    /// Rows decoded, from the top: `height`, or fewer where the frame was read for its top rows.
+    /// One past the last row decoded: `height`, or fewer where the frame was read for its top
+    /// rows (or a band).
     pub rows: usize,
+    /// The first row decoded (0, or more where the frame was read for a band of rows: a TIFF's
+    /// strips, a JPEG's restart intervals); `samples` start with this row.
+    pub row0: usize,
     /// The decoded rows' samples, interleaved RGB, row-major.
     pub samples: Samples,
     /// The file's bytes (kept so that the next read reuses the allocation).
@@ -74,6 +78,7 @@ impl Default for RawFrame {
             width: 0,
             height: 0,
             rows: 0,
+            row0: 0,
             samples: Samples::U8(Vec::new()),
             file_bytes: Vec::new(),
         }
@@ -84,10 +89,15 @@ impl RawFrame {
     /// Linear RGB of pixels `x0..x0 + r.len()` of row `j` (one of the rows decoded), as three
     /// planes.
     pub fn linear_row(&self, lin: &Linearizer, j: usize, x0: usize, r: &mut [f32], g: &mut [f32], b: &mut [f32]) {
-        debug_assert!(j < self.rows, "row {j} of the {} decoded", self.rows);
+        debug_assert!(
+            j < self.rows && j >= self.row0,
+            "row {j} of {}..{} decoded",
+            self.row0,
+            self.rows
+        );
         let n = r.len();
         let (g, b) = (&mut g[..n], &mut b[..n]);
-        let s = 3 * (j * self.width + x0);
+        let s = 3 * ((j - self.row0) * self.width + x0);
         match &self.samples {
             Samples::U8(v) => planes_through(&v[s..s + 3 * n], &lin.lut8[..256], r, g, b),
             Samples::U16(v) => planes_through(&v[s..s + 3 * n], &lin.lut16[..65536], r, g, b),
@@ -104,8 +114,13 @@ impl RawFrame {
 
     /// Linear RGB of one pixel (of the rows decoded).
     pub fn linear_pixel(&self, lin: &Linearizer, i: usize, j: usize) -> [f32; 3] {
-        debug_assert!(j < self.rows, "row {j} of the {} decoded", self.rows);
-        let s = 3 * (j * self.width + i);
+        debug_assert!(
+            j < self.rows && j >= self.row0,
+            "row {j} of {}..{} decoded",
+            self.row0,
+            self.rows
+        );
+        let s = 3 * ((j - self.row0) * self.width + i);
         match &self.samples {
             Samples::U8(v) => [0, 1, 2].map(|c| lin.lut8[v[s + c] as usize]),
             Samples::U16(v) => [0, 1, 2].map(|c| lin.lut16[v[s + c] as usize]),
@@ -130,6 +145,21 @@ fn planes_through<T: Copy + Into<usize>>(v: &[T], lut: &[f32], r: &mut [f32], g:
 /// few rows more, to a whole row of its blocks), other files whole; [`RawFrame::rows`] says how
 /// far.
 pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) -> Result<RawFrame> {
+    read_raw_rows(path, response, reuse, 0..rows)
+}
+
+/// [`read_raw`] of the rows `rows` (at least; `0..usize::MAX`: all): a TIFF in strips reads
+/// only the strips holding them (`tiff_rows`), a baseline JPEG with restart markers only its
+/// restart intervals from the band's row of blocks (`jpeg_restart`), any other JPEG from its
+/// top down to the band ([`super::jpeg_rows`]), other files whole. [`RawFrame::row0`] and
+/// [`RawFrame::rows`] say which rows it holds.
+pub fn read_raw_rows(
+    path: &Path,
+    response: &Response,
+    reuse: RawFrame,
+    want: std::ops::Range<usize>,
+) -> Result<RawFrame> {
+    let rows = want.end;
     let img_err = |problem: String| LlsError::Image {
         file: path.to_path_buf(),
         problem,
@@ -147,6 +177,7 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
             width: raw.width,
             height: raw.height,
             rows: raw.height,
+            row0: 0,
             samples: Samples::U16(raw.rgb),
             file_bytes: Vec::new(),
         });
@@ -159,11 +190,34 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
         std::fs::File::open(path)
             .and_then(|mut f| f.read_to_end(&mut data))
             .map_err(|e| img_err(format!("cannot read: {e}")))?;
+        if want.start > 0 {
+            let mut cut = std::mem::take(&mut reuse.file_bytes);
+            if let Some((row0, held, height)) = super::jpeg_restart::cut_band(&data, want.clone(), &mut cut) {
+                let mut frame = decode_jpeg(&cut, reuse, Some(held)).map_err(img_err)?;
+                frame.row0 = row0;
+                frame.rows = row0 + held;
+                frame.height = height;
+                frame.file_bytes = data;
+                return Ok(frame);
+            }
+        }
         // (`data` is kept only as a buffer to reuse, so its header is not put back.)
         let whole_height = super::jpeg_rows::declare_top_rows(&mut data, rows).map(|(height, _)| height);
         let mut frame = decode_jpeg(&data, reuse, whole_height).map_err(img_err)?;
         frame.file_bytes = data;
         return Ok(frame);
+    }
+    if (ext == "tif" || ext == "tiff") && want.start > 0 {
+        if let Some(band) = super::tiff_rows::read_band(path, want.clone(), reuse.samples) {
+            return Ok(RawFrame {
+                width: band.size.0,
+                height: band.size.1,
+                rows: band.rows.end,
+                row0: band.rows.start,
+                samples: band.samples,
+                file_bytes: Vec::new(),
+            });
+        }
     }
     let reader = image::ImageReader::open(path)
         .map_err(|e| img_err(format!("cannot open: {e}")))?
@@ -205,6 +259,7 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
         width,
         height,
         rows: height,
+        row0: 0,
         samples,
         file_bytes: Vec::new(),
     })
@@ -239,6 +294,7 @@ fn decode_jpeg(data: &[u8], reuse: RawFrame, whole_height: Option<usize>) -> std
         width: w,
         height: whole_height.unwrap_or(h),
         rows: h,
+        row0: 0,
         samples: Samples::U8(buf),
         file_bytes: Vec::new(),
     })

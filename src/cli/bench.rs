@@ -55,6 +55,13 @@ pub struct BenchArgs {
     /// one floor before `--runs` fits.
     #[arg(long)]
     pairs: Option<usize>,
+    /// fit: the frames' format: jpeg (baseline, no restart markers), jpeg-restart (a restart
+    /// marker every row of blocks) or tiff16.
+    #[arg(long, default_value = "jpeg")]
+    format: String,
+    /// fit: the fit's memory budget (`lls fit --max-memory`), e.g. 8G.
+    #[arg(long, value_name = "SIZE")]
+    max_memory: Option<String>,
 }
 
 /// A validated `lls bench`.
@@ -64,6 +71,8 @@ pub enum Bench {
         spec: BenchSpec,
         dir: PathBuf,
         schedule: Schedule,
+        /// Flags passed on to `lls fit`.
+        fit_flags: Vec<String>,
     },
     /// The relighting benchmark: map side and frames timed.
     Relight { size: usize, frames: usize },
@@ -101,10 +110,25 @@ impl BenchArgs {
                     passes: self.passes,
                     laser: self.laser,
                     generator: lls::bench::GENERATOR,
+                    format: self.format,
                 };
                 spec.validate()?;
                 let dir = self.dir.unwrap_or_else(|| spec.default_dir());
-                Ok(Bench::Fit { spec, dir, schedule })
+                let fit_flags = match self.max_memory {
+                    Some(m) => {
+                        if lls::fit::budget::parse_size(&m).is_none() {
+                            anyhow::bail!("--max-memory: expected a size such as 8G or 512M, found {m:?}");
+                        }
+                        vec!["--max-memory".to_string(), m]
+                    }
+                    None => Vec::new(),
+                };
+                Ok(Bench::Fit {
+                    spec,
+                    dir,
+                    schedule,
+                    fit_flags,
+                })
             }
             BenchWhat::Relight => {
                 let text = self.size.unwrap_or_else(|| "2048".into());
@@ -126,7 +150,12 @@ impl BenchArgs {
 /// Runs the benchmark and prints its figures.
 pub fn run(b: Bench, mp: &MultiProgress) -> Result<()> {
     match b {
-        Bench::Fit { spec, dir, schedule } => fit(mp, &spec, dir, schedule),
+        Bench::Fit {
+            spec,
+            dir,
+            schedule,
+            fit_flags,
+        } => fit(mp, &spec, dir, schedule, &fit_flags),
         Bench::Relight { size, frames } => {
             let r = lls::render::bench::relight_fps(size, frames)?;
             println!(
@@ -150,7 +179,7 @@ struct Floor {
 }
 
 /// Generates (or reuses) the synthetic capture, then times floors and fits by `schedule`.
-fn fit(mp: &MultiProgress, spec: &BenchSpec, dir: PathBuf, schedule: Schedule) -> Result<()> {
+fn fit(mp: &MultiProgress, spec: &BenchSpec, dir: PathBuf, schedule: Schedule, fit_flags: &[String]) -> Result<()> {
     let pb = progress::bar(mp, 0, "generate capture");
     let made = lls::bench::ensure_capture(spec, &dir, &|d, n| {
         pb.set_length(n);
@@ -158,8 +187,9 @@ fn fit(mp: &MultiProgress, spec: &BenchSpec, dir: PathBuf, schedule: Schedule) -
     })?;
     pb.finish_and_clear();
     println!(
-        "{} synthetic JPEG capture {}×{}, {} passes × {} frames{}: {}",
+        "{} synthetic {} capture {}×{}, {} passes × {} frames{}: {}",
         if made { "Generated" } else { "Reusing" },
+        spec.format,
         spec.width,
         spec.height,
         spec.passes,
@@ -172,7 +202,7 @@ fn fit(mp: &MultiProgress, spec: &BenchSpec, dir: PathBuf, schedule: Schedule) -
     let exe = std::env::current_exe()?;
     let rows = spec.height as usize;
     let fit_once = |which: &str, floor: &Floor| -> Result<f64> {
-        let (fit_s, report) = lls::bench::run_fit(&exe, &dir, &out)?;
+        let (fit_s, report) = lls::bench::run_fit(&exe, &dir, &out, fit_flags)?;
         let _ = std::fs::remove_dir_all(&out);
         print_fit_run(which, fit_s, floor, rows, &report);
         Ok(fit_s / floor.decode_s)
@@ -257,6 +287,22 @@ fn print_fit_run(which: &str, fit_s: f64, floor: &Floor, rows: usize, r: &FitRep
         "  frames decoded by the fit: {} (capture has {}){share}",
         r.frames_decoded, floor.frames
     );
+    if let Some(m) = &r.memory {
+        println!(
+            "  rows decoded: {} = {:.1} % of one whole decode of the capture ({} rows; {}, read {}); {} band(s) of {} rows",
+            r.frame_rows_decoded,
+            100.0 * r.frame_rows_decoded as f64 / m.rows_whole_decode.max(1) as f64,
+            m.rows_whole_decode,
+            m.frame_format,
+            m.row_access,
+            m.bands,
+            m.band_rows
+        );
+        println!(
+            "  memory budget {:.0} MB ({}), planned peak {:.0} MB",
+            m.budget_mb, m.budget_source, m.planned_peak_mb
+        );
+    }
     match r.peak_rss_mb {
         Some(v) => println!("peak RSS of the fit: {:.0} MB ({:.2} GB)", v, v / 1024.0),
         None => println!("peak RSS of the fit: not reported by this OS"),

@@ -32,6 +32,10 @@ pub struct FitArgs {
     /// Fit only the pixels of this rectangle, X0,Y0,W,H (put tiles together with `lls merge`).
     #[arg(long)]
     tile: Option<String>,
+    /// Memory budget, e.g. 8G or 512M: the fit splits the image into horizontal bands sized to
+    /// stay under it (default: 60 % of this machine's memory; the plan is stated in the output).
+    #[arg(long, value_name = "SIZE")]
+    max_memory: Option<String>,
     /// Frames accumulated together (memory: a decoded frame each, and two per core that decoding runs ahead into).
     #[arg(long, default_value_t = 16)]
     batch: usize,
@@ -52,6 +56,8 @@ pub struct Fit {
     scan: PathBuf,
     settings: lls::fit::FitSettings,
     rectify: Option<lls::rectify::RectifySettings>,
+    /// The budget (bytes) and how it was set.
+    budget: (u64, String),
     quiet: bool,
     out: Output,
 }
@@ -71,6 +77,13 @@ impl FitArgs {
             None => None,
         };
         count_in("batch", self.batch, 1, 1024, "frames")?;
+        let budget = match &self.max_memory {
+            Some(m) => match lls::fit::budget::parse_size(m) {
+                Some(b) => (b, format!("--max-memory {m}")),
+                None => bail!("--max-memory: expected a size such as 8G, 512M or 2048MB, found {m:?}"),
+            },
+            None => lls::fit::budget::default_budget(),
+        };
         count_in("refit", self.refit, 0, 100, "iterations")?;
         let out = Output::new("out", self.out, self.force);
         out.apart_from(&[&self.scan])?;
@@ -93,6 +106,7 @@ impl FitArgs {
             scan: self.scan,
             settings,
             rectify,
+            budget,
             quiet: self.quiet,
             out,
         })
@@ -107,7 +121,12 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
         true => ProgressBar::hidden(),
         false => progress::bar(mp, 0, "fit"),
     };
-    let fit = lls::fit::fit_capture(&capture, &f.settings, &|d, n| {
+    let shape = lls::fit::bands::fit_shape(&capture, &f.settings);
+    let plan = lls::fit::budget::plan(&shape, f.budget.0, &f.budget.1)?;
+    if !f.quiet {
+        println!("{}", plan_line(&plan, &shape));
+    }
+    let fit = lls::fit::bands::fit_in_bands(&capture, &f.settings, &plan, &|d, n| {
         pb.set_length(n);
         pb.set_position(d);
     })?;
@@ -161,6 +180,26 @@ fn print_written(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// The memory plan, as the fit states it before it starts.
+fn plan_line(plan: &lls::fit::budget::MemoryPlan, shape: &lls::fit::budget::FitShape) -> String {
+    use lls::fit::budget::mb;
+    let bands = match plan.bands {
+        1 => "the whole image at once".to_string(),
+        n => format!("{n} bands of {} rows", plan.band_rows),
+    };
+    format!(
+        "Memory: budget {} ({}); planned peak {}: {bands}; frames read {}.",
+        mb(plan.budget_bytes),
+        plan.budget_source,
+        mb(plan.peak_bytes),
+        match shape.access {
+            lls::fit::budget::RowAccess::Band => "by band (only each band's rows)",
+            lls::fit::budget::RowAccess::FromTop => "from the top down to each band's rows (no restart markers)",
+            lls::fit::budget::RowAccess::Whole => "whole",
+        }
+    )
+}
+
 /// The fit's one-line summary, its mask counts included.
 fn print_summary(r: &lls::fit::FitReport) {
     let counts: Vec<String> = r
@@ -173,6 +212,18 @@ fn print_summary(r: &lls::fit::FitReport) {
         true => String::new(),
         false => format!(" (pixels flagged: {})", counts.join(", ")),
     };
+    if let Some(m) = &r.memory {
+        println!(
+            "Decoded {} frames, {} rows: {:.1} % of one whole decode of the capture ({} rows of {} frames, {}); {} band(s).",
+            r.frames_decoded,
+            r.frame_rows_decoded,
+            100.0 * r.frame_rows_decoded as f64 / m.rows_whole_decode.max(1) as f64,
+            m.rows_whole_decode,
+            m.frame_format,
+            m.row_access,
+            m.bands
+        );
+    }
     println!(
         "Fitted pass(es) {} ({:?} frames): {} of {} pixels valid{counts}; calibration scale {:.4}, {:.4}, {:.4} from {} strip pixels; normals: {}.",
         r.passes.join(", "), r.frames, r.valid_pixels, r.total_pixels, r.scale[0], r.scale[1], r.scale[2], r.strip_pixels, r.normals

@@ -6,6 +6,8 @@
 //! strip and the reflectance tables into ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
+pub mod bands;
+pub mod budget;
 pub mod censored;
 pub mod coverage;
 pub mod flat;

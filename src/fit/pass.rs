@@ -4,7 +4,7 @@
 
 use super::accumulate::{PassAccumulator, Timing};
 use super::run::{manifest_path, FitSettings};
-use super::stream::{stream_frames, StreamTimes};
+use super::stream::{stream_frame_rows, FrameRows, StreamTimes};
 use super::trace::trace_time;
 use crate::capture::raw::Linearizer;
 use crate::capture::{Capture, Pass, PixelRect, Sweep};
@@ -37,6 +37,7 @@ pub(super) fn fit_pass(
     tick: &(dyn Fn() + Sync),
     times: &mut StreamTimes,
     spare: &mut Vec<f32>,
+    calibration: Option<([f64; 3], usize)>,
 ) -> Result<(PassFit, f64, f64)> {
     let cam = &capture.camera;
     let t0 = Instant::now();
@@ -51,7 +52,8 @@ pub(super) fn fit_pass(
     trace_time("tables", &t0);
 
     let t1 = Instant::now();
-    let (acc, strip_acc) = accumulate_pass(capture, pass, tile, height_at, s, lin, tick, times, spare)?;
+    let strip = calibration.is_none();
+    let (acc, strip_acc) = accumulate_pass(capture, pass, tile, height_at, s, lin, tick, times, spare, strip)?;
     trace_time("streamed", &t1);
 
     let t2 = Instant::now();
@@ -60,7 +62,10 @@ pub(super) fn fit_pass(
         Some(sa) => (sa, strip_rect),
         None => (&acc, *tile),
     };
-    let (scale, strip_pixels) = strip_scale(capture, pass, &tables, sacc, &srect, height_at)?;
+    let (scale, strip_pixels) = match calibration {
+        Some(known) => known,
+        None => strip_scale(capture, pass, &tables, sacc, &srect, height_at)?,
+    };
     drop(strip_acc);
     let seconds_fit = t2.elapsed().as_secs_f64();
     trace_time("calibration", &t2);
@@ -77,8 +82,9 @@ pub(super) fn fit_pass(
 }
 
 /// Registers the pixels of `tile` (and of the calibration strip when the tile does not hold
-/// it) and streams the pass's frames into their accumulators. Returns both, finished; the
-/// tile's running fields come from and go back to `spare`.
+/// it and `strip`: the scale is not known yet) and streams the pass's frames into their
+/// accumulators, each frame from the first row of the rectangles (`stream_frame_rows`).
+/// Returns both, finished; the tile's running fields come from and go back to `spare`.
 #[allow(clippy::too_many_arguments)]
 fn accumulate_pass(
     capture: &Capture,
@@ -90,6 +96,7 @@ fn accumulate_pass(
     tick: &(dyn Fn() + Sync),
     times: &mut StreamTimes,
     spare: &mut Vec<f32>,
+    strip: bool,
 ) -> Result<(PassAccumulator, Option<PassAccumulator>)> {
     let cam = &capture.camera;
     let a = s.tables.near_half_width;
@@ -122,7 +129,7 @@ fn accumulate_pass(
     );
     // The calibration strip is accumulated as well when the tile does not hold it (§6.2).
     let strip_rect = capture.diffuse_strip.region;
-    let mut strip_acc = (!tile.contains_rect(&strip_rect))
+    let mut strip_acc = (strip && !tile.contains_rect(&strip_rect))
         .then(|| PassAccumulator::new(strip_rect, &|p| timing(strip_rect.pixel(p)), a, 1, clip, n, Vec::new()));
     // Frames no window of the tile or the strip reaches add nothing: they are not decoded; nor
     // are a frame's rows below the last one a window of the tile or the strip reaches.
@@ -132,23 +139,22 @@ fn accumulate_pass(
             .zip(sa.rows_needed())
             .for_each(|(a, b)| *a = (*a).max(b));
     }
+    let first_row = match &strip_acc {
+        Some(_) => tile.y0.min(strip_rect.y0) as usize,
+        None => tile.y0 as usize,
+    };
     times.setup += t1.elapsed().as_secs_f64();
     let size = (cam.width(), cam.height());
-    stream_frames(
-        pass,
-        size,
-        &capture.response,
-        s.batch,
-        &|f| rows[f],
-        tick,
-        times,
-        |frames| {
-            acc.add_frames(frames, lin);
-            if let Some(sa) = strip_acc.as_mut() {
-                sa.add_frames(frames, lin);
-            }
-        },
-    )?;
+    let bounds = FrameRows {
+        first: &|_| first_row,
+        end: &|f| rows[f],
+    };
+    stream_frame_rows(pass, size, &capture.response, s.batch, bounds, tick, times, |frames| {
+        acc.add_frames(frames, lin);
+        if let Some(sa) = strip_acc.as_mut() {
+            sa.add_frames(frames, lin);
+        }
+    })?;
     *spare = acc.finish();
     if let Some(sa) = strip_acc.as_mut() {
         sa.finish();

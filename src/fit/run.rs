@@ -98,6 +98,26 @@ pub fn peak_rss_mb() -> Option<f64> {
 /// ([`normal_tables`]), every pixel's estimates ([`estimate_pixels`]), §8 the translucency
 /// ([`translucency_map`]).
 pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<FitOutput> {
+    fit_rect(capture, s, progress, &mut None)
+}
+
+/// What one rectangle's fit found that every other rectangle of the image shares, bit for bit:
+/// the §7.1 laser heights of the whole image and each pass's §6.2 calibration (scale, strip
+/// pixels). A banded fit (`fit::bands`) finds them with its first band and hands them to the
+/// others, which then neither look at the laser again nor stream the calibration strip.
+pub struct Shared {
+    laser: Option<super::laser::LaserHeights>,
+    calibration: Vec<([f64; 3], usize)>,
+}
+
+/// [`fit_capture`] of `s.tile`, with what an earlier rectangle of the same image found
+/// (`shared`: None the first time, then set to what this fit found).
+pub fn fit_rect(
+    capture: &Capture,
+    s: &FitSettings,
+    progress: &(dyn Fn(u64, u64) + Sync),
+    shared: &mut Option<Shared>,
+) -> Result<FitOutput> {
     let pass_ids = pass_ids(capture, s)?;
     // Every frame's header (and every file the fit reads) before any work or allocation; a
     // live fit's frames do not exist yet (`stream::with_frame_gate`): its decoders check each,
@@ -127,19 +147,27 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
     let t0 = Instant::now();
     let first = &capture.passes[pass_ids[0]];
-    let laser = (capture.laser.as_ref())
-        .map(|spec| laser_heights(capture, first, spec, s.batch, &run.lin, &tick, &mut run.times))
-        .transpose()?;
+    let found_laser = match shared.as_ref() {
+        Some(_) => None,
+        None => (capture.laser.as_ref())
+            .map(|spec| laser_heights(capture, first, spec, s.batch, &run.lin, &tick, &mut run.times))
+            .transpose()?,
+    };
+    let laser = match shared.as_ref() {
+        Some(sh) => sh.laser.as_ref(),
+        None => found_laser.as_ref(),
+    };
+    let calibration = shared.as_ref().map(|sh| &sh.calibration[..]);
     run.seconds.laser = t0.elapsed().as_secs_f64();
-    let displacement_full = laser.as_ref().map(|l| &l.displacement_mm[..]);
+    let displacement_full = laser.map(|l| &l.displacement_mm[..]);
     let height_at = |i: usize, j: usize| displacement_full.map_or(0.0, |d| d[j * w + i] as f64);
     let table_heights = table_heights(cam, displacement_full);
     let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
 
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
-    let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser.as_ref(), s, &tile, &height_at);
-    let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview)?;
+    let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser, s, &tile, &height_at);
+    let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, calibration)?;
 
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
@@ -150,12 +178,19 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     } else {
         (None, 0.0)
     };
-    let no_laser = |i: usize, j: usize| laser.as_ref().is_some_and(|l| !l.found[j * w + i]);
+    let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
-    let calibration = (passes[0].scale, passes[0].strip_pixels);
+    let calibrations: Vec<([f64; 3], usize)> = passes.iter().map(|p| (p.scale, p.strip_pixels)).collect();
+    let calibration = calibrations[0];
     drop(passes);
+    if shared.is_none() {
+        *shared = Some(Shared {
+            laser: found_laser,
+            calibration: calibrations,
+        });
+    }
 
     // §8: translucency from the backlit and empty light-box photographs.
     let translucency = (capture.translucency.as_ref())
@@ -221,11 +256,12 @@ fn fit_passes(
     s: &FitSettings,
     run: &mut Run,
     after_pass: &dyn Fn(&[PassFit]),
+    calibration: Option<&[([f64; 3], usize)]>,
 ) -> Result<Vec<PassFit>> {
     let mut passes = Vec::new();
     // The accumulators' running fields: one buffer, reused by each pass.
     let mut spare = Vec::new();
-    for &pi in pass_ids {
+    for (k, &pi) in pass_ids.iter().enumerate() {
         let pass = &capture.passes[pi];
         let fitted = fit_pass(
             capture,
@@ -238,6 +274,7 @@ fn fit_passes(
             run.tick,
             &mut run.times,
             &mut spare,
+            calibration.map(|c| c[k]),
         )?;
         run.seconds.tables += fitted.1;
         run.seconds.fit += fitted.2;
@@ -404,6 +441,7 @@ fn fit_report(
         cpu_user_s: None,
         cpu_system_s: None,
         minor_page_faults: None,
+        memory: None,
     }
 }
 

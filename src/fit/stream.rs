@@ -13,9 +13,10 @@
 //! batch). The batches, their order and so the sums are the same either way: maps bit-identical.
 
 use crate::capture::bracket::Merger;
-use crate::capture::raw::{read_raw, RawFrame};
+use crate::capture::raw::{read_raw_rows, RawFrame};
 use crate::capture::{Pass, Response};
 use crate::{LlsError, Result};
+use std::ops::Range;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, RwLock};
@@ -140,6 +141,8 @@ struct Source<'a> {
     size: (usize, usize),
     response: &'a Response,
     rows: &'a (dyn Fn(usize) -> usize + Sync),
+    /// The first row wanted of each frame (rows above it need not be decoded).
+    first: &'a (dyn Fn(usize) -> usize + Sync),
     tick: &'a (dyn Fn() + Sync),
     /// A bracketed pass's merger (its exposures of a position read and merged into one frame).
     merger: Option<Merger>,
@@ -188,7 +191,7 @@ impl Shared {
             } else if crate::interrupted() {
                 (Err(LlsError::Interrupted), buf)
             } else if want > 0 {
-                match decode_position(src, f, buf, want, scratch) {
+                match decode_position(src, f, buf, (src.first)(f).min(want - 1)..want, scratch) {
                     Ok(b) => (Ok(()), b),
                     Err(e) => (Err(e), RawFrame::default()),
                 }
@@ -278,8 +281,41 @@ pub fn stream_frames(
     rows: &(dyn Fn(usize) -> usize + Sync),
     tick: &(dyn Fn() + Sync),
     times: &mut StreamTimes,
+    consume: impl FnMut(&[(usize, &RawFrame)]),
+) -> Result<()> {
+    let bounds = FrameRows {
+        first: &|_| 0,
+        end: rows,
+    };
+    stream_frame_rows(pass, size, response, batch, bounds, tick, times, consume)
+}
+
+/// The rows of each frame a stream needs: `first(f)..end(f)` of frame `f` (none where `end(f)`
+/// is 0). Rows outside are decoded only where the format cannot skip them
+/// (`capture::raw::read_raw_rows`).
+#[derive(Clone, Copy)]
+pub struct FrameRows<'a> {
+    /// The first row needed of frame f.
+    pub first: &'a (dyn Fn(usize) -> usize + Sync),
+    /// One past the last row needed of frame f (0: the frame is not needed).
+    pub end: &'a (dyn Fn(usize) -> usize + Sync),
+}
+
+/// [`stream_frames`] of the rows `bounds` of each frame: a frame is decoded from its first row
+/// needed where its format allows (a TIFF's strips, a JPEG's restart intervals), and the
+/// frames handed over hold at least those rows ([`RawFrame::row0`]).
+#[allow(clippy::too_many_arguments)]
+pub fn stream_frame_rows(
+    pass: &Pass,
+    size: (usize, usize),
+    response: &Response,
+    batch: usize,
+    bounds: FrameRows,
+    tick: &(dyn Fn() + Sync),
+    times: &mut StreamTimes,
     mut consume: impl FnMut(&[(usize, &RawFrame)]),
 ) -> Result<()> {
+    let rows = bounds.end;
     let n = pass.frame_count();
     let batch = batch.max(1);
     // Two frames ahead per decoder: while a batch is consumed the decoders keep working (with
@@ -308,6 +344,7 @@ pub fn stream_frames(
         size,
         response,
         rows,
+        first: bounds.first,
         tick,
         merger: pass.bracket.as_ref().map(|b| Merger::new(b, response)),
     };
@@ -330,7 +367,7 @@ pub fn stream_frames(
                     .map(|(f, _, fr)| (*f, fr))
                     .collect();
                 times.frames += frames.len();
-                times.rows += frames.iter().map(|(_, fr)| fr.rows).sum::<usize>();
+                times.rows += frames.iter().map(|(_, fr)| fr.rows - fr.row0).sum::<usize>();
                 consume(&frames);
                 times.consume += t.elapsed().as_secs_f64();
                 shared.put_back(taken, end);
@@ -346,7 +383,13 @@ pub fn stream_frames(
 
 /// Decodes frame position `f` of the source's pass into `buf`, its top `rows` rows at least: the
 /// frame, or a bracket's exposures (each file read once, into `scratch`) merged into one frame.
-fn decode_position(src: &Source, f: usize, buf: RawFrame, rows: usize, scratch: &mut Scratch) -> Result<RawFrame> {
+fn decode_position(
+    src: &Source,
+    f: usize,
+    buf: RawFrame,
+    rows: Range<usize>,
+    scratch: &mut Scratch,
+) -> Result<RawFrame> {
     let (pass, size, response) = (src.pass, src.size, src.response);
     let (Some(merger), Some(bracket)) = (&src.merger, &pass.bracket) else {
         let mut buf = buf;
@@ -359,7 +402,8 @@ fn decode_position(src: &Source, f: usize, buf: RawFrame, rows: usize, scratch: 
     for (e, files) in bracket.frames.iter().enumerate() {
         let mut into = std::mem::take(&mut scratch.exposures[e]);
         into.file_bytes = std::mem::take(&mut scratch.file_bytes);
-        let mut b = decode_file(pass, f, e, &files[f], size, response, into, rows)?;
+        // A bracket's exposures are merged sample by sample from the top (`Merger::merge`).
+        let mut b = decode_file(pass, f, e, &files[f], size, response, into, 0..rows.end)?;
         scratch.file_bytes = std::mem::take(&mut b.file_bytes);
         if matches!(b.samples, crate::capture::raw::Samples::F32(_)) {
             let err = LlsError::Image {
@@ -384,9 +428,9 @@ fn decode_file(
     (w, h): (usize, usize),
     response: &Response,
     buf: RawFrame,
-    rows: usize,
+    rows: Range<usize>,
 ) -> Result<RawFrame> {
-    let frame = read_raw(path, response, buf, rows).map_err(|err| exposure_error(pass, f, e, err))?;
+    let frame = read_raw_rows(path, response, buf, rows).map_err(|err| exposure_error(pass, f, e, err))?;
     if frame.width != w || frame.height != h {
         let err = LlsError::Image {
             file: path.to_path_buf(),

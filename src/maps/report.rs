@@ -74,6 +74,33 @@ pub struct FitReport {
     pub cpu_system_s: Option<f64>,
     /// See [`FitReport::cpu_user_s`].
     pub minor_page_faults: Option<u64>,
+    /// The memory plan and the rows decoded against a whole decode (`lls fit`; None in
+    /// reports written before it, and merged ones).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory: Option<MemoryReport>,
+}
+
+/// A fit's memory plan (`fit::budget`) and what it decoded, in `fit.toml`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MemoryReport {
+    /// The budget, MB.
+    pub budget_mb: f64,
+    /// How the budget was set (`--max-memory`, or the share of the machine's memory).
+    pub budget_source: String,
+    /// The planned peak, MB.
+    pub planned_peak_mb: f64,
+    /// Horizontal bands fitted in turn (1: the whole rectangle at once).
+    pub bands: usize,
+    /// Rows per band.
+    pub band_rows: usize,
+    /// The frames' file format (their extension).
+    pub frame_format: String,
+    /// How their rows were read: `band` (only a band's rows: TIFF strips, JPEG restart
+    /// intervals), `from the top` (down to a band's last row), `whole`.
+    pub row_access: String,
+    /// Rows of one whole decode of the capture (every frame read, whole, once), against which
+    /// `frame_rows_decoded` is the decode work done.
+    pub rows_whole_decode: usize,
 }
 
 /// Writes `report` as `fit.toml` into the maps folder `dir`.
@@ -119,6 +146,7 @@ impl FitReport {
             cpu_user_s: Some(0.0),
             cpu_system_s: Some(0.0),
             minor_page_faults: Some(0),
+            memory: None,
             ..first.clone()
         };
         for (path, t) in tiles {
@@ -196,6 +224,7 @@ mod tests {
             cpu_user_s: cpu_s,
             cpu_system_s: Some(1.0),
             minor_page_faults: Some(10),
+            memory: None,
         }
     }
 

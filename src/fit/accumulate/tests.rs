@@ -24,6 +24,7 @@ fn frames_from(w: usize, h: usize, n: usize, rgb: impl Fn(usize, usize) -> [f32;
             width: w,
             height: h,
             rows: h,
+            row0: 0,
             samples: Samples::F32((0..w * h).flat_map(|p| rgb(f, p)).collect()),
             file_bytes: Vec::new(),
         })

@@ -1,0 +1,280 @@
+//! Decoding a band of rows from the middle of a baseline JPEG with restart markers (issue 25:
+//! a band of a 150-megapixel frame without entropy-decoding everything above it; paper §4.2
+//! reads only the samples a window needs).
+//!
+//! A restart marker (RSTn, with the interval DRI in the header) resets the entropy decoder's DC
+//! predictions: the entropy-coded data after it decodes on its own. Where a restart falls at the
+//! start of a row of blocks (MCU row), the rows from there on are a baseline JPEG of their own:
+//! the same headers with the height of the rows kept, then the scan's data from that marker to
+//! the marker after the last row wanted, the markers renumbered from RST0, and an EOI. So
+//! [`cut_band`] writes that smaller JPEG and the decoder decodes the band's rows of blocks and
+//! no others. With vertical chroma subsampling (4:2:0, 4:4:0) `zune-jpeg` upsamples between a
+//! row of blocks and its neighbours, so one row of blocks more is kept on either side (where
+//! the restarts allow); the rows asked are then bit for bit those of a whole decode (tested).
+//! A file without restart markers, progressive, or with more than one scan is not cut (None):
+//! it is decoded from its top (`jpeg_rows`).
+
+use std::ops::Range;
+
+/// What a band cut needs of a JPEG's headers.
+#[derive(Clone, Copy, Debug)]
+struct Layout {
+    /// Byte offset of the frame header's 16-bit height.
+    height_at: usize,
+    height: usize,
+    width: usize,
+    h_max: usize,
+    v_max: usize,
+    /// MCUs between restart markers (0: none).
+    restart_interval: usize,
+    /// Byte offset where the entropy-coded data of the (only) scan starts.
+    scan_data: usize,
+}
+
+/// The layout of a baseline / extended sequential Huffman JPEG with one interleaved scan, or
+/// None for any other file.
+fn layout(data: &[u8]) -> Option<Layout> {
+    if data.get(..2)? != [0xFF, 0xD8] {
+        return None;
+    }
+    let (mut p, mut sof, mut dri, mut components) = (2, None, 0, 0);
+    loop {
+        while *data.get(p)? == 0xFF && *data.get(p + 1)? == 0xFF {
+            p += 1;
+        }
+        if *data.get(p)? != 0xFF {
+            return None;
+        }
+        let marker = *data.get(p + 1)?;
+        if matches!(marker, 0x01 | 0xD0..=0xD8) {
+            p += 2;
+            continue;
+        }
+        let len = u16::from_be_bytes([*data.get(p + 2)?, *data.get(p + 3)?]) as usize;
+        let seg = data.get(p + 4..p + 2 + len)?;
+        match marker {
+            0xC0 | 0xC1 => {
+                let height = u16::from_be_bytes([*seg.get(1)?, *seg.get(2)?]) as usize;
+                let width = u16::from_be_bytes([*seg.get(3)?, *seg.get(4)?]) as usize;
+                components = *seg.get(5)? as usize;
+                let (mut h_max, mut v_max) = (0, 0);
+                for c in 0..components {
+                    let s = *seg.get(6 + 3 * c + 1)?;
+                    h_max = h_max.max((s >> 4) as usize);
+                    v_max = v_max.max((s & 0x0F) as usize);
+                }
+                if height == 0 || width == 0 || !(1..=4).contains(&h_max) || !(1..=4).contains(&v_max) {
+                    return None;
+                }
+                sof = Some((p + 5, height, width, h_max, v_max));
+            }
+            0xC2..=0xCF if !matches!(marker, 0xC4 | 0xC8 | 0xCC) => return None,
+            0xDD => dri = u16::from_be_bytes([*seg.first()?, *seg.get(1)?]) as usize,
+            0xDA => {
+                let (height_at, height, width, h_max, v_max) = sof?;
+                // One scan holding every component (interleaved), so the file is that one scan.
+                if *seg.first()? as usize != components {
+                    return None;
+                }
+                return Some(Layout {
+                    height_at,
+                    height,
+                    width,
+                    h_max,
+                    v_max,
+                    restart_interval: dri,
+                    scan_data: p + 2 + len,
+                });
+            }
+            0xD9 => return None,
+            _ => {}
+        }
+        p += 2 + len;
+    }
+}
+
+/// Whether `data` is a baseline JPEG whose restart markers let [`cut_band`] decode a band
+/// without the rows above it (a restart interval that divides some whole number of rows of blocks).
+pub fn has_row_restarts(data: &[u8]) -> bool {
+    layout(data).is_some_and(|l| l.restart_interval > 0)
+}
+
+/// Offsets (just past each marker) of the scan's restart markers, in order, from `from`; stops
+/// at the first other marker (EOI).
+fn restart_offsets(data: &[u8], from: usize, want: usize) -> Vec<usize> {
+    let mut out = Vec::new();
+    let mut p = from;
+    while out.len() < want && p + 1 < data.len() {
+        // A 0xFF in the data is followed by 0x00 (stuffing) or starts a marker.
+        match data[p..].iter().position(|&b| b == 0xFF) {
+            None => break,
+            Some(k) => p += k,
+        }
+        match data.get(p + 1) {
+            Some(0xD0..=0xD7) => {
+                out.push(p + 2);
+                p += 2;
+            }
+            Some(0x00) | Some(0xFF) => p += 1,
+            _ => break,
+        }
+    }
+    out
+}
+
+/// A JPEG of rows `rows` of `data` (and a margin, see the module) written into `out`: returns
+/// (the first row it holds, the rows it holds, the whole file's height), or None (and `out`
+/// left as it was) where the file cannot be cut so that it leaves rows out at the top.
+pub fn cut_band(data: &[u8], rows: Range<usize>, out: &mut Vec<u8>) -> Option<(usize, usize, usize)> {
+    let l = layout(data)?;
+    if l.restart_interval == 0 || rows.start >= rows.end || rows.end > l.height {
+        return None;
+    }
+    let mcu_h = 8 * l.v_max;
+    let per_row = l.width.div_ceil(8 * l.h_max);
+    let mcu_rows = l.height.div_ceil(mcu_h);
+    let margin = usize::from(l.v_max > 1);
+    let want_first = (rows.start / mcu_h).saturating_sub(margin);
+    let want_end = ((rows.end - 1) / mcu_h + 1 + margin).min(mcu_rows);
+    // The last MCU row at or above `want_first` that a restart interval starts at.
+    let ri = l.restart_interval;
+    let first = (0..=want_first).rev().find(|&r| (r * per_row) % ri == 0)?;
+    if first == 0 {
+        return None;
+    }
+    // Intervals before the band's first MCU, and to the end of its last MCU row.
+    let skip = first * per_row / ri;
+    let end_mcu = want_end * per_row;
+    let through = end_mcu.div_ceil(ri);
+    let offsets = restart_offsets(data, l.scan_data, through);
+    let start = *offsets.get(skip - 1)?;
+    // The data ends at the marker that starts the interval after the band (or the file's end).
+    let stop = match offsets.get(through - 1) {
+        Some(&o) if through * ri < mcu_rows * per_row => o - 2,
+        _ => data
+            .len()
+            .checked_sub(2)
+            .filter(|&e| data[e..] == [0xFF, 0xD9])
+            .unwrap_or(data.len()),
+    };
+    let held = (want_end - first) * mcu_h;
+    let held = held.min(l.height - first * mcu_h);
+    out.clear();
+    out.extend_from_slice(&data[..l.scan_data]);
+    out[l.height_at..l.height_at + 2].copy_from_slice(&(held as u16).to_be_bytes());
+    let body = out.len();
+    out.extend_from_slice(&data[start..stop]);
+    renumber_restarts(&mut out[body..], skip);
+    out.extend_from_slice(&[0xFF, 0xD9]);
+    Some((first * mcu_h, held, l.height))
+}
+
+/// Renumbers the restart markers of entropy-coded `data` that followed `skipped` earlier ones,
+/// so that they count from RST0 again.
+fn renumber_restarts(data: &mut [u8], skipped: usize) {
+    let mut p = 0;
+    while p + 1 < data.len() {
+        if data[p] == 0xFF && (0xD0..=0xD7).contains(&data[p + 1]) {
+            let n = (data[p + 1] - 0xD0) as usize;
+            data[p + 1] = 0xD0 + ((n + 8 - skipped % 8) % 8) as u8;
+            p += 2;
+        } else {
+            p += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use jpeg_encoder::{ColorType, Encoder, SamplingFactor};
+
+    fn encode(w: u16, h: u16, sampling: SamplingFactor, restart: Option<u16>) -> Vec<u8> {
+        let (wu, hu) = (w as usize, h as usize);
+        let rgb: Vec<u8> = (0..wu * hu * 3)
+            .map(|k| {
+                let (i, j, c) = ((k / 3) % wu, k / 3 / wu, k % 3);
+                let v = ((i * (c + 3) + j * (7 - c)) as f32 * 0.05).sin() * 100.0 + 128.0 + ((i ^ j) & 15) as f32;
+                v.clamp(0.0, 255.0) as u8
+            })
+            .collect();
+        let mut out = Vec::new();
+        let mut e = Encoder::new(&mut out, 90);
+        e.set_sampling_factor(sampling);
+        if let Some(r) = restart {
+            e.set_restart_interval(r);
+        }
+        e.encode(&rgb, w, h, ColorType::Rgb).unwrap();
+        out
+    }
+
+    fn decode(data: &[u8]) -> (usize, usize, Vec<u8>) {
+        use zune_core::{bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions};
+        let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB);
+        let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(data), options);
+        let px = dec.decode().unwrap();
+        let (w, h) = dec.dimensions().unwrap();
+        (w, h, px)
+    }
+
+    #[test]
+    fn a_band_decodes_bit_for_bit_as_in_a_whole_decode() {
+        let (w, h) = (200u16, 150u16);
+        for (sampling, h_max) in [
+            (SamplingFactor::F_1_1, 1),
+            (SamplingFactor::F_2_1, 2),
+            (SamplingFactor::F_2_2, 2),
+            (SamplingFactor::F_1_2, 1),
+        ] {
+            let per_row = (200usize).div_ceil(8 * h_max) as u16;
+            // One row of blocks per interval, and two rows (a band then starts at an even row).
+            for restart in [per_row, 2 * per_row] {
+                let data = encode(w, h, sampling, Some(restart));
+                assert!(has_row_restarts(&data));
+                let (_, _, whole) = decode(&data);
+                let mut out = Vec::new();
+                let mut cuts = 0;
+                for (a, b) in [(40, 60), (17, 18), (64, 150), (100, 149), (33, 97), (8, 20), (120, 140)] {
+                    let Some((row0, held, height)) = cut_band(&data, a..b, &mut out) else {
+                        continue;
+                    };
+                    cuts += 1;
+                    assert_eq!(height, 150);
+                    assert!(
+                        row0 > 0 && row0 <= a && row0 + held >= b && row0 + held <= 150,
+                        "{a}..{b}: {row0}+{held}"
+                    );
+                    let (dw, dh, band) = decode(&out);
+                    assert_eq!((dw, dh), (200, held));
+                    let s = 3 * 200;
+                    let differ = (a..b)
+                        .flat_map(|j| (0..s).map(move |k| (j, k)))
+                        .filter(|&(j, k)| band[(j - row0) * s + k] != whole[j * s + k])
+                        .count();
+                    assert_eq!(differ, 0, "{sampling:?} restart {restart}: rows {a}..{b} from {row0}");
+                }
+                assert!(cuts >= 3, "{sampling:?} restart {restart}: {cuts} cuts");
+            }
+        }
+    }
+
+    #[test]
+    fn files_without_restarts_or_bands_from_the_top_are_not_cut() {
+        let plain = encode(64, 64, SamplingFactor::F_1_1, None);
+        let mut out = Vec::new();
+        assert!(!has_row_restarts(&plain));
+        assert_eq!(cut_band(&plain, 32..40, &mut out), None);
+        let with = encode(64, 64, SamplingFactor::F_1_1, Some(8));
+        assert_eq!(cut_band(&with, 0..40, &mut out), None);
+        assert_eq!(cut_band(&with, 30..80, &mut out), None);
+        assert!(out.is_empty());
+        assert!(cut_band(&with, 30..40, &mut out).is_some());
+        let mut progressive = with.clone();
+        let sof = progressive.windows(2).position(|m| m == [0xFF, 0xC0]).unwrap();
+        progressive[sof + 1] = 0xC2;
+        assert_eq!(cut_band(&progressive, 30..40, &mut out), None);
+        for bad in [&b""[..], &[0xFF, 0xD8], &with[..20], b"GIF89a"] {
+            assert_eq!(cut_band(bad, 30..40, &mut out), None);
+        }
+    }
+}

@@ -1,0 +1,233 @@
+//! A fit in horizontal bands under a memory budget (issue 25 §1; `lls fit --max-memory`).
+//!
+//! The per-pixel state is a few hundred bytes a pixel (`fit::budget`), 44 GB at 150 megapixels.
+//! Every pixel's fit depends on its own trace and on inputs computed for the whole image (the
+//! §7.1 laser heights, the table heights, the §6.2 calibration scale), so the image can be
+//! fitted in bands of rows, each as a tile (`FitSettings::tile`), and the bands' maps put
+//! together equal the whole fit's bit for bit (`tests/bands.rs`). The band holding the
+//! calibration strip's first row goes first; what it finds for the whole image (the laser
+//! heights, each pass's scale: `run::Shared`) is handed to the others, which then neither look
+//! at the laser again nor stream the strip. Each band reads only the frames its windows reach,
+//! and of them only its rows where the format allows (`capture::raw::read_raw_rows`); the
+//! report says what was decoded against one whole decode of the capture.
+
+use super::budget::{FitShape, MemoryPlan, RowAccess};
+use super::run::{fit_rect, FitOutput, FitSettings, Shared};
+use crate::capture::{Capture, PixelRect};
+use crate::maps::report::MemoryReport;
+use crate::maps::{mask, Maps, MaterialMaps};
+use crate::Result;
+
+/// The rectangles of the bands of `region` under `plan`, top to bottom.
+pub fn band_rects(region: &PixelRect, plan: &MemoryPlan) -> Vec<PixelRect> {
+    let rows = plan.band_rows.max(1) as u32;
+    (0..region.height.div_ceil(rows))
+        .map(|b| PixelRect {
+            x0: region.x0,
+            y0: region.y0 + b * rows,
+            width: region.width,
+            height: rows.min(region.height - b * rows),
+        })
+        .collect()
+}
+
+/// Fits `capture` (the rectangle `s.tile`, or the whole image) in the bands of `plan`, and
+/// reports the plan and the rows decoded in `fit.toml` (`FitReport::memory`). One band is the
+/// plain fit.
+pub fn fit_in_bands(
+    capture: &Capture,
+    s: &FitSettings,
+    plan: &MemoryPlan,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<FitOutput> {
+    let cam = &capture.camera;
+    let region = s.tile.unwrap_or(PixelRect::full(cam.width(), cam.height()));
+    let bands = band_rects(&region, plan);
+    let mut shared: Option<Shared> = None;
+    if bands.len() <= 1 {
+        let mut out = fit_rect(capture, s, progress, &mut shared)?;
+        out.report.memory = Some(memory_report(capture, s, plan, 1));
+        return Ok(out);
+    }
+    // The strip's band first: it streams the calibration strip with its own rows.
+    let strip_row = capture.diffuse_strip.region.y0;
+    let first = bands
+        .iter()
+        .position(|b| (b.y0..b.y0 + b.height).contains(&strip_row))
+        .unwrap_or(0);
+    let order = std::iter::once(first).chain((0..bands.len()).filter(|&b| b != first));
+    let mut whole: Option<FitOutput> = None;
+    for b in order {
+        let band = bands[b];
+        let sb = FitSettings {
+            tile: Some(band),
+            ..s.clone()
+        };
+        let part = fit_rect(capture, &sb, progress, &mut shared)?;
+        let offset = (band.y0 - region.y0) as usize * region.width as usize;
+        match &mut whole {
+            None => whole = Some(place_first(capture, part, &region, offset, s)),
+            Some(w) => place(w, part, offset),
+        }
+    }
+    let mut out = whole.expect("at least two bands");
+    let m = &out.maps.mask;
+    out.report.valid_pixels = m.iter().filter(|&&v| mask::is_valid(v)).count();
+    out.report.total_pixels = m.len();
+    out.report.mask_counts = mask::counts(m);
+    out.report.tile = s.tile.map(|t| [t.x0, t.y0, t.width, t.height]);
+    out.report.memory = Some(memory_report(capture, s, plan, bands.len()));
+    Ok(out)
+}
+
+/// The output of the whole `region` with the first band fitted (`part`, at pixel `offset` of
+/// the region) in place: maps of the region's size, the band's copied in, the camera and tile
+/// of the region.
+fn place_first(capture: &Capture, part: FitOutput, region: &PixelRect, offset: usize, s: &FitSettings) -> FitOutput {
+    let n = region.len();
+    let (w, h) = (region.width as usize, region.height as usize);
+    let pm = &part.maps;
+    // As a fit of the region would have it (`run::tile_maps`).
+    let camera = match s.tile {
+        Some(r) => capture.camera.cropped(&r),
+        None => capture.camera.clone(),
+    };
+    let tile = match (pm.tile, s.tile) {
+        (Some(t), Some(r)) => Some(crate::maps::Tile { rect: r, ..t }),
+        _ => None,
+    };
+    let maps = Maps {
+        material: MaterialMaps::new(w, h),
+        residual: vec![0.0; n],
+        mask: vec![0; n],
+        displacement_mm: pm.displacement_mm.as_ref().map(|_| vec![0.0; n]),
+        normal: pm.normal.as_ref().map(|_| vec![[0.0; 3]; n]),
+        translucency: pm.translucency.as_ref().map(|_| vec![[0.0; 3]; n]),
+        camera,
+        source: pm.source.clone(),
+        tile,
+        rectified: None,
+        model: pm.model,
+        uncertainty: None,
+        second_lobe: None,
+    };
+    let mut whole = FitOutput {
+        maps,
+        report: part.report.clone(),
+        alpha_before_refit: vec![0.0; n],
+    };
+    // Its times and counts are summed again with the others'.
+    let r = &mut whole.report;
+    (r.laser_s, r.tables_s, r.setup_s, r.decode_s, r.accumulate_s, r.fit_s) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    (r.frames_decoded, r.frame_rows_decoded) = (0, 0);
+    place(&mut whole, part, offset);
+    whole
+}
+
+/// Copies the band `part` into `whole` at pixel `offset` and adds its times and counts.
+fn place(whole: &mut FitOutput, part: FitOutput, offset: usize) {
+    fn copy<T: Copy>(to: &mut [T], from: &[T], at: usize) {
+        to[at..at + from.len()].copy_from_slice(from);
+    }
+    let (to, from) = (&mut whole.maps, &part.maps);
+    copy(&mut to.material.rho_d, &from.material.rho_d, offset);
+    copy(&mut to.material.rho_s, &from.material.rho_s, offset);
+    copy(&mut to.material.alpha, &from.material.alpha, offset);
+    copy(&mut to.residual, &from.residual, offset);
+    copy(&mut to.mask, &from.mask, offset);
+    copy(&mut whole.alpha_before_refit, &part.alpha_before_refit, offset);
+    if let (Some(t), Some(f)) = (&mut to.displacement_mm, &from.displacement_mm) {
+        copy(t, f, offset);
+    }
+    if let (Some(t), Some(f)) = (&mut to.normal, &from.normal) {
+        copy(t, f, offset);
+    }
+    if let (Some(t), Some(f)) = (&mut to.translucency, &from.translucency) {
+        copy(t, f, offset);
+    }
+    let (r, p) = (&mut whole.report, &part.report);
+    r.laser_s += p.laser_s;
+    r.tables_s += p.tables_s;
+    r.setup_s += p.setup_s;
+    r.decode_s += p.decode_s;
+    r.accumulate_s += p.accumulate_s;
+    r.fit_s += p.fit_s;
+    r.frames_decoded += p.frames_decoded;
+    r.frame_rows_decoded += p.frame_rows_decoded;
+}
+
+/// The plan and the rows of one whole decode of the capture (every frame of the passes fitted,
+/// and of the laser's look, whole), for `fit.toml`.
+fn memory_report(capture: &Capture, s: &FitSettings, plan: &MemoryPlan, bands: usize) -> MemoryReport {
+    let passes: Vec<usize> = match s.pass {
+        Some(p) => vec![p],
+        None => (0..capture.passes.len()).collect(),
+    };
+    let mut frames: usize = passes.iter().map(|&p| capture.passes[p].frame_count()).sum();
+    if capture.laser.is_some() {
+        frames += capture.passes[passes[0]].frame_count();
+    }
+    let format = (capture.passes.first().and_then(|p| p.frames.first()))
+        .and_then(|f| f.extension())
+        .map_or(String::new(), |e| e.to_string_lossy().to_ascii_lowercase());
+    MemoryReport {
+        budget_mb: (plan.budget_bytes >> 20) as f64,
+        budget_source: plan.budget_source.clone(),
+        planned_peak_mb: (plan.peak_bytes >> 20) as f64,
+        bands,
+        band_rows: plan.band_rows,
+        frame_format: format,
+        row_access: plan.access.name().to_string(),
+        rows_whole_decode: frames * capture.camera.height(),
+    }
+}
+
+/// The shape of the fit `s` of `capture` for its memory plan: sizes, passes, the decoders'
+/// ring, and how its frames' rows can be read (from its first frame's file).
+pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
+    let cam = &capture.camera;
+    let region = s.tile.unwrap_or(PixelRect::full(cam.width(), cam.height()));
+    let passes = s.pass.map_or(capture.passes.len(), |_| 1);
+    let first = capture.passes.first().and_then(|p| p.frames.first());
+    let ext = first
+        .and_then(|f| f.extension())
+        .map_or(String::new(), |e| e.to_string_lossy().to_ascii_lowercase());
+    let file_bytes = first.and_then(|f| std::fs::metadata(f).ok()).map_or(0, |m| m.len());
+    let head = first.and_then(|f| read_head(f).ok()).unwrap_or_default();
+    let (access, sample_bytes) = match ext.as_str() {
+        "jpg" | "jpeg" if crate::capture::jpeg_restart::has_row_restarts(&head) => (RowAccess::Band, 1),
+        "jpg" | "jpeg" => (RowAccess::FromTop, 1),
+        "tif" | "tiff" => (RowAccess::Band, 2),
+        "png" => (RowAccess::Whole, 2),
+        _ => (RowAccess::Whole, 4),
+    };
+    let decoders = rayon::current_num_threads().max(1);
+    let bracket = capture.passes.first().and_then(|p| p.bracket.as_ref());
+    FitShape {
+        width: region.width as usize,
+        height: region.height as usize,
+        frame_height: cam.height(),
+        passes,
+        bins: s.bins,
+        frames_in_flight: s.batch.max(1) + 2 * decoders,
+        decoders,
+        // A bracket's exposures merge into float frames, read from the top.
+        sample_bytes: if bracket.is_some() { 4 } else { sample_bytes },
+        file_bytes: match ext.as_str() {
+            "jpg" | "jpeg" => file_bytes,
+            _ => 0,
+        },
+        access: if bracket.is_some() { RowAccess::FromTop } else { access },
+        normals: passes >= 2,
+        laser: capture.laser.is_some(),
+        translucency: capture.translucency.is_some(),
+    }
+}
+
+/// The first 64 KB of a file (where a JPEG's headers are).
+fn read_head(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut head = Vec::new();
+    std::fs::File::open(path)?.take(1 << 16).read_to_end(&mut head)?;
+    Ok(head)
+}

@@ -1,0 +1,295 @@
+//! The fit's memory plan (issue 25 §1: any size on one machine): its peak bytes as a function of
+//! the image and band size, the passes, the frames in flight and the cores, and the horizontal
+//! bands an image is split into to stay under a budget (`lls fit --max-memory`).
+//!
+//! Not in the paper (§4.2 only says the trace is read frame by frame). The sizes are those of
+//! `accumulate` (per pass: the near-diffuse window and the three moments, f32 × 3 channels each,
+//! 48 bytes; the residual's bins, f16 × 3 channels, 6 bytes a bin; the status byte; the running
+//! fields, 56 bytes, one buffer for every pass), of the maps (`fit::pixel::PixelMaps`) and of
+//! the decoders' ring (`fit::stream`: the batch and two frames per decoder, each a decoded
+//! band — or, where the format cannot skip the rows above a band, the frame from its top — plus
+//! each decoder's file buffer). A band's fit holds its own state; the maps of the whole image
+//! are held across bands (they are written at the end), so they set the smallest budget.
+//! The plan is checked against the measured peak of whole-image fits (`tests` and
+//! `docs/scale.md`).
+
+use crate::{LlsError, Result};
+
+/// Bytes per pixel of one pass's accumulated state: window integrals, bins, status.
+pub fn pass_state_bytes(bins: usize) -> u64 {
+    48 + 6 * bins as u64 + 1
+}
+
+/// Bytes per pixel of the running fields (one buffer, reused by each pass).
+pub const RUNNING_BYTES: u64 = 56;
+
+/// What the process holds besides the per-pixel state and the frames: the binary, the tables,
+/// the threads' stacks and working space (measured: the peak of small fits less their state).
+pub const FIXED_BYTES: u64 = 160 << 20;
+
+/// How a frame's rows can be read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RowAccess {
+    /// Any band of rows on its own (TIFF strips, a JPEG's restart intervals).
+    Band,
+    /// From the top down to the band's last row (a baseline JPEG without restart markers).
+    FromTop,
+    /// Only whole (PNG, OpenEXR, progressive JPEG, other TIFF layouts, camera raw).
+    Whole,
+}
+
+impl RowAccess {
+    /// The name `fit.toml` and the fit's output use.
+    pub fn name(self) -> &'static str {
+        match self {
+            RowAccess::Band => "band",
+            RowAccess::FromTop => "from the top",
+            RowAccess::Whole => "whole",
+        }
+    }
+}
+
+/// The shape of a fit: what its memory depends on.
+#[derive(Clone, Debug)]
+pub struct FitShape {
+    /// Width and height of the rectangle fitted (the image, or `--tile`).
+    pub width: usize,
+    /// See [`FitShape::width`].
+    pub height: usize,
+    /// Height of the frames (rows a whole decode holds).
+    pub frame_height: usize,
+    /// Passes fitted.
+    pub passes: usize,
+    /// Bins of the residual trace.
+    pub bins: usize,
+    /// Frames decoded and held at once: the batch and two per decoder.
+    pub frames_in_flight: usize,
+    /// Decoder threads (cores).
+    pub decoders: usize,
+    /// Bytes of one decoded sample (1: 8-bit, 2: 16-bit, 4: float).
+    pub sample_bytes: usize,
+    /// Bytes of one frame's file (each decoder reads a JPEG's whole file into a buffer).
+    pub file_bytes: u64,
+    /// How the frames' rows can be read.
+    pub access: RowAccess,
+    /// Maps of the optional kinds held: two-pass normals, laser (displacement and its normals,
+    /// and the look at the first pass), translucency.
+    pub normals: bool,
+    /// See [`FitShape::normals`].
+    pub laser: bool,
+    /// See [`FitShape::normals`].
+    pub translucency: bool,
+}
+
+impl FitShape {
+    /// Bytes per pixel of the maps (and the roughness before the refit) of a fit of this shape.
+    pub fn maps_bytes(&self) -> u64 {
+        // ρ_d, ρ_s, α, α before the refit, residual, mask.
+        let mut b = 12 + 12 + 4 + 4 + 4 + 4;
+        b += if self.normals || self.laser { 12 } else { 0 };
+        b += if self.laser { 4 + 12 } else { 0 };
+        b += if self.translucency { 12 } else { 0 };
+        b
+    }
+
+    /// The peak bytes of the fit in bands of `band_rows` rows (a whole-image fit where
+    /// `band_rows` ≥ the height).
+    pub fn peak_bytes(&self, band_rows: usize) -> u64 {
+        let w = self.width as u64;
+        let band = band_rows.min(self.height) as u64;
+        let banded = band_rows < self.height;
+        let maps = self.maps_bytes();
+        // The whole image's maps, held across bands (a whole fit: the band's own).
+        let held_maps = if banded { w * self.height as u64 * maps } else { 0 };
+        let state = self.passes as u64 * pass_state_bytes(self.bins);
+        let frame_rows = match self.access {
+            // Whole strips or rows of blocks, and a margin of a row of blocks either side.
+            RowAccess::Band => (band as usize + 64).min(self.frame_height),
+            _ => self.frame_height,
+        } as u64;
+        let frame = w.max(1) * frame_rows * 3 * self.sample_bytes as u64;
+        let whole_frame = w * self.frame_height as u64 * 3 * self.sample_bytes as u64;
+        let mut ring = self.frames_in_flight as u64 * frame + self.decoders as u64 * self.file_bytes;
+        if self.access == RowAccess::Whole {
+            // The `image` crate decodes into a frame of its own before the ring's copy.
+            ring += self.decoders as u64 * whole_frame * 2;
+        }
+        let streaming = w * band * (state + RUNNING_BYTES) + ring;
+        let per_pixel = w * band * (state + maps);
+        // The laser's look at the first pass: ≈ 15 samples of f32 per pixel of the whole image,
+        // before the bands (its heights, 5 bytes a pixel, are kept).
+        let laser = if self.laser {
+            w * self.height as u64 * 65 + ring
+        } else {
+            0
+        };
+        let laser_kept = if self.laser { w * self.height as u64 * 5 } else { 0 };
+        FIXED_BYTES + laser.max(held_maps + laser_kept + streaming.max(per_pixel))
+    }
+}
+
+/// A memory plan: the budget, where it came from, and the bands that keep the fit under it.
+#[derive(Clone, Debug)]
+pub struct MemoryPlan {
+    /// The budget, bytes.
+    pub budget_bytes: u64,
+    /// How the budget was set (`--max-memory 8G`, or the share of the machine's memory).
+    pub budget_source: String,
+    /// Bands the image is fitted in (1: whole).
+    pub bands: usize,
+    /// Rows per band (the last band may have fewer).
+    pub band_rows: usize,
+    /// The planned peak, bytes.
+    pub peak_bytes: u64,
+    /// How the frames' rows are read.
+    pub access: RowAccess,
+}
+
+/// The plan for `shape` under `budget` bytes (from `source`): one band if the whole fit fits,
+/// else the fewest bands of equal height that do; an error naming `--max-memory` where no band
+/// of 16 rows or more fits.
+pub fn plan(shape: &FitShape, budget_bytes: u64, source: &str) -> Result<MemoryPlan> {
+    let h = shape.height.max(1);
+    let done = |bands: usize, rows: usize| MemoryPlan {
+        budget_bytes,
+        budget_source: source.to_string(),
+        bands,
+        band_rows: rows,
+        peak_bytes: shape.peak_bytes(rows),
+        access: shape.access,
+    };
+    if shape.peak_bytes(h) <= budget_bytes {
+        return Ok(done(1, h));
+    }
+    let min_rows = 16.min(h);
+    if shape.peak_bytes(min_rows) > budget_bytes {
+        return Err(LlsError::setting(
+            "max-memory",
+            format!(
+                "{} is too little for this {}×{} fit: bands of {min_rows} rows need {}, the maps of the whole image alone {} (give more, or fit tiles with --tile)",
+                mb(budget_bytes),
+                shape.width,
+                shape.height,
+                mb(shape.peak_bytes(min_rows)),
+                mb(shape.width as u64 * shape.height as u64 * shape.maps_bytes())
+            ),
+        ));
+    }
+    // The largest band that fits (the peak grows with the band), then equal bands.
+    let (mut lo, mut hi) = (min_rows, h);
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if shape.peak_bytes(mid) <= budget_bytes {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let bands = h.div_ceil(lo);
+    Ok(done(bands, h.div_ceil(bands)))
+}
+
+/// `n` bytes in MB, as the fit's output states sizes.
+pub fn mb(n: u64) -> String {
+    format!("{} MB", n >> 20)
+}
+
+/// A size with an optional unit (`8G`, `8GB`, `512M`, `2048MiB`, bytes without one): bytes.
+pub fn parse_size(text: &str) -> Option<u64> {
+    let t = text.trim();
+    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let v: f64 = num.parse().ok()?;
+    let scale = match unit.trim().to_ascii_uppercase().as_str() {
+        "" | "B" => 1u64,
+        "K" | "KB" | "KIB" => 1 << 10,
+        "M" | "MB" | "MIB" => 1 << 20,
+        "G" | "GB" | "GIB" => 1 << 30,
+        "T" | "TB" | "TIB" => 1 << 40,
+        _ => return None,
+    };
+    (v.is_finite() && v > 0.0).then(|| (v * scale as f64) as u64)
+}
+
+/// The share of the machine's memory a fit plans for by default.
+pub const DEFAULT_SHARE: f64 = 0.6;
+
+/// The default budget and how it was set: [`DEFAULT_SHARE`] of the machine's memory (Linux
+/// `MemTotal`, or a cgroup's limit where lower), or 8 GB where neither can be read.
+pub fn default_budget() -> (u64, String) {
+    let total = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
+        let line = s.lines().find(|l| l.starts_with("MemTotal:"))?;
+        Some(line.split_whitespace().nth(1)?.parse::<u64>().ok()? * 1024)
+    });
+    let cgroup = std::fs::read_to_string("/sys/fs/cgroup/memory.max")
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok());
+    match (total, cgroup) {
+        (Some(t), c) => {
+            let m = c.map_or(t, |c| c.min(t));
+            let b = (m as f64 * DEFAULT_SHARE) as u64;
+            (b, format!("{:.0} % of this machine's {}", DEFAULT_SHARE * 100.0, mb(m)))
+        }
+        _ => (8 << 30, "8 GB (this machine's memory could not be read)".into()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shape(w: usize, h: usize, access: RowAccess) -> FitShape {
+        FitShape {
+            width: w,
+            height: h,
+            frame_height: h,
+            passes: 2,
+            bins: 12,
+            frames_in_flight: 20,
+            decoders: 2,
+            sample_bytes: 1,
+            file_bytes: (w * h) as u64,
+            access,
+            normals: true,
+            laser: false,
+            translucency: false,
+        }
+    }
+
+    #[test]
+    fn sizes_parse_with_units() {
+        assert_eq!(parse_size("8G"), Some(8 << 30));
+        assert_eq!(parse_size("8GB"), Some(8 << 30));
+        assert_eq!(parse_size("512m"), Some(512 << 20));
+        assert_eq!(parse_size("1.5G"), Some(3 << 29));
+        assert_eq!(parse_size("1000"), Some(1000));
+        for bad in ["", "G", "8X", "-1G", "0"] {
+            assert_eq!(parse_size(bad), None, "{bad}");
+        }
+    }
+
+    /// The measured peaks of whole fits (`docs/scale.md`: 2109 MB at 3072×2048 × 2 × 400, JPEG)
+    /// lie under the plan, and not far under it.
+    #[test]
+    fn the_plan_bounds_the_measured_peak() {
+        let p = shape(3072, 2048, RowAccess::FromTop).peak_bytes(2048) >> 20;
+        assert!((2109..=2109 * 5 / 4).contains(&p), "{p} MB");
+    }
+
+    #[test]
+    fn bands_keep_the_peak_under_the_budget() {
+        let s = shape(14204, 10652, RowAccess::Band);
+        let whole = s.peak_bytes(10652);
+        assert!(whole > 40 << 30, "{}", whole >> 20);
+        let p = plan(&s, 12 << 30, "test").unwrap();
+        assert!(p.bands > 1 && p.peak_bytes <= 12 << 30 && p.band_rows * p.bands >= 10652);
+        // One band fewer would not fit.
+        assert!(s.peak_bytes(10652_usize.div_ceil(p.bands - 1)) > 12 << 30);
+        // A budget under the maps of the whole image is an error naming the flag.
+        let e = plan(&s, 4 << 30, "test").unwrap_err().to_string();
+        assert!(e.contains("max-memory") && e.contains("maps"), "{e}");
+        // A budget the whole fit fits is one band.
+        let small = shape(640, 480, RowAccess::Whole);
+        assert_eq!(plan(&small, 8 << 30, "test").unwrap().bands, 1);
+    }
+}

@@ -1,0 +1,168 @@
+//! Issue 25 §1: a fit in horizontal bands under a memory budget equals the whole-image fit bit
+//! for bit (laser, two-pass normals, refit, translucency and the calibration strip in one band
+//! only), for PNG, 16-bit TIFF (read by strips) and JPEG with restart markers (read by restart
+//! intervals), and decodes no more rows than the whole fit where the format reads bands.
+
+use lls::capture::frames::FrameFormat;
+use lls::capture::Capture;
+use lls::fit::bands::{band_rects, fit_in_bands};
+use lls::fit::budget::{MemoryPlan, RowAccess};
+use lls::fit::{fit_capture, FitOutput, FitSettings};
+use lls::maps::Maps;
+use lls::simulate::{simulate, SimSettings};
+use std::path::Path;
+use std::process::Command;
+
+fn assert_identical(a: &Maps, b: &Maps) {
+    assert_eq!((a.width(), a.height()), (b.width(), b.height()));
+    let bits3 = |v: &[[f32; 3]]| v.iter().flat_map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits3(&a.material.rho_d), bits3(&b.material.rho_d), "rho_d");
+    assert_eq!(bits3(&a.material.rho_s), bits3(&b.material.rho_s), "rho_s");
+    assert_eq!(bits(&a.material.alpha), bits(&b.material.alpha), "alpha");
+    assert_eq!(bits(&a.residual), bits(&b.residual), "residual");
+    assert_eq!(a.mask, b.mask, "mask");
+    assert_eq!(
+        a.displacement_mm.as_deref().map(bits),
+        b.displacement_mm.as_deref().map(bits)
+    );
+    assert_eq!(a.normal.as_deref().map(bits3), b.normal.as_deref().map(bits3), "normal");
+    assert_eq!(
+        a.translucency.as_deref().map(bits3),
+        b.translucency.as_deref().map(bits3)
+    );
+    assert_eq!((&a.camera, a.tile), (&b.camera, b.tile), "camera");
+}
+
+fn plan(band_rows: usize, bands: usize) -> MemoryPlan {
+    MemoryPlan {
+        budget_bytes: 1 << 30,
+        budget_source: "test".into(),
+        bands,
+        band_rows,
+        peak_bytes: 0,
+        access: RowAccess::Band,
+    }
+}
+
+/// The whole fit and the fit in bands of `rows` rows, compared; returns both.
+fn whole_and_banded(capture: &Capture, rows: usize) -> (FitOutput, FitOutput) {
+    let whole = fit_capture(capture, &FitSettings::default(), &|_, _| {}).unwrap();
+    let h = capture.camera.height();
+    let p = plan(rows, h.div_ceil(rows));
+    let full = lls::capture::PixelRect::full(capture.camera.width(), h);
+    assert_eq!(band_rects(&full, &p).len(), h.div_ceil(rows));
+    let banded = fit_in_bands(capture, &FitSettings::default(), &p, &|_, _| {}).unwrap();
+    assert_identical(&banded.maps, &whole.maps);
+    let (a, b) = (&banded.report, &whole.report);
+    assert_eq!(
+        (a.scale, a.strip_pixels, a.valid_pixels),
+        (b.scale, b.strip_pixels, b.valid_pixels)
+    );
+    assert_eq!(a.mask_counts, b.mask_counts);
+    let m = a.memory.as_ref().unwrap();
+    assert_eq!(m.bands, h.div_ceil(rows));
+    (whole, banded)
+}
+
+#[test]
+fn bands_of_a_manuscript_with_laser_equal_the_whole_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let settings = SimSettings {
+        width: 64,
+        height: 48,
+        ..lls::demo::manuscript_settings(true)
+    };
+    simulate(&lls::simulate::Manuscript::default(), &settings, dir.path(), &|_| {}).unwrap();
+    let capture = Capture::load(dir.path()).unwrap();
+    assert!(capture.laser.is_some() && capture.translucency.is_some());
+    let strip = capture.diffuse_strip.region;
+    // Bands of 16 rows: the strip lies in one or two of the three.
+    assert!(strip.height < 48);
+    whole_and_banded(&capture, 16);
+    whole_and_banded(&capture, 20);
+}
+
+/// A simulated test card in `format`, 96×64, two passes.
+fn card(dir: &Path, format: FrameFormat) -> Capture {
+    let settings = SimSettings {
+        width: 96,
+        height: 64,
+        betas_deg: vec![15.0, -15.0],
+        format,
+        ..SimSettings::default()
+    };
+    simulate(&lls::simulate::TestCard::default(), &settings, dir, &|_| {}).unwrap();
+    Capture::load(dir).unwrap()
+}
+
+#[test]
+fn tiff_bands_read_their_strips_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let capture = card(dir.path(), FrameFormat::Tiff16);
+    let (whole, banded) = whole_and_banded(&capture, 16);
+    // The whole fit reads each frame from its top; the bands only their own rows (and the
+    // calibration strip's band the strip's), so no more rows in all.
+    let (w, b) = (whole.report.frame_rows_decoded, banded.report.frame_rows_decoded);
+    let band_frames = banded.report.frames_decoded;
+    // A band's frames hold its strips (of ≈ 8 KB: 14 rows here), not the whole 64 rows: at
+    // most the band and a strip either side.
+    assert!(
+        b <= band_frames * (16 + 2 * 14),
+        "banded {b} rows of {band_frames} frames, whole {w}"
+    );
+    assert_eq!(banded.report.memory.unwrap().frame_format, "tif");
+}
+
+#[test]
+fn jpeg_bands_with_restart_markers_read_their_intervals_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let capture = card(dir.path(), FrameFormat::Png8);
+    // The same frames as JPEGs with a restart marker every row of blocks.
+    let jpeg = tempfile::tempdir().unwrap();
+    lls::bench::copy_as_jpeg_with_restarts(dir.path(), jpeg.path()).unwrap();
+    let capture_j = Capture::load(jpeg.path()).unwrap();
+    assert_eq!(capture_j.passes[0].frames.len(), capture.passes[0].frames.len());
+    let (whole, banded) = whole_and_banded(&capture_j, 16);
+    let (w, b) = (whole.report.frame_rows_decoded, banded.report.frame_rows_decoded);
+    // A band's frames hold its rows of blocks (16 rows at 4:2:0) and one more either side, not
+    // the rows above: at most 3 rows of blocks past the band's 16 rows.
+    let band_frames = banded.report.frames_decoded;
+    assert!(
+        b <= band_frames * (16 + 3 * 16),
+        "banded {b} rows of {band_frames} frames, whole {w}"
+    );
+    let first = &capture_j.passes[0].frames[0];
+    assert!(lls::capture::jpeg_restart::has_row_restarts(
+        &std::fs::read(first).unwrap()
+    ));
+}
+
+#[test]
+fn the_command_line_states_the_plan_and_refuses_a_budget_too_small() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |s: &str| d.path().join(s).to_str().unwrap().to_string();
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_lls")).args(args).output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+        (out.status.success(), text)
+    };
+    let (ok, text) = run(&["simulate", "--out", &p("scan"), "--size", "48x36", "--step", "2"]);
+    assert!(ok, "{text}");
+    let (ok, text) = run(&["fit", &p("scan"), "--out", &p("m"), "--max-memory", "1M"]);
+    assert!(
+        !ok && text.contains("max-memory") && text.contains("too little"),
+        "{text}"
+    );
+    assert!(!d.path().join("m").exists());
+    let (ok, text) = run(&["fit", &p("scan"), "--out", &p("m"), "--max-memory", "lots"]);
+    assert!(!ok && text.contains("--max-memory"), "{text}");
+    let (ok, text) = run(&["fit", &p("scan"), "--out", &p("m")]);
+    assert!(
+        ok && text.contains("Memory: budget") && text.contains("of this machine's"),
+        "{text}"
+    );
+    assert!(text.contains("% of one whole decode"), "{text}");
+    let r = lls::maps::report::read(&d.path().join("m")).unwrap();
+    assert_eq!(r.memory.unwrap().bands, 1);
+}
