@@ -208,7 +208,7 @@ pub fn parse_size(text: &str) -> Option<u64> {
         "T" | "TB" | "TIB" => 1 << 40,
         _ => return None,
     };
-    (v.is_finite() && v > 0.0).then(|| (v * scale as f64) as u64)
+    (v.is_finite() && v > 0.0).then_some((v * scale as f64) as u64)
 }
 
 /// The share of the machine's memory a fit plans for by default.

@@ -247,7 +247,8 @@ fn tile_maps(
 }
 
 /// [`fit_pass`] over the passes `pass_ids` in turn; `heights`: the surface height at an image
-/// pixel and the tables' heights.
+/// pixel and the tables' heights; `calibration`: each pass's scale where already known.
+#[allow(clippy::too_many_arguments)]
 fn fit_passes(
     capture: &Capture,
     pass_ids: &[usize],
