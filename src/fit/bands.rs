@@ -6,8 +6,8 @@
 //! fitted in bands of rows, each as a tile (`FitSettings::tile`), and the bands' maps put
 //! together equal the whole fit's bit for bit (`tests/bands.rs`). The band holding the
 //! calibration strip's first row goes first; what it finds for the whole image (the laser
-//! heights, each pass's scale: `run::Shared`) is handed to the others, which then neither look
-//! at the laser again nor stream the strip. Each band reads only the frames its windows reach,
+//! heights, each pass's scale, the tables: `run::Shared`) is handed to the others, which then
+//! neither look at the laser again, nor stream the strip, nor render tables. Each band reads only the frames its windows reach,
 //! and of them only its rows where the format allows (`capture::raw::read_raw_rows`); the
 //! report says what was decoded against one whole decode of the capture.
 

@@ -38,16 +38,22 @@ pub(super) fn fit_pass(
     times: &mut StreamTimes,
     spare: &mut Vec<f32>,
     calibration: Option<([f64; 3], usize)>,
+    known_tables: Option<&TableSet>,
 ) -> Result<(PassFit, f64, f64)> {
     let cam = &capture.camera;
     let t0 = Instant::now();
-    let tables = TableSet::render(cam, &capture.rig, pass, table_heights, &s.tables).ok_or_else(|| {
-        LlsError::manifest(
-            manifest_path(capture),
-            "camera",
-            "the view's corners do not see the light's mirror reflection; check the camera pose",
-        )
-    })?;
+    let tables = match known_tables {
+        // The same tables for every rectangle of the image (they depend on the pass and the
+        // table heights only).
+        Some(t) => t.clone(),
+        None => TableSet::render(cam, &capture.rig, pass, table_heights, &s.tables).ok_or_else(|| {
+            LlsError::manifest(
+                manifest_path(capture),
+                "camera",
+                "the view's corners do not see the light's mirror reflection; check the camera pose",
+            )
+        })?,
+    };
     let seconds_tables = t0.elapsed().as_secs_f64();
     trace_time("tables", &t0);
 

@@ -102,12 +102,16 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
 }
 
 /// What one rectangle's fit found that every other rectangle of the image shares, bit for bit:
-/// the §7.1 laser heights of the whole image and each pass's §6.2 calibration (scale, strip
-/// pixels). A banded fit (`fit::bands`) finds them with its first band and hands them to the
+/// the §7.1 laser heights of the whole image, each pass's §6.2 calibration (scale, strip
+/// pixels) and the tables. A banded fit (`fit::bands`) finds them with its first band and hands them to the
 /// others, which then neither look at the laser again nor stream the calibration strip.
 pub struct Shared {
     laser: Option<super::laser::LaserHeights>,
     calibration: Vec<([f64; 3], usize)>,
+    /// Each pass's tables and the §7.2 normal tables (they depend on the passes and the table
+    /// heights only).
+    tables: Vec<crate::tables::TableSet>,
+    normal_tables: Option<Vec<NormalTables>>,
 }
 
 /// [`fit_capture`] of `s.tile`, with what an earlier rectangle of the same image found
@@ -167,13 +171,16 @@ pub fn fit_rect(
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
     let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser, s, &tile, &height_at);
-    let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, calibration)?;
+    let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]));
+    let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
 
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
     let laser_normals = displacement_full.map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
     let displacement: Option<Vec<f32>> = displacement_full.map(|d| crop(d, &tile, w));
-    let (normal_tables, seconds_normal_tables) = if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
+    let (normal_tables, seconds_normal_tables) = if let Some(sh) = shared.as_ref() {
+        (sh.normal_tables.clone(), 0.0)
+    } else if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
         normal_tables(capture, &pass_ids, table_height, s.normal_delta_deg)
     } else {
         (None, 0.0)
@@ -184,13 +191,15 @@ pub fn fit_rect(
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibrations: Vec<([f64; 3], usize)> = passes.iter().map(|p| (p.scale, p.strip_pixels)).collect();
     let calibration = calibrations[0];
-    drop(passes);
     if shared.is_none() {
         *shared = Some(Shared {
             laser: found_laser,
             calibration: calibrations,
+            tables: passes.iter().map(|p| p.tables.clone()).collect(),
+            normal_tables: normal_tables.clone(),
         });
     }
+    drop(passes);
 
     // §8: translucency from the backlit and empty light-box photographs.
     let translucency = (capture.translucency.as_ref())
@@ -247,8 +256,7 @@ fn tile_maps(
 }
 
 /// [`fit_pass`] over the passes `pass_ids` in turn; `heights`: the surface height at an image
-/// pixel and the tables' heights; `calibration`: each pass's scale where already known.
-#[allow(clippy::too_many_arguments)]
+/// pixel and the tables' heights; each pass's scale and tables where already known.
 fn fit_passes(
     capture: &Capture,
     pass_ids: &[usize],
@@ -257,7 +265,7 @@ fn fit_passes(
     s: &FitSettings,
     run: &mut Run,
     after_pass: &dyn Fn(&[PassFit]),
-    calibration: Option<&[([f64; 3], usize)]>,
+    (calibration, tables): (Option<&[([f64; 3], usize)]>, Option<&[crate::tables::TableSet]>),
 ) -> Result<Vec<PassFit>> {
     let mut passes = Vec::new();
     // The accumulators' running fields: one buffer, reused by each pass.
@@ -276,6 +284,7 @@ fn fit_passes(
             &mut run.times,
             &mut spare,
             calibration.map(|c| c[k]),
+            tables.map(|t| &t[k]),
         )?;
         run.seconds.tables += fitted.1;
         run.seconds.fit += fitted.2;
