@@ -255,8 +255,12 @@ fn tile_maps(
     }
 }
 
+/// Each pass's calibration (scale, strip pixels) and tables, where an earlier rectangle found them.
+type Known<'a> = (Option<&'a [([f64; 3], usize)]>, Option<&'a [crate::tables::TableSet]>);
+
 /// [`fit_pass`] over the passes `pass_ids` in turn; `heights`: the surface height at an image
 /// pixel and the tables' heights; each pass's scale and tables where already known.
+#[allow(clippy::too_many_arguments)]
 fn fit_passes(
     capture: &Capture,
     pass_ids: &[usize],
@@ -265,7 +269,7 @@ fn fit_passes(
     s: &FitSettings,
     run: &mut Run,
     after_pass: &dyn Fn(&[PassFit]),
-    (calibration, tables): (Option<&[([f64; 3], usize)]>, Option<&[crate::tables::TableSet]>),
+    (calibration, tables): Known,
 ) -> Result<Vec<PassFit>> {
     let mut passes = Vec::new();
     // The accumulators' running fields: one buffer, reused by each pass.
