@@ -159,7 +159,6 @@ pub fn read_raw_rows(
     reuse: RawFrame,
     want: std::ops::Range<usize>,
 ) -> Result<RawFrame> {
-    let rows = want.end;
     let img_err = |problem: String| LlsError::Image {
         file: path.to_path_buf(),
         problem,
@@ -183,29 +182,7 @@ pub fn read_raw_rows(
         });
     }
     if ext == "jpg" || ext == "jpeg" {
-        use std::io::Read;
-        let mut reuse = reuse;
-        let mut data = std::mem::take(&mut reuse.file_bytes);
-        data.clear();
-        std::fs::File::open(path)
-            .and_then(|mut f| f.read_to_end(&mut data))
-            .map_err(|e| img_err(format!("cannot read: {e}")))?;
-        if want.start > 0 {
-            let mut cut = std::mem::take(&mut reuse.file_bytes);
-            if let Some((row0, held, height)) = super::jpeg_restart::cut_band(&data, want.clone(), &mut cut) {
-                let mut frame = decode_jpeg(&cut, reuse, Some(held)).map_err(img_err)?;
-                frame.row0 = row0;
-                frame.rows = row0 + held;
-                frame.height = height;
-                frame.file_bytes = data;
-                return Ok(frame);
-            }
-        }
-        // (`data` is kept only as a buffer to reuse, so its header is not put back.)
-        let whole_height = super::jpeg_rows::declare_top_rows(&mut data, rows).map(|(height, _)| height);
-        let mut frame = decode_jpeg(&data, reuse, whole_height).map_err(img_err)?;
-        frame.file_bytes = data;
-        return Ok(frame);
+        return read_jpeg(path, reuse, want).map_err(img_err);
     }
     if (ext == "tif" || ext == "tiff") && want.start > 0 {
         if let Some(band) = super::tiff_rows::read_band(path, want.clone(), reuse.samples) {
@@ -242,18 +219,7 @@ pub fn read_raw_rows(
         }
     };
     if let Samples::F32(v) = &samples {
-        // Float frames are used as they are: a NaN or an infinity would spread through every
-        // sum it enters (one pass over the samples, beside the decoding's own cost).
-        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-            let p = k / 3;
-            return Err(img_err(format!(
-                "sample {} of pixel ({}, {}) is {}: a frame holds finite values",
-                ["R", "G", "B"][k % 3],
-                p % width.max(1),
-                p / width.max(1),
-                v[k]
-            )));
-        }
+        finite(v, width).map_err(img_err)?;
     }
     Ok(RawFrame {
         width,
@@ -263,6 +229,53 @@ pub fn read_raw_rows(
         samples,
         file_bytes: Vec::new(),
     })
+}
+
+/// Fails on a NaN or an infinity in float samples `v` of a frame `width` pixels wide, naming
+/// the pixel.
+fn finite(v: &[f32], width: usize) -> std::result::Result<(), String> {
+    // Float frames are used as they are: a NaN or an infinity would spread through every
+    // sum it enters (one pass over the samples, beside the decoding's own cost).
+    if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+        let p = k / 3;
+        return Err(format!(
+            "sample {} of pixel ({}, {}) is {}: a frame holds finite values",
+            ["R", "G", "B"][k % 3],
+            p % width.max(1),
+            p / width.max(1),
+            v[k]
+        ));
+    }
+    Ok(())
+}
+
+/// A JPEG's rows `want`: a band by its restart intervals where it has them and the band does not
+/// start at the top ([`super::jpeg_restart`]), else from the top ([`super::jpeg_rows`]).
+fn read_jpeg(path: &Path, reuse: RawFrame, want: std::ops::Range<usize>) -> std::result::Result<RawFrame, String> {
+    use std::io::Read;
+    let rows = want.end;
+    let mut reuse = reuse;
+    let mut data = std::mem::take(&mut reuse.file_bytes);
+    data.clear();
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_to_end(&mut data))
+        .map_err(|e| format!("cannot read: {e}"))?;
+    if want.start > 0 {
+        let mut cut = std::mem::take(&mut reuse.file_bytes);
+        if let Some((row0, held, height)) = super::jpeg_restart::cut_band(&data, want.clone(), &mut cut) {
+            let mut frame = decode_jpeg(&cut, reuse, Some(held))?;
+            frame.row0 = row0;
+            frame.rows = row0 + held;
+            frame.height = height;
+            frame.file_bytes = data;
+            return Ok(frame);
+        }
+    }
+    // (`data` is kept only as a buffer to reuse, so its header is not put back.)
+    let whole_height = super::jpeg_rows::declare_top_rows(&mut data, rows).map(|(height, _)| height);
+    let mut frame = decode_jpeg(&data, reuse, whole_height)?;
+    frame.file_bytes = data;
+    Ok(frame)
 }
 
 /// Decodes a JPEG into `reuse`'s buffer. `whole_height`: the file's own height where its header

@@ -12,11 +12,43 @@
 //! report says what was decoded against one whole decode of the capture.
 
 use super::budget::{FitShape, MemoryPlan, RowAccess};
-use super::run::{fit_rect, FitOutput, FitSettings, Shared};
+use super::run::{fit_rect, FitOutput, FitSettings};
 use crate::capture::{Capture, PixelRect};
 use crate::maps::report::MemoryReport;
 use crate::maps::{mask, Maps, MaterialMaps};
 use crate::Result;
+
+/// What one rectangle's fit found that every other rectangle of the image shares, bit for bit:
+/// the §7.1 laser heights of the whole image, each pass's §6.2 calibration (scale, strip
+/// pixels) and the tables. A banded fit (`fit::bands`) finds them with its first band and hands them to the
+/// others, which then neither look at the laser again nor stream the calibration strip.
+pub struct Shared {
+    pub(super) laser: Option<super::laser::LaserHeights>,
+    pub(super) calibration: Vec<([f64; 3], usize)>,
+    /// Each pass's tables and the §7.2 normal tables (they depend on the passes and the table
+    /// heights only).
+    pub(super) tables: Vec<crate::tables::TableSet>,
+    pub(super) normal_tables: Option<Vec<crate::tables::normal::NormalTables>>,
+    pub(super) float_frames: bool,
+}
+
+impl Shared {
+    /// What the first rectangle's `passes` (and its laser heights and normal tables) found.
+    pub(super) fn of(
+        passes: &[super::pass::PassFit],
+        laser: Option<super::laser::LaserHeights>,
+        normal_tables: Option<Vec<crate::tables::normal::NormalTables>>,
+        float_frames: bool,
+    ) -> Self {
+        Shared {
+            laser,
+            calibration: passes.iter().map(|p| (p.scale, p.strip_pixels)).collect(),
+            tables: passes.iter().map(|p| p.tables.clone()).collect(),
+            normal_tables,
+            float_frames,
+        }
+    }
+}
 
 /// The rectangles of the bands of `region` under `plan`, top to bottom.
 pub fn band_rects(region: &PixelRect, plan: &MemoryPlan) -> Vec<PixelRect> {

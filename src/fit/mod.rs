@@ -20,5 +20,6 @@ pub mod run;
 pub mod stream;
 pub mod surface;
 pub mod trace;
+mod translucency;
 
 pub use run::{fit_capture, FitOutput, FitReport, FitSettings};

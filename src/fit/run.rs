@@ -17,6 +17,7 @@
 //! strip) computed exactly as for the whole image, so tiles put together equal the whole fit bit
 //! for bit.
 
+use super::bands::Shared;
 use super::flat::EstimatorSettings;
 use super::laser::laser_heights;
 use super::pass::{fit_pass, PassFit};
@@ -24,7 +25,6 @@ use super::pixel::{pixel_maps, PassData, PixelContext, PixelMaps};
 use super::stream::StreamTimes;
 use super::surface::normals_from_displacement;
 use super::trace::trace_time;
-use crate::capture::frames::{read_linear, LinearFrame};
 use crate::capture::raw::Linearizer;
 use crate::capture::{Camera, Capture, PixelRect};
 use crate::maps::{mask, Maps};
@@ -101,19 +101,6 @@ pub fn fit_capture(capture: &Capture, s: &FitSettings, progress: &(dyn Fn(u64, u
     fit_rect(capture, s, progress, &mut None)
 }
 
-/// What one rectangle's fit found that every other rectangle of the image shares, bit for bit:
-/// the §7.1 laser heights of the whole image, each pass's §6.2 calibration (scale, strip
-/// pixels) and the tables. A banded fit (`fit::bands`) finds them with its first band and hands them to the
-/// others, which then neither look at the laser again nor stream the calibration strip.
-pub struct Shared {
-    laser: Option<super::laser::LaserHeights>,
-    calibration: Vec<([f64; 3], usize)>,
-    /// Each pass's tables and the §7.2 normal tables (they depend on the passes and the table
-    /// heights only).
-    tables: Vec<crate::tables::TableSet>,
-    normal_tables: Option<Vec<NormalTables>>,
-}
-
 /// [`fit_capture`] of `s.tile`, with what an earlier rectangle of the same image found
 /// (`shared`: None the first time, then set to what this fit found).
 pub fn fit_rect(
@@ -123,44 +110,32 @@ pub fn fit_rect(
     shared: &mut Option<Shared>,
 ) -> Result<FitOutput> {
     let pass_ids = pass_ids(capture, s)?;
-    // Every frame's header (and every file the fit reads) before any work or allocation; a
-    // live fit's frames do not exist yet (`stream::with_frame_gate`): its decoders check each,
-    // and its frames' sample type is the first frame's extension (OpenEXR: float).
-    let live = pass_ids
-        .iter()
-        .any(|&p| capture.passes[p].frames.iter().any(|f| super::stream::gated(f)));
-    let float_frames = if live {
-        let first = pass_ids.first().and_then(|&p| capture.passes[p].frames.first());
-        first.is_some_and(|f| f.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")))
-    } else {
-        let first_frame = crate::capture::check_frames(capture, &pass_ids)?;
-        check_translucency_files(capture)?;
-        first_frame.is_some_and(|h| h.float)
+    let float_frames = match shared.as_ref() {
+        Some(sh) => sh.float_frames,
+        None => checked_inputs(capture, &pass_ids)?,
     };
     let cam = &capture.camera;
     let w = cam.width();
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
+    let lin = Linearizer::new(&capture.response).clipping_at(capture.clip_level(float_frames));
+    let (times, seconds) = Default::default();
     let mut run = Run {
-        lin: Linearizer::new(&capture.response).clipping_at(capture.clip_level(float_frames)),
+        lin,
         tick: &tick,
-        times: StreamTimes::default(),
-        seconds: Seconds::default(),
+        times,
+        seconds,
     };
 
     // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
     let t0 = Instant::now();
     let first = &capture.passes[pass_ids[0]];
-    let found_laser = match shared.as_ref() {
-        Some(_) => None,
-        None => (capture.laser.as_ref())
-            .map(|spec| laser_heights(capture, first, spec, s.batch, &run.lin, &tick, &mut run.times))
-            .transpose()?,
+    let look = |spec, run: &mut Run| laser_heights(capture, first, spec, s.batch, &run.lin, &tick, &mut run.times);
+    let found_laser = match (shared.as_ref(), capture.laser.as_ref()) {
+        (None, Some(spec)) => Some(look(spec, &mut run)?),
+        _ => None,
     };
-    let laser = match shared.as_ref() {
-        Some(sh) => sh.laser.as_ref(),
-        None => found_laser.as_ref(),
-    };
+    let laser = shared.as_ref().map_or(found_laser.as_ref(), |sh| sh.laser.as_ref());
     let calibration = shared.as_ref().map(|sh| &sh.calibration[..]);
     run.seconds.laser = t0.elapsed().as_secs_f64();
     let displacement_full = laser.map(|l| &l.displacement_mm[..]);
@@ -178,32 +153,20 @@ pub fn fit_rect(
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
     let laser_normals = displacement_full.map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
     let displacement: Option<Vec<f32>> = displacement_full.map(|d| crop(d, &tile, w));
-    let (normal_tables, seconds_normal_tables) = if let Some(sh) = shared.as_ref() {
-        (sh.normal_tables.clone(), 0.0)
-    } else if passes.len() >= 2 && distinct_betas(capture, &pass_ids) {
-        normal_tables(capture, &pass_ids, table_height, s.normal_delta_deg)
-    } else {
-        (None, 0.0)
-    };
+    let (normal_tables, seconds_normal_tables) = pass_normal_tables(capture, &pass_ids, shared, table_height, s);
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
-    let calibrations: Vec<([f64; 3], usize)> = passes.iter().map(|p| (p.scale, p.strip_pixels)).collect();
-    let calibration = calibrations[0];
+    let calibration = (passes[0].scale, passes[0].strip_pixels);
     if shared.is_none() {
-        *shared = Some(Shared {
-            laser: found_laser,
-            calibration: calibrations,
-            tables: passes.iter().map(|p| p.tables.clone()).collect(),
-            normal_tables: normal_tables.clone(),
-        });
+        *shared = Some(Shared::of(&passes, found_laser, normal_tables.clone(), float_frames));
     }
     drop(passes);
 
     // §8: translucency from the backlit and empty light-box photographs.
     let translucency = (capture.translucency.as_ref())
-        .map(|t| translucency_map(capture, &t.backlit, &t.lightbox, &tile))
+        .map(|t| super::translucency::translucency_map(capture, &t.backlit, &t.lightbox, &tile))
         .transpose()?;
     // The normal tables count as tables, not estimates.
     run.seconds.tables += seconds_normal_tables;
@@ -218,6 +181,24 @@ pub fn fit_rect(
         report,
         alpha_before_refit,
     })
+}
+
+/// §7.2's tables of the passes `pass_ids` (None unless two at distinct β) and the seconds they
+/// took: those an earlier rectangle rendered (`shared`), else rendered at `table_height`.
+fn pass_normal_tables(
+    capture: &Capture,
+    pass_ids: &[usize],
+    shared: &Option<Shared>,
+    table_height: f64,
+    s: &FitSettings,
+) -> (Option<Vec<NormalTables>>, f64) {
+    match shared {
+        Some(sh) => (sh.normal_tables.clone(), 0.0),
+        None if pass_ids.len() >= 2 && distinct_betas(capture, pass_ids) => {
+            normal_tables(capture, pass_ids, table_height, s.normal_delta_deg)
+        }
+        None => (None, 0.0),
+    }
 }
 
 /// The maps of `tile` from its per-pixel maps and the optional ones.
@@ -334,6 +315,24 @@ fn preview_passes(
     trace_time("preview: the passes so far estimated", &t);
     preview.passes_fitted(done.len(), pass_ids.len(), &out.material, &out.flags);
     trace_time("preview: written", &t);
+}
+
+/// Every frame's header (and every file the fit reads) checked before any work or allocation;
+/// whether the frames are float. A live fit's frames do not exist yet
+/// (`stream::with_frame_gate`): its decoders check each, and its frames' sample type is the
+/// first frame's extension (OpenEXR: float).
+fn checked_inputs(capture: &Capture, pass_ids: &[usize]) -> Result<bool> {
+    let live = pass_ids
+        .iter()
+        .any(|&p| capture.passes[p].frames.iter().any(|f| super::stream::gated(f)));
+    Ok(if live {
+        let first = pass_ids.first().and_then(|&p| capture.passes[p].frames.first());
+        first.is_some_and(|f| f.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")))
+    } else {
+        let first_frame = crate::capture::check_frames(capture, pass_ids)?;
+        check_translucency_files(capture)?;
+        first_frame.is_some_and(|h| h.float)
+    })
 }
 
 /// The running state of a fit: the frames' linearisation, the progress tick, the stages' times.
@@ -572,49 +571,4 @@ pub(super) fn manifest_path(capture: &Capture) -> std::path::PathBuf {
 
 fn distinct_betas(capture: &Capture, ids: &[usize]) -> bool {
     (capture.passes[ids[0]].beta_rad - capture.passes[ids[1]].beta_rad).abs() > 1f64.to_radians()
-}
-
-fn translucency_map(
-    capture: &Capture,
-    backlit: &std::path::Path,
-    lightbox: &std::path::Path,
-    tile: &PixelRect,
-) -> Result<Vec<[f32; 3]>> {
-    let (w, h) = (capture.camera.width(), capture.camera.height());
-    let read = |p: &std::path::Path, field: &str| -> Result<LinearFrame> {
-        let f = read_linear(p, &capture.response)
-            .map_err(|e| LlsError::manifest(manifest_path(capture), field, e.to_string()))?;
-        if f.width != w || f.height != h {
-            return Err(LlsError::manifest(
-                manifest_path(capture),
-                field,
-                format!(
-                    "{}: expected {w}×{h} pixels, found {}×{}",
-                    p.display(),
-                    f.width,
-                    f.height
-                ),
-            ));
-        }
-        Ok(f)
-    };
-    super::stream::wait_for_frame(backlit)?;
-    super::stream::wait_for_frame(lightbox)?;
-    let (b, l) = (
-        read(backlit, "translucency.backlit")?,
-        read(lightbox, "translucency.lightbox")?,
-    );
-    Ok((0..tile.len())
-        .map(|p| {
-            let (i, j) = tile.pixel(p);
-            let k = j * w + i;
-            [0, 1, 2].map(|c| {
-                if l.rgb[3 * k + c] > 1e-4 {
-                    b.rgb[3 * k + c] / l.rgb[3 * k + c]
-                } else {
-                    0.0
-                }
-            })
-        })
-        .collect())
 }
