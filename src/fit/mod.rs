@@ -6,7 +6,9 @@
 //! strip and the reflectance tables into ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
+pub mod bands;
 pub mod bin_model;
+pub mod budget;
 pub mod censored;
 pub mod coverage;
 pub mod flat;
@@ -22,5 +24,6 @@ pub mod run;
 pub mod stream;
 pub mod surface;
 pub mod trace;
+mod translucency;
 
 pub use run::{fit_capture, FitOutput, FitReport, FitSettings};
