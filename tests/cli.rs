@@ -386,3 +386,14 @@ fn bench_pairs_floor_and_fit() {
     let (ok, text) = lls(&[&args[..], &["--pairs", "0", "--dir", dir.to_str().unwrap()]].concat());
     assert!(!ok && text.contains("--pairs"), "{text}");
 }
+
+/// `--out ms/` (a trailing slash, as a shell completes a folder) puts the truth beside the
+/// capture in `ms-truth/`, not inside it.
+#[test]
+fn simulate_out_with_a_trailing_slash_puts_the_truth_beside_it() {
+    let d = tempfile::tempdir().unwrap();
+    let out = PathBuf::from(format!("{}/ms/", d.path().display()));
+    simulate_small(&out, &["--frames", "20"]);
+    assert!(d.path().join("ms").join("capture.toml").exists());
+    assert!(d.path().join("ms-truth").join("rho_d.exr").exists());
+}

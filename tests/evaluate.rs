@@ -70,9 +70,11 @@ fn fit_ends_with_what_it_wrote_and_the_summary() {
         lines.iter().any(|l| l.contains("maps.toml") && l.contains("fit.toml")),
         "{out}"
     );
+    // The frames' rows decoded against one whole decode (issue 25 §1), then the summary.
+    assert!(lines[lines.len() - 2].starts_with("Decoded "), "{out}");
     let last = lines.last().unwrap();
     assert!(
-        last.starts_with("Fitted pass(es)") && last.contains("pixels valid") && lines.len() == 5,
+        last.starts_with("Fitted pass(es)") && last.contains("pixels valid") && lines.len() == 6,
         "one summary line, last: {out}"
     );
 }

@@ -149,7 +149,8 @@ impl SimulateArgs {
         };
         settings.validate()?;
         let truth = self.truth.unwrap_or_else(|| {
-            let mut s = self.out.as_os_str().to_owned();
+            // `scan/` and `scan` both give `scan-truth` (not `scan/-truth`, inside the capture).
+            let mut s = self.out.components().collect::<PathBuf>().into_os_string();
             s.push("-truth");
             PathBuf::from(s)
         });
