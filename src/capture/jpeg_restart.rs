@@ -187,35 +187,8 @@ fn renumber_restarts(data: &mut [u8], skipped: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use jpeg_encoder::{ColorType, Encoder, SamplingFactor};
-
-    fn encode(w: u16, h: u16, sampling: SamplingFactor, restart: Option<u16>) -> Vec<u8> {
-        let (wu, hu) = (w as usize, h as usize);
-        let rgb: Vec<u8> = (0..wu * hu * 3)
-            .map(|k| {
-                let (i, j, c) = ((k / 3) % wu, k / 3 / wu, k % 3);
-                let v = ((i * (c + 3) + j * (7 - c)) as f32 * 0.05).sin() * 100.0 + 128.0 + ((i ^ j) & 15) as f32;
-                v.clamp(0.0, 255.0) as u8
-            })
-            .collect();
-        let mut out = Vec::new();
-        let mut e = Encoder::new(&mut out, 90);
-        e.set_sampling_factor(sampling);
-        if let Some(r) = restart {
-            e.set_restart_interval(r);
-        }
-        e.encode(&rgb, w, h, ColorType::Rgb).unwrap();
-        out
-    }
-
-    fn decode(data: &[u8]) -> (usize, usize, Vec<u8>) {
-        use zune_core::{bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions};
-        let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB);
-        let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(data), options);
-        let px = dec.decode().unwrap();
-        let (w, h) = dec.dimensions().unwrap();
-        (w, h, px)
-    }
+    use crate::capture::jpeg_rows::tests::{decode, encode};
+    use jpeg_encoder::SamplingFactor;
 
     #[test]
     fn a_band_decodes_bit_for_bit_as_in_a_whole_decode() {

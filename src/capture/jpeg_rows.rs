@@ -100,11 +100,13 @@ pub fn declare_top_rows(data: &mut [u8], rows: usize) -> Option<(usize, usize)> 
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use jpeg_encoder::{ColorType, Encoder, SamplingFactor};
 
-    fn encode(w: u16, h: u16, sampling: SamplingFactor, restart: Option<u16>) -> Vec<u8> {
+    /// A test JPEG of `w`×`h` (a smooth pattern with some texture) at `sampling`, with a restart
+    /// marker every `restart` MCUs if given.
+    pub(crate) fn encode(w: u16, h: u16, sampling: SamplingFactor, restart: Option<u16>) -> Vec<u8> {
         let (wu, hu) = (w as usize, h as usize);
         let rgb: Vec<u8> = (0..wu * hu * 3)
             .map(|k| {
@@ -123,7 +125,8 @@ mod tests {
         out
     }
 
-    fn decode(data: &[u8]) -> (usize, usize, Vec<u8>) {
+    /// A whole decode of `data`: width, height and RGB samples.
+    pub(crate) fn decode(data: &[u8]) -> (usize, usize, Vec<u8>) {
         use zune_core::{bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions};
         let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB);
         let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(data), options);
