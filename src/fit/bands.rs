@@ -177,15 +177,7 @@ fn place(whole: &mut FitOutput, part: FitOutput, offset: usize) {
     if let (Some(t), Some(f)) = (&mut to.translucency, &from.translucency) {
         copy(t, f, offset);
     }
-    let (r, p) = (&mut whole.report, &part.report);
-    r.laser_s += p.laser_s;
-    r.tables_s += p.tables_s;
-    r.setup_s += p.setup_s;
-    r.decode_s += p.decode_s;
-    r.accumulate_s += p.accumulate_s;
-    r.fit_s += p.fit_s;
-    r.frames_decoded += p.frames_decoded;
-    r.frame_rows_decoded += p.frame_rows_decoded;
+    whole.report.add_stage_times(&part.report);
 }
 
 /// The plan and the rows of one whole decode of the capture (every frame of the passes fitted,

@@ -120,6 +120,19 @@ pub fn read(dir: &Path) -> Result<FitReport> {
 }
 
 impl FitReport {
+    /// Adds `other`'s stage times (laser, tables, set-up, decoding, accumulating, the per-pixel
+    /// fit) and its frames and rows decoded to these: the report of two parts of one fit.
+    pub fn add_stage_times(&mut self, other: &FitReport) {
+        self.laser_s += other.laser_s;
+        self.tables_s += other.tables_s;
+        self.setup_s += other.setup_s;
+        self.decode_s += other.decode_s;
+        self.accumulate_s += other.accumulate_s;
+        self.fit_s += other.fit_s;
+        self.frames_decoded += other.frames_decoded;
+        self.frame_rows_decoded += other.frame_rows_decoded;
+    }
+
     /// The report of maps merged from tiles (`lls merge`): counts and times summed over the
     /// tiles, the peak memory their largest; the tiles must come from one fit of one capture
     /// (the same passes, frames and calibration scale); the error names the tile that is not.
@@ -168,15 +181,8 @@ impl FitReport {
             for (k, n) in &t.mask_counts {
                 *m.mask_counts.entry(k.clone()).or_default() += n;
             }
-            m.laser_s += t.laser_s;
-            m.tables_s += t.tables_s;
-            m.setup_s += t.setup_s;
-            m.decode_s += t.decode_s;
-            m.accumulate_s += t.accumulate_s;
-            m.fit_s += t.fit_s;
+            m.add_stage_times(t);
             m.write_s += t.write_s;
-            m.frames_decoded += t.frames_decoded;
-            m.frame_rows_decoded += t.frame_rows_decoded;
             m.peak_rss_mb = max_option(m.peak_rss_mb, t.peak_rss_mb);
             m.cpu_user_s = sum_option(m.cpu_user_s, t.cpu_user_s);
             m.cpu_system_s = sum_option(m.cpu_system_s, t.cpu_system_s);
