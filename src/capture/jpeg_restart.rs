@@ -14,83 +14,12 @@
 //! A file without restart markers, progressive, or with more than one scan is not cut (None):
 //! it is decoded from its top (`jpeg_rows`).
 
+use super::jpeg_headers::{baseline_headers, Headers};
 use std::ops::Range;
 
-/// What a band cut needs of a JPEG's headers.
-#[derive(Clone, Copy, Debug)]
-struct Layout {
-    /// Byte offset of the frame header's 16-bit height.
-    height_at: usize,
-    height: usize,
-    width: usize,
-    h_max: usize,
-    v_max: usize,
-    /// MCUs between restart markers (0: none).
-    restart_interval: usize,
-    /// Byte offset where the entropy-coded data of the (only) scan starts.
-    scan_data: usize,
-}
-
-/// The layout of a baseline / extended sequential Huffman JPEG with one interleaved scan, or
-/// None for any other file.
-fn layout(data: &[u8]) -> Option<Layout> {
-    if data.get(..2)? != [0xFF, 0xD8] {
-        return None;
-    }
-    let (mut p, mut sof, mut dri, mut components) = (2, None, 0, 0);
-    loop {
-        while *data.get(p)? == 0xFF && *data.get(p + 1)? == 0xFF {
-            p += 1;
-        }
-        if *data.get(p)? != 0xFF {
-            return None;
-        }
-        let marker = *data.get(p + 1)?;
-        if matches!(marker, 0x01 | 0xD0..=0xD8) {
-            p += 2;
-            continue;
-        }
-        let len = u16::from_be_bytes([*data.get(p + 2)?, *data.get(p + 3)?]) as usize;
-        let seg = data.get(p + 4..p + 2 + len)?;
-        match marker {
-            0xC0 | 0xC1 => {
-                let height = u16::from_be_bytes([*seg.get(1)?, *seg.get(2)?]) as usize;
-                let width = u16::from_be_bytes([*seg.get(3)?, *seg.get(4)?]) as usize;
-                components = *seg.get(5)? as usize;
-                let (mut h_max, mut v_max) = (0, 0);
-                for c in 0..components {
-                    let s = *seg.get(6 + 3 * c + 1)?;
-                    h_max = h_max.max((s >> 4) as usize);
-                    v_max = v_max.max((s & 0x0F) as usize);
-                }
-                if height == 0 || width == 0 || !(1..=4).contains(&h_max) || !(1..=4).contains(&v_max) {
-                    return None;
-                }
-                sof = Some((p + 5, height, width, h_max, v_max));
-            }
-            0xC2..=0xCF if !matches!(marker, 0xC4 | 0xC8 | 0xCC) => return None,
-            0xDD => dri = u16::from_be_bytes([*seg.first()?, *seg.get(1)?]) as usize,
-            0xDA => {
-                let (height_at, height, width, h_max, v_max) = sof?;
-                // One scan holding every component (interleaved), so the file is that one scan.
-                if *seg.first()? as usize != components {
-                    return None;
-                }
-                return Some(Layout {
-                    height_at,
-                    height,
-                    width,
-                    h_max,
-                    v_max,
-                    restart_interval: dri,
-                    scan_data: p + 2 + len,
-                });
-            }
-            0xD9 => return None,
-            _ => {}
-        }
-        p += 2 + len;
-    }
+/// The headers of a baseline JPEG with one interleaved scan, or None for any other file.
+fn layout(data: &[u8]) -> Option<Headers> {
+    baseline_headers(data).filter(|h| h.interleaved)
 }
 
 /// Whether `data` is a baseline JPEG whose restart markers let [`cut_band`] decode a band

@@ -20,72 +20,16 @@
 //! image, so its later scans are needed for the top rows too). Written by hand: `zune-jpeg`
 //! 0.5.15 decodes whole frames, and its row-of-blocks pull (0.5.16, released so far only as a
 //! pre-release) cannot be built beside the `image` crate's requirement of `zune-jpeg` ^0.5.5;
-//! reading markers up to the frame header is a few lines.
+//! reading markers up to the frame header is a few lines (`jpeg_headers`).
 
-/// Where a JPEG's frame header declares the image height, and what decoding depends on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct FrameHeader {
-    /// Byte offset of the 16-bit big-endian height.
-    height_at: usize,
-    height: usize,
-    /// Largest vertical sampling factor of the components (rows of 8 pixels per MCU row).
-    v_max: usize,
-}
-
-/// The frame header of a baseline or extended sequential Huffman JPEG (SOF0, SOF1), or None
-/// for any other kind (progressive, lossless, arithmetic coding), a height the file defines
-/// later (DNL: height 0) or bytes that do not parse up to the header.
-fn baseline_header(data: &[u8]) -> Option<FrameHeader> {
-    if data.get(..2)? != [0xFF, 0xD8] {
-        return None;
-    }
-    let mut p = 2;
-    loop {
-        // Markers may be preceded by fill bytes 0xFF.
-        while *data.get(p)? == 0xFF && *data.get(p + 1)? == 0xFF {
-            p += 1;
-        }
-        if *data.get(p)? != 0xFF {
-            return None;
-        }
-        let marker = *data.get(p + 1)?;
-        // Markers without a length (TEM, RSTn, a second SOI): not where a frame header is
-        // expected, but they are stepped over as markers.
-        if matches!(marker, 0x01 | 0xD0..=0xD8) {
-            p += 2;
-            continue;
-        }
-        let len = u16::from_be_bytes([*data.get(p + 2)?, *data.get(p + 3)?]) as usize;
-        match marker {
-            0xC0 | 0xC1 => {
-                let seg = data.get(p + 4..p + 2 + len)?;
-                let height = u16::from_be_bytes([*seg.get(1)?, *seg.get(2)?]) as usize;
-                let components = *seg.get(5)? as usize;
-                let mut v_max = 0;
-                for c in 0..components {
-                    v_max = v_max.max((*seg.get(6 + 3 * c + 1)? & 0x0F) as usize);
-                }
-                return (height > 0 && (1..=4).contains(&v_max)).then_some(FrameHeader {
-                    height_at: p + 5,
-                    height,
-                    v_max,
-                });
-            }
-            // Other frame kinds (0xC4 DHT, 0xC8 JPG and 0xCC DAC are not frames), or a scan
-            // before any frame header.
-            0xC2..=0xCF if !matches!(marker, 0xC4 | 0xC8 | 0xCC) => return None,
-            0xDA | 0xD9 => return None,
-            _ => p += 2 + len,
-        }
-    }
-}
+use super::jpeg_headers::baseline_headers;
 
 /// Shortens the height the frame header of `data` declares so that a decoder decodes the top
 /// `rows` rows (and, under vertical subsampling, one row of blocks more) and no further.
 /// Returns the height the file declared and the rows now declared; None (and `data` untouched)
 /// where the file is not a baseline JPEG or the rows asked leave no whole row of blocks out.
 pub fn declare_top_rows(data: &mut [u8], rows: usize) -> Option<(usize, usize)> {
-    let hdr = baseline_header(data)?;
+    let hdr = baseline_headers(data)?;
     if rows >= hdr.height {
         return None;
     }
@@ -146,7 +90,7 @@ pub(crate) mod tests {
         ] {
             for restart in [None, Some(5)] {
                 let data = encode(w, h, sampling, restart);
-                assert_eq!(baseline_header(&data).map(|f| (f.height, f.v_max)), Some((150, v_max)));
+                assert_eq!(baseline_headers(&data).map(|f| (f.height, f.v_max)), Some((150, v_max)));
                 let (_, _, whole) = decode(&data);
                 for rows in [1, 7, 8, 9, 15, 16, 17, 63, 64, 100, 127] {
                     let mut cut = data.clone();

@@ -9,6 +9,7 @@ pub mod camera;
 pub mod camera_raw;
 pub mod frame_check;
 pub mod frames;
+mod jpeg_headers;
 pub mod jpeg_restart;
 pub mod jpeg_rows;
 pub mod laser_line;
