@@ -126,7 +126,7 @@ pub fn percentile_f32_where(values: &[f32], keep: impl Fn(usize) -> bool + Sync,
 
 /// The order-preserving key of a value: its IEEE bits with the sign flipped (negative values:
 /// all bits flipped), which sort as `total_cmp` does.
-fn order_key(v: f32) -> u32 {
+pub(crate) fn order_key(v: f32) -> u32 {
     let b = v.to_bits();
     if b >> 31 == 1 {
         !b
@@ -136,7 +136,7 @@ fn order_key(v: f32) -> u32 {
 }
 
 /// The value of an [`order_key`].
-fn from_order_key(k: u32) -> f32 {
+pub(crate) fn from_order_key(k: u32) -> f32 {
     f32::from_bits(if k >> 31 == 1 { k & 0x7fff_ffff } else { !k })
 }
 

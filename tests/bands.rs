@@ -1,7 +1,9 @@
 //! Issue 25 §1: a fit in horizontal bands under a memory budget equals the whole-image fit bit
 //! for bit (laser, two-pass normals, refit, translucency and the calibration strip in one band
 //! only), for PNG, 16-bit TIFF (read by strips) and JPEG with restart markers (read by restart
-//! intervals), and decodes no more rows than the whole fit where the format reads bands.
+//! intervals), and decodes no more rows than the whole fit where the format reads bands; the
+//! folder written band by band (`fit::output::fit_and_write`: EXR rows, streamed and two-step
+//! scaled previews, the mesh) holds the same maps, previews and mesh as the whole fit's.
 
 use lls::capture::frames::FrameFormat;
 use lls::capture::Capture;
@@ -79,8 +81,63 @@ fn bands_of_a_manuscript_with_laser_equal_the_whole_fit() {
     let strip = capture.diffuse_strip.region;
     // Bands of 16 rows: the strip lies in one or two of the three.
     assert!(strip.height < 48);
-    whole_and_banded(&capture, 16);
+    let (whole, _) = whole_and_banded(&capture, 16);
     whole_and_banded(&capture, 20);
+    // Written band by band (3 bands; the strip's band held until its turn where it is not the
+    // first) against the whole fit written whole.
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    lls::fit::output::write_fit(a.path(), whole).unwrap();
+    let s = FitSettings::default();
+    let r = lls::fit::output::fit_and_write(b.path(), &capture, &s, &plan(16, 3), &|_, _| {}).unwrap();
+    assert_eq!(r.memory.as_ref().unwrap().bands, 3);
+    assert_same_folders(a.path(), b.path());
+    let files = lls::maps::io::listed_files(b.path()).unwrap();
+    for f in [
+        "displacement.exr",
+        "normal.exr",
+        "translucency.exr",
+        "surface.ply",
+        "normal_tangent.png",
+    ] {
+        assert!(files.iter().any(|x| x == f), "{f} in {files:?}");
+    }
+    // Nothing but the folder's files is left (no temporary part).
+    let mut on_disk: Vec<String> = std::fs::read_dir(b.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    on_disk.sort();
+    let mut expected: Vec<String> = files
+        .iter()
+        .cloned()
+        .chain(["maps.toml".into(), "fit.toml".into()])
+        .collect();
+    expected.sort();
+    assert_eq!(on_disk, expected);
+}
+
+/// Two maps folders hold the same maps, file list, preview scales and preview pixels, and the
+/// same mesh byte for byte.
+fn assert_same_folders(a: &Path, b: &Path) {
+    use lls::maps::io::{listed_files, read_maps};
+    assert_identical(&read_maps(a).unwrap(), &read_maps(b).unwrap());
+    let files = listed_files(a).unwrap();
+    assert_eq!(files, listed_files(b).unwrap());
+    let scales = |d: &Path| {
+        let t: toml::Value = toml::from_str(&std::fs::read_to_string(d.join("maps.toml")).unwrap()).unwrap();
+        t["preview"].clone()
+    };
+    assert_eq!(scales(a), scales(b));
+    for f in files.iter().filter(|f| f.ends_with(".png")) {
+        let px = |d: &Path| image::open(d.join(f)).unwrap().to_rgb8().into_raw();
+        assert!(px(a) == px(b), "{f}");
+    }
+    for f in files.iter().filter(|f| f.ends_with(".ply")) {
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
 }
 
 /// A simulated test card in `format`, 96×64, two passes.
@@ -101,6 +158,12 @@ fn tiff_bands_read_their_strips_only() {
     let dir = tempfile::tempdir().unwrap();
     let capture = card(dir.path(), FrameFormat::Tiff16);
     let (whole, banded) = whole_and_banded(&capture, 16);
+    // Written in 4 bands, without normals' preview or mesh: the same folder.
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let s = FitSettings::default();
+    lls::fit::output::write_fit(a.path(), fit_capture(&capture, &s, &|_, _| {}).unwrap()).unwrap();
+    lls::fit::output::fit_and_write(b.path(), &capture, &s, &plan(16, 4), &|_, _| {}).unwrap();
+    assert_same_folders(a.path(), b.path());
     // The whole fit reads each frame from its top; the bands only their own rows (and the
     // calibration strip's band the strip's), so no more rows in all.
     let (w, b) = (whole.report.frame_rows_decoded, banded.report.frame_rows_decoded);

@@ -149,19 +149,32 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
     if !f.quiet {
         println!("{}", plan_line(&plan, &shape));
     }
-    let fit = lls::fit::bands::fit_in_bands(&capture, &f.settings, &plan, &|d, n| {
+    let progress = |d, n| {
         pb.set_length(n);
         pb.set_position(d);
-    })?;
-    pb.finish_and_clear();
-    let t0 = std::time::Instant::now();
+    };
     let hints = lls::rectify::ObjectHints::from_capture(&capture);
-    let late = super::rectify::late_bar(mp, "rectify", f.quiet);
-    let rectified = f
-        .rectify
-        .map(|s| lls::rectify::rectify(&fit.maps, &s, &hints, &late))
-        .transpose()?;
-    let report = lls::fit::output::write_fit(dir.path(), fit)?;
+    let mut rectify_s = 0.0;
+    let (report, rectified) = match f.rectify {
+        // Bands written as they are fitted: no map of the whole image held.
+        None => {
+            let r = lls::fit::output::fit_and_write(dir.path(), &capture, &f.settings, &plan, &progress)?;
+            pb.finish_and_clear();
+            (r, None)
+        }
+        // The rectification resamples the whole maps: they are put together in memory.
+        Some(s) => {
+            let fit = lls::fit::bands::fit_in_bands(&capture, &f.settings, &plan, &progress)?;
+            pb.finish_and_clear();
+            let (t0, late) = (
+                std::time::Instant::now(),
+                super::rectify::late_bar(mp, "rectify", f.quiet),
+            );
+            let r = lls::rectify::rectify(&fit.maps, &s, &hints, &late)?;
+            rectify_s = t0.elapsed().as_secs_f64();
+            (lls::fit::output::write_fit(dir.path(), fit)?, Some(r))
+        }
+    };
     if let Some(r) = &rectified {
         let sub = dir.path().join(RECTIFIED);
         std::fs::create_dir(&sub).with_context(|| format!("cannot create {}", sub.display()))?;
@@ -170,7 +183,7 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
     let path = dir.commit()?;
     print_written(&path)?;
     if let Some(r) = &rectified {
-        super::rectify::print_rectified(&path.join(RECTIFIED), r, &hints, t0.elapsed().as_secs_f64());
+        super::rectify::print_rectified(&path.join(RECTIFIED), r, &hints, rectify_s);
     }
     print_summary(&report);
     Ok(())

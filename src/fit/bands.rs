@@ -12,10 +12,10 @@
 //! report says what was decoded against one whole decode of the capture.
 
 use super::budget::{FitShape, MemoryPlan, RowAccess};
-use super::run::{fit_rect, FitOutput, FitSettings};
+use super::run::{fit_rect, FitOutput, FitReport, FitSettings};
 use crate::capture::{Capture, PixelRect};
 use crate::maps::report::MemoryReport;
-use crate::maps::{mask, Maps, MaterialMaps};
+use crate::maps::{Maps, MaterialMaps};
 use crate::Result;
 
 /// What one rectangle's fit found that every other rectangle of the image shares, bit for bit:
@@ -65,7 +65,8 @@ pub fn band_rects(region: &PixelRect, plan: &MemoryPlan) -> Vec<PixelRect> {
 
 /// Fits `capture` (the rectangle `s.tile`, or the whole image) in the bands of `plan`, and
 /// reports the plan and the rows decoded in `fit.toml` (`FitReport::memory`). One band is the
-/// plain fit.
+/// plain fit. The whole image's maps are put together in memory: to write them band by band
+/// instead, [`fit_bands`] (`fit::output::fit_and_write`).
 pub fn fit_in_bands(
     capture: &Capture,
     s: &FitSettings,
@@ -74,13 +75,47 @@ pub fn fit_in_bands(
 ) -> Result<FitOutput> {
     let cam = &capture.camera;
     let region = s.tile.unwrap_or(PixelRect::full(cam.width(), cam.height()));
-    let bands = band_rects(&region, plan);
-    let mut shared: Option<Shared> = None;
-    if bands.len() <= 1 {
-        let mut out = fit_rect(capture, s, progress, &mut shared)?;
+    if band_rects(&region, plan).len() <= 1 {
+        let mut out = fit_rect(capture, s, progress, &mut None)?;
         out.report.memory = Some(memory_report(capture, s, plan, 1));
         return Ok(out);
     }
+    let mut whole: Option<FitOutput> = None;
+    let report = fit_bands(capture, s, plan, progress, &mut |band, part| {
+        let offset = (band.y0 - region.y0) as usize * region.width as usize;
+        match &mut whole {
+            None => {
+                let mut w = FitOutput {
+                    maps: region_maps(capture, &part.maps, &region, s, true),
+                    report: part.report.clone(),
+                    alpha_before_refit: vec![0.0; region.len()],
+                };
+                place(&mut w, part, offset);
+                whole = Some(w);
+            }
+            Some(w) => place(w, part, offset),
+        }
+        Ok(())
+    })?;
+    let mut out = whole.expect("at least one band");
+    out.report = report;
+    Ok(out)
+}
+
+/// Fits the bands of `plan` and hands each band's rectangle and output to `take`, top to
+/// bottom (the calibration strip's band is fitted first, and held until its turn); returns the
+/// report of the whole: counts and times summed, the plan's memory report.
+pub fn fit_bands(
+    capture: &Capture,
+    s: &FitSettings,
+    plan: &MemoryPlan,
+    progress: &(dyn Fn(u64, u64) + Sync),
+    take: &mut dyn FnMut(PixelRect, FitOutput) -> Result<()>,
+) -> Result<FitReport> {
+    let cam = &capture.camera;
+    let region = s.tile.unwrap_or(PixelRect::full(cam.width(), cam.height()));
+    let bands = band_rects(&region, plan);
+    let mut shared: Option<Shared> = None;
     // The strip's band first: it streams the calibration strip with its own rows.
     let strip_row = capture.diffuse_strip.region.y0;
     let first = bands
@@ -88,38 +123,54 @@ pub fn fit_in_bands(
         .position(|b| (b.y0..b.y0 + b.height).contains(&strip_row))
         .unwrap_or(0);
     let order = std::iter::once(first).chain((0..bands.len()).filter(|&b| b != first));
-    let mut whole: Option<FitOutput> = None;
+    let (mut next, mut held) = (0, None);
+    let mut report: Option<FitReport> = None;
     for b in order {
-        let band = bands[b];
         let sb = FitSettings {
-            tile: Some(band),
+            tile: Some(bands[b]),
             ..s.clone()
         };
         let part = fit_rect(capture, &sb, progress, &mut shared)?;
-        let offset = (band.y0 - region.y0) as usize * region.width as usize;
-        match &mut whole {
-            None => whole = Some(place_first(capture, part, &region, offset, s)),
-            Some(w) => place(w, part, offset),
+        let r = report.get_or_insert_with(|| zeroed(&part.report));
+        r.add_stage_times(&part.report);
+        r.valid_pixels += part.report.valid_pixels;
+        r.total_pixels += part.report.total_pixels;
+        for (k, n) in &part.report.mask_counts {
+            *r.mask_counts.entry(k.clone()).or_default() += n;
+        }
+        if b != next {
+            held = Some(part);
+            continue;
+        }
+        take(bands[b], part)?;
+        next += 1;
+        if next == first {
+            take(bands[first], held.take().expect("the strip's band, fitted first"))?;
+            next += 1;
         }
     }
-    let mut out = whole.expect("at least two bands");
-    let m = &out.maps.mask;
-    out.report.valid_pixels = m.iter().filter(|&&v| mask::is_valid(v)).count();
-    out.report.total_pixels = m.len();
-    out.report.mask_counts = mask::counts(m);
-    out.report.tile = s.tile.map(|t| [t.x0, t.y0, t.width, t.height]);
-    out.report.memory = Some(memory_report(capture, s, plan, bands.len()));
-    Ok(out)
+    let mut r = report.expect("at least one band");
+    r.tile = s.tile.map(|t| [t.x0, t.y0, t.width, t.height]);
+    r.memory = Some(memory_report(capture, s, plan, bands.len()));
+    Ok(r)
 }
 
-/// The output of the whole `region` with the first band fitted (`part`, at pixel `offset` of
-/// the region) in place: maps of the region's size, the band's copied in, the camera and tile
-/// of the region.
-fn place_first(capture: &Capture, part: FitOutput, region: &PixelRect, offset: usize, s: &FitSettings) -> FitOutput {
-    let n = region.len();
+/// A band's report with its times and counts zeroed, to sum the bands' into.
+fn zeroed(part: &FitReport) -> FitReport {
+    let mut r = part.clone();
+    (r.laser_s, r.tables_s, r.setup_s, r.decode_s, r.accumulate_s, r.fit_s) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    (r.frames_decoded, r.frame_rows_decoded) = (0, 0);
+    (r.valid_pixels, r.total_pixels) = (0, 0);
+    r.mask_counts.clear();
+    r
+}
+
+/// The maps of the whole `region` as a fit of it would have them (`run::tile_maps`: the
+/// region's camera and tile), with the optional maps the band `pm` has: of the region's size
+/// where `alloc`, else with empty pixel vectors (the metadata a `MapsWriter` starts from).
+pub fn region_maps(capture: &Capture, pm: &Maps, region: &PixelRect, s: &FitSettings, alloc: bool) -> Maps {
+    let n = if alloc { region.len() } else { 0 };
     let (w, h) = (region.width as usize, region.height as usize);
-    let pm = &part.maps;
-    // As a fit of the region would have it (`run::tile_maps`).
     let camera = match s.tile {
         Some(r) => capture.camera.cropped(&r),
         None => capture.camera.clone(),
@@ -128,8 +179,18 @@ fn place_first(capture: &Capture, part: FitOutput, region: &PixelRect, offset: u
         (Some(t), Some(r)) => Some(crate::maps::Tile { rect: r, ..t }),
         _ => None,
     };
-    let maps = Maps {
-        material: MaterialMaps::new(w, h),
+    let material = match alloc {
+        true => MaterialMaps::new(w, h),
+        false => MaterialMaps {
+            width: w,
+            height: h,
+            rho_d: Vec::new(),
+            rho_s: Vec::new(),
+            alpha: Vec::new(),
+        },
+    };
+    Maps {
+        material,
         residual: vec![0.0; n],
         mask: vec![0; n],
         displacement_mm: pm.displacement_mm.as_ref().map(|_| vec![0.0; n]),
@@ -140,23 +201,21 @@ fn place_first(capture: &Capture, part: FitOutput, region: &PixelRect, offset: u
         tile,
         rectified: None,
         model: pm.model,
-        uncertainty: None,
+        // Written band by band (`MapsWriter`); put together in memory, not kept (as before).
+        uncertainty: match alloc {
+            true => None,
+            false => pm.uncertainty.as_ref().map(|u| crate::maps::Uncertainty {
+                rho_d: Vec::new(),
+                rho_s: Vec::new(),
+                alpha: Vec::new(),
+                normal_deg: u.normal_deg.as_ref().map(|_| Vec::new()),
+            }),
+        },
         second_lobe: None,
-    };
-    let mut whole = FitOutput {
-        maps,
-        report: part.report.clone(),
-        alpha_before_refit: vec![0.0; n],
-    };
-    // Its times and counts are summed again with the others'.
-    let r = &mut whole.report;
-    (r.laser_s, r.tables_s, r.setup_s, r.decode_s, r.accumulate_s, r.fit_s) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    (r.frames_decoded, r.frame_rows_decoded) = (0, 0);
-    place(&mut whole, part, offset);
-    whole
+    }
 }
 
-/// Copies the band `part` into `whole` at pixel `offset` and adds its times and counts.
+/// Copies the band `part`'s maps into `whole` at pixel `offset`.
 fn place(whole: &mut FitOutput, part: FitOutput, offset: usize) {
     fn copy<T: Copy>(to: &mut [T], from: &[T], at: usize) {
         to[at..at + from.len()].copy_from_slice(from);
@@ -177,7 +236,6 @@ fn place(whole: &mut FitOutput, part: FitOutput, offset: usize) {
     if let (Some(t), Some(f)) = (&mut to.translucency, &from.translucency) {
         copy(t, f, offset);
     }
-    whole.report.add_stage_times(&part.report);
 }
 
 /// The plan and the rows of one whole decode of the capture (every frame of the passes fitted,

@@ -36,22 +36,9 @@ pub fn write_ply(path: &Path, maps: &Maps) -> Result<()> {
             }
         }
     }
-    let mut out = format!(
-        "ply\nformat binary_little_endian 1.0\ncomment lls displaced surface, millimetres, world frame (y up)\n\
-         element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
-         property uchar red\nproperty uchar green\nproperty uchar blue\n\
-         element face {}\nproperty list uchar uint vertex_indices\nend_header\n",
-        verts.len(),
-        faces.len()
-    )
-    .into_bytes();
+    let mut out = ply_header(verts.len(), faces.len());
     for (p, c) in &verts {
-        for v in [p.x as f32, p.y as f32, p.z as f32] {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        for &ch in c {
-            out.push((crate::capture::response::linear_to_srgb(ch as f64) * 255.0).round() as u8);
-        }
+        vertex_record(&mut out, p, c);
     }
     for f in &faces {
         out.push(3);
@@ -60,6 +47,27 @@ pub fn write_ply(path: &Path, maps: &Maps) -> Result<()> {
         }
     }
     crate::atomic::write_file(path, &out)
+}
+
+/// The PLY header of a mesh of `verts` vertices and `faces` triangles.
+pub(crate) fn ply_header(verts: usize, faces: usize) -> Vec<u8> {
+    format!(
+        "ply\nformat binary_little_endian 1.0\ncomment lls displaced surface, millimetres, world frame (y up)\n\
+         element vertex {verts}\nproperty float x\nproperty float y\nproperty float z\n\
+         property uchar red\nproperty uchar green\nproperty uchar blue\n\
+         element face {faces}\nproperty list uchar uint vertex_indices\nend_header\n"
+    )
+    .into_bytes()
+}
+
+/// Appends a vertex record: the point `p` (mm) and its colour ρ_d `c` in sRGB.
+pub(crate) fn vertex_record(out: &mut Vec<u8>, p: &crate::Vec3, c: &[f32; 3]) {
+    for v in [p.x as f32, p.y as f32, p.z as f32] {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    for &ch in c {
+        out.push((crate::capture::response::linear_to_srgb(ch as f64) * 255.0).round() as u8);
+    }
 }
 
 #[cfg(test)]

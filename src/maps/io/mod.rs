@@ -41,14 +41,19 @@
 //! the folder is written and read here.
 
 mod exr;
+mod exr_bands;
 mod manifest;
+mod mesh_bands;
+mod preview_bands;
 mod previews;
+mod stream;
 #[cfg(test)]
 mod tests;
 mod uncertainty;
 
 pub use exr::write_rgb_exr;
 pub use previews::{percentile_scale, write_png_srgb};
+pub use stream::MapsWriter;
 
 use super::{Maps, MaterialMaps};
 use crate::{LlsError, Result};
@@ -100,6 +105,12 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
     preview_jobs(dir, maps, &preview, &mut files, &mut jobs);
     jobs.par_iter().try_for_each(|job| job())?;
 
+    write_manifest(dir, maps, files, preview)
+}
+
+/// Writes `maps.toml` into `dir` for `maps` (only its size and metadata are read: camera,
+/// tile, model, which optional maps it has), listing `files`.
+fn write_manifest(dir: &Path, maps: &Maps, files: Vec<String>, preview: PreviewScales) -> Result<()> {
     let manifest = Manifest {
         format: FORMAT.into(),
         version: VERSION,
@@ -201,7 +212,7 @@ fn exr_jobs<'a>(dir: &'a Path, maps: &'a Maps, mask_f: &'a [f32], files: &mut Ve
 /// The previews' scales: 99th percentiles over the `valid` pixels.
 fn preview_scales(maps: &Maps, valid: &[bool]) -> PreviewScales {
     let m = &maps.material;
-    let (rho_d_scale, (rho_s_scale, residual_scale)) = rayon::join(
+    let (rho_d, (rho_s, residual)) = rayon::join(
         || percentile_scale(m.rho_d.as_flattened(), valid, 3) as f32,
         || {
             rayon::join(
@@ -210,6 +221,11 @@ fn preview_scales(maps: &Maps, valid: &[bool]) -> PreviewScales {
             )
         },
     );
+    preview_scales_of(rho_d, rho_s, residual)
+}
+
+/// The previews' scales, given those of ρ_d, ρ_s and the residual.
+fn preview_scales_of(rho_d_scale: f32, rho_s_scale: f32, residual_scale: f32) -> PreviewScales {
     PreviewScales {
         rho_d_scale,
         rho_s_scale,

@@ -47,9 +47,13 @@ pub(super) fn mask_colour(m: u32) -> [u8; 3] {
 /// Writes linear RGB × `scale` as an sRGB-encoded 8-bit PNG, atomically (values clamped to
 /// [0, 1] after scaling; NaN → black).
 pub fn write_png_srgb(path: &Path, width: usize, height: usize, rgb_linear: &[[f32; 3]], scale: f32) -> Result<()> {
+    write_png_u8(path, width, height, &srgb_rgb(rgb_linear, scale))
+}
+
+/// sRGB code values of linear RGB × `scale` (clamped to [0, 1]; NaN → black).
+pub(super) fn srgb_rgb(rgb_linear: &[[f32; 3]], scale: f32) -> Vec<[u8; 3]> {
     let enc = |v: f32| to_u8(srgb_encode(v * scale));
-    let rgb: Vec<[u8; 3]> = rgb_linear.iter().map(|p| [enc(p[0]), enc(p[1]), enc(p[2])]).collect();
-    write_png_u8(path, width, height, &rgb)
+    rgb_linear.iter().map(|p| [enc(p[0]), enc(p[1]), enc(p[2])]).collect()
 }
 
 /// Writes 8-bit RGB code values as a PNG, atomically.
