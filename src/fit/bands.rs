@@ -285,13 +285,16 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
     };
     let decoders = rayon::current_num_threads().max(1);
     let bracket = capture.passes.first().and_then(|p| p.bracket.as_ref());
+    let strip = capture.diffuse_strip.region;
+    let most_frames = capture.passes.iter().map(|p| p.frame_count()).max().unwrap_or(1);
     FitShape {
         width: region.width as usize,
         height: region.height as usize,
         frame_height: cam.height(),
         passes,
         bins: s.bins,
-        frames_in_flight: s.batch.max(1) + 2 * decoders,
+        // The ring (`fit::stream`): the batch and two per decoder, at most a pass's frames.
+        frames_in_flight: (s.batch.max(1) + 2 * decoders).min(most_frames.max(1)),
         decoders,
         // A bracket's exposures merge into float frames, read from the top.
         sample_bytes: if bracket.is_some() { 4 } else { sample_bytes },
@@ -303,6 +306,8 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
         normals: passes >= 2,
         laser: capture.laser.is_some(),
         translucency: capture.translucency.is_some(),
+        strip_top: strip.y0 as isize - region.y0 as isize,
+        strip_rows: strip.height as usize,
     }
 }
 

@@ -8,8 +8,11 @@
 //! fields, 56 bytes, one buffer for every pass), of the maps (`fit::pixel::PixelMaps`) and of
 //! the decoders' ring (`fit::stream`: the batch and two frames per decoder, each a decoded
 //! band — or, where the format cannot skip the rows above a band, the frame from its top — plus
-//! each decoder's file buffer). A band's fit holds its own state; the maps of the whole image
-//! are held across bands (they are written at the end), so they set the smallest budget.
+//! each decoder's file buffer). A band's fit holds its own state; once fitted, its maps are
+//! written (`maps::io::MapsWriter`: the band's encoded rows and previews, [`FitShape::output_bytes`])
+//! and dropped, so what is held across bands is 1 bit a pixel of validity (the previews'
+//! scales), the laser's heights (5 bytes a pixel) and, where the calibration strip's band is not
+//! the top one, that band's maps until its turn.
 //! The plan is checked against the measured peak of whole-image fits (`tests` and
 //! `docs/scale.md`).
 
@@ -79,6 +82,11 @@ pub struct FitShape {
     pub laser: bool,
     /// See [`FitShape::normals`].
     pub translucency: bool,
+    /// The calibration strip's first row, from the rectangle's top (negative: above it); the
+    /// band holding it is fitted first, and streams the strip's rows too.
+    pub strip_top: isize,
+    /// The strip's rows.
+    pub strip_rows: usize,
 }
 
 impl FitShape {
@@ -92,41 +100,82 @@ impl FitShape {
         b
     }
 
+    /// Bytes per pixel of a band's output while it is written: its EXR rows encoded (RLE: at
+    /// most the samples), the mask as floats, the streamed previews' rows, its validity and,
+    /// with the displacement, the mesh's surface points.
+    pub fn output_bytes(&self) -> u64 {
+        let exr = self.maps_bytes() - 4; // the maps but the roughness before the refit
+        let previews = if self.normals || self.laser { 9 } else { 6 };
+        let mesh = if self.laser { 32 } else { 0 };
+        exr + 4 + previews + 1 + mesh
+    }
+
     /// The peak bytes of the fit in bands of `band_rows` rows (a whole-image fit where
     /// `band_rows` ≥ the height).
     pub fn peak_bytes(&self, band_rows: usize) -> u64 {
         let w = self.width as u64;
-        let band = band_rows.min(self.height) as u64;
-        let banded = band_rows < self.height;
+        let rows = band_rows.clamp(1, self.height.max(1));
+        let band = rows as u64;
+        let banded = rows < self.height;
         let maps = self.maps_bytes();
-        // The whole image's maps, held across bands (a whole fit: the band's own).
-        let held_maps = if banded { w * self.height as u64 * maps } else { 0 };
-        let state = self.passes as u64 * pass_state_bytes(self.bins);
+        // The strip's band (the first fitted) decodes the strip's rows too.
+        let top = self.strip_top.clamp(0, self.height as isize - 1) as usize;
+        let strip_band = top / rows * rows;
+        let (lo, hi) = (strip_band as isize, (strip_band + rows) as isize);
+        let strip_span = (hi.max(self.strip_top + self.strip_rows as isize) - lo.min(self.strip_top)) as usize;
+        let first = self.band_peak(rows, strip_span.max(rows));
+        let laser = if self.laser {
+            w * self.height as u64 * 65 + self.ring(rows)
+        } else {
+            0
+        };
+        let laser_kept = if self.laser { w * self.height as u64 * 5 } else { 0 };
+        if !banded {
+            // The whole image's maps written whole (`maps::io::write_maps`), within the state's
+            // bytes freed (measured).
+            return FIXED_BYTES + laser.max(laser_kept + first);
+        }
+        // Across bands: the validity bits; the strip's band's maps until its turn.
+        let held = w * self.height as u64 / 8 + laser_kept + WRITER_BYTES;
+        let stashed = if strip_band > 0 { w * band * maps } else { 0 };
+        let others = stashed + self.band_peak(rows, rows);
+        FIXED_BYTES + laser.max(held + first.max(others))
+    }
+
+    /// The decoders' ring when each frame's decoded rows span `span` rows.
+    fn ring(&self, span: usize) -> u64 {
+        let w = self.width.max(1) as u64;
         let frame_rows = match self.access {
             // Whole strips or rows of blocks, and a margin of a row of blocks either side.
-            RowAccess::Band => (band as usize + 64).min(self.frame_height),
+            RowAccess::Band => (span + 64).min(self.frame_height),
             _ => self.frame_height,
         } as u64;
-        let frame = w.max(1) * frame_rows * 3 * self.sample_bytes as u64;
+        let frame = w * frame_rows * 3 * self.sample_bytes as u64;
         let whole_frame = w * self.frame_height as u64 * 3 * self.sample_bytes as u64;
         let mut ring = self.frames_in_flight as u64 * frame + self.decoders as u64 * self.file_bytes;
         if self.access == RowAccess::Whole {
             // The `image` crate decodes into a frame of its own before the ring's copy.
             ring += self.decoders as u64 * whole_frame * 2;
         }
-        let streaming = w * band * (state + RUNNING_BYTES) + ring;
-        let per_pixel = w * band * (state + maps);
-        // The laser's look at the first pass: ≈ 15 samples of f32 per pixel of the whole image,
-        // before the bands (its heights, 5 bytes a pixel, are kept).
-        let laser = if self.laser {
-            w * self.height as u64 * 65 + ring
-        } else {
-            0
-        };
-        let laser_kept = if self.laser { w * self.height as u64 * 5 } else { 0 };
-        FIXED_BYTES + laser.max(held_maps + laser_kept + streaming.max(per_pixel))
+        ring
+    }
+
+    /// The peak of one band of `rows` rows whose frames' decoded rows span `span`: streaming
+    /// (state, running fields, ring), the per-pixel stage (state and maps), then writing it.
+    fn band_peak(&self, rows: usize, span: usize) -> u64 {
+        let px = self.width as u64 * rows as u64;
+        let state = self.passes as u64 * pass_state_bytes(self.bins);
+        let maps = self.maps_bytes();
+        let streaming = px * (state + RUNNING_BYTES) + self.ring(span);
+        let per_pixel = px * (state + maps);
+        let write = px * (maps + self.output_bytes());
+        streaming.max(per_pixel).max(write)
     }
 }
+
+/// The band writer's own buffers (`maps::io::MapsWriter`): a 1 MB buffer per file and the PNG
+/// encoders' state.
+pub const WRITER_BYTES: u64 = 24 << 20;
 
 /// A memory plan: the budget, where it came from, and the bands that keep the fit under it.
 #[derive(Clone, Debug)]
@@ -166,12 +215,11 @@ pub fn plan(shape: &FitShape, budget_bytes: u64, source: &str) -> Result<MemoryP
         return Err(LlsError::setting(
             "max-memory",
             format!(
-                "{} is too little for this {}×{} fit: bands of {min_rows} rows need {}, the maps of the whole image alone {} (give more, or fit tiles with --tile)",
+                "{} is too little for this {}×{} fit: bands of {min_rows} rows need {} (give more, or fit tiles with --tile)",
                 mb(budget_bytes),
                 shape.width,
                 shape.height,
                 mb(shape.peak_bytes(min_rows)),
-                mb(shape.width as u64 * shape.height as u64 * shape.maps_bytes())
             ),
         ));
     }
@@ -253,6 +301,8 @@ mod tests {
             normals: true,
             laser: false,
             translucency: false,
+            strip_top: 0,
+            strip_rows: 0,
         }
     }
 
@@ -285,9 +335,25 @@ mod tests {
         assert!(p.bands > 1 && p.peak_bytes <= 12 << 30 && p.band_rows * p.bands >= 10652);
         // One band fewer would not fit.
         assert!(s.peak_bytes(10652_usize.div_ceil(p.bands - 1)) > 12 << 30);
-        // A budget under the maps of the whole image is an error naming the flag.
-        let e = plan(&s, 4 << 30, "test").unwrap_err().to_string();
-        assert!(e.contains("max-memory") && e.contains("maps"), "{e}");
+        // The maps are written band by band: 150 MP fit under 8 GB, in bands of no more than
+        // the budget's share, and far fewer than a plan holding the whole image's maps.
+        let p8 = plan(&s, 8 << 30, "test").unwrap();
+        assert!(p8.peak_bytes <= 8 << 30 && p8.bands < 64, "{} bands", p8.bands);
+        // A budget under the fixed bytes and a band of 16 rows is an error naming the flag.
+        let e = plan(&s, 100 << 20, "test").unwrap_err().to_string();
+        assert!(e.contains("max-memory") && e.contains("16 rows"), "{e}");
+        // Holding the strip's band until its turn costs a band's maps.
+        let below = FitShape {
+            strip_top: 5000,
+            ..s.clone()
+        };
+        assert!(below.peak_bytes(1000) > s.peak_bytes(1000));
+        // The strip's band decodes the strip's rows too.
+        let tall = FitShape {
+            strip_rows: 8000,
+            ..s.clone()
+        };
+        assert!(tall.peak_bytes(1000) > s.peak_bytes(1000));
         // A budget the whole fit fits is one band.
         let small = shape(640, 480, RowAccess::Whole);
         assert_eq!(plan(&small, 8 << 30, "test").unwrap().bands, 1);

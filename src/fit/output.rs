@@ -27,6 +27,10 @@ pub fn fit_and_write(
     let mut write_s = 0.0;
     let mut report = super::bands::fit_bands(capture, s, plan, progress, &mut |_, part| {
         let t = std::time::Instant::now();
+        // The band's state, freed and kept for reuse, is not resident while its maps are
+        // written (the writer's rows are small blocks, from fresh pages), as in `write_fit`.
+        #[cfg(feature = "retain")]
+        crate::retain::give_back();
         let w = match &mut writer {
             Some(w) => w,
             None => writer.insert(crate::maps::io::MapsWriter::create(
