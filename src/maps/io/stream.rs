@@ -133,8 +133,8 @@ impl Streamed {
 
 /// One file written with the bands.
 enum Sink {
-    Exr(Map, ExrBands),
-    Png(Streamed, PngBands),
+    Exr(Map, Box<ExrBands>),
+    Png(Streamed, Box<PngBands>),
 }
 
 impl Sink {
@@ -179,14 +179,17 @@ impl MapsWriter {
         let kinds = maps_of(&meta);
         let mut sinks = Vec::new();
         for &k in &kinds {
-            sinks.push(Sink::Exr(k, ExrBands::create(&dir.join(k.file()), w, h, k.channels())?));
+            sinks.push(Sink::Exr(
+                k,
+                Box::new(ExrBands::create(&dir.join(k.file()), w, h, k.channels())?),
+            ));
         }
         let mut streamed = vec![(Streamed::Alpha, "alpha.png"), (Streamed::Mask, "mask.png")];
         if meta.normal.is_some() {
             streamed.push((Streamed::Normal, NORMAL_PREVIEW));
         }
         for (k, name) in streamed {
-            sinks.push(Sink::Png(k, PngBands::create(&dir.join(name), w, h)?));
+            sinks.push(Sink::Png(k, Box::new(PngBands::create(&dir.join(name), w, h)?)));
         }
         let mesh = match meta.displacement_mm.is_some() {
             true => Some(PlyBands::create(&dir.join(MESH), w)?),
