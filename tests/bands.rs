@@ -164,6 +164,34 @@ fn tiff_bands_read_their_strips_only() {
     lls::fit::output::write_fit(a.path(), fit_capture(&capture, &s, &|_, _| {}).unwrap()).unwrap();
     lls::fit::output::fit_and_write(b.path(), &capture, &s, &plan(16, 4), &|_, _| {}).unwrap();
     assert_same_folders(a.path(), b.path());
+    // One pass refined by least squares: the σ maps are written band by band too. Their values
+    // use the noise estimated from each band's own pixels (`fit::refine_pass`, as a tile's), so
+    // only which pixels have one (not NaN) is the whole fit's.
+    let s1 = FitSettings {
+        pass: Some(0),
+        refine: lls::fit::refine_pass::Refine::Lsq,
+        ..FitSettings::default()
+    };
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    lls::fit::output::write_fit(a.path(), fit_capture(&capture, &s1, &|_, _| {}).unwrap()).unwrap();
+    lls::fit::output::fit_and_write(b.path(), &capture, &s1, &plan(16, 4), &|_, _| {}).unwrap();
+    assert_same_folders(a.path(), b.path());
+    let has_sigma = |d: &Path| {
+        let m = lls::maps::io::read_maps(d).unwrap();
+        let u = m.uncertainty.expect("σ maps");
+        let v: Vec<bool> = u
+            .rho_d
+            .iter()
+            .flatten()
+            .chain(u.rho_s.iter().flatten())
+            .chain(&u.alpha)
+            .map(|x| x.is_nan())
+            .collect();
+        v
+    };
+    let (na, nb) = (has_sigma(a.path()), has_sigma(b.path()));
+    assert!(na.iter().any(|&n| !n), "some pixels have σ");
+    assert_eq!(na, nb, "the pixels with σ");
     // The whole fit reads each frame from its top; the bands only their own rows (and the
     // calibration strip's band the strip's), so no more rows in all.
     let (w, b) = (whole.report.frame_rows_decoded, banded.report.frame_rows_decoded);
