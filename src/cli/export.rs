@@ -135,5 +135,8 @@ pub fn run(e: Export) -> Result<()> {
     for p in written {
         println!("Wrote {}.", p.display());
     }
+    if let Some(note) = lls::export::second_lobe_note(&maps) {
+        println!("Note: {note}.");
+    }
     Ok(())
 }

@@ -52,6 +52,13 @@ pub struct FitArgs {
     /// with normals are not refined yet.
     #[arg(long, value_enum, default_value = "none")]
     refine: RefineArg,
+    /// Specular lobes per pixel: `2` fits a second lobe (two α, two ρ_s) where one lobe leaves
+    /// a residual the noise does not explain (§9's mixed materials; the rule: `fit::two_lobe`,
+    /// false-alarm rate 10⁻³), flags those pixels `two lobes` and writes rho_s2.exr and
+    /// alpha2.exr. It works on the least-squares refinement, so `2` implies `--refine lsq`;
+    /// default 1 (the refinement's own cost).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
+    lobes: u8,
     /// No progress bar.
     #[arg(long, short = 'q')]
     quiet: bool,
@@ -111,9 +118,10 @@ impl FitArgs {
             tile,
             batch: self.batch,
             model: self.model.into(),
-            refine: match self.refine {
-                RefineArg::None => lls::fit::refine_pass::Refine::None,
-                RefineArg::Lsq => lls::fit::refine_pass::Refine::Lsq,
+            refine: match (self.lobes, self.refine) {
+                (2, _) => lls::fit::refine_pass::Refine::TwoLobes,
+                (_, RefineArg::None) => lls::fit::refine_pass::Refine::None,
+                (_, RefineArg::Lsq) => lls::fit::refine_pass::Refine::Lsq,
             },
             ..Default::default()
         };

@@ -261,14 +261,21 @@ impl GridMesh {
     }
 }
 
-/// `asset.extras`: `{"lls": {...}}`, the units, frame and normal-texture convention, and the
-/// rectified grid where there is one.
+/// `asset.extras`: `{"lls": {...}}`, the units, frame and normal-texture convention, the
+/// rectified grid where there is one, and what became of a second lobe
+/// ([`super::second_lobe_note`]).
 fn asset_extras(maps: &Maps) -> serde_json::Value {
     let mut lls = serde_json::json!({
         "units": "m",
         "frame": "lls world frame: origin at the light-box centre, y up (the object's plane is y = 0)",
         "normal_texture": "OpenGL tangent space (green up): tangent = world +x, bitangent = world -z, normal = world +y",
     });
+    if let Some(note) = super::second_lobe_note(maps) {
+        lls["second_lobe"] = serde_json::json!({
+            "pixels": super::second_lobe_pixels(maps),
+            "exported": note,
+        });
+    }
     if let Some(r) = &maps.rectified {
         lls["rectified"] = serde_json::json!({
             "mm_per_px": r.mm_per_px,

@@ -164,6 +164,48 @@ impl<'a> BinModel<'a> {
         Lobes { bins, frames }
     }
 
+    /// The bin means of D and of every α entry's S, unshifted (δ = 0): `(D, S per entry)`, the
+    /// same values as [`Self::lobes`] at each integer index, in one walk over the frames (the
+    /// two-lobe fit's basis, `fit::two_lobe`).
+    pub fn entry_lobes(&self) -> ([f64; MAX_K], Vec<[f64; MAX_K]>) {
+        let st = &self.set.settings;
+        let n = st.alphas.len();
+        let last = (st.tau_count - 1) as f64;
+        let (mut dbins, mut sbins) = ([0.0; MAX_K], vec![[0.0; MAX_K]; n]);
+        let mut s = vec![0.0; n];
+        for fr in &self.frames {
+            let mut d = 0.0;
+            s.fill(0.0);
+            for &(an, wgt) in &self.corners {
+                if wgt == 0.0 {
+                    continue;
+                }
+                let t = &self.set.anchors[an];
+                d += wgt * t.diffuse_at(st, fr.tau);
+                let x = (fr.tau - st.tau_min) / st.tau_step;
+                if !(0.0..=last).contains(&x) {
+                    continue;
+                }
+                let i = (x as usize).min(st.tau_count - 2);
+                let u = x - i as f64;
+                for (v, a) in s.iter_mut().zip(&t.specular) {
+                    *v += wgt * (a[i] + u * (a[i + 1] - a[i]));
+                }
+            }
+            d *= self.diffuse_scale;
+            for &(b, w) in &fr.bins {
+                if w > 0.0 {
+                    let w = w / self.len[b];
+                    dbins[b] += w * d;
+                    for (sb, v) in sbins.iter_mut().zip(&s) {
+                        sb[b] += w * v;
+                    }
+                }
+            }
+        }
+        (dbins, sbins)
+    }
+
     /// The bins' noise covariance of channel `rho = (ρ_d, ρ_s)` with calibration scale `scale`
     /// under `noise` (unit-irradiance units): the diagonal and the entries (b − 1, b), from the
     /// frames of `lobes`. `rounding`: the stored means' relative rounding (a standard deviation).

@@ -25,5 +25,6 @@ pub mod stream;
 pub mod surface;
 pub mod trace;
 mod translucency;
+pub mod two_lobe;
 
 pub use run::{fit_capture, FitOutput, FitReport, FitSettings};

@@ -58,7 +58,7 @@ pub struct PassProblem<'a> {
 pub type Params = [f64; P];
 
 /// A bin covariance per channel: diagonal and sub-diagonal.
-type WeightCov = [([f64; MAX_K], [f64; MAX_K]); 3];
+pub(super) type WeightCov = [([f64; MAX_K], [f64; MAX_K]); 3];
 
 /// The result of [`solve`].
 #[derive(Clone, Copy, Debug)]
@@ -81,7 +81,8 @@ struct Eval {
 }
 
 impl PassProblem<'_> {
-    fn params(&self) -> usize {
+    /// Parameters fitted: 8 with the lobe and its shift, 7 without the shift, 3 diffuse-only.
+    pub fn params(&self) -> usize {
         if self.specular {
             if self.shift {
                 P
@@ -93,7 +94,8 @@ impl PassProblem<'_> {
         }
     }
 
-    fn n_obs(&self) -> usize {
+    /// Observations: covered bins × 3.
+    pub fn n_obs(&self) -> usize {
         3 * (self.covered & mask_of(self.k)).count_ones() as usize
     }
 
@@ -136,12 +138,12 @@ impl PassProblem<'_> {
         (diag, off)
     }
 
-    fn is_covered(&self, b: usize) -> bool {
+    pub(super) fn is_covered(&self, b: usize) -> bool {
         (self.covered >> b) & 1 == 1
     }
 
     /// The bins' covariance per channel at `wmodel` under `weights` (the fit's weights).
-    fn weights(&self, wmodel: &Params, weights: &NoiseModel) -> WeightCov {
+    pub(super) fn weights(&self, wmodel: &Params, weights: &NoiseModel) -> WeightCov {
         let wlobe = self.lobes(wmodel);
         [0, 1, 2].map(|ch| self.covariance(weights, wmodel, &wlobe, ch))
     }
@@ -187,8 +189,14 @@ impl PassProblem<'_> {
         e
     }
 
+    /// χ² at `theta` with the bins weighed by `noise` at `theta`'s own model (the two-lobe
+    /// rule's test of the one-lobe fit, `fit::two_lobe`).
+    pub fn chi2_under(&self, theta: &Params, noise: &NoiseModel) -> f64 {
+        self.evaluate(theta, &self.weights(theta, noise)).chi2
+    }
+
     /// Σ⁻¹ x over the covered bins (Σ tridiagonal: Thomas's algorithm; uncovered bins 0).
-    fn solve_cov(&self, diag: &[f64], off: &[f64], x: &[f64]) -> [f64; MAX_K] {
+    pub(super) fn solve_cov(&self, diag: &[f64], off: &[f64], x: &[f64]) -> [f64; MAX_K] {
         let mut out = [0.0; MAX_K];
         let (mut cp, mut dp) = ([0.0; MAX_K], [0.0; MAX_K]);
         let mut prev: Option<usize> = None;

@@ -28,8 +28,9 @@ use super::noise::{estimate, NoiseModel, NoiseSample};
 use super::pass::PassFit;
 use super::pixel::PixelMaps;
 use super::refine::{covariance, solve, Params, PassProblem, MAX_K};
+use super::two_lobe::{self, PassLobes};
 use crate::capture::{Capture, Pass, PixelRect};
-use crate::maps::{mask, Uncertainty};
+use crate::maps::{mask, SecondLobe, Uncertainty};
 use crate::tables::{alpha_at, alpha_index};
 use crate::Vec3;
 use rayon::prelude::*;
@@ -44,6 +45,9 @@ pub enum Refine {
     None,
     /// Weighted least squares against the residual bins, with uncertainties.
     Lsq,
+    /// [`Refine::Lsq`], and two specular lobes where one leaves a residual the noise does not
+    /// explain ([`super::two_lobe`], `lls fit --lobes 2`).
+    TwoLobes,
 }
 
 /// Pixels the noise estimate samples at most.
@@ -64,6 +68,8 @@ struct Ctx<'a> {
     k: usize,
     tile: PixelRect,
     height_at: &'a (dyn Fn(usize, usize) -> f64 + Sync),
+    /// Whether a second lobe is tried ([`Refine::TwoLobes`]).
+    two_lobes: bool,
 }
 
 /// One pixel's refined values and uncertainties.
@@ -76,10 +82,16 @@ struct Refined {
     sigma_rho_d: [f32; 3],
     sigma_rho_s: [f32; 3],
     sigma_alpha: f32,
+    /// The second lobe (ρ_s, α) where the rule keeps one.
+    second: Option<([f32; 3], f32)>,
 }
 
-/// Refines the tile's maps `out` in place and returns their uncertainties (None with
-/// [`Refine::None`], or for a fit with normals).
+/// What the refinement adds to a tile's maps.
+pub(super) type RefinedExtras = (Option<Uncertainty>, Option<SecondLobe>);
+
+/// Refines the tile's maps `out` in place and returns their uncertainties and, with
+/// [`Refine::TwoLobes`], the second lobes (None with [`Refine::None`], or for a fit with
+/// normals).
 pub(super) fn refine_maps(
     capture: &Capture,
     pass_ids: &[usize],
@@ -88,10 +100,10 @@ pub(super) fn refine_maps(
     tile: &PixelRect,
     height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
     out: &mut PixelMaps,
-) -> Option<Uncertainty> {
+) -> RefinedExtras {
     // Not yet where the fit has normals (module docs).
     if s.refine == Refine::None || passes.is_empty() || out.normals.is_some() {
-        return None;
+        return (None, None);
     }
     let first = &passes[0];
     let (a, k) = (first.tables.settings.near_half_width, first.acc.bin_count.min(MAX_K));
@@ -110,15 +122,16 @@ pub(super) fn refine_maps(
         k,
         tile: *tile,
         height_at,
+        two_lobes: s.refine == Refine::TwoLobes,
     };
     let t = std::time::Instant::now();
     // `capture.toml` gives no noise model yet: the nominal weights, the estimated noise.
     let weights = NoiseModel::NOMINAL;
     let truth = estimate_noise(&ctx, out, &weights).unwrap_or(weights);
     super::trace::trace_time("noise estimate", &t);
-    let u = refine_all(&ctx, out, &weights, &truth);
+    let (u, second) = refine_all(&ctx, out, &weights, &truth);
     super::trace::trace_time("least-squares refinement and uncertainties", &t);
-    Some(u)
+    (Some(u), second)
 }
 
 /// The noise model from a sample of the tile's valid pixels' fits (None: too few).
@@ -144,8 +157,13 @@ fn refinable(flags: u32) -> bool {
 /// Rows refined before their results are written into the maps (the results' memory).
 const ROWS_AT_ONCE: usize = 64;
 
-/// Every pixel refined, written into `out`; the uncertainties.
-fn refine_all(ctx: &Ctx, out: &mut PixelMaps, weights: &NoiseModel, truth: &NoiseModel) -> Uncertainty {
+/// Every pixel refined, written into `out`; the uncertainties and the second lobes.
+fn refine_all(
+    ctx: &Ctx,
+    out: &mut PixelMaps,
+    weights: &NoiseModel,
+    truth: &NoiseModel,
+) -> (Uncertainty, Option<SecondLobe>) {
     let n = out.flags.len();
     let tw = (ctx.tile.width as usize).max(1);
     let nan3 = [f32::NAN; 3];
@@ -155,6 +173,10 @@ fn refine_all(ctx: &Ctx, out: &mut PixelMaps, weights: &NoiseModel, truth: &Nois
         alpha: vec![f32::NAN; n],
         normal_deg: None,
     };
+    let mut second = ctx.two_lobes.then(|| SecondLobe {
+        rho_s: vec![[0.0; 3]; n],
+        alpha: vec![0.0; n],
+    });
     for p0 in (0..n).step_by(tw * ROWS_AT_ONCE) {
         let p1 = (p0 + tw * ROWS_AT_ONCE).min(n);
         let results: Vec<Option<Refined>> = (p0..p1)
@@ -173,10 +195,14 @@ fn refine_all(ctx: &Ctx, out: &mut PixelMaps, weights: &NoiseModel, truth: &Nois
                 out.material.alpha[p] = r.alpha;
                 out.residual[p] = r.residual;
                 (u.rho_d[p], u.rho_s[p], u.alpha[p]) = (r.sigma_rho_d, r.sigma_rho_s, r.sigma_alpha);
+                if let (Some(sl), Some((rho_s, alpha))) = (second.as_mut(), r.second) {
+                    (sl.rho_s[p], sl.alpha[p]) = (rho_s, alpha);
+                    out.flags[p] |= mask::TWO_LOBES;
+                }
             }
         }
     }
-    u
+    (u, second)
 }
 
 /// One pass's refined parameters, their σ and the pass's residual.
@@ -184,6 +210,8 @@ struct PassResult {
     theta: Params,
     sigma: Params,
     rms: f64,
+    /// The pass's two-lobe fit where its one-lobe residual passed the rule's gate.
+    two: Option<PassLobes>,
 }
 
 /// Pixel `p` refined over its passes (None: no pass's bins determine it). With `samples`, the
@@ -225,7 +253,11 @@ fn refine_pixel(
             )
         })
         .collect();
-    combine(ctx, &results, specular)
+    let two: Option<Vec<PassLobes>> = results.iter().map(|r| r.two).collect();
+    match two {
+        Some(fits) if two_lobe::keeps_second_lobe(&fits) => combine_two(ctx, &fits),
+        _ => combine(ctx, &results, specular),
+    }
 }
 
 /// One pass of pixel `p` (None: not seen, clipped, outside the pass, or undetermined).
@@ -299,10 +331,15 @@ fn refine_pass(
         }
     };
     let (sum, count) = pb.residuals(&sol.theta, weights, &mut push);
+    let tried = ctx.two_lobes && specular && samples.is_none();
+    let two = (tried && two_lobe::gate(&pb, &sol.theta, truth))
+        .then(|| two_lobe::fit_pass(&pb, &sol.theta, truth, ctx.alphas.len()))
+        .flatten();
     Some(PassResult {
         theta: sol.theta,
         sigma,
         rms: if count == 0 { 0.0 } else { (sum / count as f64).sqrt() },
+        two,
     })
 }
 
@@ -337,4 +374,36 @@ fn combine(ctx: &Ctx, r: &[PassResult], specular: bool) -> Option<Refined> {
         out.sigma_rho_s = [f32::NAN; 3];
     }
     Some(out)
+}
+
+/// The passes' two-lobe fits combined as [`combine`] combines one lobe's (the sharper lobes
+/// together, the broader together); the material maps get the lobe of the larger mean ρ_s
+/// ([`super::two_lobe`]); no uncertainties.
+fn combine_two(ctx: &Ctx, fits: &[PassLobes]) -> Option<Refined> {
+    let n = fits.len() as f64;
+    let mean = |f: &dyn Fn(&PassLobes) -> f64| fits.iter().map(f).sum::<f64>() / n;
+    let lobe = |l: usize| {
+        let rho_s = [0, 1, 2].map(|c| mean(&|f| f.lobes[l].0[c]).max(0.0) as f32);
+        (rho_s, alpha_at(ctx.alphas, mean(&|f| f.lobes[l].1)) as f32)
+    };
+    let (a, b) = (lobe(0), lobe(1));
+    let sum = |l: &([f32; 3], f32)| l.0.iter().sum::<f32>();
+    let (main, other) = if sum(&a) >= sum(&b) { (a, b) } else { (b, a) };
+    let out = Refined {
+        rho_d: [0, 1, 2].map(|c| mean(&|f| f.rho_d[c]) as f32),
+        rho_s: main.0,
+        alpha: main.1,
+        residual: mean(&|f| f.rms) as f32,
+        sigma_rho_d: [f32::NAN; 3],
+        sigma_rho_s: [f32::NAN; 3],
+        sigma_alpha: f32::NAN,
+        second: Some(other),
+    };
+    let finite = out
+        .rho_d
+        .iter()
+        .chain(&out.rho_s)
+        .chain(&other.0)
+        .all(|v| v.is_finite());
+    (finite && out.alpha.is_finite() && other.1.is_finite()).then_some(out)
 }

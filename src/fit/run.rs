@@ -174,7 +174,7 @@ pub fn fit_rect(
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
-    let unc = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
+    let extras = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     if shared.is_none() {
@@ -195,7 +195,7 @@ pub fn fit_rect(
     let report = fit_report(capture, s, &pass_ids, calibration, &out, kind, &run);
     let alpha_before_refit = std::mem::take(&mut out.alpha_before_refit);
     Ok(FitOutput {
-        maps: tile_maps(capture, s, &tile, out, displacement, translucency, unc),
+        maps: tile_maps(capture, s, &tile, out, displacement, translucency, extras),
         report,
         alpha_before_refit,
     })
@@ -227,7 +227,7 @@ fn tile_maps(
     out: PixelMaps,
     displacement_mm: Option<Vec<f32>>,
     translucency: Option<Vec<[f32; 3]>>,
-    uncertainty: Option<crate::maps::Uncertainty>,
+    (uncertainty, second_lobe): super::refine_pass::RefinedExtras,
 ) -> Maps {
     let cam = &capture.camera;
     Maps {
@@ -250,7 +250,7 @@ fn tile_maps(
         }),
         model: s.model,
         uncertainty,
-        second_lobe: None,
+        second_lobe,
         rectified: None,
     }
 }

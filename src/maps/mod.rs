@@ -44,6 +44,10 @@ pub mod mask {
     /// lobes disagreeing, or a residual beyond the noise; `fit::normal_check`): the normal was
     /// filled from the displacement's, so it and the reflectance fitted with it are not measured.
     pub const NORMAL_FILLED: u32 = 128;
+    /// One specular lobe left a residual the noise does not explain and a second lobe was
+    /// fitted (`lls fit --lobes 2`, `fit::two_lobe`, which states the rule): the pixel's second
+    /// lobe is in [`crate::maps::Maps::second_lobe`]. Informational: such a pixel is still valid.
+    pub const TWO_LOBES: u32 = 256;
     /// The bits that make a pixel's estimate untrustworthy.
     pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER | NORMAL_FILLED;
 
@@ -63,6 +67,7 @@ pub mod mask {
             NO_LASER,
             CENSORED,
             NORMAL_FILLED,
+            TWO_LOBES,
         ]
         .iter()
         .map(|&b| {
@@ -86,6 +91,7 @@ pub mod mask {
             (NO_LASER, "no laser"),
             (CENSORED, "censored"),
             (NORMAL_FILLED, "normal filled"),
+            (TWO_LOBES, "two lobes"),
         ] {
             if m & bit != 0 {
                 v.push(name);

@@ -375,6 +375,17 @@ pub(crate) fn shade_env(env: &Prefiltered, s: &Surface, o: usize) -> V3 {
                 l[c] += rs[c] * spec[c];
             }
         }
+        if let Some((rs2, a2)) = s
+            .second
+            .as_ref()
+            .map(|v| v[o])
+            .filter(|(r, _)| r.iter().any(|&x| x > 0.0))
+        {
+            let spec = env.specular(n, wo, a2, s.model);
+            for c in 0..3 {
+                l[c] += rs2[c] * spec[c];
+            }
+        }
     }
     if let Some(t) = &s.rho_trans {
         let back = if front { scale(n, -1.0) } else { n };

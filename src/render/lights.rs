@@ -104,7 +104,8 @@ pub(crate) fn exp_neg(x: f32) -> f32 {
 /// Radiance at output pixel `o` of `s` from `lights`. Ward's lobe is evaluated as
 /// exp(−tan²δ/α²) · [1/(4π α² √cos θ_o)] / √cos θ_i with the bracket precomputed per pixel
 /// ([`Surface::spec_norm`]); exponents beyond 30 (a factor 1e-13) are skipped. GGX's and
-/// Beckmann's lobes ([`Surface::model`]) are evaluated by `brdf::specular` in f64.
+/// Beckmann's lobes ([`Surface::model`]), and a second lobe ([`Surface::second`]), are
+/// evaluated by `brdf::specular` in f64.
 #[inline]
 pub(crate) fn shade_direct(s: &Surface, o: usize, lights: &[LightF]) -> V3 {
     let (p, n, wo) = (s.position_mm[o], s.normal(o), s.to_viewer(o));
@@ -146,6 +147,18 @@ pub(crate) fn shade_direct(s: &Surface, o: usize, lights: &[LightF]) -> V3 {
             }
             for c in 0..3 {
                 l[c] += (rd[c] * std::f32::consts::FRAC_1_PI + rs[c] * lobe) * e[c] * cos_i;
+            }
+            if let Some((rs2, a2)) = s
+                .second
+                .as_ref()
+                .map(|v| v[o])
+                .filter(|(r, _)| r.iter().any(|&x| x > 0.0))
+            {
+                let v = |a: V3| crate::Vec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
+                let lobe2 = crate::brdf::specular(s.model, &v(n), &v(wi), &v(wo), a2 as f64) as f32;
+                for c in 0..3 {
+                    l[c] += rs2[c] * lobe2 * e[c] * cos_i;
+                }
             }
         } else if cos_i != 0.0 && (cos_i > 0.0) != (dot(n, wo) > 0.0) {
             if let Some(t) = &s.rho_trans {

@@ -8,7 +8,8 @@
 //! L_c += f_r,c(ω_i, ω_o) · I_c · max(0, n̂·ω_i) / r²
 //!
 //! with f_r the BRDF of the maps' model ([`Maps::model`], [`crate::brdf::brdf`], in sr⁻¹: eq. 1
-//! for Ward, GGX's or Beckmann's lobe otherwise), I_c the light's radiant
+//! for Ward, GGX's or Beckmann's lobe otherwise; plus the second lobe ρ_s2 f_s(α2) where the
+//! maps have one, [`Maps::second_lobe`]), I_c the light's radiant
 //! intensity (arbitrary units per channel) and r the distance from P to the light: I·cosθ_i/r² is
 //! the irradiance. The output is linear HDR radiance in those units, row-major like the maps.
 //!
@@ -54,6 +55,12 @@ fn shade_pixel(maps: &Maps, i: usize, j: usize, lights: &[PointLight]) -> [f32; 
     let wo = maps.camera.dir_to_camera(&p);
     let m = &maps.material;
     let (rho_d, rho_s, alpha) = (m.rho_d[k], m.rho_s[k], m.alpha[k] as f64);
+    // The second lobe where the maps have one (ρ_s2 = 0: none).
+    let second = maps
+        .second_lobe
+        .as_ref()
+        .map(|s| (s.rho_s[k], s.alpha[k] as f64))
+        .filter(|(r, _)| r.iter().any(|&v| v > 0.0));
     let model = maps.model;
     let mut l = [0.0f64; 3];
     for light in lights {
@@ -68,8 +75,12 @@ fn shade_pixel(maps: &Maps, i: usize, j: usize, lights: &[PointLight]) -> [f32; 
             continue;
         }
         let lobe = brdf::specular(model, &n, &wi, &wo, alpha);
+        let lobe2 = second.map(|(r, a)| (r, brdf::specular(model, &n, &wi, &wo, a)));
         for c in 0..3 {
-            let f = rho_d[c] as f64 * std::f64::consts::FRAC_1_PI + rho_s[c] as f64 * lobe;
+            let mut f = rho_d[c] as f64 * std::f64::consts::FRAC_1_PI + rho_s[c] as f64 * lobe;
+            if let Some((r, l)) = lobe2 {
+                f += r[c] as f64 * l;
+            }
             l[c] += f * light.intensity[c] * cos_i / r2;
         }
     }

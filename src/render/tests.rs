@@ -277,3 +277,51 @@ fn top_view_geometry() {
     assert!(Surface::new(&maps, &View::Top { width: 0 }).is_ok());
     assert!(Surface::new(&maps, &View::Top { width: 1 << 20 }).is_err());
 }
+
+/// A second lobe (`Maps::second_lobe`) adds its own lobe: both renderers give the one-lobe
+/// image plus that of the second lobe alone, for every model and point light, directional
+/// light and environment alike.
+#[test]
+fn second_lobe_adds_its_lobe() {
+    let light = PointLight {
+        position_mm: Vec3::new(-40.0, 150.0, -300.0),
+        intensity: [3e4, 4e4, 5e4],
+    };
+    let scene = Scene {
+        lights: vec![Light::Point(light.clone())],
+        env: None,
+    };
+    for model in crate::brdf::Model::ALL {
+        let one = Maps {
+            model,
+            ..uniform_maps(0.2, 0.3, 0.06)
+        };
+        let alone = Maps {
+            model,
+            ..uniform_maps(0.0, 0.1, 0.3)
+        };
+        let n = one.mask.len();
+        let mut both = one.clone();
+        both.second_lobe = Some(crate::maps::SecondLobe {
+            rho_s: vec![[0.1; 3]; n],
+            alpha: vec![0.3; n],
+        });
+        let lit = |m: &Maps| render_point_lights(m, std::slice::from_ref(&light));
+        let fast = |m: &Maps| render(m, &scene, &View::Camera).unwrap().pixels;
+        for (a, b, sum) in [
+            (lit(&one), lit(&alone), lit(&both)),
+            (fast(&one), fast(&alone), fast(&both)),
+        ] {
+            for ((x, y), z) in a.iter().zip(&b).zip(&sum) {
+                for c in 0..3 {
+                    let e = x[c] + y[c];
+                    assert!(
+                        (z[c] - e).abs() <= 1e-4 * e.abs() + 1e-9,
+                        "{model:?}: {z:?} vs {x:?} + {y:?}"
+                    );
+                }
+            }
+            assert!(b.iter().any(|p| p[0] > 0.0), "{model:?}: the second lobe reflects");
+        }
+    }
+}

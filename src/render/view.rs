@@ -98,6 +98,9 @@ pub struct Surface {
     /// The maps' reflectance model (`Maps::model`): `spec_norm` and `inv_alpha2` serve Ward's
     /// fast path, the other models' lobes are evaluated by `brdf::specular`.
     pub model: crate::brdf::Model,
+    /// The second specular lobe (ρ_s2, α2) of the map pixel seen (`Maps::second_lobe`; None:
+    /// one lobe everywhere; ρ_s2 = 0: one lobe at that pixel).
+    pub second: Option<Vec<(V3, f32)>>,
 }
 
 impl Surface {
@@ -150,6 +153,7 @@ impl Surface {
             inv_alpha2: vec![0.0; n],
             rho_trans: maps.translucency.as_ref().map(|_| vec![[0.0; 3]; n]),
             model: maps.model,
+            second: maps.second_lobe.as_ref().map(|_| vec![([0.0; 3], 0.0); n]),
         }
     }
 
@@ -174,6 +178,9 @@ impl Surface {
         };
         if let (Some(t), Some(src)) = (self.rho_trans.as_mut(), maps.translucency.as_ref()) {
             t[o] = src[k];
+        }
+        if let (Some(t), Some(src)) = (self.second.as_mut(), maps.second_lobe.as_ref()) {
+            t[o] = (src.rho_s[k], src.alpha[k]);
         }
     }
 

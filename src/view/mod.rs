@@ -86,10 +86,12 @@ pub struct Assets {
 
 /// The names of the map routes `/maps/<name>.f32`, with their channel counts, in a fixed list
 /// (the only map URLs that exist).
-pub const MAP_ROUTES: [(&str, usize); 8] = [
+pub const MAP_ROUTES: [(&str, usize); 10] = [
     ("rho_d", 3),
     ("rho_s", 3),
     ("alpha", 1),
+    ("rho_s2", 3),
+    ("alpha2", 1),
     ("normal", 3),
     ("displacement", 1),
     ("translucency", 3),
@@ -143,6 +145,10 @@ impl Assets {
         if let Some(t) = &maps.translucency {
             bodies.push(("/maps/translucency.f32", rgb(t)));
         }
+        if let Some(s) = &maps.second_lobe {
+            bodies.push(("/maps/rho_s2.f32", rgb(&s.rho_s)));
+            bodies.push(("/maps/alpha2.f32", gray(&s.alpha)));
+        }
         for (route, body) in bodies {
             routes.push((
                 route,
@@ -188,6 +194,7 @@ fn meta_json(maps: &Maps, folder: Option<&std::path::Path>) -> serde_json::Value
             "normal" => maps.normal.is_some(),
             "displacement" => maps.displacement_mm.is_some(),
             "translucency" => maps.translucency.is_some(),
+            "rho_s2" | "alpha2" => maps.second_lobe.is_some(),
             _ => true,
         })
         .collect();

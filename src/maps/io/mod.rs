@@ -17,6 +17,7 @@
 //! | `normal.exr`       | R, G, B (f32) | optional: unit normal, world x, y, z                |
 //! | `translucency.exr` | R, G, B (f32) | optional: ρ_trans, linear                           |
 //! | `sigma_*.exr`      | f32           | optional: 1σ uncertainties ([`uncertainty`])        |
+//! | `rho_s2.exr`, `alpha2.exr` | f32   | optional: a second specular lobe ([`second_lobe`])  |
 //! | `rho_d.png`        | sRGB 8-bit    | ρ_d × `preview.rho_d_scale` (99th percentile → 1)   |
 //! | `rho_s.png`        | sRGB 8-bit    | ρ_s × `preview.rho_s_scale` (99th percentile → 1)   |
 //! | `alpha.png`        | gray 8-bit    | α × `preview.alpha_scale` (= 1/0.5), not sRGB coded |
@@ -43,6 +44,7 @@
 mod exr;
 mod manifest;
 mod previews;
+mod second_lobe;
 #[cfg(test)]
 mod tests;
 mod uncertainty;
@@ -91,6 +93,7 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
     let mut jobs: Vec<Job> = Vec::new();
     exr_jobs(dir, maps, &mask_f, &mut files, &mut jobs);
     uncertainty::jobs(dir, maps, &mut files, &mut jobs);
+    second_lobe::jobs(dir, maps, &mut files, &mut jobs);
     if maps.displacement_mm.is_some() {
         files.push(MESH.into());
         jobs.push(Box::new(move || super::mesh::write_ply(&dir.join(MESH), maps)));
@@ -107,7 +110,7 @@ pub fn write_maps(dir: &Path, maps: &Maps) -> Result<()> {
         height: maps.height(),
         source: maps.source.clone(),
         files,
-        units: uncertainty::units(units(), maps),
+        units: second_lobe::units(uncertainty::units(units(), maps), maps),
         preview,
         camera: ManifestCamera::from_camera(&maps.camera),
         tile: maps.tile.map(|t| ManifestTile {
@@ -168,6 +171,7 @@ fn check_sizes(dir: &Path, maps: &Maps) -> Result<()> {
             check("sigma_normal_deg.exr", n.len())?;
         }
     }
+    second_lobe::check(maps, &check)?;
     Ok(())
 }
 
@@ -310,7 +314,7 @@ pub fn read_maps(dir: &Path) -> Result<Maps> {
         rectified: man.rectified.as_ref().map(|r| r.to_rectified(&mpath)).transpose()?,
         model,
         uncertainty: uncertainty::read(dir, w, h, &listed)?,
-        second_lobe: None,
+        second_lobe: second_lobe::read(dir, w, h, &listed)?,
     })
 }
 

@@ -212,7 +212,7 @@ fn manifest_lists_every_file_and_every_mask_bit() {
     }
     assert_eq!(
         named,
-        mask::INVALID | mask::NO_SPECULAR | mask::CENSORED,
+        mask::INVALID | mask::NO_SPECULAR | mask::CENSORED | mask::TWO_LOBES,
         "every bit has a name"
     );
     assert!(described.contains("64 censored (still valid)"), "{described}");

@@ -155,7 +155,8 @@ async function init() {
     uni[name] = gl.getUniformLocation(prog, name);
   }
   const slots = [["rho_d", "uRhoD", 3], ["rho_s", "uRhoS", 3], ["alpha", "uAlpha", 1], ["normal", "uNormal", 3],
-    ["displacement", "uDisp", 1], ["translucency", "uTrans", 3], ["residual", "uResidual", 1], ["mask", "uMask", 1]];
+    ["displacement", "uDisp", 1], ["translucency", "uTrans", 3], ["residual", "uResidual", 1], ["mask", "uMask", 1],
+    ["rho_s2", "uRhoS2", 3], ["alpha2", "uAlpha2", 1]];
   slots.forEach(([name, u, ch], unit) => {
     texture(unit, data[name] || new Float32Array(W * H * ch), ch);
     if (uni[u]) gl.uniform1i(uni[u], unit);
@@ -164,6 +165,7 @@ async function init() {
   set1("uHasNormal", "uniform1i", data.normal ? 1 : 0);
   set1("uHasDisp", "uniform1i", data.displacement ? 1 : 0);
   set1("uHasTrans", "uniform1i", data.translucency ? 1 : 0);
+  set1("uHasSecond", "uniform1i", data.rho_s2 ? 1 : 0);
   set1("uSize", "uniform2i", W, H);
   set1("uModel", "uniform1i", { ward: 0, ggx: 1, beckmann: 2 }[meta.model] ?? 0);
   const c = meta.camera, r = c.world_from_camera;

@@ -1,14 +1,16 @@
 #version 300 es
 // lls view: the maps' reflectance model per pixel (paper §9; eq. 1 for Ward, or GGX's or
 // Beckmann's lobe: maps.json's "model", src/brdf/), the same computation as the CPU renderer
-// (src/render/point.rs, render_point_lights), in f32. See src/view/mod.rs for the modes.
+// (src/render/point.rs, render_point_lights), in f32, with the second specular lobe
+// (rho_s2, alpha2: Maps::second_lobe, `lls fit --lobes 2`) where the maps have one. See
+// src/view/mod.rs for the modes.
 precision highp float;
 precision highp int;
 precision highp sampler2D;
 
 // Maps (NEAREST, read with texelFetch): RGB32F or R32F.
-uniform sampler2D uRhoD, uRhoS, uAlpha, uNormal, uDisp, uTrans, uResidual, uMask;
-uniform bool uHasNormal, uHasDisp, uHasTrans;
+uniform sampler2D uRhoD, uRhoS, uAlpha, uNormal, uDisp, uTrans, uResidual, uMask, uRhoS2, uAlpha2;
+uniform bool uHasNormal, uHasDisp, uHasTrans, uHasSecond;
 uniform int uModel;             // brdf::Model: 0 ward, 1 ggx, 2 beckmann
 uniform ivec2 uSize;            // map width, height (pixels)
 
@@ -135,6 +137,10 @@ void main() {
     vec3 n = uHasNormal ? texelFetch(uNormal, ij, 0).rgb : vec3(0.0, 1.0, 0.0);
     float d = uHasDisp ? texelFetch(uDisp, ij, 0).r : 0.0;
     vec3 trans = uHasTrans ? texelFetch(uTrans, ij, 0).rgb : vec3(0.0);
+    // The second lobe (rho_s2 = 0: one lobe).
+    vec3 rhoS2 = uHasSecond ? texelFetch(uRhoS2, ij, 0).rgb : vec3(0.0);
+    float alpha2 = uHasSecond ? texelFetch(uAlpha2, ij, 0).r : 0.0;
+    bool second = any(greaterThan(rhoS2, vec3(0.0)));
 
     // Map views.
     if (uMode >= 10) {
@@ -178,6 +184,10 @@ void main() {
             vec3 r = reflect(-wo, n);
             float a = max(alpha, ALPHA_MIN);
             L += rhoS * mix(uGround, uSky, smoothstep(-a, a, r.y));
+            if (second) {
+                float a2 = max(alpha2, ALPHA_MIN);
+                L += rhoS2 * mix(uGround, uSky, smoothstep(-a2, a2, r.y));
+            }
         }
         L += trans * uGround;
     } else {
@@ -190,6 +200,7 @@ void main() {
                 vec3 f = vec3(0.0);
                 if (uMode != 2) f += rhoD / PI;
                 if (uMode != 1) f += rhoS * lobe(n, wi, wo, alpha);
+                if (uMode != 1 && second) f += rhoS2 * lobe(n, wi, wo, alpha2);
                 L = f * uIntensity * ci / r2;
             }
         }
