@@ -95,6 +95,8 @@ fn case() -> &'static Case {
             noise_rel: 0.01,
             read_noise: 0.001,
             pixel_samples: 2,
+            frames: Some(200),
+            spread_frames: true,
             seed: 26,
             ..SimSettings::default()
         };
@@ -106,6 +108,7 @@ fn case() -> &'static Case {
         let sim = simulate(&target, &s, &scan, &|_| {}).unwrap();
         eprintln!("simulated: {:.2} s", t.elapsed().as_secs_f64());
         let capture = Capture::load(&scan).unwrap();
+        eprintln!("frames: {}", capture.passes[0].frames.len());
         let fit = |refine| {
             let t = std::time::Instant::now();
             let settings = FitSettings {
@@ -207,7 +210,11 @@ fn mixed_pixels_relight_better_with_two_lobes() {
         .iter()
         .filter(|&&(p, _)| c.two.maps.mask[p] & mask::TWO_LOBES != 0)
         .count();
-    eprintln!("mixed pixels: {} of {} with two lobes", flagged, mixed.len());
+    let all_flagged = c.two.maps.mask.iter().filter(|&&m| m & mask::TWO_LOBES != 0).count();
+    eprintln!(
+        "mixed pixels: {flagged} of {} with two lobes ({all_flagged} in all)",
+        mixed.len()
+    );
     for (k, light) in raking_lights().into_iter().enumerate() {
         let l = [light];
         let (one, two) = (psnr(c, &c.one.maps, &l, &mixed), psnr(c, &c.two.maps, &l, &mixed));

@@ -82,7 +82,7 @@ fn serves_page_script_shader_and_maps() {
         (meta["width"].as_u64(), meta["height"].as_u64()),
         (Some(W as u64), Some(H as u64))
     );
-    assert_eq!(meta["maps"].as_array().unwrap().len(), 8);
+    assert_eq!(meta["maps"].as_array().unwrap().len(), 10);
     let focal = meta["camera"]["focal_px"].as_f64().unwrap();
     assert_eq!(focal, 360.0);
 
@@ -99,6 +99,7 @@ fn serves_page_script_shader_and_maps() {
         ("displacement", maps.displacement_mm.clone().unwrap()),
         ("residual", maps.residual.clone()),
         ("mask", maps.mask.iter().map(|&m| m as f32).collect()),
+        ("alpha2", maps.second_lobe.as_ref().unwrap().alpha.clone()),
     ] {
         assert_eq!(floats(&get(a, &format!("/maps/{name}.f32")).body), values, "{name}");
     }

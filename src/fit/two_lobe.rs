@@ -29,6 +29,13 @@
 //! second lobe map the other. Quantiles: Wilson–Hilferty's approximation of χ² (within 2 % of
 //! the exact quantile from 4 degrees of freedom up).
 //!
+//! **Cost** (`tests/two_lobe.rs`, 64 × 48 × 200 frames, one pass, 2-core VM under load,
+//! `LLS_TRACE_TIMES=1`): the refinement stage takes 0.2 CPU s with one lobe and 1.2 CPU s with
+//! `--lobes 2`, which fitted two lobes at 1 469 or more of the 3 072 pixels (every mixed pixel,
+//! and those at the bands' and strips' edges): at most 0.7 CPU ms per two-lobe fit, against
+//! the one-lobe refinement's ~0.07 ms per pixel. A pixel the gate stops costs one more χ²
+//! evaluation (about a tenth of its Levenberg–Marquardt fit). So `lls fit` defaults to one lobe.
+//!
 //! Deviations: the lobes are not shifted in τ (δ = 0, as the flat refinement's); no
 //! uncertainties are estimated for a two-lobe pixel (its σ maps are NaN).
 

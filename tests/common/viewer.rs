@@ -13,7 +13,8 @@ pub const W: usize = 120;
 pub const H: usize = 80;
 
 /// A W×H map with four materials in quadrants, smooth bumps in the normals, a gentle displacement
-/// and translucency, seen by a tilted camera (as `src/render.rs` tests build them).
+/// and translucency, seen by a tilted camera (as `src/render.rs` tests build them); the sharp
+/// quadrant has a broad second lobe (`Maps::second_lobe`, ρ_s2 = 0 elsewhere).
 pub fn test_maps() -> Maps {
     let camera = fixtures::camera(W, H, 360.0, 55.0);
     let n = W * H;
@@ -46,6 +47,13 @@ pub fn test_maps() -> Maps {
     maps.displacement_mm = Some(disp);
     maps.normal = Some(normal);
     maps.translucency = Some(vec![[0.17, 0.14, 0.09]; n]);
+    let sharp = |k: usize| (k % W) * 2 / W + 2 * ((k / W) * 2 / H) == 2;
+    maps.second_lobe = Some(lls::maps::SecondLobe {
+        rho_s: (0..n)
+            .map(|k| if sharp(k) { [0.2, 0.18, 0.15] } else { [0.0; 3] })
+            .collect(),
+        alpha: (0..n).map(|k| if sharp(k) { 0.35 } else { 0.0 }).collect(),
+    });
     maps
 }
 
