@@ -37,7 +37,9 @@
 //! evaluation (about a tenth of its Levenberg–Marquardt fit). So `lls fit` defaults to one lobe.
 //!
 //! Deviations: the lobes are not shifted in τ (δ = 0, as the flat refinement's); no
-//! uncertainties are estimated for a two-lobe pixel (its σ maps are NaN).
+//! uncertainties are estimated for a two-lobe pixel (its σ maps are NaN). Not yet: fits with
+//! normals (the refinement does not run there, [`super::refine_pass`]), and the second lobe is
+//! not carried through a banded fit (`--max-memory`) or `lls merge`.
 
 use super::noise::NoiseModel;
 use super::refine::{Params, PassProblem, WeightCov, MAX_K};

@@ -133,3 +133,21 @@ fn ggx_maps_export_their_strength_as_specular_factor() {
     );
     assert_eq!(img.get_pixel(0, 3).0, [255, 255, 255, 255]);
 }
+
+/// A one-lobe export of maps with a second lobe keeps the material maps' lobe and records how
+/// many pixels lost their second in the asset's extras (none without a second lobe).
+#[test]
+fn a_second_lobe_is_recorded_as_dropped() {
+    let mut maps = rectified(false);
+    maps.material.rho_s = vec![[0.3; 3]; 24];
+    maps.material.alpha = vec![0.1; 24];
+    assert!(read(&maps).4["lls"].get("second_lobe").is_none());
+    let rho_s = (0..24).map(|k| if k < 5 { [0.1; 3] } else { [0.0; 3] }).collect();
+    maps.second_lobe = Some(crate::maps::SecondLobe {
+        rho_s,
+        alpha: vec![0.3; 24],
+    });
+    let extras = read(&maps).4;
+    assert_eq!(extras["lls"]["second_lobe"]["pixels"], 5);
+    assert!(super::super::second_lobe_note(&maps).unwrap().starts_with("5 pixels"));
+}
