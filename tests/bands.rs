@@ -192,6 +192,17 @@ fn tiff_bands_read_their_strips_only() {
     let (na, nb) = (has_sigma(a.path()), has_sigma(b.path()));
     assert!(na.iter().any(|&n| !n), "some pixels have σ");
     assert_eq!(na, nb, "the pixels with σ");
+    // With two lobes the second lobe's maps are written band by band too (which pixels keep
+    // one follows each band's noise estimate, as σ does).
+    let s2 = FitSettings {
+        refine: lls::fit::refine_pass::Refine::TwoLobes,
+        ..s1.clone()
+    };
+    let c = tempfile::tempdir().unwrap();
+    lls::fit::output::fit_and_write(c.path(), &capture, &s2, &plan(16, 4), &|_, _| {}).unwrap();
+    let m = lls::maps::io::read_maps(c.path()).unwrap();
+    let lobe = m.second_lobe.expect("the second lobe's maps");
+    assert_eq!((lobe.rho_s.len(), lobe.alpha.len()), (m.mask.len(), m.mask.len()));
     // The whole fit reads each frame from its top; the bands only their own rows (and the
     // calibration strip's band the strip's), so no more rows in all.
     let (w, b) = (whole.report.frame_rows_decoded, banded.report.frame_rows_decoded);

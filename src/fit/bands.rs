@@ -211,7 +211,13 @@ pub fn region_maps(capture: &Capture, pm: &Maps, region: &PixelRect, s: &FitSett
                 normal_deg: u.normal_deg.as_ref().map(|_| Vec::new()),
             }),
         },
-        second_lobe: None,
+        second_lobe: match alloc {
+            true => None,
+            false => pm.second_lobe.as_ref().map(|_| crate::maps::SecondLobe {
+                rho_s: Vec::new(),
+                alpha: Vec::new(),
+            }),
+        },
     }
 }
 

@@ -40,6 +40,8 @@ enum Map {
     SigmaRhoS,
     SigmaAlpha,
     SigmaNormal,
+    RhoS2,
+    Alpha2,
 }
 
 impl Map {
@@ -58,13 +60,15 @@ impl Map {
             SigmaRhoS => "sigma_rho_s.exr",
             SigmaAlpha => "sigma_alpha.exr",
             SigmaNormal => "sigma_normal_deg.exr",
+            RhoS2 => "rho_s2.exr",
+            Alpha2 => "alpha2.exr",
         }
     }
 
     fn channels(self) -> &'static [&'static str] {
         use Map::*;
         match self {
-            RhoD | RhoS | Normal | Translucency | SigmaRhoD | SigmaRhoS => &["R", "G", "B"],
+            RhoD | RhoS | Normal | Translucency | SigmaRhoD | SigmaRhoS | RhoS2 => &["R", "G", "B"],
             _ => &["Y"],
         }
     }
@@ -89,6 +93,8 @@ impl Map {
             SigmaRhoS => b(u?.rho_s.as_flattened()),
             SigmaAlpha => b(&u?.alpha),
             SigmaNormal => b(u?.normal_deg.as_deref()?),
+            RhoS2 => b(m.second_lobe.as_ref()?.rho_s.as_flattened()),
+            Alpha2 => b(&m.second_lobe.as_ref()?.alpha),
         })
     }
 }
@@ -109,6 +115,8 @@ fn maps_of(m: &Maps) -> Vec<Map> {
         SigmaRhoS,
         SigmaAlpha,
         SigmaNormal,
+        RhoS2,
+        Alpha2,
     ];
     all.into_iter().filter(|k| k.samples(m).is_some()).collect()
 }
