@@ -2,7 +2,10 @@
 //! own integration of that model (`lls simulate --model`), clean and with 1 % noise, fitted with
 //! the matching `--model`: ρ_d within 0.01, ρ_s and α within 5 % clean / 10 % noisy, relit PSNR
 //! under three unseen point lights (one near the specular direction) ≥ 40 dB clean; and a Ward
-//! fit of the GGX capture is worse under the light near the specular direction.
+//! fit of the GGX capture is worse under the light near the specular direction. Per-pixel model
+//! comparison: the test card with GGX materials beside Ward ones, fitted with `--model ward,ggx`
+//! in one pass: the choice map picks each material's own model, and the chosen model's maps meet
+//! the same targets (clean and 1 % noise) and 40 dB relit, per material class.
 
 mod common;
 
@@ -10,8 +13,11 @@ use common::scores::{assert_scored_within, Tolerances};
 use lls::brdf::Model;
 use lls::capture::Capture;
 use lls::evaluate::{format_scores, novel_lights, relit_psnr, score_materials};
+use lls::fit::models::{choose, fit_models};
 use lls::fit::{fit_capture, FitOutput, FitSettings};
-use lls::render::PointLight;
+use lls::maps::Maps;
+use lls::metrics::psnr;
+use lls::render::{render_point_lights, PointLight};
 use lls::simulate::{simulate, SimSettings, Simulated, TestCard};
 use lls::Vec3;
 use std::sync::OnceLock;
@@ -81,14 +87,19 @@ fn check(model: Model, noisy: bool) {
 /// Two of the unseen lights of `lls evaluate` and one near the specular direction: the camera's
 /// position mirrored in the card's plane (y = 0) about its centre, at unit irradiance there.
 fn lights(c: &Case) -> Vec<PointLight> {
-    let cam = c.sim.camera.position_mm;
-    let mirror = Vec3::new(-cam.x, cam.y, -cam.z);
     let mut out = novel_lights()[..2].to_vec();
-    out.push(PointLight {
+    out.push(mirror_light(&c.sim));
+    out
+}
+
+/// The light near the specular direction: the camera mirrored in the card's plane.
+fn mirror_light(sim: &Simulated) -> PointLight {
+    let cam = sim.camera.position_mm;
+    let mirror = Vec3::new(-cam.x, cam.y, -cam.z);
+    PointLight {
         position_mm: mirror,
         intensity: [mirror.norm_squared(); 3],
-    });
-    out
+    }
 }
 
 #[test]
@@ -135,4 +146,165 @@ fn relit_psnr_and_ward_fit_of_ggx_is_worse() {
         pw[2],
         pg[2]
     );
+}
+
+/// The test card with GGX materials beside Ward ones (`TestCard::with_ggx_materials`), 64 × 48,
+/// fitted with `--model ward,ggx` in one pass: its truth, the two fits and the choice map.
+struct Mixed {
+    _dir: tempfile::TempDir,
+    sim: Simulated,
+    fits: Vec<FitOutput>,
+    choice: Vec<u8>,
+}
+
+const COMPARED: [Model; 2] = [Model::Ward, Model::Ggx];
+
+fn mixed(noisy: bool) -> &'static Mixed {
+    static C: [OnceLock<Mixed>; 2] = [OnceLock::new(), OnceLock::new()];
+    C[noisy as usize].get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let scan = dir.path().join("scan");
+        std::fs::create_dir_all(&scan).unwrap();
+        let s = SimSettings {
+            width: 64,
+            height: 48,
+            noise_rel: if noisy { 0.01 } else { 0.0 },
+            seed: 11,
+            ..SimSettings::default()
+        };
+        let sim = simulate(&TestCard::with_ggx_materials(100.0, 128.0), &s, &scan, &|_| {}).unwrap();
+        let capture = Capture::load(&scan).unwrap();
+        let fits = fit_models(&capture, &FitSettings::default(), &COMPARED, &|_, _| {}).unwrap();
+        let maps: Vec<&Maps> = fits.iter().map(|f| &f.maps).collect();
+        let choice = choose(&maps);
+        Mixed {
+            _dir: dir,
+            sim,
+            fits,
+            choice,
+        }
+    })
+}
+
+/// The true model of every material of the mixed card (the capture's is Ward).
+fn true_model(c: &Mixed, id: usize) -> Model {
+    c.sim.materials[id].material.model_or(Model::Ward)
+}
+
+/// The maps each pixel's chosen model fitted (the first model's where none is valid).
+fn chosen_maps(c: &Mixed) -> Maps {
+    let mut out = c.fits[0].maps.clone();
+    for (p, &k) in c.choice.iter().enumerate() {
+        if k >= 1 {
+            let m = &c.fits[k as usize - 1].maps;
+            out.material.rho_d[p] = m.material.rho_d[p];
+            out.material.rho_s[p] = m.material.rho_s[p];
+            out.material.alpha[p] = m.material.alpha[p];
+            out.mask[p] = m.mask[p];
+        }
+    }
+    out
+}
+
+/// The choice map picks each material's own model on more than 95 % of its pixels (the share
+/// the tolerances ask valid), and the chosen model's maps meet §1's targets on every material.
+fn check_mixed(noisy: bool) {
+    let c = mixed(noisy);
+    let first = &c.fits[0].maps;
+    assert_eq!(first.model, Model::Ward);
+    assert_eq!(c.fits[1].maps.model, Model::Ggx);
+    for (id, named) in c.sim.materials.iter().enumerate().filter(|(_, n)| n.scored) {
+        let want = 1 + COMPARED.iter().position(|&m| m == true_model(c, id)).unwrap() as u8;
+        let pix: Vec<usize> = (0..c.choice.len()).filter(|&p| c.sim.material_id[p] as usize == id).collect();
+        let right = pix.iter().filter(|&&p| c.choice[p] == want).count() as f64 / pix.len() as f64;
+        eprintln!(
+            "noisy {noisy}: {} ({}): {:.1} % of {} pixels choose it",
+            named.name,
+            true_model(c, id).name(),
+            100.0 * right,
+            pix.len()
+        );
+        assert!(right > 0.95, "{}: {:.1} % choose {:?}", named.name, 100.0 * right, true_model(c, id));
+    }
+    let chosen = chosen_maps(c);
+    let s = score_materials(&c.sim.truth, &chosen, &c.sim.material_id, &c.sim.material_names);
+    eprintln!("chosen model's maps, noisy {noisy}:\n{}", format_scores(&s));
+    let rel = if noisy { 0.10 } else { 0.05 };
+    let tol = Tolerances {
+        valid_fraction: 0.95,
+        rho_d_abs: 0.01,
+        rho_s_rel: rel,
+        alpha_rel: rel,
+    };
+    assert_scored_within(&s, &c.sim.materials, &tol);
+}
+
+#[test]
+fn model_choice_on_mixed_card_clean() {
+    check_mixed(false);
+}
+
+#[test]
+fn model_choice_on_mixed_card_noisy() {
+    check_mixed(true);
+}
+
+/// The true maps relit with each material's own model: the truth rendered as Ward and as GGX,
+/// each pixel from its material's.
+fn relit_truth(c: &Mixed, light: &PointLight) -> Vec<[f32; 3]> {
+    let renders: Vec<Vec<[f32; 3]>> = COMPARED
+        .iter()
+        .map(|&m| {
+            let mut t = c.sim.truth.clone();
+            t.model = m;
+            render_point_lights(&t, std::slice::from_ref(light))
+        })
+        .collect();
+    (0..c.choice.len())
+        .map(|p| match c.sim.material_id[p] {
+            u16::MAX => renders[0][p],
+            id => renders[COMPARED.iter().position(|&m| m == true_model(c, id as usize)).unwrap()][p],
+        })
+        .collect()
+}
+
+/// Relit PSNR under the three unseen lights of each model's fit and of the choice (each pixel
+/// relit by its chosen model's fit) against the truth, over the valid pixels of the Ward
+/// materials and of the GGX materials (docs/figures.md); the choice reaches 40 dB on both (the
+/// issue's target, clean).
+#[test]
+fn relit_psnr_of_each_model_on_mixed_card() {
+    let c = mixed(false);
+    let lights = [novel_lights()[0].clone(), novel_lights()[1].clone(), mirror_light(&c.sim)];
+    let n = c.choice.len();
+    let fit_of = |name: &str, p: usize| match name {
+        "ward fit" => 0,
+        "ggx fit" => 1,
+        _ => c.choice[p].max(1) as usize - 1,
+    };
+    for class in COMPARED {
+        for name in ["ward fit", "ggx fit", "choice"] {
+            let valid: Vec<bool> = (0..n)
+                .map(|p| {
+                    let id = c.sim.material_id[p];
+                    id != u16::MAX
+                        && c.sim.materials[id as usize].scored
+                        && true_model(c, id as usize) == class
+                        && lls::maps::mask::is_valid(c.fits[fit_of(name, p)].maps.mask[p])
+                })
+                .collect();
+            let p: Vec<f64> = (lights.iter())
+                .map(|l| {
+                    let renders: Vec<Vec<[f32; 3]>> =
+                        (c.fits.iter()).map(|f| render_point_lights(&f.maps, std::slice::from_ref(l))).collect();
+                    let relit: Vec<[f32; 3]> = (0..n).map(|p| renders[fit_of(name, p)][p]).collect();
+                    psnr(&relit_truth(c, l), &relit, Some(&valid))
+                })
+                .collect();
+            eprintln!("{} materials, {name}: relit PSNR {p:.1?} dB", class.name());
+            if name == "choice" {
+                assert!(p.iter().all(|&v| v >= 40.0), "{class:?} materials, choice: {p:?}");
+            }
+        }
+    }
 }

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 #[derive(Args)]
 #[command(
     allow_negative_numbers = true,
-    after_help = "Examples:\n  lls fit scan/ --out maps/\n  lls fit scan/ --out maps-ggx/ --model ggx        # fit GGX lobes (glTF's) instead of eq. 1\n  lls fit scan/ --out maps/ --rectify 0.1         # also maps/rectified/: the object, top view, 0.1 mm texels\n  lls fit ms/ --out ms-flat/ --refit 0          # without the §7.3 refit\n  lls fit scan/ --out tiles/top --tile 0,0,3072,1024"
+    after_help = "Examples:\n  lls fit scan/ --out maps/\n  lls fit scan/ --out maps-ggx/ --model ggx        # fit GGX lobes (glTF's) instead of eq. 1\n  lls fit scan/ --out maps/ --model ward,ggx      # both from one pass: maps/ward/, maps/ggx/, maps/choice.png, maps/models.toml\n  lls fit scan/ --out maps/ --rectify 0.1         # also maps/rectified/: the object, top view, 0.1 mm texels\n  lls fit ms/ --out ms-flat/ --refit 0          # without the §7.3 refit\n  lls fit scan/ --out tiles/top --tile 0,0,3072,1024"
 )]
 pub struct FitArgs {
     /// Capture folder (with capture.toml).
@@ -43,9 +43,13 @@ pub struct FitArgs {
     /// <OUT>/rectified/ (as `lls rectify`, default region).
     #[arg(long, value_name = "MM")]
     rectify: Option<f64>,
-    /// The reflectance model fitted: the lobe the tables integrate and the maps hold.
-    #[arg(long, value_enum, default_value = "ward")]
-    model: ModelArg,
+    /// The reflectance model fitted: the lobe the tables integrate and the maps hold. Several,
+    /// comma-separated (`ward,ggx`), are fitted from one pass over the frames and compared per
+    /// pixel: <OUT>/<model>/ is each model's maps folder, <OUT>/choice.png (and
+    /// choice_preview.png) says which model's residual is lowest at each pixel, <OUT>/models.toml
+    /// lists the models, their folders and the pixels each explains best (docs/maps-format.md).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "ward")]
+    model: Vec<ModelArg>,
     /// After the moment estimate: `lsq` refines every pixel by weighted least squares against
     /// its binned trace and writes 1σ uncertainty maps (sigma_*.exr); `none` keeps the paper's
     /// moment estimate alone (the default: lsq costs many times the per-pixel stage). Fits
@@ -73,6 +77,8 @@ enum RefineArg {
 pub struct Fit {
     scan: PathBuf,
     settings: lls::fit::FitSettings,
+    /// Every model fitted (the first is `settings.model`); more than one: a comparison.
+    models: Vec<lls::brdf::Model>,
     rectify: Option<lls::rectify::RectifySettings>,
     /// The budget (bytes) and how it was set.
     budget: (u64, String),
@@ -103,6 +109,11 @@ impl FitArgs {
             None => lls::fit::budget::default_budget(),
         };
         count_in("refit", self.refit, 0, 100, "iterations")?;
+        let models: Vec<lls::brdf::Model> = self.model.iter().map(|&m| m.into()).collect();
+        lls::fit::models::check_models(&models).map_err(|e| anyhow::anyhow!("--model: {e}"))?;
+        if models.len() > 1 && self.rectify.is_some() {
+            bail!("--rectify: not with several models; rectify a model's folder with `lls rectify <OUT>/<model> --out ...`");
+        }
         let out = Output::new("out", self.out, self.force);
         out.apart_from(&[&self.scan])?;
         let mut settings = lls::fit::FitSettings {
@@ -110,7 +121,7 @@ impl FitArgs {
             refit_iterations: self.refit,
             tile,
             batch: self.batch,
-            model: self.model.into(),
+            model: models[0],
             refine: match self.refine {
                 RefineArg::None => lls::fit::refine_pass::Refine::None,
                 RefineArg::Lsq => lls::fit::refine_pass::Refine::Lsq,
@@ -128,6 +139,7 @@ impl FitArgs {
         Ok(Fit {
             scan: self.scan,
             settings,
+            models,
             rectify,
             budget,
             quiet: self.quiet,
@@ -148,6 +160,9 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
     let plan = lls::fit::budget::plan(&shape, f.budget.0, &f.budget.1)?;
     if !f.quiet {
         println!("{}", plan_line(&plan, &shape));
+    }
+    if f.models.len() > 1 {
+        return run_models(f, &capture, &plan, &pb);
     }
     let fit = lls::fit::bands::fit_in_bands(&capture, &f.settings, &plan, &|d, n| {
         pb.set_length(n);
@@ -174,6 +189,59 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
     }
     print_summary(&report);
     Ok(())
+}
+
+/// `--model` with several models: one streaming pass, each model's maps folder, the choice map
+/// and `models.toml` (`fit::models_out`), then what each model explains.
+fn run_models(f: Fit, capture: &Capture, plan: &lls::fit::budget::MemoryPlan, pb: &ProgressBar) -> Result<()> {
+    if plan.bands > 1 {
+        bail!(
+            "--model {}: comparing models fits the whole image at once, but the memory plan needs {} bands (planned peak {} for one); raise --max-memory, fit a --tile, or fit each model on its own",
+            model_list(&f.models),
+            plan.bands,
+            lls::fit::budget::mb(plan.peak_bytes)
+        );
+    }
+    let dir = f.out.dir()?;
+    let t0 = std::time::Instant::now();
+    let fits = lls::fit::models::fit_models(capture, &f.settings, &f.models, &|d, n| {
+        pb.set_length(n);
+        pb.set_position(d);
+    })?;
+    pb.finish_and_clear();
+    let fit_s = t0.elapsed().as_secs_f64();
+    let reports = lls::fit::models_out::write_models(dir.path(), &f.models, fits)?;
+    let path = dir.commit()?;
+    println!(
+        "Wrote {}: {} (the choice of model per pixel), {}, and a maps folder per model:",
+        path.display(),
+        lls::fit::models_out::CHOICE,
+        lls::fit::models_out::MANIFEST
+    );
+    for (m, r) in f.models.iter().zip(&reports) {
+        println!(
+            "  {}/  {} of {} pixels valid; its tables {:.2} s, its per-pixel stage {:.2} s",
+            m.name(),
+            r.valid_pixels,
+            r.total_pixels,
+            r.tables_s,
+            r.fit_s
+        );
+    }
+    let r = &reports[0];
+    println!(
+        "Frames decoded once for all {} models ({} frames, streaming {:.2} s); fit of all models {fit_s:.2} s.",
+        f.models.len(),
+        r.frames_decoded,
+        r.setup_s + r.decode_s + r.accumulate_s
+    );
+    print_summary(r);
+    Ok(())
+}
+
+/// `ward,ggx`.
+fn model_list(models: &[lls::brdf::Model]) -> String {
+    models.iter().map(|m| m.name()).collect::<Vec<_>>().join(",")
 }
 
 /// The folder inside a fit's maps folder that `--rectify` writes the rectified maps into.

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 #[derive(Args)]
 #[command(
     allow_negative_numbers = true,
-    after_help = "Examples:\n  lls simulate --out scan/                       # the test card; truth in scan-truth/\n  lls simulate --target manuscript --out ms/ --beta 15 --beta -15\n  lls simulate --out noisy/ --noise 0.01 --format png8 --response srgb\n  lls simulate --out area/ --pixel-samples 3        # pixels integrate 3×3 samples (9× the time)\n  lls simulate --out scan-ggx/ --model ggx        # every material a GGX lobe"
+    after_help = "Examples:\n  lls simulate --out scan/                       # the test card; truth in scan-truth/\n  lls simulate --target manuscript --out ms/ --beta 15 --beta -15\n  lls simulate --out noisy/ --noise 0.01 --format png8 --response srgb\n  lls simulate --out area/ --pixel-samples 3        # pixels integrate 3×3 samples (9× the time)\n  lls simulate --out scan-ggx/ --model ggx        # every material a GGX lobe\n  lls simulate --out mixed/ --ggx-materials       # GGX decals beside Ward ones (for --model ward,ggx)"
 )]
 pub struct SimulateArgs {
     /// Built-in target.
@@ -86,6 +86,11 @@ pub struct SimulateArgs {
     /// as that model's parameters).
     #[arg(long, value_enum, default_value = "ward")]
     model: ModelArg,
+    /// Render some of the target's materials with GGX lobes beside the others (`--model`'s):
+    /// the test card's red and green decals and thumbprint, the manuscript's gold (truth.toml
+    /// names each material's model). Something for `lls fit --model ward,ggx` to choose between.
+    #[arg(long)]
+    ggx_materials: bool,
     /// Replace capture and truth folders that lls wrote before.
     #[arg(long, short = 'f')]
     force: bool,
@@ -94,6 +99,7 @@ pub struct SimulateArgs {
 /// A validated `lls simulate`.
 pub struct Simulate {
     target: TargetArg,
+    ggx_materials: bool,
     settings: SimSettings,
     photographs_only: bool,
     out: Output,
@@ -157,8 +163,12 @@ impl SimulateArgs {
         let out = Output::new("out", self.out, self.force);
         let truth = Output::new("truth", truth, self.force);
         super::outputs_apart(&[&out, &truth], &[])?;
+        if self.ggx_materials && self.target == TargetArg::Relief {
+            bail!("--ggx-materials: the relief target has no GGX materials (only the test card and the manuscript)");
+        }
         Ok(Simulate {
             target: self.target,
+            ggx_materials: self.ggx_materials,
             settings,
             photographs_only: self.photographs_only,
             out,
@@ -189,10 +199,12 @@ fn parse_exposures(list: &str) -> Result<Vec<f64>> {
 
 /// Renders the capture and its truth, each folder landing whole or not at all.
 pub fn run(s: Simulate, mp: &MultiProgress) -> Result<()> {
-    let target: Box<dyn lls::simulate::Target> = match s.target {
-        TargetArg::TestCard => Box::new(lls::simulate::TestCard::default()),
-        TargetArg::Manuscript => Box::new(lls::simulate::Manuscript::default()),
-        TargetArg::Relief => Box::new(lls::simulate::Relief::default()),
+    let target: Box<dyn lls::simulate::Target> = match (s.target, s.ggx_materials) {
+        (TargetArg::TestCard, true) => Box::new(lls::simulate::TestCard::with_ggx_materials(100.0, 128.0)),
+        (TargetArg::TestCard, false) => Box::new(lls::simulate::TestCard::default()),
+        (TargetArg::Manuscript, true) => Box::new(lls::simulate::Manuscript::with_ggx_gold()),
+        (TargetArg::Manuscript, false) => Box::new(lls::simulate::Manuscript::default()),
+        (TargetArg::Relief, _) => Box::new(lls::simulate::Relief::default()),
     };
     let scan_dir = s.out.dir()?;
     let truth_dir = s.truth.dir()?;

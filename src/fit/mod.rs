@@ -13,6 +13,8 @@ pub mod censored;
 pub mod coverage;
 pub mod flat;
 pub mod laser;
+pub mod models;
+pub mod models_out;
 pub mod noise;
 pub mod normal_check;
 pub mod output;

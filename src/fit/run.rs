@@ -21,17 +21,16 @@ use super::bands::Shared;
 use super::flat::EstimatorSettings;
 use super::laser::laser_heights;
 use super::pass::{fit_pass, PassFit};
-use super::pixel::{pixel_maps, PassData, PixelContext, PixelMaps};
+use super::models::{estimate_pixels, normal_tables, pass_normal_tables};
+use super::pixel::PixelMaps;
 use super::stream::StreamTimes;
 use super::surface::normals_from_displacement;
 use super::trace::trace_time;
 use crate::capture::raw::Linearizer;
 use crate::capture::{Camera, Capture, PixelRect};
 use crate::maps::{mask, Maps};
-use crate::tables::normal::NormalTables;
-use crate::tables::{BinLobes, TableSettings};
+use crate::tables::TableSettings;
 use crate::{LlsError, Result};
-use rayon::prelude::*;
 use std::time::Instant;
 
 /// Settings of `lls fit`.
@@ -126,6 +125,19 @@ pub fn fit_rect(
     progress: &(dyn Fn(u64, u64) + Sync),
     shared: &mut Option<Shared>,
 ) -> Result<FitOutput> {
+    let mut outputs = fit_rect_models(capture, s, &[], progress, shared)?;
+    Ok(outputs.swap_remove(0))
+}
+
+/// [`fit_rect`] of `s.model`, then of each of `others` from the same accumulators
+/// (`fit::models`): the outputs in that order.
+pub(super) fn fit_rect_models(
+    capture: &Capture,
+    s: &FitSettings,
+    others: &[crate::brdf::Model],
+    progress: &(dyn Fn(u64, u64) + Sync),
+    shared: &mut Option<Shared>,
+) -> Result<Vec<FitOutput>> {
     let pass_ids = pass_ids(capture, s)?;
     let float_frames = match shared.as_ref() {
         Some(sh) => sh.float_frames,
@@ -164,7 +176,7 @@ pub fn fit_rect(
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
     let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser, s, &tile, &height_at);
     let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]));
-    let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
+    let mut passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
 
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
@@ -177,6 +189,17 @@ pub fn fit_rect(
     let unc = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
+    let g = super::models::Geometry {
+        capture,
+        pass_ids: &pass_ids,
+        tile: &tile,
+        height_at: &height_at,
+        no_laser: &no_laser,
+        laser_normals: normals.1,
+        table_heights: &table_heights,
+        table_height,
+    };
+    let estimates = super::models::estimate_others(&g, &mut passes, s, others)?;
     if shared.is_none() {
         *shared = Some(Shared::of(&passes, found_laser, normal_tables.clone(), float_frames));
     }
@@ -187,36 +210,39 @@ pub fn fit_rect(
         .map(|t| super::translucency::translucency_map(capture, &t.backlit, &t.lightbox, &tile))
         .transpose()?;
     // The normal tables count as tables, not estimates.
+    // The other models' tables and per-pixel stages are theirs, not the first's.
+    let seconds_others: f64 = estimates.iter().map(|e| e.tables_s + e.fit_s).sum();
     run.seconds.tables += seconds_normal_tables;
-    run.seconds.fit += t3.elapsed().as_secs_f64() - seconds_normal_tables;
+    run.seconds.fit += t3.elapsed().as_secs_f64() - seconds_normal_tables - seconds_others;
     trace_time("translucency, end of fit", &t3);
 
     let kind = normals_kind(normals.0.is_some(), normals.1.is_some());
-    let report = fit_report(capture, s, &pass_ids, calibration, &out, kind, &run);
+    let mut outputs = Vec::with_capacity(1 + estimates.len());
+    let report = fit_report(capture, s, &pass_ids, calibration, &out, kind, (&run.seconds, &run.times));
     let alpha_before_refit = std::mem::take(&mut out.alpha_before_refit);
-    Ok(FitOutput {
+    for mut e in estimates {
+        let kind = normals_kind(e.two_pass_normals, normals.1.is_some());
+        let seconds = Seconds {
+            tables: e.tables_s,
+            fit: e.fit_s,
+            ..run.seconds
+        };
+        let report = fit_report(capture, &e.settings, &pass_ids, calibration, &e.out, kind, (&seconds, &run.times));
+        let alpha_before_refit = std::mem::take(&mut e.out.alpha_before_refit);
+        let maps = tile_maps(capture, &e.settings, &tile, e.out, displacement.clone(), translucency.clone(), e.uncertainty);
+        outputs.push(FitOutput {
+            maps,
+            report,
+            alpha_before_refit,
+        });
+    }
+    let first = FitOutput {
         maps: tile_maps(capture, s, &tile, out, displacement, translucency, unc),
         report,
         alpha_before_refit,
-    })
-}
-
-/// §7.2's tables of the passes `pass_ids` (None unless two at distinct β) and the seconds they
-/// took: those an earlier rectangle rendered (`shared`), else rendered at `table_height`.
-fn pass_normal_tables(
-    capture: &Capture,
-    pass_ids: &[usize],
-    shared: &Option<Shared>,
-    table_height: f64,
-    s: &FitSettings,
-) -> (Option<Vec<NormalTables>>, f64) {
-    match shared {
-        Some(sh) => (sh.normal_tables.clone(), 0.0),
-        None if pass_ids.len() >= 2 && distinct_betas(capture, pass_ids) => {
-            normal_tables(capture, pass_ids, table_height, s.normal_delta_deg, s.model)
-        }
-        None => (None, 0.0),
-    }
+    };
+    outputs.insert(0, first);
+    Ok(outputs)
 }
 
 /// The maps of `tile` from its per-pixel maps and the optional ones (the uncertainties too).
@@ -363,7 +389,7 @@ struct Run<'a> {
 }
 
 /// Wall-clock seconds of the fit's stages that are not the streaming's ([`StreamTimes`]).
-#[derive(Default)]
+#[derive(Clone, Copy, Default)]
 struct Seconds {
     laser: f64,
     tables: f64,
@@ -404,39 +430,6 @@ fn frames_to_decode(capture: &Capture, pass_ids: &[usize]) -> u64 {
         }
 }
 
-/// Every pixel of `tile` from the passes' accumulators, tables and calibration: the bins'
-/// model means, then [`pixel_maps`]. `normals`: the §7.2 tables and the laser's normals.
-fn estimate_pixels(
-    passes: &[PassFit],
-    (normal_tables, laser_normals): (Option<&[NormalTables]>, Option<&[[f32; 3]]>),
-    s: &FitSettings,
-    tile: &PixelRect,
-    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
-    no_laser: &(dyn Fn(usize, usize) -> bool + Sync),
-) -> PixelMaps {
-    let a = s.tables.near_half_width;
-    let bin_lobes: Vec<BinLobes> = passes.iter().map(|pf| pf.tables.bin_lobes(a, s.bins)).collect();
-    let ctx = PixelContext {
-        passes: passes
-            .iter()
-            .zip(&bin_lobes)
-            .map(|(pf, bl)| PassData {
-                tables: &pf.tables,
-                acc: &pf.acc,
-                scale: pf.scale,
-                bin_lobes: bl,
-            })
-            .collect(),
-        normal_tables,
-        shared_normal_reads: normal_tables.is_some_and(|nt| nt[0].reads_like(&nt[1])),
-        laser_normals,
-        alphas: &s.tables.alphas,
-        estimator: s.estimator,
-        refit_iterations: s.refit_iterations,
-    };
-    pixel_maps(&ctx, tile, height_at, no_laser)
-}
-
 /// The report of a fit: `calibration` the first pass's (scale, strip pixels).
 fn fit_report(
     capture: &Capture,
@@ -445,9 +438,8 @@ fn fit_report(
     (scale, strip_pixels): ([f64; 3], usize),
     out: &PixelMaps,
     normals_kind: &str,
-    run: &Run,
+    (seconds, times): (&Seconds, &StreamTimes),
 ) -> FitReport {
-    let (seconds, times) = (&run.seconds, &run.times);
     FitReport {
         passes: pass_ids.iter().map(|&p| capture.passes[p].name.clone()).collect(),
         frames: pass_ids.iter().map(|&p| capture.passes[p].frame_count()).collect(),
@@ -548,34 +540,6 @@ fn table_heights(cam: &Camera, displacement: Option<&[f32]>) -> Vec<f64> {
     }
 }
 
-/// §7.2: the perturbed-normal tables of each pass at `table_height` (None where one cannot be
-/// rendered), and the seconds they took.
-fn normal_tables(
-    capture: &Capture,
-    pass_ids: &[usize],
-    table_height: f64,
-    delta_deg: f64,
-    model: crate::brdf::Model,
-) -> (Option<Vec<NormalTables>>, f64) {
-    let t = Instant::now();
-    let nt = pass_ids
-        .par_iter()
-        .map(|&pi| {
-            NormalTables::render(
-                &capture.camera,
-                &capture.rig,
-                &capture.passes[pi],
-                table_height,
-                delta_deg,
-                model,
-            )
-        })
-        .collect();
-    let seconds = t.elapsed().as_secs_f64();
-    trace_time("normal tables", &t);
-    (nt, seconds)
-}
-
 /// The values of `tile`'s pixels from a full-image map of width `w`.
 fn crop<T: Copy>(full: &[T], tile: &PixelRect, w: usize) -> Vec<T> {
     (0..tile.len())
@@ -590,6 +554,6 @@ pub(super) fn manifest_path(capture: &Capture) -> std::path::PathBuf {
     capture.root.join(crate::capture::MANIFEST_NAME)
 }
 
-fn distinct_betas(capture: &Capture, ids: &[usize]) -> bool {
+pub(super) fn distinct_betas(capture: &Capture, ids: &[usize]) -> bool {
     (capture.passes[ids[0]].beta_rad - capture.passes[ids[1]].beta_rad).abs() > 1f64.to_radians()
 }

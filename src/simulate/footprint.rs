@@ -143,7 +143,7 @@ mod tests {
         let mut noise = TubeShading.noise(s.seed, 0, k);
         let mut out = Vec::new();
         for px in &setup {
-            let (dg, sg) = radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &s.strata);
+            let (dg, sg) = radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &px.mat.strata(&s.strata));
             let off = (px.p.dot(&nrm) - laser_s) / s.laser_sigma_mm;
             let laser = if off.abs() < 8.0 {
                 s.laser_gain * px.mat.rho_d[0] * (-0.5 * off * off).exp()

@@ -102,7 +102,7 @@ impl FrameRenderer {
         // is `simulate`'s).
         let samples = self.footprint.samples(&self.setup);
         let lobes: Vec<(f64, f64)> = (samples.all.par_iter())
-            .map(|px| radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &s.strata))
+            .map(|px| radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &px.mat.strata(&s.strata)))
             .collect();
         let frame = Frame {
             pass,

@@ -5,6 +5,8 @@
 //! bulging up by 2.5–2.9 mm between the strips it rests on. Ink: dark strokes, slightly less translucent.
 //! Gold: coloured specular with low α, raised 0.3 mm above the page with 1 mm sloped edges, in the
 //! shape of a "D" and an "O". Heights are smooth (C¹), so normals are well defined.
+//! [`Manuscript::with_ggx_gold`] (`lls simulate --target manuscript --ggx-materials`) renders the
+//! gold with a GGX lobe (a metal, as renderers model it) beside the Ward vellum and ink.
 
 use super::target::{calibration_strips, named, Sheet, Target};
 
@@ -47,6 +49,15 @@ impl Default for Manuscript {
 }
 
 impl Manuscript {
+    /// The page with its gold rendered with GGX's lobe (`brdf::ggx`; the same ρ_s, α as GGX's
+    /// F0 and roughness²), the vellum, ink and strips with the capture's model.
+    pub fn with_ggx_gold() -> Self {
+        let mut page = Self::default();
+        let gold = &mut page.sheet.materials[ms::GOLD];
+        *gold = super::target::with_model(gold.clone(), crate::brdf::Model::Ggx);
+        page
+    }
+
     /// Signed distance (mm, negative inside) to the gold letters' strokes.
     fn gold_distance_mm(&self, x: f64, z: f64) -> f64 {
         let stroke = 2.5; // half width of a stroke, mm

@@ -89,7 +89,7 @@ impl Shading for TubeShading {
 
     #[inline]
     fn lobes(&self, _: &(), px: &SurfacePixel, _: usize, _: usize, pose: &TubePose, strata: &Strata) -> (f64, f64) {
-        radiance(&px.p, &px.n, &px.wo, px.mat.alpha, pose, strata)
+        radiance(&px.p, &px.n, &px.wo, px.mat.alpha, pose, &px.mat.strata(strata))
     }
 
     #[inline]

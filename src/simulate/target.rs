@@ -4,16 +4,42 @@
 //! specular, four glossy coloured decals of different roughness, an oily thumbprint (a blotch of
 //! raised ρ_s and α), a diffuse calibration strip of known ρ at the left edge and a sharp specular
 //! strip at the right edge. Values are linear; α is Ward's roughness.
+//!
+//! [`TestCard::with_ggx_materials`] (`lls simulate --ggx-materials`) is the same card with three
+//! of its materials (red decal, green decal, thumbprint) rendered with GGX lobes
+//! ([`Material::model`]) beside the Ward ones: something for `lls fit --model ward,ggx` to
+//! choose between (issue 24 §1).
 
-/// One material: Ward parameters (eq. 1).
+use crate::brdf::Model;
+
+/// One material: ρ_d, ρ_s and α of its model's lobe (eq. 1's unless [`Material::model`] says).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Material {
     /// Diffuse albedo ρ_d per channel (linear RGB).
     pub rho_d: [f64; 3],
     /// Specular albedo ρ_s per channel (linear RGB).
     pub rho_s: [f64; 3],
-    /// Ward roughness α.
+    /// The roughness α of the material's model.
     pub alpha: f64,
+    /// The model whose lobe the simulator renders this material with; None: the capture's
+    /// (`Strata::model`, `lls simulate --model`).
+    pub model: Option<Model>,
+}
+
+impl Material {
+    /// The simulator's strata `s` with this material's model (`s` itself where it has none).
+    #[inline]
+    pub fn strata(&self, s: &super::tube::Strata) -> super::tube::Strata {
+        match self.model {
+            Some(model) => super::tube::Strata { model, ..*s },
+            None => *s,
+        }
+    }
+
+    /// The model this material is rendered with when the capture's is `default`.
+    pub fn model_or(&self, default: Model) -> Model {
+        self.model.unwrap_or(default)
+    }
 }
 
 /// A named material of a target.
@@ -78,9 +104,20 @@ impl Sheet {
 pub fn named(name: &'static str, rho_d: [f64; 3], rho_s: [f64; 3], alpha: f64, scored: bool) -> NamedMaterial {
     NamedMaterial {
         name,
-        material: Material { rho_d, rho_s, alpha },
+        material: Material {
+            rho_d,
+            rho_s,
+            alpha,
+            model: None,
+        },
         scored,
     }
+}
+
+/// `m` rendered with `model`'s lobe (its ρ_d, ρ_s, α taken as that model's parameters).
+pub fn with_model(mut m: NamedMaterial, model: Model) -> NamedMaterial {
+    m.material.model = Some(model);
+    m
 }
 
 /// The two calibration strips every built-in target carries (ids 0 and 1): the diffuse strip of
@@ -147,6 +184,7 @@ pub const GEL: Material = Material {
     rho_d: [0.05, 0.05, 0.05],
     rho_s: [0.0; 3],
     alpha: 0.3,
+    model: None,
 };
 
 /// The paper's test object (Fig. 11), scaled to `width_mm` × `depth_mm`.
@@ -194,6 +232,21 @@ impl TestCard {
                 materials,
             },
         }
+    }
+}
+
+impl TestCard {
+    /// The card at `width_mm` × `depth_mm` with GGX materials beside the Ward ones: the red decal
+    /// (α 0.05), the green decal (α 0.2) and the thumbprint (α 0.27) rendered with GGX lobes
+    /// (`brdf::ggx`, α = roughness²); the toner, the yellow and blue decals and the strips keep
+    /// the capture's model.
+    pub fn with_ggx_materials(width_mm: f64, depth_mm: f64) -> Self {
+        let mut card = Self::new(width_mm, depth_mm);
+        for id in [card::RED, card::GREEN, card::THUMBPRINT] {
+            let m = &mut card.sheet.materials[id];
+            *m = with_model(m.clone(), Model::Ggx);
+        }
+        card
     }
 }
 

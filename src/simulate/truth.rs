@@ -1,7 +1,9 @@
 //! The ground-truth folder of a simulated capture (never read by the fitter): the true maps in
 //! the maps format, the material of each pixel (`material_id.png`, 8-bit, 255 = no object) and a
 //! legend (`truth.toml`, with the frames' `pixel_samples`: the true maps are each pixel's
-//! centre whatever the footprint the frames integrate).
+//! centre whatever the footprint the frames integrate). A material rendered with a model other
+//! than the capture's (`Material::model`, `lls simulate --ggx-materials`) carries its own `model`
+//! in the legend; the true maps' `model` is the capture's.
 
 use super::Simulated;
 use crate::maps::io::write_maps;
@@ -28,15 +30,20 @@ pub fn write_truth(dir: &Path, sim: &Simulated) -> Result<()> {
     std::fs::rename(&tmp, &path).map_err(|e| LlsError::io(&path, e))?;
     let n = sim.pixel_samples;
     let mut legend = format!(
-        "# The true maps hold what each pixel's centre sees; the frames integrate {n}×{n} samples per pixel\npixel_samples = {n}\n# The reflectance model every material's lobe is rendered with (brdf::Model)\nmodel = \"{}\"\n\n# Materials of the simulated target: id = index in this list\n",
+        "# The true maps hold what each pixel's centre sees; the frames integrate {n}×{n} samples per pixel\npixel_samples = {n}\n# The reflectance model the materials' lobes are rendered with unless a material names its own (brdf::Model)\nmodel = \"{}\"\n\n# Materials of the simulated target: id = index in this list\n",
         sim.truth.model.name()
     );
     for (i, m) in sim.materials.iter().enumerate() {
         let mm = &m.material;
         legend += &format!(
-            "[[material]]\nid = {i}\nname = \"{}\"\nrho_d = {:?}\nrho_s = {:?}\nalpha = {}\nscored = {}\n\n",
+            "[[material]]\nid = {i}\nname = \"{}\"\nrho_d = {:?}\nrho_s = {:?}\nalpha = {}\nscored = {}\n",
             m.name, mm.rho_d, mm.rho_s, mm.alpha, m.scored
         );
+        // A material rendered with a model of its own (`Material::model`) says which.
+        if let Some(model) = mm.model {
+            legend += &format!("model = \"{}\"\n", model.name());
+        }
+        legend += "\n";
     }
     crate::atomic::write_file(&dir.join("truth.toml"), legend.as_bytes())
 }

@@ -13,7 +13,12 @@ pub struct StripedCard {
 pub fn material(name: &'static str, rho_d: [f64; 3], rho_s: [f64; 3], alpha: f64, scored: bool) -> NamedMaterial {
     NamedMaterial {
         name,
-        material: Material { rho_d, rho_s, alpha },
+        material: Material {
+            rho_d,
+            rho_s,
+            alpha,
+            model: None,
+        },
         scored,
     }
 }
