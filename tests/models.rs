@@ -18,7 +18,7 @@ use lls::fit::{fit_capture, FitOutput, FitSettings};
 use lls::maps::Maps;
 use lls::metrics::psnr;
 use lls::render::{render_point_lights, PointLight};
-use lls::simulate::{simulate, SimSettings, Simulated, TestCard};
+use lls::simulate::{simulate, Manuscript, SimSettings, Simulated, Target, TestCard};
 use lls::Vec3;
 use std::sync::OnceLock;
 
@@ -162,9 +162,6 @@ const COMPARED: [Model; 2] = [Model::Ward, Model::Ggx];
 fn mixed(noisy: bool) -> &'static Mixed {
     static C: [OnceLock<Mixed>; 2] = [OnceLock::new(), OnceLock::new()];
     C[noisy as usize].get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let scan = dir.path().join("scan");
-        std::fs::create_dir_all(&scan).unwrap();
         let s = SimSettings {
             width: 64,
             height: 48,
@@ -172,18 +169,26 @@ fn mixed(noisy: bool) -> &'static Mixed {
             seed: 11,
             ..SimSettings::default()
         };
-        let sim = simulate(&TestCard::with_ggx_materials(100.0, 128.0), &s, &scan, &|_| {}).unwrap();
-        let capture = Capture::load(&scan).unwrap();
-        let fits = fit_models(&capture, &FitSettings::default(), &COMPARED, &|_, _| {}).unwrap();
-        let maps: Vec<&Maps> = fits.iter().map(|f| &f.maps).collect();
-        let choice = choose(&maps);
-        Mixed {
-            _dir: dir,
-            sim,
-            fits,
-            choice,
-        }
+        fit_mixed(&TestCard::with_ggx_materials(100.0, 128.0), &s)
     })
+}
+
+/// `target` simulated with `s` and fitted with [`COMPARED`] in one pass.
+fn fit_mixed(target: &dyn Target, s: &SimSettings) -> Mixed {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = dir.path().join("scan");
+    std::fs::create_dir_all(&scan).unwrap();
+    let sim = simulate(target, s, &scan, &|_| {}).unwrap();
+    let capture = Capture::load(&scan).unwrap();
+    let fits = fit_models(&capture, &FitSettings::default(), &COMPARED, &|_, _| {}).unwrap();
+    let maps: Vec<&Maps> = fits.iter().map(|f| &f.maps).collect();
+    let choice = choose(&maps);
+    Mixed {
+        _dir: dir,
+        sim,
+        fits,
+        choice,
+    }
 }
 
 /// The true model of every material of the mixed card (the capture's is Ward).
@@ -209,13 +214,18 @@ fn chosen_maps(c: &Mixed) -> Maps {
 /// The choice map picks each material's own model on more than 95 % of its pixels (the share
 /// the tolerances ask valid), and the chosen model's maps meet §1's targets on every material.
 fn check_mixed(noisy: bool) {
-    let c = mixed(noisy);
+    check_choice(mixed(noisy), noisy);
+}
+
+fn check_choice(c: &Mixed, noisy: bool) {
     let first = &c.fits[0].maps;
     assert_eq!(first.model, Model::Ward);
     assert_eq!(c.fits[1].maps.model, Model::Ggx);
     for (id, named) in c.sim.materials.iter().enumerate().filter(|(_, n)| n.scored) {
         let want = 1 + COMPARED.iter().position(|&m| m == true_model(c, id)).unwrap() as u8;
-        let pix: Vec<usize> = (0..c.choice.len()).filter(|&p| c.sim.material_id[p] as usize == id).collect();
+        let pix: Vec<usize> = (0..c.choice.len())
+            .filter(|&p| c.sim.material_id[p] as usize == id)
+            .collect();
         let right = pix.iter().filter(|&&p| c.choice[p] == want).count() as f64 / pix.len() as f64;
         eprintln!(
             "noisy {noisy}: {} ({}): {:.1} % of {} pixels choose it",
@@ -224,7 +234,13 @@ fn check_mixed(noisy: bool) {
             100.0 * right,
             pix.len()
         );
-        assert!(right > 0.95, "{}: {:.1} % choose {:?}", named.name, 100.0 * right, true_model(c, id));
+        assert!(
+            right > 0.95,
+            "{}: {:.1} % choose {:?}",
+            named.name,
+            100.0 * right,
+            true_model(c, id)
+        );
     }
     let chosen = chosen_maps(c);
     let s = score_materials(&c.sim.truth, &chosen, &c.sim.material_id, &c.sim.material_names);
@@ -274,8 +290,42 @@ fn relit_truth(c: &Mixed, light: &PointLight) -> Vec<[f32; 3]> {
 /// issue's target, clean).
 #[test]
 fn relit_psnr_of_each_model_on_mixed_card() {
-    let c = mixed(false);
-    let lights = [novel_lights()[0].clone(), novel_lights()[1].clone(), mirror_light(&c.sim)];
+    for (class, name, p) in relit_per_class(mixed(false)) {
+        if name == "choice" {
+            assert!(p.iter().all(|&v| v >= 40.0), "{class:?} materials, choice: {p:?}");
+        }
+    }
+}
+
+/// The manuscript with GGX gold beside Ward vellum and ink (`Manuscript::with_ggx_gold`), 96 × 72,
+/// two passes at ±15° with the laser: the same checks as the card's, and its figures in
+/// docs/figures.md. Not in the default run (about 40 s of CPU): `cargo test --profile fast --test
+/// models -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn model_choice_and_relit_psnr_on_mixed_manuscript() {
+    let s = SimSettings {
+        width: 96,
+        height: 72,
+        betas_deg: vec![15.0, -15.0],
+        laser: true,
+        seed: 11,
+        ..SimSettings::default()
+    };
+    let c = fit_mixed(&Manuscript::with_ggx_gold(), &s);
+    relit_per_class(&c);
+    check_choice(&c, false);
+}
+
+/// Relit PSNR per material class (its true model), fit (`ward fit`, `ggx fit`, `choice`) and
+/// light, printed.
+fn relit_per_class(c: &Mixed) -> Vec<(Model, &'static str, Vec<f64>)> {
+    let mut out = Vec::new();
+    let lights = [
+        novel_lights()[0].clone(),
+        novel_lights()[1].clone(),
+        mirror_light(&c.sim),
+    ];
     let n = c.choice.len();
     let fit_of = |name: &str, p: usize| match name {
         "ward fit" => 0,
@@ -295,16 +345,16 @@ fn relit_psnr_of_each_model_on_mixed_card() {
                 .collect();
             let p: Vec<f64> = (lights.iter())
                 .map(|l| {
-                    let renders: Vec<Vec<[f32; 3]>> =
-                        (c.fits.iter()).map(|f| render_point_lights(&f.maps, std::slice::from_ref(l))).collect();
+                    let renders: Vec<Vec<[f32; 3]>> = (c.fits.iter())
+                        .map(|f| render_point_lights(&f.maps, std::slice::from_ref(l)))
+                        .collect();
                     let relit: Vec<[f32; 3]> = (0..n).map(|p| renders[fit_of(name, p)][p]).collect();
                     psnr(&relit_truth(c, l), &relit, Some(&valid))
                 })
                 .collect();
             eprintln!("{} materials, {name}: relit PSNR {p:.1?} dB", class.name());
-            if name == "choice" {
-                assert!(p.iter().all(|&v| v >= 40.0), "{class:?} materials, choice: {p:?}");
-            }
+            out.push((class, name, p));
         }
     }
+    out
 }

@@ -194,17 +194,9 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
 /// `--model` with several models: one streaming pass, each model's maps folder, the choice map
 /// and `models.toml` (`fit::models_out`), then what each model explains.
 fn run_models(f: Fit, capture: &Capture, plan: &lls::fit::budget::MemoryPlan, pb: &ProgressBar) -> Result<()> {
-    if plan.bands > 1 {
-        bail!(
-            "--model {}: comparing models fits the whole image at once, but the memory plan needs {} bands (planned peak {} for one); raise --max-memory, fit a --tile, or fit each model on its own",
-            model_list(&f.models),
-            plan.bands,
-            lls::fit::budget::mb(plan.peak_bytes)
-        );
-    }
     let dir = f.out.dir()?;
     let t0 = std::time::Instant::now();
-    let fits = lls::fit::models::fit_models(capture, &f.settings, &f.models, &|d, n| {
+    let fits = lls::fit::models::fit_models_planned(capture, &f.settings, &f.models, plan, &|d, n| {
         pb.set_length(n);
         pb.set_position(d);
     })?;
@@ -237,11 +229,6 @@ fn run_models(f: Fit, capture: &Capture, plan: &lls::fit::budget::MemoryPlan, pb
     );
     print_summary(r);
     Ok(())
-}
-
-/// `ward,ggx`.
-fn model_list(models: &[lls::brdf::Model]) -> String {
-    models.iter().map(|m| m.name()).collect::<Vec<_>>().join(",")
 }
 
 /// The folder inside a fit's maps folder that `--rectify` writes the rectified maps into.

@@ -87,7 +87,7 @@ pub struct SimulateArgs {
     #[arg(long, value_enum, default_value = "ward")]
     model: ModelArg,
     /// Render some of the target's materials with GGX lobes beside the others (`--model`'s):
-    /// the test card's red and green decals and thumbprint, the manuscript's gold (truth.toml
+    /// the test card's red and green decals and thumbprint, the manuscript's gold, at α 0.14 (truth.toml
     /// names each material's model). Something for `lls fit --model ward,ggx` to choose between.
     #[arg(long)]
     ggx_materials: bool,

@@ -182,7 +182,7 @@ fn place(whole: &mut FitOutput, part: FitOutput, offset: usize) {
 
 /// The plan and the rows of one whole decode of the capture (every frame of the passes fitted,
 /// and of the laser's look, whole), for `fit.toml`.
-fn memory_report(capture: &Capture, s: &FitSettings, plan: &MemoryPlan, bands: usize) -> MemoryReport {
+pub(super) fn memory_report(capture: &Capture, s: &FitSettings, plan: &MemoryPlan, bands: usize) -> MemoryReport {
     let passes: Vec<usize> = match s.pass {
         Some(p) => vec![p],
         None => (0..capture.passes.len()).collect(),

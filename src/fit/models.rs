@@ -45,12 +45,45 @@ pub fn fit_models(
     fit_rect_models(capture, &first, &models[1..], progress, &mut None)
 }
 
+/// [`fit_models`] under the memory plan `plan` (`fit::budget`), its numbers in every report
+/// (`fit.toml [memory]`, as `fit::bands::fit_in_bands` gives them); refused where the plan needs
+/// more than one band (a comparison fits the rectangle at once).
+pub fn fit_models_planned(
+    capture: &Capture,
+    s: &FitSettings,
+    models: &[Model],
+    plan: &super::budget::MemoryPlan,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<Vec<FitOutput>> {
+    if plan.bands > 1 {
+        return Err(LlsError::setting(
+            "max-memory",
+            format!(
+                "comparing models ({}) fits the whole image at once, but the memory plan needs {} bands under the budget of {} ({}); raise it, fit a --tile, or fit each model on its own",
+                models.iter().map(|m| m.name()).collect::<Vec<_>>().join(","),
+                plan.bands,
+                super::budget::mb(plan.budget_bytes),
+                plan.budget_source
+            ),
+        ));
+    }
+    let mut fits = fit_models(capture, s, models, progress)?;
+    for f in &mut fits {
+        f.report.memory = Some(super::bands::memory_report(capture, s, plan, 1));
+    }
+    Ok(fits)
+}
+
 /// Refuses an empty list of models or one naming a model twice.
 pub fn check_models(models: &[Model]) -> Result<()> {
     if models.is_empty() {
         return Err(LlsError::setting("model", "no model given"));
     }
-    if let Some(m) = models.iter().enumerate().find_map(|(k, m)| models[..k].contains(m).then_some(m)) {
+    if let Some(m) = models
+        .iter()
+        .enumerate()
+        .find_map(|(k, m)| models[..k].contains(m).then_some(m))
+    {
         return Err(LlsError::setting("model", format!("{} is listed twice", m.name())));
     }
     Ok(())
@@ -102,14 +135,20 @@ pub(super) fn estimate_others(
         let t = Instant::now();
         for (pf, &pi) in passes.iter_mut().zip(g.pass_ids) {
             let pass = &capture.passes[pi];
-            pf.tables = TableSet::render(&capture.camera, &capture.rig, pass, g.table_heights, &sm.table_settings())
-                .ok_or_else(|| {
-                    LlsError::manifest(
-                        manifest_path(capture),
-                        "camera",
-                        "the view's corners do not see the light's mirror reflection; check the camera pose",
-                    )
-                })?;
+            pf.tables = TableSet::render(
+                &capture.camera,
+                &capture.rig,
+                pass,
+                g.table_heights,
+                &sm.table_settings(),
+            )
+            .ok_or_else(|| {
+                LlsError::manifest(
+                    manifest_path(capture),
+                    "camera",
+                    "the view's corners do not see the light's mirror reflection; check the camera pose",
+                )
+            })?;
         }
         let (nt, _) = pass_normal_tables(capture, g.pass_ids, &None, g.table_height, &sm);
         let tables_s = t.elapsed().as_secs_f64();

@@ -66,7 +66,9 @@ fn summary(models: &[Model], fits: &[FitOutput], choice: &[u8]) -> Summary {
         .filter(|&p| fits.iter().all(|f| mask::is_valid(f.maps.mask[p])))
         .collect();
     Summary {
-        chosen: (1..=models.len()).map(|k| choice.iter().filter(|&&c| c as usize == k).count()).collect(),
+        chosen: (1..=models.len())
+            .map(|k| choice.iter().filter(|&&c| c as usize == k).count())
+            .collect(),
         valid: fits
             .iter()
             .map(|f| f.maps.mask.iter().filter(|&&m| mask::is_valid(m)).count())

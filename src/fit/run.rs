@@ -20,8 +20,8 @@
 use super::bands::Shared;
 use super::flat::EstimatorSettings;
 use super::laser::laser_heights;
-use super::pass::{fit_pass, PassFit};
 use super::models::{estimate_pixels, normal_tables, pass_normal_tables};
+use super::pass::{fit_pass, PassFit};
 use super::pixel::PixelMaps;
 use super::stream::StreamTimes;
 use super::surface::normals_from_displacement;
@@ -218,7 +218,15 @@ pub(super) fn fit_rect_models(
 
     let kind = normals_kind(normals.0.is_some(), normals.1.is_some());
     let mut outputs = Vec::with_capacity(1 + estimates.len());
-    let report = fit_report(capture, s, &pass_ids, calibration, &out, kind, (&run.seconds, &run.times));
+    let report = fit_report(
+        capture,
+        s,
+        &pass_ids,
+        calibration,
+        &out,
+        kind,
+        (&run.seconds, &run.times),
+    );
     let alpha_before_refit = std::mem::take(&mut out.alpha_before_refit);
     for mut e in estimates {
         let kind = normals_kind(e.two_pass_normals, normals.1.is_some());
@@ -227,9 +235,25 @@ pub(super) fn fit_rect_models(
             fit: e.fit_s,
             ..run.seconds
         };
-        let report = fit_report(capture, &e.settings, &pass_ids, calibration, &e.out, kind, (&seconds, &run.times));
+        let report = fit_report(
+            capture,
+            &e.settings,
+            &pass_ids,
+            calibration,
+            &e.out,
+            kind,
+            (&seconds, &run.times),
+        );
         let alpha_before_refit = std::mem::take(&mut e.out.alpha_before_refit);
-        let maps = tile_maps(capture, &e.settings, &tile, e.out, displacement.clone(), translucency.clone(), e.uncertainty);
+        let maps = tile_maps(
+            capture,
+            &e.settings,
+            &tile,
+            e.out,
+            displacement.clone(),
+            translucency.clone(),
+            e.uncertainty,
+        );
         outputs.push(FitOutput {
             maps,
             report,

@@ -24,6 +24,9 @@ pub mod ms {
     pub const GOLD: usize = 4;
 }
 
+/// The GGX gold's α ([`Manuscript::with_ggx_gold`]).
+pub const GGX_GOLD_ALPHA: f64 = 0.14;
+
 /// The manuscript page, 100 × 128 mm, centred at the origin.
 pub struct Manuscript {
     sheet: Sheet,
@@ -49,11 +52,14 @@ impl Default for Manuscript {
 }
 
 impl Manuscript {
-    /// The page with its gold rendered with GGX's lobe (`brdf::ggx`; the same ρ_s, α as GGX's
-    /// F0 and roughness²), the vellum, ink and strips with the capture's model.
+    /// The page with its gold rendered with GGX's lobe (`brdf::ggx`: ρ_s = F0, α = roughness²),
+    /// the vellum, ink and strips with the capture's model. The GGX gold's α is 0.14, twice the
+    /// Ward gold's: GGX's peak 1/(π α²) is four times eq. 1's 1/(4π α²) at one α, so at 0.07 the
+    /// default exposure would clip the whole highlight; at 0.14 the peaks are alike.
     pub fn with_ggx_gold() -> Self {
         let mut page = Self::default();
         let gold = &mut page.sheet.materials[ms::GOLD];
+        gold.material.alpha = GGX_GOLD_ALPHA;
         *gold = super::target::with_model(gold.clone(), crate::brdf::Model::Ggx);
         page
     }
