@@ -6,6 +6,7 @@
 //! strip and the reflectance tables into ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
+mod assemble;
 pub mod bands;
 pub mod bin_model;
 pub mod budget;

@@ -98,9 +98,8 @@ pub(super) struct Geometry<'a> {
     pub height_at: &'a (dyn Fn(usize, usize) -> f64 + Sync),
     pub no_laser: &'a (dyn Fn(usize, usize) -> bool + Sync),
     pub laser_normals: Option<&'a [[f32; 3]]>,
-    /// The tables' heights, and the height of the §7.2 tables.
+    /// The tables' heights (the §7.2 tables are at their middle).
     pub table_heights: &'a [f64],
-    pub table_height: f64,
 }
 
 /// One further model's per-pixel maps, with its settings, uncertainties, the seconds of its
@@ -150,7 +149,8 @@ pub(super) fn estimate_others(
                 )
             })?;
         }
-        let (nt, _) = pass_normal_tables(capture, g.pass_ids, &None, g.table_height, &sm);
+        let table_height = 0.5 * (g.table_heights[0] + g.table_heights[g.table_heights.len() - 1]);
+        let (nt, _) = pass_normal_tables(capture, g.pass_ids, &None, table_height, &sm);
         let tables_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let normals = (nt.as_deref(), g.laser_normals);

@@ -17,18 +17,18 @@
 //! strip) computed exactly as for the whole image, so tiles put together equal the whole fit bit
 //! for bit.
 
+use super::assemble::{Outputs, Seconds};
 use super::bands::Shared;
 use super::flat::EstimatorSettings;
 use super::laser::laser_heights;
 use super::models::{estimate_pixels, normal_tables, pass_normal_tables};
 use super::pass::{fit_pass, PassFit};
-use super::pixel::PixelMaps;
 use super::stream::StreamTimes;
 use super::surface::normals_from_displacement;
 use super::trace::trace_time;
 use crate::capture::raw::Linearizer;
 use crate::capture::{Camera, Capture, PixelRect};
-use crate::maps::{mask, Maps};
+use crate::maps::Maps;
 use crate::tables::TableSettings;
 use crate::{LlsError, Result};
 use std::time::Instant;
@@ -147,26 +147,12 @@ pub(super) fn fit_rect_models(
     let w = cam.width();
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
-    let lin = Linearizer::new(&capture.response).clipping_at(capture.clip_level(float_frames));
-    let (times, seconds) = Default::default();
-    let mut run = Run {
-        lin,
-        tick: &tick,
-        times,
-        seconds,
-    };
+    let mut run = Run::new(capture, float_frames, &tick);
 
     // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
-    let t0 = Instant::now();
-    let first = &capture.passes[pass_ids[0]];
-    let look = |spec, run: &mut Run| laser_heights(capture, first, spec, s.batch, &run.lin, &tick, &mut run.times);
-    let found_laser = match (shared.as_ref(), capture.laser.as_ref()) {
-        (None, Some(spec)) => Some(look(spec, &mut run)?),
-        _ => None,
-    };
+    let found_laser = look_at_laser(capture, pass_ids[0], s, shared.is_none(), &mut run)?;
     let laser = shared.as_ref().map_or(found_laser.as_ref(), |sh| sh.laser.as_ref());
     let calibration = shared.as_ref().map(|sh| &sh.calibration[..]);
-    run.seconds.laser = t0.elapsed().as_secs_f64();
     let displacement_full = laser.map(|l| &l.displacement_mm[..]);
     let height_at = |i: usize, j: usize| displacement_full.map_or(0.0, |d| d[j * w + i] as f64);
     let table_heights = table_heights(cam, displacement_full);
@@ -197,7 +183,6 @@ pub(super) fn fit_rect_models(
         no_laser: &no_laser,
         laser_normals: normals.1,
         table_heights: &table_heights,
-        table_height,
     };
     let estimates = super::models::estimate_others(&g, &mut passes, s, others)?;
     if shared.is_none() {
@@ -206,103 +191,23 @@ pub(super) fn fit_rect_models(
     drop(passes);
 
     // §8: translucency from the backlit and empty light-box photographs.
-    let translucency = (capture.translucency.as_ref())
-        .map(|t| super::translucency::translucency_map(capture, &t.backlit, &t.lightbox, &tile))
-        .transpose()?;
-    // The normal tables count as tables, not estimates.
-    // The other models' tables and per-pixel stages are theirs, not the first's.
+    let translucency = translucency_of(capture, &tile)?;
+    // The normal tables count as tables, not estimates; the other models' seconds are theirs.
     let seconds_others: f64 = estimates.iter().map(|e| e.tables_s + e.fit_s).sum();
     run.seconds.tables += seconds_normal_tables;
     run.seconds.fit += t3.elapsed().as_secs_f64() - seconds_normal_tables - seconds_others;
     trace_time("translucency, end of fit", &t3);
-
-    let kind = normals_kind(normals.0.is_some(), normals.1.is_some());
-    let mut outputs = Vec::with_capacity(1 + estimates.len());
-    let report = fit_report(
+    let mut o = Outputs {
         capture,
-        s,
-        &pass_ids,
+        pass_ids: &pass_ids,
+        tile,
         calibration,
-        &out,
-        kind,
-        (&run.seconds, &run.times),
-    );
-    let alpha_before_refit = std::mem::take(&mut out.alpha_before_refit);
-    for mut e in estimates {
-        let kind = normals_kind(e.two_pass_normals, normals.1.is_some());
-        let seconds = Seconds {
-            tables: e.tables_s,
-            fit: e.fit_s,
-            ..run.seconds
-        };
-        let report = fit_report(
-            capture,
-            &e.settings,
-            &pass_ids,
-            calibration,
-            &e.out,
-            kind,
-            (&seconds, &run.times),
-        );
-        let alpha_before_refit = std::mem::take(&mut e.out.alpha_before_refit);
-        let maps = tile_maps(
-            capture,
-            &e.settings,
-            &tile,
-            e.out,
-            displacement.clone(),
-            translucency.clone(),
-            e.uncertainty,
-        );
-        outputs.push(FitOutput {
-            maps,
-            report,
-            alpha_before_refit,
-        });
-    }
-    let first = FitOutput {
-        maps: tile_maps(capture, s, &tile, out, displacement, translucency, unc),
-        report,
-        alpha_before_refit,
+        laser_normals: normals.1.is_some(),
+        maps: (displacement, translucency),
     };
-    outputs.insert(0, first);
-    Ok(outputs)
-}
-
-/// The maps of `tile` from its per-pixel maps and the optional ones (the uncertainties too).
-fn tile_maps(
-    capture: &Capture,
-    s: &FitSettings,
-    tile: &PixelRect,
-    out: PixelMaps,
-    displacement_mm: Option<Vec<f32>>,
-    translucency: Option<Vec<[f32; 3]>>,
-    uncertainty: Option<crate::maps::Uncertainty>,
-) -> Maps {
-    let cam = &capture.camera;
-    Maps {
-        material: out.material,
-        residual: out.residual,
-        mask: out.flags,
-        displacement_mm,
-        normal: out.normals,
-        translucency,
-        camera: if s.tile.is_some() {
-            cam.cropped(tile)
-        } else {
-            cam.clone()
-        },
-        source: capture.root.display().to_string(),
-        tile: s.tile.map(|t| crate::maps::Tile {
-            rect: t,
-            full_width: cam.width() as u32,
-            full_height: cam.height() as u32,
-        }),
-        model: s.model,
-        uncertainty,
-        second_lobe: None,
-        rectified: None,
-    }
+    let rest = o.others(estimates, (&run.seconds, &run.times));
+    let first = o.one(s, (out, unc), normals.0.is_some(), (&run.seconds, &run.times), true);
+    Ok(std::iter::once(first).chain(rest).collect())
 }
 
 /// Each pass's calibration (scale, strip pixels) and tables, where an earlier rectangle found them.
@@ -404,6 +309,42 @@ fn checked_inputs(capture: &Capture, pass_ids: &[usize]) -> Result<bool> {
     })
 }
 
+/// §7.1: the laser's heights of the whole image, looked at in the first pass `first` (None
+/// without a laser, or when not `needed`: an earlier rectangle found them); its seconds in `run`.
+fn look_at_laser(
+    capture: &Capture,
+    first: usize,
+    s: &FitSettings,
+    needed: bool,
+    run: &mut Run,
+) -> Result<Option<super::laser::LaserHeights>> {
+    let t0 = Instant::now();
+    let found = match (needed, capture.laser.as_ref()) {
+        (true, Some(spec)) => {
+            let pass = &capture.passes[first];
+            Some(laser_heights(
+                capture,
+                pass,
+                spec,
+                s.batch,
+                &run.lin,
+                run.tick,
+                &mut run.times,
+            )?)
+        }
+        _ => None,
+    };
+    run.seconds.laser = t0.elapsed().as_secs_f64();
+    Ok(found)
+}
+
+/// §8: the translucency of `tile` from the backlit and empty light-box photographs, if any.
+fn translucency_of(capture: &Capture, tile: &PixelRect) -> Result<Option<Vec<[f32; 3]>>> {
+    (capture.translucency.as_ref())
+        .map(|t| super::translucency::translucency_map(capture, &t.backlit, &t.lightbox, tile))
+        .transpose()
+}
+
 /// The running state of a fit: the frames' linearisation, the progress tick, the stages' times.
 struct Run<'a> {
     lin: Linearizer,
@@ -412,12 +353,16 @@ struct Run<'a> {
     seconds: Seconds,
 }
 
-/// Wall-clock seconds of the fit's stages that are not the streaming's ([`StreamTimes`]).
-#[derive(Clone, Copy, Default)]
-struct Seconds {
-    laser: f64,
-    tables: f64,
-    fit: f64,
+impl<'a> Run<'a> {
+    /// The running state of a fit of `capture` (its frames float or not) ticking `tick`.
+    fn new(capture: &Capture, float_frames: bool, tick: &'a (dyn Fn() + Sync)) -> Self {
+        Run {
+            lin: Linearizer::new(&capture.response).clipping_at(capture.clip_level(float_frames)),
+            tick,
+            times: Default::default(),
+            seconds: Default::default(),
+        }
+    }
 }
 
 /// `tick()` counts a frame decoded and calls `progress(done, total)`; the count and the call are
@@ -428,16 +373,6 @@ fn ticker(progress: &(dyn Fn(u64, u64) + Sync), total: u64) -> impl Fn() + Sync 
         let mut done = done.lock().unwrap_or_else(|e| e.into_inner());
         *done += 1;
         progress(*done, total);
-    }
-}
-
-/// How the fit's normals were found: from §7.2's two passes, from the laser, both, or none.
-fn normals_kind(two_pass: bool, laser: bool) -> &'static str {
-    match (two_pass, laser) {
-        (true, true) => "two-pass specular blended with laser",
-        (true, false) => "two-pass specular",
-        (false, true) => "laser displacement",
-        (false, false) => "none (flat)",
     }
 }
 
@@ -452,45 +387,6 @@ fn frames_to_decode(capture: &Capture, pass_ids: &[usize]) -> u64 {
         } else {
             0
         }
-}
-
-/// The report of a fit: `calibration` the first pass's (scale, strip pixels).
-fn fit_report(
-    capture: &Capture,
-    s: &FitSettings,
-    pass_ids: &[usize],
-    (scale, strip_pixels): ([f64; 3], usize),
-    out: &PixelMaps,
-    normals_kind: &str,
-    (seconds, times): (&Seconds, &StreamTimes),
-) -> FitReport {
-    FitReport {
-        passes: pass_ids.iter().map(|&p| capture.passes[p].name.clone()).collect(),
-        frames: pass_ids.iter().map(|&p| capture.passes[p].frame_count()).collect(),
-        scale,
-        strip_pixels,
-        valid_pixels: out.flags.iter().filter(|&&m| mask::is_valid(m)).count(),
-        total_pixels: out.flags.len(),
-        tile: s.tile.map(|t| [t.x0, t.y0, t.width, t.height]),
-        mask_counts: mask::counts(&out.flags),
-        laser: capture.laser.is_some(),
-        normals: normals_kind.to_string(),
-        refit_iterations: if out.normals.is_some() { s.refit_iterations } else { 0 },
-        laser_s: seconds.laser,
-        tables_s: seconds.tables,
-        setup_s: times.setup,
-        decode_s: times.decode,
-        accumulate_s: times.consume,
-        fit_s: seconds.fit,
-        write_s: 0.0,
-        frames_decoded: times.frames,
-        frame_rows_decoded: times.rows,
-        peak_rss_mb: peak_rss_mb(),
-        cpu_user_s: None,
-        cpu_system_s: None,
-        minor_page_faults: None,
-        memory: None,
-    }
 }
 
 /// The passes to fit: `FitSettings::pass`, or all.
