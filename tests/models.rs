@@ -358,3 +358,71 @@ fn relit_per_class(c: &Mixed) -> Vec<(Model, &'static str, Vec<f64>)> {
     }
     out
 }
+
+/// `lls fit --model ward,ggx` on a small mixed card: a maps folder per model that `lls render`
+/// and `lls evaluate` open, the first bit for bit `lls fit`'s (one model); the choice map and
+/// `models.toml`; a model listed twice refused.
+#[test]
+fn command_line_comparison_folder() {
+    use common::run::{lls, ok};
+    let dir = tempfile::tempdir().unwrap();
+    let p = |s: &str| dir.path().join(s).to_str().unwrap().to_string();
+    let (scan, truth, cmp, one) = (p("scan"), p("truth"), p("cmp"), p("one"));
+    ok(&[
+        "simulate",
+        "--out",
+        &scan,
+        "--truth",
+        &truth,
+        "--ggx-materials",
+        "--size",
+        "48x36",
+        "--step",
+        "2",
+    ]);
+    let said = ok(&["fit", &scan, "--out", &cmp, "--model", "ward,ggx", "-q"]);
+    assert!(said.contains("Frames decoded once for all 2 models"), "{said}");
+    ok(&["fit", &scan, "--out", &one, "-q"]);
+    let cmp = std::path::Path::new(&cmp);
+    for f in [
+        "rho_d.exr",
+        "rho_s.exr",
+        "alpha.exr",
+        "residual.exr",
+        "mask.exr",
+        "maps.toml",
+    ] {
+        let (a, b) = (
+            std::fs::read(cmp.join("ward").join(f)).unwrap(),
+            std::fs::read(dir.path().join("one").join(f)).unwrap(),
+        );
+        assert!(a == b, "ward/{f} differs from the single-model fit's");
+    }
+    for m in COMPARED {
+        let sub = cmp.join(m.name());
+        assert_eq!(lls::maps::io::read_maps(&sub).unwrap().model, m);
+        let sub = sub.to_str().unwrap();
+        let png = format!("{sub}.png");
+        ok(&["render", sub, "--point-light", "0,200,0", "--out", &png]);
+        ok(&["evaluate", sub, "--truth", &truth]);
+    }
+    let manifest: toml::Value = toml::from_str(&std::fs::read_to_string(cmp.join("models.toml")).unwrap()).unwrap();
+    let names: Vec<&str> = manifest["models"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["ward", "ggx"]);
+    let chosen: i64 = (manifest["model"].as_array().unwrap().iter())
+        .map(|m| m["pixels_chosen"].as_integer().unwrap())
+        .sum();
+    let none = manifest["pixels_no_model_valid"].as_integer().unwrap();
+    assert_eq!(chosen + none, 48 * 36, "every pixel chooses one model or none");
+    let choice = image::open(cmp.join("choice.png")).unwrap().to_luma8();
+    assert_eq!(choice.dimensions(), (48, 36));
+    assert!(choice.pixels().all(|v| v.0[0] <= 2));
+    assert!(cmp.join("choice_preview.png").is_file());
+    let (refused, said) = lls(&["fit", &scan, "--out", &p("twice"), "--model", "ggx,ggx"]);
+    assert!(!refused && said.contains("ggx is listed twice"), "{said}");
+}
