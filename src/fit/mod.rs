@@ -6,6 +6,7 @@
 //! strip and the reflectance tables into ρ_d, ρ_s, α per pixel; [`run`] drives both for a capture.
 
 pub mod accumulate;
+mod assemble;
 pub mod bands;
 pub mod bin_model;
 pub mod budget;
@@ -13,6 +14,8 @@ pub mod censored;
 pub mod coverage;
 pub mod flat;
 pub mod laser;
+pub mod models;
+pub mod models_out;
 pub mod noise;
 pub mod normal_check;
 pub mod output;

@@ -5,6 +5,8 @@
 //! bulging up by 2.5–2.9 mm between the strips it rests on. Ink: dark strokes, slightly less translucent.
 //! Gold: coloured specular with low α, raised 0.3 mm above the page with 1 mm sloped edges, in the
 //! shape of a "D" and an "O". Heights are smooth (C¹), so normals are well defined.
+//! [`Manuscript::with_ggx_gold`] (`lls simulate --target manuscript --ggx-materials`) renders the
+//! gold with a GGX lobe (a metal, as renderers model it) beside the Ward vellum and ink.
 
 use super::target::{calibration_strips, named, Sheet, Target};
 
@@ -21,6 +23,9 @@ pub mod ms {
     /// The gold leaf of the embossed initials.
     pub const GOLD: usize = 4;
 }
+
+/// The GGX gold's α ([`Manuscript::with_ggx_gold`]).
+pub const GGX_GOLD_ALPHA: f64 = 0.14;
 
 /// The manuscript page, 100 × 128 mm, centred at the origin.
 pub struct Manuscript {
@@ -47,6 +52,18 @@ impl Default for Manuscript {
 }
 
 impl Manuscript {
+    /// The page with its gold rendered with GGX's lobe (`brdf::ggx`: ρ_s = F0, α = roughness²),
+    /// the vellum, ink and strips with the capture's model. The GGX gold's α is 0.14, twice the
+    /// Ward gold's: GGX's peak 1/(π α²) is four times eq. 1's 1/(4π α²) at one α, so at 0.07 the
+    /// default exposure would clip the whole highlight; at 0.14 the peaks are alike.
+    pub fn with_ggx_gold() -> Self {
+        let mut page = Self::default();
+        let gold = &mut page.sheet.materials[ms::GOLD];
+        gold.material.alpha = GGX_GOLD_ALPHA;
+        *gold = super::target::with_model(gold.clone(), crate::brdf::Model::Ggx);
+        page
+    }
+
     /// Signed distance (mm, negative inside) to the gold letters' strokes.
     fn gold_distance_mm(&self, x: f64, z: f64) -> f64 {
         let stroke = 2.5; // half width of a stroke, mm
