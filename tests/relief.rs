@@ -35,7 +35,8 @@ fn case() -> &'static Case {
     })
 }
 
-/// Normal errors (degrees) and |Δd| (mm) over the valid pixels on the sheet, with where each is.
+/// Normal errors (degrees) and |Δd| (mm) over the valid pixels on the sheet (|Δd| without those
+/// masked `LASER_EDGE`, whose heights are not measured to the tolerance), with where each is.
 struct Geometry {
     normal_deg: Vec<(f64, usize)>,
     displacement_mm: Vec<(f64, usize)>,
@@ -55,7 +56,9 @@ fn geometry(c: &Case) -> Geometry {
         let b = lls::Vec3::new(fnm[k][0] as f64, fnm[k][1] as f64, fnm[k][2] as f64);
         let e = a.normalize().dot(&b.normalize()).clamp(-1.0, 1.0).acos().to_degrees();
         g.normal_deg.push((e, k));
-        g.displacement_mm.push(((fd[k] - td[k]).abs() as f64, k));
+        if f.mask[k] & mask::LASER_EDGE == 0 {
+            g.displacement_mm.push(((fd[k] - td[k]).abs() as f64, k));
+        }
     }
     g
 }
@@ -121,4 +124,93 @@ fn relief_meets_the_issues_targets_on_valid_pixels() {
     assert!(worst <= 5.0, "normals: worst valid {worst}°");
     let (_, p99, _) = stats(&g.displacement_mm);
     assert!(p99 <= 0.03, "displacement p99 {p99} mm");
+}
+
+/// Where a pixel's displacement error lies: at a plate's sloped edge (its surface point within
+/// a footprint, 1.5 mm, of an edge's ramp or kink) or elsewhere on the sheet (the bump, the flats).
+fn at_plate_edge(c: &Case, k: usize) -> bool {
+    let w = c.fit.maps.width();
+    let td = c.sim.truth.displacement_mm.as_ref().unwrap();
+    let (u, v) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+    let Some(p) = c.sim.camera.point_on_plane(u, v, td[k] as f64) else {
+        return false;
+    };
+    let r = Relief::default();
+    let rise = |dx: f64, dz: f64| r.plate_mm(p.x + dx, p.z + dz);
+    let near: Vec<f64> = [(-1.5, 0.0), (1.5, 0.0), (0.0, -1.5), (0.0, 1.5), (0.0, 0.0)]
+        .iter()
+        .map(|&(dx, dz)| rise(dx, dz))
+        .collect();
+    near.iter()
+        .any(|&h| h > 0.0 && h < lls::simulate::relief::PLATE_HEIGHT_MM)
+        || near.iter().any(|&h| h != near[4])
+}
+
+/// |Δd| (mm) of every pixel on the sheet whose laser was found (the displacement does not depend
+/// on the pixel's reflectance fit), split into the plates' edges and the rest, and those masked
+/// `LASER_EDGE` (their heights not measured to the tolerance).
+type Errors = Vec<(f64, usize)>;
+fn displacement_errors(c: &Case) -> (Errors, Errors, Errors) {
+    let (td, fd) = (
+        c.sim.truth.displacement_mm.as_ref().unwrap(),
+        c.fit.maps.displacement_mm.as_ref().unwrap(),
+    );
+    let m = &c.fit.maps.mask;
+    let (mut edge, mut rest, mut flagged) = (vec![], vec![], vec![]);
+    for k in (0..m.len()).filter(|&k| c.sim.material_id[k] != u16::MAX && m[k] & mask::NO_LASER == 0) {
+        let e = ((fd[k] - td[k]).abs() as f64, k);
+        if m[k] & mask::LASER_EDGE != 0 {
+            flagged.push(e)
+        } else if at_plate_edge(c, k) {
+            edge.push(e)
+        } else {
+            rest.push(e)
+        }
+    }
+    (edge, rest, flagged)
+}
+
+/// Issue 26: the displacement with the simulator's laser integrated over each pixel's footprint
+/// (`simulate::laser`), where a pixel straddling a plate's 16.7° edge sees the line's crossing
+/// of its footprint: p99 ≤ 0.03 mm over every pixel whose laser was found, and on the edges
+/// alone and elsewhere; the pixels the laser cannot place are masked.
+#[test]
+fn relief_displacement_p99_within_the_issues_target() {
+    let c = case();
+    let (edge, rest, flagged) = displacement_errors(c);
+    let all: Vec<(f64, usize)> = edge.iter().chain(&rest).copied().collect();
+    let w = c.fit.maps.width();
+    let mut s = String::new();
+    let parts = [
+        ("all", &all),
+        ("plate edges", &edge),
+        ("elsewhere", &rest),
+        ("masked laser edge", &flagged),
+    ];
+    for (name, v) in parts {
+        if v.is_empty() {
+            continue;
+        }
+        let (m, p, x) = stats(v);
+        s += &format!(
+            "{name}: {} px, median {m:.4} mm p99 {p:.4} mm worst {x:.4} mm\n",
+            v.len()
+        );
+    }
+    let mut worst = all.clone();
+    worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for &(e, k) in worst.iter().take(8) {
+        let name = &c.sim.material_names[c.sim.material_id[k] as usize];
+        s += &format!(
+            "  |Δd| {e:.4} mm at ({}, {}) {name}, mask {}\n",
+            k % w,
+            k / w,
+            c.fit.maps.mask[k]
+        );
+    }
+    eprintln!("{s}masks: {:?}", mask::counts(&c.fit.maps.mask));
+    for (name, v) in [("all", &all), ("plate edges", &edge), ("elsewhere", &rest)] {
+        let (_, p99, _) = stats(v);
+        assert!(p99 <= 0.03, "{name}: displacement p99 {p99} mm\n{s}");
+    }
 }

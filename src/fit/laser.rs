@@ -14,11 +14,16 @@
 //! displacement. The search window per pixel spans the crossing times of heights from −1 mm to
 //! `max_relief_mm`, so each frame is only looked at where it can matter.
 //!
+//! The peak is the crossing of the pixel's whole footprint, not of its centre's point: a
+//! brightness step inside the footprint is corrected and the pixels where a kink or a step may
+//! still move the height beyond the tolerance are flagged (`fit::laser_footprint`).
+//!
 //! A pixel where no clear peak is found (peak below 6 robust standard deviations of the
 //! window's residuals or below an absolute floor) is masked `NO_LASER` and given the median
 //! displacement of its valid neighbours (0 if none), so normals from the displacement stay
 //! defined.
 
+use super::laser_footprint::{fill_flagged, footprint_heights, LaserPeak};
 use super::stream::{stream_frames, StreamTimes};
 use crate::capture::laser_line::peak_offset;
 use crate::capture::raw::{Linearizer, RawFrame};
@@ -129,6 +134,12 @@ impl LaserScan {
 
     /// The fractional laser frame of pixel `k`, or None when no clear peak was seen.
     pub fn peak(&self, k: usize) -> Option<f64> {
+        self.peak_and_brightness(k).map(|p| p.frame)
+    }
+
+    /// [`Self::peak`] with the line's brightness there: the baseline-free trace summed over ±3
+    /// frames around the peak (∝ the footprint's mean laser reflectance, whatever its shape).
+    pub fn peak_and_brightness(&self, k: usize) -> Option<LaserPeak> {
         let s = self.starts[k]?;
         let vals = &self.values[k * self.len..(k + 1) * self.len];
         let d = detrended(vals).or_else(|| less_median(vals))?;
@@ -143,7 +154,10 @@ impl LaserScan {
         if !(a.is_finite() && c.is_finite()) {
             return None;
         }
-        Some(s as f64 + imax as f64 + peak_offset(a as f64, b as f64, c as f64))
+        let frame = s as f64 + imax as f64 + peak_offset(a as f64, b as f64, c as f64);
+        let near = &d[imax.saturating_sub(3)..(imax + 4).min(d.len())];
+        let brightness = near.iter().filter(|v| v.is_finite()).sum();
+        Some(LaserPeak { frame, brightness })
     }
 }
 
@@ -260,6 +274,10 @@ pub struct LaserHeights {
     pub displacement_mm: Vec<f32>,
     /// Per pixel: whether the laser was found there.
     pub found: Vec<bool>,
+    /// Per pixel: whether its footprint's kink or brightness step may move its height beyond
+    /// [`LASER_EDGE_TOLERANCE_MM`](super::laser_footprint::LASER_EDGE_TOLERANCE_MM)
+    /// (`fit::laser_footprint`; masked `LASER_EDGE`, the height filled from its neighbours).
+    pub footprint_edge: Vec<bool>,
 }
 
 /// §7.1: streams the laser's look at `pass` (each pixel's short laser window) and turns the
@@ -291,21 +309,22 @@ pub fn laser_heights(
             }
         },
     )?;
-    let results: Vec<Option<f32>> = (0..w * h)
+    let peaks: Vec<Option<LaserPeak>> = (0..w * h)
         .into_par_iter()
-        .map(|k| {
-            let (u, v) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
-            let p = scan
-                .peak(k)
-                .and_then(|t| point_from_laser(cam, &capture.rig, pass, u, v, t))?;
-            (p.y > -1.0 - 1e-6 && p.y < spec.max_relief_mm + 1e-6).then_some(p.y as f32)
-        })
+        .map(|k| scan.peak_and_brightness(k))
         .collect();
+    let range = (-1.0, spec.max_relief_mm);
+    let (results, footprint_edge) = footprint_heights(cam, &capture.rig, pass, &peaks, range);
     drop(scan);
     let found: Vec<bool> = results.iter().map(|r| r.is_some()).collect();
     let mut displacement_mm: Vec<f32> = results.iter().map(|r| r.unwrap_or(0.0)).collect();
     fill_missing(&mut displacement_mm, &found, w, h, 3);
-    Ok(LaserHeights { displacement_mm, found })
+    fill_flagged(&mut displacement_mm, &found, &footprint_edge, w, h, 3);
+    Ok(LaserHeights {
+        displacement_mm,
+        found,
+        footprint_edge,
+    })
 }
 
 #[cfg(test)]

@@ -13,6 +13,7 @@ pub mod censored;
 pub mod coverage;
 pub mod flat;
 pub mod laser;
+pub mod laser_footprint;
 pub mod noise;
 pub mod normal_check;
 pub mod output;

@@ -174,6 +174,17 @@ pub fn fit_rect(
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
+    if let Some(l) = laser {
+        // §7.1's footprint edges (`fit::laser_footprint`), informational.
+        for (p, f) in out.flags.iter_mut().enumerate() {
+            let (i, j) = tile.pixel(p);
+            *f |= if l.footprint_edge[j * w + i] {
+                mask::LASER_EDGE
+            } else {
+                0
+            };
+        }
+    }
     let unc = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);

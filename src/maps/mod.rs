@@ -44,6 +44,11 @@ pub mod mask {
     /// lobes disagreeing, or a residual beyond the noise; `fit::normal_check`): the normal was
     /// filled from the displacement's, so it and the reflectance fitted with it are not measured.
     pub const NORMAL_FILLED: u32 = 128;
+    /// The laser's pixel footprint straddles a kink or a brightness step that may move its §7.1
+    /// height beyond the displacement's tolerance (`fit::laser_footprint`, which states the
+    /// rule): the height is filled from the unflagged neighbours. Informational: the reflectance
+    /// stays valid; the displacement there is not measured to the tolerance.
+    pub const LASER_EDGE: u32 = 512;
     /// The bits that make a pixel's estimate untrustworthy.
     pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER | NORMAL_FILLED;
 
@@ -63,6 +68,7 @@ pub mod mask {
             NO_LASER,
             CENSORED,
             NORMAL_FILLED,
+            LASER_EDGE,
         ]
         .iter()
         .map(|&b| {
@@ -86,6 +92,7 @@ pub mod mask {
             (NO_LASER, "no laser"),
             (CENSORED, "censored"),
             (NORMAL_FILLED, "normal filled"),
+            (LASER_EDGE, "laser edge"),
         ] {
             if m & bit != 0 {
                 v.push(name);

@@ -297,7 +297,7 @@ pub fn simulate_with<S: Shading>(
     s.validate()?;
     let cam = s.camera();
     let (setup, material_id) = view_pixels(&cam, target)?;
-    let footprint = Footprint::of(&cam, target, s.pixel_samples)?;
+    let footprint = Footprint::of(&cam, target, s.pixel_samples, s.laser)?;
     let samples = footprint.samples(&setup);
     let scale = light_scale(s, &cam);
     let sweeps: Vec<Sweep> = (s.betas_deg.iter().enumerate())

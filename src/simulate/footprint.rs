@@ -5,12 +5,16 @@
 //! n × n stratified positions ([`sub_pixel_offsets`]: one in each cell of an n × n grid), each with its
 //! own surface point, normal, view direction, material and translucency, found as the pixel
 //! centre's are ([`surface_pixel`](super::view::surface_pixel)); the frames average their
-//! radiance — lobes, laser line and backlight alike — before the noise and the encoding.
+//! radiance — lobes and backlight alike — before the noise and the encoding. The laser line has
+//! a footprint of its own, whatever n ([`super::laser`]: 8 × 8 samples, the line being much
+//! narrower than the lobes).
 //!
-//! n = 1 is the pixel's centre alone, bit for bit the frames of a simulator without a footprint.
+//! n = 1 is the pixel's centre alone (but for the laser), bit for bit the frames of a simulator
+//! without a footprint.
 //! The cost of a frame grows as n². Deviations: a box filter over the pixel (no lens blur, no
 //! fill factor); the truth maps stay each pixel's centre ([`super::Simulated::truth`]).
 
+use super::laser::{LaserFootprint, LaserSheet};
 use super::shading::SurfacePixel;
 use super::target::Target;
 use super::view::surface_pixel;
@@ -40,19 +44,24 @@ pub fn sub_pixel_offsets(n: usize) -> Vec<(f64, f64)> {
 }
 
 /// Every pixel's samples: none of its own for n = 1 (the pixel centres are the samples), else
-/// n² per pixel, pixel-major (pixel `idx`'s are `idx·n² .. (idx+1)·n²`).
+/// n² per pixel, pixel-major (pixel `idx`'s are `idx·n² .. (idx+1)·n²`); and, with the laser,
+/// the laser's own footprint ([`super::laser`]).
 pub(super) struct Footprint {
     samples: Option<Vec<SurfacePixel>>,
     per_pixel: usize,
+    laser: Option<LaserFootprint>,
 }
 
 impl Footprint {
-    /// The footprints of every pixel of `cam` on `target`, `n` × `n` samples each.
-    pub(super) fn of(cam: &Camera, target: &dyn Target, n: usize) -> Result<Self> {
+    /// The footprints of every pixel of `cam` on `target`, `n` × `n` samples each, and the
+    /// laser's where `laser` (the frames show the line).
+    pub(super) fn of(cam: &Camera, target: &dyn Target, n: usize, laser: bool) -> Result<Self> {
+        let laser = laser.then(|| LaserFootprint::of(cam, target)).transpose()?;
         if n <= 1 {
             return Ok(Self {
                 samples: None,
                 per_pixel: 1,
+                laser,
             });
         }
         let offsets = sub_pixel_offsets(n);
@@ -68,6 +77,7 @@ impl Footprint {
         Ok(Self {
             samples: Some(samples),
             per_pixel: n * n,
+            laser,
         })
     }
 
@@ -76,6 +86,7 @@ impl Footprint {
         Samples {
             all: self.samples.as_deref().unwrap_or(centres),
             per_pixel: self.per_pixel,
+            laser: self.laser.as_ref(),
         }
     }
 }
@@ -87,9 +98,17 @@ pub(super) struct Samples<'a> {
     pub(super) all: &'a [SurfacePixel],
     /// Samples per pixel (n²).
     pub(super) per_pixel: usize,
+    /// The laser's footprint (None: no laser in the frames).
+    laser: Option<&'a LaserFootprint>,
 }
 
 impl<'a> Samples<'a> {
+    /// Pixel `idx`'s red laser radiance under `sheet`, integrated over its laser footprint (0
+    /// without a laser).
+    pub(super) fn laser(&self, idx: usize, sheet: &LaserSheet) -> f64 {
+        self.laser.map_or(0.0, |l| l.radiance(idx, sheet))
+    }
+
     /// The number of pixels.
     pub(super) fn pixels(&self) -> usize {
         self.all.len() / self.per_pixel
@@ -132,24 +151,26 @@ mod tests {
     use crate::simulate::{SimSettings, TestCard};
 
     /// Frame `k`'s values as the simulator made them before it had a footprint: each pixel's
-    /// centre alone (lobes, material, laser, noise in pixel order, 16-bit linear encoding).
+    /// centre alone (lobes, material, noise in pixel order, 16-bit linear encoding), the laser
+    /// over its own footprint (`simulate::laser`, whatever the lobes' footprint).
     fn centre_only(s: &SimSettings, beta_deg: f64, k: usize, z_mm: f64) -> Vec<f32> {
         let cam = s.camera();
         let (setup, _) = view_pixels(&cam, &TestCard::default()).unwrap();
+        let laser_footprint = LaserFootprint::of(&cam, &TestCard::default()).unwrap();
         let (beta, scale) = (beta_deg.to_radians(), light_scale(s, &cam));
         let pose = tube_pose(&s.rig, beta, z_mm);
-        let nrm = across_dir(beta);
-        let laser_s = pose.centre_mm.dot(&nrm) - s.rig.laser_offset_mm;
+        let sheet = LaserSheet::behind(
+            &pose,
+            across_dir(beta),
+            s.rig.laser_offset_mm,
+            s.laser_sigma_mm,
+            s.laser_gain,
+        );
         let mut noise = TubeShading.noise(s.seed, 0, k);
         let mut out = Vec::new();
-        for px in &setup {
+        for (idx, px) in setup.iter().enumerate() {
             let (dg, sg) = radiance(&px.p, &px.n, &px.wo, px.mat.alpha, &pose, &s.strata);
-            let off = (px.p.dot(&nrm) - laser_s) / s.laser_sigma_mm;
-            let laser = if off.abs() < 8.0 {
-                s.laser_gain * px.mat.rho_d[0] * (-0.5 * off * off).exp()
-            } else {
-                0.0
-            };
+            let laser = laser_footprint.radiance(idx, &sheet);
             for c in 0..3 {
                 let mut v = scale * (px.mat.rho_d[c] * dg + px.mat.rho_s[c] * sg);
                 if c == 0 {

@@ -50,7 +50,7 @@ impl FrameRenderer {
         }
         let cam = s.camera();
         let (setup, material_id) = view_pixels(&cam, target)?;
-        let footprint = Footprint::of(&cam, target, s.pixel_samples)?;
+        let footprint = Footprint::of(&cam, target, s.pixel_samples, s.laser)?;
         Ok(Self {
             s: s.clone(),
             scale: light_scale(s, &cam),

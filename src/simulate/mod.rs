@@ -14,6 +14,7 @@ pub mod calibration;
 pub mod checkerboard;
 pub mod footprint;
 pub mod frame;
+mod laser;
 pub mod manuscript;
 pub mod photographs;
 pub mod rectified_truth;

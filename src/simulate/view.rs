@@ -5,6 +5,7 @@
 
 use super::apparatus::SimSettings;
 use super::footprint::Samples;
+use super::laser::LaserSheet;
 use super::shading::{Shading, SurfacePixel};
 use super::sweep::tube_pose;
 use super::target::{Target, GEL};
@@ -116,8 +117,9 @@ pub(super) struct Frame {
 
 impl Frame {
     /// The frame's values, RGB interleaved, row-major: `lobes(idx, si, px)` gives the (D, S_α)
-    /// of sample `si` (`px`, of pixel `idx`), to which the material, the laser line and the
-    /// exposure are applied, the radiance averaged over the pixel's samples, then the noise
+    /// of sample `si` (`px`, of pixel `idx`), to which the material and the exposure are
+    /// applied, the radiance averaged over the pixel's samples, the laser line (over its own
+    /// footprint, `simulate::laser`) added, then the noise
     /// (drawn in pixel order) and the encoding (linear for EXR).
     pub(super) fn values<S: Shading>(
         &self,
@@ -148,24 +150,21 @@ impl Frame {
             .map(|e| shading.noise(s.seed ^ e.wrapping_mul(0xD1B5_4A32_D192_ED03), self.pass, self.k))
             .collect();
         let mut values = vec![vec![0f32; samples.pixels() * 3]; times.len()];
-        let laser_s = self.pose.centre_mm.dot(&nrm) - s.rig.laser_offset_mm;
+        let sheet = LaserSheet::behind(&self.pose, nrm, s.rig.laser_offset_mm, s.laser_sigma_mm, s.laser_gain);
         for idx in 0..samples.pixels() {
-            let radiance = samples.mean(idx, |si, px| {
+            let mut radiance = samples.mean(idx, |si, px| {
                 let (dg, sg) = lobes(idx, si, px);
                 let mut rgb = [0.0; 3];
                 for (c, r) in rgb.iter_mut().enumerate() {
                     let tex = shading.texture(idx, c);
                     *r = self.scale * (px.mat.rho_d[c] * tex * dg + px.mat.rho_s[c] * sg);
                 }
-                if s.laser {
-                    let off = (px.p.dot(&nrm) - laser_s) / s.laser_sigma_mm;
-                    // Beyond 8σ the line adds < 1e−14: skip the exponential.
-                    if off.abs() < 8.0 {
-                        rgb[0] += s.laser_gain * px.mat.rho_d[0] * (-0.5 * off * off).exp();
-                    }
-                }
                 rgb
             });
+            if s.laser {
+                // Over the laser's own footprint of the pixel (`simulate::laser`).
+                radiance[0] += samples.laser(idx, &sheet);
+            }
             for (c, &radiance) in radiance.iter().enumerate() {
                 for (e, &t) in times.iter().enumerate() {
                     let mut v = radiance * t;
