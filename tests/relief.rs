@@ -25,6 +25,9 @@ fn case() -> &'static Case {
         let settings = SimSettings {
             betas_deg: vec![15.0, -15.0],
             laser: true,
+            // The laser over each pixel's footprint (`simulate::laser`): what a camera sees at
+            // the plates' edges and the patches' borders.
+            laser_samples: 8,
             format: FrameFormat::Exr,
             ..SimSettings::default()
         };

@@ -23,7 +23,7 @@
 //! displacement of its valid neighbours (0 if none), so normals from the displacement stay
 //! defined.
 
-use super::laser_footprint::{fill_flagged, footprint_heights, LaserPeak};
+use super::laser_footprint::{footprint_heights, LaserPeak};
 use super::stream::{stream_frames, StreamTimes};
 use crate::capture::laser_line::peak_offset;
 use crate::capture::raw::{Linearizer, RawFrame};
@@ -276,7 +276,7 @@ pub struct LaserHeights {
     pub found: Vec<bool>,
     /// Per pixel: whether its footprint's kink or brightness step may move its height beyond
     /// [`LASER_EDGE_TOLERANCE_MM`](super::laser_footprint::LASER_EDGE_TOLERANCE_MM)
-    /// (`fit::laser_footprint`; masked `LASER_EDGE`, the height filled from its neighbours).
+    /// (`fit::laser_footprint`; masked `LASER_EDGE`, the height kept).
     pub footprint_edge: Vec<bool>,
 }
 
@@ -319,7 +319,6 @@ pub fn laser_heights(
     let found: Vec<bool> = results.iter().map(|r| r.is_some()).collect();
     let mut displacement_mm: Vec<f32> = results.iter().map(|r| r.unwrap_or(0.0)).collect();
     fill_missing(&mut displacement_mm, &found, w, h, 3);
-    fill_flagged(&mut displacement_mm, &found, &footprint_edge, w, h, 3);
     Ok(LaserHeights {
         displacement_mm,
         found,

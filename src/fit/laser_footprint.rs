@@ -23,8 +23,10 @@
 //!   taken is the largest second difference of the heights along u or v at the pixel and its
 //!   neighbours along that axis (the step's, which covers the kink's). Where that bound, or the
 //!   step correction itself, exceeds [`LASER_EDGE_TOLERANCE_MM`], the pixel is flagged
-//!   `LASER_EDGE` and its height filled from its unflagged neighbours ([`fill_flagged`]; kept
-//!   where it has none within 3 pixels).
+//!   `LASER_EDGE` (its height kept: the footprint's, the best the laser gives there).
+//!
+//! Known limit: the bound is not noise-aware (heights' noise of 0.01 mm gives second
+//! differences near the tolerance, so a noisy capture flags many pixels; informational only).
 //!
 //! Deviations: one straight step per axis (a corner of two edges inside a pixel is corrected
 //! per axis); the brightness is the line's trace summed over ±3 frames around its peak.
@@ -122,26 +124,4 @@ pub fn footprint_heights(
         }
     }
     (corrected.iter().map(|y| y.map(|y| y as f32)).collect(), flagged)
-}
-
-/// The flagged pixels' heights `d` replaced by the median of the unflagged found ones within
-/// `radius` pixels (kept where there are none): the heights the maps, t_m and the laser's normals
-/// take there, since a brightness feature's bias (a thin dark stroke, which the step model does
-/// not correct) would otherwise tilt the displacement's normals around it.
-pub fn fill_flagged(d: &mut [f32], found: &[bool], flagged: &[bool], w: usize, h: usize, radius: usize) {
-    let src = d.to_vec();
-    let good = |k: usize| found[k] && !flagged[k];
-    for k in (0..w * h).filter(|&k| found[k] && flagged[k]) {
-        let (i, j) = (k % w, k / w);
-        let mut near: Vec<f32> = (j.saturating_sub(radius)..(j + radius + 1).min(h))
-            .flat_map(|jj| (i.saturating_sub(radius)..(i + radius + 1).min(w)).map(move |ii| jj * w + ii))
-            .filter(|&n| good(n))
-            .map(|n| src[n])
-            .collect();
-        if near.is_empty() {
-            continue;
-        }
-        near.sort_by(|a, b| a.total_cmp(b));
-        d[k] = near[near.len() / 2];
-    }
 }

@@ -46,8 +46,8 @@ pub mod mask {
     pub const NORMAL_FILLED: u32 = 128;
     /// The laser's pixel footprint straddles a kink or a brightness step that may move its §7.1
     /// height beyond the displacement's tolerance (`fit::laser_footprint`, which states the
-    /// rule): the height is filled from the unflagged neighbours. Informational: the reflectance
-    /// stays valid; the displacement there is not measured to the tolerance.
+    /// rule): the height is the footprint's. Informational: the reflectance stays valid; the
+    /// displacement there is not measured to the tolerance.
     pub const LASER_EDGE: u32 = 512;
     /// The bits that make a pixel's estimate untrustworthy.
     pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER | NORMAL_FILLED;

@@ -6,8 +6,7 @@
 //! own surface point, normal, view direction, material and translucency, found as the pixel
 //! centre's are ([`surface_pixel`](super::view::surface_pixel)); the frames average their
 //! radiance — lobes and backlight alike — before the noise and the encoding. The laser line has
-//! a footprint of its own, whatever n ([`super::laser`]: 8 × 8 samples, the line being much
-//! narrower than the lobes).
+//! a footprint of its own, whatever n ([`super::laser`], `SimSettings::laser_samples`).
 //!
 //! n = 1 is the pixel's centre alone (but for the laser), bit for bit the frames of a simulator
 //! without a footprint.
@@ -54,9 +53,9 @@ pub(super) struct Footprint {
 
 impl Footprint {
     /// The footprints of every pixel of `cam` on `target`, `n` × `n` samples each, and the
-    /// laser's where `laser` (the frames show the line).
-    pub(super) fn of(cam: &Camera, target: &dyn Target, n: usize, laser: bool) -> Result<Self> {
-        let laser = laser.then(|| LaserFootprint::of(cam, target)).transpose()?;
+    /// laser's, `laser` × `laser` samples each, where the frames show the line (Some).
+    pub(super) fn of(cam: &Camera, target: &dyn Target, n: usize, laser: Option<usize>) -> Result<Self> {
+        let laser = laser.map(|m| LaserFootprint::of(cam, target, m)).transpose()?;
         if n <= 1 {
             return Ok(Self {
                 samples: None,
@@ -156,7 +155,7 @@ mod tests {
     fn centre_only(s: &SimSettings, beta_deg: f64, k: usize, z_mm: f64) -> Vec<f32> {
         let cam = s.camera();
         let (setup, _) = view_pixels(&cam, &TestCard::default()).unwrap();
-        let laser_footprint = LaserFootprint::of(&cam, &TestCard::default()).unwrap();
+        let laser_footprint = LaserFootprint::of(&cam, &TestCard::default(), s.laser_samples).unwrap();
         let (beta, scale) = (beta_deg.to_radians(), light_scale(s, &cam));
         let pose = tube_pose(&s.rig, beta, z_mm);
         let sheet = LaserSheet::behind(

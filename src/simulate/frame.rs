@@ -50,7 +50,7 @@ impl FrameRenderer {
         }
         let cam = s.camera();
         let (setup, material_id) = view_pixels(&cam, target)?;
-        let footprint = Footprint::of(&cam, target, s.pixel_samples, s.laser)?;
+        let footprint = Footprint::of(&cam, target, s.pixel_samples, s.laser.then_some(s.laser_samples))?;
         Ok(Self {
             s: s.clone(),
             scale: light_scale(s, &cam),

@@ -15,8 +15,9 @@
 //! radiance (the frames' linear scale, as the tube's light).
 //!
 //! **The pixel's footprint.** A camera pixel records the mean radiance over its solid angle: the
-//! laser is integrated over n × n stratified sub-pixel rays ([`sub_pixel_offsets`], n = 8 up to
-//! [`MAX_LASER_SAMPLES`] samples in all, fewer per side beyond), each meeting the target's height
+//! laser is integrated over n × n stratified sub-pixel rays ([`sub_pixel_offsets`], n =
+//! `SimSettings::laser_samples`, at most 8, fewer per side beyond [`MAX_LASER_SAMPLES`] samples
+//! in all; 1, the default, the pixel's centre alone), each meeting the target's height
 //! field at its own point, normal and material — independent of the lobes' footprint
 //! ([`SimSettings::pixel_samples`](super::SimSettings::pixel_samples)), since the line is much
 //! narrower than the tube's lobes. Uniform steps across the image are uniform in solid angle,
@@ -103,10 +104,11 @@ impl LaserSheet {
 }
 
 impl LaserFootprint {
-    /// The laser footprints of every pixel of `cam` on `target`.
-    pub(super) fn of(cam: &Camera, target: &dyn Target) -> Result<Self> {
+    /// The laser footprints of every pixel of `cam` on `target`, `per_side` × `per_side`
+    /// samples each (1 to 8; fewer where the image holds more than [`MAX_LASER_SAMPLES`]).
+    pub(super) fn of(cam: &Camera, target: &dyn Target, per_side: usize) -> Result<Self> {
         let pixels = cam.width() * cam.height();
-        let mut n = LASER_SAMPLES_PER_SIDE;
+        let mut n = per_side.clamp(1, LASER_SAMPLES_PER_SIDE);
         while n > 1 && pixels * n * n > MAX_LASER_SAMPLES {
             n -= 1;
         }
@@ -224,7 +226,7 @@ mod tests {
             ..SimSettings::default()
         };
         let (cam, target) = (s.camera(), Slope::new(g));
-        let f = LaserFootprint::of(&cam, &target).unwrap();
+        let f = LaserFootprint::of(&cam, &target, 8).unwrap();
         assert_eq!(f.per_pixel(), 64);
         let idx = 6 * 16 + 8;
         let (centre, _) = surface_pixel(&cam, &target, 8.5, 6.5).unwrap();
