@@ -14,6 +14,7 @@ pub mod censored;
 pub mod coverage;
 pub mod flat;
 pub mod laser;
+pub mod laser_footprint;
 pub mod models;
 pub mod models_out;
 pub mod noise;

@@ -172,6 +172,7 @@ pub(super) fn fit_rect_models(
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
+    flag_laser_edges(&mut out.flags, laser, &tile, w);
     let extras = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
@@ -184,7 +185,10 @@ pub(super) fn fit_rect_models(
         laser_normals: normals.1,
         table_heights: &table_heights,
     };
-    let estimates = super::models::estimate_others(&g, &mut passes, s, others)?;
+    let mut estimates = super::models::estimate_others(&g, &mut passes, s, others)?;
+    for e in &mut estimates {
+        flag_laser_edges(&mut e.out.flags, laser, &tile, w);
+    }
     if shared.is_none() {
         *shared = Some(Shared::of(&passes, found_laser, normal_tables.clone(), float_frames));
     }
@@ -208,6 +212,19 @@ pub(super) fn fit_rect_models(
     let rest = o.others(estimates, (&run.seconds, &run.times));
     let first = o.one(s, (out, extras), normals.0.is_some(), (&run.seconds, &run.times), true);
     Ok(std::iter::once(first).chain(rest).collect())
+}
+
+/// Sets `LASER_EDGE` in the `flags` of `tile`'s pixels where the laser's footprint straddles an
+/// edge (§7.1, `fit::laser_footprint`; informational), in an image `width` pixels wide.
+fn flag_laser_edges(flags: &mut [u32], laser: Option<&super::laser::LaserHeights>, tile: &PixelRect, width: usize) {
+    if let Some(l) = laser {
+        for (p, f) in flags.iter_mut().enumerate() {
+            let (i, j) = tile.pixel(p);
+            if l.footprint_edge[j * width + i] {
+                *f |= mask::LASER_EDGE;
+            }
+        }
+    }
 }
 
 /// Each pass's calibration (scale, strip pixels) and tables, where an earlier rectangle found them.

@@ -48,6 +48,11 @@ pub mod mask {
     /// fitted (`lls fit --lobes 2`, `fit::two_lobe`, which states the rule): the pixel's second
     /// lobe is in [`crate::maps::Maps::second_lobe`]. Informational: such a pixel is still valid.
     pub const TWO_LOBES: u32 = 256;
+    /// The laser's pixel footprint straddles a kink or a brightness step that may move its §7.1
+    /// height beyond the displacement's tolerance (`fit::laser_footprint`, which states the
+    /// rule): the height is the footprint's. Informational: the reflectance stays valid; the
+    /// displacement there is not measured to the tolerance.
+    pub const LASER_EDGE: u32 = 512;
     /// The bits that make a pixel's estimate untrustworthy.
     pub const INVALID: u32 = CLIPPED | OUTSIDE_PASS | NO_SIGNAL | NO_SURFACE | NO_LASER | NORMAL_FILLED;
 
@@ -68,6 +73,7 @@ pub mod mask {
             CENSORED,
             NORMAL_FILLED,
             TWO_LOBES,
+            LASER_EDGE,
         ]
         .iter()
         .map(|&b| {
@@ -92,6 +98,7 @@ pub mod mask {
             (CENSORED, "censored"),
             (NORMAL_FILLED, "normal filled"),
             (TWO_LOBES, "two lobes"),
+            (LASER_EDGE, "laser edge"),
         ] {
             if m & bit != 0 {
                 v.push(name);
