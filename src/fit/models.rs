@@ -20,7 +20,7 @@ use super::pixel::{pixel_maps, PassData, PixelContext, PixelMaps};
 use super::run::{fit_rect_models, manifest_path, FitOutput, FitSettings};
 use crate::brdf::Model;
 use crate::capture::{Capture, PixelRect};
-use crate::maps::{mask, Maps, Uncertainty};
+use crate::maps::{mask, Maps};
 use crate::tables::normal::NormalTables;
 use crate::tables::{BinLobes, TableSet};
 use crate::{LlsError, Result};
