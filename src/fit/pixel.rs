@@ -311,16 +311,17 @@ impl<'a> PixelContext<'a> {
         let np = self.passes.len();
         let normal_at = |q: usize| combined[q].1.map(|n| Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64));
         // The lobe's shape for the normal too, not only its diffuse lobe (`tables::tilt`).
+        // A censored fit is not refitted: the moments it would start from are the flanks'.
+        let refitted_pass = |k: usize| fits[k].flags & (mask::NO_SURFACE | mask::CENSORED) == 0;
         let tilted: Vec<Option<PixelTable<'a>>> = (0..tables.len())
             .map(|k| {
                 let (n, nt) = (normal_at(k / np)?, self.normal_tables?.get(k % np)?);
-                Some(tables[k].tilted(nt.tilt_shape(at[k / np].u, at[k / np].v, &n)))
+                refitted_pass(k).then(|| tables[k].tilted(nt.tilt_shape(at[k / np].u, at[k / np].v, &n)))
             })
             .collect();
         let input = |k: usize| {
             let nv = normal_at(k / np)?;
-            // A censored fit is not refitted: the moments it would start from are the flanks'.
-            (fits[k].flags & (mask::NO_SURFACE | mask::CENSORED) == 0).then(|| FitInput {
+            refitted_pass(k).then(|| FitInput {
                 obs: &observations[k],
                 table: tilted[k].as_ref().unwrap_or(&tables[k]),
                 diffuse: tables[k].diffuse_for_normal(&nv),

@@ -44,7 +44,7 @@ pub struct PixelTable<'a> {
     sigma_ends: (f64, f64),
     /// The lobe's shape for a tilted normal (§7.3 refit, [`super::tilt`]): ∫_near, ∫ and σ of
     /// every α entry scaled by its ratios; None for the untilted surface.
-    tilt: Option<Box<TiltShape>>,
+    tilt: Option<Box<TiltShape<'a>>>,
 }
 
 /// What a fit reads of two neighbouring α entries k, k + 1 of a pixel's tables
@@ -191,7 +191,7 @@ impl TableSet {
     }
 }
 
-impl PixelTable<'_> {
+impl<'a> PixelTable<'a> {
     /// The diffuse-lobe integrals for surface normal `n` (§7.3's D′ for that normal).
     pub fn diffuse_for_normal(&self, n: &Vec3) -> DiffuseStats {
         let mut d = DiffuseStats::default();
@@ -230,7 +230,7 @@ impl PixelTable<'_> {
     }
 
     /// This table with the lobe's shape for a tilted normal ([`super::tilt`]).
-    pub fn tilted(&self, shape: TiltShape) -> Self {
+    pub fn tilted(&self, shape: TiltShape<'a>) -> Self {
         let mut t = Self {
             tilt: Some(Box::new(shape)),
             ..self.clone()
@@ -252,7 +252,10 @@ impl PixelTable<'_> {
         for (&(_, wgt), l) in self.corners[..self.corner_count].iter().zip(&self.lobes) {
             s += wgt * l[k].sigma;
         }
-        s * self.tilt_ratio(k)[2]
+        match &self.tilt {
+            Some(t) => s * t.sigma_ratio(self.set.settings.alphas[k]),
+            None => s,
+        }
     }
 
     /// Fractional α index whose lobe has deviation `sigma` (σ(α) rises with α). None when σ is

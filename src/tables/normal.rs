@@ -28,6 +28,8 @@ pub struct NormalTables {
     pub(super) shapes: Vec<Vec<[[f64; 3]; 5]>>,
     /// Per anchor, per α, per normal (as `shapes`): ∫ S_α from the first τ entry to each.
     pub(super) cumulative: Vec<Vec<[Vec<f32>; 5]>>,
+    /// `cumulative` over the residual's bins, found at the first `bin_shift` ([`super::tilt`]).
+    pub(super) bin_steps: std::sync::OnceLock<super::tilt::BinSteps>,
     width: f64,
     height: f64,
 }
@@ -143,6 +145,7 @@ impl NormalTables {
             anchors,
             shapes,
             cumulative,
+            bin_steps: std::sync::OnceLock::new(),
             width: w,
             height: h,
         })

@@ -12,63 +12,109 @@
 
 use super::normal::NormalTables;
 use crate::Vec3;
+use std::cell::Cell;
 
 /// Per α entry of the perturbed tables: the ratio of the tilted lobe's (∫_near, ∫, σ) to the
-/// untilted one's, for one pixel and normal.
-#[derive(Clone, Debug, PartialEq)]
-pub struct TiltShape {
-    alphas: Vec<f64>,
-    ratios: Vec<[f64; 3]>,
+/// untilted one's, for one pixel and normal. An entry is computed when first read (a refit
+/// reads a few of the entries, not all of them; issue 25 §0) and kept.
+#[derive(Clone, Debug)]
+pub struct TiltShape<'a> {
+    tables: &'a NormalTables,
+    /// The anchor cell of the pixel (column, row) and its bilinear weights.
+    cell: (usize, usize, f64, f64),
+    /// The normal's clamped x and z components, and sin δ.
+    nx: f64,
+    nz: f64,
+    sin_d: f64,
+    /// The ratios of each α entry (NaN: not computed yet).
+    ratios: Vec<Cell<[f64; 3]>>,
 }
 
-impl TiltShape {
+impl PartialEq for TiltShape<'_> {
+    /// The same tables, anchor cell and clamped normal (so the same ratios).
+    fn eq(&self, o: &Self) -> bool {
+        std::ptr::eq(self.tables, o.tables) && (self.cell, self.nx, self.nz) == (o.cell, o.nx, o.nz)
+    }
+}
+
+impl TiltShape<'_> {
     /// The ratios (∫_near, ∫, σ) at roughness `alpha`, linear between the tables' α entries.
     pub fn ratio(&self, alpha: f64) -> [f64; 3] {
-        let idx = super::table::alpha_index(&self.alphas, alpha);
-        let k = (idx as usize).min(self.alphas.len() - 2);
-        let f = idx - k as f64;
-        let (a, b) = (self.ratios[k], self.ratios[k + 1]);
-        std::array::from_fn(|q| a[q] + f * (b[q] - a[q]))
+        let (k, f) = self.interval(alpha);
+        std::array::from_fn(|q| {
+            let (a, b) = (self.entry(k, q), self.entry(k + 1, q));
+            a + f * (b - a)
+        })
+    }
+
+    /// The ratio of σ alone at roughness `alpha` (`ratio(alpha)[2]`, computing no more).
+    pub fn sigma_ratio(&self, alpha: f64) -> f64 {
+        let (k, f) = self.interval(alpha);
+        let (a, b) = (self.entry(k, 2), self.entry(k + 1, 2));
+        a + f * (b - a)
+    }
+
+    /// The tables' α entries k, k + 1 around `alpha` and its fraction f between them.
+    fn interval(&self, alpha: f64) -> (usize, f64) {
+        let alphas = &self.tables.settings.alphas;
+        let idx = super::table::alpha_index(alphas, alpha);
+        let k = (idx as usize).min(alphas.len() - 2);
+        (k, idx - k as f64)
+    }
+
+    /// Component `q` of α entry `k`'s ratios (computed once).
+    fn entry(&self, k: usize, q: usize) -> f64 {
+        let mut cached = self.ratios[k].get();
+        if cached[q].is_nan() {
+            cached[q] = self.compute(k, q);
+            self.ratios[k].set(cached);
+        }
+        cached[q]
+    }
+
+    /// Component `q` of α entry `k`'s ratios: the five normals' statistic interpolated to the
+    /// pixel, the quadratic in (n_x, n_z) through them, over the untilted value.
+    fn compute(&self, k: usize, q: usize) -> f64 {
+        let (ix, iy, tx, ty) = self.cell;
+        let (gw, _) = self.tables.settings.grid;
+        let s = self.sin_d;
+        let mut st = [0.0f64; 5];
+        for (di, dj, wgt) in [
+            (0, 0, (1.0 - tx) * (1.0 - ty)),
+            (1, 0, tx * (1.0 - ty)),
+            (0, 1, (1.0 - tx) * ty),
+            (1, 1, tx * ty),
+        ] {
+            let a = &self.tables.shapes[(iy + dj) * gw + ix + di][k];
+            for (v, a) in st.iter_mut().zip(a) {
+                *v += wgt * a[q];
+            }
+        }
+        let quad = |t: f64, plus: f64, minus: f64| {
+            t * (plus - minus) / (2.0 * s) + t * t * (plus + minus - 2.0 * st[0]) / (2.0 * s * s)
+        };
+        let tilted = st[0] + quad(self.nx, st[1], st[2]) + quad(self.nz, st[3], st[4]);
+        if st[0] > 0.0 && tilted > 0.0 {
+            tilted / st[0]
+        } else {
+            1.0
+        }
     }
 }
 
 impl NormalTables {
     /// The lobe's [`TiltShape`] at image point (u, v) for unit normal `n` (world frame).
-    pub fn tilt_shape(&self, u: f64, v: f64, n: &Vec3) -> TiltShape {
+    pub fn tilt_shape(&self, u: f64, v: f64, n: &Vec3) -> TiltShape<'_> {
         let w = self.weights(u, v, self.settings.alphas[0]);
-        let (gw, _) = self.settings.grid;
         let s = self.delta_rad.sin();
         let (nx, nz) = (n.x.clamp(-2.0 * s, 2.0 * s), n.z.clamp(-2.0 * s, 2.0 * s));
-        let ratios = (0..self.settings.alphas.len())
-            .map(|k| {
-                let mut st = [[0.0f64; 3]; 5];
-                for (di, dj, wgt) in [
-                    (0, 0, (1.0 - w.tx) * (1.0 - w.ty)),
-                    (1, 0, w.tx * (1.0 - w.ty)),
-                    (0, 1, (1.0 - w.tx) * w.ty),
-                    (1, 1, w.tx * w.ty),
-                ] {
-                    let a = &self.shapes[(w.iy + dj) * gw + w.ix + di][k];
-                    for (i, q) in (0..5).flat_map(|i| (0..3).map(move |q| (i, q))) {
-                        st[i][q] += wgt * a[i][q];
-                    }
-                }
-                std::array::from_fn(|q| {
-                    let quad = |t: f64, plus: f64, minus: f64| {
-                        t * (plus - minus) / (2.0 * s) + t * t * (plus + minus - 2.0 * st[0][q]) / (2.0 * s * s)
-                    };
-                    let tilted = st[0][q] + quad(nx, st[1][q], st[2][q]) + quad(nz, st[3][q], st[4][q]);
-                    if st[0][q] > 0.0 && tilted > 0.0 {
-                        tilted / st[0][q]
-                    } else {
-                        1.0
-                    }
-                })
-            })
-            .collect();
         TiltShape {
-            alphas: self.settings.alphas.clone(),
-            ratios,
+            tables: self,
+            cell: (w.ix, w.iy, w.tx, w.ty),
+            nx,
+            nz,
+            sin_d: s,
+            ratios: vec![Cell::new([f64::NAN; 3]); self.settings.alphas.len()],
         }
     }
 }
@@ -85,27 +131,63 @@ pub(super) fn running_integral(f: &[f64], step: f64) -> Vec<f32> {
     out
 }
 
+/// Per anchor, α entry and normal of the perturbed tables: the integral of S_α over each of
+/// the residual's `bins` equal bins of τ ∈ [−a, 2] (differences of the cumulative integrals at
+/// the bin edges). The same for every pixel, so [`NormalTables::bin_shift`] finds them once.
+#[derive(Clone, Debug)]
+pub(super) struct BinSteps {
+    /// The near window's half-width a and the bin count they are for.
+    a: f64,
+    bins: usize,
+    /// Entry ((anchor · α entries + k) · 5 + normal) · bins + bin.
+    steps: Vec<f64>,
+}
+
 impl NormalTables {
+    /// The [`BinSteps`] for half-width `a` and `bins` bins.
+    fn bin_steps_for(&self, a: f64, bins: usize) -> BinSteps {
+        let st = &self.settings;
+        let width = (2.0 + a) / bins as f64;
+        let mut steps = Vec::with_capacity(self.cumulative.len() * st.alphas.len() * 5 * bins);
+        let mut at_edges = vec![0.0f64; bins + 1];
+        for c in self.cumulative.iter().flatten().flatten() {
+            // The cumulative integral at the bin edges τ_e = −a + e·width, linear between entries.
+            let last = c.len() - 1;
+            for (e, v) in at_edges.iter_mut().enumerate() {
+                let tau = -a + e as f64 * width;
+                let x = ((tau - st.tau_min) / st.tau_step).clamp(0.0, last as f64);
+                let i = (x as usize).min(last - 1);
+                let f = x - i as f64;
+                *v = c[i] as f64 + f * (c[i + 1] as f64 - c[i] as f64);
+            }
+            steps.extend(at_edges.windows(2).map(|e| e[1] - e[0]));
+        }
+        BinSteps { a, bins, steps }
+    }
+
     /// How the means of S_α over the residual's `bins.len()` equal bins of τ ∈ [−a, 2] change
     /// when the normal tilts to `n` (tilted − untilted, the same quadratic model as
     /// [`NormalTables::tilt_shape`]), at image point (u, v) and roughness `alpha`, into `bins`.
     pub fn bin_shift(&self, u: f64, v: f64, n: &Vec3, alpha: f64, a: f64, bins: &mut [f64]) {
         let w = self.weights(u, v, alpha);
-        let (gw, _) = self.settings.grid;
-        let (s, st) = (self.delta_rad.sin(), &self.settings);
+        let (gw, na) = (self.settings.grid.0, self.settings.alphas.len());
+        let s = self.delta_rad.sin();
         let (nx, nz) = (n.x.clamp(-2.0 * s, 2.0 * s), n.z.clamp(-2.0 * s, 2.0 * s));
         // The model's weight on each of the five normals' lobes, less the untilted one.
         let q = |t: f64| (t / (2.0 * s), t * t / (2.0 * s * s));
         let ((xa, xb), (za, zb)) = (q(nx), q(nz));
         let coef = [-2.0 * xb - 2.0 * zb, xa + xb, xb - xa, za + zb, zb - za];
-        let cum = |c: &[f32], tau: f64| {
-            let last = c.len() - 1;
-            let x = ((tau - st.tau_min) / st.tau_step).clamp(0.0, last as f64);
-            let i = (x as usize).min(last - 1);
-            let f = x - i as f64;
-            c[i] as f64 + f * (c[i + 1] as f64 - c[i] as f64)
+        let nb = bins.len();
+        // Found once for the fit's (a, bin count); found here for any other.
+        let cached = self.bin_steps.get_or_init(|| self.bin_steps_for(a, nb));
+        let other;
+        let steps = if cached.a.to_bits() == a.to_bits() && cached.bins == nb {
+            &cached.steps
+        } else {
+            other = self.bin_steps_for(a, nb);
+            &other.steps
         };
-        let width = (2.0 + a) / bins.len() as f64;
+        let width = (2.0 + a) / nb as f64;
         bins.fill(0.0);
         for (di, dj, wgt) in [
             (0, 0, (1.0 - w.tx) * (1.0 - w.ty)),
@@ -113,16 +195,16 @@ impl NormalTables {
             (0, 1, (1.0 - w.tx) * w.ty),
             (1, 1, w.tx * w.ty),
         ] {
-            let anchor = &self.cumulative[(w.iy + dj) * gw + w.ix + di];
+            let anchor = (w.iy + dj) * gw + w.ix + di;
             for (ka, wa) in [(w.k, 1.0 - w.fa), (w.k + 1, w.fa)] {
-                for (c, &cf) in anchor[ka].iter().zip(&coef) {
+                for (i, &cf) in coef.iter().enumerate() {
                     let g = wgt * wa * cf / width;
                     if g == 0.0 {
                         continue;
                     }
-                    for (b, o) in bins.iter_mut().enumerate() {
-                        let (t0, t1) = (-a + b as f64 * width, -a + (b + 1) as f64 * width);
-                        *o += g * (cum(c, t1) - cum(c, t0));
+                    let at = ((anchor * na + ka) * 5 + i) * nb;
+                    for (o, &d) in bins.iter_mut().zip(&steps[at..at + nb]) {
+                        *o += g * d;
                     }
                 }
             }
@@ -152,12 +234,13 @@ mod tests {
         let nt = NormalTables::render(&cam, &LightRig::default(), &pass, 0.0, 5.0, crate::brdf::Model::Ward).unwrap();
         let (u, v) = (0.0, 0.0); // an anchor: no interpolation between anchors
         let flat = nt.tilt_shape(u, v, &Vec3::y());
-        assert!(flat.ratios.iter().flatten().all(|&r| r == 1.0));
+        assert!((0..flat.ratios.len()).all(|k| (0..3).all(|q| flat.entry(k, q) == 1.0)));
         let s = nt.delta_rad.sin();
         let mut checked = 0;
         for (i, normal) in [(1, Vec3::new(s, 1.0, 0.0)), (4, Vec3::new(0.0, 1.0, -s))] {
             let shape = nt.tilt_shape(u, v, &normal);
-            for (k, r) in shape.ratios.iter().enumerate() {
+            for k in 0..shape.ratios.len() {
+                let r: [f64; 3] = std::array::from_fn(|q| shape.entry(k, q));
                 let st = &nt.shapes[0][k];
                 for q in 0..3 {
                     // The model's tilted value against the perturbed table's, to the rounding
