@@ -27,7 +27,38 @@ pub struct TiltShape<'a> {
     nz: f64,
     sin_d: f64,
     /// The ratios of each α entry (NaN: not computed yet).
-    ratios: Vec<Cell<[f64; 3]>>,
+    ratios: Ratios,
+}
+
+/// The most α entries whose ratios a [`TiltShape`] keeps in place (more: on the heap).
+const INLINE_ENTRIES: usize = 32;
+
+/// A [`TiltShape`]'s ratios, per α entry: in place for up to [`INLINE_ENTRIES`] entries (the
+/// perturbed tables have 25), so a pixel's shape costs one allocation, not two.
+#[derive(Clone, Debug)]
+enum Ratios {
+    Inline([Cell<[f64; 3]>; INLINE_ENTRIES]),
+    Heap(Vec<Cell<[f64; 3]>>),
+}
+
+impl Ratios {
+    fn new(n: usize) -> Self {
+        let unset = Cell::new([f64::NAN; 3]);
+        match n <= INLINE_ENTRIES {
+            true => Ratios::Inline(std::array::from_fn(|_| unset.clone())),
+            false => Ratios::Heap(vec![unset; n]),
+        }
+    }
+}
+
+impl std::ops::Index<usize> for Ratios {
+    type Output = Cell<[f64; 3]>;
+    fn index(&self, k: usize) -> &Self::Output {
+        match self {
+            Ratios::Inline(a) => &a[k],
+            Ratios::Heap(v) => &v[k],
+        }
+    }
 }
 
 impl PartialEq for TiltShape<'_> {
@@ -114,7 +145,7 @@ impl NormalTables {
             nx,
             nz,
             sin_d: s,
-            ratios: vec![Cell::new([f64::NAN; 3]); self.settings.alphas.len()],
+            ratios: Ratios::new(self.settings.alphas.len()),
         }
     }
 }
@@ -234,12 +265,12 @@ mod tests {
         let nt = NormalTables::render(&cam, &LightRig::default(), &pass, 0.0, 5.0, crate::brdf::Model::Ward).unwrap();
         let (u, v) = (0.0, 0.0); // an anchor: no interpolation between anchors
         let flat = nt.tilt_shape(u, v, &Vec3::y());
-        assert!((0..flat.ratios.len()).all(|k| (0..3).all(|q| flat.entry(k, q) == 1.0)));
+        assert!((0..nt.settings.alphas.len()).all(|k| (0..3).all(|q| flat.entry(k, q) == 1.0)));
         let s = nt.delta_rad.sin();
         let mut checked = 0;
         for (i, normal) in [(1, Vec3::new(s, 1.0, 0.0)), (4, Vec3::new(0.0, 1.0, -s))] {
             let shape = nt.tilt_shape(u, v, &normal);
-            for k in 0..shape.ratios.len() {
+            for k in 0..nt.settings.alphas.len() {
                 let r: [f64; 3] = std::array::from_fn(|q| shape.entry(k, q));
                 let st = &nt.shapes[0][k];
                 for q in 0..3 {
