@@ -132,6 +132,8 @@ struct Frames<'t, 'a> {
     sums: RefCell<Vec<Option<[f64; 4]>>>,
     /// D's integrals over the unclipped frames.
     d_sums: [f64; 4],
+    /// A trial's fitted trace at the clipped frames (working space).
+    peaks: RefCell<Vec<f64>>,
 }
 
 /// ∫_{−∞}^{z} of the unit hat (the accumulator's weights, in double precision).
@@ -164,6 +166,7 @@ impl<'t, 'a> Frames<'t, 'a> {
             filled: RefCell::new(vec![false; na]),
             sums: RefCell::new(vec![None; na]),
             d_sums,
+            peaks: RefCell::new(Vec::with_capacity(n_clipped)),
         }
     }
 
@@ -187,8 +190,8 @@ impl<'t, 'a> Frames<'t, 'a> {
         }
     }
 
-    /// S_{α_k} at the `j`-th clipped frame.
-    fn s_clipped(&self, j: usize, k: usize) -> f64 {
+    /// Entry k's S at every clipped frame, computed when first asked for.
+    fn column(&self, k: usize) -> std::cell::Ref<'_, [f64]> {
         let n = self.clipped.len();
         if !self.filled.borrow()[k] {
             let mut columns = self.columns.borrow_mut();
@@ -197,16 +200,20 @@ impl<'t, 'a> Frames<'t, 'a> {
             }
             self.filled.borrow_mut()[k] = true;
         }
-        self.columns.borrow()[k * n + j]
+        std::cell::Ref::map(self.columns.borrow(), |c| &c[k * n..(k + 1) * n])
     }
 
-    /// S at the `j`-th clipped frame for fractional α index `x`.
-    fn s_clipped_at(&self, j: usize, x: f64) -> f64 {
+    /// S at the clipped frames for fractional α index `x`, into `out` (one per clipped frame).
+    fn s_clipped_into(&self, x: f64, out: &mut Vec<f64>) {
         let k = (x as usize).min(self.na - 2);
+        out.clear();
         match x - k as f64 {
-            0.0 => self.s_clipped(j, k),
-            1.0 => self.s_clipped(j, k + 1),
-            f => (1.0 - f) * self.s_clipped(j, k) + f * self.s_clipped(j, k + 1),
+            0.0 => out.extend_from_slice(&self.column(k)),
+            1.0 => out.extend_from_slice(&self.column(k + 1)),
+            f => {
+                let (a, b) = (self.column(k), self.column(k + 1));
+                out.extend(a.iter().zip(b.iter()).map(|(&a, &b)| (1.0 - f) * a + f * b));
+            }
         }
     }
 
@@ -229,12 +236,13 @@ impl<'t, 'a> Frames<'t, 'a> {
                 v[0] += wgt * st.near;
             }
         }
-        for (j, &i) in self.clipped.iter().enumerate() {
-            let sv = self.s_clipped(j, k);
+        let column = self.column(k);
+        for (&i, &sv) in self.clipped.iter().zip(column.iter()) {
             for (q, x) in v.iter_mut().enumerate() {
                 *x -= self.terms[i].w[q] * sv;
             }
         }
+        drop(column);
         self.sums.borrow_mut()[k] = Some(v);
         v
     }
@@ -331,13 +339,20 @@ fn least_squares(y: &[f64; 4], a: &[f64; 4], b: &[f64; 4]) -> (f64, f64, f64) {
     (rd, rs, cost)
 }
 
-/// The fitted trace at the `j`-th clipped frame in camera units, its largest channel.
-fn peak_at(fr: &Frames<'_, '_>, j: usize, t: &Trial, scale: &[f64; 3]) -> f64 {
-    let s = fr.s_clipped_at(j, t.x);
-    let d = fr.terms[fr.clipped[j]].d;
+/// The fitted trace in camera units, its largest channel, at a clipped frame where D is `d` and
+/// S is `s`.
+fn peak(t: &Trial, d: f64, s: f64, scale: &[f64; 3]) -> f64 {
     (0..3)
         .map(|c| scale[c] * (t.rho_d[c] * d + t.rho_s[c] * s))
         .fold(0.0, f64::max)
+}
+
+/// The fitted trace at every clipped frame (camera units, its largest channel), into `out`.
+fn peaks_into(fr: &Frames<'_, '_>, t: &Trial, scale: &[f64; 3], out: &mut Vec<f64>) {
+    fr.s_clipped_into(t.x, out);
+    for (s, &i) in out.iter_mut().zip(&fr.clipped) {
+        *s = peak(t, fr.terms[i].d, *s, scale);
+    }
 }
 
 fn trial(input: &CensoredInput, fr: &Frames<'_, '_>, x: f64) -> Trial {
@@ -358,8 +373,10 @@ fn trial(input: &CensoredInput, fr: &Frames<'_, '_>, x: f64) -> Trial {
     // The hinge: the part of the clip level a clipped frame's model misses, weighted like a
     // sample of the analysis window and in its channel's units.
     let k_max = input.scale.iter().copied().fold(0.0, f64::max);
-    for (j, &i) in fr.clipped.iter().enumerate() {
-        let short = (input.clip - peak_at(fr, j, &t, &input.scale)).max(0.0) / k_max;
+    let mut peaks = fr.peaks.borrow_mut();
+    peaks_into(fr, &t, &input.scale, &mut peaks);
+    for (&i, &p) in fr.clipped.iter().zip(peaks.iter()) {
+        let short = (input.clip - p).max(0.0) / k_max;
         let w = &fr.terms[i].w;
         t.cost += (w[1].max(w[0]) * short).powi(2);
     }
@@ -489,7 +506,9 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
     if flank(-1) < MIN_FLANK_FRAMES || flank(1) < MIN_FLANK_FRAMES {
         return Err(Undetermined::FewFlankFrames);
     }
-    let reaches = (0..fr.clipped.len()).all(|j| peak_at(&fr, j, &t, &input.scale) >= (1.0 - CLIP_SLACK) * input.clip);
+    let mut peaks = Vec::new();
+    peaks_into(&fr, &t, &input.scale, &mut peaks);
+    let reaches = peaks.iter().all(|&p| p >= (1.0 - CLIP_SLACK) * input.clip);
     if !reaches {
         return Err(Undetermined::BelowClip);
     }

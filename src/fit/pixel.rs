@@ -310,8 +310,7 @@ impl<'a> PixelContext<'a> {
     ) {
         let np = self.passes.len();
         let normal_at = |q: usize| combined[q].1.map(|n| Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64));
-        // The lobe's shape for the normal too, not only its diffuse lobe (`tables::tilt`).
-        // A censored fit is not refitted: the moments it would start from are the flanks'.
+        // Censored fits are not refitted (their moments are the flanks'); tilted lobes: `tables::tilt`.
         let refitted_pass = |k: usize| fits[k].flags & (mask::NO_SURFACE | mask::CENSORED) == 0;
         let tilted: Vec<Option<PixelTable<'a>>> = (0..tables.len())
             .map(|k| {

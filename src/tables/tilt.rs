@@ -35,6 +35,8 @@ const INLINE_ENTRIES: usize = 32;
 
 /// A [`TiltShape`]'s ratios, per α entry: in place for up to [`INLINE_ENTRIES`] entries (the
 /// perturbed tables have 25), so a pixel's shape costs one allocation, not two.
+// Large in place on purpose: the shape itself is boxed in its `PixelTable`.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 enum Ratios {
     Inline([Cell<[f64; 3]>; INLINE_ENTRIES]),
