@@ -92,3 +92,58 @@ fn the_demo_reports_the_flagged_count() {
     let line = format!("flagged `normal filled` and filled from the displacement: {n}.");
     assert!(n > 0 && report.contains(&line), "{report}");
 }
+
+/// Issue 20 §4, the residual rule on a flat capture with noise: the simulated test card, two
+/// passes at ±15°, 1 % noise, JPEG frames (sRGB). Every normal is flat. The pixels the residual
+/// rule alone flags are those flagged with the estimated noise but not with a noise so large
+/// (`[camera] noise`, half of full scale) that no residual is beyond it. Away from material
+/// edges (mixed pixels, which no one material explains) those are false alarms. Measured: 50
+/// against the 21 ± 5 that the rule's rate per pass (`FALSE_ALARM`, two passes) gives over
+/// these pixels; the JPEG's block errors are not Gaussian and a pass's bin length varies over
+/// the image (`fit::normal_check`'s deviations), so the test holds the rule to three times its
+/// rate, not to the rate itself (the fixed 0.2 % rule flagged 163 of 19 200 at 160×120).
+#[test]
+fn a_noisy_flat_card_flags_normals_at_the_residual_rules_rate() {
+    use lls::fit::normal_check::FALSE_ALARM;
+    let settings = lls::simulate::SimSettings {
+        width: 128,
+        height: 96,
+        betas_deg: vec![15.0, -15.0],
+        noise_rel: 0.01,
+        format: lls::capture::frames::FrameFormat::Jpeg,
+        response: lls::capture::Response::Srgb,
+        seed: 11,
+        ..lls::simulate::SimSettings::default()
+    };
+    let c = common::run_case(settings);
+    let mut loud = lls::capture::Capture::load(&c.scan).unwrap();
+    loud.noise = Some(lls::capture::CameraNoise { read: 0.5, photon: 0.5 });
+    let others = lls::fit::fit_capture(&loud, &Default::default(), &|_, _| {})
+        .unwrap()
+        .maps
+        .mask;
+    let m = &c.fit.maps;
+    let (w, h, id) = (m.width(), m.height(), &c.sim.material_id);
+    let at_edge = |k: usize| {
+        let (i, j) = ((k % w) as i64, (k / w) as i64);
+        [(-1, 0), (1, 0), (0, -1), (0, 1)].iter().any(|&(di, dj)| {
+            let (x, y) = (i + di, j + dj);
+            x >= 0 && y >= 0 && x < w as i64 && y < h as i64 && id[(y * w as i64 + x) as usize] != id[k]
+        })
+    };
+    let filled = |f: u32| f & mask::NORMAL_FILLED != 0;
+    let flagged = m.mask.iter().filter(|&&f| filled(f)).count();
+    let by_rule: Vec<usize> = (0..m.mask.len())
+        .filter(|&k| filled(m.mask[k]) && !filled(others[k]))
+        .collect();
+    let inner = by_rule.iter().filter(|&&k| !at_edge(k)).count();
+    let n = (0..m.mask.len()).filter(|&k| !at_edge(k)).count() as f64;
+    let (mean, sd) = (2.0 * FALSE_ALARM * n, (2.0 * FALSE_ALARM * n).sqrt());
+    eprintln!(
+        "noisy flat card: {flagged} of {} normals flagged, {} by the residual rule ({inner} away from edges; \
+         the rate gives {mean:.0} ± {sd:.0})",
+        m.mask.len(),
+        by_rule.len()
+    );
+    assert!((inner as f64) <= 3.0 * mean, "{inner} false alarms away from edges");
+}

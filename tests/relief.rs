@@ -93,10 +93,11 @@ fn report(c: &Case) -> String {
 }
 
 /// The issue's targets on the relief: α and ρ_s within 5 % (median per material), normals'
-/// median ≤ 0.3° and none valid beyond 5°, displacement p99 ≤ 0.03 mm. Valid pixels only: the
-/// glossy patches' tilted pixels are still flagged `NORMAL_FILLED` by the residual check (the
-/// residual's model lobe is the untilted one, `fit::pixel`), so each material's valid fraction
-/// is held to what the fit reaches now (≥ 40 %), not to the issue's "every determinable pixel".
+/// median ≤ 0.3° and none valid beyond 5°, displacement p99 ≤ 0.03 mm. Valid pixels only: some
+/// of the glossy patches' tilted pixels are still flagged `NORMAL_FILLED` (the residual rule of
+/// `fit::normal_check`, and normals beyond the tilted-lobe model's 10°), so each material's
+/// valid fraction is held to what the rule gives now (≥ 75 %: the black glossy's 78 %, 59 %
+/// under the fixed 0.2 % rule), not to the issue's "every determinable pixel".
 #[test]
 fn relief_meets_the_issues_targets_on_valid_pixels() {
     let c = case();
@@ -107,7 +108,7 @@ fn relief_meets_the_issues_targets_on_valid_pixels() {
         .filter(|m| c.sim.materials.iter().any(|n| n.name == m.name && n.scored))
     {
         assert!(
-            m.valid_fraction >= 0.4,
+            m.valid_fraction >= 0.75,
             "{}: {:.0}% valid",
             m.name,
             100.0 * m.valid_fraction

@@ -5,7 +5,7 @@
 //! and reports the first problem as [`LlsError::Manifest`] naming the file and the field.
 
 use super::limits::*;
-use super::manifest_camera::{validate_camera, validate_response};
+use super::manifest_camera::{validate_camera, validate_noise, validate_response};
 pub use super::paths::inside;
 pub use super::rect::PixelRect;
 pub use super::schema::*;
@@ -52,6 +52,18 @@ pub struct Capture {
     /// `[object] region_mm`: the object's rectangle [x0, z0, x1, z1] on the xz plane, world mm,
     /// when the capture declares it.
     pub object_region_mm: Option<[f64; 4]>,
+    /// `[camera] noise`: the camera's noise per linear sample, when the manifest gives it
+    /// (`fit::noise`; absent, the fit estimates it).
+    pub noise: Option<CameraNoise>,
+}
+
+/// The camera's noise per linear sample x (full scale 1): variance read² + (photon · x)².
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraNoise {
+    /// Read noise: standard deviation, a fraction of full scale.
+    pub read: f64,
+    /// Photon-like noise: standard deviation, a fraction of the sample's value.
+    pub photon: f64,
 }
 
 /// The laser line seen in the frames.
@@ -134,6 +146,7 @@ impl Capture {
             ));
         }
         let camera = validate_camera(&raw.camera, file)?;
+        let noise = raw.camera.noise.map(|n| validate_noise(&n, file)).transpose()?;
         let (response, clip_linear) = validate_response(&raw.camera.response, root, file)?;
         let rig = validate_light(&raw.light, file)?;
         let mut passes = validate_passes(&raw.passes, root, file)?;
@@ -172,6 +185,7 @@ impl Capture {
             passes,
             diffuse_strip,
             clip_linear,
+            noise,
         })
     }
 

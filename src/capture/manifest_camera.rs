@@ -3,7 +3,7 @@
 
 use super::limits::*;
 use super::manifest::{finite, inside};
-use super::schema::{RawCamera, RawResponse};
+use super::schema::{RawCamera, RawNoise, RawResponse};
 use super::{Camera, Intrinsics, RadialDistortion, Response};
 use crate::{LlsError, Result, Vec3};
 use nalgebra::Matrix3;
@@ -24,6 +24,24 @@ pub(super) fn validate_camera(c: &RawCamera, file: &Path) -> Result<Camera> {
         ));
     }
     validate_orientation(c, file, intr, distortion, pos)
+}
+
+/// `[camera] noise`: both standard deviations finite, ≥ 0 and below 1 (full scale, or the
+/// sample's value).
+pub(super) fn validate_noise(n: &RawNoise, file: &Path) -> Result<super::manifest::CameraNoise> {
+    for (field, v) in [("camera.noise.read", n.read), ("camera.noise.photon", n.photon)] {
+        if !(v.is_finite() && (0.0..1.0).contains(&v)) {
+            return Err(LlsError::manifest(
+                file,
+                field,
+                format!("expected a standard deviation in [0, 1) (a fraction of full scale for read, of the value for photon), found {v}"),
+            ));
+        }
+    }
+    Ok(super::manifest::CameraNoise {
+        read: n.read,
+        photon: n.photon,
+    })
 }
 
 /// The image size (pixels), focal length (pixels) and principal point (pixels, image frame).

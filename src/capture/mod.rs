@@ -28,7 +28,7 @@ pub use bracket::Bracket;
 pub use camera::{Camera, Intrinsics, RadialDistortion};
 pub use frame_check::check_frames;
 pub use light::{LightRig, Pass, Sweep};
-pub use manifest::{Capture, DiffuseStrip, LaserSpec, TranslucencyFrames, MANIFEST_NAME};
+pub use manifest::{CameraNoise, Capture, DiffuseStrip, LaserSpec, TranslucencyFrames, MANIFEST_NAME};
 pub use rect::PixelRect;
 pub use response::Response;
 

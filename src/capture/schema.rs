@@ -121,8 +121,22 @@ pub struct RawCamera {
     /// Alternative to `world_from_camera`: the point the camera looks at (world up is up).
     #[serde(skip_serializing_if = "Option::is_none", default, deserialize_with = "exact_opt")]
     pub look_at_mm: Option<[f64; 3]>,
+    /// `noise = { read = …, photon = … }`: the camera's noise per linear sample, when known
+    /// (`fit::noise`); absent, the fit estimates it.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub noise: Option<RawNoise>,
     /// `[camera.response]`: the camera's response curve.
     pub response: RawResponse,
+}
+
+/// `[camera] noise`: standard deviations of one linear sample (full scale 1).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawNoise {
+    /// Read noise, a fraction of full scale.
+    pub read: f64,
+    /// Photon-like noise, a fraction of the sample's value.
+    pub photon: f64,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -319,6 +333,7 @@ pub fn raw_camera(camera: &Camera, response: &Response, response_file: Option<St
             [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
         ]),
         look_at_mm: None,
+        noise: None,
         response: RawResponse {
             kind: response.kind().to_string(),
             file: response_file,

@@ -30,6 +30,8 @@ pub struct Shared {
     pub(super) tables: Vec<crate::tables::TableSet>,
     pub(super) normal_tables: Option<Vec<crate::tables::normal::NormalTables>>,
     pub(super) float_frames: bool,
+    /// Each pass's residual-bin noise (`fit::residual_noise`; None: no residual rule).
+    pub(super) bin_noise: Option<Vec<super::normal_check::BinNoise>>,
 }
 
 impl Shared {
@@ -39,6 +41,7 @@ impl Shared {
         laser: Option<super::laser::LaserHeights>,
         normal_tables: Option<Vec<crate::tables::normal::NormalTables>>,
         float_frames: bool,
+        bin_noise: Option<Vec<super::normal_check::BinNoise>>,
     ) -> Self {
         Shared {
             laser,
@@ -46,6 +49,7 @@ impl Shared {
             tables: passes.iter().map(|p| p.tables.clone()).collect(),
             normal_tables,
             float_frames,
+            bin_noise,
         }
     }
 }

@@ -20,6 +20,7 @@ mod pass;
 pub mod pixel;
 pub mod refine;
 pub mod refine_pass;
+pub mod residual_noise;
 pub mod run;
 pub mod stream;
 pub mod surface;

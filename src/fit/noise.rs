@@ -41,6 +41,15 @@ impl NoiseModel {
     }
 }
 
+impl From<crate::capture::CameraNoise> for NoiseModel {
+    fn from(n: crate::capture::CameraNoise) -> Self {
+        NoiseModel {
+            read: n.read,
+            photon: n.photon,
+        }
+    }
+}
+
 /// One bin of one pixel's fit, for [`estimate`].
 #[derive(Clone, Copy, Debug)]
 pub struct NoiseSample {

@@ -21,6 +21,9 @@ pub(super) struct PassFit {
     pub scale: [f64; 3],
     /// Calibration-strip pixels the scale is the median of.
     pub strip_pixels: usize,
+    /// The noise sample's rows (`residual_noise::sample_rows`) that the tile does not hold
+    /// whole, accumulated beside it (None: a row the tile holds; empty: no sample).
+    pub sample: Vec<Option<PassAccumulator>>,
 }
 
 /// Registration, tables, accumulation, calibration and the per-pixel estimate of one pass over
@@ -39,6 +42,7 @@ pub(super) fn fit_pass(
     spare: &mut Vec<f32>,
     calibration: Option<([f64; 3], usize)>,
     known_tables: Option<&TableSet>,
+    sample_rows: &[usize],
 ) -> Result<(PassFit, f64, f64)> {
     let cam = &capture.camera;
     let t0 = Instant::now();
@@ -59,7 +63,8 @@ pub(super) fn fit_pass(
 
     let t1 = Instant::now();
     let strip = calibration.is_none();
-    let (acc, strip_acc) = accumulate_pass(capture, pass, tile, height_at, s, lin, tick, times, spare, strip)?;
+    let extra = (strip, sample_rows);
+    let (acc, strip_acc, sample) = accumulate_pass(capture, pass, tile, height_at, s, lin, tick, times, spare, extra)?;
     trace_time("streamed", &t1);
 
     let t2 = Instant::now();
@@ -81,6 +86,7 @@ pub(super) fn fit_pass(
             acc,
             scale,
             strip_pixels,
+            sample,
         },
         seconds_tables,
         seconds_fit,
@@ -88,9 +94,10 @@ pub(super) fn fit_pass(
 }
 
 /// Registers the pixels of `tile` (and of the calibration strip when the tile does not hold
-/// it and `strip`: the scale is not known yet) and streams the pass's frames into their
-/// accumulators, each frame from the first row of the rectangles (`stream_frame_rows`).
-/// Returns both, finished; the tile's running fields come from and go back to `spare`.
+/// it and `strip`: the scale is not known yet; and of the noise sample's rows `sample_rows` the
+/// tile does not hold whole) and streams the pass's frames into their accumulators, each frame
+/// from the first row of the rectangles (`stream_frame_rows`). Returns them, finished; the
+/// tile's running fields come from and go back to `spare`.
 #[allow(clippy::too_many_arguments)]
 fn accumulate_pass(
     capture: &Capture,
@@ -102,8 +109,8 @@ fn accumulate_pass(
     tick: &(dyn Fn() + Sync),
     times: &mut StreamTimes,
     spare: &mut Vec<f32>,
-    strip: bool,
-) -> Result<(PassAccumulator, Option<PassAccumulator>)> {
+    (strip, sample_rows): (bool, &[usize]),
+) -> Result<Accumulated> {
     let cam = &capture.camera;
     let a = s.tables.near_half_width;
     // Neighbouring pixels cross the light at neighbouring frames: each thread's searches start
@@ -137,18 +144,29 @@ fn accumulate_pass(
     let strip_rect = capture.diffuse_strip.region;
     let mut strip_acc = (strip && !tile.contains_rect(&strip_rect))
         .then(|| PassAccumulator::new(strip_rect, &|p| timing(strip_rect.pixel(p)), a, 1, clip, n, Vec::new()));
+    let w = cam.width();
+    let mut sample: Vec<Option<PassAccumulator>> = (sample_rows.iter())
+        .map(|&j| {
+            let r = super::residual_noise::row_rect(w, j);
+            let own = !super::residual_noise::row_in(tile, w, j);
+            own.then(|| PassAccumulator::new(r, &|p| timing(r.pixel(p)), a, s.bins, clip, n, Vec::new()))
+        })
+        .collect();
     // Frames no window of the tile or the strip reaches add nothing: they are not decoded; nor
     // are a frame's rows below the last one a window of the tile or the strip reaches.
     let mut rows = acc.rows_needed();
-    if let Some(sa) = &strip_acc {
+    for sa in strip_acc.iter().chain(sample.iter().flatten()) {
         rows.iter_mut()
             .zip(sa.rows_needed())
             .for_each(|(a, b)| *a = (*a).max(b));
     }
-    let first_row = match &strip_acc {
+    let mut first_row = match &strip_acc {
         Some(_) => tile.y0.min(strip_rect.y0) as usize,
         None => tile.y0 as usize,
     };
+    for sa in sample.iter().flatten() {
+        first_row = first_row.min(sa.rect.y0 as usize);
+    }
     times.setup += t1.elapsed().as_secs_f64();
     let size = (cam.width(), cam.height());
     let bounds = FrameRows {
@@ -157,16 +175,19 @@ fn accumulate_pass(
     };
     stream_frame_rows(pass, size, &capture.response, s.batch, bounds, tick, times, |frames| {
         acc.add_frames(frames, lin);
-        if let Some(sa) = strip_acc.as_mut() {
+        for sa in strip_acc.iter_mut().chain(sample.iter_mut().flatten()) {
             sa.add_frames(frames, lin);
         }
     })?;
     *spare = acc.finish();
-    if let Some(sa) = strip_acc.as_mut() {
+    for sa in strip_acc.iter_mut().chain(sample.iter_mut().flatten()) {
         sa.finish();
     }
-    Ok((acc, strip_acc))
+    Ok((acc, strip_acc, sample))
 }
+
+/// A pass's accumulators: the tile's, the calibration strip's, the noise sample's rows'.
+type Accumulated = (PassAccumulator, Option<PassAccumulator>, Vec<Option<PassAccumulator>>);
 
 /// §6.2: the calibration scale k per channel, the median over the strip's usable pixels of
 /// their near-diffuse integral over the table's D and the strip's ρ; and how many pixels

@@ -12,7 +12,7 @@
 use super::accumulate::{PassAccumulator, PixelStatus, PixelSums};
 use super::censored::{fit_censored, CensoredInput};
 use super::flat::{fit_many, EstimatorSettings, FitInput, Observation, PixelFit, StoredFit, LANES};
-use super::normal_check;
+use super::normal_check::{self, normal_filled_only_if_measured, BinNoise};
 use super::surface::{blend_normal, specular_weight};
 use crate::capture::PixelRect;
 use crate::filled::filled;
@@ -50,6 +50,8 @@ pub struct PixelContext<'a> {
     pub estimator: EstimatorSettings,
     /// Refits with the diffuse lobe of the pixel's normal (§7.3); none when the fit has no normals.
     pub refit_iterations: usize,
+    /// Per pass, the noise of its residual bins (`normal_check`'s residual rule; None: no rule).
+    pub bin_noise: Option<&'a [BinNoise]>,
 }
 
 /// The maps' values at one pixel.
@@ -109,6 +111,8 @@ struct ResidualBins {
     specular: Vec<f64>,
     /// The change of the specular bins with the pixel's normal (`NormalTables::bin_shift`).
     shift: Vec<f64>,
+    /// With [`Scratch::collecting`]: (pass, model, e² ν′) per bin value, camera linear units.
+    samples: Option<Vec<(usize, f64, f64)>>,
 }
 
 /// The passes' estimates averaged (ρ_s and α over the passes that found a lobe), with their
@@ -405,8 +409,10 @@ impl<'a> PixelContext<'a> {
                     let a_near = pd.acc.near_half_width as f64;
                     nt.bin_shift(a.u, a.v, &n, fit.alpha as f64, a_near, &mut bins.shift);
                 }
-                let r = residual(pd, a.p, &table.corners, fit, tilt.is_some(), bins);
-                beyond |= normal_check::residual_beyond_noise(r as f32, fit.rho_d, fit.rho_s, fit.alpha);
+                let noise = self.bin_noise.map(|b| (i, b[i]));
+                beyond |= tilt.is_some_and(|(nt, n)| normal_check::beyond_tilt_model(nt.delta_rad, &n, fit));
+                let (r, chi2, nv) = residual(pd, a.p, &table.corners, fit, tilt.is_some(), noise, bins);
+                beyond |= noise.is_some() && normal_check::residual_beyond_noise(chi2, nv, fit);
                 sum += r;
                 count += 1;
             }
@@ -460,14 +466,16 @@ impl<'a> PixelContext<'a> {
 /// RMS over the stored bins of (binned trace − binned model), unit-irradiance units. The bins
 /// are exact means over fixed intervals of τ (`accumulate`), the model's means over the same
 /// intervals from the tables ([`BinLobes`]; `shifted`: plus `bins.shift`, the tilted lobe's).
+/// Also Σ e² / σ²_bin, camera linear units, with `noise` (pass, its bins'), and the bin values.
 fn residual(
     pd: &PassData,
     p: usize,
     corners: &crate::tables::Corners,
     fit: &StoredFit,
     shifted: bool,
+    noise: Option<(usize, BinNoise)>,
     bins: &mut ResidualBins,
-) -> f64 {
+) -> (f64, f64, usize) {
     let k = pd.acc.bin_count;
     // Sized once (filled entirely below): no arrays of the largest bin count to clear per pixel.
     bins.observed.resize(3 * k, 0.0);
@@ -481,7 +489,8 @@ fn residual(
             *o += d;
         }
     }
-    let (mut sum, mut m) = (0.0, 0usize);
+    let (mut sum, mut m, mut chi2) = (0.0, 0usize, 0.0);
+    let first_sample = bins.samples.as_ref().map_or(0, |v| v.len());
     let model_means = bins.diffuse.iter().zip(&bins.specular);
     for (q, (o, (&d, &sp))) in bins.observed.chunks_exact(3).zip(model_means).enumerate() {
         if (covered >> q) & 1 == 0 {
@@ -492,13 +501,11 @@ fn residual(
             let e = o[c] as f64 / pd.scale[c] - model;
             sum += e * e;
             m += 1;
+            chi2 += samples::weighed_square(noise, fit, model, e, pd.scale[c], &mut bins.samples);
         }
     }
-    if m == 0 {
-        0.0
-    } else {
-        (sum / m as f64).sqrt()
-    }
+    samples::scale_samples(bins, first_sample, m, fit);
+    (if m == 0 { 0.0 } else { (sum / m as f64).sqrt() }, chi2, m)
 }
 
 /// The per-pixel maps of a tile, as [`pixel_maps`] fills them.
@@ -585,16 +592,6 @@ pub fn pixel_maps(
     }
 }
 
-/// `flags` without [`mask::NORMAL_FILLED`] where another bit already makes the pixel invalid
-/// (clipped, outside the pass, …): the bit counts the normals the two passes leave undetermined
-/// among pixels that are otherwise measured.
-fn normal_filled_only_if_measured(flags: u32) -> u32 {
-    if flags & mask::INVALID & !mask::NORMAL_FILLED != 0 {
-        flags & !mask::NORMAL_FILLED
-    } else {
-        flags
-    }
-}
-
+mod samples;
 #[cfg(test)]
 mod tests;

@@ -18,10 +18,11 @@
 //! the moment estimate and have no uncertainties. The machinery for δ ([`PassProblem::shift`])
 //! and the D′ scale stay for that work.
 //!
-//! The fit's weights come from [`NoiseModel::NOMINAL`] (`capture.toml` cannot give a noise
-//! model yet), so that a pixel's refined values depend on that pixel alone (a
-//! tile's maps are the whole fit's, bit for bit); the uncertainties use the noise estimated
-//! from the tile's own pixels (the sandwich covariance of [`super::refine::covariance`]).
+//! The fit's weights and uncertainties use `capture.toml`'s `[camera] noise` where it gives
+//! one. Otherwise the weights come from [`NoiseModel::NOMINAL`], so that a pixel's refined
+//! values depend on that pixel alone (a tile's maps are the whole fit's, bit for bit), and the
+//! uncertainties use the noise estimated from the tile's own pixels (the sandwich covariance of
+//! [`super::refine::covariance`]).
 
 use super::bin_model::BinModel;
 use super::noise::{estimate, NoiseModel, NoiseSample};
@@ -112,9 +113,14 @@ pub(super) fn refine_maps(
         height_at,
     };
     let t = std::time::Instant::now();
-    // `capture.toml` gives no noise model yet: the nominal weights, the estimated noise.
-    let weights = NoiseModel::NOMINAL;
-    let truth = estimate_noise(&ctx, out, &weights).unwrap_or(weights);
+    // `capture.toml`'s noise model for both, or the nominal weights and the estimated noise.
+    let (weights, truth) = match capture.noise {
+        Some(n) => (n.into(), n.into()),
+        None => (
+            NoiseModel::NOMINAL,
+            estimate_noise(&ctx, out, &NoiseModel::NOMINAL).unwrap_or(NoiseModel::NOMINAL),
+        ),
+    };
     super::trace::trace_time("noise estimate", &t);
     let u = refine_all(&ctx, out, &weights, &truth);
     super::trace::trace_time("least-squares refinement and uncertainties", &t);

@@ -21,7 +21,8 @@ use super::bands::Shared;
 use super::flat::EstimatorSettings;
 use super::laser::laser_heights;
 use super::pass::{fit_pass, PassFit};
-use super::pixel::{pixel_maps, PassData, PixelContext, PixelMaps};
+use super::pixel::PixelMaps;
+use super::residual_noise::{bin_noise, estimate_pixels, sample_rows, Inputs};
 use super::stream::StreamTimes;
 use super::surface::normals_from_displacement;
 use super::trace::trace_time;
@@ -29,7 +30,7 @@ use crate::capture::raw::Linearizer;
 use crate::capture::{Camera, Capture, PixelRect};
 use crate::maps::{mask, Maps};
 use crate::tables::normal::NormalTables;
-use crate::tables::{BinLobes, TableSettings};
+use crate::tables::TableSettings;
 use crate::{LlsError, Result};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -163,22 +164,47 @@ pub fn fit_rect(
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
     let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser, s, &tile, &height_at);
-    let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]));
+    // The residual rule's noise sample (`residual_noise`), where it is to be measured.
+    let two_betas = pass_ids.len() >= 2 && distinct_betas(capture, &pass_ids);
+    let rows = match shared.is_none() && capture.noise.is_none() && two_betas {
+        true => sample_rows(cam.height()),
+        false => Vec::new(),
+    };
+    let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]), &rows[..]);
     let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
 
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
-    let laser_normals = displacement_full.map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
+    let laser_full = displacement_full.map(|d| normals_from_displacement(cam, d, 1.2));
+    let laser_normals = laser_full.as_ref().map(|l| crop(l, &tile, w));
     let displacement: Option<Vec<f32>> = displacement_full.map(|d| crop(d, &tile, w));
     let (normal_tables, seconds_normal_tables) = pass_normal_tables(capture, &pass_ids, shared, table_height, s);
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
-    let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
+    let inputs = Inputs {
+        capture,
+        pass_ids: &pass_ids,
+        tile,
+        height_at: &height_at,
+        laser_normals: laser_full.as_deref().zip(laser_normals.as_deref()),
+    };
+    let noise = match shared.as_ref() {
+        Some(sh) => sh.bin_noise.clone(),
+        None => bin_noise(&inputs, &passes, normals.0, s),
+    };
+    trace_time("residual noise", &t3);
+    let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser, noise.as_deref());
     let unc = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     if shared.is_none() {
-        *shared = Some(Shared::of(&passes, found_laser, normal_tables.clone(), float_frames));
+        *shared = Some(Shared::of(
+            &passes,
+            found_laser,
+            normal_tables.clone(),
+            float_frames,
+            noise,
+        ));
     }
     drop(passes);
 
@@ -255,8 +281,13 @@ fn tile_maps(
     }
 }
 
-/// Each pass's calibration (scale, strip pixels) and tables, where an earlier rectangle found them.
-type Known<'a> = (Option<&'a [([f64; 3], usize)]>, Option<&'a [crate::tables::TableSet]>);
+/// Each pass's calibration (scale, strip pixels) and tables, where an earlier rectangle found
+/// them; the noise sample's rows to accumulate.
+type Known<'a> = (
+    Option<&'a [([f64; 3], usize)]>,
+    Option<&'a [crate::tables::TableSet]>,
+    &'a [usize],
+);
 
 /// [`fit_pass`] over the passes `pass_ids` in turn; `heights`: the surface height at an image
 /// pixel and the tables' heights; each pass's scale and tables where already known.
@@ -269,7 +300,7 @@ fn fit_passes(
     s: &FitSettings,
     run: &mut Run,
     after_pass: &dyn Fn(&[PassFit]),
-    (calibration, tables): Known,
+    (calibration, tables, sample_rows): Known,
 ) -> Result<Vec<PassFit>> {
     let mut passes = Vec::new();
     // The accumulators' running fields: one buffer, reused by each pass.
@@ -289,6 +320,7 @@ fn fit_passes(
             &mut spare,
             calibration.map(|c| c[k]),
             tables.map(|t| &t[k]),
+            sample_rows,
         )?;
         run.seconds.tables += fitted.1;
         run.seconds.fit += fitted.2;
@@ -330,7 +362,7 @@ fn preview_passes(
         .flatten();
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
-    let out = estimate_pixels(done, normals, s, tile, height_at, &no_laser);
+    let out = estimate_pixels(done, normals, s, tile, height_at, &no_laser, None);
     trace_time("preview: the passes so far estimated", &t);
     preview.passes_fitted(done.len(), pass_ids.len(), &out.material, &out.flags);
     trace_time("preview: written", &t);
@@ -402,39 +434,6 @@ fn frames_to_decode(capture: &Capture, pass_ids: &[usize]) -> u64 {
         } else {
             0
         }
-}
-
-/// Every pixel of `tile` from the passes' accumulators, tables and calibration: the bins'
-/// model means, then [`pixel_maps`]. `normals`: the §7.2 tables and the laser's normals.
-fn estimate_pixels(
-    passes: &[PassFit],
-    (normal_tables, laser_normals): (Option<&[NormalTables]>, Option<&[[f32; 3]]>),
-    s: &FitSettings,
-    tile: &PixelRect,
-    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
-    no_laser: &(dyn Fn(usize, usize) -> bool + Sync),
-) -> PixelMaps {
-    let a = s.tables.near_half_width;
-    let bin_lobes: Vec<BinLobes> = passes.iter().map(|pf| pf.tables.bin_lobes(a, s.bins)).collect();
-    let ctx = PixelContext {
-        passes: passes
-            .iter()
-            .zip(&bin_lobes)
-            .map(|(pf, bl)| PassData {
-                tables: &pf.tables,
-                acc: &pf.acc,
-                scale: pf.scale,
-                bin_lobes: bl,
-            })
-            .collect(),
-        normal_tables,
-        shared_normal_reads: normal_tables.is_some_and(|nt| nt[0].reads_like(&nt[1])),
-        laser_normals,
-        alphas: &s.tables.alphas,
-        estimator: s.estimator,
-        refit_iterations: s.refit_iterations,
-    };
-    pixel_maps(&ctx, tile, height_at, no_laser)
 }
 
 /// The report of a fit: `calibration` the first pass's (scale, strip pixels).
