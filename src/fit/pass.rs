@@ -144,14 +144,9 @@ fn accumulate_pass(
     let strip_rect = capture.diffuse_strip.region;
     let mut strip_acc = (strip && !tile.contains_rect(&strip_rect))
         .then(|| PassAccumulator::new(strip_rect, &|p| timing(strip_rect.pixel(p)), a, 1, clip, n, Vec::new()));
-    let w = cam.width();
-    let mut sample: Vec<Option<PassAccumulator>> = (sample_rows.iter())
-        .map(|&j| {
-            let r = super::residual_noise::row_rect(w, j);
-            let own = !super::residual_noise::row_in(tile, w, j);
-            own.then(|| PassAccumulator::new(r, &|p| timing(r.pixel(p)), a, s.bins, clip, n, Vec::new()))
-        })
-        .collect();
+    let mut sample = sample_accumulators(sample_rows, tile, cam.width(), &|r: PixelRect| {
+        PassAccumulator::new(r, &|p| timing(r.pixel(p)), a, s.bins, clip, n, Vec::new())
+    });
     // Frames no window of the tile or the strip reaches add nothing: they are not decoded; nor
     // are a frame's rows below the last one a window of the tile or the strip reaches.
     let mut rows = acc.rows_needed();
@@ -160,13 +155,9 @@ fn accumulate_pass(
             .zip(sa.rows_needed())
             .for_each(|(a, b)| *a = (*a).max(b));
     }
-    let mut first_row = match &strip_acc {
-        Some(_) => tile.y0.min(strip_rect.y0) as usize,
-        None => tile.y0 as usize,
-    };
-    for sa in sample.iter().flatten() {
-        first_row = first_row.min(sa.rect.y0 as usize);
-    }
+    // The first row any of the rectangles holds.
+    let others = strip_acc.iter().chain(sample.iter().flatten());
+    let first_row = others.fold(tile.y0, |r, sa| r.min(sa.rect.y0)) as usize;
     times.setup += t1.elapsed().as_secs_f64();
     let size = (cam.width(), cam.height());
     let bounds = FrameRows {
@@ -184,6 +175,20 @@ fn accumulate_pass(
         sa.finish();
     }
     Ok((acc, strip_acc, sample))
+}
+
+/// The noise sample's accumulators (`new` of a row's rectangle), one per row of `rows` that
+/// `tile` does not hold whole (None for a row it holds).
+fn sample_accumulators(
+    rows: &[usize],
+    tile: &PixelRect,
+    w: usize,
+    new: &dyn Fn(PixelRect) -> PassAccumulator,
+) -> Vec<Option<PassAccumulator>> {
+    use super::residual_noise::{row_in, row_rect};
+    rows.iter()
+        .map(|&j| (!row_in(tile, w, j)).then(|| new(row_rect(w, j))))
+        .collect()
 }
 
 /// A pass's accumulators: the tile's, the calibration strip's, the noise sample's rows'.

@@ -38,9 +38,20 @@ pub const SAMPLE_ROWS: usize = 16;
 const SAMPLE_PIXELS: usize = 4000;
 
 /// The image rows of the noise sample: [`SAMPLE_ROWS`] rows evenly spread over `height`.
-pub fn sample_rows(height: usize) -> Vec<usize> {
+pub fn rows_of(height: usize) -> Vec<usize> {
     let n = SAMPLE_ROWS.min(height);
     (0..n).map(|k| ((2 * k + 1) * height) / (2 * n)).collect()
+}
+
+/// The rows a fit of the passes `pass_ids` accumulates for the noise sample: [`rows_of`] where
+/// the residual rule applies (two passes at distinct β), the noise is to be measured (no
+/// `[camera] noise`) and this is the first rectangle of the image (`first`); else none.
+pub(super) fn sample_rows(capture: &Capture, pass_ids: &[usize], first: bool) -> Vec<usize> {
+    let two_betas = pass_ids.len() >= 2 && super::run::distinct_betas(capture, pass_ids);
+    match first && capture.noise.is_none() && two_betas {
+        true => rows_of(capture.camera.height()),
+        false => Vec::new(),
+    }
 }
 
 /// Whether image row `j` of an image `width` wide lies whole inside `tile`.
@@ -115,6 +126,8 @@ fn lobes(passes: &[PassFit], s: &FitSettings) -> Vec<BinLobes> {
 
 /// Unit normals per pixel of a rectangle.
 type Normals<'a> = &'a [[f32; 3]];
+/// A map of unit normals, one per pixel.
+type NormalMap = Vec<[f32; 3]>;
 
 /// What [`bin_noise`] reads besides the passes: the capture, the fitted rectangle, the surface
 /// height of an image pixel, and the laser's normals over the whole image and over the tile.
@@ -126,17 +139,40 @@ pub(super) struct Inputs<'a> {
     pub laser_normals: Option<(Normals<'a>, Normals<'a>)>,
 }
 
-/// Per pass, the noise of its residual bins (module docs); None where the residual rule does
-/// not apply (no §7.2 tables).
+impl<'a> Inputs<'a> {
+    /// The inputs of a fit of `tile` (see [`Inputs`]).
+    pub fn new(
+        capture: &'a Capture,
+        pass_ids: &'a [usize],
+        tile: PixelRect,
+        height_at: &'a (dyn Fn(usize, usize) -> f64 + Sync),
+        (full, in_tile): (&'a Option<NormalMap>, &'a Option<NormalMap>),
+    ) -> Self {
+        Inputs {
+            capture,
+            pass_ids,
+            tile,
+            height_at,
+            laser_normals: full.as_deref().zip(in_tile.as_deref()),
+        }
+    }
+}
+
+/// Per pass, the noise of its residual bins (module docs): `known` where an earlier rectangle
+/// of the image found it; None where the residual rule does not apply (no §7.2 tables).
 pub(super) fn bin_noise(
     inp: &Inputs,
     passes: &[PassFit],
     normal_tables: Option<&[NormalTables]>,
     s: &FitSettings,
+    known: Option<&Option<Vec<BinNoise>>>,
 ) -> Option<Vec<BinNoise>> {
+    if let Some(known) = known {
+        return known.clone();
+    }
     let normal_tables = normal_tables?;
     let w = inp.capture.camera.width();
-    let rows = sample_rows(inp.capture.camera.height());
+    let rows = rows_of(inp.capture.camera.height());
     let scaled = |n: CameraNoise, k: usize| {
         let l = median_bin_frames(inp, k, &rows, s).max(1.0);
         BinNoise {

@@ -137,13 +137,7 @@ pub fn fit_rect(
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
     let lin = Linearizer::new(&capture.response).clipping_at(capture.clip_level(float_frames));
-    let (times, seconds) = Default::default();
-    let mut run = Run {
-        lin,
-        tick: &tick,
-        times,
-        seconds,
-    };
+    let mut run = Run::new(lin, &tick);
 
     // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
     let t0 = Instant::now();
@@ -165,11 +159,7 @@ pub fn fit_rect(
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
     let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser, s, &tile, &height_at);
     // The residual rule's noise sample (`residual_noise`), where it is to be measured.
-    let two_betas = pass_ids.len() >= 2 && distinct_betas(capture, &pass_ids);
-    let rows = match shared.is_none() && capture.noise.is_none() && two_betas {
-        true => sample_rows(cam.height()),
-        false => Vec::new(),
-    };
+    let rows = sample_rows(capture, &pass_ids, shared.is_none());
     let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]), &rows[..]);
     let passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
 
@@ -181,30 +171,15 @@ pub fn fit_rect(
     let (normal_tables, seconds_normal_tables) = pass_normal_tables(capture, &pass_ids, shared, table_height, s);
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
-    let inputs = Inputs {
-        capture,
-        pass_ids: &pass_ids,
-        tile,
-        height_at: &height_at,
-        laser_normals: laser_full.as_deref().zip(laser_normals.as_deref()),
-    };
-    let noise = match shared.as_ref() {
-        Some(sh) => sh.bin_noise.clone(),
-        None => bin_noise(&inputs, &passes, normals.0, s),
-    };
-    trace_time("residual noise", &t3);
+    let inputs = Inputs::new(capture, &pass_ids, tile, &height_at, (&laser_full, &laser_normals));
+    let noise = bin_noise(&inputs, &passes, normals.0, s, shared.as_ref().map(|sh| &sh.bin_noise));
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser, noise.as_deref());
     let unc = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     if shared.is_none() {
-        *shared = Some(Shared::of(
-            &passes,
-            found_laser,
-            normal_tables.clone(),
-            float_frames,
-            noise,
-        ));
+        let nt = normal_tables.clone();
+        *shared = Some(Shared::of(&passes, found_laser, nt, float_frames, noise));
     }
     drop(passes);
 
@@ -392,6 +367,18 @@ struct Run<'a> {
     tick: &'a (dyn Fn() + Sync),
     times: StreamTimes,
     seconds: Seconds,
+}
+
+impl<'a> Run<'a> {
+    fn new(lin: Linearizer, tick: &'a (dyn Fn() + Sync)) -> Self {
+        let (times, seconds) = Default::default();
+        Run {
+            lin,
+            tick,
+            times,
+            seconds,
+        }
+    }
 }
 
 /// Wall-clock seconds of the fit's stages that are not the streaming's ([`StreamTimes`]).
@@ -589,6 +576,6 @@ pub(super) fn manifest_path(capture: &Capture) -> std::path::PathBuf {
     capture.root.join(crate::capture::MANIFEST_NAME)
 }
 
-fn distinct_betas(capture: &Capture, ids: &[usize]) -> bool {
+pub(super) fn distinct_betas(capture: &Capture, ids: &[usize]) -> bool {
     (capture.passes[ids[0]].beta_rad - capture.passes[ids[1]].beta_rad).abs() > 1f64.to_radians()
 }
