@@ -21,12 +21,14 @@
 //!
 //! The residual rule. A pass's K residual bins each average the L frames of their τ interval
 //! (`fit::accumulate`), so under the noise model of one linear sample σ²(x) = read² +
-//! (photon · x)² (`fit::noise`) a bin of value x carries the variance σ²(x) / L; the bins are also
-//! stored as f16 and the model is read from interpolated tables, a floor of [`FLOOR_RELATIVE`]
-//! (2⁻¹¹, half an f16 step) of the model's value. The pass's statistic is
-//! T = Σ e² / (σ²_bin(m) + (2⁻¹¹ m)²) over its covered bins and channels (e the bin's trace −
-//! model, m the model's value, both in camera linear units: unit-irradiance values times the
-//! calibration scale k). For a model that explains the trace, T is χ² with ν = 3K′ − p degrees
+//! (photon · x)² (`fit::noise`) a bin of value x carries the variance σ²(x) / L. The model has
+//! a floor of its own, relative to the pass's trace scale S = ρ̄_d + ρ̄_s/α rather than to each
+//! bin (the tables' lobes are interpolated in α and over the anchors, so their error sits at the
+//! lobe's peak): [`FLOOR_RELATIVE`] = 2⁻⁹ of S, four half-steps of the f16 bins and the fixed
+//! 0.2 % rule this replaces. The pass's statistic is T = Σ e² / (σ²_bin(m) + (2⁻⁹ S)²) over its
+//! covered bins and channels (e the bin's trace − model, m the model's value, both in camera
+//! linear units: unit-irradiance values times the calibration scale k). For a model that
+//! explains the trace, T is χ² with ν = 3K′ − p degrees
 //! of freedom (K′ covered bins, p = 7 fitted values with a lobe, 3 without), and the pass is
 //! flagged when T exceeds χ²_ν's upper [`FALSE_ALARM`] quantile (Wilson–Hilferty). The bin noise
 //! σ²_bin is, per pass, `capture.toml`'s `[camera] noise` divided by the pass's median bin
@@ -35,8 +37,10 @@
 //! encoding, and the moment estimate's own scatter about the least-squares fit alike).
 //!
 //! That rule is not tuned: 10⁻³ is a stated false-alarm rate per pass (about 2 × 10⁻³ per
-//! pixel, two passes), 2⁻¹¹ is the f16 bins' precision, and the noise is the capture's, given
-//! or measured; no number comes from the flagged pixels. Deviations: the bins of one pass are
+//! pixel, two passes), the floor is the fixed rule's bound (noise-free, the rule flags a pass
+//! whose RMS residual exceeds about 1.27 × 2⁻⁹ S), and the noise is the capture's, given or
+//! measured; no number comes from the flagged pixels. A normal beyond the tilted-lobe model's
+//! range (`tables::tilt`, 2δ = 10°) is flagged too ([`beyond_tilt_model`]): its lobe is not modelled. Deviations: the bins of one pass are
 //! taken to share one length (the pass's median), where a pixel's window length varies over the
 //! image by the sweep's geometry; neighbouring bins share the frame that straddles their edge
 //! (a slight correlation, ignored); and where no noise is given, the estimate's sample is a set
