@@ -16,13 +16,14 @@
 //! budget would cut into bands (`fit::bands`) is refused with the plan's numbers.
 
 use super::pass::PassFit;
-use super::pixel::{pixel_maps, PassData, PixelContext, PixelMaps};
+use super::pixel::PixelMaps;
+use super::residual_noise::estimate_pixels;
 use super::run::{fit_rect_models, manifest_path, FitOutput, FitSettings};
 use crate::brdf::Model;
 use crate::capture::{Capture, PixelRect};
 use crate::maps::{mask, Maps};
 use crate::tables::normal::NormalTables;
-use crate::tables::{BinLobes, TableSet};
+use crate::tables::TableSet;
 use crate::{LlsError, Result};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -100,6 +101,8 @@ pub(super) struct Geometry<'a> {
     pub laser_normals: Option<&'a [[f32; 3]]>,
     /// The tables' heights (the §7.2 tables are at their middle).
     pub table_heights: &'a [f64],
+    /// The residual rule's noise per pass (`residual_noise`), shared by every model.
+    pub bin_noise: Option<&'a [super::normal_check::BinNoise]>,
 }
 
 /// One further model's per-pixel maps, with its settings, uncertainties and second lobe, the seconds of its
@@ -154,7 +157,7 @@ pub(super) fn estimate_others(
         let tables_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let normals = (nt.as_deref(), g.laser_normals);
-        let mut maps = estimate_pixels(passes, normals, &sm, g.tile, g.height_at, g.no_laser);
+        let mut maps = estimate_pixels(passes, normals, &sm, g.tile, g.height_at, g.no_laser, g.bin_noise);
         let extras = super::refine_pass::refine_maps(capture, g.pass_ids, passes, &sm, g.tile, g.height_at, &mut maps);
         super::trace::trace_time(&format!("model {}: tables and per-pixel stage", model.name()), &t);
         out.push(ModelEstimate {
@@ -216,39 +219,6 @@ pub(super) fn normal_tables(
     let seconds = t.elapsed().as_secs_f64();
     super::trace::trace_time("normal tables", &t);
     (nt, seconds)
-}
-
-/// Every pixel of `tile` from the passes' accumulators, tables and calibration: the bins'
-/// model means, then [`pixel_maps`]. `normals`: the §7.2 tables and the laser's normals.
-pub(super) fn estimate_pixels(
-    passes: &[PassFit],
-    (normal_tables, laser_normals): (Option<&[NormalTables]>, Option<&[[f32; 3]]>),
-    s: &FitSettings,
-    tile: &PixelRect,
-    height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
-    no_laser: &(dyn Fn(usize, usize) -> bool + Sync),
-) -> PixelMaps {
-    let a = s.tables.near_half_width;
-    let bin_lobes: Vec<BinLobes> = passes.iter().map(|pf| pf.tables.bin_lobes(a, s.bins)).collect();
-    let ctx = PixelContext {
-        passes: passes
-            .iter()
-            .zip(&bin_lobes)
-            .map(|(pf, bl)| PassData {
-                tables: &pf.tables,
-                acc: &pf.acc,
-                scale: pf.scale,
-                bin_lobes: bl,
-            })
-            .collect(),
-        normal_tables,
-        shared_normal_reads: normal_tables.is_some_and(|nt| nt[0].reads_like(&nt[1])),
-        laser_normals,
-        alphas: &s.tables.alphas,
-        estimator: s.estimator,
-        refit_iterations: s.refit_iterations,
-    };
-    pixel_maps(&ctx, tile, height_at, no_laser)
 }
 
 /// The choice map of a comparison: per pixel, `k` ≥ 1 where `fits[k − 1]` has the lowest

@@ -21,8 +21,10 @@ use super::assemble::{Outputs, Seconds};
 use super::bands::Shared;
 use super::flat::EstimatorSettings;
 use super::laser::laser_heights;
-use super::models::{estimate_pixels, normal_tables, pass_normal_tables};
+use super::models::{normal_tables, pass_normal_tables};
 use super::pass::{fit_pass, PassFit};
+use super::residual_noise::estimate_pixels;
+use super::residual_noise::{bin_noise, sample_rows, Inputs};
 use super::stream::StreamTimes;
 use super::surface::normals_from_displacement;
 use super::trace::trace_time;
@@ -161,17 +163,22 @@ pub(super) fn fit_rect_models(
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
     let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser, s, &tile, &height_at);
-    let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]));
+    // The residual rule's noise sample (`residual_noise`), where it is to be measured.
+    let rows = sample_rows(capture, &pass_ids, shared.is_none());
+    let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]), &rows[..]);
     let mut passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
 
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
-    let laser_normals = displacement_full.map(|d| crop(&normals_from_displacement(cam, d, 1.2), &tile, w));
+    let laser_full = displacement_full.map(|d| normals_from_displacement(cam, d, 1.2));
+    let laser_normals = laser_full.as_ref().map(|l| crop(l, &tile, w));
     let displacement: Option<Vec<f32>> = displacement_full.map(|d| crop(d, &tile, w));
     let (normal_tables, seconds_normal_tables) = pass_normal_tables(capture, &pass_ids, shared, table_height, s);
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
-    let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser);
+    let inputs = Inputs::new(capture, &pass_ids, tile, &height_at, (&laser_full, &laser_normals));
+    let noise = bin_noise(&inputs, &passes, normals.0, s, shared.as_ref().map(|sh| &sh.bin_noise));
+    let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser, noise.as_deref());
     flag_laser_edges(&mut out.flags, laser, &tile, w);
     let extras = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
@@ -184,13 +191,15 @@ pub(super) fn fit_rect_models(
         no_laser: &no_laser,
         laser_normals: normals.1,
         table_heights: &table_heights,
+        bin_noise: noise.as_deref(),
     };
     let mut estimates = super::models::estimate_others(&g, &mut passes, s, others)?;
     for e in &mut estimates {
         flag_laser_edges(&mut e.out.flags, laser, &tile, w);
     }
     if shared.is_none() {
-        *shared = Some(Shared::of(&passes, found_laser, normal_tables.clone(), float_frames));
+        let nt = normal_tables.clone();
+        *shared = Some(Shared::of(&passes, found_laser, nt, float_frames, noise));
     }
     drop(passes);
 
@@ -221,14 +230,19 @@ fn flag_laser_edges(flags: &mut [u32], laser: Option<&super::laser::LaserHeights
         for (p, f) in flags.iter_mut().enumerate() {
             let (i, j) = tile.pixel(p);
             if l.footprint_edge[j * width + i] {
-                *f |= mask::LASER_EDGE;
+                *f |= crate::maps::mask::LASER_EDGE;
             }
         }
     }
 }
 
-/// Each pass's calibration (scale, strip pixels) and tables, where an earlier rectangle found them.
-type Known<'a> = (Option<&'a [([f64; 3], usize)]>, Option<&'a [crate::tables::TableSet]>);
+/// Each pass's calibration (scale, strip pixels) and tables, where an earlier rectangle found
+/// them; the noise sample's rows to accumulate.
+type Known<'a> = (
+    Option<&'a [([f64; 3], usize)]>,
+    Option<&'a [crate::tables::TableSet]>,
+    &'a [usize],
+);
 
 /// [`fit_pass`] over the passes `pass_ids` in turn; `heights`: the surface height at an image
 /// pixel and the tables' heights; each pass's scale and tables where already known.
@@ -241,7 +255,7 @@ fn fit_passes(
     s: &FitSettings,
     run: &mut Run,
     after_pass: &dyn Fn(&[PassFit]),
-    (calibration, tables): Known,
+    (calibration, tables, sample_rows): Known,
 ) -> Result<Vec<PassFit>> {
     let mut passes = Vec::new();
     // The accumulators' running fields: one buffer, reused by each pass.
@@ -261,6 +275,7 @@ fn fit_passes(
             &mut spare,
             calibration.map(|c| c[k]),
             tables.map(|t| &t[k]),
+            sample_rows,
         )?;
         run.seconds.tables += fitted.1;
         run.seconds.fit += fitted.2;
@@ -302,7 +317,7 @@ fn preview_passes(
         .flatten();
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
-    let out = estimate_pixels(done, normals, s, tile, height_at, &no_laser);
+    let out = estimate_pixels(done, normals, s, tile, height_at, &no_laser, None);
     trace_time("preview: the passes so far estimated", &t);
     preview.passes_fitted(done.len(), pass_ids.len(), &out.material, &out.flags);
     trace_time("preview: written", &t);
