@@ -23,7 +23,10 @@
 //!   taken is the largest second difference of the heights along u or v at the pixel and its
 //!   neighbours along that axis (the step's, which covers the kink's). Where that bound, or the
 //!   step correction itself, exceeds [`LASER_EDGE_TOLERANCE_MM`], the pixel is flagged
-//!   `LASER_EDGE` (its height kept: the footprint's, the best the laser gives there).
+//!   `LASER_EDGE`. Its height is the footprint's, the best the laser gives there, except where
+//!   the correction itself is beyond the tolerance: then the one-step model would carry the
+//!   height (a thin stroke or a corner, which it does not describe, gives such corrections: on
+//!   the manuscript they tilted two valid normals 14° and 23°), and the centre's reading is kept.
 //!
 //! Known limit: the bound is not noise-aware (heights' noise of 0.01 mm gives second
 //! differences near the tolerance, so a noisy capture flags many pixels; informational only).
@@ -100,8 +103,11 @@ pub fn footprint_heights(
                 return Some(y0);
             }
             let y = at(k, du, dv)? - gradient(k, 0) * du - gradient(k, 1) * dv;
+            // A correction beyond the tolerance means the one-step model carries the height
+            // (a thin stroke or a corner breaks it): not trusted, the centre's reading is kept.
             if (y - y0).abs() > LASER_EDGE_TOLERANCE_MM {
                 flagged[k] = true;
+                return Some(y0);
             }
             Some(y).filter(|&y| in_range(y))
         })

@@ -23,6 +23,7 @@ use super::flat::EstimatorSettings;
 use super::laser::laser_heights;
 use super::models::{normal_tables, pass_normal_tables};
 use super::pass::{fit_pass, PassFit};
+use super::pixel::PixelMaps;
 use super::residual_noise::estimate_pixels;
 use super::residual_noise::{bin_noise, sample_rows, Inputs};
 use super::stream::StreamTimes;
@@ -150,7 +151,6 @@ pub(super) fn fit_rect_models(
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
     let mut run = Run::new(capture, float_frames, &tick);
-
     // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
     let found_laser = look_at_laser(capture, pass_ids[0], s, shared.is_none(), &mut run)?;
     let laser = shared.as_ref().map_or(found_laser.as_ref(), |sh| sh.laser.as_ref());
@@ -159,7 +159,6 @@ pub(super) fn fit_rect_models(
     let height_at = |i: usize, j: usize| displacement_full.map_or(0.0, |d| d[j * w + i] as f64);
     let table_heights = table_heights(cam, displacement_full);
     let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
-
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
     let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser, s, &tile, &height_at);
@@ -167,7 +166,6 @@ pub(super) fn fit_rect_models(
     let rows = sample_rows(capture, &pass_ids, shared.is_none());
     let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]), &rows[..]);
     let mut passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
-
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
     let laser_full = displacement_full.map(|d| normals_from_displacement(cam, d, 1.2));
@@ -178,11 +176,6 @@ pub(super) fn fit_rect_models(
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let inputs = Inputs::new(capture, &pass_ids, tile, &height_at, (&laser_full, &laser_normals));
     let noise = bin_noise(&inputs, &passes, normals.0, s, shared.as_ref().map(|sh| &sh.bin_noise));
-    let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser, noise.as_deref());
-    flag_laser_edges(&mut out.flags, laser, &tile, w);
-    let extras = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
-    trace_time("per-pixel estimates, normals, refit, residual", &t3);
-    let calibration = (passes[0].scale, passes[0].strip_pixels);
     let g = super::models::Geometry {
         capture,
         pass_ids: &pass_ids,
@@ -193,16 +186,14 @@ pub(super) fn fit_rect_models(
         table_heights: &table_heights,
         bin_noise: noise.as_deref(),
     };
-    let mut estimates = super::models::estimate_others(&g, &mut passes, s, others)?;
-    for e in &mut estimates {
-        flag_laser_edges(&mut e.out.flags, laser, &tile, w);
-    }
+    let (out, extras, estimates) = estimate_models(&g, &mut passes, (s, others), normals.0, laser)?;
+    trace_time("per-pixel estimates, normals, refit, residual", &t3);
+    let calibration = (passes[0].scale, passes[0].strip_pixels);
     if shared.is_none() {
         let nt = normal_tables.clone();
         *shared = Some(Shared::of(&passes, found_laser, nt, float_frames, noise));
     }
     drop(passes);
-
     // §8: translucency from the backlit and empty light-box photographs.
     let translucency = translucency_of(capture, &tile)?;
     // The normal tables count as tables, not estimates; the other models' seconds are theirs.
@@ -221,6 +212,29 @@ pub(super) fn fit_rect_models(
     let rest = o.others(estimates, (&run.seconds, &run.times));
     let first = o.one(s, (out, extras), normals.0.is_some(), (&run.seconds, &run.times), true);
     Ok(std::iter::once(first).chain(rest).collect())
+}
+
+/// The first model's per-pixel maps and refinement, then the further models' (`fit::models`)
+/// from the same accumulators, each with the laser's footprint edges flagged.
+fn estimate_models(
+    g: &super::models::Geometry,
+    passes: &mut [PassFit],
+    (s, others): (&FitSettings, &[crate::brdf::Model]),
+    normal_tables: Option<&[crate::tables::normal::NormalTables]>,
+    laser: Option<&super::laser::LaserHeights>,
+) -> Result<(
+    PixelMaps,
+    super::refine_pass::RefinedExtras,
+    Vec<super::models::ModelEstimate>,
+)> {
+    let w = g.capture.camera.width();
+    let normals = (normal_tables, g.laser_normals);
+    let mut out = estimate_pixels(passes, normals, s, g.tile, g.height_at, g.no_laser, g.bin_noise);
+    flag_laser_edges(&mut out.flags, laser, g.tile, w);
+    let extras = super::refine_pass::refine_maps(g.capture, g.pass_ids, passes, s, g.tile, g.height_at, &mut out);
+    let mut estimates = super::models::estimate_others(g, passes, s, others)?;
+    (estimates.iter_mut()).for_each(|e| flag_laser_edges(&mut e.out.flags, laser, g.tile, w));
+    Ok((out, extras, estimates))
 }
 
 /// Sets `LASER_EDGE` in the `flags` of `tile`'s pixels where the laser's footprint straddles an
