@@ -1,6 +1,7 @@
 //! Issue 20 §4: on the manuscript (as the demo simulates it, 160×120, noise-free) no normal the
 //! fit calls valid is more than 10° from the truth, the relit PSNR is at least 35 dB under each
-//! of the three novel lights, and the normals the two passes do not determine (§7.2) are flagged
+//! of the three novel lights (over the valid pixels, and over every pixel with the filled ones
+//! counted), and the normals the two passes do not determine (§7.2) are flagged
 //! `NORMAL_FILLED`, counted in the fit's report and filled from the displacement's.
 
 mod common;
@@ -49,6 +50,10 @@ fn relit_psnr_is_at_least_35_db_under_every_novel_light() {
     for (i, p) in psnr.iter().enumerate() {
         assert!(*p >= 35.0, "light {}: {p:.2} dB", i + 1);
     }
+    assert_eq!(with_filled.len(), 3);
+    for (i, p) in with_filled.iter().enumerate() {
+        assert!(*p >= 35.0, "light {}: {p:.2} dB with the filled pixels", i + 1);
+    }
 }
 
 #[test]
@@ -62,8 +67,9 @@ fn undetermined_normals_are_flagged_counted_and_filled_from_the_displacement() {
     assert!(!flagged.is_empty(), "no normal flagged");
     assert_eq!(c.fit.report.mask_counts["normal filled"], flagged.len());
     assert!(flagged.iter().all(|&k| !mask::is_valid(m.mask[k])));
-    // Filled: each flagged normal is the displacement's (σ 1.2 px, as the fit derives it).
-    let laser = lls::fit::surface::normals_from_displacement(&m.camera, m.displacement_mm.as_ref().unwrap(), 1.2);
+    // Filled: each flagged normal is the displacement's, unsmoothed (`normal_check::FILL_SIGMA_PX`).
+    let sigma = lls::fit::normal_check::FILL_SIGMA_PX;
+    let laser = lls::fit::surface::normals_from_displacement(&m.camera, m.displacement_mm.as_ref().unwrap(), sigma);
     let n = m.normal.as_ref().unwrap();
     for &k in &flagged {
         assert_eq!(n[k], laser[k], "pixel {k}");

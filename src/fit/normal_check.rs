@@ -54,11 +54,23 @@
 //! and the fit's spurious lobes on a diffuse surface, ρ_s/α ≈ 0.005–0.1, must not count).
 //!
 //! The bit is **invalid** (in `mask::INVALID`), by this rule: a flagged pixel's normal is not
-//! measured. The fill is the displacement's gradient, smoothed over a few pixels (σ 1.2 px) and
-//! so too flat at features narrower than that (the gold's 1 mm sloped edges), and the pixel's
-//! reflectance was fitted under the registration of the untilted surface that the flags say it
-//! is not. The fill keeps the normal map free of hot pixels in renders and the viewer: a flagged
-//! pixel follows the displacement instead of a specular solve that is unreliable there.
+//! measured. The fill is the displacement's gradient **unsmoothed** ([`FILL_SIGMA_PX`] = 0: the
+//! central differences of `surface::normals_from_displacement` alone), not the σ 1.2 px that §7.2's
+//! blend takes to tame the laser's sub-frame noise. The flagged pixels are where the relief is
+//! steepest and narrowest: on the manuscript all of them lie on the gold's 1 mm sloped edges
+//! (tilted 20–28°), and at the demo's 160×120 (10° field at 600 mm, 55° tilt) a pixel is
+//! 0.66 mm across and 1.15 mm along the page, so the edge spans 1–1.5 px and the central
+//! differences (±1 px) already average over it; a σ 1.2 px Gaussian (0.8–1.4 mm) flattens it
+//! further. Measured on that manuscript (noise-free, `tests/outlier_normals.rs`, 442 flagged):
+//! the filled normals' 90th-percentile error is 18.0° at σ 1.2 px and 12.5° unsmoothed, and the
+//! relit PSNR over every pixel with the flagged ones counted rises from 35.9 / 43.3 / 34.2 dB
+//! to 38.7 / 45.2 / 36.5 dB under the three novel lights (`evaluate::novel_lights`); with the
+//! true normals at the flagged pixels it would be 42.9 / 49.4 / 41.8 dB, with the true
+//! reflectance (normals left) 36.1 / 41.9 / 34.5 dB: the normal, not the reflectance fitted
+//! under the untilted registration, carries the error. Deviation: in a noisy capture the
+//! unsmoothed fill carries the laser's noise at those pixels (they are invalid either way). The
+//! fill keeps the normal map free of hot pixels in renders and the viewer: a flagged pixel
+//! follows the displacement instead of a specular solve that is unreliable there.
 //! Deviation from the paper: it blends every pixel's normals by ρ_s/α alone and flags nothing.
 
 use super::flat::StoredFit;
@@ -193,6 +205,23 @@ pub fn normal_filled_only_if_measured(flags: u32) -> u32 {
         flags & !mask::NORMAL_FILLED
     } else {
         flags
+    }
+}
+
+/// Gaussian σ (pixels) of the displacement smoothing behind a flagged pixel's fill: none (module
+/// docs: the narrowest relief, the gold's 1 mm sloped edges, spans about two pixels).
+pub const FILL_SIGMA_PX: f64 = 0.0;
+
+/// Replaces the normal of each pixel that `flags` marks [`mask::NORMAL_FILLED`] by `fill`'s (the
+/// displacement's gradient at [`FILL_SIGMA_PX`]); nothing without normals or a fill.
+pub fn refill(flags: &[u32], normals: Option<&mut [[f32; 3]]>, fill: Option<&[[f32; 3]]>) {
+    let (Some(normals), Some(fill)) = (normals, fill) else {
+        return;
+    };
+    for ((n, f), &m) in normals.iter_mut().zip(fill).zip(flags) {
+        if m & mask::NORMAL_FILLED != 0 {
+            *n = *f;
+        }
     }
 }
 

@@ -22,6 +22,7 @@ use super::bands::Shared;
 use super::flat::EstimatorSettings;
 use super::laser::laser_heights;
 use super::models::{normal_tables, pass_normal_tables};
+use super::normal_check::{refill, FILL_SIGMA_PX};
 use super::pass::{fit_pass, PassFit};
 use super::residual_noise::estimate_pixels;
 use super::residual_noise::{bin_noise, sample_rows, Inputs};
@@ -181,6 +182,9 @@ pub(super) fn fit_rect_models(
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser, noise.as_deref());
     flag_laser_edges(&mut out.flags, laser, &tile, w);
     let extras = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
+    // A flagged normal's fill: the displacement's gradient, unsmoothed (`normal_check::FILL_SIGMA_PX`).
+    let fill = displacement_full.map(|d| crop(&normals_from_displacement(cam, d, FILL_SIGMA_PX), &tile, w));
+    refill(&out.flags, out.normals.as_deref_mut(), fill.as_deref());
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     let g = super::models::Geometry {
@@ -196,6 +200,7 @@ pub(super) fn fit_rect_models(
     let mut estimates = super::models::estimate_others(&g, &mut passes, s, others)?;
     for e in &mut estimates {
         flag_laser_edges(&mut e.out.flags, laser, &tile, w);
+        refill(&e.out.flags, e.out.normals.as_deref_mut(), fill.as_deref());
     }
     if shared.is_none() {
         let nt = normal_tables.clone();
