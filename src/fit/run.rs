@@ -182,8 +182,7 @@ pub(super) fn fit_rect_models(
     let mut out = estimate_pixels(&passes, normals, s, &tile, &height_at, &no_laser, noise.as_deref());
     flag_laser_edges(&mut out.flags, laser, &tile, w);
     let extras = super::refine_pass::refine_maps(capture, &pass_ids, &passes, s, &tile, &height_at, &mut out);
-    // A flagged normal's fill: the displacement's gradient, unsmoothed (`normal_check::FILL_SIGMA_PX`).
-    let fill = displacement_full.map(|d| crop(&normals_from_displacement(cam, d, FILL_SIGMA_PX), &tile, w));
+    let fill = fill_normals(cam, displacement_full, &tile, w);
     refill(&out.flags, out.normals.as_deref_mut(), fill.as_deref());
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
@@ -226,6 +225,17 @@ pub(super) fn fit_rect_models(
     let rest = o.others(estimates, (&run.seconds, &run.times));
     let first = o.one(s, (out, extras), normals.0.is_some(), (&run.seconds, &run.times), true);
     Ok(std::iter::once(first).chain(rest).collect())
+}
+
+/// `tile`'s flagged normals' fill: the displacement's gradient, unsmoothed
+/// (`normal_check::FILL_SIGMA_PX`); None without a displacement.
+fn fill_normals(
+    cam: &crate::capture::Camera,
+    disp: Option<&[f32]>,
+    tile: &PixelRect,
+    w: usize,
+) -> Option<Vec<[f32; 3]>> {
+    disp.map(|d| crop(&normals_from_displacement(cam, d, FILL_SIGMA_PX), tile, w))
 }
 
 /// Sets `LASER_EDGE` in the `flags` of `tile`'s pixels where the laser's footprint straddles an
