@@ -22,6 +22,7 @@ use super::bands::Shared;
 use super::flat::EstimatorSettings;
 use super::laser::laser_heights;
 use super::models::{normal_tables, pass_normal_tables};
+use super::normal_check::{refill, FILL_SIGMA_PX};
 use super::pass::{fit_pass, PassFit};
 use super::pixel::PixelMaps;
 use super::residual_noise::estimate_pixels;
@@ -176,6 +177,7 @@ pub(super) fn fit_rect_models(
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let inputs = Inputs::new(capture, &pass_ids, tile, &height_at, (&laser_full, &laser_normals));
     let noise = bin_noise(&inputs, &passes, normals.0, s, shared.as_ref().map(|sh| &sh.bin_noise));
+    let fill = fill_normals(cam, displacement_full, &tile, w);
     let g = super::models::Geometry {
         capture,
         pass_ids: &pass_ids,
@@ -186,7 +188,7 @@ pub(super) fn fit_rect_models(
         table_heights: &table_heights,
         bin_noise: noise.as_deref(),
     };
-    let (out, extras, estimates) = estimate_models(&g, &mut passes, (s, others), normals.0, laser)?;
+    let (out, extras, estimates) = estimate_models(&g, &mut passes, (s, others), normals.0, (laser, fill.as_deref()))?;
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     if shared.is_none() {
@@ -215,13 +217,14 @@ pub(super) fn fit_rect_models(
 }
 
 /// The first model's per-pixel maps and refinement, then the further models' (`fit::models`)
-/// from the same accumulators, each with the laser's footprint edges flagged.
+/// from the same accumulators, each with the laser's footprint edges flagged and its flagged
+/// normals refilled from `fill` (`normal_check::refill`).
 fn estimate_models(
     g: &super::models::Geometry,
     passes: &mut [PassFit],
     (s, others): (&FitSettings, &[crate::brdf::Model]),
     normal_tables: Option<&[crate::tables::normal::NormalTables]>,
-    laser: Option<&super::laser::LaserHeights>,
+    (laser, fill): (Option<&super::laser::LaserHeights>, Option<&[[f32; 3]]>),
 ) -> Result<(
     PixelMaps,
     super::refine_pass::RefinedExtras,
@@ -232,9 +235,24 @@ fn estimate_models(
     let mut out = estimate_pixels(passes, normals, s, g.tile, g.height_at, g.no_laser, g.bin_noise);
     flag_laser_edges(&mut out.flags, laser, g.tile, w);
     let extras = super::refine_pass::refine_maps(g.capture, g.pass_ids, passes, s, g.tile, g.height_at, &mut out);
+    refill(&out.flags, out.normals.as_deref_mut(), fill);
     let mut estimates = super::models::estimate_others(g, passes, s, others)?;
-    (estimates.iter_mut()).for_each(|e| flag_laser_edges(&mut e.out.flags, laser, g.tile, w));
+    for e in &mut estimates {
+        flag_laser_edges(&mut e.out.flags, laser, g.tile, w);
+        refill(&e.out.flags, e.out.normals.as_deref_mut(), fill);
+    }
     Ok((out, extras, estimates))
+}
+
+/// `tile`'s flagged normals' fill: the displacement's gradient, unsmoothed
+/// (`normal_check::FILL_SIGMA_PX`); None without a displacement.
+fn fill_normals(
+    cam: &crate::capture::Camera,
+    disp: Option<&[f32]>,
+    tile: &PixelRect,
+    w: usize,
+) -> Option<Vec<[f32; 3]>> {
+    disp.map(|d| crop(&normals_from_displacement(cam, d, FILL_SIGMA_PX), tile, w))
 }
 
 /// Sets `LASER_EDGE` in the `flags` of `tile`'s pixels where the laser's footprint straddles an
