@@ -4,7 +4,7 @@
 //! the clean tolerances of `tests/flat_fit.rs` (|Δρ_d| ≤ 0.01, Δρ_s/ρ_s and Δα/α ≤ 5 %, more
 //! than 95 % of each material's pixels valid) on every material, the strips included.
 
-mod common;
+use crate::common;
 
 use common::run::{lls, ok};
 use lls::capture::Capture;
@@ -24,12 +24,14 @@ struct Case {
     seconds: f64,
 }
 
-/// The test card at `exposure`, with `exposures` (empty: one), fitted.
+/// The test card at 96 × 72 at `exposure`, with `exposures` (empty: one), fitted.
 fn case(exposure: f64, exposures: &[f64]) -> Case {
     let dir = tempfile::tempdir().unwrap();
     let scan = dir.path().join("scan");
     std::fs::create_dir_all(&scan).unwrap();
     let s = SimSettings {
+        width: 96,
+        height: 72,
         exposure,
         exposures: exposures.to_vec(),
         ..SimSettings::default()

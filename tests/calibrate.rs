@@ -1,7 +1,7 @@
 //! End-to-end tests of `lls calibrate` on the virtual apparatus's checkerboard photographs and
 //! exposure brackets (issue 4). Every figure asserted here is measured in `docs/figures.md`.
 
-mod common;
+use crate::common;
 
 use common::board::photo;
 use lls::calibrate::response::{recover_response, BracketImage, ResponseSettings};

@@ -6,7 +6,7 @@
 //! standard errors it reports (σ from (JᵀJ)⁻¹ σ² at the solution), with its corners close to the
 //! true ones; with `--tangential` it finds this lens's p1, p2 at 0 within 3σ.
 
-mod common;
+use crate::common;
 
 use common::board::photo;
 use lls::calibrate::{calibrate_camera, detect_board, BoardSpec, CalibrationSettings, DetectedBoard};

@@ -8,7 +8,7 @@ use lls::rig::RigPlan;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-mod common;
+use crate::common;
 
 use common::run::{lls, ok};
 use common::scores::{assert_scored_within, Tolerances};

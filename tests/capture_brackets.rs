@@ -6,7 +6,7 @@
 //! alone clips the strip; a run stopped mid-bracket and resumed gives the uninterrupted
 //! capture, manifest and files alike; the flag's errors; `--fit` refused.
 
-mod common;
+use crate::common;
 
 use common::run::{lls, ok};
 use lls::evaluate::{format_scores, score_materials, MaterialScore};

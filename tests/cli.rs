@@ -2,7 +2,7 @@
 //! `render`, `trace` and `table`, and bad input that must fail with a message naming the file and
 //! field, writing nothing.
 
-mod common;
+use crate::common;
 
 use common::files::copy_dir;
 use std::path::{Path, PathBuf};

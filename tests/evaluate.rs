@@ -3,7 +3,7 @@
 //! (`lls::evaluate`, the demo's tables), exact on maps with known errors; clear errors for a
 //! truth of another size and for a truth without material ids.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -1,7 +1,7 @@
 //! End-to-end: the test card through the virtual apparatus and the flat fit (paper §6), checked
 //! against ground truth with the tolerances of the core issue.
 
-mod common;
+use crate::common;
 
 use lls::evaluate::{format_scores, novel_lights, relit_psnr, score_materials, MaterialScore};
 use lls::maps::mask;

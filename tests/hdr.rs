@@ -3,7 +3,7 @@
 //! A capture rendered to OpenEXR with its glossy peaks at ≥ 10× the calibration strip's level
 //! meets the clean tolerances with those pixels valid (`docs/capture-format.md`, *HDR frames*).
 
-mod common;
+use crate::common;
 
 use common::cards::{material, StripedCard};
 use common::scores::{assert_scored_within, Tolerances};

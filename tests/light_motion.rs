@@ -1,7 +1,7 @@
 //! Light motion from the laser (paper §4.2): `lls calibrate light` on simulated test-card captures
 //! recovers the tube's positions, reports a slipping gantry, and the capture then fits.
 
-mod common;
+use crate::common;
 
 use common::scores::{assert_scored_within, Tolerances};
 use lls::calibrate::light::{calibrate_light, LightMotion, LightSettings};

@@ -7,7 +7,7 @@
 //! in one pass: the choice map picks each material's own model, and the chosen model's maps meet
 //! the same targets (clean and 1 % noise) and 40 dB relit, per material class.
 
-mod common;
+use crate::common;
 
 use common::scores::{assert_scored_within, Tolerances};
 use lls::brdf::Model;

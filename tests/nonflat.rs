@@ -2,7 +2,7 @@
 //! apparatus and the non-flat fit (paper §7–§8), against ground truth with the non-flat issue's
 //! tolerances, noise-free and with 1 % noise and 8-bit sRGB quantisation.
 
-mod common;
+use crate::common;
 
 use lls::evaluate::{format_geometry, format_scores, score_geometry, score_materials, GeometryScore};
 use lls::simulate::manuscript::ms;

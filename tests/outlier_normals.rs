@@ -4,7 +4,7 @@
 //! counted), and the normals the two passes do not determine (§7.2) are flagged
 //! `NORMAL_FILLED`, counted in the fit's report and filled from the displacement's.
 
-mod common;
+use crate::common;
 
 use lls::evaluate::{novel_lights, relit_psnr};
 use lls::maps::mask;

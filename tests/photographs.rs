@@ -4,7 +4,7 @@
 //! positions, and the fit then meets the core tolerances against ground truth. Frames are 8-bit
 //! through the camera's non-linear (filmic) response, decoded through the recovered curve.
 
-mod common;
+use crate::common;
 
 use common::scores::{assert_scored_within, Tolerances};
 use lls::calibrate::session::calibrate_all;

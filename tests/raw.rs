@@ -5,7 +5,7 @@
 
 #![cfg(feature = "raw")]
 
-mod common;
+use crate::common;
 
 use common::cards::{material, StripedCard};
 use common::dng::{write_bayer_dng, BLACK, WHITE};

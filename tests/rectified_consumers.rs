@@ -4,7 +4,7 @@
 //! from the top against the closed form, exported (glTF read back with the `gltf` crate and, where
 //! Node is present, the Khronos validator; PNGs, OpenLIME), served by the viewer and merged from two halves.
 
-mod common;
+use crate::common;
 
 use common::run::ok;
 use lls::maps::{Maps, MaterialMaps, Rectified};

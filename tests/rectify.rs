@@ -7,7 +7,7 @@
 //! bad flags named, the input folder untouched, `lls fit --rectify`, `lls evaluate` of
 //! rectified maps.
 
-mod common;
+use crate::common;
 
 use lls::capture::Capture;
 use lls::evaluate::{format_geometry, format_scores, score_geometry_with, score_materials};

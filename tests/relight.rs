@@ -4,7 +4,7 @@
 //! Khronos validator), 16-bit PNGs and TIFFs and an OpenLIME package (its DeepZoom tile tree
 //! against OpenLIME's layout: `src/export/openlime.rs`'s tests).
 
-mod common;
+use crate::common;
 
 use common::fixtures;
 use common::gltf_validator::khronos_validate;

@@ -5,8 +5,7 @@
 //! status 1) while the other capture completes. Without Slurm (or without root) that test skips
 //! with one line saying why; the scripts' own checks need no Slurm.
 
-#[path = "common/files.rs"]
-mod files;
+use crate::common::files;
 
 use lls::maps::Maps;
 use std::path::{Path, PathBuf};

@@ -1,6 +1,6 @@
 //! Reflectance-table checks against closed forms (paper §6.1).
 
-mod common;
+use crate::common;
 
 use common::fixtures;
 use lls::capture::{Camera, LightRig, Pass};

@@ -1,7 +1,7 @@
 //! `lls view`: the server (routes, content types, no path traversal, loopback only, clean stop)
 //! over real sockets, and the command. The page in headless Chromium: `tests/viewer_browser.rs`.
 
-mod common;
+use crate::common;
 
 use common::viewer::{start, test_maps, H, W};
 use std::io::{Read, Write};

@@ -2,7 +2,7 @@
 //! shader must show what `render_point_lights` computes). Skips, printing `SKIPPED`, without
 //! Chromium.
 
-mod common;
+use crate::common;
 
 use common::viewer::{start, test_maps, H, W};
 use lls::render::{parse_point_light, render_point_lights};
