@@ -379,7 +379,7 @@ impl<'a> PixelContext<'a> {
                 clip: pd.acc.clip as f64,
                 near_half_width: pd.acc.near_half_width as f64,
             };
-            if let Ok(fit) = fit_censored(&input, self.alphas, &self.estimator) {
+            if let Ok(fit) = censored_trace::counted(fit_censored(&input, self.alphas, &self.estimator)) {
                 results[k] = Some(fit);
                 st.clipped = false;
             }
@@ -492,6 +492,7 @@ fn residual(
     let (mut sum, mut m, mut chi2) = (0.0, 0usize, 0.0);
     let first_sample = bins.samples.as_ref().map_or(0, |v| v.len());
     let model_means = bins.diffuse.iter().zip(&bins.specular);
+    let trace = samples::trace_scales(fit, &pd.scale);
     for (q, (o, (&d, &sp))) in bins.observed.chunks_exact(3).zip(model_means).enumerate() {
         if (covered >> q) & 1 == 0 {
             continue;
@@ -501,7 +502,7 @@ fn residual(
             let e = o[c] as f64 / pd.scale[c] - model;
             sum += e * e;
             m += 1;
-            chi2 += samples::weighed_square(noise, fit, model, e, pd.scale[c], &mut bins.samples);
+            chi2 += samples::weighed_square(noise, trace[c], model, e, pd.scale[c], &mut bins.samples);
         }
     }
     samples::scale_samples(bins, first_sample, m, fit);
@@ -583,6 +584,7 @@ pub fn pixel_maps(
             }
         });
     drop(normal_rows);
+    censored_trace::print();
     PixelMaps {
         material,
         alpha_before_refit,
@@ -592,6 +594,7 @@ pub fn pixel_maps(
     }
 }
 
+mod censored_trace;
 mod samples;
 #[cfg(test)]
 mod tests;

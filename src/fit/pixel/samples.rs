@@ -19,12 +19,20 @@ impl Scratch<'_> {
     }
 }
 
-/// e² / σ²_bin of a bin value of `fit` (model `model`, residual `e`, unit-irradiance units;
-/// `scale` the channel's calibration), camera linear units, kept in `samples` where collected;
-/// 0 without `noise` (the pass and its bins' noise).
+/// The trace scale of `fit` in each channel's camera linear units (`normal_check::trace_scale`
+/// times the channel's calibration `scale`): what [`weighed_square`] takes, computed once per
+/// pass of a pixel rather than once per bin value.
+pub(super) fn trace_scales(fit: &StoredFit, scale: &[f64; 3]) -> [f64; 3] {
+    let t = normal_check::trace_scale(fit);
+    [0, 1, 2].map(|c| t * scale[c])
+}
+
+/// e² / σ²_bin of a bin value (model `model`, residual `e`, unit-irradiance units; `scale` the
+/// channel's calibration, `trace` its [`trace_scales`] entry), camera linear units, kept in
+/// `samples` where collected; 0 without `noise` (the pass and its bins' noise).
 pub(super) fn weighed_square(
     noise: Option<(usize, BinNoise)>,
-    fit: &StoredFit,
+    trace: f64,
     model: f64,
     e: f64,
     scale: f64,
@@ -37,7 +45,7 @@ pub(super) fn weighed_square(
     if let Some(v) = samples.as_mut() {
         v.push((pass, x, ex * ex));
     }
-    ex * ex / n.variance(x, normal_check::trace_scale(fit) * scale)
+    ex * ex / n.variance(x, trace)
 }
 
 /// The squares collected from entry `first` on (one pass of one pixel: `n` bin values of
