@@ -101,6 +101,47 @@ fn float_capture() -> &'static Rendered {
     C.get_or_init(|| render(FrameFormat::Exr, SimSettings::default().exposure))
 }
 
+/// The float-frame capture with 1 % noise (`noise_rel`, the tests' noisy level).
+fn noisy_capture() -> &'static Rendered {
+    static C: OnceLock<Rendered> = OnceLock::new();
+    C.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let scan = dir.path().join("scan");
+        std::fs::create_dir_all(&scan).unwrap();
+        let mut st = settings(FrameFormat::Exr, SimSettings::default().exposure);
+        st.noise_rel = 0.01;
+        let sim = simulate(&GoldCard::new(), &st, &scan, &|_| {}).unwrap();
+        let capture = Capture::load(&scan).unwrap();
+        Rendered {
+            _dir: dir,
+            capture,
+            sim,
+        }
+    })
+}
+
+/// Tables that resolve the specular strip's lobe: α entries that start below its α = 0.01 (a
+/// thousandth apart from 0.004 to 0.03, then 0.005 apart to 0.1; the default table's first
+/// entry is the strip's α, where the censored fit's rule 3 masks the pixel), and the tube
+/// sampled along its axis four times as finely as by default (128 ψ panels, 8 φ nodes): with
+/// the default 32 × 4 the tables' lobe of α = 0.01 is wider than the tube's image of it
+/// (`strip_alpha_needs_the_finer_tube_quadrature`).
+fn strip_tables() -> lls::tables::TableSettings {
+    let mut alphas: Vec<f64> = (0..=26).map(|k| 0.004 + 0.001 * k as f64).collect();
+    alphas.extend((1..=14).map(|k| 0.03 + 0.005 * k as f64));
+    lls::tables::TableSettings {
+        alphas,
+        quadrature: FINE_TUBE,
+        ..Default::default()
+    }
+}
+
+/// The tube quadrature of [`strip_tables`].
+const FINE_TUBE: lls::tables::cylinder::Quadrature = lls::tables::cylinder::Quadrature {
+    psi_panels: 128,
+    phi_nodes: 8,
+};
+
 fn fit(capture: &Capture, clip: Option<f64>) -> FitOutput {
     fit_with(capture, clip, &FitSettings::default())
 }
@@ -144,58 +185,89 @@ fn fraction(sim: &Simulated, out: &FitOutput, material: usize, bit: u32) -> f64 
     pix.iter().filter(|&&k| out.maps.mask[k] & bit != 0).count() as f64 / pix.len() as f64
 }
 
-/// Material `material` clipped by `factor`: its score and the fractions censored and clipped.
-fn clipped_by(material: usize, factor: f64) -> (MaterialScore, f64, f64) {
-    let r = float_capture();
-    let clip = median_peak(r, material) / factor;
-    let out = fit(&r.capture, Some(clip));
-    let s = score(&r.sim, &out, material);
-    let (censored, clipped) = (
-        fraction(&r.sim, &out, material, mask::CENSORED),
-        fraction(&r.sim, &out, material, mask::CLIPPED),
-    );
-    eprintln!(
-        "{} clipped {factor}× (clip {clip:.4}): valid {:.1} %, censored {:.1} %, clipped {:.1} %, \
-         Δρ_s/ρ_s {:.4}, Δα/α {:.4}",
-        s.name,
-        100.0 * s.valid_fraction,
-        100.0 * censored,
-        100.0 * clipped,
-        s.rho_s_rel_err,
-        s.alpha_rel_err
-    );
-    (s, censored, clipped)
-}
-
 /// The issue's tolerance: ρ_s and α within 10 %, on a material recovered as the flat fit's
 /// scored materials are (more than 95 % of its pixels valid, `tests/flat_fit.rs`).
 fn recovered(s: &MaterialScore) -> bool {
     s.valid_fraction > 0.95 && s.rho_s_rel_err <= 0.10 && s.alpha_rel_err <= 0.10
 }
 
+/// One material of a capture clipped by a factor: the fractions of its pixels censored and
+/// clipped, and its valid pixels' errors ([`errors`]).
+struct Case {
+    censored: f64,
+    clipped: f64,
+    e: Errors,
+}
+
+/// Material `material` of `r` clipped by `factor` (its median peak over `factor`), fitted with
+/// the tables `tables` (None: the default).
+fn case(r: &Rendered, material: usize, factor: f64, tables: Option<lls::tables::TableSettings>) -> Case {
+    let clip = median_peak(r, material) / factor;
+    let mut settings = FitSettings::default();
+    if let Some(t) = tables {
+        settings.tables = t;
+    }
+    let out = fit_with(&r.capture, Some(clip), &settings);
+    let c = Case {
+        censored: fraction(&r.sim, &out, material, mask::CENSORED),
+        clipped: fraction(&r.sim, &out, material, mask::CLIPPED),
+        e: errors(&r.sim, &out, material),
+    };
+    eprintln!(
+        "{} clipped {factor}× (clip {clip:.4}): censored {:.1} %, clipped {:.1} %, {:?}",
+        r.sim.material_names[material],
+        100.0 * c.censored,
+        100.0 * c.clipped,
+        c.e
+    );
+    c
+}
+
+/// The issue's tolerance, 10 %, on the median and the 99th percentile of |Δρ_s| / ρ_s and
+/// |Δα| / α over the material's valid pixels.
+const TOLERANCE: f64 = 0.10;
+
+fn within(e: &Errors) -> bool {
+    [e.alpha[0].abs(), e.alpha[1], e.rho_s[0].abs(), e.rho_s[1]]
+        .iter()
+        .all(|&v| v <= TOLERANCE)
+}
+
+/// Gold leaf clipped 2×, 4× and 8×, noise-free and with 1 % noise: censored (more than 95 % of
+/// its pixels) and within the tolerance at every factor (its flanks determine the lobe at 8×
+/// too); no valid pixel beyond the tolerance.
 #[test]
 fn gold_clipped_2x_4x_8x_is_recovered() {
-    for factor in [2.0, 4.0, 8.0] {
-        let (s, censored, _) = clipped_by(GOLD, factor);
-        assert!(censored > 0.95, "gold {factor}×: {:.0} % censored", 100.0 * censored);
-        // At 8× too the flanks determine the lobe (recovered, not masked).
-        assert!(recovered(&s), "gold clipped {factor}×: {s:?}");
+    for (noise, r) in [("clean", float_capture()), ("1 % noise", noisy_capture())] {
+        for factor in [2.0, 4.0, 8.0] {
+            let c = case(r, GOLD, factor, None);
+            let at = format!("gold {noise} {factor}×: {:?}", c.e);
+            assert!(c.censored > 0.95, "{at}: {:.0} % censored", 100.0 * c.censored);
+            assert!(within(&c.e), "{at}");
+            assert!(c.e.alpha[2] <= TOLERANCE && c.e.rho_s[2] <= TOLERANCE, "{at}");
+        }
     }
 }
 
-/// The specular strip (α = 0.01, the table's sharpest entry) is masked `clipped` at 2×, 4× and
-/// 8×, by the censored fit's rule 3 (`fit::censored`): a lobe that sharp is the tube's image,
-/// whose flanks are the tube's edges, and they do not determine α (fitted, they gave ρ_s and α
-/// 15 % off at 2×; see `strip_alpha_is_at_the_tubes_resolution` for why).
+/// The specular strip (α = 0.01), with tables that resolve its lobe ([`strip_tables`]): clipped
+/// 2× and 4× it is censored and within the tolerance, noise-free and
+/// with 1 % noise; at 8× each pixel is recovered (valid, within the tolerance) or masked
+/// `clipped` (its flanks do not determine the lobe, `fit::censored`'s rules).
 #[test]
-fn specular_strip_clipped_2x_4x_8x_is_masked() {
-    for factor in [2.0, 4.0, 8.0] {
-        let (s, censored, clipped) = clipped_by(SPECULAR_STRIP, factor);
-        assert!(
-            clipped > 0.95,
-            "strip {factor}×: {:.0} % censored: {s:?}",
-            100.0 * censored
-        );
+fn specular_strip_clipped_2x_4x_8x_is_recovered_or_masked() {
+    for (noise, r) in [("clean", float_capture()), ("1 % noise", noisy_capture())] {
+        for factor in [2.0, 4.0, 8.0] {
+            let c = case(r, SPECULAR_STRIP, factor, Some(strip_tables()));
+            let at = format!("strip {noise} {factor}×: {:?}", c.e);
+            assert!((c.censored + c.clipped - 1.0).abs() < 1e-9, "{at}: every pixel clips");
+            if factor < 8.0 {
+                assert!(c.censored > 0.95, "{at}: {:.0} % censored", 100.0 * c.censored);
+            }
+            if c.e.count > 0 {
+                assert!(within(&c.e), "{at}");
+                assert!(c.e.alpha[2] <= TOLERANCE && c.e.rho_s[2] <= TOLERANCE, "{at}");
+            }
+        }
     }
 }
 
@@ -257,25 +329,63 @@ fn unclipped_pixels_are_unchanged() {
     assert!(same >= paper, "{same} unclipped pixels, {paper} of paper");
 }
 
-/// Why the clipped strip is masked rather than fitted: the tube does not resolve a lobe as sharp
-/// as the strip's even when nothing clips. With α entries below the strip's (0.004 to 0.03 a
-/// thousandth apart), so that its α is not held at the table's bound, the unclipped strip's α
-/// comes out 9.3 % off (ρ_s 2.4 %; gold leaf 0.7 % and 0.1 % in the same fit): the trace of a lobe
-/// narrower than the tube's image changes too little with α. A fit to a clipped strip's flanks,
-/// which carry less of the lobe, cannot do better than the whole trace.
+/// Why the strip needs [`strip_tables`], measured unclipped (80×60, noise-free, median Δα/α;
+/// p99 |Δα/α|): with the default tube quadrature (32 ψ panels of 4 nodes along the tube's
+/// axis, 4 φ nodes across it) the moments give −9.3 % (p99 60 %: pixels held at the table's
+/// first entry, ρ_s p99 115 % off); frames twice as dense change nothing (−9.4 %), so it is
+/// not the frame sampling; 8 φ nodes give −4.8 % (p99 60 %); 128 × 8 give −1.9 % (p99 2.3 %).
+/// The tables' lobe of α = 0.01 is wider than the tube's image of it: a ψ panel spans about
+/// 0.085 rad, against a lobe 2α ≈ 0.02 rad wide. The least-squares refinement against the
+/// residual bins reads the same tables and does not remove it (12 bins: +7.5 %, p99 25 %; 64
+/// bins: +10.8 %, p99 23 %); at 12 bins a bin is about 15 frames, wider than the strip's lobe.
 #[test]
-fn strip_alpha_is_at_the_tubes_resolution() {
-    let mut settings = FitSettings::default();
-    let mut alphas: Vec<f64> = (0..=26).map(|k| 0.004 + 0.001 * k as f64).collect();
-    alphas.extend((1..=94).map(|k| 0.03 + 0.005 * k as f64));
-    settings.tables.alphas = alphas;
+fn strip_alpha_needs_the_finer_tube_quadrature() {
     let r = float_capture();
-    let out = fit_with(&r.capture, None, &settings);
-    let (strip, gold) = (score(&r.sim, &out, SPECULAR_STRIP), score(&r.sim, &out, GOLD));
-    eprintln!("unclipped, α from 0.004: strip {strip:?}, gold {gold:?}");
-    assert!(recovered(&gold), "the finer table fits gold leaf: {gold:?}");
+    let mut settings = FitSettings::default();
+    settings.tables.alphas = strip_tables().alphas;
+    let coarse = errors(&r.sim, &fit_with(&r.capture, None, &settings), SPECULAR_STRIP);
+    settings.tables = strip_tables();
+    let fine = errors(&r.sim, &fit_with(&r.capture, None, &settings), SPECULAR_STRIP);
+    eprintln!("unclipped strip, default tube quadrature {coarse:?}; 128 × 8 {fine:?}");
     assert!(
-        strip.valid_fraction > 0.95 && strip.alpha_rel_err > 0.05,
-        "the strip's α is at the tube's resolution (over 5 % off unclipped): {strip:?}"
+        coarse.alpha[1] > TOLERANCE,
+        "the default quadrature resolves the strip: {coarse:?}"
     );
+    assert!(within(&fine), "{fine:?}");
+}
+
+/// A material's valid pixels' errors: Δα/α and Δρ_s/ρ_s (channel sums), each as [signed
+/// median, p99 of the magnitude, worst magnitude]; and how many pixels.
+#[derive(Debug)]
+struct Errors {
+    alpha: [f64; 3],
+    rho_s: [f64; 3],
+    count: usize,
+}
+
+fn errors(sim: &Simulated, out: &FitOutput, material: usize) -> Errors {
+    let (t, f) = (&sim.truth.material, &out.maps.material);
+    let (mut da, mut ds) = (Vec::new(), Vec::new());
+    let sum = |v: [f32; 3]| v.iter().map(|&x| x as f64).sum::<f64>();
+    for k in 0..sim.material_id.len() {
+        if sim.material_id[k] as usize == material && mask::is_valid(out.maps.mask[k]) {
+            da.push(f.alpha[k] as f64 / t.alpha[k] as f64 - 1.0);
+            ds.push(sum(f.rho_s[k]) / sum(t.rho_s[k]) - 1.0);
+        }
+    }
+    let stats = |v: &[f64]| {
+        if v.is_empty() {
+            return [0.0; 3];
+        }
+        let med = lls::metrics::median(&mut v.to_vec());
+        let mut a: Vec<f64> = v.iter().map(|x| x.abs()).collect();
+        a.sort_by(f64::total_cmp);
+        let p99 = a[((a.len() as f64 * 0.99).ceil() as usize).clamp(1, a.len()) - 1];
+        [med, p99, a[a.len() - 1]]
+    };
+    Errors {
+        alpha: stats(&da),
+        rho_s: stats(&ds),
+        count: da.len(),
+    }
 }

@@ -9,11 +9,14 @@
 //! * the accumulator leaves every frame with a sample at or above the clip level out of a pixel's
 //!   window integrals (near window and the moments of τ ∈ [0, 2]) and records which frames those
 //!   were (`accumulate::ClipRun`): the integrals are then those of the unclipped samples;
-//! * the model of those integrals is the tables' integrals of D(τ) and S_α(τ) over the whole
-//!   window (the statistics every pixel's estimate of §6.2–6.3 is fitted with) less the tables'
-//!   D and S_α at the clipped frames, weighted exactly as the accumulator weighted the samples
-//!   (the hat weights of the piecewise-linear trace): the search reads the curves only at the
-//!   few clipped frames, not at every frame of the window;
+//! * the model of those integrals is the tables' D(τ) and S_α(τ) at every unclipped frame of
+//!   the window, weighted exactly as the accumulator weighted its sample (the hat weights of the
+//!   piecewise-linear trace): the model of exactly the samples the integrals hold, frame
+//!   sampling included. (The tables' continuous integrals less the clipped frames' part, used
+//!   before, mixed two representations of the lobe: a sharp lobe's flanks span one or two
+//!   frames, where a frame-sampled sum is not the continuous integral, and that difference was
+//!   put on the flanks.) Per α entry the sums are formed once, when first asked for, and mixed
+//!   linearly between entries, as the tables' curves are;
 //! * per channel, ρ_d and ρ_s are the least-squares solution of the four integrals (a 2 × 2 system
 //!   for each α, both kept ≥ 0); α, shared by the channels, minimises the squared misfit plus a
 //!   hinge penalty for every clipped frame the model leaves below the clip level (a Tobit-like
@@ -23,10 +26,11 @@
 //!   1. the clipped frames form one contiguous run (one clipped peak);
 //!   2. a lobe is found (Σ ρ_s at least the estimator's `min_rho_s`);
 //!   3. α does not lie in the table's first or last interval (between its two sharpest or its
-//!      two roughest entries): a lobe as sharp as the first entry (the default table's 0.01, the
-//!      specular strip's) is the tube's image, whose flanks are the tube's edges, and between
-//!      entries 50 % apart the tables' lobes, mixed linearly, are not a lobe of the α between;
-//!      a lobe beyond the last entry is outside the table;
+//!      two roughest entries): a minimum there may be the table's bound rather than the lobe's
+//!      α, and between entries 50 % apart the tables' lobes, mixed linearly, are not a lobe of
+//!      the α between. The default table's first entry, 0.01, is the specular strip's α, so a
+//!      clipped strip is masked with it; `tests/clipped.rs` scores the strip with a table whose
+//!      entries start at 0.004;
 //!   4. on each side of the run at least [`MIN_FLANK_FRAMES`] unclipped frames of the analysis
 //!      window carry a fitted specular part of at least [`FLANK_LEVEL`] × the clip level (above
 //!      the noise and quantisation of any usable exposure);
@@ -112,11 +116,9 @@ struct FrameTerm {
     side: i8,
 }
 
-/// The lobes at the window's frames. The model of the unclipped frames' integrals is the
-/// tables' integrals of the whole window (`LobeStats`, `DiffuseStats`: what the estimator of
-/// §6.2–6.3 fits every pixel with) less the clipped frames' part, so the search reads the lobes'
-/// curves only at the clipped frames (a few of the window's); S_{α_k} there is computed for every
-/// clipped frame when entry k is first asked for.
+/// The lobes at the window's frames: the model of the unclipped frames' integrals is the
+/// tables' curves summed over those frames with their weights, per α entry when first asked
+/// for; S_{α_k} at the clipped frames (for the hinge) likewise.
 struct Frames<'t, 'a> {
     terms: Vec<FrameTerm>,
     /// The clipped frames' indices in `terms`.
@@ -147,11 +149,10 @@ impl<'t, 'a> Frames<'t, 'a> {
         let set = input.set;
         let terms = window_terms(input);
         let clipped: Vec<usize> = (0..terms.len()).filter(|&i| terms[i].clipped).collect();
-        let ds = &input.table.diffuse;
-        let mut d_sums = [ds.near, ds.m[0], ds.m[1], ds.m[2]];
-        for &i in &clipped {
+        let mut d_sums = [0.0; 4];
+        for t in terms.iter().filter(|t| !t.clipped) {
             for (q, v) in d_sums.iter_mut().enumerate() {
-                *v -= terms[i].w[q] * terms[i].d;
+                *v += t.w[q] * t.d;
             }
         }
         let na = set.settings.alphas.len();
@@ -211,38 +212,32 @@ impl<'t, 'a> Frames<'t, 'a> {
             0.0 => out.extend_from_slice(&self.column(k)),
             1.0 => out.extend_from_slice(&self.column(k + 1)),
             f => {
+                // Both columns filled before either is borrowed.
+                drop(self.column(k));
+                drop(self.column(k + 1));
                 let (a, b) = (self.column(k), self.column(k + 1));
                 out.extend(a.iter().zip(b.iter()).map(|(&a, &b)| (1.0 - f) * a + f * b));
             }
         }
     }
 
-    /// Entry k's integrals over the unclipped frames: the whole window's from the anchors'
-    /// statistics (their moments mixed linearly, as the curves are), less the clipped frames'.
+    /// Entry k's integrals over the unclipped frames: the tables' S_{α_k} at each unclipped
+    /// frame, weighted as the accumulator weighted its sample (the model of exactly the
+    /// samples the integrals hold, frame sampling included).
     fn sum_s(&self, k: usize) -> [f64; 4] {
         if let Some(v) = self.sums.borrow()[k] {
             return v;
         }
         let mut v = [0.0; 4];
-        for &(a, wgt) in &self.table.corners[..self.table.corner_count] {
-            let st = &self.set.anchors[a].stats[k];
-            if st.sum != 0.0 {
-                let m2 = st.sum * (st.sigma * st.sigma + st.mu * st.mu);
-                let m = [st.near, st.sum, st.sum * st.mu, m2];
-                for q in 0..4 {
-                    v[q] += wgt * m[q];
-                }
-            } else {
-                v[0] += wgt * st.near;
+        for (i, t) in self.terms.iter().enumerate() {
+            if t.clipped || t.point.is_none() {
+                continue;
             }
-        }
-        let column = self.column(k);
-        for (&i, &sv) in self.clipped.iter().zip(column.iter()) {
+            let sv = self.s(i, k);
             for (q, x) in v.iter_mut().enumerate() {
-                *x -= self.terms[i].w[q] * sv;
+                *x += t.w[q] * sv;
             }
         }
-        drop(column);
         self.sums.borrow_mut()[k] = Some(v);
         v
     }
@@ -292,13 +287,9 @@ fn window_terms(input: &CensoredInput) -> Vec<FrameTerm> {
         } else {
             0
         };
-        let d = if side == 0 {
-            (input.table.corners[..input.table.corner_count].iter())
-                .map(|&(a, wgt)| wgt * set.anchors[a].diffuse_at(&set.settings, tau))
-                .sum()
-        } else {
-            f64::NAN // not needed: the unclipped frames' part comes from the tables' integrals
-        };
+        let d = (input.table.corners[..input.table.corner_count].iter())
+            .map(|&(a, wgt)| wgt * set.anchors[a].diffuse_at(&set.settings, tau))
+            .sum();
         terms.push(FrameTerm {
             w: [wn, ws, ws * tau, ws * tau * tau],
             d,

@@ -323,8 +323,8 @@ fn fit_passes(
 
 /// The live fit's preview (`stream::with_fit_preview`; nothing without one): every pixel of
 /// `tile` estimated from the passes `done` (the first `done.len()` of `pass_ids`), as [`fit_capture`] fits a
-/// capture of only those passes (§7.2's normals where two of them are at distinct β, the
-/// laser's, the §7.3 refit).
+/// capture of only those passes (§7.2's normals where two of them are at distinct β, with the
+/// normal check's residual rule; the laser's, the §7.3 refit).
 fn preview_passes(
     capture: &Capture,
     pass_ids: &[usize],
@@ -340,7 +340,8 @@ fn preview_passes(
     let t = Instant::now();
     let (cam, w) = (&capture.camera, capture.camera.width());
     let displacement = laser.map(|l| &l.displacement_mm[..]);
-    let laser_normals = displacement.map(|d| crop(&normals_from_displacement(cam, d, 1.2), tile, w));
+    let laser_full = displacement.map(|d| normals_from_displacement(cam, d, 1.2));
+    let laser_normals = laser_full.as_ref().map(|l| crop(l, tile, w));
     let ids = &pass_ids[..done.len()];
     let table_heights = table_heights(cam, displacement);
     let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
@@ -349,7 +350,10 @@ fn preview_passes(
         .flatten();
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
-    let out = estimate_pixels(done, normals, s, tile, height_at, &no_laser, None);
+    // The residual rule as the fit applies it (`residual_noise`), over the passes so far.
+    let inputs = Inputs::new(capture, ids, *tile, height_at, (&laser_full, &laser_normals));
+    let noise = bin_noise(&inputs, done, normals.0, s, None);
+    let out = estimate_pixels(done, normals, s, tile, height_at, &no_laser, noise.as_deref());
     trace_time("preview: the passes so far estimated", &t);
     preview.passes_fitted(done.len(), pass_ids.len(), &out.material, &out.flags);
     trace_time("preview: written", &t);

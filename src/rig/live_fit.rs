@@ -26,7 +26,12 @@
 //! The preview (`rig::preview`, `maps.preview.png` beside the maps folder): after each pass but
 //! the last the fit hands over the estimates of the passes so far (`fit::stream::FitPreview`),
 //! written while the next pass is photographed; the maps' own ρ_d, ρ_s, α last, after the maps
-//! folder is in place.
+//! folder is in place. The preview's estimates are the fit's own (`fit::run`'s
+//! `preview_passes`): where the passes so far hold two at distinct β, the normal check's
+//! residual rule (`fit::normal_check`, `fit::residual_noise`) applies to them as it does to the
+//! maps, its bins' noise from `[camera] noise` or measured on the sample rows of those passes (a
+//! preview after one pass has no §7.2 normal, and the rule does not apply, as in a fit of one
+//! pass).
 
 use super::plan::{RigPlan, Step};
 use super::record::{empty_pass, Record};
