@@ -10,11 +10,15 @@
 //! the same tables `lls demo` reports ([`Evaluation`], [`format_evaluation`]).
 
 pub mod coverage;
+pub mod truth;
+
+use truth::{crop_truth, rectify_truth, truth_err};
+pub use truth::{read_truth, render_truth, Truth, LEGEND, MATERIAL_IDS};
 
 use crate::maps::Maps;
 use crate::metrics::median;
 use crate::render::{render_point_lights, PointLight};
-use crate::{LlsError, Result};
+use crate::Result;
 use std::path::Path;
 
 /// Figures for one material.
@@ -102,8 +106,24 @@ pub fn novel_lights() -> Vec<PointLight> {
         .collect()
 }
 
+/// PSNR (dB) of the fitted maps relit (with the model they hold) against the truth relit pixel
+/// by pixel with its own material's model ([`render_truth`]), per light, over the pixels the fit
+/// marks valid.
+pub fn relit_psnr_truth(truth: &Truth, fit: &Maps, lights: &[PointLight]) -> Vec<f64> {
+    let valid: Vec<bool> = fit.mask.iter().map(|&m| crate::maps::mask::is_valid(m)).collect();
+    lights
+        .iter()
+        .map(|l| {
+            let a = render_truth(truth, std::slice::from_ref(l));
+            let b = render_point_lights(fit, std::slice::from_ref(l));
+            crate::metrics::psnr(&a, &b, Some(&valid))
+        })
+        .collect()
+}
+
 /// PSNR (dB) of the fitted maps relit against the true maps relit, per light, over the pixels
-/// the fit marks valid.
+/// the fit marks valid; each with the one model its maps hold (a truth whose materials have
+/// models of their own: [`relit_psnr_truth`]).
 pub fn relit_psnr(truth: &Maps, fit: &Maps, lights: &[PointLight]) -> Vec<f64> {
     let valid: Vec<bool> = fit.mask.iter().map(|&m| crate::maps::mask::is_valid(m)).collect();
     lights
@@ -254,108 +274,6 @@ pub fn format_geometry(scores: &[GeometryScore]) -> String {
     s
 }
 
-/// A ground-truth folder as `lls simulate` writes it ([`crate::simulate::truth`]): the true maps,
-/// each pixel's material and the materials' names.
-pub struct Truth {
-    /// The true maps (ρ_d, ρ_s, α and, where simulated, d, n̂, ρ_trans).
-    pub maps: Maps,
-    /// Material id per pixel (`u16::MAX`: no material).
-    pub material_id: Vec<u16>,
-    /// The materials' names, indexed by id.
-    pub names: Vec<String>,
-}
-
-/// `truth.toml`: the legend of the material ids.
-#[derive(serde::Deserialize)]
-struct Legend {
-    #[serde(default)]
-    material: Vec<LegendEntry>,
-}
-
-#[derive(serde::Deserialize)]
-struct LegendEntry {
-    id: usize,
-    name: String,
-}
-
-/// The file names of a truth folder beside its maps.
-pub const MATERIAL_IDS: &str = "material_id.png";
-/// The legend of the material ids.
-pub const LEGEND: &str = "truth.toml";
-
-fn truth_err(file: &Path, problem: impl Into<String>) -> LlsError {
-    LlsError::Maps {
-        file: file.to_path_buf(),
-        problem: problem.into(),
-    }
-}
-
-/// Reads the truth folder `dir`: its maps, `material_id.png` (8-bit gray, 255 = no material,
-/// the size of the maps) and `truth.toml`'s names (without it, `material <id>`).
-pub fn read_truth(dir: &Path) -> Result<Truth> {
-    let maps = crate::maps::io::read_maps(dir)?;
-    let (w, h) = (maps.width(), maps.height());
-    let ids_path = dir.join(MATERIAL_IDS);
-    if !ids_path.is_file() {
-        return Err(truth_err(
-            &ids_path,
-            "not found: the truth has no material ids (a truth folder written by `lls simulate` has them)",
-        ));
-    }
-    let size = image::image_dimensions(&ids_path).map_err(|e| truth_err(&ids_path, e.to_string()))?;
-    if size != (w as u32, h as u32) {
-        return Err(truth_err(
-            &ids_path,
-            format!("is {}×{}, but the truth's maps are {w}×{h}", size.0, size.1),
-        ));
-    }
-    let img = image::open(&ids_path).map_err(|e| truth_err(&ids_path, e.to_string()))?;
-    let image::DynamicImage::ImageLuma8(gray) = img else {
-        return Err(truth_err(&ids_path, "expected an 8-bit gray PNG of material ids"));
-    };
-    let material_id: Vec<u16> = gray
-        .into_raw()
-        .into_iter()
-        .map(|v| if v == 255 { u16::MAX } else { v as u16 })
-        .collect();
-    let largest = material_id.iter().copied().filter(|&i| i != u16::MAX).max();
-    let Some(largest) = largest else {
-        return Err(truth_err(
-            &ids_path,
-            "no pixel has a material id (all are 255, no material)",
-        ));
-    };
-    let names = read_legend(&dir.join(LEGEND), largest as usize)?;
-    Ok(Truth {
-        maps,
-        material_id,
-        names,
-    })
-}
-
-/// The names of ids 0..=`largest` from the legend `path` (`material <id>` where it has none, or
-/// when there is no legend).
-fn read_legend(path: &Path, largest: usize) -> Result<Vec<String>> {
-    let mut names: Vec<String> = (0..=largest).map(|i| format!("material {i}")).collect();
-    if !path.is_file() {
-        return Ok(names);
-    }
-    let text = std::fs::read_to_string(path).map_err(|e| LlsError::io(path, e))?;
-    let legend: Legend = toml::from_str(&text).map_err(|e| truth_err(path, format!("cannot parse: {e}")))?;
-    for m in legend.material {
-        if m.id >= names.len() {
-            names.resize_with(m.id + 1, String::new);
-        }
-        names[m.id] = m.name;
-    }
-    for (i, n) in names.iter_mut().enumerate() {
-        if n.is_empty() {
-            *n = format!("material {i}");
-        }
-    }
-    Ok(names)
-}
-
 /// Everything `lls evaluate` reports: the per-material table, geometry and translucency figures
 /// (when the truth has a displacement or translucency), relit PSNR under [`novel_lights`].
 #[derive(Clone, Debug, serde::Serialize)]
@@ -374,7 +292,8 @@ pub struct Evaluation {
     pub materials: Vec<MaterialScore>,
     /// Per material, for non-flat truths (α before the refit is not in a maps folder: NaN).
     pub geometry: Vec<GeometryScore>,
-    /// Relit PSNR (dB) over the valid pixels, one per novel light.
+    /// Relit PSNR (dB) over the valid pixels, one per novel light: the fit relit with its maps' model,
+    /// the truth with each pixel's own material's ([`render_truth`]).
     pub psnr_db: Vec<f64>,
 }
 
@@ -395,7 +314,7 @@ pub fn evaluate(truth: &Truth, fit: &Maps, alpha_before_refit: Option<&[f32]>) -
         valid_pixels: fit.mask.iter().filter(|&&m| crate::maps::mask::is_valid(m)).count(),
         materials: score_materials(t, fit, &truth.material_id, &truth.names),
         geometry,
-        psnr_db: relit_psnr(t, fit, &novel_lights()),
+        psnr_db: relit_psnr_truth(truth, fit, &novel_lights()),
     }
 }
 
@@ -448,62 +367,6 @@ pub fn evaluate_folders(maps_dir: &Path, truth_dir: &Path) -> Result<Evaluation>
     e.truth = truth_dir.display().to_string();
     Ok(e)
 }
-
-/// A camera-frame `truth` carried onto the rectified `grid` of the maps it scores: its maps by
-/// the rectifier's own filters (`crate::rectify`, so an edge texel's truth is the same blend as
-/// the fit's), its material ids by the pixel that sees each texel's centre (ids are not averaged).
-fn rectify_truth(truth: &Truth, grid: &crate::rectify::Grid) -> Result<Truth> {
-    Ok(Truth {
-        maps: crate::rectify::resample(&truth.maps, grid, &|_, _| {})?,
-        material_id: crate::rectify::nearest_ids(&truth.maps, &truth.material_id, grid),
-        names: truth.names.clone(),
-    })
-}
-
-/// The rectangle `rect` (inside the truth's image) of `truth`, seen by the tile's `camera`.
-fn crop_truth(truth: &Truth, rect: crate::capture::PixelRect, camera: &crate::capture::Camera) -> Truth {
-    let w = truth.maps.width();
-    let (x0, y0, rw, rh) = (
-        rect.x0 as usize,
-        rect.y0 as usize,
-        rect.width as usize,
-        rect.height as usize,
-    );
-    fn crop<T: Copy>(v: &[T], w: usize, (x0, y0, rw, rh): (usize, usize, usize, usize)) -> Vec<T> {
-        (y0..y0 + rh)
-            .flat_map(|j| v[j * w + x0..j * w + x0 + rw].iter().copied())
-            .collect()
-    }
-    let r = (x0, y0, rw, rh);
-    let (t, m) = (&truth.maps, &truth.maps.material);
-    let maps = Maps {
-        material: crate::maps::MaterialMaps {
-            width: rw,
-            height: rh,
-            rho_d: crop(&m.rho_d, w, r),
-            rho_s: crop(&m.rho_s, w, r),
-            alpha: crop(&m.alpha, w, r),
-        },
-        residual: crop(&t.residual, w, r),
-        mask: crop(&t.mask, w, r),
-        displacement_mm: t.displacement_mm.as_deref().map(|v| crop(v, w, r)),
-        normal: t.normal.as_deref().map(|v| crop(v, w, r)),
-        translucency: t.translucency.as_deref().map(|v| crop(v, w, r)),
-        camera: camera.clone(),
-        source: t.source.clone(),
-        tile: None,
-        rectified: None,
-        model: crate::brdf::Model::Ward,
-        uncertainty: None,
-        second_lobe: None,
-    };
-    Truth {
-        maps,
-        material_id: crop(&truth.material_id, w, r),
-        names: truth.names.clone(),
-    }
-}
-
 /// The evaluation as text: the per-material table, the geometry table when there is one, relit
 /// PSNR and the valid pixels.
 pub fn format_evaluation(e: &Evaluation) -> String {

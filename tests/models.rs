@@ -12,7 +12,7 @@ mod common;
 use common::scores::{assert_scored_within, Tolerances};
 use lls::brdf::Model;
 use lls::capture::Capture;
-use lls::evaluate::{format_scores, novel_lights, relit_psnr, score_materials};
+use lls::evaluate::{format_scores, novel_lights, relit_psnr, relit_psnr_truth, score_materials, Truth};
 use lls::fit::models::{choose, fit_models};
 use lls::fit::{fit_capture, FitOutput, FitSettings};
 use lls::maps::Maps;
@@ -297,6 +297,73 @@ fn relit_psnr_of_each_model_on_mixed_card() {
     }
 }
 
+/// `lls evaluate` of a mixed-model truth (`evaluate::render_truth`: each pixel relit with its own
+/// material's model) on the mixed card: the GGX fit over the GGX materials and the Ward fit over
+/// the Ward materials each score what the per-pixel choice scores there (against this file's own
+/// relit truth, [`relit_truth`]); evaluated with the wrong model (the truth rendered with the
+/// capture's one model, or the fit's maps read as the other model) they score worse.
+#[test]
+fn evaluate_scores_mixed_truth_with_each_pixels_model() {
+    let c = mixed(false);
+    let truth = Truth::of_simulated(&c.sim);
+    let lights = [
+        novel_lights()[0].clone(),
+        novel_lights()[1].clone(),
+        mirror_light(&c.sim),
+    ];
+    let one_model = Truth {
+        models: vec![Model::Ward; truth.models.len()],
+        ..Truth::of_simulated(&c.sim)
+    };
+    for (k, class) in COMPARED.into_iter().enumerate() {
+        // The fit of `class`, valid only where its class's pixels choose it.
+        let mut fit = c.fits[k].maps.clone();
+        let keep: Vec<bool> = (0..c.choice.len())
+            .map(|p| {
+                let id = c.sim.material_id[p];
+                id != u16::MAX
+                    && c.sim.materials[id as usize].scored
+                    && true_model(c, id as usize) == class
+                    && c.choice[p] as usize == k + 1
+            })
+            .collect();
+        for (m, &kept) in fit.mask.iter_mut().zip(&keep) {
+            if !kept {
+                *m |= lls::maps::mask::NO_SIGNAL;
+            }
+        }
+        let scored = relit_psnr_truth(&truth, &fit, &lights);
+        let choice: Vec<f64> = (lights.iter())
+            .map(|l| {
+                let renders: Vec<Vec<[f32; 3]>> = (c.fits.iter())
+                    .map(|f| render_point_lights(&f.maps, std::slice::from_ref(l)))
+                    .collect();
+                let relit: Vec<[f32; 3]> = (0..keep.len())
+                    .map(|p| renders[c.choice[p].max(1) as usize - 1][p])
+                    .collect();
+                psnr(&relit_truth(c, l), &relit, Some(&keep))
+            })
+            .collect();
+        let mut relabelled = fit.clone();
+        relabelled.model = COMPARED[1 - k];
+        let wrong_fit = relit_psnr_truth(&truth, &relabelled, &lights);
+        let wrong_truth = relit_psnr_truth(&one_model, &fit, &lights);
+        eprintln!(
+            "{} fit of its materials ({} pixels): evaluate {scored:.2?} dB, choice {choice:.2?} dB; read as {}: {wrong_fit:.1?} dB; truth with one model: {wrong_truth:.1?} dB",
+            class.name(),
+            keep.iter().filter(|&&v| v).count(),
+            COMPARED[1 - k].name()
+        );
+        for (((&v, &ch), &wf), &wt) in scored.iter().zip(&choice).zip(&wrong_fit).zip(&wrong_truth) {
+            assert!((v - ch).abs() < 1e-9, "{class:?}: {scored:?} vs {choice:?}");
+            assert!(wf < v, "{class:?} read as the other model: {wrong_fit:?}");
+            if class != Model::Ward {
+                assert!(wt < v, "{class:?}, truth with one model: {wrong_truth:?}");
+            }
+        }
+    }
+}
+
 /// The manuscript with GGX gold beside Ward vellum and ink (`Manuscript::with_ggx_gold`), 96 × 72,
 /// two passes at ±15° with the laser: the same checks as the card's, and its figures in
 /// docs/figures.md. Not in the default run (about 40 s of CPU): `cargo test --profile fast --test
@@ -314,7 +381,86 @@ fn model_choice_and_relit_psnr_on_mixed_manuscript() {
     };
     let c = fit_mixed(&Manuscript::with_ggx_gold(), &s);
     relit_per_class(&c);
+    near_specular_breakdown(&c, Some(0));
+    near_specular_breakdown(&c, None);
     check_choice(&c, false);
+}
+
+/// Where the Ward materials' relit error under the light near the specular direction lies
+/// (issue 24 §1's last target): per material, its pixels inside the material and on its edges
+/// (a 4-neighbour of another material), and those the mask flags while valid; for each, the
+/// pixels, their share of the squared error and the class's PSNR without them. Of the fit
+/// `fit` (an index in [`COMPARED`]), or of the choice where None. Printed.
+fn near_specular_breakdown(c: &Mixed, fit: Option<usize>) {
+    let (w, n) = (c.sim.camera.width(), c.choice.len());
+    let light = mirror_light(&c.sim);
+    let truth = relit_truth(c, &light);
+    let renders: Vec<Vec<[f32; 3]>> = (c.fits.iter())
+        .map(|f| render_point_lights(&f.maps, std::slice::from_ref(&light)))
+        .collect();
+    let chosen = |p: usize| fit.unwrap_or(c.choice[p].max(1) as usize - 1);
+    let relit: Vec<[f32; 3]> = (0..n).map(|p| renders[chosen(p)][p]).collect();
+    let id = |p: usize| c.sim.material_id[p];
+    let ward: Vec<bool> = (0..n)
+        .map(|p| {
+            id(p) != u16::MAX
+                && c.sim.materials[id(p) as usize].scored
+                && true_model(c, id(p) as usize) == Model::Ward
+                && lls::maps::mask::is_valid(c.fits[chosen(p)].maps.mask[p])
+        })
+        .collect();
+    let edge = |p: usize| {
+        let (i, j) = (p % w, p / w);
+        let near = [
+            (i > 0, p.wrapping_sub(1)),
+            (i + 1 < w, p + 1),
+            (j > 0, p.wrapping_sub(w)),
+            (p + w < n, p + w),
+        ];
+        near.iter().any(|&(inside, q)| inside && id(q) != id(p))
+    };
+    let sq = |p: usize| {
+        (0..3)
+            .map(|k| ((truth[p][k] - relit[p][k]) as f64).powi(2))
+            .sum::<f64>()
+    };
+    let total: f64 = (0..n).filter(|&p| ward[p]).map(sq).sum();
+    let all = psnr(&truth, &relit, Some(&ward));
+    let count = ward.iter().filter(|&&v| v).count();
+    let which = fit.map_or("the choice".to_string(), |k| format!("{} fit", COMPARED[k].name()));
+    eprintln!("Ward materials near specular, {which}: {all:.1} dB over {count} pixels");
+    let mut subsets: Vec<(String, Vec<bool>)> = Vec::new();
+    for (m, named) in c.sim.materials.iter().enumerate() {
+        for (place, on_edge) in [("inside", false), ("edges", true)] {
+            let sel = (0..n)
+                .map(|p| ward[p] && id(p) as usize == m && edge(p) == on_edge)
+                .collect();
+            subsets.push((format!("{} {place}", named.name), sel));
+        }
+    }
+    for (bit, name) in [
+        (lls::maps::mask::LASER_EDGE, "laser edge"),
+        (lls::maps::mask::CENSORED, "censored"),
+        (lls::maps::mask::NO_SPECULAR, "no specular"),
+    ] {
+        let sel = (0..n)
+            .map(|p| ward[p] && c.fits[chosen(p)].maps.mask[p] & bit != 0)
+            .collect();
+        subsets.push((format!("flagged {name}"), sel));
+    }
+    for (name, sel) in subsets {
+        let count = sel.iter().filter(|&&v| v).count();
+        if count == 0 {
+            continue;
+        }
+        let share: f64 = (0..n).filter(|&p| sel[p]).map(sq).sum::<f64>() / total;
+        let rest: Vec<bool> = (0..n).map(|p| ward[p] && !sel[p]).collect();
+        eprintln!(
+            "  {name:<24} {count:>5} px, {:>5.1} % of the squared error, without them {:.1} dB",
+            100.0 * share,
+            psnr(&truth, &relit, Some(&rest))
+        );
+    }
 }
 
 /// Relit PSNR per material class (its true model), fit (`ward fit`, `ggx fit`, `choice`) and
@@ -357,6 +503,68 @@ fn relit_per_class(c: &Mixed) -> Vec<(Model, &'static str, Vec<f64>)> {
         }
     }
     out
+}
+
+/// A comparison the memory plan cuts into bands (3 bands of 16 rows of the mixed card; the
+/// strip's band held until its turn) is written band by band (`fit_and_write_models`): every
+/// model's maps bit for bit the whole comparison's, the same `choice.png` byte for byte, the same
+/// counts and median residuals in `models.toml`.
+#[test]
+fn banded_comparison_is_the_whole_one() {
+    use lls::fit::budget::{MemoryPlan, RowAccess};
+    use lls::fit::models_out::{fit_and_write_models, write_models, CHOICE, MANIFEST};
+    let c = mixed(false);
+    let capture = Capture::load(&c._dir.path().join("scan")).unwrap();
+    let plan = MemoryPlan {
+        budget_bytes: 1 << 30,
+        budget_source: "test".into(),
+        bands: 3,
+        band_rows: 16,
+        peak_bytes: 0,
+        access: RowAccess::Band,
+    };
+    let (whole, banded) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let copies = (c.fits.iter())
+        .map(|f| FitOutput {
+            maps: f.maps.clone(),
+            report: f.report.clone(),
+            alpha_before_refit: f.alpha_before_refit.clone(),
+        })
+        .collect();
+    write_models(whole.path(), &COMPARED, copies).unwrap();
+    let reports = fit_and_write_models(
+        banded.path(),
+        &capture,
+        &FitSettings::default(),
+        &COMPARED,
+        &plan,
+        &|_, _| {},
+    )
+    .unwrap();
+    assert!(reports.iter().all(|r| r.memory.as_ref().unwrap().bands == 3));
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let bits3 = |v: &[[f32; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for m in COMPARED {
+        let read = |d: &tempfile::TempDir| lls::maps::io::read_maps(&d.path().join(m.name())).unwrap();
+        let (a, b) = (read(&whole), read(&banded));
+        assert_eq!(b.model, m);
+        let (ma, mb) = (&a.material, &b.material);
+        assert_eq!(bits3(&ma.rho_d), bits3(&mb.rho_d), "{m:?} rho_d");
+        assert_eq!(bits3(&ma.rho_s), bits3(&mb.rho_s), "{m:?} rho_s");
+        assert_eq!(bits(&ma.alpha), bits(&mb.alpha), "{m:?} alpha");
+        assert_eq!(bits(&a.residual), bits(&b.residual), "{m:?} residual");
+        assert_eq!(a.mask, b.mask, "{m:?} mask");
+    }
+    let read = |d: &tempfile::TempDir, f: &str| std::fs::read(d.path().join(f)).unwrap();
+    assert!(read(&whole, CHOICE) == read(&banded, CHOICE), "choice.png differs");
+    let counts = |d: &tempfile::TempDir| {
+        let t: toml::Value = toml::from_str(&String::from_utf8(read(d, MANIFEST)).unwrap()).unwrap();
+        let per_model: Vec<String> = (t["model"].as_array().unwrap().iter())
+            .map(|m| format!("{} {} {}", m["pixels_chosen"], m["valid_pixels"], m["median_residual"]))
+            .collect();
+        (t["pixels_no_model_valid"].clone(), per_model)
+    };
+    assert_eq!(counts(&whole), counts(&banded));
 }
 
 /// `lls fit --model ward,ggx` on a small mixed card: a maps folder per model that `lls render`
@@ -406,6 +614,23 @@ fn command_line_comparison_folder() {
         ok(&["render", sub, "--point-light", "0,200,0", "--out", &png]);
         ok(&["evaluate", sub, "--truth", &truth]);
     }
+    // The truth's legend gives each material its model: three GGX beside Ward ones; a model
+    // lls does not know is refused, naming the material.
+    let t = lls::evaluate::read_truth(std::path::Path::new(&truth)).unwrap();
+    let ggx = t.models.iter().filter(|&&m| m == Model::Ggx).count();
+    assert!(
+        ggx == 3 && t.models.len() > 3 && t.models.iter().all(|&m| m == Model::Ggx || m == Model::Ward),
+        "{:?}",
+        t.models
+    );
+    let legend = std::path::Path::new(&truth).join(lls::evaluate::LEGEND);
+    let text = std::fs::read_to_string(&legend).unwrap();
+    std::fs::write(&legend, text.replacen("model = \"ggx\"", "model = \"phong\"", 1)).unwrap();
+    let (scored, said) = lls(&["evaluate", cmp.join("ggx").to_str().unwrap(), "--truth", &truth]);
+    assert!(
+        !scored && said.contains("phong") && said.contains("truth.toml"),
+        "{said}"
+    );
     let manifest: toml::Value = toml::from_str(&std::fs::read_to_string(cmp.join("models.toml")).unwrap()).unwrap();
     let names: Vec<&str> = manifest["models"]
         .as_array()

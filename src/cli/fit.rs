@@ -218,13 +218,14 @@ pub fn run(f: Fit, mp: &MultiProgress) -> Result<()> {
 fn run_models(f: Fit, capture: &Capture, plan: &lls::fit::budget::MemoryPlan, pb: &ProgressBar) -> Result<()> {
     let dir = f.out.dir()?;
     let t0 = std::time::Instant::now();
-    let fits = lls::fit::models::fit_models_planned(capture, &f.settings, &f.models, plan, &|d, n| {
+    let progress = |d, n| {
         pb.set_length(n);
         pb.set_position(d);
-    })?;
+    };
+    let reports =
+        lls::fit::models_out::fit_and_write_models(dir.path(), capture, &f.settings, &f.models, plan, &progress)?;
     pb.finish_and_clear();
     let fit_s = t0.elapsed().as_secs_f64();
-    let reports = lls::fit::models_out::write_models(dir.path(), &f.models, fits)?;
     let path = dir.commit()?;
     println!(
         "Wrote {}: {} (the choice of model per pixel), {}, and a maps folder per model:",

@@ -116,6 +116,21 @@ pub fn fit_bands(
     progress: &(dyn Fn(u64, u64) + Sync),
     take: &mut dyn FnMut(PixelRect, FitOutput) -> Result<()>,
 ) -> Result<FitReport> {
+    let mut take_one = |band: PixelRect, mut parts: Vec<FitOutput>| take(band, parts.swap_remove(0));
+    let mut reports = fit_bands_models(capture, s, &[], plan, progress, &mut take_one)?;
+    Ok(reports.swap_remove(0))
+}
+
+/// [`fit_bands`] of `s.model` and of each of `others` from the same accumulators (a model
+/// comparison, `fit::models`): each band's outputs in that order, one whole report per model.
+pub fn fit_bands_models(
+    capture: &Capture,
+    s: &FitSettings,
+    others: &[crate::brdf::Model],
+    plan: &MemoryPlan,
+    progress: &(dyn Fn(u64, u64) + Sync),
+    take: &mut dyn FnMut(PixelRect, Vec<FitOutput>) -> Result<()>,
+) -> Result<Vec<FitReport>> {
     let cam = &capture.camera;
     let region = s.tile.unwrap_or(PixelRect::full(cam.width(), cam.height()));
     let bands = band_rects(&region, plan);
@@ -128,35 +143,45 @@ pub fn fit_bands(
         .unwrap_or(0);
     let order = std::iter::once(first).chain((0..bands.len()).filter(|&b| b != first));
     let (mut next, mut held) = (0, None);
-    let mut report: Option<FitReport> = None;
+    let mut reports: Vec<FitReport> = Vec::new();
     for b in order {
         let sb = FitSettings {
             tile: Some(bands[b]),
             ..s.clone()
         };
-        let part = fit_rect(capture, &sb, progress, &mut shared)?;
-        let r = report.get_or_insert_with(|| zeroed(&part.report));
-        r.add_stage_times(&part.report);
-        r.valid_pixels += part.report.valid_pixels;
-        r.total_pixels += part.report.total_pixels;
-        for (k, n) in &part.report.mask_counts {
-            *r.mask_counts.entry(k.clone()).or_default() += n;
+        let parts = super::run::fit_rect_models(capture, &sb, others, progress, &mut shared)?;
+        if reports.is_empty() {
+            reports = parts.iter().map(|p| zeroed(&p.report)).collect();
+        }
+        for (r, part) in reports.iter_mut().zip(&parts) {
+            add_band(r, &part.report);
         }
         if b != next {
-            held = Some(part);
+            held = Some(parts);
             continue;
         }
-        take(bands[b], part)?;
+        take(bands[b], parts)?;
         next += 1;
         if next == first {
             take(bands[first], held.take().expect("the strip's band, fitted first"))?;
             next += 1;
         }
     }
-    let mut r = report.expect("at least one band");
-    r.tile = s.tile.map(|t| [t.x0, t.y0, t.width, t.height]);
-    r.memory = Some(memory_report(capture, s, plan, bands.len()));
-    Ok(r)
+    for r in &mut reports {
+        r.tile = s.tile.map(|t| [t.x0, t.y0, t.width, t.height]);
+        r.memory = Some(memory_report(capture, s, plan, bands.len()));
+    }
+    Ok(reports)
+}
+
+/// Adds a band's times and counts to the whole's report `r`.
+fn add_band(r: &mut FitReport, part: &FitReport) {
+    r.add_stage_times(part);
+    r.valid_pixels += part.valid_pixels;
+    r.total_pixels += part.total_pixels;
+    for (k, n) in &part.mask_counts {
+        *r.mask_counts.entry(k.clone()).or_default() += n;
+    }
 }
 
 /// A band's report with its times and counts zeroed, to sum the bands' into.

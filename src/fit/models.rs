@@ -12,8 +12,13 @@
 //! means, so the residuals compare the models on one footing; [`choose`] says, per pixel, which
 //! model's fit explains the trace better.
 //!
-//! Deviation: a comparison fits the whole image (or `--tile`) at once; a fit that the memory
-//! budget would cut into bands (`fit::bands`) is refused with the plan's numbers.
+//! A comparison the memory budget cuts into bands (`fit::bands::fit_bands_models`) fits every
+//! model band by band from each band's accumulators and writes each band's maps as it goes
+//! (`fit::models_out::fit_and_write_models`); the maps and the choice are the whole
+//! comparison's bit for bit (`tests/models.rs`). The further models' tables depend on the
+//! passes and the whole image's table heights only, and are rendered again for each band (their
+//! seconds are in each model's `tables_s`). [`fit_models_planned`], which holds every model's
+//! maps of the whole rectangle, refuses a plan of more than one band.
 
 use super::pass::PassFit;
 use super::pixel::PixelMaps;
@@ -60,7 +65,7 @@ pub fn fit_models_planned(
         return Err(LlsError::setting(
             "max-memory",
             format!(
-                "comparing models ({}) fits the whole image at once, but the memory plan needs {} bands under the budget of {} ({}); raise it, fit a --tile, or fit each model on its own",
+                "comparing models ({}) in memory holds the whole image's maps, but the memory plan needs {} bands under the budget of {} ({}); write the comparison band by band (fit::models_out::fit_and_write_models, `lls fit --model`), raise it or fit a --tile",
                 models.iter().map(|m| m.name()).collect::<Vec<_>>().join(","),
                 plan.bands,
                 super::budget::mb(plan.budget_bytes),

@@ -65,7 +65,7 @@ pub fn write_fit(dir: &Path, mut fit: FitOutput) -> Result<FitReport> {
 }
 
 /// Completes `r` with the writing's seconds and the process's peak memory and CPU seconds.
-fn finish_report(r: &mut FitReport, write_s: f64) {
+pub(super) fn finish_report(r: &mut FitReport, write_s: f64) {
     r.peak_rss_mb = peak_rss_mb();
     if let Some(u) = super::trace::ProcessUsage::now() {
         r.cpu_user_s = Some(u.cpu_user_s);

@@ -54,6 +54,7 @@ mod tests;
 mod uncertainty;
 
 pub use exr::write_rgb_exr;
+pub use preview_bands::PngBands;
 pub use previews::{percentile_scale, write_png_srgb};
 pub use stream::MapsWriter;
 

@@ -138,6 +138,12 @@ pub struct PngBands {
 impl PngBands {
     /// Starts the PNG `path` of `width` × `height` RGB pixels.
     pub fn create(path: &Path, width: usize, height: usize) -> Result<Self> {
+        Self::create_channels(path, width, height, 3)
+    }
+
+    /// Starts the PNG `path` of `width` × `height` pixels of `channels` 8-bit channels (1: grey,
+    /// otherwise RGB), its rows appended by [`PngBands::write_bytes`].
+    pub fn create_channels(path: &Path, width: usize, height: usize, channels: usize) -> Result<Self> {
         let fail = |e: png::EncodingError| LlsError::Image {
             file: path.to_path_buf(),
             problem: format!("cannot encode PNG: {e}"),
@@ -154,7 +160,10 @@ impl PngBands {
         let tmp = crate::atomic::temp_sibling(path);
         let file = std::fs::File::create(&tmp).map_err(|e| LlsError::io(path, e))?;
         let mut enc = png::Encoder::new(std::io::BufWriter::with_capacity(1 << 20, file), w, h);
-        enc.set_color(png::ColorType::Rgb);
+        enc.set_color(match channels {
+            1 => png::ColorType::Grayscale,
+            _ => png::ColorType::Rgb,
+        });
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::Fast);
         enc.set_filter(png::Filter::Adaptive);
@@ -174,10 +183,14 @@ impl PngBands {
 
     /// Appends whole rows of RGB code values.
     pub fn write_rows(&mut self, rgb: &[[u8; 3]]) -> Result<()> {
+        self.write_bytes(rgb.as_flattened())
+    }
+
+    /// Appends whole rows of code values, channel by channel.
+    pub fn write_bytes(&mut self, bytes: &[u8]) -> Result<()> {
         use std::io::Write;
         let out = self.out.as_mut().expect("open until finished");
-        out.write_all(rgb.as_flattened())
-            .map_err(|e| LlsError::io(&self.path, e))
+        out.write_all(bytes).map_err(|e| LlsError::io(&self.path, e))
     }
 
     /// Ends the PNG (fails unless every row was written) and renames it into place.
