@@ -87,8 +87,13 @@ fn check(model: Model, noisy: bool) {
 /// Two of the unseen lights of `lls evaluate` and one near the specular direction: the camera's
 /// position mirrored in the card's plane (y = 0) about its centre, at unit irradiance there.
 fn lights(c: &Case) -> Vec<PointLight> {
+    sim_lights(&c.sim)
+}
+
+/// [`lights`] of the capture `sim`.
+fn sim_lights(sim: &Simulated) -> Vec<PointLight> {
     let mut out = novel_lights()[..2].to_vec();
-    out.push(mirror_light(&c.sim));
+    out.push(mirror_light(sim));
     out
 }
 
@@ -297,20 +302,15 @@ fn relit_psnr_of_each_model_on_mixed_card() {
     }
 }
 
-/// `lls evaluate` of a mixed-model truth (`evaluate::render_truth`: each pixel relit with its own
-/// material's model) on the mixed card: the GGX fit over the GGX materials and the Ward fit over
-/// the Ward materials each score what the per-pixel choice scores there (against this file's own
-/// relit truth, [`relit_truth`]); evaluated with the wrong model (the truth rendered with the
+/// `lls evaluate` of the mixed card's truth (`render_truth`: each pixel its material's model): the
+/// GGX fit over the GGX materials and the Ward fit over the Ward ones each score what the choice
+/// scores there (against [`relit_truth`]); with the wrong model (the truth rendered with the
 /// capture's one model, or the fit's maps read as the other model) they score worse.
 #[test]
 fn evaluate_scores_mixed_truth_with_each_pixels_model() {
     let c = mixed(false);
     let truth = Truth::of_simulated(&c.sim);
-    let lights = [
-        novel_lights()[0].clone(),
-        novel_lights()[1].clone(),
-        mirror_light(&c.sim),
-    ];
+    let lights = sim_lights(&c.sim);
     let one_model = Truth {
         models: vec![Model::Ward; truth.models.len()],
         ..Truth::of_simulated(&c.sim)
@@ -333,19 +333,17 @@ fn evaluate_scores_mixed_truth_with_each_pixels_model() {
             }
         }
         let scored = relit_psnr_truth(&truth, &fit, &lights);
+        // On `keep`, the choice is this fit.
         let choice: Vec<f64> = (lights.iter())
             .map(|l| {
-                let renders: Vec<Vec<[f32; 3]>> = (c.fits.iter())
-                    .map(|f| render_point_lights(&f.maps, std::slice::from_ref(l)))
-                    .collect();
-                let relit: Vec<[f32; 3]> = (0..keep.len())
-                    .map(|p| renders[c.choice[p].max(1) as usize - 1][p])
-                    .collect();
+                let relit = render_point_lights(&c.fits[k].maps, std::slice::from_ref(l));
                 psnr(&relit_truth(c, l), &relit, Some(&keep))
             })
             .collect();
-        let mut relabelled = fit.clone();
-        relabelled.model = COMPARED[1 - k];
+        let relabelled = Maps {
+            model: COMPARED[1 - k],
+            ..fit.clone()
+        };
         let wrong_fit = relit_psnr_truth(&truth, &relabelled, &lights);
         let wrong_truth = relit_psnr_truth(&one_model, &fit, &lights);
         eprintln!(
@@ -392,86 +390,38 @@ fn model_choice_and_relit_psnr_on_mixed_manuscript() {
 /// pixels, their share of the squared error and the class's PSNR without them. Of the fit
 /// `fit` (an index in [`COMPARED`]), or of the choice where None. Printed.
 fn near_specular_breakdown(c: &Mixed, fit: Option<usize>) {
-    let (w, n) = (c.sim.camera.width(), c.choice.len());
+    let n = c.choice.len();
     let light = mirror_light(&c.sim);
-    let truth = relit_truth(c, &light);
     let renders: Vec<Vec<[f32; 3]>> = (c.fits.iter())
         .map(|f| render_point_lights(&f.maps, std::slice::from_ref(&light)))
         .collect();
     let chosen = |p: usize| fit.unwrap_or(c.choice[p].max(1) as usize - 1);
     let relit: Vec<[f32; 3]> = (0..n).map(|p| renders[chosen(p)][p]).collect();
+    let flags: Vec<u32> = (0..n).map(|p| c.fits[chosen(p)].maps.mask[p]).collect();
     let id = |p: usize| c.sim.material_id[p];
     let ward: Vec<bool> = (0..n)
         .map(|p| {
             id(p) != u16::MAX
                 && c.sim.materials[id(p) as usize].scored
                 && true_model(c, id(p) as usize) == Model::Ward
-                && lls::maps::mask::is_valid(c.fits[chosen(p)].maps.mask[p])
+                && lls::maps::mask::is_valid(flags[p])
         })
         .collect();
-    let edge = |p: usize| {
-        let (i, j) = (p % w, p / w);
-        let near = [
-            (i > 0, p.wrapping_sub(1)),
-            (i + 1 < w, p + 1),
-            (j > 0, p.wrapping_sub(w)),
-            (p + w < n, p + w),
-        ];
-        near.iter().any(|&(inside, q)| inside && id(q) != id(p))
-    };
-    let sq = |p: usize| {
-        (0..3)
-            .map(|k| ((truth[p][k] - relit[p][k]) as f64).powi(2))
-            .sum::<f64>()
-    };
-    let total: f64 = (0..n).filter(|&p| ward[p]).map(sq).sum();
-    let all = psnr(&truth, &relit, Some(&ward));
-    let count = ward.iter().filter(|&&v| v).count();
     let which = fit.map_or("the choice".to_string(), |k| format!("{} fit", COMPARED[k].name()));
-    eprintln!("Ward materials near specular, {which}: {all:.1} dB over {count} pixels");
-    let mut subsets: Vec<(String, Vec<bool>)> = Vec::new();
-    for (m, named) in c.sim.materials.iter().enumerate() {
-        for (place, on_edge) in [("inside", false), ("edges", true)] {
-            let sel = (0..n)
-                .map(|p| ward[p] && id(p) as usize == m && edge(p) == on_edge)
-                .collect();
-            subsets.push((format!("{} {place}", named.name), sel));
-        }
-    }
-    for (bit, name) in [
-        (lls::maps::mask::LASER_EDGE, "laser edge"),
-        (lls::maps::mask::CENSORED, "censored"),
-        (lls::maps::mask::NO_SPECULAR, "no specular"),
-    ] {
-        let sel = (0..n)
-            .map(|p| ward[p] && c.fits[chosen(p)].maps.mask[p] & bit != 0)
-            .collect();
-        subsets.push((format!("flagged {name}"), sel));
-    }
-    for (name, sel) in subsets {
-        let count = sel.iter().filter(|&&v| v).count();
-        if count == 0 {
-            continue;
-        }
-        let share: f64 = (0..n).filter(|&p| sel[p]).map(sq).sum::<f64>() / total;
-        let rest: Vec<bool> = (0..n).map(|p| ward[p] && !sel[p]).collect();
-        eprintln!(
-            "  {name:<24} {count:>5} px, {:>5.1} % of the squared error, without them {:.1} dB",
-            100.0 * share,
-            psnr(&truth, &relit, Some(&rest))
-        );
-    }
+    common::breakdown::print(
+        &format!("Ward materials near specular, {which}"),
+        (&relit_truth(c, &light), &relit),
+        &ward,
+        (&c.sim.material_id, &c.sim.material_names, c.sim.camera.width()),
+        &flags,
+    );
 }
 
 /// Relit PSNR per material class (its true model), fit (`ward fit`, `ggx fit`, `choice`) and
 /// light, printed.
 fn relit_per_class(c: &Mixed) -> Vec<(Model, &'static str, Vec<f64>)> {
     let mut out = Vec::new();
-    let lights = [
-        novel_lights()[0].clone(),
-        novel_lights()[1].clone(),
-        mirror_light(&c.sim),
-    ];
+    let lights = sim_lights(&c.sim);
     let n = c.choice.len();
     let fit_of = |name: &str, p: usize| match name {
         "ward fit" => 0,
@@ -543,17 +493,14 @@ fn banded_comparison_is_the_whole_one() {
     .unwrap();
     assert!(reports.iter().all(|r| r.memory.as_ref().unwrap().bands == 3));
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    let bits3 = |v: &[[f32; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let key = |m: &Maps| {
+        let t = &m.material;
+        let rgb = [&t.rho_d, &t.rho_s].map(|v| bits(v.as_flattened()));
+        (rgb, bits(&t.alpha), bits(&m.residual), m.mask.clone(), m.model)
+    };
     for m in COMPARED {
         let read = |d: &tempfile::TempDir| lls::maps::io::read_maps(&d.path().join(m.name())).unwrap();
-        let (a, b) = (read(&whole), read(&banded));
-        assert_eq!(b.model, m);
-        let (ma, mb) = (&a.material, &b.material);
-        assert_eq!(bits3(&ma.rho_d), bits3(&mb.rho_d), "{m:?} rho_d");
-        assert_eq!(bits3(&ma.rho_s), bits3(&mb.rho_s), "{m:?} rho_s");
-        assert_eq!(bits(&ma.alpha), bits(&mb.alpha), "{m:?} alpha");
-        assert_eq!(bits(&a.residual), bits(&b.residual), "{m:?} residual");
-        assert_eq!(a.mask, b.mask, "{m:?} mask");
+        assert!(key(&read(&whole)) == key(&read(&banded)), "{m:?}");
     }
     let read = |d: &tempfile::TempDir, f: &str| std::fs::read(d.path().join(f)).unwrap();
     assert!(read(&whole, CHOICE) == read(&banded, CHOICE), "choice.png differs");

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod board;
+pub mod breakdown;
 pub mod cards;
 pub mod dng;
 pub mod files;
