@@ -238,6 +238,43 @@ fn jpeg_bands_with_restart_markers_read_their_intervals_only() {
     assert!(lls::capture::jpeg_restart::has_row_restarts(
         &std::fs::read(first).unwrap()
     ));
+    // Each frame is decoded only over the rows its windows reach (the whole fit too, and the
+    // strip's band with the strip's rows): the same maps as a fit of the same samples decoded
+    // whole (PNG frames of the JPEGs' whole decodes).
+    let h = capture_j.camera.height();
+    assert!(w < whole.report.frames_decoded * h, "whole fit: {w} rows");
+    let png = tempfile::tempdir().unwrap();
+    copy_decoded_as_png(jpeg.path(), png.path());
+    let decoded_whole = fit_capture(&Capture::load(png.path()).unwrap(), &FitSettings::default(), &|_, _| {}).unwrap();
+    assert_eq!(
+        decoded_whole.report.frame_rows_decoded,
+        decoded_whole.report.frames_decoded * h
+    );
+    assert_identical(&decoded_whole.maps, &whole.maps);
+}
+
+/// Copies the capture folder `from` into `to` with every JPEG decoded whole by the fit's own
+/// reader and written as an 8-bit PNG (the manifest's names made `.png`).
+fn copy_decoded_as_png(from: &Path, to: &Path) {
+    use lls::capture::raw::{read_raw, RawFrame, Samples};
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let src = entry.unwrap().path();
+        let dst = to.join(src.file_name().unwrap());
+        if src.is_dir() {
+            copy_decoded_as_png(&src, &dst);
+        } else if src.extension().is_some_and(|e| e == "jpg") {
+            let f = read_raw(&src, &lls::capture::Response::Srgb, RawFrame::default(), usize::MAX).unwrap();
+            let Samples::U8(v) = f.samples else { panic!("8-bit") };
+            let img = image::RgbImage::from_raw(f.width as u32, f.height as u32, v).unwrap();
+            img.save(dst.with_extension("png")).unwrap();
+        } else if src.file_name().is_some_and(|n| n == lls::capture::MANIFEST_NAME) {
+            let text = std::fs::read_to_string(&src).unwrap();
+            std::fs::write(&dst, text.replace(".jpg\"", ".png\"")).unwrap();
+        } else {
+            std::fs::copy(&src, &dst).unwrap();
+        }
+    }
 }
 
 #[test]

@@ -293,9 +293,13 @@ fn plan_line(plan: &lls::fit::budget::MemoryPlan, shape: &lls::fit::budget::FitS
         plan.budget_source,
         mb(plan.peak_bytes),
         match shape.access {
-            lls::fit::budget::RowAccess::Band => "by band (only each band's rows)",
-            lls::fit::budget::RowAccess::FromTop => "from the top down to each band's rows (no restart markers)",
-            lls::fit::budget::RowAccess::Whole => "whole",
+            lls::fit::budget::RowAccess::Band => format!(
+                "by band (only the rows each frame's windows reach: at most {} of its {})",
+                shape.window_rows.min(shape.frame_height),
+                shape.frame_height
+            ),
+            lls::fit::budget::RowAccess::FromTop => "from the top down to each band's rows (no restart markers)".into(),
+            lls::fit::budget::RowAccess::Whole => "whole".into(),
         }
     )
 }

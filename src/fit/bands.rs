@@ -279,7 +279,8 @@ pub(super) fn memory_report(capture: &Capture, s: &FitSettings, plan: &MemoryPla
 pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
     let cam = &capture.camera;
     let region = s.tile.unwrap_or(PixelRect::full(cam.width(), cam.height()));
-    let passes = s.pass.map_or(capture.passes.len(), |_| 1);
+    let pass_ids: Vec<usize> = s.pass.map_or((0..capture.passes.len()).collect(), |p| vec![p]);
+    let passes = pass_ids.len();
     let first = capture.passes.first().and_then(|p| p.frames.first());
     let ext = first
         .and_then(|f| f.extension())
@@ -318,6 +319,8 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
         translucency: capture.translucency.is_some(),
         strip_top: strip.y0 as isize - region.y0 as isize,
         strip_rows: strip.height as usize,
+        noise_sample: !super::residual_noise::sample_rows(capture, &pass_ids, true).is_empty(),
+        window_rows: super::frame_span::window_rows(capture, s),
     }
 }
 

@@ -7,7 +7,8 @@
 //! 48 bytes; the residual's bins, f16 × 3 channels, 6 bytes a bin; the status byte; the running
 //! fields, 56 bytes, one buffer for every pass), of the maps (`fit::pixel::PixelMaps`) and of
 //! the decoders' ring (`fit::stream`: the batch and two frames per decoder, each a decoded
-//! band — or, where the format cannot skip the rows above a band, the frame from its top — plus
+//! band — the rows its windows reach in that frame, at most [`FitShape::window_rows`], or, where
+//! the format cannot skip the rows above a band, the frame from its top — plus
 //! each decoder's file buffer). A band's fit holds its own state; once fitted, its maps are
 //! written (`maps::io::MapsWriter`: the band's encoded rows and previews, [`FitShape::output_bytes`])
 //! and dropped, so what is held across bands is 1 bit a pixel of validity (the previews'
@@ -87,6 +88,12 @@ pub struct FitShape {
     pub strip_top: isize,
     /// The strip's rows.
     pub strip_rows: usize,
+    /// Whether the first band streams the noise sample's rows too (`fit::residual_noise`:
+    /// rows spread over the whole image).
+    pub noise_sample: bool,
+    /// The most image rows one frame's windows reach (`fit::frame_span::window_rows`; the
+    /// frame's height where unknown): a frame read by band is decoded over no more rows.
+    pub window_rows: usize,
 }
 
 impl FitShape {
@@ -123,7 +130,13 @@ impl FitShape {
         let strip_band = top / rows * rows;
         let (lo, hi) = (strip_band as isize, (strip_band + rows) as isize);
         let strip_span = (hi.max(self.strip_top + self.strip_rows as isize) - lo.min(self.strip_top)) as usize;
-        let first = self.band_peak(rows, strip_span.max(rows));
+        // The first band may also stream the noise sample's rows, spread over the whole image.
+        let span = if self.noise_sample {
+            self.frame_height
+        } else {
+            strip_span.max(rows)
+        };
+        let first = self.band_peak(rows, span);
         let laser = if self.laser {
             w * self.height as u64 * 65 + self.ring(rows)
         } else {
@@ -146,8 +159,9 @@ impl FitShape {
     fn ring(&self, span: usize) -> u64 {
         let w = self.width.max(1) as u64;
         let frame_rows = match self.access {
-            // Whole strips or rows of blocks, and a margin of a row of blocks either side.
-            RowAccess::Band => (span + 64).min(self.frame_height),
+            // The rows the frame's windows reach in the span, in whole strips or rows of
+            // blocks, and a margin of a row of blocks either side.
+            RowAccess::Band => (span.min(self.window_rows) + 64).min(self.frame_height),
             _ => self.frame_height,
         } as u64;
         let frame = w * frame_rows * 3 * self.sample_bytes as u64;
@@ -303,6 +317,8 @@ mod tests {
             translucency: false,
             strip_top: 0,
             strip_rows: 0,
+            noise_sample: false,
+            window_rows: h,
         }
     }
 
@@ -354,6 +370,33 @@ mod tests {
             ..s.clone()
         };
         assert!(tall.peak_bytes(1000) > s.peak_bytes(1000));
+        // A frame read by band holds only the rows its windows reach: a sweep whose windows
+        // span 2000 rows of a frame shrinks the strip's band's ring by its frames' other rows.
+        let narrow = FitShape {
+            window_rows: 2000,
+            ..tall.clone()
+        };
+        let ring_rows = |s: &FitShape| (s.peak_bytes(1000) - narrow.peak_bytes(1000)) / (14204 * 3 * 20);
+        assert_eq!(ring_rows(&tall), 10652 - 2064);
+        let from_top = |s: &FitShape| FitShape {
+            access: RowAccess::FromTop,
+            ..s.clone()
+        };
+        assert_eq!(from_top(&narrow).peak_bytes(1000), from_top(&tall).peak_bytes(1000));
+        // The noise sample's rows make the first band's frames span the frame.
+        let sampled = FitShape {
+            noise_sample: true,
+            ..narrow.clone()
+        };
+        assert_eq!(sampled.peak_bytes(1000), narrow.peak_bytes(1000));
+        assert!(
+            FitShape {
+                noise_sample: true,
+                ..s.clone()
+            }
+            .peak_bytes(1000)
+                > s.peak_bytes(1000)
+        );
         // A budget the whole fit fits is one band.
         let small = shape(640, 480, RowAccess::Whole);
         assert_eq!(plan(&small, 8 << 30, "test").unwrap().bands, 1);

@@ -13,6 +13,7 @@ pub mod budget;
 pub mod censored;
 pub mod coverage;
 pub mod flat;
+pub mod frame_span;
 pub mod laser;
 pub mod laser_footprint;
 pub mod models;

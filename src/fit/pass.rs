@@ -96,7 +96,7 @@ pub(super) fn fit_pass(
 /// Registers the pixels of `tile` (and of the calibration strip when the tile does not hold
 /// it and `strip`: the scale is not known yet; and of the noise sample's rows `sample_rows` the
 /// tile does not hold whole) and streams the pass's frames into their accumulators, each frame
-/// from the first row of the rectangles (`stream_frame_rows`). Returns them, finished; the
+/// from the first row a window of the rectangles reaches in it (`stream_frame_rows`). Returns them, finished; the
 /// tile's running fields come from and go back to `spare`.
 #[allow(clippy::too_many_arguments)]
 fn accumulate_pass(
@@ -149,19 +149,23 @@ fn accumulate_pass(
     });
     // Frames no window of the tile or the strip reaches add nothing: they are not decoded; nor
     // are a frame's rows below the last one a window of the tile or the strip reaches.
-    let mut rows = acc.rows_needed();
+    // Nor the rows above the first one a window of theirs reaches in that frame (a band that
+    // streams the strip and the noise sample's rows decodes the rows near the sweep, not the
+    // span from the highest rectangle to the lowest).
+    let (mut rows, mut first) = (acc.rows_needed(), acc.first_rows_needed());
     for sa in strip_acc.iter().chain(sample.iter().flatten()) {
         rows.iter_mut()
             .zip(sa.rows_needed())
             .for_each(|(a, b)| *a = (*a).max(b));
+        first
+            .iter_mut()
+            .zip(sa.first_rows_needed())
+            .for_each(|(a, b)| *a = (*a).min(b));
     }
-    // The first row any of the rectangles holds.
-    let others = strip_acc.iter().chain(sample.iter().flatten());
-    let first_row = others.fold(tile.y0, |r, sa| r.min(sa.rect.y0)) as usize;
     times.setup += t1.elapsed().as_secs_f64();
     let size = (cam.width(), cam.height());
     let bounds = FrameRows {
-        first: &|_| first_row,
+        first: &|f| first[f].min(rows[f]),
         end: &|f| rows[f],
     };
     stream_frame_rows(pass, size, &capture.response, s.batch, bounds, tick, times, |frames| {

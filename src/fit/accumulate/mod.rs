@@ -295,6 +295,21 @@ impl PassAccumulator {
         rows
     }
 
+    /// The first image row of the rectangle with a window that each frame touches
+    /// (`usize::MAX` where it touches none): with [`PassAccumulator::rows_needed`], the rows
+    /// a frame must hold. The kernel reads a frame only in the blocks whose windows it touches.
+    pub fn first_rows_needed(&self) -> Vec<usize> {
+        let n = self.frame_count;
+        let mut first = vec![usize::MAX; n];
+        // Rows bottom up, so each frame is left with its first row.
+        for (j, &(lo, hi)) in self.row_span.iter().enumerate().rev() {
+            for f in lo.max(0)..=hi.min(n as i32 - 1) {
+                first[f as usize] = self.rect.y0 as usize + j;
+            }
+        }
+        first
+    }
+
     fn consts(&self) -> Consts {
         let a = self.near_half_width;
         let k = self.bin_count as f32;
