@@ -269,10 +269,10 @@ fn copy_decoded_as_png(from: &Path, to: &Path) {
             let img = image::RgbImage::from_raw(f.width as u32, f.height as u32, v).unwrap();
             img.save(dst.with_extension("png")).unwrap();
         } else if src.file_name().is_some_and(|n| n == lls::capture::MANIFEST_NAME) {
-            let text = std::fs::read_to_string(&src).unwrap();
-            std::fs::write(&dst, text.replace(".jpg\"", ".png\"")).unwrap();
+            let text = std::fs::read_to_string(src).unwrap();
+            std::fs::write(dst, text.replace(".jpg\"", ".png\"")).unwrap();
         } else {
-            std::fs::copy(&src, &dst).unwrap();
+            std::fs::copy(src, dst).unwrap();
         }
     }
 }
