@@ -3,7 +3,6 @@
 //! within ±2σ for 93–97 % of the valid pixels of every material, for ρ_d, ρ_s and α (met for
 //! ρ_d; the test of ρ_s and α is a known failure, ignored with its reason).
 
-
 use lls::capture::Capture;
 use lls::evaluate::coverage::{coverage, format_coverage, Coverage};
 use lls::evaluate::{format_scores, score_materials, MaterialScore};

@@ -370,14 +370,15 @@ mod tests {
             ..s.clone()
         };
         assert!(tall.peak_bytes(1000) > s.peak_bytes(1000));
-        // A frame read by band holds only the rows its windows reach: a sweep whose windows
-        // span 2000 rows of a frame shrinks the strip's band's ring by its frames' other rows.
+        // A frame read by band holds only the rows its windows reach: the strip's band decodes
+        // the 8000 rows of its span from each frame, and a sweep whose windows span 2000 rows of
+        // a frame holds 2000 of them (each with the same margin of a row of blocks).
         let narrow = FitShape {
             window_rows: 2000,
             ..tall.clone()
         };
         let ring_rows = |s: &FitShape| (s.peak_bytes(1000) - narrow.peak_bytes(1000)) / (14204 * 3 * 20);
-        assert_eq!(ring_rows(&tall), 10652 - 2064);
+        assert_eq!(ring_rows(&tall), 8000 - 2000);
         let from_top = |s: &FitShape| FitShape {
             access: RowAccess::FromTop,
             ..s.clone()

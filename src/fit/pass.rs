@@ -96,8 +96,8 @@ pub(super) fn fit_pass(
 /// Registers the pixels of `tile` (and of the calibration strip when the tile does not hold
 /// it and `strip`: the scale is not known yet; and of the noise sample's rows `sample_rows` the
 /// tile does not hold whole) and streams the pass's frames into their accumulators, each frame
-/// from the first row a window of the rectangles reaches in it (`stream_frame_rows`). Returns them, finished; the
-/// tile's running fields come from and go back to `spare`.
+/// from the first row a window of the rectangles reaches in it (`stream_frame_rows`). Returns
+/// them, finished; the tile's running fields come from and go back to `spare`.
 #[allow(clippy::too_many_arguments)]
 fn accumulate_pass(
     capture: &Capture,
@@ -152,16 +152,7 @@ fn accumulate_pass(
     // Nor the rows above the first one a window of theirs reaches in that frame (a band that
     // streams the strip and the noise sample's rows decodes the rows near the sweep, not the
     // span from the highest rectangle to the lowest).
-    let (mut rows, mut first) = (acc.rows_needed(), acc.first_rows_needed());
-    for sa in strip_acc.iter().chain(sample.iter().flatten()) {
-        rows.iter_mut()
-            .zip(sa.rows_needed())
-            .for_each(|(a, b)| *a = (*a).max(b));
-        first
-            .iter_mut()
-            .zip(sa.first_rows_needed())
-            .for_each(|(a, b)| *a = (*a).min(b));
-    }
+    let (rows, first) = rows_to_decode(&acc, strip_acc.iter().chain(sample.iter().flatten()));
     times.setup += t1.elapsed().as_secs_f64();
     let size = (cam.width(), cam.height());
     let bounds = FrameRows {
@@ -179,6 +170,24 @@ fn accumulate_pass(
         sa.finish();
     }
     Ok((acc, strip_acc, sample))
+}
+
+/// Per frame, the end and the first of the rows a window of `acc` or of `others` reaches.
+fn rows_to_decode<'a>(
+    acc: &PassAccumulator,
+    others: impl Iterator<Item = &'a PassAccumulator>,
+) -> (Vec<usize>, Vec<usize>) {
+    let (mut rows, mut first) = (acc.rows_needed(), acc.first_rows_needed());
+    for sa in others {
+        rows.iter_mut()
+            .zip(sa.rows_needed())
+            .for_each(|(a, b)| *a = (*a).max(b));
+        first
+            .iter_mut()
+            .zip(sa.first_rows_needed())
+            .for_each(|(a, b)| *a = (*a).min(b));
+    }
+    (rows, first)
 }
 
 /// The noise sample's accumulators (`new` of a row's rectangle), one per row of `rows` that
