@@ -537,3 +537,38 @@ fn the_checks_catch_violations() {
     let f = functions(&long);
     assert_eq!(f, vec![("long".to_string(), 1, 92), ("short".to_string(), 93, 2)]);
 }
+
+/// The end-to-end tests are one binary (`autotests = false`): a file of `tests/` that
+/// `tests/e2e.rs` does not declare would never run. Every `tests/*.rs` file but the root is one
+/// of its modules, and every module it declares is a file.
+#[test]
+fn every_test_file_is_a_module_of_the_e2e_binary() {
+    let tests = root_dir().join("tests");
+    let root = std::fs::read_to_string(tests.join("e2e.rs")).unwrap();
+    let declared: BTreeSet<String> = root
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("mod ")?.strip_suffix(';'))
+        .map(String::from)
+        .collect();
+    let files: BTreeSet<String> = std::fs::read_dir(&tests)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "rs"))
+        .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
+        .filter(|name| name != "e2e")
+        .collect();
+    let dirs_with_mod = |name: &String| tests.join(name).join("mod.rs").is_file();
+    let undeclared: Vec<String> = files.difference(&declared).map(|n| format!("tests/{n}.rs")).collect();
+    let missing: Vec<_> = declared
+        .iter()
+        .filter(|m| !files.contains(*m) && !dirs_with_mod(m))
+        .collect();
+    assert!(
+        undeclared.is_empty(),
+        "tests/{undeclared:?}.rs: not declared in tests/e2e.rs (never run)"
+    );
+    assert!(
+        missing.is_empty(),
+        "tests/e2e.rs declares {missing:?}, which are not files"
+    );
+}

@@ -29,15 +29,15 @@ struct Case {
     fit: FitOutput,
 }
 
-/// The test card, 96 × 72, rendered with `model`'s lobes (1 % noise when `noisy`, 16-bit
+/// The test card, 64 × 48, rendered with `model`'s lobes (1 % noise when `noisy`, 16-bit
 /// linear), fitted with the same model.
 fn run(model: Model, noisy: bool) -> Case {
     let dir = tempfile::tempdir().unwrap();
     let scan = dir.path().join("scan");
     std::fs::create_dir_all(&scan).unwrap();
     let mut s = SimSettings {
-        width: 96,
-        height: 72,
+        width: 64,
+        height: 48,
         noise_rel: if noisy { 0.01 } else { 0.0 },
         seed: 11,
         ..SimSettings::default()
