@@ -62,6 +62,14 @@ const UNSAFE_FILES: &[(&str, &str)] = &[
         "calls the AVX-512 / AVX2 compilations of the α loop after checking the CPU",
     ),
     (
+        "simulate/ward_line.rs",
+        "calls the AVX-512 / AVX2 compilations of the simulator's lobe sum after checking the CPU",
+    ),
+    (
+        "simulate/tube_scan.rs",
+        "calls the AVX-512 / AVX2 compilations of the simulator's lobe scan after checking the CPU",
+    ),
+    (
         "retain.rs",
         "the `lls` binary's global allocator (cargo feature `retain`): GlobalAlloc is an unsafe trait",
     ),

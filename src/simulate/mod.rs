@@ -26,7 +26,9 @@ pub mod truth;
 pub mod tube;
 #[cfg(test)]
 mod tube_area_check;
+mod tube_scan;
 mod view;
+mod ward_line;
 
 pub use apparatus::{simulate, simulate_with, SimSettings, Simulated};
 pub use manuscript::Manuscript;

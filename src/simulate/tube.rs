@@ -15,6 +15,8 @@
 //! Gaussian) reach the whole tube: outside the clipped range they are integrated with
 //! [`TAIL_STRATA`] coarser midpoints on each side.
 
+use super::tube_scan::{first_near, Scan};
+use super::ward_line::{lobe_sum, Lanes, Line, Midpoints};
 use crate::brdf::{Model, ALPHA_MIN};
 use crate::Vec3;
 
@@ -143,8 +145,14 @@ impl TubeView {
 
     /// In-plane distance along γ to where the ray meets the cylinder.
     fn dist_in_plane(&self, g: f64) -> f64 {
+        let (sg, cg) = g.sin_cos();
+        self.dist_in_plane_sc(sg, cg)
+    }
+
+    /// [`Self::dist_in_plane`] from sin γ and cos γ.
+    fn dist_in_plane_sc(&self, sin_g: f64, cos_g: f64) -> f64 {
         let (rho, r) = (self.rho, self.r);
-        rho * g.cos() - (r * r - rho * rho * g.sin() * g.sin()).max(0.0).sqrt()
+        rho * cos_g - (r * r - rho * rho * sin_g * sin_g).max(0.0).sqrt()
     }
 
     /// ∫ (n̂·ω)⁺ dω over the tube: Gauss–Legendre across it in σ = sin γ ([`GAMMA_NODES`],
@@ -195,35 +203,39 @@ impl TubeView {
         let (na, awo) = (n.dot(&self.a), self.a.dot(wo));
         let dg = 2.0 * self.g_max / n_gamma as f64;
         let mut acc = 0.0;
+        // Most lines share their ψ range (the clip's, inside the tube's ends): their midpoints'
+        // sines and cosines are computed once.
+        let mut lanes: Option<(f64, f64, Lanes)> = None;
         for ig in 0..n_gamma {
             let g = -self.g_max + (ig as f64 + 0.5) * dg;
-            let d = self.dist_in_plane(g);
+            let (sg, cg) = g.sin_cos();
+            let d = self.dist_in_plane_sc(sg, cg);
             let p0 = (self.x_lo / d).atan().max(clip.0);
             let p1 = (self.x_hi / d).atan().min(clip.1);
             if p1 <= p0 {
                 continue;
             }
-            let (sg, cg) = g.sin_cos();
             let u = self.e1 * cg + self.e2 * sg;
-            let (nu, uwo) = (n.dot(&u), u.dot(wo));
             let dp = (p1 - p0) / n_psi as f64;
-            let (step_s, step_c) = dp.sin_cos();
-            let (mut sp, mut cp) = (p0 + 0.5 * dp).sin_cos();
-            let mut sum = 0.0;
-            for _ in 0..n_psi {
-                let cos_i = nu * cp + na * sp;
-                let hn = cos_i + cos_o;
-                if cos_i > 0.0 {
-                    // tan²δ / α² = (|ĥ|² − (ĥ·n̂)²) / (ĥ·n̂)² / α²; the lobe times cos θ_i is
-                    // e^(−that) √(cos θ_i / cos θ_o).
-                    let h2 = 2.0 + 2.0 * (uwo * cp + awo * sp);
-                    let e = ((h2 / (hn * hn)) - 1.0).max(0.0) * inv_a2;
-                    if e < 700.0 {
-                        sum += (-e).exp() * cos_i.sqrt() * cp;
-                    }
-                }
-                (sp, cp) = (sp * step_c + cp * step_s, cp * step_c - sp * step_s);
-            }
+            let midpoints = Midpoints {
+                first_rad: p0 + 0.5 * dp,
+                step_rad: dp,
+                count: n_psi,
+            };
+            let walk = match lanes {
+                Some((f, st, l)) if f == midpoints.first_rad && st == dp => l,
+                _ => midpoints.lanes(),
+            };
+            lanes = Some((midpoints.first_rad, dp, walk));
+            let line = Line {
+                nu: n.dot(&u),
+                na,
+                uwo: u.dot(wo),
+                awo,
+                cos_o,
+                inv_a2,
+            };
+            let sum = lobe_sum(&walk, &line);
             acc += sum * norm / cos_o.sqrt() * dp * dg;
         }
         acc
@@ -354,27 +366,19 @@ impl TubeView {
         if 0.5 * (off_plane - g_max) > limit.atan() + 0.02 {
             return None;
         }
-        let near = |sp: f64, cp: f64| {
-            cos_thresh < 0.0
-                || edges.iter().any(|&(nu, uwo)| {
-                    let hn = nu * cp + na * sp + cos_o;
-                    hn > 0.0 && hn * hn > ct2 * (2.0 + 2.0 * (uwo * cp + awo * sp))
-                })
+        if cos_thresh < 0.0 {
+            return Some((p0 - margin, p0 + st.scan as f64 * step + margin));
+        }
+        let scan = Scan {
+            lines: edges,
+            na,
+            awo,
+            cos_o,
+            cos2_threshold: ct2,
         };
         // The first scan point that is near from each end (the points between need no test).
-        let (step_s, step_c) = step.sin_cos();
-        let (mut sp, mut cp) = p0.sin_cos();
-        let first = (0..=st.scan).find(|_| {
-            let hit = near(sp, cp);
-            (sp, cp) = (sp * step_c + cp * step_s, cp * step_c - sp * step_s);
-            hit
-        })?;
-        let (mut sp, mut cp) = (p0 + st.scan as f64 * step).sin_cos();
-        let last = (first..=st.scan).rev().find(|_| {
-            let hit = near(sp, cp);
-            (sp, cp) = (sp * step_c - cp * step_s, cp * step_c + sp * step_s);
-            hit
-        })?;
+        let first = first_near(p0, step, st.scan + 1, &scan)?;
+        let last = st.scan - first_near(p0 + st.scan as f64 * step, -step, st.scan + 1 - first, &scan)?;
         let (lo, hi) = (p0 + first as f64 * step, p0 + last as f64 * step);
         Some((lo - margin, hi + margin))
     }
