@@ -5,11 +5,12 @@
 //!
 //! Measured (80×60; median Δ/truth, p99 |Δ|/truth over valid pixels): gold leaf clipped 2×,
 //! 4×, 8× is 100 % censored, every pixel within 10 % (noise-free p99 α 0.3 / 0.6 / 1.2 %, ρ_s
-//! 1.4 / 2.5 / 2.0 %; 1 % noise α 1.0 / 1.2 / 2.2 %, ρ_s 2.3 / 3.5 / 6.3 %). The specular strip,
-//! with tables that resolve its lobe (`strip_tables`), is censored at 100 / 97 / 96 %
-//! (noise-free) and its medians are within 10 % (α −0.4 / −2.5 / −4.7 %, ρ_s −1.6 / −0.05 /
-//! +9.7 %), but its p99 is not (α 45 / 23 / 34 %, ρ_s 93 / 85 / 625 %): a few wrong censored
-//! fits are left valid (open).
+//! 1.4 / 2.5 / 2.0 %; 1 % noise α 1.0 / 1.2 / 2.2 %, ρ_s 2.3 / 3.5 / 6.3 %: before the focused
+//! tube quadrature and the α entries from 0.004). The specular strip (α = 0.01) is resolved by
+//! the default tables unclipped; clipped, its censored fits (with the focused default tables,
+//! before rule 4 asked for 8 signal frames a flank: 91–98 % censored, p99 of |Δα|/α 35 / 30 /
+//! 47 % at 2× / 4× / 8× while each fit's σ_α was under 5 %) are not determined by its 2–7 edge
+//! frames a flank, and it is now masked `clipped`, never valid and wrong (recovering it: open).
 //!
 //! One small target (its own here: a grey calibration card, the specular strip, paper and
 //! gold) is rendered once with float frames, whose samples do not clip; each case states the clip
@@ -124,28 +125,6 @@ fn noisy_capture() -> &'static Rendered {
     })
 }
 
-/// Tables that resolve the specular strip's lobe: α entries that start below its α = 0.01 (a
-/// thousandth apart from 0.004 to 0.03, then 0.005 apart to 0.1; the default table's first
-/// entry is the strip's α, where the censored fit's rule 3 masks the pixel), and the tube
-/// sampled along its axis four times as finely as by default (128 ψ panels, 8 φ nodes): with
-/// the default 32 × 4 the tables' lobe of α = 0.01 is wider than the tube's image of it
-/// (`strip_alpha_needs_the_finer_tube_quadrature`).
-fn strip_tables() -> lls::tables::TableSettings {
-    let mut alphas: Vec<f64> = (0..=26).map(|k| 0.004 + 0.001 * k as f64).collect();
-    alphas.extend((1..=14).map(|k| 0.03 + 0.005 * k as f64));
-    lls::tables::TableSettings {
-        alphas,
-        quadrature: FINE_TUBE,
-        ..Default::default()
-    }
-}
-
-/// The tube quadrature of [`strip_tables`].
-const FINE_TUBE: lls::tables::cylinder::Quadrature = lls::tables::cylinder::Quadrature {
-    psi_panels: 128,
-    phi_nodes: 8,
-};
-
 fn fit(capture: &Capture, clip: Option<f64>) -> FitOutput {
     fit_with(capture, clip, &FitSettings::default())
 }
@@ -203,15 +182,10 @@ struct Case {
     e: Errors,
 }
 
-/// Material `material` of `r` clipped by `factor` (its median peak over `factor`), fitted with
-/// the tables `tables` (None: the default).
-fn case(r: &Rendered, material: usize, factor: f64, tables: Option<lls::tables::TableSettings>) -> Case {
+/// Material `material` of `r` clipped by `factor` (its median peak over `factor`).
+fn case(r: &Rendered, material: usize, factor: f64) -> Case {
     let clip = median_peak(r, material) / factor;
-    let mut settings = FitSettings::default();
-    if let Some(t) = tables {
-        settings.tables = t;
-    }
-    let out = fit_with(&r.capture, Some(clip), &settings);
+    let out = fit(&r.capture, Some(clip));
     let c = Case {
         censored: fraction(&r.sim, &out, material, mask::CENSORED),
         clipped: fraction(&r.sim, &out, material, mask::CLIPPED),
@@ -244,7 +218,7 @@ fn within(e: &Errors) -> bool {
 fn gold_clipped_2x_4x_8x_is_recovered() {
     for (noise, r) in [("clean", float_capture()), ("1 % noise", noisy_capture())] {
         for factor in [2.0, 4.0, 8.0] {
-            let c = case(r, GOLD, factor, None);
+            let c = case(r, GOLD, factor);
             let at = format!("gold {noise} {factor}×: {:?}", c.e);
             assert!(c.censored > 0.95, "{at}: {:.0} % censored", 100.0 * c.censored);
             assert!(within(&c.e), "{at}");
@@ -253,33 +227,23 @@ fn gold_clipped_2x_4x_8x_is_recovered() {
     }
 }
 
-/// The specular strip (α = 0.01), with tables that resolve its lobe ([`strip_tables`]),
-/// noise-free and with 1 % noise: clipped 2× and 4× it is censored (more than 95 % of its
-/// pixels) with the median Δα/α and Δρ_s/ρ_s within the tolerance; at 8× each pixel is censored
-/// or masked `clipped`, and the censored ones' medians are within the tolerance. Not met, and
-/// not asserted: the 10 % at the 99th percentile. Measured noise-free at 2×: median
-/// Δα/α −0.4 %, Δρ_s/ρ_s −1.6 %, but p99 45 % and 93 %: a few pixels' censored fits are
-/// wrong and left valid (why is open: the search's coarse scan, 8 entries apart, spans 0.008
-/// in α on this table, against the strip's 0.01).
+/// The specular strip (α = 0.01) clipped 2×, 4× and 8×, noise-free and with 1 % noise, with
+/// the default tables: every pixel clips, and each is either censored within the tolerance or
+/// masked `clipped` (no valid pixel beyond 10 %). Its lobe's edge spans 2–7 frames a flank, fewer
+/// than rule 4 asks (`fit::censored::MIN_SIGNAL_FRAMES`), so it is masked: recovering it is open.
 #[test]
-fn specular_strip_clipped_2x_4x_8x_medians_are_recovered() {
-    let mut cases = Vec::new();
+fn specular_strip_clipped_2x_4x_8x_is_masked_not_wrong() {
     for (noise, r) in [("clean", float_capture()), ("1 % noise", noisy_capture())] {
         for factor in [2.0, 4.0, 8.0] {
-            cases.push((noise, factor, case(r, SPECULAR_STRIP, factor, Some(strip_tables()))));
-        }
-    }
-    for (noise, factor, c) in &cases {
-        let at = format!("strip {noise} {factor}×: {:?}", c.e);
-        assert!((c.censored + c.clipped - 1.0).abs() < 1e-9, "{at}: every pixel clips");
-        if *factor < 8.0 {
-            assert!(c.censored > 0.95, "{at}: {:.0} % censored", 100.0 * c.censored);
-        }
-        if c.e.count > 0 {
-            assert!(
-                c.e.alpha[0].abs() <= TOLERANCE && c.e.rho_s[0].abs() <= TOLERANCE,
-                "{at}"
-            );
+            let c = case(r, SPECULAR_STRIP, factor);
+            let at = format!("strip {noise} {factor}×: {:?}", c.e);
+            assert!((c.censored + c.clipped - 1.0).abs() < 1e-9, "{at}: every pixel clips");
+            if c.e.count > 0 {
+                assert!(
+                    within(&c.e) && c.e.alpha[2] <= TOLERANCE && c.e.rho_s[2] <= TOLERANCE,
+                    "{at}"
+                );
+            }
         }
     }
 }
@@ -342,29 +306,23 @@ fn unclipped_pixels_are_unchanged() {
     assert!(same >= paper, "{same} unclipped pixels, {paper} of paper");
 }
 
-/// Why the strip needs [`strip_tables`], measured unclipped (80×60, noise-free, median Δα/α;
-/// p99 |Δα/α|): with the default tube quadrature (32 ψ panels of 4 nodes along the tube's
-/// axis, 4 φ nodes across it) the moments give −9.3 % (p99 60 %: pixels held at the table's
-/// first entry, ρ_s p99 115 % off); frames twice as dense change nothing (−9.4 %), so it is
-/// not the frame sampling; 8 φ nodes give −4.8 % (p99 60 %); 128 × 8 give −1.9 % (p99 2.3 %).
-/// The tables' lobe of α = 0.01 is wider than the tube's image of it: a ψ panel spans about
-/// 0.085 rad, against a lobe 2α ≈ 0.02 rad wide. The least-squares refinement against the
-/// residual bins reads the same tables and does not remove it (12 bins: +7.5 %, p99 25 %; 64
-/// bins: +10.8 %, p99 23 %); at 12 bins a bin is about 15 frames, wider than the strip's lobe.
+/// The default tables resolve the strip's lobe unclipped (`tables::focus`): the moments' α and
+/// ρ_s within the tolerance, median and p99; with the tube sampled uniformly at the default 32 ψ
+/// panels × 4 φ nodes they were not (measured before: α −9.3 %, p99 60 %; 128 × 8 gave −1.9 %,
+/// p99 2.3 %): a ψ panel spans about 0.085 rad, against a lobe 2α ≈ 0.02 rad wide.
 #[test]
-fn strip_alpha_needs_the_finer_tube_quadrature() {
+fn focused_tables_resolve_the_strip_unclipped() {
     let r = float_capture();
     let mut settings = FitSettings::default();
-    settings.tables.alphas = strip_tables().alphas;
-    let coarse = errors(&r.sim, &fit_with(&r.capture, None, &settings), SPECULAR_STRIP);
-    settings.tables = strip_tables();
-    let fine = errors(&r.sim, &fit_with(&r.capture, None, &settings), SPECULAR_STRIP);
-    eprintln!("unclipped strip, default tube quadrature {coarse:?}; 128 × 8 {fine:?}");
+    settings.tables.focus_sharp_lobes = false;
+    let uniform = errors(&r.sim, &fit_with(&r.capture, None, &settings), SPECULAR_STRIP);
+    let focused = errors(&r.sim, &fit(&r.capture, None), SPECULAR_STRIP);
+    eprintln!("unclipped strip, uniform tube quadrature {uniform:?}; focused {focused:?}");
     assert!(
-        coarse.alpha[1] > TOLERANCE,
-        "the default quadrature resolves the strip: {coarse:?}"
+        uniform.alpha[1] > TOLERANCE,
+        "the uniform quadrature resolves the strip: {uniform:?}"
     );
-    assert!(within(&fine), "{fine:?}");
+    assert!(within(&focused), "{focused:?}");
 }
 
 /// A material's valid pixels' errors: Δα/α and Δρ_s/ρ_s (channel sums), each as [signed

@@ -27,13 +27,14 @@
 //!   2. a lobe is found (Σ ρ_s at least the estimator's `min_rho_s`);
 //!   3. α does not lie in the table's first or last interval (between its two sharpest or its
 //!      two roughest entries): a minimum there may be the table's bound rather than the lobe's
-//!      α, and between entries 50 % apart the tables' lobes, mixed linearly, are not a lobe of
-//!      the α between. The default table's first entry, 0.01, is the specular strip's α, so a
-//!      clipped strip is masked with it; `tests/clipped.rs` scores the strip with a table whose
-//!      entries start at 0.004;
+//!      α (the default table's entries start at 0.004, below the specular strip's 0.01);
 //!   4. on each side of the run at least [`MIN_FLANK_FRAMES`] unclipped frames of the analysis
-//!      window carry a fitted specular part of at least [`FLANK_LEVEL`] × the clip level (above
-//!      the noise and quantisation of any usable exposure);
+//!      window, and at least [`MIN_SIGNAL_FRAMES`] of them carry a fitted specular part of at
+//!      least [`FLANK_LEVEL`] × the clip level (above the noise and quantisation of any usable
+//!      exposure): the lobe's edge sampled by enough frames to fix its width. A lobe whose edge
+//!      spans fewer frames (the test card's specular strip, α = 0.01 at 1 mm steps) is masked
+//!      `clipped` at any clip factor: its fits were off by up to 35 % in α while rule 6 saw them
+//!      as certain (`MIN_SIGNAL_FRAMES`);
 //!   5. the fitted model reaches the clip level at every clipped frame, within [`CLIP_SLACK`];
 //!   6. α's uncertainty from the fit, σ_α = s √(2 / c) with c the curvature of the objective in
 //!      α at its minimum and s² its minimum per degree of freedom (12 integrals, 7 parameters: the
@@ -55,6 +56,14 @@ use std::cell::RefCell;
 /// Unclipped frames each flank of a clipped run must hold with a fitted specular part of at least
 /// [`FLANK_LEVEL`] × the clip level (rule 4).
 pub const MIN_FLANK_FRAMES: usize = 2;
+/// Unclipped frames each flank must hold with a fitted specular part of at least
+/// [`FLANK_LEVEL`] × the clip level, the frames that sample the lobe's edge (rule 4). Measured
+/// noise-free (`tests/clipped.rs`, 80×60): the specular strip (α = 0.01, its edge 2–7 frames a
+/// flank) clipped 2×–8× gave α up to 35 % off with σ_α (rule 6) under 5 %: with so few frames
+/// the fitted α follows the tables' curve shape between frames (their quadrature and their
+/// interpolation between anchors), an error rule 6's misfit does not show; gold leaf (α = 0.05,
+/// 10–15 frames a flank) is within 2.2 %. 8 frames lies between the two.
+pub const MIN_SIGNAL_FRAMES: usize = 8;
 /// The fraction of the clip level a flank frame's fitted specular part must reach to count
 /// (rule 4): 5 % is about 13 codes of an 8-bit frame.
 pub const FLANK_LEVEL: f64 = 0.05;
@@ -494,7 +503,7 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
             .filter(|&i| k_s(i) >= FLANK_LEVEL * input.clip)
             .count()
     };
-    if flank(-1) < MIN_FLANK_FRAMES || flank(1) < MIN_FLANK_FRAMES {
+    if flank(-1) < MIN_SIGNAL_FRAMES || flank(1) < MIN_SIGNAL_FRAMES {
         return Err(Undetermined::FewFlankFrames);
     }
     let mut peaks = Vec::new();

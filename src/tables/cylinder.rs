@@ -8,7 +8,8 @@
 //! dA = r_tube ds dφ. The axis coordinate is sampled through s = s₀ + ρ tan ψ (ψ in composite
 //! Gauss–Legendre panels, which concentrates samples near the foot of the point on the axis where
 //! the lobes are) and φ by Gauss–Legendre over the arc visible from the point. The end caps are
-//! ignored (a neon tube's ends are dark). The virtual apparatus integrates the same physics on a
+//! ignored (a neon tube's ends are dark). Where a sharp lobe meets the tube the tables sample
+//! it more finely there (`super::focus`). The virtual apparatus integrates the same physics on a
 //! separate path (`simulate::tube`), so the two check each other.
 
 use crate::Vec3;
@@ -54,7 +55,7 @@ pub struct DirSample {
 }
 
 /// Gauss–Legendre nodes and weights on [−1, 1] for n = 1..=8.
-fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+pub(super) fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     // Newton iteration on Legendre polynomials (standard; no crate offers this on its own).
     let mut x = vec![0.0; n];
     let mut w = vec![0.0; n];
@@ -81,50 +82,93 @@ fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     (x, w)
 }
 
+/// The tube's cross-section as seen from a point: the frame the quadratures sample it in.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Section {
+    /// The point's coordinate along the axis, from the centre (mm).
+    pub s0: f64,
+    /// The point's distance from the axis (mm).
+    pub rho: f64,
+    /// Unit vector from the axis towards the point, perpendicular to it.
+    pub e1: Vec3,
+    /// â × e1.
+    pub e2: Vec3,
+    /// ψ of the tube's two ends (s = s₀ + ρ tan ψ).
+    pub psi: (f64, f64),
+}
+
+impl Section {
+    /// The section of `tube` seen from `p`, or None when the point is inside the tube.
+    pub fn new(p: &Vec3, tube: &Tube) -> Option<Self> {
+        let a = tube.axis;
+        let w = p - tube.centre_mm;
+        let s0 = w.dot(&a);
+        let perp = w - a * s0;
+        let rho = perp.norm();
+        if rho <= tube.radius_mm * 1.0001 {
+            return None;
+        }
+        let e1 = perp / rho;
+        let half = 0.5 * tube.length_mm;
+        Some(Section {
+            s0,
+            rho,
+            e1,
+            e2: a.cross(&e1),
+            psi: (((-half - s0) / rho).atan(), ((half - s0) / rho).atan()),
+        })
+    }
+
+    /// The axis coordinate and its weight (ds/dψ times the Gauss–Legendre weight) at each node
+    /// of `panels` 4-node panels over ψ ∈ [lo, hi].
+    pub fn along(&self, lo: f64, hi: f64, panels: usize) -> Vec<(f64, f64)> {
+        let (px, pw) = gauss_legendre(4);
+        let dpsi = (hi - lo) / panels as f64;
+        let mut out = Vec::with_capacity(4 * panels);
+        for panel in 0..panels {
+            let start = lo + panel as f64 * dpsi;
+            for (&xm, &wm) in px.iter().zip(&pw) {
+                let psi = start + 0.5 * dpsi * (xm + 1.0);
+                let ds_dpsi = self.rho / (psi.cos() * psi.cos());
+                out.push((self.s0 + self.rho * psi.tan(), ds_dpsi * 0.5 * dpsi * wm));
+            }
+        }
+        out
+    }
+}
+
 /// The directions under which `p` sees the tube, with solid-angle weights summing to the tube's
 /// visible solid angle. Empty when the point is inside the tube.
 pub fn tube_samples(p: &Vec3, tube: &Tube, q: &Quadrature) -> Vec<DirSample> {
-    let a = tube.axis;
-    let w = p - tube.centre_mm;
-    let s0 = w.dot(&a);
-    let perp = w - a * s0;
-    let rho = perp.norm();
-    let r = tube.radius_mm;
-    if rho <= r * 1.0001 {
+    let Some(sec) = Section::new(p, tube) else {
         return Vec::new();
-    }
-    // Cross-section frame: e1 from the axis towards the point, e2 = a × e1.
-    let e1 = perp / rho;
-    let e2 = a.cross(&e1);
-    // Visible arc: |φ| < acos(r/ρ) around e1.
-    let phi_v = (r / rho).acos();
-    let (gx, gw) = gauss_legendre(q.phi_nodes);
-    let (px, pw) = gauss_legendre(4);
-    let half = 0.5 * tube.length_mm;
-    let psi_a = ((-half - s0) / rho).atan();
-    let psi_b = ((half - s0) / rho).atan();
-    let dpsi = (psi_b - psi_a) / q.psi_panels as f64;
-    // The axis coordinate and its weights per ψ node, shared by the φ nodes.
-    let along: Vec<(f64, f64, f64)> = (0..q.psi_panels)
-        .flat_map(|panel| {
-            let lo = psi_a + panel as f64 * dpsi;
-            px.iter().zip(&pw).map(move |(&xm, &wm)| {
-                let psi = lo + 0.5 * dpsi * (xm + 1.0);
-                let wpsi = 0.5 * dpsi * wm;
-                let s = s0 + rho * psi.tan();
-                let ds_dpsi = rho / (psi.cos() * psi.cos());
-                (s, ds_dpsi, wpsi)
-            })
-        })
-        .collect();
+    };
+    let along = sec.along(sec.psi.0, sec.psi.1, q.psi_panels);
     let mut out = Vec::with_capacity(q.phi_nodes * along.len());
+    arc_samples(p, tube, &sec, q.phi_nodes, &along, &mut out);
+    out
+}
+
+/// The samples of the axis nodes `along` (from [`Section::along`]) at `phi_nodes`
+/// Gauss–Legendre nodes over the visible arc (|φ| < acos(r/ρ) around e1), into `out`.
+pub(super) fn arc_samples(
+    p: &Vec3,
+    tube: &Tube,
+    sec: &Section,
+    phi_nodes: usize,
+    along: &[(f64, f64)],
+    out: &mut Vec<DirSample>,
+) {
+    let r = tube.radius_mm;
+    let phi_v = (r / sec.rho).acos();
+    let (gx, gw) = gauss_legendre(phi_nodes);
     for (k, &xk) in gx.iter().enumerate() {
         let phi = phi_v * xk;
         let wphi = phi_v * gw[k];
-        let normal = e1 * phi.cos() + e2 * phi.sin();
+        let normal = sec.e1 * phi.cos() + sec.e2 * phi.sin();
         let x_perp = normal * r; // surface point relative to the axis, in the cross-section
-        for &(s, ds_dpsi, wpsi) in &along {
-            let x = tube.centre_mm + a * s + x_perp;
+        for &(s, w_s) in along {
+            let x = tube.centre_mm + tube.axis * s + x_perp;
             let d = x - p;
             let dist2 = d.norm_squared();
             let dist = dist2.sqrt();
@@ -133,11 +177,10 @@ pub fn tube_samples(p: &Vec3, tube: &Tube, q: &Quadrature) -> Vec<DirSample> {
             if cos_l <= 0.0 {
                 continue;
             }
-            let d_omega = cos_l / dist2 * r * wphi * ds_dpsi * wpsi;
+            let d_omega = cos_l / dist2 * r * wphi * w_s;
             out.push(DirSample { wi, d_omega });
         }
     }
-    out
 }
 
 /// D for one tube position: radiance of a Lambertian point (ρ_d = 1, normal `n`) under a tube

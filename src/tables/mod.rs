@@ -16,6 +16,7 @@ pub mod anchors;
 pub mod bin_lobes;
 pub mod cylinder;
 pub mod exp;
+pub mod focus;
 pub mod normal;
 pub mod table;
 pub mod tilt;

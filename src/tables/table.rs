@@ -7,7 +7,8 @@
 //! extended so that a rough lobe's tail at t_d is accounted for, see `fit::flat`).
 //! All integrals are in τ units (dτ), so a trace's sums over frames are divided by |Δ|.
 
-use super::cylinder::{diffuse_radiance, diffuse_vector, specular_radiance, tube_samples, Quadrature, Tube};
+use super::cylinder::{diffuse_radiance, diffuse_vector, specular_radiance, tube_samples, DirSample, Quadrature, Tube};
+use super::focus::{mirror, tube_samples_focused};
 use crate::capture::{LightRig, Pass};
 use crate::registration::PixelGeometry;
 use crate::Vec3;
@@ -31,12 +32,23 @@ pub struct TableSettings {
     pub quadrature: Quadrature,
     /// The reflectance model whose specular lobe S_α integrates (`brdf::Model`; eq. 1 by default).
     pub model: crate::brdf::Model,
+    /// Sample the tube finely where the sharpest entry's lobe meets it (`tables::focus`; on by
+    /// default), else uniformly at `quadrature` everywhere.
+    pub focus_sharp_lobes: bool,
+}
+
+/// The default α entries: a thousandth apart from 0.004 to 0.03 (sharp lobes such as the test
+/// card's specular strip, α = 0.01, lie well inside the table, at most 25 % between entries),
+/// then 0.005 apart up to 0.5 (121 entries).
+pub fn default_alphas() -> Vec<f64> {
+    let sharp = (0..=26).map(|k| 0.004 + 0.001 * k as f64);
+    sharp.chain((1..=94).map(|k| 0.03 + 0.005 * k as f64)).collect()
 }
 
 impl Default for TableSettings {
     fn default() -> Self {
         Self {
-            alphas: (0..=98).map(|k| 0.01 + 0.005 * k as f64).collect(),
+            alphas: default_alphas(),
             tau_min: -0.5,
             tau_step: 0.005,
             tau_count: 541,
@@ -44,6 +56,7 @@ impl Default for TableSettings {
             grid: (3, 3),
             quadrature: Quadrature::default(),
             model: crate::brdf::Model::Ward,
+            focus_sharp_lobes: true,
         }
     }
 }
@@ -52,6 +65,17 @@ impl TableSettings {
     /// τ of table entry `i`.
     pub fn tau(&self, i: usize) -> f64 {
         self.tau_min + self.tau_step * i as f64
+    }
+    /// The tube's samples seen from `g`'s point at τ, refined about the mirror directions of
+    /// `normals` where the settings ask for it (`tables::focus`).
+    fn samples(&self, g: &PixelGeometry, rig: &LightRig, pass: &Pass, tau: f64, normals: &[Vec3]) -> Vec<DirSample> {
+        let tube = tube_at(g, rig, pass, tau);
+        if !self.focus_sharp_lobes {
+            return tube_samples(&g.p_mm, &tube, &self.quadrature);
+        }
+        let mirrors: Vec<Vec3> = normals.iter().map(|n| mirror(n, &g.wo)).collect();
+        let alpha = self.alphas.first().map_or(1.0, |a| a.max(crate::brdf::ALPHA_MIN));
+        tube_samples_focused(&g.p_mm, &tube, &self.quadrature, &mirrors, alpha)
     }
     fn index_of(&self, tau: f64) -> usize {
         ((tau - self.tau_min) / self.tau_step).round() as usize
@@ -150,7 +174,7 @@ impl ReflectanceTable {
         let mut specular = vec![vec![0.0; s.tau_count]; na];
         let mut buf = vec![0.0; na];
         for i in 0..s.tau_count {
-            let samples = tube_samples(&g.p_mm, &tube_at(g, rig, pass, s.tau(i)), &s.quadrature);
+            let samples = s.samples(g, rig, pass, s.tau(i), &[g.normal]);
             diffuse[i] = diffuse_radiance(&samples, &g.normal);
             let v = diffuse_vector(&samples);
             for c in 0..3 {
@@ -227,7 +251,7 @@ impl ReflectanceTable {
         let mut specular = vec![vec![vec![0.0; s.tau_count]; na]; normals.len()];
         let mut buf = vec![0.0; na];
         for i in 0..s.tau_count {
-            let samples = tube_samples(&g.p_mm, &tube_at(g, rig, pass, s.tau(i)), &s.quadrature);
+            let samples = s.samples(g, rig, pass, s.tau(i), normals);
             for (sp, n) in specular.iter_mut().zip(normals) {
                 specular_radiance(s.model, &samples, n, &g.wo, &s.alphas, &mut buf);
                 for k in 0..na {
@@ -321,7 +345,9 @@ mod tests {
     #[test]
     fn shared_tube_samples_give_the_statistics_of_a_table_per_normal() {
         // §7.2's tilted normals through one sampling of the tube: the same numbers, bit for bit,
-        // as rendering a whole table for each normal.
+        // as rendering a whole table for each normal (with the tube sampled uniformly: focused
+        // on all the normals' mirror directions at once, the shared samples are a finer
+        // quadrature than one normal's).
         let (cam, pass) = crate::capture::test_rig(-300.0, 600);
         let rig = LightRig::default();
         let g = register(&cam, &rig, &pass, 20.5, 30.5, 0.0, Vec3::y()).unwrap();
@@ -329,6 +355,7 @@ mod tests {
             alphas: vec![0.02, 0.1, 0.3],
             tau_step: 0.01,
             tau_count: 271,
+            focus_sharp_lobes: false,
             ..TableSettings::default()
         };
         let (sn, cs) = 5f64.to_radians().sin_cos();
