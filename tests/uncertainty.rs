@@ -122,17 +122,39 @@ fn uncertainties_are_calibrated_on_the_noisy_test_card() {
     check_coverage(card(), &["ρ_d", "ρ_s", "α"]);
 }
 
-/// A fit with normals (the manuscript: two passes and the laser) is not refined yet: its maps
-/// are the moment estimate's, bit for bit, without uncertainties.
+/// A fit with normals (the manuscript: two passes at ±15° and the laser) is refined too, for
+/// the map's normal (`fit::refine_normal`; its own fit of the normal is off, with its figures):
+/// the reflectance maps are no longer the moments', the normals are the map's, and every valid
+/// pixel has uncertainties (their coverage printed).
 #[test]
-fn fits_with_normals_keep_the_moment_estimate() {
+fn fits_with_normals_are_refined() {
     let c = manuscript();
-    assert!(c.lsq.maps.normal.is_some());
-    assert!(c.lsq.maps.uncertainty.is_none());
-    let bits = |v: &[[f32; 3]]| v.iter().flat_map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
-    assert_eq!(bits(&c.lsq.maps.material.rho_d), bits(&c.moments.maps.material.rho_d));
-    assert_eq!(bits(&c.lsq.maps.material.rho_s), bits(&c.moments.maps.material.rho_s));
-    assert_eq!(c.lsq.maps.material.alpha, c.moments.maps.material.alpha);
+    let u = c
+        .lsq
+        .maps
+        .uncertainty
+        .as_ref()
+        .expect("uncertainties of a fit with normals");
+    assert!(u.normal_deg.is_none(), "the normal is not fitted yet");
+    assert_ne!(c.lsq.maps.material.rho_d, c.moments.maps.material.rho_d);
+    assert_eq!(c.lsq.maps.normal, c.moments.maps.normal);
+    for (m, named) in covered(c).iter().zip(&c.sim.materials) {
+        assert!(
+            !named.scored || m.pixels == m.valid,
+            "{}: {} of {} with σ",
+            m.name,
+            m.pixels,
+            m.valid
+        );
+    }
+}
+
+/// The issue's target on a fit with normals. Known failure: ρ_d's ±2σ coverage is 79 % on the
+/// diffuse strip, 89 % on vellum, 98 % on ink, 97 % on gold; ρ_s 10–79 %, α 2–93 %.
+#[test]
+#[ignore = "known failure: σ of a fit with normals not calibrated (issue 24 §2 open)"]
+fn uncertainties_are_calibrated_on_the_noisy_manuscript() {
+    check_coverage(manuscript(), &["ρ_d", "ρ_s", "α"]);
 }
 
 /// The uncertainty maps go into the maps folder (listed in maps.toml) and come back as written.

@@ -53,14 +53,14 @@ pub struct FitArgs {
     /// After the moment estimate: `lsq` refines every pixel by weighted least squares against
     /// its binned trace and writes 1σ uncertainty maps (sigma_*.exr); `none` keeps the paper's
     /// moment estimate alone (the default: lsq costs many times the per-pixel stage). Fits
-    /// with normals are not refined yet.
+    /// with normals are refined for the map's normal (their σ not calibrated yet).
     #[arg(long, value_enum, default_value = "none")]
     refine: RefineArg,
     /// Specular lobes per pixel: `2` fits a second lobe (two α, two ρ_s) where one lobe leaves
     /// a residual the noise does not explain (§9's mixed materials; the rule: `fit::two_lobe`,
     /// false-alarm rate 10⁻³), flags those pixels `two lobes` and writes rho_s2.exr and
     /// alpha2.exr. It works on the least-squares refinement, so `2` implies `--refine lsq` (and,
-    /// like it, does nothing yet for fits with normals); default 1: a two-lobe fit costs up to
+    /// fits one lobe yet for fits with normals); default 1: a two-lobe fit costs up to
     /// 0.7 CPU ms a pixel, about ten times the refinement's.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
     lobes: u8,

@@ -206,6 +206,24 @@ impl<'a> BinModel<'a> {
         (dbins, sbins)
     }
 
+    /// The bin means of the diffuse vector's components V_x, V_y, V_z (D for a normal n̂ is
+    /// n̂·V; the fit with normals, `fit::refine_normal`), scaled as D is.
+    pub fn diffuse_vec_bins(&self) -> [[f64; MAX_K]; 3] {
+        let st = &self.set.settings;
+        let mut out = [[0.0; MAX_K]; 3];
+        for fr in &self.frames {
+            let mut v = [0.0; 3];
+            for &(an, wgt) in self.corners.iter().filter(|c| c.1 != 0.0) {
+                let a = self.set.anchors[an].diffuse_vec_at(st, fr.tau);
+                (0..3).for_each(|c| v[c] += wgt * a[c] * self.diffuse_scale);
+            }
+            for &(b, w) in fr.bins.iter().filter(|b| b.1 > 0.0) {
+                (0..3).for_each(|c| out[c][b] += w / self.len[b] * v[c]);
+            }
+        }
+        out
+    }
+
     /// The bins' noise covariance of channel `rho = (ρ_d, ρ_s)` with calibration scale `scale`
     /// under `noise` (unit-irradiance units): the diagonal and the entries (b − 1, b), from the
     /// frames of `lobes`. `rounding`: the stored means' relative rounding (a standard deviation).

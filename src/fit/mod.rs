@@ -23,6 +23,7 @@ pub mod output;
 mod pass;
 pub mod pixel;
 pub mod refine;
+mod refine_normal;
 pub mod refine_pass;
 pub mod residual_noise;
 pub mod run;

@@ -27,7 +27,7 @@ pub const P: usize = 8;
 /// Most residual bins (the accumulator's).
 pub const MAX_K: usize = 64;
 /// Relative rounding of an f16 bin mean, as a standard deviation (half an ulp of 2⁻¹⁰, uniform).
-const F16_ROUNDING: f64 = 2.8e-4;
+pub(super) const F16_ROUNDING: f64 = 2.8e-4;
 /// Most Levenberg–Marquardt steps.
 const MAX_STEPS: usize = 10;
 /// A step that lowers χ² by less than this fraction ends the fit (its parameters move by far
@@ -195,48 +195,55 @@ impl PassProblem<'_> {
         self.evaluate(theta, &self.weights(theta, noise)).chi2
     }
 
-    /// Σ⁻¹ x over the covered bins (Σ tridiagonal: Thomas's algorithm; uncovered bins 0).
+    /// Σ⁻¹ x over the covered bins ([`solve_tridiagonal`]).
     pub(super) fn solve_cov(&self, diag: &[f64], off: &[f64], x: &[f64]) -> [f64; MAX_K] {
-        let mut out = [0.0; MAX_K];
-        let (mut cp, mut dp) = ([0.0; MAX_K], [0.0; MAX_K]);
-        let mut prev: Option<usize> = None;
-        for b in 0..self.k {
-            if !self.is_covered(b) {
-                prev = None;
-                continue;
-            }
-            let (lower, den) = match prev {
-                Some(q) => (off[b], diag[b] - off[b] * cp[q]),
-                None => (0.0, diag[b]),
-            };
-            let next = if b + 1 < self.k && self.is_covered(b + 1) {
-                off[b + 1]
-            } else {
-                0.0
-            };
-            cp[b] = next / den;
-            dp[b] = (x[b] - lower * prev.map_or(0.0, |q| dp[q])) / den;
-            prev = Some(b);
-        }
-        for b in (0..self.k).rev() {
-            if self.is_covered(b) {
-                let after = if b + 1 < self.k && self.is_covered(b + 1) {
-                    out[b + 1]
-                } else {
-                    0.0
-                };
-                out[b] = dp[b] - cp[b] * after;
-            }
-        }
-        out
+        solve_tridiagonal(self.k, self.covered, diag, off, x)
     }
 }
 
-fn dot(a: &[f64], b: &[f64], k: usize) -> f64 {
+/// Σ⁻¹ x over the `covered` bins of `k` (Σ tridiagonal with diagonal `diag` and entries
+/// (b − 1, b) `off`: Thomas's algorithm; uncovered bins 0).
+pub(super) fn solve_tridiagonal(k: usize, covered: u64, diag: &[f64], off: &[f64], x: &[f64]) -> [f64; MAX_K] {
+    let is_covered = |b: usize| (covered >> b) & 1 == 1;
+    let mut out = [0.0; MAX_K];
+    let (mut cp, mut dp) = ([0.0; MAX_K], [0.0; MAX_K]);
+    let mut prev: Option<usize> = None;
+    for b in 0..k {
+        if !is_covered(b) {
+            prev = None;
+            continue;
+        }
+        let (lower, den) = match prev {
+            Some(q) => (off[b], diag[b] - off[b] * cp[q]),
+            None => (0.0, diag[b]),
+        };
+        let next = if b + 1 < k && is_covered(b + 1) {
+            off[b + 1]
+        } else {
+            0.0
+        };
+        cp[b] = next / den;
+        dp[b] = (x[b] - lower * prev.map_or(0.0, |q| dp[q])) / den;
+        prev = Some(b);
+    }
+    for b in (0..k).rev() {
+        if is_covered(b) {
+            let after = if b + 1 < k && is_covered(b + 1) {
+                out[b + 1]
+            } else {
+                0.0
+            };
+            out[b] = dp[b] - cp[b] * after;
+        }
+    }
+    out
+}
+
+pub(super) fn dot(a: &[f64], b: &[f64], k: usize) -> f64 {
     a[..k].iter().zip(&b[..k]).map(|(x, y)| x * y).sum()
 }
 
-fn mask_of(k: usize) -> u64 {
+pub(super) fn mask_of(k: usize) -> u64 {
     if k >= 64 {
         u64::MAX
     } else {
@@ -393,7 +400,7 @@ impl PassProblem<'_> {
 
 /// x with A x = b for the leading p × p block (Gaussian elimination, partial pivoting); None
 /// when singular.
-fn solve_linear(a: &[[f64; P]; P], b: &[f64; P], p: usize) -> Option<[f64; P]> {
+pub(super) fn solve_linear<const N: usize>(a: &[[f64; N]; N], b: &[f64; N], p: usize) -> Option<[f64; N]> {
     let mut m = *a;
     let mut x = *b;
     for col in 0..p {
@@ -419,10 +426,10 @@ fn solve_linear(a: &[[f64; P]; P], b: &[f64; P], p: usize) -> Option<[f64; P]> {
 }
 
 /// The inverse of the leading p × p block; None when singular.
-fn invert(a: &[[f64; P]; P], p: usize) -> Option<[[f64; P]; P]> {
-    let mut out = [[0.0; P]; P];
+pub(super) fn invert<const N: usize>(a: &[[f64; N]; N], p: usize) -> Option<[[f64; N]; N]> {
+    let mut out = [[0.0; N]; N];
     for j in 0..p {
-        let mut e = [0.0; P];
+        let mut e = [0.0; N];
         e[j] = 1.0;
         let col = solve_linear(a, &e, p)?;
         for i in 0..p {

@@ -10,13 +10,13 @@
 //! A pixel whose mask makes it invalid, a censored one (its bins hold the clipped samples) and
 //! a pass whose bins do not determine the fit keep the moment estimate and NaN uncertainties.
 //!
-//! Not yet refined: fits with normals (two passes at distinct β, or the laser). There D′ for
-//! the pixel's normal (§7.3) has another shape than the tables' D (only its integrals are
-//! tabled) and the lobe moves with the normal; measured on the noisy manuscript (1 % noise,
-//! 16-bit), fitting D scaled by ∫_near D′ / ∫_near D and the lobe's shift δ left the scatter of
-//! ρ_s and α 3–40× above their σ and the estimates worse than the moments', so such fits keep
-//! the moment estimate and have no uncertainties. The machinery for δ ([`PassProblem::shift`])
-//! and the D′ scale stay for that work.
+//! A fit with normals (two passes at distinct β, or the laser) is refined by
+//! [`super::refine_normal`] instead: the passes fitted together, with the normal's tilt among
+//! the parameters where two passes at distinct β see the pixel (off: `refine_normal::FIT_NORMAL`). (An
+//! earlier attempt that fitted each pass alone, D scaled by ∫_near D′ / ∫_near D and a free
+//! lobe shift δ, left the scatter of ρ_s and α 3–40× above their σ on the noisy manuscript.)
+//! Not yet there: the second lobe ([`Refine::TwoLobes`] refines with one), and the further
+//! models of a comparison (`fit::models`), which keep their moment estimates.
 //!
 //! The fit's weights and uncertainties use `capture.toml`'s `[camera] noise` where it gives
 //! one. Otherwise the weights come from [`NoiseModel::NOMINAL`], so that a pixel's refined
@@ -32,6 +32,7 @@ use super::refine::{covariance, solve, Params, PassProblem, MAX_K};
 use super::two_lobe::{self, PassLobes};
 use crate::capture::{Capture, Pass, PixelRect};
 use crate::maps::{mask, SecondLobe, Uncertainty};
+use crate::tables::normal::NormalTables;
 use crate::tables::{alpha_at, alpha_index};
 use crate::Vec3;
 use rayon::prelude::*;
@@ -55,36 +56,41 @@ pub enum Refine {
 const NOISE_PIXELS: usize = 4000;
 
 /// One pass of the fit as the refinement reads it.
-struct PassIn<'a> {
-    fit: &'a PassFit,
-    pass: &'a Pass,
+pub(super) struct PassIn<'a> {
+    pub(super) fit: &'a PassFit,
+    pub(super) pass: &'a Pass,
 }
 
 /// What the refinement reads besides the pixel.
-struct Ctx<'a> {
-    capture: &'a Capture,
-    passes: Vec<PassIn<'a>>,
-    alphas: &'a [f64],
-    a: f64,
-    k: usize,
-    tile: PixelRect,
-    height_at: &'a (dyn Fn(usize, usize) -> f64 + Sync),
+pub(super) struct Ctx<'a> {
+    pub(super) capture: &'a Capture,
+    pub(super) passes: Vec<PassIn<'a>>,
+    pub(super) alphas: &'a [f64],
+    pub(super) a: f64,
+    pub(super) k: usize,
+    pub(super) tile: PixelRect,
+    pub(super) height_at: &'a (dyn Fn(usize, usize) -> f64 + Sync),
     /// Whether a second lobe is tried ([`Refine::TwoLobes`]).
     two_lobes: bool,
+    /// The fit has normals: refined by [`super::refine_normal`], with §7.2's perturbed tables
+    /// of each pass where there are (two passes at distinct β).
+    pub(super) normals: Option<Option<&'a [NormalTables]>>,
 }
 
 /// One pixel's refined values and uncertainties.
 #[derive(Clone, Copy, Debug, Default)]
-struct Refined {
-    rho_d: [f32; 3],
-    rho_s: [f32; 3],
-    alpha: f32,
-    residual: f32,
-    sigma_rho_d: [f32; 3],
-    sigma_rho_s: [f32; 3],
-    sigma_alpha: f32,
+pub(super) struct Refined {
+    pub(super) rho_d: [f32; 3],
+    pub(super) rho_s: [f32; 3],
+    pub(super) alpha: f32,
+    pub(super) residual: f32,
+    pub(super) sigma_rho_d: [f32; 3],
+    pub(super) sigma_rho_s: [f32; 3],
+    pub(super) sigma_alpha: f32,
     /// The second lobe (ρ_s, α) where the rule keeps one.
-    second: Option<([f32; 3], f32)>,
+    pub(super) second: Option<([f32; 3], f32)>,
+    /// The refined normal and its angle's σ, degrees, where the fit refines it.
+    pub(super) normal: Option<([f32; 3], f32)>,
 }
 
 /// What the refinement adds to a tile's maps.
@@ -92,7 +98,7 @@ pub(super) type RefinedExtras = (Option<Uncertainty>, Option<SecondLobe>);
 
 /// Refines the tile's maps `out` in place and returns their uncertainties and, with
 /// [`Refine::TwoLobes`], the second lobes (None with [`Refine::None`], or for a fit with
-/// normals).
+/// normals: [`refine_maps_normals`] refines those).
 pub(super) fn refine_maps(
     capture: &Capture,
     pass_ids: &[usize],
@@ -102,8 +108,22 @@ pub(super) fn refine_maps(
     height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
     out: &mut PixelMaps,
 ) -> RefinedExtras {
-    // Not yet where the fit has normals (module docs).
-    if s.refine == Refine::None || passes.is_empty() || out.normals.is_some() {
+    let at = (tile, height_at);
+    refine_maps_normals(capture, pass_ids, passes, s, at, None, out)
+}
+
+/// [`refine_maps`], and a fit with normals too when `normals` is given (§7.2's perturbed
+/// tables of the passes, None where the normals are the laser's alone).
+pub(super) fn refine_maps_normals(
+    capture: &Capture,
+    pass_ids: &[usize],
+    passes: &[PassFit],
+    s: &super::FitSettings,
+    (tile, height_at): (&PixelRect, &(dyn Fn(usize, usize) -> f64 + Sync)),
+    normals: Option<Option<&[NormalTables]>>,
+    out: &mut PixelMaps,
+) -> RefinedExtras {
+    if s.refine == Refine::None || passes.is_empty() || (out.normals.is_some() && normals.is_none()) {
         return (None, None);
     }
     let first = &passes[0];
@@ -124,6 +144,7 @@ pub(super) fn refine_maps(
         tile: *tile,
         height_at,
         two_lobes: s.refine == Refine::TwoLobes,
+        normals: normals.filter(|_| out.normals.is_some()),
     };
     let t = std::time::Instant::now();
     // `capture.toml`'s noise model for both, or the nominal weights and the estimated noise.
@@ -177,7 +198,7 @@ fn refine_all(
         rho_d: vec![nan3; n],
         rho_s: vec![nan3; n],
         alpha: vec![f32::NAN; n],
-        normal_deg: None,
+        normal_deg: (super::refine_normal::FIT_NORMAL && ctx.normals.is_some()).then(|| vec![f32::NAN; n]),
     };
     let mut second = ctx.two_lobes.then(|| SecondLobe {
         rho_s: vec![[0.0; 3]; n],
@@ -201,6 +222,10 @@ fn refine_all(
                 out.material.alpha[p] = r.alpha;
                 out.residual[p] = r.residual;
                 (u.rho_d[p], u.rho_s[p], u.alpha[p]) = (r.sigma_rho_d, r.sigma_rho_s, r.sigma_alpha);
+                if let (Some(ns), Some(sd), Some((nv, sigma))) = (out.normals.as_mut(), u.normal_deg.as_mut(), r.normal)
+                {
+                    (ns[p], sd[p]) = (nv, sigma);
+                }
                 if let (Some(sl), Some((rho_s, alpha))) = (second.as_mut(), r.second) {
                     (sl.rho_s[p], sl.alpha[p]) = (rho_s, alpha);
                     out.flags[p] |= mask::TWO_LOBES;
@@ -230,6 +255,9 @@ fn refine_pixel(
     truth: &NoiseModel,
     mut samples: Option<&mut Vec<NoiseSample>>,
 ) -> Option<Refined> {
+    if let Some(nt) = ctx.normals {
+        return super::refine_normal::refine_pixel(ctx, nt, out, p, (weights, truth), samples);
+    }
     let m = &out.material;
     let specular = out.flags[p] & mask::NO_SPECULAR == 0;
     let mut start: Params = [0.0; 8];
@@ -404,6 +432,7 @@ fn combine_two(ctx: &Ctx, fits: &[PassLobes]) -> Option<Refined> {
         sigma_rho_s: [f32::NAN; 3],
         sigma_alpha: f32::NAN,
         second: Some(other),
+        normal: None,
     };
     let finite = out
         .rho_d

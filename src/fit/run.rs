@@ -234,7 +234,9 @@ fn estimate_models(
     let normals = (normal_tables, g.laser_normals);
     let mut out = estimate_pixels(passes, normals, s, g.tile, g.height_at, g.no_laser, g.bin_noise);
     flag_laser_edges(&mut out.flags, laser, g.tile, w);
-    let extras = super::refine_pass::refine_maps(g.capture, g.pass_ids, passes, s, g.tile, g.height_at, &mut out);
+    let at = (g.tile, g.height_at);
+    let extras =
+        super::refine_pass::refine_maps_normals(g.capture, g.pass_ids, passes, s, at, Some(normal_tables), &mut out);
     refill(&out.flags, out.normals.as_deref_mut(), fill);
     let mut estimates = super::models::estimate_others(g, passes, s, others)?;
     for e in &mut estimates {

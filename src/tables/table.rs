@@ -89,6 +89,9 @@ pub struct ReflectanceTable {
     pub diffuse: Vec<f64>,
     /// Integrals of the diffuse vector V (x, y, z components): D for normal n̂ is n̂·V (§7.3).
     pub diffuse_vec_stats: [DiffuseStats; 3],
+    /// `diffuse_vec[c][i]` = V_c(τ_i), the diffuse vector's components (the least-squares fit
+    /// with normals reads D for its normal n̂ as n̂·V, `fit::refine_normal`).
+    pub diffuse_vec: [Vec<f64>; 3],
     /// `specular[k][i]` = S_{α_k}(τ_i).
     pub specular: Vec<Vec<f64>>,
     /// Integrals of D over the near window and the analysis window.
@@ -174,6 +177,7 @@ impl ReflectanceTable {
         };
         let diffuse_stats = dstats(&diffuse);
         let diffuse_vec_stats = [dstats(&dvec[0]), dstats(&dvec[1]), dstats(&dvec[2])];
+        let diffuse_vec: [Vec<f64>; 3] = std::array::from_fn(|c| std::mem::take(&mut dvec[c]));
         let stats = specular.iter().map(|sp| lobe_stats(sp, s)).collect();
         let cum = |f: &[f64]| {
             let mut out = vec![0.0; f.len()];
@@ -192,6 +196,7 @@ impl ReflectanceTable {
             cumulative,
             diffuse,
             diffuse_vec_stats,
+            diffuse_vec,
             specular,
             diffuse_stats,
             stats,
@@ -241,6 +246,11 @@ impl ReflectanceTable {
     /// D(τ) by linear interpolation (0 outside the grid).
     pub fn diffuse_at(&self, s: &TableSettings, tau: f64) -> f64 {
         lerp_grid(&self.diffuse, s, tau)
+    }
+
+    /// V(τ), the diffuse vector, by linear interpolation (D for normal n̂ is n̂·V).
+    pub fn diffuse_vec_at(&self, s: &TableSettings, tau: f64) -> [f64; 3] {
+        std::array::from_fn(|c| lerp_grid(&self.diffuse_vec[c], s, tau))
     }
 
     /// S_{α_k}(τ) by linear interpolation.
