@@ -57,13 +57,15 @@ fn card() -> &'static Case {
     })
 }
 
-/// The manuscript (two passes, laser, backlight) with 1 % noise, 16-bit linear frames.
+/// The manuscript (two passes, laser, backlight) at 80×60 with 1 % noise, 16-bit linear frames.
 fn manuscript() -> &'static Case {
     static C: OnceLock<Case> = OnceLock::new();
     C.get_or_init(|| {
         let s = SimSettings {
             noise_rel: 0.01,
             read_noise: 0.001,
+            width: 80,
+            height: 60,
             seed: 25,
             ..lls::demo::manuscript_settings(false)
         };
@@ -122,37 +124,39 @@ fn uncertainties_are_calibrated_on_the_noisy_test_card() {
 
 /// A fit with normals (the manuscript: two passes at ±15° and the laser) is refined too, for
 /// the map's normal (`fit::refine_normal`; its own fit of the normal is off, with its figures):
-/// the reflectance maps are no longer the moments', the normals are the map's, and every valid
-/// pixel has uncertainties (their coverage printed).
+/// the reflectance maps are no longer the moments' and the normals are the map's. Its σ are not
+/// written: they are not calibrated (`refine_normal::WRITE_SIGMA`, with the figures and causes).
 #[test]
-fn fits_with_normals_are_refined() {
+fn fits_with_normals_are_refined_without_sigma() {
     let c = manuscript();
-    let u = c
-        .lsq
-        .maps
-        .uncertainty
-        .as_ref()
-        .expect("uncertainties of a fit with normals");
-    assert!(u.normal_deg.is_none(), "the normal is not fitted yet");
+    assert!(c.lsq.maps.uncertainty.is_none(), "σ of a fit with normals written");
     assert_ne!(c.lsq.maps.material.rho_d, c.moments.maps.material.rho_d);
+    assert_ne!(c.lsq.maps.material.alpha, c.moments.maps.material.alpha);
     assert_eq!(c.lsq.maps.normal, c.moments.maps.normal);
-    for (m, named) in covered(c).iter().zip(&c.sim.materials) {
-        assert!(
-            !named.scored || m.pixels == m.valid,
-            "{}: {} of {} with σ",
-            m.name,
-            m.pixels,
-            m.valid
-        );
-    }
 }
 
-/// The issue's target on a fit with normals. Known failure: ρ_d's ±2σ coverage is 79 % on the
-/// diffuse strip, 89 % on vellum, 98 % on ink, 97 % on gold; ρ_s 10–79 %, α 2–93 %.
+/// The issue's target on a fit with normals, and the diagnosis of its failure: per material the
+/// spread of the errors against the σ and their bias, noisy and clean (the clean capture's
+/// errors against the noisy fit's σ: what the model, not the noise, contributes). Known
+/// failure (figures in `refine_normal::WRITE_SIGMA`): runs with that switch on.
 #[test]
-#[ignore = "known failure: σ of a fit with normals not calibrated (issue 24 §2 open)"]
+#[ignore = "known failure: σ of a fit with normals not calibrated, not written (issue 24 §2 open)"]
 fn uncertainties_are_calibrated_on_the_noisy_manuscript() {
-    check_coverage(manuscript(), &["ρ_d", "ρ_s", "α"]);
+    let noisy = manuscript();
+    eprintln!("noisy:");
+    spread(&noisy.sim, &noisy.lsq.maps, &noisy.lsq.maps);
+    normal_errors(&noisy.sim, &noisy.lsq.maps);
+    let s = SimSettings {
+        width: 80,
+        height: 60,
+        seed: 25,
+        ..lls::demo::manuscript_settings(false)
+    };
+    let clean = run(&Manuscript::default(), s);
+    eprintln!("clean, against the noisy fit's σ:");
+    spread(&noisy.sim, &clean.lsq.maps, &noisy.lsq.maps);
+    normal_errors(&clean.sim, &clean.lsq.maps);
+    check_coverage(noisy, &["ρ_d", "ρ_s", "α"]);
 }
 
 /// The uncertainty maps go into the maps folder (listed in maps.toml) and come back as written.
@@ -226,4 +230,73 @@ fn check_accuracy(c: &Case) {
 #[test]
 fn refinement_is_at_least_as_accurate_on_the_noisy_test_card() {
     check_accuracy(card());
+}
+
+/// Per material and parameter (ρ_d, ρ_s, α): the ±2σ coverage, the ratio of the RMS error to
+/// the RMS σ (the spread against the prediction) and the median of error / σ (the bias, in σ),
+/// of the estimates `est` against `truth` with the σ of `sig` over `est`'s valid pixels.
+fn spread(sim: &Simulated, est: &lls::maps::Maps, sig: &lls::maps::Maps) -> Vec<(String, [[f64; 4]; 3])> {
+    let u = sig.uncertainty.as_ref().expect("σ");
+    let (t, f) = (&sim.truth.material, &est.material);
+    let mut out = Vec::new();
+    for (m, name) in sim.material_names.iter().enumerate() {
+        let mut z: [Vec<(f64, f64)>; 3] = Default::default();
+        for k in 0..sim.material_id.len() {
+            if sim.material_id[k] as usize != m || !lls::maps::mask::is_valid(est.mask[k]) {
+                continue;
+            }
+            let lobe = t.rho_s[k].iter().sum::<f32>() > 0.0 && t.alpha[k] > 0.0;
+            for c in 0..3 {
+                z[0].push(((f.rho_d[k][c] - t.rho_d[k][c]) as f64, u.rho_d[k][c] as f64));
+                if lobe {
+                    z[1].push(((f.rho_s[k][c] - t.rho_s[k][c]) as f64, u.rho_s[k][c] as f64));
+                }
+            }
+            if lobe {
+                z[2].push(((f.alpha[k] - t.alpha[k]) as f64, u.alpha[k] as f64));
+            }
+        }
+        let stats = z.map(|v| {
+            let v: Vec<_> = v.into_iter().filter(|p| p.1.is_finite() && p.0.is_finite()).collect();
+            if v.is_empty() {
+                return [f64::NAN; 4];
+            }
+            let n = v.len() as f64;
+            let cov = v.iter().filter(|p| p.0.abs() <= 2.0 * p.1).count() as f64 / n;
+            let rms = |g: &dyn Fn(&(f64, f64)) -> f64| (v.iter().map(|p| g(p).powi(2)).sum::<f64>() / n).sqrt();
+            let mut r: Vec<f64> = v.iter().map(|p| p.0 / p.1).collect();
+            r.sort_by(f64::total_cmp);
+            [cov, rms(&|p| p.0) / rms(&|p| p.1), r[r.len() / 2], n]
+        });
+        eprintln!(
+            "{name}: ρ_d cov {:.3} rms/σ {:.2} med z {:+.2} | ρ_s cov {:.3} rms/σ {:.2} med z {:+.2} | α cov {:.3} rms/σ {:.2} med z {:+.2} (n {})",
+            stats[0][0], stats[0][1], stats[0][2], stats[1][0], stats[1][1], stats[1][2], stats[2][0], stats[2][1], stats[2][2], stats[0][3] / 3.0
+        );
+        out.push((name.clone(), stats));
+    }
+    out
+}
+
+/// The median angle, degrees, between `est`'s normals and the truth's per material.
+fn normal_errors(sim: &Simulated, est: &lls::maps::Maps) {
+    let (Some(a), Some(b)) = (&est.normal, &sim.truth.normal) else {
+        return;
+    };
+    for (m, name) in sim.material_names.iter().enumerate() {
+        let mut e: Vec<f64> = (0..a.len())
+            .filter(|&k| sim.material_id[k] as usize == m && lls::maps::mask::is_valid(est.mask[k]))
+            .map(|k| {
+                let d: f32 = (0..3).map(|c| a[k][c] * b[k][c]).sum();
+                (d.clamp(-1.0, 1.0) as f64).acos().to_degrees()
+            })
+            .collect();
+        e.sort_by(f64::total_cmp);
+        if !e.is_empty() {
+            eprintln!(
+                "{name}: normal error median {:.3}° p90 {:.3}°",
+                e[e.len() / 2],
+                e[e.len() * 9 / 10]
+            );
+        }
+    }
 }

@@ -53,7 +53,7 @@ pub struct FitArgs {
     /// After the moment estimate: `lsq` refines every pixel by weighted least squares against
     /// its binned trace and writes 1σ uncertainty maps (sigma_*.exr); `none` keeps the paper's
     /// moment estimate alone (the default: lsq costs many times the per-pixel stage). Fits
-    /// with normals are refined for the map's normal (their σ not calibrated yet).
+    /// with normals are refined for the map's normal, and write no σ maps (not calibrated yet).
     #[arg(long, value_enum, default_value = "none")]
     refine: RefineArg,
     /// Specular lobes per pixel: `2` fits a second lobe (two α, two ρ_s) where one lobe leaves

@@ -3,7 +3,8 @@
 //! passes fitted together and the normal's two tilt components among the parameters.
 //!
 //! The normal's own fit is off ([`FIT_NORMAL`], with the figures): the reflectance is refined
-//! for the map's normal, with the lobe tilted as below.
+//! for the map's normal, with the lobe tilted as below. Its σ are computed but not written
+//! ([`WRITE_SIGMA`]: not calibrated; the measured coverage and its two causes there).
 //!
 //! Parameters θ: ρ_d and ρ_s per channel, the α index, n_x and n_z (the unit normal
 //! n = (n_x, √(1 − n_x² − n_z²), n_z), world frame); ρ_d alone and the normal for a
@@ -45,6 +46,42 @@ use crate::Vec3;
 /// its error (the truth within the 95 % radius for 21 %, 25 % and 1 % of the pixels): the tilt's
 /// model (a shifted and scaled lobe, not reshaped) is not yet accurate to the noise.
 pub(super) const FIT_NORMAL: bool = false;
+
+/// Whether a fit with normals writes its σ maps. Off: they are not calibrated (issue 24 §2's
+/// target, ±2σ holding the truth for 93–97 % of each material's valid pixels, is missed), so
+/// writing them would be a wrong answer; the refined values are written. Measured on the noisy
+/// manuscript (80×60, two passes at ±15° and the laser, 1 % photon-like and 0.1 % read noise,
+/// seed 25; `cargo test --test e2e uncertainty::uncertainties_are_calibrated_on_the_noisy_manuscript
+/// -- --ignored --nocapture` with this on), per material ρ_d / ρ_s / α: ±2σ coverage, RMS error
+/// over RMS σ, median error / σ:
+///
+/// | material | coverage | RMS err / RMS σ | median err / σ |
+/// |---|---|---|---|
+/// | diffuse strip | 83 % / – / – | 0.99 | −0.04 |
+/// | vellum | 84 / 78 / 92 % | 1.93 / 2.85 / 1.98 | −0.56 / +0.47 / +0.61 |
+/// | ink | 99 / 89 / 82 % | 0.83 / 1.21 / 1.56 | −0.11 / −0.65 / −0.70 |
+/// | gold (α 0.07) | 97 / 9 / 3 % | 0.89 / 6.14 / 42.5 | +0.00 / −5.19 / +13.0 |
+///
+/// Two model errors, not the noise, make it (the same capture without noise has the same errors
+/// against the noisy fit's σ: gold 6.0 / 42.4 × σ, vellum ρ_s 2.6 × σ):
+/// - the map's normal is held fixed and its own error is not in the σ. Its error (median
+///   0.09–0.16°, but p90 1.2° on vellum and 1.8° on the diffuse strip, the §7.2 estimate's
+///   tails) moves ρ_d, ρ_s and α. With the true normal put in instead (a diagnosis-only
+///   change, not kept) vellum's coverage is 92 / 89 / 94 %, RMS/σ 1.71 / 1.41 / 1.25, the
+///   diffuse strip's 94 %, ink's 98 / 93 / 89 %;
+/// - the sharp gold lobe is biased with the true normal too (α 35 × σ RMS, ρ_d −3.8 σ median,
+///   coverage 23 / 26 / 6 %): the tables' lobe at α 0.07 (their tube quadrature, issue 20's
+///   −9 % on the specular strip at the default 32 × 4 panels) and its tilt model (moved and
+///   scaled, not reshaped) are off by far more than the noise.
+///
+/// Neither is noise, so no noise-only covariance can hold it. A χ²/dof scaling was not
+/// measured: a wrong fixed normal is partly absorbed by ρ_s and α, so the residual need not
+/// show it. What would hold it: the normal's
+/// covariance propagated into the reflectance's (needs a calibrated σ of §7.2's normal, which
+/// its p90 tails do not have yet) and tables exact at sharp α. The flat path
+/// (`fit::refine_pass`) differs in both: its normal is +y, known exactly, and its ρ_d is
+/// calibrated (93–96 %); its sharp lobes (α 0.05, 0.1) carry the same kind of bias, 1–3 σ.
+pub(super) const WRITE_SIGMA: bool = false;
 
 /// Parameters: ρ_d r g b, ρ_s r g b, α index, n_x, n_z.
 pub(super) const NP: usize = 9;

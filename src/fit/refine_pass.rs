@@ -15,6 +15,7 @@
 //! the parameters where two passes at distinct β see the pixel (off: `refine_normal::FIT_NORMAL`). (An
 //! earlier attempt that fitted each pass alone, D scaled by ∫_near D′ / ∫_near D and a free
 //! lobe shift δ, left the scatter of ρ_s and α 3–40× above their σ on the noisy manuscript.)
+//! Such a fit writes no σ maps (`refine_normal::WRITE_SIGMA`: not calibrated).
 //! Not yet there: the second lobe ([`Refine::TwoLobes`] refines with one), and the further
 //! models of a comparison (`fit::models`), which keep their moment estimates.
 //!
@@ -158,7 +159,9 @@ pub(super) fn refine_maps_normals(
     super::trace::trace_time("noise estimate", &t);
     let (u, second) = refine_all(&ctx, out, &weights, &truth);
     super::trace::trace_time("least-squares refinement and uncertainties", &t);
-    (Some(u), second)
+    // A fit with normals keeps its σ unwritten: not calibrated (`refine_normal::WRITE_SIGMA`).
+    let written = ctx.normals.is_none() || super::refine_normal::WRITE_SIGMA;
+    (written.then_some(u), second)
 }
 
 /// The noise model from a sample of the tile's valid pixels' fits (None: too few).
