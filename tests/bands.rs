@@ -1,7 +1,7 @@
 //! Issue 25 §1: a fit in horizontal bands under a memory budget equals the whole-image fit bit
 //! for bit (laser, two-pass normals, refit, translucency and the calibration strip in one band
-//! only), for PNG, 16-bit TIFF (read by strips) and JPEG with restart markers (read by restart
-//! intervals), and decodes no more rows than the whole fit where the format reads bands; the
+//! only), for PNG (read from the top), 16-bit TIFF (read by strips) and JPEG with restart
+//! markers (read by restart intervals), and decodes no more rows than the whole fit where the format reads bands; the
 //! folder written band by band (`fit::output::fit_and_write`: EXR rows, streamed and two-step
 //! scaled previews, the mesh) holds the same maps, previews and mesh as the whole fit's.
 
@@ -240,37 +240,44 @@ fn jpeg_bands_with_restart_markers_read_their_intervals_only() {
     ));
     // Each frame is decoded only over the rows its windows reach (the whole fit too, and the
     // strip's band with the strip's rows): the same maps as a fit of the same samples decoded
-    // whole (PNG frames of the JPEGs' whole decodes).
+    // whole (PNG frames of the JPEGs' whole decodes, themselves decoded from the top down to
+    // the last row a window reaches: `capture::png_rows`, its samples a whole decode's).
     let h = capture_j.camera.height();
     assert!(w < whole.report.frames_decoded * h, "whole fit: {w} rows");
     let png = tempfile::tempdir().unwrap();
-    copy_decoded_as_png(jpeg.path(), png.path());
+    copy_decoded(jpeg.path(), png.path(), "jpg");
     let decoded_whole = fit_capture(&Capture::load(png.path()).unwrap(), &FitSettings::default(), &|_, _| {}).unwrap();
-    assert_eq!(
-        decoded_whole.report.frame_rows_decoded,
-        decoded_whole.report.frames_decoded * h
+    let png_rows = decoded_whole.report.frame_rows_decoded;
+    assert!(
+        png_rows < decoded_whole.report.frames_decoded * h,
+        "PNG: {png_rows} rows"
     );
     assert_identical(&decoded_whole.maps, &whole.maps);
 }
 
-/// Copies the capture folder `from` into `to` with every JPEG decoded whole by the fit's own
-/// reader and written as an 8-bit PNG (the manifest's names made `.png`).
-fn copy_decoded_as_png(from: &Path, to: &Path) {
+/// Copies the capture folder `from` into `to` with every frame of extension `ext` decoded whole
+/// by the fit's own reader and written as an 8-bit PNG (`jpg`) or a float TIFF (`exr`; the
+/// manifest's names changed to match).
+fn copy_decoded(from: &Path, to: &Path, ext: &str) {
     use lls::capture::raw::{read_raw, RawFrame, Samples};
+    let new_ext = if ext == "jpg" { "png" } else { "tif" };
     std::fs::create_dir_all(to).unwrap();
     for entry in std::fs::read_dir(from).unwrap() {
         let src = entry.unwrap().path();
         let dst = to.join(src.file_name().unwrap());
         if src.is_dir() {
-            copy_decoded_as_png(&src, &dst);
-        } else if src.extension().is_some_and(|e| e == "jpg") {
-            let f = read_raw(&src, &lls::capture::Response::Srgb, RawFrame::default(), usize::MAX).unwrap();
-            let Samples::U8(v) = f.samples else { panic!("8-bit") };
-            let img = image::RgbImage::from_raw(f.width as u32, f.height as u32, v).unwrap();
-            img.save(dst.with_extension("png")).unwrap();
+            copy_decoded(&src, &dst, ext);
+        } else if src.extension().is_some_and(|e| e == ext) {
+            let f = read_raw(&src, &lls::capture::Response::Linear, RawFrame::default(), usize::MAX).unwrap();
+            let (w, h, dst) = (f.width as u32, f.height as u32, dst.with_extension(new_ext));
+            match f.samples {
+                Samples::U8(v) => image::RgbImage::from_raw(w, h, v).unwrap().save(dst).unwrap(),
+                Samples::F32(v) => image::Rgb32FImage::from_raw(w, h, v).unwrap().save(dst).unwrap(),
+                Samples::U16(_) => panic!("8-bit or float frames"),
+            }
         } else if src.file_name().is_some_and(|n| n == lls::capture::MANIFEST_NAME) {
             let text = std::fs::read_to_string(src).unwrap();
-            std::fs::write(dst, text.replace(".jpg\"", ".png\"")).unwrap();
+            std::fs::write(dst, text.replace(&format!(".{ext}\""), &format!(".{new_ext}\""))).unwrap();
         } else {
             std::fs::copy(src, dst).unwrap();
         }

@@ -18,6 +18,7 @@ pub mod limits;
 pub mod manifest;
 mod manifest_camera;
 pub mod paths;
+pub mod png_rows;
 pub mod raw;
 pub mod rect;
 pub mod response;

@@ -156,7 +156,7 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
 pub fn read_raw_rows(
     path: &Path,
     response: &Response,
-    reuse: RawFrame,
+    mut reuse: RawFrame,
     want: std::ops::Range<usize>,
 ) -> Result<RawFrame> {
     let img_err = |problem: String| LlsError::Image {
@@ -183,6 +183,9 @@ pub fn read_raw_rows(
     }
     if ext == "jpg" || ext == "jpeg" {
         return read_jpeg(path, reuse, want).map_err(img_err);
+    }
+    if let Some(frame) = read_some_rows(&ext, path, &want, &mut reuse) {
+        return frame.map_err(img_err);
     }
     if (ext == "tif" || ext == "tiff") && want.start > 0 {
         if let Some(band) = super::tiff_rows::read_band(path, want.clone(), reuse.samples) {
@@ -229,6 +232,32 @@ pub fn read_raw_rows(
         samples,
         file_bytes: Vec::new(),
     })
+}
+
+/// The rows `want` of a PNG from its top ([`super::png_rows`]); None where the file is read
+/// whole instead (other formats, an interlaced PNG).
+fn read_some_rows(
+    ext: &str,
+    path: &Path,
+    want: &std::ops::Range<usize>,
+    reuse: &mut RawFrame,
+) -> Option<std::result::Result<RawFrame, String>> {
+    let mut take = || std::mem::replace(&mut reuse.samples, Samples::U8(Vec::new()));
+    let frame = |(width, height): (usize, usize), rows: std::ops::Range<usize>, samples| RawFrame {
+        width,
+        height,
+        rows: rows.end,
+        row0: rows.start,
+        samples,
+        file_bytes: Vec::new(),
+    };
+    match ext {
+        "png" => {
+            let top = super::png_rows::read_top(path, want.end, take())?;
+            Some(Ok(frame(top.size, 0..top.rows, top.samples)))
+        }
+        _ => None,
+    }
 }
 
 /// Fails on a NaN or an infinity in float samples `v` of a frame `width` pixels wide, naming
@@ -375,9 +404,10 @@ mod tests {
                 let top = read_raw(&p, &Response::Srgb, buf, rows).unwrap();
                 assert_eq!((top.width, top.height), (w, h), "{fmt:?} {rows}");
                 assert!(top.rows >= rows && top.rows <= h, "{fmt:?} {rows}: {}", top.rows);
+                // A PNG stops at the row asked for (`png_rows`).
                 assert_eq!(
                     top.rows < h,
-                    cut && fmt == FrameFormat::Jpeg,
+                    cut || fmt == FrameFormat::Png8,
                     "{fmt:?} {rows}: {}",
                     top.rows
                 );

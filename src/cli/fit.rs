@@ -299,7 +299,8 @@ fn plan_line(plan: &lls::fit::budget::MemoryPlan, shape: &lls::fit::budget::FitS
                 shape.window_rows.min(shape.frame_height),
                 shape.frame_height
             ),
-            lls::fit::budget::RowAccess::FromTop => "from the top down to each band's rows (no restart markers)".into(),
+            lls::fit::budget::RowAccess::FromTop =>
+                "from the top down to each band's rows (PNG, or JPEG without restart markers)".into(),
             lls::fit::budget::RowAccess::Whole => "whole".into(),
         }
     )

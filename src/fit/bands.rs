@@ -316,7 +316,7 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
         "jpg" | "jpeg" if crate::capture::jpeg_restart::has_row_restarts(&head) => (RowAccess::Band, 1),
         "jpg" | "jpeg" => (RowAccess::FromTop, 1),
         "tif" | "tiff" => (RowAccess::Band, 2),
-        "png" => (RowAccess::Whole, 2),
+        "png" => (RowAccess::FromTop, 2),
         _ => (RowAccess::Whole, 4),
     };
     let decoders = rayon::current_num_threads().max(1);

@@ -36,9 +36,9 @@ pub const FIXED_BYTES: u64 = 160 << 20;
 pub enum RowAccess {
     /// Any band of rows on its own (TIFF strips, a JPEG's restart intervals).
     Band,
-    /// From the top down to the band's last row (a baseline JPEG without restart markers).
+    /// From the top down to the band's last row (a baseline JPEG without restart markers, PNG).
     FromTop,
-    /// Only whole (PNG, OpenEXR, progressive JPEG, other TIFF layouts, camera raw).
+    /// Only whole (OpenEXR, progressive JPEG, other TIFF layouts, camera raw).
     Whole,
 }
 
