@@ -488,9 +488,9 @@ mod tests {
         let mut batches = Vec::new();
         let mut times = StreamTimes::default();
         stream_frames(pass, (4, 3), &Response::Linear, batch, rows, &|| {}, &mut times, |fs| {
-            // A PNG is decoded whole, whatever the rows asked.
+            // A PNG is decoded from the top down to the last row asked (`capture::png_rows`).
             let seen = fs.iter().map(|&(f, fr)| match &fr.samples {
-                Samples::U8(v) if fr.rows == 3 => (f, v[0]),
+                Samples::U8(v) if fr.rows == rows(f) => (f, v[0]),
                 _ => (f, 255),
             });
             batches.push(seen.collect());
