@@ -27,7 +27,7 @@ pub struct Shared {
     pub(super) calibration: Vec<([f64; 3], usize)>,
     /// Each pass's tables and the §7.2 normal tables (they depend on the passes and the table
     /// heights only).
-    pub(super) tables: Vec<crate::tables::TableSet>,
+    pub(super) tables: Vec<std::sync::Arc<crate::tables::TableSet>>,
     pub(super) normal_tables: Option<Vec<crate::tables::normal::NormalTables>>,
     pub(super) float_frames: bool,
     /// Each pass's residual-bin noise (`fit::residual_noise`; None: no residual rule).

@@ -133,7 +133,7 @@ pub(super) fn estimate_others(
     let capture = g.capture;
     let mut out = Vec::new();
     // The first model's tables, put back after the others'.
-    let first: Vec<TableSet> = match models.is_empty() {
+    let first: Vec<std::sync::Arc<TableSet>> = match models.is_empty() {
         true => Vec::new(),
         false => passes.iter().map(|p| p.tables.clone()).collect(),
     };
@@ -142,7 +142,7 @@ pub(super) fn estimate_others(
         let t = Instant::now();
         for (pf, &pi) in passes.iter_mut().zip(g.pass_ids) {
             let pass = &capture.passes[pi];
-            pf.tables = TableSet::render(
+            pf.tables = crate::tables::cache::table_set(
                 &capture.camera,
                 &capture.rig,
                 pass,
@@ -211,7 +211,7 @@ pub(super) fn normal_tables(
     let nt = pass_ids
         .par_iter()
         .map(|&pi| {
-            NormalTables::render(
+            crate::tables::cache::normal_tables(
                 &capture.camera,
                 &capture.rig,
                 &capture.passes[pi],

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 /// One pass after its frames: accumulators, tables and calibration.
 pub(super) struct PassFit {
-    pub tables: TableSet,
+    pub tables: std::sync::Arc<TableSet>,
     pub acc: PassAccumulator,
     /// The calibration scale k per channel (§6.2).
     pub scale: [f64; 3],
@@ -41,7 +41,7 @@ pub(super) fn fit_pass(
     times: &mut StreamTimes,
     spare: &mut Vec<f32>,
     calibration: Option<([f64; 3], usize)>,
-    known_tables: Option<&TableSet>,
+    known_tables: Option<&std::sync::Arc<TableSet>>,
     sample_rows: &[usize],
 ) -> Result<(PassFit, f64, f64)> {
     let cam = &capture.camera;
@@ -50,13 +50,14 @@ pub(super) fn fit_pass(
         // The same tables for every rectangle of the image (they depend on the pass and the
         // table heights only).
         Some(t) => t.clone(),
-        None => TableSet::render(cam, &capture.rig, pass, table_heights, &s.table_settings()).ok_or_else(|| {
-            LlsError::manifest(
-                manifest_path(capture),
-                "camera",
-                "the view's corners do not see the light's mirror reflection; check the camera pose",
-            )
-        })?,
+        None => crate::tables::cache::table_set(cam, &capture.rig, pass, table_heights, &s.table_settings())
+            .ok_or_else(|| {
+                LlsError::manifest(
+                    manifest_path(capture),
+                    "camera",
+                    "the view's corners do not see the light's mirror reflection; check the camera pose",
+                )
+            })?,
     };
     let seconds_tables = t0.elapsed().as_secs_f64();
     trace_time("tables", &t0);

@@ -274,7 +274,7 @@ fn flag_laser_edges(flags: &mut [u32], laser: Option<&super::laser::LaserHeights
 /// them; the noise sample's rows to accumulate.
 type Known<'a> = (
     Option<&'a [([f64; 3], usize)]>,
-    Option<&'a [crate::tables::TableSet]>,
+    Option<&'a [std::sync::Arc<crate::tables::TableSet>]>,
     &'a [usize],
 );
 

@@ -14,6 +14,7 @@
 
 pub mod anchors;
 pub mod bin_lobes;
+pub mod cache;
 pub mod cylinder;
 pub mod exp;
 pub mod focus;
