@@ -10,7 +10,11 @@
 //! the default tables unclipped; clipped, its censored fits (with the focused default tables,
 //! before rule 4 asked for 8 signal frames a flank: 91–98 % censored, p99 of |Δα|/α 35 / 30 /
 //! 47 % at 2× / 4× / 8× while each fit's σ_α was under 5 %) are not determined by its 2–7 edge
-//! frames a flank, and it is now masked `clipped`, never valid and wrong (recovering it: open).
+//! frames a flank, and it is now masked `clipped`, never valid and wrong. Recovering it is open:
+//! with rule 4 relaxed the objective is nearly flat in α (at the true α the model misfits the
+//! integrals by 4.7 · 10⁻⁴ of their norm, at the fitted one by 0.8 · 10⁻⁴), and no finer anchor
+//! grid, α entries, τ step, frame step, table quadrature or simulator integral brought the p99
+//! under 18 % (`fit::censored::MIN_SIGNAL_FRAMES` has the figures).
 //!
 //! One small target (its own here: a grey calibration card, the specular strip, paper and
 //! gold) is rendered once with float frames, whose samples do not clip; each case states the clip
@@ -230,7 +234,8 @@ fn gold_clipped_2x_4x_8x_is_recovered() {
 /// The specular strip (α = 0.01) clipped 2×, 4× and 8×, noise-free and with 1 % noise, with
 /// the default tables: every pixel clips, and each is either censored within the tolerance or
 /// masked `clipped` (no valid pixel beyond 10 %). Its lobe's edge spans 2–7 frames a flank, fewer
-/// than rule 4 asks (`fit::censored::MIN_SIGNAL_FRAMES`), so it is masked: recovering it is open.
+/// than rule 4 asks (`fit::censored::MIN_SIGNAL_FRAMES`), so it is masked: recovering it is open
+/// (the four integrals of so few flank frames hardly fix α; measured there).
 #[test]
 fn specular_strip_clipped_2x_4x_8x_is_masked_not_wrong() {
     for (noise, r) in [("clean", float_capture()), ("1 % noise", noisy_capture())] {

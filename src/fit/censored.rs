@@ -34,7 +34,10 @@
 //!      exposure): the lobe's edge sampled by enough frames to fix its width. A lobe whose edge
 //!      spans fewer frames (the test card's specular strip, α = 0.01 at 1 mm steps) is masked
 //!      `clipped` at any clip factor: its fits were off by up to 35 % in α while rule 6 saw them
-//!      as certain (`MIN_SIGNAL_FRAMES`);
+//!      as certain. Why (measured, `MIN_SIGNAL_FRAMES`): clipped, the four integrals of a sharp
+//!      lobe's few flank frames hardly depend on α once ρ_s may trade against it, so a model
+//!      error of a few 10⁻⁴ of the integrals, left by every finer table or simulator tried,
+//!      moves α by tens of per cent;
 //!   5. the fitted model reaches the clip level at every clipped frame, within [`CLIP_SLACK`];
 //!   6. α's uncertainty from the fit, σ_α = s √(2 / c) with c the curvature of the objective in
 //!      α at its minimum and s² its minimum per degree of freedom (12 integrals, 7 parameters: the
@@ -59,10 +62,33 @@ pub const MIN_FLANK_FRAMES: usize = 2;
 /// Unclipped frames each flank must hold with a fitted specular part of at least
 /// [`FLANK_LEVEL`] × the clip level, the frames that sample the lobe's edge (rule 4). Measured
 /// noise-free (`tests/clipped.rs`, 80×60): the specular strip (α = 0.01, its edge 2–7 frames a
-/// flank) clipped 2×–8× gave α up to 35 % off with σ_α (rule 6) under 5 %: with so few frames
-/// the fitted α follows the tables' curve shape between frames (their quadrature and their
-/// interpolation between anchors), an error rule 6's misfit does not show; gold leaf (α = 0.05,
+/// flank) clipped 2×–8× gave α up to 35 % off with σ_α (rule 6) under 5 %; gold leaf (α = 0.05,
 /// 10–15 frames a flank) is within 2.2 %. 8 frames lies between the two.
+///
+/// Why the strip's fits are off: measured with this rule relaxed to 2 frames, the strip
+/// clipped 2×, noise-free, one censored fit per pixel; "misfit" is √(objective) over the norm
+/// of the pixel's twelve integrals (medians), p99 of |Δα|/α over the valid strip pixels:
+/// * **what the fit observes** (candidate b) is the cause: the objective is nearly flat in α.
+///   At the true α the model misfits the integrals by 4.7 · 10⁻⁴, at the fitted α by
+///   0.8 · 10⁻⁴, an α 8 % off (median |Δα|/α) and up to 35 %, ρ_s moving against it (α 0.0065
+///   with Σρ_s 2.93 against the true 0.01 and 1.8). With the peak clipped, the four integrals
+///   per channel (near window, τ⁰, τ¹, τ² of the unclipped frames) hold too little of the
+///   lobe's width for a model error of that size; 6 signal frames a flank still gave 14 %;
+/// * that model error is in none of the resolutions tried, each of which leaves the misfit at
+///   the true α at 2.8–4.7 · 10⁻⁴ and p99 over 10 %: anchor grids 9 × 9, 17 × 17 and 33 × 25
+///   (candidate a; default 3 × 3) p99 18 / 24 / 27 % (35 %); α entries 4× denser (c) 57 %; half
+///   the τ step 37 %; frames 0.5 mm apart instead of 1 mm (d) 42 %; the simulator's own
+///   integral 3.5× finer with 64 strata across the tube (its default caps them at 12: 7 · 10⁻³
+///   of the peak at α = 0.01) 23 %, and with the tables' quadrature 4× finer in ψ, 2× across,
+///   and α entries from 0.002, 24 %. A shift of the pixel's timing by up to ±0.45 frame or of
+///   its Δ by ±0.5 % (no common offset: median shift −0.025 frame) brings the misfit at the
+///   true α to 0.4 · 10⁻⁴: the integrals are that sensitive to where, within a frame, the
+///   lobe's edge falls.
+///
+/// Recovering the strip needs more of its flanks than four integrals (its samples at each flank
+/// frame, which the accumulator does not keep; the 12 residual bins over τ ∈ [−a, 2], 0.18 in
+/// τ each, are wider than its whole edge, about 0.02–0.09) and the remaining model error found;
+/// until then this rule masks it.
 pub const MIN_SIGNAL_FRAMES: usize = 8;
 /// The fraction of the clip level a flank frame's fitted specular part must reach to count
 /// (rule 4): 5 % is about 13 codes of an 8-bit frame.
