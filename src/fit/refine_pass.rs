@@ -310,26 +310,14 @@ fn refine_pass(
     truth: &NoiseModel,
     mut samples: Option<&mut Vec<NoiseSample>>,
 ) -> Option<PassResult> {
-    let acc = &pi.fit.acc;
-    let st = acc.status(p);
-    if !st.surface || st.clipped || st.outside_pass {
-        return None;
-    }
-    let k = ctx.k;
-    let mut obs = [0f32; 3 * MAX_K];
-    let covered = acc.bin_means_into(p, &mut obs[..3 * k]);
-    if covered == 0 {
-        return None;
-    }
-    let scale = pi.fit.scale;
-    let mut y = [0.0; 3 * MAX_K];
-    for (q, v) in y[..3 * k].iter_mut().enumerate() {
-        *v = obs[q] as f64 / scale[q % 3];
-    }
-    let (i, j) = ctx.tile.pixel(p);
-    let (u, v, y_mm) = (i as f64 + 0.5, j as f64 + 0.5, (ctx.height_at)(i, j));
-    let cam = &ctx.capture.camera;
-    let g = crate::registration::register(cam, &ctx.capture.rig, pi.pass, u, v, y_mm, Vec3::y())?;
+    let PixelBins {
+        y,
+        covered,
+        uv: (u, v),
+        y_mm,
+        g,
+    } = pixel_bins(ctx, pi, p)?;
+    let (k, scale) = (ctx.k, pi.fit.scale);
     let tables = &pi.fit.tables;
     let corners = tables.corners(u, v, y_mm);
     let mut diffuse_scale = 1.0;
@@ -444,4 +432,51 @@ fn combine_two(ctx: &Ctx, fits: &[PassLobes]) -> Option<Refined> {
         .chain(&other.0)
         .all(|v| v.is_finite());
     (finite && out.alpha.is_finite() && other.1.is_finite()).then_some(out)
+}
+
+/// One pass's observation of pixel `p` (tile index) as both refinements read it: its bin means
+/// over the scale (None where the pass does not measure the pixel or covers no bin), and where it
+/// lies (image point, surface height, registration).
+pub(super) struct PixelBins {
+    /// The bin means, channel-interleaved, over the pass's calibration scale (first 3 k).
+    pub(super) y: [f64; 3 * MAX_K],
+    /// Which bins hold samples (one bit a bin, `PassAccumulator::bin_means_into`).
+    pub(super) covered: u64,
+    /// The pixel's centre in the image.
+    pub(super) uv: (f64, f64),
+    /// The surface height there (mm).
+    pub(super) y_mm: f64,
+    /// Its registration in the pass (§5).
+    pub(super) g: crate::registration::PixelGeometry,
+}
+
+/// [`PixelBins`] of pixel `p` in pass `pi`.
+pub(super) fn pixel_bins(ctx: &Ctx, pi: &PassIn, p: usize) -> Option<PixelBins> {
+    let acc = &pi.fit.acc;
+    let st = acc.status(p);
+    if !st.surface || st.clipped || st.outside_pass {
+        return None;
+    }
+    let k = ctx.k;
+    let mut obs = [0f32; 3 * MAX_K];
+    let covered = acc.bin_means_into(p, &mut obs[..3 * k]);
+    if covered == 0 {
+        return None;
+    }
+    let scale = pi.fit.scale;
+    let mut y = [0.0; 3 * MAX_K];
+    for (q, v) in y[..3 * k].iter_mut().enumerate() {
+        *v = obs[q] as f64 / scale[q % 3];
+    }
+    let (i, j) = ctx.tile.pixel(p);
+    let (u, v, y_mm) = (i as f64 + 0.5, j as f64 + 0.5, (ctx.height_at)(i, j));
+    let cam = &ctx.capture.camera;
+    let g = crate::registration::register(cam, &ctx.capture.rig, pi.pass, u, v, y_mm, Vec3::y())?;
+    Some(PixelBins {
+        y,
+        covered,
+        uv: (u, v),
+        y_mm,
+        g,
+    })
 }

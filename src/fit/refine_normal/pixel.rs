@@ -5,13 +5,11 @@
 use super::super::bin_model::BinModel;
 use super::super::noise::{NoiseModel, NoiseSample};
 use super::super::pixel::PixelMaps;
-use super::super::refine::MAX_K;
-use super::super::refine_pass::{Ctx, PassIn, Refined};
+use super::super::refine_pass::{pixel_bins, Ctx, PassIn, PixelBins, Refined};
 use super::{angle_sigma_deg, covariance, solve, NParams, NormalPass, NormalProblem, Tilt, IDX, NP, NX, NZ};
 use crate::maps::mask;
 use crate::tables::normal::NormalTables;
 use crate::tables::{alpha_at, alpha_index};
-use crate::Vec3;
 
 /// Pass `pi` (index `i`) of pixel `p`: its bins and their model (None: not seen, clipped,
 /// outside the pass, no bins or a window too long).
@@ -22,25 +20,14 @@ fn read_pass<'a>(
     p: usize,
     alpha: f64,
 ) -> Option<NormalPass<'a>> {
-    let acc = &pi.fit.acc;
-    let st = acc.status(p);
-    if !st.surface || st.clipped || st.outside_pass {
-        return None;
-    }
-    let k = ctx.k;
-    let mut obs = [0f32; 3 * MAX_K];
-    let covered = acc.bin_means_into(p, &mut obs[..3 * k]);
-    if covered == 0 {
-        return None;
-    }
-    let scale = pi.fit.scale;
-    let mut y = [0.0; 3 * MAX_K];
-    for (q, v) in y[..3 * k].iter_mut().enumerate() {
-        *v = obs[q] as f64 / scale[q % 3];
-    }
-    let (i, j) = ctx.tile.pixel(p);
-    let (u, v, y_mm) = (i as f64 + 0.5, j as f64 + 0.5, (ctx.height_at)(i, j));
-    let g = crate::registration::register(&ctx.capture.camera, &ctx.capture.rig, pi.pass, u, v, y_mm, Vec3::y())?;
+    let PixelBins {
+        y,
+        covered,
+        uv: (u, v),
+        y_mm,
+        g,
+    } = pixel_bins(ctx, pi, p)?;
+    let (k, scale) = (ctx.k, pi.fit.scale);
     let set = &pi.fit.tables;
     let model = BinModel::new(set, set.corners(u, v, y_mm), g.t_d, g.delta(), ctx.a, k, 1.0)?;
     let tilt = tables.map(|nt| {
