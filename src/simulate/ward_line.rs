@@ -58,10 +58,23 @@ pub fn exp_nonpositive(x: f64) -> f64 {
     let shifted = xc * std::f64::consts::LOG2_E + ROUND;
     let n = shifted - ROUND;
     let r = (xc - n * LN2_HI) - n * LN2_LO;
+    // Horner's rule from 1/13! down, written out: as a loop over a table of 1/k! it is not
+    // unrolled in time in a build of one codegen unit (the release profile), and the callers'
+    // lanes stay scalar (CONTRIBUTING.md, "Vectorised loops").
     let mut p = 1.0 / 6_227_020_800.0; // 1/13!
-    for k in (0..=12).rev() {
-        p = p * r + inv_factorial(k);
-    }
+    p = p * r + 1.0 / 479_001_600.0;
+    p = p * r + 1.0 / 39_916_800.0;
+    p = p * r + 1.0 / 3_628_800.0;
+    p = p * r + 1.0 / 362_880.0;
+    p = p * r + 1.0 / 40_320.0;
+    p = p * r + 1.0 / 5_040.0;
+    p = p * r + 1.0 / 720.0;
+    p = p * r + 1.0 / 120.0;
+    p = p * r + 1.0 / 24.0;
+    p = p * r + 1.0 / 6.0;
+    p = p * r + 1.0 / 2.0;
+    p = p * r + 1.0;
+    p = p * r + 1.0;
     // shifted and ROUND share their exponent, so their bits differ by n.
     let scale = f64::from_bits(shifted.to_bits().wrapping_sub(ROUND.to_bits()).wrapping_add(1023) << 52);
     if x < -700.0 {
@@ -166,27 +179,6 @@ fn term(cos_psi: f64, sin_psi: f64, l: &Line) -> f64 {
     } else {
         0.0
     }
-}
-
-/// 1/k! for k ≤ 12, as a constant the loop above unrolls into.
-#[inline(always)]
-const fn inv_factorial(k: usize) -> f64 {
-    const T: [f64; 13] = [
-        1.0,
-        1.0,
-        1.0 / 2.0,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5_040.0,
-        1.0 / 40_320.0,
-        1.0 / 362_880.0,
-        1.0 / 3_628_800.0,
-        1.0 / 39_916_800.0,
-        1.0 / 479_001_600.0,
-    ];
-    T[k]
 }
 
 #[cfg(test)]

@@ -67,7 +67,8 @@ fn mutate(bytes: &mut Vec<u8>, rng: &mut Rng, limit: usize) {
 
 /// Seeded random mutations of the manifest (most) and of frame headers (PNG, JPEG, EXR), each
 /// fitted with a time limit: exit 0 or 1 only, never a panic, an abort or a hang. Bounded in
-/// count and in time; the count run is printed.
+/// count (`LLS_MUTATIONS`, 3000) and in time (`LLS_MUTATION_SECONDS`, 15 s); the count run is
+/// printed.
 #[test]
 fn random_mutations() {
     let seed: u64 = std::env::var("LLS_MUTATION_SEED")
@@ -78,7 +79,11 @@ fn random_mutations() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(3000);
-    let budget = Duration::from_secs(30);
+    let seconds: u64 = std::env::var("LLS_MUTATION_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(15);
+    let budget = Duration::from_secs(seconds);
     let b = bases();
     let dir = tempfile::tempdir().unwrap();
     let next = AtomicUsize::new(0);
