@@ -201,6 +201,9 @@ fn relief_displacement_p99_within_the_issues_target() {
             v.len()
         );
     }
+    let found = all.len() + flagged.len();
+    let share = 100.0 * flagged.len() as f64 / found as f64;
+    s += &format!("laser edge: {share:.1} % of the {found} pixels with a laser\n");
     let mut worst = all.clone();
     worst.sort_by(|a, b| b.0.total_cmp(&a.0));
     for &(e, k) in worst.iter().take(8) {

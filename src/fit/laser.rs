@@ -14,16 +14,19 @@
 //! displacement. The search window per pixel spans the crossing times of heights from −1 mm to
 //! `max_relief_mm`, so each frame is only looked at where it can matter.
 //!
+//! Every pass of the fit is read (the passes at β = ±15° give two readings per pixel, averaged
+//! where their footprints' profiles are known: a deviation from the paper, which reads one).
 //! The peak is the crossing of the pixel's whole footprint, not of its centre's point: a
-//! brightness step inside the footprint is corrected and the pixels where a kink or a step may
-//! still move the height beyond the tolerance are flagged (`fit::laser_footprint`).
+//! footprint's brightness profile is corrected and the pixels where it, a kink or a step may
+//! still move the height beyond the tolerance, the noise allowed for, are flagged
+//! (`fit::laser_footprint`).
 //!
 //! A pixel where no clear peak is found (peak below 6 robust standard deviations of the
 //! window's residuals or below an absolute floor) is masked `NO_LASER` and given the median
 //! displacement of its valid neighbours (0 if none), so normals from the displacement stay
 //! defined.
 
-use super::laser_footprint::{footprint_heights, LaserPeak};
+use super::laser_footprint::{combined_heights, pass_heights, LaserPeak};
 use super::stream::{stream_frames, StreamTimes};
 use crate::capture::laser_line::peak_offset;
 use crate::capture::raw::{Linearizer, RawFrame};
@@ -154,10 +157,22 @@ impl LaserScan {
         if !(a.is_finite() && c.is_finite()) {
             return None;
         }
-        let frame = s as f64 + imax as f64 + peak_offset(a as f64, b as f64, c as f64);
+        let (a, b, c, sd) = (a as f64, b as f64, c as f64, robust_sd as f64);
+        let off = peak_offset(a, b, c);
+        // σ of the offset: each sample's noise through the parabola (finite differences).
+        let moved = [(a + sd, b, c), (a, b + sd, c), (a, b, c + sd)];
+        let frame_sd = moved
+            .iter()
+            .map(|&(a, b, c)| (peak_offset(a, b, c) - off).powi(2))
+            .sum::<f64>();
         let near = &d[imax.saturating_sub(3)..(imax + 4).min(d.len())];
-        let brightness = near.iter().filter(|v| v.is_finite()).sum();
-        Some(LaserPeak { frame, brightness })
+        let near = near.iter().filter(|v| v.is_finite());
+        Some(LaserPeak {
+            frame: s as f64 + imax as f64 + off,
+            brightness: near.clone().sum(),
+            frame_sd: frame_sd.sqrt() as f32,
+            brightness_sd: robust_sd * (near.count() as f32).sqrt(),
+        })
     }
 }
 
@@ -280,11 +295,12 @@ pub struct LaserHeights {
     pub footprint_edge: Vec<bool>,
 }
 
-/// §7.1: streams the laser's look at `pass` (each pixel's short laser window) and turns the
-/// line's crossing into every pixel's surface height.
+/// §7.1: streams the laser's look at each of `passes` (each pixel's short laser window) and turns
+/// the line's crossings into every pixel's surface height (`fit::laser_footprint`: each pass's
+/// footprints corrected, the passes' readings combined).
 pub fn laser_heights(
     capture: &Capture,
-    pass: &Pass,
+    passes: &[&Pass],
     spec: &LaserSpec,
     batch: usize,
     lin: &Linearizer,
@@ -293,29 +309,32 @@ pub fn laser_heights(
 ) -> Result<LaserHeights> {
     let cam = &capture.camera;
     let (w, h) = (cam.width(), cam.height());
-    let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
-    let rows = scan.rows_needed(pass.frame_count());
-    stream_frames(
-        pass,
-        (w, h),
-        &capture.response,
-        batch,
-        &|f| rows[f],
-        tick,
-        times,
-        |frames| {
-            for &(f, fr) in frames {
-                scan.add_frame(f, fr, lin)
-            }
-        },
-    )?;
-    let peaks: Vec<Option<LaserPeak>> = (0..w * h)
-        .into_par_iter()
-        .map(|k| scan.peak_and_brightness(k))
-        .collect();
     let range = (-1.0, spec.max_relief_mm);
-    let (results, footprint_edge) = footprint_heights(cam, &capture.rig, pass, &peaks, range);
-    drop(scan);
+    let mut readings = Vec::with_capacity(passes.len());
+    for pass in passes {
+        let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
+        let rows = scan.rows_needed(pass.frame_count());
+        stream_frames(
+            pass,
+            (w, h),
+            &capture.response,
+            batch,
+            &|f| rows[f],
+            tick,
+            times,
+            |frames| {
+                for &(f, fr) in frames {
+                    scan.add_frame(f, fr, lin)
+                }
+            },
+        )?;
+        let peaks: Vec<Option<LaserPeak>> = (0..w * h)
+            .into_par_iter()
+            .map(|k| scan.peak_and_brightness(k))
+            .collect();
+        readings.push(pass_heights(cam, &capture.rig, pass, &peaks, range));
+    }
+    let (results, footprint_edge) = combined_heights(w, h, &readings);
     let found: Vec<bool> = results.iter().map(|r| r.is_some()).collect();
     let mut displacement_mm: Vec<f32> = results.iter().map(|r| r.unwrap_or(0.0)).collect();
     fill_missing(&mut displacement_mm, &found, w, h, 3);

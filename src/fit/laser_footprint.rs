@@ -3,16 +3,26 @@
 //! A pixel records the laser line over its whole footprint on the surface, so the frame at which
 //! its trace peaks is the crossing of the footprint's brightness-weighted centroid, not of its
 //! centre's point (what §7.1 intersects with the laser plane). Two consequences, each handled
-//! here from the fitter's own data (the peaks and the line's brightness, never the simulator):
+//! here from the fitter's own data (the peaks, the line's brightness and the traces' noise, never
+//! the simulator):
 //!
-//! - **A brightness step inside the footprint** (a material edge, or the incidence changing at a
-//!   sloped edge) moves the centroid towards the bright side. Along each image axis the pixel's
-//!   footprint is taken as a step between its two neighbours' brightnesses L_a and L_b: the
-//!   pixel's own L_c puts the step at fraction f = (L_c − L_a) / (L_b − L_a) of the pixel, and
-//!   the weighted centroid then lies f (1 − f) (L_b − L_a) / (2 L_c) pixels from the centre
-//!   (a box of unit width, L_a over 1 − f of it, L_b over the rest). The camera ray through that
-//!   offset is intersected with the laser plane instead of the centre's, and the height moved
-//!   back to the centre along the displacement's gradient (central differences).
+//! - **The footprint's brightness profile** (a material edge, a thin ink stroke, the incidence
+//!   changing at a sloped edge) moves the centroid towards the bright part. The line's brightness
+//!   along the stripe is the surface's laser albedo (times the incidence), known per pixel as the
+//!   footprint's mean. Along each image axis the pixel's footprint is taken as two levels, lo and
+//!   hi (the darkest and brightest of the five pixels around it on that axis), its own L_c putting
+//!   a fraction g = (L_c − lo) / (hi − lo) of it at hi, on the side of its brighter neighbour (the
+//!   bright part of a step, or the vellum beside a stroke that continues into the darker
+//!   neighbour). The weighted centroid of a unit box, lo over 1 − g of it and hi over g, lies
+//!   (hi − lo) g (1 − g) / (2 L_c) pixels from the centre (the one-step model of a step between
+//!   pure neighbours: lo = L_a, hi = L_b). What the data do not fix is bounded: where the pixel
+//!   is itself the darkest (brightest) of its five, a stroke narrower than the pixel may be
+//!   darker (brighter) than it, so the 5 × 5 window's extreme is a level too; where its two
+//!   neighbours agree within the noise the bright part may lie on either side. The centroid taken
+//!   is the middle of the range these allow, its uncertainty half the range plus 3 σ of the
+//!   brightness's noise. The camera ray through that offset is intersected with the laser plane
+//!   instead of the centre's, and the height moved back to the centre along the displacement's
+//!   gradient (central differences).
 //! - **A kink or a step inside the footprint** (a plate's 16.7° edge meeting the flat; seen
 //!   nearly edge-on, a sloped edge is a step in the image): the laser measures the footprint's
 //!   mean height. A box filter of unit width over a kink of slope change Δ at e ∈ [0, ½] from
@@ -21,113 +31,350 @@
 //!   by H (½ − |e|) or H (½ + |e|) on the other side, at most the largest of the three second
 //!   differences at the pixel and its two neighbours (H (½ − e), 2 H e, H (½ + e)). So the bound
 //!   taken is the largest second difference of the heights along u or v at the pixel and its
-//!   neighbours along that axis (the step's, which covers the kink's). Where that bound, or the
-//!   step correction itself, exceeds [`LASER_EDGE_TOLERANCE_MM`], the pixel is flagged
-//!   `LASER_EDGE`. Its height is the footprint's, the best the laser gives there, except where
-//!   the correction itself is beyond the tolerance: then the one-step model would carry the
-//!   height (a thin stroke or a corner, which it does not describe, gives such corrections: on
-//!   the manuscript they tilted two valid normals 14° and 23°), and the centre's reading is kept.
+//!   neighbours along that axis (the step's, which covers the kink's), less 3 σ of its noise
+//!   (√6 times the heights' σ, from each trace's own noise through the peak's parabola).
 //!
-//! Known limit: the bound is not noise-aware (heights' noise of 0.01 mm gives second
-//! differences near the tolerance, so a noisy capture flags many pixels; informational only).
+//! - **The passes' readings** ([`combined_heights`]): each pass gives its own height; with β = ±15°
+//!   a centroid along u moves the two readings oppositely (the planes' across directions differ
+//!   in x), so their mean cancels what its correction left. The mean is of the readings whose
+//!   profile is known; readings further apart than twice the tolerance beyond their noise are
+//!   flagged (something the footprint model does not describe, or a shadowed line).
 //!
-//! Deviations: one straight step per axis (a corner of two edges inside a pixel is corrected
-//! per axis); the brightness is the line's trace summed over ±3 frames around its peak.
+//! A pixel is flagged `LASER_EDGE` (informational) where either bound exceeds
+//! [`LASER_EDGE_TOLERANCE_MM`]. A kink's height is the footprint's, the best the laser gives
+//! there; where the brightness profile is what is uncertain (a stroke inside the pixel) the
+//! height is the least-squares plane through the 5 × 5 neighbours whose centroid is known (ink
+//! and the page's colour carry no relief), the corrected reading where fewer than 6 are.
+//!
+//! Deviations: two levels and one straight step per axis (a corner of two edges inside a pixel
+//! is corrected per axis); a feature with no pure pixel of its level within two pixels is not
+//! bounded; the brightness is the line's trace summed over ±3 frames around its peak.
 
 use super::laser::point_from_laser;
 use crate::capture::{Camera, LightRig, Pass};
 
 /// The accuracy §7.1's heights are held to (issue 26: displacement p99 ≤ 0.03 mm): a pixel whose
-/// footprint's kink, or brightness step, may move its height by more is flagged `LASER_EDGE`.
+/// footprint's kink, or brightness profile, may move its height by more is flagged `LASER_EDGE`.
 pub const LASER_EDGE_TOLERANCE_MM: f64 = 0.03;
+/// How many noise σ a difference must exceed to be taken as real (levels, sides, kinks).
+const NOISE_SIGMAS: f64 = 3.0;
 
-/// One pixel's laser peak: the fractional frame and the line's brightness there.
+/// One pixel's laser peak: the fractional frame and the line's brightness there, with their
+/// standard deviations from the trace's own noise.
 #[derive(Clone, Copy, Debug)]
 pub struct LaserPeak {
     /// The frame at which the trace peaks (sub-frame).
     pub frame: f64,
     /// The line's brightness: its baseline-free trace summed around the peak.
     pub brightness: f32,
+    /// σ of `frame`, frames.
+    pub frame_sd: f32,
+    /// σ of `brightness`.
+    pub brightness_sd: f32,
 }
 
-/// The heights (mm, None where no peak or out of range) of every pixel from its `peaks`, with the
-/// footprint's brightness step corrected, and whether each is flagged `LASER_EDGE`.
-pub fn footprint_heights(
+/// One axis's brightness-weighted centroid of a pixel's footprint, pixels from its centre.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Centroid {
+    /// The middle of the range of centroids the brightnesses allow.
+    offset: f64,
+    /// Half that range plus 3 σ of the brightness's noise.
+    spread: f64,
+}
+
+/// The centroid of the middle pixel of `line` (the brightnesses of the pixels two before to two
+/// after it on one axis; None outside the image or without a laser), `wide` the lowest and
+/// highest brightness in its 5 × 5 window, `sd` the brightness's noise σ (module doc).
+fn axis_centroid(line: [Option<f64>; 5], wide: (f64, f64), sd: f64) -> Centroid {
+    let Some(c) = line[2].filter(|&c| c > 0.0) else {
+        return Centroid::default();
+    };
+    let known = line.iter().flatten().copied();
+    let (lo, hi) = known.fold((c, c), |(l, h), v| (l.min(v), h.max(v)));
+    let real = NOISE_SIGMAS * sd * std::f64::consts::SQRT_2;
+    if hi - lo <= real {
+        return Centroid::default();
+    }
+    // The bright part's side: the brighter neighbour's; either where they agree within the noise.
+    let sides = match (line[1], line[3]) {
+        (Some(a), Some(b)) if (b - a).abs() > real => vec![(b - a).signum()],
+        _ => vec![-1.0, 1.0],
+    };
+    // A pixel at its line's extreme may hold a stroke of a level beyond it: the window's.
+    let los = if c - lo <= real { vec![lo, wide.0] } else { vec![lo] };
+    let his = if hi - c <= real { vec![hi, wide.1] } else { vec![hi] };
+    let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (&l, &h) in los.iter().flat_map(|l| his.iter().map(move |h| (l, h))) {
+        if h - l <= real {
+            continue;
+        }
+        let g = ((c - l) / (h - l)).clamp(0.0, 1.0);
+        let m = (h - l) * g * (1.0 - g) / (2.0 * c);
+        for &s in &sides {
+            (min, max) = (min.min(s * m), max.max(s * m));
+        }
+    }
+    if min > max {
+        return Centroid::default();
+    }
+    Centroid {
+        offset: 0.5 * (min + max),
+        spread: 0.5 * (max - min) + NOISE_SIGMAS * sd / (2.0 * c),
+    }
+}
+
+/// The image's pixel grid: neighbours along an axis and in a window.
+#[derive(Clone, Copy)]
+struct Grid {
+    w: usize,
+    h: usize,
+}
+
+impl Grid {
+    /// The pixel `step` pixels from `k` along `axis` (0: u, 1: v), if inside the image.
+    fn along(&self, k: usize, axis: usize, step: isize) -> Option<usize> {
+        let (i, j) = ((k % self.w) as isize, (k / self.w) as isize);
+        let (i, j) = if axis == 0 { (i + step, j) } else { (i, j + step) };
+        (i >= 0 && j >= 0 && i < self.w as isize && j < self.h as isize).then(|| j as usize * self.w + i as usize)
+    }
+
+    /// The pixels of the (2r + 1)² window around `k` inside the image, with their offsets.
+    fn window(&self, k: usize, r: isize) -> impl Iterator<Item = (isize, isize, usize)> + '_ {
+        (-r..=r).flat_map(move |dj| {
+            (-r..=r).filter_map(move |di| Some((di, dj, self.along(self.along(k, 0, di)?, 1, dj)?)))
+        })
+    }
+}
+
+/// Pixel `k`'s brightness-weighted centroid along `axis` (module doc).
+fn pixel_centroid(peaks: &[Option<LaserPeak>], grid: &Grid, k: usize, axis: usize) -> Centroid {
+    let Some(p) = peaks[k] else {
+        return Centroid::default();
+    };
+    let brightness = |k: usize| peaks[k].map(|p| p.brightness as f64);
+    let line = [-2, -1, 0, 1, 2].map(|s| grid.along(k, axis, s).and_then(brightness));
+    let wide = (grid.window(k, 2).filter_map(|(_, _, n)| brightness(n)))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+    axis_centroid(line, wide, p.brightness_sd as f64)
+}
+
+/// The height of pixel `k` from the least-squares plane through the heights `y` of its 5 × 5
+/// neighbours that are `known`, or None where fewer than 6 are (or they lie on a line).
+fn plane_through_neighbours(grid: &Grid, y: &[Option<f64>], known: &[bool], k: usize) -> Option<f64> {
+    let (mut m, mut r, mut n) = (nalgebra::Matrix3::zeros(), nalgebra::Vector3::zeros(), 0);
+    for (di, dj, q) in grid.window(k, 2) {
+        let Some(yq) = y[q].filter(|_| known[q] && q != k) else {
+            continue;
+        };
+        let x = nalgebra::Vector3::new(1.0, di as f64, dj as f64);
+        m += x * x.transpose();
+        r += x * yq;
+        n += 1;
+    }
+    (n >= 6).then(|| m.lu().solve(&r).map(|c| c[0])).flatten()
+}
+
+/// One pass's §7.1 heights, per pixel, their footprints' brightness profiles corrected.
+pub struct PassHeights {
+    /// The height, mm; None where no peak was found or it is out of range.
+    y: Vec<Option<f32>>,
+    /// Where the profile leaves the height uncertain beyond the tolerance (it is then the plane
+    /// through the neighbours', module doc).
+    unsure: Vec<bool>,
+    /// σ of the height from its trace's noise, mm.
+    sd: Vec<f32>,
+}
+
+/// One pass's heights of every pixel from its `peaks` (module doc).
+pub fn pass_heights(
     camera: &Camera,
     rig: &LightRig,
     pass: &Pass,
     peaks: &[Option<LaserPeak>],
     range_mm: (f64, f64),
-) -> (Vec<Option<f32>>, Vec<bool>) {
-    let (w, h) = (camera.width(), camera.height());
+) -> PassHeights {
+    let grid = Grid {
+        w: camera.width(),
+        h: camera.height(),
+    };
+    let n = grid.w * grid.h;
     let in_range = |y: f64| y > range_mm.0 - 1e-6 && y < range_mm.1 + 1e-6;
-    let at = |k: usize, du: f64, dv: f64| -> Option<f64> {
-        let p = peaks[k]?;
-        let (u, v) = ((k % w) as f64 + 0.5 + du, (k / w) as f64 + 0.5 + dv);
-        point_from_laser(camera, rig, pass, u, v, p.frame).map(|p| p.y)
+    // The height where the ray through (du, dv) from k's centre meets the plane at frame + dt.
+    let at = |k: usize, du: f64, dv: f64, dt: f64| -> Option<f64> {
+        let (u, v) = ((k % grid.w) as f64 + 0.5 + du, (k / grid.w) as f64 + 0.5 + dv);
+        point_from_laser(camera, rig, pass, u, v, peaks[k]?.frame + dt).map(|p| p.y)
     };
-    let centre: Vec<Option<f64>> = (0..w * h).map(|k| at(k, 0.0, 0.0).filter(|&y| in_range(y))).collect();
-    // Along one axis: (the neighbours before and after k, when both are in the image).
-    let pair = |k: usize, axis: usize| -> Option<(usize, usize)> {
-        let (i, j) = (k % w, k / w);
-        match axis {
-            0 => (i > 0 && i + 1 < w).then(|| (k - 1, k + 1)),
-            _ => (j > 0 && j + 1 < h).then(|| (k - w, k + w)),
-        }
-    };
-    let brightness = |k: usize| peaks[k].map(|p| p.brightness as f64);
-    let offset = |k: usize, axis: usize| -> f64 {
-        let (Some((a, b)), Some(lc)) = (pair(k, axis), brightness(k)) else {
-            return 0.0;
-        };
-        let (Some(la), Some(lb)) = (brightness(a), brightness(b)) else {
-            return 0.0;
-        };
-        if !(lc > 0.0 && la > 0.0 && lb > 0.0) || la == lb {
-            return 0.0;
-        }
-        let f = ((lc - la) / (lb - la)).clamp(0.0, 1.0);
-        f * (1.0 - f) * (lb - la) / (2.0 * lc)
-    };
+    let centre: Vec<Option<f64>> = (0..n).map(|k| at(k, 0.0, 0.0, 0.0).filter(|&y| in_range(y))).collect();
     let gradient = |k: usize, axis: usize| -> f64 {
-        pair(k, axis)
+        let (a, b) = (grid.along(k, axis, -1), grid.along(k, axis, 1));
+        a.zip(b)
             .and_then(|(a, b)| Some(0.5 * (centre[b]? - centre[a]?)))
             .unwrap_or(0.0)
     };
-    let mut flagged = vec![false; w * h];
-    let corrected: Vec<Option<f64>> = (0..w * h)
+    let mut unsure = vec![false; n];
+    let mut corrected: Vec<Option<f64>> = (0..n)
         .map(|k| {
-            let y0 = centre[k]?;
-            let (du, dv) = (offset(k, 0), offset(k, 1));
-            if du == 0.0 && dv == 0.0 {
-                return Some(y0);
-            }
-            let y = at(k, du, dv)? - gradient(k, 0) * du - gradient(k, 1) * dv;
-            // A correction beyond the tolerance means the one-step model carries the height
-            // (a thin stroke or a corner breaks it): not trusted, the centre's reading is kept.
-            if (y - y0).abs() > LASER_EDGE_TOLERANCE_MM {
-                flagged[k] = true;
-                return Some(y0);
-            }
-            Some(y).filter(|&y| in_range(y))
+            centre[k]?;
+            let [cu, cv] = [0, 1].map(|axis| pixel_centroid(peaks, &grid, k, axis));
+            let (gu, gv) = (gradient(k, 0), gradient(k, 1));
+            let y = |du: f64, dv: f64| Some(at(k, du, dv, 0.0)? - gu * du - gv * dv);
+            let est = y(cu.offset, cv.offset)?;
+            // Heights per pixel of centroid offset along u and v, times the offsets' spreads.
+            let su = (y(cu.offset + 1.0, cv.offset)? - est).abs();
+            let sv = (y(cu.offset, cv.offset + 1.0)? - est).abs();
+            unsure[k] = su * cu.spread + sv * cv.spread > LASER_EDGE_TOLERANCE_MM;
+            Some(est).filter(|&y| in_range(y))
         })
         .collect();
+    let known: Vec<bool> = unsure.iter().map(|u| !u).collect();
+    let filled: Vec<Option<f64>> = (0..n)
+        .map(|k| match unsure[k] && corrected[k].is_some() {
+            true => plane_through_neighbours(&grid, &corrected, &known, k).or(corrected[k]),
+            false => corrected[k],
+        })
+        .collect();
+    corrected = filled;
+    // The heights' σ: the peak's through the plane's motion per frame.
+    let sd: Vec<f64> = (0..n)
+        .map(|k| {
+            let Some(p) = peaks[k] else { return 0.0 };
+            let dy = at(k, 0.0, 0.0, 0.5)
+                .zip(at(k, 0.0, 0.0, -0.5))
+                .map_or(0.0, |(a, b)| (a - b).abs());
+            p.frame_sd as f64 * dy
+        })
+        .collect();
+    PassHeights {
+        y: corrected.iter().map(|y| y.map(|y| y as f32)).collect(),
+        unsure,
+        sd: sd.iter().map(|&s| s as f32).collect(),
+    }
+}
+
+/// The heights (mm, None where no pass has one) of an image `width` × `height` from every
+/// pass's `readings`, and whether each is flagged `LASER_EDGE`. Per pixel: the mean of the
+/// readings whose profile is known (of all where none is: flagged), which cancels what is left
+/// of a centroid across the passes' planes (opposite for β = ±15°); flagged where they disagree
+/// beyond the tolerance and the noise (each more than 0.03 mm from their mean beyond 3 σ), or
+/// where a kink's bound from the combined heights exceeds the tolerance.
+pub fn combined_heights(width: usize, height: usize, readings: &[PassHeights]) -> (Vec<Option<f32>>, Vec<bool>) {
+    let n = width * height;
+    let mut flagged = vec![false; n];
+    let mut sd = vec![0.0; n];
+    let y: Vec<Option<f64>> = (0..n)
+        .map(|k| {
+            let all = || {
+                readings
+                    .iter()
+                    .filter_map(|r| Some((r.y[k]? as f64, r.sd[k] as f64, r.unsure[k])))
+            };
+            let sure = all().filter(|r| !r.2).count() > 0;
+            let used: Vec<(f64, f64)> = all().filter(|r| !sure || !r.2).map(|r| (r.0, r.1)).collect();
+            if used.is_empty() {
+                return None;
+            }
+            let m = used.len() as f64;
+            let mean = used.iter().map(|r| r.0).sum::<f64>() / m;
+            sd[k] = used.iter().map(|r| r.1 * r.1).sum::<f64>().sqrt() / m;
+            let apart = used.iter().any(|a| {
+                let others = used.iter().map(|b| (a.0 - b.0).abs() - NOISE_SIGMAS * a.1.hypot(b.1));
+                0.5 * others.fold(0.0, f64::max) > LASER_EDGE_TOLERANCE_MM
+            });
+            flagged[k] = !sure || apart;
+            Some(mean)
+        })
+        .collect();
+    let kinks = kink_bounds(&Grid { w: width, h: height }, &y, &sd);
+    for (k, f) in flagged.iter_mut().enumerate() {
+        *f = y[k].is_some() && (*f || kinks[k] > LASER_EDGE_TOLERANCE_MM);
+    }
+    (y.iter().map(|y| y.map(|y| y as f32)).collect(), flagged)
+}
+
+/// Per pixel, the largest second difference of the heights `y` along either axis at it and its
+/// two neighbours there, less 3 σ of its noise (`sd`: the heights' σ).
+fn kink_bounds(grid: &Grid, y: &[Option<f64>], sd: &[f64]) -> Vec<f64> {
     let second = |k: usize, axis: usize| -> f64 {
-        pair(k, axis)
-            .and_then(|(a, b)| Some((corrected[a]? - 2.0 * corrected[k]? + corrected[b]?).abs()))
+        let (a, b) = (grid.along(k, axis, -1), grid.along(k, axis, 1));
+        a.zip(b)
+            .and_then(|(a, b)| {
+                let d = (y[a]? - 2.0 * y[k]? + y[b]?).abs();
+                let noise = (sd[a].powi(2) + 4.0 * sd[k].powi(2) + sd[b].powi(2)).sqrt();
+                Some(d - NOISE_SIGMAS * noise)
+            })
             .unwrap_or(0.0)
     };
-    for (k, flag) in flagged.iter_mut().enumerate() {
-        // The largest second difference along either axis at k and its two neighbours there.
-        let bound = (0..2)
-            .map(|axis| {
-                let near = pair(k, axis).map_or(0.0, |(a, b)| second(a, axis).max(second(b, axis)));
-                near.max(second(k, axis))
-            })
-            .fold(0.0, f64::max);
-        if corrected[k].is_some() && bound > LASER_EDGE_TOLERANCE_MM {
-            *flag = true;
-        }
+    (0..y.len())
+        .map(|k| {
+            let near = |axis: usize| {
+                let n = [-1, 1].map(|s| grid.along(k, axis, s).map_or(0.0, |q| second(q, axis)));
+                second(k, axis).max(n[0]).max(n[1])
+            };
+            near(0).max(near(1))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The exact centroid of a unit box over a profile `rho` sampled at 1000 points.
+    fn exact(rho: impl Fn(f64) -> f64) -> (f64, f64) {
+        let xs: Vec<f64> = (0..1000).map(|i| (i as f64 + 0.5) / 1000.0 - 0.5).collect();
+        let sum: f64 = xs.iter().map(|&x| rho(x)).sum();
+        (xs.iter().map(|&x| x * rho(x)).sum::<f64>() / sum, sum / 1000.0)
     }
-    (corrected.iter().map(|y| y.map(|y| y as f32)).collect(), flagged)
+
+    /// Pixel averages of a profile over cells −2..=2 (cell k spans k − ½ .. k + ½).
+    fn cells(rho: impl Fn(f64) -> f64 + Copy) -> [Option<f64>; 5] {
+        [-2.0, -1.0, 0.0, 1.0, 2.0].map(|k: f64| Some(exact(move |x| rho(x + k)).1))
+    }
+
+    /// A step between pure neighbours is located exactly (the one-step model); a dark stroke
+    /// that continues into the next pixel is too, with the darkest level seen in the window;
+    /// a stroke inside the pixel between two bright neighbours is centred with an uncertainty
+    /// that covers where it may lie.
+    #[test]
+    fn steps_and_strokes_give_their_centroid_or_bound_it() {
+        let (dark, bright) = (0.06, 0.78);
+        for edge in [-0.3, 0.0, 0.2] {
+            let rho = move |x: f64| if x < edge { dark } else { bright };
+            let c = axis_centroid(cells(rho), (dark, bright), 0.0);
+            let (want, _) = exact(rho);
+            assert!(
+                (c.offset - want).abs() < 1e-3 && c.spread < 1e-9,
+                "step at {edge}: {c:?} vs {want}"
+            );
+        }
+        // A stroke 1.6 px wide from 0.1, over the next pixel: located.
+        let rho = |x: f64| if (0.1..1.7).contains(&x) { dark } else { bright };
+        let c = axis_centroid(cells(rho), (dark, bright), 0.0);
+        let (want, _) = exact(rho);
+        assert!(
+            (c.offset - want).abs() < 1e-3 && c.spread < 1e-9,
+            "stroke: {c:?} vs {want}"
+        );
+        // 0.8 px wide from 0.1: no pixel of it pure, so bounded by the window's darkest level.
+        let rho = |x: f64| if (0.1..0.9).contains(&x) { dark } else { bright };
+        let c = axis_centroid(cells(rho), (dark, bright), 0.0);
+        let (want, _) = exact(rho);
+        assert!(
+            (want - c.offset).abs() <= c.spread + 1e-3,
+            "thin stroke: {c:?} vs {want}"
+        );
+        // A stroke 0.4 px wide inside the pixel, off its centre: bounded, not located.
+        for at in [-0.2, 0.0, 0.25] {
+            let rho = move |x: f64| if (x - at).abs() < 0.2 { dark } else { bright };
+            let c = axis_centroid(cells(rho), (dark, bright), 0.0);
+            let (want, _) = exact(rho);
+            assert!(
+                c.offset.abs() < 1e-9 && (want - c.offset).abs() <= c.spread,
+                "{at}: {c:?} vs {want}"
+            );
+        }
+        // Uniform within the noise: no offset.
+        let flat = [Some(0.5), Some(0.501), Some(0.5), Some(0.499), Some(0.5)];
+        assert_eq!(axis_centroid(flat, (0.499, 0.501), 0.001), Centroid::default());
+    }
 }

@@ -153,7 +153,7 @@ pub(super) fn fit_rect_models(
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
     let mut run = Run::new(capture, float_frames, &tick);
     // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
-    let found_laser = look_at_laser(capture, pass_ids[0], s, shared.is_none(), &mut run)?;
+    let found_laser = look_at_laser(capture, &pass_ids, s, shared.is_none(), &mut run)?;
     let laser = shared.as_ref().map_or(found_laser.as_ref(), |sh| sh.laser.as_ref());
     let calibration = shared.as_ref().map(|sh| &sh.calibration[..]);
     let displacement_full = laser.map(|l| &l.displacement_mm[..]);
@@ -373,11 +373,11 @@ fn checked_inputs(capture: &Capture, pass_ids: &[usize]) -> Result<bool> {
     })
 }
 
-/// §7.1: the laser's heights of the whole image, looked at in the first pass `first` (None
+/// §7.1: the laser's heights of the whole image, looked at in the passes `ids` (None
 /// without a laser, or when not `needed`: an earlier rectangle found them); its seconds in `run`.
 fn look_at_laser(
     capture: &Capture,
-    first: usize,
+    ids: &[usize],
     s: &FitSettings,
     needed: bool,
     run: &mut Run,
@@ -385,10 +385,10 @@ fn look_at_laser(
     let t0 = Instant::now();
     let found = match (needed, capture.laser.as_ref()) {
         (true, Some(spec)) => {
-            let pass = &capture.passes[first];
+            let passes: Vec<&crate::capture::Pass> = ids.iter().map(|&i| &capture.passes[i]).collect();
             Some(laser_heights(
                 capture,
-                pass,
+                &passes,
                 spec,
                 s.batch,
                 &run.lin,
@@ -440,17 +440,10 @@ fn ticker(progress: &(dyn Fn(u64, u64) + Sync), total: u64) -> impl Fn() + Sync 
     }
 }
 
-/// Frames decoded in all: each pass once, plus the laser's look at the first.
+/// Frames decoded in all: each pass once, plus the laser's look at each.
 fn frames_to_decode(capture: &Capture, pass_ids: &[usize]) -> u64 {
-    pass_ids
-        .iter()
-        .map(|&p| capture.passes[p].frame_count() as u64)
-        .sum::<u64>()
-        + if capture.laser.is_some() {
-            capture.passes[pass_ids[0]].frame_count() as u64
-        } else {
-            0
-        }
+    let frames = pass_ids.iter().map(|&p| capture.passes[p].frame_count() as u64);
+    frames.sum::<u64>() * (1 + capture.laser.is_some() as u64)
 }
 
 /// The passes to fit: `FitSettings::pass`, or all.
