@@ -26,11 +26,16 @@ fn by_name<'a>(g: &'a [GeometryScore], name: &str) -> &'a GeometryScore {
 fn check_geometry(c: &common::Case) {
     let g = geometry(c);
     let (vellum, gold) = (by_name(&g, "vellum"), by_name(&g, "gold"));
-    assert!(
-        vellum.displacement_abs_err_mm <= 0.05,
-        "vellum |Δd| {}",
-        vellum.displacement_abs_err_mm
-    );
+    // The page's tolerance holds on its ink too, under the laser's pixel footprint (issue 26:
+    // strokes narrower than the footprint).
+    for page in [vellum, by_name(&g, "ink")] {
+        assert!(
+            page.displacement_abs_err_mm <= 0.05,
+            "{} |Δd| {}",
+            page.name,
+            page.displacement_abs_err_mm
+        );
+    }
     assert!(
         gold.displacement_abs_err_mm <= 0.1,
         "gold |Δd| {}",

@@ -48,7 +48,9 @@
 //!
 //! Deviations: two levels and one straight step per axis (a corner of two edges inside a pixel
 //! is corrected per axis); a feature with no pure pixel of its level within two pixels is not
-//! bounded; the brightness is the line's trace summed over ±3 frames around its peak.
+//! bounded, nor a pixel beside a darker pixel that is itself partial (a stroke split over the
+//! two, the lesser part in this one: that pixel is taken as the dark level); the brightness is
+//! the line's trace summed over ±3 frames around its peak.
 
 use super::laser::point_from_laser;
 use crate::capture::{Camera, LightRig, Pass};
@@ -159,9 +161,11 @@ fn pixel_centroid(peaks: &[Option<LaserPeak>], grid: &Grid, k: usize, axis: usiz
 }
 
 /// The height of pixel `k` from the least-squares plane through the heights `y` of its 5 × 5
-/// neighbours that are `known`, or None where fewer than 6 are (or they lie on a line).
+/// neighbours that are `known` (within their range), or None where fewer than 6 are (or they lie
+/// on a line).
 fn plane_through_neighbours(grid: &Grid, y: &[Option<f64>], known: &[bool], k: usize) -> Option<f64> {
     let (mut m, mut r, mut n) = (nalgebra::Matrix3::zeros(), nalgebra::Vector3::zeros(), 0);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for (di, dj, q) in grid.window(k, 2) {
         let Some(yq) = y[q].filter(|_| known[q] && q != k) else {
             continue;
@@ -170,8 +174,10 @@ fn plane_through_neighbours(grid: &Grid, y: &[Option<f64>], known: &[bool], k: u
         m += x * x.transpose();
         r += x * yq;
         n += 1;
+        (lo, hi) = (lo.min(yq), hi.max(yq));
     }
-    (n >= 6).then(|| m.lu().solve(&r).map(|c| c[0])).flatten()
+    // Within the neighbours' heights: an interpolation, never a plane extrapolated off one side.
+    (n >= 6).then(|| m.lu().solve(&r).map(|c| c[0].clamp(lo, hi))).flatten()
 }
 
 /// One pass's §7.1 heights, per pixel, their footprints' brightness profiles corrected.
@@ -222,7 +228,10 @@ pub fn pass_heights(
             // Heights per pixel of centroid offset along u and v, times the offsets' spreads.
             let su = (y(cu.offset + 1.0, cv.offset)? - est).abs();
             let sv = (y(cu.offset, cv.offset + 1.0)? - est).abs();
-            unsure[k] = su * cu.spread + sv * cv.spread > LASER_EDGE_TOLERANCE_MM;
+            // A correction beyond the tolerance is not trusted either: the two-level model's
+            // error grows with it (on the manuscript's strokes it tilted two normals 14°, 23°).
+            let large = (est - centre[k]?).abs() > LASER_EDGE_TOLERANCE_MM;
+            unsure[k] = large || su * cu.spread + sv * cv.spread > LASER_EDGE_TOLERANCE_MM;
             Some(est).filter(|&y| in_range(y))
         })
         .collect();
@@ -355,8 +364,9 @@ mod tests {
             (c.offset - want).abs() < 1e-3 && c.spread < 1e-9,
             "stroke: {c:?} vs {want}"
         );
-        // 0.8 px wide from 0.1: no pixel of it pure, so bounded by the window's darkest level.
-        let rho = |x: f64| if (0.1..0.9).contains(&x) { dark } else { bright };
+        // 0.7 px wide from 0.0: no pixel of it pure; the pixel holding most of it is the darkest
+        // of its line, so it is bounded by the window's darkest level.
+        let rho = |x: f64| if (0.0..0.7).contains(&x) { dark } else { bright };
         let c = axis_centroid(cells(rho), (dark, bright), 0.0);
         let (want, _) = exact(rho);
         assert!(
