@@ -34,7 +34,53 @@ fn no_valid_normal_is_more_than_10_degrees_off() {
     let worst = e.iter().cloned().fold(0.0, f64::max);
     let p99 = lls::metrics::percentile(&mut e, 99.0);
     eprintln!("valid normals: {over} more than 10° off, p99 {p99:.2}°, worst {worst:.2}°");
-    assert_eq!(over, 0, "{over} valid normals more than 10° off (worst {worst:.1}°)");
+    assert_eq!(
+        over,
+        0,
+        "{over} valid normals more than 10° off (worst {worst:.1}°)\n{}",
+        outliers(c)
+    );
+}
+
+/// The valid pixels more than 10° off: where they are, their normals and reflectance, and the
+/// true and fitted heights (mm) and masks of their 3 × 3 neighbourhood.
+fn outliers(c: &common::Case) -> String {
+    let m = &c.fit.maps;
+    let w = m.width();
+    let (td, fd) = (
+        c.sim.truth.displacement_mm.as_ref().unwrap(),
+        m.displacement_mm.as_ref().unwrap(),
+    );
+    let (tn, fnm) = (c.sim.truth.normal.as_ref().unwrap(), m.normal.as_ref().unwrap());
+    let mut s = String::new();
+    for k in (0..m.mask.len()).filter(|&k| mask::is_valid(m.mask[k]) && c.sim.material_id[k] != u16::MAX) {
+        let e = v(tn[k]).dot(&v(fnm[k])).clamp(-1.0, 1.0).acos().to_degrees();
+        if e <= 10.0 {
+            continue;
+        }
+        let name = &c.sim.material_names[c.sim.material_id[k] as usize];
+        s += &format!(
+            "({}, {}) {name} {e:.1}°: true {:?} fit {:?} rho_s {:?} alpha {}\n",
+            k % w,
+            k / w,
+            tn[k],
+            fnm[k],
+            m.material.rho_s[k],
+            m.material.alpha[k]
+        );
+        for dj in -1i64..=1 {
+            for di in -1i64..=1 {
+                let (i, j) = ((k % w) as i64 + di, (k / w) as i64 + dj);
+                if i < 0 || j < 0 || i >= w as i64 || j >= m.height() as i64 {
+                    continue;
+                }
+                let q = j as usize * w + i as usize;
+                s += &format!("  [{:.3} {:.3} m{}]", td[q], fd[q], m.mask[q]);
+            }
+            s += "\n";
+        }
+    }
+    s
 }
 
 #[test]
