@@ -26,8 +26,8 @@ fn by_name<'a>(g: &'a [GeometryScore], name: &str) -> &'a GeometryScore {
 fn check_geometry(c: &common::Case) {
     let g = geometry(c);
     let (vellum, gold) = (by_name(&g, "vellum"), by_name(&g, "gold"));
-    // The page's tolerance holds on its ink too, under the laser's pixel footprint (issue 26:
-    // strokes narrower than the footprint).
+    // The page's tolerance holds on its ink too (issue 26: strokes narrower than the laser's
+    // footprint, `fit::laser_footprint`).
     for page in [vellum, by_name(&g, "ink")] {
         assert!(
             page.displacement_abs_err_mm <= 0.05,

@@ -122,12 +122,44 @@ fn relief_meets_the_issues_targets_on_valid_pixels() {
         assert!(m.rho_s_rel_err <= 0.05, "{}: Δρ_s/ρ_s {}", m.name, m.rho_s_rel_err);
         assert!(m.alpha_rel_err <= 0.05, "{}: Δα/α {}", m.name, m.alpha_rel_err);
     }
+    // The p99 of each scored material's errors, printed: not within the issue's 5 % yet (the
+    // black glossy's p99 Δα/α is 12.6 %, `docs/figures.md`), so not asserted.
+    for (name, alpha, rho_s) in p99_rel_errors(c) {
+        eprintln!(
+            "{name}: p99 Δα/α {:.1} %, Δρ_s/ρ_s {:.1} %",
+            100.0 * alpha,
+            100.0 * rho_s
+        );
+    }
     let g = geometry(c);
     let (median, _, worst) = stats(&g.normal_deg);
     assert!(median <= 0.3, "normals: median {median}°");
     assert!(worst <= 5.0, "normals: worst valid {worst}°");
     let (_, p99, _) = stats(&g.displacement_mm);
     assert!(p99 <= 0.03, "displacement p99 {p99} mm");
+}
+
+/// Per scored material with a lobe: the p99 of |Δα|/α and |Δρ_s|/ρ_s (channel sums) over its
+/// valid pixels, the errors `score_materials` takes the medians of.
+fn p99_rel_errors(c: &Case) -> Vec<(String, f64, f64)> {
+    let (t, f) = (&c.sim.truth.material, &c.fit.maps.material);
+    let sum = |v: [f32; 3]| v.iter().map(|&x| x as f64).sum::<f64>();
+    let mut out = vec![];
+    for (id, m) in c.sim.materials.iter().enumerate().filter(|(_, m)| m.scored) {
+        let (mut ea, mut es) = (vec![], vec![]);
+        let ours = |k: &usize| c.sim.material_id[*k] as usize == id && mask::is_valid(c.fit.maps.mask[*k]);
+        for k in (0..c.fit.maps.mask.len()).filter(ours) {
+            let ts = sum(t.rho_s[k]);
+            if ts > 0.0 && t.alpha[k] > 0.0 {
+                es.push((sum(f.rho_s[k]) - ts).abs() / ts);
+                ea.push(((f.alpha[k] - t.alpha[k]).abs() / t.alpha[k]) as f64);
+            }
+        }
+        if !ea.is_empty() {
+            out.push((m.name.to_string(), percentile(&mut ea, 99.0), percentile(&mut es, 99.0)));
+        }
+    }
+    out
 }
 
 /// Where a pixel's displacement error lies: at a plate's sloped edge (its surface point within

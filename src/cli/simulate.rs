@@ -143,6 +143,8 @@ impl SimulateArgs {
             laser: self.laser.unwrap_or(relief || self.photographs_only),
             backlight: self.backlight.unwrap_or(self.target == TargetArg::Manuscript),
             pixel_samples: self.pixel_samples,
+            // The relief's laser over each pixel's footprint (issue 26, `simulate::laser`).
+            laser_samples: if self.target == TargetArg::Relief { 8 } else { 1 },
             strata: lls::simulate::tube::Strata {
                 model: self.model.into(),
                 ..Default::default()

@@ -60,9 +60,9 @@ pub struct SimSettings {
     pub laser_sigma_mm: f64,
     /// Linear red value the laser adds on a ρ_d = 1 surface at the line's centre.
     pub laser_gain: f64,
-    /// The laser line's own pixel footprint: n × n sub-pixel rays per pixel (8, the default,
-    /// what a camera sees; 1: the centre's; fewer beyond `simulate::laser::MAX_LASER_SAMPLES` in
-    /// all), its irradiance with the incidence on a tilted facet either way (`simulate::laser`).
+    /// The laser line's own pixel footprint: n × n sub-pixel rays per pixel (1: the centre's;
+    /// up to 8, fewer beyond `simulate::laser::MAX_LASER_SAMPLES` in all), its irradiance with
+    /// the incidence on a tilted facet either way (`simulate::laser`).
     pub laser_samples: usize,
     /// Also photograph the object backlit by the light box, and the empty light box (§8).
     pub backlight: bool,
@@ -104,7 +104,7 @@ impl Default for SimSettings {
             laser: false,
             laser_sigma_mm: 0.6,
             laser_gain: 0.6,
-            laser_samples: 8,
+            laser_samples: 1,
             backlight: false,
             lightbox_level: 0.8,
             light_offsets_mm: None,
