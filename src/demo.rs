@@ -376,10 +376,10 @@ mod tests {
             calls.lock().unwrap().push((d, n))
         })
         .unwrap();
-        // Both passes, and the first again for the laser (§7.1).
+        // Both passes, and each again for the laser (§7.1, both passes' lines combined).
         assert_eq!(
             assert_counts_up(&calls.lock().unwrap(), "fit"),
-            2 * counts[0] + counts[1]
+            2 * (counts[0] + counts[1])
         );
     }
 }
