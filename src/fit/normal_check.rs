@@ -40,7 +40,7 @@
 //! pixel, two passes), the floor is the fixed rule's bound (noise-free, the rule flags a pass
 //! whose RMS residual exceeds about 1.27 × 2⁻⁹ S), and the noise is the capture's, given or
 //! measured; no number comes from the flagged pixels. A normal beyond the tilted-lobe model's
-//! range (`tables::tilt`, 2δ = 10°) is flagged too ([`beyond_tilt_model`]): its lobe is not modelled. Deviations: the bins of one pass are
+//! range (`tables::tilt`, a tilt of 2δ = 10° in magnitude) is flagged too ([`beyond_tilt_model`]): its lobe is not modelled. Deviations: the bins of one pass are
 //! taken to share one length (the pass's median), where a pixel's window length varies over the
 //! image by the sweep's geometry; neighbouring bins share the frame that straddles their edge
 //! (a slight correlation, ignored); and where no noise is given, the estimate's sample is a set
@@ -189,12 +189,21 @@ pub fn residual_beyond_noise(chi2: f64, n: usize, fit: &StoredFit) -> bool {
 }
 
 /// Whether the lobe model of `fit` for the unit normal `n` lies outside the tilted-lobe model's
-/// range (`tables::tilt`: tilts read at most at 2δ about x and z, `delta_rad` the §7.2 tables'
-/// δ), for a lobe high enough to weigh in §7.2's blend ([`MIN_LOBE_HEIGHT`]).
+/// range (`tables::tilt`, `delta_rad` the §7.2 tables' δ), for a lobe high enough to weigh in
+/// §7.2's blend ([`MIN_LOBE_HEIGHT`]).
+///
+/// The range is a tilt of at most 2δ, and the check is on the tilt's **magnitude**
+/// √(n_x² + n_z²) > 2 sin δ, not on each component. The perturbed tables sample tilts of δ
+/// about x and about z separately, and `tables::tilt`'s quadratic through those five normals has
+/// no cross term: it is fitted on the two axes and extrapolated along each to 2δ, never off
+/// them. A diagonal tilt whose components are each within 2 sin δ can be up to 2√2 δ (14° at
+/// δ = 5°), where the omitted n_x·n_z term is as large as the modelled quadratic ones at the
+/// range's end; its lobe is not modelled, whatever its components (issue 26: a manuscript pixel
+/// tilted 19°, fitted 0.164 / −0.162, each within 0.174 but 13.3° in all).
 pub fn beyond_tilt_model(delta_rad: f64, n: &crate::Vec3, fit: &StoredFit) -> bool {
     let lim = 2.0 * delta_rad.sin();
     let high = fit.alpha > 0.0 && mean3(fit.rho_s) / fit.alpha as f64 > MIN_LOBE_HEIGHT;
-    high && fit.flags & mask::NO_SPECULAR == 0 && (n.x.abs() > lim || n.z.abs() > lim)
+    high && fit.flags & mask::NO_SPECULAR == 0 && n.x.hypot(n.z) > lim
 }
 
 /// `flags` without [`mask::NORMAL_FILLED`] where another bit already makes the pixel invalid
@@ -294,5 +303,18 @@ mod tests {
         assert_eq!(trace_scale(&fit(0.1, 0.2, mask::NO_SPECULAR)), 0.5);
         assert!(unsolved(false, 0.3) && !unsolved(false, 0.0) && !unsolved(true, 1.0));
         assert_eq!(fill(None), [0.0, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn the_tilt_models_range_is_on_the_tilts_magnitude() {
+        let d = 5f64.to_radians();
+        let lobe = fit(0.1, 0.05, 0);
+        let n = |x: f64, z: f64| crate::Vec3::new(x, (1.0 - x * x - z * z).sqrt(), z);
+        // Each component within 2 sin δ = 0.174, the tilt 13.3°: beyond.
+        assert!(beyond_tilt_model(d, &n(0.164, -0.162), &lobe));
+        assert!(!beyond_tilt_model(d, &n(0.12, 0.12), &lobe));
+        assert!(beyond_tilt_model(d, &n(0.18, 0.0), &lobe));
+        // A lobe too low to weigh in the blend is not checked.
+        assert!(!beyond_tilt_model(d, &n(0.3, 0.0), &fit(0.005, 0.05, 0)));
     }
 }
