@@ -102,8 +102,11 @@ fn report(c: &Case) -> String {
 /// median ≤ 0.3° and none valid beyond 5°, displacement p99 ≤ 0.03 mm. Valid pixels only: some
 /// of the glossy patches' tilted pixels are still flagged `NORMAL_FILLED` (the residual rule of
 /// `fit::normal_check`, and normals beyond the tilted-lobe model's 10°), so each material's
-/// valid fraction is held to what the rule gives now (≥ 75 %: the black glossy's 78 %, 59 %
-/// under the fixed 0.2 % rule), not to the issue's "every determinable pixel".
+/// valid fraction is held to what the rule gives now (≥ 75 %: the black glossy's 77 %, 59 %
+/// under the fixed 0.2 % rule), not to the issue's "every determinable pixel". The tails: the
+/// p99 of α and ρ_s per material is held to the same 5 % (the issue's bound, on the tail as the
+/// project's rule asks), except the pairs of [`P99_OPEN`], whose cause is stated there; the
+/// tail pixels, and each material's share flagged `laser edge` and `normal filled`, are printed.
 #[test]
 fn relief_meets_the_issues_targets_on_valid_pixels() {
     let c = case();
@@ -122,14 +125,16 @@ fn relief_meets_the_issues_targets_on_valid_pixels() {
         assert!(m.rho_s_rel_err <= 0.05, "{}: Δρ_s/ρ_s {}", m.name, m.rho_s_rel_err);
         assert!(m.alpha_rel_err <= 0.05, "{}: Δα/α {}", m.name, m.alpha_rel_err);
     }
-    // The p99 of each scored material's errors, printed: not within the issue's 5 % yet (the
-    // black glossy's p99 Δα/α is 12.6 %, `docs/figures.md`), so not asserted.
+    eprintln!("{}", tails(c));
     for (name, alpha, rho_s) in p99_rel_errors(c) {
         eprintln!(
             "{name}: p99 Δα/α {:.1} %, Δρ_s/ρ_s {:.1} %",
             100.0 * alpha,
             100.0 * rho_s
         );
+        let open = |q: &str| P99_OPEN.contains(&(name.as_str(), q));
+        assert!(open("alpha") || alpha <= 0.05, "{name}: p99 Δα/α {alpha}");
+        assert!(open("rho_s") || rho_s <= 0.05, "{name}: p99 Δρ_s/ρ_s {rho_s}");
     }
     let g = geometry(c);
     let (median, _, worst) = stats(&g.normal_deg);
@@ -137,6 +142,40 @@ fn relief_meets_the_issues_targets_on_valid_pixels() {
     assert!(worst <= 5.0, "normals: worst valid {worst}°");
     let (_, p99, _) = stats(&g.displacement_mm);
     assert!(p99 <= 0.03, "displacement p99 {p99} mm");
+}
+
+/// The (material, quantity) whose p99 over the valid pixels is still beyond the issue's 5 %, with
+/// the cause the tails show (`tails`, printed by the target test; figures of the 160×120 relief):
+///
+/// * background α, ρ_s (p99 5.7 / 8.5 %): a low, broad lobe (ρ_s/α = 0.16, below §7.2's 0.2)
+///   in the bump's central stripes (x within ±4 and ±7 mm): whole image rows there (e.g. rows
+///   22–23, 49, 68, 95) are off by −7 … +15 % in α with ρ_s moving twice as far and ρ_d the
+///   other way by 0.1 % in every channel (so not the red laser line), the normal within 0.05°
+///   and the height within 0.003 mm: a ρ_d–lobe trade-off of the fit itself, not the geometry;
+/// * grey glossy α (p99 8.2 %): two blocks beside the plate, normals 0.4–0.9° too steep in n_z;
+/// * black glossy α (p99 12.4 %): its inner edge (x = −7 mm, columns 67–68), normals ~0.75°
+///   too flat in n_z from the specular solve alone (its blend weight is 1), α −5 … −14 %
+///   smoothly along the edge; half of that column is already flagged `normal filled`.
+///
+/// The 5 % is the issue's; these are not masked by any rule yet (issue 26 open), and
+/// `relief_p99_within_the_issues_5_percent` asserts them all (ignored: known failure).
+const P99_OPEN: [(&str, &str); 4] = [
+    ("background", "alpha"),
+    ("background", "rho_s"),
+    ("grey glossy", "alpha"),
+    ("black glossy", "alpha"),
+];
+
+/// Issue 26: α and ρ_s within 5 % at the p99 of every scored material's valid pixels, not only
+/// the median (the project's rule: medians hide outliers). Known failure: [`P99_OPEN`].
+#[test]
+#[ignore = "known failure: p99 of α / ρ_s beyond 5 % on the background, grey and black glossy (issue 26 open, P99_OPEN)"]
+fn relief_p99_within_the_issues_5_percent() {
+    let over: Vec<_> = p99_rel_errors(case())
+        .into_iter()
+        .filter(|(_, a, r)| *a > 0.05 || *r > 0.05)
+        .collect();
+    assert!(over.is_empty(), "p99 beyond 5 %: {over:?}");
 }
 
 /// Per scored material with a lobe: the p99 of |Δα|/α and |Δρ_s|/ρ_s (channel sums) over its
@@ -252,4 +291,60 @@ fn relief_displacement_p99_within_the_issues_target() {
         let (_, p99, _) = stats(v);
         assert!(p99 <= 0.03, "{name}: displacement p99 {p99} mm\n{s}");
     }
+}
+
+/// The tail of each scored material's α and ρ_s errors (pixels at or above its p99): where each
+/// pixel is and what it sees (diagnostic print).
+fn tails(c: &Case) -> String {
+    let (t, f) = (&c.sim.truth, &c.fit.maps);
+    let (tn, fnm) = (t.normal.as_ref().unwrap(), f.normal.as_ref().unwrap());
+    let (td, fd) = (t.displacement_mm.as_ref().unwrap(), f.displacement_mm.as_ref().unwrap());
+    let w = f.width();
+    let sum = |v: [f32; 3]| v.iter().map(|&x| x as f64).sum::<f64>();
+    let v3 = |n: [f32; 3]| lls::Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64).normalize();
+    let mut s = String::new();
+    for (id, m) in c.sim.materials.iter().enumerate().filter(|(_, m)| m.scored) {
+        let ours: Vec<usize> = (0..f.mask.len())
+            .filter(|&k| c.sim.material_id[k] as usize == id)
+            .collect();
+        let count = |b: u32| ours.iter().filter(|&&k| f.mask[k] & b != 0).count();
+        s += &format!(
+            "{}: {} px, laser edge {:.1} %, normal filled {:.1} %\n",
+            m.name,
+            ours.len(),
+            100.0 * count(mask::LASER_EDGE) as f64 / ours.len() as f64,
+            100.0 * count(mask::NORMAL_FILLED) as f64 / ours.len() as f64
+        );
+        let valid: Vec<usize> = ours.iter().copied().filter(|&k| mask::is_valid(f.mask[k])).collect();
+        let ea = |k: usize| ((f.material.alpha[k] - t.material.alpha[k]) / t.material.alpha[k]) as f64;
+        let es = |k: usize| (sum(f.material.rho_s[k]) - sum(t.material.rho_s[k])) / sum(t.material.rho_s[k]);
+        let mut a: Vec<f64> = valid.iter().map(|&k| ea(k).abs()).collect();
+        let mut r: Vec<f64> = valid.iter().map(|&k| es(k).abs()).collect();
+        let (pa, pr) = (percentile(&mut a, 99.0), percentile(&mut r, 99.0));
+        for &k in valid.iter().filter(|&&k| ea(k).abs() >= pa || es(k).abs() >= pr) {
+            let (i, j) = (k % w, k / w);
+            let edge = (-1i64..=1).any(|dj| {
+                (-1i64..=1).any(|di| {
+                    let (x, y) = (i as i64 + di, j as i64 + dj);
+                    x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < f.height() && {
+                        c.sim.material_id[y as usize * w + x as usize] as usize != id
+                    }
+                })
+            });
+            let tilt = v3(tn[k]).y.clamp(-1.0, 1.0).acos().to_degrees();
+            let ne = v3(tn[k]).dot(&v3(fnm[k])).clamp(-1.0, 1.0).acos().to_degrees();
+            s += &format!(
+                "  ({i}, {j}) Δα/α {:+.3} Δρ_s/ρ_s {:+.3} tilt {tilt:.1}° normal err {ne:.2}° true {:?} fit {:?} Δd {:+.4} mm mask {:?}{}{}\n",
+                ea(k),
+                es(k),
+                tn[k],
+                fnm[k],
+                fd[k] - td[k],
+                mask::describe(f.mask[k]),
+                if at_plate_edge(c, k) { " plate-edge" } else { "" },
+                if edge { " material-edge" } else { "" },
+            );
+        }
+    }
+    s
 }
