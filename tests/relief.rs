@@ -155,7 +155,13 @@ fn relief_meets_the_issues_targets_on_valid_pixels() {
 /// * grey glossy α (p99 8.2 %): two blocks beside the plate, normals 0.4–0.9° too steep in n_z;
 /// * black glossy α (p99 12.4 %): its inner edge (x = −7 mm, columns 67–68), normals ~0.75°
 ///   too flat in n_z from the specular solve alone (its blend weight is 1), α −5 … −14 %
-///   smoothly along the edge; half of that column is already flagged `normal filled`.
+///   smoothly along the edge; half of that column is already flagged `normal filled`. Over
+///   the patch the median |Δα/α| follows the normal's error: 3.1 / 6.5 / 8.7 / 13.2 % for
+///   normals within 0.2°, 0.2–0.4°, 0.4–0.6°, 0.6–0.8° of the truth (α 0.05: some 17 % per
+///   degree), so the tail is the §7.2 normal's, carried into the §7.3 refit.
+///
+/// All four are the same with the laser sampled at each pixel's centre (`laser_samples` 1:
+/// p99 5.1 / 8.4 %, 8.2 %, 12.7 %): not the laser's footprint.
 ///
 /// The 5 % is the issue's; these are not masked by any rule yet (issue 26 open), and
 /// `relief_p99_within_the_issues_5_percent` asserts them all (ignored: known failure).
