@@ -16,6 +16,10 @@
 //!
 //! Every pass of the fit is read (the passes at β = ±15° give two readings per pixel, averaged
 //! where their footprints' profiles are known: a deviation from the paper, which reads one).
+//! The combined heights are the displacement map and its normals; the pixels are placed for
+//! the registration, the tables and the estimates by the first pass's reading alone
+//! (`LaserHeights::placement_mm`), which is in before the first pass is streamed, so a fit
+//! while scanning streams each pass as its frames arrive (`rig::live_fit`).
 //! The peak is the crossing of the pixel's whole footprint, not of its centre's point: a
 //! footprint's brightness profile is corrected and the pixels where it, a kink or a step may
 //! still move the height beyond the tolerance, the noise allowed for, are flagged
@@ -26,7 +30,7 @@
 //! displacement of its valid neighbours (0 if none), so normals from the displacement stay
 //! defined.
 
-use super::laser_footprint::{combined_heights, pass_heights, LaserPeak};
+use super::laser_footprint::{combined_heights, pass_heights, LaserPeak, PassHeights};
 use super::stream::{stream_frames, StreamTimes};
 use crate::capture::laser_line::peak_offset;
 use crate::capture::raw::{Linearizer, RawFrame};
@@ -293,56 +297,69 @@ pub struct LaserHeights {
     /// [`LASER_EDGE_TOLERANCE_MM`](super::laser_footprint::LASER_EDGE_TOLERANCE_MM)
     /// (`fit::laser_footprint`; masked `LASER_EDGE`, the height kept).
     pub footprint_edge: Vec<bool>,
+    /// The heights that place each pixel for the registration, the tables and the estimates, mm,
+    /// where they are not `displacement_mm`: the first pass's reading alone, when the
+    /// displacement combines several (module doc). None: `displacement_mm`.
+    pub placement_mm: Option<Vec<f32>>,
 }
 
-/// §7.1: streams the laser's look at each of `passes` (each pixel's short laser window) and turns
-/// the line's crossings into every pixel's surface height (`fit::laser_footprint`: each pass's
-/// footprints corrected, the passes' readings combined).
-pub fn laser_heights(
+impl LaserHeights {
+    /// The heights that place each pixel (`placement_mm`, else the displacement), mm.
+    pub fn placement_mm(&self) -> &[f32] {
+        self.placement_mm.as_deref().unwrap_or(&self.displacement_mm)
+    }
+}
+
+/// §7.1: streams the laser's look at `pass` (each pixel's short laser window) and turns the
+/// line's crossings into one reading of every pixel's surface height, its footprints'
+/// brightness profiles corrected (`fit::laser_footprint`).
+pub fn pass_reading(
     capture: &Capture,
-    passes: &[&Pass],
+    pass: &Pass,
     spec: &LaserSpec,
     batch: usize,
     lin: &Linearizer,
     tick: &(dyn Fn() + Sync),
     times: &mut StreamTimes,
-) -> Result<LaserHeights> {
+) -> Result<PassHeights> {
     let cam = &capture.camera;
     let (w, h) = (cam.width(), cam.height());
-    let range = (-1.0, spec.max_relief_mm);
-    let mut readings = Vec::with_capacity(passes.len());
-    for pass in passes {
-        let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
-        let rows = scan.rows_needed(pass.frame_count());
-        stream_frames(
-            pass,
-            (w, h),
-            &capture.response,
-            batch,
-            &|f| rows[f],
-            tick,
-            times,
-            |frames| {
-                for &(f, fr) in frames {
-                    scan.add_frame(f, fr, lin)
-                }
-            },
-        )?;
-        let peaks: Vec<Option<LaserPeak>> = (0..w * h)
-            .into_par_iter()
-            .map(|k| scan.peak_and_brightness(k))
-            .collect();
-        readings.push(pass_heights(cam, &capture.rig, pass, &peaks, range));
-    }
-    let (results, footprint_edge) = combined_heights(w, h, &readings);
+    let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
+    let rows = scan.rows_needed(pass.frame_count());
+    stream_frames(
+        pass,
+        (w, h),
+        &capture.response,
+        batch,
+        &|f| rows[f],
+        tick,
+        times,
+        |frames| {
+            for &(f, fr) in frames {
+                scan.add_frame(f, fr, lin)
+            }
+        },
+    )?;
+    let peaks: Vec<Option<LaserPeak>> = (0..w * h)
+        .into_par_iter()
+        .map(|k| scan.peak_and_brightness(k))
+        .collect();
+    Ok(pass_heights(cam, &capture.rig, pass, &peaks, (-1.0, spec.max_relief_mm)))
+}
+
+/// Every pixel's surface height from the passes' `readings` (`fit::laser_footprint`'s
+/// combination), filled from the neighbours where none found the laser.
+pub fn heights_from_readings(width: usize, height: usize, readings: &[PassHeights]) -> LaserHeights {
+    let (results, footprint_edge) = combined_heights(width, height, readings);
     let found: Vec<bool> = results.iter().map(|r| r.is_some()).collect();
     let mut displacement_mm: Vec<f32> = results.iter().map(|r| r.unwrap_or(0.0)).collect();
-    fill_missing(&mut displacement_mm, &found, w, h, 3);
-    Ok(LaserHeights {
+    fill_missing(&mut displacement_mm, &found, width, height, 3);
+    LaserHeights {
         displacement_mm,
         found,
         footprint_edge,
-    })
+        placement_mm: None,
+    }
 }
 
 #[cfg(test)]

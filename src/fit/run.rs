@@ -20,7 +20,8 @@
 use super::assemble::{Outputs, Seconds};
 use super::bands::Shared;
 use super::flat::EstimatorSettings;
-use super::laser::laser_heights;
+use super::laser::{heights_from_readings, pass_reading, LaserHeights};
+use super::laser_footprint::PassHeights;
 use super::models::{normal_tables, pass_normal_tables};
 use super::normal_check::{refill, FILL_SIGMA_PX};
 use super::pass::{fit_pass, PassFit};
@@ -152,21 +153,28 @@ pub(super) fn fit_rect_models(
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
     let mut run = Run::new(capture, float_frames, &tick);
-    // §7.1: the surface height of every pixel of the image, from the laser (or the plane y = 0).
-    let found_laser = look_at_laser(capture, &pass_ids, s, shared.is_none(), &mut run)?;
-    let laser = shared.as_ref().map_or(found_laser.as_ref(), |sh| sh.laser.as_ref());
+    // §7.1: every pixel placed by the first pass's laser (or on the plane y = 0), `laser` doc.
+    let (first_laser, readings) = look_at_laser(capture, &pass_ids[..1], s, shared.is_none(), vec![], &mut run)?;
+    let placing = shared.as_ref().map_or(first_laser.as_ref(), |sh| sh.laser.as_ref());
     let calibration = shared.as_ref().map(|sh| &sh.calibration[..]);
-    let displacement_full = laser.map(|l| &l.displacement_mm[..]);
-    let height_at = |i: usize, j: usize| displacement_full.map_or(0.0, |d| d[j * w + i] as f64);
-    let table_heights = table_heights(cam, displacement_full);
+    let placement = placing.map(|l| l.placement_mm());
+    let height_at = |i: usize, j: usize| placement.map_or(0.0, |d| d[j * w + i] as f64);
+    let table_heights = table_heights(cam, placement);
     let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
-    let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, laser, s, &tile, &height_at);
+    let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, placing, s, &tile, &height_at);
     // The residual rule's noise sample (`residual_noise`), where it is to be measured.
     let rows = sample_rows(capture, &pass_ids, shared.is_none());
     let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]), &rows[..]);
     let mut passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
+    // §7.1: the displacement from every pass's laser.
+    let all_lasers = match pass_ids.len() > 1 && !readings.is_empty() {
+        true => look_at_laser(capture, &pass_ids, s, true, readings, &mut run)?.0,
+        false => None,
+    };
+    let laser = shared.as_ref().map_or(all_lasers.as_ref().or(first_laser.as_ref()), |sh| sh.laser.as_ref());
+    let displacement_full = laser.map(|l| &l.displacement_mm[..]);
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
     let laser_full = displacement_full.map(|d| normals_from_displacement(cam, d, 1.2));
@@ -193,7 +201,7 @@ pub(super) fn fit_rect_models(
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     if shared.is_none() {
         let nt = normal_tables.clone();
-        *shared = Some(Shared::of(&passes, found_laser, nt, float_frames, noise));
+        *shared = Some(Shared::of(&passes, kept_laser(first_laser, all_lasers), nt, float_frames, noise));
     }
     drop(passes);
     // §8: translucency from the backlit and empty light-box photographs.
@@ -379,33 +387,42 @@ fn checked_inputs(capture: &Capture, pass_ids: &[usize]) -> Result<bool> {
     })
 }
 
-/// §7.1: the laser's heights of the whole image, looked at in the passes `ids` (None
-/// without a laser, or when not `needed`: an earlier rectangle found them); its seconds in `run`.
+/// §7.1: the laser's heights of the whole image from the passes `ids`, each looked at unless
+/// `readings` already holds its reading (None without a laser, or when not `needed`: an earlier
+/// rectangle found them), and the readings; its seconds added to `run`'s.
 fn look_at_laser(
     capture: &Capture,
     ids: &[usize],
     s: &FitSettings,
     needed: bool,
+    mut readings: Vec<PassHeights>,
     run: &mut Run,
-) -> Result<Option<super::laser::LaserHeights>> {
+) -> Result<(Option<LaserHeights>, Vec<PassHeights>)> {
     let t0 = Instant::now();
-    let found = match (needed, capture.laser.as_ref()) {
-        (true, Some(spec)) => {
-            let passes: Vec<&crate::capture::Pass> = ids.iter().map(|&i| &capture.passes[i]).collect();
-            Some(laser_heights(
-                capture,
-                &passes,
-                spec,
-                s.batch,
-                &run.lin,
-                run.tick,
-                &mut run.times,
-            )?)
-        }
-        _ => None,
+    let (Some(spec), true) = (capture.laser.as_ref(), needed) else {
+        return Ok((None, readings));
     };
-    run.seconds.laser = t0.elapsed().as_secs_f64();
-    Ok(found)
+    for &id in &ids[readings.len()..] {
+        let pass = &capture.passes[id];
+        readings.push(pass_reading(capture, pass, spec, s.batch, &run.lin, run.tick, &mut run.times)?);
+    }
+    let cam = &capture.camera;
+    let heights = heights_from_readings(cam.width(), cam.height(), &readings);
+    run.seconds.laser += t0.elapsed().as_secs_f64();
+    Ok((Some(heights), readings))
+}
+
+/// The laser heights a later rectangle reuses: `all`'s (every pass's) placed by `first`'s,
+/// or `first`'s alone.
+fn kept_laser(first: Option<LaserHeights>, all: Option<LaserHeights>) -> Option<LaserHeights> {
+    match (first, all) {
+        (Some(first), Some(mut all)) => {
+            all.placement_mm = Some(first.displacement_mm);
+            Some(all)
+        }
+        (first, None) => first,
+        (None, all) => all,
+    }
 }
 
 /// §8: the translucency of `tile` from the backlit and empty light-box photographs, if any.
