@@ -147,13 +147,13 @@ fn relief_meets_the_issues_targets_on_valid_pixels() {
 /// The (material, quantity) whose p99 over the valid pixels is still beyond the issue's 5 %, with
 /// the cause the tails show (`tails`, printed by the target test; figures of the 160×120 relief):
 ///
-/// * background α, ρ_s (p99 5.7 / 8.5 %): a low, broad lobe (ρ_s/α = 0.16, below §7.2's 0.2)
+/// * background α, ρ_s (p99 5.6 / 8.5 %): a low, broad lobe (ρ_s/α = 0.16, below §7.2's 0.2)
 ///   in the bump's central stripes (x within ±4 and ±7 mm): whole image rows there (e.g. rows
 ///   22–23, 49, 68, 95) are off by −7 … +15 % in α with ρ_s moving twice as far and ρ_d the
 ///   other way by 0.1 % in every channel (so not the red laser line), the normal within 0.05°
 ///   and the height within 0.003 mm: a ρ_d–lobe trade-off of the fit itself, not the geometry;
 /// * grey glossy α (p99 8.2 %): two blocks beside the plate, normals 0.4–0.9° too steep in n_z;
-/// * black glossy α (p99 12.4 %): its inner edge (x = −7 mm, columns 67–68), normals ~0.75°
+/// * black glossy α (p99 12.6 %): its inner edge (x = −7 mm, columns 67–68), normals ~0.75°
 ///   too flat in n_z from the specular solve alone (its blend weight is 1), α −5 … −14 %
 ///   smoothly along the edge; half of that column is already flagged `normal filled`. Over
 ///   the patch the median |Δα/α| follows the normal's error: 3.1 / 6.5 / 8.7 / 13.2 % for

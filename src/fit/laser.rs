@@ -344,7 +344,13 @@ pub fn pass_reading(
         .into_par_iter()
         .map(|k| scan.peak_and_brightness(k))
         .collect();
-    Ok(pass_heights(cam, &capture.rig, pass, &peaks, (-1.0, spec.max_relief_mm)))
+    Ok(pass_heights(
+        cam,
+        &capture.rig,
+        pass,
+        &peaks,
+        (-1.0, spec.max_relief_mm),
+    ))
 }
 
 /// Every pixel's surface height from the passes' `readings` (`fit::laser_footprint`'s

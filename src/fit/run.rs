@@ -148,39 +148,34 @@ pub(super) fn fit_rect_models(
         Some(sh) => sh.float_frames,
         None => checked_inputs(capture, &pass_ids)?,
     };
-    let cam = &capture.camera;
-    let w = cam.width();
+    let (cam, w) = (&capture.camera, capture.camera.width());
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
     let mut run = Run::new(capture, float_frames, &tick);
     // §7.1: every pixel placed by the first pass's laser (or on the plane y = 0), `laser` doc.
     let (first_laser, readings) = look_at_laser(capture, &pass_ids[..1], s, shared.is_none(), vec![], &mut run)?;
-    let placing = shared.as_ref().map_or(first_laser.as_ref(), |sh| sh.laser.as_ref());
-    let calibration = shared.as_ref().map(|sh| &sh.calibration[..]);
+    let placing = laser_of(shared, first_laser.as_ref());
     let placement = placing.map(|l| l.placement_mm());
     let height_at = |i: usize, j: usize| placement.map_or(0.0, |d| d[j * w + i] as f64);
     let table_heights = table_heights(cam, placement);
-    let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
     let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, placing, s, &tile, &height_at);
     // The residual rule's noise sample (`residual_noise`), where it is to be measured.
     let rows = sample_rows(capture, &pass_ids, shared.is_none());
+    let calibration = shared.as_ref().map(|sh| &sh.calibration[..]);
     let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]), &rows[..]);
     let mut passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
-    // §7.1: the displacement from every pass's laser.
-    let all_lasers = match pass_ids.len() > 1 && !readings.is_empty() {
-        true => look_at_laser(capture, &pass_ids, s, true, readings, &mut run)?.0,
-        false => None,
-    };
-    let laser = shared.as_ref().map_or(all_lasers.as_ref().or(first_laser.as_ref()), |sh| sh.laser.as_ref());
+    let all_lasers = every_laser(capture, &pass_ids, s, readings, &mut run)?;
+    let laser = laser_of(shared, all_lasers.as_ref().or(first_laser.as_ref()));
     let displacement_full = laser.map(|l| &l.displacement_mm[..]);
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
     let laser_full = displacement_full.map(|d| normals_from_displacement(cam, d, 1.2));
     let laser_normals = laser_full.as_ref().map(|l| crop(l, &tile, w));
     let displacement: Option<Vec<f32>> = displacement_full.map(|d| crop(d, &tile, w));
-    let (normal_tables, seconds_normal_tables) = pass_normal_tables(capture, &pass_ids, shared, table_height, s);
+    let (normal_tables, seconds_normal_tables) =
+        pass_normal_tables(capture, &pass_ids, shared, mid_height(&table_heights), s);
     let no_laser = |i: usize, j: usize| laser.is_some_and(|l| !l.found[j * w + i]);
     let normals = (normal_tables.as_deref(), laser_normals.as_deref());
     let inputs = Inputs::new(capture, &pass_ids, tile, &height_at, (&laser_full, &laser_normals));
@@ -200,16 +195,13 @@ pub(super) fn fit_rect_models(
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     if shared.is_none() {
-        let nt = normal_tables.clone();
-        *shared = Some(Shared::of(&passes, kept_laser(first_laser, all_lasers), nt, float_frames, noise));
+        let kept = kept_laser(first_laser, all_lasers);
+        *shared = Some(Shared::of(&passes, kept, normal_tables.clone(), float_frames, noise));
     }
     drop(passes);
     // §8: translucency from the backlit and empty light-box photographs.
     let translucency = translucency_of(capture, &tile)?;
-    // The normal tables count as tables, not estimates; the other models' seconds are theirs.
-    let seconds_others: f64 = estimates.iter().map(|e| e.tables_s + e.fit_s).sum();
-    run.seconds.tables += seconds_normal_tables;
-    run.seconds.fit += t3.elapsed().as_secs_f64() - seconds_normal_tables - seconds_others;
+    run.count_estimates(&t3, seconds_normal_tables, &estimates);
     trace_time("translucency, end of fit", &t3);
     let mut o = Outputs {
         capture,
@@ -353,8 +345,7 @@ fn preview_passes(
     let laser_full = displacement.map(|d| normals_from_displacement(cam, d, 1.2));
     let laser_normals = laser_full.as_ref().map(|l| crop(l, tile, w));
     let ids = &pass_ids[..done.len()];
-    let table_heights = table_heights(cam, displacement);
-    let table_height = 0.5 * (table_heights[0] + table_heights[table_heights.len() - 1]);
+    let table_height = mid_height(&table_heights(cam, displacement));
     let normal_tables = (done.len() >= 2 && distinct_betas(capture, ids))
         .then(|| normal_tables(capture, ids, table_height, s.normal_delta_deg, s.model).0)
         .flatten();
@@ -404,12 +395,40 @@ fn look_at_laser(
     };
     for &id in &ids[readings.len()..] {
         let pass = &capture.passes[id];
-        readings.push(pass_reading(capture, pass, spec, s.batch, &run.lin, run.tick, &mut run.times)?);
+        readings.push(pass_reading(
+            capture,
+            pass,
+            spec,
+            s.batch,
+            &run.lin,
+            run.tick,
+            &mut run.times,
+        )?);
     }
     let cam = &capture.camera;
     let heights = heights_from_readings(cam.width(), cam.height(), &readings);
     run.seconds.laser += t0.elapsed().as_secs_f64();
     Ok((Some(heights), readings))
+}
+
+/// §7.1: the displacement from the lasers of every one of `ids`, `readings` holding the first's
+/// (None with one pass, or none read: the first pass's heights are the displacement).
+fn every_laser(
+    capture: &Capture,
+    ids: &[usize],
+    s: &FitSettings,
+    readings: Vec<PassHeights>,
+    run: &mut Run,
+) -> Result<Option<LaserHeights>> {
+    if ids.len() < 2 || readings.is_empty() {
+        return Ok(None);
+    }
+    Ok(look_at_laser(capture, ids, s, true, readings, run)?.0)
+}
+
+/// The laser heights of the fit: an earlier rectangle's (`shared`), else `own`.
+fn laser_of<'a>(shared: &'a Option<Shared>, own: Option<&'a LaserHeights>) -> Option<&'a LaserHeights> {
+    shared.as_ref().map_or(own, |sh| sh.laser.as_ref())
 }
 
 /// The laser heights a later rectangle reuses: `all`'s (every pass's) placed by `first`'s,
@@ -449,6 +468,14 @@ impl<'a> Run<'a> {
             times: Default::default(),
             seconds: Default::default(),
         }
+    }
+
+    /// Counts the seconds since `t0` of the estimates: the normal tables' `normal_tables_s` as
+    /// tables, the further models' `others` as theirs, the rest as the fit's.
+    fn count_estimates(&mut self, t0: &Instant, normal_tables_s: f64, others: &[super::models::ModelEstimate]) {
+        let others_s: f64 = others.iter().map(|e| e.tables_s + e.fit_s).sum();
+        self.seconds.tables += normal_tables_s;
+        self.seconds.fit += t0.elapsed().as_secs_f64() - normal_tables_s - others_s;
     }
 }
 
@@ -511,6 +538,11 @@ fn tile_of(s: &FitSettings, w: usize, h: usize) -> Result<PixelRect> {
         ));
     }
     Ok(tile)
+}
+
+/// The middle of the table heights `h` (the §7.2 normal tables' height), mm.
+fn mid_height(h: &[f64]) -> f64 {
+    0.5 * (h[0] + h[h.len() - 1])
 }
 
 /// Tables at the lowest and highest surface of the whole image (one level when flat).

@@ -32,6 +32,12 @@
 //! maps, its bins' noise from `[camera] noise` or measured on the sample rows of those passes (a
 //! preview after one pass has no §7.2 normal, and the rule does not apply, as in a fit of one
 //! pass).
+//!
+//! With a laser, the fit places the pixels by the first pass's laser alone (`fit::laser`), so
+//! each later pass streams as its frames arrive; the later passes' lasers are read after their
+//! passes (each from disk, once), for the maps' displacement, which combines every pass's. A
+//! preview after the first pass is therefore `lls fit --pass 0` of the capture so far; a preview
+//! after more passes keeps the first pass's displacement.
 
 use super::plan::{RigPlan, Step};
 use super::record::{empty_pass, Record};
