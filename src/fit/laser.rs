@@ -14,16 +14,23 @@
 //! displacement. The search window per pixel spans the crossing times of heights from −1 mm to
 //! `max_relief_mm`, so each frame is only looked at where it can matter.
 //!
+//! Every pass of the fit is read (the passes at β = ±15° give two readings per pixel, averaged
+//! where their footprints' profiles are known: a deviation from the paper, which reads one).
+//! The combined heights are the displacement map and its normals; the pixels are placed for
+//! the registration, the tables and the estimates by the first pass's reading alone
+//! (`LaserHeights::placement_mm`), which is in before the first pass is streamed, so a fit
+//! while scanning streams each pass as its frames arrive (`rig::live_fit`).
 //! The peak is the crossing of the pixel's whole footprint, not of its centre's point: a
-//! brightness step inside the footprint is corrected and the pixels where a kink or a step may
-//! still move the height beyond the tolerance are flagged (`fit::laser_footprint`).
+//! footprint's brightness profile is corrected and the pixels where it, a kink or a step may
+//! still move the height beyond the tolerance, the noise allowed for, are flagged
+//! (`fit::laser_footprint`).
 //!
 //! A pixel where no clear peak is found (peak below 6 robust standard deviations of the
 //! window's residuals or below an absolute floor) is masked `NO_LASER` and given the median
 //! displacement of its valid neighbours (0 if none), so normals from the displacement stay
 //! defined.
 
-use super::laser_footprint::{footprint_heights, LaserPeak};
+use super::laser_footprint::{combined_heights, pass_heights, LaserPeak, PassHeights};
 use super::stream::{stream_frames, StreamTimes};
 use crate::capture::laser_line::peak_offset;
 use crate::capture::raw::{Linearizer, RawFrame};
@@ -154,10 +161,22 @@ impl LaserScan {
         if !(a.is_finite() && c.is_finite()) {
             return None;
         }
-        let frame = s as f64 + imax as f64 + peak_offset(a as f64, b as f64, c as f64);
+        let (a, b, c, sd) = (a as f64, b as f64, c as f64, robust_sd as f64);
+        let off = peak_offset(a, b, c);
+        // σ of the offset: each sample's noise through the parabola (finite differences).
+        let moved = [(a + sd, b, c), (a, b + sd, c), (a, b, c + sd)];
+        let frame_sd = moved
+            .iter()
+            .map(|&(a, b, c)| (peak_offset(a, b, c) - off).powi(2))
+            .sum::<f64>();
         let near = &d[imax.saturating_sub(3)..(imax + 4).min(d.len())];
-        let brightness = near.iter().filter(|v| v.is_finite()).sum();
-        Some(LaserPeak { frame, brightness })
+        let near = near.iter().filter(|v| v.is_finite());
+        Some(LaserPeak {
+            frame: s as f64 + imax as f64 + off,
+            brightness: near.clone().sum(),
+            frame_sd: frame_sd.sqrt() as f32,
+            brightness_sd: robust_sd * (near.count() as f32).sqrt(),
+        })
     }
 }
 
@@ -278,11 +297,23 @@ pub struct LaserHeights {
     /// [`LASER_EDGE_TOLERANCE_MM`](super::laser_footprint::LASER_EDGE_TOLERANCE_MM)
     /// (`fit::laser_footprint`; masked `LASER_EDGE`, the height kept).
     pub footprint_edge: Vec<bool>,
+    /// The heights that place each pixel for the registration, the tables and the estimates, mm,
+    /// where they are not `displacement_mm`: the first pass's reading alone, when the
+    /// displacement combines several (module doc). None: `displacement_mm`.
+    pub placement_mm: Option<Vec<f32>>,
+}
+
+impl LaserHeights {
+    /// The heights that place each pixel (`placement_mm`, else the displacement), mm.
+    pub fn placement_mm(&self) -> &[f32] {
+        self.placement_mm.as_deref().unwrap_or(&self.displacement_mm)
+    }
 }
 
 /// §7.1: streams the laser's look at `pass` (each pixel's short laser window) and turns the
-/// line's crossing into every pixel's surface height.
-pub fn laser_heights(
+/// line's crossings into one reading of every pixel's surface height, its footprints'
+/// brightness profiles corrected (`fit::laser_footprint`).
+pub fn pass_reading(
     capture: &Capture,
     pass: &Pass,
     spec: &LaserSpec,
@@ -290,7 +321,7 @@ pub fn laser_heights(
     lin: &Linearizer,
     tick: &(dyn Fn() + Sync),
     times: &mut StreamTimes,
-) -> Result<LaserHeights> {
+) -> Result<PassHeights> {
     let cam = &capture.camera;
     let (w, h) = (cam.width(), cam.height());
     let mut scan = LaserScan::new(cam, &capture.rig, pass, spec);
@@ -313,17 +344,28 @@ pub fn laser_heights(
         .into_par_iter()
         .map(|k| scan.peak_and_brightness(k))
         .collect();
-    let range = (-1.0, spec.max_relief_mm);
-    let (results, footprint_edge) = footprint_heights(cam, &capture.rig, pass, &peaks, range);
-    drop(scan);
+    Ok(pass_heights(
+        cam,
+        &capture.rig,
+        pass,
+        &peaks,
+        (-1.0, spec.max_relief_mm),
+    ))
+}
+
+/// Every pixel's surface height from the passes' `readings` (`fit::laser_footprint`'s
+/// combination), filled from the neighbours where none found the laser.
+pub fn heights_from_readings(width: usize, height: usize, readings: &[PassHeights]) -> LaserHeights {
+    let (results, footprint_edge) = combined_heights(width, height, readings);
     let found: Vec<bool> = results.iter().map(|r| r.is_some()).collect();
     let mut displacement_mm: Vec<f32> = results.iter().map(|r| r.unwrap_or(0.0)).collect();
-    fill_missing(&mut displacement_mm, &found, w, h, 3);
-    Ok(LaserHeights {
+    fill_missing(&mut displacement_mm, &found, width, height, 3);
+    LaserHeights {
         displacement_mm,
         found,
         footprint_edge,
-    })
+        placement_mm: None,
+    }
 }
 
 #[cfg(test)]
