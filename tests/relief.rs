@@ -163,7 +163,8 @@ fn relief_meets_the_issues_targets_on_valid_pixels() {
 /// All four are the same with the laser sampled at each pixel's centre (`laser_samples` 1:
 /// p99 5.1 / 8.4 %, 8.2 %, 12.7 %): not the laser's footprint.
 ///
-/// The 5 % is the issue's; these are not masked by any rule yet (issue 26 open), and
+/// The 5 % is the issue's; these tails are not masked by any rule (masking the two that follow
+/// the §7.2 normal needs the normal's σ, issue 24), and
 /// `relief_p99_within_the_issues_5_percent` asserts them all (ignored: known failure).
 const P99_OPEN: [(&str, &str); 4] = [
     ("background", "alpha"),
@@ -175,7 +176,7 @@ const P99_OPEN: [(&str, &str); 4] = [
 /// Issue 26: α and ρ_s within 5 % at the p99 of every scored material's valid pixels, not only
 /// the median (the project's rule: medians hide outliers). Known failure: [`P99_OPEN`].
 #[test]
-#[ignore = "known failure: p99 of α / ρ_s beyond 5 % on the background, grey and black glossy (issue 26 open, P99_OPEN)"]
+#[ignore = "known failure: p99 of α / ρ_s beyond 5 % on the background, grey and black glossy, not masked (P99_OPEN)"]
 fn relief_p99_within_the_issues_5_percent() {
     let over: Vec<_> = p99_rel_errors(case())
         .into_iter()

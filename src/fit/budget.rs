@@ -12,7 +12,8 @@
 //! each decoder's file buffer). A band's fit holds its own state; once fitted, its maps are
 //! written (`maps::io::MapsWriter`: the band's encoded rows and previews, [`FitShape::output_bytes`])
 //! and dropped, so what is held across bands is 1 bit a pixel of validity (the previews'
-//! scales), the laser's heights (5 bytes a pixel) and, where the calibration strip's band is not
+//! scales), the laser's heights (10 bytes a pixel; the first band also holds each pass's look
+//! at the laser, the later passes' after they streamed) and, where the calibration strip's band is not
 //! the top one, that band's maps until its turn.
 //! The plan is checked against the measured peak of whole-image fits (`tests` and
 //! `docs/scale.md`).
@@ -77,7 +78,7 @@ pub struct FitShape {
     /// How the frames' rows can be read.
     pub access: RowAccess,
     /// Maps of the optional kinds held: two-pass normals, laser (displacement and its normals,
-    /// and the look at the first pass), translucency.
+    /// and the look at each pass), translucency.
     pub normals: bool,
     /// See [`FitShape::normals`].
     pub laser: bool,
@@ -137,22 +138,33 @@ impl FitShape {
             strip_span.max(rows)
         };
         let first = self.band_peak(rows, span);
-        let laser = if self.laser {
-            w * self.height as u64 * 65 + self.ring(rows)
-        } else {
-            0
-        };
-        let laser_kept = if self.laser { w * self.height as u64 * 5 } else { 0 };
+        let (look, streaming, later, kept) = self.laser_bytes(rows);
         if !banded {
             // The whole image's maps written whole (`maps::io::write_maps`), within the state's
             // bytes freed (measured).
-            return FIXED_BYTES + laser.max(laser_kept + first);
+            return FIXED_BYTES + look.max(streaming + first + later);
         }
         // Across bands: the validity bits; the strip's band's maps until its turn.
-        let held = w * self.height as u64 / 8 + laser_kept + WRITER_BYTES;
+        let held = w * self.height as u64 / 8 + WRITER_BYTES;
         let stashed = if strip_band > 0 { w * band * maps } else { 0 };
         let others = stashed + self.band_peak(rows, rows);
-        FIXED_BYTES + laser.max(held + first.max(others))
+        FIXED_BYTES + look.max((held + streaming + first + later).max(held + kept + others))
+    }
+
+    /// The laser's bytes (`fit::laser`; 0 without one), with the first band's decoded rows
+    /// spanning `rows`: a look at a pass (its windows, 65 bytes a pixel of the whole image, and
+    /// the decoders' ring); what the first band holds while its passes stream (the first pass's
+    /// reading and heights, 19 bytes a pixel); what it holds besides after them, with more than
+    /// one pass (each later pass's look, and its reading, 13 bytes a pixel); what the later bands
+    /// hold (the heights and the first pass's placement, 10 bytes a pixel).
+    fn laser_bytes(&self, rows: usize) -> (u64, u64, u64, u64) {
+        if !self.laser {
+            return (0, 0, 0, 0);
+        }
+        let px = self.width as u64 * self.height as u64;
+        let look = px * 65 + self.ring(rows);
+        let later = if self.passes > 1 { look + px * 13 } else { 0 };
+        (look, px * 19, later, px * 10)
     }
 
     /// The decoders' ring when each frame's decoded rows span `span` rows.
