@@ -39,7 +39,7 @@ pub struct BenchArgs {
     /// fit: passes (±15°, then 0°).
     #[arg(long, default_value_t = 2)]
     passes: usize,
-    /// fit: render and fit the laser line too (the fit's extra look at the first pass).
+    /// fit: render and fit the laser line too (the fit's extra look at each pass).
     #[arg(long)]
     laser: bool,
     /// fit: folder of the generated capture (default: the system temp folder); kept and
@@ -264,7 +264,7 @@ fn print_fit_run(which: &str, fit_s: f64, floor: &Floor, rows: usize, r: &FitRep
         fit_s / floor.decode_s
     );
     for (v, label) in [
-        (r.laser_s, "laser look at pass 1"),
+        (r.laser_s, "laser looks (each pass)"),
         (r.tables_s, "tables"),
         (r.setup_s, "registration, accumulator set-up"),
         (r.decode_s, "waiting for decoded frames"),
