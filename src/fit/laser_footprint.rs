@@ -54,6 +54,7 @@
 
 use super::laser::point_from_laser;
 use crate::capture::{Camera, LightRig, Pass};
+use rayon::prelude::*;
 
 /// The accuracy §7.1's heights are held to (issue 26: displacement p99 ≤ 0.03 mm): a pixel whose
 /// footprint's kink, or brightness profile, may move its height by more is flagged `LASER_EDGE`.
@@ -210,41 +211,48 @@ pub fn pass_heights(
         let (u, v) = ((k % grid.w) as f64 + 0.5 + du, (k / grid.w) as f64 + 0.5 + dv);
         point_from_laser(camera, rig, pass, u, v, peaks[k]?.frame + dt).map(|p| p.y)
     };
-    let centre: Vec<Option<f64>> = (0..n).map(|k| at(k, 0.0, 0.0, 0.0).filter(|&y| in_range(y))).collect();
+    // Each pixel's own (pixels in parallel, each as alone).
+    let centre: Vec<Option<f64>> = (0..n)
+        .into_par_iter()
+        .map(|k| at(k, 0.0, 0.0, 0.0).filter(|&y| in_range(y)))
+        .collect();
     let gradient = |k: usize, axis: usize| -> f64 {
         let (a, b) = (grid.along(k, axis, -1), grid.along(k, axis, 1));
         a.zip(b)
             .and_then(|(a, b)| Some(0.5 * (centre[b]? - centre[a]?)))
             .unwrap_or(0.0)
     };
-    let mut unsure = vec![false; n];
-    let mut corrected: Vec<Option<f64>> = (0..n)
-        .map(|k| {
-            centre[k]?;
-            let [cu, cv] = [0, 1].map(|axis| pixel_centroid(peaks, &grid, k, axis));
-            let (gu, gv) = (gradient(k, 0), gradient(k, 1));
-            let y = |du: f64, dv: f64| Some(at(k, du, dv, 0.0)? - gu * du - gv * dv);
-            let est = y(cu.offset, cv.offset)?;
-            // Heights per pixel of centroid offset along u and v, times the offsets' spreads.
-            let su = (y(cu.offset + 1.0, cv.offset)? - est).abs();
-            let sv = (y(cu.offset, cv.offset + 1.0)? - est).abs();
-            // A correction beyond the tolerance is not trusted either: the two-level model's
-            // error grows with it (on the manuscript's strokes it tilted two normals 14°, 23°).
-            let large = (est - centre[k]?).abs() > LASER_EDGE_TOLERANCE_MM;
-            unsure[k] = large || su * cu.spread + sv * cv.spread > LASER_EDGE_TOLERANCE_MM;
-            Some(est).filter(|&y| in_range(y))
-        })
-        .collect();
+    // The corrected height (None out of range) and whether its profile leaves it unsure.
+    let correct = |k: usize| -> Option<(Option<f64>, bool)> {
+        centre[k]?;
+        let [cu, cv] = [0, 1].map(|axis| pixel_centroid(peaks, &grid, k, axis));
+        let (gu, gv) = (gradient(k, 0), gradient(k, 1));
+        let y = |du: f64, dv: f64| Some(at(k, du, dv, 0.0)? - gu * du - gv * dv);
+        let est = y(cu.offset, cv.offset)?;
+        // Heights per pixel of centroid offset along u and v, times the offsets' spreads.
+        let su = (y(cu.offset + 1.0, cv.offset)? - est).abs();
+        let sv = (y(cu.offset, cv.offset + 1.0)? - est).abs();
+        // A correction beyond the tolerance is not trusted either: the two-level model's
+        // error grows with it (on the manuscript's strokes it tilted two normals 14°, 23°).
+        let large = (est - centre[k]?).abs() > LASER_EDGE_TOLERANCE_MM;
+        let unsure = large || su * cu.spread + sv * cv.spread > LASER_EDGE_TOLERANCE_MM;
+        Some((Some(est).filter(|&y| in_range(y)), unsure))
+    };
+    let (corrected, unsure): (Vec<Option<f64>>, Vec<bool>) = (0..n)
+        .into_par_iter()
+        .map(|k| correct(k).unwrap_or((None, false)))
+        .unzip();
     let known: Vec<bool> = unsure.iter().map(|u| !u).collect();
-    let filled: Vec<Option<f64>> = (0..n)
+    let corrected: Vec<Option<f64>> = (0..n)
+        .into_par_iter()
         .map(|k| match unsure[k] && corrected[k].is_some() {
             true => plane_through_neighbours(&grid, &corrected, &known, k).or(corrected[k]),
             false => corrected[k],
         })
         .collect();
-    corrected = filled;
     // The heights' σ: the peak's through the plane's motion per frame.
     let sd: Vec<f64> = (0..n)
+        .into_par_iter()
         .map(|k| {
             let Some(p) = peaks[k] else { return 0.0 };
             let dy = at(k, 0.0, 0.0, 0.5)
