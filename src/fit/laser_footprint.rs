@@ -355,23 +355,23 @@ mod tests {
     #[test]
     fn steps_and_strokes_give_their_centroid_or_bound_it() {
         let (dark, bright) = (0.06, 0.78);
-        for edge in [-0.3, 0.0, 0.2] {
-            let rho = move |x: f64| if x < edge { dark } else { bright };
+        // The profile `rho`'s centroid located exactly, with no spread.
+        let located = |rho: &dyn Fn(f64) -> f64, what: &str| {
             let c = axis_centroid(cells(rho), (dark, bright), 0.0);
             let (want, _) = exact(rho);
             assert!(
                 (c.offset - want).abs() < 1e-3 && c.spread < 1e-9,
-                "step at {edge}: {c:?} vs {want}"
+                "{what}: {c:?} vs {want}"
+            );
+        };
+        for edge in [-0.3, 0.0, 0.2] {
+            located(
+                &|x: f64| if x < edge { dark } else { bright },
+                &format!("step at {edge}"),
             );
         }
         // A stroke 1.6 px wide from 0.1, over the next pixel: located.
-        let rho = |x: f64| if (0.1..1.7).contains(&x) { dark } else { bright };
-        let c = axis_centroid(cells(rho), (dark, bright), 0.0);
-        let (want, _) = exact(rho);
-        assert!(
-            (c.offset - want).abs() < 1e-3 && c.spread < 1e-9,
-            "stroke: {c:?} vs {want}"
-        );
+        located(&|x: f64| if (0.1..1.7).contains(&x) { dark } else { bright }, "stroke");
         // 0.7 px wide from 0.0: no pixel of it pure; the pixel holding most of it is the darkest
         // of its line, so it is bounded by the window's darkest level.
         let rho = |x: f64| if (0.0..0.7).contains(&x) { dark } else { bright };
