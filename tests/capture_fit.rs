@@ -265,6 +265,56 @@ fn the_preview_while_scanning_is_the_fit_of_the_passes_so_far() {
     assert!(text.contains(&said), "{text}");
 }
 
+/// Three passes: the last preview written while scanning (after the first two, at distinct β,
+/// so with §7.2's normals and the normal check's residual rule) is the fit of a capture of only
+/// those two passes, their lasers' displacement included.
+#[test]
+fn the_preview_after_two_of_three_passes_is_the_fit_of_those_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = dir.path().join("three");
+    init_passes(&scan, "virtual", "0,3,-3", "12");
+    let (maps, preview) = (dir.path().join("maps"), dir.path().join("maps.preview.png"));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lls"))
+        .args([
+            "capture",
+            "run",
+            scan.to_str().unwrap(),
+            "--fit",
+            maps.to_str().unwrap(),
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The last preview read while the maps are not yet in place.
+    let mut during = None;
+    while child.try_wait().unwrap().is_none() {
+        if let Ok(bytes) = std::fs::read(&preview) {
+            if !maps.exists() {
+                during = Some(bytes);
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && !text.contains("Fitted again"), "{text}");
+    assert!(text.contains("(2 written while scanning"), "{text}");
+    // The calibrated capture with its first two passes only.
+    let two = dir.path().join("two");
+    common::files::copy_dir(&scan, &two);
+    let manifest = two.join("capture.toml");
+    let mut doc: toml::Table = std::fs::read_to_string(&manifest).unwrap().parse().unwrap();
+    doc.get_mut("pass").and_then(|p| p.as_array_mut()).unwrap().truncate(2);
+    std::fs::write(&manifest, toml::to_string(&doc).unwrap()).unwrap();
+    let fitted = dir.path().join("fit-two");
+    ok(&["fit", two.to_str().unwrap(), "--out", fitted.to_str().unwrap()]);
+    let img = image::load_from_memory(&during.expect("a preview while scanning"))
+        .unwrap()
+        .to_rgb8();
+    assert_eq!((img.width(), img.height(), img.into_raw()), panels(&fitted));
+}
+
 /// Rewrites the log's `light_z_mm` of the pass frames `frames` by `change`.
 fn edit_log(scan: &Path, frames: &[usize], change: f64) {
     let path = scan.join("capture.log.csv");

@@ -28,6 +28,7 @@ mod refine_normal;
 pub mod refine_pass;
 pub mod residual_noise;
 pub mod run;
+pub mod settings;
 pub mod stream;
 pub mod surface;
 pub mod trace;

@@ -19,7 +19,6 @@
 
 use super::assemble::{Outputs, Seconds};
 use super::bands::Shared;
-use super::flat::EstimatorSettings;
 use super::laser::{heights_from_readings, pass_reading, LaserHeights};
 use super::laser_footprint::PassHeights;
 use super::models::{normal_tables, pass_normal_tables};
@@ -34,62 +33,10 @@ use super::trace::trace_time;
 use crate::capture::raw::Linearizer;
 use crate::capture::{Camera, Capture, PixelRect};
 use crate::maps::Maps;
-use crate::tables::TableSettings;
 use crate::{LlsError, Result};
 use std::time::Instant;
 
-/// Settings of `lls fit`.
-#[derive(Clone, Debug)]
-pub struct FitSettings {
-    /// Settings of the reflectance tables (§6.1).
-    pub tables: TableSettings,
-    /// Settings of the per-pixel estimator (§6.2–6.3).
-    pub estimator: EstimatorSettings,
-    /// Bins of the stored coarse trace (residual).
-    pub bins: usize,
-    /// Frames accumulated together (a decoded frame held each, and two per core that decoding runs ahead into).
-    pub batch: usize,
-    /// Fit only this pass (index into the manifest's passes); None: all passes.
-    pub pass: Option<usize>,
-    /// Refit iterations with the recovered normals (§7.3); 0 disables the refit.
-    pub refit_iterations: usize,
-    /// Normal perturbation δ of the §7.2 tables, degrees.
-    pub normal_delta_deg: f64,
-    /// Fit only this rectangle of the image (`lls fit --tile`); None: the whole image.
-    pub tile: Option<PixelRect>,
-    /// The least-squares refinement and uncertainties after the moments (`--refine`).
-    pub refine: super::refine_pass::Refine,
-    /// The reflectance model fitted (`lls fit --model`): the lobe the tables integrate, and the
-    /// maps' `model`. It overrides `tables.model` (see [`FitSettings::table_settings`]).
-    pub model: crate::brdf::Model,
-}
-
-impl FitSettings {
-    /// The table settings with [`FitSettings::model`]'s lobe.
-    pub fn table_settings(&self) -> TableSettings {
-        TableSettings {
-            model: self.model,
-            ..self.tables.clone()
-        }
-    }
-}
-
-impl Default for FitSettings {
-    fn default() -> Self {
-        Self {
-            tables: TableSettings::default(),
-            estimator: EstimatorSettings::default(),
-            bins: 12,
-            batch: 16,
-            pass: None,
-            refit_iterations: 1,
-            normal_delta_deg: 5.0,
-            tile: None,
-            model: crate::brdf::Model::Ward,
-            refine: Default::default(),
-        }
-    }
-}
+pub use super::settings::FitSettings;
 
 pub use crate::maps::report::FitReport;
 
@@ -153,19 +100,20 @@ pub(super) fn fit_rect_models(
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
     let mut run = Run::new(capture, float_frames, &tick);
     // §7.1: every pixel placed by the first pass's laser (or on the plane y = 0), `laser` doc.
-    let (first_laser, readings) = look_at_laser(capture, &pass_ids[..1], s, shared.is_none(), vec![], &mut run)?;
+    let (first_laser, mut readings) = look_at_laser(capture, &pass_ids[..1], s, shared.is_none(), vec![], &mut run)?;
     let placing = laser_of(shared, first_laser.as_ref());
     let placement = placing.map(|l| l.placement_mm());
     let height_at = |i: usize, j: usize| placement.map_or(0.0, |d| d[j * w + i] as f64);
     let table_heights = table_heights(cam, placement);
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
-    let preview = |done: &[PassFit]| preview_passes(capture, &pass_ids, done, placing, s, &tile, &height_at);
+    let mut after_pass = after_each_pass(capture, (&pass_ids, s, &tile), placing, &height_at, &mut readings);
     // The residual rule's noise sample (`residual_noise`), where it is to be measured.
     let rows = sample_rows(capture, &pass_ids, shared.is_none());
     let calibration = shared.as_ref().map(|sh| &sh.calibration[..]);
     let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]), &rows[..]);
-    let mut passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &preview, known)?;
+    let mut passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &mut after_pass, known)?;
+    drop(after_pass);
     let all_lasers = every_laser(capture, &pass_ids, s, readings, &mut run)?;
     let laser = laser_of(shared, all_lasers.as_ref().or(first_laser.as_ref()));
     let displacement_full = laser.map(|l| &l.displacement_mm[..]);
@@ -288,7 +236,7 @@ fn fit_passes(
     (height_at, table_heights): (&(dyn Fn(usize, usize) -> f64 + Sync), &[f64]),
     s: &FitSettings,
     run: &mut Run,
-    after_pass: &dyn Fn(&[PassFit]),
+    after_pass: &mut dyn FnMut(&[PassFit], &mut Run) -> Result<()>,
     (calibration, tables, sample_rows): Known,
 ) -> Result<Vec<PassFit>> {
     let mut passes = Vec::new();
@@ -315,7 +263,7 @@ fn fit_passes(
         run.seconds.fit += fitted.2;
         passes.push(fitted.0);
         if passes.len() < pass_ids.len() {
-            after_pass(&passes);
+            after_pass(&passes, run)?;
         }
     }
     // Freed before the maps are allocated, which then reuse its pages.
@@ -331,7 +279,7 @@ fn preview_passes(
     capture: &Capture,
     pass_ids: &[usize],
     done: &[PassFit],
-    laser: Option<&super::laser::LaserHeights>,
+    (laser, placement): (Option<&LaserHeights>, Option<&[f32]>),
     s: &FitSettings,
     tile: &PixelRect,
     height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
@@ -345,7 +293,7 @@ fn preview_passes(
     let laser_full = displacement.map(|d| normals_from_displacement(cam, d, 1.2));
     let laser_normals = laser_full.as_ref().map(|l| crop(l, tile, w));
     let ids = &pass_ids[..done.len()];
-    let table_height = mid_height(&table_heights(cam, displacement));
+    let table_height = mid_height(&table_heights(cam, placement));
     let normal_tables = (done.len() >= 2 && distinct_betas(capture, ids))
         .then(|| normal_tables(capture, ids, table_height, s.normal_delta_deg, s.model).0)
         .flatten();
@@ -389,11 +337,30 @@ fn look_at_laser(
     mut readings: Vec<PassHeights>,
     run: &mut Run,
 ) -> Result<(Option<LaserHeights>, Vec<PassHeights>)> {
-    let t0 = Instant::now();
-    let (Some(spec), true) = (capture.laser.as_ref(), needed) else {
+    if capture.laser.is_none() || !needed {
         return Ok((None, readings));
+    }
+    let t0 = Instant::now();
+    read_lasers(capture, ids, s, &mut readings, run)?;
+    let cam = &capture.camera;
+    let heights = heights_from_readings(cam.width(), cam.height(), &readings);
+    run.seconds.laser += t0.elapsed().as_secs_f64();
+    Ok((Some(heights), readings))
+}
+
+/// §7.1: the readings of the lasers of the passes `ids` that `readings` does not hold yet,
+/// appended (`laser::pass_reading`; nothing without a laser).
+fn read_lasers(
+    capture: &Capture,
+    ids: &[usize],
+    s: &FitSettings,
+    readings: &mut Vec<PassHeights>,
+    run: &mut Run,
+) -> Result<()> {
+    let Some(spec) = capture.laser.as_ref() else {
+        return Ok(());
     };
-    for &id in &ids[readings.len()..] {
+    for &id in &ids[readings.len().min(ids.len())..] {
         let pass = &capture.passes[id];
         readings.push(pass_reading(
             capture,
@@ -405,10 +372,34 @@ fn look_at_laser(
             &mut run.times,
         )?);
     }
-    let cam = &capture.camera;
-    let heights = heights_from_readings(cam.width(), cam.height(), &readings);
-    run.seconds.laser += t0.elapsed().as_secs_f64();
-    Ok((Some(heights), readings))
+    Ok(())
+}
+
+/// What follows each pass but the last (`fit_passes`): where the fit reads the laser
+/// (`readings` holds the first pass's), the laser of the passes so far, once they have
+/// streamed; the live preview of them (`preview_passes`), with their lasers' displacement where
+/// there is a preview (else `placing`'s), as a fit of only those passes has.
+fn after_each_pass<'a>(
+    capture: &'a Capture,
+    (pass_ids, s, tile): (&'a [usize], &'a FitSettings, &'a PixelRect),
+    placing: Option<&'a LaserHeights>,
+    height_at: &'a (dyn Fn(usize, usize) -> f64 + Sync),
+    readings: &'a mut Vec<PassHeights>,
+) -> impl FnMut(&[PassFit], &mut Run) -> Result<()> + 'a {
+    move |done: &[PassFit], run: &mut Run| {
+        let mut so_far = None;
+        if !readings.is_empty() {
+            let t0 = Instant::now();
+            read_lasers(capture, &pass_ids[..done.len()], s, readings, run)?;
+            let cam = &capture.camera;
+            so_far = (super::stream::fit_preview().is_some() && readings.len() > 1)
+                .then(|| heights_from_readings(cam.width(), cam.height(), readings));
+            run.seconds.laser += t0.elapsed().as_secs_f64();
+        }
+        let lasers = (so_far.as_ref().or(placing), placing.map(|l| l.placement_mm()));
+        preview_passes(capture, pass_ids, done, lasers, s, tile, height_at);
+        Ok(())
+    }
 }
 
 /// §7.1: the displacement from the lasers of every one of `ids`, `readings` holding the first's

@@ -34,10 +34,11 @@
 //! pass).
 //!
 //! With a laser, the fit places the pixels by the first pass's laser alone (`fit::laser`), so
-//! each later pass streams as its frames arrive; the later passes' lasers are read after their
-//! passes (each from disk, once), for the maps' displacement, which combines every pass's. A
-//! preview after the first pass is therefore `lls fit --pass 0` of the capture so far; a preview
-//! after more passes keeps the first pass's displacement.
+//! each later pass streams as its frames arrive; each later pass's laser is read once that pass
+//! has streamed (from disk, once, while the next pass is photographed), for the maps'
+//! displacement, which combines every pass's. A preview after k passes has those k lasers'
+//! displacement: after the first it is `lls fit --pass 0`'s, after two of three the fit of a
+//! capture of those two (`tests/capture_fit.rs`).
 
 use super::plan::{RigPlan, Step};
 use super::record::{empty_pass, Record};
