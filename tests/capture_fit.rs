@@ -214,14 +214,10 @@ fn panels(maps: &Path) -> (u32, u32, Vec<u8>) {
     (3 * w as u32, h as u32, out)
 }
 
-/// `--fit` on two passes: the preview written while the second is photographed is the fit of
-/// the first (`lls fit --pass 0`'s maps, rendered as a preview), and the last one the maps'.
-#[test]
-fn the_preview_while_scanning_is_the_fit_of_the_passes_so_far() {
-    let dir = tempfile::tempdir().unwrap();
-    let scan = dir.path().join("two");
-    init_passes(&scan, "virtual", "0,3", "12");
-    let (maps, preview) = (dir.path().join("maps"), dir.path().join("maps.preview.png"));
+/// `lls capture run scan --fit maps`, which must succeed without fitting again: its output, and
+/// the last `preview` read while the maps are not yet in place (a preview of the scan, not of
+/// the maps; read every 20 ms).
+fn run_with_fit(scan: &Path, maps: &Path, preview: &Path) -> (String, Option<Vec<u8>>) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_lls"))
         .args([
             "capture",
@@ -234,17 +230,30 @@ fn the_preview_while_scanning_is_the_fit_of_the_passes_so_far() {
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
-    // Read while the maps are not yet in place: a preview of the scan, not of the maps.
     let mut during = None;
-    while child.try_wait().unwrap().is_none() && during.is_none() {
-        if let Ok(bytes) = std::fs::read(&preview) {
-            during = (!maps.exists()).then_some(bytes);
+    while child.try_wait().unwrap().is_none() {
+        if let Ok(bytes) = std::fs::read(preview) {
+            if !maps.exists() {
+                during = Some(bytes);
+            }
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     let out = child.wait_with_output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(out.status.success() && !text.contains("Fitted again"), "{text}");
+    (text, during)
+}
+
+/// `--fit` on two passes: the preview written while the second is photographed is the fit of
+/// the first (`lls fit --pass 0`'s maps, rendered as a preview), and the last one the maps'.
+#[test]
+fn the_preview_while_scanning_is_the_fit_of_the_passes_so_far() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = dir.path().join("two");
+    init_passes(&scan, "virtual", "0,3", "12");
+    let (maps, preview) = (dir.path().join("maps"), dir.path().join("maps.preview.png"));
+    let (text, during) = run_with_fit(&scan, &maps, &preview);
     let during = during.expect("a preview while the second pass was photographed");
     let pass0 = dir.path().join("pass0");
     ok(&[
@@ -274,31 +283,7 @@ fn the_preview_after_two_of_three_passes_is_the_fit_of_those_two() {
     let scan = dir.path().join("three");
     init_passes(&scan, "virtual", "0,3,-3", "12");
     let (maps, preview) = (dir.path().join("maps"), dir.path().join("maps.preview.png"));
-    let mut child = Command::new(env!("CARGO_BIN_EXE_lls"))
-        .args([
-            "capture",
-            "run",
-            scan.to_str().unwrap(),
-            "--fit",
-            maps.to_str().unwrap(),
-        ])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // The last preview read while the maps are not yet in place.
-    let mut during = None;
-    while child.try_wait().unwrap().is_none() {
-        if let Ok(bytes) = std::fs::read(&preview) {
-            if !maps.exists() {
-                during = Some(bytes);
-            }
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    let out = child.wait_with_output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success() && !text.contains("Fitted again"), "{text}");
+    let (text, during) = run_with_fit(&scan, &maps, &preview);
     assert!(text.contains("(2 written while scanning"), "{text}");
     // The calibrated capture with its first two passes only.
     let two = dir.path().join("two");
