@@ -171,6 +171,10 @@ struct Frames<'t, 'a> {
     d_sums: [f64; 4],
     /// A trial's fitted trace at the clipped frames (working space).
     peaks: RefCell<Vec<f64>>,
+    /// The window's frames on the tables' grid: index in `terms` and grid point.
+    on_grid: Vec<(usize, (usize, f64))>,
+    /// One entry's S at every frame of the window (working space of [`Frames::sum_s`]).
+    column_all: RefCell<Vec<f64>>,
 }
 
 /// ∫_{−∞}^{z} of the unit hat (the accumulator's weights, in double precision).
@@ -192,6 +196,9 @@ impl<'t, 'a> Frames<'t, 'a> {
         }
         let na = set.settings.alphas.len();
         let n_clipped = clipped.len();
+        let on_grid = (terms.iter().enumerate())
+            .filter_map(|(i, t)| t.point.map(|p| (i, p)))
+            .collect();
         Frames {
             terms,
             clipped,
@@ -203,6 +210,41 @@ impl<'t, 'a> Frames<'t, 'a> {
             sums: RefCell::new(vec![None; na]),
             d_sums,
             peaks: RefCell::new(Vec::with_capacity(n_clipped)),
+            on_grid,
+            column_all: RefCell::new(Vec::new()),
+        }
+    }
+
+    /// Entry k's S at every frame of the window into `out` (0 off the grid): [`Frames::s`] for
+    /// every frame, bit for bit (each frame's anchors summed in the same order from 0), but
+    /// taken one anchor's curve at a time over all frames rather than every anchor per frame:
+    /// the censored fit's largest cost.
+    fn s_all_into(&self, k: usize, out: &mut Vec<f64>) {
+        out.clear();
+        out.resize(self.terms.len(), 0.0);
+        for &(a, wgt) in &self.table.corners[..self.table.corner_count] {
+            let curve = &self.set.anchors[a].specular[k][..];
+            for &(i, p) in &self.on_grid {
+                out[i] += wgt * lerp_at(curve, p);
+            }
+        }
+    }
+
+    /// S at every frame of the window for fractional α index `x` into `out`, linear between
+    /// entries as the tables are.
+    fn s_all_at(&self, x: f64, out: &mut Vec<f64>) {
+        let k = (x as usize).min(self.na - 2);
+        match x - k as f64 {
+            0.0 => self.s_all_into(k, out),
+            1.0 => self.s_all_into(k + 1, out),
+            f => {
+                let mut next = Vec::new();
+                self.s_all_into(k, out);
+                self.s_all_into(k + 1, &mut next);
+                for (a, b) in out.iter_mut().zip(&next) {
+                    *a = (1.0 - f) * *a + f * b;
+                }
+            }
         }
     }
 
@@ -214,16 +256,6 @@ impl<'t, 'a> Frames<'t, 'a> {
                 .map(|&(a, wgt)| wgt * lerp_at(&self.set.anchors[a].specular[k], p))
                 .fold(0.0, |acc, v| acc + v)
         })
-    }
-
-    /// S at frame `i` for fractional α index `x` (linear between entries, as the tables).
-    fn s_at(&self, i: usize, x: f64) -> f64 {
-        let k = (x as usize).min(self.na - 2);
-        match x - k as f64 {
-            0.0 => self.s(i, k),
-            1.0 => self.s(i, k + 1),
-            f => (1.0 - f) * self.s(i, k) + f * self.s(i, k + 1),
-        }
     }
 
     /// Entry k's S at every clipped frame, computed when first asked for.
@@ -263,12 +295,13 @@ impl<'t, 'a> Frames<'t, 'a> {
         if let Some(v) = self.sums.borrow()[k] {
             return v;
         }
+        let mut column = self.column_all.borrow_mut();
+        self.s_all_into(k, &mut column);
         let mut v = [0.0; 4];
-        for (i, t) in self.terms.iter().enumerate() {
+        for (t, &sv) in self.terms.iter().zip(column.iter()) {
             if t.clipped || t.point.is_none() {
                 continue;
             }
-            let sv = self.s(i, k);
             for (q, x) in v.iter_mut().enumerate() {
                 *x += t.w[q] * sv;
             }
@@ -505,10 +538,12 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
         return Err(Undetermined::OutsidePass);
     }
     let fr = Frames::new(input);
-    // Rule 4 needs two frames of the window on each flank before it needs any signal there:
-    // checked before the search, which costs the most.
+    // Rule 4 counts, per flank, frames of the analysis window with lobe signal: a flank with
+    // fewer such frames than its signal count fails whatever the fit, so it is checked before
+    // the search, which costs the most.
     let sided = |side: i8| (fr.terms.iter()).filter(|t| t.side == side && t.w[1] > 0.0).count();
-    if sided(-1) < MIN_FLANK_FRAMES || sided(1) < MIN_FLANK_FRAMES {
+    let enough = MIN_FLANK_FRAMES.max(MIN_SIGNAL_FRAMES);
+    if sided(-1) < enough || sided(1) < enough {
         return Err(Undetermined::FewFlankFrames);
     }
     let t = best_trial(input, &fr);
@@ -519,9 +554,12 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
     if t.x < 1.0 || t.x > last - 1.0 {
         return Err(Undetermined::AlphaAtTableEnd);
     }
+    let mut s_fit = Vec::new();
+    fr.s_all_at(t.x, &mut s_fit);
     let k_s = |i: usize| {
-        let sv = fr.s_at(i, t.x);
-        (0..3).map(|c| input.scale[c] * t.rho_s[c] * sv).fold(0.0, f64::max)
+        (0..3)
+            .map(|c| input.scale[c] * t.rho_s[c] * s_fit[i])
+            .fold(0.0, f64::max)
     };
     let flank = |side: i8| {
         (0..fr.terms.len())
