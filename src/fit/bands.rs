@@ -323,6 +323,7 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
     let bracket = capture.passes.first().and_then(|p| p.bracket.as_ref());
     let strip = capture.diffuse_strip.region;
     let most_frames = capture.passes.iter().map(|p| p.frame_count()).max().unwrap_or(1);
+    let frame_reach = super::frame_span::frame_reach(capture, s);
     FitShape {
         width: region.width as usize,
         height: region.height as usize,
@@ -345,7 +346,9 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
         strip_top: strip.y0 as isize - region.y0 as isize,
         strip_rows: strip.height as usize,
         noise_sample: !super::residual_noise::sample_rows(capture, &pass_ids, true).is_empty(),
-        window_rows: super::frame_span::window_rows(capture, s),
+        window_rows: super::frame_span::most_rows(&frame_reach, cam.height()),
+        frame_reach,
+        top_read_whole: bracket.is_none() && matches!(ext.as_str(), "tif" | "tiff"),
     }
 }
 

@@ -6,10 +6,10 @@
 //! `accumulate` (per pass: the near-diffuse window and the three moments, f32 × 3 channels each,
 //! 48 bytes; the residual's bins, f16 × 3 channels, 6 bytes a bin; the status byte; the running
 //! fields, 56 bytes, one buffer for every pass), of the maps (`fit::pixel::PixelMaps`) and of
-//! the decoders' ring (`fit::stream`: the batch and two frames per decoder, each a decoded
-//! band — the rows its windows reach in that frame, at most [`FitShape::window_rows`], or, where
-//! the format cannot skip the rows above a band, the frame from its top — plus
-//! each decoder's file buffer). A band's fit holds its own state; once fitted, its maps are
+//! the decoders' ring (`fit::stream`: the batch and two frames per decoder; frame f in slot f
+//! mod the ring's length, each slot counted at the largest of its frames, a decoded band — the
+//! rows that frame's windows reach in the band, [`FitShape::frame_reach`], or, where the format
+//! cannot skip the rows above a band, the frame from its top — plus each decoder's file buffer). A band's fit holds its own state; once fitted, its maps are
 //! written (`maps::io::MapsWriter`: the band's encoded rows and previews, [`FitShape::output_bytes`])
 //! and dropped, so what is held across bands is 1 bit a pixel of validity (the previews'
 //! scales), the laser's heights (10 bytes a pixel; the first band also holds each pass's look
@@ -18,6 +18,7 @@
 //! The plan is checked against the measured peak of whole-image fits (`tests` and
 //! `docs/scale.md`).
 
+use super::frame_span::FrameReach;
 use crate::{LlsError, Result};
 
 /// Bytes per pixel of one pass's accumulated state: window integrals, bins, status.
@@ -92,9 +93,16 @@ pub struct FitShape {
     /// Whether the first band streams the noise sample's rows too (`fit::residual_noise`:
     /// rows spread over the whole image).
     pub noise_sample: bool,
-    /// The most image rows one frame's windows reach (`fit::frame_span::window_rows`; the
+    /// The most image rows one frame's windows reach (`fit::frame_span::most_rows`; the
     /// frame's height where unknown): a frame read by band is decoded over no more rows.
     pub window_rows: usize,
+    /// Per pass fitted, what each frame's windows reach (`fit::frame_span::frame_reach`: rows
+    /// 0, a frame never decoded). Empty: every one of the [`FitShape::frames_in_flight`] slots
+    /// counted at [`FitShape::window_rows`].
+    pub frame_reach: Vec<Vec<FrameReach>>,
+    /// Whether a frame read by band from its top row is read whole (a TIFF:
+    /// `capture::raw::read_raw_rows` reads its strips alone only for rows below the top).
+    pub top_read_whole: bool,
 }
 
 impl FitShape {
@@ -137,7 +145,9 @@ impl FitShape {
         } else {
             strip_span.max(rows)
         };
-        let first = self.band_peak(rows, span);
+        // The band holding the top row reads some frames from it (the strip's band where it is
+        // the top one, else one of the others).
+        let first = self.band_peak(rows, span, strip_band == 0);
         let (look, streaming, later, kept) = self.laser_bytes(rows);
         if !banded {
             // The whole image's maps written whole (`maps::io::write_maps`), within the state's
@@ -147,7 +157,7 @@ impl FitShape {
         // Across bands: the validity bits; the strip's band's maps until its turn.
         let held = w * self.height as u64 / 8 + WRITER_BYTES;
         let stashed = if strip_band > 0 { w * band * maps } else { 0 };
-        let others = stashed + self.band_peak(rows, rows);
+        let others = stashed + self.band_peak(rows, rows, strip_band > 0);
         FIXED_BYTES + look.max((held + streaming + first + later).max(held + kept + others))
     }
 
@@ -162,37 +172,81 @@ impl FitShape {
             return (0, 0, 0, 0);
         }
         let px = self.width as u64 * self.height as u64;
-        let look = px * 65 + self.ring(rows);
+        let look = px * 65 + self.ring(rows, false);
         let later = if self.passes > 1 { look + px * 13 } else { 0 };
         (look, px * 19, later, px * 10)
     }
 
-    /// The decoders' ring when each frame's decoded rows span `span` rows.
-    fn ring(&self, span: usize) -> u64 {
+    /// The decoders' ring when each frame's decoded rows span `span` rows, in a band holding
+    /// the rectangle's top row where `top`: the largest of the passes' (each pass streams with
+    /// a ring of its own, `fit::stream`).
+    fn ring(&self, span: usize, top: bool) -> u64 {
         let w = self.width.max(1) as u64;
-        let frame_rows = match self.access {
-            // The rows the frame's windows reach in the span, in whole strips or rows of
-            // blocks, and a margin of a row of blocks either side.
-            RowAccess::Band => (span.min(self.window_rows) + 64).min(self.frame_height),
-            _ => self.frame_height,
-        } as u64;
-        let frame = w * frame_rows * 3 * self.sample_bytes as u64;
-        let whole_frame = w * self.frame_height as u64 * 3 * self.sample_bytes as u64;
-        let mut ring = self.frames_in_flight as u64 * frame + self.decoders as u64 * self.file_bytes;
-        if self.access == RowAccess::Whole {
-            // The `image` crate decodes into a frame of its own before the ring's copy.
+        let row = w * 3 * self.sample_bytes as u64;
+        let whole_frame = row * self.frame_height as u64;
+        let uniform = [vec![
+            FrameReach {
+                rows: self.window_rows.max(1),
+                top: true
+            };
+            self.frames_in_flight
+        ]];
+        let reach = if self.frame_reach.is_empty() {
+            &uniform[..]
+        } else {
+            &self.frame_reach[..]
+        };
+        let slots = reach.iter().map(|r| self.slot_rows(span, top, r)).max().unwrap_or(0);
+        let mut ring = slots * row + self.decoders as u64 * self.file_bytes;
+        let top_whole = top && self.top_read_whole && reach.iter().flatten().any(|r| r.top && r.rows > 0);
+        if self.access == RowAccess::Whole || top_whole {
+            // The `image` crate decodes into a frame of its own (and the ring's slot still
+            // holds its last one).
             ring += self.decoders as u64 * whole_frame * 2;
         }
         ring
     }
 
-    /// The peak of one band of `rows` rows whose frames' decoded rows span `span`: streaming
+    /// The rows a pass's ring holds, its frames' windows reaching `reach`: frame f goes to slot
+    /// f mod the ring's length (the frames in flight, at most the pass's frames), and a slot
+    /// keeps the largest frame it has decoded (its buffer is reused, never shrunk), so each
+    /// slot counts the most rows of the frames it holds.
+    fn slot_rows(&self, span: usize, top: bool, reach: &[FrameReach]) -> u64 {
+        let len = self.frames_in_flight.clamp(1, reach.len().max(1));
+        let mut slots = vec![0u64; len];
+        for (f, &r) in reach.iter().enumerate() {
+            let s = &mut slots[f % len];
+            *s = (*s).max(self.decoded_rows(span, top, r));
+        }
+        slots.iter().sum()
+    }
+
+    /// The rows one frame whose windows reach `reach` holds when the band's decoded rows span
+    /// `span` (in a band holding the top row where `top`): where the format reads bands, those
+    /// rows within the span in whole strips or rows of blocks, with a margin of a row of blocks
+    /// either side, or the whole frame where it is read from the top row and the format reads
+    /// that whole ([`FitShape::top_read_whole`]); else the frame (from its top). 0 for a frame
+    /// no window reaches (not decoded).
+    fn decoded_rows(&self, span: usize, top: bool, reach: FrameReach) -> u64 {
+        if reach.rows == 0 {
+            return 0;
+        }
+        let whole = top && reach.top && self.top_read_whole;
+        let rows = match self.access {
+            RowAccess::Band if !whole => (span.min(reach.rows) + 64).min(self.frame_height),
+            _ => self.frame_height,
+        };
+        rows as u64
+    }
+
+    /// The peak of one band of `rows` rows whose frames' decoded rows span `span` (holding the
+    /// rectangle's top row where `top`): streaming
     /// (state, running fields, ring), the per-pixel stage (state and maps), then writing it.
-    fn band_peak(&self, rows: usize, span: usize) -> u64 {
+    fn band_peak(&self, rows: usize, span: usize, top: bool) -> u64 {
         let px = self.width as u64 * rows as u64;
         let state = self.passes as u64 * pass_state_bytes(self.bins);
         let maps = self.maps_bytes();
-        let streaming = px * (state + RUNNING_BYTES) + self.ring(span);
+        let streaming = px * (state + RUNNING_BYTES) + self.ring(span, top);
         let per_pixel = px * (state + maps);
         let write = px * (maps + self.output_bytes());
         streaming.max(per_pixel).max(write)
@@ -331,6 +385,8 @@ mod tests {
             strip_rows: 0,
             noise_sample: false,
             window_rows: h,
+            frame_reach: Vec::new(),
+            top_read_whole: false,
         }
     }
 
@@ -352,6 +408,55 @@ mod tests {
     fn the_plan_bounds_the_measured_peak() {
         let p = shape(3072, 2048, RowAccess::FromTop).peak_bytes(2048) >> 20;
         assert!((2109..=2109 * 5 / 4).contains(&p), "{p} MB");
+    }
+
+    /// Each slot of the ring is counted at the largest frame it holds (frame f in slot f mod the
+    /// ring's length), not every slot at the widest frame.
+    #[test]
+    fn the_ring_counts_each_slot_at_the_frames_it_holds() {
+        let reach = |rows: &[usize]| rows.iter().map(|&rows| FrameReach { rows, top: false }).collect();
+        let s = FitShape {
+            frames_in_flight: 4,
+            decoders: 1,
+            file_bytes: 0,
+            window_rows: 900,
+            // Six frames in a ring of four: slots {0, 4}, {1, 5}, {2}, {3}; frame 5 is never
+            // decoded. A second pass of three frames: a ring of three.
+            frame_reach: vec![reach(&[100, 900, 300, 50, 200, 0]), reach(&[10, 700, 700])],
+            ..shape(100, 1000, RowAccess::Band)
+        };
+        let row = 100 * 3;
+        // Whole band spans: (200 + 64) + (900 + 64) + (300 + 64) + (50 + 64) rows in the first
+        // pass's ring, the largest; the second's 74 + 2 × 764.
+        assert_eq!(s.ring(1000, true), (264 + 964 + 364 + 114) * row);
+        // A band of 250 rows: each frame's rows within it.
+        assert_eq!(s.ring(250, false), (264 + 314 + 314 + 114) * row);
+        // The whole-frame counting (every slot at the widest frame) is not this.
+        let uniform = FitShape {
+            frame_reach: Vec::new(),
+            ..s.clone()
+        };
+        assert_eq!(uniform.ring(1000, true), 4 * 964 * row);
+        // Read from the top, each decoded frame is whole; frame 5 is still never decoded.
+        let top = FitShape {
+            access: RowAccess::FromTop,
+            ..s.clone()
+        };
+        assert_eq!(top.ring(250, false), 4 * 1000 * row);
+        let top = FitShape {
+            frame_reach: vec![reach(&[0, 900, 0, 50, 0, 0])],
+            ..top
+        };
+        assert_eq!(top.ring(250, false), 2 * 1000 * row);
+        // A TIFF's frames reaching the top row are read whole by the band holding it (with the
+        // `image` crate's own frame and the slot's last one beside them), by no other band.
+        let mut tiff = FitShape {
+            top_read_whole: true,
+            ..s.clone()
+        };
+        tiff.frame_reach[0][2].top = true;
+        assert_eq!(tiff.ring(250, false), s.ring(250, false));
+        assert_eq!(tiff.ring(250, true), (264 + 314 + 1000 + 114 + 2 * 1000) * row);
     }
 
     #[test]

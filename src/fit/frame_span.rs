@@ -22,26 +22,67 @@ pub const ROW_STEP: usize = 8;
 /// Columns sampled per row (evenly, both edges included).
 pub const COLUMNS: usize = 16;
 
-/// The most rows one frame of the passes fitted needs over the whole image, or the frame's
-/// height where that cannot be bounded (a laser, no registered pixel).
-pub fn window_rows(capture: &Capture, s: &FitSettings) -> usize {
-    let (w, h) = (capture.camera.width(), capture.camera.height());
-    if capture.laser.is_some() || h <= 2 * ROW_STEP {
-        return h;
+/// What one frame's windows reach over the whole image.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FrameReach {
+    /// The most image rows (0: none; no band decodes the frame).
+    pub rows: usize,
+    /// Whether they reach the image's top row (a band holding it decodes the frame from row 0).
+    pub top: bool,
+}
+
+impl FrameReach {
+    /// A frame whose reach cannot be bounded: every row of a frame `height` rows high.
+    pub fn whole(height: usize) -> Self {
+        FrameReach {
+            rows: height,
+            top: true,
+        }
     }
+}
+
+/// The most rows of `reach` (per pass, per frame), or `height` where there is none.
+pub fn most_rows(reach: &[Vec<FrameReach>], height: usize) -> usize {
+    reach.iter().flatten().map(|r| r.rows).max().unwrap_or(height)
+}
+
+/// Per pass fitted (`s.pass`, or all in order), what each of its frames' windows reach over
+/// the whole image, with [`ROW_STEP`] rows either side; every frame whole where that cannot be
+/// bounded (a laser, no registered pixel). The decoders' ring holds frame f in slot f mod the
+/// ring's length, and a slot keeps the largest frame it has decoded (`fit::stream`), so the
+/// plan counts each slot at the rows of the frames it will hold (`fit::budget`).
+pub fn frame_reach(capture: &Capture, s: &FitSettings) -> Vec<Vec<FrameReach>> {
+    let (w, h) = (capture.camera.width(), capture.camera.height());
     let passes: Vec<usize> = match s.pass {
         Some(p) => vec![p],
         None => (0..capture.passes.len()).collect(),
     };
-    let a = s.tables.near_half_width;
-    let mut most = 0;
-    for p in passes {
-        let Some(spans) = row_spans(capture, p, a, w, h) else {
-            return h;
-        };
-        most = most.max(widest_frame(&spans, capture.passes[p].frame_count()));
+    let whole = |p: usize| vec![FrameReach::whole(h); capture.passes[p].frame_count()];
+    if capture.laser.is_some() || h <= 2 * ROW_STEP {
+        return passes.into_iter().map(whole).collect();
     }
-    (most + 2 * ROW_STEP).min(h)
+    let a = s.tables.near_half_width;
+    let mut out = Vec::with_capacity(passes.len());
+    for &p in &passes {
+        let Some(spans) = row_spans(capture, p, a, w, h) else {
+            return passes.into_iter().map(whole).collect();
+        };
+        let hulls = frame_hulls(&spans, capture.passes[p].frame_count());
+        out.push(hulls.into_iter().map(|r| with_margin(r, h)).collect());
+    }
+    out
+}
+
+/// A frame's hull of sampled rows (first, last; None: none) as its reach, [`ROW_STEP`] rows
+/// either side, in a frame `h` rows high.
+fn with_margin(hull: Option<(usize, usize)>, h: usize) -> FrameReach {
+    match hull {
+        None => FrameReach::default(),
+        Some((top, bottom)) => FrameReach {
+            rows: (bottom - top + 1 + 2 * ROW_STEP).min(h),
+            top: top <= ROW_STEP,
+        },
+    }
 }
 
 /// Per sampled row (every [`ROW_STEP`]th), the frames its windows reach (as the accumulator
@@ -71,8 +112,8 @@ fn row_spans(capture: &Capture, p: usize, a: f64, w: usize, h: usize) -> Option<
     (!spans.is_empty()).then_some(spans)
 }
 
-/// The most rows between the first and the last sampled row that one of `n` frames falls in.
-fn widest_frame(spans: &[(usize, i32, i32)], n: usize) -> usize {
+/// Per frame of `n`, the first and the last sampled row it falls in (None: none).
+fn frame_hulls(spans: &[(usize, i32, i32)], n: usize) -> Vec<Option<(usize, usize)>> {
     let mut hull = vec![(usize::MAX, 0usize); n];
     for &(j, lo, hi) in spans {
         for f in lo.max(0)..=hi.min(n as i32 - 1) {
@@ -80,11 +121,7 @@ fn widest_frame(spans: &[(usize, i32, i32)], n: usize) -> usize {
             *e = (e.0.min(j), e.1.max(j));
         }
     }
-    hull.iter()
-        .filter(|e| e.0 <= e.1)
-        .map(|e| e.1 - e.0 + 1)
-        .max()
-        .unwrap_or(0)
+    hull.into_iter().map(|e| (e.0 <= e.1).then_some(e)).collect()
 }
 
 #[cfg(test)]
@@ -95,9 +132,23 @@ mod tests {
     fn the_widest_frame_spans_the_rows_it_falls_in() {
         // Row 0 reaches frames 0–4, row 8 frames 3–9, row 16 frames 8–12.
         let spans = [(0, 0, 4), (8, 3, 9), (16, 8, 12)];
-        assert_eq!(widest_frame(&spans, 13), 9);
+        let hulls = frame_hulls(&spans, 13);
+        let rows: Vec<usize> = hulls.iter().map(|e| e.map_or(0, |(a, b)| b - a + 1)).collect();
+        assert_eq!(rows, [1, 1, 1, 9, 9, 1, 1, 1, 9, 9, 1, 1, 1]);
         // Frames past the pass are not counted; a row reaching none adds nothing.
-        assert_eq!(widest_frame(&[(0, -5, -1), (8, 20, 30)], 13), 0);
-        assert_eq!(widest_frame(&[(0, 0, 2), (40, 2, 2)], 13), 41);
+        assert_eq!(frame_hulls(&[(0, -5, -1), (8, 20, 30)], 13), vec![None; 13]);
+        assert_eq!(
+            frame_hulls(&[(0, 0, 2), (40, 2, 2)], 13)[..4],
+            [Some((0, 0)), Some((0, 0)), Some((0, 40)), None]
+        );
+        // With the margin: frames 0–9 may reach the top row (row 8's margin), the others not.
+        let reach: Vec<FrameReach> = hulls.into_iter().map(|e| with_margin(e, 30)).collect();
+        assert_eq!(reach[4], FrameReach { rows: 25, top: true });
+        assert_eq!(reach[8], FrameReach { rows: 25, top: true });
+        assert_eq!(reach[12], FrameReach { rows: 17, top: false });
+        assert_eq!(with_margin(Some((0, 29)), 30), FrameReach::whole(30));
+        assert_eq!(with_margin(None, 30), FrameReach::default());
+        assert_eq!(most_rows(&[reach, vec![FrameReach::whole(12)]], 100), 25);
+        assert_eq!(most_rows(&[], 100), 100);
     }
 }
