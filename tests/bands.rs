@@ -1,7 +1,8 @@
 //! Issue 25 §1: a fit in horizontal bands under a memory budget equals the whole-image fit bit
 //! for bit (laser, two-pass normals, refit, translucency and the calibration strip in one band
 //! only), for PNG (read from the top), 16-bit TIFF (read by strips) and JPEG with restart
-//! markers (read by restart intervals), and decodes no more rows than the whole fit where the format reads bands; the
+//! markers (read by restart intervals) and OpenEXR (read by scanline blocks), and decodes no more
+//! rows than the whole fit where the format reads bands (OpenEXR: fewer than whole decodes); the
 //! folder written band by band (`fit::output::fit_and_write`: EXR rows, streamed and two-step
 //! scaled previews, the mesh) holds the same maps, previews and mesh as the whole fit's.
 
@@ -253,6 +254,34 @@ fn jpeg_bands_with_restart_markers_read_their_intervals_only() {
         "PNG: {png_rows} rows"
     );
     assert_identical(&decoded_whole.maps, &whole.maps);
+}
+
+#[test]
+fn exr_bands_read_their_blocks_only() {
+    let dir = tempfile::tempdir().unwrap();
+    // Linear float frames in scanline blocks of one row (`capture::frames::write_encoded`),
+    // 64×48: three bands of 16 rows.
+    let settings = SimSettings {
+        width: 64,
+        height: 48,
+        betas_deg: vec![15.0, -15.0],
+        format: FrameFormat::Exr,
+        ..SimSettings::default()
+    };
+    simulate(&lls::simulate::TestCard::default(), &settings, dir.path(), &|_| {}).unwrap();
+    let capture = Capture::load(dir.path()).unwrap();
+    let (whole, banded) = whole_and_banded(&capture, 16);
+    let (w, b) = (whole.report.frame_rows_decoded, banded.report.frame_rows_decoded);
+    let h = capture.camera.height();
+    let m = banded.report.memory.unwrap();
+    assert_eq!((m.frame_format.as_str(), m.row_access.as_str()), ("exr", "band"));
+    // Each frame is decoded over the rows its windows reach alone (one-row blocks), in a band
+    // (and the first band's noise sample's and the strip's band's strip rows) and in the whole
+    // fit: fewer rows than whole decodes of the frames read, and of the capture.
+    let band_frames = banded.report.frames_decoded;
+    assert!(b < band_frames * h, "banded {b} rows of {band_frames} frames");
+    assert!(w < whole.report.frames_decoded * h, "whole fit: {w} rows");
+    assert!(b < m.rows_whole_decode, "banded {b} of {}", m.rows_whole_decode);
 }
 
 /// Copies the capture folder `from` into `to` with every frame of extension `ext` decoded whole

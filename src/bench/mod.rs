@@ -39,7 +39,8 @@ pub struct BenchSpec {
     #[serde(default)]
     pub generator: u32,
     /// The frames' format: `jpeg` (baseline, no restart markers, as the `image` crate writes),
-    /// `jpeg-restart` (a restart marker every row of blocks: read by band) or `tiff16`.
+    /// `jpeg-restart` (a restart marker every row of blocks: read by band), `tiff16` or `exr`
+    /// (linear f32 in scanline blocks of one row: read by band).
     #[serde(default = "default_format")]
     pub format: String,
 }
@@ -49,7 +50,7 @@ fn default_format() -> String {
 }
 
 /// The formats `lls bench --format` generates.
-pub const FORMATS: [&str; 3] = ["jpeg", "jpeg-restart", "tiff16"];
+pub const FORMATS: [&str; 4] = ["jpeg", "jpeg-restart", "tiff16", "exr"];
 
 /// The current generator's version.
 pub const GENERATOR: u32 = 2;
@@ -139,10 +140,15 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
         read_noise: BENCH_READ_NOISE,
         format: match spec.format.as_str() {
             "tiff16" => crate::capture::frames::FrameFormat::Tiff16,
+            "exr" => crate::capture::frames::FrameFormat::Exr,
             "jpeg-restart" => crate::capture::frames::FrameFormat::Png8,
             _ => crate::capture::frames::FrameFormat::Jpeg,
         },
-        response: crate::capture::Response::Srgb,
+        // EXR frames hold linear values.
+        response: match spec.format.as_str() {
+            "exr" => crate::capture::Response::Linear,
+            _ => crate::capture::Response::Srgb,
+        },
         laser: spec.laser,
         ..Default::default()
     };

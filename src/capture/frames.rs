@@ -137,12 +137,32 @@ pub fn write_encoded(path: &Path, width: usize, height: usize, values: &[f32], f
             let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 95);
             enc.encode_image(&buf).map_err(err)?;
         }
-        FrameFormat::Exr => {
-            let buf: ImageBuffer<Rgb<f32>, _> = ImageBuffer::from_raw(w, h, values.to_vec()).unwrap();
-            buf.save_with_format(&tmp, image::ImageFormat::OpenExr).map_err(err)?;
-        }
+        FrameFormat::Exr => write_exr(&tmp, width, height, values).map_err(|e| LlsError::Image {
+            file: path.to_path_buf(),
+            problem: format!("cannot encode: {e}"),
+        })?,
     }
     std::fs::rename(&tmp, path).map_err(|e| LlsError::io(path, e))
+}
+
+/// Writes linear RGB as an OpenEXR file of f32 R, G and B in RLE-compressed scanline blocks of
+/// one row (the `image` crate writes 64×64 tiles), so that a band of rows reads only its rows
+/// (`capture::exr_rows`).
+fn write_exr(path: &Path, w: usize, h: usize, values: &[f32]) -> std::result::Result<(), String> {
+    use exr::prelude::*;
+    let encoding = Encoding {
+        compression: Compression::RLE,
+        blocks: Blocks::ScanLines,
+        line_order: LineOrder::Increasing,
+    };
+    let px = |p: Vec2<usize>| {
+        let k = 3 * (p.y() * w + p.x());
+        (values[k], values[k + 1], values[k + 2])
+    };
+    let image = Image::from_encoded_channels((w, h), encoding, SpecificChannels::rgb(px));
+    // Frames are written in parallel already: one thread each (the `exr` crate's parallel
+    // writer builds a thread pool for every file).
+    image.write().non_parallel().to_file(path).map_err(|e| e.to_string())
 }
 
 /// Writes 16-bit RGB as an uncompressed TIFF in strips of ≈ 8 KB (libtiff's default strip

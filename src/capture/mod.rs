@@ -7,6 +7,7 @@
 pub mod bracket;
 pub mod camera;
 pub mod camera_raw;
+pub mod exr_rows;
 pub mod frame_check;
 pub mod frames;
 mod jpeg_headers;

@@ -6,7 +6,9 @@
 //! f32 row lives in cache. JPEG goes straight through `zune-jpeg` into a buffer that is reused
 //! from frame to frame (fresh buffers of this size cost page faults); other formats go through
 //! the `image` crate. A baseline JPEG read for its top rows only is decoded that far and no
-//! further ([`super::jpeg_rows`]): the rest of the frame no window needs.
+//! further ([`super::jpeg_rows`]): the rest of the frame no window needs. A band of rows is read
+//! from a TIFF's strips, a JPEG's restart intervals and an OpenEXR file's blocks alone
+//! ([`read_raw_rows`]).
 
 use super::Response;
 use crate::{LlsError, Result};
@@ -151,7 +153,9 @@ pub fn read_raw(path: &Path, response: &Response, reuse: RawFrame, rows: usize) 
 /// [`read_raw`] of the rows `rows` (at least; `0..usize::MAX`: all): a TIFF in strips reads
 /// only the strips holding them (`tiff_rows`), a baseline JPEG with restart markers only its
 /// restart intervals from the band's row of blocks (`jpeg_restart`), any other JPEG from its
-/// top down to the band ([`super::jpeg_rows`]), other files whole. [`RawFrame::row0`] and
+/// top down to the band ([`super::jpeg_rows`]), a PNG from its top down to the band
+/// ([`super::png_rows`]), an OpenEXR file only its blocks holding them ([`super::exr_rows`]),
+/// other files whole. [`RawFrame::row0`] and
 /// [`RawFrame::rows`] say which rows it holds.
 pub fn read_raw_rows(
     path: &Path,
@@ -184,7 +188,7 @@ pub fn read_raw_rows(
     if ext == "jpg" || ext == "jpeg" {
         return read_jpeg(path, reuse, want).map_err(img_err);
     }
-    if let Some(frame) = read_some_rows(&ext, path, &want, &mut reuse) {
+    if let Some(frame) = read_some_rows(&ext, path, response, &want, &mut reuse) {
         return frame.map_err(img_err);
     }
     if (ext == "tif" || ext == "tiff") && want.start > 0 {
@@ -213,16 +217,10 @@ pub fn read_raw_rows(
         D::ImageLuma16(_) | D::ImageLumaA16(_) | D::ImageRgb16(_) | D::ImageRgba16(_) => {
             Samples::U16(img.into_rgb16().into_raw())
         }
-        other => {
-            let raw = other.into_rgb32f().into_raw();
-            Samples::F32(match response {
-                Response::Linear => raw,
-                r => raw.into_iter().map(|v| r.to_linear(v as f64) as f32).collect(),
-            })
-        }
+        other => Samples::F32(through_response(other.into_rgb32f().into_raw(), response)),
     };
     if let Samples::F32(v) = &samples {
-        finite(v, width).map_err(img_err)?;
+        finite(v, width, 0).map_err(img_err)?;
     }
     Ok(RawFrame {
         width,
@@ -234,11 +232,22 @@ pub fn read_raw_rows(
     })
 }
 
-/// The rows `want` of a PNG from its top ([`super::png_rows`]); None where the file is read
-/// whole instead (other formats, an interlaced PNG).
+/// Float samples as stored → linear, through `response` where it is not linear (the whole
+/// decode's and a band's alike).
+fn through_response(raw: Vec<f32>, response: &Response) -> Vec<f32> {
+    match response {
+        Response::Linear => raw,
+        r => raw.into_iter().map(|v| r.to_linear(v as f64) as f32).collect(),
+    }
+}
+
+/// The rows `want` of a PNG from its top ([`super::png_rows`]) or of an OpenEXR file by its
+/// blocks ([`super::exr_rows`]); None where the file is read whole instead (other formats, an
+/// interlaced PNG, an OpenEXR layout `exr_rows` does not read).
 fn read_some_rows(
     ext: &str,
     path: &Path,
+    response: &Response,
     want: &std::ops::Range<usize>,
     reuse: &mut RawFrame,
 ) -> Option<std::result::Result<RawFrame, String>> {
@@ -256,13 +265,25 @@ fn read_some_rows(
             let top = super::png_rows::read_top(path, want.end, take())?;
             Some(Ok(frame(top.size, 0..top.rows, top.samples)))
         }
+        "exr" => {
+            let reuse = match take() {
+                Samples::F32(v) => v,
+                _ => Vec::new(),
+            };
+            let band = match super::exr_rows::read_band(path, want.clone(), reuse) {
+                Ok(band) => band?,
+                Err(e) => return Some(Err(e)),
+            };
+            let v = through_response(band.samples, response);
+            Some(finite(&v, band.size.0, band.rows.start).map(|()| frame(band.size, band.rows, Samples::F32(v))))
+        }
         _ => None,
     }
 }
 
-/// Fails on a NaN or an infinity in float samples `v` of a frame `width` pixels wide, naming
-/// the pixel.
-fn finite(v: &[f32], width: usize) -> std::result::Result<(), String> {
+/// Fails on a NaN or an infinity in float samples `v` of a frame `width` pixels wide whose
+/// first row is `row0`, naming the pixel.
+fn finite(v: &[f32], width: usize, row0: usize) -> std::result::Result<(), String> {
     // Float frames are used as they are: a NaN or an infinity would spread through every
     // sum it enters (one pass over the samples, beside the decoding's own cost).
     if let Some(k) = v.iter().position(|x| !x.is_finite()) {
@@ -271,7 +292,7 @@ fn finite(v: &[f32], width: usize) -> std::result::Result<(), String> {
             "sample {} of pixel ({}, {}) is {}: a frame holds finite values",
             ["R", "G", "B"][k % 3],
             p % width.max(1),
-            p / width.max(1),
+            row0 + p / width.max(1),
             v[k]
         ));
     }

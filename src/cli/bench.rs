@@ -56,7 +56,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pairs: Option<usize>,
     /// fit: the frames' format: jpeg (baseline, no restart markers), jpeg-restart (a restart
-    /// marker every row of blocks) or tiff16.
+    /// marker every row of blocks), tiff16 or exr (linear float, scanline blocks).
     #[arg(long, default_value = "jpeg")]
     format: String,
     /// fit: the fit's memory budget (`lls fit --max-memory`), e.g. 8G.

@@ -317,6 +317,7 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
         "jpg" | "jpeg" => (RowAccess::FromTop, 1),
         "tif" | "tiff" => (RowAccess::Band, 2),
         "png" => (RowAccess::FromTop, 2),
+        "exr" if crate::capture::exr_rows::reads_bands(&head) => (RowAccess::Band, 4),
         _ => (RowAccess::Whole, 4),
     };
     let decoders = rayon::current_num_threads().max(1);
