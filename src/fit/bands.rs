@@ -317,6 +317,7 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
         "jpg" | "jpeg" => (RowAccess::FromTop, 1),
         "tif" | "tiff" => (RowAccess::Band, 2),
         "png" => (RowAccess::FromTop, 2),
+        "exr" if crate::capture::exr_rows::reads_bands(&head) => (RowAccess::Band, 4),
         _ => (RowAccess::Whole, 4),
     };
     let decoders = rayon::current_num_threads().max(1);
@@ -348,7 +349,6 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
         noise_sample: !super::residual_noise::sample_rows(capture, &pass_ids, true).is_empty(),
         window_rows: super::frame_span::most_rows(&frame_reach, cam.height()),
         frame_reach,
-        top_read_whole: bracket.is_none() && matches!(ext.as_str(), "tif" | "tiff"),
     }
 }
 
