@@ -310,6 +310,31 @@ impl<'t, 'a> Frames<'t, 'a> {
         v
     }
 
+    /// Entry k's integrals over the unclipped frames as the coarse scan of [`best_trial`] models
+    /// them: the tables' continuous integrals of S_{α_k} over the windows (each anchor's
+    /// `LobeStats`) less the clipped frames' part. It reads the lobes only at the clipped frames
+    /// (already read for the hinge) instead of at every frame of the window; it differs from
+    /// [`Frames::sum_s`] by the frame sampling of the lobe, which matters only for lobes a few
+    /// frames wide, and only the scan's choice of where to search depends on it.
+    fn sum_s_coarse(&self, k: usize) -> [f64; 4] {
+        let mut v = [0.0; 4];
+        for &(a, wgt) in &self.table.corners[..self.table.corner_count] {
+            let st = &self.set.anchors[a].stats[k];
+            let second = st.sigma * st.sigma + st.mu * st.mu;
+            let m = [st.near, st.sum, st.sum * st.mu, st.sum * second];
+            for (x, m) in v.iter_mut().zip(m) {
+                *x += wgt * m;
+            }
+        }
+        let column = self.column(k);
+        for (&i, &sv) in self.clipped.iter().zip(column.iter()) {
+            for (x, w) in v.iter_mut().zip(self.terms[i].w) {
+                *x -= w * sv;
+            }
+        }
+        v
+    }
+
     /// The model's integrals of S at fractional α index `x`.
     fn sums_at(&self, x: f64) -> [f64; 4] {
         let k = (x as usize).min(self.na - 2);
@@ -415,7 +440,11 @@ fn peaks_into(fr: &Frames<'_, '_>, t: &Trial, scale: &[f64; 3], out: &mut Vec<f6
 }
 
 fn trial(input: &CensoredInput, fr: &Frames<'_, '_>, x: f64) -> Trial {
-    let s = fr.sums_at(x);
+    trial_with(input, fr, x, fr.sums_at(x))
+}
+
+/// The trial at α index `x` whose model of the unclipped integrals of S is `s`.
+fn trial_with(input: &CensoredInput, fr: &Frames<'_, '_>, x: f64, s: [f64; 4]) -> Trial {
     let mut t = Trial {
         x,
         rho_d: [0.0; 3],
@@ -450,7 +479,8 @@ const GOLDEN_STEPS: usize = 24;
 const COARSE_STEP: usize = 8;
 
 /// The α (fractional table index) minimising the objective: every [`COARSE_STEP`]-th entry (and
-/// the last), then a pattern search around the best (its neighbours half a step away, a quarter,
+/// the last) with the unclipped integrals modelled by the tables' continuous integrals
+/// ([`Frames::sum_s_coarse`]), then, from the best of those, a pattern search around the best (its neighbours half a step away, a quarter,
 /// down to one entry), then a golden-section search between the best entry's neighbours. Scanning every entry would read all the tables' curves for
 /// each clipped pixel (eight times the whole estimate stage of `lls bench fit`'s capture, 9 %
 /// of whose pixels clip); the coarse scan assumes the objective has one minimum at the scale of
@@ -460,10 +490,12 @@ fn best_trial(input: &CensoredInput, fr: &Frames<'_, '_>) -> Trial {
     let last = (n - 1) as f64;
     let better = |m: Trial, t: Trial| if t.cost < m.cost { t } else { m };
     let coarse = (0..n).step_by(COARSE_STEP).chain([n - 1]);
-    let best = coarse
-        .map(|k| trial(input, fr, k as f64))
+    let scanned = coarse
+        .map(|k| trial_with(input, fr, k as f64, fr.sum_s_coarse(k)))
         .reduce(better)
         .expect("the tables hold α entries");
+    // From here on every trial models the frames as sampled, the scan's best entry too.
+    let best = trial(input, fr, scanned.x);
     let k0 = best.x as usize;
     // A minimum at a table end that its neighbour confirms lies in the end interval (rule 3
     // rejects it): no need to refine it.
