@@ -16,7 +16,10 @@
 //!   before, mixed two representations of the lobe: a sharp lobe's flanks span one or two
 //!   frames, where a frame-sampled sum is not the continuous integral, and that difference was
 //!   put on the flanks.) Per α entry the sums are formed once, when first asked for, and mixed
-//!   linearly between entries, as the tables' curves are;
+//!   linearly between entries, as the tables' curves are. Only the search's first, coarse scan
+//!   over the α entries models them by those continuous integrals less the clipped frames' part
+//!   (`Frames::sum_s_coarse`), which reads the lobes at the clipped frames alone: it only picks
+//!   where the finer search starts, which then compares frame-sampled models;
 //! * per channel, ρ_d and ρ_s are the least-squares solution of the four integrals (a 2 × 2 system
 //!   for each α, both kept ≥ 0); α, shared by the channels, minimises the squared misfit plus a
 //!   hinge penalty for every clipped frame the model leaves below the clip level (a Tobit-like
