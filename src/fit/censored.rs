@@ -483,8 +483,9 @@ const COARSE_STEP: usize = 8;
 
 /// The α (fractional table index) minimising the objective: every [`COARSE_STEP`]-th entry (and
 /// the last) with the unclipped integrals modelled by the tables' continuous integrals
-/// ([`Frames::sum_s_coarse`]), then, from the best of those, a pattern search around the best (its neighbours half a step away, a quarter,
-/// down to one entry), then a golden-section search between the best entry's neighbours. Scanning every entry would read all the tables' curves for
+/// ([`Frames::sum_s_coarse`]), then, from the best of those, a pattern search around the best
+/// (its neighbours half a step away, a quarter, down to one entry), then a golden-section
+/// search between the best entry's neighbours. Scanning every entry would read all the tables' curves for
 /// each clipped pixel (eight times the whole estimate stage of `lls bench fit`'s capture, 9 %
 /// of whose pixels clip); the coarse scan assumes the objective has one minimum at the scale of
 /// a step (0.04 in α with the default table).
