@@ -547,6 +547,24 @@ fn best_trial(input: &CensoredInput, fr: &Frames<'_, '_>) -> Trial {
         .fold(best, |m, t| if t.cost < m.cost { t } else { m })
 }
 
+/// The frames of the analysis window left and right of the clipped run where the fit `t`'s
+/// specular part reaches [`FLANK_LEVEL`] × the clip level (rule 4).
+fn signal_frames(input: &CensoredInput, fr: &Frames<'_, '_>, t: &Trial) -> [usize; 2] {
+    let mut s_fit = Vec::new();
+    fr.s_all_at(t.x, &mut s_fit);
+    let k_s = |i: usize| {
+        (0..3)
+            .map(|c| input.scale[c] * t.rho_s[c] * s_fit[i])
+            .fold(0.0, f64::max)
+    };
+    [-1, 1].map(|side| {
+        (0..fr.terms.len())
+            .filter(|&i| fr.terms[i].side == side && fr.terms[i].w[1] > 0.0)
+            .filter(|&i| k_s(i) >= FLANK_LEVEL * input.clip)
+            .count()
+    })
+}
+
 /// σ_α / α of the fit `t` (rule 6): the objective's curvature in the α index from its values a
 /// quarter entry either side, its minimum per degree of freedom as the variance.
 fn alpha_spread(input: &CensoredInput, fr: &Frames<'_, '_>, t: &Trial, alphas: &[f64]) -> f64 {
@@ -590,20 +608,7 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
     if t.x < 1.0 || t.x > last - 1.0 {
         return Err(Undetermined::AlphaAtTableEnd);
     }
-    let mut s_fit = Vec::new();
-    fr.s_all_at(t.x, &mut s_fit);
-    let k_s = |i: usize| {
-        (0..3)
-            .map(|c| input.scale[c] * t.rho_s[c] * s_fit[i])
-            .fold(0.0, f64::max)
-    };
-    let flank = |side: i8| {
-        (0..fr.terms.len())
-            .filter(|&i| fr.terms[i].side == side && fr.terms[i].w[1] > 0.0)
-            .filter(|&i| k_s(i) >= FLANK_LEVEL * input.clip)
-            .count()
-    };
-    if flank(-1) < MIN_SIGNAL_FRAMES || flank(1) < MIN_SIGNAL_FRAMES {
+    if signal_frames(input, &fr, &t).into_iter().any(|n| n < MIN_SIGNAL_FRAMES) {
         return Err(Undetermined::FewFlankFrames);
     }
     let mut peaks = Vec::new();

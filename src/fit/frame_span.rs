@@ -53,10 +53,12 @@ pub fn most_rows(reach: &[Vec<FrameReach>], height: usize) -> usize {
 /// plan counts each slot at the rows of the frames it will hold (`fit::budget`).
 pub fn frame_reach(capture: &Capture, s: &FitSettings) -> Vec<Vec<FrameReach>> {
     let (w, h) = (capture.camera.width(), capture.camera.height());
+    // A pass index beyond the capture's is the fit's error to report (`--pass`), not this plan's.
     let passes: Vec<usize> = match s.pass {
         Some(p) => vec![p],
         None => (0..capture.passes.len()).collect(),
     };
+    let passes: Vec<usize> = passes.into_iter().filter(|&p| p < capture.passes.len()).collect();
     let whole = |p: usize| vec![FrameReach::whole(h); capture.passes[p].frame_count()];
     if capture.laser.is_some() || h <= 2 * ROW_STEP {
         return passes.into_iter().map(whole).collect();
