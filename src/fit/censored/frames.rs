@@ -262,3 +262,74 @@ fn window_terms(input: &CensoredInput) -> Vec<FrameTerm> {
     }
     terms
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::LightRig;
+    use crate::fit::accumulate::{ClipRun, Timing};
+    use crate::fit::flat::Observation;
+    use crate::tables::TableSettings;
+
+    /// Each α entry's S over the window, taken one anchor's curve at a time, is the
+    /// frame-by-frame sum over the anchors bit for bit (between entries too); the coarse scan's
+    /// model (continuous integrals less the clipped frames) is the frame-sampled one up to the
+    /// frame sampling of the lobe.
+    #[test]
+    fn whole_window_sums_are_the_frame_by_frame_sums() {
+        let (cam, pass) = crate::capture::test_rig(-300.0, 600);
+        let s = TableSettings {
+            grid: (2, 2),
+            ..TableSettings::default()
+        };
+        let set = TableSet::render(&cam, &LightRig::default(), &pass, &[0.0], &s).unwrap();
+        let table = set.pixel(20.5, 30.5, 0.0);
+        let obs = Observation {
+            near: [0.0; 3],
+            m: [[0.0; 3]; 3],
+        };
+        // A window of 40 frames per unit of τ around frame 300, frames 258–262 clipped.
+        let timing = Timing {
+            t_d: 300.3,
+            delta: 40.0,
+        };
+        let input = CensoredInput {
+            obs: &obs,
+            table: &table,
+            set: &set,
+            run: ClipRun {
+                p: 0,
+                timing,
+                frames: (258, 262),
+                count: 5,
+            },
+            frame_count: 600,
+            scale: [1.0; 3],
+            clip: 1.0,
+            near_half_width: s.near_half_width,
+        };
+        let fr = Frames::new(&input);
+        assert!(fr.on_grid.len() > 80 && fr.clipped.len() == 5);
+        let mut column = Vec::new();
+        for k in [0, 10, 40, fr.na - 1] {
+            fr.s_all_into(k, &mut column);
+            for (i, &v) in column.iter().enumerate() {
+                assert_eq!(v.to_bits(), fr.s(i, k).to_bits(), "entry {k}, frame {i}");
+            }
+        }
+        let x = 40.3;
+        fr.s_all_at(x, &mut column);
+        for (i, &v) in column.iter().enumerate() {
+            let want = 0.7 * fr.s(i, 40) + (x - 40.0) * fr.s(i, 41);
+            assert!((v - want).abs() <= 1e-12 * want.abs().max(1e-300), "frame {i}");
+        }
+        // A broad lobe sampled every 1/40 of τ: the two models agree within 0.1 % (measured
+        // 1 · 10⁻⁵ – 1 · 10⁻⁴).
+        let k = fr.na - 1;
+        let (fine, coarse) = (fr.sum_s(k), fr.sum_s_coarse(k));
+        for q in 0..4 {
+            let rel = (coarse[q] - fine[q]).abs() / fine[q].abs();
+            assert!(rel < 1e-3, "integral {q}: {} against {}", coarse[q], fine[q]);
+        }
+    }
+}
