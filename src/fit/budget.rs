@@ -172,9 +172,8 @@ impl FitShape {
         (look, px * 19, later, px * 10)
     }
 
-    /// The decoders' ring when each frame's decoded rows span `span` rows, in a band holding
-    /// the rectangle's top row where `top`: the largest of the passes' (each pass streams with
-    /// a ring of its own, `fit::stream`).
+    /// The decoders' ring when each frame's decoded rows span `span` rows: the largest of the
+    /// passes' (each pass streams with a ring of its own, `fit::stream`).
     fn ring(&self, span: usize) -> u64 {
         let w = self.width.max(1) as u64;
         let row = w * 3 * self.sample_bytes as u64;
@@ -182,7 +181,6 @@ impl FitShape {
         let uniform = [vec![
             FrameReach {
                 rows: self.window_rows.max(1),
-                top: true
             };
             self.frames_in_flight
         ]];
@@ -403,7 +401,7 @@ mod tests {
     /// ring's length), not every slot at the widest frame.
     #[test]
     fn the_ring_counts_each_slot_at_the_frames_it_holds() {
-        let reach = |rows: &[usize]| rows.iter().map(|&rows| FrameReach { rows, top: false }).collect();
+        let reach = |rows: &[usize]| rows.iter().map(|&rows| FrameReach { rows }).collect();
         let s = FitShape {
             frames_in_flight: 4,
             decoders: 1,

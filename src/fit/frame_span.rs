@@ -27,17 +27,12 @@ pub const COLUMNS: usize = 16;
 pub struct FrameReach {
     /// The most image rows (0: none; no band decodes the frame).
     pub rows: usize,
-    /// Whether they reach the image's top row (a band holding it decodes the frame from row 0).
-    pub top: bool,
 }
 
 impl FrameReach {
     /// A frame whose reach cannot be bounded: every row of a frame `height` rows high.
     pub fn whole(height: usize) -> Self {
-        FrameReach {
-            rows: height,
-            top: true,
-        }
+        FrameReach { rows: height }
     }
 }
 
@@ -82,7 +77,6 @@ fn with_margin(hull: Option<(usize, usize)>, h: usize) -> FrameReach {
         None => FrameReach::default(),
         Some((top, bottom)) => FrameReach {
             rows: (bottom - top + 1 + 2 * ROW_STEP).min(h),
-            top: top <= ROW_STEP,
         },
     }
 }
@@ -143,11 +137,11 @@ mod tests {
             frame_hulls(&[(0, 0, 2), (40, 2, 2)], 13)[..4],
             [Some((0, 0)), Some((0, 0)), Some((0, 40)), None]
         );
-        // With the margin: frames 0–9 may reach the top row (row 8's margin), the others not.
+        // With the margin of ROW_STEP rows either side, within the frame's 30 rows.
         let reach: Vec<FrameReach> = hulls.into_iter().map(|e| with_margin(e, 30)).collect();
-        assert_eq!(reach[4], FrameReach { rows: 25, top: true });
-        assert_eq!(reach[8], FrameReach { rows: 25, top: true });
-        assert_eq!(reach[12], FrameReach { rows: 17, top: false });
+        assert_eq!(reach[4], FrameReach { rows: 25 });
+        assert_eq!(reach[8], FrameReach { rows: 25 });
+        assert_eq!(reach[12], FrameReach { rows: 17 });
         assert_eq!(with_margin(Some((0, 29)), 30), FrameReach::whole(30));
         assert_eq!(with_margin(None, 30), FrameReach::default());
         assert_eq!(most_rows(&[reach, vec![FrameReach::whole(12)]], 100), 25);
