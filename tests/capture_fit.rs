@@ -337,14 +337,26 @@ fn logged_positions_are_the_lights_prior(scan: &Path) {
         // The manifest holds 9 significant digits.
         assert!((c[1] - truth(k)).abs() < 1e-5, "frame {k}: {} vs {}", c[1], truth(k));
     }
-    // Three frames the laser placed, in the middle of those: the stage reported 2 mm it did not go.
+    // Three consecutive frames the laser placed cleanly (within 2 × its RMS of the line), the
+    // nearest to the middle of those it placed: the stage reported 3 mm it did not go. (A slip
+    // is told from the laser's noise beyond 6 robust σ of the log − laser differences: with this
+    // capture's 0.19 mm RMS and three slipped frames among 20 that limit is 1.1–1.8 mm, so a
+    // 2 mm slip is at it.)
     let found: Vec<usize> = (m.frames.iter().enumerate())
         .filter(|(k, f)| f.offset_mm.is_some() && !m.off_plane.contains(k))
         .map(|(k, _)| k)
         .collect();
     assert!(found.len() >= 12, "{}", m.summary());
-    let slipped = &found[found.len() / 2..found.len() / 2 + 3];
-    edit_log(scan, slipped, 2.0);
+    let clean = |k: usize| {
+        let o = m.frames[k].offset_mm.unwrap();
+        (o - m.s0_mm - m.v_mm * k as f64).abs() <= 2.0 * m.rms_mm
+    };
+    let mid = found[found.len() / 2];
+    let slipped = (found.windows(3))
+        .filter(|w| w[2] == w[0] + 2 && w.iter().all(|&k| clean(k)))
+        .min_by_key(|w| w[1].abs_diff(mid))
+        .unwrap_or_else(|| panic!("no three consecutive clean frames: {}", m.summary()));
+    edit_log(scan, slipped, 3.0);
     let (m, xz) = calibrate(true);
     let s = m.summary();
     let flagged: Vec<usize> = m.outliers.iter().map(|o| o.0).collect();
@@ -360,7 +372,7 @@ fn logged_positions_are_the_lights_prior(scan: &Path) {
         assert!(err <= bound, "frame {k}: {err} mm off (bound {bound})");
     }
     // The whole log 3 mm off (an origin the plan got wrong): corrected from the laser.
-    edit_log(scan, slipped, -2.0);
+    edit_log(scan, slipped, -3.0);
     edit_log(scan, &(0..plan.frames_per_pass()).collect::<Vec<_>>(), 3.0);
     let (m, xz) = calibrate(true);
     let p = m.prior.clone().unwrap();

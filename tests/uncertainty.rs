@@ -1,7 +1,8 @@
 //! Issue 24 §2: the least-squares refinement is at least as accurate as the moment estimate,
 //! and its 1σ uncertainties are calibrated: on noisy simulated captures the true value lies
-//! within ±2σ for 93–97 % of the valid pixels of every material, for ρ_d, ρ_s and α (met for
-//! ρ_d; the test of ρ_s and α is a known failure, ignored with its reason).
+//! within ±2σ for 93–97 % of the valid pixels of every material, for ρ_d, ρ_s and α (met on the
+//! test card; a fit with normals is refined without σ, its calibration a known failure, ignored
+//! with its reason).
 
 use lls::capture::Capture;
 use lls::evaluate::coverage::{coverage, format_coverage, Coverage};
@@ -24,11 +25,14 @@ fn run(target: &dyn Target, settings: SimSettings) -> Case {
     std::fs::create_dir_all(&scan).unwrap();
     let sim = simulate(target, &settings, &scan, &|_| {}).unwrap();
     let capture = Capture::load(&scan).unwrap();
+    // Both on the refinement's tables (`TableSettings::refined`), so that they differ by the
+    // refinement alone.
     let fit = |refine| {
         fit_capture(
             &capture,
             &FitSettings {
                 refine,
+                tables: lls::tables::TableSettings::default().refined(),
                 ..Default::default()
             },
             &|_, _| {},
@@ -108,16 +112,13 @@ fn check_coverage(c: &Case, what: &[&str]) {
     }
 }
 
+/// The issue's whole target on the noisy test card: ±2σ holds the truth for 93–97 % of every
+/// material's valid pixels, for ρ_d, ρ_s and α (measured at seeds 24, 7, 99: 93–97 %). It needs
+/// the model to be right to a fraction of σ (σ_α 0.2 % of α on the red decal, α 0.05): the
+/// tables' 5 × 5 anchors and 8 nodes across the tube (`tables::TableSettings`), and the
+/// simulator's Gauss–Legendre nodes across the tube (`simulate::tube`), each took about
+/// 0.2 % of a sharp lobe's α bias away.
 #[test]
-fn rho_d_uncertainties_are_calibrated_on_the_noisy_test_card() {
-    check_coverage(card(), &["ρ_d"]);
-}
-
-/// The issue's whole target. Known failure: the σ of ρ_s and α match the pixels' scatter, but
-/// the sharp lobes' estimates (α 0.05, 0.1) carry a bias of 0.3–0.7 % of α (1–3 σ) that the
-/// moment estimate shows too, at half the size (`docs/scale.md`).
-#[test]
-#[ignore = "known failure: sharp lobes' α and ρ_s biased by 1–3σ (issue 24 §2 open)"]
 fn uncertainties_are_calibrated_on_the_noisy_test_card() {
     check_coverage(card(), &["ρ_d", "ρ_s", "α"]);
 }

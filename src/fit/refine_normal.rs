@@ -79,8 +79,8 @@ pub(super) const FIT_NORMAL: bool = false;
 /// show it. What would hold it: the normal's
 /// covariance propagated into the reflectance's (needs a calibrated σ of §7.2's normal, which
 /// its p90 tails do not have yet) and tables exact at sharp α. The flat path
-/// (`fit::refine_pass`) differs in both: its normal is +y, known exactly, and its ρ_d is
-/// calibrated (93–96 %); its sharp lobes (α 0.05, 0.1) carry the same kind of bias, 1–3 σ.
+/// (`fit::refine_pass`) differs in both: its normal is +y, known exactly, and on the
+/// refinement's tables (`TableSettings::refined`) its ρ_d, ρ_s and α are calibrated (93–97 %).
 pub(super) const WRITE_SIGMA: bool = false;
 
 /// Parameters: ρ_d r g b, ρ_s r g b, α index, n_x, n_z.

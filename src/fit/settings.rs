@@ -33,11 +33,16 @@ pub struct FitSettings {
 }
 
 impl FitSettings {
-    /// The table settings with [`FitSettings::model`]'s lobe.
+    /// The table settings with [`FitSettings::model`]'s lobe, at the refinement's accuracy
+    /// ([`TableSettings::refined`]) when the fit is refined.
     pub fn table_settings(&self) -> TableSettings {
-        TableSettings {
+        let t = TableSettings {
             model: self.model,
             ..self.tables.clone()
+        };
+        match self.refine {
+            super::refine_pass::Refine::None => t,
+            _ => t.refined(),
         }
     }
 }

@@ -8,9 +8,10 @@
 //! tube's two ends as seen along that γ (the ray meets the cylinder at in-plane distance
 //! ρ cos γ − √(r² − ρ² sin² γ)). The radiance is L = L_e ∫ f_r(ω, ω_o) (n̂·ω)⁺ dω. The diffuse
 //! part is exact along ψ (its antiderivative, clipped at n̂'s horizon) and 4-point Gauss–Legendre
-//! in sin γ across the tube, over the whole tube. The specular part is sampled with stratified midpoints in both,
-//! only over the ψ range where the lobe is not negligible (found by a scan of the centre line with
-//! a provable margin). Eq. 1's lobe is evaluated in scalars along each γ; GGX's and Beckmann's
+//! in sin γ across the tube, over the whole tube. The specular part is sampled with stratified
+//! midpoints along ψ, only over the ψ range where the lobe is not negligible (found by a scan of
+//! the centre line with a provable margin), and composite Gauss–Legendre across the tube, whose
+//! edges cut the lobe ([`gamma_nodes`]). Eq. 1's lobe is evaluated in scalars along each γ; GGX's and Beckmann's
 //! through `brdf::specular` at the same midpoints. GGX's tails (falling as tan⁻⁴θ_h, not as a
 //! Gaussian) reach the whole tube: outside the clipped range they are integrated with
 //! [`TAIL_STRATA`] coarser midpoints on each side.
@@ -35,6 +36,21 @@ const GAMMA_NODES: [(f64, f64); 4] = [
     (0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
     (0.861_136_311_594_052_6, 0.347_854_845_137_453_8),
 ];
+
+/// The specular integral's nodes across the tube, γ ∈ [−γ_max, γ_max], and their weights, rad:
+/// composite 4-point Gauss–Legendre over ⌈n/4⌉ equal panels (2-point for n ≤ 2). The lobe is
+/// cut by the tube's edges at ±γ_max, where midpoints err by O(h²) (3·10⁻³ of the peak at
+/// α 0.05 with the default strata); Gauss–Legendre treats the cut as the interval's end.
+fn gamma_nodes(g_max: f64, n: usize) -> impl Iterator<Item = (f64, f64)> {
+    const TWO: [(f64, f64); 2] = [(-0.577_350_269_189_625_8, 1.0), (0.577_350_269_189_625_8, 1.0)];
+    let nodes: &'static [(f64, f64)] = if n <= 2 { &TWO } else { &GAMMA_NODES };
+    let panels = if n <= 2 { 1 } else { n.div_ceil(4) };
+    let half = g_max / panels as f64;
+    (0..panels).flat_map(move |k| {
+        let centre = -g_max + (2 * k + 1) as f64 * half;
+        nodes.iter().map(move |&(x, w)| (centre + x * half, w * half))
+    })
+}
 
 /// Stratification of the simulator's specular integration (the diffuse part is closed form
 /// along the tube and Gauss–Legendre across it).
@@ -201,13 +217,11 @@ impl TubeView {
         let a2 = alpha.max(ALPHA_MIN).powi(2);
         let (norm, inv_a2) = (1.0 / (4.0 * std::f64::consts::PI * a2), 1.0 / a2);
         let (na, awo) = (n.dot(&self.a), self.a.dot(wo));
-        let dg = 2.0 * self.g_max / n_gamma as f64;
         let mut acc = 0.0;
         // Most lines share their ψ range (the clip's, inside the tube's ends): their midpoints'
         // sines and cosines are computed once.
         let mut lanes: Option<(f64, f64, Lanes)> = None;
-        for ig in 0..n_gamma {
-            let g = -self.g_max + (ig as f64 + 0.5) * dg;
+        for (g, dg) in gamma_nodes(self.g_max, n_gamma) {
             let (sg, cg) = g.sin_cos();
             let d = self.dist_in_plane_sc(sg, cg);
             let p0 = (self.x_lo / d).atan().max(clip.0);
@@ -254,10 +268,8 @@ impl TubeView {
         n_psi: usize,
         clip: (f64, f64),
     ) -> f64 {
-        let dg = 2.0 * self.g_max / n_gamma as f64;
-        (0..n_gamma)
-            .map(|ig| {
-                let g = -self.g_max + (ig as f64 + 0.5) * dg;
+        gamma_nodes(self.g_max, n_gamma)
+            .map(|(g, dg)| {
                 let (p0, p1) = self.psi_range(g);
                 self.line(model, n, wo, alpha, g, (p0.max(clip.0), p1.min(clip.1)), n_psi) * dg
             })
@@ -433,12 +445,13 @@ mod tests {
     }
 
     /// The specular integral against brute force over the whole tube (64 × 4000 midpoints of
-    /// eq. 1's lobe), for α from the specular strip's 0.01 to the vellum's 0.25: within 3e−3 of
-    /// the largest value (7e−3 at α = 0.01, where the 12 strata across the tube are the cap).
+    /// eq. 1's lobe), for α from the specular strip's 0.01 to the vellum's 0.25: within 5e−4 of
+    /// the largest value (measured 1.6–1.9 · 10⁻⁴; 1.5e−3 at α = 0.01, where the 12 nodes across
+    /// the tube are the cap; midpoints across the tube were 0.9–5.7 · 10⁻³ off).
     #[test]
     fn specular_matches_brute_force() {
         let st = Strata::default();
-        for (alpha, tol) in [(0.01, 7e-3), (0.05, 3e-3), (0.07, 3e-3), (0.18, 3e-3), (0.25, 3e-3)] {
+        for (alpha, tol) in [(0.01, 2e-3), (0.05, 5e-4), (0.07, 5e-4), (0.18, 5e-4), (0.25, 5e-4)] {
             let (mut worst, mut peak) = (0.0f64, 0.0f64);
             for (p, n, pose) in cases() {
                 let wo = (Vec3::new(0.0, 344.0, -491.0) - p).normalize();
@@ -454,7 +467,8 @@ mod tests {
     }
 
     /// GGX's lobe (its clipped core and its coarse tails) and Beckmann's against brute force over
-    /// the whole tube (64 × 4000 midpoints of `brdf::specular`): within 3e−3 of the largest value.
+    /// the whole tube (64 × 4000 midpoints of `brdf::specular`): within 5e−4 of the largest value
+    /// (measured 2 · 10⁻⁵ – 4.2 · 10⁻⁴).
     #[test]
     fn other_models_match_brute_force() {
         for model in [Model::Ggx, Model::Beckmann] {
@@ -474,7 +488,7 @@ mod tests {
                     peak = peak.max(reference);
                 }
                 assert!(
-                    worst < 3e-3 * peak,
+                    worst < 5e-4 * peak,
                     "{model:?} α = {alpha}: worst {worst:e} of peak {peak:e}"
                 );
             }

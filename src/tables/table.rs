@@ -61,7 +61,32 @@ impl Default for TableSettings {
     }
 }
 
+/// The anchor grid the least-squares refinement's tables have at least ([`TableSettings::refined`]).
+pub const REFINED_GRID: (usize, usize) = (5, 5);
+/// The Gauss–Legendre nodes across the tube's visible arc the refinement's tables have at least.
+pub const REFINED_PHI_NODES: usize = 8;
+
 impl TableSettings {
+    /// These settings at the accuracy the least-squares refinement and its σ need (`lls fit
+    /// --refine lsq`): at least [`REFINED_GRID`] anchors and [`REFINED_PHI_NODES`] nodes across
+    /// the tube. A sharp lobe's σ_α is 0.2 % of α on the noisy test card (red decal, α 0.05),
+    /// and the default tables' lobe shapes bias the refined α by twice that: −0.41 % (the
+    /// anchors' bilinear blend of lobes −0.13 %, 4 nodes across a lobe narrower than the tube
+    /// −0.24 %). With both it is −0.04 % (`tests/uncertainty.rs`). The moments read the lobes'
+    /// integrals, not their shape, and keep the default tables (the finer ones cost about 1.3 s
+    /// more per pass's tables at this size).
+    pub fn refined(&self) -> TableSettings {
+        let q = self.quadrature;
+        TableSettings {
+            grid: (self.grid.0.max(REFINED_GRID.0), self.grid.1.max(REFINED_GRID.1)),
+            quadrature: super::cylinder::Quadrature {
+                phi_nodes: q.phi_nodes.max(REFINED_PHI_NODES),
+                ..q
+            },
+            ..self.clone()
+        }
+    }
+
     /// τ of table entry `i`.
     pub fn tau(&self, i: usize) -> f64 {
         self.tau_min + self.tau_step * i as f64
