@@ -57,13 +57,16 @@ pub(super) const FIT_NORMAL: bool = false;
 ///
 /// | material | coverage | RMS err / RMS σ | median err / σ |
 /// |---|---|---|---|
-/// | diffuse strip | 83 % / – / – | 0.99 | −0.04 |
-/// | vellum | 84 / 78 / 92 % | 1.93 / 2.85 / 1.98 | −0.56 / +0.47 / +0.61 |
-/// | ink | 99 / 89 / 82 % | 0.83 / 1.21 / 1.56 | −0.11 / −0.65 / −0.70 |
-/// | gold (α 0.07) | 97 / 9 / 3 % | 0.89 / 6.14 / 42.5 | +0.00 / −5.19 / +13.0 |
+/// | diffuse strip | 88 % / – / – | 0.88 | −0.10 |
+/// | vellum | 84 / 75 / 93 % | 1.72 / 2.93 / 1.88 | −0.59 / +0.26 / +0.38 |
+/// | ink | 98 / 77 / 59 % | 0.82 / 1.59 / 2.29 | −0.02 / −1.13 / −1.27 |
+/// | gold (α 0.07) | 97 / 16 / 2 % | 0.98 / 5.01 / 44.7 | −0.12 / −4.07 / +19.8 |
 ///
-/// Two model errors, not the noise, make it (the same capture without noise has the same errors
-/// against the noisy fit's σ: gold 6.0 / 42.4 × σ, vellum ρ_s 2.6 × σ):
+/// (On the refinement's tables, `TableSettings::refined`, and the simulator's Gauss–Legendre
+/// nodes across the tube; the flat test card is calibrated on the same.) Two model errors, not
+/// the noise, make it (the same capture without noise has the same errors against the noisy
+/// fit's σ: gold 4.9 / 44.9 × σ, vellum ρ_s 2.6 × σ; the §7.2 normal's clean error on the gold
+/// is 0.16° median):
 /// - the map's normal is held fixed and its own error is not in the σ. Its error (median
 ///   0.09–0.16°, but p90 1.2° on vellum and 1.8° on the diffuse strip, the §7.2 estimate's
 ///   tails) moves ρ_d, ρ_s and α. With the true normal put in instead (a diagnosis-only

@@ -73,8 +73,9 @@ impl TableSettings {
     /// and the default tables' lobe shapes bias the refined α by twice that: −0.41 % (the
     /// anchors' bilinear blend of lobes −0.13 %, 4 nodes across a lobe narrower than the tube
     /// −0.24 %). With both it is −0.04 % (`tests/uncertainty.rs`). The moments read the lobes'
-    /// integrals, not their shape, and keep the default tables (the finer ones cost about 1.3 s
-    /// more per pass's tables at this size).
+    /// integrals, not their shape, and keep the default tables: the finer ones cost about 2.5 s
+    /// more CPU per pass, whatever the image's size (`lls fit --refine lsq` of the 160×120 test
+    /// card: 3.8–4.0 → 6.4–6.6 s of CPU).
     pub fn refined(&self) -> TableSettings {
         let q = self.quadrature;
         TableSettings {
