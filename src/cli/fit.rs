@@ -26,7 +26,7 @@ pub struct FitArgs {
     /// Refit iterations with the recovered normals (§7.3); 0 disables.
     #[arg(long, default_value_t = 1)]
     refit: usize,
-    /// Anchor grid of reflectance tables, CxR (`--refine lsq` renders at least 5x5).
+    /// Anchor grid of reflectance tables, CxR (`--refine lsq` without normals renders at least 5x5).
     #[arg(long, default_value = "3x3")]
     grid: String,
     /// Fit only the pixels of this rectangle, X0,Y0,W,H (put tiles together with `lls merge`).

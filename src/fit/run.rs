@@ -91,10 +91,9 @@ pub(super) fn fit_rect_models(
     shared: &mut Option<Shared>,
 ) -> Result<Vec<FitOutput>> {
     let pass_ids = pass_ids(capture, s)?;
-    let float_frames = match shared.as_ref() {
-        Some(sh) => sh.float_frames,
-        None => checked_inputs(capture, &pass_ids)?,
-    };
+    let float_frames = shared
+        .as_ref()
+        .map_or_else(|| checked_inputs(capture, &pass_ids), |sh| Ok(sh.float_frames))?;
     let (cam, w) = (&capture.camera, capture.camera.width());
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
@@ -102,6 +101,7 @@ pub(super) fn fit_rect_models(
     // §7.1: every pixel placed by the first pass's laser (or on the plane y = 0), `laser` doc.
     let (first_laser, mut readings) = look_at_laser(capture, &pass_ids[..1], s, shared.is_none(), vec![], &mut run)?;
     let placing = laser_of(shared, first_laser.as_ref());
+    let s: &FitSettings = &settings_for(s, capture, &pass_ids, placing.is_some());
     let placement = placing.map(|l| l.placement_mm());
     let height_at = |i: usize, j: usize| placement.map_or(0.0, |d| d[j * w + i] as f64);
     let table_heights = table_heights(cam, placement);
@@ -415,6 +415,17 @@ fn every_laser(
         return Ok(None);
     }
     Ok(look_at_laser(capture, ids, s, true, readings, run)?.0)
+}
+
+/// `s` for a fit of `pass_ids`: a refined fit without normals (neither the laser's, `laser`, nor
+/// §7.2's from two passes at distinct β) renders finer tables ([`FitSettings::for_normals`]).
+fn settings_for<'s>(
+    s: &'s FitSettings,
+    capture: &Capture,
+    pass_ids: &[usize],
+    laser: bool,
+) -> std::borrow::Cow<'s, FitSettings> {
+    s.for_normals(laser || (pass_ids.len() >= 2 && distinct_betas(capture, pass_ids)))
 }
 
 /// The laser heights of the fit: an earlier rectangle's (`shared`), else `own`.

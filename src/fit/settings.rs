@@ -33,16 +33,26 @@ pub struct FitSettings {
 }
 
 impl FitSettings {
-    /// The table settings with [`FitSettings::model`]'s lobe, at the refinement's accuracy
-    /// ([`TableSettings::refined`]) when the fit is refined.
+    /// The table settings with [`FitSettings::model`]'s lobe.
     pub fn table_settings(&self) -> TableSettings {
-        let t = TableSettings {
+        TableSettings {
             model: self.model,
             ..self.tables.clone()
-        };
-        match self.refine {
-            super::refine_pass::Refine::None => t,
-            _ => t.refined(),
+        }
+    }
+
+    /// These settings for a fit with or without normals: a refined fit without normals, whose
+    /// σ maps are written, renders its tables at the refinement's accuracy
+    /// ([`TableSettings::refined`]); a fit with normals writes no σ (`refine_normal::WRITE_SIGMA`)
+    /// and keeps the tables it was given (the finer ones would triple a two-pass manuscript's
+    /// table time, 3.2–3.6 → 10.8–12.6 s, for no written σ).
+    pub fn for_normals(&self, with_normals: bool) -> std::borrow::Cow<'_, FitSettings> {
+        match (self.refine, with_normals) {
+            (super::refine_pass::Refine::None, _) | (_, true) => std::borrow::Cow::Borrowed(self),
+            _ => std::borrow::Cow::Owned(FitSettings {
+                tables: self.tables.refined(),
+                ..self.clone()
+            }),
         }
     }
 }

@@ -68,7 +68,7 @@ pub const REFINED_PHI_NODES: usize = 8;
 
 impl TableSettings {
     /// These settings at the accuracy the least-squares refinement and its σ need (`lls fit
-    /// --refine lsq`): at least [`REFINED_GRID`] anchors and [`REFINED_PHI_NODES`] nodes across
+    /// --refine lsq` of a fit without normals, `FitSettings::for_normals`): at least [`REFINED_GRID`] anchors and [`REFINED_PHI_NODES`] nodes across
     /// the tube. A sharp lobe's σ_α is 0.2 % of α on the noisy test card (red decal, α 0.05),
     /// and the default tables' lobe shapes bias the refined α by twice that: −0.41 % (the
     /// anchors' bilinear blend of lobes −0.13 %, 4 nodes across a lobe narrower than the tube
