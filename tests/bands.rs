@@ -165,9 +165,9 @@ fn tiff_bands_read_their_strips_only() {
     lls::fit::output::write_fit(a.path(), fit_capture(&capture, &s, &|_, _| {}).unwrap()).unwrap();
     lls::fit::output::fit_and_write(b.path(), &capture, &s, &plan(16, 4), &|_, _| {}).unwrap();
     assert_same_folders(a.path(), b.path());
-    // One pass refined by least squares: the σ maps are written band by band too. Their values
-    // use the noise estimated from each band's own pixels (`fit::refine_pass`, as a tile's), so
-    // only which pixels have one (not NaN) is the whole fit's.
+    // One pass refined by least squares: the σ maps are written band by band too, bit for bit
+    // the whole fit's: the noise model they assume comes from the noise sample's rows, fitted
+    // beside the strip's band and shared with the others (`fit::refine_pass::estimate_noise`).
     let s1 = FitSettings {
         pass: Some(0),
         refine: lls::fit::refine_pass::Refine::Lsq,
@@ -177,33 +177,41 @@ fn tiff_bands_read_their_strips_only() {
     lls::fit::output::write_fit(a.path(), fit_capture(&capture, &s1, &|_, _| {}).unwrap()).unwrap();
     lls::fit::output::fit_and_write(b.path(), &capture, &s1, &plan(16, 4), &|_, _| {}).unwrap();
     assert_same_folders(a.path(), b.path());
-    let has_sigma = |d: &Path| {
-        let m = lls::maps::io::read_maps(d).unwrap();
-        let u = m.uncertainty.expect("σ maps");
-        let v: Vec<bool> = u
-            .rho_d
-            .iter()
-            .flatten()
-            .chain(u.rho_s.iter().flatten())
-            .chain(&u.alpha)
-            .map(|x| x.is_nan())
+    let sigma = |d: &Path| {
+        let u = lls::maps::io::read_maps(d).unwrap().uncertainty.expect("σ maps");
+        let v: Vec<u32> = (u.rho_d.iter().flatten().chain(u.rho_s.iter().flatten()).chain(&u.alpha))
+            .map(|x| x.to_bits())
             .collect();
         v
     };
-    let (na, nb) = (has_sigma(a.path()), has_sigma(b.path()));
-    assert!(na.iter().any(|&n| !n), "some pixels have σ");
-    assert_eq!(na, nb, "the pixels with σ");
-    // With two lobes the second lobe's maps are written band by band too (which pixels keep
-    // one follows each band's noise estimate, as σ does).
+    let (sa, sb) = (sigma(a.path()), sigma(b.path()));
+    assert!(sa.iter().any(|&x| !f32::from_bits(x).is_nan()), "some pixels have σ");
+    assert!(sa == sb, "the σ maps differ between the whole and the banded fit");
+    // With two lobes the second lobe's maps are written band by band too, the whole fit's.
     let s2 = FitSettings {
         refine: lls::fit::refine_pass::Refine::TwoLobes,
         ..s1.clone()
     };
-    let c = tempfile::tempdir().unwrap();
-    lls::fit::output::fit_and_write(c.path(), &capture, &s2, &plan(16, 4), &|_, _| {}).unwrap();
-    let m = lls::maps::io::read_maps(c.path()).unwrap();
-    let lobe = m.second_lobe.expect("the second lobe's maps");
-    assert_eq!((lobe.rho_s.len(), lobe.alpha.len()), (m.mask.len(), m.mask.len()));
+    let (c, d) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    lls::fit::output::write_fit(c.path(), fit_capture(&capture, &s2, &|_, _| {}).unwrap()).unwrap();
+    lls::fit::output::fit_and_write(d.path(), &capture, &s2, &plan(16, 4), &|_, _| {}).unwrap();
+    let lobes = |d: &Path| {
+        let m = lls::maps::io::read_maps(d).unwrap();
+        let lobe = m.second_lobe.expect("the second lobe's maps");
+        assert_eq!((lobe.rho_s.len(), lobe.alpha.len()), (m.mask.len(), m.mask.len()));
+        let bits: Vec<u32> = lobe
+            .rho_s
+            .iter()
+            .flatten()
+            .chain(&lobe.alpha)
+            .map(|x| x.to_bits())
+            .collect();
+        (bits, m.mask)
+    };
+    assert!(
+        lobes(c.path()) == lobes(d.path()),
+        "the second lobes differ between the whole and the banded fit"
+    );
     // The whole fit reads each frame from its top; the bands only their own rows (and the
     // calibration strip's band the strip's), so no more rows in all.
     let (w, b) = (whole.report.frame_rows_decoded, banded.report.frame_rows_decoded);

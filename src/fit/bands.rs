@@ -32,6 +32,9 @@ pub struct Shared {
     pub(super) float_frames: bool,
     /// Each pass's residual-bin noise (`fit::residual_noise`; None: no residual rule).
     pub(super) bin_noise: Option<Vec<super::normal_check::BinNoise>>,
+    /// The noise model of the refinement's σ (`fit::refine_pass`), once the first rectangle
+    /// has estimated it from the noise sample's rows.
+    pub(super) refine_noise: std::sync::OnceLock<super::noise::NoiseModel>,
 }
 
 impl Shared {
@@ -41,7 +44,7 @@ impl Shared {
         laser: Option<super::laser::LaserHeights>,
         normal_tables: Option<Vec<crate::tables::normal::NormalTables>>,
         float_frames: bool,
-        bin_noise: Option<Vec<super::normal_check::BinNoise>>,
+        (bin_noise, refine_noise): (Option<Vec<super::normal_check::BinNoise>>, RefineNoise),
     ) -> Self {
         Shared {
             laser,
@@ -50,8 +53,19 @@ impl Shared {
             normal_tables,
             float_frames,
             bin_noise,
+            refine_noise,
         }
     }
+}
+
+/// The refinement's noise model, set by the first rectangle that estimates it.
+pub(super) type RefineNoise = std::sync::OnceLock<super::noise::NoiseModel>;
+
+/// The refinement's noise an earlier rectangle found (`shared`), else one to set.
+pub(super) fn refine_noise_of(shared: &Option<Shared>) -> RefineNoise {
+    shared
+        .as_ref()
+        .map_or_else(Default::default, |sh| sh.refine_noise.clone())
 }
 
 /// The rectangles of the bands of `region` under `plan`, top to bottom.
@@ -346,7 +360,7 @@ pub fn fit_shape(capture: &Capture, s: &FitSettings) -> FitShape {
         translucency: capture.translucency.is_some(),
         strip_top: strip.y0 as isize - region.y0 as isize,
         strip_rows: strip.height as usize,
-        noise_sample: !super::residual_noise::sample_rows(capture, &pass_ids, true).is_empty(),
+        noise_sample: !super::residual_noise::sample_rows(capture, &pass_ids, true, s).is_empty(),
         window_rows: super::frame_span::most_rows(&frame_reach, cam.height()),
         frame_reach,
     }

@@ -108,6 +108,8 @@ pub(super) struct Geometry<'a> {
     pub table_heights: &'a [f64],
     /// The residual rule's noise per pass (`residual_noise`), shared by every model.
     pub bin_noise: Option<&'a [super::normal_check::BinNoise]>,
+    /// The first model's refinement noise (`refine_pass`), shared by the rectangles.
+    pub refine_noise: &'a super::bands::RefineNoise,
 }
 
 /// One further model's per-pixel maps, with its settings, uncertainties and second lobe, the seconds of its

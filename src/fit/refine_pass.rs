@@ -22,9 +22,12 @@
 //! The fit's weights and uncertainties use `capture.toml`'s `[camera] noise` where it gives
 //! one. Otherwise the weights come from [`NoiseModel::NOMINAL`], so that a pixel's refined
 //! values depend on that pixel alone (a tile's maps are the whole fit's, bit for bit), and the
-//! uncertainties use the noise estimated from the tile's own pixels (the sandwich covariance of
-//! [`super::refine::covariance`]).
+//! uncertainties use the noise estimated from the refinement's residuals at the noise sample's
+//! rows (`residual_noise::rows_of`, fitted beside a tile or band that does not hold them;
+//! [`estimate_noise`]), so a tile's or a band's σ are the whole fit's too (the sandwich
+//! covariance of [`super::refine::covariance`]).
 
+use super::accumulate::PassAccumulator;
 use super::bin_model::BinModel;
 use super::noise::{estimate, NoiseModel, NoiseSample};
 use super::pass::PassFit;
@@ -34,7 +37,7 @@ use super::two_lobe::{self, PassLobes};
 use crate::capture::{Capture, Pass, PixelRect};
 use crate::maps::{mask, SecondLobe, Uncertainty};
 use crate::tables::normal::NormalTables;
-use crate::tables::{alpha_at, alpha_index};
+use crate::tables::{alpha_at, alpha_index, TableSet};
 use crate::Vec3;
 use rayon::prelude::*;
 
@@ -56,9 +59,12 @@ pub enum Refine {
 /// Pixels the noise estimate samples at most.
 const NOISE_PIXELS: usize = 4000;
 
-/// One pass of the fit as the refinement reads it.
+/// One pass of the fit as the refinement reads it: its tables, the accumulators of the
+/// rectangle the pixels' indices refer to, the calibration scale.
 pub(super) struct PassIn<'a> {
-    pub(super) fit: &'a PassFit,
+    pub(super) tables: &'a TableSet,
+    pub(super) acc: &'a PassAccumulator,
+    pub(super) scale: [f64; 3],
     pub(super) pass: &'a Pass,
 }
 
@@ -109,9 +115,17 @@ pub(super) fn refine_maps(
     height_at: &(dyn Fn(usize, usize) -> f64 + Sync),
     out: &mut PixelMaps,
 ) -> RefinedExtras {
-    let at = (tile, height_at);
+    let at = (tile, height_at, &Default::default());
     refine_maps_normals(capture, pass_ids, passes, s, at, None, out)
 }
+
+/// The tile, the surface height at an image pixel, and the noise model of the σ (an earlier
+/// rectangle's, else set here: [`estimate_noise`]).
+pub(super) type At<'a> = (
+    &'a PixelRect,
+    &'a (dyn Fn(usize, usize) -> f64 + Sync),
+    &'a super::bands::RefineNoise,
+);
 
 /// [`refine_maps`], and a fit with normals too when `normals` is given (§7.2's perturbed
 /// tables of the passes, None where the normals are the laser's alone).
@@ -120,7 +134,7 @@ pub(super) fn refine_maps_normals(
     pass_ids: &[usize],
     passes: &[PassFit],
     s: &super::FitSettings,
-    (tile, height_at): (&PixelRect, &(dyn Fn(usize, usize) -> f64 + Sync)),
+    (tile, height_at, noise): At,
     normals: Option<Option<&[NormalTables]>>,
     out: &mut PixelMaps,
 ) -> RefinedExtras {
@@ -135,7 +149,9 @@ pub(super) fn refine_maps_normals(
             .iter()
             .zip(pass_ids)
             .map(|(fit, &id)| PassIn {
-                fit,
+                tables: &fit.tables,
+                acc: &fit.acc,
+                scale: fit.scale,
                 pass: &capture.passes[id],
             })
             .collect(),
@@ -148,36 +164,98 @@ pub(super) fn refine_maps_normals(
         normals: normals.filter(|_| out.normals.is_some()),
     };
     let t = std::time::Instant::now();
-    // `capture.toml`'s noise model for both, or the nominal weights and the estimated noise.
-    let (weights, truth) = match capture.noise {
-        Some(n) => (n.into(), n.into()),
-        None => (
-            NoiseModel::NOMINAL,
-            estimate_noise(&ctx, out, &NoiseModel::NOMINAL).unwrap_or(NoiseModel::NOMINAL),
+    // A fit with normals keeps its σ unwritten: not calibrated (`refine_normal::WRITE_SIGMA`).
+    let written = ctx.normals.is_none() || super::refine_normal::WRITE_SIGMA;
+    // `capture.toml`'s noise model for both, or the nominal weights and the estimated noise
+    // (which only the σ read).
+    let nominal = NoiseModel::NOMINAL;
+    let (weights, truth) = match (capture.noise, written) {
+        (Some(n), _) => (n.into(), n.into()),
+        (None, false) => (nominal, nominal),
+        (None, true) => (
+            nominal,
+            *noise.get_or_init(|| estimate_noise(&ctx, passes, s, out).unwrap_or(nominal)),
         ),
     };
     super::trace::trace_time("noise estimate", &t);
     let (u, second) = refine_all(&ctx, out, &weights, &truth);
     super::trace::trace_time("least-squares refinement and uncertainties", &t);
-    // A fit with normals keeps its σ unwritten: not calibrated (`refine_normal::WRITE_SIGMA`).
-    let written = ctx.normals.is_none() || super::refine_normal::WRITE_SIGMA;
     (written.then_some(u), second)
 }
 
-/// The noise model from a sample of the tile's valid pixels' fits (None: too few).
-fn estimate_noise(ctx: &Ctx, out: &PixelMaps, weights: &NoiseModel) -> Option<NoiseModel> {
-    let valid: Vec<usize> = (0..out.flags.len()).filter(|&p| refinable(out.flags[p])).collect();
-    let stride = valid.len().div_ceil(NOISE_PIXELS).max(1);
-    let samples: Vec<NoiseSample> = valid
+/// The noise model of the σ (None: too few samples), from the refinement's residuals at the
+/// noise sample's rows (`residual_noise::rows_of`: fixed by the image's height alone, fitted
+/// beside the tile where it does not hold them), so that every tile and band of the image
+/// finds the whole fit's; where those rows were not accumulated, from the tile's own pixels.
+fn estimate_noise(ctx: &Ctx, passes: &[PassFit], s: &super::FitSettings, out: &PixelMaps) -> Option<NoiseModel> {
+    let w = ctx.capture.camera.width();
+    let rows = super::residual_noise::rows_of(ctx.capture.camera.height());
+    let held = |r: usize, j: usize| {
+        super::residual_noise::row_in(&ctx.tile, w, j)
+            || passes.iter().all(|p| p.sample.get(r).is_some_and(|a| a.is_some()))
+    };
+    if !rows.iter().enumerate().all(|(r, &j)| held(r, j)) {
+        let valid: Vec<usize> = (0..out.flags.len()).filter(|&p| refinable(out.flags[p])).collect();
+        return estimate(&noise_samples(ctx, out, &valid));
+    }
+    let stride = (rows.len() * w).div_ceil(NOISE_PIXELS).max(1);
+    let picked = |r: usize| (0..w).filter(move |i| (r * w + i).is_multiple_of(stride));
+    let samples: Vec<NoiseSample> = (rows.iter().enumerate())
+        .flat_map(|(r, &j)| match super::residual_noise::row_in(&ctx.tile, w, j) {
+            true => {
+                let offset = (j - ctx.tile.y0 as usize) * w;
+                let pixels: Vec<usize> = picked(r)
+                    .map(|i| offset + i)
+                    .filter(|&p| refinable(out.flags[p]))
+                    .collect();
+                noise_samples(ctx, out, &pixels)
+            }
+            false => row_noise_samples(ctx, passes, s, (r, j), &picked(r).collect::<Vec<_>>()),
+        })
+        .collect();
+    estimate(&samples)
+}
+
+/// The refinement's noise samples at `pixels` of `out` (indices in `ctx`'s rectangle).
+fn noise_samples(ctx: &Ctx, out: &PixelMaps, pixels: &[usize]) -> Vec<NoiseSample> {
+    let nominal = NoiseModel::NOMINAL;
+    let stride = pixels.len().div_ceil(NOISE_PIXELS).max(1);
+    pixels
         .par_iter()
         .step_by(stride)
         .flat_map_iter(|&p| {
             let mut s = Vec::new();
-            refine_pixel(ctx, out, p, weights, weights, Some(&mut s));
+            refine_pixel(ctx, out, p, &nominal, &nominal, Some(&mut s));
             s
         })
-        .collect();
-    estimate(&samples)
+        .collect()
+}
+
+/// [`noise_samples`] at columns `columns` of sample row `r` (image row `j`), fitted from the
+/// row's own accumulators (`PassFit::sample`) as the tile's pixels are: the moments, then the
+/// refinement.
+fn row_noise_samples(
+    ctx: &Ctx,
+    passes: &[PassFit],
+    s: &super::FitSettings,
+    (r, j): (usize, usize),
+    columns: &[usize],
+) -> Vec<NoiseSample> {
+    let w = ctx.capture.camera.width();
+    let accs: Vec<&PassAccumulator> = passes.iter().filter_map(|p| p.sample[r].as_ref()).collect();
+    let lobes: Vec<_> = passes.iter().map(|p| p.tables.bin_lobes(ctx.a, s.bins)).collect();
+    let pixel_ctx = super::residual_noise::context(passes, accs.clone(), &lobes, (None, None), s, None);
+    let rect = super::residual_noise::row_rect(w, j);
+    let out = super::pixel::pixel_maps(&pixel_ctx, &rect, ctx.height_at, &|_, _| false);
+    let row = Ctx {
+        passes: (ctx.passes.iter().zip(&accs))
+            .map(|(p, &acc)| PassIn { acc, ..*p })
+            .collect(),
+        tile: rect,
+        ..*ctx
+    };
+    let pixels: Vec<usize> = columns.iter().copied().filter(|&p| refinable(out.flags[p])).collect();
+    noise_samples(&row, &out, &pixels)
 }
 
 fn refinable(flags: u32) -> bool {
@@ -317,8 +395,8 @@ fn refine_pass(
         y_mm,
         g,
     } = pixel_bins(ctx, pi, p)?;
-    let (k, scale) = (ctx.k, pi.fit.scale);
-    let tables = &pi.fit.tables;
+    let (k, scale) = (ctx.k, pi.scale);
+    let tables = pi.tables;
     let corners = tables.corners(u, v, y_mm);
     let mut diffuse_scale = 1.0;
     if let Some(n) = normal {
@@ -452,7 +530,7 @@ pub(super) struct PixelBins {
 
 /// [`PixelBins`] of pixel `p` in pass `pi`.
 pub(super) fn pixel_bins(ctx: &Ctx, pi: &PassIn, p: usize) -> Option<PixelBins> {
-    let acc = &pi.fit.acc;
+    let acc = pi.acc;
     let st = acc.status(p);
     if !st.surface || st.clipped || st.outside_pass {
         return None;
@@ -463,7 +541,7 @@ pub(super) fn pixel_bins(ctx: &Ctx, pi: &PassIn, p: usize) -> Option<PixelBins> 
     if covered == 0 {
         return None;
     }
-    let scale = pi.fit.scale;
+    let scale = pi.scale;
     let mut y = [0.0; 3 * MAX_K];
     for (q, v) in y[..3 * k].iter_mut().enumerate() {
         *v = obs[q] as f64 / scale[q % 3];

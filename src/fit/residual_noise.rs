@@ -44,11 +44,13 @@ pub fn rows_of(height: usize) -> Vec<usize> {
 }
 
 /// The rows a fit of the passes `pass_ids` accumulates for the noise sample: [`rows_of`] where
-/// the residual rule applies (two passes at distinct β), the noise is to be measured (no
-/// `[camera] noise`) and this is the first rectangle of the image (`first`); else none.
-pub(super) fn sample_rows(capture: &Capture, pass_ids: &[usize], first: bool) -> Vec<usize> {
+/// the residual rule applies (two passes at distinct β) or the fit is refined (`s.refine`: the
+/// σ's noise, `fit::refine_pass`), the noise is to be measured (no `[camera] noise`) and this
+/// is the first rectangle of the image (`first`); else none.
+pub(super) fn sample_rows(capture: &Capture, pass_ids: &[usize], first: bool, s: &FitSettings) -> Vec<usize> {
     let two_betas = pass_ids.len() >= 2 && super::run::distinct_betas(capture, pass_ids);
-    match first && capture.noise.is_none() && two_betas {
+    let refined = s.refine != super::refine_pass::Refine::None;
+    match first && capture.noise.is_none() && (two_betas || refined) {
         true => rows_of(capture.camera.height()),
         false => Vec::new(),
     }

@@ -91,9 +91,7 @@ pub(super) fn fit_rect_models(
     shared: &mut Option<Shared>,
 ) -> Result<Vec<FitOutput>> {
     let pass_ids = pass_ids(capture, s)?;
-    let float_frames = shared
-        .as_ref()
-        .map_or_else(|| checked_inputs(capture, &pass_ids), |sh| Ok(sh.float_frames))?;
+    let float_frames = float_frames_of(capture, &pass_ids, shared)?;
     let (cam, w) = (&capture.camera, capture.camera.width());
     let tile = tile_of(s, w, cam.height())?;
     let tick = ticker(progress, frames_to_decode(capture, &pass_ids));
@@ -108,8 +106,7 @@ pub(super) fn fit_rect_models(
     // Per pass: tables, the frames streamed into the accumulators, the calibration.
     let heights = (&height_at as &(dyn Fn(usize, usize) -> f64 + Sync), &table_heights[..]);
     let mut after_pass = after_each_pass(capture, (&pass_ids, s, &tile), placing, &height_at, &mut readings);
-    // The residual rule's noise sample (`residual_noise`), where it is to be measured.
-    let rows = sample_rows(capture, &pass_ids, shared.is_none());
+    let rows = sample_rows(capture, &pass_ids, shared.is_none(), s); // the noise sample's, if measured
     let calibration = shared.as_ref().map(|sh| &sh.calibration[..]);
     let known = (calibration, shared.as_ref().map(|sh| &sh.tables[..]), &rows[..]);
     let mut passes = fit_passes(capture, &pass_ids, &tile, heights, s, &mut run, &mut after_pass, known)?;
@@ -129,6 +126,7 @@ pub(super) fn fit_rect_models(
     let inputs = Inputs::new(capture, &pass_ids, tile, &height_at, (&laser_full, &laser_normals));
     let noise = bin_noise(&inputs, &passes, normals.0, s, shared.as_ref().map(|sh| &sh.bin_noise));
     let fill = fill_normals(cam, displacement_full, &tile, w);
+    let refine_noise = super::bands::refine_noise_of(shared);
     let g = super::models::Geometry {
         capture,
         pass_ids: &pass_ids,
@@ -138,17 +136,18 @@ pub(super) fn fit_rect_models(
         laser_normals: normals.1,
         table_heights: &table_heights,
         bin_noise: noise.as_deref(),
+        refine_noise: &refine_noise,
     };
     let (out, extras, estimates) = estimate_models(&g, &mut passes, (s, others), normals.0, (laser, fill.as_deref()))?;
     trace_time("per-pixel estimates, normals, refit, residual", &t3);
     let calibration = (passes[0].scale, passes[0].strip_pixels);
     if shared.is_none() {
         let kept = kept_laser(first_laser, all_lasers);
-        *shared = Some(Shared::of(&passes, kept, normal_tables.clone(), float_frames, noise));
+        let noises = (noise, refine_noise);
+        *shared = Some(Shared::of(&passes, kept, normal_tables.clone(), float_frames, noises));
     }
     drop(passes);
-    // §8: translucency from the backlit and empty light-box photographs.
-    let translucency = translucency_of(capture, &tile)?;
+    let translucency = translucency_of(capture, &tile)?; // §8: backlit and empty light box
     run.count_estimates(&t3, seconds_normal_tables, &estimates);
     trace_time("translucency, end of fit", &t3);
     let mut o = Outputs {
@@ -182,7 +181,7 @@ fn estimate_models(
     let normals = (normal_tables, g.laser_normals);
     let mut out = estimate_pixels(passes, normals, s, g.tile, g.height_at, g.no_laser, g.bin_noise);
     flag_laser_edges(&mut out.flags, laser, g.tile, w);
-    let at = (g.tile, g.height_at);
+    let at = (g.tile, g.height_at, g.refine_noise);
     let extras =
         super::refine_pass::refine_maps_normals(g.capture, g.pass_ids, passes, s, at, Some(normal_tables), &mut out);
     refill(&out.flags, out.normals.as_deref_mut(), fill);
@@ -415,6 +414,14 @@ fn every_laser(
         return Ok(None);
     }
     Ok(look_at_laser(capture, ids, s, true, readings, run)?.0)
+}
+
+/// Whether the frames of `pass_ids` are float: an earlier rectangle's finding, else checked.
+fn float_frames_of(capture: &Capture, pass_ids: &[usize], shared: &Option<Shared>) -> Result<bool> {
+    match shared {
+        Some(sh) => Ok(sh.float_frames),
+        None => checked_inputs(capture, pass_ids),
+    }
 }
 
 /// `s` for a fit of `pass_ids`: a refined fit without normals (neither the laser's, `laser`, nor

@@ -27,8 +27,8 @@ fn read_pass<'a>(
         y_mm,
         g,
     } = pixel_bins(ctx, pi, p)?;
-    let (k, scale) = (ctx.k, pi.fit.scale);
-    let set = &pi.fit.tables;
+    let (k, scale) = (ctx.k, pi.scale);
+    let set = pi.tables;
     let model = BinModel::new(set, set.corners(u, v, y_mm), g.t_d, g.delta(), ctx.a, k, 1.0)?;
     let tilt = tables.map(|nt| {
         let m = nt.model(u, v, alpha);
