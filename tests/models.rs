@@ -84,20 +84,16 @@ fn check(model: Model, noisy: bool) {
     assert_scored_within(&s, &c.sim.materials, &tol);
 }
 
-/// Two of the unseen lights of `lls evaluate` and one near the specular direction: the camera's
-/// position mirrored in the card's plane (y = 0) about its centre, at unit irradiance there.
-fn lights(c: &Case) -> Vec<PointLight> {
-    sim_lights(&c.sim)
-}
-
-/// [`lights`] of the capture `sim`.
+/// Two of the unseen lights of `lls evaluate` and one near the specular direction (the camera's
+/// position mirrored in the card's plane, [`mirror_light`]) of the capture `sim`.
 fn sim_lights(sim: &Simulated) -> Vec<PointLight> {
     let mut out = novel_lights()[..2].to_vec();
     out.push(mirror_light(sim));
     out
 }
 
-/// The light near the specular direction: the camera mirrored in the card's plane.
+/// The light near the specular direction: the camera's position mirrored in the card's plane
+/// (y = 0) about its centre, at unit irradiance there.
 fn mirror_light(sim: &Simulated) -> PointLight {
     let cam = sim.camera.position_mm;
     let mirror = Vec3::new(-cam.x, cam.y, -cam.z);
@@ -133,7 +129,7 @@ fn beckmann_noisy_meets_tolerances() {
 fn relit_psnr_and_ward_fit_of_ggx_is_worse() {
     for model in [Model::Ggx, Model::Beckmann] {
         let c = case(model, false);
-        let p = relit_psnr(&c.sim.truth, &c.fit.maps, &lights(c));
+        let p = relit_psnr(&c.sim.truth, &c.fit.maps, &sim_lights(&c.sim));
         eprintln!("{model:?} fit of {model:?} capture: relit PSNR {p:.1?} dB");
         assert!(p.iter().all(|&v| v >= 40.0), "{model:?}: {p:?}");
     }
@@ -141,16 +137,11 @@ fn relit_psnr_and_ward_fit_of_ggx_is_worse() {
     let ward = fit_capture(&c.capture, &FitSettings::default(), &|_, _| {}).unwrap();
     assert_eq!(ward.maps.model, Model::Ward);
     let (pw, pg) = (
-        relit_psnr(&c.sim.truth, &ward.maps, &lights(c)),
-        relit_psnr(&c.sim.truth, &c.fit.maps, &lights(c)),
+        relit_psnr(&c.sim.truth, &ward.maps, &sim_lights(&c.sim)),
+        relit_psnr(&c.sim.truth, &c.fit.maps, &sim_lights(&c.sim)),
     );
     eprintln!("Ward fit of the GGX capture: relit PSNR {pw:.1?} dB (GGX fit {pg:.1?} dB)");
-    assert!(
-        pw[2] < 40.0 && pw[2] < pg[2],
-        "near specular: Ward {} vs GGX {} dB",
-        pw[2],
-        pg[2]
-    );
+    assert!(pw[2] < pg[2].min(40.0), "near specular: Ward {pw:?}, GGX {pg:?} dB");
 }
 
 /// The test card with GGX materials beside Ward ones (`TestCard::with_ggx_materials`), 64 × 48,
@@ -363,9 +354,10 @@ fn evaluate_scores_mixed_truth_with_each_pixels_model() {
 }
 
 /// The manuscript with GGX gold beside Ward vellum and ink (`Manuscript::with_ggx_gold`), 96 × 72,
-/// two passes at ±15° with the laser: the same checks as the card's, and its figures in
-/// docs/figures.md. Not in the default run (about 40 s of CPU): `cargo test --profile fast --test
-/// models -- --ignored --nocapture`.
+/// two passes at ±15° with the laser: the same checks as the card's, the Ward materials relit
+/// at ≥ 40 dB under the light near the specular direction by the Ward fit and by the choice
+/// (issue 24 §1), and the figures of docs/figures.md. Not in the default run (about 40 s of CPU):
+/// `cargo test --profile fast --test e2e models::model_choice_and_relit -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn model_choice_and_relit_psnr_on_mixed_manuscript() {
@@ -378,7 +370,10 @@ fn model_choice_and_relit_psnr_on_mixed_manuscript() {
         ..SimSettings::default()
     };
     let c = fit_mixed(&Manuscript::with_ggx_gold(), &s);
-    relit_per_class(&c);
+    for (class, name, p) in relit_per_class(&c) {
+        let ok = class != Model::Ward || name == "ggx fit" || p[2] >= 40.0;
+        assert!(ok, "Ward materials near specular, {name}: {p:?}");
+    }
     near_specular_breakdown(&c, Some(0));
     near_specular_breakdown(&c, None);
     check_choice(&c, false);
@@ -408,13 +403,17 @@ fn near_specular_breakdown(c: &Mixed, fit: Option<usize>) {
         })
         .collect();
     let which = fit.map_or("the choice".to_string(), |k| format!("{} fit", COMPARED[k].name()));
+    let truth = relit_truth(c, &light);
     common::breakdown::print(
         &format!("Ward materials near specular, {which}"),
-        (&relit_truth(c, &light), &relit),
+        (&truth, &relit),
         &ward,
         (&c.sim.material_id, &c.sim.material_names, c.sim.camera.width()),
         &flags,
     );
+    if let Some(k) = fit {
+        common::breakdown::substituted((&truth, &light), (&c.fits[k].maps, &c.sim.truth), &ward);
+    }
 }
 
 /// Relit PSNR per material class (its true model), fit (`ward fit`, `ggx fit`, `choice`) and

@@ -30,7 +30,7 @@
 //! displacement of its valid neighbours (0 if none), so normals from the displacement stay
 //! defined.
 
-use super::laser_footprint::{combined_heights, pass_heights, LaserPeak, PassHeights};
+use super::laser_footprint::{combined_heights, pass_heights, LaserPeak, PassHeights, Slope};
 use super::stream::{stream_frames, StreamTimes};
 use crate::capture::laser_line::peak_offset;
 use crate::capture::raw::{Linearizer, RawFrame};
@@ -297,6 +297,9 @@ pub struct LaserHeights {
     /// [`LASER_EDGE_TOLERANCE_MM`](super::laser_footprint::LASER_EDGE_TOLERANCE_MM)
     /// (`fit::laser_footprint`; masked `LASER_EDGE`, the height kept).
     pub footprint_edge: Vec<bool>,
+    /// Per pixel, along u and v, the heights its slope is taken from: across a kink or a step
+    /// beside it, not (`fit::laser_footprint::Slope`, `fit::laser_normals`).
+    pub slopes: Vec<[Slope; 2]>,
     /// The heights that place each pixel for the registration, the tables and the estimates, mm,
     /// where they are not `displacement_mm`: the first pass's reading alone, when the
     /// displacement combines several (module doc). None: `displacement_mm`.
@@ -356,14 +359,15 @@ pub fn pass_reading(
 /// Every pixel's surface height from the passes' `readings` (`fit::laser_footprint`'s
 /// combination), filled from the neighbours where none found the laser.
 pub fn heights_from_readings(width: usize, height: usize, readings: &[PassHeights]) -> LaserHeights {
-    let (results, footprint_edge) = combined_heights(width, height, readings);
-    let found: Vec<bool> = results.iter().map(|r| r.is_some()).collect();
-    let mut displacement_mm: Vec<f32> = results.iter().map(|r| r.unwrap_or(0.0)).collect();
+    let combined = combined_heights(width, height, readings);
+    let found: Vec<bool> = combined.y.iter().map(|r| r.is_some()).collect();
+    let mut displacement_mm: Vec<f32> = combined.y.iter().map(|r| r.unwrap_or(0.0)).collect();
     fill_missing(&mut displacement_mm, &found, width, height, 3);
     LaserHeights {
         displacement_mm,
         found,
-        footprint_edge,
+        footprint_edge: combined.flagged,
+        slopes: combined.slopes,
         placement_mm: None,
     }
 }

@@ -41,7 +41,8 @@
 //!   flagged (something the footprint model does not describe, or a shadowed line).
 //!
 //! A pixel is flagged `LASER_EDGE` (informational) where either bound exceeds
-//! [`LASER_EDGE_TOLERANCE_MM`]. A kink's height is the footprint's, the best the laser gives
+//! [`LASER_EDGE_TOLERANCE_MM`]; along an axis where the kink's does, the side its slope is to be
+//! taken from is the one away from the kink ([`Slope`], for `fit::laser_normals`). A kink's height is the footprint's, the best the laser gives
 //! there; where the brightness profile is what is uncertain (a stroke inside the pixel) the
 //! height is the least-squares plane through the 5 × 5 neighbours whose centroid is known (ink
 //! and the page's colour carry no relief), the corrected reading where fewer than 6 are.
@@ -268,13 +269,40 @@ pub fn pass_heights(
     }
 }
 
+/// Along one image axis, the heights a pixel's slope is taken from (`fit::laser_normals`):
+/// both neighbours' (central differences), or where a kink or a step lies beside the pixel, its
+/// own and the neighbour's on the side away from it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Slope {
+    /// The neighbours on both sides (no kink beyond the tolerance near the pixel).
+    #[default]
+    Central,
+    /// The pixel and its neighbour before it (the kink lies after).
+    Backward,
+    /// The pixel and its neighbour after it (the kink lies before).
+    Forward,
+    /// Neither: a kink on each side (a ramp narrower than the pixels' spacing), so neither
+    /// difference is the slope at the pixel's centre; the central one is taken, undetermined.
+    Between,
+}
+
+/// The combined heights of every pixel: [`combined_heights`]'s answer.
+pub struct Combined {
+    /// The height, mm; None where no pass has one.
+    pub y: Vec<Option<f32>>,
+    /// Whether the pixel is flagged `LASER_EDGE`.
+    pub flagged: Vec<bool>,
+    /// Per pixel, along u and v, where its slope is to be taken from ([`Slope`]).
+    pub slopes: Vec<[Slope; 2]>,
+}
+
 /// The heights (mm, None where no pass has one) of an image `width` × `height` from every
 /// pass's `readings`, and whether each is flagged `LASER_EDGE`. Per pixel: the mean of the
 /// readings whose profile is known (of all where none is: flagged), which cancels what is left
 /// of a centroid across the passes' planes (opposite for β = ±15°); flagged where they disagree
 /// beyond the tolerance and the noise (each more than 0.03 mm from their mean beyond 3 σ), or
 /// where a kink's bound from the combined heights exceeds the tolerance.
-pub fn combined_heights(width: usize, height: usize, readings: &[PassHeights]) -> (Vec<Option<f32>>, Vec<bool>) {
+pub fn combined_heights(width: usize, height: usize, readings: &[PassHeights]) -> Combined {
     let n = width * height;
     let mut flagged = vec![false; n];
     let mut sd = vec![0.0; n];
@@ -301,35 +329,62 @@ pub fn combined_heights(width: usize, height: usize, readings: &[PassHeights]) -
             Some(mean)
         })
         .collect();
-    let kinks = kink_bounds(&Grid { w: width, h: height }, &y, &sd);
+    let (kinks, slopes) = kink_bounds(&Grid { w: width, h: height }, &y, &sd);
     for (k, f) in flagged.iter_mut().enumerate() {
         *f = y[k].is_some() && (*f || kinks[k] > LASER_EDGE_TOLERANCE_MM);
     }
-    (y.iter().map(|y| y.map(|y| y as f32)).collect(), flagged)
+    Combined {
+        y: y.iter().map(|y| y.map(|y| y as f32)).collect(),
+        flagged,
+        slopes,
+    }
 }
 
 /// Per pixel, the largest second difference of the heights `y` along either axis at it and its
-/// two neighbours there, less 3 σ of its noise (`sd`: the heights' σ).
-fn kink_bounds(grid: &Grid, y: &[Option<f64>], sd: &[f64]) -> Vec<f64> {
-    let second = |k: usize, axis: usize| -> f64 {
-        let (a, b) = (grid.along(k, axis, -1), grid.along(k, axis, 1));
-        a.zip(b)
-            .and_then(|(a, b)| {
-                let d = (y[a]? - 2.0 * y[k]? + y[b]?).abs();
-                let noise = (sd[a].powi(2) + 4.0 * sd[k].powi(2) + sd[b].powi(2)).sqrt();
-                Some(d - NOISE_SIGMAS * noise)
-            })
-            .unwrap_or(0.0)
+/// two neighbours there, less 3 σ of its noise (`sd`: the heights' σ); and along each axis where
+/// that exceeds the tolerance, the side its slope is taken from: of the sides whose neighbour's
+/// second difference is within the tolerance, the one where it is the smaller (the essentially
+/// non-oscillatory choice of Harten et al. 1987: the one-sided difference that does not reach
+/// across the kink); central where they are equal, [`Slope::Between`] where neither is.
+fn kink_bounds(grid: &Grid, y: &[Option<f64>], sd: &[f64]) -> (Vec<f64>, Vec<[Slope; 2]>) {
+    let second = |k: usize, axis: usize| -> Option<f64> {
+        let (a, b) = (grid.along(k, axis, -1)?, grid.along(k, axis, 1)?);
+        let d = (y[a]? - 2.0 * y[k]? + y[b]?).abs();
+        let noise = (sd[a].powi(2) + 4.0 * sd[k].powi(2) + sd[b].powi(2)).sqrt();
+        Some(d - NOISE_SIGMAS * noise)
+    };
+    let axis = |k: usize, axis: usize| -> (f64, Slope) {
+        let side = |s: isize| grid.along(k, axis, s).filter(|&q| y[q].is_some());
+        let beside = [-1, 1].map(|s| side(s).map(|q| second(q, axis)));
+        let bound = beside
+            .iter()
+            .map(|b| b.flatten().unwrap_or(0.0))
+            .fold(second(k, axis).unwrap_or(0.0), f64::max);
+        if bound <= LASER_EDGE_TOLERANCE_MM || y[k].is_none() {
+            return (bound, Slope::Central);
+        }
+        // A side is clean where its neighbour's second difference is within the tolerance (a
+        // border neighbour's, unknown, is not); with no clean side the pixel lies between two
+        // kinks (a ramp narrower than a pixel) and neither difference gives its slope.
+        let clean = beside.map(|b| b.flatten().filter(|&s| s <= LASER_EDGE_TOLERANCE_MM));
+        let both = beside.iter().all(|b| b.is_some());
+        let slope = match clean {
+            [None, None] if both => Slope::Between,
+            [None, None] => Slope::Central,
+            [Some(_), None] => Slope::Backward,
+            [None, Some(_)] => Slope::Forward,
+            [Some(b), Some(f)] if b < f => Slope::Backward,
+            [Some(b), Some(f)] if f < b => Slope::Forward,
+            _ => Slope::Central,
+        };
+        (bound, slope)
     };
     (0..y.len())
         .map(|k| {
-            let near = |axis: usize| {
-                let n = [-1, 1].map(|s| grid.along(k, axis, s).map_or(0.0, |q| second(q, axis)));
-                second(k, axis).max(n[0]).max(n[1])
-            };
-            near(0).max(near(1))
+            let (u, v) = (axis(k, 0), axis(k, 1));
+            (u.0.max(v.0), [u.1, v.1])
         })
-        .collect()
+        .unzip()
 }
 
 #[cfg(test)]
@@ -346,6 +401,30 @@ mod tests {
     /// Pixel averages of a profile over cells −2..=2 (cell k spans k − ½ .. k + ½).
     fn cells(rho: impl Fn(f64) -> f64 + Copy) -> [Option<f64>; 5] {
         [-2.0, -1.0, 0.0, 1.0, 2.0].map(|k: f64| Some(exact(move |x| rho(x + k)).1))
+    }
+
+    /// Along a row, a kink between two pixels (the flat meeting a slope of 0.2): the pixels on
+    /// each side take their slope from their own side (with no kink in reach, central). A ramp
+    /// one pixel wide: the pixel on it has no clean side (between two kinks), those at its feet
+    /// (a kink at the pixel) two equally clean ones (central), their outer neighbours their own
+    /// side's. A kink within the heights' noise is none.
+    #[test]
+    fn slopes_are_taken_on_the_kinks_clean_side() {
+        let grid = Grid { w: 10, h: 1 };
+        let slopes = |y: &[f64], sd: f64| {
+            let y: Vec<Option<f64>> = y.iter().map(|&v| Some(v)).collect();
+            kink_bounds(&grid, &y, &vec![sd; y.len()])
+                .1
+                .iter()
+                .map(|s| s[0])
+                .collect::<Vec<_>>()
+        };
+        let kink: Vec<f64> = (0..10).map(|i| (0.2 * (i as f64 - 3.4)).max(0.0)).collect();
+        let (c, b, f, x) = (Slope::Central, Slope::Backward, Slope::Forward, Slope::Between);
+        assert_eq!(slopes(&kink, 0.0), [c, c, b, b, f, f, c, c, c, c]);
+        let ramp = [0.0, 0.0, 0.0, 0.0, 0.15, 0.3, 0.3, 0.3, 0.3, 0.3];
+        assert_eq!(slopes(&ramp, 0.0), [c, c, b, c, x, c, f, c, c, c]);
+        assert_eq!(slopes(&kink, 0.1), [c; 10]);
     }
 
     /// A step between pure neighbours is located exactly (the one-step model); a dark stroke

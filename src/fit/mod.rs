@@ -16,6 +16,7 @@ pub mod flat;
 pub mod frame_span;
 pub mod laser;
 pub mod laser_footprint;
+pub mod laser_normals;
 pub mod models;
 pub mod models_out;
 pub mod noise;

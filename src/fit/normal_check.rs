@@ -17,7 +17,13 @@
 //!   pass cannot place: the surface tilts it out of that pass's window), a pass's α lies on the
 //!   bound of the tables' α range (the fit railed, its lobe mean means nothing), or the passes'
 //!   ρ_s/α differ by more than a factor [`MAX_PASS_RATIO`] (one surface point has one lobe);
-//! * **the residual is beyond the noise** in a pass (below).
+//! * **the residual is beyond the noise** in a pass (below);
+//! * **the laser does not give the slope** where the blend takes the laser's normal (a specular
+//!   weight below 1): along an image axis the pixel lies between two kinks of the displacement
+//!   (`fit::laser_footprint::Slope::Between`: the second differences at both its neighbours
+//!   beyond the tolerance, a ramp narrower than the pixels' spacing such as the gold's 1 mm
+//!   edges), so neither one-sided difference nor the central one is the slope at its centre
+//!   (`fit::laser_normals`; set with the laser's edge flags, `fit::run`).
 //!
 //! The residual rule. A pass's K residual bins each average the L frames of their τ interval
 //! (`fit::accumulate`), so under the noise model of one linear sample σ²(x) = read² +
@@ -74,7 +80,9 @@
 //! Deviation from the paper: it blends every pixel's normals by ρ_s/α alone and flags nothing.
 
 use super::flat::StoredFit;
+use super::laser_footprint::Slope;
 use super::noise::NoiseModel;
+use super::surface::specular_weight;
 use crate::maps::mask;
 
 /// Least |det| of the §7.2 system relative to the product of its rows' absolute sums.
@@ -128,6 +136,14 @@ pub fn passes_disagree(fits: &[StoredFit], alphas: &[f64]) -> bool {
     }
     let (ra, rb) = (height(a), height(b));
     !(ra > 0.0 && rb > 0.0) || (ra / rb).ln().abs() > MAX_PASS_RATIO.ln()
+}
+
+/// Whether the laser leaves the normal undetermined where the blend takes it (module doc):
+/// along an axis the pixel lies between two kinks of the displacement (`slopes`,
+/// `fit::laser_footprint::Slope::Between`), and §7.2's blend gives the laser's normal a part
+/// (the specular weight of `rho_s`, `alpha` below 1).
+pub fn laser_undetermined(slopes: [Slope; 2], rho_s: [f32; 3], alpha: f32) -> bool {
+    slopes.contains(&Slope::Between) && specular_weight(mean3(rho_s), alpha as f64) < 1.0
 }
 
 /// Whether the §7.2 solve leaves the normal undetermined: `solved` whether it gave a

@@ -119,7 +119,7 @@ pub(super) fn fit_rect_models(
     let displacement_full = laser.map(|l| &l.displacement_mm[..]);
     let t3 = Instant::now();
     // §7.2 needs two passes at distinct β; §7.1's normals come from the laser's displacement.
-    let laser_full = displacement_full.map(|d| normals_from_displacement(cam, d, 1.2));
+    let laser_full = laser.map(|l| super::laser_normals::laser_normals(cam, l, 1.2));
     let laser_normals = laser_full.as_ref().map(|l| crop(l, &tile, w));
     let displacement: Option<Vec<f32>> = displacement_full.map(|d| crop(d, &tile, w));
     let (normal_tables, seconds_normal_tables) =
@@ -181,14 +181,14 @@ fn estimate_models(
     let w = g.capture.camera.width();
     let normals = (normal_tables, g.laser_normals);
     let mut out = estimate_pixels(passes, normals, s, g.tile, g.height_at, g.no_laser, g.bin_noise);
-    flag_laser_edges(&mut out.flags, laser, g.tile, w);
+    flag_laser_edges((&mut out.flags, &out.material), laser, g.tile, w);
     let at = (g.tile, g.height_at);
     let extras =
         super::refine_pass::refine_maps_normals(g.capture, g.pass_ids, passes, s, at, Some(normal_tables), &mut out);
     refill(&out.flags, out.normals.as_deref_mut(), fill);
     let mut estimates = super::models::estimate_others(g, passes, s, others)?;
     for e in &mut estimates {
-        flag_laser_edges(&mut e.out.flags, laser, g.tile, w);
+        flag_laser_edges((&mut e.out.flags, &e.out.material), laser, g.tile, w);
         refill(&e.out.flags, e.out.normals.as_deref_mut(), fill);
     }
     Ok((out, extras, estimates))
@@ -206,13 +206,24 @@ fn fill_normals(
 }
 
 /// Sets `LASER_EDGE` in the `flags` of `tile`'s pixels where the laser's footprint straddles an
-/// edge (§7.1, `fit::laser_footprint`; informational), in an image `width` pixels wide.
-fn flag_laser_edges(flags: &mut [u32], laser: Option<&super::laser::LaserHeights>, tile: &PixelRect, width: usize) {
+/// edge (§7.1, `fit::laser_footprint`; informational), and `NORMAL_FILLED` where the laser
+/// leaves a normal the blend takes undetermined (`normal_check::laser_undetermined`, with the
+/// pixel's `material`), in an image `width` pixels wide.
+fn flag_laser_edges(
+    (flags, material): (&mut [u32], &crate::maps::MaterialMaps),
+    laser: Option<&super::laser::LaserHeights>,
+    tile: &PixelRect,
+    width: usize,
+) {
     if let Some(l) = laser {
         for (p, f) in flags.iter_mut().enumerate() {
             let (i, j) = tile.pixel(p);
             if l.footprint_edge[j * width + i] {
                 *f |= crate::maps::mask::LASER_EDGE;
+            }
+            let slopes = l.slopes[j * width + i];
+            if super::normal_check::laser_undetermined(slopes, material.rho_s[p], material.alpha[p]) {
+                *f |= crate::maps::mask::NORMAL_FILLED;
             }
         }
     }
@@ -289,8 +300,7 @@ fn preview_passes(
     };
     let t = Instant::now();
     let (cam, w) = (&capture.camera, capture.camera.width());
-    let displacement = laser.map(|l| &l.displacement_mm[..]);
-    let laser_full = displacement.map(|d| normals_from_displacement(cam, d, 1.2));
+    let laser_full = laser.map(|l| super::laser_normals::laser_normals(cam, l, 1.2));
     let laser_normals = laser_full.as_ref().map(|l| crop(l, tile, w));
     let ids = &pass_ids[..done.len()];
     let table_height = mid_height(&table_heights(cam, placement));
@@ -302,7 +312,8 @@ fn preview_passes(
     // The residual rule as the fit applies it (`residual_noise`), over the passes so far.
     let inputs = Inputs::new(capture, ids, *tile, height_at, (&laser_full, &laser_normals));
     let noise = bin_noise(&inputs, done, normals.0, s, None);
-    let out = estimate_pixels(done, normals, s, tile, height_at, &no_laser, noise.as_deref());
+    let mut out = estimate_pixels(done, normals, s, tile, height_at, &no_laser, noise.as_deref());
+    flag_laser_edges((&mut out.flags, &out.material), laser, tile, w);
     trace_time("preview: the passes so far estimated", &t);
     preview.passes_fitted(done.len(), pass_ids.len(), &out.material, &out.flags);
     trace_time("preview: written", &t);
