@@ -356,7 +356,7 @@ fn evaluate_scores_mixed_truth_with_each_pixels_model() {
 /// The manuscript with GGX gold beside Ward vellum and ink (`Manuscript::with_ggx_gold`), 96 × 72,
 /// two passes at ±15° with the laser: the same checks as the card's, the Ward materials relit
 /// at ≥ 40 dB under the light near the specular direction by the Ward fit and by the choice
-/// (issue 24 §1), and the figures of docs/figures.md. Not in the default run (about 40 s of CPU):
+/// (issue 24 §1), and the figures of docs/figures.md. Not in the default run (≈ 16 s wall, 20 s CPU):
 /// `cargo test --profile fast --test e2e models::model_choice_and_relit -- --ignored --nocapture`.
 #[test]
 #[ignore]

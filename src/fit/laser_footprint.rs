@@ -427,6 +427,63 @@ mod tests {
         assert_eq!(slopes(&kink, 0.1), [c; 10]);
     }
 
+    /// The laser's normals beside a kink (the flat meeting a slope of 0.2 at x = 0, between the
+    /// camera's two middle columns; point heights): each of the two pixels either side takes its
+    /// own side's plane's normal, where the smoothed central differences are degrees off.
+    #[test]
+    fn normals_beside_a_kink_are_their_own_sides() {
+        use crate::capture::Intrinsics;
+        use crate::Vec3;
+        let (w, h) = (32usize, 24usize);
+        let cam = Camera::tilted(
+            Intrinsics::centred(w as u32, h as u32, 200.0),
+            Vec3::zeros(),
+            600.0,
+            30.0,
+        );
+        let at = |k: usize, d: f64| {
+            cam.point_on_plane((k % w) as f64 + 0.5, (k / w) as f64 + 0.5, d)
+                .unwrap()
+        };
+        // Where each pixel's ray meets the surface (a fixed point: the slope is small).
+        let y: Vec<f64> = (0..w * h)
+            .map(|k| (0..50).fold(0.0, |d, _| (0.2 * at(k, d).x).max(0.0)))
+            .collect();
+        let known: Vec<Option<f64>> = y.iter().map(|&v| Some(v)).collect();
+        let (kinks, slopes) = kink_bounds(&Grid { w, h }, &known, &vec![0.0; w * h]);
+        let laser = crate::fit::laser::LaserHeights {
+            displacement_mm: y.iter().map(|&v| v as f32).collect(),
+            found: vec![true; w * h],
+            footprint_edge: kinks.iter().map(|&b| b > LASER_EDGE_TOLERANCE_MM).collect(),
+            slopes,
+            placement_mm: None,
+        };
+        let ours = crate::fit::laser_normals::laser_normals(&cam, &laser, 1.2);
+        let smoothed = crate::fit::surface::normals_from_displacement(&cam, &laser.displacement_mm, 1.2);
+        let off = |n: [f32; 3], k: usize| {
+            let truth = if at(k, y[k]).x < 0.0 {
+                Vec3::y()
+            } else {
+                Vec3::new(-0.2, 1.0, 0.0).normalize()
+            };
+            let n = Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64).normalize();
+            n.dot(&truth).clamp(-1.0, 1.0).acos().to_degrees()
+        };
+        for j in 2..h - 2 {
+            for i in w / 2 - 2..w / 2 + 2 {
+                let k = j * w + i;
+                assert!(off(ours[k], k) < 0.01, "({i}, {j}): {:.3}°", off(ours[k], k));
+                if i == w / 2 - 1 || i == w / 2 {
+                    assert!(
+                        off(smoothed[k], k) > 1.0,
+                        "({i}, {j}) smoothed: {:.3}°",
+                        off(smoothed[k], k)
+                    );
+                }
+            }
+        }
+    }
+
     /// A step between pure neighbours is located exactly (the one-step model); a dark stroke
     /// that continues into the next pixel is too, with the darkest level seen in the window;
     /// a stroke inside the pixel between two bright neighbours is centred with an uncertainty
