@@ -13,18 +13,23 @@
 //! specular direction they held 94 % of the Ward materials' squared error (37.2 dB).
 //!
 //! So along each axis where `fit::laser_footprint` finds a kink beyond the tolerance beside the
-//! pixel, its tangent is the one-sided difference of the unsmoothed heights on the side away
-//! from the kink ([`Slope`], the essentially non-oscillatory choice: the side whose neighbour's
-//! second difference is the smaller, of those within the tolerance); along an axis with no kink
-//! near, the unsmoothed central difference. Every other pixel keeps the smoothed normal. On that
-//! manuscript the flagged pixels' normals are then 0.04° off (median; 0.22° at p90) and the Ward
-//! materials relight at 47.7 dB. A pixel between two kinks along an axis ([`Slope::Between`]: a
+//! pixel, its tangent is one-sided, on the side away from the kink ([`Slope`], the essentially
+//! non-oscillatory choice: the side whose neighbour's second difference is the smaller, of those
+//! within the tolerance): the least-squares line through the unsmoothed heights' points of the
+//! pixel and its neighbours on that side within the smoothing's reach (⌈2σ⌉ = 3 pixels); along
+//! an axis with no kink near, the unsmoothed central difference. Every other pixel keeps the
+//! smoothed normal. On that manuscript the flagged pixels' normals are then 0.05° off (median;
+//! 0.37° at p90) and the Ward materials relight at 46.8 dB. The line, not the two-point
+//! difference (0.22° at p90, 47.7 dB there): on the relief target the laser's footprints leave
+//! heights up to the tolerance off at material edges, second differences read as kinks, and the
+//! two-point difference gave a worst valid normal of 2.93° (1.58° with the line; docs/figures.md's
+//! relief section records 1.03° with the smoothed normals). A pixel between two kinks along an axis ([`Slope::Between`]: a
 //! ramp narrower than the pixels' spacing, the gold's 1 mm edges) has no such side; its slope is
 //! not determined by the heights, and where the blend takes the laser's normal it is flagged
-//! `NORMAL_FILLED` (`normal_check::laser_undetermined`). Deviation: a one-sided difference is
-//! first-order (its error is the curvature times half a pixel: on the page's curl ≤ 0.12°)
-//! and carries the laser's noise unsmoothed (√2 times the heights' σ over a pixel, against a
-//! kink that the flag requires to exceed the tolerance beyond 3 σ).
+//! `NORMAL_FILLED` (`normal_check::laser_undetermined`). Deviation: a one-sided line is
+//! first-order (its error is the curvature times its mean offset, 1.5 pixels: on the page's curl
+//! ≤ 0.4°), it may reach past a second kink within 3 pixels on its side, and it carries the
+//! laser's noise less smoothed than the Gaussian's.
 
 use super::laser::LaserHeights;
 use super::laser_footprint::Slope;
@@ -37,24 +42,40 @@ pub fn laser_normals(camera: &Camera, laser: &LaserHeights, sigma_px: f64) -> Ve
     let d = &laser.displacement_mm;
     let mut out = normals_from_displacement(camera, d, sigma_px);
     let (w, h) = (camera.width(), camera.height());
-    let point = |i: usize, j: usize| camera.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, d[j * w + i] as f64);
+    let point = |i: isize, j: isize| {
+        let inside = i >= 0 && j >= 0 && (i as usize) < w && (j as usize) < h;
+        let k = (j as usize) * w + i as usize;
+        inside
+            .then(|| camera.point_on_plane(i as f64 + 0.5, j as f64 + 0.5, d[k] as f64))
+            .flatten()
+    };
+    // On a kink's clean side, the points within the smoothing's reach (⌈2σ⌉ pixels).
+    let reach = (2.0 * sigma_px).ceil().max(1.0) as isize;
     for (k, slopes) in laser.slopes.iter().enumerate() {
         if slopes == &[Slope::Central; 2] {
             continue;
         }
-        let (i, j) = (k % w, k / w);
-        // The pixels a tangent is taken between, along one axis.
-        let ends = |at: usize, len: usize, slope: Slope| match slope {
-            Slope::Backward => (at.saturating_sub(1), at),
-            Slope::Forward => (at, (at + 1).min(len - 1)),
-            Slope::Central | Slope::Between => (at.saturating_sub(1), (at + 1).min(len - 1)),
+        let (i, j) = ((k % w) as isize, (k / w) as isize);
+        // The tangent along one axis: the least-squares line through the pixel's points at the
+        // offsets its slope is taken over (a central difference where it is central).
+        let tangent = |axis: usize, slope: Slope| -> Option<crate::Vec3> {
+            let offsets: Vec<isize> = match slope {
+                Slope::Backward => (-reach..=0).collect(),
+                Slope::Forward => (0..=reach).collect(),
+                Slope::Central | Slope::Between => vec![-1, 1],
+            };
+            let at = |s: isize| if axis == 0 { point(i + s, j) } else { point(i, j + s) };
+            let pts: Vec<(f64, crate::Vec3)> = offsets.iter().filter_map(|&s| Some((s as f64, at(s)?))).collect();
+            let n = pts.len() as f64;
+            let mean_s = pts.iter().map(|p| p.0).sum::<f64>() / n;
+            let mean_p = pts.iter().map(|p| p.1).sum::<crate::Vec3>() / n;
+            let var: f64 = pts.iter().map(|p| (p.0 - mean_s).powi(2)).sum();
+            (pts.len() >= 2 && var > 0.0).then(|| pts.iter().map(|p| (p.1 - mean_p) * (p.0 - mean_s)).sum())
         };
-        let (i0, i1) = ends(i, w, slopes[0]);
-        let (j0, j1) = ends(j, h, slopes[1]);
-        let (Some(a), Some(b), Some(c), Some(e)) = (point(i0, j), point(i1, j), point(i, j0), point(i, j1)) else {
+        let (Some(tu), Some(tv)) = (tangent(0, slopes[0]), tangent(1, slopes[1])) else {
             continue;
         };
-        let mut n = (b - a).cross(&(e - c));
+        let mut n = tu.cross(&tv);
         if n.y < 0.0 {
             n = -n;
         }
