@@ -22,11 +22,13 @@
 //! 0.37° at p90) and the Ward materials relight at 46.8 dB. The line, not the two-point
 //! difference (0.22° at p90, 47.7 dB there): on the relief target the laser's footprints leave
 //! heights up to the tolerance off at material edges, second differences read as kinks, and the
-//! two-point difference gave a worst valid normal of 2.93° (1.58° with the line; docs/figures.md's
-//! relief section records 1.03° with the smoothed normals). A pixel between two kinks along an axis ([`Slope::Between`]: a
-//! ramp narrower than the pixels' spacing, the gold's 1 mm edges) has no such side; its slope is
-//! not determined by the heights, and where the blend takes the laser's normal it is flagged
-//! `NORMAL_FILLED` (`normal_check::laser_undetermined`). Deviation: a one-sided line is
+//! two-point difference gave a worst valid normal of 2.93° (1.58° with the line;
+//! docs/figures.md's relief section records 1.03° with the smoothed normals).
+//!
+//! A pixel between two kinks along an axis ([`Slope::Between`]: a ramp narrower than the pixels'
+//! spacing, the gold's 1 mm edges) has no such side; its slope is not determined by the heights,
+//! and where the blend takes the laser's normal it is flagged `NORMAL_FILLED`
+//! (`normal_check::laser_undetermined`). Deviation: a one-sided line is
 //! first-order (its error is the curvature times its mean offset, 1.5 pixels: on the page's curl
 //! ≤ 0.4°), it may reach past a second kink within 3 pixels on its side, and it carries the
 //! laser's noise less smoothed than the Gaussian's.
