@@ -152,6 +152,63 @@ fn fit_tile_and_merge_from_the_command_line() {
     assert!(!d.path().join("bad").exists());
 }
 
+/// A refined fit (`--lobes 2`: the least-squares refinement, its σ maps and second lobes) in
+/// tiles merges into the whole fit's maps, σ and second lobes bit for bit (the σ's noise model
+/// comes from the same rows whichever tile is fitted, `fit::refine_pass`); a tile fitted
+/// without them is refused.
+#[test]
+fn refined_tiles_merge_with_their_sigma_and_second_lobes() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |s: &str| d.path().join(s).to_str().unwrap().to_string();
+    let sim = [
+        "simulate",
+        "--out",
+        &p("scan"),
+        "--size",
+        "48x36",
+        "--step",
+        "2",
+        "--noise",
+        "0.01",
+    ];
+    let (ok, text) = lls(&sim);
+    assert!(ok, "{text}");
+    let (ok, text) = lls(&["fit", &p("scan"), "--out", &p("whole"), "--lobes", "2"]);
+    assert!(ok, "{text}");
+    for (name, tile) in [("a", "0,0,48,20"), ("b", "0,20,30,16"), ("c", "30,20,18,16")] {
+        let (ok, text) = lls(&["fit", &p("scan"), "--out", &p(name), "--tile", tile, "--lobes", "2"]);
+        assert!(ok, "{text}");
+    }
+    let (ok, text) = lls(&["merge", &p("a"), &p("b"), &p("c"), "--out", &p("merged")]);
+    assert!(ok, "{text}");
+    let (a, b) = (
+        lls::maps::io::read_maps(&d.path().join("merged")).unwrap(),
+        lls::maps::io::read_maps(&d.path().join("whole")).unwrap(),
+    );
+    assert_identical(&a, &b);
+    let bits = |m: &Maps| {
+        let u = m.uncertainty.as_ref().expect("σ maps");
+        let l = m.second_lobe.as_ref().expect("second lobes");
+        let v: Vec<u32> = (u.rho_d.iter().flatten().chain(u.rho_s.iter().flatten()).chain(&u.alpha))
+            .chain(l.rho_s.iter().flatten().chain(&l.alpha))
+            .map(|x| x.to_bits())
+            .collect();
+        v
+    };
+    let (ua, ub) = (bits(&a), bits(&b));
+    assert!(
+        ua.iter()
+            .any(|&x| f32::from_bits(x).is_finite() && f32::from_bits(x) > 0.0),
+        "σ written"
+    );
+    assert!(ua == ub, "the merged σ and second lobes differ from the whole fit's");
+    let (ok, text) = lls(&["fit", &p("scan"), "--out", &p("plain"), "--tile", "30,20,18,16"]);
+    assert!(ok, "{text}");
+    let (ok, text) = lls(&["merge", &p("a"), &p("b"), &p("plain"), "--out", &p("bad")]);
+    assert!(!ok && text.contains("different set of maps"), "{text}");
+    assert!(!d.path().join("bad").exists());
+}
+
 #[test]
 fn grid_tiles_cover_the_image_once() {
     let t = grid_tiles(10, 7, 3, 2);

@@ -3,15 +3,16 @@
 //! Each tile's maps carry their rectangle in the full image and the tile's own camera (the full
 //! camera with the principal point moved). A merge checks that the tiles come from one image
 //! (same full size, same camera once uncropped, same source and the same set of maps) and cover
-//! it exactly once, then copies every pixel: the result equals the untiled fit bit for bit
-//! (see `fit::run` for why each tile's pixels are).
+//! it exactly once, then copies every pixel — the σ maps and second lobes of a refined fit
+//! included: the result equals the untiled fit bit for bit (see `fit::run` for why each tile's
+//! pixels are, and `fit::refine_pass` for why their σ are).
 //!
 //! Rectified maps folders (`lls rectify`) are merged by [`mosaic`]: their texel grids put
 //! together on the object's plane.
 
 pub mod mosaic;
 
-use super::{Maps, MaterialMaps, Tile};
+use super::{Maps, MaterialMaps, SecondLobe, Tile, Uncertainty};
 use crate::capture::PixelRect;
 use crate::{LlsError, Result};
 
@@ -75,6 +76,8 @@ fn check_same_maps(p: &std::path::Path, m: &Maps, first_path: &std::path::Path, 
             m.displacement_mm.is_some(),
             m.normal.is_some(),
             m.translucency.is_some(),
+            m.uncertainty.as_ref().map(|u| u.normal_deg.is_some()),
+            m.second_lobe.is_some(),
         )
     };
     if kinds(m) != kinds(first) {
@@ -171,8 +174,16 @@ fn copy_tiles(
         tile: None,
         rectified: None,
         model: first.model,
-        uncertainty: None,
-        second_lobe: None,
+        uncertainty: first.uncertainty.as_ref().map(|u| Uncertainty {
+            rho_d: vec![[0.0; 3]; n],
+            rho_s: vec![[0.0; 3]; n],
+            alpha: vec![0.0; n],
+            normal_deg: u.normal_deg.as_ref().map(|_| vec![0.0; n]),
+        }),
+        second_lobe: first.second_lobe.as_ref().map(|_| SecondLobe {
+            rho_s: vec![[0.0; 3]; n],
+            alpha: vec![0.0; n],
+        }),
     };
     for (_, m) in tiles {
         let r = m.tile.expect("checked above").rect;
@@ -193,9 +204,27 @@ fn copy_tiles(
             if let (Some(o), Some(s)) = (out.translucency.as_mut(), m.translucency.as_ref()) {
                 o[k] = s[q];
             }
+            copy_extras(&mut out, m, k, q);
         }
     }
     out
+}
+
+/// Pixel `q` of tile `m`'s σ maps and second lobe into pixel `k` of `out` (where both hold them:
+/// every tile does where the first does, `check_same_maps`).
+fn copy_extras(out: &mut Maps, m: &Maps, k: usize, q: usize) {
+    if let (Some(o), Some(s)) = (out.uncertainty.as_mut(), m.uncertainty.as_ref()) {
+        o.rho_d[k] = s.rho_d[q];
+        o.rho_s[k] = s.rho_s[q];
+        o.alpha[k] = s.alpha[q];
+        if let (Some(o), Some(s)) = (o.normal_deg.as_mut(), s.normal_deg.as_ref()) {
+            o[k] = s[q];
+        }
+    }
+    if let (Some(o), Some(s)) = (out.second_lobe.as_mut(), m.second_lobe.as_ref()) {
+        o.rho_s[k] = s.rho_s[q];
+        o.alpha[k] = s.alpha[q];
+    }
 }
 
 fn same_camera(a: &crate::capture::Camera, b: &crate::capture::Camera) -> bool {
