@@ -78,32 +78,30 @@ fn lls(args: &[&str]) -> (bool, String) {
     (out.status.success(), text)
 }
 
+/// In `dir`: a 48×36 capture simulated with `sim` (2 mm steps), fitted whole (`whole/`) and in
+/// three uneven tiles (`a/`, `b/`, `c/`) with `fit`, and the tiles merged (`merged/`); what the
+/// merge printed.
+fn fit_whole_and_in_tiles(dir: &std::path::Path, sim: &[&str], fit: &[&str]) -> String {
+    let p = |s: &str| dir.join(s).to_str().unwrap().to_string();
+    let scan = p("scan");
+    let run = |args: Vec<&str>| {
+        let (ok, text) = lls(&args);
+        assert!(ok, "{text}");
+        text
+    };
+    run([&["simulate", "--out", &scan, "--size", "48x36", "--step", "2"][..], sim].concat());
+    run([&["fit", &scan, "--out", &p("whole")][..], fit].concat());
+    for (name, tile) in [("a", "0,0,48,20"), ("b", "0,20,30,16"), ("c", "30,20,18,16")] {
+        run([&["fit", &scan, "--out", &p(name), "--tile", tile][..], fit].concat());
+    }
+    run(vec!["merge", &p("a"), &p("b"), &p("c"), "--out", &p("merged")])
+}
+
 #[test]
 fn fit_tile_and_merge_from_the_command_line() {
     let d = tempfile::tempdir().unwrap();
     let p = |s: &str| d.path().join(s).to_str().unwrap().to_string();
-    let (ok, text) = lls(&[
-        "simulate",
-        "--out",
-        &p("scan"),
-        "--size",
-        "48x36",
-        "--step",
-        "2",
-        "--beta",
-        "15",
-        "--beta",
-        "-15",
-    ]);
-    assert!(ok, "{text}");
-    let (ok, text) = lls(&["fit", &p("scan"), "--out", &p("whole")]);
-    assert!(ok, "{text}");
-    for (name, tile) in [("a", "0,0,48,20"), ("b", "0,20,30,16"), ("c", "30,20,18,16")] {
-        let (ok, text) = lls(&["fit", &p("scan"), "--out", &p(name), "--tile", tile]);
-        assert!(ok, "{text}");
-    }
-    let (ok, text) = lls(&["merge", &p("a"), &p("b"), &p("c"), "--out", &p("merged")]);
-    assert!(ok, "{text}");
+    let text = fit_whole_and_in_tiles(d.path(), &["--beta", "15", "--beta", "-15"], &[]);
     assert!(text.contains("48×36"), "{text}");
     let (a, b) = (
         lls::maps::io::read_maps(&d.path().join("merged")).unwrap(),
@@ -160,27 +158,7 @@ fn fit_tile_and_merge_from_the_command_line() {
 fn refined_tiles_merge_with_their_sigma_and_second_lobes() {
     let d = tempfile::tempdir().unwrap();
     let p = |s: &str| d.path().join(s).to_str().unwrap().to_string();
-    let sim = [
-        "simulate",
-        "--out",
-        &p("scan"),
-        "--size",
-        "48x36",
-        "--step",
-        "2",
-        "--noise",
-        "0.01",
-    ];
-    let (ok, text) = lls(&sim);
-    assert!(ok, "{text}");
-    let (ok, text) = lls(&["fit", &p("scan"), "--out", &p("whole"), "--lobes", "2"]);
-    assert!(ok, "{text}");
-    for (name, tile) in [("a", "0,0,48,20"), ("b", "0,20,30,16"), ("c", "30,20,18,16")] {
-        let (ok, text) = lls(&["fit", &p("scan"), "--out", &p(name), "--tile", tile, "--lobes", "2"]);
-        assert!(ok, "{text}");
-    }
-    let (ok, text) = lls(&["merge", &p("a"), &p("b"), &p("c"), "--out", &p("merged")]);
-    assert!(ok, "{text}");
+    fit_whole_and_in_tiles(d.path(), &["--noise", "0.01"], &["--lobes", "2"]);
     let (a, b) = (
         lls::maps::io::read_maps(&d.path().join("merged")).unwrap(),
         lls::maps::io::read_maps(&d.path().join("whole")).unwrap(),
