@@ -81,8 +81,8 @@ fn scores(c: &Case, fit: &FitOutput) -> Vec<MaterialScore> {
     score_materials(&c.sim.truth, &fit.maps, &c.sim.material_id, &c.sim.material_names)
 }
 
-fn covered(c: &Case) -> Vec<Coverage> {
-    let cov = coverage(&c.sim.truth, &c.lsq.maps, &c.sim.material_id, &c.sim.material_names);
+fn covered(sim: &Simulated, maps: &lls::maps::Maps) -> Vec<Coverage> {
+    let cov = coverage(&sim.truth, maps, &sim.material_id, &sim.material_names);
     eprintln!("{}", format_coverage(&cov));
     cov
 }
@@ -90,8 +90,13 @@ fn covered(c: &Case) -> Vec<Coverage> {
 /// Every scored material: most of its valid pixels have uncertainties, and the true value lies
 /// within ±2σ for 93–97 % of them, for each of `what` (ρ_d, ρ_s, α).
 fn check_coverage(c: &Case, what: &[&str]) {
-    let cov = covered(c);
-    for (m, named) in cov.iter().zip(&c.sim.materials) {
+    check_coverage_of(&c.sim, &c.lsq.maps, what);
+}
+
+/// [`check_coverage`] of the refined `maps` of `sim`.
+fn check_coverage_of(sim: &Simulated, maps: &lls::maps::Maps, what: &[&str]) {
+    let cov = covered(sim, maps);
+    for (m, named) in cov.iter().zip(&sim.materials) {
         if !named.scored {
             continue;
         }
@@ -299,5 +304,34 @@ fn normal_errors(sim: &Simulated, est: &lls::maps::Maps) {
                 e[e.len() * 9 / 10]
             );
         }
+    }
+}
+
+/// The same target with GGX's lobes (`lls simulate --model ggx`, fitted with `--model ggx`, the
+/// model glTF exports): ±2σ holds ρ_d, ρ_s and α for 93–97 % of every material's pixels
+/// (measured 93–95 %; Beckmann's, measured once, 93–96 %).
+#[test]
+fn uncertainties_are_calibrated_for_ggx() {
+    for model in [lls::brdf::Model::Ggx] {
+        let dir = tempfile::tempdir().unwrap();
+        let scan = dir.path().join("scan");
+        std::fs::create_dir_all(&scan).unwrap();
+        let mut s = SimSettings {
+            noise_rel: 0.01,
+            read_noise: 0.001,
+            seed: 24,
+            ..SimSettings::default()
+        };
+        s.strata.model = model;
+        let sim = simulate(&TestCard::default(), &s, &scan, &|_| {}).unwrap();
+        let capture = Capture::load(&scan).unwrap();
+        let settings = FitSettings {
+            refine: Refine::Lsq,
+            model,
+            ..Default::default()
+        };
+        let lsq = fit_capture(&capture, &settings, &|_, _| {}).unwrap();
+        eprintln!("{model:?}");
+        check_coverage_of(&sim, &lsq.maps, &["ρ_d", "ρ_s", "α"]);
     }
 }
