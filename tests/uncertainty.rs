@@ -312,26 +312,24 @@ fn normal_errors(sim: &Simulated, est: &lls::maps::Maps) {
 /// (measured 93–95 %; Beckmann's, measured once, 93–96 %).
 #[test]
 fn uncertainties_are_calibrated_for_ggx() {
-    for model in [lls::brdf::Model::Ggx] {
-        let dir = tempfile::tempdir().unwrap();
-        let scan = dir.path().join("scan");
-        std::fs::create_dir_all(&scan).unwrap();
-        let mut s = SimSettings {
-            noise_rel: 0.01,
-            read_noise: 0.001,
-            seed: 24,
-            ..SimSettings::default()
-        };
-        s.strata.model = model;
-        let sim = simulate(&TestCard::default(), &s, &scan, &|_| {}).unwrap();
-        let capture = Capture::load(&scan).unwrap();
-        let settings = FitSettings {
-            refine: Refine::Lsq,
-            model,
-            ..Default::default()
-        };
-        let lsq = fit_capture(&capture, &settings, &|_, _| {}).unwrap();
-        eprintln!("{model:?}");
-        check_coverage_of(&sim, &lsq.maps, &["ρ_d", "ρ_s", "α"]);
-    }
+    let model = lls::brdf::Model::Ggx;
+    let dir = tempfile::tempdir().unwrap();
+    let scan = dir.path().join("scan");
+    std::fs::create_dir_all(&scan).unwrap();
+    let mut s = SimSettings {
+        noise_rel: 0.01,
+        read_noise: 0.001,
+        seed: 24,
+        ..SimSettings::default()
+    };
+    s.strata.model = model;
+    let sim = simulate(&TestCard::default(), &s, &scan, &|_| {}).unwrap();
+    let capture = Capture::load(&scan).unwrap();
+    let settings = FitSettings {
+        refine: Refine::Lsq,
+        model,
+        ..Default::default()
+    };
+    let lsq = fit_capture(&capture, &settings, &|_, _| {}).unwrap();
+    check_coverage_of(&sim, &lsq.maps, &["ρ_d", "ρ_s", "α"]);
 }
