@@ -199,6 +199,7 @@ fn estimate_noise(ctx: &Ctx, passes: &[PassFit], s: &super::FitSettings, out: &P
         return estimate(&noise_samples(ctx, out, &valid));
     }
     let stride = (rows.len() * w).div_ceil(NOISE_PIXELS).max(1);
+    let lobes = super::residual_noise::lobes(passes, s);
     let picked = |r: usize| (0..w).filter(move |i| (r * w + i).is_multiple_of(stride));
     let samples: Vec<NoiseSample> = (rows.iter().enumerate())
         .flat_map(|(r, &j)| match super::residual_noise::row_in(&ctx.tile, w, j) {
@@ -210,7 +211,7 @@ fn estimate_noise(ctx: &Ctx, passes: &[PassFit], s: &super::FitSettings, out: &P
                     .collect();
                 noise_samples(ctx, out, &pixels)
             }
-            false => row_noise_samples(ctx, passes, s, (r, j), &picked(r).collect::<Vec<_>>()),
+            false => row_noise_samples(ctx, (passes, &lobes), s, (r, j), &picked(r).collect::<Vec<_>>()),
         })
         .collect();
     estimate(&samples)
@@ -232,19 +233,18 @@ fn noise_samples(ctx: &Ctx, out: &PixelMaps, pixels: &[usize]) -> Vec<NoiseSampl
 }
 
 /// [`noise_samples`] at columns `columns` of sample row `r` (image row `j`), fitted from the
-/// row's own accumulators (`PassFit::sample`) as the tile's pixels are: the moments, then the
-/// refinement.
+/// row's own accumulators (`PassFit::sample`) and the passes' bin `lobes` as the tile's pixels
+/// are: the moments, then the refinement.
 fn row_noise_samples(
     ctx: &Ctx,
-    passes: &[PassFit],
+    (passes, lobes): (&[PassFit], &[crate::tables::BinLobes]),
     s: &super::FitSettings,
     (r, j): (usize, usize),
     columns: &[usize],
 ) -> Vec<NoiseSample> {
     let w = ctx.capture.camera.width();
     let accs: Vec<&PassAccumulator> = passes.iter().filter_map(|p| p.sample[r].as_ref()).collect();
-    let lobes: Vec<_> = passes.iter().map(|p| p.tables.bin_lobes(ctx.a, s.bins)).collect();
-    let pixel_ctx = super::residual_noise::context(passes, accs.clone(), &lobes, (None, None), s, None);
+    let pixel_ctx = super::residual_noise::context(passes, accs.clone(), lobes, (None, None), s, None);
     let rect = super::residual_noise::row_rect(w, j);
     let out = super::pixel::pixel_maps(&pixel_ctx, &rect, ctx.height_at, &|_, _| false);
     let row = Ctx {

@@ -121,7 +121,8 @@ pub(super) fn estimate_pixels(
     pixel_maps(&ctx, tile, height_at, no_laser)
 }
 
-fn lobes(passes: &[PassFit], s: &FitSettings) -> Vec<BinLobes> {
+/// Each pass's lobes averaged over the residual bins (`TableSet::bin_lobes`).
+pub(super) fn lobes(passes: &[PassFit], s: &FitSettings) -> Vec<BinLobes> {
     let a = s.tables.near_half_width;
     passes.iter().map(|pf| pf.tables.bin_lobes(a, s.bins)).collect()
 }
