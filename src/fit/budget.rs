@@ -5,7 +5,7 @@
 //! Not in the paper (§4.2 only says the trace is read frame by frame). The sizes are those of
 //! `accumulate` (per pass: the near-diffuse window and the three moments, f32 × 3 channels each,
 //! 48 bytes; the residual's bins, f16 × 3 channels, 6 bytes a bin; the status byte; the running
-//! fields, 56 bytes, one buffer for every pass), of the maps (`fit::pixel::PixelMaps`) and of
+//! fields, 64 bytes, one buffer for every pass), of the maps (`fit::pixel::PixelMaps`) and of
 //! the decoders' ring (`fit::stream`: the batch and two frames per decoder; frame f in slot f
 //! mod the ring's length, each slot counted at the largest of its frames, a decoded band — the
 //! rows that frame's windows reach in the band, [`FitShape::frame_reach`], or, where the format
@@ -27,7 +27,7 @@ pub fn pass_state_bytes(bins: usize) -> u64 {
 }
 
 /// Bytes per pixel of the running fields (one buffer, reused by each pass).
-pub const RUNNING_BYTES: u64 = 56;
+pub const RUNNING_BYTES: u64 = super::accumulate::RUNNING_BYTES;
 
 /// What the process holds besides the per-pixel state and the frames: the binary, the tables,
 /// the threads' stacks and working space (measured: the peak of small fits less their state).

@@ -34,7 +34,13 @@
 //!   4. on each side of the run at least [`MIN_FLANK_FRAMES`] unclipped frames of the analysis
 //!      window, and at least [`MIN_SIGNAL_FRAMES`] of them carry a fitted specular part of at
 //!      least [`FLANK_LEVEL`] × the clip level (above the noise and quantisation of any usable
-//!      exposure): the lobe's edge sampled by enough frames to fix its width. A lobe whose edge
+//!      exposure): the lobe's edge sampled by enough frames to fix its width. The data must show
+//!      that edge too: at least [`MIN_SIGNAL_FRAMES`] samples a flank at or above [`FLANK_LEVEL`]
+//!      × the clip level (the accumulator counts them, `ClipRun::signal_frames`; a sample holds
+//!      the diffuse part as well, so a fitted lobe that reaches the level at a frame has a sample
+//!      there that does, unless the fit overshoots the data). This half is checked before the
+//!      search, which costs the most: it rejects the lobes too sharp for the frames (the
+//!      benchmark's specular strip, 9 % of its pixels) without searching them. A lobe whose edge
 //!      spans fewer frames (the test card's specular strip, α = 0.01 at 1 mm steps) is masked
 //!      `clipped` at any clip factor: its fits were off by up to 35 % in α while rule 6 saw them
 //!      as certain. Why (measured, `MIN_SIGNAL_FRAMES`): clipped, the four integrals of a sharp
@@ -94,9 +100,9 @@ pub const MIN_FLANK_FRAMES: usize = 2;
 /// τ each, are wider than its whole edge, about 0.02–0.09) and the remaining model error found;
 /// until then this rule masks it.
 pub const MIN_SIGNAL_FRAMES: usize = 8;
-/// The fraction of the clip level a flank frame's fitted specular part must reach to count
-/// (rule 4): 5 % is about 13 codes of an 8-bit frame.
-pub const FLANK_LEVEL: f64 = 0.05;
+/// The fraction of the clip level a flank frame's fitted specular part, and its sample, must
+/// reach to count (rule 4): 5 % is about 13 codes of an 8-bit frame.
+pub const FLANK_LEVEL: f64 = super::accumulate::FLANK_LEVEL;
 /// How far below the clip level the fitted model may stay at a clipped frame (rule 5), as a
 /// fraction of the clip level.
 pub const CLIP_SLACK: f64 = 0.05;
@@ -115,6 +121,9 @@ pub enum Undetermined {
     NoLobe,
     /// α lies in the table's first or last interval (rule 3).
     AlphaAtTableEnd,
+    /// Too few samples on one flank reach the flank level (rule 4, the data's half, checked
+    /// before the search).
+    FewFlankSamples,
     /// Too few unclipped frames with lobe signal on one flank (rule 4).
     FewFlankFrames,
     /// The fitted lobe stays below the clip level at a clipped frame (rule 5).
@@ -336,6 +345,9 @@ pub fn fit_censored(input: &CensoredInput, alphas: &[f64], s: &EstimatorSettings
     let (lo, hi) = run.timing.frames_of(-input.near_half_width, 2.0);
     if lo < 0.0 || hi > input.frame_count as f64 - 1.0 {
         return Err(Undetermined::OutsidePass);
+    }
+    if run.signal_frames.iter().any(|&n| (n as usize) < MIN_SIGNAL_FRAMES) {
+        return Err(Undetermined::FewFlankSamples);
     }
     let fr = Frames::new(input);
     // Rule 4 counts, per flank, frames of the analysis window with lobe signal: a flank with

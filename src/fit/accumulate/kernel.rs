@@ -4,7 +4,7 @@
 //! called (`unsafe` only there, after the check).
 
 use super::half_bits::f16_bits;
-use super::{F_BIN, F_CHI, F_CLO, F_CNT, F_CUR, F_MAX, F_NXT, G, KEEP, L, RUN, V};
+use super::{F_BIN, F_CHI, F_CLO, F_CNT, F_CUR, F_MAX, F_NXT, F_SPOST, F_SPRE, G, KEEP, L, RUN, V};
 use crate::capture::raw::{Linearizer, RawFrame};
 use half::f16;
 
@@ -52,6 +52,9 @@ pub(super) struct Consts {
     /// The clip level: a frame with a sample at or above it is left out of the window
     /// integrals (`fit::censored`).
     pub clip: f32,
+    /// [`super::FLANK_LEVEL`] × the clip level: an unclipped sample at or above it in the moments'
+    /// window counts as flank signal.
+    pub flank: f32,
 }
 
 /// Lanes `v + i` for the set bits i of `m` leave their current bin: its mean is stored and the
@@ -293,6 +296,7 @@ fn update(xs: &[f32], rgbs: &[[f32; 3 * L]], blk: &mut Block, k: &Consts) {
                 c_n[i] += if cut { 1.0 } else { 0.0 };
             }
         }
+        flank_signal(xs, rgbs, v, rb, &c_lo, k);
         for (f, a) in [(F_CLO, c_lo), (F_CHI, c_hi), (F_CNT, c_n)] {
             rb[f * L + v..f * L + v + V].copy_from_slice(&a);
         }
@@ -304,6 +308,38 @@ fn update(xs: &[f32], rgbs: &[[f32; 3 * L]], blk: &mut Block, k: &Consts) {
     for (&x, rgb) in xs.iter().zip(rgbs) {
         bins_update(x, rgb, rb, bins, n, k);
     }
+}
+
+/// Counts the frames `xs` of lanes `v..v + V` with a flank sample — in the moments' window,
+/// below the clip level and at least [`Consts::flank`] — before the first clipped frame `c_lo`
+/// (the lanes' after this batch) and after it (`fit::censored`, rule 4). A loop of its own:
+/// inside [`update`]'s first loop its two sums and their operands made the window integrals'
+/// fields spill out of the registers (the kernel's CPU × 1.5 at 3072 × 2048).
+#[inline(always)]
+fn flank_signal(xs: &[f32], rgbs: &[[f32; 3 * L]], v: usize, rb: &mut [f32; RUN * L], c_lo: &[f32; V], k: &Consts) {
+    let at = |f: usize| -> [f32; V] { rb[f * L + v..f * L + v + V].try_into().unwrap() };
+    let (t_d, delta) = (at(0), at(2));
+    let (mut pre, mut post) = (at(F_SPRE), at(F_SPOST));
+    for (&x, rgb) in xs.iter().zip(rgbs) {
+        for i in 0..V {
+            let (r, g, b) = (rgb[v + i], rgb[L + v + i], rgb[2 * L + v + i]);
+            let top = if r > g { r } else { g };
+            let top = if b > top { b } else { top };
+            // In the moments' window: the frame's hat, over z ∈ [z_far, z] or [z, z_far] (z_far
+            // = z − 2Δ), overlaps (−1, 1).
+            let z = t_d[i] - x;
+            let z_far = z - (delta[i] + delta[i]);
+            let (lo, hi) = if z < z_far { (z, z_far) } else { (z_far, z) };
+            let signal = (lo < 1.0) & (hi > -1.0) & (top < k.clip) & (top >= k.flank);
+            // As products of 0 and 1, not selects: the selects compiled to masked stores of
+            // the sums, each waiting on the last (the loop cost a third of the kernel).
+            let (s, before) = (signal as u32 as f32, (x < c_lo[i]) as u32 as f32);
+            pre[i] += s * before;
+            post[i] += s - s * before;
+        }
+    }
+    rb[F_SPRE * L + v..F_SPRE * L + v + V].copy_from_slice(&pre);
+    rb[F_SPOST * L + v..F_SPOST * L + v + V].copy_from_slice(&post);
 }
 
 /// One frame's part of the bins of a block: the two bins its hat falls in (in the direction

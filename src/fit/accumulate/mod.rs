@@ -71,8 +71,11 @@ const V: usize = 16;
 const KEEP: usize = 12;
 /// Running fields: t_d, 1/Δ (0: no surface), Δ, the current bin's r g b, the next bin's r g b,
 /// the current bin, the largest sample in any window, the first and last clipped frame in a
-/// window and how many there were.
-const RUN: usize = 14;
+/// window and how many there were, and the frames of the moments' window with a flank sample
+/// (below the clip level, at least [`FLANK_LEVEL`] × it) before the first clipped frame and after.
+const RUN: usize = 16;
+/// Bytes per pixel of the running fields.
+pub const RUNNING_BYTES: u64 = (RUN * std::mem::size_of::<f32>()) as u64;
 const F_CUR: usize = 3;
 const F_NXT: usize = 6;
 const F_BIN: usize = 9;
@@ -80,6 +83,11 @@ const F_MAX: usize = 10;
 const F_CLO: usize = 11;
 const F_CHI: usize = 12;
 const F_CNT: usize = 13;
+const F_SPRE: usize = 14;
+const F_SPOST: usize = 15;
+/// The fraction of the clip level an unclipped sample must reach to count as lobe signal on a
+/// clipped run's flank (`fit::censored`, rule 4): 5 % is about 13 codes of an 8-bit frame.
+pub const FLANK_LEVEL: f64 = 0.05;
 /// Most residual bins a pixel can have.
 const MAX_BINS: usize = 64;
 
@@ -173,6 +181,10 @@ pub struct ClipRun {
     /// How many frames inside the windows were clipped (the run is contiguous when this is
     /// `frames.1 − frames.0 + 1`).
     pub count: u32,
+    /// Frames of the moments' window τ ∈ [0, 2] before the first clipped frame, and after it,
+    /// whose sample (its largest channel) is below the clip level and at least [`FLANK_LEVEL`]
+    /// × it: the data's lobe signal on each flank of a contiguous run.
+    pub signal_frames: [u32; 2],
 }
 
 /// What a pass saw of one pixel (known once its frames have gone by).
@@ -319,6 +331,7 @@ impl PassAccumulator {
             iks: (2.0 + a) / k,
             kk: k,
             clip: self.clip,
+            flank: FLANK_LEVEL as f32 * self.clip,
         }
     }
 
@@ -405,6 +418,7 @@ impl PassAccumulator {
                             timing: t,
                             frames: (rb[F_CLO * L + l] as u32, rb[F_CHI * L + l] as u32),
                             count: rb[F_CNT * L + l] as u32,
+                            signal_frames: [F_SPRE, F_SPOST].map(|f| rb[f * L + l] as u32),
                         });
                     }
                     let cb = rb[F_BIN * L + l];

@@ -286,3 +286,26 @@ fn clipped_frames_are_left_out_of_the_integrals_and_recorded() {
     assert_eq!(a.clip_run(1), None);
     assert_eq!(b.clip_run(0), None);
 }
+
+#[test]
+fn flank_frames_with_signal_are_counted_either_side_of_the_first_clipped_frame() {
+    // t_d 50, Δ 20: the moments' window τ ∈ [0, 2] is frames 10–50, the mirror peak frame 30.
+    let t = Timing { t_d: 50.0, delta: 20.0 };
+    // Clipped at frames 28–31; samples at 5 % of the clip level or more at frames 22–27 (one
+    // of them, frame 24, in the green channel alone) and 32–34; frame 21 just below the level;
+    // frame 5 (outside the window) above it.
+    let level = |f: usize| match f {
+        28..=31 => [1.5, 1.5, 1.5],
+        24 => [0.01, 0.2, 0.01],
+        22..=27 | 32..=34 => [0.3, 0.1, 0.1],
+        21 => [0.049, 0.049, 0.049],
+        5 => [0.5, 0.5, 0.5],
+        _ => [0.01; 3],
+    };
+    let frames = frames_from(1, 1, 100, |f, _| level(f));
+    let mut acc = PassAccumulator::new(rect(1, 1), &|_| Some(t), 0.15, 8, 1.0, 100, Vec::new());
+    run_all(&mut acc, &frames, 16);
+    let run = acc.clip_run(0).unwrap();
+    assert_eq!((run.frames, run.count), ((28, 31), 4));
+    assert_eq!(run.signal_frames, [6, 3]);
+}

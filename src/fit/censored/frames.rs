@@ -302,6 +302,7 @@ mod tests {
                 timing,
                 frames: (258, 262),
                 count: 5,
+                signal_frames: [20, 20],
             },
             frame_count: 600,
             scale: [1.0; 3],

@@ -9,7 +9,7 @@ use crate::fit::flat::PixelFit;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Kept fits, then one count per [`Undetermined`] reason, in its declaration order.
-static COUNTS: [AtomicUsize; 8] = [const { AtomicUsize::new(0) }; 8];
+static COUNTS: [AtomicUsize; 9] = [const { AtomicUsize::new(0) }; 9];
 
 /// Counts one censored fit's outcome, and returns it.
 pub(super) fn counted(r: Result<PixelFit, Undetermined>) -> Result<PixelFit, Undetermined> {
@@ -33,7 +33,8 @@ pub(super) fn print() {
     }
     eprintln!(
         "  [censored fits so far: {run} run, {} kept; not determined: scattered {}, outside the pass {}, \
-         no lobe {}, α at a table end {}, few flank frames {}, below the clip level {}, uncertain α {}]",
-        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+         no lobe {}, α at a table end {}, few flank samples at the flank level {}, few flank frames {}, \
+         below the clip level {}, uncertain α {}]",
+        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]
     );
 }
