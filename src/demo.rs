@@ -110,6 +110,9 @@ pub struct CaseReport {
     pub geometry: Vec<crate::evaluate::GeometryScore>,
     /// ±2σ coverage of the fit's uncertainties per material (empty: no uncertainties).
     pub coverage: Vec<crate::evaluate::coverage::Coverage>,
+    /// Whether the capture was simulated without noise (its σ describe no noise: the coverage
+    /// is not a calibration there).
+    pub noise_free: bool,
     /// The fit's own report (`fit.toml`): timings, mask counts, settings.
     pub fit: FitReport,
     /// Wall time of simulating the capture, seconds.
@@ -212,6 +215,7 @@ fn run_case(
         psnr_db: relit_psnr(&sim.truth, &fit.maps, &lights),
         geometry: geometry_scores(&sim, &fit),
         coverage: scored_coverage(&sim, &fit.maps),
+        noise_free: case.sim.noise_rel == 0.0 && case.sim.read_noise == 0.0,
         fit: fit.report,
         simulate_s,
     })
@@ -262,7 +266,7 @@ fn scored_coverage(sim: &Simulated, maps: &Maps) -> Vec<crate::evaluate::coverag
 }
 
 /// One line: the lowest ±2σ coverage of ρ_d, ρ_s and α over the materials, and where.
-fn coverage_line(c: &[crate::evaluate::coverage::Coverage]) -> String {
+fn coverage_line(c: &[crate::evaluate::coverage::Coverage], noise_free: bool) -> String {
     if c.is_empty() {
         return "Uncertainties: none (`--refine none`, or a fit with normals: not refined yet).".into();
     }
@@ -272,8 +276,12 @@ fn coverage_line(c: &[crate::evaluate::coverage::Coverage]) -> String {
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .map_or("–".to_string(), |(v, n)| format!("{:.0} % ({n})", 100.0 * v))
     };
+    let note = match noise_free {
+        true => " (noise-free: what errs is the model, not the noise the σ describe; not a calibration)",
+        false => "",
+    };
     format!(
-        "Uncertainties, true value within ±2σ, lowest over the materials: ρ_d {}, ρ_s {}, α {}.",
+        "Uncertainties, true value within ±2σ, lowest over the materials: ρ_d {}, ρ_s {}, α {}{note}.",
         worst(&|m| m.rho_d),
         worst(&|m| m.rho_s),
         worst(&|m| m.alpha)
@@ -303,7 +311,7 @@ pub fn format_report(reports: &[CaseReport]) -> String {
         }
         let p: Vec<String> = r.psnr_db.iter().map(|v| format!("{v:.1} dB")).collect();
         s += &format!("Relit PSNR: {}\n\n", p.join(", "));
-        s += &format!("{}\n\n", coverage_line(&r.coverage));
+        s += &format!("{}\n\n", coverage_line(&r.coverage, r.noise_free));
         s += &format!(
             "Valid pixels {} of {}; simulate {:.1} s, laser {:.1} s, tables {:.1} s, decode {:.1} s, accumulate {:.1} s, estimate {:.1} s.\n\n",
             r.fit.valid_pixels,

@@ -295,6 +295,8 @@ pub struct Evaluation {
     /// Relit PSNR (dB) over the valid pixels, one per novel light: the fit relit with its maps' model,
     /// the truth with each pixel's own material's ([`render_truth`]).
     pub psnr_db: Vec<f64>,
+    /// Per material, the ±2σ coverage of the maps' uncertainties (empty: the maps have none).
+    pub coverage: Vec<coverage::Coverage>,
 }
 
 /// Scores `fit` against `truth` (the same size; see [`evaluate_folders`] for the folders).
@@ -315,6 +317,7 @@ pub fn evaluate(truth: &Truth, fit: &Maps, alpha_before_refit: Option<&[f32]>) -
         materials: score_materials(t, fit, &truth.material_id, &truth.names),
         geometry,
         psnr_db: relit_psnr_truth(truth, fit, &novel_lights()),
+        coverage: coverage::coverage(t, fit, &truth.material_id, &truth.names),
     }
 }
 
@@ -379,6 +382,11 @@ pub fn format_evaluation(e: &Evaluation) -> String {
     }
     let p: Vec<String> = e.psnr_db.iter().map(|v| format!("{v:.1} dB")).collect();
     s += &format!("\nRelit PSNR under three novel point lights: {}\n", p.join(", "));
+    if !e.coverage.is_empty() {
+        s += "Uncertainties, the true value within ±2σ of the fit (a Gaussian error: 95 %):\n";
+        s += &coverage::format_coverage(&e.coverage);
+        s += "\n";
+    }
     s += &format!("Valid pixels {} of {}.\n", e.valid_pixels, e.width * e.height);
     s
 }

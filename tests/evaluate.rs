@@ -119,6 +119,37 @@ fn evaluate_prints_the_per_material_table() {
     assert!(!ok && err.contains("--out"), "{err}");
 }
 
+/// With σ maps (`--refine lsq`) `lls evaluate` gives each material's ±2σ coverage, the
+/// library's figures, in its text, JSON and TOML; without them it prints none.
+#[test]
+fn evaluate_prints_the_coverage_of_the_uncertainties() {
+    let (d, truth, maps, _) = fitted();
+    let (ok, out, err) = lls(&["evaluate", s(maps), "--truth", s(truth)]);
+    assert!(ok && !out.contains("±2σ"), "{out}{err}");
+    let scan = d.path().join("scan");
+    let refined = d.path().join("maps-lsq");
+    let (ok, o, e) = lls(&["fit", s(&scan), "-o", s(&refined), "-q", "--refine", "lsq"]);
+    assert!(ok, "{o}{e}");
+    let (ok, out, err) = lls(&["evaluate", s(&refined), "--truth", s(truth)]);
+    assert!(ok, "{out}{err}");
+    let t = lls::evaluate::read_truth(truth).unwrap();
+    let fit = lls::maps::io::read_maps(&refined).unwrap();
+    let cov = lls::evaluate::coverage::coverage(&t.maps, &fit, &t.material_id, &t.names);
+    assert!(!cov.is_empty() && cov.iter().any(|c| c.alpha.is_some()));
+    assert!(out.contains(&lls::evaluate::coverage::format_coverage(&cov)), "{out}");
+    let report = d.path().join("coverage.toml");
+    let (ok, json, err) = lls(&["evaluate", s(&refined), "--truth", s(truth), "--json", "-o", s(&report)]);
+    assert!(ok, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let toml: toml::Value = toml::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    for (k, c) in cov.iter().enumerate() {
+        assert_eq!(j["coverage"][k]["name"], c.name.as_str());
+        assert_eq!(j["coverage"][k]["rho_d"].as_f64(), c.rho_d);
+        // TOML has no null: a material without a lobe has no α entry.
+        assert_eq!(toml["coverage"][k].get("alpha").and_then(|v| v.as_float()), c.alpha);
+    }
+}
+
 /// Scores on maps whose errors are known: the truth itself scores 0; ρ_d raised by 0.05 and α
 /// scaled by 1.2 on every pixel score exactly that.
 #[test]

@@ -137,6 +137,7 @@ fn the_demo_reports_the_flagged_count() {
         psnr_db: Vec::new(),
         geometry: Vec::new(),
         coverage: Vec::new(),
+        noise_free: true,
         fit: c.fit.report.clone(),
         simulate_s: 0.0,
     };

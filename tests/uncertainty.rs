@@ -117,6 +117,29 @@ fn check_coverage_of(sim: &Simulated, maps: &lls::maps::Maps, what: &[&str]) {
     }
 }
 
+/// The demo's noisy test card: 1 % photon noise and no read noise in 8-bit sRGB frames, where
+/// a dark material's noise is a sixth of a code and the rounding to codes is most of its error
+/// (`fit::quantisation`). ±2σ holds the truth for 93–97 % of every material's valid pixels, for
+/// ρ_d, ρ_s and α (measured at seeds 7 and 24: 93–96 %; without the rounding in the σ the black
+/// toner's ρ_d was 85–87 %).
+#[test]
+fn uncertainties_count_the_rounding_of_8_bit_frames() {
+    let case = lls::demo::cases()
+        .into_iter()
+        .find(|c| c.name == "test-card-noisy")
+        .unwrap();
+    assert_eq!(case.sim.format, lls::capture::frames::FrameFormat::Png8);
+    let dir = tempfile::tempdir().unwrap();
+    let sim = simulate(&TestCard::default(), &case.sim, dir.path(), &|_| {}).unwrap();
+    let capture = Capture::load(dir.path()).unwrap();
+    let s = FitSettings {
+        refine: Refine::Lsq,
+        ..Default::default()
+    };
+    let fit = fit_capture(&capture, &s, &|_, _| {}).unwrap();
+    check_coverage_of(&sim, &fit.maps, &["ρ_d", "ρ_s", "α"]);
+}
+
 /// The whole target on the noisy test card: ±2σ holds the truth for 93–97 % of every
 /// material's valid pixels, for ρ_d, ρ_s and α (measured at seeds 24, 7, 99: 93–97 %). It needs
 /// the model to be right to a fraction of σ (σ_α 0.2 % of α on the red decal, α 0.05): the

@@ -11,6 +11,7 @@
 //! Σ w_b² σ² / L_b² on the diagonal, Σ w_b w_{b+1} σ² / (L_b L_{b+1}) beside it.
 
 use super::noise::NoiseModel;
+use super::quantisation::{coherent_amplitudes, CodePosition, HARMONICS};
 use super::refine::MAX_K;
 use crate::tables::{Corners, TableSet};
 
@@ -236,9 +237,14 @@ impl<'a> BinModel<'a> {
         rounding: f64,
     ) -> ([f64; MAX_K], [f64; MAX_K]) {
         let (mut diag, mut off) = ([0.0; MAX_K], [0.0; MAX_K]);
+        let mut coherent = noise.quant.as_ref().map(|_| Coherent::new());
         for (fr, &(d, s)) in self.frames.iter().zip(&lobes.frames) {
-            let v = noise.variance(scale * (rho.0 * d + rho.1 * s)) / (scale * scale);
+            let x = scale * (rho.0 * d + rho.1 * s);
+            let mut v = noise.variance(x) / (scale * scale);
             let [(b0, w0), (b1, w1)] = fr.bins;
+            if let (Some(q), Some(c)) = (&noise.quant, coherent.as_mut()) {
+                v -= c.add(q.position(x), noise.sensor_variance(x), [(b0, w0), (b1, w1)], scale);
+            }
             diag[b0] += v * w0 * w0 / (self.len[b0] * self.len[b0]);
             if w1 > 0.0 {
                 diag[b1] += v * w1 * w1 / (self.len[b1] * self.len[b1]);
@@ -248,11 +254,63 @@ impl<'a> BinModel<'a> {
                 }
             }
         }
+        if let Some(c) = coherent {
+            c.add_to(&self.len[..self.k], &mut diag, &mut off);
+        }
         for b in 0..self.k {
             let m = rho.0 * lobes.bins[0][b] + rho.1 * lobes.bins[1][b];
             let q = rounding * m.abs();
             diag[b] += q * q;
         }
         (diag, off)
+    }
+}
+
+/// The coherent part of the frames' rounding summed per bin ([`super::quantisation`]): per bin
+/// and harmonic k, Σ w Aₖ (cos 2πkc, sin 2πkc) over the bin's frames (unit-irradiance units).
+struct Coherent {
+    sums: [[[f64; 2]; HARMONICS]; MAX_K],
+}
+
+impl Coherent {
+    fn new() -> Self {
+        Coherent {
+            sums: [[[0.0; 2]; HARMONICS]; MAX_K],
+        }
+    }
+
+    /// Adds a frame at code position `at` with sensor variance `sensor` (camera units) and its
+    /// bins' weights `bins`; returns the variance of its coherent part (unit-irradiance
+    /// units), which the caller takes off the frame's independent variance.
+    fn add(&mut self, at: CodePosition, sensor: f64, bins: [(usize, f64); 2], scale: f64) -> f64 {
+        let amps = coherent_amplitudes(at.step, sensor);
+        let tau = std::f64::consts::TAU;
+        let mut coherent = 0.0;
+        for (j, a) in amps.iter().enumerate() {
+            let (sin, cos) = (tau * (j + 1) as f64 * at.code).sin_cos();
+            for &(b, w) in bins.iter().filter(|(_, w)| *w > 0.0) {
+                self.sums[b][j][0] += w * a * cos / scale;
+                self.sums[b][j][1] += w * a * sin / scale;
+            }
+            coherent += a * a / 2.0;
+        }
+        coherent / (scale * scale)
+    }
+
+    /// Each bin's coherent variance into `diag` and the neighbours' covariance into `off`
+    /// (`off[b]` between bins b − 1 and b), bins of lengths `len`.
+    fn add_to(&self, len: &[f64], diag: &mut [f64; MAX_K], off: &mut [f64; MAX_K]) {
+        let dot = |a: &[[f64; 2]; HARMONICS], b: &[[f64; 2]; HARMONICS]| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| (x[0] * y[0] + x[1] * y[1]) / 2.0)
+                .sum::<f64>()
+        };
+        for b in 0..len.len() {
+            diag[b] += dot(&self.sums[b], &self.sums[b]) / (len[b] * len[b]);
+            if b > 0 {
+                off[b] += dot(&self.sums[b - 1], &self.sums[b]) / (len[b - 1] * len[b]);
+            }
+        }
     }
 }

@@ -24,6 +24,7 @@ pub mod normal_check;
 pub mod output;
 mod pass;
 pub mod pixel;
+pub mod quantisation;
 pub mod refine;
 mod refine_normal;
 pub mod refine_pass;

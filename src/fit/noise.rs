@@ -16,6 +16,13 @@
 //! in tenths of a decade; each group's median, over the median of χ²₁ (0.4549), is a robust
 //! estimate of σ²(m) there (mixed pixels at material edges do not move a median); read² and
 //! photon² are the non-negative weighted least-squares fit of those to read² + photon² m².
+//!
+//! 8-bit frames round each sample to a code ([`super::quantisation`]): the model then carries
+//! that rounding too ([`NoiseModel::quant`]), known from the response and not estimated: its
+//! variance Δ(m)²/12 at m is taken off each group's estimate before the fit, and
+//! [`super::bin_model::BinModel::covariance`] counts its coherent part between a bin's frames.
+
+use super::quantisation::Quantisation;
 
 /// Photon-like and read noise of one linear sample (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,6 +31,8 @@ pub struct NoiseModel {
     pub read: f64,
     /// Photon-like noise: standard deviation, fraction of the linear value.
     pub photon: f64,
+    /// The frames' rounding to codes, where it is modelled (8-bit frames).
+    pub quant: Option<Quantisation>,
 }
 
 impl NoiseModel {
@@ -32,12 +41,24 @@ impl NoiseModel {
     pub const NOMINAL: NoiseModel = NoiseModel {
         read: 1e-3,
         photon: 1e-2,
+        quant: None,
     };
 
-    /// Variance of one linear sample of value `x` (camera linear units).
+    /// Variance of one linear sample of value `x` (camera linear units): the sensor's and the
+    /// rounding's.
     pub fn variance(&self, x: f64) -> f64 {
+        self.sensor_variance(x) + self.quant.as_ref().map_or(0.0, |q| q.variance(x.max(0.0)))
+    }
+
+    /// The sensor's part of [`NoiseModel::variance`]: read² + (photon · x)².
+    pub fn sensor_variance(&self, x: f64) -> f64 {
         let x = x.max(0.0);
         self.read * self.read + self.photon * self.photon * x * x
+    }
+
+    /// This model with the frames' rounding `quant`.
+    pub fn with_quantisation(self, quant: Option<Quantisation>) -> Self {
+        NoiseModel { quant, ..self }
     }
 }
 
@@ -46,6 +67,7 @@ impl From<crate::capture::CameraNoise> for NoiseModel {
         NoiseModel {
             read: n.read,
             photon: n.photon,
+            quant: None,
         }
     }
 }
@@ -68,9 +90,9 @@ const PER_DECADE: f64 = 10.0;
 const MIN_GROUP: usize = 30;
 const MIN_SAMPLES: usize = 300;
 
-/// The noise model of the residuals `samples` (see the module docs); None with too few samples
-/// or no positive variance.
-pub fn estimate(samples: &[NoiseSample]) -> Option<NoiseModel> {
+/// The noise model of the residuals `samples` (see the module docs), the frames' rounding
+/// `quant` known; None with too few samples or no positive variance.
+pub fn estimate(samples: &[NoiseSample], quant: Option<&Quantisation>) -> Option<NoiseModel> {
     if samples.len() < MIN_SAMPLES {
         return None;
     }
@@ -86,10 +108,8 @@ pub fn estimate(samples: &[NoiseSample]) -> Option<NoiseModel> {
     for g in groups.values_mut().filter(|g| g.len() >= MIN_GROUP) {
         let mut m: Vec<f64> = g.iter().map(|p| p.0).collect();
         let mut e: Vec<f64> = g.iter().map(|p| p.1).collect();
-        let (m, v) = (
-            crate::metrics::median(&mut m),
-            crate::metrics::median(&mut e) / CHI2_1_MEDIAN,
-        );
+        let m = crate::metrics::median(&mut m);
+        let v = crate::metrics::median(&mut e) / CHI2_1_MEDIAN - quant.map_or(0.0, |q| q.variance(m));
         if v > 0.0 {
             points.push((m * m, v, g.len() as f64 / (v * v)));
         }
@@ -98,6 +118,7 @@ pub fn estimate(samples: &[NoiseSample]) -> Option<NoiseModel> {
     Some(NoiseModel {
         read: r2.sqrt(),
         photon: p2.sqrt(),
+        quant: quant.copied(),
     })
 }
 
@@ -140,6 +161,7 @@ mod tests {
         let truth = NoiseModel {
             read: 2e-3,
             photon: 0.01,
+            quant: None,
         };
         // A deterministic normal deviate stream (Box–Muller over a simple LCG).
         let mut state = 12345u64;
@@ -160,7 +182,7 @@ mod tests {
                 scaled_square: e * e,
             });
         }
-        let got = estimate(&samples).unwrap();
+        let got = estimate(&samples, None).unwrap();
         assert!((got.read / truth.read - 1.0).abs() < 0.1, "{got:?}");
         assert!((got.photon / truth.photon - 1.0).abs() < 0.1, "{got:?}");
     }
@@ -171,6 +193,6 @@ mod tests {
             model: 0.1,
             scaled_square: 1e-6,
         }; 10];
-        assert!(estimate(&s).is_none());
+        assert!(estimate(&s, None).is_none());
     }
 }

@@ -311,7 +311,11 @@ mod tests {
         let diffuse = fit(0.0, 0.0, mask::NO_SPECULAR);
         assert!(!residual_beyond_noise(63.5, 36, &diffuse) && residual_beyond_noise(64.5, 36, &diffuse));
         let n = BinNoise {
-            bin: NoiseModel { read: 0.0, photon: 0.0 },
+            bin: NoiseModel {
+                read: 0.0,
+                photon: 0.0,
+                quant: None,
+            },
         };
         assert_eq!(n.variance(1e3, 512.0), 1.0);
         // Scale 0.5 + 0.1/0.2 = 1.

@@ -32,6 +32,7 @@ use super::bin_model::BinModel;
 use super::noise::{estimate, NoiseModel, NoiseSample};
 use super::pass::PassFit;
 use super::pixel::PixelMaps;
+use super::quantisation::Quantisation;
 use super::refine::{covariance, solve, Params, PassProblem, MAX_K};
 use super::two_lobe::{self, PassLobes};
 use crate::capture::{Capture, Pass, PixelRect};
@@ -168,13 +169,17 @@ pub(super) fn refine_maps_normals(
     let written = ctx.normals.is_none() || super::refine_normal::WRITE_SIGMA;
     // `capture.toml`'s noise model for both, or the nominal weights and the estimated noise
     // (which only the σ read).
+    // The σ count the frames' rounding to codes too (`fit::quantisation`); the weights do not.
     let nominal = NoiseModel::NOMINAL;
+    let quant = frame_quantisation(capture, pass_ids);
     let (weights, truth) = match (capture.noise, written) {
-        (Some(n), _) => (n.into(), n.into()),
+        (Some(n), _) => (n.into(), NoiseModel::from(n).with_quantisation(quant)),
         (None, false) => (nominal, nominal),
         (None, true) => (
             nominal,
-            *noise.get_or_init(|| estimate_noise(&ctx, passes, s, out).unwrap_or(nominal)),
+            *noise.get_or_init(|| {
+                estimate_noise(&ctx, passes, s, out, quant.as_ref()).unwrap_or(nominal.with_quantisation(quant))
+            }),
         ),
     };
     super::trace::trace_time("noise estimate", &t);
@@ -187,7 +192,13 @@ pub(super) fn refine_maps_normals(
 /// noise sample's rows (`residual_noise::rows_of`: fixed by the image's height alone, fitted
 /// beside the tile where it does not hold them), so that every tile and band of the image
 /// finds the whole fit's; where those rows were not accumulated, from the tile's own pixels.
-fn estimate_noise(ctx: &Ctx, passes: &[PassFit], s: &super::FitSettings, out: &PixelMaps) -> Option<NoiseModel> {
+fn estimate_noise(
+    ctx: &Ctx,
+    passes: &[PassFit],
+    s: &super::FitSettings,
+    out: &PixelMaps,
+    quant: Option<&Quantisation>,
+) -> Option<NoiseModel> {
     let w = ctx.capture.camera.width();
     let rows = super::residual_noise::rows_of(ctx.capture.camera.height());
     let held = |r: usize, j: usize| {
@@ -196,7 +207,7 @@ fn estimate_noise(ctx: &Ctx, passes: &[PassFit], s: &super::FitSettings, out: &P
     };
     if !rows.iter().enumerate().all(|(r, &j)| held(r, j)) {
         let valid: Vec<usize> = (0..out.flags.len()).filter(|&p| refinable(out.flags[p])).collect();
-        return estimate(&noise_samples(ctx, out, &valid));
+        return estimate(&noise_samples(ctx, out, &valid), quant);
     }
     let stride = (rows.len() * w).div_ceil(NOISE_PIXELS).max(1);
     let lobes = super::residual_noise::lobes(passes, s);
@@ -214,7 +225,19 @@ fn estimate_noise(ctx: &Ctx, passes: &[PassFit], s: &super::FitSettings, out: &P
             false => row_noise_samples(ctx, (passes, &lobes), s, (r, j), &picked(r).collect::<Vec<_>>()),
         })
         .collect();
-    estimate(&samples)
+    estimate(&samples, quant)
+}
+
+/// The rounding of the frames of `pass_ids` to codes, where it is modelled: 8-bit frames of
+/// one exposure (`fit::quantisation`; the first frame's header says its bits).
+fn frame_quantisation(capture: &Capture, pass_ids: &[usize]) -> Option<Quantisation> {
+    let passes: Vec<&Pass> = pass_ids.iter().map(|&p| &capture.passes[p]).collect();
+    if passes.iter().any(|p| p.bracket.is_some()) {
+        return None;
+    }
+    let first = passes.first()?.frames.first()?;
+    let header = crate::capture::frame_check::read_header(first).ok()?;
+    (!header.float).then(|| Quantisation::of_frames(&capture.response, header.bits))?
 }
 
 /// The refinement's noise samples at `pixels` of `out` (indices in `ctx`'s rectangle).

@@ -182,6 +182,7 @@ pub(super) fn bin_noise(
             bin: NoiseModel {
                 read: n.read / l.sqrt(),
                 photon: n.photon / l.sqrt(),
+                quant: None,
             },
         }
     };
@@ -197,7 +198,7 @@ pub(super) fn bin_noise(
         samples
             .iter()
             .enumerate()
-            .map(|(k, v)| match estimate(v) {
+            .map(|(k, v)| match estimate(v, None) {
                 Some(bin) => BinNoise { bin },
                 None => scaled(nominal, k),
             })
