@@ -29,6 +29,7 @@ pub mod filled;
 pub mod fit;
 pub mod image_io;
 pub mod inspect;
+pub mod machine;
 pub mod maps;
 pub mod metrics;
 pub mod plan;

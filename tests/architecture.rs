@@ -22,7 +22,9 @@ use std::path::{Path, PathBuf};
 /// layer listed in [`SAME_LAYER`]).
 const LAYERS: &[&[&str]] = &[
     // Foundations: errors, atomic outputs, numeric helpers, the BRDF, image encoding, the allocator.
-    &["error", "atomic", "metrics", "filled", "brdf", "image_io", "retain"],
+    &[
+        "error", "atomic", "metrics", "filled", "brdf", "image_io", "retain", "machine",
+    ],
     // What a rig hands over.
     &["capture"],
     // From the capture: per-pixel geometry, the calibration of the rig, the result type.

@@ -118,6 +118,30 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
             return Ok(false);
         }
     }
+    let settings = SimSettings {
+        width: spec.width,
+        height: spec.height,
+        frames: Some(spec.frames),
+        spread_frames: true,
+        betas_deg: spec.betas(),
+        noise_rel: BENCH_NOISE,
+        read_noise: BENCH_READ_NOISE,
+        format: match spec.format.as_str() {
+            "tiff16" => crate::capture::frames::FrameFormat::Tiff16,
+            "exr" => crate::capture::frames::FrameFormat::Exr,
+            "jpeg-restart" => crate::capture::frames::FrameFormat::JpegRestart,
+            _ => crate::capture::frames::FrameFormat::Jpeg,
+        },
+        // EXR frames hold linear values.
+        response: match spec.format.as_str() {
+            "exr" => crate::capture::Response::Linear,
+            _ => crate::capture::Response::Srgb,
+        },
+        laser: spec.laser,
+        ..Default::default()
+    };
+    // Refused before the folder is touched.
+    crate::simulate::check_machine_memory(&settings)?;
     // Only a benchmark capture of an older spec is replaced (never a folder lls did not make).
     if std::fs::symlink_metadata(dir).is_ok() {
         if !marker.is_file() && !crate::atomic::written_by_lls(dir) {
@@ -130,34 +154,11 @@ pub fn ensure_capture(spec: &BenchSpec, dir: &Path, progress: &(dyn Fn(u64, u64)
         std::fs::remove_dir_all(dir).map_err(|e| LlsError::io(dir, e))?;
     }
     std::fs::create_dir_all(dir).map_err(|e| LlsError::io(dir, e))?;
-    let settings = SimSettings {
-        width: spec.width,
-        height: spec.height,
-        frames: Some(spec.frames),
-        spread_frames: true,
-        betas_deg: spec.betas(),
-        noise_rel: BENCH_NOISE,
-        read_noise: BENCH_READ_NOISE,
-        format: match spec.format.as_str() {
-            "tiff16" => crate::capture::frames::FrameFormat::Tiff16,
-            "exr" => crate::capture::frames::FrameFormat::Exr,
-            "jpeg-restart" => crate::capture::frames::FrameFormat::Png8,
-            _ => crate::capture::frames::FrameFormat::Jpeg,
-        },
-        // EXR frames hold linear values.
-        response: match spec.format.as_str() {
-            "exr" => crate::capture::Response::Linear,
-            _ => crate::capture::Response::Srgb,
-        },
-        laser: spec.laser,
-        ..Default::default()
-    };
     let shading = fast::FastShading { texture: BENCH_TEXTURE };
     simulate_with(&TestCard::default(), &settings, &shading, dir, progress)?;
-    if spec.format == "jpeg-restart" {
-        // Rendered as 8-bit PNG, then each frame re-encoded (the PNGs removed as it goes).
-        restart::convert_in_place(dir)?;
-    }
+    // The generator's pages (205 bytes a pixel) go back to the machine before the floor and
+    // the fit, which run beside this process.
+    crate::retain::give_back();
     let text = toml::to_string(spec).map_err(|e| LlsError::setting("bench", e.to_string()))?;
     crate::atomic::write_file(&marker, text.as_bytes())?;
     Ok(true)

@@ -1,39 +1,9 @@
 //! JPEG frames with a restart marker at every row of blocks (issue 25: frames a banded fit reads
-//! by band, `capture::jpeg_restart`), written with `jpeg-encoder` (the `image` crate's encoder
-//! writes no restart markers): quality 95, 4:2:0 as cameras write them.
+//! by band, `capture::jpeg_restart`) from PNG ones: quality 95, 4:2:0 as cameras write them
+//! (`capture::frames::encode_jpeg_with_restarts`).
 
 use crate::{LlsError, Result};
 use std::path::Path;
-
-/// Encodes interleaved 8-bit RGB (`w`×`h`) as a baseline JPEG with a restart interval of one
-/// row of blocks (16 rows at 4:2:0).
-pub fn encode_with_restarts(rgb: &[u8], w: u16, h: u16) -> std::result::Result<Vec<u8>, String> {
-    use jpeg_encoder::{ColorType, Encoder, SamplingFactor};
-    let mut out = Vec::new();
-    let mut e = Encoder::new(&mut out, 95);
-    e.set_sampling_factor(SamplingFactor::F_2_2);
-    e.set_restart_interval(w.div_ceil(16));
-    e.encode(rgb, w, h, ColorType::Rgb).map_err(|e| e.to_string())?;
-    Ok(out)
-}
-
-/// Re-encodes every PNG of the capture folder `dir` (and its sub-folders) as such a JPEG in
-/// place, removing each PNG once its JPEG is written, and makes the manifest's names `.jpg`.
-pub fn convert_in_place(dir: &Path) -> Result<()> {
-    for entry in std::fs::read_dir(dir).map_err(|e| LlsError::io(dir, e))? {
-        let path = entry.map_err(|e| LlsError::io(dir, e))?.path();
-        if path.is_dir() {
-            convert_in_place(&path)?;
-        } else if path.extension().is_some_and(|e| e == "png") {
-            reencode(&path, &path.with_extension("jpg"))?;
-            std::fs::remove_file(&path).map_err(|e| LlsError::io(&path, e))?;
-        } else if path.file_name().is_some_and(|n| n == crate::capture::MANIFEST_NAME) {
-            let text = std::fs::read_to_string(&path).map_err(|e| LlsError::io(&path, e))?;
-            crate::atomic::write_file(&path, text.replace(".png\"", ".jpg\"").as_bytes())?;
-        }
-    }
-    Ok(())
-}
 
 /// The PNG `src` written to `dst` as a JPEG with restart markers.
 fn reencode(src: &Path, dst: &Path) -> Result<()> {
@@ -42,8 +12,8 @@ fn reencode(src: &Path, dst: &Path) -> Result<()> {
         problem,
     };
     let img = image::open(src).map_err(|e| bad(e.to_string()))?.into_rgb8();
-    let (w, h) = (img.width() as u16, img.height() as u16);
-    let bytes = encode_with_restarts(img.as_raw(), w, h).map_err(bad)?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let bytes = crate::capture::frames::encode_jpeg_with_restarts(img.as_raw(), w, h).map_err(bad)?;
     crate::atomic::write_file(dst, &bytes)
 }
 

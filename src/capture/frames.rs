@@ -71,6 +71,9 @@ pub enum FrameFormat {
     Tiff16,
     /// JPEG (8-bit, quality 95).
     Jpeg,
+    /// JPEG (8-bit, quality 95, 4:2:0) with a restart marker at every row of blocks, which a
+    /// band of the fit reads by its rows (`capture::jpeg_restart`).
+    JpegRestart,
     /// 32-bit float OpenEXR (linear).
     Exr,
 }
@@ -81,18 +84,19 @@ impl FrameFormat {
         match self {
             FrameFormat::Png8 | FrameFormat::Png16 => "png",
             FrameFormat::Tiff16 => "tif",
-            FrameFormat::Jpeg => "jpg",
+            FrameFormat::Jpeg | FrameFormat::JpegRestart => "jpg",
             FrameFormat::Exr => "exr",
         }
     }
     /// The format a name stands for (`png8`/`png`, `png16`, `tiff16`/`tiff`/`tif`, `jpeg`/`jpg`,
-    /// `exr`); None for any other name.
+    /// `jpeg-restart`, `exr`); None for any other name.
     pub fn parse(s: &str) -> Option<Self> {
         Some(match s {
             "png8" | "png" => FrameFormat::Png8,
             "png16" => FrameFormat::Png16,
             "tiff16" | "tiff" | "tif" => FrameFormat::Tiff16,
             "jpeg" | "jpg" => FrameFormat::Jpeg,
+            "jpeg-restart" => FrameFormat::JpegRestart,
             "exr" => FrameFormat::Exr,
             _ => return None,
         })
@@ -137,12 +141,36 @@ pub fn write_encoded(path: &Path, width: usize, height: usize, values: &[f32], f
             let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 95);
             enc.encode_image(&buf).map_err(err)?;
         }
+        FrameFormat::JpegRestart => {
+            let rgb: Vec<u8> = values.iter().map(|&v| q8(v)).collect();
+            let bytes = encode_jpeg_with_restarts(&rgb, width, height).map_err(|problem| LlsError::Image {
+                file: path.to_path_buf(),
+                problem: format!("cannot encode: {problem}"),
+            })?;
+            std::fs::write(&tmp, bytes).map_err(|e| LlsError::io(&tmp, e))?;
+        }
         FrameFormat::Exr => write_exr(&tmp, width, height, values).map_err(|e| LlsError::Image {
             file: path.to_path_buf(),
             problem: format!("cannot encode: {e}"),
         })?,
     }
     std::fs::rename(&tmp, path).map_err(|e| LlsError::io(path, e))
+}
+
+/// Encodes interleaved 8-bit RGB (`w`×`h`) as a baseline JPEG with a restart interval of one
+/// row of blocks (16 rows at 4:2:0), quality 95, written with `jpeg-encoder` (the `image`
+/// crate's encoder writes no restart markers).
+pub fn encode_jpeg_with_restarts(rgb: &[u8], w: usize, h: usize) -> std::result::Result<Vec<u8>, String> {
+    use jpeg_encoder::{ColorType, Encoder, SamplingFactor};
+    let (Ok(w16), Ok(h16)) = (u16::try_from(w), u16::try_from(h)) else {
+        return Err(format!("{w}×{h} is beyond JPEG's 65535 pixels a side"));
+    };
+    let mut out = Vec::new();
+    let mut e = Encoder::new(&mut out, 95);
+    e.set_sampling_factor(SamplingFactor::F_2_2);
+    e.set_restart_interval(w16.div_ceil(16));
+    e.encode(rgb, w16, h16, ColorType::Rgb).map_err(|e| e.to_string())?;
+    Ok(out)
 }
 
 /// Writes linear RGB as an OpenEXR file of f32 R, G and B in RLE-compressed scanline blocks of
@@ -194,11 +222,14 @@ mod tests {
             (FrameFormat::Png16, Response::Linear, 1e-4),
             (FrameFormat::Tiff16, Response::Srgb, 1e-4),
             (FrameFormat::Jpeg, Response::Srgb, 0.08),
+            (FrameFormat::JpegRestart, Response::Srgb, 0.08),
             (FrameFormat::Exr, Response::Linear, 1e-6),
         ] {
             let enc: Vec<f32> = lin.iter().map(|&l| resp.to_encoded(l as f64) as f32).collect();
             let p = dir.path().join(format!("f.{}", fmt.extension()));
             write_encoded(&p, w, h, &enc, fmt).unwrap();
+            let restarts = super::super::jpeg_restart::has_row_restarts(&std::fs::read(&p).unwrap());
+            assert_eq!(restarts, fmt == FrameFormat::JpegRestart, "{fmt:?}");
             let back = read_linear(&p, &resp).unwrap();
             assert_eq!((back.width, back.height), (w, h));
             let max_err = lin

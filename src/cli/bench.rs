@@ -62,6 +62,9 @@ pub struct BenchArgs {
     /// fit: the fit's memory budget (`lls fit --max-memory`), e.g. 8G.
     #[arg(long, value_name = "SIZE")]
     max_memory: Option<String>,
+    /// fit: frames the fit accumulates together (`lls fit --batch`).
+    #[arg(long, value_name = "N")]
+    batch: Option<usize>,
 }
 
 /// A validated `lls bench`.
@@ -114,7 +117,7 @@ impl BenchArgs {
                 };
                 spec.validate()?;
                 let dir = self.dir.unwrap_or_else(|| spec.default_dir());
-                let fit_flags = match self.max_memory {
+                let mut fit_flags = match self.max_memory {
                     Some(m) => {
                         if lls::fit::budget::parse_size(&m).is_none() {
                             anyhow::bail!("--max-memory: expected a size such as 8G or 512M, found {m:?}");
@@ -123,6 +126,10 @@ impl BenchArgs {
                     }
                     None => Vec::new(),
                 };
+                if let Some(n) = self.batch {
+                    count_in("batch", n, 1, 1024, "frames")?;
+                    fit_flags.extend(["--batch".to_string(), n.to_string()]);
+                }
                 Ok(Bench::Fit {
                     spec,
                     dir,

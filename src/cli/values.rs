@@ -61,6 +61,8 @@ pub enum FormatArg {
     /// Baseline JPEG.
     #[value(alias = "jpg")]
     Jpeg,
+    /// Baseline JPEG with a restart marker at every row of blocks (read by band).
+    JpegRestart,
     /// Linear float OpenEXR.
     Exr,
 }
@@ -73,6 +75,7 @@ impl From<FormatArg> for lls::capture::frames::FrameFormat {
             FormatArg::Png16 => F::Png16,
             FormatArg::Tiff16 => F::Tiff16,
             FormatArg::Jpeg => F::Jpeg,
+            FormatArg::JpegRestart => F::JpegRestart,
             FormatArg::Exr => F::Exr,
         }
     }

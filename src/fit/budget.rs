@@ -333,20 +333,12 @@ pub const DEFAULT_SHARE: f64 = 0.6;
 /// The default budget and how it was set: [`DEFAULT_SHARE`] of the machine's memory (Linux
 /// `MemTotal`, or a cgroup's limit where lower), or 8 GB where neither can be read.
 pub fn default_budget() -> (u64, String) {
-    let total = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
-        let line = s.lines().find(|l| l.starts_with("MemTotal:"))?;
-        Some(line.split_whitespace().nth(1)?.parse::<u64>().ok()? * 1024)
-    });
-    let cgroup = std::fs::read_to_string("/sys/fs/cgroup/memory.max")
-        .ok()
-        .and_then(|s| s.trim().parse::<u64>().ok());
-    match (total, cgroup) {
-        (Some(t), c) => {
-            let m = c.map_or(t, |c| c.min(t));
+    match crate::machine::memory_bytes() {
+        Some(m) => {
             let b = (m as f64 * DEFAULT_SHARE) as u64;
             (b, format!("{:.0} % of this machine's {}", DEFAULT_SHARE * 100.0, mb(m)))
         }
-        _ => (8 << 30, "8 GB (this machine's memory could not be read)".into()),
+        None => (8 << 30, "8 GB (this machine's memory could not be read)".into()),
     }
 }
 

@@ -300,6 +300,7 @@ pub fn simulate_with<S: Shading>(
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Simulated> {
     s.validate()?;
+    check_machine_memory(s)?;
     let cam = s.camera();
     let (setup, material_id) = view_pixels(&cam, target)?;
     let footprint = Footprint::of(&cam, target, s.pixel_samples, s.laser.then_some(s.laser_samples))?;
@@ -331,6 +332,48 @@ pub fn simulate_with<S: Shading>(
         materials: mats.to_vec(),
         pixel_samples: s.pixel_samples,
     })
+}
+
+/// Bytes a pixel the simulator holds beside its pixels' set-up ([`SurfacePixel`]) at its peak:
+/// the truth maps, the material ids and the frames in flight. Measured: the benchmark's
+/// generator (`lls bench --frames 8`, two threads) peaked at 339 MB at 1536×1024 and 1307 MB at
+/// 3072×2048, 205 bytes a pixel, with a 160-byte `SurfacePixel`.
+const OTHER_BYTES_PER_PIXEL: u64 = 45;
+
+/// The least memory simulating `s` takes: every pixel's set-up, its footprint's samples
+/// (`pixel_samples` > 1) and [`OTHER_BYTES_PER_PIXEL`] (the laser's footprint not counted).
+pub fn memory_estimate_bytes(s: &SimSettings) -> u64 {
+    let pixels = (s.width * s.height) as u64;
+    let n = s.pixel_samples as u64;
+    let samples = if n > 1 { n * n } else { 0 };
+    pixels * ((1 + samples) * std::mem::size_of::<SurfacePixel>() as u64 + OTHER_BYTES_PER_PIXEL)
+}
+
+/// Refuses a capture whose simulation needs more than this machine's memory
+/// ([`crate::machine::memory_bytes`]), before anything is allocated.
+pub fn check_machine_memory(s: &SimSettings) -> Result<()> {
+    check_memory(s, crate::machine::memory_bytes())
+}
+
+/// Refuses a capture whose simulation needs more than the machine's `memory` (bytes; None:
+/// unknown, not checked), before anything is allocated.
+fn check_memory(s: &SimSettings, memory: Option<u64>) -> Result<()> {
+    let need = memory_estimate_bytes(s);
+    match memory {
+        Some(m) if need > m => Err(LlsError::setting(
+            "size",
+            format!(
+                "{}×{} needs at least {} MB to simulate ({} bytes a pixel{}), more than this machine's {} MB: simulate a smaller size",
+                s.width,
+                s.height,
+                need >> 20,
+                need / (s.width * s.height) as u64,
+                if s.pixel_samples > 1 { " with its pixel samples" } else { "" },
+                m >> 20
+            ),
+        )),
+        _ => Ok(()),
+    }
 }
 
 /// Counts frames done and reports `(done, total)` in order: the count and the call are made under
@@ -515,5 +558,35 @@ fn truth_maps(target: &dyn Target, s: &SimSettings, cam: &Camera, setup: &[Surfa
         model: s.strata.model,
         uncertainty: None,
         second_lobe: None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 150-megapixel simulation is refused on a 24 GB machine by name of the size, before
+    /// anything is allocated; the test card's default size is not.
+    #[test]
+    fn a_simulation_larger_than_the_machine_is_refused() {
+        let big = SimSettings {
+            width: 14204,
+            height: 10652,
+            ..SimSettings::default()
+        };
+        let machine = Some(24u64 << 30);
+        let e = check_memory(&big, machine).unwrap_err().to_string();
+        assert!(
+            e.contains("size") && e.contains("14204×10652") && e.contains("smaller"),
+            "{e}"
+        );
+        assert!(check_memory(&SimSettings::default(), machine).is_ok());
+        assert!(check_memory(&big, None).is_ok());
+        // 3×3 samples a pixel hold nine more set-ups.
+        let sampled = SimSettings {
+            pixel_samples: 3,
+            ..SimSettings::default()
+        };
+        assert!(memory_estimate_bytes(&sampled) > 9 * memory_estimate_bytes(&SimSettings::default()) / 2);
     }
 }

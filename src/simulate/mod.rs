@@ -30,7 +30,7 @@ mod tube_scan;
 mod view;
 mod ward_line;
 
-pub use apparatus::{simulate, simulate_with, SimSettings, Simulated};
+pub use apparatus::{check_machine_memory, memory_estimate_bytes, simulate, simulate_with, SimSettings, Simulated};
 pub use manuscript::Manuscript;
 pub use relief::Relief;
 pub use shading::{PassView, Shading, SurfacePixel, TubeShading};
