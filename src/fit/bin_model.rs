@@ -237,12 +237,12 @@ impl<'a> BinModel<'a> {
         rounding: f64,
     ) -> ([f64; MAX_K], [f64; MAX_K]) {
         let (mut diag, mut off) = ([0.0; MAX_K], [0.0; MAX_K]);
-        let mut coherent = noise.quant.as_ref().map(|_| Coherent::new());
+        let mut coherent = noise.quant.as_ref().map(|q| (q, Coherent::new()));
         for (fr, &(d, s)) in self.frames.iter().zip(&lobes.frames) {
             let x = scale * (rho.0 * d + rho.1 * s);
             let mut v = noise.variance(x) / (scale * scale);
             let [(b0, w0), (b1, w1)] = fr.bins;
-            if let (Some(q), Some(c)) = (&noise.quant, coherent.as_mut()) {
+            if let Some((q, c)) = coherent.as_mut() {
                 v -= c.add(q.position(x), noise.sensor_variance(x), [(b0, w0), (b1, w1)], scale);
             }
             diag[b0] += v * w0 * w0 / (self.len[b0] * self.len[b0]);
@@ -254,7 +254,7 @@ impl<'a> BinModel<'a> {
                 }
             }
         }
-        if let Some(c) = coherent {
+        if let Some((_, c)) = coherent {
             c.add_to(&self.len[..self.k], &mut diag, &mut off);
         }
         for b in 0..self.k {

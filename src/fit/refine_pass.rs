@@ -168,8 +168,8 @@ pub(super) fn refine_maps_normals(
     // A fit with normals keeps its σ unwritten: not calibrated (`refine_normal::WRITE_SIGMA`).
     let written = ctx.normals.is_none() || super::refine_normal::WRITE_SIGMA;
     // `capture.toml`'s noise model for both, or the nominal weights and the estimated noise
-    // (which only the σ read).
-    // The σ count the frames' rounding to codes too (`fit::quantisation`); the weights do not.
+    // (which only the σ read); the σ count the frames' rounding to codes too
+    // (`fit::quantisation`), the weights do not.
     let nominal = NoiseModel::NOMINAL;
     let quant = frame_quantisation(capture, pass_ids);
     let (weights, truth) = match (capture.noise, written) {
